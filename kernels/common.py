@@ -1,0 +1,90 @@
+"""Shared ``@wp.func`` helpers: rays, intersections, projection, texel fetches, weights.
+
+All geometry arrives relative to the rig origin (the host subtracts it in float64), so
+float32 keeps its precision for rigs far from the world origin.
+"""
+
+import warp as wp
+
+# A depth at or beyond this is "nothing there" (sky, missing data); the host maps
+# 0, negative, NaN and Inf depths to it when it loads an atlas.
+FAR_DEPTH = wp.constant(1.0e30)
+# |l.n| below this is a ray parallel to the plane: no intersection (seed 7.4 dot-product form).
+GRAZING_EPS = wp.constant(1.0e-12)
+
+
+@wp.func
+def pixel_ray(i: int, j: int, rot: wp.mat33, k: wp.vec4) -> wp.vec3:
+    """Unit world direction through the centre of pixel (row i, column j); k = (fx, fy, cx, cy)."""
+    x = (float(j) + 0.5 - k[2]) / k[0]
+    y = -(float(i) + 0.5 - k[3]) / k[1]
+    return wp.normalize(rot * wp.vec3(x, y, -1.0))
+
+
+@wp.func
+def ray_plane(o: wp.vec3, d: wp.vec3, p0: wp.vec3, n: wp.vec3) -> float:
+    """Ray parameter t of p = o + t d on the plane through p0 with normal n:
+    t = ((p0 - o).n) / (d.n). Returns a huge value (no hit) for grazing rays."""
+    denom = wp.dot(d, n)
+    if wp.abs(denom) < GRAZING_EPS:
+        return FAR_DEPTH
+    return wp.dot(p0 - o, n) / denom
+
+
+@wp.func
+def project(p: wp.vec3, cam_pos: wp.vec3, cam_from_world: wp.mat33, k: wp.vec4) -> wp.vec3:
+    """World point -> (u, v, z): pixel coordinates and z-depth (> 0 in front) in a camera."""
+    q = cam_from_world * (p - cam_pos)
+    z = -q[2]
+    if z <= 1.0e-20:
+        return wp.vec3(-1.0e9, -1.0e9, z)
+    return wp.vec3(k[0] * q[0] / z + k[2], k[3] - k[1] * q[1] / z, z)
+
+
+@wp.func
+def in_image(uvz: wp.vec3, w: int, h: int) -> bool:
+    """True when a projection lies inside the image (texel centres +- half a pixel)."""
+    return uvz[2] > 0.0 and uvz[0] >= 0.0 and uvz[1] >= 0.0 and uvz[0] <= float(w) and uvz[1] <= float(h)
+
+
+@wp.func
+def fetch_bilinear(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) -> wp.vec3:
+    """Bilinear colour at pixel coordinates (u, v) of tile c, clamped at the borders."""
+    h = img.shape[1]
+    w = img.shape[2]
+    x = u - 0.5
+    y = v - 0.5
+    x0f = wp.floor(x)
+    y0f = wp.floor(y)
+    fx = x - x0f
+    fy = y - y0f
+    x0 = wp.clamp(int(x0f), 0, w - 1)
+    y0 = wp.clamp(int(y0f), 0, h - 1)
+    x1 = wp.clamp(int(x0f) + 1, 0, w - 1)
+    y1 = wp.clamp(int(y0f) + 1, 0, h - 1)
+    a = img[c, y0, x0] * (1.0 - fx) + img[c, y0, x1] * fx
+    b = img[c, y1, x0] * (1.0 - fx) + img[c, y1, x1] * fx
+    return a * (1.0 - fy) + b * fy
+
+
+@wp.func
+def fetch_depth(dep: wp.array3d(dtype=float), c: int, u: float, v: float) -> float:
+    """Nearest-texel depth at pixel coordinates (u, v) of tile c (no blending across edges)."""
+    h = dep.shape[1]
+    w = dep.shape[2]
+    x = wp.clamp(int(wp.floor(u)), 0, w - 1)
+    y = wp.clamp(int(wp.floor(v)), 0, h - 1)
+    return dep[c, y, x]
+
+
+@wp.func
+def aperture_weight(dist: float, dmin: float, alpha: float, s: float) -> float:
+    """Seed 7.4 aperture weight (alpha - |x - c|)^s, normalised by the nearest camera's
+    (alpha - dmin) before the power so that huge exponents never underflow to 0/0."""
+    r = (alpha - dist) / wp.max(alpha - dmin, 1.0e-30)
+    r = wp.clamp(r, 0.0, 1.0)
+    if s == 0.0:
+        return 1.0
+    if r <= 0.0:
+        return 0.0
+    return wp.exp(s * wp.log(r))

@@ -1,0 +1,429 @@
+"""A small, low-noise Warp path tracer over one triangle mesh per scene frame.
+
+Called only through :func:`lfplay.scenes.render`, which checks arguments and launches
+:func:`render_band` once per row band (see :mod:`lfplay.parallel`).
+
+Design, chosen for low variance at moderate sample counts:
+
+* Lights: a directional sun and an optional one-sided rectangular area light, both by
+  next-event estimation with a shadow ray at every vertex; a smooth gradient sky reached by
+  cosine-weighted sampling (an unoccluded diffuse surface under the sky gets
+  ``albedo * sky`` from every sample, so near-zero variance). Emission of mesh surfaces is
+  only counted for camera rays (the area light is sampled explicitly instead).
+* Materials: a diffuse base (textured albedo) plus an optional normalised Phong lobe of
+  weight ``ks``; the lobe is chosen with probability ``ks`` so that each sample's weight is
+  about the material's albedo.
+* Samples: the pixel jitter is the R2 sequence with a per-pixel Cranley-Patterson rotation;
+  each further 2D pair (lobe choice, bounce direction, light point) uses the same R2 point
+  set in a per-pixel random order (Kensler's hashed permutation), so the pairs are
+  decorrelated but each one stays stratified. All integer arithmetic is uint32; the result
+  is a deterministic function of (scene, camera, spp, bounces, seed).
+* Indirect contributions (vertex 1 and later) are clamped to ``clamp_indirect`` per sample.
+
+Material table (one row per material id):
+    mat_a: albedo (vec3, linear), mat_b: second albedo for textures (vec3),
+    mat_e: emission (vec3, linear radiance, camera rays only),
+    mat_i: texture kind (0 constant, 1 checker, 2 stripes, 3 value noise, 4 rich colour
+           noise, 5 tiles),
+    mat_f: (texture scale in cycles per unit, ks, Phong exponent, unused).
+Textures are evaluated at the interpolated per-vertex texture coordinate (a 3D point).
+"""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+# R2 (plastic number) and golden-ratio generators in 0.32 fixed point.
+R2_A1 = wp.constant(wp.uint32(3242174889))
+R2_A2 = wp.constant(wp.uint32(2447445413))
+R1_A = wp.constant(wp.uint32(2654435769))
+PI = wp.constant(3.14159265358979)
+INV_2_24 = wp.constant(5.9604644775390625e-08)
+
+
+@wp.func
+def hash_u32(x: wp.uint32) -> wp.uint32:
+    # lowbias32 (Chris Wellons)
+    x = x ^ (x >> wp.uint32(16))
+    x = x * wp.uint32(0x7FEB352D)
+    x = x ^ (x >> wp.uint32(15))
+    x = x * wp.uint32(0x846CA68B)
+    x = x ^ (x >> wp.uint32(16))
+    return x
+
+
+@wp.func
+def hash3_u32(a: wp.uint32, b: wp.uint32, c: wp.uint32) -> wp.uint32:
+    h = hash_u32(a ^ wp.uint32(0x9E3779B9))
+    h = hash_u32(h ^ b)
+    h = hash_u32(h ^ c)
+    return h
+
+
+@wp.func
+def u32_to_unit(x: wp.uint32) -> float:
+    return wp.float32(x >> wp.uint32(8)) * INV_2_24
+
+
+@wp.func
+def permute(i: wp.uint32, n: wp.uint32, p: wp.uint32) -> wp.uint32:
+    # Kensler, "Correlated Multi-Jittered Sampling" (2013): a hashed permutation of [0, n).
+    w = n - wp.uint32(1)
+    w = w | (w >> wp.uint32(1))
+    w = w | (w >> wp.uint32(2))
+    w = w | (w >> wp.uint32(4))
+    w = w | (w >> wp.uint32(8))
+    w = w | (w >> wp.uint32(16))
+    for _it in range(64):
+        i = i ^ p
+        i = i * wp.uint32(0xE170893D)
+        i = i ^ (p >> wp.uint32(16))
+        i = i ^ ((i & w) >> wp.uint32(4))
+        i = i ^ (p >> wp.uint32(8))
+        i = i * wp.uint32(0x0929EB3F)
+        i = i ^ (p >> wp.uint32(23))
+        i = i ^ ((i & w) >> wp.uint32(1))
+        i = i * (wp.uint32(1) | (p >> wp.uint32(27)))
+        i = i * wp.uint32(0x6935FA69)
+        i = i ^ ((i & w) >> wp.uint32(11))
+        i = i * wp.uint32(0x74DCB303)
+        i = i ^ ((i & w) >> wp.uint32(2))
+        i = i * wp.uint32(0x9E501CC3)
+        i = i ^ ((i & w) >> wp.uint32(2))
+        i = i * wp.uint32(0xC860A3DF)
+        i = i & w
+        i = i ^ (i >> wp.uint32(5))
+        if i < n:
+            break
+    return (i + p) % n
+
+
+@wp.func
+def sample2(index: wp.uint32, n: wp.uint32, key: wp.uint32, shuffle: int) -> wp.vec2:
+    """Point ``index`` of an n-point R2 set, rotated by hash(key), order shuffled by hash(key)."""
+    idx = index
+    if shuffle != 0:
+        idx = permute(index, n, hash_u32(key ^ wp.uint32(0x5BD1E995)))
+    rx = hash_u32(key)
+    ry = hash_u32(key ^ wp.uint32(0x68E31DA4))
+    x = idx * R2_A1 + rx
+    y = idx * R2_A2 + ry
+    return wp.vec2(u32_to_unit(x), u32_to_unit(y))
+
+
+@wp.func
+def onb_to_world(n: wp.vec3, l: wp.vec3) -> wp.vec3:
+    # Duff et al. 2017, branchless orthonormal basis around n; l is in (t, b, n) coordinates.
+    s = 1.0
+    if n[2] < 0.0:
+        s = -1.0
+    a = -1.0 / (s + n[2])
+    b = n[0] * n[1] * a
+    t = wp.vec3(1.0 + s * n[0] * n[0] * a, s * b, -s * n[0])
+    bb = wp.vec3(b, s + n[1] * n[1] * a, -n[1])
+    return l[0] * t + l[1] * bb + l[2] * n
+
+
+@wp.func
+def cosine_hemisphere(n: wp.vec3, u: wp.vec2) -> wp.vec3:
+    r = wp.sqrt(u[0])
+    phi = 2.0 * PI * u[1]
+    z = wp.sqrt(wp.max(0.0, 1.0 - u[0]))
+    return wp.normalize(onb_to_world(n, wp.vec3(r * wp.cos(phi), r * wp.sin(phi), z)))
+
+
+@wp.func
+def phong_lobe(r: wp.vec3, e: float, u: wp.vec2) -> wp.vec3:
+    c = wp.pow(wp.max(u[0], 1.0e-7), 1.0 / (e + 1.0))
+    s = wp.sqrt(wp.max(0.0, 1.0 - c * c))
+    phi = 2.0 * PI * u[1]
+    return wp.normalize(onb_to_world(r, wp.vec3(s * wp.cos(phi), s * wp.sin(phi), c)))
+
+
+@wp.func
+def sky_radiance(d: wp.vec3, zenith: wp.vec3, horizon: wp.vec3, ground: wp.vec3) -> wp.vec3:
+    y = d[1]
+    if y >= 0.0:
+        t = wp.sqrt(wp.min(y, 1.0))
+        return horizon + (zenith - horizon) * t
+    t = wp.min(-y * 4.0, 1.0)
+    t = t * t * (3.0 - 2.0 * t)
+    return horizon + (ground - horizon) * t
+
+
+@wp.func
+def lattice(ix: int, iy: int, iz: int) -> float:
+    return u32_to_unit(hash3_u32(wp.uint32(ix), wp.uint32(iy), wp.uint32(iz)))
+
+
+@wp.func
+def value_noise(p: wp.vec3) -> float:
+    fx = wp.floor(p[0])
+    fy = wp.floor(p[1])
+    fz = wp.floor(p[2])
+    ix = int(fx)
+    iy = int(fy)
+    iz = int(fz)
+    tx = p[0] - fx
+    ty = p[1] - fy
+    tz = p[2] - fz
+    tx = tx * tx * (3.0 - 2.0 * tx)
+    ty = ty * ty * (3.0 - 2.0 * ty)
+    tz = tz * tz * (3.0 - 2.0 * tz)
+    c000 = lattice(ix, iy, iz)
+    c100 = lattice(ix + 1, iy, iz)
+    c010 = lattice(ix, iy + 1, iz)
+    c110 = lattice(ix + 1, iy + 1, iz)
+    c001 = lattice(ix, iy, iz + 1)
+    c101 = lattice(ix + 1, iy, iz + 1)
+    c011 = lattice(ix, iy + 1, iz + 1)
+    c111 = lattice(ix + 1, iy + 1, iz + 1)
+    x00 = c000 + (c100 - c000) * tx
+    x10 = c010 + (c110 - c010) * tx
+    x01 = c001 + (c101 - c001) * tx
+    x11 = c011 + (c111 - c011) * tx
+    y0 = x00 + (x10 - x00) * ty
+    y1 = x01 + (x11 - x01) * ty
+    return y0 + (y1 - y0) * tz
+
+
+@wp.func
+def fbm(p: wp.vec3) -> float:
+    s = 0.0
+    a = 0.5
+    q = p
+    for _k in range(4):
+        s = s + a * value_noise(q)
+        q = q * 2.03 + wp.vec3(17.1, 31.7, 5.3)
+        a = a * 0.5
+    return s / 0.9375
+
+
+@wp.func
+def lerp3(a: wp.vec3, b: wp.vec3, t: float) -> wp.vec3:
+    return a + (b - a) * t
+
+
+@wp.func
+def texture_albedo(kind: int, a: wp.vec3, b: wp.vec3, scale: float, p: wp.vec3) -> wp.vec3:
+    q = p * scale
+    if kind == 1:  # checker
+        c = int(wp.floor(q[0])) + int(wp.floor(q[1])) + int(wp.floor(q[2]))
+        if (c & 1) == 0:
+            return a
+        return b
+    if kind == 2:  # smooth wavy stripes
+        t = 0.5 + 0.5 * wp.sin(2.0 * PI * q[0] + 1.5 * wp.sin(2.0 * PI * 0.37 * (q[1] + q[2])))
+        return lerp3(a, b, t)
+    if kind == 3:  # value noise
+        return lerp3(a, b, fbm(q))
+    if kind == 4:  # rich, band-limited colour noise
+        t1 = fbm(q)
+        t2 = fbm(q * 1.7 + wp.vec3(13.0, 7.0, 3.0))
+        t3 = fbm(q * 0.45 + wp.vec3(5.0, 11.0, 2.0))
+        base = lerp3(a, b, wp.clamp(1.6 * t1 - 0.3, 0.0, 1.0))
+        hue = wp.vec3(0.85 * t3, 0.35 + 0.4 * t2, 0.85 * (1.0 - t3))
+        rc = lerp3(base, hue, 0.4) * (0.55 + 0.8 * t2)
+        return wp.vec3(wp.clamp(rc[0], 0.02, 0.9), wp.clamp(rc[1], 0.02, 0.9), wp.clamp(rc[2], 0.02, 0.9))
+    if kind == 5:  # tiles with grout, slightly varied per tile
+        row = wp.floor(q[1])
+        x = q[0] + q[2] + 0.5 * row
+        col = wp.floor(x)
+        fx = x - col
+        fy = q[1] - row
+        if fx < 0.05 or fy < 0.08:
+            return b
+        v = 0.8 + 0.4 * lattice(int(col), int(row), 7)
+        return a * v
+    return a
+
+
+@wp.func
+def srgb(c: float) -> float:
+    if not (c > 0.0):  # also catches NaN
+        return 0.0
+    if c >= 1.0:
+        return 1.0
+    if c <= 0.0031308:
+        return 12.92 * c
+    return 1.055 * wp.pow(c, 1.0 / 2.4) - 0.055
+
+
+@wp.func
+def brdf_eval(albedo: wp.vec3, ks: float, e: float, n: wp.vec3, wo: wp.vec3, wi: wp.vec3) -> wp.vec3:
+    """BRDF value (without the cosine): (1 - ks) albedo / pi + ks (e + 2) / (2 pi) cos^e."""
+    f = albedo * ((1.0 - ks) / PI)
+    if ks > 0.0:
+        r = 2.0 * wp.dot(n, wo) * n - wo
+        c = wp.max(wp.dot(r, wi), 0.0)
+        s = ks * (e + 2.0) / (2.0 * PI) * wp.pow(c, e)
+        f = f + wp.vec3(s, s, s)
+    return f
+
+
+@wp.kernel
+def render_band(
+    mesh: wp.uint64,
+    indices: wp.array(dtype=wp.int32),
+    vtx_normal: wp.array(dtype=wp.vec3),
+    vtx_tex: wp.array(dtype=wp.vec3),
+    tri_mat: wp.array(dtype=wp.int32),
+    mat_a: wp.array(dtype=wp.vec3),
+    mat_b: wp.array(dtype=wp.vec3),
+    mat_e: wp.array(dtype=wp.vec3),
+    mat_i: wp.array(dtype=wp.int32),
+    mat_f: wp.array(dtype=wp.vec4),
+    sun_dir: wp.vec3,
+    sun_irradiance: wp.vec3,
+    sky_zenith: wp.vec3,
+    sky_horizon: wp.vec3,
+    sky_ground: wp.vec3,
+    light_corner: wp.vec3,
+    light_u: wp.vec3,
+    light_v: wp.vec3,
+    light_radiance: wp.vec3,
+    cam_pos: wp.vec3,
+    cam_rot: wp.mat33,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    row0: int,
+    row_step: int,
+    spp: int,
+    bounces: int,
+    seed: int,
+    clamp_indirect: float,
+    range_depth: int,
+    # outputs
+    rgb: wp.array2d(dtype=wp.vec3),
+    depth: wp.array2d(dtype=wp.float32),
+):
+    ti, j = wp.tid()
+    i = row0 + ti * row_step
+    fwd = wp.vec3(-cam_rot[0, 2], -cam_rot[1, 2], -cam_rot[2, 2])
+    pix_key = hash3_u32(wp.uint32(i), wp.uint32(j), hash_u32(wp.uint32(seed)))
+
+    # Depth from the centre-of-pixel ray (no jitter).
+    dc = wp.normalize(cam_rot * wp.vec3((float(j) + 0.5 - cx) / fx, -(float(i) + 0.5 - cy) / fy, -1.0))
+    hc = wp.mesh_query_ray(mesh, cam_pos, dc, 1.0e7)
+    dval = -1.0
+    if hc.result:
+        if range_depth != 0:
+            dval = hc.t
+        else:
+            dval = hc.t * wp.dot(dc, fwd)
+    depth[i, j] = dval
+
+    has_sun = wp.length(sun_irradiance) > 0.0
+    has_light = wp.length(light_radiance) > 0.0
+    ln = wp.vec3(0.0, 0.0, 0.0)
+    larea = 0.0
+    if has_light:
+        lc = wp.cross(light_u, light_v)
+        larea = wp.length(lc)
+        ln = lc / larea
+
+    n_u = wp.uint32(spp)
+    acc = wp.vec3(0.0, 0.0, 0.0)
+    for s in range(spp):
+        su = wp.uint32(s)
+        jit = sample2(su, n_u, pix_key, 0)
+        d = wp.normalize(cam_rot * wp.vec3((float(j) + jit[0] - cx) / fx, -(float(i) + jit[1] - cy) / fy, -1.0))
+        o = cam_pos
+        thr = wp.vec3(1.0, 1.0, 1.0)
+        rad = wp.vec3(0.0, 0.0, 0.0)
+        for b in range(bounces + 1):
+            bkey = hash_u32(pix_key + wp.uint32(b + 1) * wp.uint32(0x632BE5AB))
+            h = wp.mesh_query_ray(mesh, o, d, 1.0e7)
+            if not h.result:
+                c = wp.cw_mul(thr, sky_radiance(d, sky_zenith, sky_horizon, sky_ground))
+                if b > 0:
+                    m = wp.max(c[0], wp.max(c[1], c[2]))
+                    if m > clamp_indirect:
+                        c = c * (clamp_indirect / m)
+                rad = rad + c
+                break
+            f = h.face
+            i0 = indices[f * 3 + 0]
+            i1 = indices[f * 3 + 1]
+            i2 = indices[f * 3 + 2]
+            bu = h.u
+            bv = h.v
+            bw = 1.0 - bu - bv
+            p = o + d * h.t
+            ng = h.normal
+            if wp.dot(ng, d) > 0.0:
+                ng = -ng
+            ns = vtx_normal[i0] * bu + vtx_normal[i1] * bv + vtx_normal[i2] * bw
+            nl = wp.length(ns)
+            if nl > 1.0e-8:
+                ns = ns / nl
+            else:
+                ns = ng
+            if wp.dot(ns, ng) < 0.0:
+                ns = -ns
+            tc = vtx_tex[i0] * bu + vtx_tex[i1] * bv + vtx_tex[i2] * bw
+            mid = tri_mat[f]
+            mf = mat_f[mid]
+            albedo = texture_albedo(mat_i[mid], mat_a[mid], mat_b[mid], mf[0], tc)
+            ks = mf[1]
+            ex = mf[2]
+            wo = -d
+            eps = 2.0e-4 * (1.0 + wp.max(wp.abs(p[0]), wp.max(wp.abs(p[1]), wp.abs(p[2]))))
+            po = p + ng * eps
+
+            c = wp.vec3(0.0, 0.0, 0.0)
+            if b == 0:
+                c = c + mat_e[mid]
+            # sun
+            if has_sun:
+                cg = wp.dot(ng, sun_dir)
+                cs = wp.dot(ns, sun_dir)
+                if cg > 0.0 and cs > 0.0:
+                    if not wp.mesh_query_ray_anyhit(mesh, po, sun_dir, 1.0e7):
+                        fr = brdf_eval(albedo, ks, ex, ns, wo, sun_dir)
+                        c = c + wp.cw_mul(fr, sun_irradiance) * cs
+            # rectangular area light
+            if has_light:
+                ul = sample2(su, n_u, bkey ^ wp.uint32(0x1B873593), 1)
+                x = light_corner + light_u * ul[0] + light_v * ul[1]
+                w = x - po
+                dist2 = wp.dot(w, w)
+                dist = wp.sqrt(dist2)
+                w = w / dist
+                cl = -wp.dot(ln, w)
+                cg = wp.dot(ng, w)
+                cs = wp.dot(ns, w)
+                if cl > 0.0 and cg > 0.0 and cs > 0.0:
+                    if not wp.mesh_query_ray_anyhit(mesh, po, w, dist * 0.999 - 1.0e-4):
+                        fr = brdf_eval(albedo, ks, ex, ns, wo, w)
+                        c = c + wp.cw_mul(fr, light_radiance) * (cs * cl * larea / dist2)
+            c = wp.cw_mul(thr, c)
+            if b > 0:
+                m = wp.max(c[0], wp.max(c[1], c[2]))
+                if m > clamp_indirect:
+                    c = c * (clamp_indirect / m)
+            rad = rad + c
+            if b == bounces:
+                break
+            # continue the path
+            ud = sample2(su, n_u, bkey, 1)
+            ulobe = u32_to_unit(hash_u32(bkey ^ wp.uint32(0x2545F491)) + permute(su, n_u, bkey ^ wp.uint32(0x3C6EF372)) * R1_A)
+            if ulobe < ks:
+                r = 2.0 * wp.dot(ns, wo) * ns - wo
+                wi = phong_lobe(r, ex, ud)
+                cosi = wp.dot(ns, wi)
+                if cosi <= 0.0 or wp.dot(ng, wi) <= 0.0:
+                    break
+                thr = thr * ((ex + 2.0) / (ex + 1.0) * cosi)
+            else:
+                wi = cosine_hemisphere(ns, ud)
+                if wp.dot(ng, wi) <= 0.0:
+                    break
+                thr = wp.cw_mul(thr, albedo)
+            o = po
+            d = wi
+        acc = acc + rad
+    acc = acc / float(spp)
+    rgb[i, j] = wp.vec3(srgb(acc[0]), srgb(acc[1]), srgb(acc[2]))

@@ -1,0 +1,394 @@
+"""Planar light-field kernels (seed 7.3-7.6): focus-plane and depth-based focusing.
+
+One kernel per focus mode, so the focus-plane path never pays for the depth search.
+Cameras inside the virtual aperture are found through a uniform grid of cells over the
+rig plane (CSR lists), so per-pixel cost depends on the aperture, not the camera count.
+"""
+
+import warp as wp
+
+from .common import (
+    FAR_DEPTH,
+    aperture_weight,
+    fetch_bilinear,
+    fetch_depth,
+    in_image,
+    pixel_ray,
+    project,
+    ray_plane,
+)
+
+
+@wp.struct
+class View:
+    origin: wp.vec3  # viewer position, relative to the rig origin
+    rot: wp.mat33  # world_from_camera
+    k: wp.vec4  # fx, fy, cx, cy
+    row0: int  # first row of this band
+
+
+@wp.struct
+class PlanarRig:
+    n: wp.vec3  # rig plane normal (towards the viewer side); plane passes through 0
+    u_axis: wp.vec3
+    v_axis: wp.vec3
+    cam_pos: wp.array(dtype=wp.vec3)  # [C]
+    cam_rot: wp.array(dtype=wp.mat33)  # [C] camera_from_world
+    cam_k: wp.array(dtype=wp.vec4)  # [C]
+    cam_uv: wp.array(dtype=wp.vec2)  # [C] camera centre in plane coordinates
+    grid_origin: wp.vec2
+    cell: float
+    gnx: int
+    gny: int
+    cell_start: wp.array(dtype=int)  # [gnx * gny + 1]
+    cell_items: wp.array(dtype=int)  # [C]
+
+
+@wp.struct
+class Search:
+    near: float  # plane-depth bracket of the scene
+    far: float
+    steps: int  # coarse march steps (0: the seed's pure bisection)
+    bisect: int  # bisection steps
+    cams: int  # how many nearest cameras the search consults (1 = seed)
+    tol: float  # relative depth tolerance (edge and occlusion tests)
+    occlusion: int  # 1: reject cameras whose own depth shows an occluder
+
+
+@wp.func
+def cell_of(rig: PlanarRig, a: float, gx0: float, gn: int) -> int:
+    c = int(wp.floor((a - gx0) / rig.cell))
+    return wp.clamp(c, 0, gn - 1)
+
+
+@wp.func
+def nearest_camera(rig: PlanarRig, a: float, b: float, exclude: int) -> int:
+    """Nearest camera centre to plane point (a, b): ring search over grid cells."""
+    ci = cell_of(rig, a, rig.grid_origin[0], rig.gnx)
+    cj = cell_of(rig, b, rig.grid_origin[1], rig.gny)
+    best = int(-1)
+    best_d = float(3.0e38)
+    found_ring = int(-1)
+    rmax = wp.max(rig.gnx, rig.gny)
+    r = int(0)
+    while r <= rmax:
+        for gj in range(cj - r, cj + r + 1):
+            for gi in range(ci - r, ci + r + 1):
+                if gi >= 0 and gj >= 0 and gi < rig.gnx and gj < rig.gny:
+                    if wp.max(wp.abs(gi - ci), wp.abs(gj - cj)) == r:
+                        cidx = gj * rig.gnx + gi
+                        for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
+                            c = rig.cell_items[e]
+                            if c != exclude:
+                                duv = rig.cam_uv[c] - wp.vec2(a, b)
+                                dd = wp.length(duv)
+                                if dd < best_d or (dd == best_d and c < best):
+                                    best_d = dd
+                                    best = c
+        if best >= 0 and found_ring < 0:
+            found_ring = r
+        if found_ring >= 0 and r >= found_ring + 1:
+            break
+        r += 1
+    return best
+
+
+@wp.func
+def aperture_min_dist(rig: PlanarRig, a: float, b: float, alpha: float) -> float:
+    """Distance to the nearest camera inside the aperture disc (>= alpha when none)."""
+    i0 = cell_of(rig, a - alpha, rig.grid_origin[0], rig.gnx)
+    i1 = cell_of(rig, a + alpha, rig.grid_origin[0], rig.gnx)
+    j0 = cell_of(rig, b - alpha, rig.grid_origin[1], rig.gny)
+    j1 = cell_of(rig, b + alpha, rig.grid_origin[1], rig.gny)
+    dmin = float(alpha)
+    for gj in range(j0, j1 + 1):
+        for gi in range(i0, i1 + 1):
+            cidx = gj * rig.gnx + gi
+            for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
+                c = rig.cell_items[e]
+                dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
+                dmin = wp.min(dmin, dd)
+    return dmin
+
+
+@wp.func
+def visible(
+    dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3, tol: float
+) -> bool:
+    """True unless camera c's own depth shows an occluder in front of the point."""
+    dc = fetch_depth(dep, c, uvz[0], uvz[1])
+    return dc >= uvz[2] * (1.0 - tol)
+
+
+def _make_blend(occlusion: bool):
+    @wp.func
+    def blend(
+        rig: PlanarRig,
+        colour: wp.array3d(dtype=wp.vec3),
+        dep: wp.array3d(dtype=float),
+        p: wp.vec3,
+        a: float,
+        b: float,
+        alpha: float,
+        s: float,
+        tol: float,
+    ) -> wp.vec4:
+        """Aperture-weighted blend at focus point p (seed 7.4); returns (r, g, b, coverage).
+
+        Cameras inside the aperture disc around (a, b) are weighted by
+        (alpha - |x - c|)^s. In the occlusion-aware variant, cameras whose own depth
+        shows an occluder in front of p are left out (unless no camera sees p). When no
+        camera inside the aperture sees p, the nearest camera is used.
+        """
+        h = colour.shape[1]
+        w = colour.shape[2]
+        dmin = aperture_min_dist(rig, a, b, alpha)
+        acc = wp.vec3(0.0)
+        wsum = float(0.0)
+        wall = float(0.0)
+        acc_o = wp.vec3(0.0)  # occluded but in image: used only when nobody sees p
+        wsum_o = float(0.0)
+        if dmin < alpha:
+            i0 = cell_of(rig, a - alpha, rig.grid_origin[0], rig.gnx)
+            i1 = cell_of(rig, a + alpha, rig.grid_origin[0], rig.gnx)
+            j0 = cell_of(rig, b - alpha, rig.grid_origin[1], rig.gny)
+            j1 = cell_of(rig, b + alpha, rig.grid_origin[1], rig.gny)
+            for gj in range(j0, j1 + 1):
+                for gi in range(i0, i1 + 1):
+                    cidx = gj * rig.gnx + gi
+                    for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
+                        c = rig.cell_items[e]
+                        dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
+                        if dd < alpha:
+                            wt = aperture_weight(dd, dmin, alpha, s)
+                            wall += wt
+                            uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
+                            if wt > 0.0 and in_image(uvz, w, h):
+                                col = fetch_bilinear(colour, c, uvz[0], uvz[1])
+                                seen = True
+                                if wp.static(occlusion):
+                                    seen = visible(dep, c, uvz, tol)
+                                if seen:
+                                    acc += col * wt
+                                    wsum += wt
+                                else:
+                                    acc_o += col * wt
+                                    wsum_o += wt
+        if wsum > 0.0:
+            rgb = acc / wsum
+            return wp.vec4(rgb[0], rgb[1], rgb[2], wp.clamp(wsum / wall, 0.0, 1.0))
+        if wsum_o > 0.0:
+            rgb = acc_o / wsum_o
+            return wp.vec4(rgb[0], rgb[1], rgb[2], wp.clamp(wsum_o / wall, 0.0, 1.0))
+        c = nearest_camera(rig, a, b, -1)
+        if c >= 0:
+            uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
+            if in_image(uvz, w, h):
+                col = fetch_bilinear(colour, c, uvz[0], uvz[1])
+                return wp.vec4(col[0], col[1], col[2], 1.0)
+        return wp.vec4(0.0, 0.0, 0.0, 0.0)
+
+    return blend
+
+
+blend_plain = _make_blend(False)
+blend_occlusion = _make_blend(True)
+
+
+@wp.func
+def depth_sign(
+    o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33),
+    ks: wp.array(dtype=wp.vec4), dep: wp.array3d(dtype=float),
+) -> wp.vec2:
+    """(camera depth - point z-depth, camera depth) for the ray point at t seen from camera c.
+
+    A projection outside the camera's image counts as 'nothing there' (far)."""
+    p = o + d * t
+    uvz = project(p, pos[c], rot[c], ks[c])
+    if not in_image(uvz, dep.shape[2], dep.shape[1]):
+        return wp.vec2(FAR_DEPTH, FAR_DEPTH)
+    dc = fetch_depth(dep, c, uvz[0], uvz[1])
+    return wp.vec2(dc - uvz[2], dc)
+
+
+@wp.func
+def march_t(t_lo: float, t_hi: float, m: int, steps: int) -> float:
+    """Step m of ``steps`` between t_lo and t_hi, uniform in 1/t (uniform in disparity)."""
+    f = float(m) / float(steps)
+    return 1.0 / (1.0 / t_lo + f * (1.0 / t_hi - 1.0 / t_lo))
+
+
+@wp.func
+def search_camera(
+    o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, c: int, sp: Search,
+    pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4),
+    dep: wp.array3d(dtype=float),
+) -> wp.vec3:
+    """Depth search along the view ray against camera c's depth (seed 7.6.1, extended).
+
+    Returns (t, found, edge): the first crossing of the ray behind c's depth surface,
+    refined by bisection; ``edge`` is 1 when the crossing is a jump in c's depth (an
+    occlusion boundary seen from c, not a surface). With ``steps`` = 0 this is the seed's
+    bisection over the whole bracket.
+    """
+    lo = t_lo
+    hi = t_hi
+    found = float(0.0)
+    if sp.steps > 0:
+        s0 = depth_sign(o, d, t_lo, c, pos, rot, ks, dep)
+        if s0[0] <= 0.0:
+            return wp.vec3(t_lo, 1.0, 0.0)
+        prev = t_lo
+        for m in range(1, sp.steps + 1):
+            t = march_t(t_lo, t_hi, m, sp.steps)
+            sg = depth_sign(o, d, t, c, pos, rot, ks, dep)
+            if sg[0] <= 0.0:
+                lo = prev
+                hi = t
+                found = 1.0
+                break
+            prev = t
+        if found == 0.0:
+            return wp.vec3(t_hi, 0.0, 0.0)
+    for it in range(sp.bisect):
+        mid = 0.5 * (lo + hi)
+        sg = depth_sign(o, d, mid, c, pos, rot, ks, dep)
+        if sg[0] > 0.0:
+            lo = mid
+        else:
+            hi = mid
+            found = 1.0
+    t = 0.5 * (lo + hi)
+    edge = float(0.0)
+    if sp.steps > 0:
+        a = depth_sign(o, d, lo, c, pos, rot, ks, dep)
+        b = depth_sign(o, d, hi, c, pos, rot, ks, dep)
+        if a[1] - b[1] > sp.tol * wp.max(b[1], 1.0e-6) + 1.0e-6:
+            edge = 1.0
+    return wp.vec3(t, found, edge)
+
+
+@wp.kernel
+def render_focus_plane(
+    view: View,
+    rig: PlanarRig,
+    colour: wp.array3d(dtype=wp.vec3),
+    dep: wp.array3d(dtype=float),
+    focus: float,
+    alpha: float,
+    s: float,
+    # outputs
+    out_rgb: wp.array2d(dtype=wp.vec3),
+    out_depth: wp.array2d(dtype=float),
+    out_cov: wp.array2d(dtype=float),
+):
+    """Seed 7.4: intersect the rig plane and the focus plane, blend the aperture's cameras."""
+    bi, j = wp.tid()
+    i = bi + view.row0
+    d = pixel_ray(i, j, view.rot, view.k)
+    o = view.origin
+    t_uv = ray_plane(o, d, wp.vec3(0.0), rig.n)
+    t_f = ray_plane(o, d, -rig.n * focus, rig.n)
+    if t_uv >= FAR_DEPTH or t_f <= 0.0 or t_f >= FAR_DEPTH:
+        out_rgb[i, j] = wp.vec3(0.0)
+        out_depth[i, j] = 0.0
+        out_cov[i, j] = 0.0
+        return
+    x = o + d * t_uv
+    a = wp.dot(x, rig.u_axis)
+    b = wp.dot(x, rig.v_axis)
+    r = blend_plain(rig, colour, dep, o + d * t_f, a, b, alpha, s, 0.0)
+    out_rgb[i, j] = wp.vec3(r[0], r[1], r[2])
+    out_depth[i, j] = wp.where(r[3] > 0.0, t_f, 0.0)
+    out_cov[i, j] = r[3]
+
+
+def _make_render_depth(occlusion: bool, proxy: bool):
+    blend = blend_occlusion if occlusion else blend_plain
+
+    @wp.kernel
+    def render_depth(
+        view: View,
+        rig: PlanarRig,
+        colour: wp.array3d(dtype=wp.vec3),
+        dep: wp.array3d(dtype=float),
+        s_pos: wp.array(dtype=wp.vec3),
+        s_rot: wp.array(dtype=wp.mat33),
+        s_k: wp.array(dtype=wp.vec4),
+        s_dep: wp.array3d(dtype=float),
+        sp: Search,
+        alpha: float,
+        s: float,
+        # outputs
+        out_rgb: wp.array2d(dtype=wp.vec3),
+        out_depth: wp.array2d(dtype=float),
+        out_cov: wp.array2d(dtype=float),
+    ):
+        """Seed 7.6.1 depth-based focusing: search the focus depth per pixel, then blend.
+
+        The search marches the ray in disparity steps between the scene's near and far
+        planes against the nearest camera's depth (or the depth proxies), takes the first
+        crossing, refines it by bisection, and skips crossings that are depth edges seen
+        from that camera in favour of a second camera's surface crossing.
+        """
+        bi, j = wp.tid()
+        i = bi + view.row0
+        d = pixel_ray(i, j, view.rot, view.k)
+        o = view.origin
+        zo = -wp.dot(o, rig.n)
+        dz = -wp.dot(d, rig.n)
+        if wp.abs(dz) < 1.0e-12:
+            out_rgb[i, j] = wp.vec3(0.0)
+            out_depth[i, j] = 0.0
+            out_cov[i, j] = 0.0
+            return
+        t1 = (sp.near - zo) / dz
+        t2 = (sp.far - zo) / dz
+        t_hi = wp.max(t1, t2)
+        t_lo = wp.max(wp.min(t1, t2), t_hi * 1.0e-6)
+        if not (t_hi > t_lo) or t_hi <= 0.0:
+            out_rgb[i, j] = wp.vec3(0.0)
+            out_depth[i, j] = 0.0
+            out_cov[i, j] = 0.0
+            return
+        x = o + d * (-zo / dz)
+        a = wp.dot(x, rig.u_axis)
+        b = wp.dot(x, rig.v_axis)
+        best = float(t_hi)
+        have = int(0)
+        fallback = float(t_hi)
+        if wp.static(proxy):
+            for c in range(s_pos.shape[0]):
+                rp = search_camera(o, d, t_lo, t_hi, c, sp, s_pos, s_rot, s_k, s_dep)
+                if rp[1] > 0.0:
+                    if rp[2] == 0.0 and rp[0] < best:
+                        best = rp[0]
+                        have = 1
+                    fallback = wp.min(fallback, rp[0])
+        else:
+            c0 = nearest_camera(rig, a, b, -1)
+            r0 = search_camera(o, d, t_lo, t_hi, c0, sp, s_pos, s_rot, s_k, s_dep)
+            if r0[1] > 0.0:
+                fallback = r0[0]
+                if r0[2] == 0.0:
+                    best = r0[0]
+                    have = 1
+            if sp.cams > 1 and (have == 0 or sp.steps > 0):
+                c1 = nearest_camera(rig, a, b, c0)
+                if c1 >= 0:
+                    r1 = search_camera(o, d, t_lo, t_hi, c1, sp, s_pos, s_rot, s_k, s_dep)
+                    if r1[1] > 0.0 and r1[2] == 0.0 and r1[0] < best:
+                        best = r1[0]
+                        have = 1
+        t = wp.where(have == 1, best, fallback)
+        r = blend(rig, colour, dep, o + d * t, a, b, alpha, s, sp.tol)
+        out_rgb[i, j] = wp.vec3(r[0], r[1], r[2])
+        out_depth[i, j] = wp.where(r[3] > 0.0, t, 0.0)
+        out_cov[i, j] = r[3]
+
+    return render_depth
+
+
+render_depth = {
+    (occ, proxy): _make_render_depth(occ, proxy) for occ in (False, True) for proxy in (False, True)
+}

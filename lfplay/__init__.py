@@ -1,0 +1,16 @@
+"""lfplay: light-field playback of path-traced scenes from any head pose.
+
+    import lfplay
+    player = lfplay.open("path/to/asset")
+    pose = lfplay.Pose.look_at(eye=(0.1, 0.0, 1.5), target=(0, 0, 0), up=(0, 1, 0))
+    frame = player.render(pose, width=512, height=512, fov_y_deg=40.0, focus="depth", t=0.0)
+    frame.rgb, frame.depth, frame.coverage
+"""
+
+from .camera import Camera, Intrinsics
+from .errors import Error
+from .player import FOCUS_MODES, Frame, Player, open
+from .pose import Pose, StereoRig
+
+__all__ = ["Camera", "Error", "FOCUS_MODES", "Frame", "Intrinsics", "Player", "Pose", "StereoRig", "open"]
+__version__ = "0.1.0"

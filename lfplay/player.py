@@ -1,0 +1,198 @@
+"""The Player: open an asset, render any pose (seed 7.3-7.6) to a Frame."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from .asset import Asset, read_asset
+from .camera import Intrinsics
+from .errors import Error
+from .pose import Pose, StereoRig, matrix_to_quat
+from .render import make_state, search_for_iterations
+
+FOCUS_MODES = ("depth", "plane")
+
+
+@dataclass
+class Frame:
+    """One rendered view.
+
+    Attributes:
+        rgb: (H, W, 3) float32 in [0, 1], in the colour space of the asset's images.
+        depth: (H, W) float32 distance along each view ray (0 where coverage is 0).
+        coverage: (H, W) float32 in [0, 1]: how much of the pixel the light field covers.
+        t: the time rendered (seconds); frame: the asset frame index used.
+        ms: wall time of the render in milliseconds.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    coverage: np.ndarray
+    t: float = 0.0
+    frame: int = 0
+    ms: float = 0.0
+
+
+def _check_number(name, v, lo=None, hi=None, lo_open=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise Error(f"{name}: expected a number, got {v!r}")
+    f = float(v)
+    if not math.isfinite(f):
+        raise Error(f"{name}: expected a finite number, got {v!r}")
+    if lo is not None and (f < lo or (lo_open and f <= lo)):
+        raise Error(f"{name}: expected a value {'>' if lo_open else '>='} {lo}, got {v!r}")
+    if hi is not None and f > hi:
+        raise Error(f"{name}: expected a value <= {hi}, got {v!r}")
+    return f
+
+
+def _check_size(name, v):
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0 or v > 16384:
+        raise Error(f"{name}: expected a positive integer up to 16384, got {v!r}")
+    return int(v)
+
+
+class Player:
+    """Plays an asset back from any pose.
+
+    Attributes:
+        asset: the validated asset.
+        frames: frame count; fps: frame rate (frames per second).
+        default_pose: a good pose to look from (the rig centre, looking into the scene).
+    """
+
+    def __init__(self, asset: Asset, cache_frames: int = 2):
+        self.asset = asset
+        self.frames = asset.frames
+        self.fps = asset.fps
+        self._cache: OrderedDict[int, object] = OrderedDict()
+        self._cache_size = max(1, int(cache_frames))
+        self._lock = threading.Lock()
+        self.spacing = None
+
+    # ---------------------------------------------------------------------- properties
+    @property
+    def default_pose(self) -> Pose:
+        dp = self.asset.manifest.get("default_pose")
+        if isinstance(dp, dict):
+            try:
+                return Pose(dp.get("position"), dp.get("orientation"))
+            except Error:
+                pass
+        s = self.asset.surface
+        if s.kind == "plane":
+            rot = np.stack([s.u_axis, s.v_axis, s.normal], axis=1)
+            return Pose(s.origin, matrix_to_quat(rot))
+        raise Error("default_pose: unsupported surface")
+
+    @property
+    def focus_distance(self) -> float:
+        """Default focus-plane distance from the rig: the manifest's, else the harmonic mean of near and far."""
+        f = self.asset.manifest.get("focus_distance")
+        if isinstance(f, (int, float)) and not isinstance(f, bool) and math.isfinite(f) and f > 0:
+            return float(f)
+        if self.asset.depth_range:
+            n, fa = self.asset.depth_range
+            return 2 * n * fa / (n + fa)
+        return 1.0
+
+    def frame_index(self, t: float, loop: bool = True) -> int:
+        """Frame shown at time t: floor(t * fps), looped or clamped to the sequence."""
+        t = _check_number("t", t)
+        i = math.floor(t * self.fps + 1e-9)
+        if self.frames == 1:
+            return 0
+        return i % self.frames if loop else min(max(i, 0), self.frames - 1)
+
+    def state(self, frame: int, need_depth: bool = True):
+        """Uploaded kernel inputs for a frame (cached, least recently used out)."""
+        key = (frame, bool(need_depth and self.asset.depth_files is not None))
+        with self._lock:
+            if key in self._cache:
+                self._cache.move_to_end(key)
+                return self._cache[key]
+        a = self.asset
+        colour = a.load_color(frame)
+        depth = a.load_depth(frame) if key[1] else None
+        st = make_state(a, colour, depth)
+        with self._lock:
+            self._cache[key] = st
+            while len(self._cache) > self._cache_size:
+                self._cache.popitem(last=False)
+        return st
+
+    # ------------------------------------------------------------------------- render
+    def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus="depth",
+               t: float = 0.0, *, aperture_radius: float | None = None, aperture_exponent: float = 1.0,
+               iterations: int = 16, search: str = "march", occlusion: bool = True, intrinsics: Intrinsics | None = None,
+               loop: bool = True, threads: int | None = None) -> Frame:
+        """Render the view from ``pose``.
+
+        Args:
+            pose: ``world_from_camera`` of the viewer.
+            width, height: output size in pixels; fov_y_deg: vertical field of view.
+            focus: "depth" (depth-based focusing, seed 7.6.1), "plane" (the default focus
+                distance), or a focus-plane distance in world units from the rig plane.
+            t: time in seconds (animated assets), looped unless ``loop`` is False.
+            aperture_radius: virtual aperture radius alpha in world units on the rig
+                surface (default: the rig's camera spacing).
+            aperture_exponent: exponent s of the aperture weight (alpha - |x - c|)^s.
+            iterations: depth-search iterations (1-64).
+            search: "march" (first surface, then bisection) or "bisect" (the seed's).
+            occlusion: leave out cameras whose own depth shows an occluder.
+            intrinsics: full pinhole intrinsics instead of width/height/fov.
+
+        Returns:
+            Frame with rgb (H, W, 3), depth (H, W), coverage (H, W).
+        """
+        if not isinstance(pose, Pose):
+            raise Error(f"pose: expected lfplay.Pose, got {type(pose).__name__}")
+        if intrinsics is None:
+            k = Intrinsics.from_fov(_check_size("width", width), _check_size("height", height), fov_y_deg)
+        elif isinstance(intrinsics, Intrinsics):
+            k = intrinsics
+        else:
+            raise Error(f"intrinsics: expected lfplay.Intrinsics, got {type(intrinsics).__name__}")
+        mode, fdist = self._focus(focus)
+        s = _check_number("aperture_exponent", aperture_exponent, 0.0, 1.0e4)
+        t = _check_number("t", t)
+        frame = self.frame_index(t, loop)
+        t0 = time.perf_counter()
+        st = self.state(frame, need_depth=(mode == "depth"))
+        alpha = st.spacing if aperture_radius is None else _check_number("aperture_radius", aperture_radius, 0.0, lo_open=True)
+        sp = None
+        if mode == "depth":
+            near, far = self.asset.depth_range
+            sp = search_for_iterations(near, far, iterations, search, occlusion=bool(occlusion))
+        rgb, depth, cov = st.render(pose, k, focus="depth" if mode == "depth" else fdist, alpha=alpha, s=s, search=sp,
+                                    threads=threads)
+        ms = (time.perf_counter() - t0) * 1e3
+        return Frame(rgb, depth, cov, t, frame, ms)
+
+    def _focus(self, focus):
+        if isinstance(focus, str):
+            if focus == "depth":
+                if not self.asset.has_depth:
+                    raise Error(f"focus='depth': asset {self.asset.path} has no depth; use focus='plane' or a distance")
+                return "depth", None
+            if focus == "plane":
+                return "plane", self.focus_distance
+            raise Error(f"focus: expected 'depth', 'plane' or a distance, got {focus!r}")
+        f = _check_number("focus", focus, 0.0, 1e12, lo_open=True)
+        return "plane", f
+
+    def render_stereo(self, head_pose: Pose, t: float = 0.0, ipd: float = 0.063, **kw) -> tuple[Frame, Frame]:
+        """Render both eyes of a head pose; eyes offset by +-ipd/2 along the head's x axis."""
+        left, right = StereoRig(ipd).eyes(head_pose)
+        return self.render(left, t=t, **kw), self.render(right, t=t, **kw)
+
+
+def open(path) -> Player:  # noqa: A001 - the public name is lfplay.open
+    """Open the asset folder at ``path`` (a folder with lightfield.json) for playback."""
+    return Player(read_asset(path))
