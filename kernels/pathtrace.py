@@ -261,6 +261,106 @@ def brdf_eval(albedo: wp.vec3, ks: float, e: float, n: wp.vec3, wo: wp.vec3, wi:
     return f
 
 
+@wp.func
+def surface_at(
+    h: wp.MeshQueryRay,
+    d: wp.vec3,
+    indices: wp.array(dtype=wp.int32),
+    vtx_normal: wp.array(dtype=wp.vec3),
+    vtx_tex: wp.array(dtype=wp.vec3),
+    tri_mat: wp.array(dtype=wp.int32),
+    mat_a: wp.array(dtype=wp.vec3),
+    mat_b: wp.array(dtype=wp.vec3),
+    mat_i: wp.array(dtype=wp.int32),
+    mat_f: wp.array(dtype=wp.vec4),
+):
+    """Geometric normal and shading normal (both facing the ray), albedo, ks, exponent, material id."""
+    f = h.face
+    i0 = indices[f * 3 + 0]
+    i1 = indices[f * 3 + 1]
+    i2 = indices[f * 3 + 2]
+    bu = h.u
+    bv = h.v
+    bw = 1.0 - bu - bv
+    ng = h.normal
+    if wp.dot(ng, d) > 0.0:
+        ng = -ng
+    ns = vtx_normal[i0] * bu + vtx_normal[i1] * bv + vtx_normal[i2] * bw
+    nl = wp.length(ns)
+    if nl > 1.0e-8:
+        ns = ns / nl
+    else:
+        ns = ng
+    if wp.dot(ns, ng) < 0.0:
+        ns = -ns
+    tc = vtx_tex[i0] * bu + vtx_tex[i1] * bv + vtx_tex[i2] * bw
+    mid = tri_mat[f]
+    mf = mat_f[mid]
+    albedo = texture_albedo(mat_i[mid], mat_a[mid], mat_b[mid], mf[0], tc)
+    return ng, ns, albedo, mf[1], mf[2], mid
+
+
+@wp.func
+def offset_point(p: wp.vec3, ng: wp.vec3) -> wp.vec3:
+    eps = 2.0e-4 * (1.0 + wp.max(wp.abs(p[0]), wp.max(wp.abs(p[1]), wp.abs(p[2]))))
+    return p + ng * eps
+
+
+@wp.func
+def direct_light(
+    mesh: wp.uint64,
+    po: wp.vec3,
+    ng: wp.vec3,
+    ns: wp.vec3,
+    wo: wp.vec3,
+    albedo: wp.vec3,
+    ks: float,
+    ex: float,
+    sun_dir: wp.vec3,
+    sun_irradiance: wp.vec3,
+    has_sun: bool,
+    light_corner: wp.vec3,
+    light_u: wp.vec3,
+    light_v: wp.vec3,
+    light_radiance: wp.vec3,
+    ln: wp.vec3,
+    larea: float,
+    has_light: bool,
+    ul: wp.vec2,
+) -> wp.vec3:
+    """Sun and area-light next-event estimation at an (offset) surface point."""
+    c = wp.vec3(0.0, 0.0, 0.0)
+    if has_sun:
+        cg = wp.dot(ng, sun_dir)
+        cs = wp.dot(ns, sun_dir)
+        if cg > 0.0 and cs > 0.0:
+            if not wp.mesh_query_ray_anyhit(mesh, po, sun_dir, 1.0e7):
+                fr = brdf_eval(albedo, ks, ex, ns, wo, sun_dir)
+                c = c + wp.cw_mul(fr, sun_irradiance) * cs
+    if has_light:
+        x = light_corner + light_u * ul[0] + light_v * ul[1]
+        w = x - po
+        dist2 = wp.dot(w, w)
+        dist = wp.sqrt(dist2)
+        w = w / dist
+        cl = -wp.dot(ln, w)
+        cg = wp.dot(ng, w)
+        cs = wp.dot(ns, w)
+        if cl > 0.0 and cg > 0.0 and cs > 0.0:
+            if not wp.mesh_query_ray_anyhit(mesh, po, w, dist * 0.999 - 1.0e-4):
+                fr = brdf_eval(albedo, ks, ex, ns, wo, w)
+                c = c + wp.cw_mul(fr, light_radiance) * (cs * cl * larea / dist2)
+    return c
+
+
+@wp.func
+def clamp_max(c: wp.vec3, limit: float) -> wp.vec3:
+    m = wp.max(c[0], wp.max(c[1], c[2]))
+    if m > limit:
+        return c * (limit / m)
+    return c
+
+
 @wp.kernel
 def render_band(
     mesh: wp.uint64,
@@ -299,6 +399,7 @@ def render_band(
     rgb: wp.array2d(dtype=wp.vec3),
     depth: wp.array2d(dtype=wp.float32),
 ):
+    """One pixel per thread, rows row0, row0 + row_step, ...; sRGB colour and depth (-1 = sky)."""
     ti, j = wp.tid()
     i = row0 + ti * row_step
     fwd = wp.vec3(-cam_rot[0, 2], -cam_rot[1, 2], -cam_rot[2, 2])
@@ -339,89 +440,67 @@ def render_band(
             if not h.result:
                 c = wp.cw_mul(thr, sky_radiance(d, sky_zenith, sky_horizon, sky_ground))
                 if b > 0:
-                    m = wp.max(c[0], wp.max(c[1], c[2]))
-                    if m > clamp_indirect:
-                        c = c * (clamp_indirect / m)
+                    c = clamp_max(c, clamp_indirect)
                 rad = rad + c
                 break
-            f = h.face
-            i0 = indices[f * 3 + 0]
-            i1 = indices[f * 3 + 1]
-            i2 = indices[f * 3 + 2]
-            bu = h.u
-            bv = h.v
-            bw = 1.0 - bu - bv
+            ng, ns, albedo, ks, ex, mid = surface_at(h, d, indices, vtx_normal, vtx_tex, tri_mat, mat_a, mat_b, mat_i, mat_f)
             p = o + d * h.t
-            ng = h.normal
-            if wp.dot(ng, d) > 0.0:
-                ng = -ng
-            ns = vtx_normal[i0] * bu + vtx_normal[i1] * bv + vtx_normal[i2] * bw
-            nl = wp.length(ns)
-            if nl > 1.0e-8:
-                ns = ns / nl
-            else:
-                ns = ng
-            if wp.dot(ns, ng) < 0.0:
-                ns = -ns
-            tc = vtx_tex[i0] * bu + vtx_tex[i1] * bv + vtx_tex[i2] * bw
-            mid = tri_mat[f]
-            mf = mat_f[mid]
-            albedo = texture_albedo(mat_i[mid], mat_a[mid], mat_b[mid], mf[0], tc)
-            ks = mf[1]
-            ex = mf[2]
+            po = offset_point(p, ng)
             wo = -d
-            eps = 2.0e-4 * (1.0 + wp.max(wp.abs(p[0]), wp.max(wp.abs(p[1]), wp.abs(p[2]))))
-            po = p + ng * eps
-
-            c = wp.vec3(0.0, 0.0, 0.0)
-            if b == 0:
-                c = c + mat_e[mid]
-            # sun
-            if has_sun:
-                cg = wp.dot(ng, sun_dir)
-                cs = wp.dot(ns, sun_dir)
-                if cg > 0.0 and cs > 0.0:
-                    if not wp.mesh_query_ray_anyhit(mesh, po, sun_dir, 1.0e7):
-                        fr = brdf_eval(albedo, ks, ex, ns, wo, sun_dir)
-                        c = c + wp.cw_mul(fr, sun_irradiance) * cs
-            # rectangular area light
+            ul = wp.vec2(0.5, 0.5)
             if has_light:
                 ul = sample2(su, n_u, bkey ^ wp.uint32(0x1B873593), 1)
-                x = light_corner + light_u * ul[0] + light_v * ul[1]
-                w = x - po
-                dist2 = wp.dot(w, w)
-                dist = wp.sqrt(dist2)
-                w = w / dist
-                cl = -wp.dot(ln, w)
-                cg = wp.dot(ng, w)
-                cs = wp.dot(ns, w)
-                if cl > 0.0 and cg > 0.0 and cs > 0.0:
-                    if not wp.mesh_query_ray_anyhit(mesh, po, w, dist * 0.999 - 1.0e-4):
-                        fr = brdf_eval(albedo, ks, ex, ns, wo, w)
-                        c = c + wp.cw_mul(fr, light_radiance) * (cs * cl * larea / dist2)
+            c = direct_light(mesh, po, ng, ns, wo, albedo, ks, ex, sun_dir, sun_irradiance, has_sun,
+                             light_corner, light_u, light_v, light_radiance, ln, larea, has_light, ul)
+            if b == 0:
+                c = c + mat_e[mid]
             c = wp.cw_mul(thr, c)
             if b > 0:
-                m = wp.max(c[0], wp.max(c[1], c[2]))
-                if m > clamp_indirect:
-                    c = c * (clamp_indirect / m)
+                c = clamp_max(c, clamp_indirect)
             rad = rad + c
             if b == bounces:
                 break
-            # continue the path
             ud = sample2(su, n_u, bkey, 1)
-            ulobe = u32_to_unit(hash_u32(bkey ^ wp.uint32(0x2545F491)) + permute(su, n_u, bkey ^ wp.uint32(0x3C6EF372)) * R1_A)
-            if ulobe < ks:
+            if b == 0 and ks > 0.0:
+                # Split at the camera vertex: the glossy lobe gets its own one-bounce estimate
+                # from every sample, and the path goes on through the diffuse lobe only.
+                us = sample2(su, n_u, bkey ^ wp.uint32(0x7F4A7C15), 1)
                 r = 2.0 * wp.dot(ns, wo) * ns - wo
-                wi = phong_lobe(r, ex, ud)
-                cosi = wp.dot(ns, wi)
-                if cosi <= 0.0 or wp.dot(ng, wi) <= 0.0:
-                    break
-                thr = thr * ((ex + 2.0) / (ex + 1.0) * cosi)
-            else:
+                ws = phong_lobe(r, ex, us)
+                cosi = wp.dot(ns, ws)
+                if cosi > 0.0 and wp.dot(ng, ws) > 0.0:
+                    wgt = ks * (ex + 2.0) / (ex + 1.0) * cosi
+                    hs = wp.mesh_query_ray(mesh, po, ws, 1.0e7)
+                    cspec = wp.vec3(0.0, 0.0, 0.0)
+                    if not hs.result:
+                        cspec = sky_radiance(ws, sky_zenith, sky_horizon, sky_ground)
+                    else:
+                        ng2, ns2, alb2, ks2, ex2, mid2 = surface_at(hs, ws, indices, vtx_normal, vtx_tex, tri_mat, mat_a, mat_b, mat_i, mat_f)
+                        po2 = offset_point(po + ws * hs.t, ng2)
+                        ul2 = wp.vec2(0.5, 0.5)
+                        if has_light:
+                            ul2 = sample2(su, n_u, bkey ^ wp.uint32(0x2C1B3C6D), 1)
+                        cspec = direct_light(mesh, po2, ng2, ns2, -ws, alb2, ks2, ex2, sun_dir, sun_irradiance, has_sun,
+                                             light_corner, light_u, light_v, light_radiance, ln, larea, has_light, ul2)
+                    rad = rad + clamp_max(cspec * wgt, clamp_indirect)
                 wi = cosine_hemisphere(ns, ud)
                 if wp.dot(ng, wi) <= 0.0:
                     break
-                thr = wp.cw_mul(thr, albedo)
+                thr = wp.cw_mul(thr, albedo) * (1.0 - ks)
+            else:
+                ulobe = u32_to_unit(hash_u32(bkey ^ wp.uint32(0x2545F491)) + permute(su, n_u, bkey ^ wp.uint32(0x3C6EF372)) * R1_A)
+                if ulobe < ks:
+                    r = 2.0 * wp.dot(ns, wo) * ns - wo
+                    wi = phong_lobe(r, ex, ud)
+                    cosi = wp.dot(ns, wi)
+                    if cosi <= 0.0 or wp.dot(ng, wi) <= 0.0:
+                        break
+                    thr = thr * ((ex + 2.0) / (ex + 1.0) * cosi)
+                else:
+                    wi = cosine_hemisphere(ns, ud)
+                    if wp.dot(ng, wi) <= 0.0:
+                        break
+                    thr = wp.cw_mul(thr, albedo)
             o = po
             d = wi
         acc = acc + rad

@@ -70,10 +70,10 @@ class Lighting:
     """
 
     sun_direction: tuple = (0.55, 0.75, 0.37)
-    sun_irradiance: tuple = (2.6, 2.5, 2.3)
-    sky_zenith: tuple = (0.20, 0.32, 0.60)
-    sky_horizon: tuple = (0.55, 0.62, 0.72)
-    sky_ground: tuple = (0.22, 0.20, 0.18)
+    sun_irradiance: tuple = (3.0, 2.9, 2.7)
+    sky_zenith: tuple = (0.14, 0.23, 0.45)
+    sky_horizon: tuple = (0.42, 0.47, 0.55)
+    sky_ground: tuple = (0.16, 0.15, 0.14)
     light_corner: tuple = (0.0, 0.0, 0.0)
     light_u: tuple = (0.0, 0.0, 0.0)
     light_v: tuple = (0.0, 0.0, 0.0)
@@ -331,7 +331,7 @@ def _build_occlusion(frame: int) -> MeshBuilder:
     ground = Material((0.50, 0.48, 0.44), (0.26, 0.27, 0.30), CHECKER, 2.0)
     mb.quad((0, _GROUND_Y, -4.0), (8.0, 0, 0), (0, 0, -8.0), ground, tex_origin=(0.0, 0.25, 0.0))
     wall = Material((0.55, 0.36, 0.28), (0.30, 0.30, 0.30), TILES, 1.0)
-    mb.quad((0, 4.5, -12.0), (10.0, 0, 0), (0, 5.0, 0), wall, tex_origin=(0.0, _GROUND_Y, 0.0))
+    mb.quad((0, 1.25, -12.0), (10.0, 0, 0), (0, 1.75, 0), wall, tex_origin=(0.0, _GROUND_Y, 0.0))
     # near objects
     mb.box((-0.45, _GROUND_Y + 0.25, 0.9), (0.5, 0.5, 0.5), Material((0.65, 0.55, 0.25), (0.25, 0.2, 0.1), CHECKER, 8.0), yaw_deg=20)
     mb.ellipsoid((0.55, _GROUND_Y + 0.16, 1.35), 0.16, Material((0.7, 0.12, 0.1), ks=0.25, exponent=40.0))
@@ -348,7 +348,7 @@ def _build_occlusion(frame: int) -> MeshBuilder:
 # --- 2. plane ---------------------------------------------------------------------------
 def _build_plane(frame: int) -> MeshBuilder:
     mb = MeshBuilder()
-    m = Material((0.75, 0.55, 0.25), (0.15, 0.30, 0.55), RICH, 3.0)
+    m = Material((0.80, 0.50, 0.20), (0.10, 0.25, 0.60), RICH, 6.0)
     mb.quad((0.0, 0.0, 0.0), (2.5, 0, 0), (0, 2.5, 0), m, tex_origin=(0.0, 0.0, 0.37))
     return mb
 
@@ -370,7 +370,7 @@ def _build_animated(frame: int) -> MeshBuilder:
     mb.quad((0, _GROUND_Y, -2.0), (6.0, 0, 0), (0, 0, -6.0), Material((0.50, 0.48, 0.44), (0.28, 0.29, 0.32), CHECKER, 2.0), tex_origin=(0.0, 0.25, 0.0))
     mb.quad((0, 2.0, -4.0), (6.0, 0, 0), (0, 2.5, 0), Material((0.45, 0.5, 0.6), (0.25, 0.3, 0.35), STRIPES, 1.5), tex_origin=(0.0, 0.0, 0.0))
     # a box sliding left to right in front
-    x = -1.1 + 2.2 * ph
+    x = -0.7 + 1.4 * ph
     mb.box((x, _GROUND_Y + 0.2, 0.8), (0.4, 0.4, 0.4), Material((0.7, 0.6, 0.3), (0.3, 0.2, 0.1), CHECKER, 8.0), yaw_deg=30 + 90 * ph)
     # a sphere that squashes and cycles hue
     sq = 1.0 - 0.35 * math.sin(math.pi * ph) ** 2
@@ -453,7 +453,7 @@ def _make_scenes() -> dict[str, Scene]:
         frames=1,
         fps=24.0,
         suggested_rig=_planar_rig((0.0, 0.0, 3.0)),
-        depth_range=(1.2, 17.0),
+        depth_range=(0.7, 17.0),
         default_view=Pose.look_at((0.0, 0.0, 3.0), (0.0, 0.0, 0.0)),
         lighting=Lighting(),
         build=_build_occlusion,
@@ -478,7 +478,7 @@ def _make_scenes() -> dict[str, Scene]:
         frames=_ANIM_FRAMES,
         fps=24.0,
         suggested_rig=_planar_rig((0.0, 0.0, 3.0)),
-        depth_range=(1.4, 8.0),
+        depth_range=(0.7, 8.0),
         default_view=Pose.look_at((0.0, 0.0, 3.0), (0.0, 0.0, 0.0)),
         lighting=Lighting(),
         build=_build_animated,
@@ -502,7 +502,7 @@ def _make_scenes() -> dict[str, Scene]:
         frames=1,
         fps=24.0,
         suggested_rig=_sphere_rig("out", 0.3, res=64, fov=70.0),
-        depth_range=(0.3, 4.0),
+        depth_range=(0.4, 3.8),
         default_view=Pose.look_at((-0.3, 0.1, 0.3), (1.0, -0.4, -1.2)),
         lighting=_ROOM_LIGHT,
         build=_build_room,
