@@ -94,6 +94,39 @@ def nearest_camera(rig: PlanarRig, a: float, b: float, exclude: int) -> int:
 
 
 @wp.func
+def nearest_seeing_camera(rig: PlanarRig, a: float, b: float, p: wp.vec3, w: int, h: int) -> int:
+    """Nearest camera (to plane point (a, b)) whose image contains the point p: the
+    fallback when no camera inside the aperture sees p. Ring search over grid cells."""
+    ci = cell_of(rig, a, rig.grid_origin[0], rig.gnx)
+    cj = cell_of(rig, b, rig.grid_origin[1], rig.gny)
+    best = int(-1)
+    best_d = float(3.0e38)
+    found_ring = int(-1)
+    rmax = wp.max(rig.gnx, rig.gny)
+    r = int(0)
+    while r <= rmax:
+        for gj in range(cj - r, cj + r + 1):
+            for gi in range(ci - r, ci + r + 1):
+                if gi >= 0 and gj >= 0 and gi < rig.gnx and gj < rig.gny:
+                    if wp.max(wp.abs(gi - ci), wp.abs(gj - cj)) == r:
+                        cidx = gj * rig.gnx + gi
+                        for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
+                            c = rig.cell_items[e]
+                            dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
+                            if dd < best_d or (dd == best_d and c < best):
+                                uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
+                                if in_image(uvz, w, h):
+                                    best_d = dd
+                                    best = c
+        if best >= 0 and found_ring < 0:
+            found_ring = r
+        if found_ring >= 0 and r >= found_ring + 1:
+            break
+        r += 1
+    return best
+
+
+@wp.func
 def aperture_min_dist(rig: PlanarRig, a: float, b: float, alpha: float) -> float:
     """Distance to the nearest camera inside the aperture disc (>= alpha when none)."""
     i0 = cell_of(rig, a - alpha, rig.grid_origin[0], rig.gnx)
@@ -180,12 +213,11 @@ def _make_blend(occlusion: bool):
         if wsum_o > 0.0:
             rgb = acc_o / wsum_o
             return wp.vec4(rgb[0], rgb[1], rgb[2], wp.clamp(wsum_o / wall, 0.0, 1.0))
-        c = nearest_camera(rig, a, b, -1)
+        c = nearest_seeing_camera(rig, a, b, p, w, h)
         if c >= 0:
             uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
-            if in_image(uvz, w, h):
-                col = fetch_bilinear(colour, c, uvz[0], uvz[1])
-                return wp.vec4(col[0], col[1], col[2], 1.0)
+            col = fetch_bilinear(colour, c, uvz[0], uvz[1])
+            return wp.vec4(col[0], col[1], col[2], 1.0)
         return wp.vec4(0.0, 0.0, 0.0, 0.0)
 
     return blend
@@ -366,20 +398,43 @@ def _make_render_depth(occlusion: bool, proxy: bool):
                         have = 1
                     fallback = wp.min(fallback, rp[0])
         else:
-            c0 = nearest_camera(rig, a, b, -1)
-            r0 = search_camera(o, d, t_lo, t_hi, c0, sp, s_pos, s_rot, s_k, s_dep)
-            if r0[1] > 0.0:
-                fallback = r0[0]
-                if r0[2] == 0.0:
-                    best = r0[0]
-                    have = 1
-            if sp.cams > 1 and (have == 0 or sp.steps > 0):
-                c1 = nearest_camera(rig, a, b, c0)
-                if c1 >= 0:
-                    r1 = search_camera(o, d, t_lo, t_hi, c1, sp, s_pos, s_rot, s_k, s_dep)
-                    if r1[1] > 0.0 and r1[2] == 0.0 and r1[0] < best:
-                        best = r1[0]
-                        have = 1
+            # the K nearest cameras (K = sp.cams <= 4) from the 3x3 cells around (a, b)
+            kc = wp.vector(-1, -1, -1, -1, dtype=int)
+            kd = wp.vector(3.0e38, 3.0e38, 3.0e38, 3.0e38, dtype=float)
+            kmax = wp.clamp(sp.cams, 1, 4)
+            ci = cell_of(rig, a, rig.grid_origin[0], rig.gnx)
+            cj = cell_of(rig, b, rig.grid_origin[1], rig.gny)
+            for gj in range(wp.max(cj - 1, 0), wp.min(cj + 2, rig.gny)):
+                for gi in range(wp.max(ci - 1, 0), wp.min(ci + 2, rig.gnx)):
+                    cidx = gj * rig.gnx + gi
+                    for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
+                        c = rig.cell_items[e]
+                        dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
+                        # insertion into the sorted list of the kmax nearest (ties: lower index)
+                        pos = int(kmax)
+                        for q in range(kmax):
+                            if pos == kmax and (dd < kd[q] or (dd == kd[q] and c < kc[q])):
+                                pos = q
+                        if pos < kmax:
+                            q = kmax - 1
+                            while q > pos:
+                                kd[q] = kd[q - 1]
+                                kc[q] = kc[q - 1]
+                                q -= 1
+                            kd[pos] = dd
+                            kc[pos] = c
+            if kc[0] < 0:
+                kc[0] = nearest_camera(rig, a, b, -1)
+            for q in range(kmax):
+                c = kc[q]
+                if c >= 0:
+                    rq = search_camera(o, d, t_lo, t_hi, c, sp, s_pos, s_rot, s_k, s_dep)
+                    if rq[1] > 0.0:
+                        if q == 0:
+                            fallback = rq[0]
+                        if rq[2] == 0.0 and rq[0] < best:
+                            best = rq[0]
+                            have = 1
         t = wp.where(have == 1, best, fallback)
         r = blend(rig, colour, dep, o + d * t, a, b, alpha, s, sp.tol)
         out_rgb[i, j] = wp.vec3(r[0], r[1], r[2])

@@ -106,14 +106,19 @@ def _blend(cameras, colour, depth, p, ab, cam_uv, alpha, s, occlusion, tol, vali
     cov[m2] = np.clip(wsum_o[m2] / wall[m2], 0, 1)
     rest = ~m1 & ~m2 & valid
     if rest.any():
-        near = np.argmin(dist, axis=1)
-        for c in np.unique(near[rest]):
-            sel = rest & (near == c)
+        # the nearest camera whose image contains p
+        idx = np.flatnonzero(rest)
+        dsee = np.full((len(idx), len(cameras)), np.inf)
+        for c, cam in enumerate(cameras):
+            u, v, z = _project(p[idx], cam)
+            dsee[:, c] = np.where(_in_image(u, v, z, w, h), dist[idx, c], np.inf)
+        near = np.argmin(dsee, axis=1)
+        ok = np.isfinite(dsee[np.arange(len(idx)), near])
+        for c in np.unique(near[ok]):
+            sel = idx[ok & (near == c)]
             u, v, z = _project(p[sel], cameras[c])
-            ok = _in_image(u, v, z, w, h)
-            idx = np.flatnonzero(sel)[ok]
-            rgb[idx] = _bilinear(colour[c], u[ok], v[ok])
-            cov[idx] = 1.0
+            rgb[sel] = _bilinear(colour[c], u, v)
+            cov[sel] = 1.0
     return rgb, cov
 
 
@@ -221,19 +226,14 @@ def render(surface: PlaneSurface, cameras: list[Camera], colour: np.ndarray, dep
                 have |= good
                 fallback = np.where(found, np.minimum(fallback, t), fallback)
         else:
-            c0 = np.argmin(dist, axis=1)
-            t, found, edge = _search(o, d, t_lo, t_hi, c0, search, cams, dep)
-            fallback = np.where(found, t, fallback)
-            good = found & ~edge
-            best = np.where(good, t, best)
-            have |= good
-            if search.cams > 1 and len(cams) > 1:
-                d2 = dist.copy()
-                d2[np.arange(n), c0] = np.inf
-                c1 = np.argmin(d2, axis=1)
-                need = ~have | (search.steps > 0)
-                t, found, edge = _search(o, d, t_lo, t_hi, c1, search, cams, dep)
-                good = need & found & ~edge & (t < best)
+            kmax = int(np.clip(search.cams, 1, 4))
+            order = np.lexsort((np.broadcast_to(np.arange(len(cams)), dist.shape), dist), axis=1)
+            for q in range(min(kmax, len(cams))):
+                cq = order[:, q]
+                t, found, edge = _search(o, d, t_lo, t_hi, cq, search, cams, dep)
+                if q == 0:
+                    fallback = np.where(found, t, fallback)
+                good = found & ~edge & (t < best)
                 best = np.where(good, t, best)
                 have |= good
         t_f = np.where(have, best, fallback)

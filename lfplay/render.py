@@ -43,7 +43,7 @@ class SearchSettings:
         near, far: plane-depth bracket of the scene (world units, 0 < near < far).
         steps: coarse disparity-march steps before bisection (0: the seed's pure bisection).
         bisect: bisection steps.
-        cams: cameras the search consults (1: the seed's nearest camera; 2: also the next).
+        cams: nearest cameras the search consults, 1 to 4 (1: the seed's nearest camera).
         tol: relative depth tolerance for edge and occlusion tests.
         occlusion: leave out cameras whose own depth shows an occluder.
     """
@@ -52,7 +52,7 @@ class SearchSettings:
     far: float
     steps: int = 8
     bisect: int = 8
-    cams: int = 2
+    cams: int = 4
     tol: float = 0.03
     occlusion: bool = True
 

@@ -1,0 +1,144 @@
+"""Capture: render a built-in scene through a rig with the Warp path tracer into an asset.
+
+The stand-in for the seed's Maya + RenderMan capture (seed 7.1, 7.2): every camera of the
+rig, every frame, colour and z-depth; plus reference views rendered directly at held-out
+poses (behind, in front of and on the rig surface, between cameras), the ground truth that
+``lfplay eval`` scores playback against.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .asset import AssetWriter
+from .camera import Camera, Intrinsics
+from .errors import Error
+from .pose import Pose, matrix_to_quat
+from .rig import Rig, load_rig
+
+
+def reference_poses(rig: Rig, target_distance: float) -> list[tuple[str, Pose]]:
+    """Held-out poses that no capture camera has, inside the rig's viewing volume.
+
+    Planar rigs: between cameras on the rig plane, behind the plane, in front of it, and
+    off-axis looking at the scene. Sphere rigs: outside the sphere at two distances
+    (inward) or inside at 20-50 % of the radius in several orientations (outward).
+    """
+    s = rig.surface
+    out = []
+    if s.kind == "plane":
+        sp = rig.spacing
+        ext = 0.5 * max(np.ptp([s.to_plane_coords(c.pose.position) for c in rig.cameras], axis=0).max(), sp)
+        rot = np.stack([s.u_axis, s.v_axis, s.normal], axis=1)
+        q = matrix_to_quat(rot)
+        target = s.origin - s.normal * target_distance
+
+        def at(a, b, z):
+            return s.origin + a * s.u_axis + b * s.v_axis + z * s.normal
+
+        d = target_distance
+        out.append(("between", Pose(at(0.5 * sp, 0.5 * sp, 0.0), q)))
+        out.append(("between_off", Pose(at(-0.45 * ext, 0.3 * sp, 0.0), q)))
+        out.append(("behind", Pose(at(0.3 * sp, -0.2 * sp, 0.15 * d), q)))
+        out.append(("front", Pose(at(-0.25 * sp, 0.35 * sp, -0.1 * d), q)))
+        out.append(("turned", Pose.look_at(at(0.4 * ext, 0.25 * ext, 0.05 * d), target, s.v_axis)))
+    else:
+        c, r = s.center, s.radius
+        rng = np.random.default_rng(7)
+        if s.facing == "in":
+            for i, dist in enumerate((1.15, 1.4, 1.8)):
+                v = rng.normal(size=3)
+                v /= np.linalg.norm(v)
+                out.append((f"outside_{i}", Pose.look_at(c + v * r * dist, c, (0, 1, 0))))
+        else:
+            for i, frac in enumerate((0.0, 0.3, 0.5)):
+                p = rng.normal(size=3)
+                p = c + p / np.linalg.norm(p) * r * frac
+                look = rng.normal(size=3)
+                out.append((f"inside_{i}", Pose.look_at(p, p + look, (0, 1, 0))))
+    return out
+
+
+def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = None, references: bool = True,
+            seed: int = 0, color_encoding: str = "png", progress: bool = True, threads: int | None = None,
+            reference_spp: int | None = None) -> Path:
+    """Render ``scene`` through ``rig`` into the asset folder ``out``.
+
+    Args:
+        scene: a built-in scene name (``lfplay scenes``) or a Scene.
+        rig: a rig dict, rig JSON path or preset name; default: the scene's suggested rig.
+        out: the asset folder to write (replaced atomically when the capture completes).
+        spp: samples per pixel of every capture camera.
+        frames: how many frames to capture (default: all of the scene's).
+        references: also render reference views directly at held-out poses.
+        reference_spp: samples per pixel for the references (default: ``spp``).
+
+    Returns:
+        The asset path.
+    """
+    from . import scenes
+
+    sc = scenes.get(scene) if isinstance(scene, str) else scene
+    if out is None:
+        raise Error("capture: an output folder is required")
+    r = load_rig(rig if rig is not None else sc.suggested_rig)
+    n = sc.frames if frames is None else frames
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= sc.frames:
+        raise Error(f"frames: expected an integer from 1 to {sc.frames} for scene {sc.name!r}, got {frames!r}")
+    if isinstance(spp, bool) or not isinstance(spp, int) or spp < 1:
+        raise Error(f"spp: expected a positive integer, got {spp!r}")
+    refs = reference_poses(r, sc.plane_distance or _target_distance(r, sc)) if references else []
+    total = n * len(r.cameras) + len(refs)
+    bar = _progress(total, f"capture {sc.name}", progress)
+    k0 = r.cameras[0].intrinsics
+    # references look a little narrower than the cameras, so they stay inside the volume
+    # of rays that the rig captured (a turned view of the same field would not)
+    kr = Intrinsics(k0.width, k0.height, k0.fx * 1.25, k0.fy * 1.25, k0.cx, k0.cy)
+    scene_info = {"name": sc.name, "source": "builtin", "spp": spp, "description": sc.description}
+    try:
+        with AssetWriter(out, r.cameras, r.surface, rig_spec=r.spec, fps=sc.fps, color_encoding=color_encoding,
+                         scene=scene_info) as w:
+            for f in range(n):
+                colour = np.empty((len(r.cameras), k0.height, k0.width, 3), np.float32)
+                depth = np.empty((len(r.cameras), k0.height, k0.width), np.float32)
+                for i, cam in enumerate(r.cameras):
+                    colour[i], depth[i] = scenes.render(sc, cam, spp=spp, frame=f, seed=seed, threads=threads)
+                    bar.update(1)
+                w.add_frame(colour, depth)
+            for name, pose in refs:
+                cam = Camera(pose, kr, name)
+                rgb, dep = scenes.render(sc, cam, spp=reference_spp or spp, frame=0, seed=seed + 1, threads=threads)
+                w.add_reference(name, cam, rgb)
+                bar.update(1)
+            if sc.plane_distance:
+                w.extra["focus_distance"] = float(sc.plane_distance)
+            w.extra["default_pose"] = sc.default_view.to_json()
+    finally:
+        bar.close()
+    return Path(out)
+
+
+def _target_distance(r: Rig, sc) -> float:
+    near, far = sc.depth_range
+    return 2 * near * far / (near + far)
+
+
+class _NoBar:
+    def update(self, n=1):
+        pass
+
+    def close(self):
+        pass
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    if not enabled:
+        return _NoBar()
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return _NoBar()
+    return tqdm(total=total, desc=desc, unit="view", leave=False, dynamic_ncols=True)

@@ -1,0 +1,135 @@
+"""Warp planar kernels against the NumPy reference, on an analytic light field."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import synthetic
+from lfplay import reference
+from lfplay.camera import Camera, Intrinsics
+from lfplay.pose import Pose
+from lfplay.render import PlanarGPUState, search_for_iterations
+from lfplay.rig import load_rig
+
+RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [48, 48], "fov_y_deg": 40.0,
+       "position": [0, 0, 2], "look_at": [0, 0, 0]}
+K = Intrinsics.from_fov(40, 40, 30.0)
+POSES = [
+    Pose.look_at((0.13, 0.07, 2.6), (0, 0, 0)),  # behind the rig
+    Pose.look_at((-0.05, 0.05, 2.0), (0, 0.1, 0)),  # on the rig plane, between cameras
+    Pose.look_at((0.02, -0.11, 1.7), (0, 0, 0)),  # in front of the rig
+]
+# Stated tolerances: float32 Warp against float64 NumPy. Colour differs by rounding only,
+# except where a near-tie flips a search decision (a few pixels at edges).
+ATOL = 2e-4
+MAX_FLIPPED = 0.005
+
+
+@pytest.fixture(scope="module")
+def lf():
+    rig = load_rig(RIG)
+    colour, depth = synthetic.capture(rig)
+    return rig, colour, depth, PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+
+
+def _compare(a, b):
+    for x, y, name in zip(a, b, ("rgb", "depth", "coverage")):
+        diff = np.abs(np.asarray(x, np.float64) - y)
+        if diff.ndim == 3:
+            diff = diff.max(axis=-1)
+        assert np.isfinite(x).all(), name
+        assert (diff > ATOL * max(1.0, float(np.abs(y).max()))).mean() <= MAX_FLIPPED, (name, diff.max())
+
+
+@pytest.mark.parametrize("pose", POSES, ids=["behind", "between", "front"])
+@pytest.mark.parametrize("alpha,s", [(0.1, 1.0), (0.25, 4.0), (0.05, 0.0)])
+def test_focus_plane_matches_reference(lf, pose, alpha, s):
+    rig, colour, depth, st = lf
+    a = st.render(pose, K, focus=2.0, alpha=alpha, s=s)
+    b = reference.render(rig.surface, rig.cameras, colour, depth, pose, K, focus=2.0, alpha=alpha, s=s)
+    _compare(a, b)
+
+
+@pytest.mark.parametrize("pose", POSES, ids=["behind", "between", "front"])
+@pytest.mark.parametrize("method,occlusion", [("march", True), ("bisect", False), ("march", False)])
+def test_depth_matches_reference(lf, pose, method, occlusion):
+    rig, colour, depth, st = lf
+    sp = search_for_iterations(0.9, 2.1, 12, method, occlusion=occlusion)
+    a = st.render(pose, K, focus="depth", alpha=0.12, s=1.0, search=sp)
+    b = reference.render(rig.surface, rig.cameras, colour, depth, pose, K, focus="depth", alpha=0.12, s=1.0, search=sp)
+    _compare(a, b)
+
+
+def test_depth_mode_recovers_true_depth(lf):
+    rig, colour, depth, st = lf
+    pose = POSES[0]
+    sp = search_for_iterations(0.9, 2.1, 24)
+    rgb, dep, cov = st.render(pose, K, focus="depth", alpha=0.12, s=1.0, search=sp)
+    gt_rgb, gt_z = synthetic.shoot(Camera(pose, K))
+    _, d = Camera(pose, K).rays()
+    gt_range = gt_z / (d @ pose.forward)
+    inner = (cov > 0.99)
+    rel = np.abs(dep - gt_range)[inner] / gt_range[inner]
+    assert np.median(rel) < 1e-3
+    assert (rel < 0.02).mean() > 0.97  # the rest are pixels on the card's silhouette
+
+
+def test_camera_pose_reproduces_its_image(lf):
+    rig, colour, depth, st = lf
+    c = 12
+    cam = rig.cameras[c]
+    for focus in (2.0, "depth"):
+        sp = search_for_iterations(0.9, 2.1, 16) if focus == "depth" else None
+        rgb, _, cov = st.render(cam.pose, cam.intrinsics, focus=focus, alpha=rig.spacing, s=1.0, search=sp)
+        assert np.abs(rgb - colour[c]).max() < 1e-5
+        assert cov.min() == 1.0
+
+
+def test_no_camera_in_aperture_falls_back_to_nearest(lf):
+    rig, colour, depth, st = lf
+    pose = POSES[0]
+    rgb, _, cov = st.render(pose, K, focus=2.0, alpha=1e-6, s=1.0)
+    assert np.isfinite(rgb).all()
+    assert cov.mean() > 0.9  # the nearest camera covers the view, never black
+
+
+def test_tilted_rig_equals_untilted_with_viewer_moved():
+    """The rig plane tilted by 30 degrees in world space (and the scene with it) gives the same
+    image as the untilted rig seen by the viewer moved to match: the general ray-plane test."""
+    ang = np.radians(30.0)
+    rot = np.array([[1, 0, 0], [0, np.cos(ang), -np.sin(ang)], [0, np.sin(ang), np.cos(ang)]])
+    world_from_scene = np.eye(4)
+    world_from_scene[:3, :3] = rot
+    world_from_scene[:3, 3] = (0.3, -0.2, 0.5)
+    m = Pose.from_matrix(world_from_scene)
+    flat = load_rig(RIG)
+    spec = dict(RIG)
+    spec.pop("look_at")
+    spec["position"] = m.transform_point(RIG["position"]).tolist()
+    spec["orientation"] = (m @ Pose.look_at(RIG["position"], RIG["look_at"])).orientation.tolist()
+    tilted = load_rig(spec)
+    assert abs(np.dot(tilted.surface.normal, [0, 0, 1]) - np.cos(ang)) < 1e-9
+    colour, depth = synthetic.capture(flat)
+    colour_t, depth_t = synthetic.capture(tilted, world_from_scene)
+    assert np.abs(colour - colour_t).max() < 1e-4  # the tilted rig saw the same images
+    a = PlanarGPUState(flat.surface, flat.cameras, colour, depth)
+    b = PlanarGPUState(tilted.surface, tilted.cameras, colour_t, depth_t)
+    for pose in POSES:
+        moved = m @ pose
+        for focus in (2.0, "depth"):
+            sp = search_for_iterations(0.9, 2.1, 12) if focus == "depth" else None
+            ra = a.render(pose, K, focus=focus, alpha=0.12, s=1.0, search=sp)
+            rb = b.render(moved, K, focus=focus, alpha=0.12, s=1.0, search=sp)
+            assert (np.abs(ra[0] - rb[0]).max(axis=-1) > 1e-3).mean() < 0.003
+            assert np.abs(ra[2] - rb[2]).mean() < 1e-3
+
+
+def test_threads_do_not_change_the_image(lf):
+    rig, colour, depth, st = lf
+    sp = search_for_iterations(0.9, 2.1, 12)
+    a = st.render(POSES[0], K, focus="depth", alpha=0.12, s=1.0, search=sp, threads=1)
+    b = st.render(POSES[0], K, focus="depth", alpha=0.12, s=1.0, search=sp, threads=2)
+    c = st.render(POSES[0], K, focus="depth", alpha=0.12, s=1.0, search=sp, threads=3)
+    for x, y, z in zip(a, b, c):
+        assert np.array_equal(x, y) and np.array_equal(x, z)
