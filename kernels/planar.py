@@ -252,7 +252,7 @@ def march_t(t_lo: float, t_hi: float, m: int, steps: int) -> float:
 
 @wp.func
 def search_camera(
-    o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, c: int, sp: Search,
+    o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, t_stop: float, c: int, sp: Search,
     pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4),
     dep: wp.array3d(dtype=float),
 ) -> wp.vec3:
@@ -261,7 +261,8 @@ def search_camera(
     Returns (t, found, edge): the first crossing of the ray behind c's depth surface,
     refined by bisection; ``edge`` is 1 when the crossing is a jump in c's depth (an
     occlusion boundary seen from c, not a surface). With ``steps`` = 0 this is the seed's
-    bisection over the whole bracket.
+    bisection over the whole bracket. The march gives up (not found) once it passes
+    ``t_stop``: a later crossing could not beat a surface the caller already has.
     """
     lo = t_lo
     hi = t_hi
@@ -272,6 +273,8 @@ def search_camera(
             return wp.vec3(t_lo, 1.0, 0.0)
         prev = t_lo
         for m in range(1, sp.steps + 1):
+            if prev >= t_stop:
+                break
             t = march_t(t_lo, t_hi, m, sp.steps)
             sg = depth_sign(o, d, t, c, pos, rot, ks, dep)
             if sg[0] <= 0.0:
@@ -391,7 +394,7 @@ def _make_render_depth(occlusion: bool, proxy: bool):
         fallback = float(t_hi)
         if wp.static(proxy):
             for c in range(s_pos.shape[0]):
-                rp = search_camera(o, d, t_lo, t_hi, c, sp, s_pos, s_rot, s_k, s_dep)
+                rp = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
                 if rp[1] > 0.0:
                     if rp[2] == 0.0 and rp[0] < best:
                         best = rp[0]
@@ -428,7 +431,7 @@ def _make_render_depth(occlusion: bool, proxy: bool):
             for q in range(kmax):
                 c = kc[q]
                 if c >= 0:
-                    rq = search_camera(o, d, t_lo, t_hi, c, sp, s_pos, s_rot, s_k, s_dep)
+                    rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
                     if rq[1] > 0.0:
                         if q == 0:
                             fallback = rq[0]

@@ -47,6 +47,7 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
     from .capture import capture
     from .evaluate import evaluate, format_table
     from . import scenes
+    from .video_out import open_output
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -71,13 +72,13 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
     # playback along a camera path
     poses = demo_path(player, frames)
     player.render(poses[0], size, size, 40.0, focus="depth")  # warm-up: kernels load outside the timing
-    imgs, times = [], []
-    for p in poses:
-        f = player.render(p, size, size, 40.0, focus="depth")
-        imgs.append(f.rgb)
-        times.append(f.ms)
+    times = []
     video = out / "demo.mp4"
-    write_mp4(video, imgs, fps=24)
+    with open_output(video, fps=24) as writer:
+        for p in poses:
+            f = player.render(p, size, size, 40.0, focus="depth")
+            writer.write(f.rgb)
+            times.append(f.ms)
     ms = float(np.median(times))
     echo(f"played {frames} frames at {size}x{size} along a camera path: {ms:.2f} ms per frame (median) -> {video}")
     result["playback_ms_median"] = ms
@@ -90,35 +91,3 @@ def _read_json(p: Path):
         return json.loads(p.read_text())
     except (OSError, ValueError):
         return None
-
-
-def write_mp4(path, images, fps: int = 24) -> None:
-    """Encode (H, W, 3) float images in [0, 1] to an H.264 MP4, atomically."""
-    try:
-        from .video_out import write_video
-    except ImportError:
-        write_video = None
-    if write_video is not None:
-        write_video(path, images, fps=fps)
-        return
-    import os
-
-    import av
-
-    from .imageio_utils import atomic_path, to_uint8
-
-    path = Path(path)
-    tmp = atomic_path(path).with_suffix(".mp4")
-    with av.open(str(tmp), "w") as c:
-        st = c.add_stream("libx264", rate=fps)
-        h, w = images[0].shape[:2]
-        st.width, st.height = w - w % 2, h - h % 2
-        st.pix_fmt = "yuv420p"
-        st.options = {"crf": "18"}
-        for img in images:
-            fr = av.VideoFrame.from_ndarray(to_uint8(img)[: st.height, : st.width], format="rgb24")
-            for pkt in st.encode(fr):
-                c.mux(pkt)
-        for pkt in st.encode():
-            c.mux(pkt)
-    os.replace(tmp, path)
