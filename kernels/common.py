@@ -88,3 +88,28 @@ def aperture_weight(dist: float, dmin: float, alpha: float, s: float) -> float:
     if r <= 0.0:
         return 0.0
     return wp.exp(s * wp.log(r))
+
+
+@wp.func
+def ray_sphere(o: wp.vec3, d: wp.vec3, c: wp.vec3, r: float) -> wp.vec3:
+    """Ray parameters (t0, t1, hit) of p = o + t d (d unit) on the sphere |p - c| = r; t0 <= t1.
+
+    Stable in float32 (the dot-product quadratic with b' = d.(o - c)): the discriminant is
+    r^2 - |f - b' d|^2 with f = o - c, written as a product (no b'^2 - c cancellation for
+    small spheres far away or tangent rays), q = -(b' + sign(b') sqrt(disc)), and the roots
+    are q and c/q with c = |f|^2 - r^2 (no cancellation between b' and sqrt(disc); exactly 0
+    for an origin on the sphere). hit = 0 (and t = huge) when the line misses the sphere.
+    """
+    f = o - c
+    b = wp.dot(d, f)
+    lperp = wp.length(f - d * b)
+    disc = (r - lperp) * (r + lperp)
+    if disc < 0.0:
+        return wp.vec3(FAR_DEPTH, FAR_DEPTH, 0.0)
+    fl = wp.length(f)
+    cc = (fl - r) * (fl + r)
+    q = -(b + wp.where(b >= 0.0, 1.0, -1.0) * wp.sqrt(disc))
+    if q == 0.0:  # origin on the sphere and the ray tangent to it: a double root at 0
+        return wp.vec3(0.0, 0.0, 1.0)
+    ta = cc / q
+    return wp.vec3(wp.min(ta, q), wp.max(ta, q), 1.0)

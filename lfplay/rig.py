@@ -217,6 +217,8 @@ def rig_from_spec(spec) -> Rig:
     if not isinstance(spec, dict):
         raise Error(f"rig: expected a JSON object, got {type(spec).__name__}")
     kind = spec.get("kind")
+    if kind == "sphere" and kind not in _BUILDERS:
+        import lfplay.sphere  # noqa: F401  (registers the sphere builder)
     if kind not in _BUILDERS:
         raise Error(f"rig: field 'kind' must be one of {sorted(_BUILDERS)}, got {kind!r}")
     return _BUILDERS[kind](spec)

@@ -1,0 +1,247 @@
+"""NumPy reference of the spherical kernels, and analytic scenes to test them against.
+
+The reference visits every camera for every pixel (no cube map) and runs in float64; the
+Warp kernels in ``lfplay.kernels.sphere`` are held to it by the tests. The analytic scenes
+are ray-cast exactly in NumPy (textured spheres inside a textured box or in the void), so
+ground truth has no Monte Carlo noise: colour depends only on the surface point (view
+independent), and depth is exact z-depth (inf where nothing is hit).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import Camera, Intrinsics
+from .pose import Pose
+from .reference import _bilinear, _in_image, _nearest_texel, _pixel_rays, _project, _search
+from .render import SearchSettings, sanitize_depth
+from .rig import SphereSurface
+from .sphere import FALLBACK_REACH, ray_sphere
+
+
+def _blend(cams, colour, dep, p, u, cam_dir, radius, alpha, s, occlusion, tol, valid):
+    """Twin of kernels.sphere blend: rgb (N, 3), coverage (N,)."""
+    n = len(p)
+    h, w = colour.shape[1:3]
+    dist = radius * np.linalg.norm(u[:, None, :] - cam_dir[None, :, :], axis=-1)  # (N, C) chords
+    inside = dist < alpha
+    dmin = np.where(inside, dist, alpha).min(axis=1)
+    r = np.clip((alpha - dist) / np.maximum(alpha - dmin, 1e-30)[:, None], 0.0, 1.0)
+    if s == 0:
+        wgt = np.ones_like(r)
+    else:
+        with np.errstate(divide="ignore"):
+            wgt = np.where(r > 0, np.exp(s * np.log(np.maximum(r, 1e-300))), 0.0)
+    wgt = np.where(inside, wgt, 0.0)
+    wall = wgt.sum(axis=1)
+    acc = np.zeros((n, 3))
+    wsum = np.zeros(n)
+    acc_o = np.zeros((n, 3))
+    wsum_o = np.zeros(n)
+    reach = dist < FALLBACK_REACH * alpha
+    best_s = np.full(n, -1)
+    best_sd = np.full(n, np.inf)
+    best_i = np.full(n, -1)
+    best_id = np.full(n, np.inf)
+    for c, cam in enumerate(cams):
+        uu, vv, z = _project(p, cam)
+        inimg = _in_image(uu, vv, z, w, h) & valid
+        seen = inimg.copy()
+        if occlusion:
+            seen &= _nearest_texel(dep[c], uu, vv) >= z * (1 - tol)
+        ok = inside[:, c] & (wgt[:, c] > 0) & inimg
+        if ok.any():
+            col = np.zeros((n, 3))
+            col[ok] = _bilinear(colour[c], uu[ok], vv[ok])
+            m = ok & seen
+            acc[m] += col[m] * wgt[m, c][:, None]
+            wsum[m] += wgt[m, c]
+            m = ok & ~seen
+            acc_o[m] += col[m] * wgt[m, c][:, None]
+            wsum_o[m] += wgt[m, c]
+        d = dist[:, c]
+        m = reach[:, c] & inimg & (d < best_id)
+        best_i[m], best_id[m] = c, d[m]
+        m = reach[:, c] & seen & (d < best_sd)
+        best_s[m], best_sd[m] = c, d[m]
+    rgb = np.zeros((n, 3))
+    cov = np.zeros(n)
+    done = wsum > 0
+    rgb[done] = acc[done] / wsum[done, None]
+    cov[done] = np.clip(wsum[done] / wall[done], 0, 1)
+
+    def nearest(sel, idx):
+        for c in np.unique(idx[sel]):
+            m = sel & (idx == c)
+            uu, vv, _ = _project(p[m], cams[c])
+            rgb[m] = _bilinear(colour[c], uu, vv)
+            cov[m] = 1.0
+
+    m = ~done & (best_s >= 0)
+    nearest(m, best_s)
+    done |= m
+    m = ~done & (wsum_o > 0)
+    rgb[m] = acc_o[m] / wsum_o[m, None]
+    cov[m] = np.clip(wsum_o[m] / wall[m], 0, 1)
+    done |= m
+    nearest(~done & (best_i >= 0), best_i)
+    return rgb, cov
+
+
+def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, depth, pose: Pose, k: Intrinsics, *,
+           focus, alpha: float, s: float, search: SearchSettings | None = None):
+    """Reference spherical render; same arguments and outputs as ``SphereGPUState.render``."""
+    centre = np.asarray(surface.center, np.float64)
+    radius = float(surface.radius)
+    cams = [Camera(Pose(c.pose.position - centre, c.pose.orientation), c.intrinsics) for c in cameras]
+    cam_dir = np.array([c.pose.position for c in cams])
+    cam_dir /= np.linalg.norm(cam_dir, axis=1, keepdims=True)
+    o, d = _pixel_rays(Pose(pose.position - centre, pose.orientation), k)
+    colour = np.asarray(colour, np.float64)
+    dep = sanitize_depth(depth).astype(np.float64) if depth is not None else None
+    inward = surface.facing == "in"
+    t0, t1, hit = ray_sphere(o, d, np.zeros(3), radius)
+    t_x = np.where(hit, np.where(inward, t0, t1), 0.0)
+    x = o + d * t_x[:, None]
+    u = x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300)
+    n = len(o)
+    if focus == "depth":
+        cosg = np.maximum(np.abs(np.sum(d * u, 1)), 0.05)
+        t_hi = t_x + search.far / cosg
+        t_lo = np.maximum(t_x + search.near, t_hi * 1e-6)
+        valid = hit & (t_hi > t_lo) & (t_hi > 0)
+        t_lo = np.where(valid, t_lo, 1.0)
+        t_hi = np.where(valid, t_hi, 2.0)
+        dist = np.linalg.norm(u[:, None, :] - cam_dir[None, :, :], axis=-1)
+        order = np.argsort(dist, axis=1, kind="stable")
+        c0 = order[:, 0]
+        t, found, edge = _search(o, d, t_lo, t_hi, c0, search, cams, dep)
+        have = found & ~edge
+        best = np.where(have, t, t_hi)
+        if search.cams > 1 and len(cams) > 1:
+            c1 = order[:, 1]
+            need = ~have | (search.steps > 0)
+            t, found, edge = _search(o, d, t_lo, t_hi, c1, search, cams, dep)
+            good = need & found & ~edge & (t < best)
+            best = np.where(good, t, best)
+            have |= good
+        t_f = np.where(have, best, t_hi)
+        occlusion, tol = bool(search.occlusion), search.tol
+    else:
+        f = float(focus)
+        fr = max(radius - f, 0.01 * radius) if inward else radius + f
+        f0, f1, fhit = ray_sphere(o, d, np.zeros(3), fr)
+        t_f = np.where(fhit, np.where(inward, f0, f1), -np.sum(o * d, 1))
+        valid = hit & (t_f > 0)
+        occlusion, tol = False, 0.0
+    t_f = np.where(valid, t_f, 0.0)
+    p = o + d * t_f[:, None]
+    rgb, cov = _blend(cams, colour, dep, p, u, cam_dir, radius, alpha, s, occlusion, tol, valid)
+    rgb[~valid] = 0
+    cov[~valid] = 0
+    depth_out = np.where(cov > 0, t_f, 0.0)
+    h, w = k.height, k.width
+    return (np.clip(rgb, 0, 1).reshape(h, w, 3).astype(np.float32), depth_out.reshape(h, w).astype(np.float32),
+            cov.reshape(h, w).astype(np.float32))
+
+
+# ------------------------------------------------------------------------ analytic scenes
+@dataclass
+class Ball:
+    """A textured sphere: colour = 0.5 + 0.4 sin(freq . p + phase) per channel."""
+
+    center: tuple
+    radius: float
+    freq: tuple = (6.0, 5.0, 7.0)
+    phase: tuple = (0.0, 2.0, 4.0)
+    base: tuple = (0.55, 0.5, 0.45)
+
+
+@dataclass
+class AnalyticScene:
+    """Balls, optionally inside an axis-aligned box room (walls seen from inside).
+
+    Attributes:
+        balls: the spheres.
+        box: ((xmin, ymin, zmin), (xmax, ymax, zmax)) or None (a black void beyond the balls).
+        wall_freq: spatial frequency (radians per metre) of the wall texture.
+    """
+
+    balls: list = field(default_factory=list)
+    box: tuple | None = None
+    wall_freq: float = 4.0
+    background: tuple = (0.0, 0.0, 0.0)
+
+    def render(self, camera: Camera, ss: int = 2) -> tuple[np.ndarray, np.ndarray]:
+        """rgb (H, W, 3) float32 in [0, 1], box-filtered over ss x ss samples per pixel (a
+        camera's pixel integrates its footprint, so silhouettes are antialiased), and the
+        pixel-centre z-depth (H, W) float32 (inf: nothing hit)."""
+        rgb, z = self._cast(camera)
+        if ss > 1:
+            k = camera.intrinsics
+            big, _ = self._cast(Camera(camera.pose, k.scaled(k.width * ss, k.height * ss)))
+            rgb = big.reshape(k.height, ss, k.width, ss, 3).mean(axis=(1, 3)).astype(np.float32)
+        return rgb, z
+
+    def _cast(self, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+        o, d = camera.rays()
+        h, w = o.shape[:2]
+        o = o.reshape(-1, 3)
+        d = d.reshape(-1, 3)
+        n = len(o)
+        t_best = np.full(n, np.inf)
+        rgb = np.tile(np.asarray(self.background, np.float64), (n, 1))
+        if self.box is not None:
+            lo, hi = (np.asarray(v, np.float64) for v in self.box)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ta = (lo - o) / d
+                tb = (hi - o) / d
+            t_exit = np.min(np.where(np.isfinite(np.maximum(ta, tb)), np.maximum(ta, tb), np.inf), axis=1)
+            p = o + d * t_exit[:, None]
+            t_best = np.where(t_exit > 0, t_exit, np.inf)
+            f = self.wall_freq
+            g = p - lo
+            rgb = np.stack([0.5 + 0.25 * np.sin(f * g[:, 0] + 0.7 * f * g[:, 1]) + 0.15 * np.cos(1.3 * f * g[:, 2]),
+                            0.45 + 0.2 * np.sin(0.8 * f * g[:, 1] + 1.1) + 0.2 * np.cos(0.9 * f * (g[:, 0] - g[:, 2])),
+                            0.4 + 0.25 * np.sin(1.2 * f * g[:, 2] - 0.6 * f * g[:, 0] + 2.0)], axis=1)
+        for b in self.balls:
+            t0, t1, hit = ray_sphere(o, d, np.asarray(b.center, np.float64), b.radius)
+            t = np.where(t0 > 0, t0, t1)
+            m = hit & (t > 0) & (t < t_best)
+            if not m.any():
+                continue
+            t_best[m] = t[m]
+            p = o[m] + d[m] * t[m, None] - np.asarray(b.center)
+            ph = p @ np.diag(b.freq)
+            rgb[m] = np.asarray(b.base) + 0.35 * np.sin(ph + np.asarray(b.phase)) * np.array([1.0, 0.9, 0.8])
+        z = t_best * (d @ camera.pose.forward)
+        z = np.where(np.isfinite(t_best), z, np.inf)
+        return np.clip(rgb, 0, 1).reshape(h, w, 3).astype(np.float32), z.reshape(h, w).astype(np.float32)
+
+    def capture(self, cameras: list[Camera]) -> tuple[np.ndarray, np.ndarray]:
+        """colour (C, H, W, 3) and depth (C, H, W) float32 for a rig's cameras."""
+        out = [self.render(c) for c in cameras]
+        return np.stack([a for a, _ in out]), np.stack([b for _, b in out])
+
+
+def object_scene() -> AnalyticScene:
+    """An 'object' for inward rigs of radius ~2: a textured ball with a smaller one in front
+    of it and one beside it (occlusion), within 0.7 m of the origin, against a grey void."""
+    return AnalyticScene(background=(0.35, 0.35, 0.4), balls=[
+        Ball((0.0, 0.0, 0.0), 0.45, (7.0, 6.0, 8.0)),
+        Ball((0.3, 0.15, 0.45), 0.18, (14.0, 12.0, 10.0), (1.0, 3.0, 5.0), (0.6, 0.35, 0.3)),
+        Ball((-0.45, -0.3, -0.2), 0.16, (12.0, 15.0, 11.0), (0.5, 1.5, 2.5), (0.3, 0.5, 0.6)),
+    ])
+
+
+def room_scene() -> AnalyticScene:
+    """A 'room' for outward rigs of radius ~0.3: a textured 4 x 2.8 x 4 m box with balls."""
+    return AnalyticScene(
+        balls=[Ball((0.9, -0.8, 1.1), 0.35, (5.0, 6.0, 4.0)),
+               Ball((-1.0, 0.2, -1.2), 0.4, (6.0, 4.0, 5.0), (1.0, 2.0, 0.5), (0.4, 0.5, 0.6)),
+               Ball((0.6, 0.5, -0.9), 0.2, (9.0, 8.0, 7.0), (2.0, 0.3, 1.0), (0.6, 0.45, 0.3))],
+        box=((-2.0, -1.2, -2.0), (2.0, 1.6, 2.0)),
+        wall_freq=3.0,
+    )
