@@ -14,3 +14,7 @@ from .pose import Pose, StereoRig
 
 __all__ = ["Camera", "Error", "FOCUS_MODES", "Frame", "Intrinsics", "Player", "Pose", "StereoRig", "open"]
 __version__ = "0.1.0"
+from .paths import CameraPath, load_path  # noqa: E402  (issue 3: camera paths and head traces)
+from .session import Session, SessionStats  # noqa: E402  (issue 3: application-loop session)
+
+__all__ += ["CameraPath", "Session", "SessionStats", "load_path"]

@@ -5,6 +5,8 @@ Layout::
     ASSET/lightfield.json
     ASSET/frames/color_000000.png      one atlas per frame, tiles row-major (8-bit sRGB PNG,
     ASSET/frames/depth_000000.exr      or float EXR); depth float32 EXR, channel "Z"
+    ASSET/frames/color.mkv             or, video-packed (lfplay.video): every colour atlas in one
+    ASSET/frames/depth.mkv             video (H.264/H.265/AV1/FFV1), depth as 16-bit FFV1
     ASSET/references/NAME.png          reference views (held-out or directly rendered)
     ASSET/proxies/NAME.exr             depth proxies: depth maps with no colour of their own
 
@@ -35,7 +37,8 @@ from .rig import PlaneSurface, SphereSurface
 MANIFEST = "lightfield.json"
 FORMAT = "lfplay.lightfield"
 VERSION = 1
-COLOR_ENCODINGS = ("png", "exr")
+COLOR_ENCODINGS = ("png", "exr", "video")
+DEPTH_ENCODINGS = ("exr", "ffv1-gray16")
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -178,6 +181,39 @@ class Asset:
     references: list[Reference] = field(default_factory=list)
     rig_spec: dict = field(default_factory=dict)
     scene: dict = field(default_factory=dict)
+    color_video: dict | None = None  # the colour stream's manifest entry when color.encoding is "video"
+    depth_video: dict | None = None  # the depth stream's entry when depth.encoding is "ffv1-gray16"
+    _readers: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def is_video(self) -> bool:
+        """True when a stream of this asset is a video file (decoding needs PyAV)."""
+        return self.color_video is not None or self.depth_video is not None
+
+    def video_reader(self, kind: str):
+        """The asset's own random-access decoder of its "color" or "depth" video (lazily opened)."""
+        from .video import VideoReader
+
+        if kind not in self._readers:
+            info = self.color_video if kind == "color" else self.depth_video
+            files = self.color_files if kind == "color" else self.depth_files
+            self._readers[kind] = VideoReader(files[0], info, kind)
+        return self._readers[kind]
+
+    def color_from_atlas(self, atlas: np.ndarray) -> np.ndarray:
+        """(H', W', 3) uint8 decoded video atlas -> (C, H, W, 3) float32 tiles."""
+        w, h = self.tile
+        tiles = unpack_atlas(atlas, len(self.cameras), self.columns, h, w, str(self.color_files[0]))
+        return tiles.astype(np.float32) / 255.0  # as read_image does for PNG atlases: bit-identical for FFV1
+
+    def depth_from_codes(self, codes: np.ndarray) -> np.ndarray:
+        """(H', W') uint16 decoded depth codes -> (C, H, W) float32 z-depth tiles (inf: no surface)."""
+        from .video import dequantise_depth
+
+        q = self.depth_video["quantisation"]
+        w, h = self.tile
+        tiles = unpack_atlas(codes, len(self.cameras), self.columns, h, w, str(self.depth_files[0]))
+        return dequantise_depth(tiles, q["near"], q["far"], q["bits"])
 
     @property
     def rig_kind(self) -> str:
@@ -194,6 +230,8 @@ class Asset:
     # ------------------------------------------------------------------------ decode
     def load_color(self, frame: int) -> np.ndarray:
         """(C, H, W, 3) float32 tiles of ``frame``."""
+        if self.color_video is not None:
+            return self.color_from_atlas(self.video_reader("color").read(frame))
         f = self.color_files[frame]
         img = read_exr(f, "RGB") if self.color_encoding == "exr" else read_image(f)
         if img.ndim != 3 or img.shape[2] != 3:
@@ -206,6 +244,8 @@ class Asset:
         """(C, H, W) float32 z-depth tiles of ``frame`` (None for assets without depth)."""
         if self.depth_files is None:
             return None
+        if self.depth_video is not None:
+            return self.depth_from_codes(self.video_reader("depth").read(frame))
         f = self.depth_files[frame]
         d = read_exr(f, "Z")
         if d.ndim != 2:
@@ -296,7 +336,12 @@ def _parse(root: Path, m: dict, where: str) -> Asset:
         raise Error(f"{where}.color.space: expected 'srgb' or 'linear', got {space!r}")
     if enc not in COLOR_ENCODINGS:
         raise Error(f"{where}.color.encoding: expected one of {COLOR_ENCODINGS}, got {enc!r}")
-    color_files = _frame_files(root, color, count, f"{where}.color")
+    color_video = depth_video = None
+    if enc == "video":
+        color_video = _video_stream(root, color, count, fps, _atlas_size(tw, th, columns, rows), "color", f"{where}.color")
+        color_files = [color_video.pop("_path")]
+    else:
+        color_files = _frame_files(root, color, count, f"{where}.color")
     depth_files = None
     depth_range = None
     depth = m.get("depth")
@@ -307,9 +352,13 @@ def _parse(root: Path, m: dict, where: str) -> Asset:
         if kind != "z":
             raise Error(f"{where}.depth.kind: expected 'z' (distance along the camera axis), got {kind!r}")
         denc = _field(depth, "encoding", str, f"{where}.depth")
-        if denc != "exr":
-            raise Error(f"{where}.depth.encoding: expected 'exr', got {denc!r}")
-        depth_files = _frame_files(root, depth, count, f"{where}.depth")
+        if denc not in DEPTH_ENCODINGS:
+            raise Error(f"{where}.depth.encoding: expected one of {DEPTH_ENCODINGS}, got {denc!r}")
+        if denc == "ffv1-gray16":
+            depth_video = _video_stream(root, depth, count, fps, _atlas_size(tw, th, columns, rows), "depth", f"{where}.depth")
+            depth_files = [depth_video.pop("_path")]
+        else:
+            depth_files = _frame_files(root, depth, count, f"{where}.depth")
     if "depth_range" in m and m["depth_range"] is not None:
         dr = _vector(m, "depth_range", 2, where)
         if not (0 < dr[0] < dr[1]):
@@ -332,7 +381,69 @@ def _parse(root: Path, m: dict, where: str) -> Asset:
     rig_spec = m.get("rig") if isinstance(m.get("rig"), dict) else {}
     scene = m.get("scene") if isinstance(m.get("scene"), dict) else {}
     return Asset(root, m, cameras, surface, (tw, th), columns, count, fps, enc, space, color_files, depth_files,
-                 depth_range, proxies, proxy_files, refs, rig_spec, scene)
+                 depth_range, proxies, proxy_files, refs, rig_spec, scene, color_video, depth_video)
+
+
+def _atlas_size(tw: int, th: int, columns: int, rows: int) -> tuple[int, int]:
+    return tw * columns, th * rows
+
+
+def _video_stream(root: Path, d: dict, count: int, fps: float, atlas: tuple[int, int], kind: str, where: str) -> dict:
+    """Validate a video stream entry (colour or depth); returns a copy with "_path" added."""
+    from .video import CODECS, CONTAINER
+
+    info = dict(d)
+    path = _existing(root, _field(d, "file", str, where), f"{where}.file")
+    codec = _field(d, "codec", str, where)
+    if codec not in CODECS:
+        raise Error(f"{where}.codec: expected one of {tuple(CODECS)}, got {codec!r}")
+    pix = _field(d, "pix_fmt", str, where)
+    allowed = ("gray16le",) if kind == "depth" else tuple(f for f in CODECS[codec][1] if f != "gray16le")
+    if pix not in allowed:
+        raise Error(f"{where}.pix_fmt: expected one of {allowed} for {kind} {codec}, got {pix!r}")
+    if kind == "depth" and codec != "ffv1":
+        raise Error(f"{where}.codec: depth must be lossless 'ffv1', got {codec!r}")
+    cont = d.get("container", CONTAINER)
+    if cont != CONTAINER:
+        raise Error(f"{where}.container: expected {CONTAINER!r}, got {cont!r}")
+    n = _positive_int(d, "frame_count", where)
+    if n != count:
+        raise Error(f"{where}.frame_count: {n} does not match frames.count {count}")
+    vfps = _field(d, "fps", float, where)
+    if not abs(vfps - fps) <= 1e-6 * fps:
+        raise Error(f"{where}.fps: {vfps} does not match frames.fps {fps}")
+    tb = _field(d, "time_base", list, where)
+    if len(tb) != 2 or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in tb):
+        raise Error(f"{where}.time_base: expected [numerator, denominator] of positive integers, got {tb!r}")
+    w, h = _positive_int(d, "width", where), _positive_int(d, "height", where)
+    if w < atlas[0] or h < atlas[1]:
+        raise Error(f"{where}: video size {w}x{h} is smaller than the {atlas[0]}x{atlas[1]} atlas")
+    if "crf" in d:
+        crf = _field(d, "crf", int, where)
+        if not 0 <= crf <= 63:
+            raise Error(f"{where}.crf: expected 0 to 63, got {crf}")
+    if "gop" in d:
+        _positive_int(d, "gop", where)
+    crc = d.get("crc32")
+    if crc is not None and (not isinstance(crc, list) or len(crc) != n
+                            or not all(isinstance(x, int) and not isinstance(x, bool) and 0 <= x < 2**32 for x in crc)):
+        raise Error(f"{where}.crc32: expected {n} CRC-32 values (one per frame), got {str(crc)[:60]}")
+    if kind == "depth":
+        q = _field(d, "quantisation", dict, where)
+        qk = _field(q, "kind", str, f"{where}.quantisation")
+        if qk != "inverse":
+            raise Error(f"{where}.quantisation.kind: expected 'inverse', got {qk!r}")
+        near = _field(q, "near", float, f"{where}.quantisation")
+        far = _field(q, "far", float, f"{where}.quantisation")
+        if not 0 < near < far:
+            raise Error(f"{where}.quantisation: expected 0 < near < far, got near={near}, far={far}")
+        bits = _field(q, "bits", int, f"{where}.quantisation")
+        if bits != 16:
+            raise Error(f"{where}.quantisation.bits: expected 16, got {bits}")
+        info["quantisation"] = {**q, "near": near, "far": far, "bits": bits}
+    info["frame_count"], info["width"], info["height"] = n, w, h
+    info["_path"] = path
+    return info
 
 
 def _existing(root: Path, rel, where: str) -> Path:
@@ -366,9 +477,29 @@ class AssetWriter:
     """
 
     def __init__(self, out, cameras: list[Camera], surface, *, rig_spec: dict | None = None, fps: float = 24.0,
-                 color_encoding: str = "png", color_space: str = "srgb", scene: dict | None = None):
+                 color_encoding: str = "png", color_space: str = "srgb", scene: dict | None = None,
+                 codec: str = "h264", crf: int | None = None, pix_fmt: str | None = None, gop: int = 12,
+                 preset: str | None = None, depth_encoding: str = "exr", depth_range=None):
+        """Video options (``color_encoding="video"``): codec "h264"/"h265"/"av1"/"ffv1", crf,
+        pix_fmt "yuv420p"/"yuv444p", gop (keyframe interval), preset. ``depth_encoding``:
+        "exr" (float EXR per frame) or "ffv1" / "ffv1-gray16" (16-bit inverse-depth video,
+        quantised between ``depth_range`` (near, far), or the captured range when None: then
+        depth frames are buffered on disk until the writer closes)."""
         if color_encoding not in COLOR_ENCODINGS:
             raise Error(f"color encoding: expected one of {COLOR_ENCODINGS}, got {color_encoding!r}")
+        depth_encoding = "ffv1-gray16" if depth_encoding == "ffv1" else depth_encoding
+        if depth_encoding not in DEPTH_ENCODINGS:
+            raise Error(f"depth encoding: expected 'exr' or 'ffv1', got {depth_encoding!r}")
+        if color_encoding == "video" or depth_encoding != "exr":
+            from .video import check_codec
+
+            self.video_opts = dict(codec=codec, crf=crf, pix_fmt=pix_fmt, gop=gop, preset=preset)
+            if color_encoding == "video":
+                check_codec(codec, pix_fmt, crf)
+        self.denc = depth_encoding
+        self.quant_range = None if depth_range is None else (float(depth_range[0]), float(depth_range[1]))
+        self._cw = self._dw = None
+        self.color_video = self.depth_video = None
         if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
             raise Error(f"fps: expected a positive frame rate, got {fps!r}")
         self.out = Path(out)
@@ -408,7 +539,16 @@ class AssetWriter:
         i = len(self.color_files)
         name = f"frames/color_{i:06d}.{self.enc}"
         atlas = pack_atlas(np.asarray(colour, np.float32), self.columns)
-        if self.enc == "png":
+        if self.enc == "video":
+            if self._cw is None:
+                from .video import VideoWriter
+
+                o = self.video_opts
+                self._cw = VideoWriter(self.tmp / "frames/color.mkv", atlas.shape[1], atlas.shape[0], self.fps,
+                                       o["codec"], o["pix_fmt"], o["crf"], o["gop"], o["preset"])
+            self._cw.write(atlas)
+            name = "frames/color.mkv"
+        elif self.enc == "png":
             write_png(self.tmp / name, atlas)
         else:
             write_exr(self.tmp / name, {"RGB": atlas})
@@ -422,9 +562,53 @@ class AssetWriter:
             if depth.shape != (c, h, w):
                 raise Error(f"frame {i}: depth shape {depth.shape}, expected {(c, h, w)}")
             self._note_range(depth)
+            if self.denc == "ffv1-gray16":
+                if self.quant_range is None and self.depth_range_override is not None:
+                    self.quant_range = tuple(float(v) for v in self.depth_range_override)
+                if self.quant_range is None:  # range unknown until the last frame: buffer on disk
+                    (self.tmp / "depthbuf").mkdir(exist_ok=True)
+                    np.save(self.tmp / f"depthbuf/{i:06d}.npy", pack_atlas(depth, self.columns))
+                else:
+                    self._write_depth_video(pack_atlas(depth, self.columns))
+                self.depth_files.append("frames/depth.mkv")
+                return
             dname = f"frames/depth_{i:06d}.exr"
             write_exr(self.tmp / dname, {"Z": pack_atlas(depth, self.columns)})
             self.depth_files.append(dname)
+
+    def _write_depth_video(self, atlas: np.ndarray) -> None:
+        from .video import VideoWriter, quantise_depth
+
+        near, far = self.quant_range
+        if self._dw is None:
+            self._dw = VideoWriter(self.tmp / "frames/depth.mkv", atlas.shape[1], atlas.shape[0], self.fps, "ffv1",
+                                   kind="depth")
+        self._dw.write(quantise_depth(atlas, near, far))
+
+    def _finish_video(self) -> None:
+        """Close the video streams (encoding buffered depth now that its range is known)."""
+        from .video import depth_error_bound
+
+        if self._cw is not None:
+            self.color_video = self._cw.close()
+            self._cw = None
+        if self.denc == "ffv1-gray16" and self.has_depth:
+            if self.quant_range is None:
+                dr = self.manifest().get("depth_range")
+                if dr is None:  # no finite depth anywhere: any range encodes "no surface"
+                    dr = [1.0, 2.0]
+                self.quant_range = (float(dr[0]), float(dr[1]))
+                for i in range(len(self.depth_files)):
+                    f = self.tmp / f"depthbuf/{i:06d}.npy"
+                    self._write_depth_video(np.load(f))
+                    f.unlink()
+                shutil.rmtree(self.tmp / "depthbuf", ignore_errors=True)
+            info = self._dw.close()
+            self._dw = None
+            near, far = self.quant_range
+            info["quantisation"] = {"kind": "inverse", "near": near, "far": far, "bits": 16, "zero": "no surface",
+                                    "max_rel_error": depth_error_bound(near, far)}
+            self.depth_video = info
 
     def _note_range(self, depth: np.ndarray) -> None:
         fin = depth[np.isfinite(depth) & (depth > 0) & (depth < 1e29)]
@@ -460,9 +644,14 @@ class AssetWriter:
             "cameras": [c.to_json() for c in self.cameras],
             "tile": {"width": self.tile[0], "height": self.tile[1]},
             "atlas": {"columns": self.columns, "rows": math.ceil(n / self.columns), "order": "row-major"},
-            "color": {"space": self.space, "encoding": self.enc, "files": self.color_files},
+            "color": (
+                {"space": self.space, "encoding": "video", "file": "frames/color.mkv", **(self.color_video or {})}
+                if self.enc == "video" else {"space": self.space, "encoding": self.enc, "files": self.color_files}
+            ),
             "depth": (
-                {"kind": "z", "units": "m", "encoding": "exr", "files": self.depth_files} if self.has_depth else None
+                ({"kind": "z", "units": "m", "encoding": "ffv1-gray16", "file": "frames/depth.mkv", **(self.depth_video or {})}
+                 if self.denc == "ffv1-gray16" else
+                 {"kind": "z", "units": "m", "encoding": "exr", "files": self.depth_files}) if self.has_depth else None
             ),
             "frames": {"count": len(self.color_files), "fps": self.fps},
             "scene": self.scene,
@@ -472,31 +661,67 @@ class AssetWriter:
         if self.depth_range_override is not None:
             m["depth_range"] = [float(v) for v in self.depth_range_override]
         elif self.dmax > 0:
-            m["depth_range"] = [self.dmin, max(self.dmax, self.dmin * 1.0001)]
+            # a small margin: the search brackets the scene's first and last surfaces
+            m["depth_range"] = [self.dmin * 0.98, max(self.dmax * 1.02, self.dmin * 1.01)]
         m.update(self.extra)
         return m
 
     def __exit__(self, exc_type, exc, tb):
         if exc_type is not None:
+            for wr in (self._cw, self._dw):
+                if wr is not None:
+                    wr.abort()
             shutil.rmtree(self.tmp, ignore_errors=True)
             return False
         if not self.color_files:
             shutil.rmtree(self.tmp, ignore_errors=True)
             raise Error(f"{self.out}: no frames were written")
+        try:
+            self._finish_video()
+        except BaseException:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            raise
         text = json.dumps(self.manifest(), indent=1)
         (self.tmp / MANIFEST).write_text(text)
         commit_folder(self.tmp, self.out)
         return False
 
 
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one atomic step (Linux renameat2 RENAME_EXCHANGE); False where unsupported."""
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    return fn(at_fdcwd, os.fsencode(str(a)), at_fdcwd, os.fsencode(str(b)), rename_exchange) == 0
+
+
 def commit_folder(tmp: Path, out: Path) -> None:
-    """Move a finished folder into place, replacing ``out`` with as short a gap as possible."""
+    """Move a finished folder (or file) into place, replacing ``out``.
+
+    Where the system can swap two paths atomically the previous asset is replaced in one
+    step, so a reader (or a kill at any moment) sees either the old asset or the new one.
+    Elsewhere the old one is renamed aside first, leaving a gap of one rename.
+    """
+    if out.exists() and _exchange(tmp, out):
+        if tmp.is_dir():
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            tmp.unlink(missing_ok=True)
+        return
     old = None
     if out.exists():
         old = out.with_name(f".{out.name}.old-{os.getpid()}")
         if old.exists():
-            shutil.rmtree(old)
+            shutil.rmtree(old) if old.is_dir() else old.unlink()
         os.replace(out, old)
     os.replace(tmp, out)
     if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+        shutil.rmtree(old, ignore_errors=True) if old.is_dir() else old.unlink(missing_ok=True)

@@ -20,13 +20,37 @@ from .pose import Pose, matrix_to_quat
 from .rig import Rig, load_rig
 
 
-def reference_poses(rig: Rig, target_distance: float) -> list[tuple[str, Pose]]:
-    """Held-out poses that no capture camera has, inside the rig's viewing volume.
+def reference_views(rig: Rig, target_distance: float) -> list[Camera]:
+    """Held-out views (pose and intrinsics) that no capture camera has, inside the volume of
+    rays that the rig captured.
 
     Planar rigs: between cameras on the rig plane, behind the plane, in front of it, and
-    off-axis looking at the scene. Sphere rigs: outside the sphere at two distances
-    (inward) or inside at 20-50 % of the radius in several orientations (outward).
+    off-axis looking at the scene, a little narrower than the cameras (a turned view of the
+    same field would see rays that no camera saw). Inward spheres: outside the sphere at
+    three distances looking at the centre, with the field of view that stays inside the
+    cameras' fields (sin(half-fov) <= R sin(camera half-fov) / distance). Outward spheres:
+    inside at 0-50 % of the radius, looking in random directions.
     """
+    k0 = rig.cameras[0].intrinsics
+    narrow = Intrinsics(k0.width, k0.height, k0.fx * 1.25, k0.fy * 1.25, k0.cx, k0.cy)
+    views = []
+    for name, pose in reference_poses(rig, target_distance):
+        k = narrow
+        s = rig.surface
+        if s.kind == "sphere" and s.facing == "in":
+            dist = float(np.linalg.norm(pose.position - s.center))
+            half_cam = math.atan(0.5 * k0.height / k0.fy)
+            half = 0.9 * math.asin(min(1.0, s.radius * math.sin(half_cam) / dist))
+            f = 0.5 * k0.height / math.tan(half)
+            k = Intrinsics(k0.width, k0.height, f * k0.fx / k0.fy, f, k0.cx, k0.cy)
+        elif s.kind == "sphere":
+            k = k0
+        views.append(Camera(pose, k, name))
+    return views
+
+
+def reference_poses(rig: Rig, target_distance: float) -> list[tuple[str, Pose]]:
+    """The poses of ``reference_views``."""
     s = rig.surface
     out = []
     if s.kind == "plane":
@@ -90,13 +114,10 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
         raise Error(f"frames: expected an integer from 1 to {sc.frames} for scene {sc.name!r}, got {frames!r}")
     if isinstance(spp, bool) or not isinstance(spp, int) or spp < 1:
         raise Error(f"spp: expected a positive integer, got {spp!r}")
-    refs = reference_poses(r, sc.plane_distance or _target_distance(r, sc)) if references else []
+    refs = reference_views(r, sc.plane_distance or _target_distance(r, sc)) if references else []
     total = n * len(r.cameras) + len(refs)
     bar = _progress(total, f"capture {sc.name}", progress)
     k0 = r.cameras[0].intrinsics
-    # references look a little narrower than the cameras, so they stay inside the volume
-    # of rays that the rig captured (a turned view of the same field would not)
-    kr = Intrinsics(k0.width, k0.height, k0.fx * 1.25, k0.fy * 1.25, k0.cx, k0.cy)
     scene_info = {"name": sc.name, "source": "builtin", "spp": spp, "description": sc.description}
     try:
         with AssetWriter(out, r.cameras, r.surface, rig_spec=r.spec, fps=sc.fps, color_encoding=color_encoding,
@@ -108,10 +129,9 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
                     colour[i], depth[i] = scenes.render(sc, cam, spp=spp, frame=f, seed=seed, threads=threads)
                     bar.update(1)
                 w.add_frame(colour, depth)
-            for name, pose in refs:
-                cam = Camera(pose, kr, name)
+            for cam in refs:
                 rgb, dep = scenes.render(sc, cam, spp=reference_spp or spp, frame=0, seed=seed + 1, threads=threads)
-                w.add_reference(name, cam, rgb)
+                w.add_reference(cam.name, cam, rgb)
                 bar.update(1)
             if sc.plane_distance:
                 w.extra["focus_distance"] = float(sc.plane_distance)

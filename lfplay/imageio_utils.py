@@ -28,7 +28,8 @@ def write_png(path, img: np.ndarray) -> None:
     if a.dtype != np.uint8:
         a = to_uint8(a)
     tmp = atomic_path(path)
-    iio.imwrite(tmp, a, extension=".png")
+    # zlib level 1: about 5x faster than the default for large atlases, ~15 % larger
+    iio.imwrite(tmp, a, extension=".png", compress_level=1)
     os.replace(tmp, path)
 
 

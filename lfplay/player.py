@@ -17,6 +17,9 @@ from .pose import Pose, StereoRig, matrix_to_quat
 from .render import make_state, search_for_iterations
 
 FOCUS_MODES = ("depth", "plane")
+# default aperture radius in camera spacings, and exponent (seed 7.4), chosen on the
+# built-in scenes and the HCI benchmark (see the tests and benchmarks/)
+DEFAULT_APERTURE = 1.5
 
 
 @dataclass
@@ -37,6 +40,7 @@ class Frame:
     t: float = 0.0
     frame: int = 0
     ms: float = 0.0
+    stale: bool = False  # set by lfplay.session: rendered from an older decoded frame than t asks for
 
 
 def _check_number(name, v, lo=None, hi=None, lo_open=False):
@@ -67,8 +71,13 @@ class Player:
         default_pose: a good pose to look from (the rig centre, looking into the scene).
     """
 
-    def __init__(self, asset: Asset, cache_frames: int = 2):
+    def __init__(self, asset: Asset, cache_frames: int = 2, *, realtime: bool = False, queue_depth: int = 4):
+        """``realtime``: on a frame that fails to decode, warn and hold the last good frame
+        (else raise ``lfplay.Error``). ``queue_depth``: frames a video asset decodes ahead."""
         self.asset = asset
+        self.realtime = bool(realtime)
+        self.queue_depth = queue_depth
+        self._stream = None  # StreamReader, created on the first render of a video asset
         self.frames = asset.frames
         self.fps = asset.fps
         self._cache: OrderedDict[int, object] = OrderedDict()
@@ -89,6 +98,10 @@ class Player:
         if s.kind == "plane":
             rot = np.stack([s.u_axis, s.v_axis, s.normal], axis=1)
             return Pose(s.origin, matrix_to_quat(rot))
+        if s.kind == "sphere":  # inward: outside looking at the centre; outward: at the centre
+            from .sphere import default_pose
+
+            return default_pose(self.asset)
         raise Error("default_pose: unsupported surface")
 
     @property
@@ -110,26 +123,63 @@ class Player:
             return 0
         return i % self.frames if loop else min(max(i, 0), self.frames - 1)
 
+    def has_state(self, frame: int, need_depth: bool = True) -> bool:
+        """True when ``state(frame, need_depth)`` is cached (returns without decoding)."""
+        key = (frame, bool(need_depth and self.asset.depth_files is not None))
+        with self._lock:
+            return key in self._cache
+
     def state(self, frame: int, need_depth: bool = True):
         """Uploaded kernel inputs for a frame (cached, least recently used out)."""
+        return self._state(frame, need_depth)[0]
+
+    def _state(self, frame: int, need_depth: bool = True):
+        """(state, frame index actually shown: another one only when a real-time player holds
+        the last good frame in place of one that failed to decode)."""
         key = (frame, bool(need_depth and self.asset.depth_files is not None))
         with self._lock:
             if key in self._cache:
                 self._cache.move_to_end(key)
-                return self._cache[key]
+                return self._cache[key], frame
         a = self.asset
-        colour = a.load_color(frame)
-        depth = a.load_depth(frame) if key[1] else None
+        if a.is_video:  # decoded ahead on the stream's thread; only the streams this render needs
+            f = self._reader(key[1]).frame(frame)
+            colour, depth = f.color, (f.depth if key[1] else None)
+            if f.held:
+                return make_state(a, colour, depth), f.index
+        else:
+            colour = a.load_color(frame)
+            depth = a.load_depth(frame) if key[1] else None
         st = make_state(a, colour, depth)
         with self._lock:
             self._cache[key] = st
             while len(self._cache) > self._cache_size:
                 self._cache.popitem(last=False)
-        return st
+        return st, frame
+
+    def _reader(self, need_depth: bool):
+        from .stream import StreamReader
+
+        with self._lock:
+            r = self._stream
+            if r is None or (need_depth and not r.want_depth):
+                if r is not None:
+                    r.close()
+                r = self._stream = StreamReader(self.asset, color=True, depth=need_depth, queue_depth=self.queue_depth,
+                                                realtime=self.realtime, loop=True)
+            return r
+
+    def close(self) -> None:
+        """Stop the background decoder of a video asset (if one was started)."""
+        with self._lock:
+            if self._stream is not None:
+                self._stream.close()
+                self._stream = None
+            self._cache.clear()
 
     # ------------------------------------------------------------------------- render
     def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus="depth",
-               t: float = 0.0, *, aperture_radius: float | None = None, aperture_exponent: float = 1.0,
+               t: float = 0.0, *, aperture_radius: float | None = None, aperture_exponent: float = 4.0,
                iterations: int = 16, search: str = "march", occlusion: bool = True, intrinsics: Intrinsics | None = None,
                loop: bool = True, threads: int | None = None) -> Frame:
         """Render the view from ``pose``.
@@ -141,7 +191,8 @@ class Player:
                 distance), or a focus-plane distance in world units from the rig plane.
             t: time in seconds (animated assets), looped unless ``loop`` is False.
             aperture_radius: virtual aperture radius alpha in world units on the rig
-                surface (default: the rig's camera spacing).
+                surface (default: 1.5 x the rig's camera spacing, so that a view between
+                cameras, or at a camera missing from the grid, blends its neighbours).
             aperture_exponent: exponent s of the aperture weight (alpha - |x - c|)^s.
             iterations: depth-search iterations (1-64).
             search: "march" (first surface, then bisection) or "bisect" (the seed's).
@@ -164,12 +215,14 @@ class Player:
         t = _check_number("t", t)
         frame = self.frame_index(t, loop)
         t0 = time.perf_counter()
-        st = self.state(frame, need_depth=(mode == "depth"))
-        alpha = st.spacing if aperture_radius is None else _check_number("aperture_radius", aperture_radius, 0.0, lo_open=True)
+        # every argument checked before any decode, upload or kernel (issue 6)
+        alpha = None if aperture_radius is None else _check_number("aperture_radius", aperture_radius, 0.0, lo_open=True)
         sp = None
         if mode == "depth":
             near, far = self.asset.depth_range
             sp = search_for_iterations(near, far, iterations, search, occlusion=bool(occlusion))
+        st, frame = self._state(frame, need_depth=(mode == "depth"))
+        alpha = DEFAULT_APERTURE * st.spacing if alpha is None else alpha
         rgb, depth, cov = st.render(pose, k, focus="depth" if mode == "depth" else fdist, alpha=alpha, s=s, search=sp,
                                     threads=threads)
         ms = (time.perf_counter() - t0) * 1e3
@@ -193,6 +246,9 @@ class Player:
         return self.render(left, t=t, **kw), self.render(right, t=t, **kw)
 
 
-def open(path) -> Player:  # noqa: A001 - the public name is lfplay.open
-    """Open the asset folder at ``path`` (a folder with lightfield.json) for playback."""
-    return Player(read_asset(path))
+def open(path, *, realtime: bool = False) -> Player:  # noqa: A001 - the public name is lfplay.open
+    """Open the asset folder at ``path`` (a folder with lightfield.json) for playback.
+
+    ``realtime``: a frame of a video asset that fails to decode is replaced by the last good
+    one, with a warning (else ``lfplay.Error`` names the file and frame)."""
+    return Player(read_asset(path), realtime=realtime)

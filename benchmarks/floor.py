@@ -1,0 +1,233 @@
+"""Speed floors for the planar focus-plane render, as Warp kernels on the same uploaded state.
+
+* ``record_texels``: replays the geometry of ``kernels/planar.py``'s ``render_focus_plane``
+  (same rays, same aperture cameras through the same grid of cells, same projection, same
+  bilinear footprint) and writes, per output pixel, the flat indices of the colour texels
+  that the render reads (4 per camera that contributes; the nearest seeing camera when
+  none does).
+* ``gather_floor``: reads exactly those texels and adds them (one add per texel, so the
+  loads stay live), nothing else. The render's time over this kernel's time is how much
+  arithmetic and bookkeeping the render spends beyond its memory gathers.
+* ``texture_control``: the seed's control (section 8.2): one textured plane, i.e. one
+  bilinear fetch per pixel from one camera's image, at the focus plane.
+
+These run in row bands on the same thread pool as the render (``lfplay.parallel``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from lfplay.kernels.common import FAR_DEPTH, aperture_weight, fetch_bilinear, in_image, pixel_ray, project, ray_plane
+from lfplay.kernels.planar import PlanarRig, View, aperture_min_dist, cell_of, nearest_seeing_camera
+from lfplay.parallel import run_bands
+
+
+@wp.func
+def texel_flat(c: int, u: float, v: float, h: int, w: int, k: int) -> int:
+    """Flat index (tile-major) of corner k (0..3) of the bilinear footprint at (u, v) of tile c,
+    clamped at the borders exactly as ``fetch_bilinear`` clamps."""
+    x0f = wp.floor(u - 0.5)
+    y0f = wp.floor(v - 0.5)
+    x = wp.clamp(int(x0f) + (k % 2), 0, w - 1)
+    y = wp.clamp(int(y0f) + (k / 2), 0, h - 1)
+    return (c * h + y) * w + x
+
+
+@wp.kernel
+def record_texels(
+    view: View,
+    rig: PlanarRig,
+    h: int,
+    w: int,
+    focus: float,
+    alpha: float,
+    s: float,
+    maxk: int,
+    # outputs
+    count: wp.array2d(dtype=int),
+    texels: wp.array3d(dtype=int),
+):
+    """Texels read by render_focus_plane at each pixel: count[i, j] cameras, 4 texels each."""
+    bi, j = wp.tid()
+    i = bi + view.row0
+    d = pixel_ray(i, j, view.rot, view.k)
+    o = view.origin
+    t_uv = ray_plane(o, d, wp.vec3(0.0), rig.n)
+    t_f = ray_plane(o, d, -rig.n * focus, rig.n)
+    n = int(0)
+    if t_uv >= FAR_DEPTH or t_f <= 0.0 or t_f >= FAR_DEPTH:
+        count[i, j] = 0
+        return
+    x = o + d * t_uv
+    a = wp.dot(x, rig.u_axis)
+    b = wp.dot(x, rig.v_axis)
+    p = o + d * t_f
+    dmin = aperture_min_dist(rig, a, b, alpha)
+    if dmin < alpha:
+        i0 = cell_of(rig, a - alpha, rig.grid_origin[0], rig.gnx)
+        i1 = cell_of(rig, a + alpha, rig.grid_origin[0], rig.gnx)
+        j0 = cell_of(rig, b - alpha, rig.grid_origin[1], rig.gny)
+        j1 = cell_of(rig, b + alpha, rig.grid_origin[1], rig.gny)
+        for gj in range(j0, j1 + 1):
+            for gi in range(i0, i1 + 1):
+                cidx = gj * rig.gnx + gi
+                for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
+                    c = rig.cell_items[e]
+                    dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
+                    if dd < alpha:
+                        wt = aperture_weight(dd, dmin, alpha, s)
+                        uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
+                        if wt > 0.0 and in_image(uvz, w, h) and n < maxk:
+                            for q in range(4):
+                                texels[i, j, n * 4 + q] = texel_flat(c, uvz[0], uvz[1], h, w, q)
+                            n += 1
+    if n == 0:
+        c = nearest_seeing_camera(rig, a, b, p, w, h)
+        if c >= 0:
+            uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
+            for q in range(4):
+                texels[i, j, q] = texel_flat(c, uvz[0], uvz[1], h, w, q)
+            n = 1
+    count[i, j] = n
+
+
+@wp.kernel
+def gather_floor(
+    row0: int,
+    colour: wp.array(dtype=wp.vec3),
+    count: wp.array2d(dtype=int),
+    texels: wp.array3d(dtype=int),
+    # outputs
+    out: wp.array2d(dtype=wp.vec3),
+):
+    """Read the recorded texels and add them: the memory traffic of the render, no arithmetic."""
+    bi, j = wp.tid()
+    i = bi + row0
+    acc = wp.vec3(0.0)
+    for e in range(count[i, j] * 4):
+        acc += colour[texels[i, j, e]]
+    out[i, j] = acc
+
+
+@wp.kernel
+def texture_control(
+    view: View,
+    rig: PlanarRig,
+    colour: wp.array3d(dtype=wp.vec3),
+    cam: int,
+    focus: float,
+    # outputs
+    out: wp.array2d(dtype=wp.vec3),
+):
+    """Seed 8.2 control: the focus plane textured with one camera's image (one bilinear fetch)."""
+    bi, j = wp.tid()
+    i = bi + view.row0
+    d = pixel_ray(i, j, view.rot, view.k)
+    o = view.origin
+    t_f = ray_plane(o, d, -rig.n * focus, rig.n)
+    p = o + d * t_f
+    uvz = project(p, rig.cam_pos[cam], rig.cam_rot[cam], rig.cam_k[cam])
+    out[i, j] = fetch_bilinear(colour, cam, uvz[0], uvz[1])
+
+
+class Floor:
+    """The gather floor of one focus-plane view of a ``PlanarGPUState``.
+
+    Args:
+        state: the uploaded frame (``lfplay.render.PlanarGPUState``).
+        pose, k: the view (``Pose``, ``Intrinsics``).
+        focus, alpha, s: the focus-plane render's arguments.
+        maxk: most cameras recorded per pixel (grown automatically when too small).
+    """
+
+    def __init__(self, state, pose, k, *, focus: float, alpha: float, s: float, maxk: int = 16, threads=None):
+        self.state, self.pose, self.k = state, pose, k
+        self.h, self.w = k.height, k.width
+        _, th, tw = state.colour.shape
+        self.tile = (th, tw)
+        self.flat = state.colour.flatten()
+        while True:
+            self.count = wp.zeros((self.h, self.w), dtype=int)
+            self.texels = wp.zeros((self.h, self.w, 4 * maxk), dtype=int)
+
+            def band(r0, r1):
+                wp.launch(record_texels, dim=(r1 - r0, self.w),
+                          inputs=[state._view(pose, k, r0), state.rig, th, tw, float(focus), float(alpha), float(s), int(maxk)],
+                          outputs=[self.count, self.texels], device="cpu")
+
+            run_bands(band, self.h, threads)
+            cnt = self.count.numpy()
+            if cnt.max() < maxk:
+                break
+            maxk *= 2
+        self.maxk = maxk
+        self.out = wp.zeros((self.h, self.w), dtype=wp.vec3)
+
+    @property
+    def texel_indices(self) -> tuple[np.ndarray, np.ndarray]:
+        """(count (H, W), texels (H, W, 4 maxk)) flat tile-major texel indices (valid up to 4 count)."""
+        return self.count.numpy(), self.texels.numpy()
+
+    @property
+    def texels_read(self) -> int:
+        return int(self.count.numpy().sum()) * 4
+
+    def run(self, threads=None) -> np.ndarray:
+        """One gather pass; returns the (H, W, 3) sums of the texels."""
+
+        def band(r0, r1):
+            wp.launch(gather_floor, dim=(r1 - r0, self.w), inputs=[int(r0), self.flat, self.count, self.texels],
+                      outputs=[self.out], device="cpu")
+
+        run_bands(band, self.h, threads)
+        return self.out
+
+
+def run_texture_control(state, pose, k, *, focus: float, cam: int, out=None, threads=None):
+    """One render of the seed's control; returns the Warp (H, W) vec3 output array."""
+    h, w = k.height, k.width
+    out = wp.empty((h, w), dtype=wp.vec3) if out is None else out
+
+    def band(r0, r1):
+        wp.launch(texture_control, dim=(r1 - r0, w), inputs=[state._view(pose, k, r0), state.rig, state.colour, int(cam), float(focus)],
+                  outputs=[out], device="cpu")
+
+    run_bands(band, h, threads)
+    return out
+
+
+def reference_texels(state, pose, k, *, focus: float, alpha: float) -> list[set]:
+    """NumPy twin of ``record_texels`` for tests: per pixel, the set of flat texel indices read
+    (cameras inside the aperture whose image contains the focus point; s > 0 weights)."""
+    from lfplay.camera import Camera
+    from lfplay.pose import Pose
+
+    _, th, tw = state.colour.shape
+    org = state.origin
+    o, d = Camera(Pose(pose.position - org, pose.orientation), k).rays()
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    n = state.surface.normal
+    t_uv = -(o @ n) / (d @ n)
+    t_f = (-focus - (o @ n)) / (d @ n)
+    x = o + d * t_uv[:, None]
+    ab = np.stack([x @ state.surface.u_axis, x @ state.surface.v_axis], -1)
+    p = o + d * t_f[:, None]
+    out = [set() for _ in range(len(o))]
+    for c, cam in enumerate(state.cameras):
+        dist = np.linalg.norm(ab - state.cam_uv[c], axis=-1)
+        q = (p - (cam.pose.position - org)) @ cam.pose.rotation
+        z = -q[:, 2]
+        kk = cam.intrinsics
+        u = kk.fx * q[:, 0] / z + kk.cx
+        v = kk.cy - kk.fy * q[:, 1] / z
+        ok = (dist < alpha) & (z > 0) & (u >= 0) & (v >= 0) & (u <= tw) & (v <= th)
+        for idx in np.flatnonzero(ok):
+            x0, y0 = int(np.floor(u[idx] - 0.5)), int(np.floor(v[idx] - 0.5))
+            for dy in (0, 1):
+                for dx in (0, 1):
+                    xx = min(max(x0 + dx, 0), tw - 1)
+                    yy = min(max(y0 + dy, 0), th - 1)
+                    out[idx].add((c * th + yy) * tw + xx)
+    return out

@@ -1,0 +1,301 @@
+"""report.md and the plots of a benchmark summary (matplotlib optional: the ``bench`` extra)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def _f(v, nd=2, unit=""):
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, float)):
+        if abs(v) >= 1000:
+            return f"{v:,.0f}{unit}"
+        if abs(v) >= 100:
+            return f"{v:.0f}{unit}"
+        if abs(v) and abs(v) < 10 ** -nd:
+            return f"{v:.2e}{unit}"
+        return f"{v:.{nd}f}{unit}"
+    return str(v)
+
+
+def _table(head, rows):
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+# -------------------------------------------------------------------------------- plots
+def plots(summary: dict, folder: Path) -> dict:
+    """Write PNG plots; returns {name: relative path}. Empty when matplotlib is missing."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        import matplotlib.ticker
+    except ImportError:
+        return {}
+    made = {}
+    sec = summary["sections"]
+    rows = [r for r in summary.get("pareto", []) if r.get("ms") and r.get("psnr") is not None]
+    scenes = sorted({r["scene"] for r in rows})
+    if scenes:
+        n = len(scenes)
+        cols = min(3, n)
+        fig, axes = plt.subplots((n + cols - 1) // cols, cols, figsize=(5 * cols, 4 * ((n + cols - 1) // cols)), squeeze=False)
+        for ax, scene in zip(axes.flat, scenes):
+            rs = [r for r in rows if r["scene"] == scene]
+            for mode, mk in (("plane", "o"), ("depth", "s")):
+                for codec, col in (("png", None), ("video", None)):
+                    sel = [r for r in rs if r["mode"] == mode and ((r["settings"].get("codec", "png") == "png") == (codec == "png"))]
+                    if sel:
+                        ax.scatter([r["ms"] for r in sel], [r["psnr"] for r in sel], marker=mk if codec == "png" else "^",
+                                   label=f"{mode}{'' if codec == 'png' else ' (video)'}", alpha=0.75)
+            fr = sorted([r for r in rs if r.get("front")], key=lambda r: r["ms"])
+            if fr:
+                ax.step([r["ms"] for r in fr], [r["psnr"] for r in fr], where="post", color="k", lw=1, label="Pareto front")
+            ax.set_xscale("log")
+            ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+            ax.set_xlabel("ms per frame (median)")
+            ax.set_ylabel("PSNR dB vs reference (mean over views)")
+            ax.set_title(scene)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+        for ax in list(axes.flat)[n:]:
+            ax.axis("off")
+        fig.tight_layout()
+        fig.savefig(folder / "pareto.png", dpi=110)
+        plt.close(fig)
+        made["pareto"] = "plots/pareto.png"
+    sc = sec.get("scaling") or {}
+    cc = sec.get("camera_count") or {}
+    if sc.get("pixels"):
+        fig, axes = plt.subplots(2, 3, figsize=(15, 8))
+        ax = axes[0, 0]
+        px = [r["pixels"] for r in sc["pixels"]]
+        ax.loglog(px, [r["plane_ms"] for r in sc["pixels"]], "o-", label="focus plane")
+        ax.loglog(px, [r["depth_ms"] for r in sc["pixels"]], "s-", label="depth")
+        ax.loglog(px, [sc["pixels"][0]["plane_ms"] * p / px[0] for p in px], "k:", label="linear")
+        ax.set_xlabel("output pixels"), ax.set_ylabel("ms"), ax.set_title("time vs output pixels"), ax.legend(fontsize=8)
+        ax = axes[0, 1]
+        if cc.get("rows"):
+            cams = [r["cameras"] for r in cc["rows"]]
+            ax.semilogx(cams, [r["plane_ms"] for r in cc["rows"]], "o-", label="focus plane")
+            ax.semilogx(cams, [r["depth_ms"] for r in cc["rows"]], "s-", label="depth")
+            ax.set_ylim(bottom=0)
+        ax.set_xlabel("cameras in the rig (fixed aperture)"), ax.set_ylabel("ms"), ax.set_title("time vs cameras (planar)"), ax.legend(fontsize=8)
+        ax = axes[0, 2]
+        ap = sc.get("aperture", [])
+        ax.plot([r["aperture_x_spacing"] for r in ap], [r["plane_ms"] for r in ap], "o-", label="focus plane")
+        ax.plot([r["aperture_x_spacing"] for r in ap], [r["depth_ms"] for r in ap], "s-", label="depth")
+        ax.set_xlabel("aperture radius / camera spacing"), ax.set_ylabel("ms"), ax.set_title("time vs aperture"), ax.legend(fontsize=8)
+        it = sc.get("iterations", [])
+        ax = axes[1, 0]
+        for m, mk in (("march", "o-"), ("bisect", "s-")):
+            pts = [(r["iterations"], r[f"{m}_ms"]) for r in it if f"{m}_ms" in r]
+            if pts:
+                ax.semilogx(*zip(*pts), mk, label=m, base=2)
+        ax.set_xlabel("search iterations"), ax.set_ylabel("ms"), ax.set_title("time vs iterations (depth mode)"), ax.legend(fontsize=8)
+        ax = axes[1, 1]
+        for m, mk in (("march", "o-"), ("bisect", "s-")):
+            pts = [(r["iterations"], r[f"{m}_depth_err_median"]) for r in it if r.get(f"{m}_depth_err_median")]
+            if pts:
+                ax.loglog(*zip(*pts), mk, label=m, base=2)
+        ax.set_xlabel("search iterations"), ax.set_ylabel("median |depth error| (m)"), ax.set_title("depth precision vs iterations (plane scene)")
+        ax.legend(fontsize=8)
+        ax = axes[1, 2]
+        dec = (sc.get("decode") or {}).get("rows", [])
+        if dec:
+            ax.bar([r["atlas"] for r in dec], [r["decode_fps"] for r in dec], color="C2")
+            ax.axhline((sc.get("decode") or {}).get("sequence_fps", 24), color="k", ls=":", label="sequence fps")
+            ax.legend(fontsize=8)
+        ax.set_xlabel("atlas size"), ax.set_ylabel("decoded frames / s"), ax.set_title("H.264 decode vs atlas size")
+        for a in axes.flat:
+            a.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(folder / "scaling.png", dpi=100)
+        plt.close(fig)
+        made["scaling"] = "plots/scaling.png"
+    sp = (sec.get("speed") or {}).get("speed_view")
+    if sp:
+        labels = ["texture control\n(1 fetch)", "gather floor", "focus plane", "depth", "focus plane\n1 thread", "depth\n1 thread"]
+        vals = [sp["texture_control_ms"], sp["gather_floor_ms"], sp["modes"]["plane"]["ms"], sp["modes"]["depth"]["ms"],
+                sp["modes"]["plane"]["ms_1_thread"], sp["modes"]["depth"]["ms_1_thread"]]
+        fig, ax = plt.subplots(figsize=(8, 4))
+        bars = ax.bar(labels, vals, color=["C7", "C7", "C0", "C1", "C0", "C1"])
+        for b, v in zip(bars, vals):
+            ax.text(b.get_x() + b.get_width() / 2, v, f"{v:.1f} ms\n{v / vals[0]:.1f}x control", ha="center", va="bottom", fontsize=7)
+        ax.set_ylabel(f"ms per {sp['size']} frame (median)")
+        ax.set_title("render vs its floors")
+        ax.set_ylim(0, max(vals) * 1.3)
+        fig.tight_layout()
+        fig.savefig(folder / "speed.png", dpi=110)
+        plt.close(fig)
+        made["speed"] = "plots/speed.png"
+    return made
+
+
+def _sphere_line(bs) -> str:
+    if not isinstance(bs, dict):
+        return "n/a"
+    keep = {k: v for k, v in bs.items() if not isinstance(v, (list, dict)) or k.startswith("ms_per_frame")}
+    return ", ".join(f"{k} = {json.dumps(v) if isinstance(v, dict) else _f(v, 3)}" for k, v in keep.items())
+
+
+# ------------------------------------------------------------------------------ markdown
+def markdown(s: dict, plots: dict) -> str:
+    m = s["machine"]
+    sec = s["sections"]
+    L = [f"# lfplay benchmark report{' (--quick)' if s.get('quick') else ''}", ""]
+    L.append(f"Machine: **{m['cpu']}**, {m['nproc']} cores (nproc), {m.get('mem_gb')} GB; load average at start "
+             f"{m.get('loadavg_at_start')} (other work on the machine slows absolute times; ratios are taken in one run). "
+             f"{m['platform']}; versions {json.dumps(m['versions'])}. Total run time {s.get('total_seconds')} s "
+             f"(per section: {json.dumps(s.get('section_seconds'))}).")
+    L.append("")
+    L.append("All times are medians over repeated runs after a warm-up (Warp CPU, lfplay's default 2-band threaded launch "
+             "unless a row says 1 thread).")
+    L.append("")
+    # headline
+    sp = sec.get("speed") or {}
+    pl = sec.get("plenpy") or {}
+    cc = sec.get("camera_count") or {}
+    dec = ((sec.get("scaling") or {}).get("decode")) or {}
+    view = sp.get("speed_view") or {}
+    modes = view.get("modes") or {}
+    vnr = sp.get("vs_numpy_reference") or {}
+    vd = sp.get("vs_direct_render") or {}
+    rows = [
+        ["speedup_vs_numpy_reference", _f(s.get("speedup_vs_numpy_reference"), 1) + "x", ">= 20x",
+         "; ".join(f"{k}: Warp {_f(v['warp_ms'])} ms vs NumPy {_f(v['numpy_ms'])} ms at {v['size']} (max diff {_f(v['max_abs_diff'], 4)})" for k, v in vnr.items())],
+        ["ratio_to_gather_floor", _f(s.get("ratio_to_gather_floor")) + "x", "<= 2x",
+         f"focus plane {_f(modes.get('plane', {}).get('ms'))} ms vs gather floor {_f(view.get('gather_floor_ms'))} ms at {view.get('size')} "
+         f"({_f(view.get('texels_per_pixel'), 1)} texels/pixel); kernel only (minus {_f(view.get('output_copy_ms'))} ms output copy): {_f(sp.get('ratio_to_gather_floor_kernel_only'))}x"],
+        ["thread_speedup", _f(s.get("thread_speedup")) + "x", f"<= {m['nproc']}x",
+         f"focus plane {_f(modes.get('plane', {}).get('ms_1_thread'))} -> {_f(modes.get('plane', {}).get('ms'))} ms; depth "
+         f"{_f(modes.get('depth', {}).get('ms_1_thread'))} -> {_f(modes.get('depth', {}).get('ms'))} ms ({_f(sp.get('thread_speedup_depth'))}x)"],
+        ["camera_count_cost_ratio", _f(s.get("camera_count_cost_ratio")), "~1 (flat)", str(s.get("camera_count_cost_ratio_source"))],
+        ["speedup_vs_plenpy_refocus", _f(s.get("speedup_vs_plenpy_refocus"), 1) + "x", ">= 50x",
+         (f"plenpy {_f((pl.get('plenpy') or {}).get('ms'))} ms vs lfplay {_f(pl.get('lfplay_ms'))} ms (9x9, 512x512)"
+          if pl.get("plenpy") else str(pl.get("status") or pl.get("error")))],
+        ["speedup_vs_direct_render", _f(s.get("speedup_vs_direct_render"), 0) + "x", "report",
+         f"path tracer {_f(vd.get('direct_ms'))} ms at {vd.get('size')}, {vd.get('spp')} spp (capture quality; "
+         f"{_f(vd.get('direct_ms_reference_spp'))} ms at the references' {vd.get('reference_spp')} spp) vs light field "
+         + ", ".join(f"{k} {_f(v)} ms" for k, v in (vd.get("lightfield_ms") or {}).items()) + " (ratio quoted: depth mode)"],
+        ["decode_realtime_factor", _f(s.get("decode_realtime_factor")) + "x", ">= 1x",
+         f"{s.get('decode_realtime_factor_atlas')} atlas, {dec.get('codec')}"],
+    ]
+    L += ["## Headline figures", "", _table(["figure", "value", "goal", "absolute times beside it"], rows), ""]
+    g = s.get("goals", {})
+    L.append("Goals: " + "; ".join(f"{k} {v['goal']}: {'met' if v['met'] else ('not met' if v['met'] is False else 'n/a')}"
+                                   for k, v in g.items()))
+    L.append("")
+    if s.get("errors"):
+        L += ["**Sections that failed:** " + "; ".join(f"{k}: {v}" for k, v in s["errors"].items()), ""]
+    # control overhead
+    if view:
+        ctrl = view["texture_control_ms"]
+        rc = view.get("ratios_to_control") or {}
+        L += ["## Against the texture-mapped single image (seed 8.2 control)", "",
+              "Seed (UE4, its GPU): control 6.14 ms, focus plane 7.27 ms (1.18x), depth-based 8.38 ms (1.36x).", "",
+              _table(["render", "ms", "x control"],
+                     [["texture-mapped single image (one bilinear fetch/pixel)", _f(ctrl), "1.00"],
+                      ["gather floor (same texels as focus plane, no arithmetic)", _f(view["gather_floor_ms"]), _f(rc.get("gather_floor"))],
+                      ["focus plane", _f(modes["plane"]["ms"]), _f(rc.get("plane"))],
+                      ["depth-based (16 iterations, march)", _f(modes["depth"]["ms"]), _f(rc.get("depth"))]]),
+              "\nRatios are medians of per-round ratios over interleaved rounds (control, floor, plane, depth, then the "
+              f"1-thread runs, {view.get('rounds')} rounds), so load from other work on the machine largely cancels.",
+              f"\nView: reference pose `{view.get('pose')}` at {view['size']}, asset `{sp.get('asset')}` "
+              f"({sp.get('cameras')} cameras, {sp.get('tile')}px tiles, aperture = spacing {_f(sp.get('alpha'), 3)}).", ""]
+        if "speed" in plots:
+            L += [f"![speed]({plots['speed']})", ""]
+    # pareto
+    pr = s.get("pareto", [])
+    if pr:
+        L += ["## Error against run time", "",
+              "PSNR / SSIM: mean over the asset's held-out reference views (rendered directly by the path tracer, or the "
+              "HCI centre view), ms: median per frame at the reference's resolution. `front` = on the scene's Pareto front.", ""]
+        if "pareto" in plots:
+            L += [f"![pareto]({plots['pareto']})", ""]
+        tr = []
+        for r in pr:
+            st = ", ".join(f"{k}={v}" for k, v in r.get("settings", {}).items())
+            tr.append([r["scene"], r["rig"], r["mode"], st, _f(r.get("psnr")), _f(r.get("ssim"), 4), _f(r.get("ms")),
+                       "*" if r.get("front") else "", r.get("error", "")])
+        L += [_table(["scene", "rig", "mode", "settings", "PSNR dB", "SSIM", "ms", "front", "note"], tr), ""]
+    sph = ((sec.get("error_vs_time") or {}).get("sphere")) or {}
+    if sph:
+        L += [f"Sphere rigs: {sph.get('status')}" + (f" ({'; '.join(sph.get('notes', []))})" if sph.get("notes") else ""), ""]
+    h = sec.get("hci") or {}
+    if h:
+        L += [f"HCI rows: {h.get('status', h.get('error'))}" + (f" ({'; '.join(h.get('notes', []))})" if h.get("notes") else ""), ""]
+    # plenpy
+    if pl:
+        L += ["## Refocusing peers: plenpy 0.9.2 `get_refocus`", ""]
+        if pl.get("plenpy"):
+            lp, nv, lv = pl["lfplay_vs_plenpy"], pl["numpy_vs_plenpy"], pl["lfplay_vs_numpy"]
+            L += [_table(["implementation", "ms", "x lfplay time", "max |diff| vs plenpy"],
+                         [["plenpy get_refocus (own venv: " + json.dumps(pl["plenpy"]["versions"]) + ")", _f(pl["plenpy"]["ms"]),
+                           _f(pl["plenpy"]["ms"] / pl["lfplay_ms"], 1), "0"],
+                          ["NumPy shift-and-sum (benchmarks/refocus.py)", _f(pl["numpy_shift_and_sum_ms"]),
+                           _f(pl["numpy_shift_and_sum_ms"] / pl["lfplay_ms"], 1), _f(nv["max_abs_diff_full"], 3)],
+                          ["lfplay focus plane (Warp, 81 cameras, s = 0)", _f(pl["lfplay_ms"]), "1.0",
+                           f"{_f(lp['max_abs_diff_interior'], 3)} interior / {_f(lp['max_abs_diff_full'], 3)} full"]]), ""]
+            L.append(f"HCI antinous, 9x9 views at 512x512, full uniform aperture, refocus disparity {pl['disparity_px']:.4f} px "
+                     f"(median ground-truth disparity; plane at {pl['focus_depth_m']:.4f} m; plenpy slope {pl['plenpy']['slope']:.5f} = "
+                     f"d * 8/9, since plenpy shifts view u by (u-4) * 9/8 * slope). Interior = {lp['border_px']} px border left out: "
+                     f"there plenpy clamps off-image samples to the edge while lfplay drops cameras whose image does not contain the "
+                     f"point. Within 1e-4 on the interior: {_f(lp['within_1e-4_interior'])}. NumPy bridge vs lfplay interior: "
+                     f"{_f(lv['max_abs_diff_interior'], 3)}. Venv: {pl.get('venv')}.")
+        else:
+            L.append(str(pl.get("status") or pl.get("error")))
+        L.append("")
+    # camera count
+    if cc.get("rows"):
+        L += ["## Cost against camera count", "",
+              _table(["grid", "cameras", "focus plane ms", "depth ms"], [[r["grid"], r["cameras"], _f(r["plane_ms"]), _f(r["depth_ms"])] for r in cc["rows"]]),
+              f"\nSynthetic planar rigs (random colour, flat depth), same spacing and aperture ({cc.get('aperture')}), {cc.get('size')} view. "
+              f"2,000 vs 200 cameras: " + ", ".join(f"{k} {_f(v)}x" for k, v in cc.get("planar_2000_vs_200", {}).items())
+              + f". Sphere (benchmarks/bench_sphere.py): {_sphere_line(cc.get('bench_sphere'))}", ""]
+    sc = sec.get("scaling") or {}
+    if sc.get("pixels"):
+        L += ["## Scaling", ""]
+        if "scaling" in plots:
+            L += [f"![scaling]({plots['scaling']})", ""]
+        p0 = sc["pixels"][0]
+        L += [_table(["output", "focus plane ms", "ns/px", "depth ms", "ns/px"],
+                     [[r["size"], _f(r["plane_ms"]), _f(r["plane_ns_per_px"], 0), _f(r["depth_ms"]), _f(r["depth_ns_per_px"], 0)] for r in sc["pixels"]]), ""]
+        L += [_table(["aperture / spacing", "focus plane ms", "depth ms"],
+                     [[r["aperture_x_spacing"], _f(r["plane_ms"]), _f(r["depth_ms"])] for r in sc.get("aperture", [])]), ""]
+        L += [_table(["iterations", "march ms", "march depth err (m)", "bisect ms", "bisect depth err (m)"],
+                     [[r["iterations"], _f(r.get("march_ms")), _f(r.get("march_depth_err_median"), 4), _f(r.get("bisect_ms")),
+                       _f(r.get("bisect_depth_err_median"), 4)] for r in sc.get("iterations", [])]), "", sc.get("iterations_note", ""), ""]
+        if dec.get("rows"):
+            L += [_table(["atlas", "ms/frame", "decode fps", "x sequence fps", "file bytes"],
+                         [[r["atlas"], _f(r["ms_per_frame"]), _f(r["decode_fps"], 1), _f(r["realtime_factor"]), r["bytes"]] for r in dec["rows"]]),
+                  f"\n{dec.get('codec')}; sequence {dec.get('sequence_fps')} fps.", ""]
+    mem = sec.get("memory") or {}
+    if mem.get("rows"):
+        L += ["## Peak memory against sequence length", "",
+              _table(["frames", "peak RSS MB", "RSS after first frame MB", "ms/frame"],
+                     [[r["frames"], _f(r.get("peak_rss_mb"), 1), _f(r.get("after_first_frame_mb"), 1), _f(r.get("ms_per_frame"))] if "error" not in r
+                      else [r["frames"], r["error"], "", ""] for r in mem["rows"]]),
+              f"\nPlayed every frame (depth mode, 128x128) via {mem.get('via')}; {mem.get('asset')}. Peak growth from the "
+              f"shortest to the longest sequence: {_f(mem.get('peak_growth_mb'), 1)} MB.", ""]
+    stb = sec.get("stability") or {}
+    if stb.get("rows"):
+        L += ["## Stability (stiff cases)", "",
+              _table(["case", "finite", "coverage", "max |Warp - NumPy ref|", "pixels > 1e-3", "note"],
+                     [[r["case"], _f(r.get("finite")), _f(r.get("coverage_mean"), 3), _f(r.get("max_abs_diff_vs_reference"), 4),
+                       _f(r.get("frac_pixels_over_1e-3"), 3), r.get("error", "")] for r in stb["rows"]]),
+              f"\nAll Warp outputs finite: **{_f(stb.get('all_finite'))}** ({stb.get('size')} views of `{stb.get('asset')}`; "
+              "the stability tests themselves belong to another engineer).", ""]
+    a = (sec.get("assets") or {}).get("assets", [])
+    if a:
+        L += ["## Assets", "", _table(["scene", "rig", "tile", "spp", "reference spp", "from cache", "capture s"],
+                                     [[x["scene"], x["rig"], x["res"], x["spp"], x["ref_spp"], _f(x["cached"]), _f(x.get("capture_s"))] for x in a]), ""]
+    return "\n".join(L) + "\n"

@@ -1,0 +1,142 @@
+"""Run the lfplay benchmark suite and write ``DIR/summary.json`` and ``DIR/report.md`` (+ plots).
+
+    python benchmarks/run.py [--quick] --out DIR [--cache CACHE] [--only SECTION ...]
+
+Captured assets, imported HCI scenes, encoded test videos and the plenpy venv are kept in
+the cache folder (default ``~/.cache/lfplay-bench``) and reused; every figure in the
+summary is measured in the run that writes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+import traceback
+from pathlib import Path
+
+if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    __package__ = "benchmarks"
+
+from benchmarks import common as C  # noqa: E402
+from benchmarks import report as R  # noqa: E402
+from benchmarks import suite as S  # noqa: E402
+
+SECTIONS = ["assets", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time", "hci"]
+GOALS = {
+    "speedup_vs_plenpy_refocus": (">=", 50.0),
+    "speedup_vs_numpy_reference": (">=", 20.0),
+    "ratio_to_gather_floor": ("<=", 2.0),
+}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="lfplay benchmark suite")
+    ap.add_argument("--quick", action="store_true", help="the small set (under 3 minutes on 2 cores once cached)")
+    ap.add_argument("--out", required=True, help="output folder for summary.json, report.md and plots/")
+    ap.add_argument("--cache", default=os.environ.get("LFPLAY_BENCH_CACHE", str(Path.home() / ".cache" / "lfplay-bench")),
+                    help="folder for captured assets, test videos and the plenpy venv (reused across runs)")
+    ap.add_argument("--only", nargs="*", choices=SECTIONS, help="run only these sections (assets always runs)")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    try:
+        (out / "plots").mkdir(parents=True, exist_ok=True)
+        cache = Path(args.cache)
+        cache.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        print(f"run.py: cannot create output folders: {e}", file=sys.stderr)
+        return 2
+    t_start = time.perf_counter()
+
+    def log(msg):
+        print(f"[{time.perf_counter() - t_start:6.1f}s] {msg}", flush=True)
+
+    ctx = S.Ctx(out=out, cache=cache, quick=args.quick, log=log)
+    summary = {"suite": "lfplay benchmarks", "quick": args.quick, "machine": C.machine_info(), "sections": {},
+               "section_seconds": {}, "errors": {}}
+    wanted = set(args.only or SECTIONS) | {"assets"}
+    funcs = {"assets": S.prepare_assets, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
+             "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
+             "hci": S.hci_rows}
+    import lfplay.render
+
+    lfplay.render.warp()  # initialise Warp quietly before anything is timed
+    for name in SECTIONS:
+        if name not in wanted:
+            continue
+        log(f"section {name}")
+        t0 = time.perf_counter()
+        try:
+            summary["sections"][name] = funcs[name](ctx)
+        except Exception as e:  # noqa: BLE001 - one failing section must not lose the others
+            summary["errors"][name] = f"{type(e).__name__}: {e}"
+            summary["sections"][name] = {"error": summary["errors"][name]}
+            log(f"  FAILED: {e}\n{traceback.format_exc()}")
+        summary["section_seconds"][name] = round(time.perf_counter() - t0, 1)
+        if name == "assets" and not ctx.assets:
+            break
+    summary["total_seconds"] = round(time.perf_counter() - t_start, 1)
+    headline(summary)
+    (out / "summary.json").write_text(json.dumps(_clean(summary), indent=1))
+    plots = R.plots(summary, out / "plots")
+    (out / "report.md").write_text(R.markdown(summary, plots))
+    log(f"wrote {out / 'summary.json'} and {out / 'report.md'} in {summary['total_seconds']} s")
+    return 0
+
+
+def headline(summary: dict) -> None:
+    """Lift the headline figures to the top level of the summary."""
+    sec = summary["sections"]
+
+    def get(section, key):
+        v = sec.get(section, {})
+        return v.get(key) if isinstance(v, dict) else None
+
+    summary["speedup_vs_numpy_reference"] = get("speed", "speedup_vs_numpy_reference")
+    summary["ratio_to_gather_floor"] = get("speed", "ratio_to_gather_floor")
+    summary["thread_speedup"] = get("speed", "thread_speedup")
+    summary["camera_count_cost_ratio"] = get("camera_count", "camera_count_cost_ratio")
+    summary["camera_count_cost_ratio_source"] = get("camera_count", "camera_count_cost_ratio_source")
+    summary["speedup_vs_plenpy_refocus"] = get("plenpy", "speedup_vs_plenpy_refocus")
+    if summary["speedup_vs_plenpy_refocus"] is None and "plenpy" in sec:
+        summary["speedup_vs_plenpy_refocus_status"] = sec["plenpy"].get("status") or sec["plenpy"].get("error")
+    summary["speedup_vs_direct_render"] = get("speed", "speedup_vs_direct_render")
+    dec = (sec.get("scaling") or {}).get("decode") or {}
+    summary["decode_realtime_factor"] = dec.get("decode_realtime_factor")
+    summary["decode_realtime_factor_atlas"] = dec.get("decode_realtime_factor_atlas")
+    rows = list((sec.get("error_vs_time") or {}).get("rows", [])) + list((sec.get("hci") or {}).get("rows", []))
+    for scene in {r["scene"] for r in rows}:
+        front = {id(r) for r in C.pareto_front([r for r in rows if r["scene"] == scene])}
+        for r in rows:
+            if r["scene"] == scene:
+                r["front"] = id(r) in front
+    summary["pareto"] = rows
+    summary["goals"] = {}
+    for key, (op, goal) in GOALS.items():
+        v = summary.get(key)
+        met = None if v is None else (v >= goal if op == ">=" else v <= goal)
+        summary["goals"][key] = {"goal": f"{op} {goal:g}", "value": v, "met": met}
+
+
+def _clean(x):
+    """JSON-safe: NaN/Inf -> None, numpy scalars -> Python."""
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
+        try:
+            x = x.item()
+        except Exception:  # noqa: BLE001
+            pass
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+if __name__ == "__main__":
+    sys.exit(main())

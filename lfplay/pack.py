@@ -1,0 +1,458 @@
+"""Pack a folder of captured views into an asset: ``lfplay pack DIR --out ASSET``.
+
+Two kinds of folder:
+
+- a Blender capture (``rigs/blender_capture.py`` wrote ``DIR/capture.json``): cameras come
+  from the plan the script rendered with (Blender ``matrix_world`` converted once, by
+  ``lfplay.blender_axes``; intrinsics in pixels), colour from the 8-bit sRGB PNGs (or the
+  linear EXR ``Combined`` layer, sRGB-encoded here), z-depth from the EXR ``Depth.Z`` layer
+  (Cycles' 1e10 for sky becomes inf, "nothing there"), and the reference views become the
+  asset's references, so ``lfplay eval ASSET`` scores playback against Cycles' own renders;
+- a plain folder of images named by camera (``cam_RR_CC.png`` for planar rigs,
+  ``cam_NNNN.png`` for spheres), rendered anywhere (the seed's light-field image
+  compilation, seed 7.2), plus ``rig=`` (the rig JSON they were rendered with). One frame
+  per folder: the images directly in ``DIR``, or one sub-folder per frame (sorted by
+  name). Optional depth beside each image: ``NAME_depth.exr``, ``NAME.depth.exr`` or
+  ``NAME.exr`` with a Z / Depth channel. Images of another size than the rig's, with the
+  same aspect, get the rig's intrinsics scaled to them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .asset import AssetWriter
+from .blender_axes import AXES, pose_from_blender
+from .camera import Camera, Intrinsics
+from .errors import Error
+from .imageio_utils import read_image
+from .rig import PlaneSurface, SphereSurface, Rig, load_rig, rig_pose
+
+CAPTURE_FILE = "capture.json"
+CAPTURE_FORMAT = "lfplay.blender-capture"
+SKY_THRESHOLD = 1.0e9  # Cycles writes 1e10 for rays that hit nothing
+IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".exr")
+
+
+@dataclass
+class CaptureFolder:
+    """What a capture folder holds, validated, before any image is decoded.
+
+    Attributes:
+        path: the folder.
+        cameras: capture cameras in atlas order.
+        surface: the parameterisation surface.
+        rig_spec: rig JSON in lfplay world axes (``lfplay.rig.load_rig`` builds the same cameras).
+        frames: per frame, per camera, (colour file, depth file or None).
+        references: (name, camera, colour file, depth file or None).
+        fps: frame rate.
+        color_linear: colour files are linear EXR (sRGB-encoded on packing).
+        scene: the manifest's ``scene`` entry; extra: further manifest entries.
+    """
+
+    path: Path
+    cameras: list[Camera]
+    surface: object
+    rig_spec: dict
+    frames: list[list[tuple[Path, Path | None]]]
+    references: list[tuple[str, Camera, Path, Path | None]] = field(default_factory=list)
+    fps: float = 24.0
+    color_linear: bool = False
+    scene: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+
+# ------------------------------------------------------------------------------ image reading
+def srgb_encode(linear: np.ndarray) -> np.ndarray:
+    """Linear RGB -> sRGB-encoded values in [0, 1] (the piecewise sRGB curve, Blender's "Standard")."""
+    x = np.clip(np.nan_to_num(np.asarray(linear, np.float32), nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055).astype(np.float32)
+
+
+def _exr_channels(path: Path) -> dict:
+    import OpenEXR
+
+    if not path.is_file():
+        raise Error(f"{path}: file not found")
+    try:
+        with OpenEXR.File(str(path)) as f:
+            out = {}
+            for part in f.parts:
+                for k, v in part.channels.items():
+                    out[k] = np.array(v.pixels, dtype=np.float32)
+            return out
+    except Exception as e:  # OpenEXR raises several types for corrupt files
+        raise Error(f"{path}: cannot read EXR ({type(e).__name__}: {e})") from None
+
+
+def read_depth(path: Path) -> np.ndarray:
+    """(H, W) float32 z-depth from an EXR (a ``Z``, ``*.Depth.Z``, ``depth`` or single channel);
+    sky (>= 1e9, Cycles' 1e10), 0, negative and NaN become inf (nothing there)."""
+    ch = _exr_channels(path)
+    names = [k for k in ch if k == "Z" or k.endswith(".Z") or k.lower() in ("depth", "y", "r")]
+    if not names and len(ch) == 1 and next(iter(ch.values())).ndim == 2:
+        names = list(ch)
+    if not names:
+        raise Error(f"{path}: no depth channel (expected Z or *.Depth.Z; channels: {', '.join(ch)})")
+    d = ch[names[0]]
+    if d.ndim != 2:
+        raise Error(f"{path}: depth channel {names[0]!r} has shape {d.shape}, expected (H, W)")
+    d = d.copy()
+    d[~np.isfinite(d) | (d <= 0) | (d >= SKY_THRESHOLD)] = np.inf
+    return d
+
+
+def read_color(path: Path, linear: bool | None = None) -> np.ndarray:
+    """(H, W, 3) float32 sRGB-encoded in [0, 1] from a PNG/JPEG, or from a linear EXR (encoded here)."""
+    if path.suffix.lower() != ".exr":
+        return read_image(path)
+    ch = _exr_channels(path)
+    rgb = None
+    for k, v in ch.items():  # Blender's multilayer "ViewLayer.Combined" (RGBA), or an "RGB"/"RGBA" group
+        if v.ndim == 3 and v.shape[2] in (3, 4) and (k.endswith("Combined") or k in ("RGB", "RGBA", "")):
+            rgb = v[..., :3]
+            break
+    if rgb is None and all(c in ch for c in "RGB"):
+        rgb = np.stack([ch[c] for c in "RGB"], axis=-1)
+    if rgb is None:
+        raise Error(f"{path}: no colour channels (expected RGB or *.Combined; channels: {', '.join(ch)})")
+    return srgb_encode(rgb)
+
+
+# ------------------------------------------------------------------------------ capture folders
+def _get(d, key, types, where):
+    if not isinstance(d, dict) or key not in d:
+        raise Error(f"{where}: missing field {key!r}")
+    v = d[key]
+    if not isinstance(v, types) or isinstance(v, bool):
+        raise Error(f"{where}.{key}: expected {getattr(types, '__name__', types)}, got {type(v).__name__}")
+    return v
+
+
+def _file(root: Path, rel, where: str) -> Path:
+    if not isinstance(rel, str) or not rel or Path(rel).is_absolute() or ".." in Path(rel).parts:
+        raise Error(f"{where}: expected a relative path inside {root}, got {rel!r}")
+    return root / rel
+
+
+def _camera(d: dict, where: str) -> Camera:
+    pose = pose_from_blender(_get(d, "matrix_world", list, where), f"{where}.matrix_world")
+    k = _get(d, "intrinsics", dict, where)
+    try:
+        intr = Intrinsics(k.get("width"), k.get("height"), k.get("fx"), k.get("fy"), k.get("cx"), k.get("cy"))
+    except (Error, TypeError) as e:
+        raise Error(f"{where}.intrinsics: {e}") from None
+    return Camera(pose, intr, str(d.get("name", "")))
+
+
+def surface_from_spec(spec: dict):
+    """The parameterisation surface of a rig JSON in world axes (no camera builder needed)."""
+    kind = spec.get("kind")
+    if kind == "planar":
+        p = rig_pose(spec, "capture.json rig")
+        r = p.rotation
+        return PlaneSurface(p.position.copy(), r[:, 2].copy(), r[:, 0].copy(), r[:, 1].copy())
+    if kind == "sphere":
+        c = np.asarray(spec.get("center", (0.0, 0.0, 0.0)), np.float64)
+        r, facing = spec.get("radius"), spec.get("facing")
+        if c.shape != (3,) or not isinstance(r, (int, float)) or not r > 0 or facing not in ("in", "out"):
+            raise Error("capture.json rig: a sphere needs center [x, y, z], radius > 0 and facing 'in' or 'out'")
+        return SphereSurface(c, float(r), facing)
+    raise Error(f"capture.json rig.kind: expected 'planar' or 'sphere', got {kind!r}")
+
+
+def read_capture(folder) -> CaptureFolder:
+    """Validate a Blender capture folder (plan and files) without decoding images."""
+    root = Path(folder)
+    cj = root / CAPTURE_FILE
+    try:
+        plan = json.loads(cj.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise Error(f"{cj}: not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise Error(f"{cj}: cannot read ({e})") from None
+    except json.JSONDecodeError as e:
+        raise Error(f"{cj}: invalid JSON ({e.msg} at line {e.lineno})") from None
+    where = CAPTURE_FILE
+    if not isinstance(plan, dict) or plan.get("format") != CAPTURE_FORMAT:
+        raise Error(f"{cj}: format is not {CAPTURE_FORMAT!r}")
+    if plan.get("version") != 1:
+        raise Error(f"{where}.version: expected 1, got {plan.get('version')!r}")
+    axes = _get(plan, "axes", dict, where)
+    if axes.get("poses") != "blender_matrix_world" or axes.get("lfplay_from_blender") != AXES["lfplay_from_blender"]:
+        raise Error(f"{where}.axes: expected Blender matrix_world poses with lfplay_from_blender "
+                    f"{AXES['lfplay_from_blender']}, got {axes!r}")
+    frames = _get(plan, "frames", list, where)
+    if not frames:
+        raise Error(f"{where}.frames: expected at least one frame")
+    cams_json = _get(plan, "cameras", list, where)
+    if not cams_json:
+        raise Error(f"{where}.cameras: expected at least one camera")
+    cameras, per_cam = [], []
+    for i, c in enumerate(cams_json):
+        w = f"{where}.cameras[{i}]"
+        cameras.append(_camera(c, w))
+        fl = _get(c, "frames", list, w)
+        if len(fl) != len(frames):
+            raise Error(f"{w}.frames: expected {len(frames)} entries (one per frame), got {len(fl)}")
+        per_cam.append([(_file(root, _get(e, "color", str, f"{w}.frames[{j}]"), f"{w}.frames[{j}].color"),
+                         _file(root, _get(e, "depth", str, f"{w}.frames[{j}]"), f"{w}.frames[{j}].depth"))
+                        for j, e in enumerate(fl)])
+    k0 = cameras[0].intrinsics
+    for i, cam in enumerate(cameras):
+        if (cam.intrinsics.width, cam.intrinsics.height) != (k0.width, k0.height):
+            raise Error(f"{where}.cameras[{i}]: size {cam.intrinsics.width}x{cam.intrinsics.height} differs from the first camera's")
+    refs = []
+    for i, r in enumerate(plan.get("references") or []):
+        w = f"{where}.references[{i}]"
+        refs.append((str(_get(r, "name", str, w)), _camera(r, w), _file(root, _get(r, "color", str, w), f"{w}.color"),
+                     _file(root, _get(r, "depth", str, w), f"{w}.depth")))
+    wanted = [p for pc in per_cam for pair in pc for p in pair] + [p for r in refs for p in r[2:]]
+    missing = sorted({str(p.relative_to(root)) for p in wanted if not (p.is_file() and p.stat().st_size > 0)})
+    if missing:
+        raise Error(f"{root}: capture incomplete, {len(missing)} of {len(set(wanted))} files missing "
+                    f"({', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}); rerun the Blender command to resume")
+    spec = _get(plan, "rig", dict, where)
+    surface = surface_from_spec(spec)
+    fps = plan.get("fps", 24.0)
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
+        raise Error(f"{where}.fps: expected a positive frame rate, got {fps!r}")
+    color = plan.get("color") if isinstance(plan.get("color"), dict) else {}
+    blend = str(plan.get("blend_file") or "")
+    scene = {"name": Path(blend).stem or str(plan.get("scene", "blender")), "source": "blender", "renderer": "cycles",
+             "blender": plan.get("blender"), "spp": plan.get("samples"), "file": blend}
+    extra = {
+        "axes": {**AXES, "poses": "converted from Blender matrix_world by lfplay.blender_axes"},
+        "capture": {"tool": "rigs/blender_capture.py", "blender_frames": frames, "anchor": plan.get("anchor"),
+                    "samples": plan.get("samples"), "seed": plan.get("seed"), "rig_relative": plan.get("rig_relative")},
+    }
+    frame_files = [[per_cam[c][f] for c in range(len(cameras))] for f in range(len(frames))]
+    return CaptureFolder(root, cameras, surface, spec, frame_files, refs, float(fps),
+                         color.get("format") == "exr", scene, extra)
+
+
+# ------------------------------------------------------------------------------ plain folders
+def _find(folder: Path, name: str, exts) -> Path | None:
+    for ext in exts:
+        p = folder / f"{name}{ext}"
+        if p.is_file():
+            return p
+    return None
+
+
+def _frame_of(folder: Path, rig: Rig) -> list[tuple[Path, Path | None]] | None:
+    """(colour, depth) per camera of one frame folder; None when no camera image is there."""
+    found, missing = [], []
+    for cam in rig.cameras:
+        c = _find(folder, cam.name, IMAGE_EXTS)
+        if c is None:
+            missing.append(cam.name)
+            found.append(None)
+            continue
+        d = _find(folder, cam.name, ("_depth.exr", ".depth.exr"))
+        if d is None and c.suffix.lower() != ".exr" and (folder / f"{cam.name}.exr").is_file():
+            d = folder / f"{cam.name}.exr"
+        found.append((c, d))
+    if len(missing) == len(rig.cameras):
+        return None
+    if missing:
+        raise Error(f"{folder}: no image for {len(missing)} of {len(rig.cameras)} cameras "
+                    f"({', '.join(missing[:4])}{', ...' if len(missing) > 4 else ''}); expected NAME.png (or .jpg/.exr)")
+    return found
+
+
+def read_plain(folder, rig) -> CaptureFolder:
+    """A folder of images named by camera plus the rig they were rendered with."""
+    root = Path(folder)
+    try:
+        import lfplay.sphere  # noqa: F401  (registers the sphere rig builder)
+    except ImportError:
+        pass
+    r = load_rig(rig)
+    frames = []
+    one = _frame_of(root, r)
+    if one is not None:
+        frames.append(one)
+    else:
+        for sub in sorted(p for p in root.iterdir() if p.is_dir()):
+            f = _frame_of(sub, r)
+            if f is not None:
+                frames.append(f)
+    if not frames:
+        names = ", ".join(c.name for c in r.cameras[:3])
+        raise Error(f"{root}: no camera images found (expected {names}, ... with .png/.jpg/.exr, "
+                    f"in the folder or in one sub-folder per frame)")
+    has_depth = {d is not None for fr in frames for _, d in fr}
+    if len(has_depth) > 1:
+        raise Error(f"{root}: some cameras have depth files and some do not; give depth for every image or none")
+    # image size: the rig's, or the same aspect (intrinsics scaled)
+    first = frames[0][0][0]
+    img = read_color(first)
+    h, w = img.shape[:2]
+    k = r.cameras[0].intrinsics
+    cams = list(r.cameras)
+    if (w, h) != (k.width, k.height):
+        if abs(w / h - k.width / k.height) > 0.01 * k.width / k.height:
+            raise Error(f"{first}: size {w}x{h} does not match the rig's {k.width}x{k.height} (nor its aspect)")
+        cams = [Camera(c.pose, c.intrinsics.scaled(w, h), c.name) for c in r.cameras]
+    scene = {"name": root.name, "source": "images", "folder": str(root)}
+    return CaptureFolder(root, cams, r.surface, r.spec, frames, [], 24.0, False, scene, {})
+
+
+# ------------------------------------------------------------------------------ packing
+def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf: int | None = None,
+                pix_fmt: str | None = None, color_encoding: str | None = None, depth_encoding: str = "exr",
+                fps: float | None = None, progress: bool = False) -> Path:
+    """Turn a capture folder (or a plain image folder plus ``rig``) into an asset at ``out``.
+
+    Args:
+        images_dir: a Blender capture folder (with capture.json) or a folder of images named by camera.
+        rig: for plain folders, the rig JSON dict / file / preset name the images were rendered with.
+        out: the asset folder to write (atomically replaced).
+        codec: None for PNG/EXR atlases, or a video codec ("h264", "h265", "av1", "ffv1") for
+            the colour stream (with ``crf`` and ``pix_fmt``), written by ``lfplay.video``.
+        color_encoding: "png" (default) or "exr" atlases when ``codec`` is None.
+        depth_encoding: "exr" (float, exact) or "ffv1" (16-bit inverse-depth video).
+        fps: frame rate override (default: the capture's, 24 for plain folders).
+
+    Returns:
+        The asset path.
+    """
+    if out is None:
+        raise Error("pack: an output folder (--out) is required")
+    src = Path(images_dir)
+    if not src.is_dir():
+        raise Error(f"{src}: not a folder")
+    if (src / CAPTURE_FILE).is_file():
+        if rig is not None:
+            raise Error(f"{src}: holds {CAPTURE_FILE}, which fixes the cameras; --rig is for plain image folders")
+        cap = read_capture(src)
+    else:
+        if rig is None:
+            raise Error(f"{src}: no {CAPTURE_FILE} here; for a plain image folder give the rig it was rendered with (--rig)")
+        cap = read_plain(src, rig)
+    out = Path(out)
+    if out.resolve() == src.resolve() or src.resolve() in out.resolve().parents:
+        raise Error(f"--out {out}: must not be inside the capture folder {src}")
+    if codec is not None:
+        enc = "video"
+    else:
+        enc = color_encoding or "png"
+        if enc not in ("png", "exr"):
+            raise Error(f"color encoding: expected 'png' or 'exr', got {enc!r}")
+    if fps is not None and not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise Error(f"fps: expected a positive frame rate, got {fps!r}")
+    k = cap.cameras[0].intrinsics
+    n = len(cap.cameras)
+    bar = _progress(len(cap.frames) * n + len(cap.references), progress)
+    kw = {"codec": codec, "crf": crf, "pix_fmt": pix_fmt} if codec is not None else {}
+    try:
+        with AssetWriter(out, cap.cameras, cap.surface, rig_spec=cap.rig_spec, fps=fps or cap.fps, color_encoding=enc,
+                         scene=cap.scene, depth_encoding=depth_encoding, **kw) as w:
+            has_depth = cap.frames[0][0][1] is not None
+            for frame in cap.frames:
+                colour = np.empty((n, k.height, k.width, 3), np.float32)
+                depth = np.empty((n, k.height, k.width), np.float32) if has_depth else None
+                for i, (cp, dp) in enumerate(frame):
+                    colour[i] = _sized(read_color(cp), k, cp)
+                    if has_depth:
+                        depth[i] = _sized(read_depth(dp), k, dp)
+                    bar.update(1)
+                w.add_frame(colour, depth)
+            for name, cam, cp, dp in cap.references:
+                ki = cam.intrinsics
+                w.add_reference(name, cam, _sized(read_color(cp), ki, cp), _sized(read_depth(dp), ki, dp) if dp else None)
+                bar.update(1)
+            w.extra.update(cap.extra)
+            w.extra["packed_from"] = str(src)
+            w.extra["rig_check"] = rig_check(cap)
+    finally:
+        bar.close()
+    return out
+
+
+def _sized(img: np.ndarray, k: Intrinsics, path: Path) -> np.ndarray:
+    if img.shape[:2] != (k.height, k.width):
+        raise Error(f"{path}: size {img.shape[1]}x{img.shape[0]}, expected {k.width}x{k.height}")
+    return img
+
+
+def rig_check(cap: CaptureFolder) -> dict:
+    """How far the capture's cameras are from lfplay's own builder of the same rig JSON."""
+    try:
+        import lfplay.sphere  # noqa: F401
+    except ImportError:
+        pass
+    try:
+        r = load_rig(cap.rig_spec)
+    except Error as e:
+        return {"builder": "unavailable", "reason": str(e)}
+    if [c.name for c in r.cameras] != [c.name for c in cap.cameras]:
+        return {"builder": "lfplay", "match": False, "reason": "camera names differ"}
+    dp = max(float(np.linalg.norm(a.pose.position - b.pose.position)) for a, b in zip(r.cameras, cap.cameras))
+    dr = max(float(np.abs(a.pose.rotation - b.pose.rotation).max()) for a, b in zip(r.cameras, cap.cameras))
+    dk = max(float(np.abs(a.intrinsics.vector() - b.intrinsics.vector()).max()) for a, b in zip(r.cameras, cap.cameras))
+    return {"builder": "lfplay", "match": bool(dp < 1e-4 * max(1.0, r.spacing) and dr < 1e-4 and dk < 1e-3),
+            "max_position_error": dp, "max_rotation_error": dr, "max_intrinsics_error_px": dk}
+
+
+class _NoBar:
+    def update(self, n=1):
+        pass
+
+    def close(self):
+        pass
+
+
+def _progress(total: int, enabled: bool):
+    if not enabled:
+        return _NoBar()
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return _NoBar()
+    return tqdm(total=total, desc="pack", unit="view", leave=False, dynamic_ncols=True)
+
+
+# ------------------------------------------------------------------------------ CLI
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The arguments of ``lfplay pack`` (for the CLI's sub-parser)."""
+    ap.add_argument("folder", help="a Blender capture folder (capture.json) or a folder of images named by camera")
+    ap.add_argument("--out", required=True, help="asset folder to write")
+    ap.add_argument("--rig", default=None, help="rig JSON or preset the images were rendered with (plain folders only)")
+    ap.add_argument("--codec", default=None, help="video codec for colour: h264, h265, av1, ffv1 (default: PNG atlases)")
+    ap.add_argument("--crf", type=int, default=None, help="video quality (codec default when omitted)")
+    ap.add_argument("--pix-fmt", default=None, help="yuv420p or yuv444p")
+    ap.add_argument("--color-encoding", choices=("png", "exr"), default=None, help="atlas files without --codec")
+    ap.add_argument("--depth-encoding", choices=("exr", "ffv1"), default="exr", help="float EXR (default) or 16-bit FFV1 video")
+    ap.add_argument("--fps", type=float, default=None, help="frame rate (default: the capture's)")
+
+
+def run(args) -> int:
+    """Run ``lfplay pack`` from parsed arguments; bad input: one line on stderr, status 2."""
+    try:
+        out = pack_folder(args.folder, args.rig, args.out, codec=args.codec, crf=args.crf, pix_fmt=args.pix_fmt,
+                          color_encoding=args.color_encoding, depth_encoding=args.depth_encoding, fps=args.fps,
+                          progress=sys.stderr.isatty())
+    except Error as e:
+        print(f"lfplay pack: error: {e}", file=sys.stderr)
+        return 2
+    print(f"packed {args.folder} -> {out}")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="lfplay pack", description="Pack a capture folder into an lfplay asset.")
+    add_arguments(ap)
+    return run(ap.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
