@@ -18,6 +18,9 @@ from .common import (
     ray_plane,
 )
 
+# forward passes only: no adjoint code to compile (planar: 10 s instead of 17 s here)
+wp.set_module_options({"enable_backward": False})
+
 
 @wp.struct
 class View:

@@ -26,6 +26,9 @@ from .common import (
     ray_sphere,
 )
 
+# forward passes only: no adjoint code to compile (planar: 10 s instead of 17 s here)
+wp.set_module_options({"enable_backward": False})
+
 QUARTER_PI_INV = wp.constant(1.2732395447351628)  # 4 / pi
 
 

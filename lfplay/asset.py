@@ -204,7 +204,8 @@ class Asset:
         """(H', W', 3) uint8 decoded video atlas -> (C, H, W, 3) float32 tiles."""
         w, h = self.tile
         tiles = unpack_atlas(atlas, len(self.cameras), self.columns, h, w, str(self.color_files[0]))
-        return tiles.astype(np.float32) / 255.0  # as read_image does for PNG atlases: bit-identical for FFV1
+        # one pass, and the same values as read_image gives a PNG atlas (bit-identical for FFV1)
+        return np.divide(tiles, np.float32(255.0), dtype=np.float32)
 
     def depth_from_codes(self, codes: np.ndarray) -> np.ndarray:
         """(H', W') uint16 decoded depth codes -> (C, H, W) float32 z-depth tiles (inf: no surface)."""

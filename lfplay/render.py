@@ -25,7 +25,8 @@ def warp():
     if _WP is None:
         import warp as wp
 
-        wp.config.quiet = True
+        import lfplay.kernels  # noqa: F401  (sets Warp's log level before init)
+
         wp.init()
         _WP = wp
     return _WP
