@@ -88,7 +88,8 @@ def reference_poses(rig: Rig, target_distance: float) -> list[tuple[str, Pose]]:
 
 def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = None, references: bool = True,
             seed: int = 0, color_encoding: str = "png", progress: bool = True, threads: int | None = None,
-            reference_spp: int | None = None) -> Path:
+            reference_spp: int | None = None, codec: str | None = None, crf: int | None = None,
+            pix_fmt: str | None = None) -> Path:
     """Render ``scene`` through ``rig`` into the asset folder ``out``.
 
     Args:
@@ -99,6 +100,9 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
         frames: how many frames to capture (default: all of the scene's).
         references: also render reference views directly at held-out poses.
         reference_spp: samples per pixel for the references (default: ``spp``).
+        codec: pack the frames as video ("h264", "h265", "av1", "ffv1") with depth in 16-bit
+            FFV1 (quantised in inverse depth), instead of PNG/EXR atlases; crf, pix_fmt: its
+            quality and pixel format.
 
     Returns:
         The asset path.
@@ -120,8 +124,12 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
     k0 = r.cameras[0].intrinsics
     scene_info = {"name": sc.name, "source": "builtin", "spp": spp, "description": sc.description}
     try:
-        with AssetWriter(out, r.cameras, r.surface, rig_spec=r.spec, fps=sc.fps, color_encoding=color_encoding,
-                         scene=scene_info) as w:
+        video = {}
+        if codec is not None:
+            video = dict(color_encoding="video", codec=codec, crf=crf, pix_fmt=pix_fmt, depth_encoding="ffv1")
+        else:
+            video = dict(color_encoding=color_encoding)
+        with AssetWriter(out, r.cameras, r.surface, rig_spec=r.spec, fps=sc.fps, scene=scene_info, **video) as w:
             for f in range(n):
                 colour = np.empty((len(r.cameras), k0.height, k0.width, 3), np.float32)
                 depth = np.empty((len(r.cameras), k0.height, k0.width), np.float32)

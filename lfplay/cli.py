@@ -146,7 +146,7 @@ def cmd_capture(a) -> int:
     _positive("--frames", a.frames, True)
     _positive("--spp", a.spp, True)
     t0 = time.perf_counter()
-    _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames)
+    _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf)
     print(f"captured {a.scene} to {a.out} in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -353,6 +353,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", required=True, help="asset folder to write")
     sp.add_argument("--frames", type=int, default=None, help="frames to capture (default: all of the scene's)")
     sp.add_argument("--spp", type=int, default=64, help="path-tracer samples per pixel")
+    sp.add_argument("--codec", default=None, choices=["h264", "h265", "av1", "ffv1"],
+                    help="pack frames as video (depth as 16-bit FFV1) instead of PNG/EXR atlases")
+    sp.add_argument("--crf", type=int, default=None, help="video quality (codec default when omitted)")
 
     sp = add("pack", "pack images rendered elsewhere (one per camera and frame) into an asset", cmd_pack)
     sp.add_argument("images", help="folder of images")

@@ -1,9 +1,12 @@
-"""``lfplay demo``: build a small scene, capture it, play it back along a camera path.
+"""``lfplay demo``: build small scenes, capture them, play them back along a camera path.
 
-It captures the default built-in scene through its suggested rig with the Warp path
-tracer, prints the error against direct renders beside the run time for every focus
-mode, and renders a short camera path through poses that no camera had into an MP4.
-Run again, it reuses the asset it already built.
+1. Captures the default static scene (``occlusion``) through its suggested 5x5 rig with the
+   Warp path tracer and prints the error against direct renders at held-out poses beside
+   the run time, for every focus mode.
+2. Captures 24 frames of the ``animated`` scene through a 3x3 rig, packed as H.264 video
+   (depth in 16-bit FFV1), and plays a camera path through time into ``demo.mp4``.
+
+Run again, it reuses the assets it already built.
 """
 
 from __future__ import annotations
@@ -15,10 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from .asset import MANIFEST
-from .errors import Error
 from .pose import Pose
 
 DEFAULT_SCENE = "occlusion"
+ANIMATED_SCENE = "animated"
 
 
 def demo_path(player, n: int) -> list[Pose]:
@@ -31,59 +34,10 @@ def demo_path(player, n: int) -> list[Pose]:
     poses = []
     for i in range(n):
         a = 2 * np.pi * i / n
-        p = s.origin + s.u_axis * (0.8 * ext * np.cos(a)) + s.v_axis * (0.5 * ext * np.sin(2 * a)) + s.normal * (0.1 * player.focus_distance * np.sin(a))
+        p = (s.origin + s.u_axis * (0.8 * ext * np.cos(a)) + s.v_axis * (0.5 * ext * np.sin(2 * a))
+             + s.normal * (0.1 * player.focus_distance * np.sin(a)))
         poses.append(Pose.look_at(p, target, s.v_axis))
     return poses
-
-
-def _stamp(scene: str, spp: int, rig) -> dict:
-    return {"scene": scene, "spp": spp, "rig": rig}
-
-
-def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: int = 48, size: int = 256,
-        progress: bool = True, echo=print) -> dict:
-    """Run the demo into folder ``out``; returns the evaluation result plus playback timings."""
-    from . import open as open_asset
-    from .capture import capture
-    from .evaluate import evaluate, format_table
-    from . import scenes
-    from .video_out import open_output
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    asset = out / f"{scene}.lf"
-    sc = scenes.get(scene)
-    stamp = _stamp(scene, spp, sc.suggested_rig)
-    stamp_file = out / f"{scene}.stamp.json"
-    reuse = (asset / MANIFEST).is_file() and stamp_file.is_file() and _read_json(stamp_file) == stamp
-    if reuse:
-        echo(f"reusing {asset}")
-    else:
-        t0 = time.perf_counter()
-        rig = sc.suggested_rig
-        echo(f"capturing {scene!r} through a {rig.get('nx', '?')}x{rig.get('ny', '?')} rig at {spp} spp ...")
-        capture(scene, out=asset, spp=spp, progress=progress)
-        stamp_file.write_text(json.dumps(stamp))
-        echo(f"captured in {time.perf_counter() - t0:.1f} s -> {asset}")
-    player = open_asset(asset)
-    result = evaluate(player, focus="all", save=out / "eval")
-    echo("error against direct path-traced renders at held-out poses:")
-    echo(format_table(result))
-    # playback along a camera path
-    poses = demo_path(player, frames)
-    player.render(poses[0], size, size, 40.0, focus="depth")  # warm-up: kernels load outside the timing
-    times = []
-    video = out / "demo.mp4"
-    with open_output(video, fps=24) as writer:
-        for p in poses:
-            f = player.render(p, size, size, 40.0, focus="depth")
-            writer.write(f.rgb)
-            times.append(f.ms)
-    ms = float(np.median(times))
-    echo(f"played {frames} frames at {size}x{size} along a camera path: {ms:.2f} ms per frame (median) -> {video}")
-    result["playback_ms_median"] = ms
-    result["video"] = str(video)
-    return result
 
 
 def _read_json(p: Path):
@@ -91,3 +45,73 @@ def _read_json(p: Path):
         return json.loads(p.read_text())
     except (OSError, ValueError):
         return None
+
+
+def _ensure(asset: Path, stamp: dict, build, echo) -> None:
+    """Build ``asset`` unless it exists with the same settings (kept in a stamp file beside it)."""
+    stamp_file = asset.with_name(asset.name + ".stamp.json")
+    if (asset / MANIFEST).is_file() and _read_json(stamp_file) == stamp:
+        echo(f"reusing {asset}")
+        return
+    t0 = time.perf_counter()
+    build()
+    stamp_file.write_text(json.dumps(stamp))
+    echo(f"  done in {time.perf_counter() - t0:.1f} s -> {asset}")
+
+
+def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: int = 48, size: int = 256,
+        anim_frames: int = 24, progress: bool = True, echo=print) -> dict:
+    """Run the demo into folder ``out``; returns the evaluation result plus playback timings."""
+    from . import open as open_asset
+    from . import scenes
+    from .capture import capture
+    from .evaluate import evaluate, format_table
+    from .video_out import open_output
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    # 1. static scene: quality against direct renders
+    sc = scenes.get(scene)
+    static = out / f"{scene}.lf"
+    rig = sc.suggested_rig
+
+    def build_static():
+        echo(f"capturing {scene!r} through a {rig.get('nx', '?')}x{rig.get('ny', '?')} rig at {spp} spp ...")
+        capture(scene, rig, static, spp=spp, progress=progress)
+
+    _ensure(static, {"scene": scene, "spp": spp, "rig": rig}, build_static, echo)
+    player = open_asset(static)
+    result = evaluate(player, focus="all", save=out / "eval")
+    echo("error against direct path-traced renders at held-out poses:")
+    echo(format_table(result))
+
+    # 2. animated scene: packed as video, played through time along a camera path
+    anim = out / f"{ANIMATED_SCENE}.lf"
+    arig = dict(scenes.get(ANIMATED_SCENE).suggested_rig, nx=3, ny=3, spacing=[0.15, 0.15], resolution=[96, 96])
+    aspp = max(1, spp // 3)
+
+    def build_anim():
+        echo(f"capturing {anim_frames} frames of {ANIMATED_SCENE!r} through a 3x3 rig at {aspp} spp, packed as H.264 ...")
+        capture(ANIMATED_SCENE, arig, anim, spp=aspp, frames=anim_frames, references=False, progress=progress,
+                codec="h264", crf=18, pix_fmt="yuv444p")
+
+    _ensure(anim, {"scene": ANIMATED_SCENE, "spp": aspp, "rig": arig, "frames": anim_frames, "codec": "h264"},
+            build_anim, echo)
+    ap = open_asset(anim)
+    poses = demo_path(ap, frames)
+    ap.render(poses[0], size, size, 34.0, focus="depth", t=0.0)  # warm-up: kernels load outside the timing
+    times = []
+    video = out / "demo.mp4"
+    with open_output(video, fps=ap.fps) as writer:
+        for i, p in enumerate(poses):
+            f = ap.render(p, size, size, 34.0, focus="depth", t=i / ap.fps)
+            writer.write(f.rgb)
+            times.append(f.ms)
+    ap.close()
+    ms = float(np.median(times))
+    echo(f"played {frames} frames of a {ap.frames}-frame animated light field at {size}x{size} along a camera path "
+         f"(looping): {ms:.1f} ms per frame (median, with video decode) -> {video}")
+    result["playback_ms_median"] = ms
+    result["video"] = str(video)
+    return result
