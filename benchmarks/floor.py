@@ -20,7 +20,7 @@ import numpy as np
 import warp as wp
 
 from lfplay.kernels.common import FAR_DEPTH, aperture_weight, fetch_bilinear, in_image, pixel_ray, project, ray_plane
-from lfplay.kernels.planar import PlanarRig, View, aperture_min_dist, cell_of, nearest_seeing_camera
+from lfplay.kernels.planar import PlanarRig, View, cell_of, nearest_seeing_camera
 from lfplay.parallel import run_bands
 
 
@@ -64,25 +64,23 @@ def record_texels(
     a = wp.dot(x, rig.u_axis)
     b = wp.dot(x, rig.v_axis)
     p = o + d * t_f
-    dmin = aperture_min_dist(rig, a, b, alpha)
-    if dmin < alpha:
-        i0 = cell_of(rig, a - alpha, rig.grid_origin[0], rig.gnx)
-        i1 = cell_of(rig, a + alpha, rig.grid_origin[0], rig.gnx)
-        j0 = cell_of(rig, b - alpha, rig.grid_origin[1], rig.gny)
-        j1 = cell_of(rig, b + alpha, rig.grid_origin[1], rig.gny)
-        for gj in range(j0, j1 + 1):
-            for gi in range(i0, i1 + 1):
-                cidx = gj * rig.gnx + gi
-                for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
-                    c = rig.cell_items[e]
-                    dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
-                    if dd < alpha:
-                        wt = aperture_weight(dd, dmin, alpha, s)
-                        uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
-                        if wt > 0.0 and in_image(uvz, w, h) and n < maxk:
-                            for q in range(4):
-                                texels[i, j, n * 4 + q] = texel_flat(c, uvz[0], uvz[1], h, w, q)
-                            n += 1
+    i0 = cell_of(rig, a - alpha, rig.grid_origin[0], rig.gnx)
+    i1 = cell_of(rig, a + alpha, rig.grid_origin[0], rig.gnx)
+    j0 = cell_of(rig, b - alpha, rig.grid_origin[1], rig.gny)
+    j1 = cell_of(rig, b + alpha, rig.grid_origin[1], rig.gny)
+    for gj in range(j0, j1 + 1):
+        for gi in range(i0, i1 + 1):
+            cidx = gj * rig.gnx + gi
+            for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
+                c = rig.cell_items[e]
+                dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
+                if dd < alpha:
+                    wt = aperture_weight(dd, 0.0, alpha, s)
+                    uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
+                    if wt > 0.0 and in_image(uvz, w, h) and n < maxk:
+                        for q in range(4):
+                            texels[i, j, n * 4 + q] = texel_flat(c, uvz[0], uvz[1], h, w, q)
+                        n += 1
     if n == 0:
         c = nearest_seeing_camera(rig, a, b, p, w, h)
         if c >= 0:

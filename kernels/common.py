@@ -87,6 +87,14 @@ def aperture_weight(dist: float, dmin: float, alpha: float, s: float) -> float:
         return 1.0
     if r <= 0.0:
         return 0.0
+    # the common exponents without exp/log
+    if s == 1.0:
+        return r
+    if s == 2.0:
+        return r * r
+    if s == 4.0:
+        r2 = r * r
+        return r2 * r2
     return wp.exp(s * wp.log(r))
 
 

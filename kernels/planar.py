@@ -130,24 +130,6 @@ def nearest_seeing_camera(rig: PlanarRig, a: float, b: float, p: wp.vec3, w: int
 
 
 @wp.func
-def aperture_min_dist(rig: PlanarRig, a: float, b: float, alpha: float) -> float:
-    """Distance to the nearest camera inside the aperture disc (>= alpha when none)."""
-    i0 = cell_of(rig, a - alpha, rig.grid_origin[0], rig.gnx)
-    i1 = cell_of(rig, a + alpha, rig.grid_origin[0], rig.gnx)
-    j0 = cell_of(rig, b - alpha, rig.grid_origin[1], rig.gny)
-    j1 = cell_of(rig, b + alpha, rig.grid_origin[1], rig.gny)
-    dmin = float(alpha)
-    for gj in range(j0, j1 + 1):
-        for gi in range(i0, i1 + 1):
-            cidx = gj * rig.gnx + gi
-            for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
-                c = rig.cell_items[e]
-                dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
-                dmin = wp.min(dmin, dd)
-    return dmin
-
-
-@wp.func
 def visible(
     dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3, tol: float
 ) -> bool:
@@ -178,17 +160,26 @@ def _make_blend(occlusion: bool):
         """
         h = colour.shape[1]
         w = colour.shape[2]
-        dmin = aperture_min_dist(rig, a, b, alpha)
         acc = wp.vec3(0.0)
         wsum = float(0.0)
         wall = float(0.0)
         acc_o = wp.vec3(0.0)  # occluded but in image: used only when nobody sees p
         wsum_o = float(0.0)
-        if dmin < alpha:
-            i0 = cell_of(rig, a - alpha, rig.grid_origin[0], rig.gnx)
-            i1 = cell_of(rig, a + alpha, rig.grid_origin[0], rig.gnx)
-            j0 = cell_of(rig, b - alpha, rig.grid_origin[1], rig.gny)
-            j1 = cell_of(rig, b + alpha, rig.grid_origin[1], rig.gny)
+        i0 = cell_of(rig, a - alpha, rig.grid_origin[0], rig.gnx)
+        i1 = cell_of(rig, a + alpha, rig.grid_origin[0], rig.gnx)
+        j0 = cell_of(rig, b - alpha, rig.grid_origin[1], rig.gny)
+        j1 = cell_of(rig, b + alpha, rig.grid_origin[1], rig.gny)
+        # One pass with weights normalised by alpha (the ratio is unchanged); only when every
+        # weight underflows (huge exponents) a second pass normalises by the nearest camera.
+        norm_d = float(0.0)
+        passes = int(0)
+        while passes < 2:
+            acc = wp.vec3(0.0)
+            wsum = float(0.0)
+            wall = float(0.0)
+            acc_o = wp.vec3(0.0)
+            wsum_o = float(0.0)
+            dmin = float(alpha)
             for gj in range(j0, j1 + 1):
                 for gi in range(i0, i1 + 1):
                     cidx = gj * rig.gnx + gi
@@ -196,20 +187,27 @@ def _make_blend(occlusion: bool):
                         c = rig.cell_items[e]
                         dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
                         if dd < alpha:
-                            wt = aperture_weight(dd, dmin, alpha, s)
+                            dmin = wp.min(dmin, dd)
+                            wt = aperture_weight(dd, norm_d, alpha, s)
                             wall += wt
-                            uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
-                            if wt > 0.0 and in_image(uvz, w, h):
-                                col = fetch_bilinear(colour, c, uvz[0], uvz[1])
-                                seen = True
-                                if wp.static(occlusion):
-                                    seen = visible(dep, c, uvz, tol)
-                                if seen:
-                                    acc += col * wt
-                                    wsum += wt
-                                else:
-                                    acc_o += col * wt
-                                    wsum_o += wt
+                            if wt > 0.0:
+                                uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
+                                if in_image(uvz, w, h):
+                                    col = fetch_bilinear(colour, c, uvz[0], uvz[1])
+                                    seen = True
+                                    if wp.static(occlusion):
+                                        seen = visible(dep, c, uvz, tol)
+                                    if seen:
+                                        acc += col * wt
+                                        wsum += wt
+                                    else:
+                                        acc_o += col * wt
+                                        wsum_o += wt
+            passes += 1
+            if passes == 1 and dmin < alpha and wall < 1.0e-30:
+                norm_d = dmin
+            else:
+                passes = 2
         if wsum > 0.0:
             rgb = acc / wsum
             return wp.vec4(rgb[0], rgb[1], rgb[2], wp.clamp(wsum / wall, 0.0, 1.0))
