@@ -392,8 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--fps", type=float, default=None, help="output frame rate (default: the asset's)")
     sp.add_argument("--fov", type=float, default=None, help="vertical field of view in degrees (default: the rig's)")
     sp.add_argument("--focus", default="depth", help="'depth', 'plane' or a focus distance from the rig")
-    sp.add_argument("--aperture", type=float, default=None, help="aperture radius (default: the camera spacing)")
-    sp.add_argument("--exponent", type=float, default=1.0, help="aperture weight exponent")
+    sp.add_argument("--aperture", type=float, default=None,
+                    help="aperture radius in world units (default: 1.5 x the rig's camera spacing)")
+    sp.add_argument("--exponent", type=float, default=4.0, help="aperture weight exponent s of (alpha - |x - c|)^s")
     sp.add_argument("--iterations", type=int, default=16, help="depth-search iterations")
     sp.add_argument("--stereo", action="store_true", help="render both eyes side by side")
     sp.add_argument("--ipd", type=float, default=0.063, help="interpupillary distance for --stereo")
