@@ -451,3 +451,113 @@ def _make_render_depth(occlusion: bool, proxy: bool):
 render_depth = {
     (occ, proxy): _make_render_depth(occ, proxy) for occ in (False, True) for proxy in (False, True)
 }
+
+
+# ----------------------------------------------------------------------------------------
+# Refocus fast path (seed 7.4's "ratios" simplification taken to its end): when the viewer
+# sits on the rig plane with the cameras' own orientation and intrinsics, and every camera
+# is parallel to the plane, each camera's image is only shifted by a constant for the whole
+# frame and its aperture weight is a constant too. The frame is then a weighted sum of
+# shifted images, streamed one camera at a time (no geometry per pixel).
+@wp.kernel
+def refocus_accumulate(
+    colour: wp.array3d(dtype=wp.vec3),
+    cams: wp.array(dtype=int),
+    shifts: wp.array(dtype=wp.vec3),
+    row0: int,
+    span: int,
+    # outputs
+    acc: wp.array2d(dtype=wp.vec4),
+):
+    """acc += w_c * (bilinear colour of camera c at the pixel shifted by (du_c, dv_c), 1) for
+    every camera c of ``cams`` (shifts[q] = (du, dv, w)), where the shifted pixel is in image.
+
+    Each camera's shift is the same for every pixel, so are its bilinear weights: a thread
+    walks ``span`` pixels of a row for one camera after another, its accumulators staying
+    in cache (a thread per pixel costs more than the work here).
+    """
+    bi, jb = wp.tid()
+    i = bi + row0
+    h = colour.shape[1]
+    w = colour.shape[2]
+    j0 = jb * span
+    j1 = wp.min(j0 + span, acc.shape[1])
+    for q in range(cams.shape[0]):
+        c = cams[q]
+        sh = shifts[q]
+        v = float(i) + 0.5 + sh[1]
+        if v >= 0.0 and v <= float(h):
+            y = v - 0.5
+            y0f = wp.floor(y)
+            fy = y - y0f
+            y0 = wp.clamp(int(y0f), 0, h - 1)
+            y1 = wp.clamp(int(y0f) + 1, 0, h - 1)
+            x0f = wp.floor(sh[0])
+            fx = sh[0] - x0f
+            ix = int(x0f)
+            wt = sh[2]
+            w00 = (1.0 - fx) * (1.0 - fy) * wt
+            w01 = fx * (1.0 - fy) * wt
+            w10 = (1.0 - fx) * fy * wt
+            w11 = fx * fy * wt
+            for j in range(j0, j1):
+                u = float(j) + 0.5 + sh[0]
+                if u >= 0.0 and u <= float(w):
+                    x0 = wp.clamp(j + ix, 0, w - 1)
+                    x1 = wp.clamp(j + ix + 1, 0, w - 1)
+                    col = (colour[c, y0, x0] * w00 + colour[c, y0, x1] * w01 + colour[c, y1, x0] * w10
+                           + colour[c, y1, x1] * w11)
+                    acc[i, j] = acc[i, j] + wp.vec4(col[0], col[1], col[2], wt)
+
+
+@wp.kernel
+def refocus_fallback(
+    colour: wp.array3d(dtype=wp.vec3),
+    c: int,
+    du: float,
+    dv: float,
+    row0: int,
+    # outputs
+    acc: wp.array2d(dtype=wp.vec4),
+):
+    """For pixels no aperture camera saw (acc.w == 0): this camera's sample, marked by w = -1."""
+    bi, j = wp.tid()
+    i = bi + row0
+    if acc[i, j][3] == 0.0:
+        u = float(j) + 0.5 + du
+        v = float(i) + 0.5 + dv
+        if u >= 0.0 and v >= 0.0 and u <= float(colour.shape[2]) and v <= float(colour.shape[1]):
+            col = fetch_bilinear(colour, c, u, v)
+            acc[i, j] = wp.vec4(col[0], col[1], col[2], -1.0)
+
+
+@wp.kernel
+def refocus_finalize(
+    acc: wp.array2d(dtype=wp.vec4),
+    wall: float,
+    view: View,
+    n: wp.vec3,
+    focus: float,
+    # outputs
+    out_rgb: wp.array2d(dtype=wp.vec3),
+    out_depth: wp.array2d(dtype=float),
+    out_cov: wp.array2d(dtype=float),
+):
+    """rgb = acc.rgb / acc.w, coverage = acc.w / (all aperture weight), depth along the ray."""
+    bi, j = wp.tid()
+    i = bi + view.row0
+    a = acc[i, j]
+    d = pixel_ray(i, j, view.rot, view.k)
+    t_f = ray_plane(view.origin, d, -n * focus, n)
+    if a[3] > 0.0:
+        out_rgb[i, j] = wp.vec3(a[0], a[1], a[2]) / a[3]
+        out_cov[i, j] = wp.clamp(a[3] / wall, 0.0, 1.0)
+        out_depth[i, j] = t_f
+    elif a[3] < 0.0:
+        out_rgb[i, j] = wp.vec3(a[0], a[1], a[2])
+        out_cov[i, j] = 1.0
+        out_depth[i, j] = t_f
+    else:
+        out_rgb[i, j] = wp.vec3(0.0)
+        out_cov[i, j] = 0.0
+        out_depth[i, j] = 0.0

@@ -117,6 +117,8 @@ class PlanarGPUState:
         rig.cell_start = wp.array(self.cell_start, dtype=int)
         rig.cell_items = wp.array(self.cell_items, dtype=int)
         self.rig = rig
+        self.parallel = _parallel_rig(surface, cameras, rel)
+        self.allow_refocus = True  # the refocus fast path where it applies (tests switch it off)
         self.colour = wp.array(np.ascontiguousarray(colour, np.float32), dtype=wp.vec3)
         self.has_depth = depth is not None
         if depth is not None:
@@ -194,6 +196,11 @@ class PlanarGPUState:
                           outputs=[out_rgb, out_depth, out_cov], device="cpu")
         else:
             f = float(focus)
+            shifts = self._refocus_shifts(pose, k, f, alpha, s) if self.allow_refocus else None
+            if shifts is not None:
+                self._refocus(pose, k, f, shifts, out_rgb, out_depth, out_cov, threads)
+                rgb = out_rgb.numpy()
+                return np.clip(rgb, 0.0, 1.0, out=rgb), out_depth.numpy(), out_cov.numpy()
 
             def band(r0, r1):
                 wp.launch(kp.render_focus_plane, dim=(r1 - r0, w), inputs=[self._view(pose, k, r0), self.rig, self.colour, self.depth, f, float(alpha), float(s)],
@@ -202,6 +209,91 @@ class PlanarGPUState:
         run_bands(band, h, threads)
         rgb = out_rgb.numpy()
         return np.clip(rgb, 0.0, 1.0, out=rgb), out_depth.numpy(), out_cov.numpy()
+
+
+    # ------------------------------------------------------------------ refocus path
+    def _refocus_shifts(self, pose: Pose, k: Intrinsics, focus: float, alpha: float, s: float):
+        """Per-camera (index, du, dv, weight) when the refocus fast path applies, else None.
+
+        It applies when the rig's cameras are parallel (one orientation, looking along
+        -normal, centres on the plane, one focal length and size; shifted sensors allowed)
+        and the viewer sits on the rig plane with that orientation, focal length and size:
+        then the focus point of pixel (u, v) projects into camera c at (u + du_c, v + dv_c)
+        for the whole frame, du_c = cx_c - cx - fx (a_c - a) / f and
+        dv_c = cy_c - cy + fy (b_c - b) / f (seed 7.4's ratios).
+        """
+        if self.parallel is None:
+            return None
+        rot0, k0, centres = self.parallel
+        if not np.allclose(pose.rotation, rot0, atol=1e-9, rtol=0):
+            return None
+        if (k.width, k.height) != (k0.width, k0.height) or not np.allclose([k.fx, k.fy], [k0.fx, k0.fy], rtol=1e-9, atol=0):
+            return None
+        o = pose.position - self.origin
+        if abs(float(o @ self.surface.normal)) > 1e-9 * max(self.spacing, 1e-300):
+            return None
+        ab = np.array([o @ self.surface.u_axis, o @ self.surface.v_axis])
+        dd = np.linalg.norm(self.cam_uv - ab, axis=1)
+        order = np.lexsort((np.arange(len(dd)), dd))  # nearest first, ties by index (as the kernels)
+        du = centres[:, 0] - k.cx - k.fx * (self.cam_uv[:, 0] - ab[0]) / focus
+        dv = centres[:, 1] - k.cy + k.fy * (self.cam_uv[:, 1] - ab[1]) / focus
+        inside = dd < alpha
+        w = np.zeros(len(dd))
+        if inside.any():
+            for norm in (0.0, dd[inside].min()):  # the kernels' normalisation, see aperture_weight
+                r = np.clip((alpha - dd) / max(alpha - norm, 1e-30), 0.0, 1.0)
+                w = np.where(inside, 1.0 if s == 0 else np.where(r > 0, r ** s, 0.0), 0.0).astype(np.float32)
+                if w.sum() >= 1e-30:
+                    break
+        return order, du, dv, w
+
+    def _refocus(self, pose, k, focus, shifts, out_rgb, out_depth, out_cov, threads):
+        wp = warp()
+        kp = self.kernels
+        order, du, dv, w = shifts
+        h, wd = k.height, k.width
+        acc = wp.zeros((h, wd), dtype=wp.vec4)
+        acc_np = acc.numpy()  # a view of the same memory on the CPU
+        wall = float(w.astype(np.float64).sum())
+        active = [c for c in order if w[c] > 0]
+        cams = wp.array(np.array(active, np.int32), dtype=int)
+        params = wp.array(np.array([[du[c], dv[c], w[c]] for c in active], np.float32).reshape(-1, 3), dtype=wp.vec3)
+        n = wp.vec3(*self.surface.normal.astype(np.float32))
+
+        def band(r0, r1):
+            dim = (r1 - r0, wd)
+            span = 32
+            wp.launch(kp.refocus_accumulate, dim=(r1 - r0, -(-wd // span)),
+                      inputs=[self.colour, cams, params, r0, span], outputs=[acc], device="cpu")
+            if (acc_np[r0:r1, :, 3] == 0).any():
+                for c in order:  # nobody in the aperture saw these pixels: the nearest camera that does
+                    wp.launch(kp.refocus_fallback, dim=dim, inputs=[self.colour, int(c), float(du[c]), float(dv[c]), r0],
+                              outputs=[acc], device="cpu")
+                    if not (acc_np[r0:r1, :, 3] == 0).any():
+                        break
+            wp.launch(kp.refocus_finalize, dim=dim, inputs=[acc, wall, self._view(pose, k, r0), n, float(focus)],
+                      outputs=[out_rgb, out_depth, out_cov], device="cpu")
+
+        run_bands(band, h, threads)
+
+
+def _parallel_rig(surface: PlaneSurface, cameras: list[Camera], rel: np.ndarray):
+    """(rotation, intrinsics, principal points (C, 2)) of a parallel planar rig, else None:
+    one orientation looking along -normal, centres on the plane, one focal length and size."""
+    rot0 = cameras[0].pose.rotation
+    k0 = cameras[0].intrinsics
+    if not np.allclose(rot0[:, 2], surface.normal, atol=1e-9, rtol=0):
+        return None
+    scale = max(float(np.abs(rel).max()), 1e-300)
+    for cam, p in zip(cameras, rel):
+        k = cam.intrinsics
+        if not np.allclose(cam.pose.rotation, rot0, atol=1e-9, rtol=0):
+            return None
+        if (k.width, k.height, k.fx, k.fy) != (k0.width, k0.height, k0.fx, k0.fy):
+            return None
+        if abs(float(p @ surface.normal)) > 1e-9 * scale:
+            return None
+    return rot0, k0, np.array([[c.intrinsics.cx, c.intrinsics.cy] for c in cameras])
 
 
 def sanitize_depth(depth: np.ndarray) -> np.ndarray:

@@ -133,3 +133,32 @@ def test_threads_do_not_change_the_image(lf):
     c = st.render(POSES[0], K, focus="depth", alpha=0.12, s=1.0, search=sp, threads=3)
     for x, y, z in zip(a, b, c):
         assert np.array_equal(x, y) and np.array_equal(x, z)
+
+
+@pytest.mark.parametrize("alpha,s", [(0.15, 4.0), (0.5, 0.0), (1e-6, 1.0), (0.12, 64.0)])
+@pytest.mark.parametrize("focus", [1.0, 2.0, 3.0])
+def test_refocus_fast_path_matches_the_general_kernel(lf, alpha, s, focus):
+    """A viewer on the rig plane with the cameras' orientation and intrinsics takes the
+    refocus fast path (constant per-camera shifts); it must give the general kernel's image."""
+    rig, colour, depth, st = lf
+    assert st.parallel is not None
+    for c in (12, 0):
+        cam = rig.cameras[c]
+        for pose in (cam.pose, cam.pose.translated((0.03, -0.05, 0.0))):
+            assert st._refocus_shifts(pose, cam.intrinsics, focus, alpha, s) is not None
+            fast = st.render(pose, cam.intrinsics, focus=focus, alpha=alpha, s=s)
+            st.allow_refocus = False
+            try:
+                general = st.render(pose, cam.intrinsics, focus=focus, alpha=alpha, s=s)
+            finally:
+                st.allow_refocus = True
+            for x, y in zip(fast, general):
+                assert np.abs(x - y).max() < 1e-4
+
+
+def test_refocus_fast_path_only_where_it_applies(lf):
+    rig, colour, depth, st = lf
+    cam = rig.cameras[12]
+    assert st._refocus_shifts(cam.pose.translated((0, 0, 0.01)), cam.intrinsics, 2.0, 0.15, 4.0) is None  # off the plane
+    assert st._refocus_shifts(POSES[1], cam.intrinsics, 2.0, 0.15, 4.0) is None  # turned
+    assert st._refocus_shifts(cam.pose, K, 2.0, 0.15, 4.0) is None  # other intrinsics
