@@ -459,6 +459,19 @@ render_depth = {
 # is parallel to the plane, each camera's image is only shifted by a constant for the whole
 # frame and its aperture weight is a constant too. The frame is then a weighted sum of
 # shifted images, streamed one camera at a time (no geometry per pixel).
+@wp.func
+def clamped_tap(
+    colour: wp.array3d(dtype=wp.vec3), c: int, y0: int, y1: int, x: int,
+    w00: float, w01: float, w10: float, w11: float, wt: float,
+) -> wp.vec4:
+    """A weighted 2x2 footprint at column x whose columns are clamped to the image."""
+    w = colour.shape[2]
+    x0 = wp.clamp(x, 0, w - 1)
+    x1 = wp.clamp(x + 1, 0, w - 1)
+    col = colour[c, y0, x0] * w00 + colour[c, y0, x1] * w01 + colour[c, y1, x0] * w10 + colour[c, y1, x1] * w11
+    return wp.vec4(col[0], col[1], col[2], wt)
+
+
 @wp.kernel
 def refocus_accumulate(
     colour: wp.array3d(dtype=wp.vec3),
@@ -500,14 +513,21 @@ def refocus_accumulate(
             w01 = fx * (1.0 - fy) * wt
             w10 = (1.0 - fx) * fy * wt
             w11 = fx * fy * wt
-            for j in range(j0, j1):
-                u = float(j) + 0.5 + sh[0]
-                if u >= 0.0 and u <= float(w):
-                    x0 = wp.clamp(j + ix, 0, w - 1)
-                    x1 = wp.clamp(j + ix + 1, 0, w - 1)
-                    col = (colour[c, y0, x0] * w00 + colour[c, y0, x1] * w01 + colour[c, y1, x0] * w10
-                           + colour[c, y1, x1] * w11)
-                    acc[i, j] = acc[i, j] + wp.vec4(col[0], col[1], col[2], wt)
+            # pixels whose shifted centre is in the image: 0 <= j + 0.5 + du <= w
+            jlo = wp.max(j0, int(wp.ceil(-0.5 - sh[0])))
+            jhi = wp.min(j1, int(wp.floor(float(w) - 0.5 - sh[0])) + 1)
+            # inside them, those whose 2x2 footprint needs no clamping
+            ja = wp.min(wp.max(jlo, -ix), jhi)
+            jb2 = wp.max(wp.min(jhi, w - 1 - ix), ja)
+            for j in range(ja, jb2):
+                x0 = j + ix
+                col = (colour[c, y0, x0] * w00 + colour[c, y0, x0 + 1] * w01 + colour[c, y1, x0] * w10
+                       + colour[c, y1, x0 + 1] * w11)
+                acc[i, j] = acc[i, j] + wp.vec4(col[0], col[1], col[2], wt)
+            for j in range(jlo, ja):
+                acc[i, j] = acc[i, j] + clamped_tap(colour, c, y0, y1, j + ix, w00, w01, w10, w11, wt)
+            for j in range(jb2, jhi):
+                acc[i, j] = acc[i, j] + clamped_tap(colour, c, y0, y1, j + ix, w00, w01, w10, w11, wt)
 
 
 @wp.kernel

@@ -262,9 +262,9 @@ class PlanarGPUState:
 
         def band(r0, r1):
             dim = (r1 - r0, wd)
-            span = 32
-            wp.launch(kp.refocus_accumulate, dim=(r1 - r0, -(-wd // span)),
-                      inputs=[self.colour, cams, params, r0, span], outputs=[acc], device="cpu")
+            # a thread per row: long runs amortise the per-thread cost best here
+            wp.launch(kp.refocus_accumulate, dim=(r1 - r0, 1), inputs=[self.colour, cams, params, r0, wd],
+                      outputs=[acc], device="cpu")
             if (acc_np[r0:r1, :, 3] == 0).any():
                 for c in order:  # nobody in the aperture saw these pixels: the nearest camera that does
                     wp.launch(kp.refocus_fallback, dim=dim, inputs=[self.colour, int(c), float(du[c]), float(dv[c]), r0],
