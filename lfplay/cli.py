@@ -209,9 +209,15 @@ def describe_asset(path) -> str:
     dur = asset.frames / asset.fps
     lines.append(f"frames: {asset.frames} at {asset.fps:g} fps ({dur:.3g} s)" if asset.frames > 1
                  else f"frames: 1 (static), {asset.fps:g} fps")
-    lines.append(f"colour: {asset.color_encoding}, {asset.color_space}")
+    col = m.get("color", {})
+    vid = (f" ({col.get('codec')} {col.get('pix_fmt')}, crf {col.get('crf')}, {col.get('file')})"
+           if asset.color_encoding == "video" else "")
+    lines.append(f"colour: {asset.color_encoding}{vid}, {asset.color_space}")
     d = m.get("depth")
-    lines.append(f"depth: {d.get('kind', 'z')}-depth, {d.get('encoding')}, {d.get('units', 'm')}" if d else "depth: none")
+    q = (d or {}).get("quantisation")
+    qs = (f", {q.get('bits')}-bit {q.get('kind')} depth, max relative error {q.get('max_rel_error', 0):.2g}"
+          if isinstance(q, dict) else "")
+    lines.append(f"depth: {d.get('kind', 'z')}-depth, {d.get('encoding')}{qs}, {d.get('units', 'm')}" if d else "depth: none")
     if asset.proxies:
         lines.append(f"depth proxies: {len(asset.proxies)} ({', '.join(p.name or '?' for p in asset.proxies)})")
     dr = asset.depth_range
