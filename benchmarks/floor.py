@@ -20,7 +20,7 @@ import numpy as np
 import warp as wp
 
 from lfplay.kernels.common import FAR_DEPTH, aperture_weight, fetch_bilinear, in_image, pixel_ray, project, ray_plane
-from lfplay.kernels.planar import PlanarRig, View, cell_of, nearest_seeing_camera
+from lfplay.kernels.planar import PlanarRig, View, cell_of, nearest_camera
 from lfplay.parallel import run_bands
 
 
@@ -82,7 +82,7 @@ def record_texels(
                             texels[i, j, n * 4 + q] = texel_flat(c, uvz[0], uvz[1], h, w, q)
                         n += 1
     if n == 0:
-        c = nearest_seeing_camera(rig, a, b, p, w, h)
+        c = nearest_camera(rig, a, b, p, w, h, 1)
         if c >= 0:
             uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
             for q in range(4):

@@ -266,7 +266,6 @@ def markdown(s: dict, plots: dict) -> str:
         L += ["## Scaling", ""]
         if "scaling" in plots:
             L += [f"![scaling]({plots['scaling']})", ""]
-        p0 = sc["pixels"][0]
         L += [_table(["output", "focus plane ms", "ns/px", "depth ms", "ns/px"],
                      [[r["size"], _f(r["plane_ms"]), _f(r["plane_ns_per_px"], 0), _f(r["depth_ms"]), _f(r["depth_ns_per_px"], 0)] for r in sc["pixels"]]), ""]
         L += [_table(["aperture / spacing", "focus plane ms", "depth ms"],

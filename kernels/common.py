@@ -121,3 +121,91 @@ def ray_sphere(o: wp.vec3, d: wp.vec3, c: wp.vec3, r: float) -> wp.vec3:
         return wp.vec3(0.0, 0.0, 1.0)
     ta = cc / q
     return wp.vec3(wp.min(ta, q), wp.max(ta, q), 1.0)
+
+
+@wp.struct
+class Search:
+    """Depth-search settings (seed 7.6.1 and its extension), shared by every kernel family."""
+
+    near: float  # depth bracket of the scene
+    far: float
+    steps: int  # coarse march steps (0: the seed's pure bisection)
+    bisect: int  # bisection steps
+    cams: int  # how many nearest cameras the search consults (1 = seed)
+    tol: float  # relative depth tolerance (edge and occlusion tests)
+
+
+@wp.func
+def depth_sign(
+    o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33),
+    ks: wp.array(dtype=wp.vec4), dep: wp.array3d(dtype=float),
+) -> wp.vec2:
+    """(camera depth - point z-depth, camera depth) for the ray point at t seen from camera c.
+
+    A projection outside the camera's image counts as 'nothing there' (far)."""
+    p = o + d * t
+    uvz = project(p, pos[c], rot[c], ks[c])
+    if not in_image(uvz, dep.shape[2], dep.shape[1]):
+        return wp.vec2(FAR_DEPTH, FAR_DEPTH)
+    dc = fetch_depth(dep, c, uvz[0], uvz[1])
+    return wp.vec2(dc - uvz[2], dc)
+
+
+@wp.func
+def march_t(t_lo: float, t_hi: float, m: int, steps: int) -> float:
+    """Step m of ``steps`` between t_lo and t_hi, uniform in 1/t (uniform in disparity)."""
+    f = float(m) / float(steps)
+    return 1.0 / (1.0 / t_lo + f * (1.0 / t_hi - 1.0 / t_lo))
+
+
+@wp.func
+def search_camera(
+    o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, t_stop: float, c: int, sp: Search,
+    pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4),
+    dep: wp.array3d(dtype=float),
+) -> wp.vec3:
+    """Depth search along the view ray against camera c's depth (seed 7.6.1, extended).
+
+    Returns (t, found, edge): the first crossing of the ray behind c's depth surface,
+    refined by bisection; ``edge`` is 1 when the crossing is a jump in c's depth (an
+    occlusion boundary seen from c, not a surface). With ``steps`` = 0 this is the seed's
+    bisection over the whole bracket. The march gives up (not found) once it passes
+    ``t_stop``: a later crossing could not beat a surface the caller already has.
+    """
+    lo = t_lo
+    hi = t_hi
+    found = float(0.0)
+    if sp.steps > 0:
+        s0 = depth_sign(o, d, t_lo, c, pos, rot, ks, dep)
+        if s0[0] <= 0.0:
+            return wp.vec3(t_lo, 1.0, 0.0)
+        prev = t_lo
+        for m in range(1, sp.steps + 1):
+            if prev >= t_stop:
+                break
+            t = march_t(t_lo, t_hi, m, sp.steps)
+            sg = depth_sign(o, d, t, c, pos, rot, ks, dep)
+            if sg[0] <= 0.0:
+                lo = prev
+                hi = t
+                found = 1.0
+                break
+            prev = t
+        if found == 0.0:
+            return wp.vec3(t_hi, 0.0, 0.0)
+    for it in range(sp.bisect):
+        mid = 0.5 * (lo + hi)
+        sg = depth_sign(o, d, mid, c, pos, rot, ks, dep)
+        if sg[0] > 0.0:
+            lo = mid
+        else:
+            hi = mid
+            found = 1.0
+    t = 0.5 * (lo + hi)
+    edge = float(0.0)
+    if sp.steps > 0:
+        a = depth_sign(o, d, lo, c, pos, rot, ks, dep)
+        b = depth_sign(o, d, hi, c, pos, rot, ks, dep)
+        if a[1] - b[1] > sp.tol * wp.max(b[1], 1.0e-6) + 1.0e-6:
+            edge = 1.0
+    return wp.vec3(t, found, edge)

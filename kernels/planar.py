@@ -8,6 +8,8 @@ rig plane (CSR lists), so per-pixel cost depends on the aperture, not the camera
 import warp as wp
 
 from .common import (
+    Search,
+    search_camera,
     FAR_DEPTH,
     aperture_weight,
     fetch_bilinear,
@@ -47,17 +49,6 @@ class PlanarRig:
     cell_items: wp.array(dtype=int)  # [C]
 
 
-@wp.struct
-class Search:
-    near: float  # plane-depth bracket of the scene
-    far: float
-    steps: int  # coarse march steps (0: the seed's pure bisection)
-    bisect: int  # bisection steps
-    cams: int  # how many nearest cameras the search consults (1 = seed)
-    tol: float  # relative depth tolerance (edge and occlusion tests)
-    occlusion: int  # 1: reject cameras whose own depth shows an occluder
-
-
 @wp.func
 def cell_of(rig: PlanarRig, a: float, gx0: float, gn: int) -> int:
     c = int(wp.floor((a - gx0) / rig.cell))
@@ -65,41 +56,10 @@ def cell_of(rig: PlanarRig, a: float, gx0: float, gn: int) -> int:
 
 
 @wp.func
-def nearest_camera(rig: PlanarRig, a: float, b: float, exclude: int) -> int:
-    """Nearest camera centre to plane point (a, b): ring search over grid cells."""
-    ci = cell_of(rig, a, rig.grid_origin[0], rig.gnx)
-    cj = cell_of(rig, b, rig.grid_origin[1], rig.gny)
-    best = int(-1)
-    best_d = float(3.0e38)
-    found_ring = int(-1)
-    rmax = wp.max(rig.gnx, rig.gny)
-    r = int(0)
-    while r <= rmax:
-        for gj in range(cj - r, cj + r + 1):
-            for gi in range(ci - r, ci + r + 1):
-                if gi >= 0 and gj >= 0 and gi < rig.gnx and gj < rig.gny:
-                    if wp.max(wp.abs(gi - ci), wp.abs(gj - cj)) == r:
-                        cidx = gj * rig.gnx + gi
-                        for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
-                            c = rig.cell_items[e]
-                            if c != exclude:
-                                duv = rig.cam_uv[c] - wp.vec2(a, b)
-                                dd = wp.length(duv)
-                                if dd < best_d or (dd == best_d and c < best):
-                                    best_d = dd
-                                    best = c
-        if best >= 0 and found_ring < 0:
-            found_ring = r
-        if found_ring >= 0 and r >= found_ring + 1:
-            break
-        r += 1
-    return best
-
-
-@wp.func
-def nearest_seeing_camera(rig: PlanarRig, a: float, b: float, p: wp.vec3, w: int, h: int) -> int:
-    """Nearest camera (to plane point (a, b)) whose image contains the point p: the
-    fallback when no camera inside the aperture sees p. Ring search over grid cells."""
+def nearest_camera(rig: PlanarRig, a: float, b: float, p: wp.vec3, w: int, h: int, seeing: int) -> int:
+    """Nearest camera centre to plane point (a, b), by a ring search over grid cells; with
+    ``seeing`` set, the nearest whose image contains the point p (the blend's fallback when
+    no camera inside the aperture sees p). Ties go to the lower camera index; -1 if none."""
     ci = cell_of(rig, a, rig.grid_origin[0], rig.gnx)
     cj = cell_of(rig, b, rig.grid_origin[1], rig.gny)
     best = int(-1)
@@ -117,8 +77,10 @@ def nearest_seeing_camera(rig: PlanarRig, a: float, b: float, p: wp.vec3, w: int
                             c = rig.cell_items[e]
                             dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
                             if dd < best_d or (dd == best_d and c < best):
-                                uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
-                                if in_image(uvz, w, h):
+                                ok = True
+                                if seeing != 0:
+                                    ok = in_image(project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c]), w, h)
+                                if ok:
                                     best_d = dd
                                     best = c
         if best >= 0 and found_ring < 0:
@@ -214,7 +176,7 @@ def _make_blend(occlusion: bool):
         if wsum_o > 0.0:
             rgb = acc_o / wsum_o
             return wp.vec4(rgb[0], rgb[1], rgb[2], wp.clamp(wsum_o / wall, 0.0, 1.0))
-        c = nearest_seeing_camera(rig, a, b, p, w, h)
+        c = nearest_camera(rig, a, b, p, w, h, 1)
         if c >= 0:
             uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
             col = fetch_bilinear(colour, c, uvz[0], uvz[1])
@@ -226,82 +188,6 @@ def _make_blend(occlusion: bool):
 
 blend_plain = _make_blend(False)
 blend_occlusion = _make_blend(True)
-
-
-@wp.func
-def depth_sign(
-    o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33),
-    ks: wp.array(dtype=wp.vec4), dep: wp.array3d(dtype=float),
-) -> wp.vec2:
-    """(camera depth - point z-depth, camera depth) for the ray point at t seen from camera c.
-
-    A projection outside the camera's image counts as 'nothing there' (far)."""
-    p = o + d * t
-    uvz = project(p, pos[c], rot[c], ks[c])
-    if not in_image(uvz, dep.shape[2], dep.shape[1]):
-        return wp.vec2(FAR_DEPTH, FAR_DEPTH)
-    dc = fetch_depth(dep, c, uvz[0], uvz[1])
-    return wp.vec2(dc - uvz[2], dc)
-
-
-@wp.func
-def march_t(t_lo: float, t_hi: float, m: int, steps: int) -> float:
-    """Step m of ``steps`` between t_lo and t_hi, uniform in 1/t (uniform in disparity)."""
-    f = float(m) / float(steps)
-    return 1.0 / (1.0 / t_lo + f * (1.0 / t_hi - 1.0 / t_lo))
-
-
-@wp.func
-def search_camera(
-    o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, t_stop: float, c: int, sp: Search,
-    pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4),
-    dep: wp.array3d(dtype=float),
-) -> wp.vec3:
-    """Depth search along the view ray against camera c's depth (seed 7.6.1, extended).
-
-    Returns (t, found, edge): the first crossing of the ray behind c's depth surface,
-    refined by bisection; ``edge`` is 1 when the crossing is a jump in c's depth (an
-    occlusion boundary seen from c, not a surface). With ``steps`` = 0 this is the seed's
-    bisection over the whole bracket. The march gives up (not found) once it passes
-    ``t_stop``: a later crossing could not beat a surface the caller already has.
-    """
-    lo = t_lo
-    hi = t_hi
-    found = float(0.0)
-    if sp.steps > 0:
-        s0 = depth_sign(o, d, t_lo, c, pos, rot, ks, dep)
-        if s0[0] <= 0.0:
-            return wp.vec3(t_lo, 1.0, 0.0)
-        prev = t_lo
-        for m in range(1, sp.steps + 1):
-            if prev >= t_stop:
-                break
-            t = march_t(t_lo, t_hi, m, sp.steps)
-            sg = depth_sign(o, d, t, c, pos, rot, ks, dep)
-            if sg[0] <= 0.0:
-                lo = prev
-                hi = t
-                found = 1.0
-                break
-            prev = t
-        if found == 0.0:
-            return wp.vec3(t_hi, 0.0, 0.0)
-    for it in range(sp.bisect):
-        mid = 0.5 * (lo + hi)
-        sg = depth_sign(o, d, mid, c, pos, rot, ks, dep)
-        if sg[0] > 0.0:
-            lo = mid
-        else:
-            hi = mid
-            found = 1.0
-    t = 0.5 * (lo + hi)
-    edge = float(0.0)
-    if sp.steps > 0:
-        a = depth_sign(o, d, lo, c, pos, rot, ks, dep)
-        b = depth_sign(o, d, hi, c, pos, rot, ks, dep)
-        if a[1] - b[1] > sp.tol * wp.max(b[1], 1.0e-6) + 1.0e-6:
-            edge = 1.0
-    return wp.vec3(t, found, edge)
 
 
 @wp.kernel
@@ -428,7 +314,7 @@ def _make_render_depth(occlusion: bool, proxy: bool):
                             kd[pos] = dd
                             kc[pos] = c
             if kc[0] < 0:
-                kc[0] = nearest_camera(rig, a, b, -1)
+                kc[0] = nearest_camera(rig, a, b, wp.vec3(0.0), 0, 0, 0)
             for q in range(kmax):
                 c = kc[q]
                 if c >= 0:

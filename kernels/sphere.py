@@ -17,6 +17,8 @@ import warp as wp
 
 from .common import (
     FAR_DEPTH,
+    Search,
+    search_camera,
     aperture_weight,
     fetch_bilinear,
     fetch_depth,
@@ -51,16 +53,6 @@ class SphereRig:
     grid: int  # cube-map cells per face edge
     cell_start: wp.array(dtype=int)  # [6 * grid * grid + 1]
     cell_items: wp.array(dtype=int)  # CSR camera lists
-
-
-@wp.struct
-class Search:
-    near: float  # z-depth bracket of the captures (distance from the rig surface)
-    far: float
-    steps: int  # coarse march steps (0: pure bisection)
-    bisect: int  # bisection steps
-    cams: int  # nearest cameras the search consults (1 or 2)
-    tol: float  # relative depth tolerance (edge and occlusion tests)
 
 
 @wp.func
@@ -233,71 +225,6 @@ def rig_crossing(o: wp.vec3, d: wp.vec3, rig: SphereRig) -> wp.vec2:
 
 
 @wp.func
-def depth_sign(
-    o: wp.vec3, d: wp.vec3, t: float, c: int, rig: SphereRig, dep: wp.array3d(dtype=float)
-) -> wp.vec2:
-    """(camera depth - point z-depth, camera depth) for the ray point at t seen from camera c;
-    a projection outside c's image counts as 'nothing there' (far)."""
-    uvz = project(o + d * t, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
-    if not in_image(uvz, dep.shape[2], dep.shape[1]):
-        return wp.vec2(FAR_DEPTH, FAR_DEPTH)
-    dc = fetch_depth(dep, c, uvz[0], uvz[1])
-    return wp.vec2(dc - uvz[2], dc)
-
-
-@wp.func
-def march_t(t_lo: float, t_hi: float, m: int, steps: int) -> float:
-    """Step m of ``steps`` between t_lo and t_hi, uniform in 1/t (uniform in disparity)."""
-    f = float(m) / float(steps)
-    return 1.0 / (1.0 / t_lo + f * (1.0 / t_hi - 1.0 / t_lo))
-
-
-@wp.func
-def search_camera(
-    o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, c: int, sp: Search, rig: SphereRig,
-    dep: wp.array3d(dtype=float),
-) -> wp.vec3:
-    """(t, found, edge): first crossing of the ray behind camera c's depth surface, refined
-    by bisection; edge = 1 when the crossing is a jump in c's depth (seed 7.6.1, extended
-    as in kernels/planar.py)."""
-    lo = t_lo
-    hi = t_hi
-    found = float(0.0)
-    if sp.steps > 0:
-        s0 = depth_sign(o, d, t_lo, c, rig, dep)
-        if s0[0] <= 0.0:
-            return wp.vec3(t_lo, 1.0, 0.0)
-        prev = t_lo
-        for m in range(1, sp.steps + 1):
-            t = march_t(t_lo, t_hi, m, sp.steps)
-            sg = depth_sign(o, d, t, c, rig, dep)
-            if sg[0] <= 0.0:
-                lo = prev
-                hi = t
-                found = 1.0
-                break
-            prev = t
-        if found == 0.0:
-            return wp.vec3(t_hi, 0.0, 0.0)
-    for it in range(sp.bisect):
-        mid = 0.5 * (lo + hi)
-        sg = depth_sign(o, d, mid, c, rig, dep)
-        if sg[0] > 0.0:
-            lo = mid
-        else:
-            hi = mid
-            found = 1.0
-    t = 0.5 * (lo + hi)
-    edge = float(0.0)
-    if sp.steps > 0:
-        a = depth_sign(o, d, lo, c, rig, dep)
-        b = depth_sign(o, d, hi, c, rig, dep)
-        if a[1] - b[1] > sp.tol * wp.max(b[1], 1.0e-6) + 1.0e-6:
-            edge = 1.0
-    return wp.vec3(t, found, edge)
-
-
-@wp.func
 def put(out_rgb: wp.array2d(dtype=wp.vec3), out_depth: wp.array2d(dtype=float), out_cov: wp.array2d(dtype=float),
         i: int, j: int, r: wp.vec4, t: float):
     out_rgb[i, j] = wp.vec3(r[0], r[1], r[2])
@@ -380,12 +307,12 @@ def _make_render_depth(occlusion: bool):
         nn = nearest_two(rig, u)
         best = float(t_hi)
         have = int(0)
-        r0 = search_camera(o, d, t_lo, t_hi, nn[0], sp, rig, dep)
+        r0 = search_camera(o, d, t_lo, t_hi, t_hi, nn[0], sp, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
         if r0[1] > 0.0 and r0[2] == 0.0:
             best = r0[0]
             have = 1
         if sp.cams > 1 and nn[1] >= 0 and (have == 0 or sp.steps > 0):
-            r1 = search_camera(o, d, t_lo, t_hi, nn[1], sp, rig, dep)
+            r1 = search_camera(o, d, t_lo, t_hi, t_hi, nn[1], sp, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
             if r1[1] > 0.0 and r1[2] == 0.0 and r1[0] < best:
                 best = r1[0]
                 have = 1

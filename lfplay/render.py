@@ -5,7 +5,6 @@ Users call ``Player.render``; this module is the layer between it and ``lfplay.k
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

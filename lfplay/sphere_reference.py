@@ -106,7 +106,6 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
     t_x = np.where(hit, np.where(inward, t0, t1), 0.0)
     x = o + d * t_x[:, None]
     u = x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300)
-    n = len(o)
     if focus == "depth":
         cosg = np.maximum(np.abs(np.sum(d * u, 1)), 0.05)
         t_hi = t_x + search.far / cosg

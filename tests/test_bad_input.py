@@ -6,7 +6,6 @@ before any kernel runs (API); a writer killed halfway leaves the previous asset 
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import os
@@ -15,7 +14,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -176,7 +174,7 @@ def _corrupt(path: Path, how: str):
 @pytest.mark.parametrize("kind", ["color", "depth"])
 @pytest.mark.parametrize("how", ["truncated", "garbage", "header", "missing", "empty"])
 def test_corrupt_data_files_name_the_file(asset, kind, how):
-    f = asset / "frames" / (f"color_000001.png" if kind == "color" else "depth_000001.exr")
+    f = asset / "frames" / ("color_000001.png" if kind == "color" else "depth_000001.exr")
     _corrupt(f, how)
     try:
         a = read_asset(asset)  # missing/empty: caught here, naming the manifest field
