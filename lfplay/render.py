@@ -71,7 +71,41 @@ def search_for_iterations(near: float, far: float, iterations: int, method: str 
     return SearchSettings(near, far, steps=steps, bisect=iterations - steps, **kw)
 
 
-class PlanarGPUState:
+class KernelState:
+    """What every kernel family uploads for one frame: cameras relative to ``self.origin``
+    (set by the subclass first: the host subtracts it in float64), colour and depth tiles,
+    and the per-view struct. Subclasses set ``self.kernels`` to their kernel module."""
+
+    def _upload(self, cameras: list[Camera], colour: np.ndarray, depth) -> np.ndarray:
+        """Check and upload tiles and cameras; returns camera centres relative to the origin (C, 3)."""
+        wp = warp()
+        c = len(cameras)
+        if colour.ndim != 4 or colour.shape[0] != c or colour.shape[3] != 3:
+            raise Error(f"colour atlas: expected shape ({c}, H, W, 3), got {colour.shape}")
+        if colour.shape[1] * colour.shape[2] * 12 >= 2**31:
+            raise Error(f"colour atlas: a {colour.shape[2]}x{colour.shape[1]} tile is too large (per-tile offsets are 32-bit)")
+        if depth is not None and depth.shape != colour.shape[:3]:
+            raise Error(f"depth atlas: expected shape {colour.shape[:3]} to match colour, got {depth.shape}")
+        rel = np.array([cam.pose.position for cam in cameras], np.float64) - self.origin
+        self.cam_pos = wp.array(rel.astype(np.float32), dtype=wp.vec3)
+        self.cam_rot = wp.array(np.array([cam.pose.rotation.T for cam in cameras], np.float32), dtype=wp.mat33)
+        self.cam_k = wp.array(np.array([cam.intrinsics.vector() for cam in cameras], np.float32), dtype=wp.vec4)
+        self.colour = wp.array(np.ascontiguousarray(colour, np.float32), dtype=wp.vec3)
+        self.has_depth = depth is not None
+        self.depth = wp.array(sanitize_depth(depth), dtype=float) if depth is not None else wp.zeros((1, 1, 1), dtype=float)
+        return rel
+
+    def _view(self, pose: Pose, k: Intrinsics, row0: int):
+        wp = warp()
+        v = self.kernels.View()
+        v.origin = wp.vec3(*(pose.position - self.origin).astype(np.float32))
+        v.rot = wp.mat33(*pose.rotation.astype(np.float32).reshape(-1))
+        v.k = wp.vec4(*k.vector().astype(np.float32))
+        v.row0 = int(row0)
+        return v
+
+
+class PlanarGPUState(KernelState):
     """Everything the planar kernels read for one frame, uploaded once and reused.
 
     Args:
@@ -88,15 +122,10 @@ class PlanarGPUState:
         from lfplay.kernels import planar
 
         self.kernels = planar
-        c = len(cameras)
-        if colour.ndim != 4 or colour.shape[0] != c or colour.shape[3] != 3:
-            raise Error(f"colour atlas: expected shape ({c}, H, W, 3), got {colour.shape}")
-        if colour.shape[1] * colour.shape[2] * 12 >= 2**31:
-            raise Error(f"colour atlas: a {colour.shape[2]}x{colour.shape[1]} tile is too large (per-tile offsets are 32-bit)")
         self.origin = surface.origin.astype(np.float64)  # everything relative to the rig origin
         self.surface = surface
         self.cameras = cameras
-        rel = np.array([cam.pose.position for cam in cameras]) - self.origin
+        rel = self._upload(cameras, colour, depth)
         uv = np.stack([rel @ surface.u_axis, rel @ surface.v_axis], axis=-1)
         self.cam_uv = uv
         self.spacing = _spacing(uv)
@@ -105,9 +134,6 @@ class PlanarGPUState:
         rig.n = wp.vec3(*surface.normal.astype(np.float32))
         rig.u_axis = wp.vec3(*surface.u_axis.astype(np.float32))
         rig.v_axis = wp.vec3(*surface.v_axis.astype(np.float32))
-        self.cam_pos = wp.array(rel.astype(np.float32), dtype=wp.vec3)
-        self.cam_rot = wp.array(np.array([cam.pose.rotation.T for cam in cameras], np.float32), dtype=wp.mat33)
-        self.cam_k = wp.array(np.array([cam.intrinsics.vector() for cam in cameras], np.float32), dtype=wp.vec4)
         rig.cam_pos, rig.cam_rot, rig.cam_k = self.cam_pos, self.cam_rot, self.cam_k
         rig.cam_uv = wp.array(uv.astype(np.float32), dtype=wp.vec2)
         rig.grid_origin = wp.vec2(*self.grid_origin.astype(np.float32))
@@ -118,14 +144,6 @@ class PlanarGPUState:
         self.rig = rig
         self.parallel = _parallel_rig(surface, cameras, rel)
         self.allow_refocus = True  # the refocus fast path where it applies (tests switch it off)
-        self.colour = wp.array(np.ascontiguousarray(colour, np.float32), dtype=wp.vec3)
-        self.has_depth = depth is not None
-        if depth is not None:
-            if depth.shape != colour.shape[:3]:
-                raise Error(f"depth atlas: expected shape {colour.shape[:3]} to match colour, got {depth.shape}")
-            self.depth = wp.array(sanitize_depth(depth), dtype=float)
-        else:
-            self.depth = wp.zeros((1, 1, 1), dtype=float)
         self.proxies = list(proxies)
         if self.proxies:
             self.p_pos = wp.array((np.array([p.pose.position for p in self.proxies]) - self.origin).astype(np.float32), dtype=wp.vec3)
@@ -154,15 +172,6 @@ class PlanarGPUState:
         self.gnx, self.gny = int(n[0]), int(n[1])
 
     # ------------------------------------------------------------------------ launches
-    def _view(self, pose: Pose, k: Intrinsics, row0: int):
-        wp = warp()
-        v = self.kernels.View()
-        v.origin = wp.vec3(*(pose.position - self.origin).astype(np.float32))
-        v.rot = wp.mat33(*pose.rotation.astype(np.float32).reshape(-1))
-        v.k = wp.vec4(*k.vector().astype(np.float32))
-        v.row0 = int(row0)
-        return v
-
     def render(self, pose: Pose, k: Intrinsics, *, focus, alpha: float, s: float, search: SearchSettings | None = None, threads=None):
         """Render one view. ``focus``: a plane distance (float) or "depth" (with ``search``).
 

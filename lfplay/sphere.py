@@ -39,7 +39,7 @@ from .camera import Camera, Intrinsics
 from .errors import Error
 from .parallel import run_bands
 from .pose import Pose
-from .render import SearchSettings, register_state_builder, sanitize_depth, warp
+from .render import KernelState, SearchSettings, register_state_builder, warp
 from .rig import Rig, SphereSurface, _int, _num, _vec, intrinsics_from_spec, register_rig_kind, typical_spacing
 
 LAYOUTS = ("fibonacci", "geodesic")
@@ -282,7 +282,7 @@ def _nn_angles(dirs: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ the state
-class SphereGPUState:
+class SphereGPUState(KernelState):
     """Everything the spherical kernels read for one frame, uploaded once and reused.
 
     Args:
@@ -300,16 +300,11 @@ class SphereGPUState:
         from lfplay.kernels import sphere as ks
 
         self.kernels = ks
-        c = len(cameras)
-        if colour.ndim != 4 or colour.shape[0] != c or colour.shape[3] != 3:
-            raise Error(f"colour atlas: expected shape ({c}, H, W, 3), got {colour.shape}")
-        if colour.shape[1] * colour.shape[2] * 12 >= 2**31:
-            raise Error(f"colour atlas: a {colour.shape[2]}x{colour.shape[1]} tile is too large (per-tile offsets are 32-bit)")
         self.surface = surface
         self.cameras = cameras
         self.origin = np.asarray(surface.center, np.float64)
         self.radius = float(surface.radius)
-        rel = np.array([cam.pose.position for cam in cameras], np.float64) - self.origin
+        rel = self._upload(cameras, colour, depth)
         norm = np.linalg.norm(rel, axis=1)
         if not np.all(norm > 1e-9 * self.radius):
             raise Error("sphere rig: a camera sits at the sphere centre")
@@ -317,18 +312,7 @@ class SphereGPUState:
         self.spacing = typical_spacing(self.cam_dir * self.radius)
         self._grid = None
         self._lookups: dict[float, tuple[SphereLookup, object]] = {}
-        self.cam_pos = wp.array(rel.astype(np.float32), dtype=wp.vec3)
-        self.cam_rot = wp.array(np.array([cam.pose.rotation.T for cam in cameras], np.float32), dtype=wp.mat33)
-        self.cam_k = wp.array(np.array([cam.intrinsics.vector() for cam in cameras], np.float32), dtype=wp.vec4)
         self.cam_dir_wp = wp.array(self.cam_dir.astype(np.float32), dtype=wp.vec3)
-        self.colour = wp.array(np.ascontiguousarray(colour, np.float32), dtype=wp.vec3)
-        self.has_depth = depth is not None
-        if depth is not None:
-            if depth.shape != colour.shape[:3]:
-                raise Error(f"depth atlas: expected shape {colour.shape[:3]} to match colour, got {depth.shape}")
-            self.depth = wp.array(sanitize_depth(depth), dtype=float)
-        else:
-            self.depth = wp.zeros((1, 1, 1), dtype=float)
 
     def lookup(self, alpha: float) -> tuple[SphereLookup, object]:
         """The cube-map lookup for aperture ``alpha`` and its kernel struct (cached per alpha)."""
@@ -354,15 +338,6 @@ class SphereGPUState:
         if self.surface.facing == "in":
             return max(self.radius - focus, 0.01 * self.radius)
         return self.radius + focus
-
-    def _view(self, pose: Pose, k: Intrinsics, row0: int):
-        wp = warp()
-        v = self.kernels.View()
-        v.origin = wp.vec3(*(pose.position - self.origin).astype(np.float32))
-        v.rot = wp.mat33(*pose.rotation.astype(np.float32).reshape(-1))
-        v.k = wp.vec4(*k.vector().astype(np.float32))
-        v.row0 = int(row0)
-        return v
 
     def render(self, pose: Pose, k: Intrinsics, *, focus, alpha: float, s: float, search: SearchSettings | None = None,
                threads=None):
