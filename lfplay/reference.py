@@ -61,11 +61,9 @@ def _nearest_texel(dep, u, v):
     return dep[y, x]
 
 
-def _blend(cameras, colour, depth, p, ab, cam_uv, alpha, s, occlusion, tol, valid):
-    """Aperture-weighted blend at points p (N, 3); returns rgb (N, 3), coverage (N,)."""
-    n = len(p)
-    h, w = colour.shape[1:3]
-    dist = np.linalg.norm(ab[:, None, :] - cam_uv[None, :, :], axis=-1)  # (N, C)
+def aperture_weights(dist: np.ndarray, alpha: float, s: float):
+    """Seed 7.4 aperture weights (alpha - |x - c|)^s for distances (N, C), normalised by the
+    nearest camera inside the aperture; returns (inside (N, C) bool, weights (N, C))."""
     inside = dist < alpha
     dmin = np.where(inside, dist, alpha).min(axis=1)
     r = np.clip((alpha - dist) / np.maximum(alpha - dmin, 1e-30)[:, None], 0.0, 1.0)
@@ -74,7 +72,15 @@ def _blend(cameras, colour, depth, p, ab, cam_uv, alpha, s, occlusion, tol, vali
     else:
         with np.errstate(divide="ignore"):
             wgt = np.where(r > 0, np.exp(s * np.log(np.maximum(r, 1e-300))), 0.0)
-    wgt = np.where(inside, wgt, 0.0)
+    return inside, np.where(inside, wgt, 0.0)
+
+
+def _blend(cameras, colour, depth, p, ab, cam_uv, alpha, s, occlusion, tol, valid):
+    """Aperture-weighted blend at points p (N, 3); returns rgb (N, 3), coverage (N,)."""
+    n = len(p)
+    h, w = colour.shape[1:3]
+    dist = np.linalg.norm(ab[:, None, :] - cam_uv[None, :, :], axis=-1)  # (N, C)
+    inside, wgt = aperture_weights(dist, alpha, s)
     acc = np.zeros((n, 3))
     wsum = np.zeros(n)
     acc_o = np.zeros((n, 3))

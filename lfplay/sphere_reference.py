@@ -15,7 +15,7 @@ import numpy as np
 
 from .camera import Camera, Intrinsics
 from .pose import Pose
-from .reference import _bilinear, _in_image, _nearest_texel, _pixel_rays, _project, _search
+from .reference import _bilinear, _in_image, _nearest_texel, _pixel_rays, _project, _search, aperture_weights
 from .render import SearchSettings, sanitize_depth
 from .rig import SphereSurface
 from .sphere import FALLBACK_REACH, ray_sphere
@@ -26,15 +26,7 @@ def _blend(cams, colour, dep, p, u, cam_dir, radius, alpha, s, occlusion, tol, v
     n = len(p)
     h, w = colour.shape[1:3]
     dist = radius * np.linalg.norm(u[:, None, :] - cam_dir[None, :, :], axis=-1)  # (N, C) chords
-    inside = dist < alpha
-    dmin = np.where(inside, dist, alpha).min(axis=1)
-    r = np.clip((alpha - dist) / np.maximum(alpha - dmin, 1e-30)[:, None], 0.0, 1.0)
-    if s == 0:
-        wgt = np.ones_like(r)
-    else:
-        with np.errstate(divide="ignore"):
-            wgt = np.where(r > 0, np.exp(s * np.log(np.maximum(r, 1e-300))), 0.0)
-    wgt = np.where(inside, wgt, 0.0)
+    inside, wgt = aperture_weights(dist, alpha, s)
     wall = wgt.sum(axis=1)
     acc = np.zeros((n, 3))
     wsum = np.zeros(n)
