@@ -277,6 +277,19 @@ def markdown(s: dict, plots: dict) -> str:
             L += [_table(["atlas", "ms/frame", "decode fps", "x sequence fps", "file bytes"],
                          [[r["atlas"], _f(r["ms_per_frame"]), _f(r["decode_fps"], 1), _f(r["realtime_factor"]), r["bytes"]] for r in dec["rows"]]),
                   f"\n{dec.get('codec')}; sequence {dec.get('sequence_fps')} fps.", ""]
+    cod = sec.get("codecs") or {}
+    if cod.get("rows"):
+        L += ["## Compression: video-packed atlases", "",
+              f"Source: {cod.get('source')}; renders: {cod.get('render')}. Ratio: raw 8-bit RGB atlases / colour "
+              "video bytes. Goal: >= 100:1 at >= 38 dB render PSNR, and decoding a 2048x2048 atlas at >= 2x real "
+              "time at 30 fps.", "",
+              _table(["codec", "crf", "pix_fmt", "ratio", "atlas PSNR dB", "render PSNR dB (min)", "depth max rel. err"],
+                     [[r["codec"], r["crf"], r["pix_fmt"], _f(r["ratio"], 0) + ":1", _f(r["atlas_psnr"]),
+                       f"{_f(r['render_psnr'])} ({_f(r['render_psnr_min'])})", _f(r.get("depth_max_rel_error"))]
+                      for r in cod["rows"]]), "",
+              f"Best ratio at >= 38 dB: {_f(cod.get('best_ratio_at_38db'), 0)}:1 ({cod.get('best_setting_at_38db')}). "
+              f"Decode {cod['decode']['atlas']} ({cod['decode']['codec']}): {_f(cod['decode']['decode_fps'], 1)} fps = "
+              f"{_f(cod['decode']['realtime_factor_30fps'])}x real time at 30 fps.", ""]
     mem = sec.get("memory") or {}
     if mem.get("rows"):
         L += ["## Peak memory against sequence length", "",

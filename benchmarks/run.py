@@ -26,11 +26,14 @@ from benchmarks import common as C  # noqa: E402
 from benchmarks import report as R  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
 
-SECTIONS = ["assets", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time", "hci"]
+SECTIONS = ["assets", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time", "hci",
+            "codecs"]
 GOALS = {
     "speedup_vs_plenpy_refocus": (">=", 50.0),
     "speedup_vs_numpy_reference": (">=", 20.0),
     "ratio_to_gather_floor": ("<=", 2.0),
+    "compression_ratio_at_38db": (">=", 100.0),
+    "decode_large_atlas_realtime_factor_30fps": (">=", 2.0),
 }
 
 
@@ -61,7 +64,7 @@ def main(argv=None) -> int:
     wanted = set(args.only or SECTIONS) | {"assets"}
     funcs = {"assets": S.prepare_assets, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
-             "hci": S.hci_rows}
+             "hci": S.hci_rows, "codecs": S.codecs}
     import lfplay.render
 
     lfplay.render.warp()  # initialise Warp quietly before anything is timed
@@ -115,6 +118,9 @@ def headline(summary: dict) -> None:
             if r["scene"] == scene:
                 r["front"] = id(r) in front
     summary["pareto"] = rows
+    cod = sec.get("codecs") or {}
+    summary["compression_ratio_at_38db"] = cod.get("best_ratio_at_38db")
+    summary["decode_large_atlas_realtime_factor_30fps"] = (cod.get("decode") or {}).get("realtime_factor_30fps")
     summary["goals"] = {}
     for key, (op, goal) in GOALS.items():
         v = summary.get(key)

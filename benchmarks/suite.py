@@ -697,3 +697,83 @@ def stability(ctx: Ctx) -> dict:
     # extreme scores on the held-out views: the worst PSNR of the default settings
     return {"asset": path.name, "size": f"{n}x{n}", "rows": rows,
             "all_finite": all(r.get("finite", True) for r in rows)}
+
+
+# ---------------------------------------------------------------------------- codecs
+def codecs(ctx: Ctx) -> dict:
+    """Issue 4's compression benchmark: per codec and CRF, the compression ratio against raw
+    8-bit atlases, the atlas PSNR, and the PSNR of playback renders from the packed asset
+    against renders from the uncompressed (PNG) one; then decode speed of a 2048x2048 atlas
+    sequence against 30 fps."""
+    import lfplay
+    from lfplay import video
+    from lfplay.capture import capture
+    from lfplay.metrics import psnr
+
+    frames = 6 if ctx.quick else 24
+    src = ctx.cache / f"codec_src_animated_{frames}f"
+    if not (src / "lightfield.json").is_file():
+        rig = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [96, 96], "fov_y_deg": 40.0,
+               "position": [0, 0, 3], "look_at": [0, 0, 0]}
+        capture("animated", rig, src, spp=16, frames=frames, references=False, progress=False)
+    settings = [("h264", 18, "yuv420p"), ("h264", 28, "yuv420p"), ("h264", 18, "yuv444p"), ("av1", 30, "yuv420p"),
+                ("ffv1", None, None)]
+    if not ctx.quick:
+        settings += [("h264", 23, "yuv420p"), ("h265", 20, "yuv420p"), ("h265", 28, "yuv420p"), ("av1", 45, "yuv420p")]
+    base = lfplay.open(src)
+    poses = [lfplay.Pose.look_at((x, y, 3.1), (0, 0, 0)) for x, y in ((0.05, 0.03), (-0.12, 0.08), (0.1, -0.1))]
+    size = 128 if ctx.quick else 256
+    times = [i / base.fps for i in range(0, frames, max(1, frames // 3))]
+    ref = {(i, t): base.render(p, size, size, 34.0, focus="depth", t=t).rgb for i, p in enumerate(poses) for t in times}
+    rows = []
+    for codec, crf, pix in settings:
+        out = ctx.cache / f"codec_{codec}_{crf}_{pix}_{frames}f"
+        rep_f = out.with_suffix(".json")
+        if not (out / "lightfield.json").is_file() or not rep_f.is_file():
+            t0 = time.perf_counter()
+            rep = video.pack_asset(src, out, codec=codec, crf=crf, pix_fmt=pix)
+            rep["encode_s"] = time.perf_counter() - t0
+            rep_f.write_text(json.dumps({k: v for k, v in rep.items() if isinstance(v, (int, float, str))}))
+        rep = json.loads(rep_f.read_text())
+        pl = lfplay.open(out)
+        vals = [psnr(pl.render(p, size, size, 34.0, focus="depth", t=t).rgb, ref[(i, t)])
+                for i, p in enumerate(poses) for t in times]
+        pl.close()
+        rows.append({"codec": codec, "crf": crf, "pix_fmt": pix or "rgb", "ratio": rep.get("ratio"),
+                     "atlas_psnr": rep.get("psnr_db"), "render_psnr": float(np.mean(vals)),
+                     "render_psnr_min": float(np.min(vals)), "depth_max_rel_error": rep.get("depth_max_rel_error"),
+                     "depth_bound": rep.get("depth_bound")})
+        ctx.log(f"  {codec} crf {crf} {pix}: {rows[-1]['ratio']:.0f}:1, render {rows[-1]['render_psnr']:.1f} dB")
+    good = [r for r in rows if r["render_psnr"] >= 38.0 and r["ratio"]]
+    best = max(good, key=lambda r: r["ratio"]) if good else None
+    # decode of a 2048x2048 atlas sequence at 30 fps (1024 in --quick)
+    n = 1024 if ctx.quick else 2048
+    seq_fps = 30.0
+    atlas = base.asset.load_color(0)
+    from lfplay.imageio_utils import pack_atlas
+
+    tile = pack_atlas(atlas, base.asset.columns)
+    big = np.tile(tile, (n // tile.shape[0] + 1, n // tile.shape[1] + 1, 1))[:n, :n]
+    f = ctx.cache / f"decode_{n}_30fps.mkv"
+    info_f = f.with_suffix(".json")
+    nframes = 12 if ctx.quick else 30
+    if not (f.exists() and info_f.exists()):
+        wr = video.VideoWriter(f, n, n, seq_fps, codec="h264", crf=23, preset="veryfast")
+        for i in range(nframes):
+            wr.write(np.roll(big, 4 * i, axis=1))
+        info_f.write_text(json.dumps(wr.close()))
+    info = json.loads(info_f.read_text())
+
+    def decode_all():
+        with video.VideoReader(f, info, "color") as r:
+            for i in range(nframes):
+                r.read(i)
+
+    t = C.timeit(decode_all, 2 if ctx.quick else 3, 1)
+    dfps = nframes / (t["ms"] / 1e3)
+    return {"source": f"animated scene, {frames} frames, 5x5 rig of 96 px tiles, 16 spp (PNG asset)",
+            "render": f"{len(poses)} poses x {len(times)} times at {size}x{size}, depth focus, against the PNG asset",
+            "rows": rows, "best_ratio_at_38db": best and best["ratio"], "best_setting_at_38db": best and
+            f"{best['codec']} crf {best['crf']} {best['pix_fmt']}",
+            "decode": {"atlas": f"{n}x{n}", "codec": "h264 yuv420p crf 23", "decode_fps": dfps,
+                       "realtime_factor_30fps": dfps / seq_fps}}
