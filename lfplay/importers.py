@@ -731,8 +731,6 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportR
     surf, sname, resid, fit = fit_surface([cams[i] for i in keep], surface)
     report = ImportReport("transforms", str(jpath), surface=sname, residual=resid, fit=fit, notes=notes)
     report.depth = "per-camera" if any_depth else "none"
-    if sname != "plane":
-        report.notes.append(f"sphere surface ({sname}): playback needs the spherical kernels")
     dstack = np.stack(depths) if any_depth else None
     dr = _margin_range(dstack[keep], 0.02) if dstack is not None else None
     spec = {"kind": "imported", "format": "transforms", "surface": sname}

@@ -134,8 +134,6 @@ def test_play_video_png_stereo_and_trace(asset, path_json, tmp_path):
 
 def test_eval(asset, tmp_path):
     rc, out, err = run("eval", asset, "--json", tmp_path / "r.json", "--save", tmp_path / "imgs")
-    if rc == 1 and "not available" in err:
-        pytest.skip(f"lfplay.evaluate is not finished: {err.strip()}")
     assert rc == 0, err
     assert "between" in out and "PSNR" in out
     res = json.loads((tmp_path / "r.json").read_text())
@@ -177,8 +175,6 @@ def test_pack(tmp_path):
         write_exr(tmp_path / "imgs" / f"{cam.name}_depth.exr", {"Z": z})
     (tmp_path / "rig.json").write_text(json.dumps(RIG))
     rc, out, err = run("pack", tmp_path / "imgs", "--rig", tmp_path / "rig.json", "--out", tmp_path / "a")
-    if rc == 1 and "not available" in err:
-        pytest.skip(f"lfplay.pack is not finished: {err.strip()}")
     assert rc == 0, err
     a = read_asset(tmp_path / "a")
     assert len(a.cameras) == 9 and a.depth_files is not None
@@ -191,8 +187,6 @@ def test_capture(tmp_path):
     (tmp_path / "rig.json").write_text(json.dumps(rig))
     rc, out, err = run("capture", "plane", "--rig", tmp_path / "rig.json", "--out", tmp_path / "a", "--spp", "1",
                        "--frames", "1", timeout=600)
-    if rc == 1 and "not available" in err:
-        pytest.skip(f"lfplay.capture is not finished: {err.strip()}")
     assert rc == 0, err
     a = read_asset(tmp_path / "a")
     assert len(a.cameras) == 2 and a.frames == 1 and a.tile == (16, 16)
@@ -204,10 +198,8 @@ def test_capture(tmp_path):
 @pytest.mark.slow
 def test_demo(tmp_path):
     rc, out, err = run("demo", "--out", tmp_path / "demo", "--spp", "1", "--frames", "2", "--size", "32", timeout=900)
-    if rc == 1 and "not available" in err:
-        pytest.skip(f"lfplay.demo is not finished: {err.strip()}")
     assert rc == 0, err
-    assert any((tmp_path / "demo").iterdir())
+    assert (tmp_path / "demo" / "demo.mp4").stat().st_size > 0 and "PSNR" in out
 
 
 def test_unfinished_command_exits_1(monkeypatch, capsys, tmp_path):
