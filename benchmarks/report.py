@@ -288,8 +288,10 @@ def markdown(s: dict, plots: dict) -> str:
                        f"{_f(r['render_psnr'])} ({_f(r['render_psnr_min'])})", _f(r.get("depth_max_rel_error"))]
                       for r in cod["rows"]]), "",
               f"Best ratio at >= 38 dB: {_f(cod.get('best_ratio_at_38db'), 0)}:1 ({cod.get('best_setting_at_38db')}). "
-              f"Decode {cod['decode']['atlas']} ({cod['decode']['codec']}): {_f(cod['decode']['decode_fps'], 1)} fps = "
-              f"{_f(cod['decode']['realtime_factor_30fps'])}x real time at 30 fps.", ""]
+              f"Decode {cod['decode']['atlas']} ({cod['decode']['codec']}, reader opened outside the timing): "
+              f"{_f(cod['decode']['decode_fps'], 1)} fps = {_f(cod['decode']['realtime_factor_30fps'])}x real time at "
+              f"30 fps to RGB8; {_f(cod['decode'].get('decode_float_fps'), 1)} fps "
+              f"({_f(cod['decode'].get('float_realtime_factor_30fps'))}x) also converted to float32 tiles.", ""]
     mem = sec.get("memory") or {}
     if mem.get("rows"):
         L += ["## Peak memory against sequence length", "",
