@@ -136,19 +136,21 @@ class Search:
 
 
 @wp.func
-def depth_sign(
-    o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33),
-    ks: wp.array(dtype=wp.vec4), dep: wp.array3d(dtype=float),
-) -> wp.vec2:
-    """(camera depth - point z-depth, camera depth) for the ray point at t seen from camera c.
+def depth_sign(q0: wp.vec3, q1: wp.vec3, t: float, k: wp.vec4, c: int, dep: wp.array3d(dtype=float)) -> wp.vec2:
+    """(camera depth - point z-depth, camera depth) for the ray point at t seen from camera c,
+    whose camera-space position is q0 + t q1 (the search precomputes both per camera).
 
     A projection outside the camera's image counts as 'nothing there' (far)."""
-    p = o + d * t
-    uvz = project(p, pos[c], rot[c], ks[c])
-    if not in_image(uvz, dep.shape[2], dep.shape[1]):
+    q = q0 + q1 * t
+    z = -q[2]
+    if z <= 1.0e-20:
         return wp.vec2(FAR_DEPTH, FAR_DEPTH)
-    dc = fetch_depth(dep, c, uvz[0], uvz[1])
-    return wp.vec2(dc - uvz[2], dc)
+    u = k[0] * q[0] / z + k[2]
+    v = k[3] - k[1] * q[1] / z
+    if u < 0.0 or v < 0.0 or u > float(dep.shape[2]) or v > float(dep.shape[1]):
+        return wp.vec2(FAR_DEPTH, FAR_DEPTH)
+    dc = fetch_depth(dep, c, u, v)
+    return wp.vec2(dc - z, dc)
 
 
 @wp.func
@@ -172,11 +174,14 @@ def search_camera(
     bisection over the whole bracket. The march gives up (not found) once it passes
     ``t_stop``: a later crossing could not beat a surface the caller already has.
     """
+    q0 = rot[c] * (o - pos[c])
+    q1 = rot[c] * d
+    kc = ks[c]
     lo = t_lo
     hi = t_hi
     found = float(0.0)
     if sp.steps > 0:
-        s0 = depth_sign(o, d, t_lo, c, pos, rot, ks, dep)
+        s0 = depth_sign(q0, q1, t_lo, kc, c, dep)
         if s0[0] <= 0.0:
             return wp.vec3(t_lo, 1.0, 0.0)
         prev = t_lo
@@ -184,7 +189,7 @@ def search_camera(
             if prev >= t_stop:
                 break
             t = march_t(t_lo, t_hi, m, sp.steps)
-            sg = depth_sign(o, d, t, c, pos, rot, ks, dep)
+            sg = depth_sign(q0, q1, t, kc, c, dep)
             if sg[0] <= 0.0:
                 lo = prev
                 hi = t
@@ -195,7 +200,7 @@ def search_camera(
             return wp.vec3(t_hi, 0.0, 0.0)
     for it in range(sp.bisect):
         mid = 0.5 * (lo + hi)
-        sg = depth_sign(o, d, mid, c, pos, rot, ks, dep)
+        sg = depth_sign(q0, q1, mid, kc, c, dep)
         if sg[0] > 0.0:
             lo = mid
         else:
@@ -204,8 +209,8 @@ def search_camera(
     t = 0.5 * (lo + hi)
     edge = float(0.0)
     if sp.steps > 0:
-        a = depth_sign(o, d, lo, c, pos, rot, ks, dep)
-        b = depth_sign(o, d, hi, c, pos, rot, ks, dep)
+        a = depth_sign(q0, q1, lo, kc, c, dep)
+        b = depth_sign(q0, q1, hi, kc, c, dep)
         if a[1] - b[1] > sp.tol * wp.max(b[1], 1.0e-6) + 1.0e-6:
             edge = 1.0
     return wp.vec3(t, found, edge)
