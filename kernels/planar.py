@@ -405,11 +405,17 @@ def refocus_accumulate(
             # inside them, those whose 2x2 footprint needs no clamping
             ja = wp.min(wp.max(jlo, -ix), jhi)
             jb2 = wp.max(wp.min(jhi, w - 1 - ix), ja)
-            for j in range(ja, jb2):
-                x0 = j + ix
-                col = (colour[c, y0, x0] * w00 + colour[c, y0, x0 + 1] * w01 + colour[c, y1, x0] * w10
-                       + colour[c, y1, x0 + 1] * w11)
-                acc[i, j] = acc[i, j] + wp.vec4(col[0], col[1], col[2], wt)
+            if jb2 > ja:
+                # the right texels of one pixel are the left texels of the next: 2 loads a pixel
+                a0 = colour[c, y0, ja + ix]
+                b0 = colour[c, y1, ja + ix]
+                for j in range(ja, jb2):
+                    a1 = colour[c, y0, j + ix + 1]
+                    b1 = colour[c, y1, j + ix + 1]
+                    col = a0 * w00 + a1 * w01 + b0 * w10 + b1 * w11
+                    acc[i, j] = acc[i, j] + wp.vec4(col[0], col[1], col[2], wt)
+                    a0 = a1
+                    b0 = b1
             for j in range(jlo, ja):
                 acc[i, j] = acc[i, j] + clamped_tap(colour, c, y0, y1, j + ix, w00, w01, w10, w11, wt)
             for j in range(jb2, jhi):
