@@ -123,6 +123,37 @@ def ray_sphere(o: wp.vec3, d: wp.vec3, c: wp.vec3, r: float) -> wp.vec3:
     return wp.vec3(wp.min(ta, q), wp.max(ta, q), 1.0)
 
 
+
+@wp.func
+def visible(dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3, tol: float) -> bool:
+    """True unless camera c's own depth shows an occluder in front of the point at uvz."""
+    return fetch_depth(dep, c, uvz[0], uvz[1]) >= uvz[2] * (1.0 - tol)
+
+
+@wp.func
+def weighted_mean(acc: wp.vec3, wsum: float, wall: float) -> wp.vec4:
+    """(rgb, coverage) of accumulated weighted colour: rgb = acc / wsum, coverage = wsum / wall."""
+    rgb = acc / wsum
+    return wp.vec4(rgb[0], rgb[1], rgb[2], wp.clamp(wsum / wall, 0.0, 1.0))
+
+
+@wp.func
+def single_camera(colour: wp.array3d(dtype=wp.vec3), c: int, p: wp.vec3, pos: wp.vec3, rot: wp.mat33,
+                  k: wp.vec4) -> wp.vec4:
+    """(rgb, 1): camera c's bilinear colour at point p (a fallback; the caller checked p is in view)."""
+    uvz = project(p, pos, rot, k)
+    col = fetch_bilinear(colour, c, uvz[0], uvz[1])
+    return wp.vec4(col[0], col[1], col[2], 1.0)
+
+
+@wp.func
+def put(out_rgb: wp.array2d(dtype=wp.vec3), out_depth: wp.array2d(dtype=float), out_cov: wp.array2d(dtype=float),
+        i: int, j: int, r: wp.vec4, t: float):
+    """Write one output pixel: rgb, depth t along the ray (0 where coverage is 0), coverage."""
+    out_rgb[i, j] = wp.vec3(r[0], r[1], r[2])
+    out_depth[i, j] = wp.where(r[3] > 0.0, t, 0.0)
+    out_cov[i, j] = r[3]
+
 @wp.struct
 class Search:
     """Depth-search settings (seed 7.6.1 and its extension), shared by every kernel family."""

@@ -8,12 +8,15 @@ rig plane (CSR lists), so per-pixel cost depends on the aperture, not the camera
 import warp as wp
 
 from .common import (
+    put,
+    single_camera,
+    visible,
+    weighted_mean,
     Search,
     search_camera,
     FAR_DEPTH,
     aperture_weight,
     fetch_bilinear,
-    fetch_depth,
     in_image,
     pixel_ray,
     project,
@@ -91,15 +94,6 @@ def nearest_camera(rig: PlanarRig, a: float, b: float, p: wp.vec3, w: int, h: in
     return best
 
 
-@wp.func
-def visible(
-    dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3, tol: float
-) -> bool:
-    """True unless camera c's own depth shows an occluder in front of the point."""
-    dc = fetch_depth(dep, c, uvz[0], uvz[1])
-    return dc >= uvz[2] * (1.0 - tol)
-
-
 def _make_blend(occlusion: bool):
     @wp.func
     def blend(
@@ -171,16 +165,12 @@ def _make_blend(occlusion: bool):
             else:
                 passes = 2
         if wsum > 0.0:
-            rgb = acc / wsum
-            return wp.vec4(rgb[0], rgb[1], rgb[2], wp.clamp(wsum / wall, 0.0, 1.0))
+            return weighted_mean(acc, wsum, wall)
         if wsum_o > 0.0:
-            rgb = acc_o / wsum_o
-            return wp.vec4(rgb[0], rgb[1], rgb[2], wp.clamp(wsum_o / wall, 0.0, 1.0))
+            return weighted_mean(acc_o, wsum_o, wall)
         c = nearest_camera(rig, a, b, p, w, h, 1)
         if c >= 0:
-            uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
-            col = fetch_bilinear(colour, c, uvz[0], uvz[1])
-            return wp.vec4(col[0], col[1], col[2], 1.0)
+            return single_camera(colour, c, p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
         return wp.vec4(0.0, 0.0, 0.0, 0.0)
 
     return blend
@@ -212,17 +202,13 @@ def render_focus_plane(
     t_uv = ray_plane(o, d, wp.vec3(0.0), rig.n)
     t_f = ray_plane(o, d, -rig.n * focus, rig.n)
     if t_uv >= FAR_DEPTH or t_f <= 0.0 or t_f >= FAR_DEPTH:
-        out_rgb[i, j] = wp.vec3(0.0)
-        out_depth[i, j] = 0.0
-        out_cov[i, j] = 0.0
+        put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
         return
     x = o + d * t_uv
     a = wp.dot(x, rig.u_axis)
     b = wp.dot(x, rig.v_axis)
     r = blend_plain(rig, colour, dep, o + d * t_f, a, b, alpha, s, 0.0)
-    out_rgb[i, j] = wp.vec3(r[0], r[1], r[2])
-    out_depth[i, j] = wp.where(r[3] > 0.0, t_f, 0.0)
-    out_cov[i, j] = r[3]
+    put(out_rgb, out_depth, out_cov, i, j, r, t_f)
 
 
 def _make_render_depth(occlusion: bool, proxy: bool):
@@ -260,18 +246,14 @@ def _make_render_depth(occlusion: bool, proxy: bool):
         zo = -wp.dot(o, rig.n)
         dz = -wp.dot(d, rig.n)
         if wp.abs(dz) < 1.0e-12:
-            out_rgb[i, j] = wp.vec3(0.0)
-            out_depth[i, j] = 0.0
-            out_cov[i, j] = 0.0
+            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
             return
         t1 = (sp.near - zo) / dz
         t2 = (sp.far - zo) / dz
         t_hi = wp.max(t1, t2)
         t_lo = wp.max(wp.min(t1, t2), t_hi * 1.0e-6)
         if not (t_hi > t_lo) or t_hi <= 0.0:
-            out_rgb[i, j] = wp.vec3(0.0)
-            out_depth[i, j] = 0.0
-            out_cov[i, j] = 0.0
+            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
             return
         x = o + d * (-zo / dz)
         a = wp.dot(x, rig.u_axis)
@@ -327,9 +309,7 @@ def _make_render_depth(occlusion: bool, proxy: bool):
                             have = 1
         t = wp.where(have == 1, best, fallback)
         r = blend(rig, colour, dep, o + d * t, a, b, alpha, s, sp.tol)
-        out_rgb[i, j] = wp.vec3(r[0], r[1], r[2])
-        out_depth[i, j] = wp.where(r[3] > 0.0, t, 0.0)
-        out_cov[i, j] = r[3]
+        put(out_rgb, out_depth, out_cov, i, j, r, t)
 
     return render_depth
 

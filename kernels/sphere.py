@@ -16,12 +16,15 @@ Everything arrives relative to the sphere centre (the host subtracts it in float
 import warp as wp
 
 from .common import (
+    put,
+    single_camera,
+    visible,
+    weighted_mean,
     FAR_DEPTH,
     Search,
     search_camera,
     aperture_weight,
     fetch_bilinear,
-    fetch_depth,
     in_image,
     pixel_ray,
     project,
@@ -114,12 +117,6 @@ def nearest_two(rig: SphereRig, u: wp.vec3) -> wp.vec2i:
     return wp.vec2i(b0, b1)
 
 
-@wp.func
-def sees(dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3, tol: float) -> bool:
-    """True unless camera c's own depth shows an occluder in front of the point."""
-    return fetch_depth(dep, c, uvz[0], uvz[1]) >= uvz[2] * (1.0 - tol)
-
-
 def _make_blend(occlusion: bool):
     @wp.func
     def blend(
@@ -164,7 +161,7 @@ def _make_blend(occlusion: bool):
                         col = fetch_bilinear(colour, c, uvz[0], uvz[1])
                         seen = bool(True)
                         if wp.static(occlusion):
-                            seen = sees(dep, c, uvz, tol)
+                            seen = visible(dep, c, uvz, tol)
                         if seen:
                             acc += col * wt
                             wsum += wt
@@ -172,8 +169,7 @@ def _make_blend(occlusion: bool):
                             acc_o += col * wt
                             wsum_o += wt
         if wsum > 0.0:
-            rgb = acc / wsum
-            return wp.vec4(rgb[0], rgb[1], rgb[2], wp.clamp(wsum / wall, 0.0, 1.0))
+            return weighted_mean(acc, wsum, wall)
         # fallback: nearest camera within 2 alpha that sees p (or at least has it in view)
         best_s = int(-1)
         best_sd = float(3.0e38)
@@ -190,21 +186,16 @@ def _make_blend(occlusion: bool):
                         best_id = dd
                     seen = bool(True)
                     if wp.static(occlusion):
-                        seen = sees(dep, c, uvz, tol)
+                        seen = visible(dep, c, uvz, tol)
                     if seen and (dd < best_sd or (dd == best_sd and c < best_s)):
                         best_s = c
                         best_sd = dd
         if best_s >= 0:
-            uvz = project(p, rig.cam_pos[best_s], rig.cam_rot[best_s], rig.cam_k[best_s])
-            col = fetch_bilinear(colour, best_s, uvz[0], uvz[1])
-            return wp.vec4(col[0], col[1], col[2], 1.0)
+            return single_camera(colour, best_s, p, rig.cam_pos[best_s], rig.cam_rot[best_s], rig.cam_k[best_s])
         if wsum_o > 0.0:
-            rgb = acc_o / wsum_o
-            return wp.vec4(rgb[0], rgb[1], rgb[2], wp.clamp(wsum_o / wall, 0.0, 1.0))
+            return weighted_mean(acc_o, wsum_o, wall)
         if best_i >= 0:
-            uvz = project(p, rig.cam_pos[best_i], rig.cam_rot[best_i], rig.cam_k[best_i])
-            col = fetch_bilinear(colour, best_i, uvz[0], uvz[1])
-            return wp.vec4(col[0], col[1], col[2], 1.0)
+            return single_camera(colour, best_i, p, rig.cam_pos[best_i], rig.cam_rot[best_i], rig.cam_k[best_i])
         return wp.vec4(0.0, 0.0, 0.0, 0.0)
 
     return blend
@@ -222,14 +213,6 @@ def rig_crossing(o: wp.vec3, d: wp.vec3, rig: SphereRig) -> wp.vec2:
     if h[2] == 0.0:
         return wp.vec2(FAR_DEPTH, 0.0)
     return wp.vec2(wp.where(rig.facing > 0.0, h[0], h[1]), 1.0)
-
-
-@wp.func
-def put(out_rgb: wp.array2d(dtype=wp.vec3), out_depth: wp.array2d(dtype=float), out_cov: wp.array2d(dtype=float),
-        i: int, j: int, r: wp.vec4, t: float):
-    out_rgb[i, j] = wp.vec3(r[0], r[1], r[2])
-    out_depth[i, j] = wp.where(r[3] > 0.0, t, 0.0)
-    out_cov[i, j] = r[3]
 
 
 @wp.kernel
