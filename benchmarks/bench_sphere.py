@@ -29,10 +29,10 @@ def _psnr(a, b) -> float:
 
 
 def _state(count: int, res: int, facing: str = "in"):
-    from lfplay import sphere as S
-    from lfplay import sphere_reference as R
-    from lfplay.render import search_for_iterations
-    from lfplay.rig import load_rig
+    import lfplay.playback.sphere as S
+    import lfplay.reference.sphere as R
+    from lfplay.playback.state import search_for_iterations
+    from lfplay.geometry.rig import load_rig
 
     if facing == "in":
         spec = {"kind": "sphere", "facing": "in", "count": count, "radius": 2.0, "resolution": [res, res], "fov_y_deg": 50.0}
@@ -58,8 +58,8 @@ def _time(fn, repeats: int) -> float:
 
 
 def run(quick: bool = True) -> dict:
-    from lfplay.camera import Camera, Intrinsics
-    from lfplay.pose import Pose
+    from lfplay.geometry.camera import Camera, Intrinsics
+    from lfplay.geometry.pose import Pose
 
     size = 96 if quick else 192
     repeats = 9 if quick else 25
@@ -116,12 +116,12 @@ def run(quick: bool = True) -> dict:
 
 def _pathtraced_object(spp_capture: int = 64, spp_reference: int = 256) -> dict:
     """The built-in ``object`` scene through its suggested 200-camera inward rig."""
-    from lfplay import scenes
-    from lfplay import sphere as S
-    from lfplay.camera import Camera, Intrinsics
-    from lfplay.pose import Pose
-    from lfplay.render import search_for_iterations
-    from lfplay.rig import load_rig
+    from lfplay.capture import scenes
+    import lfplay.playback.sphere as S
+    from lfplay.geometry.camera import Camera, Intrinsics
+    from lfplay.geometry.pose import Pose
+    from lfplay.playback.state import search_for_iterations
+    from lfplay.geometry.rig import load_rig
 
     sc = scenes.get("object")
     rig = load_rig(sc.suggested_rig)

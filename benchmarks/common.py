@@ -101,15 +101,15 @@ def ratio(a: float | None, b: float | None) -> float | None:
 
 # ----------------------------------------------------------------------------- metrics
 def psnr(a, b, border: int = 0) -> float:
-    """PSNR in dB of two images in [0, 1] (lfplay.metrics: 100 dB cap for identical images)."""
-    from lfplay.metrics import psnr as _psnr
+    """PSNR in dB of two images in [0, 1] (lfplay.eval.metrics: 100 dB cap for identical images)."""
+    from lfplay.eval.metrics import psnr as _psnr
 
     return _psnr(a, b, border)
 
 
 def ssim(a, b, border: int = 0) -> float:
     """Mean SSIM (Gaussian window, sigma 1.5) of two images in [0, 1]."""
-    from lfplay.metrics import ssim as _ssim
+    from lfplay.eval.metrics import ssim as _ssim
 
     return _ssim(a, b, border)
 
@@ -140,8 +140,8 @@ def cache_key(**kw) -> str:
 def captured_asset(cache: Path, scene: str, res: int, spp: int, ref_spp: int, frames: int = 1, log=print) -> tuple[Path, dict]:
     """A planar capture of a built-in scene (its suggested rig at ``res`` x ``res`` tiles) with
     reference views, from the cache folder or captured now. Returns (path, info)."""
-    from lfplay import scenes
-    from lfplay.capture import capture
+    from lfplay.capture import scenes
+    from lfplay.capture.rig_capture import capture
 
     sc = scenes.get(scene)
     rig = dict(sc.suggested_rig)
@@ -160,7 +160,7 @@ def captured_asset(cache: Path, scene: str, res: int, spp: int, ref_spp: int, fr
 
 def transcoded_asset(cache: Path, src: Path, codec: str, crf: int, log=print) -> Path:
     """The asset ``src`` re-encoded with a video codec at ``crf`` (colour only; depth stays EXR)."""
-    from lfplay.asset import AssetWriter, read_asset
+    from lfplay.asset.reader import AssetWriter, read_asset
 
     out = cache / f"{src.name}__{codec}_crf{crf}"
     if out.is_dir():

@@ -11,7 +11,7 @@
 * ``texture_control``: the seed's control (section 8.2): one textured plane, i.e. one
   bilinear fetch per pixel from one camera's image, at the focus plane.
 
-These run in row bands on the same thread pool as the render (``lfplay.parallel``).
+These run in row bands on the same thread pool as the render (``lfplay.playback.parallel``).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import warp as wp
 
 from lfplay.kernels.common import FAR_DEPTH, aperture_weight, fetch_bilinear, in_image, pixel_ray, project, ray_plane
 from lfplay.kernels.planar import PlanarRig, View, cell_of, nearest_camera
-from lfplay.parallel import run_bands
+from lfplay.playback.parallel import run_bands
 
 
 @wp.func
@@ -134,7 +134,7 @@ class Floor:
     """The gather floor of one focus-plane view of a ``PlanarGPUState``.
 
     Args:
-        state: the uploaded frame (``lfplay.render.PlanarGPUState``).
+        state: the uploaded frame (``lfplay.playback.state.PlanarGPUState``).
         pose, k: the view (``Pose``, ``Intrinsics``).
         focus, alpha, s: the focus-plane render's arguments.
         maxk: most cameras recorded per pixel (grown automatically when too small).
@@ -199,8 +199,8 @@ def run_texture_control(state, pose, k, *, focus: float, cam: int, out=None, thr
 def reference_texels(state, pose, k, *, focus: float, alpha: float) -> list[set]:
     """NumPy twin of ``record_texels`` for tests: per pixel, the set of flat texel indices read
     (cameras inside the aperture whose image contains the focus point; s > 0 weights)."""
-    from lfplay.camera import Camera
-    from lfplay.pose import Pose
+    from lfplay.geometry.camera import Camera
+    from lfplay.geometry.pose import Pose
 
     _, th, tw = state.colour.shape
     org = state.origin

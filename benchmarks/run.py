@@ -65,9 +65,9 @@ def main(argv=None) -> int:
     funcs = {"assets": S.prepare_assets, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
              "hci": S.hci_rows, "codecs": S.codecs}
-    import lfplay.render
+    import lfplay.playback.state
 
-    lfplay.render.warp()  # initialise Warp quietly before anything is timed
+    lfplay.playback.state.warp()  # initialise Warp quietly before anything is timed
     for name in SECTIONS:
         if name not in wanted:
             continue

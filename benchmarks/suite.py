@@ -97,7 +97,7 @@ def _view_at(ref, size: int):
 
 # ------------------------------------------------------------------------- error vs time
 def _eval_rows(player, scene, rig, mode, settings, render_kw, repeats, extra=None):
-    from lfplay.evaluate import evaluate
+    from lfplay.eval.evaluate import evaluate
 
     res = evaluate(player, focus=mode, repeats=repeats, **render_kw)
     rows = res["rows"]
@@ -171,12 +171,12 @@ def error_vs_time(ctx: Ctx) -> dict:
 
 
 def sphere_rows(ctx: Ctx) -> dict:
-    """Sphere-in / sphere-out rows when ``lfplay.sphere`` exists (another engineer writes it)."""
+    """Sphere-in / sphere-out rows when ``lfplay.playback.sphere`` exists (another engineer writes it)."""
     try:
-        import lfplay.sphere  # noqa: F401
+        import lfplay.playback.sphere  # noqa: F401
     except ImportError as e:
-        return {"status": f"not available yet (import lfplay.sphere: {e})"}
-    from lfplay import scenes
+        return {"status": f"not available yet (import lfplay.playback.sphere: {e})"}
+    from lfplay.capture import scenes
 
     rows, notes = [], []
     res, spp, ref_spp = (32, 8, 32) if ctx.quick else (64, 16, 64)
@@ -190,7 +190,7 @@ def sphere_rows(ctx: Ctx) -> dict:
             key = C.cache_key(scene=scene, rig=rig, spp=spp, ref_spp=ref_spp)
             out = ctx.cache / f"{scene}_sphere_{res}px_{spp}spp_{key}"
             if not out.is_dir():
-                from lfplay.capture import capture
+                from lfplay.capture.rig_capture import capture
 
                 t0 = time.perf_counter()
                 capture(scene, rig, out, spp=spp, reference_spp=ref_spp, progress=False)
@@ -210,14 +210,14 @@ def sphere_rows(ctx: Ctx) -> dict:
 
 
 def hci_rows(ctx: Ctx) -> dict:
-    """Pareto rows on the HCI scenes with the centre view held out (``lfplay.importers.import_hci``)."""
+    """Pareto rows on the HCI scenes with the centre view held out (``lfplay.importers.formats.import_hci``)."""
     src_root = C.DATA / "hci"
     if not src_root.is_dir():
         return {"status": f"skipped: {src_root} not found", "rows": []}
     try:
-        from lfplay.importers import import_hci
+        from lfplay.importers.formats import import_hci
     except ImportError as e:
-        return {"status": f"skipped: lfplay.importers not available ({e})", "rows": []}
+        return {"status": f"skipped: lfplay.importers.formats not available ({e})", "rows": []}
     names = ["antinous"] if ctx.quick else ["antinous", "backgammon"]
     camera_depth = not ctx.quick
     rows, notes = [], []
@@ -245,8 +245,9 @@ def hci_rows(ctx: Ctx) -> dict:
 # ---------------------------------------------------------------------------- speed
 def speed(ctx: Ctx) -> dict:
     """Warp vs NumPy reference, gather floor, texture-mapped control, threads, direct render."""
-    from lfplay import reference, scenes
-    from lfplay.render import search_for_iterations
+    import lfplay.reference.planar as reference
+    from lfplay.capture import scenes
+    from lfplay.playback.state import search_for_iterations
 
     from .floor import Floor, run_texture_control
 
@@ -350,9 +351,9 @@ def _copy_outputs(n):
 # ---------------------------------------------------------------------------- plenpy
 def plenpy_section(ctx: Ctx) -> dict:
     """Refocus HCI antinous (9x9 at 512x512, full aperture): plenpy, NumPy shift-and-sum, lfplay."""
-    from lfplay.importers import read_hci_config
-    from lfplay.render import PlanarGPUState
-    from lfplay.rig import plane_from_cameras
+    from lfplay.importers.formats import read_hci_config
+    from lfplay.playback.state import PlanarGPUState
+    from lfplay.geometry.rig import plane_from_cameras
 
     from . import refocus as R
 
@@ -364,7 +365,7 @@ def plenpy_section(ctx: Ctx) -> dict:
     cams = sc.cameras()
     disp = float(json.loads((ctx.cache / "antinous_disp.json").read_text())) if (ctx.cache / "antinous_disp.json").exists() else None
     if disp is None:
-        from lfplay.importers import read_pfm
+        from lfplay.importers.formats import read_pfm
 
         d = read_pfm(src / "gt_disp_lowres.pfm")
         disp = float(np.median(d[np.isfinite(d)]))
@@ -414,7 +415,7 @@ def plenpy_section(ctx: Ctx) -> dict:
     out["speedup_vs_plenpy_refocus"] = C.ratio(pl_ms, ours_t["ms"])
     out["status"] = "measured"
     try:
-        from lfplay.imageio_utils import write_png
+        from lfplay.asset.images import write_png
 
         write_png(ctx.out / "plots" / "plenpy_refocus_lfplay.png", np.clip(ours, 0, 1).astype(np.float32))
         write_png(ctx.out / "plots" / "plenpy_refocus_plenpy.png", np.clip(pimg, 0, 1).astype(np.float32))
@@ -426,8 +427,8 @@ def plenpy_section(ctx: Ctx) -> dict:
 # ------------------------------------------------------------------------ camera count
 def synthetic_state(nx: int, ny: int, spacing: float = 0.05, tile: int = 32, seed: int = 0):
     """A planar rig of nx x ny cameras with random colour and a flat depth 3 m away (timing only)."""
-    from lfplay.render import PlanarGPUState
-    from lfplay.rig import load_rig
+    from lfplay.playback.state import PlanarGPUState
+    from lfplay.geometry.rig import load_rig
 
     rig = load_rig({"kind": "planar", "nx": nx, "ny": ny, "spacing": [spacing, spacing], "resolution": [tile, tile],
                     "fov_y_deg": 40.0, "position": [0.0, 0.0, 3.0], "look_at": [0.0, 0.0, 0.0], "up": [0.0, 1.0, 0.0]})
@@ -441,9 +442,9 @@ def synthetic_state(nx: int, ny: int, spacing: float = 0.05, tile: int = 32, see
 def camera_count(ctx: Ctx) -> dict:
     """Time against cameras in the rig at a fixed aperture (expect flat): planar grids, and
     the sphere engineer's ``bench_sphere.run`` for 2,000 vs 200 sphere cameras when it exists."""
-    from lfplay.camera import Intrinsics
-    from lfplay.pose import Pose
-    from lfplay.render import search_for_iterations
+    from lfplay.geometry.camera import Intrinsics
+    from lfplay.geometry.pose import Pose
+    from lfplay.playback.state import search_for_iterations
 
     grids = [(10, 20), (40, 50)] if ctx.quick else [(5, 5), (10, 20), (20, 20), (40, 50)]
     n = 128 if ctx.quick else 256
@@ -487,7 +488,7 @@ def camera_count(ctx: Ctx) -> dict:
 
 # ---------------------------------------------------------------------------- scaling
 def scaling(ctx: Ctx) -> dict:
-    from lfplay.render import search_for_iterations
+    from lfplay.playback.state import search_for_iterations
 
     path, res = speed_asset(ctx)
     player = PLAYER(path)
@@ -522,7 +523,7 @@ def scaling(ctx: Ctx) -> dict:
     sp_st = pplane.state(0, need_depth=True)
     pref = _ref_view(pplane)
     ppose, pk = _view_at(pref, n)
-    from lfplay.camera import Camera
+    from lfplay.geometry.camera import Camera
 
     o, d = Camera(ppose, pk).rays()
     t_true = -o[..., 2] / d[..., 2]  # the plane scene's plane is z = 0
@@ -548,15 +549,15 @@ def scaling(ctx: Ctx) -> dict:
 
 
 def decode_scaling(ctx: Ctx) -> dict:
-    """Decode speed of H.264 atlas sequences (lfplay.video) against the sequence's fps."""
+    """Decode speed of H.264 atlas sequences (lfplay.asset.video) against the sequence's fps."""
     try:
-        from lfplay import video
+        import lfplay.asset.video as video
     except ImportError:
-        return {"status": "lfplay.video not available"}
+        return {"status": "lfplay.asset.video not available"}
     path, _ = speed_asset(ctx)
     a = PLAYER(path).asset
     base = a.load_color(0)  # (C, H, W, 3)
-    from lfplay.imageio_utils import pack_atlas
+    from lfplay.asset.images import pack_atlas
 
     atlas = pack_atlas(base, a.columns)  # (H', W', 3)
     fps = 24.0
@@ -581,7 +582,7 @@ def decode_scaling(ctx: Ctx) -> dict:
         dfps, ffps = _decode_fps(video, f, info, frames, 2 if ctx.quick else 3)
         rows.append({"atlas": f"{n}x{n}", "frames": frames, "ms_per_frame": 1e3 / dfps, "decode_fps": dfps,
                      "realtime_factor": dfps / fps, "decode_float_fps": ffps, "bytes": f.stat().st_size})
-    return {"codec": "h264 yuv420p crf 18 (preset veryfast), decode + RGB conversion via lfplay.video.VideoReader",
+    return {"codec": "h264 yuv420p crf 18 (preset veryfast), decode + RGB conversion via lfplay.asset.video.VideoReader",
             "sequence_fps": fps, "rows": rows, "decode_realtime_factor": rows[-1]["realtime_factor"],
             "decode_realtime_factor_atlas": rows[-1]["atlas"]}
 
@@ -613,10 +614,10 @@ def memory(ctx: Ctx) -> dict:
     lengths = (24, 96) if ctx.quick else (24, 96, 240)
     rows = []
     try:
-        import lfplay.stream  # noqa: F401
-        via = "lfplay.stream"
+        import lfplay.asset.stream  # noqa: F401
+        via = "lfplay.asset.stream"
     except ImportError:
-        via = "lfplay.Player (lfplay.stream not available yet)"
+        via = "lfplay.Player (lfplay.asset.stream not available yet)"
     for n in lengths:
         path = synthetic_animated(ctx.cache, n)
         r = subprocess.run([sys.executable, str(Path(__file__).with_name("mem_probe.py")), str(path)],
@@ -632,8 +633,8 @@ def memory(ctx: Ctx) -> dict:
 
 
 def synthetic_animated(cache: Path, frames: int) -> Path:
-    from lfplay.asset import AssetWriter
-    from lfplay.rig import load_rig
+    from lfplay.asset.reader import AssetWriter
+    from lfplay.geometry.rig import load_rig
 
     out = cache / f"anim_synth_{frames}f"
     if out.is_dir():
@@ -655,10 +656,10 @@ def synthetic_animated(cache: Path, frames: int) -> Path:
 # ---------------------------------------------------------------------------- stability
 def stability(ctx: Ctx) -> dict:
     """Stiff cases: Warp output finite, and its worst difference from the NumPy reference."""
-    from lfplay import reference
-    from lfplay.camera import Intrinsics
-    from lfplay.pose import Pose
-    from lfplay.render import search_for_iterations
+    import lfplay.reference.planar as reference
+    from lfplay.geometry.camera import Intrinsics
+    from lfplay.geometry.pose import Pose
+    from lfplay.playback.state import search_for_iterations
 
     path, _ = speed_asset(ctx)
     player = PLAYER(path)
@@ -721,9 +722,9 @@ def codecs(ctx: Ctx) -> dict:
     against renders from the uncompressed (PNG) one; then decode speed of a 2048x2048 atlas
     sequence against 30 fps."""
     import lfplay
-    from lfplay import video
-    from lfplay.capture import capture
-    from lfplay.metrics import psnr
+    import lfplay.asset.video as video
+    from lfplay.capture.rig_capture import capture
+    from lfplay.eval.metrics import psnr
 
     frames = 6 if ctx.quick else 24
     src = ctx.cache / f"codec_src_animated_{frames}f"
@@ -765,7 +766,7 @@ def codecs(ctx: Ctx) -> dict:
     n = 1024 if ctx.quick else 2048
     seq_fps = 30.0
     atlas = base.asset.load_color(0)
-    from lfplay.imageio_utils import pack_atlas
+    from lfplay.asset.images import pack_atlas
 
     tile = pack_atlas(atlas, base.asset.columns)
     big = np.tile(tile, (n // tile.shape[0] + 1, n // tile.shape[1] + 1, 1))[:n, :n]

@@ -67,7 +67,7 @@ def face_cell(a: float, g: int) -> int:
 
 @wp.func
 def cell_of(u: wp.vec3, g: int) -> int:
-    """Cube-map cell of a direction (any length > 0); mirrored by lfplay.sphere.cell_index."""
+    """Cube-map cell of a direction (any length > 0); mirrored by lfplay.playback.sphere.cell_index."""
     ax = wp.abs(u[0])
     ay = wp.abs(u[1])
     az = wp.abs(u[2])

@@ -7,14 +7,14 @@
     frame.rgb, frame.depth, frame.coverage
 """
 
-from .camera import Camera, Intrinsics
-from .errors import Error
-from .player import FOCUS_MODES, Frame, Player, open
-from .pose import Pose, StereoRig
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.errors import Error
+from lfplay.playback.player import FOCUS_MODES, Frame, Player, open
+from lfplay.geometry.pose import Pose, StereoRig
 
 __all__ = ["Camera", "Error", "FOCUS_MODES", "Frame", "Intrinsics", "Player", "Pose", "StereoRig", "open"]
 __version__ = "0.1.0"
-from .paths import CameraPath, load_path  # noqa: E402  (issue 3: camera paths and head traces)
-from .session import Session, SessionStats  # noqa: E402  (issue 3: application-loop session)
+from lfplay.geometry.paths import CameraPath, load_path  # noqa: E402  (issue 3: camera paths and head traces)
+from lfplay.playback.session import Session, SessionStats  # noqa: E402  (issue 3: application-loop session)
 
 __all__ += ["CameraPath", "Session", "SessionStats", "load_path"]

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .asset import MANIFEST
-from .pose import Pose
+from lfplay.asset.reader import MANIFEST
+from lfplay.geometry.pose import Pose
 
 DEFAULT_SCENE = "occlusion"
 ANIMATED_SCENE = "animated"
@@ -62,11 +62,11 @@ def _ensure(asset: Path, stamp: dict, build, echo) -> None:
 def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: int = 48, size: int = 256,
         anim_frames: int = 24, progress: bool = True, echo=print) -> dict:
     """Run the demo into folder ``out``; returns the evaluation result plus playback timings."""
-    from . import open as open_asset
-    from . import scenes
-    from .capture import capture
-    from .evaluate import evaluate, format_table
-    from .video_out import open_output
+    from lfplay import open as open_asset
+    from lfplay.capture import scenes
+    from lfplay.capture.rig_capture import capture
+    from lfplay.eval.evaluate import evaluate, format_table
+    from lfplay.playback.output import open_output
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

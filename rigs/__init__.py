@@ -12,7 +12,7 @@ def preset_names() -> list[str]:
 
 
 def preset(name: str) -> dict:
-    """The rig preset ``name`` as a dict (the rig JSON format, see ``lfplay.rig``)."""
+    """The rig preset ``name`` as a dict (the rig JSON format, see ``lfplay.geometry.rig``)."""
     from lfplay.errors import Error
 
     f = resources.files(__name__) / f"{name}.json"

@@ -25,7 +25,7 @@ in lfplay's axis convention (y up, camera looks down -z):
 - ``--anchor world``: Blender's world, converted the same way.
 
 Axes (the one convention, documented in ``capture.json["axes"]`` and applied by
-``lfplay.blender_axes`` when packing): Blender's world is z-up, lfplay's is y-up, both
+``lfplay.geometry.axes`` when packing): Blender's world is z-up, lfplay's is y-up, both
 right-handed; lfplay (x, y, z) = Blender (x, z, -y). Camera frames need no conversion:
 both look down -z with y up. ``capture.json`` stores each camera's Blender-native
 ``matrix_world`` (read back from the object Blender rendered with); lfplay converts.
@@ -56,7 +56,7 @@ from pathlib import Path
 FORMAT = "lfplay.blender-capture"
 VERSION = 1
 # lfplay_point = LFPLAY_FROM_BLENDER @ blender_point (rows). Kept equal to
-# lfplay.blender_axes.LFPLAY_FROM_BLENDER (a test checks it).
+# lfplay.geometry.axes.LFPLAY_FROM_BLENDER (a test checks it).
 LFPLAY_FROM_BLENDER = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))
 AXES = {
     "world": "y_up",
@@ -74,7 +74,7 @@ class CaptureError(Exception):
 
 
 # ------------------------------------------------------------------------------ 3-vector maths
-# Plain Python doubles, the same operations as lfplay.pose / lfplay.rig, so the cameras built
+# Plain Python doubles, the same operations as lfplay.geometry.pose / lfplay.geometry.rig, so the cameras built
 # here equal lfplay's own builders' to rounding.
 def sub(a, b):
     return [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
@@ -133,7 +133,7 @@ def quat_to_matrix(q):
 
 
 def matrix_to_quat(m):
-    """Unit quaternion (w, x, y, z) of a rotation (Shepperd's method, w >= 0), as lfplay.pose."""
+    """Unit quaternion (w, x, y, z) of a rotation (Shepperd's method, w >= 0), as lfplay.geometry.pose."""
     tr = m[0][0] + m[1][1] + m[2][2]
     if tr > 0:
         s = math.sqrt(tr + 1.0) * 2
@@ -278,7 +278,7 @@ def _pair(spec, key, integer=False):
 
 
 def intrinsics(spec):
-    """lfplay intrinsics dict {width, height, fx, fy, cx, cy} (as lfplay.rig.intrinsics_from_spec)."""
+    """lfplay intrinsics dict {width, height, fx, fy, cx, cy} (as lfplay.geometry.rig.intrinsics_from_spec)."""
     w, h = _pair(spec, "resolution", integer=True)
     if "focal_length_mm" in spec or "film_gate_mm" in spec:
         fl = _num(spec, "focal_length_mm")
@@ -295,7 +295,7 @@ def intrinsics(spec):
 
 
 def rig_frame(spec) -> Frame:
-    """The rig's own pose in its parent frame (as lfplay.rig.rig_pose)."""
+    """The rig's own pose in its parent frame (as lfplay.geometry.rig.rig_pose)."""
     pos = _vec(spec, "position", 3)
     if "orientation" in spec:
         q = _vec(spec, "orientation", 4)
@@ -310,7 +310,7 @@ def rig_frame(spec) -> Frame:
 def world_spec(spec: dict, anchor: Frame) -> dict:
     """The rig JSON with its placement expressed in lfplay world axes (anchor applied).
 
-    lfplay's own builders (``lfplay.rig.load_rig``) build the same cameras from it.
+    lfplay's own builders (``lfplay.geometry.rig.load_rig``) build the same cameras from it.
     """
     kind = spec.get("kind")
     out = {k: v for k, v in spec.items() if k not in ("position", "orientation", "look_at", "up", "center")}
@@ -330,7 +330,7 @@ def world_spec(spec: dict, anchor: Frame) -> dict:
 
 
 def planar_cameras(spec):
-    """[(name, rot, pos)] of a planar rig in its parent frame (as lfplay.rig.planar_rig)."""
+    """[(name, rot, pos)] of a planar rig in its parent frame (as lfplay.geometry.rig.planar_rig)."""
     nx, ny = _int(spec, "nx"), _int(spec, "ny")
     sx, sy = _pair(spec, "spacing")
     base = rig_frame(spec)
@@ -358,7 +358,7 @@ def _band(spec):
 
 
 def fibonacci_directions(count, band):
-    """Unit directions, pole axis +z, north to south (as lfplay.sphere.fibonacci_directions)."""
+    """Unit directions, pole axis +z, north to south (as lfplay.playback.sphere.fibonacci_directions)."""
     z1, z0 = math.sin(math.radians(band[1])), math.sin(math.radians(band[0]))
     out = []
     for i in range(count):
@@ -370,7 +370,7 @@ def fibonacci_directions(count, band):
 
 
 def frame_from_up(up):
-    """world_from_layout rotation: layout +z is ``up`` (as lfplay.sphere._frame_from_up)."""
+    """world_from_layout rotation: layout +z is ``up`` (as lfplay.playback.sphere._frame_from_up)."""
     z = normalize(up)
     ref = [0.0, 0.0, 1.0] if abs(z[2]) < 0.9 else [1.0, 0.0, 0.0]
     x = normalize(cross(z, ref))
@@ -379,7 +379,7 @@ def frame_from_up(up):
 
 
 def sphere_cameras(spec):
-    """[(name, rot, pos)] of a sphere rig in world axes (as lfplay.sphere.sphere_rig)."""
+    """[(name, rot, pos)] of a sphere rig in world axes (as lfplay.playback.sphere.sphere_rig)."""
     facing = spec.get("facing")
     if facing not in ("in", "out"):
         raise CaptureError(f"rig: field 'facing' must be 'in' or 'out', got {facing!r}")
@@ -408,7 +408,7 @@ def rig_cameras(wspec):
 def reference_views(wspec, cams, count: int):
     """``count`` held-out poses [(name, rot, pos)], between, behind and in front of the cameras.
 
-    Planar: the poses of ``lfplay.capture.reference_poses`` (between cameras on the rig plane,
+    Planar: the poses of ``lfplay.capture.rig_capture.reference_poses`` (between cameras on the rig plane,
     off-centre on it, behind, in front, turned), with the look-at distance as the target
     distance; more than five add on-plane points. Sphere in: outside the sphere looking at
     the centre; sphere out: inside it, looking outwards. Deterministic.

@@ -30,7 +30,7 @@ def shared_data(sub: str) -> Path:
 @pytest.fixture(scope="session")
 def plane_asset(tmp_path_factory):
     """The fronto-parallel textured plane scene captured through a 5x5 rig (96 px, 32 spp)."""
-    from lfplay.capture import capture
+    from lfplay.capture.rig_capture import capture
 
     rig = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [96, 96], "fov_y_deg": 40.0,
            "position": [0, 0, 2], "look_at": [0, 0, 0]}
@@ -41,8 +41,8 @@ def plane_asset(tmp_path_factory):
 @pytest.fixture(scope="session")
 def occlusion_asset(tmp_path_factory):
     """The occlusion scene captured through its suggested 5x5 rig at 96 px, 64 spp."""
-    from lfplay.capture import capture
-    from lfplay import scenes
+    from lfplay.capture.rig_capture import capture
+    from lfplay.capture import scenes
 
     rig = dict(scenes.get("occlusion").suggested_rig, resolution=[96, 96])
     out = tmp_path_factory.mktemp("assets") / "occlusion.lf"

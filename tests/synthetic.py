@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfplay.camera import Camera
+from lfplay.geometry.camera import Camera
 
 
 def texture(p):

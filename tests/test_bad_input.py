@@ -22,9 +22,9 @@ import pytest
 import synthetic
 import lfplay
 from lfplay import Error
-from lfplay.asset import AssetWriter, read_asset
-from lfplay.pose import Pose
-from lfplay.rig import load_rig
+from lfplay.asset.reader import AssetWriter, read_asset
+from lfplay.geometry.pose import Pose
+from lfplay.geometry.rig import load_rig
 
 RIG = {"kind": "planar", "nx": 2, "ny": 2, "spacing": [0.1, 0.1], "resolution": [8, 8], "fov_y_deg": 40.0,
        "position": [0, 0, 2], "look_at": [0, 0, 0]}
@@ -63,7 +63,7 @@ def _write_manifest(p, m):
 @pytest.fixture
 def no_decode(monkeypatch):
     """Any image decode during read_asset fails the test."""
-    import lfplay.asset as A
+    import lfplay.asset.reader as A
 
     def boom(*a, **k):
         raise AssertionError("decoded an image while validating the manifest")
@@ -198,7 +198,7 @@ def test_wrong_channel_count_png(asset):
 
 
 def test_wrong_channel_exr(asset):
-    from lfplay.imageio_utils import read_exr, write_exr
+    from lfplay.asset.images import read_exr, write_exr
 
     f = asset / "frames" / "depth_000000.exr"
     d = read_exr(f, "Z")
@@ -208,7 +208,7 @@ def test_wrong_channel_exr(asset):
 
 
 def test_mismatched_colour_depth_resolution(asset):
-    from lfplay.imageio_utils import read_exr, write_exr
+    from lfplay.asset.images import read_exr, write_exr
 
     f = asset / "frames" / "depth_000000.exr"
     d = read_exr(f, "Z")
@@ -226,14 +226,14 @@ def player(good):
 @pytest.fixture
 def no_kernel(monkeypatch):
     """Any kernel launch fails the test: errors must come first."""
-    import lfplay.render as R
+    import lfplay.playback.state as R
 
     def boom(*a, **k):
         raise AssertionError("a kernel ran before the argument check")
 
     monkeypatch.setattr(R, "run_bands", boom)
     monkeypatch.setattr(R, "make_state", boom)
-    import lfplay.player as P
+    import lfplay.playback.player as P
 
     monkeypatch.setattr(P, "make_state", boom)
 
@@ -279,8 +279,8 @@ WRITER = textwrap.dedent("""
     from pathlib import Path
     import numpy as np
     import synthetic
-    from lfplay.asset import AssetWriter
-    from lfplay.rig import load_rig
+    from lfplay.asset.reader import AssetWriter
+    from lfplay.geometry.rig import load_rig
 
     rig = load_rig({rig!r})
     with AssetWriter(Path({out!r}), rig.cameras, rig.surface, rig_spec=rig.spec, fps=10.0) as wr:
@@ -323,9 +323,6 @@ def test_writer_error_leaves_previous_asset(tmp_path):
 
 
 def test_cli_exits_2_on_corrupt_asset(asset):
-    cli = Path(__file__).resolve().parents[1] / "lfplay" / "cli.py"
-    if not cli.exists():
-        pytest.skip("lfplay/cli.py does not exist yet (owned by the CLI engineer)")
     (asset / "lightfield.json").write_text("{")
     for cmd in (["info", str(asset)],):
         r = subprocess.run([sys.executable, "-m", "lfplay.cli", *cmd], capture_output=True, text=True, timeout=60)

@@ -58,8 +58,8 @@ def test_shift_and_sum_matches_brute_force():
 def test_gather_floor_reads_the_render_texels():
     from benchmarks.floor import Floor, reference_texels, run_texture_control
     from benchmarks.suite import synthetic_state
-    from lfplay.camera import Intrinsics
-    from lfplay.pose import Pose
+    from lfplay.geometry.camera import Intrinsics
+    from lfplay.geometry.pose import Pose
 
     st, rig = synthetic_state(4, 3, spacing=0.05, tile=16)
     srf = rig.surface

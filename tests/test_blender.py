@@ -29,12 +29,12 @@ import pytest
 
 import lfplay
 from lfplay import Error, Pose
-from lfplay.asset import read_asset
-from lfplay.blender_axes import LFPLAY_FROM_BLENDER, point_from_blender, point_to_blender, pose_from_blender, pose_to_blender
-from lfplay.imageio_utils import write_exr, write_png
-from lfplay.metrics import psnr
-from lfplay.pack import pack_folder, read_depth, srgb_encode
-from lfplay.rig import load_rig
+from lfplay.asset.reader import read_asset
+from lfplay.geometry.axes import LFPLAY_FROM_BLENDER, point_from_blender, point_to_blender, pose_from_blender, pose_to_blender
+from lfplay.asset.images import write_exr, write_png
+from lfplay.eval.metrics import psnr
+from lfplay.capture.pack import pack_folder, read_depth, srgb_encode
+from lfplay.geometry.rig import load_rig
 
 PLANAR_FLOOR_DB = 23.0  # measured 27.3 dB; noise floor of 8 spp itself is 27.6 dB
 SPHERE_FLOOR_DB = 16.0  # measured 20.2 dB with 12 cameras on a hemisphere
@@ -223,7 +223,7 @@ def test_pose_conversion_round_trip(rng=np.random.default_rng(3)):
 
 def test_script_places_cameras_as_lfplay_builders():
     """The script's own placement (pure Python) equals lfplay's rig builders on its world spec."""
-    import lfplay.sphere  # noqa: F401  (registers the sphere builder)
+    import lfplay.playback.sphere  # noqa: F401  (registers the sphere builder)
 
     mod = load_script()
     cam_matrix = pose_to_blender(Pose.look_at((0.3, -4, 1.2), (0.1, 0, 0.5), (0, 0, 1)))
@@ -302,7 +302,7 @@ def test_pack_plain_folder(tmp_path):
     a2 = read_asset(pack_folder(d2, rig, tmp_path / "asset2"))
     assert a2.cameras[0].intrinsics.fx == pytest.approx(2 * a.cameras[0].intrinsics.fx)
     assert a2.depth_files is None
-    # a video asset: colour through lfplay.video (FFV1 is lossless), depth as 16-bit FFV1
+    # a video asset: colour through lfplay.asset.video (FFV1 is lossless), depth as 16-bit FFV1
     a3 = read_asset(pack_folder(d, rig, tmp_path / "asset3", codec="ffv1", depth_encoding="ffv1"))
     assert a3.is_video and np.array_equal(a3.load_color(0), colour)
     assert np.isinf(a3.load_depth(0)[:, 0, 0]).all() and np.allclose(a3.load_depth(0)[:, 1:, 1:], 2.0, rtol=1e-3)
@@ -328,7 +328,7 @@ def test_pack_bad_input(tmp_path):
         pack_folder(d, None, tmp_path / "a")
     assert not (tmp_path / "a").exists()
     # the CLI: one line, status 2
-    from lfplay.pack import main
+    from lfplay.capture.pack import main
 
     assert main([str(d), "--out", str(tmp_path / "a")]) == 2
 
@@ -371,7 +371,7 @@ def test_planar_capture_pack_playback(blender, planar_capture, tmp_path):
     assert score > PLANAR_FLOOR_DB, f"planar playback PSNR {score:.2f} dB"
     assert score > nearest + 5, (score, nearest)
     # lfplay eval scores the same references
-    from lfplay.evaluate import evaluate
+    from lfplay.eval.evaluate import evaluate
 
     res = evaluate(asset, focus="depth", repeats=1)
     assert {r["view"] for r in res["rows"]} == {"between", "between_off"}
@@ -436,7 +436,7 @@ def test_sphere_capture(blender, scene, tmp_path):
         rel = cam.pose.position - a.surface.center
         assert np.linalg.norm(rel) == pytest.approx(3.0, abs=1e-5) and rel[1] > 0  # upper hemisphere
         assert np.dot(cam.pose.forward, -rel / 3.0) > 1 - 1e-6  # looking at the centre
-    assert a.manifest["rig_check"]["match"] is True  # lfplay.sphere's builder agrees
+    assert a.manifest["rig_check"]["match"] is True  # lfplay.playback.sphere's builder agrees
     z = a.load_depth(0)
     assert not np.isnan(z).any() and np.isfinite(z).mean() > 0.5
     try:
@@ -445,7 +445,7 @@ def test_sphere_capture(blender, scene, tmp_path):
         fr = player.render(ref.camera.pose, intrinsics=ref.camera.intrinsics, focus="depth")
     except Error as e:
         if "not supported" in str(e):
-            pytest.skip(f"sphere playback (lfplay.sphere state builder) not available: {e}")
+            pytest.skip(f"sphere playback (lfplay.playback.sphere state builder) not available: {e}")
         raise
     score = psnr(fr.rgb, ref.load())
     assert np.isfinite(fr.rgb).all() and fr.coverage.mean() > 0.7

@@ -7,11 +7,11 @@ import sys
 import numpy as np
 import pytest
 
-from lfplay.asset import AssetWriter, read_asset
-from lfplay.camera import Camera
-from lfplay.imageio_utils import write_exr, write_png
-from lfplay.pose import Pose
-from lfplay.rig import load_rig
+from lfplay.asset.reader import AssetWriter, read_asset
+from lfplay.geometry.camera import Camera
+from lfplay.asset.images import write_exr, write_png
+from lfplay.geometry.pose import Pose
+from lfplay.geometry.rig import load_rig
 
 COMMANDS = ["demo", "capture", "pack", "scenes", "import", "info", "play", "eval"]
 
@@ -110,7 +110,7 @@ def test_scenes():
 
 
 def test_play_video_png_stereo_and_trace(asset, path_json, tmp_path):
-    from lfplay.video_out import read_video
+    from lfplay.playback.output import read_video
 
     rc, out, err = run("play", asset, "--path", path_json, "--out", tmp_path / "o.mp4", "--size", "32x24", "--fps", "20")
     assert rc == 0, err
@@ -203,16 +203,16 @@ def test_demo(tmp_path):
 
 
 def test_unfinished_command_exits_1(monkeypatch, capsys, tmp_path):
-    from lfplay import cli
+    import lfplay.cli.app as cli
 
-    monkeypatch.setitem(sys.modules, "lfplay.evaluate", None)  # import of it fails
+    monkeypatch.setitem(sys.modules, "lfplay.eval.evaluate", None)  # import of it fails
     assert cli.main(["eval", str(tmp_path)]) == 1
     err = capsys.readouterr().err
     assert err.startswith("lfplay: error: command 'eval' is not available") and err.count("\n") == 1
 
 
 def test_internal_error_exits_1(monkeypatch, capsys):
-    from lfplay import cli
+    import lfplay.cli.app as cli
 
     def boom(a):
         raise RuntimeError("bug")

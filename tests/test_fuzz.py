@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 import synthetic
 from lfplay import Error
-from lfplay.asset import AssetWriter, read_asset
-from lfplay.rig import load_rig
+from lfplay.asset.reader import AssetWriter, read_asset
+from lfplay.geometry.rig import load_rig
 
 RIG = {"kind": "planar", "nx": 2, "ny": 2, "spacing": [0.1, 0.1], "resolution": [8, 8], "fov_y_deg": 40.0,
        "position": [0, 0, 2], "look_at": [0, 0, 0]}
@@ -100,7 +100,7 @@ def test_manifest_text_raises_only_error(good, tmp_path_factory, text):
         read_asset(d / "a.lf")
 
 
-paths_mod = pytest.importorskip("lfplay.paths", reason="lfplay/paths.py (camera paths, head traces) not present")
+paths_mod = pytest.importorskip("lfplay.geometry.paths", reason="lfplay/paths.py (camera paths, head traces) not present")
 
 keyframe = st.fixed_dictionaries({}, optional={
     "t": json_values | st.floats(-10, 10), "time": json_values | st.floats(-10, 10),

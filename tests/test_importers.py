@@ -9,9 +9,9 @@ import pytest
 
 import lfplay
 from lfplay import Camera, Error, Intrinsics, Pose
-from lfplay.asset import read_asset
-from lfplay.imageio_utils import read_exr, write_exr, write_png
-from lfplay.importers import (fit_surface, import_hci, import_stanford, import_transforms, parse_holdout,
+from lfplay.asset.reader import read_asset
+from lfplay.asset.images import read_exr, write_exr, write_png
+from lfplay.importers.formats import (fit_surface, import_hci, import_stanford, import_transforms, parse_holdout,
                               read_hci_config, read_pfm)
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lfplay import Error, Pose
-from lfplay.paths import CameraPath, load_path, path_from_json
+from lfplay.geometry.paths import CameraPath, load_path, path_from_json
 
 
 def _kf(t, pos, **kw):

@@ -1,14 +1,14 @@
-"""The built-in Warp path tracer and scenes (lfplay.scenes)."""
+"""The built-in Warp path tracer and scenes (lfplay.capture.scenes)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from lfplay import scenes
-from lfplay.camera import Camera, Intrinsics
+from lfplay.capture import scenes
+from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.errors import Error
-from lfplay.pose import Pose
+from lfplay.geometry.pose import Pose
 
 
 def _cam(pose, res=32, fov=40.0):

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import synthetic
-from lfplay import reference
-from lfplay.camera import Camera, Intrinsics
-from lfplay.pose import Pose
-from lfplay.render import PlanarGPUState, search_for_iterations
-from lfplay.rig import load_rig
+import lfplay.reference.planar as reference
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.playback.state import PlanarGPUState, search_for_iterations
+from lfplay.geometry.rig import load_rig
 
 RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [48, 48], "fov_y_deg": 40.0,
        "position": [0, 0, 2], "look_at": [0, 0, 0]}

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import lfplay
-from lfplay import scenes
-from lfplay.camera import Camera
-from lfplay.metrics import psnr
+from lfplay.capture import scenes
+from lfplay.geometry.camera import Camera
+from lfplay.eval.metrics import psnr
 
 
 def test_capture_camera_pose_reproduces_its_image(plane_asset, occlusion_asset):

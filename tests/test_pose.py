@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import lfplay
-from lfplay.pose import Pose, StereoRig
+from lfplay.geometry.pose import Pose, StereoRig
 
 
 def test_look_at_points_the_camera_at_the_target():

@@ -8,9 +8,9 @@ import pytest
 
 import lfplay
 from lfplay import Error, Pose, StereoRig
-from lfplay.asset import AssetWriter
-from lfplay.rig import load_rig
-from lfplay.session import Session
+from lfplay.asset.reader import AssetWriter
+from lfplay.geometry.rig import load_rig
+from lfplay.playback.session import Session
 
 
 # ---------------------------------------------------------------- a tiny analytic asset

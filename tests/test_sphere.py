@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 import lfplay
-from lfplay import sphere as S
-from lfplay import sphere_reference as R
-from lfplay.asset import AssetWriter
-from lfplay.camera import Camera, Intrinsics
-from lfplay.pose import Pose
-from lfplay.render import search_for_iterations, warp
-from lfplay.rig import load_rig
+import lfplay.playback.sphere as S
+import lfplay.reference.sphere as R
+from lfplay.asset.reader import AssetWriter
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.playback.state import search_for_iterations, warp
+from lfplay.geometry.rig import load_rig
 
 IN_SPEC = {"kind": "sphere", "facing": "in", "count": 200, "radius": 2.0, "center": [0.0, 0.0, 0.0],
            "resolution": [48, 48], "fov_y_deg": 50.0, "layout": "fibonacci"}
@@ -240,7 +240,7 @@ def _no_line(err: np.ndarray, name: str):
         m = np.median(e, axis=axis)
         assert m.max() < 0.01, f"{name}: artefact {what} {int(np.argmax(m))} (median error {m.max():.3f})"
     if SAVE:
-        from lfplay.imageio_utils import write_png
+        from lfplay.asset.images import write_png
 
         SAVE.mkdir(parents=True, exist_ok=True)
         write_png(SAVE / f"{name}.png", np.clip(np.kron(err * 4, np.ones((4, 4, 1))), 0, 1))

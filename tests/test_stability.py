@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 
 import synthetic
-from lfplay import Error, reference
-from lfplay.camera import Camera, Intrinsics
-from lfplay.pose import Pose
-from lfplay.render import PlanarGPUState, sanitize_depth, search_for_iterations
-from lfplay.rig import load_rig
+import lfplay.reference.planar as reference
+from lfplay import Error
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.playback.state import PlanarGPUState, sanitize_depth, search_for_iterations
+from lfplay.geometry.rig import load_rig
 
 RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [32, 32], "fov_y_deg": 40.0,
        "position": [0, 0, 2], "look_at": [0, 0, 0]}
@@ -360,7 +361,7 @@ def test_many_camera_atlas_uses_64_bit_offsets():
     size_t. Checked on a small array: strides are per dimension, not one flat 32-bit index."""
     import warp as wp
 
-    from lfplay.render import warp as init_warp
+    from lfplay.playback.state import warp as init_warp
 
     init_warp()
     c, h, w = 4096, 512, 512
@@ -375,7 +376,7 @@ def test_many_camera_atlas_uses_64_bit_offsets():
 def anim(tmp_path_factory):
     """A 5-frame, 7 fps asset whose scene slides along x by 0.02 per frame (3x3 rig, 24 px)."""
     import lfplay
-    from lfplay.asset import AssetWriter
+    from lfplay.asset.reader import AssetWriter
 
     rig = load_rig(dict(RIG, nx=3, ny=3, resolution=[24, 24]))
     out = tmp_path_factory.mktemp("anim") / "anim.lf"

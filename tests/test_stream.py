@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import lfplay
-from lfplay.asset import AssetWriter, read_asset
-from lfplay.rig import load_rig
-from lfplay.stream import StreamReader
+from lfplay.asset.reader import AssetWriter, read_asset
+from lfplay.geometry.rig import load_rig
+from lfplay.asset.stream import StreamReader
 
 FPS = 24
 

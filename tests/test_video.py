@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 import lfplay
-from lfplay.asset import AssetWriter, read_asset
-from lfplay.imageio_utils import to_uint8
-from lfplay.rig import load_rig
-from lfplay.video import (
+from lfplay.asset.reader import AssetWriter, read_asset
+from lfplay.asset.images import to_uint8
+from lfplay.geometry.rig import load_rig
+from lfplay.asset.video import (
     VideoReader,
     depth_error_bound,
     dequantise_depth,

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import Error
-from .pose import Pose, slerp_quat
+from lfplay.errors import Error
+from lfplay.geometry.pose import Pose, slerp_quat
 
 
 def _catmull_rom(p0, p1, p2, p3, u: float, alpha: float = 0.5) -> np.ndarray:

@@ -5,7 +5,7 @@ Layout::
     ASSET/lightfield.json
     ASSET/frames/color_000000.png      one atlas per frame, tiles row-major (8-bit sRGB PNG,
     ASSET/frames/depth_000000.exr      or float EXR); depth float32 EXR, channel "Z"
-    ASSET/frames/color.mkv             or, video-packed (lfplay.video): every colour atlas in one
+    ASSET/frames/color.mkv             or, video-packed (lfplay.asset.video): every colour atlas in one
     ASSET/frames/depth.mkv             video (H.264/H.265/AV1/FFV1), depth as 16-bit FFV1
     ASSET/references/NAME.png          reference views (held-out or directly rendered)
     ASSET/proxies/NAME.exr             depth proxies: depth maps with no colour of their own
@@ -28,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import Camera, Intrinsics
-from .errors import Error
-from .imageio_utils import pack_atlas, read_exr, read_image, unpack_atlas, write_exr, write_png
-from .pose import Pose
-from .rig import PlaneSurface, SphereSurface
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.errors import Error
+from lfplay.asset.images import pack_atlas, read_exr, read_image, unpack_atlas, write_exr, write_png
+from lfplay.geometry.pose import Pose
+from lfplay.geometry.rig import PlaneSurface, SphereSurface
 
 MANIFEST = "lightfield.json"
 FORMAT = "lfplay.lightfield"
@@ -192,7 +192,7 @@ class Asset:
 
     def video_reader(self, kind: str):
         """The asset's own random-access decoder of its "color" or "depth" video (lazily opened)."""
-        from .video import VideoReader
+        from lfplay.asset.video import VideoReader
 
         if kind not in self._readers:
             info = self.color_video if kind == "color" else self.depth_video
@@ -209,7 +209,7 @@ class Asset:
 
     def depth_from_codes(self, codes: np.ndarray) -> np.ndarray:
         """(H', W') uint16 decoded depth codes -> (C, H, W) float32 z-depth tiles (inf: no surface)."""
-        from .video import dequantise_depth
+        from lfplay.asset.video import dequantise_depth
 
         q = self.depth_video["quantisation"]
         w, h = self.tile
@@ -391,7 +391,7 @@ def _atlas_size(tw: int, th: int, columns: int, rows: int) -> tuple[int, int]:
 
 def _video_stream(root: Path, d: dict, count: int, fps: float, atlas: tuple[int, int], kind: str, where: str) -> dict:
     """Validate a video stream entry (colour or depth); returns a copy with "_path" added."""
-    from .video import CODECS, CONTAINER
+    from lfplay.asset.video import CODECS, CONTAINER
 
     info = dict(d)
     path = _existing(root, _field(d, "file", str, where), f"{where}.file")
@@ -492,7 +492,7 @@ class AssetWriter:
         if depth_encoding not in DEPTH_ENCODINGS:
             raise Error(f"depth encoding: expected 'exr' or 'ffv1', got {depth_encoding!r}")
         if color_encoding == "video" or depth_encoding != "exr":
-            from .video import check_codec
+            from lfplay.asset.video import check_codec
 
             self.video_opts = dict(codec=codec, crf=crf, pix_fmt=pix_fmt, gop=gop, preset=preset)
             if color_encoding == "video":
@@ -542,7 +542,7 @@ class AssetWriter:
         atlas = pack_atlas(np.asarray(colour, np.float32), self.columns)
         if self.enc == "video":
             if self._cw is None:
-                from .video import VideoWriter
+                from lfplay.asset.video import VideoWriter
 
                 o = self.video_opts
                 self._cw = VideoWriter(self.tmp / "frames/color.mkv", atlas.shape[1], atlas.shape[0], self.fps,
@@ -578,7 +578,7 @@ class AssetWriter:
             self.depth_files.append(dname)
 
     def _write_depth_video(self, atlas: np.ndarray) -> None:
-        from .video import VideoWriter, quantise_depth
+        from lfplay.asset.video import VideoWriter, quantise_depth
 
         near, far = self.quant_range
         if self._dw is None:
@@ -588,7 +588,7 @@ class AssetWriter:
 
     def _finish_video(self) -> None:
         """Close the video streams (encoding buffered depth now that its range is known)."""
-        from .video import depth_error_bound
+        from lfplay.asset.video import depth_error_bound
 
         if self._cw is not None:
             self.color_video = self._cw.close()

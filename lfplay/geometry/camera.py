@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import Error
-from .pose import Pose
+from lfplay.errors import Error
+from lfplay.geometry.pose import Pose
 
 
 def _positive(name: str, v) -> float:

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import Error
-from .imageio_utils import write_png
-from .metrics import psnr, ssim
-from .player import Player, open as open_asset
+from lfplay.errors import Error
+from lfplay.asset.images import write_png
+from lfplay.eval.metrics import psnr, ssim
+from lfplay.playback.player import Player, open as open_asset
 
 
 def _modes(player: Player, focus: str) -> list[str]:
@@ -105,7 +105,7 @@ def format_table(result: dict) -> str:
 
 
 def write_json(result: dict, path) -> None:
-    from .imageio_utils import atomic_path
+    from lfplay.asset.images import atomic_path
     import os
 
     path = Path(path)

@@ -35,12 +35,12 @@ import math
 
 import numpy as np
 
-from .camera import Camera, Intrinsics
-from .errors import Error
-from .parallel import run_bands
-from .pose import Pose
-from .render import KernelState, SearchSettings, register_state_builder, warp
-from .rig import Rig, SphereSurface, _int, _num, _vec, intrinsics_from_spec, register_rig_kind, typical_spacing
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.errors import Error
+from lfplay.playback.parallel import run_bands
+from lfplay.geometry.pose import Pose
+from lfplay.playback.state import KernelState, SearchSettings, register_state_builder, warp
+from lfplay.geometry.rig import Rig, SphereSurface, _int, _num, _vec, intrinsics_from_spec, register_rig_kind, typical_spacing
 
 LAYOUTS = ("fibonacci", "geodesic")
 MAX_CAMERAS = 20000

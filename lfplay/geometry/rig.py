@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import Camera, Intrinsics
-from .errors import Error
-from .pose import Pose
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.errors import Error
+from lfplay.geometry.pose import Pose
 
 
 @dataclass(frozen=True)
@@ -218,7 +218,7 @@ def rig_from_spec(spec) -> Rig:
         raise Error(f"rig: expected a JSON object, got {type(spec).__name__}")
     kind = spec.get("kind")
     if kind == "sphere" and kind not in _BUILDERS:
-        import lfplay.sphere  # noqa: F401  (registers the sphere builder)
+        import lfplay.playback.sphere  # noqa: F401  (registers the sphere builder)
     if kind not in _BUILDERS:
         raise Error(f"rig: field 'kind' must be one of {sorted(_BUILDERS)}, got {kind!r}")
     return _BUILDERS[kind](spec)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import Error
+from lfplay.errors import Error
 
 
 @dataclass
@@ -65,7 +65,7 @@ class StreamReader:
     """Background decoder of an asset's frames with a bounded queue, seek and loop.
 
     Args:
-        asset: an ``lfplay.asset.Asset`` (video, PNG or EXR streams).
+        asset: an ``lfplay.asset.reader.Asset`` (video, PNG or EXR streams).
         color, depth: which streams to decode (only these are opened).
         queue_depth: decoded frames buffered ahead (>= 1).
         realtime: pace iteration at the sequence rate and hold the last good frame on a
@@ -305,7 +305,7 @@ class _Worker:
         if video is None:  # PNG/EXR stream: one file per frame
             return a.load_color(i) if kind == "color" else a.load_depth(i)
         if kind not in readers:
-            from .video import VideoReader
+            from lfplay.asset.video import VideoReader
 
             readers[kind] = VideoReader(a.color_files[0] if kind == "color" else a.depth_files[0], video, kind)
         raw = readers[kind].read(i)

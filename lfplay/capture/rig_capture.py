@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .asset import AssetWriter
-from .camera import Camera, Intrinsics
-from .errors import Error
-from .pose import Pose, matrix_to_quat
-from .rig import Rig, load_rig
+from lfplay.asset.reader import AssetWriter
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.errors import Error
+from lfplay.geometry.pose import Pose, matrix_to_quat
+from lfplay.geometry.rig import Rig, load_rig
 
 
 def reference_views(rig: Rig, target_distance: float) -> list[Camera]:
@@ -107,7 +107,7 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
     Returns:
         The asset path.
     """
-    from . import scenes
+    from lfplay.capture import scenes
 
     sc = scenes.get(scene) if isinstance(scene, str) else scene
     if out is None:

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import Error
-from .pose import Pose
+from lfplay.errors import Error
+from lfplay.geometry.pose import Pose
 
 # (3, 3): lfplay_point = LFPLAY_FROM_BLENDER @ blender_point. A rotation (det +1).
 LFPLAY_FROM_BLENDER = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])

@@ -19,7 +19,7 @@ import time
 import traceback
 from pathlib import Path
 
-from .errors import Error
+from lfplay.errors import Error
 
 PROG = "lfplay"
 
@@ -121,7 +121,7 @@ def cmd_demo(a) -> int:
     _positive("--spp", a.spp, True)
     _positive("--size", a.size, True)
     if a.scene is not None:
-        from . import scenes
+        from lfplay.capture import scenes
 
         scenes.get(a.scene)
     res = _call(run, a.out, scene=a.scene, frames=a.frames, spp=a.spp, size=a.size)
@@ -133,12 +133,12 @@ def cmd_demo(a) -> int:
 
 
 def cmd_capture(a) -> int:
-    capture = _lazy("lfplay.capture", "capture", "capture")
-    from .rig import load_rig
+    capture = _lazy("lfplay.capture.rig_capture", "capture", "capture")
+    from lfplay.geometry.rig import load_rig
 
     rig = a.rig
     if rig is None:
-        from . import scenes
+        from lfplay.capture import scenes
 
         rig = scenes.get(a.scene).suggested_rig
     else:
@@ -152,7 +152,7 @@ def cmd_capture(a) -> int:
 
 
 def cmd_pack(a) -> int:
-    pack = _lazy("lfplay.pack", "pack_folder", "pack")
+    pack = _lazy("lfplay.capture.pack", "pack_folder", "pack")
     if not Path(a.images).exists():
         raise Error(f"{a.images}: image folder not found")
     _call(pack, a.images, a.rig, a.out, codec=a.codec)
@@ -161,7 +161,7 @@ def cmd_pack(a) -> int:
 
 
 def cmd_scenes(a) -> int:
-    from . import scenes
+    from lfplay.capture import scenes
 
     rows = []
     for n in scenes.names():
@@ -179,7 +179,7 @@ def cmd_scenes(a) -> int:
 
 
 def cmd_import(a) -> int:
-    from .importers import import_light_field
+    from lfplay.importers.formats import import_light_field
 
     holdout = a.holdout
     if holdout is None and a.format == "hci":
@@ -192,7 +192,7 @@ def cmd_import(a) -> int:
 
 def describe_asset(path) -> str:
     """The text of ``lfplay info``."""
-    from .asset import read_asset
+    from lfplay.asset.reader import read_asset
 
     asset = read_asset(path)
     m = asset.manifest
@@ -251,10 +251,10 @@ def cmd_info(a) -> int:
 def cmd_play(a) -> int:
     import numpy as np
 
-    from .paths import load_path
-    from .player import open as open_player
-    from .pose import StereoRig
-    from .video_out import open_output
+    from lfplay.geometry.paths import load_path
+    from lfplay.playback.player import open as open_player
+    from lfplay.geometry.pose import StereoRig
+    from lfplay.playback.output import open_output
 
     w, h = parse_size(a.size)
     focus = parse_focus(a.focus)
@@ -298,10 +298,10 @@ def cmd_play(a) -> int:
 
 
 def cmd_eval(a) -> int:
-    evaluate = _lazy("lfplay.evaluate", "evaluate", "eval")
-    fmt = _lazy("lfplay.evaluate", "format_table", "eval")
+    evaluate = _lazy("lfplay.eval.evaluate", "evaluate", "eval")
+    fmt = _lazy("lfplay.eval.evaluate", "format_table", "eval")
     focus = parse_focus(a.focus, allow_all=True)
-    from .asset import read_asset
+    from lfplay.asset.reader import read_asset
 
     read_asset(a.asset)  # validate first: a bad asset is bad input
     res = _call(evaluate, a.asset, focus=focus, save=a.save)
@@ -336,7 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, formatter_class=_Formatter,
                 description="Light-field playback: capture a scene through a camera rig, import light fields "
                             "made elsewhere, and play them back from any head pose.")
-    from . import __version__
+    from lfplay import __version__
 
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)

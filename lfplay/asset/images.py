@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import Error
+from lfplay.errors import Error
 
 
 def atomic_path(path: Path) -> Path:

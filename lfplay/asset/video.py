@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import Error
+from lfplay.errors import Error
 
 CONTAINER = "matroska"
 EXTENSION = ".mkv"
@@ -215,7 +215,7 @@ class VideoWriter:
             if img.shape != (self.height, self.width, 3):
                 raise Error(f"{self.path}: frame {self.count}: expected an atlas of shape ({self.height}, {self.width}, 3), got {img.shape}")
             if img.dtype != np.uint8:
-                from .imageio_utils import to_uint8
+                from lfplay.asset.images import to_uint8
 
                 img = to_uint8(img)
             buf = np.zeros((self.vh, self.vw, 3), np.uint8)
@@ -492,7 +492,7 @@ def pack_asset(src, out, codec: str = "h264", crf: int | None = None, pix_fmt: s
         bytes), per-frame colour PSNR against the source (``psnr_db`` mean, ``psnr_min_db``),
         and the depth error (``depth_max_rel_error`` measured, ``depth_bound`` promised).
     """
-    from .asset import AssetWriter, read_asset
+    from lfplay.asset.reader import AssetWriter, read_asset
 
     if depth not in ("ffv1", "exr"):
         raise Error(f"depth: expected 'ffv1' or 'exr', got {depth!r}")
@@ -508,7 +508,7 @@ def pack_asset(src, out, codec: str = "h264", crf: int | None = None, pix_fmt: s
         for i in range(a.frames):
             w.add_frame(a.load_color(i), a.load_depth(i))
         for r in a.references:
-            from .imageio_utils import read_exr
+            from lfplay.asset.images import read_exr
 
             w.add_reference(r.name, r.camera, r.load(), read_exr(r.depth_path, "Z") if r.depth_path else None)
         if a.proxies:

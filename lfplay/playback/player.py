@@ -10,11 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .asset import Asset, read_asset
-from .camera import Intrinsics
-from .errors import Error
-from .pose import Pose, StereoRig, matrix_to_quat
-from .render import make_state, search_for_iterations
+from lfplay.asset.reader import Asset, read_asset
+from lfplay.geometry.camera import Intrinsics
+from lfplay.errors import Error
+from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
+from lfplay.playback.state import make_state, search_for_iterations
 
 FOCUS_MODES = ("depth", "plane")
 # default aperture radius in camera spacings, and exponent (seed 7.4), chosen on the
@@ -40,7 +40,7 @@ class Frame:
     t: float = 0.0
     frame: int = 0
     ms: float = 0.0
-    stale: bool = False  # set by lfplay.session: rendered from an older decoded frame than t asks for
+    stale: bool = False  # set by lfplay.playback.session: rendered from an older decoded frame than t asks for
 
 
 def _check_number(name, v, lo=None, hi=None, lo_open=False):
@@ -99,7 +99,7 @@ class Player:
             rot = np.stack([s.u_axis, s.v_axis, s.normal], axis=1)
             return Pose(s.origin, matrix_to_quat(rot))
         if s.kind == "sphere":  # inward: outside looking at the centre; outward: at the centre
-            from .sphere import default_pose
+            from lfplay.playback.sphere import default_pose
 
             return default_pose(self.asset)
         raise Error("default_pose: unsupported surface")
@@ -158,7 +158,7 @@ class Player:
         return st, frame
 
     def _reader(self, need_depth: bool):
-        from .stream import StreamReader
+        from lfplay.asset.stream import StreamReader
 
         with self._lock:
             r = self._stream

@@ -1,6 +1,6 @@
 """A playback session for an application loop (VR-style): submit head poses, take the newest frame.
 
-    with lfplay.session.Session(player, 1024, 1024, fov_y_deg=90, focus="depth") as s:
+    with lfplay.playback.session.Session(player, 1024, 1024, fov_y_deg=90, focus="depth") as s:
         while running:
             s.submit(head_pose, t)          # returns at once
             frame, stats = s.latest()       # newest finished Frame (or None) and SessionStats
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import Error
-from .player import Frame, Player, _check_number
-from .pose import Pose, StereoRig
+from lfplay.errors import Error
+from lfplay.playback.player import Frame, Player, _check_number
+from lfplay.geometry.pose import Pose, StereoRig
 
 
 @dataclass

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import Error
+from lfplay.errors import Error
 
 
 def _pair(a, b, border: int):

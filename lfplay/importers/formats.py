@@ -23,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .asset import AssetWriter
-from .camera import Camera, Intrinsics
-from .errors import Error
-from .imageio_utils import read_exr, read_image
-from .pose import Pose, matrix_to_quat
-from .rig import SphereSurface, plane_from_cameras, typical_spacing
+from lfplay.asset.reader import AssetWriter
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.errors import Error
+from lfplay.asset.images import read_exr, read_image
+from lfplay.geometry.pose import Pose, matrix_to_quat
+from lfplay.geometry.rig import SphereSurface, plane_from_cameras, typical_spacing
 
 FORMATS = ("transforms", "hci", "stanford")
 SURFACES = ("auto", "plane", "sphere-in", "sphere-out")

@@ -9,11 +9,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import Camera, Intrinsics
-from .errors import Error
-from .parallel import run_bands
-from .pose import Pose
-from .rig import PlaneSurface
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.errors import Error
+from lfplay.playback.parallel import run_bands
+from lfplay.geometry.pose import Pose
+from lfplay.geometry.rig import PlaneSurface
 
 _WP = None
 
@@ -313,7 +313,7 @@ def sanitize_depth(depth: np.ndarray) -> np.ndarray:
 
 
 def _spacing(uv: np.ndarray) -> float:
-    from .rig import typical_spacing
+    from lfplay.geometry.rig import typical_spacing
 
     pts = np.concatenate([uv, np.zeros((len(uv), 1))], axis=1)
     return typical_spacing(pts)
@@ -336,7 +336,7 @@ def make_state(asset, colour: np.ndarray, depth):
     kind = asset.surface.kind
     if kind not in _STATE_BUILDERS and kind == "sphere":
         try:  # the spherical kernels register themselves on import
-            import lfplay.sphere  # noqa: F401
+            import lfplay.playback.sphere  # noqa: F401
         except ImportError:
             pass
     if kind not in _STATE_BUILDERS:

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import Error
-from .imageio_utils import to_uint8, write_png
+from lfplay.errors import Error
+from lfplay.asset.images import to_uint8, write_png
 
 VIDEO_SUFFIXES = {".mp4": "mp4", ".mkv": "matroska", ".mov": "mov", ".webm": "webm"}
 
@@ -127,7 +127,7 @@ class PngFolderWriter:
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return False
-        from .asset import commit_folder
+        from lfplay.asset.reader import commit_folder
 
         commit_folder(self.tmp, self.path)
         return False

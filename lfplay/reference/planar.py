@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .camera import Camera, Intrinsics
-from .pose import Pose
-from .render import SearchSettings, sanitize_depth
-from .rig import PlaneSurface
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.playback.state import SearchSettings, sanitize_depth
+from lfplay.geometry.rig import PlaneSurface
 
 FAR = 1.0e30
 

@@ -4,7 +4,7 @@ Two kinds of folder:
 
 - a Blender capture (``rigs/blender_capture.py`` wrote ``DIR/capture.json``): cameras come
   from the plan the script rendered with (Blender ``matrix_world`` converted once, by
-  ``lfplay.blender_axes``; intrinsics in pixels), colour from the 8-bit sRGB PNGs (or the
+  ``lfplay.geometry.axes``; intrinsics in pixels), colour from the 8-bit sRGB PNGs (or the
   linear EXR ``Combined`` layer, sRGB-encoded here), z-depth from the EXR ``Depth.Z`` layer
   (Cycles' 1e10 for sky becomes inf, "nothing there"), and the reference views become the
   asset's references, so ``lfplay eval ASSET`` scores playback against Cycles' own renders;
@@ -28,12 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .asset import AssetWriter
-from .blender_axes import AXES, pose_from_blender
-from .camera import Camera, Intrinsics
-from .errors import Error
-from .imageio_utils import read_image
-from .rig import PlaneSurface, SphereSurface, Rig, load_rig, rig_pose
+from lfplay.asset.reader import AssetWriter
+from lfplay.geometry.axes import AXES, pose_from_blender
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.errors import Error
+from lfplay.asset.images import read_image
+from lfplay.geometry.rig import PlaneSurface, SphereSurface, Rig, load_rig, rig_pose
 
 CAPTURE_FILE = "capture.json"
 CAPTURE_FORMAT = "lfplay.blender-capture"
@@ -49,7 +49,7 @@ class CaptureFolder:
         path: the folder.
         cameras: capture cameras in atlas order.
         surface: the parameterisation surface.
-        rig_spec: rig JSON in lfplay world axes (``lfplay.rig.load_rig`` builds the same cameras).
+        rig_spec: rig JSON in lfplay world axes (``lfplay.geometry.rig.load_rig`` builds the same cameras).
         frames: per frame, per camera, (colour file, depth file or None).
         references: (name, camera, colour file, depth file or None).
         fps: frame rate.
@@ -229,7 +229,7 @@ def read_capture(folder) -> CaptureFolder:
     scene = {"name": Path(blend).stem or str(plan.get("scene", "blender")), "source": "blender", "renderer": "cycles",
              "blender": plan.get("blender"), "spp": plan.get("samples"), "file": blend}
     extra = {
-        "axes": {**AXES, "poses": "converted from Blender matrix_world by lfplay.blender_axes"},
+        "axes": {**AXES, "poses": "converted from Blender matrix_world by lfplay.geometry.axes"},
         "capture": {"tool": "rigs/blender_capture.py", "blender_frames": frames, "anchor": plan.get("anchor"),
                     "samples": plan.get("samples"), "seed": plan.get("seed"), "rig_relative": plan.get("rig_relative")},
     }
@@ -272,7 +272,7 @@ def read_plain(folder, rig) -> CaptureFolder:
     """A folder of images named by camera plus the rig they were rendered with."""
     root = Path(folder)
     try:
-        import lfplay.sphere  # noqa: F401  (registers the sphere rig builder)
+        import lfplay.playback.sphere  # noqa: F401  (registers the sphere rig builder)
     except ImportError:
         pass
     r = load_rig(rig)
@@ -317,7 +317,7 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
         rig: for plain folders, the rig JSON dict / file / preset name the images were rendered with.
         out: the asset folder to write (atomically replaced).
         codec: None for PNG/EXR atlases, or a video codec ("h264", "h265", "av1", "ffv1") for
-            the colour stream (with ``crf`` and ``pix_fmt``), written by ``lfplay.video``.
+            the colour stream (with ``crf`` and ``pix_fmt``), written by ``lfplay.asset.video``.
         color_encoding: "png" (default) or "exr" atlases when ``codec`` is None.
         depth_encoding: "exr" (float, exact) or "ffv1" (16-bit inverse-depth video).
         fps: frame rate override (default: the capture's, 24 for plain folders).
@@ -387,7 +387,7 @@ def _sized(img: np.ndarray, k: Intrinsics, path: Path) -> np.ndarray:
 def rig_check(cap: CaptureFolder) -> dict:
     """How far the capture's cameras are from lfplay's own builder of the same rig JSON."""
     try:
-        import lfplay.sphere  # noqa: F401
+        import lfplay.playback.sphere  # noqa: F401
     except ImportError:
         pass
     try:

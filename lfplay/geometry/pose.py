@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import Error
+from lfplay.errors import Error
 
 
 def _finite_vec(name: str, value, n: int) -> np.ndarray:

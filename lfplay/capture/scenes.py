@@ -1,6 +1,6 @@
 """Built-in scenes for the Warp path tracer, and :func:`render`.
 
->>> from lfplay import scenes
+>>> from lfplay.capture import scenes
 >>> scenes.names()
 ['occlusion', 'plane', 'animated', 'object', 'room']
 >>> scene = scenes.get("occlusion")
@@ -22,11 +22,11 @@ from typing import Callable
 import numpy as np
 import warp as wp
 
-from .camera import Camera
-from .errors import Error
-from .kernels import pathtrace
-from .parallel import default_threads, run_bands
-from .pose import Pose
+from lfplay.geometry.camera import Camera
+from lfplay.errors import Error
+from lfplay.kernels import pathtrace
+from lfplay.playback.parallel import default_threads, run_bands
+from lfplay.geometry.pose import Pose
 
 __all__ = ["Scene", "Lighting", "names", "get", "render"]
 
@@ -571,12 +571,12 @@ def render(
 
     Args:
         scene: a :class:`Scene` (or a built-in scene name).
-        camera: a :class:`lfplay.camera.Camera`.
+        camera: a :class:`lfplay.geometry.camera.Camera`.
         spp: samples per pixel, >= 1.
         frame: frame index in [0, scene.frames).
         seed: any non-negative integer; the same arguments give the same image bit for bit.
         bounces: maximum indirect bounces, in [0, 16] (0 = direct light only).
-        threads: row bands rendered concurrently (default: lfplay.parallel.default_threads()).
+        threads: row bands rendered concurrently (default: lfplay.playback.parallel.default_threads()).
         depth_kind: "z" (distance along the camera's -z axis) or "range" (along the ray).
         clamp_indirect: per-sample clamp on indirect radiance (linear), > 0.
 
@@ -589,7 +589,7 @@ def render(
     if not isinstance(scene, Scene):
         raise Error(f"scene: expected a Scene or a scene name, got {type(scene).__name__}")
     if not isinstance(camera, Camera):
-        raise Error(f"camera: expected an lfplay.camera.Camera, got {type(camera).__name__}")
+        raise Error(f"camera: expected an lfplay.geometry.camera.Camera, got {type(camera).__name__}")
     spp = _int_arg("spp", spp, 1, 1 << 20)
     frame = _int_arg("frame", frame, 0, scene.frames - 1)
     seed = _int_arg("seed", seed, 0)

@@ -1,0 +1,3 @@
+from lfplay.cli.app import main
+
+__all__ = ["main"]

@@ -1,0 +1,5 @@
+import sys
+
+from lfplay.cli.app import main
+
+sys.exit(main())
