@@ -352,7 +352,7 @@ def _copy_outputs(n):
 def plenpy_section(ctx: Ctx) -> dict:
     """Refocus HCI antinous (9x9 at 512x512, full aperture): plenpy, NumPy shift-and-sum, lfplay."""
     from lfplay.importers.formats import read_hci_config
-    from lfplay.playback.state import PlanarGPUState
+    from lfplay.playback.planar import PlanarGPUState
     from lfplay.geometry.rig import plane_from_cameras
 
     from . import refocus as R
@@ -427,7 +427,7 @@ def plenpy_section(ctx: Ctx) -> dict:
 # ------------------------------------------------------------------------ camera count
 def synthetic_state(nx: int, ny: int, spacing: float = 0.05, tile: int = 32, seed: int = 0):
     """A planar rig of nx x ny cameras with random colour and a flat depth 3 m away (timing only)."""
-    from lfplay.playback.state import PlanarGPUState
+    from lfplay.playback.planar import PlanarGPUState
     from lfplay.geometry.rig import load_rig
 
     rig = load_rig({"kind": "planar", "nx": nx, "ny": ny, "spacing": [spacing, spacing], "resolution": [tile, tile],
@@ -633,7 +633,7 @@ def memory(ctx: Ctx) -> dict:
 
 
 def synthetic_animated(cache: Path, frames: int) -> Path:
-    from lfplay.asset.reader import AssetWriter
+    from lfplay.asset.writer import AssetWriter
     from lfplay.geometry.rig import load_rig
 
     out = cache / f"anim_synth_{frames}f"
@@ -724,6 +724,7 @@ def codecs(ctx: Ctx) -> dict:
     import lfplay
     import lfplay.asset.video as video
     from lfplay.capture.rig_capture import capture
+    from lfplay.capture.transcode import pack_asset
     from lfplay.eval.metrics import psnr
 
     frames = 6 if ctx.quick else 24
@@ -747,7 +748,7 @@ def codecs(ctx: Ctx) -> dict:
         rep_f = out.with_suffix(".json")
         if not (out / "lightfield.json").is_file() or not rep_f.is_file():
             t0 = time.perf_counter()
-            rep = video.pack_asset(src, out, codec=codec, crf=crf, pix_fmt=pix)
+            rep = pack_asset(src, out, codec=codec, crf=crf, pix_fmt=pix)
             rep["encode_s"] = time.perf_counter() - t0
             rep_f.write_text(json.dumps({k: v for k, v in rep.items() if isinstance(v, (int, float, str))}))
         rep = json.loads(rep_f.read_text())

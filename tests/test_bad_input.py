@@ -22,7 +22,8 @@ import pytest
 import synthetic
 import lfplay
 from lfplay import Error
-from lfplay.asset.reader import AssetWriter, read_asset
+from lfplay.asset.writer import AssetWriter
+from lfplay.asset.reader import read_asset
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
 
@@ -232,7 +233,6 @@ def no_kernel(monkeypatch):
         raise AssertionError("a kernel ran before the argument check")
 
     monkeypatch.setattr(R, "run_bands", boom)
-    monkeypatch.setattr(R, "make_state", boom)
     import lfplay.playback.player as P
 
     monkeypatch.setattr(P, "make_state", boom)
@@ -279,7 +279,7 @@ WRITER = textwrap.dedent("""
     from pathlib import Path
     import numpy as np
     import synthetic
-    from lfplay.asset.reader import AssetWriter
+    from lfplay.asset.writer import AssetWriter
     from lfplay.geometry.rig import load_rig
 
     rig = load_rig({rig!r})

@@ -7,7 +7,9 @@ import sys
 import numpy as np
 import pytest
 
-from lfplay.asset.reader import AssetWriter, read_asset
+from lfplay.asset.writer import AssetWriter
+
+from lfplay.asset.reader import read_asset
 from lfplay.geometry.camera import Camera
 from lfplay.asset.images import write_exr, write_png
 from lfplay.geometry.pose import Pose

@@ -8,7 +8,7 @@ import pytest
 
 import lfplay
 from lfplay import Error, Pose, StereoRig
-from lfplay.asset.reader import AssetWriter
+from lfplay.asset.writer import AssetWriter
 from lfplay.geometry.rig import load_rig
 from lfplay.playback.session import Session
 

@@ -13,7 +13,7 @@ import pytest
 import lfplay
 import lfplay.playback.sphere as S
 import lfplay.reference.sphere as R
-from lfplay.asset.reader import AssetWriter
+from lfplay.asset.writer import AssetWriter
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.playback.state import search_for_iterations, warp

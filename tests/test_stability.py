@@ -17,7 +17,8 @@ import lfplay.reference.planar as reference
 from lfplay import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.playback.state import PlanarGPUState, sanitize_depth, search_for_iterations
+from lfplay.playback.planar import PlanarGPUState
+from lfplay.playback.state import sanitize_depth, search_for_iterations
 from lfplay.geometry.rig import load_rig
 
 RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [32, 32], "fov_y_deg": 40.0,
@@ -376,7 +377,7 @@ def test_many_camera_atlas_uses_64_bit_offsets():
 def anim(tmp_path_factory):
     """A 5-frame, 7 fps asset whose scene slides along x by 0.02 per frame (3x3 rig, 24 px)."""
     import lfplay
-    from lfplay.asset.reader import AssetWriter
+    from lfplay.asset.writer import AssetWriter
 
     rig = load_rig(dict(RIG, nx=3, ny=3, resolution=[24, 24]))
     out = tmp_path_factory.mktemp("anim") / "anim.lf"

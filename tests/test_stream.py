@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import lfplay
-from lfplay.asset.reader import AssetWriter, read_asset
+from lfplay.asset.writer import AssetWriter
+from lfplay.asset.reader import read_asset
 from lfplay.geometry.rig import load_rig
 from lfplay.asset.stream import StreamReader
 

@@ -12,14 +12,15 @@ import numpy as np
 import pytest
 
 import lfplay
-from lfplay.asset.reader import AssetWriter, read_asset
+from lfplay.asset.writer import AssetWriter
+from lfplay.asset.reader import read_asset
 from lfplay.asset.images import to_uint8
 from lfplay.geometry.rig import load_rig
+from lfplay.capture.transcode import pack_asset
 from lfplay.asset.video import (
     VideoReader,
     depth_error_bound,
     dequantise_depth,
-    pack_asset,
     psnr,
     quantise_depth,
 )

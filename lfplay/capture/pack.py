@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfplay.asset.reader import AssetWriter
+from lfplay.asset.writer import AssetWriter
 from lfplay.geometry.axes import AXES, pose_from_blender
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.errors import Error
@@ -271,10 +271,6 @@ def _frame_of(folder: Path, rig: Rig) -> list[tuple[Path, Path | None]] | None:
 def read_plain(folder, rig) -> CaptureFolder:
     """A folder of images named by camera plus the rig they were rendered with."""
     root = Path(folder)
-    try:
-        import lfplay.playback.sphere  # noqa: F401  (registers the sphere rig builder)
-    except ImportError:
-        pass
     r = load_rig(rig)
     frames = []
     one = _frame_of(root, r)
@@ -386,10 +382,6 @@ def _sized(img: np.ndarray, k: Intrinsics, path: Path) -> np.ndarray:
 
 def rig_check(cap: CaptureFolder) -> dict:
     """How far the capture's cameras are from lfplay's own builder of the same rig JSON."""
-    try:
-        import lfplay.playback.sphere  # noqa: F401
-    except ImportError:
-        pass
     try:
         r = load_rig(cap.rig_spec)
     except Error as e:

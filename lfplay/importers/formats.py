@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfplay.asset.reader import AssetWriter
+from lfplay.asset.writer import AssetWriter
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.errors import Error
 from lfplay.asset.images import read_exr, read_image

@@ -127,7 +127,7 @@ class PngFolderWriter:
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return False
-        from lfplay.asset.reader import commit_folder
+        from lfplay.asset.folders import commit_folder
 
         commit_folder(self.tmp, self.path)
         return False

@@ -14,7 +14,11 @@ from lfplay.asset.reader import Asset, read_asset
 from lfplay.geometry.camera import Intrinsics
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
-from lfplay.playback.state import make_state, search_for_iterations
+import lfplay.validate as V
+from lfplay.playback.planar import PlanarGPUState
+from lfplay.playback.sphere import SphereGPUState
+from lfplay.playback.sphere import default_pose as sphere_default_pose
+from lfplay.playback.state import search_for_iterations
 
 FOCUS_MODES = ("depth", "plane")
 # default aperture radius in camera spacings, and exponent (seed 7.4), chosen on the
@@ -43,23 +47,28 @@ class Frame:
     stale: bool = False  # set by lfplay.playback.session: rendered from an older decoded frame than t asks for
 
 
+# asset surface kind -> builder(asset, colour, depth) of its kernel state; a new
+# parameterisation is one entry here (and its state class)
+STATES = {
+    "plane": lambda a, colour, depth: PlanarGPUState(a.surface, a.cameras, colour, depth, a.proxies, a.load_proxy_depth()),
+    "sphere": lambda a, colour, depth: SphereGPUState(a.surface, a.cameras, colour, depth),
+}
+
+
+def make_state(asset, colour: np.ndarray, depth):
+    """Upload one frame of ``asset`` for the kernels of its parameterisation (see ``STATES``)."""
+    kind = asset.surface.kind
+    if kind not in STATES:
+        raise Error(f"{asset.path}: parameterisation {kind!r} is not supported")
+    return STATES[kind](asset, colour, depth)
+
+
 def _check_number(name, v, lo=None, hi=None, lo_open=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise Error(f"{name}: expected a number, got {v!r}")
-    f = float(v)
-    if not math.isfinite(f):
-        raise Error(f"{name}: expected a finite number, got {v!r}")
-    if lo is not None and (f < lo or (lo_open and f <= lo)):
-        raise Error(f"{name}: expected a value {'>' if lo_open else '>='} {lo}, got {v!r}")
-    if hi is not None and f > hi:
-        raise Error(f"{name}: expected a value <= {hi}, got {v!r}")
-    return f
+    return V.number(v, name, lo=lo, hi=hi, lo_open=lo_open)
 
 
 def _check_size(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0 or v > 16384:
-        raise Error(f"{name}: expected a positive integer up to 16384, got {v!r}")
-    return int(v)
+    return V.size(v, name)
 
 
 class Player:
@@ -99,9 +108,7 @@ class Player:
             rot = np.stack([s.u_axis, s.v_axis, s.normal], axis=1)
             return Pose(s.origin, matrix_to_quat(rot))
         if s.kind == "sphere":  # inward: outside looking at the centre; outward: at the centre
-            from lfplay.playback.sphere import default_pose
-
-            return default_pose(self.asset)
+            return sphere_default_pose(self.asset)
         raise Error("default_pose: unsupported surface")
 
     @property

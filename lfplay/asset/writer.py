@@ -1,0 +1,241 @@
+"""Write an asset (format v1, see ``reader.py``): atlases, references and depth proxies into a
+temporary folder beside the target, the manifest last, then one atomic swap into place."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from lfplay.asset.folders import commit_folder
+from lfplay.asset.images import pack_atlas, write_exr, write_png
+from lfplay.asset.reader import COLOR_ENCODINGS, DEPTH_ENCODINGS, FORMAT, MANIFEST, VERSION
+from lfplay.asset.video import VideoWriter, check_codec, depth_error_bound, quantise_depth
+from lfplay.errors import Error
+from lfplay.geometry.camera import Camera
+
+
+class AssetWriter:
+    """Write an asset atomically.
+
+    Usage::
+
+        with AssetWriter(out, cameras, surface, rig_spec=spec, fps=24) as w:
+            w.add_frame(colour, depth)          # (C, H, W, 3) in [0, 1], (C, H, W) z-depth or None
+            w.add_reference("between", camera, rgb)
+
+    Nothing appears at ``out`` until the ``with`` block ends without an error; then the
+    finished folder replaces any previous asset there in one rename.
+    """
+
+    def __init__(self, out, cameras: list[Camera], surface, *, rig_spec: dict | None = None, fps: float = 24.0,
+                 color_encoding: str = "png", color_space: str = "srgb", scene: dict | None = None,
+                 codec: str = "h264", crf: int | None = None, pix_fmt: str | None = None, gop: int = 12,
+                 preset: str | None = None, depth_encoding: str = "exr", depth_range=None):
+        """Video options (``color_encoding="video"``): codec "h264"/"h265"/"av1"/"ffv1", crf,
+        pix_fmt "yuv420p"/"yuv444p", gop (keyframe interval), preset. ``depth_encoding``:
+        "exr" (float EXR per frame) or "ffv1" / "ffv1-gray16" (16-bit inverse-depth video,
+        quantised between ``depth_range`` (near, far), or the captured range when None: then
+        depth frames are buffered on disk until the writer closes)."""
+        if color_encoding not in COLOR_ENCODINGS:
+            raise Error(f"color encoding: expected one of {COLOR_ENCODINGS}, got {color_encoding!r}")
+        depth_encoding = "ffv1-gray16" if depth_encoding == "ffv1" else depth_encoding
+        if depth_encoding not in DEPTH_ENCODINGS:
+            raise Error(f"depth encoding: expected 'exr' or 'ffv1', got {depth_encoding!r}")
+        if color_encoding == "video" or depth_encoding != "exr":
+
+            self.video_opts = dict(codec=codec, crf=crf, pix_fmt=pix_fmt, gop=gop, preset=preset)
+            if color_encoding == "video":
+                check_codec(codec, pix_fmt, crf)
+        self.denc = depth_encoding
+        self.quant_range = None if depth_range is None else (float(depth_range[0]), float(depth_range[1]))
+        self._cw = self._dw = None
+        self.color_video = self.depth_video = None
+        if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+            raise Error(f"fps: expected a positive frame rate, got {fps!r}")
+        self.out = Path(out)
+        self.cameras = list(cameras)
+        self.surface = surface
+        self.rig_spec = dict(rig_spec or {})
+        self.fps = float(fps)
+        self.enc = color_encoding
+        self.space = color_space
+        self.scene = dict(scene or {})
+        k = self.cameras[0].intrinsics
+        self.tile = (k.width, k.height)
+        self.columns = max(1, math.ceil(math.sqrt(len(self.cameras))))
+        self.color_files: list[str] = []
+        self.depth_files: list[str] = []
+        self.has_depth: bool | None = None
+        self.dmin, self.dmax = math.inf, 0.0
+        self.refs: list[dict] = []
+        self.proxies: list[dict] = []
+        self.extra: dict = {}
+        self.depth_range_override = None
+
+    def __enter__(self):
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = self.out.with_name(f".{self.out.name}.writing-{os.getpid()}")
+        if self.tmp.exists():
+            shutil.rmtree(self.tmp)
+        (self.tmp / "frames").mkdir(parents=True)
+        return self
+
+    def add_frame(self, colour: np.ndarray, depth: np.ndarray | None) -> None:
+        c = len(self.cameras)
+        w, h = self.tile
+        colour = np.asarray(colour)
+        if colour.shape != (c, h, w, 3):
+            raise Error(f"frame {len(self.color_files)}: colour shape {colour.shape}, expected {(c, h, w, 3)}")
+        i = len(self.color_files)
+        name = f"frames/color_{i:06d}.{self.enc}"
+        atlas = pack_atlas(np.asarray(colour, np.float32), self.columns)
+        if self.enc == "video":
+            if self._cw is None:
+
+                o = self.video_opts
+                self._cw = VideoWriter(self.tmp / "frames/color.mkv", atlas.shape[1], atlas.shape[0], self.fps,
+                                       o["codec"], o["pix_fmt"], o["crf"], o["gop"], o["preset"])
+            self._cw.write(atlas)
+            name = "frames/color.mkv"
+        elif self.enc == "png":
+            write_png(self.tmp / name, atlas)
+        else:
+            write_exr(self.tmp / name, {"RGB": atlas})
+        self.color_files.append(name)
+        if self.has_depth is None:
+            self.has_depth = depth is not None
+        if (depth is not None) != self.has_depth:
+            raise Error(f"frame {i}: every frame needs depth, or none")
+        if depth is not None:
+            depth = np.asarray(depth, np.float32)
+            if depth.shape != (c, h, w):
+                raise Error(f"frame {i}: depth shape {depth.shape}, expected {(c, h, w)}")
+            self._note_range(depth)
+            if self.denc == "ffv1-gray16":
+                if self.quant_range is None and self.depth_range_override is not None:
+                    self.quant_range = tuple(float(v) for v in self.depth_range_override)
+                if self.quant_range is None:  # range unknown until the last frame: buffer on disk
+                    (self.tmp / "depthbuf").mkdir(exist_ok=True)
+                    np.save(self.tmp / f"depthbuf/{i:06d}.npy", pack_atlas(depth, self.columns))
+                else:
+                    self._write_depth_video(pack_atlas(depth, self.columns))
+                self.depth_files.append("frames/depth.mkv")
+                return
+            dname = f"frames/depth_{i:06d}.exr"
+            write_exr(self.tmp / dname, {"Z": pack_atlas(depth, self.columns)})
+            self.depth_files.append(dname)
+
+    def _write_depth_video(self, atlas: np.ndarray) -> None:
+
+        near, far = self.quant_range
+        if self._dw is None:
+            self._dw = VideoWriter(self.tmp / "frames/depth.mkv", atlas.shape[1], atlas.shape[0], self.fps, "ffv1",
+                                   kind="depth")
+        self._dw.write(quantise_depth(atlas, near, far))
+
+    def _finish_video(self) -> None:
+        """Close the video streams (encoding buffered depth now that its range is known)."""
+
+        if self._cw is not None:
+            self.color_video = self._cw.close()
+            self._cw = None
+        if self.denc == "ffv1-gray16" and self.has_depth:
+            if self.quant_range is None:
+                dr = self.manifest().get("depth_range")
+                if dr is None:  # no finite depth anywhere: any range encodes "no surface"
+                    dr = [1.0, 2.0]
+                self.quant_range = (float(dr[0]), float(dr[1]))
+                for i in range(len(self.depth_files)):
+                    f = self.tmp / f"depthbuf/{i:06d}.npy"
+                    self._write_depth_video(np.load(f))
+                    f.unlink()
+                shutil.rmtree(self.tmp / "depthbuf", ignore_errors=True)
+            info = self._dw.close()
+            self._dw = None
+            near, far = self.quant_range
+            info["quantisation"] = {"kind": "inverse", "near": near, "far": far, "bits": 16, "zero": "no surface",
+                                    "max_rel_error": depth_error_bound(near, far)}
+            self.depth_video = info
+
+    def _note_range(self, depth: np.ndarray) -> None:
+        fin = depth[np.isfinite(depth) & (depth > 0) & (depth < 1e29)]
+        if fin.size:
+            self.dmin = min(self.dmin, float(fin.min()))
+            self.dmax = max(self.dmax, float(fin.max()))
+
+    def add_reference(self, name: str, camera: Camera, rgb: np.ndarray, depth: np.ndarray | None = None) -> None:
+        safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
+        (self.tmp / "references").mkdir(exist_ok=True)
+        entry = {"name": name, **camera.pose.to_json(), **camera.intrinsics.to_json(), "color": f"references/{safe}.png"}
+        write_png(self.tmp / entry["color"], rgb)
+        if depth is not None:
+            entry["depth"] = f"references/{safe}_depth.exr"
+            write_exr(self.tmp / entry["depth"], {"Z": depth})
+        self.refs.append(entry)
+
+    def add_depth_proxy(self, name: str, camera: Camera, depth: np.ndarray) -> None:
+        safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
+        (self.tmp / "proxies").mkdir(exist_ok=True)
+        entry = {"name": name, **camera.pose.to_json(), **camera.intrinsics.to_json(), "file": f"proxies/{safe}.exr"}
+        write_exr(self.tmp / entry["file"], {"Z": np.asarray(depth, np.float32)})
+        self._note_range(np.asarray(depth, np.float32))
+        self.proxies.append(entry)
+
+    def manifest(self) -> dict:
+        n = len(self.cameras)
+        m = {
+            "format": FORMAT,
+            "version": VERSION,
+            "rig": self.rig_spec,
+            "parameterisation": self.surface.to_json(),
+            "cameras": [c.to_json() for c in self.cameras],
+            "tile": {"width": self.tile[0], "height": self.tile[1]},
+            "atlas": {"columns": self.columns, "rows": math.ceil(n / self.columns), "order": "row-major"},
+            "color": (
+                {"space": self.space, "encoding": "video", "file": "frames/color.mkv", **(self.color_video or {})}
+                if self.enc == "video" else {"space": self.space, "encoding": self.enc, "files": self.color_files}
+            ),
+            "depth": (
+                ({"kind": "z", "units": "m", "encoding": "ffv1-gray16", "file": "frames/depth.mkv", **(self.depth_video or {})}
+                 if self.denc == "ffv1-gray16" else
+                 {"kind": "z", "units": "m", "encoding": "exr", "files": self.depth_files}) if self.has_depth else None
+            ),
+            "frames": {"count": len(self.color_files), "fps": self.fps},
+            "scene": self.scene,
+            "references": self.refs,
+            "depth_proxies": self.proxies,
+        }
+        if self.depth_range_override is not None:
+            m["depth_range"] = [float(v) for v in self.depth_range_override]
+        elif self.dmax > 0:
+            # a small margin: the search brackets the scene's first and last surfaces
+            m["depth_range"] = [self.dmin * 0.98, max(self.dmax * 1.02, self.dmin * 1.01)]
+        m.update(self.extra)
+        return m
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            for wr in (self._cw, self._dw):
+                if wr is not None:
+                    wr.abort()
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            return False
+        if not self.color_files:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            raise Error(f"{self.out}: no frames were written")
+        try:
+            self._finish_video()
+        except BaseException:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            raise
+        text = json.dumps(self.manifest(), indent=1)
+        (self.tmp / MANIFEST).write_text(text)
+        commit_folder(self.tmp, self.out)
+        return False
+
+

@@ -1,0 +1,188 @@
+"""One place for input checks: numbers, vectors, sizes, JSON fields and JSON files.
+
+Every check raises :class:`lfplay.Error` with a message that names the value (``name``, or
+``where.key`` for a field of a JSON object) and says what was expected, for example
+``rig (planar).nx: expected a positive integer, got 0``. Rig builders, the asset reader,
+the importers, the player and the CLI all check through these functions, so one kind of
+mistake reads the same wherever it is made.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from lfplay.errors import Error
+
+_MISSING = object()
+_REALS = (int, float, np.integer, np.floating)
+
+
+def _is_real(v) -> bool:
+    return isinstance(v, _REALS) and not isinstance(v, (bool, np.bool_))
+
+
+def number(v, name: str, *, lo=None, hi=None, lo_open: bool = False, positive: bool = False) -> float:
+    """A finite real number (not a bool, not a string), optionally bounded.
+
+    Args:
+        v: the value to check.
+        name: what to call it in the message (an argument, a field, a CLI option).
+        lo, hi: inclusive bounds (``lo_open``: lo itself excluded); ``positive``: > 0.
+    """
+    if not _is_real(v):
+        raise Error(f"{name}: expected a number, got {v!r}")
+    try:
+        f = float(v)
+    except OverflowError:
+        raise Error(f"{name}: expected a finite number, got {v!r}") from None
+    if not math.isfinite(f):
+        raise Error(f"{name}: expected a finite number, got {v!r}")
+    if positive and f <= 0:
+        raise Error(f"{name}: expected a positive finite number, got {v!r}")
+    if lo is not None and (f < lo or (lo_open and f <= lo)):
+        raise Error(f"{name}: expected a value {'>' if lo_open else '>='} {lo}, got {v!r}")
+    if hi is not None and f > hi:
+        raise Error(f"{name}: expected a value <= {hi}, got {v!r}")
+    return f
+
+
+def integer(v, name: str, *, lo: int | None = None, hi: int | None = None) -> int:
+    """An integer (not a bool, not a float), optionally bounded (inclusive)."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        raise Error(f"{name}: expected an integer, got {v!r}")
+    i = int(v)
+    if lo is not None and i < lo:
+        raise Error(f"{name}: expected {'a positive integer' if lo == 1 else f'an integer >= {lo}'}, got {v!r}")
+    if hi is not None and i > hi:
+        raise Error(f"{name}: expected an integer <= {hi}, got {v!r}")
+    return i
+
+
+def size(v, name: str, limit: int = 16384) -> int:
+    """An image side in pixels: a positive integer up to ``limit``."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not 0 < v <= limit:
+        raise Error(f"{name}: expected a positive integer up to {limit}, got {v!r}")
+    return int(v)
+
+
+def vector(v, name: str, n: int) -> np.ndarray:
+    """A list of ``n`` finite numbers -> (n,) float64."""
+    if not isinstance(v, (list, tuple, np.ndarray)) or len(v) != n or not all(_is_real(x) for x in v):
+        raise Error(f"{name}: expected a list of {n} numbers, got {v!r}")
+    a = np.asarray(v, dtype=np.float64)
+    if not np.all(np.isfinite(a)):
+        raise Error(f"{name}: expected {n} finite numbers, got {v!r}")
+    return a
+
+
+def pair(v, name: str, *, integer: bool = False) -> tuple:
+    """A positive number or a pair of them -> (a, b) (ints when ``integer``)."""
+    if _is_real(v):
+        v = [v, v]
+    if not isinstance(v, (list, tuple)) or len(v) != 2:
+        raise Error(f"{name}: expected a number or a pair of numbers, got {v!r}")
+    out = []
+    for x in v:
+        if not _is_real(x) or not math.isfinite(float(x)) or x <= 0:
+            raise Error(f"{name}: expected positive finite numbers, got {v!r}")
+        if integer and int(x) != x:
+            raise Error(f"{name}: expected integers, got {v!r}")
+        out.append(int(x) if integer else float(x))
+    return tuple(out)
+
+
+# ------------------------------------------------------------------------ JSON fields
+def obj(d, where: str) -> dict:
+    """``d`` itself must be a JSON object."""
+    if not isinstance(d, dict):
+        raise Error(f"{where}: expected a JSON object, got {type(d).__name__}")
+    return d
+
+
+def get(d: dict, key: str, where: str, default=_MISSING):
+    """``d[key]``, or ``default`` when given and the key is absent; else a 'missing field' error."""
+    obj(d, where)
+    if key not in d:
+        if default is _MISSING:
+            raise Error(f"{where}: missing field {key!r}")
+        return default
+    return d[key]
+
+
+def typed(d: dict, key: str, types, where: str, default=_MISSING):
+    """A field of a JSON type (``str``, ``list``, ``dict``, a tuple of them)."""
+    v = get(d, key, where, default)
+    if v is default and default is not _MISSING:
+        return v
+    if isinstance(v, bool) and bool not in (types if isinstance(types, tuple) else (types,)) or not isinstance(v, types):
+        tn = types.__name__ if isinstance(types, type) else "/".join(t.__name__ for t in types)
+        raise Error(f"{where}.{key}: expected {tn}, got {type(v).__name__}")
+    return v
+
+
+def number_field(d: dict, key: str, where: str, default=_MISSING, **bounds) -> float:
+    """A numeric field; see :func:`number` for the bounds."""
+    v = get(d, key, where, default)
+    return number(v, f"{where}.{key}", **bounds)
+
+
+def int_field(d: dict, key: str, where: str, default=_MISSING, **bounds) -> int:
+    """An integer field; see :func:`integer` for the bounds."""
+    v = get(d, key, where, default)
+    return integer(v, f"{where}.{key}", **bounds)
+
+
+def vector_field(d: dict, key: str, n: int, where: str, default=_MISSING) -> np.ndarray:
+    v = get(d, key, where, default)
+    return vector(v, f"{where}.{key}", n)
+
+
+def pair_field(d: dict, key: str, where: str, default=_MISSING, integer: bool = False) -> tuple:
+    v = get(d, key, where, default)
+    return pair(v, f"{where}.{key}", integer=integer)
+
+
+def choice(v, name: str, options) -> str:
+    """One of ``options``."""
+    if v not in tuple(options):
+        raise Error(f"{name}: expected one of {list(options)}, got {v!r}")
+    return v
+
+
+# ------------------------------------------------------------------------- JSON files
+def parse_json(text: str, where: str):
+    """Parse JSON text; malformed or absurdly nested text is an Error naming ``where``."""
+    if not text.strip():
+        raise Error(f"{where}: empty file, expected JSON")
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise Error(f"{where}: invalid JSON ({e.msg} at line {e.lineno})") from None
+    except RecursionError:
+        raise Error(f"{where}: invalid JSON (nested too deeply)") from None
+
+
+def read_json(path, what: str | None = None):
+    """Read and parse a JSON file, with one message per failure (missing, unreadable, malformed).
+
+    Args:
+        path: the file.
+        what: how to name it in messages (default: the path).
+    """
+    p = Path(path)
+    where = what or str(p)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise Error(f"{where}: not found") from None
+    except IsADirectoryError:
+        raise Error(f"{where}: is a folder, expected a JSON file") from None
+    except UnicodeDecodeError:
+        raise Error(f"{where}: not UTF-8 text, expected JSON") from None
+    except (OSError, ValueError) as e:
+        raise Error(f"{where}: cannot read ({e})") from None
+    return parse_json(text, where)
