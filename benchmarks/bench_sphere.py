@@ -31,8 +31,8 @@ def _psnr(a, b) -> float:
 def _state(count: int, res: int, facing: str = "in"):
     import lfplay.playback.sphere as S
     import lfplay.reference.sphere as R
-    from lfplay.playback.state import search_for_iterations
     from lfplay.geometry.rig import load_rig
+    from lfplay.playback.state import search_for_iterations
 
     if facing == "in":
         spec = {"kind": "sphere", "facing": "in", "count": count, "radius": 2.0, "resolution": [res, res], "fov_y_deg": 50.0}
@@ -116,12 +116,12 @@ def run(quick: bool = True) -> dict:
 
 def _pathtraced_object(spp_capture: int = 64, spp_reference: int = 256) -> dict:
     """The built-in ``object`` scene through its suggested 200-camera inward rig."""
-    from lfplay.capture import scenes
     import lfplay.playback.sphere as S
+    from lfplay.capture import scenes
     from lfplay.geometry.camera import Camera, Intrinsics
     from lfplay.geometry.pose import Pose
-    from lfplay.playback.state import search_for_iterations
     from lfplay.geometry.rig import load_rig
+    from lfplay.playback.state import search_for_iterations
 
     sc = scenes.get("object")
     rig = load_rig(sc.suggested_rig)

@@ -160,8 +160,8 @@ def captured_asset(cache: Path, scene: str, res: int, spp: int, ref_spp: int, fr
 
 def transcoded_asset(cache: Path, src: Path, codec: str, crf: int, log=print) -> Path:
     """The asset ``src`` re-encoded with a video codec at ``crf`` (colour only; depth stays EXR)."""
-    from lfplay.asset.writer import AssetWriter
     from lfplay.asset.reader import read_asset
+    from lfplay.asset.writer import AssetWriter
 
     out = cache / f"{src.name}__{codec}_crf{crf}"
     if out.is_dir():

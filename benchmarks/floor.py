@@ -18,9 +18,17 @@ from __future__ import annotations
 
 import numpy as np
 import warp as wp
-
-from lfplay.kernels.common import FAR_DEPTH, aperture_weight, fetch_bilinear, in_image, pixel_ray, project, ray_plane
+from lfplay.kernels.common import (
+    FAR_DEPTH,
+    aperture_weight,
+    fetch_bilinear,
+    in_image,
+    pixel_ray,
+    project,
+    ray_plane,
+)
 from lfplay.kernels.planar import PlanarRig, View, cell_of, nearest_camera
+
 from lfplay.playback.parallel import run_bands
 
 

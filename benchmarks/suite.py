@@ -210,14 +210,14 @@ def sphere_rows(ctx: Ctx) -> dict:
 
 
 def hci_rows(ctx: Ctx) -> dict:
-    """Pareto rows on the HCI scenes with the centre view held out (``lfplay.importers.formats.import_hci``)."""
+    """Pareto rows on the HCI scenes with the centre view held out (``lfplay.importers.import_hci``)."""
     src_root = C.DATA / "hci"
     if not src_root.is_dir():
         return {"status": f"skipped: {src_root} not found", "rows": []}
     try:
-        from lfplay.importers.formats import import_hci
+        from lfplay.importers import import_hci
     except ImportError as e:
-        return {"status": f"skipped: lfplay.importers.formats not available ({e})", "rows": []}
+        return {"status": f"skipped: lfplay.importers not available ({e})", "rows": []}
     names = ["antinous"] if ctx.quick else ["antinous", "backgammon"]
     camera_depth = not ctx.quick
     rows, notes = [], []
@@ -351,9 +351,10 @@ def _copy_outputs(n):
 # ---------------------------------------------------------------------------- plenpy
 def plenpy_section(ctx: Ctx) -> dict:
     """Refocus HCI antinous (9x9 at 512x512, full aperture): plenpy, NumPy shift-and-sum, lfplay."""
-    from lfplay.importers.formats import read_hci_config
-    from lfplay.playback.planar import PlanarGPUState
+    from lfplay.importers import read_hci_config
+
     from lfplay.geometry.rig import plane_from_cameras
+    from lfplay.playback.planar import PlanarGPUState
 
     from . import refocus as R
 
@@ -365,7 +366,7 @@ def plenpy_section(ctx: Ctx) -> dict:
     cams = sc.cameras()
     disp = float(json.loads((ctx.cache / "antinous_disp.json").read_text())) if (ctx.cache / "antinous_disp.json").exists() else None
     if disp is None:
-        from lfplay.importers.formats import read_pfm
+        from lfplay.importers import read_pfm
 
         d = read_pfm(src / "gt_disp_lowres.pfm")
         disp = float(np.median(d[np.isfinite(d)]))
@@ -427,8 +428,8 @@ def plenpy_section(ctx: Ctx) -> dict:
 # ------------------------------------------------------------------------ camera count
 def synthetic_state(nx: int, ny: int, spacing: float = 0.05, tile: int = 32, seed: int = 0):
     """A planar rig of nx x ny cameras with random colour and a flat depth 3 m away (timing only)."""
-    from lfplay.playback.planar import PlanarGPUState
     from lfplay.geometry.rig import load_rig
+    from lfplay.playback.planar import PlanarGPUState
 
     rig = load_rig({"kind": "planar", "nx": nx, "ny": ny, "spacing": [spacing, spacing], "resolution": [tile, tile],
                     "fov_y_deg": 40.0, "position": [0.0, 0.0, 3.0], "look_at": [0.0, 0.0, 0.0], "up": [0.0, 1.0, 0.0]})

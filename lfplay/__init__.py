@@ -7,10 +7,10 @@
     frame.rgb, frame.depth, frame.coverage
 """
 
-from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.errors import Error
-from lfplay.playback.player import FOCUS_MODES, Frame, Player, open
+from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose, StereoRig
+from lfplay.playback.player import FOCUS_MODES, Frame, Player, open
 
 __all__ = ["Camera", "Error", "FOCUS_MODES", "Frame", "Intrinsics", "Player", "Pose", "StereoRig", "open"]
 __version__ = "0.1.0"

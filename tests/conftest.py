@@ -41,8 +41,8 @@ def plane_asset(tmp_path_factory):
 @pytest.fixture(scope="session")
 def occlusion_asset(tmp_path_factory):
     """The occlusion scene captured through its suggested 5x5 rig at 96 px, 64 spp."""
-    from lfplay.capture.rig_capture import capture
     from lfplay.capture import scenes
+    from lfplay.capture.rig_capture import capture
 
     rig = dict(scenes.get("occlusion").suggested_rig, resolution=[96, 96])
     out = tmp_path_factory.mktemp("assets") / "occlusion.lf"

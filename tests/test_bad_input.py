@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 import synthetic
+
 import lfplay
 from lfplay import Error
-from lfplay.asset.writer import AssetWriter
 from lfplay.asset.reader import read_asset
+from lfplay.asset.writer import AssetWriter
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
 

@@ -29,11 +29,17 @@ import pytest
 
 import lfplay
 from lfplay import Error, Pose
-from lfplay.asset.reader import read_asset
-from lfplay.geometry.axes import LFPLAY_FROM_BLENDER, point_from_blender, point_to_blender, pose_from_blender, pose_to_blender
 from lfplay.asset.images import write_exr, write_png
-from lfplay.eval.metrics import psnr
+from lfplay.asset.reader import read_asset
 from lfplay.capture.pack import pack_folder, read_depth, srgb_encode
+from lfplay.eval.metrics import psnr
+from lfplay.geometry.axes import (
+    LFPLAY_FROM_BLENDER,
+    point_from_blender,
+    point_to_blender,
+    pose_from_blender,
+    pose_to_blender,
+)
 from lfplay.geometry.rig import load_rig
 
 PLANAR_FLOOR_DB = 23.0  # measured 27.3 dB; noise floor of 8 spp itself is 27.6 dB

@@ -7,11 +7,10 @@ import sys
 import numpy as np
 import pytest
 
-from lfplay.asset.writer import AssetWriter
-
-from lfplay.asset.reader import read_asset
-from lfplay.geometry.camera import Camera
 from lfplay.asset.images import write_exr, write_png
+from lfplay.asset.reader import read_asset
+from lfplay.asset.writer import AssetWriter
+from lfplay.geometry.camera import Camera
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
 

@@ -8,13 +8,13 @@ import shutil
 
 import numpy as np
 import pytest
+import synthetic
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import synthetic
 from lfplay import Error
-from lfplay.asset.writer import AssetWriter
 from lfplay.asset.reader import read_asset
+from lfplay.asset.writer import AssetWriter
 from lfplay.geometry.rig import load_rig
 
 RIG = {"kind": "planar", "nx": 2, "ny": 2, "spacing": [0.1, 0.1], "resolution": [8, 8], "fov_y_deg": 40.0,

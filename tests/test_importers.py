@@ -6,13 +6,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from lfplay.importers import (
+    fit_surface,
+    import_hci,
+    import_stanford,
+    import_transforms,
+    parse_holdout,
+    read_hci_config,
+    read_pfm,
+)
 
 import lfplay
 from lfplay import Camera, Error, Intrinsics, Pose
-from lfplay.asset.reader import read_asset
 from lfplay.asset.images import read_exr, write_exr, write_png
-from lfplay.importers.formats import (fit_surface, import_hci, import_stanford, import_transforms, parse_holdout,
-                              read_hci_config, read_pfm)
+from lfplay.asset.reader import read_asset
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 HCI = DATA / "hci"

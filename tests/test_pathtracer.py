@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from lfplay.capture import scenes
-from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.errors import Error
+from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 
 

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 import synthetic
+
 import lfplay.reference.planar as reference
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
+from lfplay.geometry.rig import load_rig
 from lfplay.playback.planar import PlanarGPUState
 from lfplay.playback.state import search_for_iterations
-from lfplay.geometry.rig import load_rig
 
 RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [48, 48], "fov_y_deg": 40.0,
        "position": [0, 0, 2], "look_at": [0, 0, 0]}

@@ -7,8 +7,8 @@ import pytest
 
 import lfplay
 from lfplay.capture import scenes
-from lfplay.geometry.camera import Camera
 from lfplay.eval.metrics import psnr
+from lfplay.geometry.camera import Camera
 
 
 def test_capture_camera_pose_reproduces_its_image(plane_asset, occlusion_asset):

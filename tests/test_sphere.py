@@ -16,8 +16,8 @@ import lfplay.reference.sphere as R
 from lfplay.asset.writer import AssetWriter
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.playback.state import search_for_iterations, warp
 from lfplay.geometry.rig import load_rig
+from lfplay.playback.state import search_for_iterations, warp
 
 IN_SPEC = {"kind": "sphere", "facing": "in", "count": 200, "radius": 2.0, "center": [0.0, 0.0, 0.0],
            "resolution": [48, 48], "fov_y_deg": 50.0, "layout": "fibonacci"}

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 import lfplay
-from lfplay.asset.writer import AssetWriter
 from lfplay.asset.reader import read_asset
-from lfplay.geometry.rig import load_rig
 from lfplay.asset.stream import StreamReader
+from lfplay.asset.writer import AssetWriter
+from lfplay.geometry.rig import load_rig
 
 FPS = 24
 

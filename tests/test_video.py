@@ -12,11 +12,8 @@ import numpy as np
 import pytest
 
 import lfplay
-from lfplay.asset.writer import AssetWriter
-from lfplay.asset.reader import read_asset
 from lfplay.asset.images import to_uint8
-from lfplay.geometry.rig import load_rig
-from lfplay.capture.transcode import pack_asset
+from lfplay.asset.reader import read_asset
 from lfplay.asset.video import (
     VideoReader,
     depth_error_bound,
@@ -24,6 +21,9 @@ from lfplay.asset.video import (
     psnr,
     quantise_depth,
 )
+from lfplay.asset.writer import AssetWriter
+from lfplay.capture.transcode import pack_asset
+from lfplay.geometry.rig import load_rig
 
 H, W, FRAMES = 48, 64, 6
 

@@ -21,16 +21,18 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.asset.images import (
+    read_exr,
+    read_image,
+    unpack_atlas,
+)
 from lfplay.errors import Error
-from lfplay.asset.images import pack_atlas, read_exr, read_image, unpack_atlas, write_exr, write_png
+from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import PlaneSurface, SphereSurface
 

@@ -13,8 +13,19 @@ import numpy as np
 
 from lfplay.asset.folders import commit_folder
 from lfplay.asset.images import pack_atlas, write_exr, write_png
-from lfplay.asset.reader import COLOR_ENCODINGS, DEPTH_ENCODINGS, FORMAT, MANIFEST, VERSION
-from lfplay.asset.video import VideoWriter, check_codec, depth_error_bound, quantise_depth
+from lfplay.asset.reader import (
+    COLOR_ENCODINGS,
+    DEPTH_ENCODINGS,
+    FORMAT,
+    MANIFEST,
+    VERSION,
+)
+from lfplay.asset.video import (
+    VideoWriter,
+    check_codec,
+    depth_error_bound,
+    quantise_depth,
+)
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 

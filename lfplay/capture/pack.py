@@ -28,12 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
+from lfplay.asset.images import read_image
 from lfplay.asset.writer import AssetWriter
+from lfplay.errors import Error
 from lfplay.geometry.axes import AXES, pose_from_blender
 from lfplay.geometry.camera import Camera, Intrinsics
-from lfplay.errors import Error
-from lfplay.asset.images import read_image
-from lfplay.geometry.rig import PlaneSurface, SphereSurface, Rig, load_rig, rig_pose
+from lfplay.geometry.rig import PlaneSurface, Rig, SphereSurface, load_rig, rig_pose
 
 CAPTURE_FILE = "capture.json"
 CAPTURE_FORMAT = "lfplay.blender-capture"

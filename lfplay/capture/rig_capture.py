@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from lfplay.asset.writer import AssetWriter
-from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.errors import Error
+from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose, matrix_to_quat
 from lfplay.geometry.rig import Rig, load_rig
 

@@ -22,11 +22,11 @@ from typing import Callable
 import numpy as np
 import warp as wp
 
-from lfplay.geometry.camera import Camera
 from lfplay.errors import Error
+from lfplay.geometry.camera import Camera
+from lfplay.geometry.pose import Pose
 from lfplay.kernels import pathtrace
 from lfplay.playback.parallel import default_threads, run_bands
-from lfplay.geometry.pose import Pose
 
 __all__ = ["Scene", "Lighting", "names", "get", "render"]
 

@@ -179,7 +179,7 @@ def cmd_scenes(a) -> int:
 
 
 def cmd_import(a) -> int:
-    from lfplay.importers.formats import import_light_field
+    from lfplay.importers import import_light_field
 
     holdout = a.holdout
     if holdout is None and a.format == "hci":
@@ -252,9 +252,9 @@ def cmd_play(a) -> int:
     import numpy as np
 
     from lfplay.geometry.paths import load_path
-    from lfplay.playback.player import open as open_player
     from lfplay.geometry.pose import StereoRig
     from lfplay.playback.output import open_output
+    from lfplay.playback.player import open as open_player
 
     w, h = parse_size(a.size)
     focus = parse_focus(a.focus)

@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from lfplay.errors import Error
 from lfplay.asset.images import write_png
+from lfplay.errors import Error
 from lfplay.eval.metrics import psnr, ssim
-from lfplay.playback.player import Player, open as open_asset
+from lfplay.playback.player import Player
+from lfplay.playback.player import open as open_asset
 
 
 def _modes(player: Player, focus: str) -> list[str]:
@@ -105,8 +106,9 @@ def format_table(result: dict) -> str:
 
 
 def write_json(result: dict, path) -> None:
-    from lfplay.asset.images import atomic_path
     import os
+
+    from lfplay.asset.images import atomic_path
 
     path = Path(path)
     tmp = atomic_path(path)

@@ -27,7 +27,12 @@ import lfplay.validate as V
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 from lfplay.geometry.pose import Pose
-from lfplay.geometry.surfaces import Rig, SphereSurface, intrinsics_from_spec, typical_spacing
+from lfplay.geometry.surfaces import (
+    Rig,
+    SphereSurface,
+    intrinsics_from_spec,
+    typical_spacing,
+)
 
 LAYOUTS = ("fibonacci", "geodesic")
 MAX_CAMERAS = 20000

@@ -7,7 +7,6 @@ typical camera spacing. Builders of each rig kind live in ``rig.py`` (planar) an
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lfplay.errors import Error
 from lfplay.asset.images import to_uint8, write_png
+from lfplay.errors import Error
 
 VIDEO_SUFFIXES = {".mp4": "mp4", ".mkv": "matroska", ".mov": "mov", ".webm": "webm"}
 

@@ -10,11 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfplay.asset.reader import Asset, read_asset
-from lfplay.geometry.camera import Intrinsics
-from lfplay.errors import Error
-from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
 import lfplay.validate as V
+from lfplay.asset.reader import Asset, read_asset
+from lfplay.errors import Error
+from lfplay.geometry.camera import Intrinsics
+from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
 from lfplay.playback.planar import PlanarGPUState
 from lfplay.playback.sphere import SphereGPUState
 from lfplay.playback.sphere import default_pose as sphere_default_pose

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from lfplay.errors import Error
-from lfplay.playback.player import Frame, Player, _check_number
 from lfplay.geometry.pose import Pose, StereoRig
+from lfplay.playback.player import Frame, Player, _check_number
 
 
 @dataclass

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.errors import Error
-from lfplay.playback.parallel import run_bands
+from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
+from lfplay.playback.parallel import run_bands
 
 _WP = None
 

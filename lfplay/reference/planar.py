@@ -10,8 +10,8 @@ import numpy as np
 
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.playback.state import SearchSettings, sanitize_depth
 from lfplay.geometry.rig import PlaneSurface
+from lfplay.playback.state import SearchSettings, sanitize_depth
 
 FAR = 1.0e30
 

@@ -15,10 +15,18 @@ import numpy as np
 
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.reference.planar import _bilinear, _in_image, _nearest_texel, _pixel_rays, _project, _search, aperture_weights
-from lfplay.playback.state import SearchSettings, sanitize_depth
 from lfplay.geometry.rig import SphereSurface
 from lfplay.playback.sphere import FALLBACK_REACH, ray_sphere
+from lfplay.playback.state import SearchSettings, sanitize_depth
+from lfplay.reference.planar import (
+    _bilinear,
+    _in_image,
+    _nearest_texel,
+    _pixel_rays,
+    _project,
+    _search,
+    aperture_weights,
+)
 
 
 def _blend(cams, colour, dep, p, u, cam_dir, radius, alpha, s, occlusion, tol, valid):

@@ -1,0 +1,176 @@
+"""NeRF-style ``transforms.json`` (nerfstudio / instant-ngp conventions), with optional depth."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from lfplay.asset.images import read_exr, read_image
+from lfplay.errors import Error
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.importers.common import (
+    ImportReport,
+    _margin_range,
+    _write,
+    fit_surface,
+    parse_holdout,
+)
+
+_IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".exr", ".PNG", ".JPG", ".JPEG")
+
+
+def _resolve_image(root: Path, rel, where: str) -> Path:
+    if not isinstance(rel, str) or not rel:
+        raise Error(f"{where}: expected a file path, got {rel!r}")
+    p = (root / rel) if not Path(rel).is_absolute() else Path(rel)
+    if p.is_file():
+        return p
+    for ext in _IMAGE_EXTS:
+        q = p.with_name(p.name + ext)
+        if q.is_file():
+            return q
+    raise Error(f"{where}: image {rel!r} not found (looked in {root}, with and without an extension)")
+
+
+def _read_depth_file(path: Path, scale: float) -> np.ndarray:
+    """Metric z-depth (H, W) from a float EXR (channel Z or the only one) or a 16-bit PNG * scale."""
+    if path.suffix.lower() == ".exr":
+        d = read_exr(path, None)
+        if d.ndim == 3:
+            d = d[..., 0]
+        return d.astype(np.float32)
+    if path.suffix.lower() == ".npy":
+        try:
+            return np.load(path).astype(np.float32)
+        except (OSError, ValueError) as e:
+            raise Error(f"{path}: cannot read ({e})") from None
+    import imageio.v3 as iio
+
+    try:
+        a = iio.imread(path)
+    except Exception as e:
+        raise Error(f"{path}: cannot decode depth image ({type(e).__name__}: {e})") from None
+    if a.ndim == 3:
+        a = a[..., 0]
+    if a.dtype != np.uint16:
+        raise Error(f"{path}: expected a 16-bit PNG depth map, got {a.dtype}")
+    d = a.astype(np.float32) * scale
+    d[a == 0] = np.inf  # 0 is 'no depth'
+    return d
+
+
+def _num_field(d: dict, key: str, where: str, required=True, default=None):
+    if key not in d:
+        if required:
+            raise Error(f"{where}: missing field {key!r}")
+        return default
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise Error(f"{where}.{key}: expected a finite number, got {v!r}")
+    return float(v)
+
+
+def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportReport:
+    """Import a NeRF-style ``transforms.json`` (nerfstudio / instant-ngp conventions).
+
+    Per frame: ``transform_matrix`` (4x4 camera-to-world, OpenGL camera axes), ``file_path``
+    (relative to the JSON, with or without extension), optional ``depth_file_path`` (float
+    EXR z-depth in metres, channel Z or the only one, or a 16-bit PNG times
+    ``depth_unit_scale_factor``, default 0.001). Intrinsics ``fl_x``, ``fl_y``, ``cx``, ``cy``,
+    ``w``, ``h`` at the top level or per frame (``camera_angle_x`` is accepted for ``fl_x``).
+    Every camera must share one resolution. Lens distortion is ignored (noted in the report).
+    """
+    src = Path(src)
+    jpath = src / "transforms.json" if src.is_dir() else src
+    if not jpath.is_file():
+        raise Error(f"{jpath}: not found")
+    try:
+        data = json.loads(jpath.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as e:
+        raise Error(f"{jpath}: cannot read ({e})") from None
+    except json.JSONDecodeError as e:
+        raise Error(f"{jpath}: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+    where = jpath.name
+    if not isinstance(data, dict) or not isinstance(data.get("frames"), list) or not data["frames"]:
+        raise Error(f"{where}: expected an object with a non-empty 'frames' list")
+    root = jpath.parent
+    scale = _num_field(data, "depth_unit_scale_factor", where, required=False, default=1e-3)
+    cams, images, depths, notes = [], [], [], []
+    size0 = None
+    any_depth = None
+    for i, fr in enumerate(data["frames"]):
+        fw = f"{where}.frames[{i}]"
+        if not isinstance(fr, dict):
+            raise Error(f"{fw}: expected an object")
+        if "transform_matrix" not in fr:
+            raise Error(f"{fw}: missing field 'transform_matrix'")
+        try:
+            pose = Pose.from_matrix(fr["transform_matrix"])
+        except Error as e:
+            raise Error(f"{fw}.transform_matrix: {e}") from None
+        ipath = _resolve_image(root, fr.get("file_path"), f"{fw}.file_path")
+        img = read_exr(ipath, "RGB") if ipath.suffix.lower() == ".exr" else read_image(ipath)
+        h, w = img.shape[:2]
+
+        def get(key, default=None, required=False):
+            if key in fr:
+                return _num_field(fr, key, fw)
+            return _num_field(data, key, where, required=required, default=default)
+
+        fw_, fh_ = get("w", w), get("h", h)
+        if (int(fw_), int(fh_)) != (w, h):
+            raise Error(f"{fw}: image {ipath.name} is {w}x{h} but the json says {int(fw_)}x{int(fh_)}")
+        if size0 is None:
+            size0 = (w, h, ipath.name)
+        elif (w, h) != size0[:2]:
+            raise Error(f"{fw}: image {ipath.name} is {w}x{h}, but {size0[2]} is {size0[0]}x{size0[1]}; "
+                        "all cameras must share one resolution")
+        flx = get("fl_x")
+        if flx is None:
+            ang = get("camera_angle_x")
+            if ang is None:
+                raise Error(f"{fw}: missing focal length (fl_x or camera_angle_x, per frame or at the top level)")
+            flx = 0.5 * w / math.tan(0.5 * ang)
+        fly = get("fl_y", flx)
+        if fly is None and get("camera_angle_y") is not None:
+            fly = 0.5 * h / math.tan(0.5 * get("camera_angle_y"))
+        cx, cy = get("cx", w / 2), get("cy", h / 2)
+        if any(abs(get(kk, 0.0) or 0.0) > 0 for kk in ("k1", "k2", "k3", "p1", "p2")) and not notes:
+            notes.append("lens distortion coefficients ignored (images are used as pinhole images)")
+        try:
+            k = Intrinsics(w, h, flx, fly, cx, cy)
+        except Error as e:
+            raise Error(f"{fw}: {e}") from None
+        name = Path(str(fr.get("file_path"))).stem or f"frame_{i:04d}"
+        cams.append(Camera(pose, k, name))
+        images.append(img)
+        dp = fr.get("depth_file_path")
+        if any_depth is None:
+            any_depth = dp is not None
+        elif any_depth != (dp is not None):
+            raise Error(f"{fw}: depth_file_path must be given for every frame or for none")
+        if dp is not None:
+            dpath = _resolve_image(root, dp, f"{fw}.depth_file_path")
+            d = _read_depth_file(dpath, scale)
+            if d.shape != (h, w):
+                raise Error(f"{fw}.depth_file_path: {dpath.name} is {d.shape[1]}x{d.shape[0]}, expected {w}x{h}")
+            depths.append(d)
+    names = [c.name for c in cams]
+    if len(set(names)) != len(names):
+        names = [f"{n}_{i}" for i, n in enumerate(names)]
+        cams = [Camera(c.pose, c.intrinsics, n) for c, n in zip(cams, names)]
+    hold = parse_holdout(holdout, names)
+    keep = [i for i in range(len(cams)) if i not in hold]
+    surf, sname, resid, fit = fit_surface([cams[i] for i in keep], surface)
+    report = ImportReport("transforms", str(jpath), surface=sname, residual=resid, fit=fit, notes=notes)
+    report.depth = "per-camera" if any_depth else "none"
+    dstack = np.stack(depths) if any_depth else None
+    dr = _margin_range(dstack[keep], 0.02) if dstack is not None else None
+    spec = {"kind": "imported", "format": "transforms", "surface": sname}
+    return _write(out, report, cams, surf, images, dstack, hold, spec, depth_range=dr)
+
+
