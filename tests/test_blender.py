@@ -334,9 +334,9 @@ def test_pack_bad_input(tmp_path):
         pack_folder(d, None, tmp_path / "a")
     assert not (tmp_path / "a").exists()
     # the CLI: one line, status 2
-    from lfplay.capture.pack import main
+    from lfplay.cli import main
 
-    assert main([str(d), "--out", str(tmp_path / "a")]) == 2
+    assert main(["pack", str(d), "--out", str(tmp_path / "a")]) == 2
 
 
 def test_srgb_and_sky_depth(tmp_path):

@@ -19,10 +19,8 @@ Two kinds of folder:
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -411,40 +409,3 @@ def _progress(total: int, enabled: bool):
     except ImportError:
         return _NoBar()
     return tqdm(total=total, desc="pack", unit="view", leave=False, dynamic_ncols=True)
-
-
-# ------------------------------------------------------------------------------ CLI
-def add_arguments(ap: argparse.ArgumentParser) -> None:
-    """The arguments of ``lfplay pack`` (for the CLI's sub-parser)."""
-    ap.add_argument("folder", help="a Blender capture folder (capture.json) or a folder of images named by camera")
-    ap.add_argument("--out", required=True, help="asset folder to write")
-    ap.add_argument("--rig", default=None, help="rig JSON or preset the images were rendered with (plain folders only)")
-    ap.add_argument("--codec", default=None, help="video codec for colour: h264, h265, av1, ffv1 (default: PNG atlases)")
-    ap.add_argument("--crf", type=int, default=None, help="video quality (codec default when omitted)")
-    ap.add_argument("--pix-fmt", default=None, help="yuv420p or yuv444p")
-    ap.add_argument("--color-encoding", choices=("png", "exr"), default=None, help="atlas files without --codec")
-    ap.add_argument("--depth-encoding", choices=("exr", "ffv1"), default="exr", help="float EXR (default) or 16-bit FFV1 video")
-    ap.add_argument("--fps", type=float, default=None, help="frame rate (default: the capture's)")
-
-
-def run(args) -> int:
-    """Run ``lfplay pack`` from parsed arguments; bad input: one line on stderr, status 2."""
-    try:
-        out = pack_folder(args.folder, args.rig, args.out, codec=args.codec, crf=args.crf, pix_fmt=args.pix_fmt,
-                          color_encoding=args.color_encoding, depth_encoding=args.depth_encoding, fps=args.fps,
-                          progress=sys.stderr.isatty())
-    except Error as e:
-        print(f"lfplay pack: error: {e}", file=sys.stderr)
-        return 2
-    print(f"packed {args.folder} -> {out}")
-    return 0
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="lfplay pack", description="Pack a capture folder into an lfplay asset.")
-    add_arguments(ap)
-    return run(ap.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -155,7 +155,8 @@ def cmd_pack(a) -> int:
     pack = _lazy("lfplay.capture.pack", "pack_folder", "pack")
     if not Path(a.images).exists():
         raise Error(f"{a.images}: image folder not found")
-    _call(pack, a.images, a.rig, a.out, codec=a.codec)
+    _call(pack, a.images, a.rig, a.out, codec=a.codec, crf=a.crf, pix_fmt=a.pix_fmt, color_encoding=a.color_encoding,
+          depth_encoding=a.depth_encoding, fps=a.fps, progress=sys.stderr.isatty())
     print(f"packed {a.images} to {a.out}")
     return 0
 
@@ -371,6 +372,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", required=True, help="asset folder to write")
     sp.add_argument("--codec", default=None,
                     help="video codec for the colour stream (h264, h265, av1, ffv1); default: PNG atlases")
+    sp.add_argument("--crf", type=int, default=None, help="video quality (codec default when omitted)")
+    sp.add_argument("--pix-fmt", default=None, help="yuv420p or yuv444p")
+    sp.add_argument("--color-encoding", choices=("png", "exr"), default=None, help="atlas files without --codec")
+    sp.add_argument("--depth-encoding", choices=("exr", "ffv1"), default="exr",
+                    help="float EXR or 16-bit FFV1 video")
+    sp.add_argument("--fps", type=float, default=None, help="frame rate (default: the capture's, 24 for plain folders)")
 
     add("scenes", "list the built-in scenes (name, frames, the rig kind that suits it)", cmd_scenes)
 
