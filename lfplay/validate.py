@@ -124,26 +124,30 @@ def typed(d: dict, key: str, types, where: str, default=_MISSING):
     return v
 
 
-def number_field(d: dict, key: str, where: str, default=_MISSING, **bounds) -> float:
-    """A numeric field; see :func:`number` for the bounds."""
-    v = get(d, key, where, default)
-    return number(v, f"{where}.{key}", **bounds)
+def number_field(d: dict, key: str, where: str, default=_MISSING, **bounds):
+    """A numeric field (``default``, unchecked, when absent); see :func:`number` for the bounds."""
+    if default is not _MISSING and key not in obj(d, where):
+        return default
+    return number(get(d, key, where), f"{where}.{key}", **bounds)
 
 
-def int_field(d: dict, key: str, where: str, default=_MISSING, **bounds) -> int:
-    """An integer field; see :func:`integer` for the bounds."""
-    v = get(d, key, where, default)
-    return integer(v, f"{where}.{key}", **bounds)
+def int_field(d: dict, key: str, where: str, default=_MISSING, **bounds):
+    """An integer field (``default``, unchecked, when absent); see :func:`integer` for the bounds."""
+    if default is not _MISSING and key not in obj(d, where):
+        return default
+    return integer(get(d, key, where), f"{where}.{key}", **bounds)
 
 
 def vector_field(d: dict, key: str, n: int, where: str, default=_MISSING) -> np.ndarray:
-    v = get(d, key, where, default)
-    return vector(v, f"{where}.{key}", n)
+    """A field of ``n`` finite numbers -> (n,) float64 (``default`` converted when absent)."""
+    if default is not _MISSING and key not in obj(d, where):
+        return np.asarray(default, dtype=np.float64)
+    return vector(get(d, key, where), f"{where}.{key}", n)
 
 
 def pair_field(d: dict, key: str, where: str, default=_MISSING, integer: bool = False) -> tuple:
-    v = get(d, key, where, default)
-    return pair(v, f"{where}.{key}", integer=integer)
+    """A positive number or a pair of them (``default`` checked the same way when absent)."""
+    return pair(get(d, key, where, default), f"{where}.{key}", integer=integer)
 
 
 def choice(v, name: str, options) -> str:

@@ -19,13 +19,12 @@ pack leaves the previous asset, if any, intact.
 
 from __future__ import annotations
 
-import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+import lfplay.validate as V
 from lfplay.asset.images import (
     read_exr,
     read_image,
@@ -44,40 +43,6 @@ DEPTH_ENCODINGS = ("exr", "ffv1-gray16")
 
 
 # ------------------------------------------------------------------------------ helpers
-def _field(d: dict, key: str, types, where: str):
-    if not isinstance(d, dict):
-        raise Error(f"{where}: expected a JSON object, got {type(d).__name__}")
-    if key not in d:
-        raise Error(f"{where}: missing field {key!r}")
-    v = d[key]
-    if types is float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise Error(f"{where}.{key}: expected a finite number, got {v!r}")
-        return float(v)
-    if types is int:
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise Error(f"{where}.{key}: expected an integer, got {v!r}")
-        return v
-    if not isinstance(v, types):
-        tn = types.__name__ if isinstance(types, type) else "/".join(t.__name__ for t in types)
-        raise Error(f"{where}.{key}: expected {tn}, got {type(v).__name__}")
-    return v
-
-
-def _vector(d: dict, key: str, n: int, where: str) -> np.ndarray:
-    v = _field(d, key, list, where)
-    if len(v) != n or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v):
-        raise Error(f"{where}.{key}: expected {n} finite numbers, got {v!r}")
-    return np.asarray(v, dtype=np.float64)
-
-
-def _positive_int(d: dict, key: str, where: str) -> int:
-    v = _field(d, key, int, where)
-    if v <= 0:
-        raise Error(f"{where}.{key}: expected a positive integer, got {v}")
-    return v
-
-
 def _safe_path(root: Path, rel, where: str) -> Path:
     """A file inside the asset folder; rejects absolute paths and paths that escape it."""
     if not isinstance(rel, str) or not rel:
@@ -92,15 +57,15 @@ def _safe_path(root: Path, rel, where: str) -> Path:
 
 
 def camera_from_json(d: dict, where: str) -> Camera:
-    pos = _vector(d, "position", 3, where)
-    q = _vector(d, "orientation", 4, where)
+    pos = V.vector_field(d, "position", 3, where)
+    q = V.vector_field(d, "orientation", 4, where)
     if not np.linalg.norm(q) > 1e-9:
         raise Error(f"{where}.orientation: quaternion has zero length")
     try:
         k = Intrinsics(
-            _positive_int(d, "width", where), _positive_int(d, "height", where),
-            _field(d, "fx", float, where), _field(d, "fy", float, where),
-            _field(d, "cx", float, where), _field(d, "cy", float, where),
+            V.int_field(d, "width", where, lo=1), V.int_field(d, "height", where, lo=1),
+            V.number_field(d, "fx", where), V.number_field(d, "fy", where),
+            V.number_field(d, "cx", where), V.number_field(d, "cy", where),
         )
     except Error as e:
         raise Error(f"{where}: {e}") from None
@@ -109,23 +74,23 @@ def camera_from_json(d: dict, where: str) -> Camera:
 
 
 def surface_from_json(d: dict, where="parameterisation"):
-    kind = _field(d, "kind", str, where)
+    kind = V.typed(d, "kind", str, where)
     if kind == "plane":
-        n = _vector(d, "normal", 3, where)
-        u = _vector(d, "u_axis", 3, where)
-        v = _vector(d, "v_axis", 3, where)
+        n = V.vector_field(d, "normal", 3, where)
+        u = V.vector_field(d, "u_axis", 3, where)
+        v = V.vector_field(d, "v_axis", 3, where)
         for name, a in (("normal", n), ("u_axis", u), ("v_axis", v)):
             if not np.linalg.norm(a) > 1e-9:
                 raise Error(f"{where}.{name}: zero-length vector")
-        return PlaneSurface(_vector(d, "origin", 3, where), n / np.linalg.norm(n), u / np.linalg.norm(u), v / np.linalg.norm(v))
+        return PlaneSurface(V.vector_field(d, "origin", 3, where), n / np.linalg.norm(n), u / np.linalg.norm(u), v / np.linalg.norm(v))
     if kind == "sphere":
-        r = _field(d, "radius", float, where)
+        r = V.number_field(d, "radius", where)
         if r <= 0:
             raise Error(f"{where}.radius: expected a positive radius, got {r}")
-        facing = _field(d, "facing", str, where)
+        facing = V.typed(d, "facing", str, where)
         if facing not in ("in", "out"):
             raise Error(f"{where}.facing: expected 'in' or 'out', got {facing!r}")
-        return SphereSurface(_vector(d, "center", 3, where), r, facing)
+        return SphereSurface(V.vector_field(d, "center", 3, where), r, facing)
     raise Error(f"{where}.kind: expected 'plane' or 'sphere', got {kind!r}")
 
 
@@ -280,25 +245,14 @@ def read_asset(path) -> Asset:
         raise Error(f"{root}: asset folder not found")
     if not mpath.is_file():
         raise Error(f"{mpath}: not found (an asset is a folder with {MANIFEST})")
-    try:
-        text = mpath.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise Error(f"{mpath}: cannot read ({e})") from None
-    if not text.strip():
-        raise Error(f"{mpath}: file is empty")
-    try:
-        m = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise Error(f"{mpath}: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
-    except RecursionError:
-        raise Error(f"{mpath}: invalid JSON (nested too deeply)") from None
+    m = V.read_json(mpath)
     where = MANIFEST
     if not isinstance(m, dict):
         raise Error(f"{mpath}: expected a JSON object at the top level")
     fmt = m.get("format")
     if fmt != FORMAT:
         raise Error(f"{where}.format: expected {FORMAT!r}, got {fmt!r}")
-    version = _field(m, "version", int, where)
+    version = V.int_field(m, "version", where)
     if version != VERSION:
         raise Error(f"{where}.version: unknown version {version} (this lfplay reads version {VERSION})")
     try:
@@ -308,9 +262,9 @@ def read_asset(path) -> Asset:
 
 
 def _parse(root: Path, m: dict, where: str) -> Asset:
-    tile = _field(m, "tile", dict, where)
-    tw, th = _positive_int(tile, "width", f"{where}.tile"), _positive_int(tile, "height", f"{where}.tile")
-    cams_json = _field(m, "cameras", list, where)
+    tile = V.typed(m, "tile", dict, where)
+    tw, th = V.int_field(tile, "width", f"{where}.tile", lo=1), V.int_field(tile, "height", f"{where}.tile", lo=1)
+    cams_json = V.typed(m, "cameras", list, where)
     if not cams_json:
         raise Error(f"{where}.cameras: expected at least one camera")
     cameras = []
@@ -319,22 +273,22 @@ def _parse(root: Path, m: dict, where: str) -> Asset:
         if (cam.intrinsics.width, cam.intrinsics.height) != (tw, th):
             raise Error(f"{where}.cameras[{i}]: size {cam.intrinsics.width}x{cam.intrinsics.height} does not match tile {tw}x{th}")
         cameras.append(cam)
-    surface = surface_from_json(_field(m, "parameterisation", dict, where), f"{where}.parameterisation")
-    atlas = _field(m, "atlas", dict, where)
-    columns = _positive_int(atlas, "columns", f"{where}.atlas")
-    rows = _positive_int(atlas, "rows", f"{where}.atlas")
+    surface = surface_from_json(V.typed(m, "parameterisation", dict, where), f"{where}.parameterisation")
+    atlas = V.typed(m, "atlas", dict, where)
+    columns = V.int_field(atlas, "columns", f"{where}.atlas", lo=1)
+    rows = V.int_field(atlas, "rows", f"{where}.atlas", lo=1)
     if columns * rows < len(cameras):
         raise Error(f"{where}.atlas: {columns}x{rows} tiles cannot hold {len(cameras)} cameras")
     if columns * rows >= len(cameras) + columns:
         raise Error(f"{where}.atlas: {columns}x{rows} tiles do not match {len(cameras)} cameras (too many rows)")
-    fr = _field(m, "frames", dict, where)
-    count = _positive_int(fr, "count", f"{where}.frames")
-    fps = _field(fr, "fps", float, f"{where}.frames")
+    fr = V.typed(m, "frames", dict, where)
+    count = V.int_field(fr, "count", f"{where}.frames", lo=1)
+    fps = V.number_field(fr, "fps", f"{where}.frames")
     if fps <= 0:
         raise Error(f"{where}.frames.fps: expected a positive frame rate, got {fps}")
-    color = _field(m, "color", dict, where)
-    enc = _field(color, "encoding", str, f"{where}.color")
-    space = _field(color, "space", str, f"{where}.color")
+    color = V.typed(m, "color", dict, where)
+    enc = V.typed(color, "encoding", str, f"{where}.color")
+    space = V.typed(color, "space", str, f"{where}.color")
     if space not in ("srgb", "linear"):
         raise Error(f"{where}.color.space: expected 'srgb' or 'linear', got {space!r}")
     if enc not in COLOR_ENCODINGS:
@@ -351,10 +305,10 @@ def _parse(root: Path, m: dict, where: str) -> Asset:
     if depth is not None:
         if not isinstance(depth, dict):
             raise Error(f"{where}.depth: expected an object or null")
-        kind = _field(depth, "kind", str, f"{where}.depth")
+        kind = V.typed(depth, "kind", str, f"{where}.depth")
         if kind != "z":
             raise Error(f"{where}.depth.kind: expected 'z' (distance along the camera axis), got {kind!r}")
-        denc = _field(depth, "encoding", str, f"{where}.depth")
+        denc = V.typed(depth, "encoding", str, f"{where}.depth")
         if denc not in DEPTH_ENCODINGS:
             raise Error(f"{where}.depth.encoding: expected one of {DEPTH_ENCODINGS}, got {denc!r}")
         if denc == "ffv1-gray16":
@@ -363,7 +317,7 @@ def _parse(root: Path, m: dict, where: str) -> Asset:
         else:
             depth_files = _frame_files(root, depth, count, f"{where}.depth")
     if "depth_range" in m and m["depth_range"] is not None:
-        dr = _vector(m, "depth_range", 2, where)
+        dr = V.vector_field(m, "depth_range", 2, where)
         if not (0 < dr[0] < dr[1]):
             raise Error(f"{where}.depth_range: expected 0 < near < far, got {dr.tolist()}")
         depth_range = (float(dr[0]), float(dr[1]))
@@ -371,14 +325,14 @@ def _parse(root: Path, m: dict, where: str) -> Asset:
     for i, p in enumerate(m.get("depth_proxies") or []):
         w = f"{where}.depth_proxies[{i}]"
         proxies.append(camera_from_json(p, w))
-        proxy_files.append(_existing(root, _field(p, "file", str, w), f"{w}.file"))
+        proxy_files.append(_existing(root, V.typed(p, "file", str, w), f"{w}.file"))
     if (depth_files is not None or proxies) and depth_range is None:
         raise Error(f"{where}.depth_range: required when the asset has depth")
     refs = []
     for i, r in enumerate(m.get("references") or []):
         w = f"{where}.references[{i}]"
         cam = camera_from_json(r, w)
-        cp = _existing(root, _field(r, "color", str, w), f"{w}.color")
+        cp = _existing(root, V.typed(r, "color", str, w), f"{w}.color")
         dp = _existing(root, r["depth"], f"{w}.depth") if r.get("depth") else None
         refs.append(Reference(str(r.get("name") or f"ref{i}"), cam, cp, dp))
     rig_spec = m.get("rig") if isinstance(m.get("rig"), dict) else {}
@@ -396,11 +350,11 @@ def _video_stream(root: Path, d: dict, count: int, fps: float, atlas: tuple[int,
     from lfplay.asset.video import CODECS, CONTAINER
 
     info = dict(d)
-    path = _existing(root, _field(d, "file", str, where), f"{where}.file")
-    codec = _field(d, "codec", str, where)
+    path = _existing(root, V.typed(d, "file", str, where), f"{where}.file")
+    codec = V.typed(d, "codec", str, where)
     if codec not in CODECS:
         raise Error(f"{where}.codec: expected one of {tuple(CODECS)}, got {codec!r}")
-    pix = _field(d, "pix_fmt", str, where)
+    pix = V.typed(d, "pix_fmt", str, where)
     allowed = ("gray16le",) if kind == "depth" else tuple(f for f in CODECS[codec][1] if f != "gray16le")
     if pix not in allowed:
         raise Error(f"{where}.pix_fmt: expected one of {allowed} for {kind} {codec}, got {pix!r}")
@@ -409,38 +363,38 @@ def _video_stream(root: Path, d: dict, count: int, fps: float, atlas: tuple[int,
     cont = d.get("container", CONTAINER)
     if cont != CONTAINER:
         raise Error(f"{where}.container: expected {CONTAINER!r}, got {cont!r}")
-    n = _positive_int(d, "frame_count", where)
+    n = V.int_field(d, "frame_count", where, lo=1)
     if n != count:
         raise Error(f"{where}.frame_count: {n} does not match frames.count {count}")
-    vfps = _field(d, "fps", float, where)
+    vfps = V.number_field(d, "fps", where)
     if not abs(vfps - fps) <= 1e-6 * fps:
         raise Error(f"{where}.fps: {vfps} does not match frames.fps {fps}")
-    tb = _field(d, "time_base", list, where)
+    tb = V.typed(d, "time_base", list, where)
     if len(tb) != 2 or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in tb):
         raise Error(f"{where}.time_base: expected [numerator, denominator] of positive integers, got {tb!r}")
-    w, h = _positive_int(d, "width", where), _positive_int(d, "height", where)
+    w, h = V.int_field(d, "width", where, lo=1), V.int_field(d, "height", where, lo=1)
     if w < atlas[0] or h < atlas[1]:
         raise Error(f"{where}: video size {w}x{h} is smaller than the {atlas[0]}x{atlas[1]} atlas")
     if "crf" in d:
-        crf = _field(d, "crf", int, where)
+        crf = V.int_field(d, "crf", where)
         if not 0 <= crf <= 63:
             raise Error(f"{where}.crf: expected 0 to 63, got {crf}")
     if "gop" in d:
-        _positive_int(d, "gop", where)
+        V.int_field(d, "gop", where, lo=1)
     crc = d.get("crc32")
     if crc is not None and (not isinstance(crc, list) or len(crc) != n
                             or not all(isinstance(x, int) and not isinstance(x, bool) and 0 <= x < 2**32 for x in crc)):
         raise Error(f"{where}.crc32: expected {n} CRC-32 values (one per frame), got {str(crc)[:60]}")
     if kind == "depth":
-        q = _field(d, "quantisation", dict, where)
-        qk = _field(q, "kind", str, f"{where}.quantisation")
+        q = V.typed(d, "quantisation", dict, where)
+        qk = V.typed(q, "kind", str, f"{where}.quantisation")
         if qk != "inverse":
             raise Error(f"{where}.quantisation.kind: expected 'inverse', got {qk!r}")
-        near = _field(q, "near", float, f"{where}.quantisation")
-        far = _field(q, "far", float, f"{where}.quantisation")
+        near = V.number_field(q, "near", f"{where}.quantisation")
+        far = V.number_field(q, "far", f"{where}.quantisation")
         if not 0 < near < far:
             raise Error(f"{where}.quantisation: expected 0 < near < far, got near={near}, far={far}")
-        bits = _field(q, "bits", int, f"{where}.quantisation")
+        bits = V.int_field(q, "bits", f"{where}.quantisation")
         if bits != 16:
             raise Error(f"{where}.quantisation.bits: expected 16, got {bits}")
         info["quantisation"] = {**q, "near": near, "far": far, "bits": bits}
@@ -459,7 +413,7 @@ def _existing(root: Path, rel, where: str) -> Path:
 
 
 def _frame_files(root: Path, stream: dict, count: int, where: str) -> list[Path]:
-    files = _field(stream, "files", list, where)
+    files = V.typed(stream, "files", list, where)
     if len(files) != count:
         raise Error(f"{where}.files: expected {count} files (one per frame), got {len(files)}")
     return [_existing(root, f, f"{where}.files[{i}]") for i, f in enumerate(files)]

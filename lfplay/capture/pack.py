@@ -19,13 +19,13 @@ Two kinds of folder:
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+import lfplay.validate as V
 from lfplay.asset.images import read_image
 from lfplay.asset.writer import AssetWriter
 from lfplay.errors import Error
@@ -125,15 +125,6 @@ def read_color(path: Path, linear: bool | None = None) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ capture folders
-def _get(d, key, types, where):
-    if not isinstance(d, dict) or key not in d:
-        raise Error(f"{where}: missing field {key!r}")
-    v = d[key]
-    if not isinstance(v, types) or isinstance(v, bool):
-        raise Error(f"{where}.{key}: expected {getattr(types, '__name__', types)}, got {type(v).__name__}")
-    return v
-
-
 def _file(root: Path, rel, where: str) -> Path:
     if not isinstance(rel, str) or not rel or Path(rel).is_absolute() or ".." in Path(rel).parts:
         raise Error(f"{where}: expected a relative path inside {root}, got {rel!r}")
@@ -141,8 +132,8 @@ def _file(root: Path, rel, where: str) -> Path:
 
 
 def _camera(d: dict, where: str) -> Camera:
-    pose = pose_from_blender(_get(d, "matrix_world", list, where), f"{where}.matrix_world")
-    k = _get(d, "intrinsics", dict, where)
+    pose = pose_from_blender(V.typed(d, "matrix_world", list, where), f"{where}.matrix_world")
+    k = V.typed(d, "intrinsics", dict, where)
     try:
         intr = Intrinsics(k.get("width"), k.get("height"), k.get("fx"), k.get("fy"), k.get("cx"), k.get("cy"))
     except (Error, TypeError) as e:
@@ -170,38 +161,31 @@ def read_capture(folder) -> CaptureFolder:
     """Validate a Blender capture folder (plan and files) without decoding images."""
     root = Path(folder)
     cj = root / CAPTURE_FILE
-    try:
-        plan = json.loads(cj.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise Error(f"{cj}: not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise Error(f"{cj}: cannot read ({e})") from None
-    except json.JSONDecodeError as e:
-        raise Error(f"{cj}: invalid JSON ({e.msg} at line {e.lineno})") from None
+    plan = V.read_json(cj)
     where = CAPTURE_FILE
     if not isinstance(plan, dict) or plan.get("format") != CAPTURE_FORMAT:
         raise Error(f"{cj}: format is not {CAPTURE_FORMAT!r}")
     if plan.get("version") != 1:
         raise Error(f"{where}.version: expected 1, got {plan.get('version')!r}")
-    axes = _get(plan, "axes", dict, where)
+    axes = V.typed(plan, "axes", dict, where)
     if axes.get("poses") != "blender_matrix_world" or axes.get("lfplay_from_blender") != AXES["lfplay_from_blender"]:
         raise Error(f"{where}.axes: expected Blender matrix_world poses with lfplay_from_blender "
                     f"{AXES['lfplay_from_blender']}, got {axes!r}")
-    frames = _get(plan, "frames", list, where)
+    frames = V.typed(plan, "frames", list, where)
     if not frames:
         raise Error(f"{where}.frames: expected at least one frame")
-    cams_json = _get(plan, "cameras", list, where)
+    cams_json = V.typed(plan, "cameras", list, where)
     if not cams_json:
         raise Error(f"{where}.cameras: expected at least one camera")
     cameras, per_cam = [], []
     for i, c in enumerate(cams_json):
         w = f"{where}.cameras[{i}]"
         cameras.append(_camera(c, w))
-        fl = _get(c, "frames", list, w)
+        fl = V.typed(c, "frames", list, w)
         if len(fl) != len(frames):
             raise Error(f"{w}.frames: expected {len(frames)} entries (one per frame), got {len(fl)}")
-        per_cam.append([(_file(root, _get(e, "color", str, f"{w}.frames[{j}]"), f"{w}.frames[{j}].color"),
-                         _file(root, _get(e, "depth", str, f"{w}.frames[{j}]"), f"{w}.frames[{j}].depth"))
+        per_cam.append([(_file(root, V.typed(e, "color", str, f"{w}.frames[{j}]"), f"{w}.frames[{j}].color"),
+                         _file(root, V.typed(e, "depth", str, f"{w}.frames[{j}]"), f"{w}.frames[{j}].depth"))
                         for j, e in enumerate(fl)])
     k0 = cameras[0].intrinsics
     for i, cam in enumerate(cameras):
@@ -210,14 +194,14 @@ def read_capture(folder) -> CaptureFolder:
     refs = []
     for i, r in enumerate(plan.get("references") or []):
         w = f"{where}.references[{i}]"
-        refs.append((str(_get(r, "name", str, w)), _camera(r, w), _file(root, _get(r, "color", str, w), f"{w}.color"),
-                     _file(root, _get(r, "depth", str, w), f"{w}.depth")))
+        refs.append((str(V.typed(r, "name", str, w)), _camera(r, w), _file(root, V.typed(r, "color", str, w), f"{w}.color"),
+                     _file(root, V.typed(r, "depth", str, w), f"{w}.depth")))
     wanted = [p for pc in per_cam for pair in pc for p in pair] + [p for r in refs for p in r[2:]]
     missing = sorted({str(p.relative_to(root)) for p in wanted if not (p.is_file() and p.stat().st_size > 0)})
     if missing:
         raise Error(f"{root}: capture incomplete, {len(missing)} of {len(set(wanted))} files missing "
                     f"({', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}); rerun the Blender command to resume")
-    spec = _get(plan, "rig", dict, where)
+    spec = V.typed(plan, "rig", dict, where)
     surface = surface_from_spec(spec)
     fps = plan.get("fps", 24.0)
     if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:

@@ -19,6 +19,7 @@ import time
 import traceback
 from pathlib import Path
 
+import lfplay.validate as V
 from lfplay.errors import Error
 
 PROG = "lfplay"
@@ -103,11 +104,8 @@ def parse_focus(text: str, allow_all: bool = False):
 
 
 def _positive(name: str, v, integer=False):
-    if v is None:
-        return None
-    if not (math.isfinite(v) and v > 0):
-        raise Error(f"{name}: expected a positive {'integer' if integer else 'number'}, got {v}")
-    return v
+    """None, or a positive finite number (a CLI option; argparse already made it int or float)."""
+    return None if v is None else V.number(v, name, positive=True)
 
 
 def _err(msg: str) -> None:

@@ -12,18 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import lfplay.validate as V
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose
-
-
-def _positive(name: str, v) -> float:
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise Error(f"{name}: expected a number, got {v!r}") from None
-    if not (math.isfinite(f) and f > 0):
-        raise Error(f"{name}: expected a positive finite number, got {v!r}")
-    return f
 
 
 def _finite(name: str, v) -> float:
@@ -68,8 +59,8 @@ class Intrinsics:
     def __post_init__(self):
         object.__setattr__(self, "width", _size("width", self.width))
         object.__setattr__(self, "height", _size("height", self.height))
-        object.__setattr__(self, "fx", _positive("fx", self.fx))
-        object.__setattr__(self, "fy", _positive("fy", self.fy))
+        object.__setattr__(self, "fx", V.number(self.fx, "fx", positive=True))
+        object.__setattr__(self, "fy", V.number(self.fy, "fy", positive=True))
         object.__setattr__(self, "cx", _finite("cx", self.cx))
         object.__setattr__(self, "cy", _finite("cy", self.cy))
 
@@ -78,7 +69,7 @@ class Intrinsics:
         """Square pixels, centred principal point, vertical field of view in degrees."""
         width = _size("width", width)
         height = _size("height", height)
-        fov = _positive("fov_y_deg", fov_y_deg)
+        fov = V.number(fov_y_deg, "fov_y_deg", positive=True)
         if not fov < 179.0:
             raise Error(f"fov_y_deg: expected a field of view below 179 degrees, got {fov_y_deg!r}")
         f = 0.5 * height / math.tan(math.radians(fov) / 2)
@@ -87,8 +78,8 @@ class Intrinsics:
     @classmethod
     def from_film(cls, width: int, height: int, focal_length_mm: float, film_gate_mm) -> "Intrinsics":
         """From a focal length and film gate (width, height) in millimetres (seed 7.3)."""
-        fl = _positive("focal_length_mm", focal_length_mm)
-        gw, gh = (_positive("film_gate_mm", g) for g in film_gate_mm)
+        fl = V.number(focal_length_mm, "focal_length_mm", positive=True)
+        gw, gh = (V.number(g, "film_gate_mm", positive=True) for g in film_gate_mm)
         return cls(width, height, fl * width / gw, fl * height / gh, width / 2, height / 2)
 
     @property

@@ -19,13 +19,13 @@ by slerp (orientation) between samples.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+import lfplay.validate as V
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose, slerp_quat
 
@@ -210,10 +210,4 @@ def load_path(path) -> CameraPath:
         raise Error(f"{p}: cannot read ({e})") from None
     if p.suffix.lower() == ".csv":
         return trace_from_csv(text, str(p))
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise Error(f"{p}: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
-    except RecursionError:
-        raise Error(f"{p}: invalid JSON (nested too deeply)") from None
-    return path_from_json(data, str(p))
+    return path_from_json(V.parse_json(text, str(p)), str(p))

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+import lfplay.validate as V
 from lfplay.asset.images import read_exr, read_image
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
@@ -63,17 +63,6 @@ def _read_depth_file(path: Path, scale: float) -> np.ndarray:
     return d
 
 
-def _num_field(d: dict, key: str, where: str, required=True, default=None):
-    if key not in d:
-        if required:
-            raise Error(f"{where}: missing field {key!r}")
-        return default
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise Error(f"{where}.{key}: expected a finite number, got {v!r}")
-    return float(v)
-
-
 def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportReport:
     """Import a NeRF-style ``transforms.json`` (nerfstudio / instant-ngp conventions).
 
@@ -88,17 +77,12 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportR
     jpath = src / "transforms.json" if src.is_dir() else src
     if not jpath.is_file():
         raise Error(f"{jpath}: not found")
-    try:
-        data = json.loads(jpath.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as e:
-        raise Error(f"{jpath}: cannot read ({e})") from None
-    except json.JSONDecodeError as e:
-        raise Error(f"{jpath}: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+    data = V.read_json(jpath)
     where = jpath.name
     if not isinstance(data, dict) or not isinstance(data.get("frames"), list) or not data["frames"]:
         raise Error(f"{where}: expected an object with a non-empty 'frames' list")
     root = jpath.parent
-    scale = _num_field(data, "depth_unit_scale_factor", where, required=False, default=1e-3)
+    scale = V.number_field(data, "depth_unit_scale_factor", where, default=1e-3)
     cams, images, depths, notes = [], [], [], []
     size0 = None
     any_depth = None
@@ -118,8 +102,8 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportR
 
         def get(key, default=None, required=False):
             if key in fr:
-                return _num_field(fr, key, fw)
-            return _num_field(data, key, where, required=required, default=default)
+                return V.number_field(fr, key, fw)
+            return V.number_field(data, key, where) if required else V.number_field(data, key, where, default=default)
 
         fw_, fh_ = get("w", w), get("h", h)
         if (int(fw_), int(fh_)) != (w, h):

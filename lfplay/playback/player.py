@@ -63,14 +63,6 @@ def make_state(asset, colour: np.ndarray, depth):
     return STATES[kind](asset, colour, depth)
 
 
-def _check_number(name, v, lo=None, hi=None, lo_open=False):
-    return V.number(v, name, lo=lo, hi=hi, lo_open=lo_open)
-
-
-def _check_size(name, v):
-    return V.size(v, name)
-
-
 class Player:
     """Plays an asset back from any pose.
 
@@ -124,7 +116,7 @@ class Player:
 
     def frame_index(self, t: float, loop: bool = True) -> int:
         """Frame shown at time t: floor(t * fps), looped or clamped to the sequence."""
-        t = _check_number("t", t)
+        t = V.number(t, "t")
         i = math.floor(t * self.fps + 1e-9)
         if self.frames == 1:
             return 0
@@ -212,18 +204,18 @@ class Player:
         if not isinstance(pose, Pose):
             raise Error(f"pose: expected lfplay.Pose, got {type(pose).__name__}")
         if intrinsics is None:
-            k = Intrinsics.from_fov(_check_size("width", width), _check_size("height", height), fov_y_deg)
+            k = Intrinsics.from_fov(V.size(width, "width"), V.size(height, "height"), fov_y_deg)
         elif isinstance(intrinsics, Intrinsics):
             k = intrinsics
         else:
             raise Error(f"intrinsics: expected lfplay.Intrinsics, got {type(intrinsics).__name__}")
         mode, fdist = self._focus(focus)
-        s = _check_number("aperture_exponent", aperture_exponent, 0.0, 1.0e4)
-        t = _check_number("t", t)
+        s = V.number(aperture_exponent, "aperture_exponent", lo=0.0, hi=1.0e4)
+        t = V.number(t, "t")
         frame = self.frame_index(t, loop)
         t0 = time.perf_counter()
         # every argument checked before any decode, upload or kernel (issue 6)
-        alpha = None if aperture_radius is None else _check_number("aperture_radius", aperture_radius, 0.0, lo_open=True)
+        alpha = None if aperture_radius is None else V.number(aperture_radius, "aperture_radius", lo=0.0, lo_open=True)
         sp = None
         if mode == "depth":
             near, far = self.asset.depth_range
@@ -244,7 +236,7 @@ class Player:
             if focus == "plane":
                 return "plane", self.focus_distance
             raise Error(f"focus: expected 'depth', 'plane' or a distance, got {focus!r}")
-        f = _check_number("focus", focus, 0.0, 1e12, lo_open=True)
+        f = V.number(focus, "focus", lo=0.0, hi=1e12, lo_open=True)
         return "plane", f
 
     def render_stereo(self, head_pose: Pose, t: float = 0.0, ipd: float = 0.063, **kw) -> tuple[Frame, Frame]:

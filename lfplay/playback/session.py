@@ -22,9 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import lfplay.validate as V
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose, StereoRig
-from lfplay.playback.player import Frame, Player, _check_number
+from lfplay.playback.player import Frame, Player
 
 
 @dataclass
@@ -100,7 +101,7 @@ class Session:
         """Queue ``head_pose`` at time ``t`` for rendering; returns its sequence number at once."""
         if not isinstance(head_pose, Pose):
             raise Error(f"head_pose: expected lfplay.Pose, got {type(head_pose).__name__}")
-        t = _check_number("t", t)
+        t = V.number(t, "t")
         with self._cv:
             if self._closed:
                 raise Error("session is closed")
