@@ -10,6 +10,7 @@ import pytest
 
 # tests/ on the path (not the repo root): test helpers like ``synthetic`` import by name
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent / "capture"))  # golden.py
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
@@ -47,3 +48,11 @@ def occlusion_asset(tmp_path_factory):
     rig = dict(scenes.get("occlusion").suggested_rig, resolution=[96, 96])
     out = tmp_path_factory.mktemp("assets") / "occlusion.lf"
     return capture("occlusion", rig, out, spp=64, progress=False)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests that run Blender are marked ``blender`` and ``slow`` (the fast loop is ``-m "not slow"``)."""
+    for item in items:
+        if "blender" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.blender)
+            item.add_marker(pytest.mark.slow)

@@ -21,7 +21,7 @@ from lfplay import Camera, Error, Intrinsics, Pose
 from lfplay.asset.images import read_exr, write_exr, write_png
 from lfplay.asset.reader import read_asset
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 HCI = DATA / "hci"
 STANFORD = DATA / "stanford_lego_knights"
 
@@ -269,6 +269,7 @@ def hci_assets(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 @pytest.mark.parametrize("scene", ["antinous", "backgammon"])
 def test_hci_held_out_centre_view(hci_assets, scene, capsys):
     rep, path = hci_assets(scene)
@@ -315,6 +316,7 @@ def test_hci_held_out_centre_view(hci_assets, scene, capsys):
 
 
 # --------------------------------------------------------------------------- Stanford
+@pytest.mark.slow
 @pytest.mark.slow
 def test_stanford_lego_knights(tmp_path, capsys):
     if not STANFORD.is_dir() or not any(STANFORD.glob("out_*")):

@@ -295,7 +295,7 @@ WRITER = textwrap.dedent("""
 def test_writer_killed_halfway_leaves_previous_asset(tmp_path):
     out = write_small(tmp_path / "a.lf", frames=2)
     before = read_asset(out).load_color(1)
-    script = WRITER.format(tests=str(Path(__file__).resolve().parent), rig=RIG, out=str(out))
+    script = WRITER.format(tests=str(Path(__file__).resolve().parents[1]), rig=RIG, out=str(out))
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()

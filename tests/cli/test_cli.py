@@ -183,6 +183,7 @@ def test_pack(tmp_path):
     assert_usage_error(*run("pack", tmp_path / "none", "--rig", tmp_path / "rig.json", "--out", tmp_path / "b"))
 
 
+@pytest.mark.slow
 def test_capture(tmp_path):
     rig = dict(RIG, nx=2, ny=1, resolution=[16, 16], position=[0, 0, 3], look_at=[0, 0, 0])
     (tmp_path / "rig.json").write_text(json.dumps(rig))
@@ -196,6 +197,7 @@ def test_capture(tmp_path):
     assert_usage_error(*run("capture", "plane", "--out", tmp_path / "b", "--spp", "0"), "--spp")
 
 
+@pytest.mark.slow
 @pytest.mark.slow
 def test_demo(tmp_path):
     rc, out, err = run("demo", "--out", tmp_path / "demo", "--spp", "1", "--frames", "2", "--size", "32", timeout=900)
