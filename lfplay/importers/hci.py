@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+import lfplay.validate as V
 from lfplay.asset.images import read_image
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
@@ -103,9 +104,7 @@ def read_hci_config(folder) -> HCIScene:
             f = float(v)
         except ValueError:
             raise Error(f"{cfgp}: [{section}] {key}: expected a number, got {v!r}") from None
-        if not math.isfinite(f):
-            raise Error(f"{cfgp}: [{section}] {key}: expected a finite number, got {v!r}")
-        return f
+        return V.number(f, f"{cfgp}: [{section}] {key}")
 
     w = int(num("intrinsics", "image_resolution_x_px"))
     h = int(num("intrinsics", "image_resolution_y_px"))
