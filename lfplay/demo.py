@@ -60,14 +60,19 @@ def _ensure(asset: Path, stamp: dict, build, echo) -> None:
 
 
 def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: int = 48, size: int = 256,
-        anim_frames: int = 24, progress: bool = True, echo=print) -> dict:
-    """Run the demo into folder ``out``; returns the evaluation result plus playback timings."""
+        anim_frames: int = 24, progress: bool = True, echo=print, device: str | None = None) -> dict:
+    """Run the demo into folder ``out``; returns the evaluation result plus playback timings.
+
+    ``device``: where capture and playback run ("cpu", "cuda", "cuda:N" or "auto")."""
     from lfplay import open as open_asset
     from lfplay.capture import scenes
     from lfplay.capture.rig_capture import capture
     from lfplay.eval.evaluate import evaluate, format_table
     from lfplay.playback.output import open_output
 
+    from lfplay.device import resolve as resolve_device
+
+    device = resolve_device(device)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -78,10 +83,10 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
 
     def build_static():
         echo(f"capturing {scene!r} through a {rig.get('nx', '?')}x{rig.get('ny', '?')} rig at {spp} spp ...")
-        capture(scene, rig, static, spp=spp, progress=progress)
+        capture(scene, rig, static, spp=spp, progress=progress, device=device)
 
     _ensure(static, {"scene": scene, "spp": spp, "rig": rig}, build_static, echo)
-    player = open_asset(static)
+    player = open_asset(static, device=device)
     result = evaluate(player, focus="all", save=out / "eval")
     echo("error against direct path-traced renders at held-out poses:")
     echo(format_table(result))
@@ -94,11 +99,11 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
     def build_anim():
         echo(f"capturing {anim_frames} frames of {ANIMATED_SCENE!r} through a 3x3 rig at {aspp} spp, packed as H.264 ...")
         capture(ANIMATED_SCENE, arig, anim, spp=aspp, frames=anim_frames, references=False, progress=progress,
-                codec="h264", crf=18, pix_fmt="yuv444p")
+                codec="h264", crf=18, pix_fmt="yuv444p", device=device)
 
     _ensure(anim, {"scene": ANIMATED_SCENE, "spp": aspp, "rig": arig, "frames": anim_frames, "codec": "h264"},
             build_anim, echo)
-    ap = open_asset(anim)
+    ap = open_asset(anim, device=device)
     poses = demo_path(ap, frames)
     ap.render(poses[0], size, size, 34.0, focus="depth", t=0.0)  # warm-up: kernels load outside the timing
     times = []

@@ -89,7 +89,7 @@ def reference_poses(rig: Rig, target_distance: float) -> list[tuple[str, Pose]]:
 def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = None, references: bool = True,
             seed: int = 0, color_encoding: str = "png", progress: bool = True, threads: int | None = None,
             reference_spp: int | None = None, codec: str | None = None, crf: int | None = None,
-            pix_fmt: str | None = None) -> Path:
+            pix_fmt: str | None = None, device: str | None = None) -> Path:
     """Render ``scene`` through ``rig`` into the asset folder ``out``.
 
     Args:
@@ -103,11 +103,15 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
         codec: pack the frames as video ("h264", "h265", "av1", "ffv1") with depth in 16-bit
             FFV1 (quantised in inverse depth), instead of PNG/EXR atlases; crf, pix_fmt: its
             quality and pixel format.
+        device: where the path tracer runs: "cpu" (default), "cuda", "cuda:N" or "auto".
 
     Returns:
         The asset path.
     """
     from lfplay.capture import scenes
+    from lfplay.device import resolve as resolve_device
+
+    device = resolve_device(device)
 
     sc = scenes.get(scene) if isinstance(scene, str) else scene
     if out is None:
@@ -134,11 +138,12 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
                 colour = np.empty((len(r.cameras), k0.height, k0.width, 3), np.float32)
                 depth = np.empty((len(r.cameras), k0.height, k0.width), np.float32)
                 for i, cam in enumerate(r.cameras):
-                    colour[i], depth[i] = scenes.render(sc, cam, spp=spp, frame=f, seed=seed, threads=threads)
+                    colour[i], depth[i] = scenes.render(sc, cam, spp=spp, frame=f, seed=seed, threads=threads, device=device)
                     bar.update(1)
                 w.add_frame(colour, depth)
             for cam in refs:
-                rgb, dep = scenes.render(sc, cam, spp=reference_spp or spp, frame=0, seed=seed + 1, threads=threads)
+                rgb, dep = scenes.render(sc, cam, spp=reference_spp or spp, frame=0, seed=seed + 1, threads=threads,
+                                         device=device)
                 w.add_reference(cam.name, cam, rgb)
                 bar.update(1)
             if sc.plane_distance:

@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 import warp as wp
 
+from lfplay.device import resolve as resolve_device
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 from lfplay.geometry.pose import Pose
@@ -264,13 +265,13 @@ class Scene:
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
-    def geometry(self, frame: int = 0) -> _Frame:
-        """The Warp mesh and material tables of ``frame`` (built once, then cached)."""
+    def geometry(self, frame: int = 0, device: str = "cpu") -> _Frame:
+        """The Warp mesh and material tables of ``frame`` on ``device`` (built once, then cached)."""
         with self._lock:
-            g = self._cache.get(frame)
+            g = self._cache.get((frame, device))
             if g is None:
                 pts, nrm, tex, faces, fm, mats = self.build(frame).build()
-                dev = "cpu"
+                dev = device
                 points = wp.array(pts, dtype=wp.vec3, device=dev)
                 idx = wp.array(faces.reshape(-1), dtype=wp.int32, device=dev)
                 mesh = wp.Mesh(points=points, indices=idx)
@@ -291,7 +292,7 @@ class Scene:
                     wp.array(mat_f, dtype=wp.vec4, device=dev),
                 )
                 g = _Frame(mesh, (points,) + arrays, len(faces))
-                self._cache[frame] = g
+                self._cache[(frame, device)] = g
             return g
 
 
@@ -529,17 +530,16 @@ def get(name: str) -> Scene:
 # Rendering
 # --------------------------------------------------------------------------------------
 _LOAD_LOCK = threading.Lock()
-_LOADED = False
+_LOADED: set = set()
 
 
-def _ensure_loaded():
-    global _LOADED
-    if not _LOADED:
+def _ensure_loaded(device: str = "cpu"):
+    if device not in _LOADED:
         with _LOAD_LOCK:
-            if not _LOADED:
+            if device not in _LOADED:
                 wp.init()
-                wp.load_module(pathtrace, device="cpu")
-                _LOADED = True
+                wp.load_module(pathtrace, device=device)
+                _LOADED.add(device)
 
 
 def _int_arg(name: str, v, lo: int, hi: int | None = None) -> int:
@@ -566,6 +566,7 @@ def render(
     threads: int | None = None,
     depth_kind: str = "z",
     clamp_indirect: float = 4.0,
+    device: str | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Path-trace ``scene`` (at ``frame``) through ``camera``.
 
@@ -579,6 +580,7 @@ def render(
         threads: row bands rendered concurrently (default: lfplay.playback.parallel.default_threads()).
         depth_kind: "z" (distance along the camera's -z axis) or "range" (along the ray).
         clamp_indirect: per-sample clamp on indirect radiance (linear), > 0.
+        device: "cpu" (default), "cuda", "cuda:N" or "auto" (``lfplay.device.resolve``).
 
     Returns:
         rgb: (H, W, 3) float32, sRGB-encoded, in [0, 1].
@@ -605,16 +607,17 @@ def render(
     if not (clamp > 0):
         raise Error(f"clamp_indirect: expected a positive number, got {clamp_indirect!r}")
 
-    _ensure_loaded()
-    g = scene.geometry(frame)
+    device = resolve_device(device)
+    _ensure_loaded(device)
+    g = scene.geometry(frame, device)
     k = camera.intrinsics
     H, W = k.height, k.width
     lt = scene.lighting
     sun = np.asarray(lt.sun_direction, np.float64)
     sun = sun / np.linalg.norm(sun)
     r = camera.pose.rotation
-    rgb = wp.empty((H, W), dtype=wp.vec3, device="cpu")
-    depth = wp.empty((H, W), dtype=wp.float32, device="cpu")
+    rgb = wp.empty((H, W), dtype=wp.vec3, device=device)
+    depth = wp.empty((H, W), dtype=wp.float32, device=device)
     (_pts, idx, nrm, tex, fm, ma, mb_, me, mi, mf) = g.arrays
     common = [
         g.mesh.id, idx, nrm, tex, fm, ma, mb_, me, mi, mf,
@@ -625,7 +628,8 @@ def render(
     ]
     seed32 = int(seed) & 0x7FFFFFFF
 
-    n_threads = min(H, default_threads() if threads is None else threads)
+    # on a GPU one launch covers the frame (r0 = 0, stride 1)
+    n_threads = min(H, default_threads() if threads is None else threads) if device == "cpu" else 1
 
     def band(a: int, b: int):
         # Interleaved rows (a, a + n, a + 2n, ...) so that bands take about the same time.
@@ -636,7 +640,7 @@ def render(
                 dim=(rows, W),
                 inputs=common + [r0, n_threads, spp, bounces, seed32, clamp, 1 if depth_kind == "range" else 0],
                 outputs=[rgb, depth],
-                device="cpu",
+                device=device,
             )
 
     run_bands(band, n_threads, n_threads)

@@ -103,6 +103,16 @@ def parse_focus(text: str, allow_all: bool = False):
     return f
 
 
+def parse_device(text):
+    """--device: 'cpu', 'cuda', 'cuda:N' or 'auto' -> a Warp device name (lfplay.Error: exit 2)."""
+    from lfplay.device import resolve
+
+    return resolve(text, "--device")
+
+
+DEVICE_HELP = "where the kernels run: cpu, cuda, cuda:N, or auto (a GPU where Warp finds one, else cpu)"
+
+
 def _positive(name: str, v, integer=False):
     """None, or a positive finite number (a CLI option; argparse already made it int or float)."""
     return None if v is None else V.number(v, name, positive=True)
@@ -122,7 +132,8 @@ def cmd_demo(a) -> int:
         from lfplay.capture import scenes
 
         scenes.get(a.scene)
-    res = _call(run, a.out, scene=a.scene, frames=a.frames, spp=a.spp, size=a.size)
+    device = parse_device(a.device)
+    res = _call(run, a.out, scene=a.scene, frames=a.frames, spp=a.spp, size=a.size, device=device)
     if isinstance(res, (str, Path)):
         print(f"demo written to {res}")
     else:
@@ -143,8 +154,9 @@ def cmd_capture(a) -> int:
         load_rig(rig)  # fail early, with the rig's own message
     _positive("--frames", a.frames, True)
     _positive("--spp", a.spp, True)
+    device = parse_device(a.device)
     t0 = time.perf_counter()
-    _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf)
+    _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf, device=device)
     print(f"captured {a.scene} to {a.out} in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -262,8 +274,9 @@ def cmd_play(a) -> int:
     _positive("--aperture", a.aperture)
     if a.stereo:
         StereoRig(a.ipd)
+    device = parse_device(a.device)
     path = load_path(a.path)
-    player = open_player(a.asset)
+    player = open_player(a.asset, device=device)
     if focus == "depth" and not player.asset.has_depth:
         raise Error(f"--focus depth: asset {a.asset} has no depth; use --focus plane or a distance")
     fps = a.fps or player.fps
@@ -300,10 +313,11 @@ def cmd_eval(a) -> int:
     evaluate = _lazy("lfplay.eval.evaluate", "evaluate", "eval")
     fmt = _lazy("lfplay.eval.evaluate", "format_table", "eval")
     focus = parse_focus(a.focus, allow_all=True)
+    device = parse_device(a.device)
     from lfplay.asset.reader import read_asset
 
     read_asset(a.asset)  # validate first: a bad asset is bad input
-    res = _call(evaluate, a.asset, focus=focus, save=a.save)
+    res = _call(evaluate, a.asset, focus=focus, save=a.save, device=device)
     print(fmt(res))
     if a.json:
         p = Path(a.json)
@@ -351,6 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--spp", type=int, default=None, help="path-tracer samples per pixel (default: the demo's own)")
     sp.add_argument("--size", type=int, default=None, help="playback size in pixels, square (default: the demo's own)")
     sp.add_argument("--scene", default=None, help="built-in scene to capture (default: the demo's own)")
+    sp.add_argument("--device", default="cpu", help=DEVICE_HELP)
 
     sp = add("capture", "path-trace a built-in scene through a rig into an asset", cmd_capture)
     sp.add_argument("scene", help="a built-in scene (see 'lfplay scenes')")
@@ -361,6 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--codec", default=None, choices=["h264", "h265", "av1", "ffv1"],
                     help="pack frames as video (depth as 16-bit FFV1) instead of PNG/EXR atlases")
     sp.add_argument("--crf", type=int, default=None, help="video quality (codec default when omitted)")
+    sp.add_argument("--device", default="cpu", help=DEVICE_HELP)
 
     sp = add("pack", "pack images rendered elsewhere (one per camera and frame) into an asset", cmd_pack)
     sp.add_argument("images", help="folder of images")
@@ -409,12 +425,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--iterations", type=int, default=16, help="depth-search iterations")
     sp.add_argument("--stereo", action="store_true", help="render both eyes side by side")
     sp.add_argument("--ipd", type=float, default=0.063, help="interpupillary distance for --stereo")
+    sp.add_argument("--device", default="cpu", help=DEVICE_HELP)
 
     sp = add("eval", "score playback against the asset's reference views: error against run time", cmd_eval)
     sp.add_argument("asset", help="asset folder")
     sp.add_argument("--focus", default="all", help="'depth', 'plane', 'all' or a focus distance")
     sp.add_argument("--json", default=None, help="also write the results as JSON to this file")
     sp.add_argument("--save", default=None, help="folder for the rendered and error images")
+    sp.add_argument("--device", default="cpu", help=DEVICE_HELP)
     return p
 
 

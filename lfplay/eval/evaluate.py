@@ -31,7 +31,8 @@ def _modes(player: Player, focus: str) -> list[str]:
     return [focus]
 
 
-def evaluate(asset, focus: str = "all", save=None, repeats: int = 3, border: int = 0, **render_kw) -> dict:
+def evaluate(asset, focus: str = "all", save=None, repeats: int = 3, border: int = 0, device: str | None = None,
+             **render_kw) -> dict:
     """Score playback of every reference view of ``asset`` in each focus mode.
 
     Args:
@@ -40,12 +41,13 @@ def evaluate(asset, focus: str = "all", save=None, repeats: int = 3, border: int
         save: a folder for ``<view>__reference.png`` and ``<view>__<mode>.png``.
         repeats: timed renders per view (the median is reported), after one warm-up.
         border: pixels left out on each side when scoring.
+        device: where a path's player runs ("cpu", "cuda", "cuda:N", "auto"); a Player keeps its own.
         render_kw: passed to ``Player.render`` (aperture_radius, iterations, ...).
 
     Returns:
         {"asset", "rows": [{"view", "mode", "psnr", "ssim", "ms", "coverage"}], "summary": {mode: {...}}}
     """
-    player = asset if isinstance(asset, Player) else open_asset(asset)
+    player = asset if isinstance(asset, Player) else open_asset(asset, device=device)
     refs = player.asset.references
     if not refs:
         raise Error(f"{player.asset.path}: the asset has no reference views to evaluate (capture with references, or import with --holdout)")

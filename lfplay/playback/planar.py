@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lfplay.device import is_cpu
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
@@ -27,12 +28,15 @@ class PlanarGPUState(KernelState):
         depth: (C, H, W) float32 z-depth tiles or None.
         proxies: depth-proxy cameras (depth maps with no colour) or [].
         proxy_depth: (P, H', W') float32 or None.
+        device: a Warp device name (see ``lfplay.device.resolve``).
     """
 
-    def __init__(self, surface: PlaneSurface, cameras: list[Camera], colour: np.ndarray, depth, proxies=(), proxy_depth=None):
+    def __init__(self, surface: PlaneSurface, cameras: list[Camera], colour: np.ndarray, depth, proxies=(), proxy_depth=None,
+                 device: str = "cpu"):
         wp = warp()
         from lfplay.kernels import planar
 
+        self.device = device
         self.kernels = planar
         self.origin = surface.origin.astype(np.float64)  # everything relative to the rig origin
         self.surface = surface
@@ -149,7 +153,12 @@ class PlanarGPUState(KernelState):
         order, du, dv, w = shifts
         h, wd = k.height, k.width
         acc = wp.zeros((h, wd), dtype=wp.vec4, device=self.device)
-        acc_np = acc.numpy()  # a view of the same memory on the CPU
+        on_cpu = is_cpu(self.device)
+        acc_np = acc.numpy() if on_cpu else None  # on the CPU a view of the same memory
+
+        def uncovered(r0, r1):
+            a = acc_np if on_cpu else acc.numpy()  # a GPU's accumulator is copied back to look
+            return bool((a[r0:r1, :, 3] == 0).any())
         wall = float(w.astype(np.float64).sum())
         active = [c for c in order if w[c] > 0]
         cams = wp.array(np.array(active, np.int32), dtype=int, device=self.device)
@@ -161,16 +170,16 @@ class PlanarGPUState(KernelState):
             # a thread per row: long runs amortise the per-thread cost best here
             wp.launch(kp.refocus_accumulate, dim=(r1 - r0, 1), inputs=[self.colour, cams, params, r0, wd],
                       outputs=[acc], device=self.device)
-            if (acc_np[r0:r1, :, 3] == 0).any():
+            if uncovered(r0, r1):
                 for c in order:  # nobody in the aperture saw these pixels: the nearest camera that does
                     wp.launch(kp.refocus_fallback, dim=dim, inputs=[self.colour, int(c), float(du[c]), float(dv[c]), r0],
                               outputs=[acc], device=self.device)
-                    if not (acc_np[r0:r1, :, 3] == 0).any():
+                    if not uncovered(r0, r1):
                         break
             wp.launch(kp.refocus_finalize, dim=dim, inputs=[acc, wall, self._view(pose, k, r0), n, float(focus)],
                       outputs=[out_rgb, out_depth, out_cov], device=self.device)
 
-        run_bands(band, h, threads)
+        run_bands(band, h, self._bands(threads))
 
 
 def _parallel_rig(surface: PlaneSurface, cameras: list[Camera], rel: np.ndarray):

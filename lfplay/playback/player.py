@@ -12,6 +12,8 @@ import numpy as np
 
 import lfplay.validate as V
 from lfplay.asset.reader import Asset, read_asset
+from lfplay.device import DEFAULT_DEVICE
+from lfplay.device import resolve as resolve_device
 from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
@@ -50,17 +52,18 @@ class Frame:
 # asset surface kind -> builder(asset, colour, depth) of its kernel state; a new
 # parameterisation is one entry here (and its state class)
 STATES = {
-    "plane": lambda a, colour, depth: PlanarGPUState(a.surface, a.cameras, colour, depth, a.proxies, a.load_proxy_depth()),
-    "sphere": lambda a, colour, depth: SphereGPUState(a.surface, a.cameras, colour, depth),
+    "plane": lambda a, colour, depth, device: PlanarGPUState(a.surface, a.cameras, colour, depth, a.proxies,
+                                                             a.load_proxy_depth(), device=device),
+    "sphere": lambda a, colour, depth, device: SphereGPUState(a.surface, a.cameras, colour, depth, device=device),
 }
 
 
-def make_state(asset, colour: np.ndarray, depth):
-    """Upload one frame of ``asset`` for the kernels of its parameterisation (see ``STATES``)."""
+def make_state(asset, colour: np.ndarray, depth, device: str = DEFAULT_DEVICE):
+    """Upload one frame of ``asset`` to ``device`` for the kernels of its parameterisation (see ``STATES``)."""
     kind = asset.surface.kind
     if kind not in STATES:
         raise Error(f"{asset.path}: parameterisation {kind!r} is not supported")
-    return STATES[kind](asset, colour, depth)
+    return STATES[kind](asset, colour, depth, device)
 
 
 class Player:
@@ -72,9 +75,13 @@ class Player:
         default_pose: a good pose to look from (the rig centre, looking into the scene).
     """
 
-    def __init__(self, asset: Asset, cache_frames: int = 2, *, realtime: bool = False, queue_depth: int = 4):
+    def __init__(self, asset: Asset, cache_frames: int = 2, *, realtime: bool = False, queue_depth: int = 4,
+                 device: str | None = None):
         """``realtime``: on a frame that fails to decode, warn and hold the last good frame
-        (else raise ``lfplay.Error``). ``queue_depth``: frames a video asset decodes ahead."""
+        (else raise ``lfplay.Error``). ``queue_depth``: frames a video asset decodes ahead.
+        ``device``: where the kernels run: "cpu" (default), "cuda", "cuda:N" or "auto"
+        (a GPU where Warp finds one, see ``lfplay.device.resolve``)."""
+        self.device = resolve_device(device)
         self.asset = asset
         self.realtime = bool(realtime)
         self.queue_depth = queue_depth
@@ -145,11 +152,11 @@ class Player:
             f = self._reader(key[1]).frame(frame)
             colour, depth = f.color, (f.depth if key[1] else None)
             if f.held:
-                return make_state(a, colour, depth), f.index
+                return make_state(a, colour, depth, self.device), f.index
         else:
             colour = a.load_color(frame)
             depth = a.load_depth(frame) if key[1] else None
-        st = make_state(a, colour, depth)
+        st = make_state(a, colour, depth, self.device)
         with self._lock:
             self._cache[key] = st
             while len(self._cache) > self._cache_size:
@@ -245,9 +252,11 @@ class Player:
         return self.render(left, t=t, **kw), self.render(right, t=t, **kw)
 
 
-def open(path, *, realtime: bool = False) -> Player:  # noqa: A001 - the public name is lfplay.open
+def open(path, *, realtime: bool = False, device: str | None = None) -> Player:  # noqa: A001 - the public name is lfplay.open
     """Open the asset folder at ``path`` (a folder with lightfield.json) for playback.
 
     ``realtime``: a frame of a video asset that fails to decode is replaced by the last good
-    one, with a warning (else ``lfplay.Error`` names the file and frame)."""
-    return Player(read_asset(path), realtime=realtime)
+    one, with a warning (else ``lfplay.Error`` names the file and frame).
+    ``device``: "cpu" (default), "cuda", "cuda:N" or "auto" (checked before the asset is read)."""
+    device = resolve_device(device)
+    return Player(read_asset(path), realtime=realtime, device=device)

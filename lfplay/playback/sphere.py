@@ -142,10 +142,11 @@ class SphereGPUState(KernelState):
         spacing: median nearest-neighbour chord between cameras (the default aperture radius).
     """
 
-    def __init__(self, surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, depth):
+    def __init__(self, surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, depth, device: str = "cpu"):
         wp = warp()
         from lfplay.kernels import sphere as ks
 
+        self.device = device
         self.kernels = ks
         self.surface = surface
         self.cameras = cameras

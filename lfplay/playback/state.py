@@ -14,25 +14,9 @@ import numpy as np
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
+from lfplay.device import DEFAULT_DEVICE, is_cpu
+from lfplay.device import _warp as warp  # noqa: F401  (Warp, initialised once; lfplay.playback.state.warp)
 from lfplay.playback.parallel import run_bands
-
-_WP = None
-
-
-def warp():
-    """Import and initialise Warp once, quietly, on first use."""
-    global _WP
-    if _WP is None:
-        import warp as wp
-
-        import lfplay.kernels  # noqa: F401  (sets Warp's log level before init)
-
-        wp.init()
-        _WP = wp
-    return _WP
-
-
-DEFAULT_DEVICE = "cpu"
 
 
 @dataclass
@@ -95,7 +79,11 @@ class KernelState:
         self.depth = wp.array(sanitize_depth(depth), dtype=float, device=self.device) if depth is not None else wp.zeros((1, 1, 1), dtype=float, device=self.device)
         return rel
 
-    device = DEFAULT_DEVICE
+    device = DEFAULT_DEVICE  # a Warp device name (lfplay.device.resolve); subclasses set it before _upload
+
+    def _bands(self, threads):
+        """Row bands per frame: one per thread on the CPU, one launch for the whole frame on a GPU."""
+        return threads if is_cpu(self.device) else 1
 
     def _view(self, pose: Pose, k: Intrinsics, row0: int):
         wp = warp()
@@ -132,7 +120,7 @@ class KernelState:
             wp.launch(kernel, dim=(r1 - r0, k.width), inputs=[self._view(pose, k, r0), *args], outputs=list(out),
                       device=self.device)
 
-        run_bands(band, k.height, threads)
+        run_bands(band, k.height, self._bands(threads))
         return self._finish(out)
 
     @staticmethod
