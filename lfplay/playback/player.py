@@ -187,7 +187,7 @@ class Player:
     def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus="depth",
                t: float = 0.0, *, aperture_radius: float | None = None, aperture_exponent: float = 4.0,
                iterations: int = 16, search: str = "march", occlusion: bool = True, intrinsics: Intrinsics | None = None,
-               loop: bool = True, threads: int | None = None) -> Frame:
+               loop: bool = True, threads: int | None = None, temporal=None) -> Frame:
         """Render the view from ``pose``.
 
         Args:
@@ -204,6 +204,8 @@ class Player:
             search: "march" (first surface, then bisection) or "bisect" (the seed's).
             occlusion: leave out cameras whose own depth shows an occluder.
             intrinsics: full pinhole intrinsics instead of width/height/fov.
+            temporal: a ``lfplay.playback.temporal.TemporalDepth`` (what a Session passes):
+                depth focusing seeded by the previous frame's depth where it applies.
 
         Returns:
             Frame with rgb (H, W, 3), depth (H, W), coverage (H, W).
@@ -229,8 +231,11 @@ class Player:
             sp = search_for_iterations(near, far, iterations, search, occlusion=bool(occlusion))
         st, frame = self._state(frame, need_depth=(mode == "depth"))
         alpha = DEFAULT_APERTURE * st.spacing if alpha is None else alpha
-        rgb, depth, cov = st.render(pose, k, focus="depth" if mode == "depth" else fdist, alpha=alpha, s=s, search=sp,
-                                    threads=threads)
+        if mode == "depth" and temporal is not None and temporal.supports(st, sp):
+            rgb, depth, cov = temporal.render(st, pose, k, alpha=alpha, s=s, search=sp, threads=threads)
+        else:
+            rgb, depth, cov = st.render(pose, k, focus="depth" if mode == "depth" else fdist, alpha=alpha, s=s, search=sp,
+                                        threads=threads)
         ms = (time.perf_counter() - t0) * 1e3
         return Frame(rgb, depth, cov, t, frame, ms)
 

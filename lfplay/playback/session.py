@@ -26,6 +26,7 @@ import lfplay.validate as V
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose, StereoRig
 from lfplay.playback.player import Frame, Player
+from lfplay.playback.temporal import TemporalDepth
 
 
 @dataclass
@@ -65,11 +66,14 @@ class Session:
         width, height: output size (per eye); fov_y_deg: vertical field of view.
         stereo: render both eyes (``frame.rgb`` is then left and right side by side).
         ipd: interpupillary distance for stereo.
+        reuse_depth: seed each pixel's depth search from the previous frame's depth
+            reprojected to the new pose (``lfplay.playback.temporal``; planar assets with
+            depth); colour is never reused. False: every frame searches in full.
         **render_kw: passed to ``Player.render`` (focus, aperture_radius, iterations, ...).
     """
 
     def __init__(self, player: Player, width: int, height: int, fov_y_deg: float = 90.0, *, stereo: bool = False,
-                 ipd: float = 0.063, loop: bool = True, **render_kw):
+                 ipd: float = 0.063, loop: bool = True, reuse_depth: bool = True, **render_kw):
         if not isinstance(player, Player):
             raise Error(f"player: expected lfplay.Player, got {type(player).__name__}")
         self.player = player
@@ -80,6 +84,8 @@ class Session:
         focus = self.kw.get("focus", "depth")
         player._focus(focus)  # bad focus -> Error now, not on the worker
         self.need_depth = focus == "depth"
+        # one depth history per eye
+        self.temporal = [TemporalDepth() for _ in range(2 if stereo else 1)] if reuse_depth and self.need_depth else None
         self.stats = SessionStats()
         self._lat = deque(maxlen=64)
         self._cv = threading.Condition()
@@ -220,12 +226,13 @@ class Session:
         t_use = req.t if use == want else (use + 0.5) / p.fps
         kw = dict(self.kw, width=self.width, height=self.height, fov_y_deg=self.fov, loop=self.loop)
         t0 = time.perf_counter()
+        tmp = self.temporal or [None, None]
         if self.stereo is not None:
-            left, right = (p.render(e, t=t_use, **kw) for e in self.stereo.eyes(req.pose))
+            left, right = (p.render(e, t=t_use, temporal=tm, **kw) for e, tm in zip(self.stereo.eyes(req.pose), tmp))
             f = Frame(np.concatenate([left.rgb, right.rgb], axis=1), np.concatenate([left.depth, right.depth], axis=1),
                       np.concatenate([left.coverage, right.coverage], axis=1), req.t, use, 0.0)
         else:
-            f = p.render(req.pose, t=t_use, **kw)
+            f = p.render(req.pose, t=t_use, temporal=tmp[0], **kw)
         f.t = req.t
         f.frame = use
         f.ms = (time.perf_counter() - t0) * 1e3

@@ -103,7 +103,8 @@ def animated(tmp_path_factory):
 def test_session_renders_newest_pose_and_is_deterministic(animated):
     player = lfplay.open(animated)
     pose = Pose((0.01, 0.0, 0.1))
-    with Session(player, 48, 40, fov_y_deg=40.0, focus="depth") as s:
+    # reuse_depth=False: a seeded frame depends on the frames before it (tests/playback/test_temporal.py)
+    with Session(player, 48, 40, fov_y_deg=40.0, focus="depth", reuse_depth=False) as s:
         frame, stats = s.latest()
         assert frame is None and stats.rendered == 0
         seq = s.submit(pose, 0.0)
@@ -119,7 +120,7 @@ def test_session_renders_newest_pose_and_is_deterministic(animated):
 
 def test_session_submit_never_blocks_and_drops_stale_requests(animated):
     player = lfplay.open(animated)
-    with Session(player, 160, 160, fov_y_deg=40.0, focus="depth") as s:
+    with Session(player, 160, 160, fov_y_deg=40.0, focus="depth", reuse_depth=False) as s:  # exact: no depth history
         s.wait(s.submit(Pose((0, 0, 0.1)), 0.0))  # warm: decoded, kernels loaded
         times = []
         poses = [Pose((0.002 * i, 0, 0.1)) for i in range(30)]

@@ -1,0 +1,200 @@
+"""Depth-based focusing for consecutive head poses (issue 14): each pixel's depth search
+starts from the previous frame's depth reprojected to the new pose.
+
+* ``splat_depth``: every pixel of the previous frame with a depth is a 3D point; it is
+  projected into the new view and its distance along the new ray is written (nearest wins)
+  to the 2x2 pixels around the projection, so small shifts leave no pinholes.
+* ``render_depth_prior``: where a pixel has a prior t, the ray is checked against the
+  nearest camera's depth at t (1 - w) and t (1 + w): in front at the near end, behind at the
+  far end, and no depth jump between them (a surface, not an occlusion edge) means the
+  surface lies in that narrow bracket, and a short bisection refines it. Anywhere else (no
+  prior: disocclusions, the first frame; a failed check: a moved edge, a new asset frame)
+  the pixel runs the full search of ``planar.render_depth``. The blend is the full one:
+  no colour is reused from an earlier frame.
+"""
+
+import warp as wp
+
+from .common import FAR_DEPTH, Search, depth_sign, pixel_ray, put, search_camera
+from .planar import PlanarRig, View, blend_occlusion, blend_plain, cell_of, nearest_camera
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.struct
+class Prior:
+    origin: wp.vec3  # previous viewer position (rig-relative)
+    rot: wp.mat33  # previous world_from_camera
+    k: wp.vec4  # previous intrinsics
+
+
+@wp.kernel
+def splat_depth(
+    prev: Prior,
+    prev_t: wp.array2d(dtype=float),
+    view: View,
+    width: int,
+    height: int,
+    row0: int,
+    # outputs
+    prior: wp.array2d(dtype=float),
+):
+    """prior[new pixel] = min over previous pixels landing there of their distance along the new ray."""
+    bi, j = wp.tid()
+    i = bi + row0
+    t = prev_t[i, j]
+    if t <= 0.0:
+        return
+    p = prev.origin + pixel_ray(i, j, prev.rot, prev.k) * t
+    q = wp.transpose(view.rot) * (p - view.origin)
+    z = -q[2]
+    if z <= 1.0e-9:
+        return
+    u = view.k[0] * q[0] / z + view.k[2]
+    v = view.k[3] - view.k[1] * q[1] / z
+    tn = wp.length(p - view.origin)
+    x0 = int(wp.floor(u - 0.5))
+    y0 = int(wp.floor(v - 0.5))
+    for dy in range(2):
+        for dx in range(2):
+            x = x0 + dx
+            y = y0 + dy
+            if x >= 0 and y >= 0 and x < width and y < height:
+                wp.atomic_min(prior, y, x, tn)
+
+
+@wp.func
+def nearest_k(rig: PlanarRig, a: float, b: float, kmax: int) -> wp.vec4i:
+    """The kmax (<= 4) nearest cameras to plane point (a, b) from the 3x3 cells around it,
+    nearest first, ties to the lower index, -1 for none (as ``planar.render_depth``)."""
+    kc = wp.vec4i(-1, -1, -1, -1)
+    kd = wp.vec4(3.0e38, 3.0e38, 3.0e38, 3.0e38)
+    ci = cell_of(rig, a, rig.grid_origin[0], rig.gnx)
+    cj = cell_of(rig, b, rig.grid_origin[1], rig.gny)
+    for gj in range(wp.max(cj - 1, 0), wp.min(cj + 2, rig.gny)):
+        for gi in range(wp.max(ci - 1, 0), wp.min(ci + 2, rig.gnx)):
+            cidx = gj * rig.gnx + gi
+            for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
+                c = rig.cell_items[e]
+                dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
+                pos = int(kmax)
+                for q in range(kmax):
+                    if pos == kmax and (dd < kd[q] or (dd == kd[q] and c < kc[q])):
+                        pos = q
+                if pos < kmax:
+                    q = kmax - 1
+                    while q > pos:
+                        kd[q] = kd[q - 1]
+                        kc[q] = kc[q - 1]
+                        q -= 1
+                    kd[pos] = dd
+                    kc[pos] = c
+    if kc[0] < 0:
+        kc[0] = nearest_camera(rig, a, b, wp.vec3(0.0), 0, 0, 0)
+    return kc
+
+
+@wp.func
+def refine(o: wp.vec3, d: wp.vec3, t0: float, t_lo: float, t_hi: float, c: int, sp: Search, width: float, steps: int,
+           pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4),
+           dep: wp.array3d(dtype=float)) -> wp.vec2:
+    """(t, ok): the crossing of the ray behind camera c's depth inside [t0 (1 - width), t0 (1 + width)]
+    by ``steps`` bisections; ok = 0 when the bracket holds no plain surface crossing."""
+    lo = wp.max(t0 * (1.0 - width), t_lo)
+    hi = wp.min(t0 * (1.0 + width), t_hi)
+    if not (hi > lo):
+        return wp.vec2(t0, 0.0)
+    q0 = rot[c] * (o - pos[c])
+    q1 = rot[c] * d
+    kc = ks[c]
+    a = depth_sign(q0, q1, lo, kc, c, dep)
+    b = depth_sign(q0, q1, hi, kc, c, dep)
+    if a[0] <= 0.0 or b[0] > 0.0 or b[1] >= FAR_DEPTH:
+        return wp.vec2(t0, 0.0)
+    if a[1] - b[1] > sp.tol * wp.max(b[1], 1.0e-6) + 1.0e-6:  # a depth jump: an edge seen from c
+        return wp.vec2(t0, 0.0)
+    for it in range(steps):
+        mid = 0.5 * (lo + hi)
+        sg = depth_sign(q0, q1, mid, kc, c, dep)
+        if sg[0] > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return wp.vec2(0.5 * (lo + hi), 1.0)
+
+
+def _make(occlusion: bool):
+    blend = blend_occlusion if occlusion else blend_plain
+
+    @wp.kernel
+    def render_depth_prior(
+        view: View,
+        rig: PlanarRig,
+        colour: wp.array3d(dtype=wp.vec3),
+        dep: wp.array3d(dtype=float),
+        sp: Search,
+        alpha: float,
+        s: float,
+        prior: wp.array2d(dtype=float),
+        width: float,
+        steps: int,
+        full: wp.array2d(dtype=wp.int8),
+        # outputs
+        out_rgb: wp.array2d(dtype=wp.vec3),
+        out_depth: wp.array2d(dtype=float),
+        out_cov: wp.array2d(dtype=float),
+    ):
+        """``planar.render_depth`` with a per-pixel depth prior; full[i, j] = 1 where the full search ran."""
+        bi, j = wp.tid()
+        i = bi + view.row0
+        d = pixel_ray(i, j, view.rot, view.k)
+        o = view.origin
+        zo = -wp.dot(o, rig.n)
+        dz = -wp.dot(d, rig.n)
+        full[i, j] = wp.int8(0)
+        if wp.abs(dz) < 1.0e-12:
+            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
+            return
+        t1 = (sp.near - zo) / dz
+        t2 = (sp.far - zo) / dz
+        t_hi = wp.max(t1, t2)
+        t_lo = wp.max(wp.min(t1, t2), t_hi * 1.0e-6)
+        if not (t_hi > t_lo) or t_hi <= 0.0:
+            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
+            return
+        x = o + d * (-zo / dz)
+        a = wp.dot(x, rig.u_axis)
+        b = wp.dot(x, rig.v_axis)
+        kmax = wp.clamp(sp.cams, 1, 4)
+        kc = nearest_k(rig, a, b, kmax)
+        t = float(t_hi)
+        done = int(0)
+        t0 = prior[i, j]
+        if t0 < FAR_DEPTH and kc[0] >= 0:
+            r = refine(o, d, t0, t_lo, t_hi, kc[0], sp, width, steps, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
+            if r[1] > 0.0:
+                t = r[0]
+                done = 1
+        if done == 0:
+            full[i, j] = wp.int8(1)
+            best = float(t_hi)
+            have = int(0)
+            fallback = float(t_hi)
+            for q in range(kmax):
+                c = kc[q]
+                if c >= 0:
+                    rq = search_camera(o, d, t_lo, t_hi, best, c, sp, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
+                    if rq[1] > 0.0:
+                        if q == 0:
+                            fallback = rq[0]
+                        if rq[2] == 0.0 and rq[0] < best:
+                            best = rq[0]
+                            have = 1
+            t = wp.where(have == 1, best, fallback)
+        rr = blend(rig, colour, dep, o + d * t, a, b, alpha, s, sp.tol)
+        put(out_rgb, out_depth, out_cov, i, j, rr, t)
+
+    return render_depth_prior
+
+
+render_depth_prior = {occ: _make(occ) for occ in (False, True)}

@@ -1,0 +1,90 @@
+"""Depth reuse across consecutive poses (issue 14): the session fast path of depth-based focusing.
+
+A :class:`TemporalDepth` keeps the depth of the last frame it rendered. For the next pose it
+splats that depth into the new view (``kernels/temporal.py``) and launches the depth kernel
+with the prior: a pixel whose prior brackets a surface of the nearest camera's depth
+refines it with a short bisection; every other pixel (disocclusions, the first frame,
+moved edges, a new frame of an animated asset) runs the full search. Colour is never
+reused: every pose is blended in full.
+
+Its cost in dB against the full single-frame render is measured by the benchmark
+(``benchmarks/realtime.py``) and bounded by ``tests/playback/test_temporal.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lfplay.geometry.camera import Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.playback.state import SearchSettings, warp
+
+# relative half-width of the bracket around the reprojected depth, and its bisection steps:
+# at 90 Hz a head moving 0.5 m/s moves 5.6 mm a frame, so depths change by well under 1 %
+# except at edges, which the bracket check sends to the full search
+BRACKET = 0.04
+REFINE_STEPS = 6
+
+
+@dataclass
+class TemporalStats:
+    """Of the last frame: ``full_fraction`` of pixels that ran the full search (1.0 on a first frame)."""
+
+    frames: int = 0
+    full_fraction: float = 1.0
+
+
+class TemporalDepth:
+    """Renders depth-focused frames of consecutive poses, each search seeded by the last frame.
+
+    One per eye (a stereo session keeps two). ``supports(state, search)`` says where it applies
+    (planar assets with per-camera depth); elsewhere callers render as usual.
+    """
+
+    def __init__(self, bracket: float = BRACKET, steps: int = REFINE_STEPS):
+        self.bracket = float(bracket)
+        self.steps = int(steps)
+        self._prev = None  # (state, pose, k, depth wp array (t along the ray))
+        self.stats = TemporalStats()
+
+    def reset(self) -> None:
+        self._prev = None
+
+    @staticmethod
+    def supports(state, search: SearchSettings | None) -> bool:
+        return (search is not None and getattr(state, "rig", None) is not None and state.has_depth
+                and not getattr(state, "proxies", None))
+
+    def render(self, state, pose: Pose, k: Intrinsics, *, alpha: float, s: float, search: SearchSettings, threads=None):
+        """(rgb, depth, coverage) of ``pose`` as ``state.render(..., focus="depth")`` would give them."""
+        wp = warp()
+        from lfplay.kernels import temporal as kt
+
+        dev = state.device
+        h, w = k.height, k.width
+        prior = wp.full((h, w), 1.0e30, dtype=float, device=dev)
+        prev = self._prev
+        if prev is not None and prev[0].device == dev and np.allclose(prev[0].origin, state.origin):
+            _, ppose, pk, pdepth = prev
+            pr = kt.Prior()
+            pr.origin = wp.vec3(*(ppose.position - state.origin).astype(np.float32))
+            pr.rot = wp.mat33(*ppose.rotation.astype(np.float32).reshape(-1))
+            pr.k = wp.vec4(*pk.vector().astype(np.float32))
+            view = state._view(pose, k, 0)
+            # one band: the splat's nearest-wins writes cross bands, and Warp's CPU atomics are
+            # not atomic across threads (a lost race would only cost a full search, but stay exact)
+            wp.launch(kt.splat_depth, dim=(pk.height, pk.width), inputs=[pr, pdepth, view, w, h, 0], outputs=[prior],
+                      device=dev)
+        full = wp.empty((h, w), dtype=wp.int8, device=dev)
+        out = state._outputs(k)
+        occ = bool(search.occlusion and state.has_depth)
+        rgb, depth, cov = state._launch(kt.render_depth_prior[occ], pose, k,
+                                        [state.rig, state.colour, state.depth, state._search(search), float(alpha), float(s),
+                                         prior, self.bracket, self.steps, full], threads, out=out)
+        self._prev = (state, pose, k, out[1])
+        self.stats.frames += 1
+        self.stats.full_fraction = float(full.numpy().mean())
+        return rgb, depth, cov
+
