@@ -196,23 +196,52 @@ def markdown(s: dict, plots: dict) -> str:
     L.append("")
     if s.get("errors"):
         L += ["**Sections that failed:** " + "; ".join(f"{k}: {v}" for k, v in s["errors"].items()), ""]
-    # control overhead
-    if view:
-        ctrl = view["texture_control_ms"]
-        rc = view.get("ratios_to_control") or {}
-        L += ["## Against the texture-mapped single image (seed 8.2 control)", "",
-              "Seed (UE4, its GPU): control 6.14 ms, focus plane 7.27 ms (1.18x), depth-based 8.38 ms (1.36x).", "",
-              _table(["render", "ms", "x control"],
-                     [["texture-mapped single image (one bilinear fetch/pixel)", _f(ctrl), "1.00"],
-                      ["gather floor (same texels as focus plane, no arithmetic)", _f(view["gather_floor_ms"]), _f(rc.get("gather_floor"))],
-                      ["focus plane", _f(modes["plane"]["ms"]), _f(rc.get("plane"))],
-                      ["depth-based (16 iterations, march)", _f(modes["depth"]["ms"]), _f(rc.get("depth"))]]),
-              "\nRatios are medians of per-round ratios over interleaved rounds (control, floor, plane, depth, then the "
-              f"1-thread runs, {view.get('rounds')} rounds), so load from other work on the machine largely cancels.",
-              f"\nView: reference pose `{view.get('pose')}` at {view['size']}, asset `{sp.get('asset')}` "
-              f"({sp.get('cameras')} cameras, {sp.get('tile')}px tiles, aperture = spacing {_f(sp.get('alpha'), 3)}).", ""]
+    # issue 14: against the texture-mapped control, sessions, fps, threads
+    rt = sec.get("realtime") or {}
+    if rt.get("ms"):
+        ms, rc = rt["ms"], rt.get("ratios_to_control") or {}
+        fps = rt.get("fps") or {}
+        th = rt.get("thread_speedup") or {}
+        sq = rt.get("session_psnr_vs_full_db") or {}
+        L += ["## Real time: against the texture-mapped single image (seed 8.2 control)", "",
+              "Seed (UE4, its GPU): control 6.14 ms, focus plane 7.27 ms (1.18x), depth-based 8.38 ms (1.36x). "
+              "Goals here: plane <= 1.5x, depth <= 3x in a session.", "",
+              _table(["render", "ms", "x control", "fps", "threads 1 -> 2", "PSNR vs full depth render"],
+                     [["texture-mapped single image (one bilinear fetch/pixel)", _f(ms["texture_control"]), "1.00", "", "", ""],
+                      ["focus plane (`overhead_vs_texture_control_plane`)", _f(ms["plane"]), _f(rc.get("plane")),
+                       _f((fps.get("mono_512") or {}).get("plane"), 1), _f(th.get("plane")) + "x",
+                       _f(rt.get("plane_psnr_vs_full_depth_db"), 1) + " dB"],
+                      ["depth-based, single frame (`overhead_vs_texture_control_depth`)", _f(ms["depth"]), _f(rc.get("depth")),
+                       _f((fps.get("mono_512") or {}).get("depth"), 1), _f(th.get("depth")) + "x", "(itself)"],
+                      ["depth-based, Session on a head path (`overhead_vs_texture_control_session_depth`)",
+                       _f(ms["session_depth"]), _f(rc.get("session_depth")), _f((fps.get("mono_512") or {}).get("session_depth"), 1),
+                       _f(th.get("session_depth")) + "x", f"median {_f(sq.get('median'), 1)} dB, min {_f(sq.get('min'), 1)} dB"],
+                      ["stereo 2x512x512 focus plane", _f(ms["stereo_plane"]), _f(rc.get("stereo_plane")),
+                       _f((fps.get("stereo_2x512") or {}).get("plane"), 1), "", ""],
+                      ["stereo 2x512x512 depth-based", _f(ms["stereo_depth"]), _f(rc.get("stereo_depth")),
+                       _f((fps.get("stereo_2x512") or {}).get("depth"), 1), "", ""],
+                      ["stereo 2x512x512 depth-based Session", _f(ms["stereo_session_depth"]), _f(rc.get("stereo_session_depth")),
+                       _f((fps.get("stereo_2x512") or {}).get("session_depth"), 1), "",
+                       f"median {_f((rt.get('stereo_session_psnr_vs_full_db') or {}).get('median'), 1)} dB"],
+                      ["refocus fast path (256x256, on the rig plane)", _f(ms["refocus"]), "", "", _f(th.get("refocus")) + "x", ""],
+                      ["sphere focus sphere (200 cameras, 256x256)", _f(ms["sphere_plane"]), "", "", _f(th.get("sphere_plane")) + "x", ""],
+                      ["sphere depth-based (200 cameras, 256x256)", _f(ms["sphere_depth"]), "", "", _f(th.get("sphere_depth")) + "x", ""]]),
+              f"\nAsset `{rt.get('asset')}`: {rt.get('cameras')} cameras of {rt.get('tile')}x{rt.get('tile')}, output {rt.get('size')}, "
+              f"{rt.get('settings')}. Session: {rt.get('head_path')}; every pose fully rendered, no colour reused; "
+              f"pixels that ran the full search: {json.dumps(rt.get('session_full_search_fraction'))}. "
+              f"Ratios are medians of per-round ratios over {rt.get('rounds')} interleaved rounds on a shared 2-core "
+              "machine (other people's work comes and goes: absolute times are noisy, the ratios much less so).", ""]
+        cost = rt.get("session_db_cost_at_references") or {}
+        if cost.get("rows"):
+            L += ["Session fast path against the path-traced held-out views (a head path arriving at each view):", "",
+                  _table(["view", "full render dB", "session dB", "cost dB", "session vs full dB", "full-search pixels"],
+                         [[r["view"], _f(r["psnr_full"]), _f(r["psnr_session"]), _f(r["cost_db"], 3), _f(r["psnr_session_vs_full"], 1),
+                           _f(r["full_search_fraction"], 3)] for r in cost["rows"]]), ""]
         if "speed" in plots:
             L += [f"![speed]({plots['speed']})", ""]
+        L += [f"Seed NumPy baseline: {rt.get('seed_baseline_status')}"
+              + (f": {_f(rt.get('seed_baseline_ms'))} ms, {_f(rt.get('speedup_vs_seed_numpy_baseline'), 1)}x lfplay's depth mode"
+                 if rt.get("seed_baseline_ms") else ""), ""]
     # pareto
     pr = s.get("pareto", [])
     if pr:

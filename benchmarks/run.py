@@ -23,10 +23,11 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
     __package__ = "benchmarks"
 
 from benchmarks import common as C  # noqa: E402
+from benchmarks import realtime as RT  # noqa: E402
 from benchmarks import report as R  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
 
-SECTIONS = ["assets", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time", "hci",
+SECTIONS = ["assets", "realtime", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time", "hci",
             "codecs"]
 GOALS = {
     "speedup_vs_plenpy_refocus": (">=", 50.0),
@@ -34,6 +35,15 @@ GOALS = {
     "ratio_to_gather_floor": ("<=", 2.0),
     "compression_ratio_at_38db": (">=", 100.0),
     "decode_large_atlas_realtime_factor_30fps": (">=", 2.0),
+    # issue 14
+    "overhead_vs_texture_control_plane": ("<=", 1.5),
+    "overhead_vs_texture_control_session_depth": ("<=", 3.0),
+    "session_depth_db_below_full": ("<=", 0.5),
+    "fps_mono_512_session_depth": (">=", 30.0),
+    "fps_stereo_2x512_session_depth": (">=", 15.0),
+    "thread_speedup_min": (">=", 1.8),
+    "decode_large_atlas_realtime_factor_30fps_with_conversion": (">=", 2.0),
+    "speedup_vs_seed_numpy_baseline": (">=", 50.0),
 }
 
 
@@ -62,7 +72,7 @@ def main(argv=None) -> int:
     summary = {"suite": "lfplay benchmarks", "quick": args.quick, "machine": C.machine_info(), "sections": {},
                "section_seconds": {}, "errors": {}}
     wanted = set(args.only or SECTIONS) | {"assets"}
-    funcs = {"assets": S.prepare_assets, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
+    funcs = {"assets": S.prepare_assets, "realtime": RT.section, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
              "hci": S.hci_rows, "codecs": S.codecs}
     import lfplay.playback.state
@@ -121,6 +131,22 @@ def headline(summary: dict) -> None:
     cod = sec.get("codecs") or {}
     summary["compression_ratio_at_38db"] = cod.get("best_ratio_at_38db")
     summary["decode_large_atlas_realtime_factor_30fps"] = (cod.get("decode") or {}).get("realtime_factor_30fps")
+    rt = sec.get("realtime") or {}
+    for key in ("overhead_vs_texture_control_plane", "overhead_vs_texture_control_depth",
+                "overhead_vs_texture_control_session_depth", "thread_speedup_min"):
+        summary[key] = rt.get(key)
+    fps = rt.get("fps") or {}
+    for view, modes in fps.items():
+        for mode, v in modes.items():
+            summary[f"fps_{view}_{mode}"] = v
+    db = (rt.get("session_db_cost_at_references") or {}).get("max_cost_db")
+    summary["session_depth_db_below_full"] = db
+    summary["session_depth_psnr_vs_full_db"] = (rt.get("session_psnr_vs_full_db") or {}).get("min")
+    summary["decode_large_atlas_realtime_factor_30fps_with_conversion"] = (cod.get("decode") or {}).get("float_realtime_factor_30fps")
+    # the quality issue's frozen NumPy seed baseline (lfplay.reference.seed) where main has it
+    summary["speedup_vs_seed_numpy_baseline"] = rt.get("speedup_vs_seed_numpy_baseline")
+    if summary["speedup_vs_seed_numpy_baseline"] is None:
+        summary["speedup_vs_seed_numpy_baseline_status"] = rt.get("seed_baseline_status", "realtime section not run")
     summary["goals"] = {}
     for key, (op, goal) in GOALS.items():
         v = summary.get(key)

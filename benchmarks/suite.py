@@ -315,7 +315,6 @@ def speed(ctx: Ctx) -> dict:
     out["ratio_to_gather_floor_kernel_only"] = C.ratio(ms["plane"] - ms["output_copy"], ms["gather_floor"])
     out["thread_speedup"] = modes["plane"]["thread_speedup"]
     out["thread_speedup_depth"] = modes["depth"]["thread_speedup"]
-    out["overhead_vs_texture_control"] = {m: rt[m] for m in ("plane", "depth")}
 
     # 3. against a direct path-traced render of the same view at capture quality
     rk = ref.camera.intrinsics
@@ -592,7 +591,11 @@ def _decode_fps(video, f, info, frames: int, repeats: int) -> tuple[float, float
     """Steady-state decode speed of a whole sequence, played through from frame 0 (a seek
     back to the first keyframe included), with the reader opened (and its index built)
     outside the timing: (frames/s decoded to RGB8, frames/s also turned into the float32
-    tiles the kernels read)."""
+    tiles the kernels read, as ``Asset.color_from_atlas`` makes them, and handed to Warp)."""
+    import warp as wp
+
+    from lfplay.asset.images import atlas_to_float_tiles
+
     with video.VideoReader(f, info, "color") as r:
         r.read(0)
 
@@ -600,9 +603,12 @@ def _decode_fps(video, f, info, frames: int, repeats: int) -> tuple[float, float
             for i in range(frames):
                 r.read(i)
 
-        def to_float():
+        def to_float():  # the conversion the kernels need: 8x8 float32 tiles, uploaded (in place on the CPU)
             for i in range(frames):
-                np.multiply(r.read(i), np.float32(1.0 / 255.0), dtype=np.float32)
+                a = r.read(i)
+                t = a.shape[0] // 8
+                tiles = atlas_to_float_tiles(a, 64, 8, t, a.shape[1] // 8)
+                wp.array(tiles, dtype=wp.vec3, device="cpu", copy=False)
 
         t = C.timeit(plain, repeats, 1)
         tf = C.timeit(to_float, repeats, 1)

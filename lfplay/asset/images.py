@@ -116,6 +116,38 @@ def pack_atlas(tiles: np.ndarray, columns: int) -> np.ndarray:
     return out
 
 
+_CONVERT_POOL = None
+
+
+def atlas_to_float_tiles(atlas: np.ndarray, count: int, columns: int, h: int, w: int, what: str = "atlas",
+                         threads: int = 2) -> np.ndarray:
+    """(H', W', 3) uint8 atlas -> (count, h, w, 3) float32 tiles in [0, 1], the layout the kernels
+    read: one pass per row of tiles straight from the atlas (no uint8 tile copy), rows of tiles
+    split over ``threads`` threads (NumPy releases the GIL). Same values as ``unpack_atlas`` / 255."""
+    global _CONVERT_POOL
+    rows = -(-count // columns)
+    if atlas.shape[0] < rows * h or atlas.shape[1] < columns * w:
+        raise Error(f"{what}: size {atlas.shape[1]}x{atlas.shape[0]} is too small for {count} tiles of {w}x{h} in {columns} columns")
+    out = np.empty((count, h, w) + atlas.shape[2:], np.float32)
+    scale = np.float32(255.0)
+
+    def row(r):
+        n = min(columns, count - r * columns)
+        v = atlas[r * h:(r + 1) * h, : n * w].reshape((h, n, w) + atlas.shape[2:]).swapaxes(0, 1)
+        np.divide(v, scale, out=out[r * columns:r * columns + n], dtype=np.float32)
+
+    if threads <= 1 or rows == 1:
+        for r in range(rows):
+            row(r)
+    else:
+        if _CONVERT_POOL is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            _CONVERT_POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="lfplay-convert")
+        list(_CONVERT_POOL.map(row, range(rows)))
+    return out
+
+
 def unpack_atlas(atlas: np.ndarray, count: int, columns: int, h: int, w: int, what: str = "atlas") -> np.ndarray:
     """Inverse of ``pack_atlas``; checks the atlas is large enough for ``count`` tiles."""
     rows = -(-count // columns)

@@ -26,6 +26,7 @@ import numpy as np
 
 import lfplay.validate as V
 from lfplay.asset.images import (
+    atlas_to_float_tiles,
     read_exr,
     read_image,
     unpack_atlas,
@@ -170,9 +171,8 @@ class Asset:
     def color_from_atlas(self, atlas: np.ndarray) -> np.ndarray:
         """(H', W', 3) uint8 decoded video atlas -> (C, H, W, 3) float32 tiles."""
         w, h = self.tile
-        tiles = unpack_atlas(atlas, len(self.cameras), self.columns, h, w, str(self.color_files[0]))
-        # one pass, and the same values as read_image gives a PNG atlas (bit-identical for FFV1)
-        return np.divide(tiles, np.float32(255.0), dtype=np.float32)
+        # one pass on two threads, and the same values as read_image gives a PNG atlas (bit-identical for FFV1)
+        return atlas_to_float_tiles(atlas, len(self.cameras), self.columns, h, w, str(self.color_files[0]))
 
     def depth_from_codes(self, codes: np.ndarray) -> np.ndarray:
         """(H', W') uint16 decoded depth codes -> (C, H, W) float32 z-depth tiles (inf: no surface)."""

@@ -40,13 +40,21 @@ def bands(height: int, threads: int) -> list[tuple[int, int]]:
     return [(edges[i], edges[i + 1]) for i in range(n) if edges[i + 1] > edges[i]]
 
 
+# bands per thread: a frame's rows cost unevenly (sky, edges, a thread descheduled on a shared
+# machine), so each thread takes the next of several smaller bands as it finishes one
+SPLIT = 4
+
+
 def run_bands(fn, height: int, threads: int | None = None) -> None:
-    """Call ``fn(row_start, row_stop)`` for each band, concurrently; re-raises the first error."""
+    """Call ``fn(row_start, row_stop)`` for each band, ``threads`` at a time; re-raises the first error."""
     threads = default_threads() if threads is None else max(1, int(threads))
-    bs = bands(height, threads)
+    if threads == 1:
+        fn(0, height)
+        return
+    bs = bands(height, threads * SPLIT)
     if len(bs) == 1:
         fn(*bs[0])
         return
-    futures = [_pool(len(bs)).submit(fn, a, b) for a, b in bs]
+    futures = [_pool(min(threads, len(bs))).submit(fn, a, b) for a, b in bs]
     for f in futures:
         f.result()

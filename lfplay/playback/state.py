@@ -74,7 +74,9 @@ class KernelState:
         self.cam_pos = wp.array(rel.astype(np.float32), dtype=wp.vec3, device=self.device)
         self.cam_rot = wp.array(np.array([cam.pose.rotation.T for cam in cameras], np.float32), dtype=wp.mat33, device=self.device)
         self.cam_k = wp.array(np.array([cam.intrinsics.vector() for cam in cameras], np.float32), dtype=wp.vec4, device=self.device)
-        self.colour = wp.array(np.ascontiguousarray(colour, np.float32), dtype=wp.vec3, device=self.device)
+        colour = np.ascontiguousarray(colour, np.float32)
+        # on the CPU the kernels read the decoded float32 tiles in place (no second copy)
+        self.colour = wp.array(colour, dtype=wp.vec3, device=self.device, copy=not is_cpu(self.device))
         self.has_depth = depth is not None
         self.depth = wp.array(sanitize_depth(depth), dtype=float, device=self.device) if depth is not None else wp.zeros((1, 1, 1), dtype=float, device=self.device)
         return rel
@@ -111,7 +113,7 @@ class KernelState:
 
     def _launch(self, kernel, pose: Pose, k: Intrinsics, args: list, threads=None, out=None):
         """The one launch path of every kernel family: ``kernel(view, *args, rgb, depth, coverage)``
-        over the frame's rows in bands (one per thread, see ``run_bands``); returns the
+        over the frame's rows in bands (several per thread, see ``run_bands``); returns the
         frame as NumPy (rgb clipped to [0, 1])."""
         wp = warp()
         out = out or self._outputs(k)

@@ -1,0 +1,231 @@
+"""Issue 14's real-time section: cost over the seed's texture-mapped control at 512x512 from a
+9x9 rig of 256x256 cameras, a Session along a 90 Hz head path, frames per second mono and
+stereo, and the thread speed-up of every mode.
+
+Every time here comes from interleaved rounds (control, plane, depth, session, ... then the
+1-thread runs, round after round) on the shared machine: ratios are medians of per-round
+ratios, times are medians, so load from other work largely cancels in the ratios.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import common as C
+
+RIG = {"nx": 9, "ny": 9, "resolution": [256, 256]}  # on the occlusion scene's suggested rig (spacing 0.1 m)
+SIZE = 512
+HZ, SPEED, TURN = 90.0, 0.5, 60.0  # head path: poses 1/90 s apart, 0.5 m/s, 60 deg/s
+
+
+def rig_asset(ctx):
+    """The occlusion scene through a 9x9 rig of 256x256 cameras (4 spp: depth is exact at any
+    spp, colour noise only sets the PSNR ceiling), with reference views; cached."""
+    from lfplay.capture import scenes
+    from lfplay.capture.rig_capture import capture
+
+    sc = scenes.get("occlusion")
+    rig = dict(sc.suggested_rig, **RIG)
+    spp, ref_spp = 4, 16
+    key = C.cache_key(scene="occlusion", rig=rig, spp=spp, ref_spp=ref_spp, v=1)
+    out = ctx.cache / f"occlusion_9x9_256px_{spp}spp_{key}"
+    info = {"scene": "occlusion", "rig": "9x9 planar", "res": 256, "spp": spp, "ref_spp": ref_spp, "cached": out.is_dir()}
+    if not out.is_dir():
+        t0 = time.perf_counter()
+        capture("occlusion", rig, out, spp=spp, reference_spp=ref_spp, progress=False)
+        info["capture_s"] = round(time.perf_counter() - t0, 1)
+        ctx.log(f"  captured {out.name} in {info['capture_s']} s")
+    return out, info
+
+
+def head_path(start, n: int, hz=HZ, speed=SPEED, turn_deg_s=TURN, direction=(1.0, 0.3, 0.0), end=False):
+    """n poses 1/hz apart: the head moves at ``speed`` along ``direction`` and turns (yaw) at
+    ``turn_deg_s`` from ``start`` (a Pose); with ``end`` the path arrives at ``start`` instead."""
+    from lfplay.geometry.pose import Pose, matrix_to_quat
+
+    dirn = np.asarray(direction, float) / np.linalg.norm(direction)
+    rot0 = start.rotation
+    out = []
+    for f in range(n):
+        s = (f - (n - 1)) if end else f
+        a = np.radians(turn_deg_s * s / hz)
+        yaw = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+        r = yaw @ rot0
+        out.append(Pose(start.position + dirn * speed * s / hz, matrix_to_quat(r)))
+    return out
+
+
+def section(ctx) -> dict:
+    import lfplay
+    from lfplay.geometry.camera import Intrinsics
+    from lfplay.geometry.pose import Pose
+    from lfplay.playback.player import DEFAULT_APERTURE
+    from lfplay.playback.session import Session
+    from lfplay.playback.state import search_for_iterations
+
+    from .floor import run_texture_control
+
+    path, info = rig_asset(ctx)
+    player = lfplay.open(path)
+    a = player.asset
+    st = player.state(0, need_depth=True)
+    fov = a.cameras[0].intrinsics.fov_y_deg
+    k = Intrinsics.from_fov(SIZE, SIZE, fov)
+    # the viewer 0.25 m behind the rig plane, a little off the centre camera, looking into the scene
+    srf = a.surface
+    base = player.default_pose
+    start = Pose(base.position + 0.25 * srf.normal + 0.013 * srf.u_axis + 0.007 * srf.v_axis, base.orientation)
+    rounds = 7 if ctx.quick else 11
+    warm = 3
+    poses = head_path(start, warm + 2 * rounds + 4)
+    fdist = player.focus_distance
+    centre = int(np.argmin(np.linalg.norm(st.cam_uv, axis=1)))
+    near, far = a.depth_range
+    sp = search_for_iterations(near, far, 16, "march")
+    alpha = DEFAULT_APERTURE * st.spacing
+    kw = dict(width=SIZE, height=SIZE, fov_y_deg=fov)
+    ctrl_out = run_texture_control(st, start, k, focus=fdist, cam=centre)
+
+    # the session callables render the next pose of the head path on each call
+    class Walker:
+        def __init__(self, stereo, threads=None):
+            self.i = 0
+            self.frames = []
+            self.threads = threads
+            self.s = Session(player, SIZE, SIZE, fov, stereo=stereo, focus="depth", threads=threads)
+
+        def __call__(self):
+            p = poses[self.i % len(poses)]
+            f = self.s.wait(self.s.submit(p))
+            self.frames.append((self.i % len(poses), f))
+            self.i += 1
+
+    mono, stereo, mono1 = Walker(False), Walker(True), Walker(False, threads=1)
+    eyes = lfplay.StereoRig(0.063).eyes(start)
+    # refocus fast path: on the rig plane with a camera's own orientation and intrinsics (256x256)
+    cam = a.cameras[centre]
+    rpose = Pose(cam.pose.position + 0.3 * st.spacing * srf.u_axis, cam.pose.orientation)
+    rk = cam.intrinsics
+    assert st._refocus_shifts(rpose, rk, fdist, alpha, 4.0) is not None
+    sph = _sphere_state()
+    fns = {
+        "texture_control": lambda: run_texture_control(st, start, k, focus=fdist, cam=centre, out=ctrl_out),
+        "plane": lambda: player.render(start, focus="plane", **kw),
+        "depth": lambda: player.render(start, focus="depth", **kw),
+        "session_depth": mono,
+        "stereo_plane": lambda: [player.render(e, focus="plane", **kw) for e in eyes],
+        "stereo_depth": lambda: [player.render(e, focus="depth", **kw) for e in eyes],
+        "stereo_session_depth": stereo,
+        "refocus": lambda: st.render(rpose, rk, focus=fdist, alpha=alpha, s=4.0),
+        "sphere_plane": lambda: sph[0].render(sph[1], sph[2], focus=0.5, alpha=sph[0].spacing * 1.5, s=4.0),
+        "sphere_depth": lambda: sph[0].render(sph[1], sph[2], focus="depth", alpha=sph[0].spacing * 1.5, s=4.0, search=sph[3]),
+        "plane_1t": lambda: player.render(start, focus="plane", threads=1, **kw),
+        "depth_1t": lambda: player.render(start, focus="depth", threads=1, **kw),
+        "session_depth_1t": mono1,
+        "refocus_1t": lambda: st.render(rpose, rk, focus=fdist, alpha=alpha, s=4.0, threads=1),
+        "sphere_plane_1t": lambda: sph[0].render(sph[1], sph[2], focus=0.5, alpha=sph[0].spacing * 1.5, s=4.0, threads=1),
+        "sphere_depth_1t": lambda: sph[0].render(sph[1], sph[2], focus="depth", alpha=sph[0].spacing * 1.5, s=4.0,
+                                                 search=sph[3], threads=1),
+    }
+    for _ in range(warm):  # kernels loaded, session histories in steady state
+        for name in ("session_depth", "stereo_session_depth", "session_depth_1t"):
+            fns[name]()
+    pt = C.paired(fns, repeats=rounds, warmup=1)
+    ms, rt = pt["ms"], pt["ratios_to_first"]
+    full_frac = [w.s.temporal[0].stats.full_fraction for w in (mono, stereo)]
+    for w in (mono, stereo, mono1):
+        w.s.close()
+
+    # quality of every timed session frame against the full single-frame render of its pose
+    def full(pose):
+        return player.render(pose, focus="depth", **kw).rgb
+
+    db_mono = [C.psnr(f.rgb, full(poses[i])) for i, f in mono.frames[warm + 1:]]
+    db_stereo = []
+    for i, f in stereo.frames[warm + 1:][:4]:
+        left, right = lfplay.StereoRig(0.063).eyes(poses[i])
+        db_stereo.append(C.psnr(f.rgb, np.concatenate([full(left), full(right)], axis=1)))
+    plane_db = C.psnr(player.render(start, focus="plane", **kw).rgb, full(start))
+    cost = _db_cost_at_references(player, sp, alpha)
+    seed = _seed_baseline(player, start, k, near, far, ms["depth"], ctx)
+
+    thread = {m: rt[f"{m}_1t"] / rt[m] for m in ("plane", "depth", "session_depth", "refocus", "sphere_plane", "sphere_depth")}
+    fps = {
+        "mono_512": {m: 1e3 / ms[m] for m in ("plane", "depth", "session_depth")},
+        "stereo_2x512": {m: 1e3 / ms[f"stereo_{m}"] for m in ("plane", "depth", "session_depth")},
+    }
+    return {
+        "asset": path.name, "asset_info": info, "cameras": len(a.cameras), "tile": 256, "size": f"{SIZE}x{SIZE}",
+        "settings": f"aperture {DEFAULT_APERTURE} spacings, exponent 4, 16 iterations (march), occlusion on",
+        "head_path": f"poses 1/{HZ:g} s apart, {SPEED} m/s, {TURN:g} deg/s, from 0.25 m behind the rig",
+        "rounds": rounds, "ms": ms, "ratios_to_control": rt,
+        "overhead_vs_texture_control_plane": rt["plane"],
+        "overhead_vs_texture_control_depth": rt["depth"],
+        "overhead_vs_texture_control_session_depth": rt["session_depth"],
+        "session_psnr_vs_full_db": {"median": float(np.median(db_mono)), "min": float(np.min(db_mono)), "frames": len(db_mono)},
+        "stereo_session_psnr_vs_full_db": {"median": float(np.median(db_stereo)), "min": float(np.min(db_stereo))},
+        "session_full_search_fraction": {"mono": full_frac[0], "stereo_left": full_frac[1]},
+        "plane_psnr_vs_full_depth_db": plane_db,
+        "fps": fps,
+        "psnr_vs_full_quality_db": {"plane": plane_db, "depth": None, "session_depth": float(np.median(db_mono))},
+        "thread_speedup": thread, "thread_speedup_min": min(thread.values()),
+        "session_db_cost_at_references": cost,
+        **seed,
+    }
+
+
+def _seed_baseline(player, pose, k, near, far, depth_ms, ctx) -> dict:
+    """The quality issue's frozen NumPy seed renderer (``benchmarks/seed_baseline.py``, once it
+    is on main) on the same view, against lfplay's depth mode (time measured above)."""
+    import importlib
+    import importlib.util
+
+    if importlib.util.find_spec("benchmarks.seed_baseline") is None:
+        return {"seed_baseline_status": "benchmarks/seed_baseline.py (the quality issue's frozen NumPy baseline) is not on "
+                                        "this branch yet: no figure"}
+    sb = importlib.import_module("benchmarks.seed_baseline")
+    a = player.asset
+    srf = a.surface
+    rig = sb.SeedRig.from_arrays([c.pose.position for c in a.cameras], [c.pose.rotation for c in a.cameras],
+                                 [c.intrinsics.vector() for c in a.cameras], a.load_color(0), a.load_depth(0),
+                                 {"kind": "plane", "origin": srf.origin, "normal": srf.normal, "u_axis": srf.u_axis,
+                                  "v_axis": srf.v_axis})
+    t = C.timeit(lambda: sb.render(rig, pose.position, pose.rotation, k.vector(), k.width, k.height, focus="depth",
+                                   near=near, far=far, iterations=16), 1, 0)
+    return {"seed_baseline_ms": t["ms"], "speedup_vs_seed_numpy_baseline": C.ratio(t["ms"], depth_ms),
+            "seed_baseline_status": "measured (one run; lfplay's time is the interleaved median above)"}
+
+
+def _sphere_state():
+    """An inward sphere rig (200 cameras, 64 px, analytic scene) and a 256x256 view, for the thread speed-up."""
+    from lfplay.geometry.camera import Intrinsics
+    from lfplay.geometry.pose import Pose
+
+    from .bench_sphere import _state
+
+    rig, scene, st, sp = _state(200, 64, "in")
+    return st, Pose.look_at((0.3, 0.4, 2.6), (0, 0, 0)), Intrinsics.from_fov(256, 256, 50.0), sp
+
+
+def _db_cost_at_references(player, sp, alpha) -> dict:
+    """The session fast path's cost on the asset's held-out reference views: a head path of 8
+    poses that arrives at each reference pose, its last frame scored against the path-traced
+    reference, next to the full single-frame render's score."""
+    from lfplay.playback.temporal import TemporalDepth
+
+    rows = []
+    for ref in player.asset.references:
+        gt = ref.load()
+        k = ref.camera.intrinsics
+        st = player.state(0, need_depth=True)
+        tm = TemporalDepth()
+        for p in head_path(ref.camera.pose, 8, end=True):
+            fast = tm.render(st, p, k, alpha=alpha, s=4.0, search=sp)[0]
+        full = st.render(ref.camera.pose, k, focus="depth", alpha=alpha, s=4.0, search=sp)[0]
+        rows.append({"view": ref.name, "psnr_full": C.psnr(full, gt), "psnr_session": C.psnr(fast, gt),
+                     "cost_db": C.psnr(full, gt) - C.psnr(fast, gt), "psnr_session_vs_full": C.psnr(fast, full),
+                     "full_search_fraction": tm.stats.full_fraction})
+    return {"rows": rows, "max_cost_db": max((r["cost_db"] for r in rows), default=None),
+            "mean_cost_db": float(np.mean([r["cost_db"] for r in rows])) if rows else None}
