@@ -410,6 +410,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--focus", default="all", help="'depth', 'plane', 'all' or a focus distance")
     sp.add_argument("--json", default=None, help="also write the results as JSON to this file")
     sp.add_argument("--save", default=None, help="folder for the rendered and error images")
+
+    from .viewer.command import add_view_command  # issue 15: lfplay view, in lfplay/viewer/
+
+    add_view_command(add)
     return p
 
 

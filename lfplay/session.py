@@ -11,6 +11,16 @@ counted) and wakes a render worker. The worker renders the newest request. If th
 frame for ``t`` is not decoded yet, it renders with the last decoded frame, marks the
 result ``frame.stale = True``, and a decoder thread decodes the wanted frame meanwhile;
 only the very first render waits for a decode, since there is nothing to show before it.
+
+For an interactive viewer (``lfplay view``) a session can also refine: with
+``preview_scale`` set, ``submit(pose, t, preview=True)`` renders at that fraction of the
+size (the camera is moving), and once no new request has come for ``refine_after`` seconds
+the worker renders the newest request again at full size; a frame rendered stale is
+rendered again once its decode is done. Refinements only ever re-render the newest
+request, so no stale pose is queued. ``submit`` can also change the render settings of one
+request (``focus=``, ``aperture_radius=``, ``stereo=``, ``ipd=``, ``width=``, ...), and
+``hold_errors=True`` keeps the worker alive when a frame fails: the last good frame stays
+``latest()``, and ``errors`` / ``last_error`` say what failed.
 """
 
 from __future__ import annotations
@@ -18,12 +28,12 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .errors import Error
-from .player import Frame, Player, _check_number
+from .player import Frame, Player, _check_number, _check_size
 from .pose import Pose, StereoRig
 
 
@@ -37,6 +47,9 @@ class SessionStats:
         stale: finished frames that used an older decoded frame than their t asks for.
         latency_ms: submit-to-finish time of the newest frame (ms); mean_latency_ms over the
             last 64 frames; render_ms: render time of the newest frame.
+        refined: extra renders of the newest request (full size after a preview, or the
+            right frame after a stale one); not counted in ``rendered``.
+        errors: requests whose render or decode failed (``hold_errors=True``).
     """
 
     submitted: int = 0
@@ -46,6 +59,8 @@ class SessionStats:
     latency_ms: float = float("nan")
     mean_latency_ms: float = float("nan")
     render_ms: float = float("nan")
+    refined: int = 0
+    errors: int = 0
 
 
 @dataclass
@@ -54,6 +69,16 @@ class _Request:
     pose: Pose
     t: float
     submitted: float
+    width: int = 0
+    height: int = 0
+    fov: float = 0.0
+    stereo: StereoRig | None = None
+    kw: dict = field(default_factory=dict)
+    need_depth: bool = True
+    preview: bool = False
+
+# per-request settings that submit() accepts, besides width, height, fov_y_deg, stereo, ipd
+_RENDER_KEYS = ("focus", "aperture_radius", "aperture_exponent", "iterations", "search", "occlusion")
 
 
 class Session:
@@ -64,11 +89,18 @@ class Session:
         width, height: output size (per eye); fov_y_deg: vertical field of view.
         stereo: render both eyes (``frame.rgb`` is then left and right side by side).
         ipd: interpupillary distance for stereo.
+        preview_scale: size factor (0, 1] of ``submit(..., preview=True)`` requests; None:
+            previews are rendered at full size and nothing is refined.
+        refine_after: seconds without a new request before a preview is refined.
+        hold_errors: a failed render or decode is counted and kept in ``last_error`` and the
+            worker goes on (the last good frame stays ``latest()``); else the session fails.
+        on_frame: called on the worker thread with (frame, stats) after every finished frame.
         **render_kw: passed to ``Player.render`` (focus, aperture_radius, iterations, ...).
     """
 
     def __init__(self, player: Player, width: int, height: int, fov_y_deg: float = 90.0, *, stereo: bool = False,
-                 ipd: float = 0.063, loop: bool = True, **render_kw):
+                 ipd: float = 0.063, loop: bool = True, preview_scale: float | None = None, refine_after: float = 0.15,
+                 hold_errors: bool = False, on_frame=None, **render_kw):
         if not isinstance(player, Player):
             raise Error(f"player: expected lfplay.Player, got {type(player).__name__}")
         self.player = player
@@ -79,6 +111,16 @@ class Session:
         focus = self.kw.get("focus", "depth")
         player._focus(focus)  # bad focus -> Error now, not on the worker
         self.need_depth = focus == "depth"
+        self.preview_scale = None if preview_scale is None else _check_number("preview_scale", preview_scale, 0.0, 1.0,
+                                                                               lo_open=True)
+        self.refine_after = _check_number("refine_after", refine_after, 0.0)
+        self.hold_errors = bool(hold_errors)
+        self.on_frame = on_frame
+        self.last_error: str | None = None
+        self._failed: dict[int, BaseException] = {}  # frames whose decode failed (hold_errors)
+        self._redo: _Request | None = None  # the newest request, to refine
+        self._last_submit = 0.0
+        self._latest_req: _Request | None = None
         self.stats = SessionStats()
         self._lat = deque(maxlen=64)
         self._cv = threading.Condition()
@@ -96,11 +138,18 @@ class Session:
         self._decoder.start()
 
     # --------------------------------------------------------------------------- API
-    def submit(self, head_pose: Pose, t: float = 0.0) -> int:
-        """Queue ``head_pose`` at time ``t`` for rendering; returns its sequence number at once."""
+    def submit(self, head_pose: Pose, t: float = 0.0, *, preview: bool = False, **settings) -> int:
+        """Queue ``head_pose`` at time ``t`` for rendering; returns its sequence number at once.
+
+        ``preview``: render at ``preview_scale`` (the viewer is moving) and refine later.
+        ``settings``: this request's width, height, fov_y_deg, stereo, ipd, focus,
+        aperture_radius, aperture_exponent, iterations, search or occlusion, in place of
+        the session's own (checked here, so a bad value raises ``lfplay.Error`` at once).
+        """
         if not isinstance(head_pose, Pose):
             raise Error(f"head_pose: expected lfplay.Pose, got {type(head_pose).__name__}")
         t = _check_number("t", t)
+        req = self._request(head_pose, t, bool(preview), settings)
         with self._cv:
             if self._closed:
                 raise Error("session is closed")
@@ -108,12 +157,34 @@ class Session:
                 raise Error(f"session worker failed: {self._error}")
             if self._pending is not None:
                 self.stats.dropped += 1
-            seq = self._seq
+            seq = req.seq = self._seq
             self._seq += 1
-            self._pending = _Request(seq, head_pose, t, time.perf_counter())
+            self._last_submit = req.submitted = time.perf_counter()
+            self._pending = req
+            self._redo = None
             self.stats.submitted += 1
             self._cv.notify_all()
         return seq
+
+    def _request(self, pose: Pose, t: float, preview: bool, settings: dict) -> _Request:
+        unknown = sorted(set(settings) - set(_RENDER_KEYS) - {"width", "height", "fov_y_deg", "stereo", "ipd"})
+        if unknown:
+            raise Error(f"submit: unknown setting {unknown[0]!r}")
+        w = _check_size("width", settings.get("width", self.width))
+        h = _check_size("height", settings.get("height", self.height))
+        fov = _check_number("fov_y_deg", settings.get("fov_y_deg", self.fov), 0.0, 179.0, lo_open=True)
+        stereo = self.stereo
+        if "stereo" in settings or "ipd" in settings:
+            on = settings.get("stereo", stereo is not None)
+            stereo = StereoRig(settings.get("ipd", stereo.ipd if stereo is not None else 0.063)) if on else None
+        kw = dict(self.kw)
+        kw.update({k: settings[k] for k in _RENDER_KEYS if k in settings})
+        focus = kw.get("focus", "depth")
+        self.player._focus(focus)
+        for k, lo, lo_open in (("aperture_radius", 0.0, True), ("aperture_exponent", 0.0, False)):
+            if kw.get(k) is not None:
+                kw[k] = _check_number(k, kw[k], lo, lo_open=lo_open)
+        return _Request(-1, pose, t, 0.0, w, h, fov, stereo, kw, focus == "depth", preview and self.preview_scale is not None)
 
     def latest(self) -> tuple[Frame | None, SessionStats]:
         """The newest finished frame (None before the first) and a copy of the stats."""
@@ -121,6 +192,16 @@ class Session:
             if self._error is not None:
                 raise Error(f"session worker failed: {self._error}")
             return self._latest, SessionStats(**vars(self.stats))
+
+    @property
+    def latest_request(self) -> dict | None:
+        """What the newest finished frame was asked for (None before the first): its ``seq``,
+        ``pose``, ``t``, ``preview`` (rendered at ``preview_scale``), ``width``, ``height``."""
+        with self._cv:
+            r = self._latest_req
+            if r is None:
+                return None
+            return dict(seq=r.seq, pose=r.pose, t=r.t, preview=r.preview, width=r.width, height=r.height)
 
     def wait(self, seq: int | None = None, timeout: float = 60.0) -> Frame:
         """Block until the frame of request ``seq`` (default: the newest submitted) or a newer one is done."""
@@ -157,31 +238,67 @@ class Session:
                 self._cv.wait_for(lambda: self._closed or self._want_decode is not None)
                 if self._closed:
                     return
-                want = self._want_decode
+                want, need_depth = self._want_decode
             try:
-                self.player.state(want, need_depth=self.need_depth)
+                self.player.state(want, need_depth=need_depth)
             except BaseException as e:  # surfaced to the caller by submit/latest
                 with self._cv:
+                    if self.hold_errors and isinstance(e, Exception):
+                        self._failed[want] = e
+                        self.stats.errors += 1
+                        self.last_error = f"frame {want}: {e}"
+                        if self._want_decode == (want, need_depth):
+                            self._want_decode = None
+                        self._cv.notify_all()
+                        continue
                     self._error = e
                     self._cv.notify_all()
                 return
             with self._cv:
                 self._decoded = want
-                if self._want_decode == want:
+                if self._want_decode == (want, need_depth):
                     self._want_decode = None
                 self._cv.notify_all()
 
+    def _next(self) -> tuple[_Request | None, bool]:
+        """(request, is a refinement) to render next, waiting for one; (None, _) when closed."""
+        with self._cv:
+            while True:
+                if self._closed:
+                    return None, False
+                if self._pending is not None:
+                    req, self._pending = self._pending, None
+                    return req, False
+                timeout = None
+                r = self._redo
+                if r is not None:
+                    if r.preview:
+                        left = self.refine_after - (time.perf_counter() - self._last_submit)
+                        if left <= 0:
+                            self._redo = None
+                            return _Request(**dict(vars(r), preview=False)), True
+                        timeout = left
+                    else:
+                        want = self.player.frame_index(r.t, self.loop)
+                        if self.player.has_state(want, r.need_depth) or want in self._failed:
+                            self._redo = None
+                            return r, True
+                self._cv.wait(timeout)
+
     def _run(self) -> None:
         while True:
-            with self._cv:
-                self._cv.wait_for(lambda: self._closed or self._pending is not None)
-                if self._closed:
-                    return
-                req, self._pending = self._pending, None
+            req, refine = self._next()
+            if req is None:
+                return
             try:
                 frame = self._render(req)
             except BaseException as e:
                 with self._cv:
+                    if self.hold_errors and isinstance(e, Exception):
+                        self.stats.errors += 1
+                        self.last_error = str(e)
+                        self._cv.notify_all()
+                        continue
                     self._error = e
                     self._cv.notify_all()
                 return
@@ -189,38 +306,58 @@ class Session:
             with self._cv:
                 lat = (done - req.submitted) * 1e3
                 self._lat.append(lat)
-                self.stats.rendered += 1
+                if refine:
+                    self.stats.refined += 1
+                else:
+                    self.stats.rendered += 1
                 self.stats.stale += int(frame.stale)
+                if self.preview_scale is not None and self._pending is None and (req.preview or (
+                        frame.stale and self.player.frame_index(req.t, self.loop) not in self._failed)):
+                    self._redo = req
                 self.stats.latency_ms = lat
                 self.stats.mean_latency_ms = float(np.mean(self._lat))
                 self.stats.render_ms = frame.ms
                 self._latest = frame
                 self._latest_seq = req.seq
+                self._latest_req = req
+                stats = SessionStats(**vars(self.stats))
                 self._cv.notify_all()
+            if self.on_frame is not None:
+                try:
+                    self.on_frame(frame, stats)
+                except Exception as e:  # a failing callback must not stop the session
+                    with self._cv:
+                        self.stats.errors += 1
+                        self.last_error = f"on_frame: {e}"
 
     def _render(self, req: _Request) -> Frame:
         p = self.player
         want = p.frame_index(req.t, self.loop)
         use = want
-        if not p.has_state(want, self.need_depth):
+        if not p.has_state(want, req.need_depth):
             with self._cv:
                 have = self._decoded
-                if self._want_decode != want:
-                    self._want_decode = want
+                if want not in self._failed and self._want_decode != (want, req.need_depth):
+                    self._want_decode = (want, req.need_depth)
                     self._cv.notify_all()
-            if have is not None and p.has_state(have, self.need_depth):
+            if have is not None and p.has_state(have, req.need_depth):
                 use = have
             else:  # nothing decoded yet: the first frame must wait for its decode
                 with self._cv:
-                    self._cv.wait_for(lambda: self._closed or self._error is not None
-                                      or p.has_state(want, self.need_depth))
+                    self._cv.wait_for(lambda: self._closed or self._error is not None or want in self._failed
+                                      or p.has_state(want, req.need_depth))
                     if self._error is not None:
                         raise self._error
+                    if want in self._failed:
+                        raise Error(f"frame {want}: {self._failed[want]}")
         t_use = req.t if use == want else (use + 0.5) / p.fps
-        kw = dict(self.kw, width=self.width, height=self.height, fov_y_deg=self.fov, loop=self.loop)
+        w, h = req.width, req.height
+        if req.preview:
+            w, h = (max(1, round(v * self.preview_scale)) for v in (w, h))
+        kw = dict(req.kw, width=w, height=h, fov_y_deg=req.fov, loop=self.loop)
         t0 = time.perf_counter()
-        if self.stereo is not None:
-            left, right = (p.render(e, t=t_use, **kw) for e in self.stereo.eyes(req.pose))
+        if req.stereo is not None:
+            left, right = (p.render(e, t=t_use, **kw) for e in req.stereo.eyes(req.pose))
             f = Frame(np.concatenate([left.rgb, right.rgb], axis=1), np.concatenate([left.depth, right.depth], axis=1),
                       np.concatenate([left.coverage, right.coverage], axis=1), req.t, use, 0.0)
         else:

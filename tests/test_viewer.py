@@ -1,0 +1,466 @@
+"""``lfplay view`` (issue 15): the web viewer in a real headless browser.
+
+Debian's ``chromium`` driven by Playwright opens the viewer on tiny assets built here. The
+checks read the browser's own pixels (a screenshot of the canvas, after JPEG encoding,
+transport and WebGL drawing) and compare them with ``player.render`` of the same pose.
+The browser tests skip where viser, Playwright or chromium is missing, unless
+``LFPLAY_REQUIRE_BROWSER=1`` (CI sets it): then a missing piece is a failure.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lfplay
+from lfplay import Pose
+from lfplay.asset import AssetWriter
+from lfplay.cli import main
+from lfplay.rig import load_rig
+from lfplay.session import Session
+from lfplay.viewer.convert import (PathRecorder, focus_distance_at, pose_from_viser, ray_depth_at, render_size,
+                                   viser_from_pose)
+
+import synthetic
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
+W, H = 480, 300  # browser viewport = render size, so the canvas shows the render 1:1
+# canvas pixels compared with renders: left of the floating control panel, above the axes gizmo
+CMP = (slice(0, 230), slice(60, 205))
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _need(what: str, ok: bool):
+    if ok:
+        return
+    msg = f"{what} is not installed (pip install -e '.[viewer]' playwright; apt-get install -y chromium)"
+    if os.environ.get("LFPLAY_REQUIRE_BROWSER") == "1":
+        pytest.fail(f"LFPLAY_REQUIRE_BROWSER=1 but {msg}")
+    pytest.skip(msg)
+
+
+def _have(mod: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(mod) is not None
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    d = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
+    return float("inf") if d == 0 else 10 * math.log10(255.0 ** 2 / d)
+
+
+def u8(rgb):
+    return (np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8)
+
+
+# ------------------------------------------------------------------------------ assets
+def _write(out, spec, shoot, frames=1, fps=8.0):
+    rig = load_rig(spec)
+    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec, fps=fps) as w:
+        for f in range(frames):
+            views = [shoot(c, f) for c in rig.cameras]
+            w.add_frame(np.stack([v[0] for v in views]), np.stack([v[1] for v in views]))
+    return out
+
+
+def _ball_view(cam, radius, inside):
+    """A textured sphere about the origin: seen from outside (``inside`` False) or from within."""
+    o, d = cam.rays()
+    b = (o * d).sum(-1)
+    c = (o * o).sum(-1) - radius ** 2
+    disc = np.maximum(b * b - c, 0)
+    t = -b + np.sqrt(disc) if inside else -b - np.sqrt(disc)
+    p = o + d * t[..., None]
+    n = p / radius
+    col = np.stack([0.5 + 0.4 * np.sin(6 * n[..., 0]), 0.5 + 0.4 * np.sin(5 * n[..., 1] + 1),
+                    0.5 + 0.4 * np.cos(4 * n[..., 2])], -1)
+    z = t * (d @ cam.pose.forward)
+    hit = disc > 0 if not inside else np.ones_like(disc, bool)
+    return np.where(hit[..., None], col, 0.1).astype(np.float32), np.where(hit, z, np.inf).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def assets(tmp_path_factory):
+    root = tmp_path_factory.mktemp("viewer")
+    from lfplay import scenes
+    from lfplay.capture import capture
+
+    occ = capture("occlusion", dict(scenes.get("occlusion").suggested_rig, resolution=[64, 64]), root / "occlusion.lf",
+                  spp=16, progress=False)
+    planar = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [48, 48], "fov_y_deg": 40.0,
+              "position": [0, 0, 3], "look_at": [0, 0, 0]}
+
+    def moving(cam, f):  # the synthetic card scene, sliding along x from frame to frame
+        m = np.eye(4)
+        m[0, 3] = 0.15 * f
+        return synthetic.shoot(cam, m)
+
+    anim = _write(root / "anim.lf", planar, moving, frames=3)
+    bad = shutil.copytree(anim, root / "anim_bad.lf")
+    (bad / "frames" / "color_000002.png").write_bytes(b"\x89PNG\r\n\x1a\n not a png")
+    sph = {"count": 40, "radius": 2.0, "center": [0, 0, 0], "resolution": [32, 32], "layout": "fibonacci"}
+    s_in = _write(root / "sphere_in.lf", dict(sph, kind="sphere", facing="in", fov_y_deg=50.0),
+                  lambda c, f: _ball_view(c, 0.6, False))
+    s_out = _write(root / "sphere_out.lf", dict(sph, kind="sphere", facing="out", fov_y_deg=70.0),
+                   lambda c, f: _ball_view(c, 5.0, True))
+    return {"occlusion": Path(occ), "anim": anim, "anim_bad": bad, "sphere-in": s_in, "sphere-out": s_out}
+
+
+# ------------------------------------------------------------------------ no browser
+def test_camera_conversion_round_trip_and_axes():
+    pose = Pose.look_at((0.3, -0.2, 2.0), (0.1, 0.0, 0.0), (0, 1, 0))
+    wxyz, pos = viser_from_pose(pose)
+    back = pose_from_viser(wxyz, pos)
+    np.testing.assert_allclose(back.matrix(), pose.matrix(), atol=1e-12)
+    from lfplay.pose import quat_to_matrix
+
+    r = quat_to_matrix(wxyz)  # viser (OpenCV): +z looks forward, +y points down
+    np.testing.assert_allclose(r[:, 2], pose.forward, atol=1e-12)
+    np.testing.assert_allclose(r[:, 1], -pose.up, atol=1e-12)
+
+
+def test_render_size_keeps_the_canvas_aspect_inside_the_box():
+    assert render_size((512, 512), 2.0) == (512, 256)
+    assert render_size((512, 512), 0.5) == (256, 512)
+    assert render_size((480, 300), 1.6) == (480, 300)
+    assert render_size((64, 64), float("nan")) == (64, 64)
+
+
+def test_focus_distance_and_depth_under_the_cursor():
+    rig = load_rig({"kind": "planar", "nx": 3, "ny": 3, "spacing": [0.1, 0.1], "resolution": [8, 8],
+                    "fov_y_deg": 40.0, "position": [0, 0, 3], "look_at": [0, 0, 0]})
+    assert focus_distance_at(rig.surface, (0.2, 0.1, 1.0)) == pytest.approx(2.0)
+    assert focus_distance_at(rig.surface, (0, 0, 3.5)) is None  # behind the rig
+    sph = load_rig({"kind": "sphere", "facing": "in", "count": 12, "radius": 2.0, "resolution": [8, 8]})
+    assert focus_distance_at(sph.surface, (0.5, 0, 0)) == pytest.approx(1.5)
+    depth = np.full((10, 10), 2.0, np.float32)
+    depth[:, 5:] = 3.0
+    cov = np.ones_like(depth)
+    assert ray_depth_at(depth, cov, (0.1, 0.5)) == 2.0 and ray_depth_at(depth, cov, (0.95, 0.5)) == 3.0
+    assert ray_depth_at(depth, np.zeros_like(cov), (0.5, 0.5)) is None
+
+
+def test_recorded_path_is_keyframe_json_that_play_reads(tmp_path):
+    rec = PathRecorder(rate=10)
+    poses = [Pose.look_at((0.05 * i, 0, 3), (0, 0, 0)) for i in range(6)]
+    for i, p in enumerate(poses):
+        rec.add(0.03 * i, p)  # 33 Hz: thinned to 10 Hz
+    rec.stop(0.5)
+    out = rec.save(tmp_path / "p.json")
+    path = lfplay.load_path(out)
+    assert len(path.times) < len(poses) + 1 and path.times[0] == 0.0 and path.times[-1] == 0.5
+    np.testing.assert_allclose(path.pose_at(0.5).position, poses[-1].position, atol=1e-9)
+    with pytest.raises(lfplay.Error, match="no camera poses"):
+        PathRecorder().save(tmp_path / "empty.json")
+
+
+def test_session_previews_while_moving_then_refines(assets):
+    player = lfplay.open(assets["anim"])
+    frames = []
+    with Session(player, 64, 48, 40.0, focus="depth", preview_scale=0.25, refine_after=0.05,
+                 on_frame=lambda f, s: frames.append(f.rgb.shape)) as s:
+        s.wait(s.submit(Pose((0, 0, 3)), 0.0))
+        for i in range(5):
+            s.submit(Pose((0.01 * i, 0, 3)), 0.0, preview=True)
+        s.wait()
+        t_end = time.time() + 20
+        while s.latest()[1].refined == 0 and time.time() < t_end:
+            time.sleep(0.01)
+        frame, stats = s.latest()
+        assert stats.refined == 1 and frame.rgb.shape == (48, 64, 3)
+        assert (12, 16, 3) in frames  # previews at a quarter of the size
+        # the refinement is the newest pose, at full size
+        np.testing.assert_array_equal(frame.rgb, player.render(Pose((0.04, 0, 3)), 64, 48, 40.0, focus="depth").rgb)
+        assert stats.rendered + stats.dropped == stats.submitted
+        # per-request settings
+        f = s.wait(s.submit(Pose((0, 0, 3)), 0.0, width=20, height=10, focus=2.0, stereo=True, ipd=0.05))
+        assert f.rgb.shape == (10, 40, 3)
+        with pytest.raises(lfplay.Error, match="aperture_radius"):
+            s.submit(Pose(), 0.0, aperture_radius=-1.0)
+        with pytest.raises(lfplay.Error, match="unknown setting"):
+            s.submit(Pose(), 0.0, colour="red")
+
+
+def test_session_holds_the_last_good_frame_when_a_frame_fails(assets):
+    player = lfplay.open(assets["anim_bad"])
+    with Session(player, 32, 24, 40.0, focus="depth", preview_scale=0.5, hold_errors=True) as s:
+        good = s.wait(s.submit(Pose((0, 0, 3)), 1.0 / player.fps))
+        s.submit(Pose((0, 0, 3)), 2.0 / player.fps)  # frame 2 is corrupt
+        t_end = time.time() + 20
+        while s.stats.errors == 0 and time.time() < t_end:
+            time.sleep(0.01)
+        assert s.stats.errors >= 1 and "color_000002.png" in s.last_error
+        f = s.wait()
+        assert f.frame == good.frame == 1 and f.stale  # held
+        s.submit(Pose((0.02, 0, 3)), 0.0)  # and the session goes on: frame 0 (refined once decoded)
+        t_end = time.time() + 20
+        while not (s.latest()[0].frame == 0 and not s.latest()[0].stale) and time.time() < t_end:
+            time.sleep(0.01)
+        assert s.latest()[0].frame == 0 and not s.latest()[0].stale
+
+
+# --------------------------------------------------------------------------- CLI input
+def test_view_bad_input_exits_2_with_one_line(assets, capsys, tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        assert main(["view", str(assets["anim"]), "--port", str(port)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and f"--port {port}" in err and "in use" in err
+    assert main(["view", str(tmp_path / "missing.lf"), "--port", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "missing.lf" in err
+    assert main(["view", str(assets["anim"]), "--device", "cuda"]) == 2
+    assert "--device" in capsys.readouterr().err
+    assert main(["view", str(assets["anim"]), "--size", "big"]) == 2
+    assert "--size" in capsys.readouterr().err
+
+
+def test_view_corrupt_first_frame_exits_2(assets, tmp_path):
+    _need("viser", _have("viser"))
+    bad = shutil.copytree(assets["anim"], tmp_path / "bad0.lf")
+    (bad / "frames" / "color_000000.png").write_bytes(b"garbage")
+    r = subprocess.run([sys.executable, "-m", "lfplay.cli", "view", str(bad), "--port", "0"], capture_output=True,
+                       text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("lfplay:")]
+    assert len(lines) == 1 and "color_000000.png" in lines[0] and "Traceback" not in r.stderr
+
+
+# ----------------------------------------------------------------------------- browser
+@pytest.fixture(scope="module")
+def browser():
+    _need("viser", _have("viser"))
+    _need("playwright", _have("playwright"))
+    _need("chromium", Path(CHROMIUM).exists())
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield b
+        b.close()
+
+
+class Tab:
+    """One browser tab on a viewer, and the server's view of it."""
+
+    def __init__(self, viewer, browser, w=W, h=H):
+        self.viewer = viewer
+        known = set(viewer.clients)
+        self.page = browser.new_page(viewport={"width": w, "height": h})
+        self.page.goto(viewer.url)
+        end = time.time() + 30
+        while time.time() < end and not set(viewer.clients) - known:
+            time.sleep(0.05)
+        (cid,) = set(viewer.clients) - known
+        self.view = viewer.clients[cid]
+        self.frame()  # the first full-size frame
+        for b in self.page.locator(".mantine-Notification-root button").all():  # "software WebGL" notice
+            b.click()
+
+    def frame(self, pred=lambda img, f, req: True, timeout=30.0):
+        """Wait for a full-size frame that satisfies ``pred`` and after which the tab is quiet."""
+        end = time.time() + timeout
+        while time.time() < end:
+            v = self.view
+            n = v.frames_sent
+            sent = v.last_sent
+            if sent is not None and not sent[2]["preview"] and pred(*sent):
+                time.sleep(0.4)  # quiet: no newer frame on its way to the browser
+                if v.frames_sent == n:
+                    time.sleep(0.3)  # drawn
+                    return sent
+            time.sleep(0.03)
+        raise AssertionError(f"no such frame within {timeout} s (frames sent: {self.view.frames_sent})")
+
+    def pixels(self) -> np.ndarray:
+        import imageio.v3 as iio
+
+        return iio.imread(self.page.screenshot())[..., :3]
+
+    def render(self, pose, t=0.0, **kw):
+        c = self.view.client.camera
+        kw = dict(dict(width=self.view.settings()["width"], height=self.view.settings()["height"],
+                       fov_y_deg=math.degrees(c.fov), focus="depth"), **kw)
+        return self.viewer.player.render(pose, t=t, **kw)
+
+
+def _same_pose(a: Pose, b: Pose) -> bool:
+    return np.allclose(a.position, b.position, atol=1e-6) and abs(abs(a.orientation @ b.orientation) - 1) < 1e-9
+
+
+def test_viewer_in_browser(assets, browser, tmp_path):
+    from lfplay.viewer import Viewer
+
+    player = lfplay.open(assets["occlusion"])
+    viewer = Viewer(player, port=0, size=(W, H), record_dir=tmp_path)
+    try:
+        tab = Tab(viewer, browser)
+        cam = tab.view.client.camera
+        # starts at the asset's default pose, with its up axis
+        d = player.default_pose
+        assert _same_pose(tab.view.pose(), d) or np.allclose(tab.view.pose().position, d.position, atol=1e-6)
+        np.testing.assert_allclose(tab.view.pose().forward, d.forward, atol=1e-6)
+        np.testing.assert_allclose(cam.up_direction, d.up, atol=1e-6)
+        img, frame, req = tab.frame()
+        assert frame.rgb.shape == (H, W, 3)
+        shot0 = tab.pixels()
+        first = psnr(shot0[CMP], u8(tab.render(req["pose"]).rgb)[CMP])
+        assert first >= 30, first
+
+        # move the camera: the new frame in the browser is player.render of the new pose
+        eye, target = np.array([0.25, 0.12, 2.4]), np.array([0.0, 0.0, 0.0])
+        cam.position, cam.look_at = tuple(eye), tuple(target)
+        new = Pose.look_at(eye, target, d.up)
+        img, frame, req = tab.frame(lambda i, f, r: _same_pose(r["pose"], new))
+        shot = tab.pixels()
+        ref = u8(tab.render(new).rgb)
+        moved = psnr(shot[CMP], ref[CMP])
+        assert moved >= 30, f"browser vs player.render of the new pose: {moved:.1f} dB"
+        assert psnr(shot[CMP], shot0[CMP]) < moved - 6  # the view did change
+        assert tab.view.session.latest()[1].refined >= 1  # previews while moving, then the full size
+
+        # a mouse drag orbits the camera: new poses, previews, then a refined frame
+        before = tab.view.pose()
+        tab.page.mouse.move(120, 150)
+        tab.page.mouse.down()
+        for i in range(8):
+            tab.page.mouse.move(120 + 6 * i, 150 + 2 * i)
+            time.sleep(0.03)
+        tab.page.mouse.up()
+        img, frame, req = tab.frame(lambda i, f, r: not _same_pose(r["pose"], before))
+        assert _same_pose(req["pose"], tab.view.pose())
+        assert psnr(tab.pixels()[CMP], u8(tab.render(req["pose"]).rgb)[CMP]) >= 30
+
+        # click to focus: the depth under the cursor sets the focus plane
+        f0 = float(tab.view.focus_dist.value)
+        pose = tab.view.pose()
+        probe = tab.render(pose)
+        x, y = 110, 160
+        dray = probe.depth[y, x]
+        o, dirs = lfplay.Camera(pose, lfplay.Intrinsics.from_fov(W, H, math.degrees(cam.fov))).rays()
+        want = focus_distance_at(player.asset.surface, pose.position + dray * dirs[y, x])
+        tab.page.mouse.click(x + 0.5, y + 0.5)
+        img, frame, req = tab.frame(lambda i, f, r: tab.view.focus_mode.value == "plane")
+        got = float(tab.view.focus_dist.value)
+        assert abs(got - f0) > 0.05 and got == pytest.approx(want, rel=0.05), (f0, got, want)
+        plane = tab.render(req["pose"], focus=got)
+        assert psnr(tab.pixels()[CMP], u8(plane.rgb)[CMP]) >= 30
+
+        # overlays and stereo, from the browser's own controls
+        tab.page.get_by_label("Rig cameras").check()
+        end = time.time() + 10
+        while len(tab.view._rig_nodes) != len(player.asset.cameras) and time.time() < end:
+            time.sleep(0.05)
+        assert len(tab.view._rig_nodes) == len(player.asset.cameras)
+        tab.page.get_by_label("Side by side").check()
+        img, frame, req = tab.frame(lambda i, f, r: f.rgb.shape[1] == 2 * (W // 2))
+        tab.page.get_by_label("Side by side").uncheck()
+        tab.frame(lambda i, f, r: f.rgb.shape[1] == W)
+
+        # record a path while flying; lfplay play reads it
+        tab.page.get_by_role("button", name="Record path").click()
+        time.sleep(0.3)
+        for eye in ([0.1, 0.0, 2.8], [0.2, 0.1, 2.6]):
+            cam.position, cam.look_at = tuple(eye), (0.0, 0.0, 0.0)
+            time.sleep(0.4)
+        tab.page.get_by_role("button", name="Stop and save").click()
+        end = time.time() + 10
+        while tab.view.last_recording is None and time.time() < end:
+            time.sleep(0.05)
+        rec = tab.view.last_recording
+        keys = json.loads(rec.read_text())["keyframes"]
+        assert len(keys) >= 3 and np.allclose(keys[-1]["position"], [0.2, 0.1, 2.6], atol=1e-6)
+        assert main(["play", str(assets["occlusion"]), "--path", str(rec), "--out", str(tmp_path / "play"),
+                     "--size", "16x16", "--fps", "4"]) == 0
+
+        # a second tab has its own camera
+        tab2 = Tab(viewer, browser, 800, 450)
+        assert np.allclose(tab2.view.pose().position, d.position, atol=1e-6)
+        c2 = tab2.view.client.camera
+        c2.position, c2.look_at = (-0.2, 0.05, 2.7), (0.0, 0.0, 0.0)
+        tab2.frame(lambda i, f, r: np.allclose(r["pose"].position, (-0.2, 0.05, 2.7)))
+        assert np.allclose(tab.view.pose().position, [0.2, 0.1, 2.6], atol=1e-6)
+        tab2.page.get_by_label("Rig cameras").check()
+        time.sleep(1.0)
+        tab2.page.screenshot(path=str(ROOT / "docs" / "viewer.png"))
+    finally:
+        viewer.stop()
+        player.close()
+
+
+def test_viewer_time_slider_play_and_a_corrupt_frame(assets, browser):
+    from lfplay.viewer import Viewer
+
+    player = lfplay.open(assets["anim_bad"])  # frames 0 and 1 are good, frame 2 is corrupt
+    viewer = Viewer(player, port=0, size=(W, H))
+    try:
+        tab = Tab(viewer, browser)
+        img, frame, req = tab.frame()
+        assert frame.frame == 0
+        shot0 = tab.pixels()
+        slider = tab.page.get_by_role("slider").first  # "Frame", the first control
+        slider.focus()
+        slider.press("ArrowRight")
+        img, frame, req = tab.frame(lambda i, f, r: f.frame == 1 and not f.stale)
+        assert req["t"] == pytest.approx(1.0 / player.fps)
+        shot1 = tab.pixels()
+        ref1 = u8(tab.render(req["pose"], t=req["t"]).rgb)
+        assert psnr(shot1[CMP], ref1[CMP]) >= 30
+        assert psnr(shot1[CMP], shot0[CMP]) < 25  # the frame changed
+        # frame 2 fails to decode: a message in the page, the last good frame held
+        slider.press("ArrowRight")
+        end = time.time() + 20
+        while "color_000002.png" not in tab.view.message_md.content and time.time() < end:
+            time.sleep(0.05)
+        assert "color_000002.png" in tab.view.message_md.content
+        tab.page.get_by_text("last good frame").first.wait_for(timeout=10000)
+        img, frame, req = tab.frame()
+        assert frame.frame == 1 and frame.stale
+        # the server goes on: back to frame 0, and play advances the frames
+        slider.press("Home")
+        tab.frame(lambda i, f, r: f.frame == 0 and not f.stale)
+        tab.page.get_by_role("button", name="Play").click()
+        seen = set()
+        end = time.time() + 20
+        while time.time() < end and not {0, 1} <= seen:
+            seen.add(tab.view.frame_index)
+            time.sleep(0.02)
+        tab.page.get_by_role("button", name="Pause").click()
+        assert {0, 1} <= seen
+    finally:
+        viewer.stop()
+        player.close()
+
+
+@pytest.mark.parametrize("kind", ["sphere-in", "sphere-out"])
+def test_viewer_sphere_assets_start_at_the_default_pose(assets, browser, kind):
+    from lfplay.viewer import Viewer
+
+    player = lfplay.open(assets[kind])
+    viewer = Viewer(player, port=0, size=(W, H))
+    try:
+        tab = Tab(viewer, browser)
+        d = player.default_pose
+        np.testing.assert_allclose(tab.view.pose().position, d.position, atol=1e-6)
+        np.testing.assert_allclose(tab.view.pose().forward, d.forward, atol=1e-6)
+        img, frame, req = tab.frame()
+        assert frame.coverage.mean() > 0.3
+        got = psnr(tab.pixels()[CMP], u8(tab.render(req["pose"]).rgb)[CMP])
+        assert got >= 30, got
+    finally:
+        viewer.stop()
+        player.close()
