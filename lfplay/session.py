@@ -196,12 +196,15 @@ class Session:
     @property
     def latest_request(self) -> dict | None:
         """What the newest finished frame was asked for (None before the first): its ``seq``,
-        ``pose``, ``t``, ``preview`` (rendered at ``preview_scale``), ``width``, ``height``."""
+        ``pose``, ``t``, ``preview`` (rendered at ``preview_scale``), ``width``, ``height``
+        (full size, per eye), ``fov_y_deg``, ``ipd`` (None: not stereo) and the render settings
+        (``focus``, ``aperture_radius``, ...)."""
         with self._cv:
             r = self._latest_req
             if r is None:
                 return None
-            return dict(seq=r.seq, pose=r.pose, t=r.t, preview=r.preview, width=r.width, height=r.height)
+            return dict(r.kw, seq=r.seq, pose=r.pose, t=r.t, preview=r.preview, width=r.width, height=r.height,
+                        fov_y_deg=r.fov, ipd=None if r.stereo is None else r.stereo.ipd)
 
     def wait(self, seq: int | None = None, timeout: float = 60.0) -> Frame:
         """Block until the frame of request ``seq`` (default: the newest submitted) or a newer one is done."""

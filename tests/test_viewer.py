@@ -61,6 +61,14 @@ def psnr(a: np.ndarray, b: np.ndarray) -> float:
     return float("inf") if d == 0 else 10 * math.log10(255.0 ** 2 / d)
 
 
+def matches(name: str, shot: np.ndarray, rgb: np.ndarray, floor: float = 30.0) -> float:
+    """PSNR of the browser's pixels against a render (the compared region), asserted >= floor."""
+    got = psnr(shot[CMP], u8(rgb)[CMP])
+    print(f"{name}: browser vs player.render {got:.1f} dB")
+    assert got >= floor, f"{name}: browser vs player.render {got:.1f} dB < {floor} dB"
+    return got
+
+
 def u8(rgb):
     return (np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8)
 
@@ -260,6 +268,7 @@ class Tab:
     def __init__(self, viewer, browser, w=W, h=H):
         self.viewer = viewer
         known = set(viewer.clients)
+        t_start = time.perf_counter()
         self.page = browser.new_page(viewport={"width": w, "height": h})
         self.page.goto(viewer.url)
         end = time.time() + 30
@@ -267,7 +276,9 @@ class Tab:
             time.sleep(0.05)
         (cid,) = set(viewer.clients) - known
         self.view = viewer.clients[cid]
+        t0 = time.perf_counter()
         self.frame()  # the first full-size frame
+        print(f"tab: connected in {t0 - t_start:.1f} s, first frame {time.perf_counter() - t0:.1f} s later")
         for b in self.page.locator(".mantine-Notification-root button").all():  # "software WebGL" notice
             b.click()
 
@@ -279,9 +290,9 @@ class Tab:
             n = v.frames_sent
             sent = v.last_sent
             if sent is not None and not sent[2]["preview"] and pred(*sent):
-                time.sleep(0.4)  # quiet: no newer frame on its way to the browser
+                time.sleep(0.25)  # quiet: no newer frame on its way to the browser
                 if v.frames_sent == n:
-                    time.sleep(0.3)  # drawn
+                    time.sleep(0.15)  # drawn
                     return sent
             time.sleep(0.03)
         raise AssertionError(f"no such frame within {timeout} s (frames sent: {self.view.frames_sent})")
@@ -290,6 +301,19 @@ class Tab:
         import imageio.v3 as iio
 
         return iio.imread(self.page.screenshot())[..., :3]
+
+    def shown(self, pred=lambda img, f, req: True, timeout=30.0):
+        """(frame as sent, browser pixels) of a frame that satisfies ``pred``: no newer frame
+        was sent while the screenshot was taken."""
+        end = time.time() + timeout
+        while True:
+            sent = self.frame(pred, max(1.0, end - time.time()))
+            n = self.view.frames_sent
+            shot = self.pixels()
+            if self.view.frames_sent == n and self.view.last_sent is sent:
+                return sent, shot
+            if time.time() > end:
+                raise AssertionError("the frames kept changing")
 
     def render(self, pose, t=0.0, **kw):
         c = self.view.client.camera
@@ -315,21 +339,16 @@ def test_viewer_in_browser(assets, browser, tmp_path):
         assert _same_pose(tab.view.pose(), d) or np.allclose(tab.view.pose().position, d.position, atol=1e-6)
         np.testing.assert_allclose(tab.view.pose().forward, d.forward, atol=1e-6)
         np.testing.assert_allclose(cam.up_direction, d.up, atol=1e-6)
-        img, frame, req = tab.frame()
+        (img, frame, req), shot0 = tab.shown()
         assert frame.rgb.shape == (H, W, 3)
-        shot0 = tab.pixels()
-        first = psnr(shot0[CMP], u8(tab.render(req["pose"]).rgb)[CMP])
-        assert first >= 30, first
+        matches("default pose", shot0, tab.render(req["pose"]).rgb)
 
         # move the camera: the new frame in the browser is player.render of the new pose
         eye, target = np.array([0.25, 0.12, 2.4]), np.array([0.0, 0.0, 0.0])
         cam.position, cam.look_at = tuple(eye), tuple(target)
         new = Pose.look_at(eye, target, d.up)
-        img, frame, req = tab.frame(lambda i, f, r: _same_pose(r["pose"], new))
-        shot = tab.pixels()
-        ref = u8(tab.render(new).rgb)
-        moved = psnr(shot[CMP], ref[CMP])
-        assert moved >= 30, f"browser vs player.render of the new pose: {moved:.1f} dB"
+        (img, frame, req), shot = tab.shown(lambda i, f, r: _same_pose(r["pose"], new))
+        moved = matches("camera moved", shot, tab.render(new).rgb)
         assert psnr(shot[CMP], shot0[CMP]) < moved - 6  # the view did change
         assert tab.view.session.latest()[1].refined >= 1  # previews while moving, then the full size
 
@@ -341,9 +360,9 @@ def test_viewer_in_browser(assets, browser, tmp_path):
             tab.page.mouse.move(120 + 6 * i, 150 + 2 * i)
             time.sleep(0.03)
         tab.page.mouse.up()
-        img, frame, req = tab.frame(lambda i, f, r: not _same_pose(r["pose"], before))
-        assert _same_pose(req["pose"], tab.view.pose())
-        assert psnr(tab.pixels()[CMP], u8(tab.render(req["pose"]).rgb)[CMP]) >= 30
+        (img, frame, req), shot = tab.shown(lambda i, f, r: not _same_pose(r["pose"], before)
+                                            and _same_pose(r["pose"], tab.view.pose()))
+        matches("mouse drag", shot, tab.render(req["pose"]).rgb)
 
         # click to focus: the depth under the cursor sets the focus plane
         f0 = float(tab.view.focus_dist.value)
@@ -354,11 +373,13 @@ def test_viewer_in_browser(assets, browser, tmp_path):
         o, dirs = lfplay.Camera(pose, lfplay.Intrinsics.from_fov(W, H, math.degrees(cam.fov))).rays()
         want = focus_distance_at(player.asset.surface, pose.position + dray * dirs[y, x])
         tab.page.mouse.click(x + 0.5, y + 0.5)
-        img, frame, req = tab.frame(lambda i, f, r: tab.view.focus_mode.value == "plane")
+        (img, frame, req), shot = tab.shown(lambda i, f, r: r["focus"] != "depth")
         got = float(tab.view.focus_dist.value)
+        assert req["focus"] == got
+        print(f"click to focus: {f0:.3f} -> {got:.3f} (depth under the cursor gives {want:.3f})")
         assert abs(got - f0) > 0.05 and got == pytest.approx(want, rel=0.05), (f0, got, want)
         plane = tab.render(req["pose"], focus=got)
-        assert psnr(tab.pixels()[CMP], u8(plane.rgb)[CMP]) >= 30
+        matches("click to focus", shot, plane.rgb)
 
         # overlays and stereo, from the browser's own controls
         tab.page.get_by_label("Rig cameras").check()
@@ -366,6 +387,13 @@ def test_viewer_in_browser(assets, browser, tmp_path):
         while len(tab.view._rig_nodes) != len(player.asset.cameras) and time.time() < end:
             time.sleep(0.05)
         assert len(tab.view._rig_nodes) == len(player.asset.cameras)
+        tab.page.get_by_label("Coverage").check()  # magenta where the light field has no rays
+        img, frame, req = tab.frame(lambda i, f, r: r["coverage"])
+        hole = frame.coverage < 0.01
+        assert hole.mean() > 0.02
+        px = img[hole].astype(int)
+        assert (px[:, 0] > px[:, 1] + 40).mean() > 0.95 and (px[:, 2] > px[:, 1] + 40).mean() > 0.95
+        tab.page.get_by_label("Coverage").uncheck()
         tab.page.get_by_label("Side by side").check()
         img, frame, req = tab.frame(lambda i, f, r: f.rgb.shape[1] == 2 * (W // 2))
         tab.page.get_by_label("Side by side").uncheck()
@@ -387,15 +415,15 @@ def test_viewer_in_browser(assets, browser, tmp_path):
         assert main(["play", str(assets["occlusion"]), "--path", str(rec), "--out", str(tmp_path / "play"),
                      "--size", "16x16", "--fps", "4"]) == 0
 
-        # a second tab has its own camera
-        tab2 = Tab(viewer, browser, 800, 450)
+        # a second tab has its own camera (and takes the README's screenshot, at 720x405)
+        viewer.size = (720, 405)
+        tab2 = Tab(viewer, browser, 720, 405)
         assert np.allclose(tab2.view.pose().position, d.position, atol=1e-6)
         c2 = tab2.view.client.camera
-        c2.position, c2.look_at = (-0.2, 0.05, 2.7), (0.0, 0.0, 0.0)
-        tab2.frame(lambda i, f, r: np.allclose(r["pose"].position, (-0.2, 0.05, 2.7)))
+        tab2.view.show_rig.value = True  # set from the server: the panel keeps its scroll for the screenshot
+        c2.position, c2.look_at = (0.15, 0.1, 3.8), (0.0, 0.0, 0.0)  # behind the rig, so its cameras show
+        tab2.frame(lambda i, f, r: np.allclose(r["pose"].position, (0.15, 0.1, 3.8)))
         assert np.allclose(tab.view.pose().position, [0.2, 0.1, 2.6], atol=1e-6)
-        tab2.page.get_by_label("Rig cameras").check()
-        time.sleep(1.0)
         tab2.page.screenshot(path=str(ROOT / "docs" / "viewer.png"))
     finally:
         viewer.stop()
@@ -409,17 +437,14 @@ def test_viewer_time_slider_play_and_a_corrupt_frame(assets, browser):
     viewer = Viewer(player, port=0, size=(W, H))
     try:
         tab = Tab(viewer, browser)
-        img, frame, req = tab.frame()
+        (img, frame, req), shot0 = tab.shown()
         assert frame.frame == 0
-        shot0 = tab.pixels()
         slider = tab.page.get_by_role("slider").first  # "Frame", the first control
         slider.focus()
         slider.press("ArrowRight")
-        img, frame, req = tab.frame(lambda i, f, r: f.frame == 1 and not f.stale)
+        (img, frame, req), shot1 = tab.shown(lambda i, f, r: f.frame == 1 and not f.stale)
         assert req["t"] == pytest.approx(1.0 / player.fps)
-        shot1 = tab.pixels()
-        ref1 = u8(tab.render(req["pose"], t=req["t"]).rgb)
-        assert psnr(shot1[CMP], ref1[CMP]) >= 30
+        matches("time slider, frame 1", shot1, tab.render(req["pose"], t=req["t"]).rgb)
         assert psnr(shot1[CMP], shot0[CMP]) < 25  # the frame changed
         # frame 2 fails to decode: a message in the page, the last good frame held
         slider.press("ArrowRight")
@@ -457,10 +482,9 @@ def test_viewer_sphere_assets_start_at_the_default_pose(assets, browser, kind):
         d = player.default_pose
         np.testing.assert_allclose(tab.view.pose().position, d.position, atol=1e-6)
         np.testing.assert_allclose(tab.view.pose().forward, d.forward, atol=1e-6)
-        img, frame, req = tab.frame()
+        (img, frame, req), shot = tab.shown()
         assert frame.coverage.mean() > 0.3
-        got = psnr(tab.pixels()[CMP], u8(tab.render(req["pose"]).rgb)[CMP])
-        assert got >= 30, got
+        matches(kind, shot, tab.render(req["pose"]).rgb)
     finally:
         viewer.stop()
         player.close()

@@ -275,6 +275,7 @@ class ClientView:
         cov = frame.coverage if self.show_cov.value else None
         img = display_image(frame.rgb, self.v.asset.color_space, cov)
         req = self.session.latest_request  # this frame's request: on_frame runs before the next render
+        req["coverage"] = cov is not None
         full = not req["preview"]
         self.client.scene.set_background_image(img, format="jpeg", jpeg_quality=92 if full else 80)
         now = time.perf_counter()
@@ -379,13 +380,13 @@ class ClientView:
             self._rig_nodes.append(self.client.scene.add_point_cloud(
                 "/rig/points", pos, colors=(255, 160, 0), point_size=0.2 * typical_spacing(pos)))
             return
-        scale = 0.4 * self.v.spacing
+        scale = 0.3 * self.v.spacing
         for i, c in enumerate(cams):
             wxyz, p = viser_from_pose(c.pose)
             k = c.intrinsics
             self._rig_nodes.append(self.client.scene.add_camera_frustum(
                 f"/rig/cam{i}", fov=math.radians(k.fov_y_deg), aspect=k.width / k.height, scale=scale,
-                wxyz=tuple(wxyz), position=tuple(p), color=(255, 160, 0)))
+                wxyz=tuple(wxyz), position=tuple(p), color=(255, 160, 0), thickness=1.5, thickness_units="screen"))
 
     # ---------------------------------------------------------------------- record
     def _toggle_record(self) -> None:

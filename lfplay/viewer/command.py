@@ -29,7 +29,7 @@ def cmd_view(a) -> int:
         import viser  # noqa: F401
     except ImportError as e:
         raise Unavailable(f"command 'view' needs viser: pip install -e '.[viewer]' ({e})") from None
-    player = open_player(a.asset, realtime=True)  # a frame that fails while viewing is held, with a message
+    player = open_player(a.asset)  # a frame that fails while viewing: a message in the page, the last good frame held
     viewer = Viewer(player, a.host, a.port, size, record_dir=a.record_dir)
     print(f"lfplay view: {a.asset} at {viewer.url} (Ctrl-C to stop)", flush=True)
     try:
