@@ -12,17 +12,18 @@ import numpy as np
 import pytest
 
 import lfplay
-from lfplay.asset import AssetWriter, read_asset
-from lfplay.imageio_utils import to_uint8
-from lfplay.rig import load_rig
-from lfplay.video import (
+from lfplay.asset.images import to_uint8
+from lfplay.asset.reader import read_asset
+from lfplay.asset.video import (
     VideoReader,
     depth_error_bound,
     dequantise_depth,
-    pack_asset,
     psnr,
     quantise_depth,
 )
+from lfplay.asset.writer import AssetWriter
+from lfplay.capture.transcode import pack_asset
+from lfplay.geometry.rig import load_rig
 
 H, W, FRAMES = 48, 64, 6
 

@@ -24,10 +24,10 @@ import pytest
 
 import lfplay
 from lfplay import Pose
-from lfplay.asset import AssetWriter
+from lfplay.asset.writer import AssetWriter
 from lfplay.cli import main
-from lfplay.rig import load_rig
-from lfplay.session import Session
+from lfplay.geometry.rig import load_rig
+from lfplay.playback.session import Session
 from lfplay.viewer.convert import (PathRecorder, focus_distance_at, pose_from_viser, ray_depth_at, render_size,
                                    viser_from_pose)
 
@@ -102,8 +102,8 @@ def _ball_view(cam, radius, inside):
 @pytest.fixture(scope="module")
 def assets(tmp_path_factory):
     root = tmp_path_factory.mktemp("viewer")
-    from lfplay import scenes
-    from lfplay.capture import capture
+    from lfplay.capture import scenes
+    from lfplay.capture.rig_capture import capture
 
     occ = capture("occlusion", dict(scenes.get("occlusion").suggested_rig, resolution=[64, 64]), root / "occlusion.lf",
                   spp=16, progress=False)
@@ -132,7 +132,7 @@ def test_camera_conversion_round_trip_and_axes():
     wxyz, pos = viser_from_pose(pose)
     back = pose_from_viser(wxyz, pos)
     np.testing.assert_allclose(back.matrix(), pose.matrix(), atol=1e-12)
-    from lfplay.pose import quat_to_matrix
+    from lfplay.geometry.pose import quat_to_matrix
 
     r = quat_to_matrix(wxyz)  # viser (OpenCV): +z looks forward, +y points down
     np.testing.assert_allclose(r[:, 2], pose.forward, atol=1e-12)

@@ -15,11 +15,11 @@ __all__ = ["PathRecorder", "Viewer", "check_port", "pose_from_viser", "viser_fro
 
 def __getattr__(name):
     if name in ("Viewer", "check_port"):
-        from . import app
+        from lfplay.viewer import app
 
         return getattr(app, name)
     if name in ("PathRecorder", "pose_from_viser", "viser_from_pose"):
-        from . import convert
+        from lfplay.viewer import convert
 
         return getattr(convert, name)
     raise AttributeError(f"module 'lfplay.viewer' has no attribute {name!r}")

@@ -17,12 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import Error
-from ..player import DEFAULT_APERTURE, Player
-from ..pose import Pose
-from ..rig import typical_spacing
-from ..session import Session
-from .convert import (PathRecorder, display_image, focus_distance_at, pose_from_viser, ray_depth_at, render_size,
+from lfplay.errors import Error
+from lfplay.geometry.pose import Pose
+from lfplay.geometry.surfaces import typical_spacing
+from lfplay.playback.player import DEFAULT_APERTURE, Player
+from lfplay.playback.session import Session
+from lfplay.viewer.convert import (PathRecorder, display_image, focus_distance_at, pose_from_viser, ray_depth_at, render_size,
                       viser_from_pose)
 
 PREVIEW_SCALE = 0.25  # size factor of the renders while the camera moves
@@ -277,7 +277,7 @@ class ClientView:
         req = self.session.latest_request  # this frame's request: on_frame runs before the next render
         req["coverage"] = cov is not None
         full = not req["preview"]
-        self.client.scene.set_background_image(img, format="jpeg", jpeg_quality=92 if full else 80)
+        self.client.scene.set_background_image(img, format="jpeg", jpeg_quality=95 if full else 80)
         now = time.perf_counter()
         self._times.append(now)
         with self._lock:

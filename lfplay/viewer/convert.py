@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import Error
-from ..pose import Pose, matrix_to_quat, quat_to_matrix
+from lfplay.errors import Error
+from lfplay.geometry.pose import Pose, matrix_to_quat, quat_to_matrix
 
 _FLIP = np.diag([1.0, -1.0, -1.0])  # OpenCV camera axes <-> OpenGL camera axes
 
@@ -60,7 +60,7 @@ def display_image(rgb: np.ndarray, color_space: str, coverage: np.ndarray | None
     not cover are tinted magenta in proportion (the coverage overlay)."""
     a = np.nan_to_num(np.asarray(rgb, np.float32), nan=0.0, posinf=1.0, neginf=0.0)
     if color_space == "linear":
-        from ..pack import srgb_encode
+        from lfplay.capture.pack import srgb_encode
 
         a = srgb_encode(a)
     a = np.clip(a, 0.0, 1.0)
