@@ -32,9 +32,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+import lfplay.validate as V
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose, StereoRig
-from lfplay.playback.player import Frame, Player, _check_number, _check_size
+from lfplay.playback.player import Frame, Player
 
 
 @dataclass
@@ -111,9 +112,9 @@ class Session:
         focus = self.kw.get("focus", "depth")
         player._focus(focus)  # bad focus -> Error now, not on the worker
         self.need_depth = focus == "depth"
-        self.preview_scale = None if preview_scale is None else _check_number("preview_scale", preview_scale, 0.0, 1.0,
-                                                                               lo_open=True)
-        self.refine_after = _check_number("refine_after", refine_after, 0.0)
+        self.preview_scale = None if preview_scale is None else V.number(preview_scale, "preview_scale", lo=0.0,
+                                                                          hi=1.0, lo_open=True)
+        self.refine_after = V.number(refine_after, "refine_after", lo=0.0)
         self.hold_errors = bool(hold_errors)
         self.on_frame = on_frame
         self.last_error: str | None = None
@@ -148,7 +149,7 @@ class Session:
         """
         if not isinstance(head_pose, Pose):
             raise Error(f"head_pose: expected lfplay.Pose, got {type(head_pose).__name__}")
-        t = _check_number("t", t)
+        t = V.number(t, "t")
         req = self._request(head_pose, t, bool(preview), settings)
         with self._cv:
             if self._closed:
@@ -170,9 +171,9 @@ class Session:
         unknown = sorted(set(settings) - set(_RENDER_KEYS) - {"width", "height", "fov_y_deg", "stereo", "ipd"})
         if unknown:
             raise Error(f"submit: unknown setting {unknown[0]!r}")
-        w = _check_size("width", settings.get("width", self.width))
-        h = _check_size("height", settings.get("height", self.height))
-        fov = _check_number("fov_y_deg", settings.get("fov_y_deg", self.fov), 0.0, 179.0, lo_open=True)
+        w = V.size(settings.get("width", self.width), "width")
+        h = V.size(settings.get("height", self.height), "height")
+        fov = V.number(settings.get("fov_y_deg", self.fov), "fov_y_deg", lo=0.0, hi=179.0, lo_open=True)
         stereo = self.stereo
         if "stereo" in settings or "ipd" in settings:
             on = settings.get("stereo", stereo is not None)
@@ -183,7 +184,7 @@ class Session:
         self.player._focus(focus)
         for k, lo, lo_open in (("aperture_radius", 0.0, True), ("aperture_exponent", 0.0, False)):
             if kw.get(k) is not None:
-                kw[k] = _check_number(k, kw[k], lo, lo_open=lo_open)
+                kw[k] = V.number(kw[k], k, lo=lo, lo_open=lo_open)
         return _Request(-1, pose, t, 0.0, w, h, fov, stereo, kw, focus == "depth", preview and self.preview_scale is not None)
 
     def latest(self) -> tuple[Frame | None, SessionStats]:
