@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+import imageio.v3 as iio
 import numpy as np
 import pytest
 
@@ -298,8 +299,6 @@ class Tab:
         raise AssertionError(f"no such frame within {timeout} s (frames sent: {self.view.frames_sent})")
 
     def pixels(self) -> np.ndarray:
-        import imageio.v3 as iio
-
         return iio.imread(self.page.screenshot())[..., :3]
 
     def shown(self, pred=lambda img, f, req: True, timeout=30.0):
@@ -422,9 +421,9 @@ def test_viewer_in_browser(assets, browser, tmp_path):
         c2 = tab2.view.client.camera
         tab2.view.show_rig.value = True  # set from the server: the panel keeps its scroll for the screenshot
         c2.position, c2.look_at = (0.15, 0.1, 3.8), (0.0, 0.0, 0.0)  # behind the rig, so its cameras show
-        tab2.frame(lambda i, f, r: np.allclose(r["pose"].position, (0.15, 0.1, 3.8)))
+        (img, frame, req), shot = tab2.shown(lambda i, f, r: np.allclose(r["pose"].position, (0.15, 0.1, 3.8)))
         assert np.allclose(tab.view.pose().position, [0.2, 0.1, 2.6], atol=1e-6)
-        tab2.page.screenshot(path=str(ROOT / "docs" / "viewer.png"))
+        iio.imwrite(ROOT / "docs" / "viewer.png", shot)  # the README's screenshot: a full-size frame
     finally:
         viewer.stop()
         player.close()

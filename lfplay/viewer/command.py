@@ -32,11 +32,12 @@ def run(a, parse_size, unavailable: type[Exception]) -> int:
 
     size = parse_size(a.size)
     check_port(a.host, a.port)  # before the asset loads: a port in use is the quicker message
+    player = open_player(a.asset)  # a frame that fails while viewing: a message in the page, the last good frame held
     try:
         import viser  # noqa: F401  (the optional extra, not an lfplay module)
     except ImportError as e:
+        player.close()
         raise unavailable(f"command 'view' needs viser: pip install -e '.[viewer]' ({e})") from None
-    player = open_player(a.asset)  # a frame that fails while viewing: a message in the page, the last good frame held
     viewer = Viewer(player, a.host, a.port, size, record_dir=a.record_dir)
     print(f"lfplay view: {a.asset} at {viewer.url} (Ctrl-C to stop)", flush=True)
     try:
