@@ -452,8 +452,8 @@ def test_viewer_time_slider_play_and_a_corrupt_frame(assets, browser):
             time.sleep(0.05)
         assert "color_000002.png" in tab.view.message_md.content
         tab.page.get_by_text("last good frame").first.wait_for(timeout=10000)
-        img, frame, req = tab.frame()
-        assert frame.frame == 1 and frame.stale
+        img, frame, req = tab.frame(lambda i, f, r: abs(r["t"] - 2.0 / player.fps) < 1e-9)  # asked for frame 2
+        assert frame.frame == 1 and frame.stale  # shows frame 1
         # the server goes on: back to frame 0, and play advances the frames
         slider.press("Home")
         tab.frame(lambda i, f, r: f.frame == 0 and not f.stale)

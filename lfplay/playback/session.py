@@ -96,12 +96,13 @@ class Session:
         hold_errors: a failed render or decode is counted and kept in ``last_error`` and the
             worker goes on (the last good frame stays ``latest()``); else the session fails.
         on_frame: called on the worker thread with (frame, stats) after every finished frame.
+        on_error: with ``hold_errors``, called with the message of every failure it holds.
         **render_kw: passed to ``Player.render`` (focus, aperture_radius, iterations, ...).
     """
 
     def __init__(self, player: Player, width: int, height: int, fov_y_deg: float = 90.0, *, stereo: bool = False,
                  ipd: float = 0.063, loop: bool = True, preview_scale: float | None = None, refine_after: float = 0.15,
-                 hold_errors: bool = False, on_frame=None, **render_kw):
+                 hold_errors: bool = False, on_frame=None, on_error=None, **render_kw):
         if not isinstance(player, Player):
             raise Error(f"player: expected lfplay.Player, got {type(player).__name__}")
         self.player = player
@@ -117,6 +118,7 @@ class Session:
         self.refine_after = V.number(refine_after, "refine_after", lo=0.0)
         self.hold_errors = bool(hold_errors)
         self.on_frame = on_frame
+        self.on_error = on_error
         self.last_error: str | None = None
         self._failed: dict[int, BaseException] = {}  # frames whose decode failed (hold_errors)
         self._redo: _Request | None = None  # the newest request, to refine
@@ -249,15 +251,15 @@ class Session:
                 with self._cv:
                     if self.hold_errors and isinstance(e, Exception):
                         self._failed[want] = e
-                        self.stats.errors += 1
-                        self.last_error = f"frame {want}: {e}"
                         if self._want_decode == (want, need_depth):
                             self._want_decode = None
-                        self._cv.notify_all()
-                        continue
-                    self._error = e
+                    else:
+                        self._error = e
                     self._cv.notify_all()
-                return
+                if self._error is e:
+                    return
+                self._held(f"frame {want}: {e}")
+                continue
             with self._cv:
                 self._decoded = want
                 if self._want_decode == (want, need_depth):
@@ -298,14 +300,12 @@ class Session:
                 frame = self._render(req)
             except BaseException as e:
                 with self._cv:
-                    if self.hold_errors and isinstance(e, Exception):
-                        self.stats.errors += 1
-                        self.last_error = str(e)
+                    if not (self.hold_errors and isinstance(e, Exception)):
+                        self._error = e
                         self._cv.notify_all()
-                        continue
-                    self._error = e
-                    self._cv.notify_all()
-                return
+                        return
+                self._held(str(e))
+                continue
             done = time.perf_counter()
             with self._cv:
                 lat = (done - req.submitted) * 1e3
@@ -330,9 +330,19 @@ class Session:
                 try:
                     self.on_frame(frame, stats)
                 except Exception as e:  # a failing callback must not stop the session
-                    with self._cv:
-                        self.stats.errors += 1
-                        self.last_error = f"on_frame: {e}"
+                    self._held(f"on_frame: {e}")
+
+    def _held(self, message: str) -> None:
+        """Count and keep a failure that ``hold_errors`` lets the session live through."""
+        with self._cv:
+            self.stats.errors += 1
+            self.last_error = message
+            self._cv.notify_all()
+        if self.on_error is not None:
+            try:
+                self.on_error(message)
+            except Exception:  # noqa: S110 - the message is in last_error; the session goes on
+                pass
 
     def _render(self, req: _Request) -> Frame:
         p = self.player

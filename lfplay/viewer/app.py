@@ -174,7 +174,6 @@ class ClientView:
         self.frames_sent = 0
         self.last_sent = None  # (uint8 image, Frame, Session.latest_request) of the newest frame sent
         self._times = deque(maxlen=20)
-        self._errors_shown = 0
         self.last_recording: Path | None = None
         self._quiet = False  # True while the server itself sets a control
         self._lock = threading.Lock()
@@ -183,7 +182,8 @@ class ClientView:
         self._build_gui()
         focus = "depth" if viewer.need_depth else viewer.focus_default
         self.session = Session(self.player, *viewer.size, viewer.fov_deg, preview_scale=PREVIEW_SCALE,
-                               refine_after=REFINE_AFTER, hold_errors=True, on_frame=self._on_frame, focus=focus)
+                               refine_after=REFINE_AFTER, hold_errors=True, on_frame=self._on_frame,
+                               on_error=lambda m: self._message(f"{m} (showing the last good frame)"), focus=focus)
 
     # ------------------------------------------------------------------------- GUI
     def _build_gui(self) -> None:
@@ -290,9 +290,6 @@ class ClientView:
         held = " · **held**" if frame.stale else ""
         self.stats_md.content = (f"**{frame.ms:.1f} ms** per frame · {fps:.1f} fps · {w}x{h}{fr}{note}{held}  \n"
                                  f"latency {stats.latency_ms:.0f} ms · dropped {stats.dropped}")
-        if stats.errors > self._errors_shown:
-            self._errors_shown = stats.errors
-            self._message(f"{self.session.last_error} (showing the last good frame)")
 
     def _message(self, text: str) -> None:
         self.message_md.content = f"⚠ {text}"
