@@ -39,7 +39,7 @@ ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
 W, H = 480, 300  # browser viewport = render size, so the canvas shows the render 1:1
 # canvas pixels compared with renders: left of the floating control panel, above the axes gizmo
 CMP = (slice(0, 230), slice(60, 205))
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _need(what: str, ok: bool):
@@ -101,13 +101,21 @@ def _ball_view(cam, radius, inside):
 
 
 @pytest.fixture(scope="module")
-def assets(tmp_path_factory):
-    root = tmp_path_factory.mktemp("viewer")
+def occlusion(tmp_path_factory):
+    """The built-in occlusion scene path-traced through its 5x5 rig at 64 px, 16 spp (about 2 s)."""
     from lfplay.capture import scenes
     from lfplay.capture.rig_capture import capture
 
-    occ = capture("occlusion", dict(scenes.get("occlusion").suggested_rig, resolution=[64, 64]), root / "occlusion.lf",
-                  spp=16, progress=False)
+    out = tmp_path_factory.mktemp("viewer") / "occlusion.lf"
+    return Path(capture("occlusion", dict(scenes.get("occlusion").suggested_rig, resolution=[64, 64]), out, spp=16,
+                        progress=False))
+
+
+@pytest.fixture(scope="module")
+def assets(tmp_path_factory):
+    """Analytic assets (no path tracer): the sliding card (3 frames), a copy with frame 2
+    corrupt, and a textured ball seen by sphere rigs facing in and out."""
+    root = tmp_path_factory.mktemp("viewer")
     planar = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [48, 48], "fov_y_deg": 40.0,
               "position": [0, 0, 3], "look_at": [0, 0, 0]}
 
@@ -124,7 +132,7 @@ def assets(tmp_path_factory):
                   lambda c, f: _ball_view(c, 0.6, False))
     s_out = _write(root / "sphere_out.lf", dict(sph, kind="sphere", facing="out", fov_y_deg=70.0),
                    lambda c, f: _ball_view(c, 5.0, True))
-    return {"occlusion": Path(occ), "anim": anim, "anim_bad": bad, "sphere-in": s_in, "sphere-out": s_out}
+    return {"anim": anim, "anim_bad": bad, "sphere-in": s_in, "sphere-out": s_out}
 
 
 # ------------------------------------------------------------------------ no browser
@@ -325,10 +333,11 @@ def _same_pose(a: Pose, b: Pose) -> bool:
     return np.allclose(a.position, b.position, atol=1e-6) and abs(abs(a.orientation @ b.orientation) - 1) < 1e-9
 
 
-def test_viewer_in_browser(assets, browser, tmp_path):
+@pytest.mark.slow
+def test_viewer_in_browser(occlusion, browser, tmp_path):
     from lfplay.viewer import Viewer
 
-    player = lfplay.open(assets["occlusion"])
+    player = lfplay.open(occlusion)
     viewer = Viewer(player, port=0, size=(W, H), record_dir=tmp_path)
     try:
         tab = Tab(viewer, browser)
@@ -411,7 +420,7 @@ def test_viewer_in_browser(assets, browser, tmp_path):
         rec = tab.view.last_recording
         keys = json.loads(rec.read_text())["keyframes"]
         assert len(keys) >= 3 and np.allclose(keys[-1]["position"], [0.2, 0.1, 2.6], atol=1e-6)
-        assert main(["play", str(assets["occlusion"]), "--path", str(rec), "--out", str(tmp_path / "play"),
+        assert main(["play", str(occlusion), "--path", str(rec), "--out", str(tmp_path / "play"),
                      "--size", "16x16", "--fps", "4"]) == 0
 
         # a second tab has its own camera (and takes the README's screenshot, at 720x405)
@@ -429,6 +438,7 @@ def test_viewer_in_browser(assets, browser, tmp_path):
         player.close()
 
 
+@pytest.mark.slow
 def test_viewer_time_slider_play_and_a_corrupt_frame(assets, browser):
     from lfplay.viewer import Viewer
 
@@ -470,6 +480,7 @@ def test_viewer_time_slider_play_and_a_corrupt_frame(assets, browser):
         player.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["sphere-in", "sphere-out"])
 def test_viewer_sphere_assets_start_at_the_default_pose(assets, browser, kind):
     from lfplay.viewer import Viewer
