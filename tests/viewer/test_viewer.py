@@ -344,7 +344,7 @@ def test_viewer_in_browser(occlusion, browser, tmp_path):
         cam = tab.view.client.camera
         # starts at the asset's default pose, with its up axis
         d = player.default_pose
-        assert _same_pose(tab.view.pose(), d) or np.allclose(tab.view.pose().position, d.position, atol=1e-6)
+        np.testing.assert_allclose(tab.view.pose().position, d.position, atol=1e-6)
         np.testing.assert_allclose(tab.view.pose().forward, d.forward, atol=1e-6)
         np.testing.assert_allclose(cam.up_direction, d.up, atol=1e-6)
         (img, frame, req), shot0 = tab.shown()
