@@ -432,7 +432,10 @@ def test_viewer_in_browser(occlusion, browser, tmp_path):
         c2.position, c2.look_at = (0.15, 0.1, 3.8), (0.0, 0.0, 0.0)  # behind the rig, so its cameras show
         (img, frame, req), shot = tab2.shown(lambda i, f, r: np.allclose(r["pose"].position, (0.15, 0.1, 3.8)))
         assert np.allclose(tab.view.pose().position, [0.2, 0.1, 2.6], atol=1e-6)
-        iio.imwrite(ROOT / "docs" / "viewer.png", shot)  # the README's screenshot: a full-size frame
+        # the README's screenshot (a full-size frame): written into the repo only when asked,
+        # LFPLAY_UPDATE_SCREENSHOT=1, so a test run leaves the tree as it was
+        shot_dir = ROOT / "docs" if os.environ.get("LFPLAY_UPDATE_SCREENSHOT") == "1" else tmp_path
+        iio.imwrite(shot_dir / "viewer.png", shot)
     finally:
         viewer.stop()
         player.close()
