@@ -433,6 +433,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json", default=None, help="also write the results as JSON to this file")
     sp.add_argument("--save", default=None, help="folder for the rendered and error images")
     sp.add_argument("--device", default="cpu", help=DEVICE_HELP)
+
+    from lfplay.viewer.command import add_view_command  # issue 15: lfplay view, in lfplay/viewer/
+
+    add_view_command(add, parse_size, Unavailable)
     return p
 
 

@@ -82,6 +82,7 @@ def test_open_on_cpu_renders(small_asset):
     ["eval", "{asset}"],
     ["capture", "plane", "--out", "{tmp}/c.lf"],
     ["demo", "--out", "{tmp}/demo"],
+    ["view", "{asset}", "--port", "0"],
 ])
 @pytest.mark.parametrize("device", ["gpu", "cuda:x"] + ([] if HAS_CUDA else ["cuda"]))
 def test_cli_device_errors_exit_2_before_any_work(cmd, device, small_asset, tmp_path, capsys):
