@@ -210,7 +210,7 @@ def _sphere_state():
 
 
 def _db_cost_at_references(player, sp, alpha) -> dict:
-    """The session fast path's cost on the asset's held-out reference views: a head path of 8
+    """The session fast path's cost on the asset's held-out reference views: a head path of 20
     poses that arrives at each reference pose, its last frame scored against the path-traced
     reference, next to the full single-frame render's score."""
     from lfplay.playback.temporal import TemporalDepth
@@ -221,7 +221,7 @@ def _db_cost_at_references(player, sp, alpha) -> dict:
         k = ref.camera.intrinsics
         st = player.state(0, need_depth=True)
         tm = TemporalDepth()
-        for p in head_path(ref.camera.pose, 8, end=True):
+        for p in head_path(ref.camera.pose, 20, end=True):
             fast = tm.render(st, p, k, alpha=alpha, s=4.0, search=sp)[0]
         full = st.render(ref.camera.pose, k, focus="depth", alpha=alpha, s=4.0, search=sp)[0]
         rows.append({"view": ref.name, "psnr_full": C.psnr(full, gt), "psnr_session": C.psnr(fast, gt),

@@ -15,7 +15,7 @@ starts from the previous frame's depth reprojected to the new pose.
 
 import warp as wp
 
-from .common import FAR_DEPTH, Search, depth_sign, pixel_ray, put, search_camera
+from .common import FAR_DEPTH, Search, depth_sign, march_t, pixel_ray, put, search_camera
 from .planar import PlanarRig, View, blend_occlusion, blend_plain, cell_of, nearest_camera
 
 wp.set_module_options({"enable_backward": False})
@@ -32,19 +32,23 @@ class Prior:
 def splat_depth(
     prev: Prior,
     prev_t: wp.array2d(dtype=float),
+    prev_status: wp.array2d(dtype=wp.int8),
     view: View,
     width: int,
     height: int,
     row0: int,
     # outputs
     prior: wp.array2d(dtype=float),
+    sky: wp.array2d(dtype=wp.int8),
 ):
-    """prior[new pixel] = min over previous pixels landing there of their distance along the new ray."""
+    """prior[new pixel] = min over previous pixels landing there of their distance along the new
+    ray; sky[new pixel] = 1 where a previous pixel with no surface (status 2 or 3) lands."""
     bi, j = wp.tid()
     i = bi + row0
     t = prev_t[i, j]
     if t <= 0.0:
         return
+    nosurf = prev_status[i, j] >= wp.int8(2)
     p = prev.origin + pixel_ray(i, j, prev.rot, prev.k) * t
     q = wp.transpose(view.rot) * (p - view.origin)
     z = -q[2]
@@ -60,7 +64,10 @@ def splat_depth(
             x = x0 + dx
             y = y0 + dy
             if x >= 0 and y >= 0 and x < width and y < height:
-                wp.atomic_min(prior, y, x, tn)
+                if nosurf:
+                    sky[y, x] = wp.int8(1)
+                else:
+                    wp.atomic_min(prior, y, x, tn)
 
 
 @wp.func
@@ -123,6 +130,13 @@ def refine(o: wp.vec3, d: wp.vec3, t0: float, t_lo: float, t_hi: float, c: int, 
     return wp.vec2(0.5 * (lo + hi), 1.0)
 
 
+@wp.func
+def behind(o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33),
+           ks: wp.array(dtype=wp.vec4), dep: wp.array3d(dtype=float)) -> bool:
+    """True when the ray point at t lies behind camera c's depth surface (a crossing before t)."""
+    return depth_sign(rot[c] * (o - pos[c]), rot[c] * d, t, ks[c], c, dep)[0] <= 0.0
+
+
 def _make(occlusion: bool):
     blend = blend_occlusion if occlusion else blend_plain
 
@@ -136,22 +150,25 @@ def _make(occlusion: bool):
         alpha: float,
         s: float,
         prior: wp.array2d(dtype=float),
+        sky: wp.array2d(dtype=wp.int8),
         width: float,
         steps: int,
-        full: wp.array2d(dtype=wp.int8),
+        status: wp.array2d(dtype=wp.int8),
         # outputs
         out_rgb: wp.array2d(dtype=wp.vec3),
         out_depth: wp.array2d(dtype=float),
         out_cov: wp.array2d(dtype=float),
     ):
-        """``planar.render_depth`` with a per-pixel depth prior; full[i, j] = 1 where the full search ran."""
+        """``planar.render_depth`` with a per-pixel depth prior. status[i, j]: 0 refined from the
+        prior, 1 full search, 2 no surface found (checked against the nearest camera only where
+        the last frame found none there either), 3 no surface found by the full search."""
         bi, j = wp.tid()
         i = bi + view.row0
         d = pixel_ray(i, j, view.rot, view.k)
         o = view.origin
         zo = -wp.dot(o, rig.n)
         dz = -wp.dot(d, rig.n)
-        full[i, j] = wp.int8(0)
+        status[i, j] = wp.int8(0)
         if wp.abs(dz) < 1.0e-12:
             put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
             return
@@ -170,13 +187,42 @@ def _make(occlusion: bool):
         t = float(t_hi)
         done = int(0)
         t0 = prior[i, j]
-        if t0 < FAR_DEPTH and kc[0] >= 0:
-            r = refine(o, d, t0, t_lo, t_hi, kc[0], sp, width, steps, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
-            if r[1] > 0.0:
-                t = r[0]
-                done = 1
+        if t0 < FAR_DEPTH:
+            # the nearest camera, then the second (the nearest may not see the point)
+            for q in range(wp.min(kmax, 2)):
+                c = kc[q]
+                if done == 0 and c >= 0:
+                    r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
+                    if r[1] > 0.0:
+                        t = r[0]
+                        done = 1
+            if done == 1:
+                nearer = int(0)
+                # the full search takes the nearest crossing of any of its cameras: one that is
+                # already behind another camera's surface in front of the bracket needs it
+                t_chk = wp.max(t0 * (1.0 - width), t_lo)
+                for q in range(kmax):
+                    if nearer == 0 and kc[q] >= 0 and behind(o, d, t_chk, kc[q], rig.cam_pos, rig.cam_rot, rig.cam_k, dep):
+                        nearer = 1
+                if nearer == 1:
+                    done = 0
+        elif sky[i, j] == wp.int8(1) and kc[0] >= 0:
+            # no surface here last frame: the nearest camera's march confirms it, and the other
+            # cameras show nothing in front of the bracket's middle and far end (else full search)
+            r0 = search_camera(o, d, t_lo, t_hi, t_hi, kc[0], sp, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
+            if r0[1] == 0.0:
+                clear = int(1)
+                t_mid = march_t(t_lo, t_hi, 1, 2)
+                for q in range(1, kmax):
+                    if clear == 1 and kc[q] >= 0:
+                        if behind(o, d, t_mid, kc[q], rig.cam_pos, rig.cam_rot, rig.cam_k, dep) or behind(
+                                o, d, t_hi, kc[q], rig.cam_pos, rig.cam_rot, rig.cam_k, dep):
+                            clear = 0
+                if clear == 1:
+                    done = 1
+                    status[i, j] = wp.int8(2)
         if done == 0:
-            full[i, j] = wp.int8(1)
+            status[i, j] = wp.int8(1)
             best = float(t_hi)
             have = int(0)
             fallback = float(t_hi)
@@ -191,6 +237,8 @@ def _make(occlusion: bool):
                             best = rq[0]
                             have = 1
             t = wp.where(have == 1, best, fallback)
+            if have == 0 and fallback >= t_hi:
+                status[i, j] = wp.int8(3)
         rr = blend(rig, colour, dep, o + d * t, a, b, alpha, s, sp.tol)
         put(out_rgb, out_depth, out_cov, i, j, rr, t)
 

@@ -65,9 +65,10 @@ class TemporalDepth:
         dev = state.device
         h, w = k.height, k.width
         prior = wp.full((h, w), 1.0e30, dtype=float, device=dev)
+        sky = wp.zeros((h, w), dtype=wp.int8, device=dev)
         prev = self._prev
         if prev is not None and prev[0].device == dev and np.allclose(prev[0].origin, state.origin):
-            _, ppose, pk, pdepth = prev
+            _, ppose, pk, pdepth, pstatus = prev
             pr = kt.Prior()
             pr.origin = wp.vec3(*(ppose.position - state.origin).astype(np.float32))
             pr.rot = wp.mat33(*ppose.rotation.astype(np.float32).reshape(-1))
@@ -75,16 +76,19 @@ class TemporalDepth:
             view = state._view(pose, k, 0)
             # one band: the splat's nearest-wins writes cross bands, and Warp's CPU atomics are
             # not atomic across threads (a lost race would only cost a full search, but stay exact)
-            wp.launch(kt.splat_depth, dim=(pk.height, pk.width), inputs=[pr, pdepth, view, w, h, 0], outputs=[prior],
-                      device=dev)
-        full = wp.empty((h, w), dtype=wp.int8, device=dev)
+            wp.launch(kt.splat_depth, dim=(pk.height, pk.width), inputs=[pr, pdepth, pstatus, view, w, h, 0],
+                      outputs=[prior, sky], device=dev)
+        status = wp.empty((h, w), dtype=wp.int8, device=dev)
         out = state._outputs(k)
         occ = bool(search.occlusion and state.has_depth)
         rgb, depth, cov = state._launch(kt.render_depth_prior[occ], pose, k,
                                         [state.rig, state.colour, state.depth, state._search(search), float(alpha), float(s),
-                                         prior, self.bracket, self.steps, full], threads, out=out)
-        self._prev = (state, pose, k, out[1])
+                                         prior, sky, self.bracket, self.steps, status], threads, out=out)
+        self._prev = (state, pose, k, out[1], status)
         self.stats.frames += 1
-        self.stats.full_fraction = float(full.numpy().mean())
+        # per pixel of the last frame: 0 refined from the prior, 1 full search, 2 no surface
+        # (confirmed by the nearest camera), 3 no surface (full search)
+        self.status = status.numpy()
+        self.stats.full_fraction = float(np.isin(self.status, (1, 3)).mean())
         return rgb, depth, cov
 
