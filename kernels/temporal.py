@@ -7,10 +7,14 @@ starts from the previous frame's depth reprojected to the new pose.
 * ``render_depth_prior``: where a pixel has a prior t, the ray is checked against the
   nearest camera's depth at t (1 - w) and t (1 + w): in front at the near end, behind at the
   far end, and no depth jump between them (a surface, not an occlusion edge) means the
-  surface lies in that narrow bracket, and a short bisection refines it. Anywhere else (no
-  prior: disocclusions, the first frame; a failed check: a moved edge, a new asset frame)
-  the pixel runs the full search of ``planar.render_depth``. The blend is the full one:
-  no colour is reused from an earlier frame.
+  surface lies in that narrow bracket, and a short bisection refines it (the second-nearest
+  camera tries where the nearest does not see the point). Where another of the search's
+  cameras already shows a surface in front of the bracket, the full search decides (it
+  takes the nearest crossing of any camera). Pixels where the last frame found no surface
+  (sky) are confirmed by the nearest camera's march and a look at the others' depth at the
+  middle and far end of the bracket. Anywhere else (no prior: disocclusions, the first
+  frame; a failed check: a moved edge, a new asset frame) the pixel runs the full search
+  of ``planar.render_depth``. The blend is the full one: no colour is reused.
 """
 
 import warp as wp
