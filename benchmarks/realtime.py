@@ -151,6 +151,12 @@ def section(ctx) -> dict:
     cost = _db_cost_at_references(player, sp, alpha)
     seed = _seed_baseline(player, start, k, near, far, ms["depth"], ctx)
 
+    # how many cores the machine gave this process while a 2-thread frame ran: on a loaded
+    # shared machine (Linux shares CPU per session, not per thread) the speed-up cannot show
+    c0, w0 = time.process_time(), time.perf_counter()
+    for _ in range(3):
+        fns["depth"]()
+    cores = (time.process_time() - c0) / (time.perf_counter() - w0)
     thread = {m: rt[f"{m}_1t"] / rt[m] for m in ("plane", "depth", "session_depth", "refocus", "sphere_plane", "sphere_depth")}
     fps = {
         "mono_512": {m: 1e3 / ms[m] for m in ("plane", "depth", "session_depth")},
@@ -171,6 +177,10 @@ def section(ctx) -> dict:
         "fps": fps,
         "psnr_vs_full_quality_db": {"plane": plane_db, "depth": None, "session_depth": float(np.median(db_mono))},
         "thread_speedup": thread, "thread_speedup_min": min(thread.values()),
+        "cores_used_by_2_thread_frames": cores,
+        "thread_speedup_note": ("measured" if cores > 1.6 else
+                                f"not measurable in this run: a 2-thread frame got {cores:.2f} cores of CPU time per "
+                                "second of wall time (the machine is busy with other work)"),
         "session_db_cost_at_references": cost,
         **seed,
     }

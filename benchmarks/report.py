@@ -231,6 +231,8 @@ def markdown(s: dict, plots: dict) -> str:
               f"pixels that ran the full search: {json.dumps(rt.get('session_full_search_fraction'))}. "
               f"Ratios are medians of per-round ratios over {rt.get('rounds')} interleaved rounds on a shared 2-core "
               "machine (other people's work comes and goes: absolute times are noisy, the ratios much less so).", ""]
+        L += [f"Thread speed-up: {rt.get('thread_speedup_note')} (cores used by a 2-thread frame: "
+              f"{_f(rt.get('cores_used_by_2_thread_frames'))}).", ""]
         cost = rt.get("session_db_cost_at_references") or {}
         if cost.get("rows"):
             L += ["Session fast path against the path-traced held-out views (a head path arriving at each view):", "",
