@@ -94,7 +94,7 @@ def main(argv=None) -> int:
     asset = out / "occlusion_gpu.lf"
     capture("occlusion", rig, asset, spp=16, reference_spp=64, progress=False, device=dut)
     res["capture_gpu_s"] = time.perf_counter() - t0
-    log(f"captured {nxy}x{nxy} rig of {tile}px on the GPU in {res['capture_gpu_s']:.1f} s")
+    log(f"captured {nxy}x{nxy} rig of {tile}px on {dut} in {res['capture_gpu_s']:.1f} s")
 
     # 2. playback on CUDA against the CPU
     pc, pg = lfplay.open(asset, device="cpu"), lfplay.open(asset, device=dut)
