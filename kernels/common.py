@@ -14,11 +14,16 @@ GRAZING_EPS = wp.constant(1.0e-12)
 
 
 @wp.func
+def sensor_ray(x: float, y: float, rot: wp.mat33, k: wp.vec4) -> wp.vec3:
+    """Unit world direction through pixel coordinates (x right, y down; texel centres at
+    +0.5) of a camera with world_from_camera rotation ``rot`` and k = (fx, fy, cx, cy)."""
+    return wp.normalize(rot * wp.vec3((x - k[2]) / k[0], -(y - k[3]) / k[1], -1.0))
+
+
+@wp.func
 def pixel_ray(i: int, j: int, rot: wp.mat33, k: wp.vec4) -> wp.vec3:
     """Unit world direction through the centre of pixel (row i, column j); k = (fx, fy, cx, cy)."""
-    x = (float(j) + 0.5 - k[2]) / k[0]
-    y = -(float(i) + 0.5 - k[3]) / k[1]
-    return wp.normalize(rot * wp.vec3(x, y, -1.0))
+    return sensor_ray(float(j) + 0.5, float(i) + 0.5, rot, k)
 
 
 @wp.func

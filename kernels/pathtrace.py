@@ -20,16 +20,26 @@ Design, chosen for low variance at moderate sample counts:
   is a deterministic function of (scene, camera, spp, bounces, seed).
 * Indirect contributions (vertex 1 and later) are clamped to ``clamp_indirect`` per sample.
 
-Material table (one row per material id):
-    mat_a: albedo (vec3, linear), mat_b: second albedo for textures (vec3),
-    mat_e: emission (vec3, linear radiance, camera rays only),
-    mat_i: texture kind (0 constant, 1 checker, 2 stripes, 3 value noise, 4 rich colour
-           noise, 5 tiles),
-    mat_f: (texture scale in cycles per unit, ks, Phong exponent, unused).
-Textures are evaluated at the interpolated per-vertex texture coordinate (a 3D point).
+The kernel takes four structs, filled by :func:`lfplay.scenes.render`:
+
+* :class:`Geometry`: the mesh, its flat index buffer, per-vertex shading normals and 3D
+  texture coordinates, and the material id of each triangle.
+* :class:`Materials` (one row per material id): ``albedo`` (vec3, linear), ``albedo2``
+  (second albedo for textures), ``emission`` (linear radiance, camera rays only), ``kind``
+  (texture kind: 0 constant, 1 checker, 2 stripes, 3 value noise, 4 rich colour noise,
+  5 tiles), ``params`` (texture scale in cycles per unit, ks, Phong exponent, unused).
+  Textures are evaluated at the interpolated per-vertex texture coordinate (a 3D point).
+* :class:`Lights`: sun, gradient sky and the optional rectangular area light.
+* :class:`PinholeCamera`: position, ``world_from_camera`` rotation and intrinsics
+  ``k = (fx, fy, cx, cy)`` in pixels (the layout of :func:`kernels.common.pixel_ray`).
+
+:class:`Sampling` holds the integrator settings. :func:`trace_path` is the integrator
+itself (one path from a ray), shared with the light-probe kernels (kernels/probes.py).
 """
 
 import warp as wp
+
+from .common import sensor_ray
 
 wp.set_module_options({"enable_backward": False})
 
@@ -261,31 +271,77 @@ def brdf_eval(albedo: wp.vec3, ks: float, e: float, n: wp.vec3, wo: wp.vec3, wi:
     return f
 
 
+@wp.struct
+class Geometry:
+    """One scene frame's triangle mesh and per-vertex / per-triangle attributes."""
+
+    mesh: wp.uint64
+    indices: wp.array(dtype=wp.int32)  # 3 per triangle
+    vtx_normal: wp.array(dtype=wp.vec3)
+    vtx_tex: wp.array(dtype=wp.vec3)
+    tri_mat: wp.array(dtype=wp.int32)
+
+
+@wp.struct
+class Materials:
+    """The material table, one row per material id (see the module docstring)."""
+
+    albedo: wp.array(dtype=wp.vec3)
+    albedo2: wp.array(dtype=wp.vec3)
+    emission: wp.array(dtype=wp.vec3)
+    kind: wp.array(dtype=wp.int32)
+    params: wp.array(dtype=wp.vec4)
+
+
+@wp.struct
+class Lights:
+    """Sun (unit direction towards it, irradiance), sky gradient, area light corner + a u + b v."""
+
+    sun_dir: wp.vec3
+    sun_irradiance: wp.vec3
+    sky_zenith: wp.vec3
+    sky_horizon: wp.vec3
+    sky_ground: wp.vec3
+    light_corner: wp.vec3
+    light_u: wp.vec3
+    light_v: wp.vec3
+    light_radiance: wp.vec3
+
+
+@wp.struct
+class PinholeCamera:
+    """A pinhole camera: position, world_from_camera rotation, k = (fx, fy, cx, cy)."""
+
+    pos: wp.vec3
+    rot: wp.mat33
+    k: wp.vec4
+
+
+@wp.struct
+class Sampling:
+    """Integrator settings: samples per pixel, max bounces, seed, indirect clamp, depth kind."""
+
+    spp: int
+    bounces: int
+    seed: int
+    clamp_indirect: float
+    range_depth: int  # 1: depth along the ray, 0: z-depth
+
+
 @wp.func
-def surface_at(
-    h: wp.MeshQueryRay,
-    d: wp.vec3,
-    indices: wp.array(dtype=wp.int32),
-    vtx_normal: wp.array(dtype=wp.vec3),
-    vtx_tex: wp.array(dtype=wp.vec3),
-    tri_mat: wp.array(dtype=wp.int32),
-    mat_a: wp.array(dtype=wp.vec3),
-    mat_b: wp.array(dtype=wp.vec3),
-    mat_i: wp.array(dtype=wp.int32),
-    mat_f: wp.array(dtype=wp.vec4),
-):
+def surface_at(h: wp.MeshQueryRay, d: wp.vec3, geo: Geometry, mat: Materials):
     """Geometric normal and shading normal (both facing the ray), albedo, ks, exponent, material id."""
     f = h.face
-    i0 = indices[f * 3 + 0]
-    i1 = indices[f * 3 + 1]
-    i2 = indices[f * 3 + 2]
+    i0 = geo.indices[f * 3 + 0]
+    i1 = geo.indices[f * 3 + 1]
+    i2 = geo.indices[f * 3 + 2]
     bu = h.u
     bv = h.v
     bw = 1.0 - bu - bv
     ng = h.normal
     if wp.dot(ng, d) > 0.0:
         ng = -ng
-    ns = vtx_normal[i0] * bu + vtx_normal[i1] * bv + vtx_normal[i2] * bw
+    ns = geo.vtx_normal[i0] * bu + geo.vtx_normal[i1] * bv + geo.vtx_normal[i2] * bw
     nl = wp.length(ns)
     if nl > 1.0e-8:
         ns = ns / nl
@@ -293,10 +349,10 @@ def surface_at(
         ns = ng
     if wp.dot(ns, ng) < 0.0:
         ns = -ns
-    tc = vtx_tex[i0] * bu + vtx_tex[i1] * bv + vtx_tex[i2] * bw
-    mid = tri_mat[f]
-    mf = mat_f[mid]
-    albedo = texture_albedo(mat_i[mid], mat_a[mid], mat_b[mid], mf[0], tc)
+    tc = geo.vtx_tex[i0] * bu + geo.vtx_tex[i1] * bv + geo.vtx_tex[i2] * bw
+    mid = geo.tri_mat[f]
+    mf = mat.params[mid]
+    albedo = texture_albedo(mat.kind[mid], mat.albedo[mid], mat.albedo2[mid], mf[0], tc)
     return ng, ns, albedo, mf[1], mf[2], mid
 
 
@@ -304,6 +360,28 @@ def surface_at(
 def offset_point(p: wp.vec3, ng: wp.vec3) -> wp.vec3:
     eps = 2.0e-4 * (1.0 + wp.max(wp.abs(p[0]), wp.max(wp.abs(p[1]), wp.abs(p[2]))))
     return p + ng * eps
+
+
+@wp.func
+def has_sun(lt: Lights) -> bool:
+    return wp.length(lt.sun_irradiance) > 0.0
+
+
+@wp.func
+def has_light(lt: Lights) -> bool:
+    return wp.length(lt.light_radiance) > 0.0
+
+
+@wp.func
+def light_frame(lt: Lights) -> wp.vec4:
+    """(unit normal of the area light, its area); zeros without one."""
+    ln = wp.vec3(0.0, 0.0, 0.0)
+    larea = 0.0
+    if has_light(lt):
+        lc = wp.cross(lt.light_u, lt.light_v)
+        larea = wp.length(lc)
+        ln = lc / larea
+    return wp.vec4(ln[0], ln[1], ln[2], larea)
 
 
 @wp.func
@@ -316,29 +394,24 @@ def direct_light(
     albedo: wp.vec3,
     ks: float,
     ex: float,
-    sun_dir: wp.vec3,
-    sun_irradiance: wp.vec3,
-    has_sun: bool,
-    light_corner: wp.vec3,
-    light_u: wp.vec3,
-    light_v: wp.vec3,
-    light_radiance: wp.vec3,
-    ln: wp.vec3,
-    larea: float,
-    has_light: bool,
+    lt: Lights,
+    lf: wp.vec4,
     ul: wp.vec2,
 ) -> wp.vec3:
-    """Sun and area-light next-event estimation at an (offset) surface point."""
+    """Sun and area-light next-event estimation at an (offset) surface point; lf = light_frame(lt)."""
     c = wp.vec3(0.0, 0.0, 0.0)
-    if has_sun:
+    if has_sun(lt):
+        sun_dir = lt.sun_dir
         cg = wp.dot(ng, sun_dir)
         cs = wp.dot(ns, sun_dir)
         if cg > 0.0 and cs > 0.0:
             if not wp.mesh_query_ray_anyhit(mesh, po, sun_dir, 1.0e7):
                 fr = brdf_eval(albedo, ks, ex, ns, wo, sun_dir)
-                c = c + wp.cw_mul(fr, sun_irradiance) * cs
-    if has_light:
-        x = light_corner + light_u * ul[0] + light_v * ul[1]
+                c = c + wp.cw_mul(fr, lt.sun_irradiance) * cs
+    if has_light(lt):
+        ln = wp.vec3(lf[0], lf[1], lf[2])
+        larea = lf[3]
+        x = lt.light_corner + lt.light_u * ul[0] + lt.light_v * ul[1]
         w = x - po
         dist2 = wp.dot(w, w)
         dist = wp.sqrt(dist2)
@@ -349,7 +422,7 @@ def direct_light(
         if cl > 0.0 and cg > 0.0 and cs > 0.0:
             if not wp.mesh_query_ray_anyhit(mesh, po, w, dist * 0.999 - 1.0e-4):
                 fr = brdf_eval(albedo, ks, ex, ns, wo, w)
-                c = c + wp.cw_mul(fr, light_radiance) * (cs * cl * larea / dist2)
+                c = c + wp.cw_mul(fr, lt.light_radiance) * (cs * cl * larea / dist2)
     return c
 
 
@@ -361,40 +434,105 @@ def clamp_max(c: wp.vec3, limit: float) -> wp.vec3:
     return c
 
 
+@wp.func
+def sky(d: wp.vec3, lt: Lights) -> wp.vec3:
+    return sky_radiance(d, lt.sky_zenith, lt.sky_horizon, lt.sky_ground)
+
+
+@wp.func
+def trace_path(o: wp.vec3, d: wp.vec3, b0: int, su: wp.uint32, n_u: wp.uint32, pix_key: wp.uint32,
+               geo: Geometry, mat: Materials, lt: Lights, lf: wp.vec4, smp: Sampling) -> wp.vec3:
+    """Radiance arriving at o from direction -d along one path (sample su of n_u, keyed by pix_key).
+
+    b0 = 0: a camera ray (emission of the first surface counts, the glossy lobe is split at
+    the first vertex); b0 = 1: the ray leaves a surface or probe point, so its first hit is
+    treated as vertex 1 (no mesh emission, clamped like any indirect light); the path has
+    at most ``smp.bounces`` further bounces after vertex b0.
+    """
+    mesh = geo.mesh
+    clamp_indirect = smp.clamp_indirect
+    bounces = smp.bounces
+    thr = wp.vec3(1.0, 1.0, 1.0)
+    rad = wp.vec3(0.0, 0.0, 0.0)
+    for b in range(b0, bounces + 1):
+        bkey = hash_u32(pix_key + wp.uint32(b + 1) * wp.uint32(0x632BE5AB))
+        h = wp.mesh_query_ray(mesh, o, d, 1.0e7)
+        if not h.result:
+            c = wp.cw_mul(thr, sky(d, lt))
+            if b > 0:
+                c = clamp_max(c, clamp_indirect)
+            rad = rad + c
+            break
+        ng, ns, albedo, ks, ex, mid = surface_at(h, d, geo, mat)
+        p = o + d * h.t
+        po = offset_point(p, ng)
+        wo = -d
+        ul = wp.vec2(0.5, 0.5)
+        if has_light(lt):
+            ul = sample2(su, n_u, bkey ^ wp.uint32(0x1B873593), 1)
+        c = direct_light(mesh, po, ng, ns, wo, albedo, ks, ex, lt, lf, ul)
+        if b == 0:
+            c = c + mat.emission[mid]
+        c = wp.cw_mul(thr, c)
+        if b > 0:
+            c = clamp_max(c, clamp_indirect)
+        rad = rad + c
+        if b == bounces:
+            break
+        ud = sample2(su, n_u, bkey, 1)
+        if b == 0 and ks > 0.0:
+            # Split at the camera vertex: the glossy lobe gets its own one-bounce estimate
+            # from every sample, and the path goes on through the diffuse lobe only.
+            us = sample2(su, n_u, bkey ^ wp.uint32(0x7F4A7C15), 1)
+            r = 2.0 * wp.dot(ns, wo) * ns - wo
+            ws = phong_lobe(r, ex, us)
+            cosi = wp.dot(ns, ws)
+            if cosi > 0.0 and wp.dot(ng, ws) > 0.0:
+                wgt = ks * (ex + 2.0) / (ex + 1.0) * cosi
+                hs = wp.mesh_query_ray(mesh, po, ws, 1.0e7)
+                cspec = wp.vec3(0.0, 0.0, 0.0)
+                if not hs.result:
+                    cspec = sky(ws, lt)
+                else:
+                    ng2, ns2, alb2, ks2, ex2, mid2 = surface_at(hs, ws, geo, mat)
+                    po2 = offset_point(po + ws * hs.t, ng2)
+                    ul2 = wp.vec2(0.5, 0.5)
+                    if has_light(lt):
+                        ul2 = sample2(su, n_u, bkey ^ wp.uint32(0x2C1B3C6D), 1)
+                    cspec = direct_light(mesh, po2, ng2, ns2, -ws, alb2, ks2, ex2, lt, lf, ul2)
+                rad = rad + clamp_max(cspec * wgt, clamp_indirect)
+            wi = cosine_hemisphere(ns, ud)
+            if wp.dot(ng, wi) <= 0.0:
+                break
+            thr = wp.cw_mul(thr, albedo) * (1.0 - ks)
+        else:
+            ulobe = u32_to_unit(hash_u32(bkey ^ wp.uint32(0x2545F491)) + permute(su, n_u, bkey ^ wp.uint32(0x3C6EF372)) * R1_A)
+            if ulobe < ks:
+                r = 2.0 * wp.dot(ns, wo) * ns - wo
+                wi = phong_lobe(r, ex, ud)
+                cosi = wp.dot(ns, wi)
+                if cosi <= 0.0 or wp.dot(ng, wi) <= 0.0:
+                    break
+                thr = thr * ((ex + 2.0) / (ex + 1.0) * cosi)
+            else:
+                wi = cosine_hemisphere(ns, ud)
+                if wp.dot(ng, wi) <= 0.0:
+                    break
+                thr = wp.cw_mul(thr, albedo)
+        o = po
+        d = wi
+    return rad
+
+
 @wp.kernel
 def render_band(
-    mesh: wp.uint64,
-    indices: wp.array(dtype=wp.int32),
-    vtx_normal: wp.array(dtype=wp.vec3),
-    vtx_tex: wp.array(dtype=wp.vec3),
-    tri_mat: wp.array(dtype=wp.int32),
-    mat_a: wp.array(dtype=wp.vec3),
-    mat_b: wp.array(dtype=wp.vec3),
-    mat_e: wp.array(dtype=wp.vec3),
-    mat_i: wp.array(dtype=wp.int32),
-    mat_f: wp.array(dtype=wp.vec4),
-    sun_dir: wp.vec3,
-    sun_irradiance: wp.vec3,
-    sky_zenith: wp.vec3,
-    sky_horizon: wp.vec3,
-    sky_ground: wp.vec3,
-    light_corner: wp.vec3,
-    light_u: wp.vec3,
-    light_v: wp.vec3,
-    light_radiance: wp.vec3,
-    cam_pos: wp.vec3,
-    cam_rot: wp.mat33,
-    fx: float,
-    fy: float,
-    cx: float,
-    cy: float,
+    geo: Geometry,
+    mat: Materials,
+    lt: Lights,
+    cam: PinholeCamera,
+    smp: Sampling,
     row0: int,
     row_step: int,
-    spp: int,
-    bounces: int,
-    seed: int,
-    clamp_indirect: float,
-    range_depth: int,
     # outputs
     rgb: wp.array2d(dtype=wp.vec3),
     depth: wp.array2d(dtype=wp.float32),
@@ -402,107 +540,29 @@ def render_band(
     """One pixel per thread, rows row0, row0 + row_step, ...; sRGB colour and depth (-1 = sky)."""
     ti, j = wp.tid()
     i = row0 + ti * row_step
+    cam_rot = cam.rot
     fwd = wp.vec3(-cam_rot[0, 2], -cam_rot[1, 2], -cam_rot[2, 2])
-    pix_key = hash3_u32(wp.uint32(i), wp.uint32(j), hash_u32(wp.uint32(seed)))
+    pix_key = hash3_u32(wp.uint32(i), wp.uint32(j), hash_u32(wp.uint32(smp.seed)))
 
     # Depth from the centre-of-pixel ray (no jitter).
-    dc = wp.normalize(cam_rot * wp.vec3((float(j) + 0.5 - cx) / fx, -(float(i) + 0.5 - cy) / fy, -1.0))
-    hc = wp.mesh_query_ray(mesh, cam_pos, dc, 1.0e7)
+    dc = sensor_ray(float(j) + 0.5, float(i) + 0.5, cam_rot, cam.k)
+    hc = wp.mesh_query_ray(geo.mesh, cam.pos, dc, 1.0e7)
     dval = -1.0
     if hc.result:
-        if range_depth != 0:
+        if smp.range_depth != 0:
             dval = hc.t
         else:
             dval = hc.t * wp.dot(dc, fwd)
     depth[i, j] = dval
 
-    has_sun = wp.length(sun_irradiance) > 0.0
-    has_light = wp.length(light_radiance) > 0.0
-    ln = wp.vec3(0.0, 0.0, 0.0)
-    larea = 0.0
-    if has_light:
-        lc = wp.cross(light_u, light_v)
-        larea = wp.length(lc)
-        ln = lc / larea
-
+    lf = light_frame(lt)
+    spp = smp.spp
     n_u = wp.uint32(spp)
     acc = wp.vec3(0.0, 0.0, 0.0)
     for s in range(spp):
         su = wp.uint32(s)
         jit = sample2(su, n_u, pix_key, 0)
-        d = wp.normalize(cam_rot * wp.vec3((float(j) + jit[0] - cx) / fx, -(float(i) + jit[1] - cy) / fy, -1.0))
-        o = cam_pos
-        thr = wp.vec3(1.0, 1.0, 1.0)
-        rad = wp.vec3(0.0, 0.0, 0.0)
-        for b in range(bounces + 1):
-            bkey = hash_u32(pix_key + wp.uint32(b + 1) * wp.uint32(0x632BE5AB))
-            h = wp.mesh_query_ray(mesh, o, d, 1.0e7)
-            if not h.result:
-                c = wp.cw_mul(thr, sky_radiance(d, sky_zenith, sky_horizon, sky_ground))
-                if b > 0:
-                    c = clamp_max(c, clamp_indirect)
-                rad = rad + c
-                break
-            ng, ns, albedo, ks, ex, mid = surface_at(h, d, indices, vtx_normal, vtx_tex, tri_mat, mat_a, mat_b, mat_i, mat_f)
-            p = o + d * h.t
-            po = offset_point(p, ng)
-            wo = -d
-            ul = wp.vec2(0.5, 0.5)
-            if has_light:
-                ul = sample2(su, n_u, bkey ^ wp.uint32(0x1B873593), 1)
-            c = direct_light(mesh, po, ng, ns, wo, albedo, ks, ex, sun_dir, sun_irradiance, has_sun,
-                             light_corner, light_u, light_v, light_radiance, ln, larea, has_light, ul)
-            if b == 0:
-                c = c + mat_e[mid]
-            c = wp.cw_mul(thr, c)
-            if b > 0:
-                c = clamp_max(c, clamp_indirect)
-            rad = rad + c
-            if b == bounces:
-                break
-            ud = sample2(su, n_u, bkey, 1)
-            if b == 0 and ks > 0.0:
-                # Split at the camera vertex: the glossy lobe gets its own one-bounce estimate
-                # from every sample, and the path goes on through the diffuse lobe only.
-                us = sample2(su, n_u, bkey ^ wp.uint32(0x7F4A7C15), 1)
-                r = 2.0 * wp.dot(ns, wo) * ns - wo
-                ws = phong_lobe(r, ex, us)
-                cosi = wp.dot(ns, ws)
-                if cosi > 0.0 and wp.dot(ng, ws) > 0.0:
-                    wgt = ks * (ex + 2.0) / (ex + 1.0) * cosi
-                    hs = wp.mesh_query_ray(mesh, po, ws, 1.0e7)
-                    cspec = wp.vec3(0.0, 0.0, 0.0)
-                    if not hs.result:
-                        cspec = sky_radiance(ws, sky_zenith, sky_horizon, sky_ground)
-                    else:
-                        ng2, ns2, alb2, ks2, ex2, mid2 = surface_at(hs, ws, indices, vtx_normal, vtx_tex, tri_mat, mat_a, mat_b, mat_i, mat_f)
-                        po2 = offset_point(po + ws * hs.t, ng2)
-                        ul2 = wp.vec2(0.5, 0.5)
-                        if has_light:
-                            ul2 = sample2(su, n_u, bkey ^ wp.uint32(0x2C1B3C6D), 1)
-                        cspec = direct_light(mesh, po2, ng2, ns2, -ws, alb2, ks2, ex2, sun_dir, sun_irradiance, has_sun,
-                                             light_corner, light_u, light_v, light_radiance, ln, larea, has_light, ul2)
-                    rad = rad + clamp_max(cspec * wgt, clamp_indirect)
-                wi = cosine_hemisphere(ns, ud)
-                if wp.dot(ng, wi) <= 0.0:
-                    break
-                thr = wp.cw_mul(thr, albedo) * (1.0 - ks)
-            else:
-                ulobe = u32_to_unit(hash_u32(bkey ^ wp.uint32(0x2545F491)) + permute(su, n_u, bkey ^ wp.uint32(0x3C6EF372)) * R1_A)
-                if ulobe < ks:
-                    r = 2.0 * wp.dot(ns, wo) * ns - wo
-                    wi = phong_lobe(r, ex, ud)
-                    cosi = wp.dot(ns, wi)
-                    if cosi <= 0.0 or wp.dot(ng, wi) <= 0.0:
-                        break
-                    thr = thr * ((ex + 2.0) / (ex + 1.0) * cosi)
-                else:
-                    wi = cosine_hemisphere(ns, ud)
-                    if wp.dot(ng, wi) <= 0.0:
-                        break
-                    thr = wp.cw_mul(thr, albedo)
-            o = po
-            d = wi
-        acc = acc + rad
+        d = sensor_ray(float(j) + jit[0], float(i) + jit[1], cam_rot, cam.k)
+        acc = acc + trace_path(cam.pos, d, 0, su, n_u, pix_key, geo, mat, lt, lf, smp)
     acc = acc / float(spp)
     rgb[i, j] = wp.vec3(srgb(acc[0]), srgb(acc[1]), srgb(acc[2]))

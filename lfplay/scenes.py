@@ -236,6 +236,15 @@ class _Frame:
     arrays: tuple
     n_tris: int
 
+    def structs(self):
+        """(pathtrace.Geometry, pathtrace.Materials) over this frame's arrays."""
+        (_pts, idx, nrm, tex, fm, ma, mb_, me, mi, mf) = self.arrays
+        geo = pathtrace.Geometry()
+        geo.mesh, geo.indices, geo.vtx_normal, geo.vtx_tex, geo.tri_mat = self.mesh.id, idx, nrm, tex, fm
+        mat = pathtrace.Materials()
+        mat.albedo, mat.albedo2, mat.emission, mat.kind, mat.params = ma, mb_, me, mi, mf
+        return geo, mat
+
 
 @dataclass
 class Scene:
@@ -556,6 +565,27 @@ def _vec3(v) -> wp.vec3:
     return wp.vec3(*[float(x) for x in v])
 
 
+def lights_struct(lt: Lighting):
+    """The kernels' :class:`pathtrace.Lights` for a :class:`Lighting` (sun direction normalised)."""
+    sun = np.asarray(lt.sun_direction, np.float64)
+    sun = sun / np.linalg.norm(sun)
+    out = pathtrace.Lights()
+    out.sun_dir = _vec3(sun)
+    out.sun_irradiance = _vec3(lt.sun_irradiance)
+    out.sky_zenith, out.sky_horizon, out.sky_ground = _vec3(lt.sky_zenith), _vec3(lt.sky_horizon), _vec3(lt.sky_ground)
+    out.light_corner, out.light_u, out.light_v = _vec3(lt.light_corner), _vec3(lt.light_u), _vec3(lt.light_v)
+    out.light_radiance = _vec3(lt.light_radiance)
+    return out
+
+
+def sampling_struct(spp: int, bounces: int, seed: int, clamp: float, range_depth: int = 0):
+    """The kernels' :class:`pathtrace.Sampling` (the seed folded to 31 bits)."""
+    smp = pathtrace.Sampling()
+    smp.spp, smp.bounces, smp.seed = int(spp), int(bounces), int(seed) & 0x7FFFFFFF
+    smp.clamp_indirect, smp.range_depth = float(clamp), int(range_depth)
+    return smp
+
+
 def render(
     scene: Scene,
     camera: Camera,
@@ -610,20 +640,15 @@ def render(
     k = camera.intrinsics
     H, W = k.height, k.width
     lt = scene.lighting
-    sun = np.asarray(lt.sun_direction, np.float64)
-    sun = sun / np.linalg.norm(sun)
-    r = camera.pose.rotation
     rgb = wp.empty((H, W), dtype=wp.vec3, device="cpu")
     depth = wp.empty((H, W), dtype=wp.float32, device="cpu")
-    (_pts, idx, nrm, tex, fm, ma, mb_, me, mi, mf) = g.arrays
-    common = [
-        g.mesh.id, idx, nrm, tex, fm, ma, mb_, me, mi, mf,
-        _vec3(sun), _vec3(lt.sun_irradiance), _vec3(lt.sky_zenith), _vec3(lt.sky_horizon), _vec3(lt.sky_ground),
-        _vec3(lt.light_corner), _vec3(lt.light_u), _vec3(lt.light_v), _vec3(lt.light_radiance),
-        _vec3(camera.pose.position), wp.mat33(*[float(x) for x in r.reshape(-1)]),
-        float(k.fx), float(k.fy), float(k.cx), float(k.cy),
-    ]
-    seed32 = int(seed) & 0x7FFFFFFF
+    geo, mat = g.structs()
+    lights = lights_struct(lt)
+    cam = pathtrace.PinholeCamera()
+    cam.pos = _vec3(camera.pose.position)
+    cam.rot = wp.mat33(*[float(x) for x in camera.pose.rotation.reshape(-1)])
+    cam.k = wp.vec4(float(k.fx), float(k.fy), float(k.cx), float(k.cy))
+    smp = sampling_struct(spp, bounces, seed, clamp, 1 if depth_kind == "range" else 0)
 
     n_threads = min(H, default_threads() if threads is None else threads)
 
@@ -634,7 +659,7 @@ def render(
             wp.launch(
                 pathtrace.render_band,
                 dim=(rows, W),
-                inputs=common + [r0, n_threads, spp, bounces, seed32, clamp, 1 if depth_kind == "range" else 0],
+                inputs=[geo, mat, lights, cam, smp, r0, n_threads],
                 outputs=[rgb, depth],
                 device="cpu",
             )
