@@ -89,7 +89,7 @@ def reference_poses(rig: Rig, target_distance: float) -> list[tuple[str, Pose]]:
 def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = None, references: bool = True,
             seed: int = 0, color_encoding: str = "png", progress: bool = True, threads: int | None = None,
             reference_spp: int | None = None, codec: str | None = None, crf: int | None = None,
-            pix_fmt: str | None = None) -> Path:
+            pix_fmt: str | None = None, probes=None, probe_spp: int = 16) -> Path:
     """Render ``scene`` through ``rig`` into the asset folder ``out``.
 
     Args:
@@ -103,6 +103,8 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
         codec: pack the frames as video ("h264", "h265", "av1", "ffv1") with depth in 16-bit
             FFV1 (quantised in inverse depth), instead of PNG/EXR atlases; crf, pix_fmt: its
             quality and pixel format.
+        probes: light probes to record per frame (lfplay.probes: "NXxNYxNZ" over the
+            scene's volume, or a JSON list of points); probe_spp: their samples per pixel.
 
     Returns:
         The asset path.
@@ -141,6 +143,10 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
                 rgb, dep = scenes.render(sc, cam, spp=reference_spp or spp, frame=0, seed=seed + 1, threads=threads)
                 w.add_reference(cam.name, cam, rgb)
                 bar.update(1)
+            if probes is not None:
+                from .probes import capture_probes
+
+                capture_probes(w, sc, probes, n, spp=probe_spp, seed=seed, threads=threads)
             if sc.plane_distance:
                 w.extra["focus_distance"] = float(sc.plane_distance)
             w.extra["default_pose"] = sc.default_view.to_json()

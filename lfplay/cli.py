@@ -124,7 +124,7 @@ def cmd_demo(a) -> int:
         from . import scenes
 
         scenes.get(a.scene)
-    res = _call(run, a.out, scene=a.scene, frames=a.frames, spp=a.spp, size=a.size)
+    res = _call(run, a.out, scene=a.scene, frames=a.frames, spp=a.spp, size=a.size, composite=a.composite or None)
     if isinstance(res, (str, Path)):
         print(f"demo written to {res}")
     else:
@@ -145,8 +145,14 @@ def cmd_capture(a) -> int:
         load_rig(rig)  # fail early, with the rig's own message
     _positive("--frames", a.frames, True)
     _positive("--spp", a.spp, True)
+    _positive("--probe-spp", a.probe_spp, True)
+    if a.probes is not None:  # fail early, naming the spec
+        from . import probes, scenes
+
+        probes.parse_spec(a.probes, scenes.get(a.scene))
     t0 = time.perf_counter()
-    _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf)
+    _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf, probes=a.probes,
+          probe_spp=a.probe_spp)
     print(f"captured {a.scene} to {a.out} in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -352,6 +358,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--spp", type=int, default=None, help="path-tracer samples per pixel (default: the demo's own)")
     sp.add_argument("--size", type=int, default=None, help="playback size in pixels, square (default: the demo's own)")
     sp.add_argument("--scene", default=None, help="built-in scene to capture (default: the demo's own)")
+    sp.add_argument("--composite", action="store_true",
+                    help="also throw a ball into the scene: collisions, probe lighting, depth compositing (composite.mp4)")
 
     sp = add("capture", "path-trace a built-in scene through a rig into an asset", cmd_capture)
     sp.add_argument("scene", help="a built-in scene (see 'lfplay scenes')")
@@ -362,6 +370,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--codec", default=None, choices=["h264", "h265", "av1", "ffv1"],
                     help="pack frames as video (depth as 16-bit FFV1) instead of PNG/EXR atlases")
     sp.add_argument("--crf", type=int, default=None, help="video quality (codec default when omitted)")
+    sp.add_argument("--probes", default=None, metavar="SPEC",
+                    help="light probes per frame: NXxNYxNZ (a grid over the scene) or a JSON list of [x, y, z] points (or file)")
+    sp.add_argument("--probe-spp", type=int, default=None, help="samples per probe pixel (default 16)")
 
     sp = add("pack", "pack images rendered elsewhere (one per camera and frame) into an asset", cmd_pack)
     sp.add_argument("images", help="folder of images")

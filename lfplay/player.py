@@ -240,6 +240,39 @@ class Player:
         f = _check_number("focus", focus, 0.0, 1e12, lo_open=True)
         return "plane", f
 
+    # ---------------------------------------- real-time objects in the light field (issue 16)
+    @property
+    def probes(self) -> np.ndarray:
+        """(P, 3) world positions of the asset's light probes ((0, 3) without probes)."""
+        from .probes import field_of
+
+        f = field_of(self.asset)
+        return np.zeros((0, 3)) if f is None else f.positions.copy()
+
+    def radiance_sh(self, points, t: float = 0.0, loop: bool = True) -> np.ndarray:
+        """(N, 9, 3) incident-radiance harmonics at world points, interpolated from the probes."""
+        from .probes import query
+
+        return query(self.asset, "radiance_sh", points, None, self.frame_index(t, loop))
+
+    def irradiance(self, points, normals, t: float = 0.0, loop: bool = True) -> np.ndarray:
+        """(N, 3) linear irradiance at world points on surfaces with the given normals."""
+        from .probes import query
+
+        return query(self.asset, "irradiance", points, normals, self.frame_index(t, loop))
+
+    def raycast(self, origins, directions, t: float = 0.0, max_distance=np.inf, *, loop: bool = True, **kw):
+        """(distance (N,), inf on a miss; normal (N, 3)) of rays against the light field's depth."""
+        from .geometry_query import raycast
+
+        return raycast(self._state(self.frame_index(t, loop))[0], origins, directions, max_distance, **kw)
+
+    def collide_sphere(self, centres, radii, t: float = 0.0, *, loop: bool = True, **kw):
+        """Contacts (point, normal, penetration depth, hit) of spheres with the light field's depth."""
+        from .geometry_query import collide_sphere
+
+        return collide_sphere(self._state(self.frame_index(t, loop))[0], centres, radii, **kw)
+
     def render_stereo(self, head_pose: Pose, t: float = 0.0, ipd: float = 0.063, **kw) -> tuple[Frame, Frame]:
         """Render both eyes of a head pose; eyes offset by +-ipd/2 along the head's x axis."""
         left, right = StereoRig(ipd).eyes(head_pose)

@@ -613,3 +613,29 @@ def path_traced_irradiance(scene, points, normals, frame: int = 0, *, spp: int =
 
     run_bands(band, n, threads)
     return out.astype(np.float64), np.sqrt(np.maximum(var.astype(np.float64), 0.0) / spp)
+
+
+# ------------------------------------------------------------------ player hooks
+def field_of(asset) -> ProbeField | None:
+    """The asset's ProbeField (parsed once per asset), or None without probes."""
+    cache = asset._readers  # the asset's per-instance cache of lazily opened readers
+    if "probes" not in cache:
+        d = asset.manifest.get("probes")
+        cache["probes"] = None if d is None else ProbeField(asset.path, d)
+    return cache["probes"]
+
+
+def query(asset, what: str, points, normals, frame: int) -> np.ndarray:
+    from .geometry_query import _vectors
+
+    f = field_of(asset)
+    if f is None:
+        raise Error(f"{asset.path}: the asset has no light probes (capture with --probes)")
+    p = _vectors("points", points)
+    if what == "radiance_sh":
+        return f.radiance_sh(p, frame)
+    n = np.broadcast_to(_vectors("normals", normals, len(p)), p.shape)
+    ln = np.linalg.norm(n, axis=1, keepdims=True)
+    if np.any(ln <= 0):
+        raise Error("normals: expected non-zero vectors")
+    return f.irradiance(p, n / ln, frame)
