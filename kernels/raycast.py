@@ -39,14 +39,15 @@ def unproject(c: int, x: int, y: int, z: float, pos: wp.array(dtype=wp.vec3), ro
 
 @wp.func
 def depth_normal(c: int, x: int, y: int, pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33),
-                 ks: wp.array(dtype=wp.vec4), dep: wp.array3d(dtype=float)) -> wp.vec3:
-    """Unit surface normal at texel (x, y) of camera c from its depth neighbours (one-sided on
-    the side that continues the surface), facing the camera; zero where it cannot tell."""
+                 ks: wp.array(dtype=wp.vec4), dep: wp.array3d(dtype=float)) -> wp.vec4:
+    """(unit surface normal, sample spacing) at texel (x, y) of camera c from its depth
+    neighbours (one-sided on the side that continues the surface), the normal facing the
+    camera, the spacing the longer of the two tangent steps; zeros where it cannot tell."""
     h = dep.shape[1]
     w = dep.shape[2]
     z0 = dep[c, y, x]
     if z0 >= FAR_DEPTH:
-        return wp.vec3(0.0, 0.0, 0.0)
+        return wp.vec4(0.0, 0.0, 0.0, 0.0)
     p0 = unproject(c, x, y, z0, pos, rot, ks)
     tx = wp.vec3(0.0, 0.0, 0.0)
     ty = wp.vec3(0.0, 0.0, 0.0)
@@ -69,11 +70,11 @@ def depth_normal(c: int, x: int, y: int, pos: wp.array(dtype=wp.vec3), rot: wp.a
     n = wp.cross(tx, ty)
     ln = wp.length(n)
     if ln < 1.0e-20:
-        return wp.vec3(0.0, 0.0, 0.0)
+        return wp.vec4(0.0, 0.0, 0.0, 0.0)
     n = n / ln
     if wp.dot(n, pos[c] - p0) < 0.0:
         n = -n
-    return n
+    return wp.vec4(n[0], n[1], n[2], wp.max(wp.length(tx), wp.length(ty)))
 
 
 @wp.func
@@ -153,7 +154,8 @@ def raycast(
         uvz = project(o + d * best, pos[best_c], rot[best_c], ks[best_c])
         x = wp.clamp(int(wp.floor(uvz[0])), 0, dep.shape[2] - 1)
         y = wp.clamp(int(wp.floor(uvz[1])), 0, dep.shape[1] - 1)
-        n = depth_normal(best_c, x, y, pos, rot, ks, dep)
+        nv = depth_normal(best_c, x, y, pos, rot, ks, dep)
+        n = wp.vec3(nv[0], nv[1], nv[2])
         if wp.dot(n, d) > 0.0:
             n = -n
         if wp.length(n) == 0.0:
@@ -223,15 +225,15 @@ def collide_sphere(
     cp = ctr
     if best_c >= 0 and best < 4.0 * r:
         p = unproject(best_c, bx, by, dep[best_c, by, bx], pos, rot, ks)
-        ns = depth_normal(best_c, bx, by, pos, rot, ks, dep)
+        nv = depth_normal(best_c, bx, by, pos, rot, ks, dep)
+        ns = wp.vec3(nv[0], nv[1], nv[2])
         dist = best
         n = (ctr - p) / wp.max(best, 1.0e-20)
         cp = p
         if wp.length(ns) > 0.0:
             sd = wp.dot(ctr - p, ns)
             lat = wp.length(ctr - p - ns * sd)
-            k = ks[best_c]
-            foot = dep[best_c, by, bx] / k[0] * float(bstride)  # sample spacing on the surface
+            foot = nv[3] * float(bstride)  # sample spacing on the surface
             if lat <= 1.5 * foot or (sd < 0.0 and lat < 0.5 * r):
                 dist = sd
                 n = ns

@@ -18,3 +18,6 @@ from .paths import CameraPath, load_path  # noqa: E402  (issue 3: camera paths a
 from .session import Session, SessionStats  # noqa: E402  (issue 3: application-loop session)
 
 __all__ += ["CameraPath", "Session", "SessionStats", "load_path"]
+from .compositing import composite  # noqa: E402  (issue 16: real-time objects in a light field)
+
+__all__ += ["composite"]

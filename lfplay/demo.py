@@ -5,6 +5,9 @@
    the run time, for every focus mode.
 2. Captures 24 frames of the ``animated`` scene through a 3x3 rig, packed as H.264 video
    (depth in 16-bit FFV1), and plays a camera path through time into ``demo.mp4``.
+3. With ``--composite``: throws a ball into the static scene (lfplay.demo_objects): it
+   bounces off the light field's depth, takes the light probes' lighting and hides behind
+   the scene's objects, into ``composite.mp4``.
 
 Run again, it reuses the assets it already built.
 """
@@ -21,6 +24,7 @@ from .asset import MANIFEST
 from .pose import Pose
 
 DEFAULT_SCENE = "occlusion"
+PROBES = "4x3x4"  # light probes recorded with the static scene (lit the ball of --composite)
 ANIMATED_SCENE = "animated"
 
 
@@ -60,7 +64,7 @@ def _ensure(asset: Path, stamp: dict, build, echo) -> None:
 
 
 def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: int = 48, size: int = 256,
-        anim_frames: int = 24, progress: bool = True, echo=print) -> dict:
+        anim_frames: int = 24, progress: bool = True, echo=print, composite: bool = False) -> dict:
     """Run the demo into folder ``out``; returns the evaluation result plus playback timings."""
     from . import open as open_asset
     from . import scenes
@@ -78,9 +82,9 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
 
     def build_static():
         echo(f"capturing {scene!r} through a {rig.get('nx', '?')}x{rig.get('ny', '?')} rig at {spp} spp ...")
-        capture(scene, rig, static, spp=spp, progress=progress)
+        capture(scene, rig, static, spp=spp, progress=progress, probes=PROBES)
 
-    _ensure(static, {"scene": scene, "spp": spp, "rig": rig}, build_static, echo)
+    _ensure(static, {"scene": scene, "spp": spp, "rig": rig, "probes": PROBES}, build_static, echo)
     player = open_asset(static)
     result = evaluate(player, focus="all", save=out / "eval")
     echo("error against direct path-traced renders at held-out poses:")
@@ -114,4 +118,10 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
          f"(looping): {ms:.1f} ms per frame (median, with video decode) -> {video}")
     result["playback_ms_median"] = ms
     result["video"] = str(video)
+
+    # 3. (--composite) a ball thrown into the static scene: collisions, probe lighting, depth compositing
+    if composite:
+        from .demo_objects import run as throw_ball
+
+        result["composite"] = throw_ball(out, static, size=size, echo=echo)["video"]
     return result
