@@ -50,7 +50,8 @@ FORMAT = "lfplay.probes"
 BASIS = "real spherical harmonics l<=2 (Y00, Y1-1=y, Y10=z, Y11=x, Y2-2=xy, Y2-1=yz, Y20, Y21=xz, Y22), world axes, incident radiance"
 # Ramamoorthi & Hanrahan 2001: irradiance = sum_lm A_l L_lm Y_lm(n)
 A_HAT = np.array([np.pi] + [2 * np.pi / 3] * 3 + [np.pi / 4] * 5)
-INSIDE_FRACTION = 0.9  # a probe whose rays (almost) all meet back faces is inside a closed object
+INSIDE_FRACTION = 0.7  # a probe whose rays mostly meet back faces is inside a closed object (a box on
+# the ground meets the ground, not its own bottom, looking down; the room's outward walls give < 0.6)
 
 # Where a regular grid goes in each built-in scene (inside the space the rig looks into,
 # above the floor); other scenes: the mesh's bounding box, shrunk by 2 %.
