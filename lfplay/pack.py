@@ -371,6 +371,10 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
                 w.add_reference(name, cam, _sized(read_color(cp), ki, cp), _sized(read_depth(dp), ki, dp) if dp else None)
                 bar.update(1)
             w.extra.update(cap.extra)
+            if (src / CAPTURE_FILE).is_file():  # light probes rendered by blender_capture.py --probes
+                from .probes import pack_blender_probes
+
+                pack_blender_probes(w, src, CAPTURE_FILE)
             w.extra["packed_from"] = str(src)
             w.extra["rig_check"] = rig_check(cap)
     finally:

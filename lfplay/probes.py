@@ -640,3 +640,66 @@ def query(asset, what: str, points, normals, frame: int) -> np.ndarray:
     if np.any(ln <= 0):
         raise Error("normals: expected non-zero vectors")
     return f.irradiance(p, n / ln, frame)
+
+
+# ------------------------------------------------------------------ Blender probes
+def sh_from_equirect(img: np.ndarray) -> np.ndarray:
+    """(P, H, W, 3) linear equirectangular radiance (the layout above) -> (P, 9, 3) harmonics,
+    integrating over pixel centres with their solid angles."""
+    p, h, w, _ = img.shape
+    theta = (np.arange(h) + 0.5) * np.pi / h
+    phi = -np.pi + (np.arange(w) + 0.5) * 2 * np.pi / w
+    th, ph = np.meshgrid(theta, phi, indexing="ij")
+    d = np.stack([np.sin(th) * np.sin(ph), np.cos(th), -np.sin(th) * np.cos(ph)], -1).reshape(-1, 3)
+    dw = (np.sin(th) * (np.pi / h) * (2 * np.pi / w)).reshape(-1)
+    y = sh_basis(d) * dw[:, None]  # (HW, 9)
+    return np.einsum("hk,phc->pkc", y, img.reshape(p, -1, 3).astype(np.float64))
+
+
+def pack_blender_probes(writer, src: Path, capture_file: str) -> None:
+    """The pack hook: probes of a Blender capture folder (``capture.json["probes"]``) into the
+    asset being written (harmonics from the panoramas; no sun split: Cycles' lights are
+    whatever the scene holds)."""
+    from .asset import _safe_path
+    from .imageio_utils import read_exr
+
+    plan = json.loads((Path(src) / capture_file).read_text(encoding="utf-8"))
+    d = plan.get("probes")
+    if d is None:
+        return
+    where = f"{capture_file}.probes"
+    if not isinstance(d, dict):
+        raise Error(f"{where}: expected a JSON object")
+    lay = _points_layout(d.get("positions"), f"{where}.positions") if d.get("layout") == "points" else None
+    if d.get("layout") == "grid":
+        g = d.get("grid") or {}
+        try:
+            lay = grid_layout(g["shape"], g["min"], g["max"])
+        except (KeyError, TypeError, ValueError):
+            raise Error(f"{where}.grid: expected shape, min and max") from None
+        if not np.allclose(lay.positions, np.asarray(d.get("positions"), np.float64), atol=1e-6):
+            raise Error(f"{where}.positions: do not match the grid")
+    if lay is None:
+        raise Error(f"{where}.layout: expected 'grid' or 'points', got {d.get('layout')!r}")
+    files = d.get("files")
+    w, h = d.get("width"), d.get("height")
+    if not isinstance(files, list) or len(files) != writer_frames(writer):
+        raise Error(f"{where}.files: expected one list per frame ({writer_frames(writer)}), got {files!r:.80}")
+    recs = []
+    for f, names in enumerate(files):
+        if not isinstance(names, list) or len(names) != len(lay.positions):
+            raise Error(f"{where}.files[{f}]: expected {len(lay.positions)} files")
+        imgs = []
+        for i, name in enumerate(names):
+            path = _safe_path(Path(src), name, f"{where}.files[{f}][{i}]")
+            img = read_exr(path, "RGB")
+            if img.shape != (h, w, 3):
+                raise Error(f"{path}: expected a {w}x{h} RGB panorama, got shape {img.shape}")
+            imgs.append(np.nan_to_num(np.maximum(img, 0.0), nan=0.0, posinf=0.0))
+        img = np.stack(imgs).astype(np.float32)
+        recs.append({"sh": sh_from_equirect(img).astype(np.float32), "image": img})
+    writer.extra["probes"] = write(writer.tmp, lay, recs, source="blender cycles", spp=plan.get("samples"))
+
+
+def writer_frames(writer) -> int:
+    return len(writer.color_files)

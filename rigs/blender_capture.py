@@ -4,12 +4,17 @@ Run inside Blender, headless::
 
     blender -b SCENE.blend --python rigs/blender_capture.py -- --rig planar-3x3 --out DIR \\
         [--frames A:B] [--samples N] [--resolution N] [--references K] [--anchor NAME|world] \\
-        [--color png|exr] [--threads N]
+        [--color png|exr] [--threads N] [--probes NXxNYxNZ|JSON] [--probe-size WxH]
 
 It builds the rig's cameras in the scene (planar or sphere, from the same rig JSON that
 lfplay uses), renders colour and z-depth for every camera and frame with Cycles, renders
 ``K`` reference views at held-out poses, and writes ``DIR/capture.json``, which
-``lfplay pack DIR --out ASSET`` turns into an asset. Only bpy and the standard library are
+``lfplay pack DIR --out ASSET`` turns into an asset. With ``--probes`` it also renders a
+light probe per point and frame: an equirectangular panoramic Cycles camera (linear EXR,
+row 0 up, the centre column looking along lfplay's -z), on a grid ``NXxNYxNZ`` over the
+bounding box of the scene's meshes (shrunk by 2 %) or at a JSON list of [x, y, z] points in
+lfplay world axes; ``lfplay pack`` projects them on spherical harmonics (``lfplay.probes``).
+Only bpy and the standard library are
 used (this file ships as package data of ``lfplay.rigs`` and never imports lfplay); bpy is
 imported inside the functions that need it, so the placement maths can be tested with
 plain Python.
@@ -36,6 +41,7 @@ Files::
     DIR/frames/FFFFFF/cam_00_00.png        colour, 8-bit sRGB ("Standard" view transform)
     DIR/frames/FFFFFF/cam_00_00.exr        multilayer EXR: Depth.Z (z-depth; sky 1e10) + linear Combined
     DIR/references/NAME.png / NAME.exr     reference views (rendered at the first frame)
+    DIR/probes/FFFFFF/probe_PPPP.exr       light probes (--probes): linear equirectangular RGB
 
 Resume: every file is written under a temporary name and renamed into place, and a view
 whose files are all on disk is not rendered again, so an interrupted capture picks up where
@@ -507,6 +513,9 @@ def parse_args(argv):
     ap.add_argument("--color", choices=("png", "exr"), default="png", help="colour files: 8-bit sRGB PNG (default) or linear EXR only")
     ap.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     ap.add_argument("--seed", type=int, default=0, help="Cycles seed (fixed: renders are repeatable)")
+    ap.add_argument("--probes", default=None, help="light probes: NXxNYxNZ (grid over the scene's meshes) or a JSON "
+                    "list of [x, y, z] points in lfplay world axes (inline or a file)")
+    ap.add_argument("--probe-size", default="32x16", help="equirectangular probe image size WxH (default 32x16)")
 
     def error(msg):
         raise CaptureError(msg)
@@ -519,7 +528,55 @@ def parse_args(argv):
         raise CaptureError(f"--resolution: expected 1 to 16384 pixels, got {a.resolution}")
     if a.references < 0:
         raise CaptureError(f"--references: expected 0 or more, got {a.references}")
+    a.probe_spec = parse_probes(a.probes) if a.probes is not None else None
+    try:
+        pw, ph = (int(v) for v in a.probe_size.lower().split("x"))
+    except ValueError:
+        raise CaptureError(f"--probe-size: expected WxH, got {a.probe_size!r}") from None
+    if not (1 <= pw <= 4096 and 1 <= ph <= 2048):
+        raise CaptureError(f"--probe-size: expected 1-4096 x 1-2048 pixels, got {a.probe_size!r}")
+    a.probe_wh = (pw, ph)
     return a
+
+
+def parse_probes(text):
+    """("grid", (nx, ny, nz)) or ("points", [[x, y, z], ...]) from --probes (as lfplay.probes does)."""
+    parts = text.lower().split("x")
+    if len(parts) == 3 and all(p.strip().isdigit() for p in parts):
+        shape = tuple(int(p) for p in parts)
+        if not all(1 <= n <= 64 for n in shape) or shape[0] * shape[1] * shape[2] > 4096:
+            raise CaptureError(f"--probes: grid {text!r}: each size must be 1-64 and at most 4096 probes in all")
+        return ("grid", shape)
+    src = text
+    if not text.strip().startswith("["):
+        try:
+            src = Path(text).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise CaptureError(f"--probes: {text!r} is neither NXxNYxNZ, a JSON list of points, nor a readable file ({e})") from None
+    try:
+        pts = json.loads(src)
+    except json.JSONDecodeError as e:
+        raise CaptureError(f"--probes: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+    if not isinstance(pts, list) or not pts:
+        raise CaptureError("--probes: expected a non-empty list of [x, y, z] points")
+    for i, p in enumerate(pts):
+        if not (isinstance(p, list) and len(p) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                            and math.isfinite(v) for v in p)):
+            raise CaptureError(f"--probes[{i}]: expected [x, y, z] (3 finite numbers), got {p!r}")
+    return ("points", [[float(v) for v in p] for p in pts])
+
+
+def probe_positions(spec, bounds):
+    """Probe points in lfplay world axes: a grid over bounds (lo, hi), x fastest, or the points."""
+    kind, val = spec
+    if kind == "points":
+        return val
+    lo, hi = bounds
+    axes = []
+    for a in range(3):
+        n = val[a]
+        axes.append([0.5 * (lo[a] + hi[a])] if n == 1 else [lo[a] + (hi[a] - lo[a]) * i / (n - 1) for i in range(n)])
+    return [[x, y, z] for z in axes[2] for y in axes[1] for x in axes[0]]
 
 
 def parse_frames(text, scene):
@@ -578,6 +635,66 @@ def setup_render(scene, args, width, height):
     for vl in scene.view_layers:
         vl.use_pass_z = True
     scene.use_nodes = False  # the compositor would alter the saved Render Result
+
+
+def mesh_bounds(scene):
+    """(lo, hi) in lfplay world axes of every mesh object's world bounding box, shrunk by 2 %."""
+    from mathutils import Vector
+
+    lo, hi = [math.inf] * 3, [-math.inf] * 3
+    for obj in scene.objects:
+        if obj.type != "MESH":
+            continue
+        mw = obj.matrix_world
+        for corner in obj.bound_box:
+            wc = mw @ Vector(corner)
+            p = lfplay_from_blender_point((wc[0], wc[1], wc[2]))
+            lo = [min(a, b) for a, b in zip(lo, p)]
+            hi = [max(a, b) for a, b in zip(hi, p)]
+    if not math.isfinite(lo[0]):
+        raise CaptureError("--probes: a grid needs mesh objects in the scene for its bounds (or give points)")
+    c = [(a + b) / 2 for a, b in zip(lo, hi)]
+    h = [0.49 * (b - a) for a, b in zip(lo, hi)]
+    return [ci - hi_ for ci, hi_ in zip(c, h)], [ci + hi_ for ci, hi_ in zip(c, h)]
+
+
+def probe_camera(bpy, collection, name, p, clip):
+    """An equirectangular panoramic camera at lfplay point p: rotated (90, 0, 0) degrees, so its
+    image has row 0 up (lfplay +y = Blender +z), the centre looking along lfplay -z (Blender +y)
+    and lfplay +x (Blender +x) three quarters across."""
+    data = bpy.data.cameras.new(f"lfplay_{name}")
+    data.type = "PANO"
+    if hasattr(data, "panorama_type"):  # Blender 3.5+
+        data.panorama_type = "EQUIRECTANGULAR"
+    else:
+        data.cycles.panorama_type = "EQUIRECTANGULAR"
+    data.clip_start, data.clip_end = clip
+    obj = bpy.data.objects.new(f"lfplay_{name}", data)
+    collection.objects.link(obj)
+    obj.location = (p[0], -p[2], p[1])  # Blender (x, y, z) = lfplay (x, -z, y)
+    obj.rotation_euler = (math.pi / 2, 0.0, 0.0)
+    return obj
+
+
+def render_probe(bpy, scene, obj, path: Path, size) -> None:
+    """Render one probe panorama at size (W, H) as a linear float RGB EXR, atomically."""
+    r = scene.render
+    keep = (r.resolution_x, r.resolution_y)
+    r.resolution_x, r.resolution_y = size
+    try:
+        scene.camera = obj
+        bpy.ops.render.render(write_still=False)
+        img = bpy.data.images["Render Result"]
+        s = r.image_settings
+        s.file_format = "OPEN_EXR"
+        s.color_mode = "RGB"
+        s.color_depth = "32"
+        s.exr_codec = "ZIP"
+        tmp = path.with_name(path.stem + f".tmp-{os.getpid()}" + path.suffix)
+        img.save_render(str(tmp), scene=scene)
+        os.replace(tmp, path)
+    finally:
+        r.resolution_x, r.resolution_y = keep
 
 
 def blender_camera(bpy, collection, name, rot, pos, k, clip):
@@ -653,7 +770,7 @@ def _done(paths) -> bool:
 
 def _signature(plan: dict) -> dict:
     """What must match for a folder to be resumed."""
-    return {k: plan.get(k) for k in ("rig", "samples", "seed", "color", "blend_file", "tile")} | {
+    return {k: plan.get(k) for k in ("rig", "samples", "seed", "color", "blend_file", "tile", "probes")} | {
         "cameras": [(c["name"], [[round(x, 6) for x in r] for r in c["matrix_world"]]) for c in plan.get("cameras", [])]
     }
 
@@ -698,6 +815,10 @@ def capture(args) -> dict:
     kr = dict(k, fx=k["fx"] * 1.25, fy=k["fy"] * 1.25)
     objs = [(n, blender_camera(bpy, coll, n, r, p, k, clip)) for n, r, p in cams]
     robjs = [(n, blender_camera(bpy, coll, "ref_" + n, r, p, kr, clip)) for n, r, p in refs]
+    probe_pts = []
+    if args.probe_spec is not None:
+        probe_pts = probe_positions(args.probe_spec, mesh_bounds(scene) if args.probe_spec[0] == "grid" else None)
+    pobjs = [probe_camera(bpy, coll, f"probe_{i:04d}", p, clip) for i, p in enumerate(probe_pts)]
     bpy.context.view_layer.update()
 
     out = Path(args.out)
@@ -736,6 +857,15 @@ def capture(args) -> dict:
                         **files("references", n)} for n, o in robjs],
         "complete": False,
     }
+    if probe_pts:
+        kind, val = args.probe_spec
+        plan["probes"] = {"layout": kind, "positions": probe_pts, "width": args.probe_wh[0], "height": args.probe_wh[1],
+                          "mapping": "equirectangular, row 0 up (+y), centre column along -z, lfplay world axes",
+                          "space": "linear",
+                          "files": [[f"probes/{f:06d}/probe_{i:04d}.exr" for i in range(len(probe_pts))] for f in frames]}
+        if kind == "grid":
+            lo, hi = probe_pts[0], probe_pts[-1]
+            plan["probes"]["grid"] = {"shape": list(val), "min": lo, "max": hi}
     out.mkdir(parents=True, exist_ok=True)
     cj = out / "capture.json"
     if cj.is_file():
@@ -760,6 +890,10 @@ def capture(args) -> dict:
             jobs.append((f, n, o, out / fl["color"], out / fl["depth"]))
     for (n, o), r in zip(robjs, plan["references"]):
         jobs.append((frames[0], "ref " + n, o, out / r["color"], out / r["depth"]))
+    for fi, f in enumerate(frames):
+        for i, o in enumerate(pobjs):
+            pf = out / plan["probes"]["files"][fi][i]
+            jobs.append((f, f"probe {i}", o, pf, pf))
     todo = [j for j in jobs if not _done({j[3], j[4]})]
     print(f"[lfplay] {len(jobs)} views, {len(jobs) - len(todo)} already on disk, rendering {len(todo)}", flush=True)
     t0 = time.perf_counter()
@@ -770,7 +904,10 @@ def capture(args) -> dict:
             current = f
         cp.parent.mkdir(parents=True, exist_ok=True)
         t1 = time.perf_counter()
-        render_view(bpy, scene, o, cp, dp, args.color)
+        if n.startswith("probe "):
+            render_probe(bpy, scene, o, cp, args.probe_wh)
+        else:
+            render_view(bpy, scene, o, cp, dp, args.color)
         print(f"[lfplay] {i + 1}/{len(todo)} frame {f} {n}: {time.perf_counter() - t1:.2f} s", flush=True)
     plan["complete"] = True
     plan["rendered"] = len(todo)
