@@ -24,10 +24,11 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
 
 from benchmarks import common as C  # noqa: E402
 from benchmarks import report as R  # noqa: E402
+from benchmarks import objects as O  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
 
 SECTIONS = ["assets", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time", "hci",
-            "codecs"]
+            "codecs", "objects"]
 GOALS = {
     "speedup_vs_plenpy_refocus": (">=", 50.0),
     "speedup_vs_numpy_reference": (">=", 20.0),
@@ -64,7 +65,7 @@ def main(argv=None) -> int:
     wanted = set(args.only or SECTIONS) | {"assets"}
     funcs = {"assets": S.prepare_assets, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
-             "hci": S.hci_rows, "codecs": S.codecs}
+             "hci": S.hci_rows, "codecs": S.codecs, "objects": O.objects}
     import lfplay.render
 
     lfplay.render.warp()  # initialise Warp quietly before anything is timed
@@ -121,6 +122,7 @@ def headline(summary: dict) -> None:
     cod = sec.get("codecs") or {}
     summary["compression_ratio_at_38db"] = cod.get("best_ratio_at_38db")
     summary["decode_large_atlas_realtime_factor_30fps"] = (cod.get("decode") or {}).get("realtime_factor_30fps")
+    summary["objects_ms_per_10k"] = (sec.get("objects") or {}).get("ms_per_10k")
     summary["goals"] = {}
     for key, (op, goal) in GOALS.items():
         v = summary.get(key)
