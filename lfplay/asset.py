@@ -12,7 +12,8 @@ Layout::
 
 The manifest (``version`` 1) holds the rig, every camera (``world_from_camera`` pose and
 pinhole intrinsics in pixels), the parameterisation surface, colour space, depth kind and
-units, frame count and rate, and the tile layout. Writing is atomic: an asset is written to
+units, frame count and rate, and the tile layout; optionally ``probes``, light probes per
+frame (documented in :mod:`lfplay.probes`). Writing is atomic: an asset is written to
 a temporary folder beside the target and renamed into place, so an interrupted capture or
 pack leaves the previous asset, if any, intact.
 """

@@ -123,5 +123,5 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
     if composite:
         from .demo_objects import run as throw_ball
 
-        result["composite"] = throw_ball(out, static, size=size, echo=echo)["video"]
+        result["composite"] = throw_ball(out, static, size=size, poses=demo_path(player, 72), echo=echo)["video"]
     return result

@@ -22,9 +22,9 @@ GRAVITY = np.array([0.0, -9.81, 0.0])
 class Throw:
     """A ball: start position and velocity (world, m and m/s), radius, bounce settings."""
 
-    start: tuple = (0.47, 0.29, 1.07)  # over the occlusion scene's ground, in front of the rig's view
-    velocity: tuple = (0.66, 0.58, -1.73)  # bounces past the red sphere, behind it, on behind the blue one
-    radius: float = 0.1
+    start: tuple = (-0.46, 0.13, 0.92)  # over the occlusion scene's ground, beside the yellow box
+    velocity: tuple = (0.28, 0.9, -2.36)  # bounces into the scene, rolls behind the blue sphere, out again
+    radius: float = 0.12
     restitution: float = 0.55
     friction: float = 0.25  # share of the tangential velocity lost per contact
     albedo: tuple = (0.85, 0.75, 0.2)
@@ -134,21 +134,24 @@ def _closest_kernel():
     return _KERNEL
 
 
-def run(out, static_asset, *, frames: int = 72, size: int = 256, throw: Throw | None = None, echo=print) -> dict:
-    """Throw a ball into ``static_asset`` (an asset with probes), play it along the demo's
-    camera path, write ``out/composite.mp4``; returns trajectory numbers."""
+def run(out, static_asset, *, frames: int = 72, size: int = 256, throw: Throw | None = None, poses=None,
+        echo=print) -> dict:
+    """Throw a ball into ``static_asset`` (an asset with probes), play it along ``poses`` (one
+    per frame; default: the asset's default pose), write ``out/composite.mp4``; returns
+    trajectory numbers."""
     from pathlib import Path
 
     from . import open as open_asset
     from .compositing import composite
-    from .demo import demo_path
     from .video_out import open_output
 
     throw = throw or Throw()
     pl = open_asset(static_asset)
     fps = 24.0
     pos, sub, contacts = simulate(pl, throw, frames, fps)
-    poses = demo_path(pl, frames)
+    poses = [pl.default_pose] * frames if poses is None else list(poses)
+    if len(poses) != frames:
+        raise ValueError(f"poses: expected {frames}, got {len(poses)}")
     k = Intrinsics.from_fov(size, size, 34.0)
     video = Path(out) / "composite.mp4"
     hidden = []
@@ -158,12 +161,11 @@ def run(out, static_asset, *, frames: int = 72, size: int = 256, throw: Throw | 
             rgba, dep = render_ball(pose, k, p, throw.radius, throw.albedo, pl)
             comp = composite(fr, rgba, dep)
             on = rgba[..., 3] > 0.5
-            if on.any():
-                lf_d = np.where(fr.coverage > 0, fr.depth, np.inf)
-                hidden.append(float((dep[on] > lf_d[on]).mean()))
-            else:
-                hidden.append(1.0)
+            lf_d = np.where(fr.coverage > 0, fr.depth, np.inf)
+            hidden.append(float((dep[on] > lf_d[on]).mean()) if on.any() else None)  # None: out of view
             writer.write(comp.rgb)
+    shown = [h for h in hidden if h is not None]
     echo(f"threw a ball into {Path(static_asset).name}: {contacts} bounces by collide_sphere, lit by "
-         f"{len(pl.probes)} probes, hidden behind the scene in {sum(h > 0.5 for h in hidden)} of {frames} frames -> {video}")
+         f"{len(pl.probes)} probes; in view in {len(shown)} of {frames} frames, mostly hidden behind the scene in "
+         f"{sum(h > 0.5 for h in shown)} of them -> {video}")
     return {"video": str(video), "positions": pos, "substeps": sub, "contacts": contacts, "hidden": hidden}

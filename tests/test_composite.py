@@ -68,8 +68,12 @@ def test_demo_ball_never_sinks_into_the_mesh(tmp_path_factory):
 
 @pytest.mark.slow
 def test_demo_composite_video(tmp_path_factory, tmp_path):
-    r = run(tmp_path, objects_assets.occlusion_probes(tmp_path_factory), frames=72, size=64, echo=lambda s: None)
-    hidden = np.array(r["hidden"])
+    from lfplay.demo import demo_path
+
+    asset = objects_assets.occlusion_probes(tmp_path_factory)
+    r = run(tmp_path, asset, frames=72, size=64, poses=demo_path(lfplay.open(asset), 72), echo=lambda s: None)
+    hidden = np.array([np.nan if h is None else h for h in r["hidden"]])
     assert (tmp_path / "composite.mp4").stat().st_size > 1000
-    assert (hidden > 0.5).sum() >= 5  # the scene's objects hide the ball for a while
-    assert (hidden == 0).sum() >= 5  # and it is in plain view for a while
+    assert np.isfinite(hidden).all()  # in view all the way
+    assert (hidden > 0.5).sum() >= 10  # the scene's objects hide the ball for a while
+    assert (hidden[:10] == 0).all() and (hidden[-10:] < 0.5).all()  # in plain view before and after
