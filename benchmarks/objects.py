@@ -32,8 +32,8 @@ PROBES = "4x3x4"
 def probe_asset(cache: Path, log=print) -> Path:
     """The occlusion scene with probes, from the cache or captured now (4 spp: geometry and
     probes do not depend on the cameras' colour noise)."""
-    from lfplay import scenes
-    from lfplay.capture import capture
+    from lfplay.capture import scenes
+    from lfplay.capture.rig_capture import capture
 
     rig = scenes.get("occlusion").suggested_rig
     out = cache / f"occlusion_probes_{C.cache_key(rig=rig, probes=PROBES, spp=4, v=1)}"
@@ -65,8 +65,8 @@ def queries(player, n: int, seed: int = 0):
 
 def objects(ctx) -> dict:
     import lfplay
-    from lfplay import geometry_reference as ref
-    from lfplay import probes
+    from lfplay.playback import probes
+    from lfplay.reference import geometry as ref
 
     asset = probe_asset(ctx.cache, ctx.log)
     pl = lfplay.open(asset)
@@ -125,9 +125,9 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     cache = Path(a.cache)
     cache.mkdir(parents=True, exist_ok=True)
-    import lfplay.render
+    import lfplay.playback.state
 
-    lfplay.render.warp()
+    lfplay.playback.state.warp()
     res = {"machine": C.machine_info(), "objects": objects(Ctx(out=out, cache=cache, quick=a.quick))}
     (out / "objects.json").write_text(json.dumps(res, indent=1, default=float))
     print(json.dumps(res["objects"], indent=1, default=float))

@@ -1,7 +1,7 @@
 """A small, low-noise Warp path tracer over one triangle mesh per scene frame.
 
-Called only through :func:`lfplay.scenes.render`, which checks arguments and launches
-:func:`render_band` once per row band (see :mod:`lfplay.parallel`).
+Called only through :func:`lfplay.capture.scenes.render`, which checks arguments and launches
+:func:`render_band` once per row band (see :mod:`lfplay.playback.parallel`).
 
 Design, chosen for low variance at moderate sample counts:
 
@@ -20,7 +20,7 @@ Design, chosen for low variance at moderate sample counts:
   is a deterministic function of (scene, camera, spp, bounces, seed).
 * Indirect contributions (vertex 1 and later) are clamped to ``clamp_indirect`` per sample.
 
-The kernel takes four structs, filled by :func:`lfplay.scenes.render`:
+The kernel takes four structs, filled by :func:`lfplay.capture.scenes.render`:
 
 * :class:`Geometry`: the mesh, its flat index buffer, per-vertex shading normals and 3D
   texture coordinates, and the material id of each triangle.

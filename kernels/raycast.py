@@ -16,7 +16,7 @@ depth map's neighbours, and where the centre lies over that sample's tangent pla
 distance is the plane's (exact for flat ground, safe at convex edges, where the nearest
 sample's own distance is used instead).
 
-Cameras arrive as in :class:`lfplay.render.KernelState`: positions relative to the state's
+Cameras arrive as in :class:`lfplay.playback.state.KernelState`: positions relative to the state's
 origin, ``rot`` = camera_from_world, ``k`` = (fx, fy, cx, cy), depth tiles (C, H, W) with
 1e30 for "nothing there".
 """

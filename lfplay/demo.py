@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .asset import MANIFEST
-from .pose import Pose
+from lfplay.asset.reader import MANIFEST
+from lfplay.geometry.pose import Pose
 
 DEFAULT_SCENE = "occlusion"
 PROBES = "4x3x4"  # light probes recorded with the static scene (lit the ball of --composite)
@@ -66,11 +66,11 @@ def _ensure(asset: Path, stamp: dict, build, echo) -> None:
 def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: int = 48, size: int = 256,
         anim_frames: int = 24, progress: bool = True, echo=print, composite: bool = False) -> dict:
     """Run the demo into folder ``out``; returns the evaluation result plus playback timings."""
-    from . import open as open_asset
-    from . import scenes
-    from .capture import capture
-    from .evaluate import evaluate, format_table
-    from .video_out import open_output
+    from lfplay import open as open_asset
+    from lfplay.capture import scenes
+    from lfplay.capture.rig_capture import capture
+    from lfplay.eval.evaluate import evaluate, format_table
+    from lfplay.playback.output import open_output
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -121,7 +121,7 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
 
     # 3. (--composite) a ball thrown into the static scene: collisions, probe lighting, depth compositing
     if composite:
-        from .demo_objects import run as throw_ball
+        from lfplay.demo_objects import run as throw_ball
 
         result["composite"] = throw_ball(out, static, size=size, poses=demo_path(player, 72), echo=echo)["video"]
     return result

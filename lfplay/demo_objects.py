@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import Intrinsics
-from .pose import Pose
+from lfplay.geometry.camera import Intrinsics
+from lfplay.geometry.pose import Pose
 
 GRAVITY = np.array([0.0, -9.81, 0.0])
 
@@ -66,7 +66,7 @@ def simulate(player, throw: Throw, frames: int, fps: float, substeps: int = 8, t
 def render_ball(pose: Pose, k: Intrinsics, centre, radius: float, albedo, player, t: float = 0.0):
     """(rgba premultiplied sRGB (H, W, 4), depth along each ray (H, W), inf off the ball) of a
     Lambertian ball lit by the probes' irradiance, anti-aliased at its silhouette."""
-    from .camera import Camera
+    from lfplay.geometry.camera import Camera
 
     o, d = Camera(pose, k).rays()
     o = o.reshape(-1, 3)
@@ -103,7 +103,7 @@ def mesh_penetration(scene, centres, radii, frame: int = 0) -> np.ndarray:
     centre to the nearest mesh point (<= 0: not touching). The check for the demo's ball."""
     import warp as wp
 
-    from . import scenes
+    from lfplay.capture import scenes
 
     scenes._ensure_loaded()
     mesh = scene.geometry(frame).mesh
@@ -141,9 +141,9 @@ def run(out, static_asset, *, frames: int = 72, size: int = 256, throw: Throw | 
     trajectory numbers."""
     from pathlib import Path
 
-    from . import open as open_asset
-    from .compositing import composite
-    from .video_out import open_output
+    from lfplay.playback.compositing import composite
+    from lfplay.playback.output import open_output
+    from lfplay.playback.player import open as open_asset
 
     throw = throw or Throw()
     pl = open_asset(static_asset)

@@ -13,7 +13,7 @@ lfplay uses), renders colour and z-depth for every camera and frame with Cycles,
 light probe per point and frame: an equirectangular panoramic Cycles camera (linear EXR,
 row 0 up, the centre column looking along lfplay's -z), on a grid ``NXxNYxNZ`` over the
 bounding box of the scene's meshes (shrunk by 2 %) or at a JSON list of [x, y, z] points in
-lfplay world axes; ``lfplay pack`` projects them on spherical harmonics (``lfplay.probes``).
+lfplay world axes; ``lfplay pack`` projects them on spherical harmonics (``lfplay.capture.probes``).
 Only bpy and the standard library are
 used (this file ships as package data of ``lfplay.rigs`` and never imports lfplay); bpy is
 imported inside the functions that need it, so the placement maths can be tested with
@@ -30,7 +30,7 @@ in lfplay's axis convention (y up, camera looks down -z):
 - ``--anchor world``: Blender's world, converted the same way.
 
 Axes (the one convention, documented in ``capture.json["axes"]`` and applied by
-``lfplay.blender_axes`` when packing): Blender's world is z-up, lfplay's is y-up, both
+``lfplay.geometry.axes`` when packing): Blender's world is z-up, lfplay's is y-up, both
 right-handed; lfplay (x, y, z) = Blender (x, z, -y). Camera frames need no conversion:
 both look down -z with y up. ``capture.json`` stores each camera's Blender-native
 ``matrix_world`` (read back from the object Blender rendered with); lfplay converts.
@@ -62,7 +62,7 @@ from pathlib import Path
 FORMAT = "lfplay.blender-capture"
 VERSION = 1
 # lfplay_point = LFPLAY_FROM_BLENDER @ blender_point (rows). Kept equal to
-# lfplay.blender_axes.LFPLAY_FROM_BLENDER (a test checks it).
+# lfplay.geometry.axes.LFPLAY_FROM_BLENDER (a test checks it).
 LFPLAY_FROM_BLENDER = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))
 AXES = {
     "world": "y_up",
@@ -80,7 +80,7 @@ class CaptureError(Exception):
 
 
 # ------------------------------------------------------------------------------ 3-vector maths
-# Plain Python doubles, the same operations as lfplay.pose / lfplay.rig, so the cameras built
+# Plain Python doubles, the same operations as lfplay.geometry.pose / lfplay.geometry.rig, so the cameras built
 # here equal lfplay's own builders' to rounding.
 def sub(a, b):
     return [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
@@ -139,7 +139,7 @@ def quat_to_matrix(q):
 
 
 def matrix_to_quat(m):
-    """Unit quaternion (w, x, y, z) of a rotation (Shepperd's method, w >= 0), as lfplay.pose."""
+    """Unit quaternion (w, x, y, z) of a rotation (Shepperd's method, w >= 0), as lfplay.geometry.pose."""
     tr = m[0][0] + m[1][1] + m[2][2]
     if tr > 0:
         s = math.sqrt(tr + 1.0) * 2
@@ -284,7 +284,7 @@ def _pair(spec, key, integer=False):
 
 
 def intrinsics(spec):
-    """lfplay intrinsics dict {width, height, fx, fy, cx, cy} (as lfplay.rig.intrinsics_from_spec)."""
+    """lfplay intrinsics dict {width, height, fx, fy, cx, cy} (as lfplay.geometry.rig.intrinsics_from_spec)."""
     w, h = _pair(spec, "resolution", integer=True)
     if "focal_length_mm" in spec or "film_gate_mm" in spec:
         fl = _num(spec, "focal_length_mm")
@@ -301,7 +301,7 @@ def intrinsics(spec):
 
 
 def rig_frame(spec) -> Frame:
-    """The rig's own pose in its parent frame (as lfplay.rig.rig_pose)."""
+    """The rig's own pose in its parent frame (as lfplay.geometry.rig.rig_pose)."""
     pos = _vec(spec, "position", 3)
     if "orientation" in spec:
         q = _vec(spec, "orientation", 4)
@@ -316,7 +316,7 @@ def rig_frame(spec) -> Frame:
 def world_spec(spec: dict, anchor: Frame) -> dict:
     """The rig JSON with its placement expressed in lfplay world axes (anchor applied).
 
-    lfplay's own builders (``lfplay.rig.load_rig``) build the same cameras from it.
+    lfplay's own builders (``lfplay.geometry.rig.load_rig``) build the same cameras from it.
     """
     kind = spec.get("kind")
     out = {k: v for k, v in spec.items() if k not in ("position", "orientation", "look_at", "up", "center")}
@@ -336,7 +336,7 @@ def world_spec(spec: dict, anchor: Frame) -> dict:
 
 
 def planar_cameras(spec):
-    """[(name, rot, pos)] of a planar rig in its parent frame (as lfplay.rig.planar_rig)."""
+    """[(name, rot, pos)] of a planar rig in its parent frame (as lfplay.geometry.rig.planar_rig)."""
     nx, ny = _int(spec, "nx"), _int(spec, "ny")
     sx, sy = _pair(spec, "spacing")
     base = rig_frame(spec)
@@ -364,7 +364,7 @@ def _band(spec):
 
 
 def fibonacci_directions(count, band):
-    """Unit directions, pole axis +z, north to south (as lfplay.sphere.fibonacci_directions)."""
+    """Unit directions, pole axis +z, north to south (as lfplay.playback.sphere.fibonacci_directions)."""
     z1, z0 = math.sin(math.radians(band[1])), math.sin(math.radians(band[0]))
     out = []
     for i in range(count):
@@ -376,7 +376,7 @@ def fibonacci_directions(count, band):
 
 
 def frame_from_up(up):
-    """world_from_layout rotation: layout +z is ``up`` (as lfplay.sphere._frame_from_up)."""
+    """world_from_layout rotation: layout +z is ``up`` (as lfplay.playback.sphere._frame_from_up)."""
     z = normalize(up)
     ref = [0.0, 0.0, 1.0] if abs(z[2]) < 0.9 else [1.0, 0.0, 0.0]
     x = normalize(cross(z, ref))
@@ -385,7 +385,7 @@ def frame_from_up(up):
 
 
 def sphere_cameras(spec):
-    """[(name, rot, pos)] of a sphere rig in world axes (as lfplay.sphere.sphere_rig)."""
+    """[(name, rot, pos)] of a sphere rig in world axes (as lfplay.playback.sphere.sphere_rig)."""
     facing = spec.get("facing")
     if facing not in ("in", "out"):
         raise CaptureError(f"rig: field 'facing' must be 'in' or 'out', got {facing!r}")
@@ -414,7 +414,7 @@ def rig_cameras(wspec):
 def reference_views(wspec, cams, count: int):
     """``count`` held-out poses [(name, rot, pos)], between, behind and in front of the cameras.
 
-    Planar: the poses of ``lfplay.capture.reference_poses`` (between cameras on the rig plane,
+    Planar: the poses of ``lfplay.capture.rig_capture.reference_poses`` (between cameras on the rig plane,
     off-centre on it, behind, in front, turned), with the look-at distance as the target
     distance; more than five add on-plane points. Sphere in: outside the sphere looking at
     the centre; sphere out: inside it, looking outwards. Deterministic.
@@ -540,7 +540,7 @@ def parse_args(argv):
 
 
 def parse_probes(text):
-    """("grid", (nx, ny, nz)) or ("points", [[x, y, z], ...]) from --probes (as lfplay.probes does)."""
+    """("grid", (nx, ny, nz)) or ("points", [[x, y, z], ...]) from --probes (as lfplay.capture.probes does)."""
     parts = text.lower().split("x")
     if len(parts) == 3 and all(p.strip().isdigit() for p in parts):
         shape = tuple(int(p) for p in parts)

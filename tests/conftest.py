@@ -10,6 +10,7 @@ import pytest
 
 # tests/ on the path (not the repo root): test helpers like ``synthetic`` import by name
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent / "capture"))  # golden.py
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
@@ -30,7 +31,7 @@ def shared_data(sub: str) -> Path:
 @pytest.fixture(scope="session")
 def plane_asset(tmp_path_factory):
     """The fronto-parallel textured plane scene captured through a 5x5 rig (96 px, 32 spp)."""
-    from lfplay.capture import capture
+    from lfplay.capture.rig_capture import capture
 
     rig = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [96, 96], "fov_y_deg": 40.0,
            "position": [0, 0, 2], "look_at": [0, 0, 0]}
@@ -41,9 +42,17 @@ def plane_asset(tmp_path_factory):
 @pytest.fixture(scope="session")
 def occlusion_asset(tmp_path_factory):
     """The occlusion scene captured through its suggested 5x5 rig at 96 px, 64 spp."""
-    from lfplay.capture import capture
-    from lfplay import scenes
+    from lfplay.capture import scenes
+    from lfplay.capture.rig_capture import capture
 
     rig = dict(scenes.get("occlusion").suggested_rig, resolution=[96, 96])
     out = tmp_path_factory.mktemp("assets") / "occlusion.lf"
     return capture("occlusion", rig, out, spp=64, progress=False)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests that run Blender are marked ``blender`` and ``slow`` (the fast loop is ``-m "not slow"``)."""
+    for item in items:
+        if "blender" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.blender)
+            item.add_marker(pytest.mark.slow)

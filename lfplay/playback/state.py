@@ -1,0 +1,151 @@
+"""What every kernel family shares on the host: Warp's start-up, the depth-search settings,
+the upload of cameras and tiles, and one launch path (output arrays, row bands, clipping).
+
+Users call ``Player.render``; ``planar.py`` and ``sphere.py`` subclass :class:`KernelState`
+with what differs (the surface's camera lookup and the kernels they launch).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lfplay.errors import Error
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.playback.parallel import run_bands
+
+_WP = None
+
+
+def warp():
+    """Import and initialise Warp once, quietly, on first use."""
+    global _WP
+    if _WP is None:
+        import warp as wp
+
+        import lfplay.kernels  # noqa: F401  (sets Warp's log level before init)
+
+        wp.init()
+        _WP = wp
+    return _WP
+
+
+DEFAULT_DEVICE = "cpu"
+
+
+@dataclass
+class SearchSettings:
+    """Depth-search knobs (seed 7.6.1 and its extension).
+
+    Attributes:
+        near, far: plane-depth bracket of the scene (world units, 0 < near < far).
+        steps: coarse disparity-march steps before bisection (0: the seed's pure bisection).
+        bisect: bisection steps.
+        cams: nearest cameras the search consults, 1 to 4 (1: the seed's nearest camera).
+        tol: relative depth tolerance for edge and occlusion tests.
+        occlusion: leave out cameras whose own depth shows an occluder.
+    """
+
+    near: float
+    far: float
+    steps: int = 8
+    bisect: int = 8
+    cams: int = 4
+    tol: float = 0.03
+    occlusion: bool = True
+
+
+def search_for_iterations(near: float, far: float, iterations: int, method: str = "march", **kw) -> SearchSettings:
+    """Split an iteration budget: ``bisect`` spends all of it on bisection (the seed);
+    ``march`` spends half on a disparity march that finds the first surface, half refining."""
+    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or not 1 <= iterations <= 64:
+        raise Error(f"iterations: expected an integer from 1 to 64, got {iterations!r}")
+    iterations = int(iterations)
+    if method == "bisect":
+        return SearchSettings(near, far, steps=0, bisect=iterations, cams=1, **kw)
+    if method != "march":
+        raise Error(f"search: expected 'march' or 'bisect', got {method!r}")
+    steps = max(1, (iterations + 1) // 2)
+    return SearchSettings(near, far, steps=steps, bisect=iterations - steps, **kw)
+
+
+class KernelState:
+    """What every kernel family uploads for one frame: cameras relative to ``self.origin``
+    (set by the subclass first: the host subtracts it in float64), colour and depth tiles,
+    and the per-view struct. Subclasses set ``self.kernels`` to their kernel module."""
+
+    def _upload(self, cameras: list[Camera], colour: np.ndarray, depth) -> np.ndarray:
+        """Check and upload tiles and cameras; returns camera centres relative to the origin (C, 3)."""
+        wp = warp()
+        c = len(cameras)
+        if colour.ndim != 4 or colour.shape[0] != c or colour.shape[3] != 3:
+            raise Error(f"colour atlas: expected shape ({c}, H, W, 3), got {colour.shape}")
+        if colour.shape[1] * colour.shape[2] * 12 >= 2**31:
+            raise Error(f"colour atlas: a {colour.shape[2]}x{colour.shape[1]} tile is too large (per-tile offsets are 32-bit)")
+        if depth is not None and depth.shape != colour.shape[:3]:
+            raise Error(f"depth atlas: expected shape {colour.shape[:3]} to match colour, got {depth.shape}")
+        rel = np.array([cam.pose.position for cam in cameras], np.float64) - self.origin
+        self.cam_pos = wp.array(rel.astype(np.float32), dtype=wp.vec3, device=self.device)
+        self.cam_rot = wp.array(np.array([cam.pose.rotation.T for cam in cameras], np.float32), dtype=wp.mat33, device=self.device)
+        self.cam_k = wp.array(np.array([cam.intrinsics.vector() for cam in cameras], np.float32), dtype=wp.vec4, device=self.device)
+        self.colour = wp.array(np.ascontiguousarray(colour, np.float32), dtype=wp.vec3, device=self.device)
+        self.has_depth = depth is not None
+        self.depth = wp.array(sanitize_depth(depth), dtype=float, device=self.device) if depth is not None else wp.zeros((1, 1, 1), dtype=float, device=self.device)
+        return rel
+
+    device = DEFAULT_DEVICE
+
+    def _view(self, pose: Pose, k: Intrinsics, row0: int):
+        wp = warp()
+        v = self.kernels.View()
+        v.origin = wp.vec3(*(pose.position - self.origin).astype(np.float32))
+        v.rot = wp.mat33(*pose.rotation.astype(np.float32).reshape(-1))
+        v.k = wp.vec4(*k.vector().astype(np.float32))
+        v.row0 = int(row0)
+        return v
+
+    def _search(self, search: SearchSettings):
+        """The kernels' ``Search`` struct for host-side settings."""
+        sp = self.kernels.Search()
+        sp.near, sp.far = float(search.near), float(search.far)
+        sp.steps, sp.bisect, sp.cams = int(search.steps), int(search.bisect), int(search.cams)
+        sp.tol = float(search.tol)
+        return sp
+
+    def _outputs(self, k: Intrinsics):
+        """Fresh (rgb, depth, coverage) output arrays for one view."""
+        wp = warp()
+        h, w = k.height, k.width
+        return (wp.empty((h, w), dtype=wp.vec3, device=self.device), wp.empty((h, w), dtype=float, device=self.device),
+                wp.empty((h, w), dtype=float, device=self.device))
+
+    def _launch(self, kernel, pose: Pose, k: Intrinsics, args: list, threads=None, out=None):
+        """The one launch path of every kernel family: ``kernel(view, *args, rgb, depth, coverage)``
+        over the frame's rows in bands (one per thread, see ``run_bands``); returns the
+        frame as NumPy (rgb clipped to [0, 1])."""
+        wp = warp()
+        out = out or self._outputs(k)
+
+        def band(r0, r1):
+            wp.launch(kernel, dim=(r1 - r0, k.width), inputs=[self._view(pose, k, r0), *args], outputs=list(out),
+                      device=self.device)
+
+        run_bands(band, k.height, threads)
+        return self._finish(out)
+
+    @staticmethod
+    def _finish(out):
+        rgb = out[0].numpy()
+        return np.clip(rgb, 0.0, 1.0, out=rgb), out[1].numpy(), out[2].numpy()
+
+
+def sanitize_depth(depth: np.ndarray) -> np.ndarray:
+    """Depth tiles for the kernels: float32, with 0, negative, NaN and Inf as 'nothing there'."""
+    d = np.array(depth, dtype=np.float32, copy=True)
+    bad = ~np.isfinite(d) | (d <= 0)
+    d[bad] = 1.0e30
+    return np.ascontiguousarray(np.minimum(d, 1.0e30))
+
+
