@@ -21,6 +21,7 @@ TINY = {"kind": "planar", "nx": 2, "ny": 2, "spacing": [0.1, 0.1], "resolution":
         "position": [0, 0, 2], "look_at": [0, 0, 0]}
 
 
+@pytest.mark.slow  # a capture in a subprocess
 def test_capture_with_probes(tmp_path):
     (tmp_path / "rig.json").write_text(json.dumps(TINY))
     (tmp_path / "pts.json").write_text(json.dumps([[0, 0, 0.5], [0.5, 0, 0.5], [0, 0.5, 0.5], [0, 0, 1.2]]))

@@ -52,6 +52,7 @@ def test_composite_bad_input():
     assert np.all(np.isfinite(out.rgb))
 
 
+@pytest.mark.slow  # the shared occlusion capture
 def test_demo_ball_never_sinks_into_the_mesh(tmp_path_factory):
     pl = lfplay.open(objects_assets.occlusion_probes(tmp_path_factory))
     th = Throw()

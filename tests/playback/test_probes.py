@@ -35,6 +35,7 @@ def free_points(scene, n, lo, hi, seed):
     return q[valid][:n]
 
 
+@pytest.mark.slow  # the shared occlusion capture, or hundreds of probes
 def test_manifest_field(player):
     m = player.asset.manifest["probes"]
     assert m["format"] == "lfplay.probes" and m["layout"] == "grid" and m["grid"]["shape"] == [4, 3, 4]
@@ -48,6 +49,7 @@ def test_manifest_field(player):
     assert img[:, 0].mean() > 0.1  # looking up: the sky
 
 
+@pytest.mark.slow  # the shared occlusion capture, or hundreds of probes
 def test_irradiance_at_the_probes_within_monte_carlo_noise(player):
     sc = scenes.get("occlusion")
     rng = np.random.default_rng(5)
@@ -64,6 +66,7 @@ def test_irradiance_at_the_probes_within_monte_carlo_noise(player):
     assert np.median(z) < 1.0 and np.percentile(z, 95) < 3.0
 
 
+@pytest.mark.slow  # the shared occlusion capture, or hundreds of probes
 def test_irradiance_inside_the_hull(player):
     sc = scenes.get("occlusion")
     lo, hi = player.probes.min(0), player.probes.max(0)
@@ -83,6 +86,7 @@ def test_irradiance_inside_the_hull(player):
     assert np.median(rel_nn) > np.median(rel)
 
 
+@pytest.mark.slow  # the shared occlusion capture, or hundreds of probes
 def test_denser_probes_interpolate_better(tmp_path):
     sc = scenes.get("occlusion")
     lo, hi = cprobes.scene_volume(sc)
@@ -105,6 +109,7 @@ def _field(lay, rec, sc, tmp):
     return probes.ProbeField(tmp, json.loads(json.dumps(cprobes.write(tmp, lay, [rec], sun=sun))))
 
 
+@pytest.mark.slow  # the shared occlusion capture, or hundreds of probes
 def test_radiance_sh_and_outside_the_hull(player):
     p = player.probes
     sh = player.radiance_sh(p[:5])

@@ -12,6 +12,10 @@ from lfplay.capture import scenes
 from lfplay.reference import geometry as ref
 from lfplay.errors import Error
 
+# every test here reads the shared occlusion capture (about 10 s to build once): CI runs them,
+# the fast local loop (-m "not slow") leaves them out
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def player(tmp_path_factory):
