@@ -241,6 +241,12 @@ def describe_asset(path) -> str:
     lines.append(f"references: {len(refs)}" + (f" ({', '.join(r.name for r in refs[:8])}"
                                                + (", ..." if len(refs) > 8 else "") + ")" if refs else ""))
     lines.append(f"focus modes: {', '.join(asset.focus_modes)}, or a distance")
+    pr = m.get("probes")
+    if isinstance(pr, dict):  # issue 16: light probes
+        grid = (pr.get("grid") or {}).get("shape")
+        lines.append(f"light probes: {len(pr.get('positions') or [])} ("
+                     + ("grid " + "x".join(map(str, grid)) if grid else str(pr.get("layout")))
+                     + f", {pr.get('frames')} frame(s), {pr.get('source')})")
     imp = m.get("import")
     if isinstance(imp, dict):
         lines.append(f"imported from: {imp.get('format')} {imp.get('source')} (surface {imp.get('surface')}, "

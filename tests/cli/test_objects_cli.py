@@ -32,6 +32,8 @@ def test_capture_with_probes(tmp_path):
     assert pl.probes.shape == (4, 3) and pl.asset.manifest["probes"]["layout"] == "points"
     e = pl.irradiance([[0.1, 0.1, 0.7]], [[0, 0, 1]])
     assert e.shape == (1, 3) and np.all(e > 0)
+    r = run("info", tmp_path / "a.lf")
+    assert r.returncode == 0 and "light probes: 4 (points, 1 frame(s), lfplay path tracer)" in r.stdout
 
 
 @pytest.mark.parametrize("spec, msg", [("0x2x2", "grid '0x2x2'"), ("[[0, 0]]", r"probes[0]"),
