@@ -153,3 +153,26 @@ def test_bad_queries(player):
         player.collide_sphere([[np.nan, 0, 0]], 0.1)
     t, n = player.raycast(np.zeros((0, 3)), np.ones((0, 3)))
     assert t.shape == (0,) and n.shape == (0, 3)
+
+
+def test_raycast_on_an_inward_sphere_rig(tmp_path):
+    # the same search over a sphere rig's cameras: rays from outside the rig towards the statue
+    from lfplay.capture.rig_capture import capture
+
+    sc = scenes.get("object")
+    rig = dict(sc.suggested_rig, count=40, resolution=[48, 48])
+    pl = lfplay.open(capture("object", rig, tmp_path / "obj.lf", spp=1, references=False, progress=False))
+    rng = np.random.default_rng(4)
+    v = rng.normal(size=(400, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    o = v * 2.6
+    target = rng.uniform(-0.25, 0.25, (400, 3)) + np.array([0.0, 0.0, 0.0])
+    d = target - o
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    t, _ = pl.raycast(o, d)
+    T, _ = mesh_raycast(sc, o, d)
+    agree = (np.isfinite(t) == np.isfinite(T)).mean()
+    both = np.isfinite(t) & np.isfinite(T)
+    rel = np.abs(t[both] - T[both]) / T[both]
+    print(f"sphere rig raycast: agreement {agree:.3f}, relative error median {np.median(rel):.4f} p95 {np.percentile(rel, 95):.4f}")
+    assert agree >= 0.95 and np.median(rel) < 0.01
