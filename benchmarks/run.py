@@ -25,10 +25,11 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
 from benchmarks import common as C  # noqa: E402
 from benchmarks import realtime as RT  # noqa: E402
 from benchmarks import report as R  # noqa: E402
+from benchmarks import objects as O  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
 
-SECTIONS = ["assets", "realtime", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time", "hci",
-            "codecs"]
+SECTIONS = ["assets", "realtime", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time",
+            "hci", "codecs", "objects"]
 GOALS = {
     "speedup_vs_plenpy_refocus": (">=", 50.0),
     "speedup_vs_numpy_reference": (">=", 20.0),
@@ -74,7 +75,7 @@ def main(argv=None) -> int:
     wanted = set(args.only or SECTIONS) | {"assets"}
     funcs = {"assets": S.prepare_assets, "realtime": RT.section, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
-             "hci": S.hci_rows, "codecs": S.codecs}
+             "hci": S.hci_rows, "codecs": S.codecs, "objects": O.objects}
     import lfplay.playback.state
 
     lfplay.playback.state.warp()  # initialise Warp quietly before anything is timed
@@ -147,6 +148,7 @@ def headline(summary: dict) -> None:
     summary["speedup_vs_seed_numpy_baseline"] = rt.get("speedup_vs_seed_numpy_baseline")
     if summary["speedup_vs_seed_numpy_baseline"] is None:
         summary["speedup_vs_seed_numpy_baseline_status"] = rt.get("seed_baseline_status", "realtime section not run")
+    summary["objects_ms_per_10k"] = (sec.get("objects") or {}).get("ms_per_10k")
     summary["goals"] = {}
     for key, (op, goal) in GOALS.items():
         v = summary.get(key)
