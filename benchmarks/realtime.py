@@ -132,7 +132,7 @@ def section(ctx) -> dict:
     for _ in range(warm):  # kernels loaded, session histories in steady state
         for name in ("session_depth", "stereo_session_depth", "session_depth_1t"):
             fns[name]()
-    pt = C.paired(fns, repeats=rounds, warmup=1)
+    pt = _paired_cpu(fns, repeats=rounds, warmup=1)
     ms, rt = pt["ms"], pt["ratios_to_first"]
     full_frac = [w.s.temporal[0].stats.full_fraction for w in (mono, stereo)]
     for w in (mono, stereo, mono1):
@@ -166,7 +166,8 @@ def section(ctx) -> dict:
         "asset": path.name, "asset_info": info, "cameras": len(a.cameras), "tile": 256, "size": f"{SIZE}x{SIZE}",
         "settings": f"aperture {DEFAULT_APERTURE} spacings, exponent 4, 16 iterations (march), occlusion on",
         "head_path": f"poses 1/{HZ:g} s apart, {SPEED} m/s, {TURN:g} deg/s, from 0.25 m behind the rig",
-        "rounds": rounds, "ms": ms, "ratios_to_control": rt,
+        "rounds": rounds, "ms": ms, "ratios_to_control": rt, "cpu_ms": pt["cpu_ms"],
+        "cpu_ratios_to_control": pt["cpu_ratios_to_first"],
         "overhead_vs_texture_control_plane": rt["plane"],
         "overhead_vs_texture_control_depth": rt["depth"],
         "overhead_vs_texture_control_session_depth": rt["session_depth"],
@@ -206,6 +207,31 @@ def _seed_baseline(player, pose, k, near, far, depth_ms, ctx) -> dict:
                                    near=near, far=far, iterations=16), 1, 0)
     return {"seed_baseline_ms": t["ms"], "speedup_vs_seed_numpy_baseline": C.ratio(t["ms"], depth_ms),
             "seed_baseline_status": "measured (one run; lfplay's time is the interleaved median above)"}
+
+
+def _paired_cpu(fns: dict, repeats: int, warmup: int) -> dict:
+    """``common.paired`` plus the process CPU time of each call (``cpu_ms``, medians) and its
+    ratios to the first function (``cpu_ratios_to_first``): on a machine busy with other
+    work the wall time of a 2-thread frame shows the share of the CPU it got, the CPU time
+    the work it did."""
+    names = list(fns)
+    for _ in range(max(0, warmup)):
+        for n in names:
+            fns[n]()
+    wall = {n: [] for n in names}
+    cpu = {n: [] for n in names}
+    for _ in range(max(1, repeats)):
+        for n in names:
+            c0, t0 = time.process_time(), time.perf_counter()
+            fns[n]()
+            wall[n].append((time.perf_counter() - t0) * 1e3)
+            cpu[n].append((time.process_time() - c0) * 1e3)
+    w0, c0 = np.asarray(wall[names[0]]), np.asarray(cpu[names[0]])
+    return {"ms": {n: float(np.median(v)) for n, v in wall.items()},
+            "ratios_to_first": {n: float(np.median(np.asarray(v) / w0)) for n, v in wall.items()},
+            "cpu_ms": {n: float(np.median(v)) for n, v in cpu.items()},
+            "cpu_ratios_to_first": {n: float(np.median(np.asarray(v) / np.maximum(c0, 1e-3))) for n, v in cpu.items()},
+            "rounds": repeats}
 
 
 def _sphere_state():

@@ -231,6 +231,13 @@ def markdown(s: dict, plots: dict) -> str:
               f"pixels that ran the full search: {json.dumps(rt.get('session_full_search_fraction'))}. "
               f"Ratios are medians of per-round ratios over {rt.get('rounds')} interleaved rounds on a shared 2-core "
               "machine (other people's work comes and goes: absolute times are noisy, the ratios much less so).", ""]
+        cr = rt.get("cpu_ratios_to_control") or {}
+        cm = rt.get("cpu_ms") or {}
+        if cr:
+            L += ["CPU time per frame (process CPU time, all threads; robust to other work on the machine, which "
+                  "only delays it): " + ", ".join(f"{m} {_f(cm.get(m))} ms ({_f(cr.get(m))}x control)" for m in
+                                                  ("texture_control", "plane", "depth", "session_depth", "stereo_session_depth")
+                                                  if m in cm) + ".", ""]
         L += [f"Thread speed-up: {rt.get('thread_speedup_note')} (cores used by a 2-thread frame: "
               f"{_f(rt.get('cores_used_by_2_thread_frames'))}).", ""]
         cost = rt.get("session_db_cost_at_references") or {}
