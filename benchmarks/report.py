@@ -308,6 +308,11 @@ def markdown(s: dict, plots: dict) -> str:
                        _f(r.get("frac_pixels_over_1e-3"), 3), r.get("error", "")] for r in stb["rows"]]),
               f"\nAll Warp outputs finite: **{_f(stb.get('all_finite'))}** ({stb.get('size')} views of `{stb.get('asset')}`; "
               "the stability tests themselves belong to another engineer).", ""]
+    cor = sec.get("corpus") or {}
+    if cor.get("scenes"):
+        from benchmarks.corpus_bench import markdown as corpus_markdown
+
+        L += [corpus_markdown(cor), ""]
     a = (sec.get("assets") or {}).get("assets", [])
     if a:
         L += ["## Assets", "", _table(["scene", "rig", "tile", "spp", "reference spp", "from cache", "capture s"],

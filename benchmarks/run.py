@@ -23,11 +23,14 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
     __package__ = "benchmarks"
 
 from benchmarks import common as C  # noqa: E402
+from benchmarks import corpus_bench as CB  # noqa: E402
 from benchmarks import report as R  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
 
 SECTIONS = ["assets", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time", "hci",
-            "codecs"]
+            "codecs", "corpus"]
+# the Blender corpus (benchmarks/corpus_bench.py) renders for about 40 minutes on a fresh cache: asked for by name
+OPT_IN = {"corpus"}
 GOALS = {
     "speedup_vs_plenpy_refocus": (">=", 50.0),
     "speedup_vs_numpy_reference": (">=", 20.0),
@@ -61,10 +64,10 @@ def main(argv=None) -> int:
     ctx = S.Ctx(out=out, cache=cache, quick=args.quick, log=log)
     summary = {"suite": "lfplay benchmarks", "quick": args.quick, "machine": C.machine_info(), "sections": {},
                "section_seconds": {}, "errors": {}}
-    wanted = set(args.only or SECTIONS) | {"assets"}
+    wanted = set(args.only or [x for x in SECTIONS if x not in OPT_IN]) | {"assets"}
     funcs = {"assets": S.prepare_assets, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
-             "hci": S.hci_rows, "codecs": S.codecs}
+             "hci": S.hci_rows, "codecs": S.codecs, "corpus": CB.section}
     import lfplay.render
 
     lfplay.render.warp()  # initialise Warp quietly before anything is timed

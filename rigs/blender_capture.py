@@ -4,7 +4,8 @@ Run inside Blender, headless::
 
     blender -b SCENE.blend --python rigs/blender_capture.py -- --rig planar-3x3 --out DIR \\
         [--frames A:B] [--samples N] [--resolution N] [--references K] [--anchor NAME|world] \\
-        [--color png|exr] [--threads N]
+        [--color png|exr] [--threads N] [--reference-file FILE] [--reference-samples N]
+        [--noise-renders SAMPLES:SEED,...]
 
 It builds the rig's cameras in the scene (planar or sphere, from the same rig JSON that
 lfplay uses), renders colour and z-depth for every camera and frame with Cycles, renders
@@ -36,6 +37,15 @@ Files::
     DIR/frames/FFFFFF/cam_00_00.png        colour, 8-bit sRGB ("Standard" view transform)
     DIR/frames/FFFFFF/cam_00_00.exr        multilayer EXR: Depth.Z (z-depth; sky 1e10) + linear Combined
     DIR/references/NAME.png / NAME.exr     reference views (rendered at the first frame)
+    DIR/references/NAME__sS_seedK.png/.exr extra renders of a reference (--noise-renders), to
+                                           measure the render noise floor
+
+Each reference in ``capture.json`` has a ``kind``: where it sits against the rig's coverage
+(``inside``, ``between``, ``front``, ``behind``, ``edge``, or ``turned``), given in
+``--reference-file`` or derived from the built-in pose's name. ``--reference-file`` holds
+``{"references": [{"name", "kind", "position": [x, y, z], "look_at": [x, y, z], "up": [x, y, z],
+"focal_scale": 1.25}]}`` in lfplay world axes (Blender's world converted; the anchor is not
+applied), replacing the built-in poses; ``focal_scale`` multiplies the rig's focal length.
 
 Resume: every file is written under a temporary name and renamed into place, and a view
 whose files are all on disk is not rendered again, so an interrupted capture picks up where
@@ -469,6 +479,72 @@ def reference_views(wspec, cams, count: int):
     return out
 
 
+REFERENCE_KINDS = ("inside", "between", "front", "behind", "edge", "turned")
+
+
+def default_reference_kind(name: str, kind: str) -> str:
+    """The ``kind`` label of a built-in reference pose (see ``reference_views``)."""
+    if kind == "planar":
+        for prefix, k in (("between", "between"), ("behind", "behind"), ("front", "front"), ("turned", "turned")):
+            if name.startswith(prefix):
+                return k
+        return "inside"
+    return "behind" if name.startswith("outside") else "inside"
+
+
+def load_reference_file(path: str) -> list[dict]:
+    """Reference poses from ``--reference-file``: [{name, kind, rot, pos, focal_scale}] in lfplay world axes."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise CaptureError(f"--reference-file {p}: not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise CaptureError(f"--reference-file {p}: cannot read ({e})") from None
+    except json.JSONDecodeError as e:
+        raise CaptureError(f"--reference-file {p}: invalid JSON ({e.msg} at line {e.lineno})") from None
+    refs = doc.get("references") if isinstance(doc, dict) else None
+    if not isinstance(refs, list) or not refs:
+        raise CaptureError(f"--reference-file {p}: expected {{\"references\": [...]}} with at least one entry")
+    out, names = [], set()
+    for i, r in enumerate(refs):
+        where = f"--reference-file {p}: references[{i}]"
+        if not isinstance(r, dict):
+            raise CaptureError(f"{where}: expected an object")
+        name, kind = r.get("name"), r.get("kind")
+        if not isinstance(name, str) or not name or any(c in name for c in "/\\ ") or name in names:
+            raise CaptureError(f"{where}.name: expected a unique file-safe name, got {name!r}")
+        if kind not in REFERENCE_KINDS:
+            raise CaptureError(f"{where}.kind: expected one of {', '.join(REFERENCE_KINDS)}, got {kind!r}")
+        names.add(name)
+        try:
+            pos = _vec(r, "position", 3)
+            target = _vec(r, "look_at", 3)
+            up = _vec(r, "up", 3, default=[0.0, 1.0, 0.0])
+            fs = _num(r, "focal_scale", default=1.25)
+        except CaptureError as e:
+            raise CaptureError(f"{where}: {str(e).replace('rig: ', '')}") from None
+        out.append({"name": name, "kind": kind, "rot": look_at(pos, target, up), "pos": pos, "focal_scale": fs})
+    return out
+
+
+def parse_noise_renders(text):
+    """``"32:1,128:1"`` -> [(32, 1), (128, 1)]: extra (samples, seed) renders of every reference."""
+    if not text:
+        return []
+    out = []
+    for part in text.split(","):
+        try:
+            a, b = part.split(":")
+            n, k = int(a), int(b)
+        except ValueError:
+            raise CaptureError(f"--noise-renders: expected SAMPLES:SEED[,SAMPLES:SEED...], got {text!r}") from None
+        if n < 1 or k < 0:
+            raise CaptureError(f"--noise-renders: samples must be >= 1 and seeds >= 0, got {part!r}")
+        out.append((n, k))
+    return out
+
+
 def load_rig_json(ref: str) -> dict:
     """A rig JSON file, or a preset name looked up beside this script (``rigs/NAME.json``)."""
     p = Path(ref)
@@ -507,6 +583,10 @@ def parse_args(argv):
     ap.add_argument("--color", choices=("png", "exr"), default="png", help="colour files: 8-bit sRGB PNG (default) or linear EXR only")
     ap.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     ap.add_argument("--seed", type=int, default=0, help="Cycles seed (fixed: renders are repeatable)")
+    ap.add_argument("--reference-file", default=None, help="JSON of labelled reference poses replacing the built-in ones")
+    ap.add_argument("--reference-samples", type=int, default=None, help="Cycles samples of the references (default: --samples)")
+    ap.add_argument("--noise-renders", default=None,
+                    help="extra renders of every reference, SAMPLES:SEED[,...], to measure the noise floor")
 
     def error(msg):
         raise CaptureError(msg)
@@ -519,6 +599,9 @@ def parse_args(argv):
         raise CaptureError(f"--resolution: expected 1 to 16384 pixels, got {a.resolution}")
     if a.references < 0:
         raise CaptureError(f"--references: expected 0 or more, got {a.references}")
+    if a.reference_samples is not None and a.reference_samples < 1:
+        raise CaptureError(f"--reference-samples: expected a positive integer, got {a.reference_samples}")
+    a.noise = parse_noise_renders(a.noise_renders)
     return a
 
 
@@ -653,7 +736,8 @@ def _done(paths) -> bool:
 
 def _signature(plan: dict) -> dict:
     """What must match for a folder to be resumed."""
-    return {k: plan.get(k) for k in ("rig", "samples", "seed", "color", "blend_file", "tile")} | {
+    keys = ("rig", "samples", "seed", "color", "blend_file", "tile", "reference_samples", "reference_set", "noise_renders")
+    return {k: plan.get(k) for k in keys} | {
         "cameras": [(c["name"], [[round(x, 6) for x in r] for r in c["matrix_world"]]) for c in plan.get("cameras", [])]
     }
 
@@ -685,7 +769,11 @@ def capture(args) -> dict:
     if spec.get("kind") == "planar" and "look_at" in spec:
         wspec["_target_distance"] = norm(sub(_vec(spec, "look_at", 3), _vec(spec, "position", 3)))
     cams = rig_cameras(wspec)
-    refs = reference_views(wspec, cams, args.references)
+    if args.reference_file:
+        refs = load_reference_file(args.reference_file)
+    else:
+        refs = [{"name": n, "kind": default_reference_kind(n, wspec["kind"]), "rot": r, "pos": p, "focal_scale": 1.25}
+                for n, r, p in reference_views(wspec, cams, args.references)]
     frames = parse_frames(args.frames, scene)
     clip = (0.01, 1000.0)
     if scene.camera is not None and scene.camera.type == "CAMERA":
@@ -694,10 +782,13 @@ def capture(args) -> dict:
     setup_render(scene, args, k["width"], k["height"])
     coll = bpy.data.collections.new("lfplay_rig")
     scene.collection.children.link(coll)
-    # references look a little narrower than the cameras so they stay inside the captured rays
-    kr = dict(k, fx=k["fx"] * 1.25, fy=k["fy"] * 1.25)
+    # references look a little narrower than the cameras (focal_scale 1.25 unless the
+    # reference file says otherwise) so they stay inside the captured rays
     objs = [(n, blender_camera(bpy, coll, n, r, p, k, clip)) for n, r, p in cams]
-    robjs = [(n, blender_camera(bpy, coll, "ref_" + n, r, p, kr, clip)) for n, r, p in refs]
+    robjs = [(r["name"], blender_camera(bpy, coll, "ref_" + r["name"], r["rot"], r["pos"],
+                                        dict(k, fx=k["fx"] * r["focal_scale"], fy=k["fy"] * r["focal_scale"]), clip))
+             for r in refs]
+    ref_samples = args.reference_samples or args.samples
     bpy.context.view_layer.update()
 
     out = Path(args.out)
@@ -731,11 +822,21 @@ def capture(args) -> dict:
         "cameras": [{"name": n, "matrix_world": matrix_rows(o.matrix_world),
                      "intrinsics": intrinsics_from_blender(o.data, k["width"], k["height"]),
                      "frames": [files(f"frames/{f:06d}", n) for f in frames]} for n, o in objs],
-        "references": [{"name": n, "frame": frames[0], "matrix_world": matrix_rows(o.matrix_world),
+        "references": [{"name": n, "kind": r["kind"], "frame": frames[0], "matrix_world": matrix_rows(o.matrix_world),
                         "intrinsics": intrinsics_from_blender(o.data, k["width"], k["height"]),
-                        **files("references", n)} for n, o in robjs],
+                        "samples": ref_samples, **files("references", n),
+                        **({"noise": [{"samples": ns, "seed": nk, **files("references", f"{n}__s{ns}_seed{nk}")}
+                                      for ns, nk in args.noise]} if args.noise else {})}
+                       for (n, o), r in zip(robjs, refs)],
         "complete": False,
     }
+    if args.reference_samples is not None:
+        plan["reference_samples"] = args.reference_samples
+    if args.reference_file:
+        plan["reference_set"] = [(r["name"], r["kind"], [round(x, 6) for x in r["pos"]],
+                                  [[round(x, 6) for x in row] for row in r["rot"]], r["focal_scale"]) for r in refs]
+    if args.noise:
+        plan["noise_renders"] = [list(x) for x in args.noise]
     out.mkdir(parents=True, exist_ok=True)
     cj = out / "capture.json"
     if cj.is_file():
@@ -757,17 +858,21 @@ def capture(args) -> dict:
     for f in frames:
         for (n, o), c in zip(objs, plan["cameras"]):
             fl = c["frames"][frames.index(f)]
-            jobs.append((f, n, o, out / fl["color"], out / fl["depth"]))
+            jobs.append((f, n, o, out / fl["color"], out / fl["depth"], args.samples, args.seed))
     for (n, o), r in zip(robjs, plan["references"]):
-        jobs.append((frames[0], "ref " + n, o, out / r["color"], out / r["depth"]))
+        jobs.append((frames[0], "ref " + n, o, out / r["color"], out / r["depth"], ref_samples, args.seed))
+        for e in r.get("noise", []):
+            jobs.append((frames[0], f"ref {n} ({e['samples']} spp, seed {e['seed']})", o, out / e["color"],
+                         out / e["depth"], e["samples"], e["seed"]))
     todo = [j for j in jobs if not _done({j[3], j[4]})]
     print(f"[lfplay] {len(jobs)} views, {len(jobs) - len(todo)} already on disk, rendering {len(todo)}", flush=True)
     t0 = time.perf_counter()
     current = None
-    for i, (f, n, o, cp, dp) in enumerate(todo):
+    for i, (f, n, o, cp, dp, spp, seed) in enumerate(todo):
         if f != current:
             scene.frame_set(f)
             current = f
+        scene.cycles.samples, scene.cycles.seed = spp, seed
         cp.parent.mkdir(parents=True, exist_ok=True)
         t1 = time.perf_counter()
         render_view(bpy, scene, o, cp, dp, args.color)
