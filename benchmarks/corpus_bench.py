@@ -13,10 +13,10 @@ PSNR between the reference and a second render of the same view with another see
 capture samples ("32 spp floor": what a perfect reconstruction from the captures would
 score) and at reference samples ("ref vs ref").
 
-Error attribution (lfplay depth mode): the share of the squared error in sky pixels, in
-pixels no camera covered (coverage 0), where the found depth is off by more than 5 %, next
-to depth edges of the reference (within 1 px of a > 10 % jump), and the rest (resampling,
-blend weights, noise, view-dependent shading). Error maps for ``--maps`` views per scene go
+Error attribution (lfplay depth mode): the share of the squared error in pixels no camera
+covered (coverage 0), next to depth edges of the reference (within 1 px of a > 10 % jump,
+sky borders included), in the open sky, where the found depth is off by more than 5 %, and
+the rest (resampling, blend weights, noise, view-dependent shading). Error maps for ``--maps`` views per scene go
 to ``DIR/corpus_maps/``.
 
 Writes ``DIR/corpus.json`` and ``DIR/corpus.md``; ``run.py --only corpus`` runs the same code.
@@ -102,16 +102,19 @@ def depth_edges(t):
 
 
 def attribute(err2, ref_t, frame_t, coverage):
-    """Shares (sum 1) of the squared error per cause, disjoint, first match wins."""
-    sky = ~np.isfinite(ref_t)
-    uncovered = ~sky & (coverage <= 0)
+    """Shares of the squared error (and of the pixels) per cause; disjoint, first match wins:
+    uncovered (coverage 0), depth edge (within 1 px of a > 10 % jump of the reference depth,
+    sky borders included: mixed pixels), sky (the rest of the background), depth off (found
+    depth > 5 % from the reference's), rest."""
+    uncovered = coverage <= 0
+    edge = ~uncovered & depth_edges(ref_t)
+    sky = ~uncovered & ~edge & ~np.isfinite(ref_t)
     with np.errstate(invalid="ignore", divide="ignore"):
-        wrong = ~sky & ~uncovered & (np.abs(frame_t - ref_t) > 0.05 * ref_t)
-    edge = ~sky & ~uncovered & ~wrong & depth_edges(ref_t)
+        wrong = ~uncovered & ~edge & ~sky & (np.abs(frame_t - ref_t) > 0.05 * ref_t)
     rest = ~(sky | uncovered | wrong | edge)
     tot = float(err2.sum()) or 1.0
     out = {}
-    for name, m in (("sky", sky), ("uncovered", uncovered), ("depth_off", wrong), ("depth_edge", edge), ("rest", rest)):
+    for name, m in (("uncovered", uncovered), ("depth_edge", edge), ("sky", sky), ("depth_off", wrong), ("rest", rest)):
         out[name] = {"err_share": round(float(err2[m].sum()) / tot, 3), "px_share": round(float(m.mean()), 3)}
     return out
 
@@ -153,6 +156,8 @@ def scene_rows(folder: Path, log=print, maps: int = 3, map_dir: Path | None = No
                 want_maps.add(r.name)
                 break
     want_maps = set(list(want_maps)[:maps]) if maps < 3 else want_maps
+    if maps >= len(asset.references):
+        want_maps = {r.name for r in asset.references}
     for ref in asset.references:
         meta = kinds.get(ref.name, {"kind": "inside", "noise": []})
         gt = ref.load()
@@ -318,14 +323,14 @@ def markdown(res) -> str:
                      f"{s['depth_range'][0]:g}-{s['depth_range'][1]:g} (1:{s['depth_ratio']:g}) | "
                      f"{_f(nf['capture_spp_vs_ref'])} | {_f(nf['ref_vs_ref'])} |")
     lines += ["", "### Where lfplay's depth-mode error is (share of squared error / share of pixels)", "",
-              "| scene | kind | sky | uncovered | depth off >5% | depth edge | rest |", "|---|---|---|---|---|---|---|"]
+              "| scene | kind | uncovered | depth edge | open sky | depth off >5% | rest |", "|---|---|---|---|---|---|---|"]
     for s in res["scenes"]:
         for kind in KINDS:
             vs = [v for v in s["views"] if v["kind"] == kind]
             if not vs:
                 continue
             cells = []
-            for c in ("sky", "uncovered", "depth_off", "depth_edge", "rest"):
+            for c in ("uncovered", "depth_edge", "sky", "depth_off", "rest"):
                 es = _mean([v["attribution"][c]["err_share"] for v in vs])
                 ps = _mean([v["attribution"][c]["px_share"] for v in vs])
                 cells.append(f"{_f(es, 2)} / {_f(ps, 2)}")

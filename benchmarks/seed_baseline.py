@@ -28,8 +28,9 @@ Focus-plane mode (seed 7.4) is step 4 with the point at a fixed focus distance.
 Surfaces: the seed describes a plane (focus planes parallel to it, distances along its
 normal). For sphere rigs (which the seed only mentions) the same steps run with ``x`` the
 ray's crossing of the sphere in the cameras' viewing direction (entering for cameras facing
-in, leaving for cameras facing out; the point of the sphere nearest the line when the line
-misses it) and focus distances measured along the ray from ``x``.
+in, leaving for cameras facing out) and focus distances measured along the ray from ``x``;
+a ray that misses the sphere takes the sphere point nearest the line as ``x`` and measures
+its focus distances from the line's point nearest the centre.
 
 Pixel conventions match lfplay's (pixel centres at +0.5, camera looks down -z, y up;
 z-depth maps; depth that is 0, negative, NaN, inf or >= 1e9 means nothing there).
@@ -117,14 +118,18 @@ def _bilinear(img, c, u, v):
 
 
 def _surface_point(rig: SeedRig, o, d):
-    """x (N, 3) on the camera surface for each ray, and the plane normal depth helpers."""
+    """Per ray: x (N, 3), the point of the camera surface that picks the cameras and the
+    aperture, and b (N, 3), the point on the ray that sphere focus distances start from
+    (the same point, except for a ray that misses the sphere: x is then the sphere point
+    nearest the line, b the line's point nearest the centre)."""
     s = rig.surface
     if s["kind"] == "plane":
         n = s["normal"]
         dn = d @ n
         dn = np.where(np.abs(dn) < 1e-12, -1e-12, dn)
         t = -((o - s["origin"]) @ n) / dn
-        return o + d * t[:, None]
+        x = o + d * t[:, None]
+        return x, x
     c, r = s["center"], float(s["radius"])
     oc = o - c
     b = np.einsum("ni,ni->n", oc, d)
@@ -133,16 +138,18 @@ def _surface_point(rig: SeedRig, o, d):
     root = np.sqrt(np.maximum(disc, 0.0))
     t = -b - root if s["facing"] == "in" else -b + root  # entering (in) / leaving (out)
     x = o + d * t[:, None]
+    base = x.copy()
     miss = disc < 0
-    if miss.any():  # the sphere point nearest the line
-        m = o[miss] + d[miss] * (-b[miss])[:, None] - c
+    if miss.any():
+        base[miss] = o[miss] + d[miss] * (-b[miss])[:, None]
+        m = base[miss] - c
         x[miss] = c + m / np.maximum(np.linalg.norm(m, axis=-1, keepdims=True), 1e-12) * r
-    return x
+    return x, base
 
 
-def _focus_point(rig: SeedRig, o, d, x, f):
+def _focus_point(rig: SeedRig, o, d, base, f):
     """The point on each ray at focus distance f (N,): the focus plane's crossing (plane),
-    or x + d f (sphere). Returns points and a validity mask (in front of the viewer)."""
+    or base + d f (sphere). Returns points and a validity mask (in front of the viewer)."""
     s = rig.surface
     if s["kind"] == "plane":
         n = s["normal"]
@@ -150,7 +157,7 @@ def _focus_point(rig: SeedRig, o, d, x, f):
         dn_s = np.where(np.abs(dn) < 1e-12, -1e-12, dn)
         t = (-f - (o - s["origin"]) @ n) / dn_s
         return o + d * t[:, None], t > 0
-    p = x + d * f[:, None]
+    p = base + d * f[:, None]
     t = np.einsum("ni,ni->n", p - o, d)
     return p, t > 0
 
@@ -168,7 +175,7 @@ def render(rig: SeedRig, position, rotation, k, width, height, *, focus="depth",
     o, d = _rays(position, rotation, k, width, height)
     o = np.ascontiguousarray(o)
     n = len(d)
-    x = _surface_point(rig, o, d)
+    x, base = _surface_point(rig, o, d)
     dist = np.linalg.norm(x[:, None, :] - rig.positions[None], axis=-1)  # (N, C)
     nearest = np.argmin(dist, axis=1)
     alpha = 1.5 * rig.spacing if alpha is None else float(alpha)
@@ -182,7 +189,7 @@ def render(rig: SeedRig, position, rotation, k, width, height, *, focus="depth",
         h, w = rig.depth.shape[1:3]
         for _ in range(int(iterations)):
             f = 0.5 * (lo + hi)
-            p, ok = _focus_point(rig, o, d, x, f)
+            p, ok = _focus_point(rig, o, d, base, f)
             u, v, z = _project(rig, nearest, p)
             xi = np.clip(np.floor(u).astype(np.int64), 0, w - 1)
             yi = np.clip(np.floor(v).astype(np.int64), 0, h - 1)
@@ -193,7 +200,7 @@ def render(rig: SeedRig, position, rotation, k, width, height, *, focus="depth",
         f = 0.5 * (lo + hi)
     else:
         f = np.full(n, float(focus))
-    p, valid = _focus_point(rig, o, d, x, f)
+    p, valid = _focus_point(rig, o, d, base, f)
     acc = np.zeros((n, 3))
     wsum = np.zeros(n)
     for c in range(len(rig.positions)):

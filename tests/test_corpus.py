@@ -150,19 +150,19 @@ def test_capture_with_labelled_references_and_noise_renders(tmp_path):
 def test_error_attribution_and_report():
     from benchmarks import corpus_bench as CB
 
-    t = np.full((8, 8), 2.0)
-    t[:, 6:] = 1.0  # a nearer object: a depth edge at column 5/6
-    t[:2] = np.inf  # sky
+    t = np.full((12, 12), 2.0)
+    t[:, 8:] = 1.0  # a nearer object: a depth edge at column 7/8
+    t[:4] = np.inf  # sky
     found = t.copy()
-    found[5, 1] = 3.0  # a depth-search miss
-    cov = np.ones((8, 8))
-    cov[7, 0] = 0
-    err2 = np.ones((8, 8))
+    found[9, 1] = 3.0  # a depth-search miss
+    cov = np.ones((12, 12))
+    cov[11, 0] = 0
+    err2 = np.ones((12, 12))
     a = CB.attribute(err2, t, found, cov)
     assert sum(v["err_share"] for v in a.values()) == pytest.approx(1.0, abs=2e-3)
-    assert a["sky"]["px_share"] == pytest.approx(16 / 64, abs=1e-3)
-    assert a["uncovered"]["px_share"] == pytest.approx(1 / 64, abs=1e-3)
-    assert a["depth_off"]["px_share"] == pytest.approx(1 / 64, abs=1e-3)
+    assert a["sky"]["px_share"] == pytest.approx(24 / 144, abs=1e-3)  # rows 2-3 border the ground: edges
+    assert a["uncovered"]["px_share"] == pytest.approx(1 / 144, abs=1e-3)
+    assert a["depth_off"]["px_share"] == pytest.approx(1 / 144, abs=1e-3)
     assert a["depth_edge"]["px_share"] > 0
     view = {"view": "v", "kind": "inside", "floor_capture_spp": 30.0, "attribution": a,
             **{m: {"psnr": 25.0 + i, "ms": 1.0} for i, m in enumerate(CB.METHODS)}}
