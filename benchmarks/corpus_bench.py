@@ -14,7 +14,7 @@ capture samples ("32 spp floor": what a perfect reconstruction from the captures
 score) and at reference samples ("ref vs ref").
 
 Error attribution (lfplay depth mode): the share of the squared error in pixels no camera
-covered (coverage 0), next to depth edges of the reference (within 1 px of a > 10 % jump,
+covered (coverage 0), on depth edges of the reference (either side of a > 10 % jump,
 sky borders included), in the open sky, where the found depth is off by more than 5 %, and
 the rest (resampling, blend weights, noise, view-dependent shading). Error maps for ``--maps`` views per scene go
 to ``DIR/corpus_maps/``.
@@ -81,7 +81,8 @@ def ray_distance(z, k):
 
 
 def depth_edges(t):
-    """Pixels within 1 px of a > 10 % jump of the reference depth (sky counts as far)."""
+    """Pixels on either side of a > 10 % jump of the reference depth between 4-neighbours
+    (sky counts as far)."""
     tt = np.where(np.isfinite(t), t, 1e6)
     e = np.zeros(t.shape, bool)
     for ax in (0, 1):
@@ -89,21 +90,15 @@ def depth_edges(t):
         j = np.abs(a - b) > 0.1 * np.minimum(a, b)
         pad = [(0, 0), (0, 0)]
         pad[ax] = (0, 1)
-        j1 = np.pad(j, pad)
+        e |= np.pad(j, pad)
         pad[ax] = (1, 0)
-        j2 = np.pad(j, pad)
-        e |= j1 | j2
-    grown = e.copy()
-    grown[1:] |= e[:-1]
-    grown[:-1] |= e[1:]
-    grown[:, 1:] |= e[:, :-1]
-    grown[:, :-1] |= e[:, 1:]
-    return grown
+        e |= np.pad(j, pad)
+    return e
 
 
-def attribute(err2, ref_t, frame_t, coverage):
+def attribute(err2, ref_t, frame_t, coverage, seed_err2=None):
     """Shares of the squared error (and of the pixels) per cause; disjoint, first match wins:
-    uncovered (coverage 0), depth edge (within 1 px of a > 10 % jump of the reference depth,
+    uncovered (coverage 0), depth edge (either side of a > 10 % jump of the reference depth,
     sky borders included: mixed pixels), sky (the rest of the background), depth off (found
     depth > 5 % from the reference's), rest."""
     uncovered = coverage <= 0
@@ -116,6 +111,8 @@ def attribute(err2, ref_t, frame_t, coverage):
     out = {}
     for name, m in (("uncovered", uncovered), ("depth_edge", edge), ("sky", sky), ("depth_off", wrong), ("rest", rest)):
         out[name] = {"err_share": round(float(err2[m].sum()) / tot, 3), "px_share": round(float(m.mean()), 3)}
+        if seed_err2 is not None and m.any():  # the seed's mean squared error on the same pixels, over lfplay's
+            out[name]["seed_mse_ratio"] = round(float(seed_err2[m].mean()) / max(float(err2[m].mean()), 1e-12), 3)
     return out
 
 
@@ -195,11 +192,13 @@ def scene_rows(folder: Path, log=print, maps: int = 3, map_dir: Path | None = No
         row["nearest"] = {"psnr": round(psnr(nrgb, gt), 3), "ms": round(ms_n, 1)}
         # where lfplay's error is
         ref_t = ray_distance(read_depth(cap / "references" / f"{ref.name}.exr"), k)
-        err = np.abs(fr.rgb.astype(np.float64) - gt).mean(axis=-1)
-        row["attribution"] = attribute(err ** 2, ref_t, fr.depth.astype(np.float64), fr.coverage)
+        err2 = ((fr.rgb.astype(np.float64) - gt) ** 2).mean(axis=-1)
+        serr2 = ((srgb.astype(np.float64) - gt) ** 2).mean(axis=-1)
+        row["attribution"] = attribute(err2, ref_t, fr.depth.astype(np.float64), fr.coverage, serr2)
+        err = np.sqrt(err2)
         if map_dir is not None and ref.name in want_maps:
             map_dir.mkdir(parents=True, exist_ok=True)
-            serr = np.abs(srgb.astype(np.float64) - gt).mean(axis=-1)
+            serr = np.sqrt(serr2)
             tt = np.where(np.isfinite(ref_t), ref_t, np.nan)
             rel = np.where(np.isfinite(tt), np.abs(fr.depth - tt) / tt, 0.0)
             cov = np.repeat(np.clip(fr.coverage, 0, 1)[..., None], 3, -1)
@@ -322,7 +321,9 @@ def markdown(res) -> str:
         lines.append(f"| {s['scene']}{' (held out)' if s['held_out'] else ''} | {s['cameras']} | "
                      f"{s['depth_range'][0]:g}-{s['depth_range'][1]:g} (1:{s['depth_ratio']:g}) | "
                      f"{_f(nf['capture_spp_vs_ref'])} | {_f(nf['ref_vs_ref'])} |")
-    lines += ["", "### Where lfplay's depth-mode error is (share of squared error / share of pixels)", "",
+    lines += ["", "### Where lfplay's depth-mode error is", "",
+              "Per cause: share of lfplay's squared error / share of the pixels / the seed's mean squared error on "
+              "those pixels as a multiple of lfplay's (x1.0: the same; above 1: lfplay is better there).", "",
               "| scene | kind | uncovered | depth edge | open sky | depth off >5% | rest |", "|---|---|---|---|---|---|---|"]
     for s in res["scenes"]:
         for kind in KINDS:
@@ -333,7 +334,8 @@ def markdown(res) -> str:
             for c in ("uncovered", "depth_edge", "sky", "depth_off", "rest"):
                 es = _mean([v["attribution"][c]["err_share"] for v in vs])
                 ps = _mean([v["attribution"][c]["px_share"] for v in vs])
-                cells.append(f"{_f(es, 2)} / {_f(ps, 2)}")
+                sr = _mean([v["attribution"][c].get("seed_mse_ratio") for v in vs])
+                cells.append(f"{_f(es, 2)} / {_f(ps, 2)} / x{_f(sr, 1)}")
             lines.append(f"| {s['scene']} | {kind} | " + " | ".join(cells) + " |")
     lines += ["", "### Goals (issue 11, tuning scenes: inside = inside + between views)", "",
               "| scene | inside: lfplay / seed / floor | met | edge: lfplay / seed | met |", "|---|---|---|---|---|"]

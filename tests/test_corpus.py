@@ -160,7 +160,7 @@ def test_error_attribution_and_report():
     err2 = np.ones((12, 12))
     a = CB.attribute(err2, t, found, cov)
     assert sum(v["err_share"] for v in a.values()) == pytest.approx(1.0, abs=2e-3)
-    assert a["sky"]["px_share"] == pytest.approx(24 / 144, abs=1e-3)  # rows 2-3 border the ground: edges
+    assert a["sky"]["px_share"] == pytest.approx(36 / 144, abs=1e-3)  # row 3 borders the ground: an edge
     assert a["uncovered"]["px_share"] == pytest.approx(1 / 144, abs=1e-3)
     assert a["depth_off"]["px_share"] == pytest.approx(1 / 144, abs=1e-3)
     assert a["depth_edge"]["px_share"] > 0
