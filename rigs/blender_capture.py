@@ -44,8 +44,10 @@ Each reference in ``capture.json`` has a ``kind``: where it sits against the rig
 (``inside``, ``between``, ``front``, ``behind``, ``edge``, or ``turned``), given in
 ``--reference-file`` or derived from the built-in pose's name. ``--reference-file`` holds
 ``{"references": [{"name", "kind", "position": [x, y, z], "look_at": [x, y, z], "up": [x, y, z],
-"focal_scale": 1.25}]}`` in lfplay world axes (Blender's world converted; the anchor is not
-applied), replacing the built-in poses; ``focal_scale`` multiplies the rig's focal length.
+"focal_scale": 1.25, "noise_renders": "32:1"}]}`` in lfplay world axes (Blender's world
+converted; the anchor is not applied), replacing the built-in poses; ``focal_scale``
+multiplies the rig's focal length; ``noise_renders`` (optional) replaces --noise-renders for
+that reference.
 
 Resume: every file is written under a temporary name and renamed into place, and a view
 whose files are all on disk is not rendered again, so an interrupted capture picks up where
@@ -524,7 +526,11 @@ def load_reference_file(path: str) -> list[dict]:
             fs = _num(r, "focal_scale", default=1.25)
         except CaptureError as e:
             raise CaptureError(f"{where}: {str(e).replace('rig: ', '')}") from None
-        out.append({"name": name, "kind": kind, "rot": look_at(pos, target, up), "pos": pos, "focal_scale": fs})
+        noise = r.get("noise_renders")
+        if noise is not None and not isinstance(noise, str):
+            raise CaptureError(f"{where}.noise_renders: expected a string SAMPLES:SEED[,...], got {noise!r}")
+        out.append({"name": name, "kind": kind, "rot": look_at(pos, target, up), "pos": pos, "focal_scale": fs,
+                    "noise": None if noise is None else parse_noise_renders(noise)})
     return out
 
 
@@ -789,6 +795,9 @@ def capture(args) -> dict:
                                         dict(k, fx=k["fx"] * r["focal_scale"], fy=k["fy"] * r["focal_scale"]), clip))
              for r in refs]
     ref_samples = args.reference_samples or args.samples
+
+    def _noise(r):
+        return args.noise if r.get("noise") is None else r["noise"]
     bpy.context.view_layer.update()
 
     out = Path(args.out)
@@ -826,7 +835,7 @@ def capture(args) -> dict:
                         "intrinsics": intrinsics_from_blender(o.data, k["width"], k["height"]),
                         "samples": ref_samples, **files("references", n),
                         **({"noise": [{"samples": ns, "seed": nk, **files("references", f"{n}__s{ns}_seed{nk}")}
-                                      for ns, nk in args.noise]} if args.noise else {})}
+                                      for ns, nk in _noise(r)]} if _noise(r) else {})}
                        for (n, o), r in zip(robjs, refs)],
         "complete": False,
     }
@@ -834,7 +843,8 @@ def capture(args) -> dict:
         plan["reference_samples"] = args.reference_samples
     if args.reference_file:
         plan["reference_set"] = [(r["name"], r["kind"], [round(x, 6) for x in r["pos"]],
-                                  [[round(x, 6) for x in row] for row in r["rot"]], r["focal_scale"]) for r in refs]
+                                  [[round(x, 6) for x in row] for row in r["rot"]], r["focal_scale"])
+                                 + ((r["noise"],) if r.get("noise") is not None else ()) for r in refs]
     if args.noise:
         plan["noise_renders"] = [list(x) for x in args.noise]
     out.mkdir(parents=True, exist_ok=True)

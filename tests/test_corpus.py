@@ -67,6 +67,8 @@ def test_reference_file_round_trip(tmp_path):
     ({"references": [{"name": "a/b", "kind": "edge", "position": [0, 0, 0], "look_at": [0, 0, -1]}]}, "name"),
     ({"references": [{"name": "a", "kind": "edge", "position": [0, 0], "look_at": [0, 0, -1]}]}, "position"),
     ({"references": [{"name": "a", "kind": "edge", "position": [0, 0, 0], "look_at": [0, 0, 0]}]}, "same point"),
+    ({"references": [{"name": "a", "kind": "edge", "position": [0, 0, 0], "look_at": [0, 0, -1], "noise_renders": 32}]},
+     "noise_renders"),
 ])
 def test_reference_file_bad_input(tmp_path, doc, msg):
     p = tmp_path / "refs.json"
@@ -87,6 +89,13 @@ def test_noise_renders_and_default_kinds():
     assert bc.default_reference_kind("outside_1", "sphere") == "behind"
     # the new plan keys stay out of an old capture's signature (old folders still resume)
     assert bc._signature({}) == bc._signature({"reference_samples": None})
+
+
+def test_noise_renders_per_reference():
+    refs = C.reference_set(C.SCENES["plaza"])
+    pairs = {r["name"]: bc.parse_noise_renders(r["noise_renders"]) for r in refs}
+    assert all((32, 1) in v for v in pairs.values())
+    assert {n for n, v in pairs.items() if (128, 1) in v} == set(C.REF_VS_REF)
 
 
 def test_cache_key_follows_the_scene():
@@ -121,7 +130,8 @@ def test_capture_with_labelled_references_and_noise_renders(tmp_path):
            "position": [0, 0.5, 0], "look_at": [0, 0.5, -3]}
     (tmp_path / "rig.json").write_text(json.dumps(rig))
     refs = [{"name": "mid", "kind": "between", "position": [0, 0.5, 0], "look_at": [0, 0.5, -3]},
-            {"name": "past", "kind": "edge", "position": [0.2, 0.5, 0], "look_at": [1.2, 0.5, -3], "focal_scale": 1.0}]
+            {"name": "past", "kind": "edge", "position": [0.2, 0.5, 0], "look_at": [1.2, 0.5, -3], "focal_scale": 1.0,
+             "noise_renders": "2:1,4:1"}]
     (tmp_path / "refs.json").write_text(json.dumps({"references": refs}))
     cap = tmp_path / "cap"
     r = subprocess.run([exe, "-b", str(blend), "--python-exit-code", "1", "--python", bc.__file__, "--", "--rig",
@@ -133,6 +143,7 @@ def test_capture_with_labelled_references_and_noise_renders(tmp_path):
     assert [(x["name"], x["kind"], x["samples"]) for x in plan["references"]] == [("mid", "between", 4), ("past", "edge", 4)]
     for x in plan["references"]:
         assert (cap / x["noise"][0]["color"]).is_file() and x["noise"][0]["samples"] == 2
+    assert [e["samples"] for e in plan["references"][1]["noise"]] == [2, 4]  # its own noise renders
     from lfplay.pack import pack_folder
     from lfplay.asset import read_asset
 

@@ -184,8 +184,18 @@ def sphere_references(rig: dict) -> list[dict]:
     return refs
 
 
-def reference_set(scene: CorpusScene) -> list[dict]:
-    return planar_references(scene.rig) if scene.rig["kind"] == "planar" else sphere_references(scene.rig)
+REF_VS_REF = ("between_0", "edge_0")  # views that also get a second reference-sample render
+
+
+def reference_set(scene: CorpusScene, st: "Settings | None" = None) -> list[dict]:
+    """The scene's labelled references; each gets a second render at capture samples (seed 1),
+    and ``REF_VS_REF`` also one at reference samples (seed 1), for the noise floor."""
+    st = st or Settings()
+    refs = planar_references(scene.rig) if scene.rig["kind"] == "planar" else sphere_references(scene.rig)
+    if not st.ref_vs_ref_all:
+        for r in refs:
+            r["noise_renders"] = f"{st.samples}:1" + (f",{st.reference_samples}:1" if r["name"] in REF_VS_REF else "")
+    return refs
 
 
 # ------------------------------------------------------------------------------ building
@@ -195,6 +205,9 @@ class Settings:
     reference_samples: int = 128
     threads: int = 1
     nice: int = 10
+    # both noise renders for every reference (the first three scenes were built so); else the
+    # reference-sample pair for REF_VS_REF only (cheaper on the shared machine)
+    ref_vs_ref_all: bool = False
 
 
 def default_cache() -> Path:
@@ -205,8 +218,9 @@ def scene_key(scene: CorpusScene, st: Settings) -> str:
     h = hashlib.sha256()
     for p in (SCENE_SCRIPT,):
         h.update(p.read_bytes())
-    h.update(json.dumps([scene.name, scene.rig, reference_set(scene), st.samples, st.reference_samples],
-                        sort_keys=True).encode())
+    h.update(json.dumps([scene.name, scene.rig, reference_set(scene, Settings(st.samples, st.reference_samples,
+                                                                              ref_vs_ref_all=True)),
+                         st.samples, st.reference_samples], sort_keys=True).encode())
     return h.hexdigest()[:10]
 
 
@@ -245,9 +259,10 @@ def build(name: str, cache: Path | None = None, st: Settings | None = None, log=
                                "--scene", name, "--save", str(blend)], log)
         info["build_s"] = round(secs, 1)
     (d / "rig.json").write_text(json.dumps(scene.rig, indent=1))
-    (d / "references.json").write_text(json.dumps({"references": reference_set(scene)}, indent=1))
+    refs = reference_set(scene, st)
+    (d / "references.json").write_text(json.dumps({"references": refs}, indent=1))
     log(f"[corpus] {name}: capturing ({len(bc.rig_cameras(bc.world_spec(scene.rig, bc.Frame.identity())))} cameras, "
-        f"{len(reference_set(scene))} references) -> {d}")
+        f"{len(refs)} references) -> {d}")
     secs, _ = _run(nice + [blender, "-b", str(blend), "--python", str(CAPTURE_SCRIPT), "--",
                            "--rig", str(d / "rig.json"), "--out", str(d / "capture"), "--anchor", "world",
                            "--samples", str(st.samples), "--reference-samples", str(st.reference_samples),
