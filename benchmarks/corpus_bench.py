@@ -278,6 +278,7 @@ def goals(res) -> dict:
         fl = _mean([v.get("floor_capture_spp") for v in ins])
         e = bk.get("edge", {})
         out[sc["scene"]] = {
+            "held_out": sc["held_out"],
             "inside_lfplay": lf, "inside_seed": sd, "inside_floor": fl,
             "inside_met": None if lf is None else bool(lf >= sd + 1.5 or (fl is not None and lf >= fl - 0.5)),
             "edge_lfplay": e.get("lfplay_depth", {}).get("psnr"), "edge_seed": e.get("seed", {}).get("psnr"),
@@ -337,10 +338,10 @@ def markdown(res) -> str:
                 sr = _mean([v["attribution"][c].get("seed_mse_ratio") for v in vs])
                 cells.append(f"{_f(es, 2)} / {_f(ps, 2)} / x{_f(sr, 1)}")
             lines.append(f"| {s['scene']} | {kind} | " + " | ".join(cells) + " |")
-    lines += ["", "### Goals (issue 11, tuning scenes: inside = inside + between views)", "",
+    lines += ["", "### Goals (issue 11; inside = inside + between views)", "",
               "| scene | inside: lfplay / seed / floor | met | edge: lfplay / seed | met |", "|---|---|---|---|---|"]
     for name, g in res["goals"].items():
-        lines.append(f"| {name} | {_f(g['inside_lfplay'])} / {_f(g['inside_seed'])} / {_f(g['inside_floor'])} | "
+        lines.append(f"| {name}{' (held out)' if g.get('held_out') else ''} | {_f(g['inside_lfplay'])} / {_f(g['inside_seed'])} / {_f(g['inside_floor'])} | "
                      f"{g['inside_met']} | {_f(g['edge_lfplay'])} / {_f(g['edge_seed'])} | {g['edge_met']} |")
     lines.append("")
     return "\n".join(lines)
