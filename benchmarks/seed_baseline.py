@@ -243,9 +243,15 @@ def render(rig: SeedRig, position, rotation, k, width, height, *, focus="depth",
 def nearest_camera(rig: SeedRig, position, rotation, k, width, height):
     """The control: the capture image of the camera nearest the viewer, turned to the view's
     orientation and field of view (each view ray's direction looked up in that image, as if
-    the scene were at infinity; clamped at the border; black behind it). Returns rgb and
-    the camera index."""
-    c = int(np.argmin(np.linalg.norm(rig.positions - np.asarray(position, np.float64), axis=-1)))
+    the scene were at infinity; clamped at the border; black behind it). Nearest among the
+    cameras that look within 30 degrees of the view's direction (all of them on a planar
+    rig), else the one that looks closest to it. Returns rgb and the camera index."""
+    fwd = -np.asarray(rotation, np.float64)[:, 2]
+    cam_fwd = -rig.rotations[:, :, 2]
+    agree = cam_fwd @ fwd
+    dist = np.linalg.norm(rig.positions - np.asarray(position, np.float64), axis=-1)
+    ok = agree > np.cos(np.radians(30.0))
+    c = int(np.argmin(np.where(ok, dist, np.inf))) if ok.any() else int(np.argmax(agree))
     _, d = _rays(position, rotation, k, width, height)
     p = rig.positions[c] + d
     u, v, z = _project(rig, c, p)
