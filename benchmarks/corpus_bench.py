@@ -130,9 +130,9 @@ def _montage(tiles, up=2):
 def scene_rows(folder: Path, log=print, maps: int = 3, map_dir: Path | None = None, repeats: int = 3,
                planes: int = 14) -> dict:
     import lfplay
-    from lfplay.imageio_utils import write_png
-    from lfplay.metrics import psnr
-    from lfplay.pack import read_depth
+    from lfplay.asset.images import write_png
+    from lfplay.eval.metrics import psnr
+    from lfplay.capture.pack import read_depth
 
     folder = Path(folder)
     info = json.loads((folder / "build.json").read_text())

@@ -25,11 +25,12 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
 from benchmarks import common as C  # noqa: E402
 from benchmarks import corpus_bench as CB  # noqa: E402
 from benchmarks import report as R  # noqa: E402
+from benchmarks import objects as O  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
 
 SECTIONS = ["assets", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time", "hci",
-            "codecs", "corpus"]
-# the Blender corpus (benchmarks/corpus_bench.py) renders for about 40 minutes on a fresh cache: asked for by name
+            "codecs", "objects", "corpus"]
+# the Blender corpus (benchmarks/corpus_bench.py) renders for about an hour on a fresh cache: asked for by name
 OPT_IN = {"corpus"}
 GOALS = {
     "speedup_vs_plenpy_refocus": (">=", 50.0),
@@ -67,10 +68,10 @@ def main(argv=None) -> int:
     wanted = set(args.only or [x for x in SECTIONS if x not in OPT_IN]) | {"assets"}
     funcs = {"assets": S.prepare_assets, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
-             "hci": S.hci_rows, "codecs": S.codecs, "corpus": CB.section}
-    import lfplay.render
+             "hci": S.hci_rows, "codecs": S.codecs, "objects": O.objects, "corpus": CB.section}
+    import lfplay.playback.state
 
-    lfplay.render.warp()  # initialise Warp quietly before anything is timed
+    lfplay.playback.state.warp()  # initialise Warp quietly before anything is timed
     for name in SECTIONS:
         if name not in wanted:
             continue
@@ -124,6 +125,7 @@ def headline(summary: dict) -> None:
     cod = sec.get("codecs") or {}
     summary["compression_ratio_at_38db"] = cod.get("best_ratio_at_38db")
     summary["decode_large_atlas_realtime_factor_30fps"] = (cod.get("decode") or {}).get("realtime_factor_30fps")
+    summary["objects_ms_per_10k"] = (sec.get("objects") or {}).get("ms_per_10k")
     summary["goals"] = {}
     for key, (op, goal) in GOALS.items():
         v = summary.get(key)

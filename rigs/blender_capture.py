@@ -4,13 +4,18 @@ Run inside Blender, headless::
 
     blender -b SCENE.blend --python rigs/blender_capture.py -- --rig planar-3x3 --out DIR \\
         [--frames A:B] [--samples N] [--resolution N] [--references K] [--anchor NAME|world] \\
-        [--color png|exr] [--threads N] [--reference-file FILE] [--reference-samples N]
-        [--noise-renders SAMPLES:SEED,...]
+        [--color png|exr] [--threads N] [--probes NXxNYxNZ|JSON] [--probe-size WxH]
+        [--reference-file FILE] [--reference-samples N] [--noise-renders SAMPLES:SEED,...]
 
 It builds the rig's cameras in the scene (planar or sphere, from the same rig JSON that
 lfplay uses), renders colour and z-depth for every camera and frame with Cycles, renders
 ``K`` reference views at held-out poses, and writes ``DIR/capture.json``, which
-``lfplay pack DIR --out ASSET`` turns into an asset. Only bpy and the standard library are
+``lfplay pack DIR --out ASSET`` turns into an asset. With ``--probes`` it also renders a
+light probe per point and frame: an equirectangular panoramic Cycles camera (linear EXR,
+row 0 up, the centre column looking along lfplay's -z), on a grid ``NXxNYxNZ`` over the
+bounding box of the scene's meshes (shrunk by 2 %) or at a JSON list of [x, y, z] points in
+lfplay world axes; ``lfplay pack`` projects them on spherical harmonics (``lfplay.capture.probes``).
+Only bpy and the standard library are
 used (this file ships as package data of ``lfplay.rigs`` and never imports lfplay); bpy is
 imported inside the functions that need it, so the placement maths can be tested with
 plain Python.
@@ -26,7 +31,7 @@ in lfplay's axis convention (y up, camera looks down -z):
 - ``--anchor world``: Blender's world, converted the same way.
 
 Axes (the one convention, documented in ``capture.json["axes"]`` and applied by
-``lfplay.blender_axes`` when packing): Blender's world is z-up, lfplay's is y-up, both
+``lfplay.geometry.axes`` when packing): Blender's world is z-up, lfplay's is y-up, both
 right-handed; lfplay (x, y, z) = Blender (x, z, -y). Camera frames need no conversion:
 both look down -z with y up. ``capture.json`` stores each camera's Blender-native
 ``matrix_world`` (read back from the object Blender rendered with); lfplay converts.
@@ -37,6 +42,7 @@ Files::
     DIR/frames/FFFFFF/cam_00_00.png        colour, 8-bit sRGB ("Standard" view transform)
     DIR/frames/FFFFFF/cam_00_00.exr        multilayer EXR: Depth.Z (z-depth; sky 1e10) + linear Combined
     DIR/references/NAME.png / NAME.exr     reference views (rendered at the first frame)
+    DIR/probes/FFFFFF/probe_PPPP.exr       light probes (--probes): linear equirectangular RGB
     DIR/references/NAME__sS_seedK.png/.exr extra renders of a reference (--noise-renders), to
                                            measure the render noise floor
 
@@ -68,7 +74,7 @@ from pathlib import Path
 FORMAT = "lfplay.blender-capture"
 VERSION = 1
 # lfplay_point = LFPLAY_FROM_BLENDER @ blender_point (rows). Kept equal to
-# lfplay.blender_axes.LFPLAY_FROM_BLENDER (a test checks it).
+# lfplay.geometry.axes.LFPLAY_FROM_BLENDER (a test checks it).
 LFPLAY_FROM_BLENDER = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))
 AXES = {
     "world": "y_up",
@@ -86,7 +92,7 @@ class CaptureError(Exception):
 
 
 # ------------------------------------------------------------------------------ 3-vector maths
-# Plain Python doubles, the same operations as lfplay.pose / lfplay.rig, so the cameras built
+# Plain Python doubles, the same operations as lfplay.geometry.pose / lfplay.geometry.rig, so the cameras built
 # here equal lfplay's own builders' to rounding.
 def sub(a, b):
     return [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
@@ -145,7 +151,7 @@ def quat_to_matrix(q):
 
 
 def matrix_to_quat(m):
-    """Unit quaternion (w, x, y, z) of a rotation (Shepperd's method, w >= 0), as lfplay.pose."""
+    """Unit quaternion (w, x, y, z) of a rotation (Shepperd's method, w >= 0), as lfplay.geometry.pose."""
     tr = m[0][0] + m[1][1] + m[2][2]
     if tr > 0:
         s = math.sqrt(tr + 1.0) * 2
@@ -290,7 +296,7 @@ def _pair(spec, key, integer=False):
 
 
 def intrinsics(spec):
-    """lfplay intrinsics dict {width, height, fx, fy, cx, cy} (as lfplay.rig.intrinsics_from_spec)."""
+    """lfplay intrinsics dict {width, height, fx, fy, cx, cy} (as lfplay.geometry.rig.intrinsics_from_spec)."""
     w, h = _pair(spec, "resolution", integer=True)
     if "focal_length_mm" in spec or "film_gate_mm" in spec:
         fl = _num(spec, "focal_length_mm")
@@ -307,7 +313,7 @@ def intrinsics(spec):
 
 
 def rig_frame(spec) -> Frame:
-    """The rig's own pose in its parent frame (as lfplay.rig.rig_pose)."""
+    """The rig's own pose in its parent frame (as lfplay.geometry.rig.rig_pose)."""
     pos = _vec(spec, "position", 3)
     if "orientation" in spec:
         q = _vec(spec, "orientation", 4)
@@ -322,7 +328,7 @@ def rig_frame(spec) -> Frame:
 def world_spec(spec: dict, anchor: Frame) -> dict:
     """The rig JSON with its placement expressed in lfplay world axes (anchor applied).
 
-    lfplay's own builders (``lfplay.rig.load_rig``) build the same cameras from it.
+    lfplay's own builders (``lfplay.geometry.rig.load_rig``) build the same cameras from it.
     """
     kind = spec.get("kind")
     out = {k: v for k, v in spec.items() if k not in ("position", "orientation", "look_at", "up", "center")}
@@ -342,7 +348,7 @@ def world_spec(spec: dict, anchor: Frame) -> dict:
 
 
 def planar_cameras(spec):
-    """[(name, rot, pos)] of a planar rig in its parent frame (as lfplay.rig.planar_rig)."""
+    """[(name, rot, pos)] of a planar rig in its parent frame (as lfplay.geometry.rig.planar_rig)."""
     nx, ny = _int(spec, "nx"), _int(spec, "ny")
     sx, sy = _pair(spec, "spacing")
     base = rig_frame(spec)
@@ -370,7 +376,7 @@ def _band(spec):
 
 
 def fibonacci_directions(count, band):
-    """Unit directions, pole axis +z, north to south (as lfplay.sphere.fibonacci_directions)."""
+    """Unit directions, pole axis +z, north to south (as lfplay.playback.sphere.fibonacci_directions)."""
     z1, z0 = math.sin(math.radians(band[1])), math.sin(math.radians(band[0]))
     out = []
     for i in range(count):
@@ -382,7 +388,7 @@ def fibonacci_directions(count, band):
 
 
 def frame_from_up(up):
-    """world_from_layout rotation: layout +z is ``up`` (as lfplay.sphere._frame_from_up)."""
+    """world_from_layout rotation: layout +z is ``up`` (as lfplay.playback.sphere._frame_from_up)."""
     z = normalize(up)
     ref = [0.0, 0.0, 1.0] if abs(z[2]) < 0.9 else [1.0, 0.0, 0.0]
     x = normalize(cross(z, ref))
@@ -391,7 +397,7 @@ def frame_from_up(up):
 
 
 def sphere_cameras(spec):
-    """[(name, rot, pos)] of a sphere rig in world axes (as lfplay.sphere.sphere_rig)."""
+    """[(name, rot, pos)] of a sphere rig in world axes (as lfplay.playback.sphere.sphere_rig)."""
     facing = spec.get("facing")
     if facing not in ("in", "out"):
         raise CaptureError(f"rig: field 'facing' must be 'in' or 'out', got {facing!r}")
@@ -420,7 +426,7 @@ def rig_cameras(wspec):
 def reference_views(wspec, cams, count: int):
     """``count`` held-out poses [(name, rot, pos)], between, behind and in front of the cameras.
 
-    Planar: the poses of ``lfplay.capture.reference_poses`` (between cameras on the rig plane,
+    Planar: the poses of ``lfplay.capture.rig_capture.reference_poses`` (between cameras on the rig plane,
     off-centre on it, behind, in front, turned), with the look-at distance as the target
     distance; more than five add on-plane points. Sphere in: outside the sphere looking at
     the centre; sphere out: inside it, looking outwards. Deterministic.
@@ -593,6 +599,9 @@ def parse_args(argv):
     ap.add_argument("--reference-samples", type=int, default=None, help="Cycles samples of the references (default: --samples)")
     ap.add_argument("--noise-renders", default=None,
                     help="extra renders of every reference, SAMPLES:SEED[,...], to measure the noise floor")
+    ap.add_argument("--probes", default=None, help="light probes: NXxNYxNZ (grid over the scene's meshes) or a JSON "
+                    "list of [x, y, z] points in lfplay world axes (inline or a file)")
+    ap.add_argument("--probe-size", default="32x16", help="equirectangular probe image size WxH (default 32x16)")
 
     def error(msg):
         raise CaptureError(msg)
@@ -608,7 +617,55 @@ def parse_args(argv):
     if a.reference_samples is not None and a.reference_samples < 1:
         raise CaptureError(f"--reference-samples: expected a positive integer, got {a.reference_samples}")
     a.noise = parse_noise_renders(a.noise_renders)
+    a.probe_spec = parse_probes(a.probes) if a.probes is not None else None
+    try:
+        pw, ph = (int(v) for v in a.probe_size.lower().split("x"))
+    except ValueError:
+        raise CaptureError(f"--probe-size: expected WxH, got {a.probe_size!r}") from None
+    if not (1 <= pw <= 4096 and 1 <= ph <= 2048):
+        raise CaptureError(f"--probe-size: expected 1-4096 x 1-2048 pixels, got {a.probe_size!r}")
+    a.probe_wh = (pw, ph)
     return a
+
+
+def parse_probes(text):
+    """("grid", (nx, ny, nz)) or ("points", [[x, y, z], ...]) from --probes (as lfplay.capture.probes does)."""
+    parts = text.lower().split("x")
+    if len(parts) == 3 and all(p.strip().isdigit() for p in parts):
+        shape = tuple(int(p) for p in parts)
+        if not all(1 <= n <= 64 for n in shape) or shape[0] * shape[1] * shape[2] > 4096:
+            raise CaptureError(f"--probes: grid {text!r}: each size must be 1-64 and at most 4096 probes in all")
+        return ("grid", shape)
+    src = text
+    if not text.strip().startswith("["):
+        try:
+            src = Path(text).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise CaptureError(f"--probes: {text!r} is neither NXxNYxNZ, a JSON list of points, nor a readable file ({e})") from None
+    try:
+        pts = json.loads(src)
+    except json.JSONDecodeError as e:
+        raise CaptureError(f"--probes: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+    if not isinstance(pts, list) or not pts:
+        raise CaptureError("--probes: expected a non-empty list of [x, y, z] points")
+    for i, p in enumerate(pts):
+        if not (isinstance(p, list) and len(p) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                            and math.isfinite(v) for v in p)):
+            raise CaptureError(f"--probes[{i}]: expected [x, y, z] (3 finite numbers), got {p!r}")
+    return ("points", [[float(v) for v in p] for p in pts])
+
+
+def probe_positions(spec, bounds):
+    """Probe points in lfplay world axes: a grid over bounds (lo, hi), x fastest, or the points."""
+    kind, val = spec
+    if kind == "points":
+        return val
+    lo, hi = bounds
+    axes = []
+    for a in range(3):
+        n = val[a]
+        axes.append([0.5 * (lo[a] + hi[a])] if n == 1 else [lo[a] + (hi[a] - lo[a]) * i / (n - 1) for i in range(n)])
+    return [[x, y, z] for z in axes[2] for y in axes[1] for x in axes[0]]
 
 
 def parse_frames(text, scene):
@@ -667,6 +724,66 @@ def setup_render(scene, args, width, height):
     for vl in scene.view_layers:
         vl.use_pass_z = True
     scene.use_nodes = False  # the compositor would alter the saved Render Result
+
+
+def mesh_bounds(scene):
+    """(lo, hi) in lfplay world axes of every mesh object's world bounding box, shrunk by 2 %."""
+    from mathutils import Vector
+
+    lo, hi = [math.inf] * 3, [-math.inf] * 3
+    for obj in scene.objects:
+        if obj.type != "MESH":
+            continue
+        mw = obj.matrix_world
+        for corner in obj.bound_box:
+            wc = mw @ Vector(corner)
+            p = lfplay_from_blender_point((wc[0], wc[1], wc[2]))
+            lo = [min(a, b) for a, b in zip(lo, p)]
+            hi = [max(a, b) for a, b in zip(hi, p)]
+    if not math.isfinite(lo[0]):
+        raise CaptureError("--probes: a grid needs mesh objects in the scene for its bounds (or give points)")
+    c = [(a + b) / 2 for a, b in zip(lo, hi)]
+    h = [0.49 * (b - a) for a, b in zip(lo, hi)]
+    return [ci - hi_ for ci, hi_ in zip(c, h)], [ci + hi_ for ci, hi_ in zip(c, h)]
+
+
+def probe_camera(bpy, collection, name, p, clip):
+    """An equirectangular panoramic camera at lfplay point p: rotated (90, 0, 0) degrees, so its
+    image has row 0 up (lfplay +y = Blender +z), the centre looking along lfplay -z (Blender +y)
+    and lfplay +x (Blender +x) three quarters across."""
+    data = bpy.data.cameras.new(f"lfplay_{name}")
+    data.type = "PANO"
+    if hasattr(data, "panorama_type"):  # Blender 3.5+
+        data.panorama_type = "EQUIRECTANGULAR"
+    else:
+        data.cycles.panorama_type = "EQUIRECTANGULAR"
+    data.clip_start, data.clip_end = clip
+    obj = bpy.data.objects.new(f"lfplay_{name}", data)
+    collection.objects.link(obj)
+    obj.location = (p[0], -p[2], p[1])  # Blender (x, y, z) = lfplay (x, -z, y)
+    obj.rotation_euler = (math.pi / 2, 0.0, 0.0)
+    return obj
+
+
+def render_probe(bpy, scene, obj, path: Path, size) -> None:
+    """Render one probe panorama at size (W, H) as a linear float RGB EXR, atomically."""
+    r = scene.render
+    keep = (r.resolution_x, r.resolution_y)
+    r.resolution_x, r.resolution_y = size
+    try:
+        scene.camera = obj
+        bpy.ops.render.render(write_still=False)
+        img = bpy.data.images["Render Result"]
+        s = r.image_settings
+        s.file_format = "OPEN_EXR"
+        s.color_mode = "RGB"
+        s.color_depth = "32"
+        s.exr_codec = "ZIP"
+        tmp = path.with_name(path.stem + f".tmp-{os.getpid()}" + path.suffix)
+        img.save_render(str(tmp), scene=scene)
+        os.replace(tmp, path)
+    finally:
+        r.resolution_x, r.resolution_y = keep
 
 
 def blender_camera(bpy, collection, name, rot, pos, k, clip):
@@ -742,7 +859,8 @@ def _done(paths) -> bool:
 
 def _signature(plan: dict) -> dict:
     """What must match for a folder to be resumed."""
-    keys = ("rig", "samples", "seed", "color", "blend_file", "tile", "reference_samples", "reference_set", "noise_renders")
+    keys = ("rig", "samples", "seed", "color", "blend_file", "tile", "probes", "reference_samples", "reference_set",
+            "noise_renders")
     return {k: plan.get(k) for k in keys} | {
         "cameras": [(c["name"], [[round(x, 6) for x in r] for r in c["matrix_world"]]) for c in plan.get("cameras", [])]
     }
@@ -798,6 +916,10 @@ def capture(args) -> dict:
 
     def _noise(r):
         return args.noise if r.get("noise") is None else r["noise"]
+    probe_pts = []
+    if args.probe_spec is not None:
+        probe_pts = probe_positions(args.probe_spec, mesh_bounds(scene) if args.probe_spec[0] == "grid" else None)
+    pobjs = [probe_camera(bpy, coll, f"probe_{i:04d}", p, clip) for i, p in enumerate(probe_pts)]
     bpy.context.view_layer.update()
 
     out = Path(args.out)
@@ -847,6 +969,15 @@ def capture(args) -> dict:
                                  + ((r["noise"],) if r.get("noise") is not None else ()) for r in refs]
     if args.noise:
         plan["noise_renders"] = [list(x) for x in args.noise]
+    if probe_pts:
+        kind, val = args.probe_spec
+        plan["probes"] = {"layout": kind, "positions": probe_pts, "width": args.probe_wh[0], "height": args.probe_wh[1],
+                          "mapping": "equirectangular, row 0 up (+y), centre column along -z, lfplay world axes",
+                          "space": "linear",
+                          "files": [[f"probes/{f:06d}/probe_{i:04d}.exr" for i in range(len(probe_pts))] for f in frames]}
+        if kind == "grid":
+            lo, hi = probe_pts[0], probe_pts[-1]
+            plan["probes"]["grid"] = {"shape": list(val), "min": lo, "max": hi}
     out.mkdir(parents=True, exist_ok=True)
     cj = out / "capture.json"
     if cj.is_file():
@@ -874,6 +1005,10 @@ def capture(args) -> dict:
         for e in r.get("noise", []):
             jobs.append((frames[0], f"ref {n} ({e['samples']} spp, seed {e['seed']})", o, out / e["color"],
                          out / e["depth"], e["samples"], e["seed"]))
+    for fi, f in enumerate(frames):
+        for i, o in enumerate(pobjs):
+            pf = out / plan["probes"]["files"][fi][i]
+            jobs.append((f, f"probe {i}", o, pf, pf, args.samples, args.seed))
     todo = [j for j in jobs if not _done({j[3], j[4]})]
     print(f"[lfplay] {len(jobs)} views, {len(jobs) - len(todo)} already on disk, rendering {len(todo)}", flush=True)
     t0 = time.perf_counter()
@@ -885,7 +1020,10 @@ def capture(args) -> dict:
         scene.cycles.samples, scene.cycles.seed = spp, seed
         cp.parent.mkdir(parents=True, exist_ok=True)
         t1 = time.perf_counter()
-        render_view(bpy, scene, o, cp, dp, args.color)
+        if n.startswith("probe "):
+            render_probe(bpy, scene, o, cp, args.probe_wh)
+        else:
+            render_view(bpy, scene, o, cp, dp, args.color)
         print(f"[lfplay] {i + 1}/{len(todo)} frame {f} {n}: {time.perf_counter() - t1:.2f} s", flush=True)
     plan["complete"] = True
     plan["rendered"] = len(todo)

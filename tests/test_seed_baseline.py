@@ -10,10 +10,10 @@ import pytest
 
 import synthetic
 from benchmarks import seed_baseline as SB
-from lfplay.camera import Camera
-from lfplay.metrics import psnr
-from lfplay.pose import Pose
-from lfplay.rig import planar_rig
+from lfplay.geometry.camera import Camera
+from lfplay.eval.metrics import psnr
+from lfplay.geometry.pose import Pose
+from lfplay.geometry.rig import planar_rig
 
 SPEC = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [64, 64], "fov_y_deg": 40.0,
         "position": [0, 0, 2.5], "look_at": [0, 0, 0]}
@@ -91,7 +91,7 @@ def test_edge_view_falls_back_not_black(lf):
 
 def test_sphere_rig_own_pose():
     """Sphere facing in, around the card: a camera's own view comes back (small aperture)."""
-    from lfplay.sphere import sphere_rig
+    from lfplay.geometry.sphere_rig import sphere_rig
 
     rig = sphere_rig({"kind": "sphere", "facing": "in", "count": 40, "radius": 2.0, "center": [0, 0, 0.5],
                       "resolution": [48, 48], "fov_y_deg": 45.0, "band": [20, 80], "up": [0, 0, 1]})

@@ -1,0 +1,420 @@
+"""Asset format v1: a folder with ``lightfield.json`` plus per-frame colour and depth atlases.
+
+Layout::
+
+    ASSET/lightfield.json
+    ASSET/frames/color_000000.png      one atlas per frame, tiles row-major (8-bit sRGB PNG,
+    ASSET/frames/depth_000000.exr      or float EXR); depth float32 EXR, channel "Z"
+    ASSET/frames/color.mkv             or, video-packed (lfplay.asset.video): every colour atlas in one
+    ASSET/frames/depth.mkv             video (H.264/H.265/AV1/FFV1), depth as 16-bit FFV1
+    ASSET/references/NAME.png          reference views (held-out or directly rendered)
+    ASSET/proxies/NAME.exr             depth proxies: depth maps with no colour of their own
+
+The manifest (``version`` 1) holds the rig, every camera (``world_from_camera`` pose and
+pinhole intrinsics in pixels), the parameterisation surface, colour space, depth kind and
+units, frame count and rate, and the tile layout; optionally ``probes``, light probes per
+frame (documented in :mod:`lfplay.playback.probes`). Writing is atomic: an asset is written to
+a temporary folder beside the target and renamed into place, so an interrupted capture or
+pack leaves the previous asset, if any, intact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import lfplay.validate as V
+from lfplay.asset.images import (
+    read_exr,
+    read_image,
+    unpack_atlas,
+)
+from lfplay.errors import Error
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.geometry.rig import PlaneSurface, SphereSurface
+
+MANIFEST = "lightfield.json"
+FORMAT = "lfplay.lightfield"
+VERSION = 1
+COLOR_ENCODINGS = ("png", "exr", "video")
+DEPTH_ENCODINGS = ("exr", "ffv1-gray16")
+
+
+# ------------------------------------------------------------------------------ helpers
+def _safe_path(root: Path, rel, where: str) -> Path:
+    """A file inside the asset folder; rejects absolute paths and paths that escape it."""
+    if not isinstance(rel, str) or not rel:
+        raise Error(f"{where}: expected a relative file path, got {rel!r}")
+    p = Path(rel)
+    if p.is_absolute() or ".." in p.parts:
+        raise Error(f"{where}: path {rel!r} escapes the asset folder")
+    full = (root / p).resolve()
+    if root.resolve() not in full.parents:
+        raise Error(f"{where}: path {rel!r} escapes the asset folder")
+    return full
+
+
+def camera_from_json(d: dict, where: str) -> Camera:
+    pos = V.vector_field(d, "position", 3, where)
+    q = V.vector_field(d, "orientation", 4, where)
+    if not np.linalg.norm(q) > 1e-9:
+        raise Error(f"{where}.orientation: quaternion has zero length")
+    try:
+        k = Intrinsics(
+            V.int_field(d, "width", where, lo=1), V.int_field(d, "height", where, lo=1),
+            V.number_field(d, "fx", where), V.number_field(d, "fy", where),
+            V.number_field(d, "cx", where), V.number_field(d, "cy", where),
+        )
+    except Error as e:
+        raise Error(f"{where}: {e}") from None
+    name = d.get("name", "")
+    return Camera(Pose(pos, q), k, name if isinstance(name, str) else "")
+
+
+def surface_from_json(d: dict, where="parameterisation"):
+    kind = V.typed(d, "kind", str, where)
+    if kind == "plane":
+        n = V.vector_field(d, "normal", 3, where)
+        u = V.vector_field(d, "u_axis", 3, where)
+        v = V.vector_field(d, "v_axis", 3, where)
+        for name, a in (("normal", n), ("u_axis", u), ("v_axis", v)):
+            if not np.linalg.norm(a) > 1e-9:
+                raise Error(f"{where}.{name}: zero-length vector")
+        return PlaneSurface(V.vector_field(d, "origin", 3, where), n / np.linalg.norm(n), u / np.linalg.norm(u), v / np.linalg.norm(v))
+    if kind == "sphere":
+        r = V.number_field(d, "radius", where)
+        if r <= 0:
+            raise Error(f"{where}.radius: expected a positive radius, got {r}")
+        facing = V.typed(d, "facing", str, where)
+        if facing not in ("in", "out"):
+            raise Error(f"{where}.facing: expected 'in' or 'out', got {facing!r}")
+        return SphereSurface(V.vector_field(d, "center", 3, where), r, facing)
+    raise Error(f"{where}.kind: expected 'plane' or 'sphere', got {kind!r}")
+
+
+@dataclass
+class Reference:
+    """A reference view: a camera and its image (a held-out capture or a direct render)."""
+
+    name: str
+    camera: Camera
+    color_path: Path
+    depth_path: Path | None = None
+
+    def load(self) -> np.ndarray:
+        """(H, W, 3) float32 in [0, 1]."""
+        img = read_image(self.color_path)
+        k = self.camera.intrinsics
+        if img.shape[:2] != (k.height, k.width):
+            raise Error(f"{self.color_path}: expected {k.width}x{k.height}, got {img.shape[1]}x{img.shape[0]}")
+        return img
+
+
+@dataclass
+class Asset:
+    """A validated asset on disk. Decoding happens in ``load_frame`` only.
+
+    Attributes:
+        path: the asset folder.
+        manifest: the parsed ``lightfield.json``.
+        cameras: capture cameras in atlas order.
+        surface: PlaneSurface or SphereSurface.
+        tile: (width, height) of every tile.
+        columns: tiles per atlas row.
+        frames: frame count; fps: frame rate.
+        color_files / depth_files: per-frame atlas files (depth_files None: no depth).
+        depth_range: (near, far) of finite depth, or None.
+        proxies: depth-proxy cameras; proxy_files: their depth files.
+        references: reference views.
+    """
+
+    path: Path
+    manifest: dict
+    cameras: list[Camera]
+    surface: object
+    tile: tuple[int, int]
+    columns: int
+    frames: int
+    fps: float
+    color_encoding: str
+    color_space: str
+    color_files: list[Path]
+    depth_files: list[Path] | None
+    depth_range: tuple[float, float] | None
+    proxies: list[Camera] = field(default_factory=list)
+    proxy_files: list[Path] = field(default_factory=list)
+    references: list[Reference] = field(default_factory=list)
+    rig_spec: dict = field(default_factory=dict)
+    scene: dict = field(default_factory=dict)
+    color_video: dict | None = None  # the colour stream's manifest entry when color.encoding is "video"
+    depth_video: dict | None = None  # the depth stream's entry when depth.encoding is "ffv1-gray16"
+    _readers: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def is_video(self) -> bool:
+        """True when a stream of this asset is a video file (decoding needs PyAV)."""
+        return self.color_video is not None or self.depth_video is not None
+
+    def video_reader(self, kind: str):
+        """The asset's own random-access decoder of its "color" or "depth" video (lazily opened)."""
+        from lfplay.asset.video import VideoReader
+
+        if kind not in self._readers:
+            info = self.color_video if kind == "color" else self.depth_video
+            files = self.color_files if kind == "color" else self.depth_files
+            self._readers[kind] = VideoReader(files[0], info, kind)
+        return self._readers[kind]
+
+    def color_from_atlas(self, atlas: np.ndarray) -> np.ndarray:
+        """(H', W', 3) uint8 decoded video atlas -> (C, H, W, 3) float32 tiles."""
+        w, h = self.tile
+        tiles = unpack_atlas(atlas, len(self.cameras), self.columns, h, w, str(self.color_files[0]))
+        # one pass, and the same values as read_image gives a PNG atlas (bit-identical for FFV1)
+        return np.divide(tiles, np.float32(255.0), dtype=np.float32)
+
+    def depth_from_codes(self, codes: np.ndarray) -> np.ndarray:
+        """(H', W') uint16 decoded depth codes -> (C, H, W) float32 z-depth tiles (inf: no surface)."""
+        from lfplay.asset.video import dequantise_depth
+
+        q = self.depth_video["quantisation"]
+        w, h = self.tile
+        tiles = unpack_atlas(codes, len(self.cameras), self.columns, h, w, str(self.depth_files[0]))
+        return dequantise_depth(tiles, q["near"], q["far"], q["bits"])
+
+    @property
+    def rig_kind(self) -> str:
+        return "planar" if self.surface.kind == "plane" else f"sphere-{self.surface.facing}"
+
+    @property
+    def has_depth(self) -> bool:
+        return self.depth_files is not None or bool(self.proxies)
+
+    @property
+    def focus_modes(self) -> list[str]:
+        return ["plane", "depth"] if self.has_depth else ["plane"]
+
+    # ------------------------------------------------------------------------ decode
+    def load_color(self, frame: int) -> np.ndarray:
+        """(C, H, W, 3) float32 tiles of ``frame``."""
+        if self.color_video is not None:
+            return self.color_from_atlas(self.video_reader("color").read(frame))
+        f = self.color_files[frame]
+        img = read_exr(f, "RGB") if self.color_encoding == "exr" else read_image(f)
+        if img.ndim != 3 or img.shape[2] != 3:
+            raise Error(f"{f}: expected 3 colour channels, got shape {img.shape}")
+        w, h = self.tile
+        tiles = unpack_atlas(img, len(self.cameras), self.columns, h, w, str(f))
+        return np.clip(np.nan_to_num(tiles, nan=0.0, posinf=1.0, neginf=0.0), 0.0, None).astype(np.float32)
+
+    def load_depth(self, frame: int) -> np.ndarray | None:
+        """(C, H, W) float32 z-depth tiles of ``frame`` (None for assets without depth)."""
+        if self.depth_files is None:
+            return None
+        if self.depth_video is not None:
+            return self.depth_from_codes(self.video_reader("depth").read(frame))
+        f = self.depth_files[frame]
+        d = read_exr(f, "Z")
+        if d.ndim != 2:
+            raise Error(f"{f}: expected one depth channel, got shape {d.shape}")
+        w, h = self.tile
+        return unpack_atlas(d, len(self.cameras), self.columns, h, w, str(f))
+
+    def load_proxy_depth(self) -> np.ndarray | None:
+        if not self.proxies:
+            return None
+        maps = []
+        k0 = self.proxies[0].intrinsics
+        for cam, f in zip(self.proxies, self.proxy_files):
+            d = read_exr(f, "Z")
+            k = cam.intrinsics
+            if d.shape != (k.height, k.width) or d.shape != (k0.height, k0.width):
+                raise Error(f"{f}: expected a {k.width}x{k.height} depth map, got shape {d.shape}")
+            maps.append(d)
+        return np.stack(maps)
+
+
+def read_asset(path) -> Asset:
+    """Open and validate an asset folder (manifest fields and files), without decoding images."""
+    root = Path(path)
+    mpath = root / MANIFEST
+    if root.is_file() and root.name == MANIFEST:
+        root, mpath = root.parent, root
+    if not root.exists():
+        raise Error(f"{root}: asset folder not found")
+    if not mpath.is_file():
+        raise Error(f"{mpath}: not found (an asset is a folder with {MANIFEST})")
+    m = V.read_json(mpath)
+    where = MANIFEST
+    if not isinstance(m, dict):
+        raise Error(f"{mpath}: expected a JSON object at the top level")
+    fmt = m.get("format")
+    if fmt != FORMAT:
+        raise Error(f"{where}.format: expected {FORMAT!r}, got {fmt!r}")
+    version = V.int_field(m, "version", where)
+    if version != VERSION:
+        raise Error(f"{where}.version: unknown version {version} (this lfplay reads version {VERSION})")
+    try:
+        return _parse(root, m, where)
+    except RecursionError:
+        raise Error(f"{where}: structure nested too deeply") from None
+
+
+def _parse(root: Path, m: dict, where: str) -> Asset:
+    tile = V.typed(m, "tile", dict, where)
+    tw, th = V.int_field(tile, "width", f"{where}.tile", lo=1), V.int_field(tile, "height", f"{where}.tile", lo=1)
+    cams_json = V.typed(m, "cameras", list, where)
+    if not cams_json:
+        raise Error(f"{where}.cameras: expected at least one camera")
+    cameras = []
+    for i, c in enumerate(cams_json):
+        cam = camera_from_json(c, f"{where}.cameras[{i}]")
+        if (cam.intrinsics.width, cam.intrinsics.height) != (tw, th):
+            raise Error(f"{where}.cameras[{i}]: size {cam.intrinsics.width}x{cam.intrinsics.height} does not match tile {tw}x{th}")
+        cameras.append(cam)
+    surface = surface_from_json(V.typed(m, "parameterisation", dict, where), f"{where}.parameterisation")
+    atlas = V.typed(m, "atlas", dict, where)
+    columns = V.int_field(atlas, "columns", f"{where}.atlas", lo=1)
+    rows = V.int_field(atlas, "rows", f"{where}.atlas", lo=1)
+    if columns * rows < len(cameras):
+        raise Error(f"{where}.atlas: {columns}x{rows} tiles cannot hold {len(cameras)} cameras")
+    if columns * rows >= len(cameras) + columns:
+        raise Error(f"{where}.atlas: {columns}x{rows} tiles do not match {len(cameras)} cameras (too many rows)")
+    fr = V.typed(m, "frames", dict, where)
+    count = V.int_field(fr, "count", f"{where}.frames", lo=1)
+    fps = V.number_field(fr, "fps", f"{where}.frames")
+    if fps <= 0:
+        raise Error(f"{where}.frames.fps: expected a positive frame rate, got {fps}")
+    color = V.typed(m, "color", dict, where)
+    enc = V.typed(color, "encoding", str, f"{where}.color")
+    space = V.typed(color, "space", str, f"{where}.color")
+    if space not in ("srgb", "linear"):
+        raise Error(f"{where}.color.space: expected 'srgb' or 'linear', got {space!r}")
+    if enc not in COLOR_ENCODINGS:
+        raise Error(f"{where}.color.encoding: expected one of {COLOR_ENCODINGS}, got {enc!r}")
+    color_video = depth_video = None
+    if enc == "video":
+        color_video = _video_stream(root, color, count, fps, _atlas_size(tw, th, columns, rows), "color", f"{where}.color")
+        color_files = [color_video.pop("_path")]
+    else:
+        color_files = _frame_files(root, color, count, f"{where}.color")
+    depth_files = None
+    depth_range = None
+    depth = m.get("depth")
+    if depth is not None:
+        if not isinstance(depth, dict):
+            raise Error(f"{where}.depth: expected an object or null")
+        kind = V.typed(depth, "kind", str, f"{where}.depth")
+        if kind != "z":
+            raise Error(f"{where}.depth.kind: expected 'z' (distance along the camera axis), got {kind!r}")
+        denc = V.typed(depth, "encoding", str, f"{where}.depth")
+        if denc not in DEPTH_ENCODINGS:
+            raise Error(f"{where}.depth.encoding: expected one of {DEPTH_ENCODINGS}, got {denc!r}")
+        if denc == "ffv1-gray16":
+            depth_video = _video_stream(root, depth, count, fps, _atlas_size(tw, th, columns, rows), "depth", f"{where}.depth")
+            depth_files = [depth_video.pop("_path")]
+        else:
+            depth_files = _frame_files(root, depth, count, f"{where}.depth")
+    if "depth_range" in m and m["depth_range"] is not None:
+        dr = V.vector_field(m, "depth_range", 2, where)
+        if not (0 < dr[0] < dr[1]):
+            raise Error(f"{where}.depth_range: expected 0 < near < far, got {dr.tolist()}")
+        depth_range = (float(dr[0]), float(dr[1]))
+    proxies, proxy_files = [], []
+    for i, p in enumerate(m.get("depth_proxies") or []):
+        w = f"{where}.depth_proxies[{i}]"
+        proxies.append(camera_from_json(p, w))
+        proxy_files.append(_existing(root, V.typed(p, "file", str, w), f"{w}.file"))
+    if (depth_files is not None or proxies) and depth_range is None:
+        raise Error(f"{where}.depth_range: required when the asset has depth")
+    refs = []
+    for i, r in enumerate(m.get("references") or []):
+        w = f"{where}.references[{i}]"
+        cam = camera_from_json(r, w)
+        cp = _existing(root, V.typed(r, "color", str, w), f"{w}.color")
+        dp = _existing(root, r["depth"], f"{w}.depth") if r.get("depth") else None
+        refs.append(Reference(str(r.get("name") or f"ref{i}"), cam, cp, dp))
+    rig_spec = m.get("rig") if isinstance(m.get("rig"), dict) else {}
+    scene = m.get("scene") if isinstance(m.get("scene"), dict) else {}
+    return Asset(root, m, cameras, surface, (tw, th), columns, count, fps, enc, space, color_files, depth_files,
+                 depth_range, proxies, proxy_files, refs, rig_spec, scene, color_video, depth_video)
+
+
+def _atlas_size(tw: int, th: int, columns: int, rows: int) -> tuple[int, int]:
+    return tw * columns, th * rows
+
+
+def _video_stream(root: Path, d: dict, count: int, fps: float, atlas: tuple[int, int], kind: str, where: str) -> dict:
+    """Validate a video stream entry (colour or depth); returns a copy with "_path" added."""
+    from lfplay.asset.video import CODECS, CONTAINER
+
+    info = dict(d)
+    path = _existing(root, V.typed(d, "file", str, where), f"{where}.file")
+    codec = V.typed(d, "codec", str, where)
+    if codec not in CODECS:
+        raise Error(f"{where}.codec: expected one of {tuple(CODECS)}, got {codec!r}")
+    pix = V.typed(d, "pix_fmt", str, where)
+    allowed = ("gray16le",) if kind == "depth" else tuple(f for f in CODECS[codec][1] if f != "gray16le")
+    if pix not in allowed:
+        raise Error(f"{where}.pix_fmt: expected one of {allowed} for {kind} {codec}, got {pix!r}")
+    if kind == "depth" and codec != "ffv1":
+        raise Error(f"{where}.codec: depth must be lossless 'ffv1', got {codec!r}")
+    cont = d.get("container", CONTAINER)
+    if cont != CONTAINER:
+        raise Error(f"{where}.container: expected {CONTAINER!r}, got {cont!r}")
+    n = V.int_field(d, "frame_count", where, lo=1)
+    if n != count:
+        raise Error(f"{where}.frame_count: {n} does not match frames.count {count}")
+    vfps = V.number_field(d, "fps", where)
+    if not abs(vfps - fps) <= 1e-6 * fps:
+        raise Error(f"{where}.fps: {vfps} does not match frames.fps {fps}")
+    tb = V.typed(d, "time_base", list, where)
+    if len(tb) != 2 or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in tb):
+        raise Error(f"{where}.time_base: expected [numerator, denominator] of positive integers, got {tb!r}")
+    w, h = V.int_field(d, "width", where, lo=1), V.int_field(d, "height", where, lo=1)
+    if w < atlas[0] or h < atlas[1]:
+        raise Error(f"{where}: video size {w}x{h} is smaller than the {atlas[0]}x{atlas[1]} atlas")
+    if "crf" in d:
+        crf = V.int_field(d, "crf", where)
+        if not 0 <= crf <= 63:
+            raise Error(f"{where}.crf: expected 0 to 63, got {crf}")
+    if "gop" in d:
+        V.int_field(d, "gop", where, lo=1)
+    crc = d.get("crc32")
+    if crc is not None and (not isinstance(crc, list) or len(crc) != n
+                            or not all(isinstance(x, int) and not isinstance(x, bool) and 0 <= x < 2**32 for x in crc)):
+        raise Error(f"{where}.crc32: expected {n} CRC-32 values (one per frame), got {str(crc)[:60]}")
+    if kind == "depth":
+        q = V.typed(d, "quantisation", dict, where)
+        qk = V.typed(q, "kind", str, f"{where}.quantisation")
+        if qk != "inverse":
+            raise Error(f"{where}.quantisation.kind: expected 'inverse', got {qk!r}")
+        near = V.number_field(q, "near", f"{where}.quantisation")
+        far = V.number_field(q, "far", f"{where}.quantisation")
+        if not 0 < near < far:
+            raise Error(f"{where}.quantisation: expected 0 < near < far, got near={near}, far={far}")
+        bits = V.int_field(q, "bits", f"{where}.quantisation")
+        if bits != 16:
+            raise Error(f"{where}.quantisation.bits: expected 16, got {bits}")
+        info["quantisation"] = {**q, "near": near, "far": far, "bits": bits}
+    info["frame_count"], info["width"], info["height"] = n, w, h
+    info["_path"] = path
+    return info
+
+
+def _existing(root: Path, rel, where: str) -> Path:
+    p = _safe_path(root, rel, where)
+    if not p.is_file():
+        raise Error(f"{where}: file {rel!r} not found in {root}")
+    if p.stat().st_size == 0:
+        raise Error(f"{where}: file {rel!r} is empty")
+    return p
+
+
+def _frame_files(root: Path, stream: dict, count: int, where: str) -> list[Path]:
+    files = V.typed(stream, "files", list, where)
+    if len(files) != count:
+        raise Error(f"{where}.files: expected {count} files (one per frame), got {len(files)}")
+    return [_existing(root, f, f"{where}.files[{i}]") for i, f in enumerate(files)]

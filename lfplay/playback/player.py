@@ -1,0 +1,286 @@
+"""The Player: open an asset, render any pose (seed 7.3-7.6) to a Frame."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+import lfplay.validate as V
+from lfplay.asset.reader import Asset, read_asset
+from lfplay.errors import Error
+from lfplay.geometry.camera import Intrinsics
+from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
+from lfplay.playback.planar import PlanarGPUState
+from lfplay.playback.sphere import SphereGPUState
+from lfplay.playback.sphere import default_pose as sphere_default_pose
+from lfplay.playback.state import search_for_iterations
+
+FOCUS_MODES = ("depth", "plane")
+# default aperture radius in camera spacings, and exponent (seed 7.4), chosen on the
+# built-in scenes and the HCI benchmark (see the tests and benchmarks/)
+DEFAULT_APERTURE = 1.5
+
+
+@dataclass
+class Frame:
+    """One rendered view.
+
+    Attributes:
+        rgb: (H, W, 3) float32 in [0, 1], in the colour space of the asset's images.
+        depth: (H, W) float32 distance along each view ray (0 where coverage is 0).
+        coverage: (H, W) float32 in [0, 1]: how much of the pixel the light field covers.
+        t: the time rendered (seconds); frame: the asset frame index used.
+        ms: wall time of the render in milliseconds.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    coverage: np.ndarray
+    t: float = 0.0
+    frame: int = 0
+    ms: float = 0.0
+    stale: bool = False  # set by lfplay.playback.session: rendered from an older decoded frame than t asks for
+
+
+# asset surface kind -> builder(asset, colour, depth) of its kernel state; a new
+# parameterisation is one entry here (and its state class)
+STATES = {
+    "plane": lambda a, colour, depth: PlanarGPUState(a.surface, a.cameras, colour, depth, a.proxies, a.load_proxy_depth()),
+    "sphere": lambda a, colour, depth: SphereGPUState(a.surface, a.cameras, colour, depth),
+}
+
+
+def make_state(asset, colour: np.ndarray, depth):
+    """Upload one frame of ``asset`` for the kernels of its parameterisation (see ``STATES``)."""
+    kind = asset.surface.kind
+    if kind not in STATES:
+        raise Error(f"{asset.path}: parameterisation {kind!r} is not supported")
+    return STATES[kind](asset, colour, depth)
+
+
+class Player:
+    """Plays an asset back from any pose.
+
+    Attributes:
+        asset: the validated asset.
+        frames: frame count; fps: frame rate (frames per second).
+        default_pose: a good pose to look from (the rig centre, looking into the scene).
+    """
+
+    def __init__(self, asset: Asset, cache_frames: int = 2, *, realtime: bool = False, queue_depth: int = 4):
+        """``realtime``: on a frame that fails to decode, warn and hold the last good frame
+        (else raise ``lfplay.Error``). ``queue_depth``: frames a video asset decodes ahead."""
+        self.asset = asset
+        self.realtime = bool(realtime)
+        self.queue_depth = queue_depth
+        self._stream = None  # StreamReader, created on the first render of a video asset
+        self.frames = asset.frames
+        self.fps = asset.fps
+        self._cache: OrderedDict[int, object] = OrderedDict()
+        self._cache_size = max(1, int(cache_frames))
+        self._lock = threading.Lock()
+        self.spacing = None
+
+    # ---------------------------------------------------------------------- properties
+    @property
+    def default_pose(self) -> Pose:
+        dp = self.asset.manifest.get("default_pose")
+        if isinstance(dp, dict):
+            try:
+                return Pose(dp.get("position"), dp.get("orientation"))
+            except Error:
+                pass
+        s = self.asset.surface
+        if s.kind == "plane":
+            rot = np.stack([s.u_axis, s.v_axis, s.normal], axis=1)
+            return Pose(s.origin, matrix_to_quat(rot))
+        if s.kind == "sphere":  # inward: outside looking at the centre; outward: at the centre
+            return sphere_default_pose(self.asset)
+        raise Error("default_pose: unsupported surface")
+
+    @property
+    def focus_distance(self) -> float:
+        """Default focus-plane distance from the rig: the manifest's, else the harmonic mean of near and far."""
+        f = self.asset.manifest.get("focus_distance")
+        if isinstance(f, (int, float)) and not isinstance(f, bool) and math.isfinite(f) and f > 0:
+            return float(f)
+        if self.asset.depth_range:
+            n, fa = self.asset.depth_range
+            return 2 * n * fa / (n + fa)
+        return 1.0
+
+    def frame_index(self, t: float, loop: bool = True) -> int:
+        """Frame shown at time t: floor(t * fps), looped or clamped to the sequence."""
+        t = V.number(t, "t")
+        i = math.floor(t * self.fps + 1e-9)
+        if self.frames == 1:
+            return 0
+        return i % self.frames if loop else min(max(i, 0), self.frames - 1)
+
+    def has_state(self, frame: int, need_depth: bool = True) -> bool:
+        """True when ``state(frame, need_depth)`` is cached (returns without decoding)."""
+        key = (frame, bool(need_depth and self.asset.depth_files is not None))
+        with self._lock:
+            return key in self._cache
+
+    def state(self, frame: int, need_depth: bool = True):
+        """Uploaded kernel inputs for a frame (cached, least recently used out)."""
+        return self._state(frame, need_depth)[0]
+
+    def _state(self, frame: int, need_depth: bool = True):
+        """(state, frame index actually shown: another one only when a real-time player holds
+        the last good frame in place of one that failed to decode)."""
+        key = (frame, bool(need_depth and self.asset.depth_files is not None))
+        with self._lock:
+            if key in self._cache:
+                self._cache.move_to_end(key)
+                return self._cache[key], frame
+        a = self.asset
+        if a.is_video:  # decoded ahead on the stream's thread; only the streams this render needs
+            f = self._reader(key[1]).frame(frame)
+            colour, depth = f.color, (f.depth if key[1] else None)
+            if f.held:
+                return make_state(a, colour, depth), f.index
+        else:
+            colour = a.load_color(frame)
+            depth = a.load_depth(frame) if key[1] else None
+        st = make_state(a, colour, depth)
+        with self._lock:
+            self._cache[key] = st
+            while len(self._cache) > self._cache_size:
+                self._cache.popitem(last=False)
+        return st, frame
+
+    def _reader(self, need_depth: bool):
+        from lfplay.asset.stream import StreamReader
+
+        with self._lock:
+            r = self._stream
+            if r is None or (need_depth and not r.want_depth):
+                if r is not None:
+                    r.close()
+                r = self._stream = StreamReader(self.asset, color=True, depth=need_depth, queue_depth=self.queue_depth,
+                                                realtime=self.realtime, loop=True)
+            return r
+
+    def close(self) -> None:
+        """Stop the background decoder of a video asset (if one was started)."""
+        with self._lock:
+            if self._stream is not None:
+                self._stream.close()
+                self._stream = None
+            self._cache.clear()
+
+    # ------------------------------------------------------------------------- render
+    def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus="depth",
+               t: float = 0.0, *, aperture_radius: float | None = None, aperture_exponent: float = 4.0,
+               iterations: int = 16, search: str = "march", occlusion: bool = True, intrinsics: Intrinsics | None = None,
+               loop: bool = True, threads: int | None = None) -> Frame:
+        """Render the view from ``pose``.
+
+        Args:
+            pose: ``world_from_camera`` of the viewer.
+            width, height: output size in pixels; fov_y_deg: vertical field of view.
+            focus: "depth" (depth-based focusing, seed 7.6.1), "plane" (the default focus
+                distance), or a focus-plane distance in world units from the rig plane.
+            t: time in seconds (animated assets), looped unless ``loop`` is False.
+            aperture_radius: virtual aperture radius alpha in world units on the rig
+                surface (default: 1.5 x the rig's camera spacing, so that a view between
+                cameras, or at a camera missing from the grid, blends its neighbours).
+            aperture_exponent: exponent s of the aperture weight (alpha - |x - c|)^s.
+            iterations: depth-search iterations (1-64).
+            search: "march" (first surface, then bisection) or "bisect" (the seed's).
+            occlusion: leave out cameras whose own depth shows an occluder.
+            intrinsics: full pinhole intrinsics instead of width/height/fov.
+
+        Returns:
+            Frame with rgb (H, W, 3), depth (H, W), coverage (H, W).
+        """
+        if not isinstance(pose, Pose):
+            raise Error(f"pose: expected lfplay.Pose, got {type(pose).__name__}")
+        if intrinsics is None:
+            k = Intrinsics.from_fov(V.size(width, "width"), V.size(height, "height"), fov_y_deg)
+        elif isinstance(intrinsics, Intrinsics):
+            k = intrinsics
+        else:
+            raise Error(f"intrinsics: expected lfplay.Intrinsics, got {type(intrinsics).__name__}")
+        mode, fdist = self._focus(focus)
+        s = V.number(aperture_exponent, "aperture_exponent", lo=0.0, hi=1.0e4)
+        t = V.number(t, "t")
+        frame = self.frame_index(t, loop)
+        t0 = time.perf_counter()
+        # every argument checked before any decode, upload or kernel (issue 6)
+        alpha = None if aperture_radius is None else V.number(aperture_radius, "aperture_radius", lo=0.0, lo_open=True)
+        sp = None
+        if mode == "depth":
+            near, far = self.asset.depth_range
+            sp = search_for_iterations(near, far, iterations, search, occlusion=bool(occlusion))
+        st, frame = self._state(frame, need_depth=(mode == "depth"))
+        alpha = DEFAULT_APERTURE * st.spacing if alpha is None else alpha
+        rgb, depth, cov = st.render(pose, k, focus="depth" if mode == "depth" else fdist, alpha=alpha, s=s, search=sp,
+                                    threads=threads)
+        ms = (time.perf_counter() - t0) * 1e3
+        return Frame(rgb, depth, cov, t, frame, ms)
+
+    def _focus(self, focus):
+        if isinstance(focus, str):
+            if focus == "depth":
+                if not self.asset.has_depth:
+                    raise Error(f"focus='depth': asset {self.asset.path} has no depth; use focus='plane' or a distance")
+                return "depth", None
+            if focus == "plane":
+                return "plane", self.focus_distance
+            raise Error(f"focus: expected 'depth', 'plane' or a distance, got {focus!r}")
+        f = V.number(focus, "focus", lo=0.0, hi=1e12, lo_open=True)
+        return "plane", f
+
+    # ---------------------------------------- real-time objects in the light field (issue 16)
+    @property
+    def probes(self) -> np.ndarray:
+        """(P, 3) world positions of the asset's light probes ((0, 3) without probes)."""
+        from lfplay.playback.probes import field_of
+
+        f = field_of(self.asset)
+        return np.zeros((0, 3)) if f is None else f.positions.copy()
+
+    def radiance_sh(self, points, t: float = 0.0, loop: bool = True) -> np.ndarray:
+        """(N, 9, 3) incident-radiance harmonics at world points, interpolated from the probes."""
+        from lfplay.playback.probes import query
+
+        return query(self.asset, "radiance_sh", points, None, self.frame_index(t, loop))
+
+    def irradiance(self, points, normals, t: float = 0.0, loop: bool = True) -> np.ndarray:
+        """(N, 3) linear irradiance at world points on surfaces with the given normals."""
+        from lfplay.playback.probes import query
+
+        return query(self.asset, "irradiance", points, normals, self.frame_index(t, loop))
+
+    def raycast(self, origins, directions, t: float = 0.0, max_distance=np.inf, *, loop: bool = True, **kw):
+        """(distance (N,), inf on a miss; normal (N, 3)) of rays against the light field's depth."""
+        from lfplay.playback.geometry_query import raycast
+
+        return raycast(self._state(self.frame_index(t, loop))[0], origins, directions, max_distance, **kw)
+
+    def collide_sphere(self, centres, radii, t: float = 0.0, *, loop: bool = True, **kw):
+        """Contacts (point, normal, penetration depth, hit) of spheres with the light field's depth."""
+        from lfplay.playback.geometry_query import collide_sphere
+
+        return collide_sphere(self._state(self.frame_index(t, loop))[0], centres, radii, **kw)
+
+    def render_stereo(self, head_pose: Pose, t: float = 0.0, ipd: float = 0.063, **kw) -> tuple[Frame, Frame]:
+        """Render both eyes of a head pose; eyes offset by +-ipd/2 along the head's x axis."""
+        left, right = StereoRig(ipd).eyes(head_pose)
+        return self.render(left, t=t, **kw), self.render(right, t=t, **kw)
+
+
+def open(path, *, realtime: bool = False) -> Player:  # noqa: A001 - the public name is lfplay.open
+    """Open the asset folder at ``path`` (a folder with lightfield.json) for playback.
+
+    ``realtime``: a frame of a video asset that fails to decode is replaced by the last good
+    one, with a warning (else ``lfplay.Error`` names the file and frame)."""
+    return Player(read_asset(path), realtime=realtime)
