@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 from pathlib import Path
 
 import numpy as np
 
+from lfplay import limits
 from lfplay.errors import Error
 
 _MISSING = object()
@@ -153,17 +156,99 @@ def choice(v, name: str, options) -> str:
     return v
 
 
+# --------------------------------------------------------------------- names from files
+def file_name(v, where: str) -> str:
+    """A name from a file that will become one path component (a reference view's name, a
+    camera's name): a non-empty string without ``/``, ``\\``, NUL or control characters, not
+    ``.`` or ``..``, at most 200 characters."""
+    if not isinstance(v, str) or not v:
+        raise Error(f"{where}: expected a non-empty name, got {v!r}")
+    if v in (".", "..") or len(v) > 200 or any(ch in "/\\" or ord(ch) < 32 for ch in v):
+        raise Error(f"{where}: {v[:60]!r} is not a plain name (no '/', '\\', '..', control characters; "
+                    "at most 200 characters)")
+    return v
+
+
+def relative_path(v, where: str) -> str:
+    """A file path from a file that must stay inside its folder: a relative path of plain
+    components (no absolute path, no ``..``, no NUL or control characters)."""
+    if not isinstance(v, str) or not v:
+        raise Error(f"{where}: expected a relative file path, got {v!r}")
+    if any(ord(ch) < 32 for ch in v) or "\\" in v:
+        raise Error(f"{where}: path {v[:60]!r} holds a control character or a backslash")
+    parts = v.split("/")
+    if v.startswith("/") or Path(v).is_absolute() or ".." in parts:
+        raise Error(f"{where}: path {v!r} escapes its folder (expected a relative path without '..')")
+    parts = [q for q in parts if q not in ("", ".")]
+    if not parts:
+        raise Error(f"{where}: expected a relative file path, got {v!r}")
+    return "/".join(parts)
+
+
 # ------------------------------------------------------------------------- JSON files
 def parse_json(text: str, where: str):
-    """Parse JSON text; malformed or absurdly nested text is an Error naming ``where``."""
+    """Parse JSON text; malformed text, or text nested deeper than the ``json_depth`` limit
+    (``lfplay.limits``), is an Error naming ``where``."""
     if not text.strip():
         raise Error(f"{where}: empty file, expected JSON")
     try:
-        return json.loads(text)
+        data = json.loads(text)
     except json.JSONDecodeError as e:
-        raise Error(f"{where}: invalid JSON ({e.msg} at line {e.lineno})") from None
+        raise Error(f"{where}: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
     except RecursionError:
-        raise Error(f"{where}: invalid JSON (nested too deeply)") from None
+        data = None
+        depth = math.inf
+    else:
+        depth = json_depth(data, limits.limit("json_depth") + 1)
+    limits.check("json_depth", depth, f"{where}: JSON nesting")
+    return data
+
+
+def json_depth(data, stop: int) -> int:
+    """Nesting depth of parsed JSON (0 for a scalar), counted without recursion up to ``stop``."""
+    deepest = 0
+    todo = [(data, 0)]
+    while todo:
+        node, d = todo.pop()
+        if isinstance(node, (dict, list)):
+            d += 1
+            if d > deepest:
+                deepest = d
+                if d >= stop:
+                    return d
+            todo.extend((v, d) for v in (node.values() if isinstance(node, dict) else node))
+    return deepest
+
+
+def read_text(path, what: str | None = None, *, kind: str = "text") -> str:
+    """A UTF-8 text file read whole, once its size is checked against the ``file_bytes`` limit.
+
+    Args:
+        path: the file.
+        what: how to name it in messages (default: the path).
+        kind: what the file should be, for messages ("JSON", "CSV", ...).
+    """
+    p = Path(path)
+    where = what or str(p)
+    try:
+        with open(p, "rb") as f:
+            st = os.fstat(f.fileno())
+            if stat.S_ISDIR(st.st_mode):
+                raise Error(f"{where}: is a folder, expected a {kind} file")
+            if stat.S_ISREG(st.st_mode):
+                limits.check("file_bytes", st.st_size, f"{where}: file size")
+            data = f.read(limits.limit("file_bytes") + 1)
+    except FileNotFoundError:
+        raise Error(f"{where}: not found") from None
+    except IsADirectoryError:
+        raise Error(f"{where}: is a folder, expected a {kind} file") from None
+    except (OSError, ValueError) as e:
+        raise Error(f"{where}: cannot read ({e.strerror or e})") from None
+    limits.check("file_bytes", len(data), f"{where}: file size")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise Error(f"{where}: not UTF-8 text, expected {kind}") from None
 
 
 def read_json(path, what: str | None = None):
@@ -173,16 +258,5 @@ def read_json(path, what: str | None = None):
         path: the file.
         what: how to name it in messages (default: the path).
     """
-    p = Path(path)
-    where = what or str(p)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise Error(f"{where}: not found") from None
-    except IsADirectoryError:
-        raise Error(f"{where}: is a folder, expected a JSON file") from None
-    except UnicodeDecodeError:
-        raise Error(f"{where}: not UTF-8 text, expected JSON") from None
-    except (OSError, ValueError) as e:
-        raise Error(f"{where}: cannot read ({e})") from None
-    return parse_json(text, where)
+    where = what or str(Path(path))
+    return parse_json(read_text(path, where, kind="JSON"), where)

@@ -29,7 +29,13 @@ def commit_folder(tmp: Path, out: Path) -> None:
     Where the system can swap two paths atomically the previous asset is replaced in one
     step, so a reader (or a kill at any moment) sees either the old asset or the new one.
     Elsewhere the old one is renamed aside first, leaving a gap of one rename.
+
+    Only what is lfplay's own is replaced (``lfplay.asset.outputs.guard_replace``): anything
+    else at ``out`` is an Error unless permitted (``--force``).
     """
+    from lfplay.asset.outputs import guard_replace
+
+    guard_replace(out)
     if out.exists() and _exchange(tmp, out):
         if tmp.is_dir():
             shutil.rmtree(tmp, ignore_errors=True)

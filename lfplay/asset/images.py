@@ -7,10 +7,13 @@ same folder and renames it into place, so that no reader ever sees half a file.
 from __future__ import annotations
 
 import os
+import struct
+import zlib
 from pathlib import Path
 
 import numpy as np
 
+from lfplay import limits
 from lfplay.errors import Error
 
 
@@ -38,21 +41,85 @@ def to_uint8(img: np.ndarray) -> np.ndarray:
     return (np.clip(a, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
-def read_image(path, channels: int = 3) -> np.ndarray:
-    """Read a PNG/JPEG as (H, W, channels) float32 in [0, 1]; names the file on failure."""
+# errors image decoders raise for corrupt or foreign files (not bugs of lfplay)
+_DECODE_ERRORS = (OSError, ValueError, SyntaxError, EOFError, IndexError, KeyError, struct.error, zlib.error,
+                  RuntimeError)
+
+
+def _decode_errors():
+    try:
+        from PIL import Image
+
+        return _DECODE_ERRORS + (Image.DecompressionBombError,)
+    except ImportError:
+        return _DECODE_ERRORS
+
+
+def _open_source(src, name):
+    """(binary file object, name for messages, close it?) for a path or an open file."""
+    if hasattr(src, "read"):
+        return src, name or getattr(src, "name", "image"), False
+    path = Path(src)
+    try:
+        return open(path, "rb"), name or str(path), True
+    except FileNotFoundError:
+        raise Error(f"{name or path}: file not found") from None
+    except IsADirectoryError:
+        raise Error(f"{name or path}: is a folder, expected an image file") from None
+    except OSError as e:
+        raise Error(f"{name or path}: cannot read ({e.strerror})") from None
+
+
+def image_size(f, name: str) -> tuple[int, int]:
+    """(width, height) from an image file's header, without decoding pixels (PNG, JPEG, ...)."""
+    pos = f.tell()
+    head = f.read(24)
+    f.seek(pos)
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR" and len(head) == 24:
+        return struct.unpack(">II", head[16:24])
+    try:
+        from PIL import Image
+
+        with Image.open(f) as im:
+            size = im.size
+    except _decode_errors() as e:
+        raise Error(f"{name}: cannot decode image ({type(e).__name__}: {e})") from None
+    finally:
+        f.seek(pos)
+    return int(size[0]), int(size[1])
+
+
+def _check_size(size, expect, name: str) -> None:
+    if expect is not None and tuple(size) != tuple(expect):
+        raise Error(f"{name}: image is {size[0]}x{size[1]} px, expected {expect[0]}x{expect[1]}")
+    limits.check_pixels(size[0], size[1], name)
+
+
+def read_image(path, channels: int = 3, *, name: str | None = None, expect: tuple | None = None) -> np.ndarray:
+    """Read a PNG/JPEG as (H, W, channels) float32 in [0, 1]; names the file on failure.
+
+    Args:
+        path: a file path, or a binary file object.
+        name: how to call the file in messages (default: its path).
+        expect: (width, height) the image must have; checked from the header before decoding,
+            as is the ``image_pixels`` limit (``lfplay.limits``).
+    """
     import imageio.v3 as iio
 
-    path = Path(path)
-    if not path.is_file():
-        raise Error(f"{path}: file not found")
+    f, name, own = _open_source(path, name)
     try:
-        a = iio.imread(path)
-    except Exception as e:  # imageio raises many types for corrupt files
-        raise Error(f"{path}: cannot decode image ({type(e).__name__}: {e})") from None
+        _check_size(image_size(f, name), expect, name)
+        try:
+            a = iio.imread(f.read())
+        except _decode_errors() as e:  # imageio and Pillow raise many types for corrupt files
+            raise Error(f"{name}: cannot decode image ({type(e).__name__}: {e})") from None
+    finally:
+        if own:
+            f.close()
     if a.ndim == 2:
         a = np.repeat(a[..., None], 3, axis=2)
     if a.ndim != 3 or a.shape[2] not in (3, 4):
-        raise Error(f"{path}: expected an RGB image, got array of shape {a.shape}")
+        raise Error(f"{name}: expected an RGB image, got array of shape {a.shape}")
     a = a[..., :channels]
     if a.dtype == np.uint8:
         return a.astype(np.float32) / 255.0
@@ -74,35 +141,54 @@ def write_exr(path, channels: dict) -> None:
     os.replace(tmp, path)
 
 
-def read_exr(path, channel: str | None = None) -> np.ndarray:
-    """Read one channel of an EXR as float32. ``channel``: "Z", "RGB", ... or None for the only
-    one (or "Z"/"R"/"Y"/"depth" for depth-like files). Names the file on failure."""
+def exr_size(f, name: str) -> tuple[int, int]:
+    """(width, height) of an EXR's data window, from its header only."""
     import OpenEXR
 
-    path = Path(path)
-    if not path.is_file():
-        raise Error(f"{path}: file not found")
+    pos = f.tell()
     try:
-        with OpenEXR.File(str(path)) as f:
-            chans = f.channels()
-            names = list(chans)
-            if channel is None:
-                for cand in ("Z", "depth", "Y", "R", "V"):
-                    if cand in chans:
-                        channel = cand
-                        break
-                else:
-                    channel = names[0] if len(names) == 1 else None
-            if channel not in chans:
-                # an "RGB" request can be served from separate R, G, B channels
-                if channel == "RGB" and all(c in chans for c in "RGB"):
-                    return np.stack([np.asarray(chans[c].pixels, np.float32) for c in "RGB"], axis=-1)
-                raise Error(f"{path}: no channel {channel!r} (channels: {', '.join(names)})")
-            return np.array(chans[channel].pixels, dtype=np.float32)
-    except Error:
-        raise
-    except Exception as e:
-        raise Error(f"{path}: cannot read EXR ({type(e).__name__}: {e})") from None
+        hdr = OpenEXR.File(f, header_only=True).header()
+        lo, hi = (np.asarray(v).tolist() for v in hdr["dataWindow"])
+    except _decode_errors() as e:
+        raise Error(f"{name}: cannot read EXR ({type(e).__name__}: {e})") from None
+    finally:
+        f.seek(pos)
+    return int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1)
+
+
+def read_exr(path, channel: str | None = None, *, name: str | None = None, expect: tuple | None = None) -> np.ndarray:
+    """Read one channel of an EXR as float32. ``channel``: "Z", "RGB", ... or None for the only
+    one (or "Z"/"R"/"Y"/"depth" for depth-like files). Names the file on failure.
+
+    ``path`` is a file path or a binary file object; ``name`` names it in messages; ``expect``
+    (width, height) and the ``image_pixels`` limit are checked from the header first."""
+    import OpenEXR
+
+    f, name, own = _open_source(path, name)
+    try:
+        _check_size(exr_size(f, name), expect, name)
+        try:
+            exr = OpenEXR.File(f)
+            chans = exr.channels()
+        except _decode_errors() as e:
+            raise Error(f"{name}: cannot read EXR ({type(e).__name__}: {e})") from None
+    finally:
+        if own:
+            f.close()
+    names = list(chans)
+    if channel is None:
+        for cand in ("Z", "depth", "Y", "R", "V"):
+            if cand in chans:
+                channel = cand
+                break
+        else:
+            channel = names[0] if len(names) == 1 else None
+    if channel not in chans:
+        # an "RGB" request can be served from separate R, G, B channels
+        if channel == "RGB" and all(c in chans for c in "RGB"):
+            return np.stack([np.asarray(chans[c].pixels, np.float32) for c in "RGB"], axis=-1)
+        raise Error(f"{name}: no channel {channel!r} (channels: {', '.join(names)})")
+    return np.array(chans[channel].pixels, dtype=np.float32)
 
 
 def pack_atlas(tiles: np.ndarray, columns: int) -> np.ndarray:

@@ -19,13 +19,15 @@ pack leaves the previous asset, if any, intact.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+import lfplay.validate as V
+from lfplay import limits
+from lfplay.asset.files import AssetDir
 from lfplay.asset.images import (
     read_exr,
     read_image,
@@ -78,19 +80,6 @@ def _positive_int(d: dict, key: str, where: str) -> int:
     return v
 
 
-def _safe_path(root: Path, rel, where: str) -> Path:
-    """A file inside the asset folder; rejects absolute paths and paths that escape it."""
-    if not isinstance(rel, str) or not rel:
-        raise Error(f"{where}: expected a relative file path, got {rel!r}")
-    p = Path(rel)
-    if p.is_absolute() or ".." in p.parts:
-        raise Error(f"{where}: path {rel!r} escapes the asset folder")
-    full = (root / p).resolve()
-    if root.resolve() not in full.parents:
-        raise Error(f"{where}: path {rel!r} escapes the asset folder")
-    return full
-
-
 def camera_from_json(d: dict, where: str) -> Camera:
     pos = _vector(d, "position", 3, where)
     q = _vector(d, "orientation", 4, where)
@@ -106,6 +95,16 @@ def camera_from_json(d: dict, where: str) -> Camera:
         raise Error(f"{where}: {e}") from None
     name = d.get("name", "")
     return Camera(Pose(pos, q), k, name if isinstance(name, str) else "")
+
+
+def _list(m: dict, key: str, where: str) -> list:
+    """An optional list field (absent or null: empty)."""
+    v = m.get(key)
+    if v is None:
+        return []
+    if not isinstance(v, list):
+        raise Error(f"{where}.{key}: expected a list, got {type(v).__name__}")
+    return v
 
 
 def surface_from_json(d: dict, where="parameterisation"):
@@ -137,14 +136,25 @@ class Reference:
     camera: Camera
     color_path: Path
     depth_path: Path | None = None
+    _dir: AssetDir | None = field(default=None, repr=False, compare=False)
+
+    def _open(self, path: Path, where: str):
+        d = self._dir or AssetDir(path.parent)
+        return d.open(path.relative_to(d.root).as_posix(), where)
 
     def load(self) -> np.ndarray:
         """(H, W, 3) float32 in [0, 1]."""
-        img = read_image(self.color_path)
         k = self.camera.intrinsics
-        if img.shape[:2] != (k.height, k.width):
-            raise Error(f"{self.color_path}: expected {k.width}x{k.height}, got {img.shape[1]}x{img.shape[0]}")
-        return img
+        with self._open(self.color_path, f"reference {self.name!r}") as f:
+            return read_image(f, name=str(self.color_path), expect=(k.width, k.height))
+
+    def load_depth(self) -> np.ndarray | None:
+        """(H, W) float32 z-depth of the reference view, or None."""
+        if self.depth_path is None:
+            return None
+        k = self.camera.intrinsics
+        with self._open(self.depth_path, f"reference {self.name!r} depth") as f:
+            return read_exr(f, "Z", name=str(self.depth_path), expect=(k.width, k.height))
 
 
 @dataclass
@@ -186,6 +196,29 @@ class Asset:
     color_video: dict | None = None  # the colour stream's manifest entry when color.encoding is "video"
     depth_video: dict | None = None  # the depth stream's entry when depth.encoding is "ffv1-gray16"
     _readers: dict = field(default_factory=dict, repr=False, compare=False)
+    _dir: AssetDir | None = field(default=None, repr=False, compare=False)  # the folder, held open
+    _pinned: dict = field(default_factory=dict, repr=False, compare=False)  # "color"/"depth" -> PinnedFile
+
+    @property
+    def files(self) -> AssetDir:
+        """The asset folder, held open: every file is opened through it (contained, no links)."""
+        if self._dir is None:
+            self._dir = AssetDir(self.path)
+        return self._dir
+
+    def _open(self, path: Path, where: str):
+        return self.files.open(Path(path).relative_to(self.path).as_posix(), where)
+
+    @property
+    def atlas_size(self) -> tuple[int, int]:
+        """(width, height) in pixels of one atlas (every tile)."""
+        w, h = self.tile
+        return w * self.columns, h * (-(-len(self.cameras) // self.columns))
+
+    def video_source(self, kind: str):
+        """What ``VideoReader`` opens for the "color" or "depth" stream: the pinned file, else its path."""
+        files = self.color_files if kind == "color" else self.depth_files
+        return self._pinned.get(kind, files[0])
 
     @property
     def is_video(self) -> bool:
@@ -198,8 +231,7 @@ class Asset:
 
         if kind not in self._readers:
             info = self.color_video if kind == "color" else self.depth_video
-            files = self.color_files if kind == "color" else self.depth_files
-            self._readers[kind] = VideoReader(files[0], info, kind)
+            self._readers[kind] = VideoReader(self.video_source(kind), info, kind)
         return self._readers[kind]
 
     def color_from_atlas(self, atlas: np.ndarray) -> np.ndarray:
@@ -236,7 +268,9 @@ class Asset:
         if self.color_video is not None:
             return self.color_from_atlas(self.video_reader("color").read(frame))
         f = self.color_files[frame]
-        img = read_exr(f, "RGB") if self.color_encoding == "exr" else read_image(f)
+        with self._open(f, f"frame {frame} colour") as fh:
+            img = (read_exr(fh, "RGB", name=str(f), expect=self.atlas_size) if self.color_encoding == "exr"
+                   else read_image(fh, name=str(f), expect=self.atlas_size))
         if img.ndim != 3 or img.shape[2] != 3:
             raise Error(f"{f}: expected 3 colour channels, got shape {img.shape}")
         w, h = self.tile
@@ -250,7 +284,8 @@ class Asset:
         if self.depth_video is not None:
             return self.depth_from_codes(self.video_reader("depth").read(frame))
         f = self.depth_files[frame]
-        d = read_exr(f, "Z")
+        with self._open(f, f"frame {frame} depth") as fh:
+            d = read_exr(fh, "Z", name=str(f), expect=self.atlas_size)
         if d.ndim != 2:
             raise Error(f"{f}: expected one depth channel, got shape {d.shape}")
         w, h = self.tile
@@ -261,9 +296,12 @@ class Asset:
             return None
         maps = []
         k0 = self.proxies[0].intrinsics
-        for cam, f in zip(self.proxies, self.proxy_files):
-            d = read_exr(f, "Z")
+        for i, (cam, f) in enumerate(zip(self.proxies, self.proxy_files)):
             k = cam.intrinsics
+            if (k.width, k.height) != (k0.width, k0.height):
+                raise Error(f"{f}: depth proxy {i} is {k.width}x{k.height}, the first is {k0.width}x{k0.height}")
+            with self._open(f, f"depth proxy {i}") as fh:
+                d = read_exr(fh, "Z", name=str(f), expect=(k.width, k.height))
             if d.shape != (k.height, k.width) or d.shape != (k0.height, k0.width):
                 raise Error(f"{f}: expected a {k.width}x{k.height} depth map, got shape {d.shape}")
             maps.append(d)
@@ -271,27 +309,29 @@ class Asset:
 
 
 def read_asset(path) -> Asset:
-    """Open and validate an asset folder (manifest fields and files), without decoding images."""
+    """Open and validate an asset folder (manifest fields and files), without decoding images.
+
+    The folder is held open by descriptor (``lfplay.asset.files``): every file of the asset
+    is opened through it, contained and without following links, so the Asset reads the one
+    version of the folder it opened even if a writer replaces it meanwhile."""
     root = Path(path)
+    if root.name == MANIFEST and not root.is_dir():
+        root = root.parent
     mpath = root / MANIFEST
-    if root.is_file() and root.name == MANIFEST:
-        root, mpath = root.parent, root
-    if not root.exists():
-        raise Error(f"{root}: asset folder not found")
-    if not mpath.is_file():
-        raise Error(f"{mpath}: not found (an asset is a folder with {MANIFEST})")
+    d = AssetDir(root)
     try:
-        text = mpath.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise Error(f"{mpath}: cannot read ({e})") from None
+        data = d.read_bytes(MANIFEST, str(mpath), limit=limits.limit("file_bytes"))
+    except Error as e:
+        if "not found" in str(e):
+            raise Error(f"{mpath}: not found (an asset is a folder with {MANIFEST})") from None
+        raise
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise Error(f"{mpath}: not UTF-8 text, expected JSON") from None
     if not text.strip():
         raise Error(f"{mpath}: file is empty")
-    try:
-        m = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise Error(f"{mpath}: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
-    except RecursionError:
-        raise Error(f"{mpath}: invalid JSON (nested too deeply)") from None
+    m = V.parse_json(text, str(mpath))
     where = MANIFEST
     if not isinstance(m, dict):
         raise Error(f"{mpath}: expected a JSON object at the top level")
@@ -301,18 +341,18 @@ def read_asset(path) -> Asset:
     version = _field(m, "version", int, where)
     if version != VERSION:
         raise Error(f"{where}.version: unknown version {version} (this lfplay reads version {VERSION})")
-    try:
-        return _parse(root, m, where)
-    except RecursionError:
-        raise Error(f"{where}: structure nested too deeply") from None
+    return _parse(d, m, where)
 
 
-def _parse(root: Path, m: dict, where: str) -> Asset:
+def _parse(d: AssetDir, m: dict, where: str) -> Asset:
+    root = d.root
     tile = _field(m, "tile", dict, where)
     tw, th = _positive_int(tile, "width", f"{where}.tile"), _positive_int(tile, "height", f"{where}.tile")
+    limits.check_pixels(tw, th, f"{where}.tile")
     cams_json = _field(m, "cameras", list, where)
     if not cams_json:
         raise Error(f"{where}.cameras: expected at least one camera")
+    limits.check("cameras", len(cams_json), f"{where}.cameras: camera count")
     cameras = []
     for i, c in enumerate(cams_json):
         cam = camera_from_json(c, f"{where}.cameras[{i}]")
@@ -327,8 +367,10 @@ def _parse(root: Path, m: dict, where: str) -> Asset:
         raise Error(f"{where}.atlas: {columns}x{rows} tiles cannot hold {len(cameras)} cameras")
     if columns * rows >= len(cameras) + columns:
         raise Error(f"{where}.atlas: {columns}x{rows} tiles do not match {len(cameras)} cameras (too many rows)")
+    limits.check_pixels(columns * tw, rows * th, f"{where}.atlas: atlas of {columns}x{rows} tiles of {tw}x{th}")
     fr = _field(m, "frames", dict, where)
     count = _positive_int(fr, "count", f"{where}.frames")
+    limits.check("frames", count, f"{where}.frames.count")
     fps = _field(fr, "fps", float, f"{where}.frames")
     if fps <= 0:
         raise Error(f"{where}.frames.fps: expected a positive frame rate, got {fps}")
@@ -341,10 +383,10 @@ def _parse(root: Path, m: dict, where: str) -> Asset:
         raise Error(f"{where}.color.encoding: expected one of {COLOR_ENCODINGS}, got {enc!r}")
     color_video = depth_video = None
     if enc == "video":
-        color_video = _video_stream(root, color, count, fps, _atlas_size(tw, th, columns, rows), "color", f"{where}.color")
+        color_video = _video_stream(d, color, count, fps, _atlas_size(tw, th, columns, rows), "color", f"{where}.color")
         color_files = [color_video.pop("_path")]
     else:
-        color_files = _frame_files(root, color, count, f"{where}.color")
+        color_files = _frame_files(d, color, count, f"{where}.color")
     depth_files = None
     depth_range = None
     depth = m.get("depth")
@@ -358,45 +400,64 @@ def _parse(root: Path, m: dict, where: str) -> Asset:
         if denc not in DEPTH_ENCODINGS:
             raise Error(f"{where}.depth.encoding: expected one of {DEPTH_ENCODINGS}, got {denc!r}")
         if denc == "ffv1-gray16":
-            depth_video = _video_stream(root, depth, count, fps, _atlas_size(tw, th, columns, rows), "depth", f"{where}.depth")
+            depth_video = _video_stream(d, depth, count, fps, _atlas_size(tw, th, columns, rows), "depth", f"{where}.depth")
             depth_files = [depth_video.pop("_path")]
         else:
-            depth_files = _frame_files(root, depth, count, f"{where}.depth")
+            depth_files = _frame_files(d, depth, count, f"{where}.depth")
     if "depth_range" in m and m["depth_range"] is not None:
         dr = _vector(m, "depth_range", 2, where)
         if not (0 < dr[0] < dr[1]):
             raise Error(f"{where}.depth_range: expected 0 < near < far, got {dr.tolist()}")
         depth_range = (float(dr[0]), float(dr[1]))
     proxies, proxy_files = [], []
-    for i, p in enumerate(m.get("depth_proxies") or []):
+    proxies_json = _list(m, "depth_proxies", where)
+    limits.check("cameras", len(proxies_json), f"{where}.depth_proxies: proxy count")
+    for i, p in enumerate(proxies_json):
         w = f"{where}.depth_proxies[{i}]"
         proxies.append(camera_from_json(p, w))
-        proxy_files.append(_existing(root, _field(p, "file", str, w), f"{w}.file"))
+        proxy_files.append(_existing(d, _field(p, "file", str, w), f"{w}.file"))
+        k = proxies[-1].intrinsics
+        limits.check_pixels(k.width, k.height, w)
     if (depth_files is not None or proxies) and depth_range is None:
         raise Error(f"{where}.depth_range: required when the asset has depth")
     refs = []
-    for i, r in enumerate(m.get("references") or []):
+    refs_json = _list(m, "references", where)
+    limits.check("cameras", len(refs_json), f"{where}.references: reference count")
+    names = set()
+    for i, r in enumerate(refs_json):
         w = f"{where}.references[{i}]"
         cam = camera_from_json(r, w)
-        cp = _existing(root, _field(r, "color", str, w), f"{w}.color")
-        dp = _existing(root, r["depth"], f"{w}.depth") if r.get("depth") else None
-        refs.append(Reference(str(r.get("name") or f"ref{i}"), cam, cp, dp))
+        limits.check_pixels(cam.intrinsics.width, cam.intrinsics.height, w)
+        name = r.get("name") or f"ref{i}"
+        V.file_name(name, f"{w}.name")
+        if name in names:
+            raise Error(f"{w}.name: {name!r} names two reference views")
+        names.add(name)
+        cp = _existing(d, _field(r, "color", str, w), f"{w}.color")
+        dp = _existing(d, r["depth"], f"{w}.depth") if r.get("depth") is not None else None
+        refs.append(Reference(name, cam, cp, dp, d))
     rig_spec = m.get("rig") if isinstance(m.get("rig"), dict) else {}
     scene = m.get("scene") if isinstance(m.get("scene"), dict) else {}
+    pinned = {}
+    for kind, info, files in (("color", color_video, color_files), ("depth", depth_video, depth_files)):
+        if info is not None:
+            pinned[kind] = d.pin(files[0].relative_to(root).as_posix(), f"{where}.{kind}.file")
     return Asset(root, m, cameras, surface, (tw, th), columns, count, fps, enc, space, color_files, depth_files,
-                 depth_range, proxies, proxy_files, refs, rig_spec, scene, color_video, depth_video)
+                 depth_range, proxies, proxy_files, refs, rig_spec, scene, color_video, depth_video, _dir=d,
+                 _pinned=pinned)
 
 
 def _atlas_size(tw: int, th: int, columns: int, rows: int) -> tuple[int, int]:
     return tw * columns, th * rows
 
 
-def _video_stream(root: Path, d: dict, count: int, fps: float, atlas: tuple[int, int], kind: str, where: str) -> dict:
+def _video_stream(adir: AssetDir, d: dict, count: int, fps: float, atlas: tuple[int, int], kind: str,
+                  where: str) -> dict:
     """Validate a video stream entry (colour or depth); returns a copy with "_path" added."""
     from lfplay.asset.video import CODECS, CONTAINER
 
     info = dict(d)
-    path = _existing(root, _field(d, "file", str, where), f"{where}.file")
+    path = _existing(adir, _field(d, "file", str, where), f"{where}.file")
     codec = _field(d, "codec", str, where)
     if codec not in CODECS:
         raise Error(f"{where}.codec: expected one of {tuple(CODECS)}, got {codec!r}")
@@ -421,6 +482,8 @@ def _video_stream(root: Path, d: dict, count: int, fps: float, atlas: tuple[int,
     w, h = _positive_int(d, "width", where), _positive_int(d, "height", where)
     if w < atlas[0] or h < atlas[1]:
         raise Error(f"{where}: video size {w}x{h} is smaller than the {atlas[0]}x{atlas[1]} atlas")
+    if w > atlas[0] + 1 or h > atlas[1] + 1:  # padded to even sizes only
+        raise Error(f"{where}: video size {w}x{h} does not match the {atlas[0]}x{atlas[1]} atlas")
     if "crf" in d:
         crf = _field(d, "crf", int, where)
         if not 0 <= crf <= 63:
@@ -443,23 +506,25 @@ def _video_stream(root: Path, d: dict, count: int, fps: float, atlas: tuple[int,
         bits = _field(q, "bits", int, f"{where}.quantisation")
         if bits != 16:
             raise Error(f"{where}.quantisation.bits: expected 16, got {bits}")
+        if "max_rel_error" in q:
+            V.number_field(q, "max_rel_error", f"{where}.quantisation", lo=0.0)
         info["quantisation"] = {**q, "near": near, "far": far, "bits": bits}
     info["frame_count"], info["width"], info["height"] = n, w, h
     info["_path"] = path
     return info
 
 
-def _existing(root: Path, rel, where: str) -> Path:
-    p = _safe_path(root, rel, where)
-    if not p.is_file():
-        raise Error(f"{where}: file {rel!r} not found in {root}")
-    if p.stat().st_size == 0:
+def _existing(d: AssetDir, rel, where: str) -> Path:
+    """The path of file ``rel`` of the asset: contained, no links, a non-empty regular file."""
+    if not isinstance(rel, str) or not rel:
+        raise Error(f"{where}: expected a relative file path, got {rel!r}")
+    if d.size(rel, where) == 0:
         raise Error(f"{where}: file {rel!r} is empty")
-    return p
+    return d.path(rel, where)
 
 
-def _frame_files(root: Path, stream: dict, count: int, where: str) -> list[Path]:
+def _frame_files(d: AssetDir, stream: dict, count: int, where: str) -> list[Path]:
     files = _field(stream, "files", list, where)
     if len(files) != count:
         raise Error(f"{where}.files: expected {count} files (one per frame), got {len(files)}")
-    return [_existing(root, f, f"{where}.files[{i}]") for i, f in enumerate(files)]
+    return [_existing(d, f, f"{where}.files[{i}]") for i, f in enumerate(files)]

@@ -19,6 +19,7 @@ real time, it warns and hands out the last good frame again (``held=True``).
 
 from __future__ import annotations
 
+import atexit
 import math
 import queue
 import threading
@@ -55,10 +56,28 @@ class _Item:
     gen: int
     index: int
     frame: StreamFrame | None
-    error: Error | None = None
+    error: Exception | None = None  # an Error (bad or damaged input), or a bug raised in the worker
 
 
 _END = "end"
+
+# every running worker -> its thread: stopped and joined at interpreter exit, so no decoder is
+# still inside FFmpeg while the interpreter tears down (that aborted the process, SIGABRT)
+_LIVE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _stop_all(timeout: float = 10.0) -> None:
+    """Stop every background decoder and wait for its thread (run at interpreter exit)."""
+    items = list(_LIVE.items())
+    for w, _ in items:
+        w.shutdown()
+    deadline = time.monotonic() + timeout
+    for _, t in items:
+        if t is not threading.current_thread():
+            t.join(max(0.0, deadline - time.monotonic()))
+
+
+atexit.register(_stop_all)
 
 
 class StreamReader:
@@ -96,6 +115,7 @@ class StreamReader:
         self._thread = threading.Thread(target=w.run, name="lfplay-stream", daemon=True)
         self._finalizer = weakref.finalize(self, w.shutdown)  # an unclosed reader still stops its thread
         self._thread.start()
+        _LIVE[w] = self._thread
 
     # ------------------------------------------------------------------------- time
     def index(self, t: float) -> int:
@@ -206,6 +226,8 @@ class StreamReader:
             if item.error is None:
                 self._last = item.frame
                 return item.frame
+            if not isinstance(item.error, Error):
+                raise item.error  # a bug in the decoder thread stays a bug (not bad input)
             if target is not None and item.index != target:
                 continue  # a failed frame on the way to the target is not the target's failure
             self.errors.append(item.error)
@@ -295,8 +317,8 @@ class _Worker:
             depth = self._load(readers, "depth", i) if self.want_depth else None
         except Error as e:
             return _Item(gen, i, None, e)
-        except Exception as e:  # never let a decoder error kill the worker silently
-            return _Item(gen, i, None, Error(f"{a.path}: frame {i} failed ({type(e).__name__}: {e})"))
+        except Exception as e:  # noqa: BLE001 - a bug: handed to the consumer, which re-raises it as it is
+            return _Item(gen, i, None, e)
         return _Item(gen, i, StreamFrame(i, i / self.fps, colour, depth))
 
     def _load(self, readers: dict, kind: str, i: int):

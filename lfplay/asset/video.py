@@ -301,7 +301,9 @@ class VideoReader:
     """
 
     def __init__(self, path, info: dict, kind: str = "color", threads: int = 2):
-        self.path = Path(path)
+        # a path, or an asset's pinned file (lfplay.asset.files.PinnedFile: read through its descriptor)
+        self.source = path if hasattr(path, "open") and not isinstance(path, Path) else Path(path)
+        self.path = Path(str(path))
         self.info = info
         self.kind = kind
         self.expected = int(info["frame_count"])
@@ -317,14 +319,20 @@ class VideoReader:
     # ---------------------------------------------------------------------- index
     def _open(self):
         a = av()
+        src = self.source if isinstance(self.source, Path) else self.source.open()
         try:
-            c = a.open(str(self.path), "r")
-        except Exception as e:
+            c = a.open(str(src) if isinstance(src, Path) else src, "r")
+        except (a.FFmpegError, OSError, ValueError) as e:
             raise DecodeError(self.path, 0, f"cannot open: {type(e).__name__}: {e}") from None
         if not c.streams.video:
             c.close()
             raise DecodeError(self.path, 0, "no video stream")
         s = c.streams.video[0]
+        # the header's size, checked before any frame is decoded (and so allocated)
+        hw, hh = int(s.codec_context.width or 0), int(s.codec_context.height or 0)
+        if (hw, hh) != (0, 0) and (hw, hh) != (self.width, self.height):
+            c.close()
+            raise Error(f"{self.path}: video is {hw}x{hh} px, the manifest says {self.width}x{self.height}")
         s.codec_context.thread_count = self.threads
         s.codec_context.thread_type = "AUTO"
         # our own files decode cleanly: any bitstream error is a damaged file, not something to conceal
@@ -394,7 +402,7 @@ class VideoReader:
             raise
         except Error:
             raise
-        except Exception as e:  # PyAV/FFmpeg errors of every kind
+        except (av().FFmpegError, OSError, ValueError, EOFError, RuntimeError) as e:  # PyAV/FFmpeg errors
             self._reset()
             raise DecodeError(self.path, i, f"{type(e).__name__}: {e}") from None
 
@@ -416,7 +424,7 @@ class VideoReader:
         if k > 0:
             try:
                 self._container.seek(self.pts[k], stream=self._stream, backward=True, any_frame=False)
-            except Exception:
+            except (av().FFmpegError, OSError, ValueError):
                 self._reset()
                 self._container, self._stream = self._open()
         self._gen = self._container.decode(self._stream)

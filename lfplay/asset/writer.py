@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from lfplay.asset.folders import commit_folder
+from lfplay.asset.outputs import guard_replace
 from lfplay.asset.images import pack_atlas, write_exr, write_png
 from lfplay.asset.reader import (
     COLOR_ENCODINGS,
@@ -89,6 +90,7 @@ class AssetWriter:
         self.depth_range_override = None
 
     def __enter__(self):
+        guard_replace(self.out)  # refuse early, before any work, what commit_folder would refuse
         self.out.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = self.out.with_name(f".{self.out.name}.writing-{os.getpid()}")
         if self.tmp.exists():
@@ -246,7 +248,27 @@ class AssetWriter:
             raise
         text = json.dumps(self.manifest(), indent=1)
         (self.tmp / MANIFEST).write_text(text)
+        try:
+            self._validate()
+        except Error as e:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            keep = f"; the previous asset at {self.out} is kept" if self.out.exists() else ""
+            raise Error(f"{self.out}: the new asset is not valid, nothing was replaced{keep} "
+                        f"({str(e).replace(str(self.tmp), 'new asset')})") from None
         commit_folder(self.tmp, self.out)
         return False
+
+    def _validate(self) -> None:
+        """Open the finished folder as a reader would (manifest, files, first frame) before the swap."""
+        from lfplay.asset.reader import read_asset
+
+        a = read_asset(self.tmp)
+        if not a.is_video:
+            a.load_color(0)
+            a.load_depth(0)
+        for r in a.references[:1]:
+            r.load()
+        a.load_proxy_depth()
+        a.files.close()
 
 

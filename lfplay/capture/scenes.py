@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 import warp as wp
 
+from lfplay import warp_init
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 from lfplay.geometry.pose import Pose
@@ -537,7 +538,7 @@ def _ensure_loaded():
     if not _LOADED:
         with _LOAD_LOCK:
             if not _LOADED:
-                wp.init()
+                warp_init.init()  # quietly where there is no GPU driver (lfplay.warp_init)
                 wp.load_module(pathtrace, device="cpu")
                 _LOADED = True
 

@@ -110,6 +110,14 @@ def _positive(name: str, v, integer=False):
     return v
 
 
+def _output(a, sources=()):
+    """The ``--out`` of a command, checked before any work (``lfplay.asset.outputs``): it may
+    replace only lfplay's own output unless ``--force``, and never a source of the command."""
+    from lfplay.asset.outputs import output
+
+    return output(a.out, sources=[s for s in sources if s], force=bool(getattr(a, "force", False)))
+
+
 def _err(msg: str) -> None:
     print(f"{PROG}: error: {msg}".replace("\n", " "), file=sys.stderr)
 
@@ -146,7 +154,8 @@ def cmd_capture(a) -> int:
     _positive("--frames", a.frames, True)
     _positive("--spp", a.spp, True)
     t0 = time.perf_counter()
-    _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf)
+    with _output(a, sources=[a.rig if a.rig and Path(a.rig).exists() else None]):
+        _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf)
     print(f"captured {a.scene} to {a.out} in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -155,8 +164,10 @@ def cmd_pack(a) -> int:
     pack = _lazy("lfplay.capture.pack", "pack_folder", "pack")
     if not Path(a.images).exists():
         raise Error(f"{a.images}: image folder not found")
-    _call(pack, a.images, a.rig, a.out, codec=a.codec, crf=a.crf, pix_fmt=a.pix_fmt, color_encoding=a.color_encoding,
-          depth_encoding=a.depth_encoding, fps=a.fps, progress=sys.stderr.isatty())
+    with _output(a, sources=[a.images, a.rig if a.rig and Path(a.rig).exists() else None]):
+        _call(pack, a.images, a.rig, a.out, codec=a.codec, crf=a.crf, pix_fmt=a.pix_fmt,
+              color_encoding=a.color_encoding, depth_encoding=a.depth_encoding, fps=a.fps,
+              progress=sys.stderr.isatty())
     print(f"packed {a.images} to {a.out}")
     return 0
 
@@ -185,7 +196,14 @@ def cmd_import(a) -> int:
     holdout = a.holdout
     if holdout is None and a.format == "hci":
         holdout = ["4,4"]
-    rep = import_light_field(a.format, a.src, a.out, holdout or [], surface=a.surface, fov_y_deg=_positive("--fov", a.fov))
+    if a.skip_missing and a.format != "transforms":
+        raise Error(f"--skip-missing: only for the transforms format, not {a.format}")
+    if a.spacing is not None and a.format != "grid":
+        raise Error(f"--spacing: only for the grid format, not {a.format}")
+    opts = dict(surface=a.surface, fov_y_deg=_positive("--fov", a.fov), spacing=_positive("--spacing", a.spacing),
+                skip_missing=a.skip_missing or None)
+    with _output(a, sources=[a.src]):
+        rep = import_light_field(a.format, a.src, a.out, holdout or [], **{k: v for k, v in opts.items() if v is not None})
     print(rep.summary())
     print(f"wrote {a.out}")
     return 0
@@ -252,6 +270,7 @@ def cmd_info(a) -> int:
 def cmd_play(a) -> int:
     import numpy as np
 
+    from lfplay import limits
     from lfplay.geometry.paths import load_path
     from lfplay.geometry.pose import StereoRig
     from lfplay.playback.output import open_output
@@ -277,7 +296,9 @@ def cmd_play(a) -> int:
 
     ms = []
     t_all = time.perf_counter()
-    with open_output(a.out, fps=fps) as out:
+    limits.check("frames", path.duration * fps + 1, f"--path {a.path} at {fps:g} fps: frames to render "
+                 f"({path.duration:g} s x {fps:g} fps)")
+    with _output(a, sources=[a.asset, a.path]), open_output(a.out, fps=fps) as out:
         for t in tqdm(times, desc="play", unit="frame", file=sys.stderr, disable=None):
             pose = path.pose_at(t)
             t_rel = float(t - path.start)
@@ -302,10 +323,18 @@ def cmd_eval(a) -> int:
     evaluate = _lazy("lfplay.eval.evaluate", "evaluate", "eval")
     fmt = _lazy("lfplay.eval.evaluate", "format_table", "eval")
     focus = parse_focus(a.focus, allow_all=True)
+    size = parse_size(a.size) if a.size is not None else None
+    from lfplay.asset.outputs import check_output
     from lfplay.asset.reader import read_asset
 
     read_asset(a.asset)  # validate first: a bad asset is bad input
-    res = _call(evaluate, a.asset, focus=focus, save=a.save)
+    if a.json:
+        check_output(a.json, sources=[a.asset], force=True, option="--json")
+        if Path(a.json).is_dir():
+            raise Error(f"--json {a.json}: is a folder, expected a file name")
+    if a.save:
+        check_output(a.save, sources=[a.asset], force=True, option="--save")
+    res = _call(evaluate, a.asset, focus=focus, save=a.save, size=size)
     print(fmt(res))
     if a.json:
         p = Path(a.json)
@@ -363,6 +392,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--codec", default=None, choices=["h264", "h265", "av1", "ffv1"],
                     help="pack frames as video (depth as 16-bit FFV1) instead of PNG/EXR atlases")
     sp.add_argument("--crf", type=int, default=None, help="video quality (codec default when omitted)")
+    sp.add_argument("--force", action="store_true",
+                    help="replace --out even when it is not an lfplay asset (never the source)")
 
     sp = add("pack", "pack images rendered elsewhere (one per camera and frame) into an asset", cmd_pack)
     sp.add_argument("images", help="folder of images")
@@ -378,21 +409,31 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--depth-encoding", choices=("exr", "ffv1"), default="exr",
                     help="float EXR or 16-bit FFV1 video")
     sp.add_argument("--fps", type=float, default=None, help="frame rate (default: the capture's, 24 for plain folders)")
+    sp.add_argument("--force", action="store_true",
+                    help="replace --out even when it is not an lfplay asset (never the source)")
 
     add("scenes", "list the built-in scenes (name, frames, the rig kind that suits it)", cmd_scenes)
 
     sp = add("import", "import a light field made elsewhere (transforms.json, HCI benchmark, Stanford archive)",
              cmd_import)
-    sp.add_argument("format", choices=("transforms", "hci", "stanford"), help="source format")
-    sp.add_argument("src", help="transforms.json (or its folder), HCI scene folder, or Stanford archive folder")
+    sp.add_argument("format", choices=("transforms", "hci", "stanford", "grid"), help="source format")
+    sp.add_argument("src", help="transforms.json (or its folder), HCI scene folder, Stanford archive folder, or a "
+                                "folder of RR_CC.png sub-aperture images (grid)")
     sp.add_argument("--out", required=True, help="asset folder to write")
     sp.add_argument("--holdout", action="append", default=None, metavar="CAM",
-                    help="keep a camera out as a reference view: grid 'ROW,COL', a camera name or an index; "
-                         "repeatable (default: 4,4 for hci, none otherwise)")
+                    help="keep a camera out as a reference view: grid 'ROW,COL', a camera name, or an index "
+                         "written '#N' (a bare number is taken as a name when a camera has it); repeatable "
+                         "(default: 4,4 for hci, none otherwise)")
     sp.add_argument("--surface", choices=("auto", "plane", "sphere-in", "sphere-out"), default="auto",
                     help="parameterisation surface (transforms only; auto fits plane and sphere)")
     sp.add_argument("--fov", type=float, default=None,
-                    help="vertical field of view in degrees (stanford only; default 40, an assumption)")
+                    help="vertical field of view in degrees (stanford and grid; default 40, an assumption)")
+    sp.add_argument("--spacing", type=float, default=None,
+                    help="distance between neighbouring cameras in metres (grid only; default 0.01, an assumption)")
+    sp.add_argument("--skip-missing", action="store_true",
+                    help="transforms only: leave out frames whose image file is missing (and say how many)")
+    sp.add_argument("--force", action="store_true",
+                    help="replace --out even when it is not an lfplay asset (never the source)")
 
     sp = add("info", "describe an asset: rig, cameras, frames, streams, sizes, focus modes", cmd_info)
     sp.add_argument("asset", help="asset folder")
@@ -411,10 +452,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--iterations", type=int, default=16, help="depth-search iterations")
     sp.add_argument("--stereo", action="store_true", help="render both eyes side by side")
     sp.add_argument("--ipd", type=float, default=0.063, help="interpupillary distance for --stereo")
+    sp.add_argument("--force", action="store_true",
+                    help="replace --out even when it is not lfplay's own video or frames folder (never the source)")
 
     sp = add("eval", "score playback against the asset's reference views: error against run time", cmd_eval)
     sp.add_argument("asset", help="asset folder")
-    sp.add_argument("--focus", default="all", help="'depth', 'plane', 'all' or a focus distance")
+    sp.add_argument("--focus", default="all", help="'depth', 'plane', 'all' or a focus distance from the rig")
+    sp.add_argument("--size", default=None,
+                    help="render and score at WxH (the references are resampled; default: their own size)")
     sp.add_argument("--json", default=None, help="also write the results as JSON to this file")
     sp.add_argument("--save", default=None, help="folder for the rendered and error images")
     return p

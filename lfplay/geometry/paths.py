@@ -19,13 +19,14 @@ by slerp (orientation) between samples.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+import lfplay.validate as V
+from lfplay import limits
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose, slerp_quat
 
@@ -118,8 +119,10 @@ class CameraPath:
 
     def sample_times(self, fps: float) -> np.ndarray:
         """Frame times from start to end inclusive at ``fps`` (at least one)."""
-        if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        if isinstance(fps, bool) or not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
             raise Error(f"fps: expected a positive frame rate, got {fps!r}")
+        limits.check("frames", self.duration * fps + 1,
+                     f"{self.source}: frames to render ({self.duration:g} s x {fps:g} fps)")
         n = int(math.floor(self.duration * fps + 1e-9)) + 1
         return self.start + np.arange(n) / float(fps)
 
@@ -140,6 +143,7 @@ def path_from_json(data, source: str = "path") -> CameraPath:
     kfs = data["keyframes"]
     if not isinstance(kfs, list) or not kfs:
         raise Error(f"{source}.keyframes: expected a non-empty list of keyframes")
+    limits.check("trace_samples", len(kfs), f"{source}.keyframes: keyframe count")
     times, poses = [], []
     for i, kf in enumerate(kfs):
         where = f"{source}.keyframes[{i}]"
@@ -173,6 +177,8 @@ def path_from_json(data, source: str = "path") -> CameraPath:
 
 def trace_from_csv(text: str, source: str = "trace") -> CameraPath:
     """A head trace from CSV text: ``t, x, y, z, qw, qx, qy, qz`` per line."""
+    limits.check("file_bytes", len(text), f"{source}: text size")
+    limits.check("trace_samples", text.count("\n") + 1, f"{source}: lines (one sample per line)")
     times, poses = [], []
     first = True
     for ln, line in enumerate(text.splitlines(), 1):
@@ -204,16 +210,8 @@ def load_path(path) -> CameraPath:
     p = Path(path)
     if not p.is_file():
         raise Error(f"{p}: camera path file not found")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise Error(f"{p}: cannot read ({e})") from None
+    # size (and JSON nesting) checked against lfplay.limits before the text is parsed
+    text = V.read_text(p, str(p), kind="CSV" if p.suffix.lower() == ".csv" else "JSON")
     if p.suffix.lower() == ".csv":
         return trace_from_csv(text, str(p))
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise Error(f"{p}: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
-    except RecursionError:
-        raise Error(f"{p}: invalid JSON (nested too deeply)") from None
-    return path_from_json(data, str(p))
+    return path_from_json(V.parse_json(text, str(p)), str(p))

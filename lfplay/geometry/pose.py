@@ -28,8 +28,12 @@ def _finite_vec(name: str, value, n: int) -> np.ndarray:
 def quat_normalize(q, name: str = "orientation") -> np.ndarray:
     """Normalise a quaternion (w, x, y, z); rejects zero length and non-finite values."""
     q = _finite_vec(name, q, 4)
+    big = float(np.max(np.abs(q)))
+    if not big > 0:
+        raise Error(f"{name}: quaternion has zero length")
+    q = q / big  # first to the largest component: the norm of (1e308, ...) would overflow to inf
     n = float(np.linalg.norm(q))
-    if not n > 1e-12:
+    if not n > 1e-12 or big < 1e-300:
         raise Error(f"{name}: quaternion has zero length")
     q = q / n
     # One sign for each rotation, so that equal rotations compare equal.
@@ -256,7 +260,8 @@ class StereoRig:
     ipd: float = 0.063
 
     def __post_init__(self):
-        if not (math.isfinite(self.ipd) and self.ipd > 0):
+        ok = isinstance(self.ipd, (int, float, np.integer, np.floating)) and not isinstance(self.ipd, bool)
+        if not (ok and math.isfinite(self.ipd) and self.ipd > 0):
             raise Error(f"ipd: expected a positive finite distance, got {self.ipd!r}")
 
     def eyes(self, head: Pose) -> tuple[Pose, Pose]:

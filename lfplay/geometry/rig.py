@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 import lfplay.validate as V
+from lfplay import limits
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 from lfplay.geometry.pose import Pose
@@ -41,6 +42,7 @@ def planar_rig(spec: dict) -> Rig:
     where = "rig (planar)"
     nx = V.int_field(spec, "nx", where, lo=1)
     ny = V.int_field(spec, "ny", where, lo=1)
+    limits.check("cameras", nx * ny, f"{where}: nx x ny = {nx} x {ny} cameras")
     sx, sy = V.pair_field(spec, "spacing", where)
     k = intrinsics_from_spec(spec, where)
     base = rig_pose(spec, where)

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 import lfplay.validate as V
+from lfplay import limits
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 from lfplay.geometry.pose import Pose
@@ -145,6 +146,7 @@ def sphere_rig(spec: dict) -> Rig:
     if facing not in ("in", "out"):
         raise Error(f"{where}: field 'facing' must be 'in' or 'out', got {facing!r}")
     count = V.int_field(spec, "count", where, lo=1)
+    limits.check("cameras", count, f"{where}.count")
     if count > MAX_CAMERAS:
         raise Error(f"{where}: field 'count' must be at most {MAX_CAMERAS}, got {count}")
     radius = V.number_field(spec, "radius", where, positive=True)

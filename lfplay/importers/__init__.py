@@ -5,6 +5,7 @@ Formats, one module each (a new format is a module and one entry in ``IMPORTERS`
 - ``transforms``: a NeRF-style ``transforms.json`` (nerfstudio / instant-ngp conventions).
 - ``hci``: a scene folder of the HCI 4D Light Field Benchmark (9x9 shifted-sensor cameras).
 - ``stanford``: a folder of the Stanford (New) Light Field Archive (``out_RR_CC_Y_X.png|jpg``).
+- ``grid``: a plain folder of ``RR_CC.png`` sub-aperture images (no calibration: assumed spacing, fov).
 
 Each importer returns an :class:`ImportReport` (cameras, surface fit, residual, notes), also
 stored in the manifest under ``"import"``. ``holdout`` keeps chosen cameras out of the light
@@ -22,16 +23,18 @@ from lfplay.importers.common import (
     parse_holdout,
     read_pfm,
 )
+from lfplay.importers.grid import import_grid
 from lfplay.importers.hci import import_hci, read_hci_config
 from lfplay.importers.stanford import import_stanford
 from lfplay.importers.transforms import import_transforms
 
-__all__ = ["FORMATS", "IMPORTERS", "ImportReport", "SURFACES", "fit_surface", "import_hci", "import_light_field",
+__all__ = ["FORMATS", "IMPORTERS", "ImportReport", "SURFACES", "fit_surface", "import_grid", "import_hci", "import_light_field",
            "import_stanford", "import_transforms", "parse_holdout", "read_hci_config", "read_pfm"]
 
 
 def _transforms(src, out, holdout, **kw):
-    return import_transforms(src, out, holdout or (), surface=kw.get("surface") or "auto")
+    return import_transforms(src, out, holdout or (), surface=kw.get("surface") or "auto",
+                             skip_missing=bool(kw.get("skip_missing")))
 
 
 def _hci(src, out, holdout, **kw):
@@ -42,10 +45,14 @@ def _stanford(src, out, holdout, **kw):
     return import_stanford(src, out, holdout or (), fov_y_deg=kw.get("fov_y_deg"))
 
 
+def _grid(src, out, holdout, **kw):
+    return import_grid(src, out, holdout or (), spacing=kw.get("spacing"), fov_y_deg=kw.get("fov_y_deg"))
+
+
 # format name -> importer(src, out, holdout, **options)
-IMPORTERS = {"transforms": _transforms, "hci": _hci, "stanford": _stanford}
+IMPORTERS = {"transforms": _transforms, "hci": _hci, "stanford": _stanford, "grid": _grid}
 FORMATS = tuple(IMPORTERS)
-PLANAR_ONLY = ("hci", "stanford")
+PLANAR_ONLY = ("hci", "stanford", "grid")
 
 
 def import_light_field(fmt: str, src, out, holdout=(), **kw) -> ImportReport:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lfplay import limits
 from lfplay.asset.writer import AssetWriter
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
@@ -91,6 +92,7 @@ def read_pfm(path) -> np.ndarray:
         raise Error(f"{path}: not a PFM file (bad scale {m.group(4)!r})") from None
     if w <= 0 or h <= 0 or scale == 0 or not math.isfinite(scale):
         raise Error(f"{path}: not a PFM file (header {kind} {w} {h} {scale})")
+    limits.check_pixels(w, h, str(path))
     ch = 3 if kind == "PF" else 1
     n = w * h * ch * 4
     body = data[m.end() : m.end() + n]
@@ -121,10 +123,21 @@ def parse_holdout(specs, names: list[str], grid: dict | None = None) -> list[int
                 idx = grid[rc]
             elif s in names:
                 idx = names.index(s)
+            elif re.fullmatch(r"#\d+", s):
+                idx = int(s[1:])
+                if idx >= len(names):
+                    raise Error(f"--holdout {s}: camera index out of range (#0..#{len(names) - 1})")
             elif re.fullmatch(r"\d+", s):
                 idx = int(s)
+                numbered = [i for i, n in enumerate(names) if _trailing_number(n) == idx]
+                if numbered and idx not in numbered:
+                    at = repr(names[idx]) if idx < len(names) else "out of range"
+                    raise Error(f"--holdout {s}: ambiguous: camera index {idx} is {at} but camera "
+                                f"{names[numbered[0]]!r} has the number {idx}; "
+                                f"write --holdout {names[numbered[0]]} for that camera, or #{idx} for the index")
                 if idx >= len(names):
-                    raise Error(f"--holdout {s}: camera index out of range (0..{len(names) - 1})")
+                    raise Error(f"--holdout {s}: camera index out of range (0..{len(names) - 1}); cameras are named "
+                                f"{names[0]!r} .. {names[-1]!r}")
             else:
                 hint = "grid 'row,col', " if grid is not None else ""
                 raise Error(f"--holdout {s!r}: expected {hint}a camera name or an index (e.g. {names[0]!r} or 0)")
@@ -133,6 +146,11 @@ def parse_holdout(specs, names: list[str], grid: dict | None = None) -> list[int
     if len(out) >= len(names):
         raise Error("--holdout: cannot hold out every camera")
     return out
+
+
+def _trailing_number(name: str):
+    m = re.search(r"(\d+)$", name)
+    return int(m.group(1)) if m else None
 
 
 def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:

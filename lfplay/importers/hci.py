@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+import lfplay.validate as V
+from lfplay import limits
 from lfplay.asset.images import read_image
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
@@ -88,9 +90,9 @@ def read_hci_config(folder) -> HCIScene:
         raise Error(f"{folder}: not an HCI scene folder (no parameters.cfg)")
     cp = configparser.ConfigParser()
     try:
-        cp.read_string(cfgp.read_text(encoding="utf-8"))
-    except (configparser.Error, UnicodeDecodeError, OSError) as e:
-        raise Error(f"{cfgp}: cannot parse ({e})") from None
+        cp.read_string(V.read_text(cfgp, kind="config"))  # size checked first (lfplay.limits)
+    except configparser.Error as e:
+        raise Error(f"{cfgp}: cannot parse ({str(e).splitlines()[0]})") from None
 
     def num(section, key, default=None):
         try:
@@ -107,12 +109,20 @@ def read_hci_config(folder) -> HCIScene:
             raise Error(f"{cfgp}: [{section}] {key}: expected a finite number, got {v!r}")
         return f
 
-    w = int(num("intrinsics", "image_resolution_x_px"))
-    h = int(num("intrinsics", "image_resolution_y_px"))
+    def count(section, key):
+        v = num(section, key)
+        if v != int(v) or v < 1:
+            raise Error(f"{cfgp}: [{section}] {key}: expected a positive integer, got {cp.get(section, key)!r}")
+        return int(v)
+
+    w = count("intrinsics", "image_resolution_x_px")
+    h = count("intrinsics", "image_resolution_y_px")
+    limits.check_pixels(w, h, f"{cfgp}: image_resolution")
     fl = num("intrinsics", "focal_length_mm")
     sensor = num("intrinsics", "sensor_size_mm")
-    nx = int(num("extrinsics", "num_cams_x"))
-    ny = int(num("extrinsics", "num_cams_y"))
+    nx = count("extrinsics", "num_cams_x")
+    ny = count("extrinsics", "num_cams_y")
+    limits.check("cameras", nx * ny, f"{cfgp}: num_cams_x x num_cams_y = {nx} x {ny} cameras")
     b = num("extrinsics", "baseline_mm") / 1000.0
     fd = num("extrinsics", "focus_distance_m")
     for name, v in (("image size", min(w, h)), ("focal_length_mm", fl), ("sensor_size_mm", sensor),
@@ -124,6 +134,15 @@ def read_hci_config(folder) -> HCIScene:
     # the sensor size is the larger image side (Blender's sensor fit "auto")
     f_px = fl / sensor * max(w, h)
     cfg = {s: dict(cp.items(s)) for s in cp.sections()}
+    # the plane sweep's disparity range: numbers, lo < hi, within half the image (else the sweep
+    # would run for minutes over shifts that leave no overlap)
+    lo = num("meta", "frustum_disp_min", -3.0) if cp.has_section("meta") else -3.0
+    hi = num("meta", "frustum_disp_max", 3.0) if cp.has_section("meta") else 3.0
+    lim = max(w, h) / 2
+    if not (-lim <= lo < hi <= lim):
+        raise Error(f"{cfgp}: [meta] frustum_disp_min/max: expected min < max within +-{lim:g} px (half the "
+                    f"image), got {lo:g} and {hi:g}")
+    cfg.setdefault("meta", {}).update({"frustum_disp_min": lo, "frustum_disp_max": hi})
     return HCIScene(nx, ny, w, h, f_px, b, fd, Pose(pos, matrix_to_quat(rot)), cfg)
 
 
@@ -237,10 +256,15 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> Impo
     cams = sc.cameras()
     grid = {(r, c): r * sc.nx + c for r in range(sc.ny) for c in range(sc.nx)}
     hold = parse_holdout(holdout, [c.name for c in cams], grid)
+    missing = [f"input_Cam{i:03d}.png" for i in range(len(cams)) if not (src / f"input_Cam{i:03d}.png").is_file()]
+    if missing:
+        raise Error(f"{src}: the HCI importer needs all {len(cams)} views input_Cam000.png .. "
+                    f"input_Cam{len(cams) - 1:03d}.png ({sc.ny}x{sc.nx} in parameters.cfg); {len(missing)} missing: "
+                    f"{', '.join(missing[:4])}{', ...' if len(missing) > 4 else ''}")
     images = []
     for i, cam in enumerate(cams):
         f = src / f"input_Cam{i:03d}.png"
-        img = read_image(f)
+        img = read_image(f, expect=(sc.width, sc.height))
         if img.shape[:2] != (sc.height, sc.width):
             raise Error(f"{f}: expected {sc.width}x{sc.height} (parameters.cfg), got {img.shape[1]}x{img.shape[0]}")
         images.append(img)
@@ -279,8 +303,8 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> Impo
     else:
         report.notes.append("no gt_disp*.pfm: focus-plane playback only")
     # default focus plane: the most photo-consistent plane seen from the centre (inputs only)
-    lo = float(sc.cfg.get("meta", {}).get("frustum_disp_min", -3.0))
-    hi = float(sc.cfg.get("meta", {}).get("frustum_disp_max", 3.0))
+    lo = float(sc.cfg["meta"]["frustum_disp_min"])  # checked by read_hci_config
+    hi = float(sc.cfg["meta"]["frustum_disp_max"])
     d_best = sweep_disparity(sc, images, hold, lo, hi)
     extra["focus_distance"] = float(sc.depth_from_disparity(np.array([d_best]))[0])
     extra["hci"]["focus_disparity"] = d_best

@@ -9,13 +9,16 @@ from pathlib import Path
 import numpy as np
 
 from lfplay.asset.images import read_image
+from lfplay import limits
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import typical_spacing
 from lfplay.importers.common import ImportReport, _write, fit_surface, parse_holdout
 
-_STANFORD_NAME = re.compile(r"out_(\d+)_(\d+)_(-?[0-9.]+)_(-?[0-9.]+)\.(png|jpe?g)$", re.IGNORECASE)
+# out_RR_CC_Y_X.png, and the variant with a trailing underscore (out_00_00_-399.77_671.23_.png)
+_NUM = r"(-?\d+(?:\.\d*)?|-?\.\d+)"
+_STANFORD_NAME = re.compile(rf"out_(\d+)_(\d+)_{_NUM}_{_NUM}_?\.(png|jpe?g)$", re.IGNORECASE)
 
 # Assumptions for the Stanford archive, which records neither focal length nor units:
 STANFORD_UNIT_M = 0.001  # gantry coordinates taken as millimetres
@@ -59,6 +62,7 @@ def import_stanford(src, out, holdout=(), *, fov_y_deg: float | None = None, uni
     if missing:
         raise Error(f"{src}: incomplete grid, no image for row {missing[0][0]}, column {missing[0][1]}")
     entries.sort(key=lambda e: (e[0], e[1]))
+    limits.check("cameras", len(entries), f"{src}: image count")
     images = []
     for e in entries:
         img = read_image(e[4])

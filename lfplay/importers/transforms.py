@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
-from lfplay.asset.images import read_exr, read_image
+import lfplay.validate as V
+from lfplay import limits
+from lfplay.asset.images import image_size, read_exr, read_image
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
@@ -23,17 +24,29 @@ from lfplay.importers.common import (
 _IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".exr", ".PNG", ".JPG", ".JPEG")
 
 
+class MissingImage(Error):
+    """A frame's image file is not there (``skip_missing`` leaves such frames out)."""
+
+
 def _resolve_image(root: Path, rel, where: str) -> Path:
     if not isinstance(rel, str) or not rel:
         raise Error(f"{where}: expected a file path, got {rel!r}")
+    if "\0" in rel:
+        raise Error(f"{where}: path {rel!r} holds a NUL byte")
     p = (root / rel) if not Path(rel).is_absolute() else Path(rel)
+    try:
+        if p.is_file():
+            return p
+    except OSError as e:  # a symbolic link loop, a name too long
+        raise Error(f"{where}: cannot open {rel!r} ({e.strerror})") from None
     if p.is_file():
         return p
     for ext in _IMAGE_EXTS:
         q = p.with_name(p.name + ext)
         if q.is_file():
             return q
-    raise Error(f"{where}: image {rel!r} not found (looked in {root}, with and without an extension)")
+    raise MissingImage(f"{where}: image {rel!r} not found (looked in {root}, with and without an extension; "
+                       "--skip-missing leaves such frames out)")
 
 
 def _read_depth_file(path: Path, scale: float) -> np.ndarray:
@@ -45,14 +58,22 @@ def _read_depth_file(path: Path, scale: float) -> np.ndarray:
         return d.astype(np.float32)
     if path.suffix.lower() == ".npy":
         try:
-            return np.load(path).astype(np.float32)
+            a = np.load(path, mmap_mode="r", allow_pickle=False)  # the header's shape, checked before reading
+            if a.ndim not in (2, 3):
+                raise Error(f"{path}: expected an (H, W) depth array, got shape {a.shape}")
+            limits.check_pixels(a.shape[1], a.shape[0], str(path))
+            return np.asarray(a, dtype=np.float32)
+        except Error:
+            raise
         except (OSError, ValueError) as e:
             raise Error(f"{path}: cannot read ({e})") from None
     import imageio.v3 as iio
 
+    with open(path, "rb") as f:
+        limits.check_pixels(*image_size(f, str(path)), str(path))  # from the header, before decoding
     try:
         a = iio.imread(path)
-    except Exception as e:
+    except (OSError, ValueError, SyntaxError, EOFError) as e:
         raise Error(f"{path}: cannot decode depth image ({type(e).__name__}: {e})") from None
     if a.ndim == 3:
         a = a[..., 0]
@@ -74,7 +95,14 @@ def _num_field(d: dict, key: str, where: str, required=True, default=None):
     return float(v)
 
 
-def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportReport:
+def _angle(v: float, key: str, where: str) -> float:
+    """A field of view in radians: 0 < angle < pi."""
+    if not 0 < v < math.pi:
+        raise Error(f"{where}.{key}: expected a field of view in radians between 0 and pi, got {v!r}")
+    return v
+
+
+def import_transforms(src, out, holdout=(), *, surface: str = "auto", skip_missing: bool = False) -> ImportReport:
     """Import a NeRF-style ``transforms.json`` (nerfstudio / instant-ngp conventions).
 
     Per frame: ``transform_matrix`` (4x4 camera-to-world, OpenGL camera axes), ``file_path``
@@ -83,25 +111,24 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportR
     ``depth_unit_scale_factor``, default 0.001). Intrinsics ``fl_x``, ``fl_y``, ``cx``, ``cy``,
     ``w``, ``h`` at the top level or per frame (``camera_angle_x`` is accepted for ``fl_x``).
     Every camera must share one resolution. Lens distortion is ignored (noted in the report).
+    ``skip_missing``: leave out frames whose image file is missing (the report says how many)
+    instead of refusing the import.
     """
     src = Path(src)
     jpath = src / "transforms.json" if src.is_dir() else src
     if not jpath.is_file():
         raise Error(f"{jpath}: not found")
-    try:
-        data = json.loads(jpath.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as e:
-        raise Error(f"{jpath}: cannot read ({e})") from None
-    except json.JSONDecodeError as e:
-        raise Error(f"{jpath}: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+    data = V.read_json(jpath)  # size and nesting checked (lfplay.limits)
     where = jpath.name
     if not isinstance(data, dict) or not isinstance(data.get("frames"), list) or not data["frames"]:
         raise Error(f"{where}: expected an object with a non-empty 'frames' list")
+    limits.check("cameras", len(data["frames"]), f"{where}.frames: frame count")
     root = jpath.parent
     scale = _num_field(data, "depth_unit_scale_factor", where, required=False, default=1e-3)
     cams, images, depths, notes = [], [], [], []
     size0 = None
     any_depth = None
+    skipped = []
     for i, fr in enumerate(data["frames"]):
         fw = f"{where}.frames[{i}]"
         if not isinstance(fr, dict):
@@ -112,7 +139,13 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportR
             pose = Pose.from_matrix(fr["transform_matrix"])
         except Error as e:
             raise Error(f"{fw}.transform_matrix: {e}") from None
-        ipath = _resolve_image(root, fr.get("file_path"), f"{fw}.file_path")
+        try:
+            ipath = _resolve_image(root, fr.get("file_path"), f"{fw}.file_path")
+        except MissingImage:
+            if not skip_missing:
+                raise
+            skipped.append(str(fr.get("file_path")))
+            continue
         img = read_exr(ipath, "RGB") if ipath.suffix.lower() == ".exr" else read_image(ipath)
         h, w = img.shape[:2]
 
@@ -134,10 +167,10 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportR
             ang = get("camera_angle_x")
             if ang is None:
                 raise Error(f"{fw}: missing focal length (fl_x or camera_angle_x, per frame or at the top level)")
-            flx = 0.5 * w / math.tan(0.5 * ang)
+            flx = 0.5 * w / math.tan(0.5 * _angle(ang, "camera_angle_x", fw))
         fly = get("fl_y", flx)
         if fly is None and get("camera_angle_y") is not None:
-            fly = 0.5 * h / math.tan(0.5 * get("camera_angle_y"))
+            fly = 0.5 * h / math.tan(0.5 * _angle(get("camera_angle_y"), "camera_angle_y", fw))
         cx, cy = get("cx", w / 2), get("cy", h / 2)
         if any(abs(get(kk, 0.0) or 0.0) > 0 for kk in ("k1", "k2", "k3", "p1", "p2")) and not notes:
             notes.append("lens distortion coefficients ignored (images are used as pinhole images)")
@@ -159,6 +192,11 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportR
             if d.shape != (h, w):
                 raise Error(f"{fw}.depth_file_path: {dpath.name} is {d.shape[1]}x{d.shape[0]}, expected {w}x{h}")
             depths.append(d)
+    if not cams:
+        raise Error(f"{where}: none of the {len(data['frames'])} frames' images were found")
+    if skipped:
+        notes.append(f"skipped {len(skipped)} of {len(data['frames'])} frames whose image is missing "
+                     f"({', '.join(skipped[:3])}{', ...' if len(skipped) > 3 else ''})")
     names = [c.name for c in cams]
     if len(set(names)) != len(names):
         names = [f"{n}_{i}" for i, n in enumerate(names)]

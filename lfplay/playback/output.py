@@ -53,8 +53,12 @@ class VideoWriter:
         import av
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        from lfplay.asset.outputs import VIDEO_TAG, guard_replace
+
+        guard_replace(self.path)
         fmt = VIDEO_SUFFIXES[self.path.suffix.lower()]
         self.container = av.open(str(self.tmp), "w", format=fmt)
+        self.container.metadata["comment"] = VIDEO_TAG  # marks it as lfplay's: a later --out may replace it
         return self
 
     def write(self, rgb) -> None:
@@ -111,12 +115,16 @@ class PngFolderWriter:
         self.count = 0
 
     def __enter__(self):
+        from lfplay.asset.outputs import MARK, guard_replace
+
         if self.path.exists() and not self.path.is_dir():
             raise Error(f"{self.path}: exists and is not a folder (give a folder, or a .mp4 file name)")
+        guard_replace(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if self.tmp.exists():
             shutil.rmtree(self.tmp)
         self.tmp.mkdir(parents=True)
+        (self.tmp / MARK).write_text("frames written by lfplay play; lfplay may replace this folder\n")
         return self
 
     def write(self, rgb) -> None:

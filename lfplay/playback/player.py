@@ -125,9 +125,12 @@ class Player:
     def frame_index(self, t: float, loop: bool = True) -> int:
         """Frame shown at time t: floor(t * fps), looped or clamped to the sequence."""
         t = _check_number("t", t)
-        i = math.floor(t * self.fps + 1e-9)
         if self.frames == 1:
             return 0
+        x = t * self.fps + 1e-9
+        if not math.isfinite(x) or abs(x) > 2**62:
+            raise Error(f"t: {t!r} s at {self.fps:g} fps is beyond any frame index")
+        i = math.floor(x)
         return i % self.frames if loop else min(max(i, 0), self.frames - 1)
 
     def has_state(self, frame: int, need_depth: bool = True) -> bool:
@@ -215,9 +218,13 @@ class Player:
             k = Intrinsics.from_fov(_check_size("width", width), _check_size("height", height), fov_y_deg)
         elif isinstance(intrinsics, Intrinsics):
             k = intrinsics
+            _check_size("intrinsics.width", k.width)
+            _check_size("intrinsics.height", k.height)
         else:
             raise Error(f"intrinsics: expected lfplay.Intrinsics, got {type(intrinsics).__name__}")
         mode, fdist = self._focus(focus)
+        if threads is not None:
+            threads = V.integer(threads, "threads", lo=1, hi=1024)
         s = _check_number("aperture_exponent", aperture_exponent, 0.0, 1.0e4)
         t = _check_number("t", t)
         frame = self.frame_index(t, loop)

@@ -23,12 +23,9 @@ def warp():
     """Import and initialise Warp once, quietly, on first use."""
     global _WP
     if _WP is None:
-        import warp as wp
+        from lfplay import warp_init
 
-        import lfplay.kernels  # noqa: F401  (sets Warp's log level before init)
-
-        wp.init()
-        _WP = wp
+        _WP = warp_init.init()
     return _WP
 
 

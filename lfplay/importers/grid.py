@@ -1,0 +1,84 @@
+"""Plain grids of sub-aperture images: a folder of ``RR_CC.png`` (row, column), as Lytro
+decoders and many light-field tools write them, with no calibration at all."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from lfplay import limits
+from lfplay.asset.images import read_image
+from lfplay.errors import Error
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.importers.common import ImportReport, _write, fit_surface, parse_holdout
+
+# RR_CC.png (also .jpg/.jpeg/.tif), optionally after a prefix shared by every file (view_02_03.png)
+_GRID_NAME = re.compile(r"(.*?)(\d+)_(\d+)\.(png|jpe?g|tiff?)$", re.IGNORECASE)
+
+GRID_SPACING_M = 0.01  # assumed distance between neighbouring views (the files record none)
+GRID_FOV_Y_DEG = 40.0  # assumed vertical field of view
+
+
+def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg: float | None = None) -> ImportReport:
+    """Import a folder of sub-aperture images named ``RR_CC.png`` (row, column from 0 or 1).
+
+    Nothing about the cameras is recorded in such a folder, so the importer assumes (and
+    notes in the manifest under ``"import"``) parallel pinhole cameras on a regular grid:
+    ``spacing`` metres apart (default 0.01), row 0 at the top, column 0 at the left, a
+    vertical field of view of ``fov_y_deg`` (default 40 degrees). Playback is focus-plane
+    only (no depth).
+    """
+    src = Path(src)
+    if not src.is_dir():
+        raise Error(f"{src}: not a folder (expected a folder of RR_CC.png sub-aperture images)")
+    sp = GRID_SPACING_M if spacing is None else float(spacing)
+    fov = GRID_FOV_Y_DEG if fov_y_deg is None else float(fov_y_deg)
+    if not sp > 0:
+        raise Error(f"--spacing: expected a positive distance in metres, got {spacing!r}")
+    found = {}
+    prefixes = set()
+    for f in sorted(src.iterdir()):
+        m = _GRID_NAME.fullmatch(f.name)
+        if m and f.is_file():
+            rc = (int(m.group(2)), int(m.group(3)))
+            if rc in found:
+                raise Error(f"{src}: {found[rc].name} and {f.name} are both view row {rc[0]}, column {rc[1]}")
+            found[rc] = f
+            prefixes.add(m.group(1))
+    if not found:
+        raise Error(f"{src}: no sub-aperture images (expected files named RR_CC.png, e.g. 00_00.png .. 08_08.png)")
+    if len(prefixes) > 1:
+        raise Error(f"{src}: the images have different name prefixes ({', '.join(sorted(map(repr, prefixes))[:4])}); "
+                    "expected one grid of RR_CC.png")
+    limits.check("cameras", len(found), f"{src}: image count")
+    rows = sorted({r for r, _ in found})
+    cols = sorted({c for _, c in found})
+    missing = [(r, c) for r in rows for c in cols if (r, c) not in found]
+    if missing:
+        r, c = missing[0]
+        raise Error(f"{src}: incomplete grid: {len(rows)} rows x {len(cols)} columns but {len(missing)} view(s) "
+                    f"missing, first row {r}, column {c}")
+    order = [(r, c) for r in rows for c in cols]
+    images = []
+    for rc in order:
+        f = found[rc]
+        img = read_image(f, expect=None if not images else (images[0].shape[1], images[0].shape[0]))
+        images.append(img)
+    h, w = images[0].shape[:2]
+    k = Intrinsics.from_fov(w, h, fov)
+    r0, c0 = (rows[0] + rows[-1]) / 2, (cols[0] + cols[-1]) / 2
+    cams = [Camera(Pose(((c - c0) * sp, -(r - r0) * sp, 0.0)), k, f"cam_{r:02d}_{c:02d}") for r, c in order]
+    grid = {rc: i for i, rc in enumerate(order)}
+    hold = parse_holdout(holdout, [c.name for c in cams], grid)
+    keep = [i for i in range(len(cams)) if i not in hold]
+    surface, name, resid, fit = fit_surface([cams[i] for i in keep], "plane")
+    report = ImportReport("grid", str(src), surface=name, residual=resid, fit=fit)
+    report.notes += [
+        f"{len(rows)}x{len(cols)} views; assumed parallel cameras {sp:g} m apart (--spacing), row 0 at the top",
+        f"assumed vertical field of view {fov:g} degrees (--fov); the folder records none",
+        "no depth: focus-plane playback only",
+    ]
+    spec = {"kind": "imported", "format": "grid", "nx": len(cols), "ny": len(rows), "spacing": [sp, sp],
+            "resolution": [w, h]}
+    return _write(out, report, cams, surface, images, None, hold, spec)
