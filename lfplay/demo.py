@@ -103,7 +103,9 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
     ap.render(poses[0], size, size, 34.0, focus="depth", t=0.0)  # warm-up: kernels load outside the timing
     times = []
     video = out / "demo.mp4"
-    with open_output(video, fps=ap.fps) as writer:
+    from lfplay.asset.outputs import permit
+
+    with permit(video), open_output(video, fps=ap.fps) as writer:  # the demo's own file in its own folder
         for i, p in enumerate(poses):
             f = ap.render(p, size, size, 34.0, focus="depth", t=i / ap.fps)
             writer.write(f.rgb)

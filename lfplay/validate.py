@@ -238,6 +238,8 @@ def read_text(path, what: str | None = None, *, kind: str = "text") -> str:
             if stat.S_ISREG(st.st_mode):
                 limits.check("file_bytes", st.st_size, f"{where}: file size")
             data = f.read(limits.limit("file_bytes") + 1)
+    except Error:
+        raise
     except FileNotFoundError:
         raise Error(f"{where}: not found") from None
     except IsADirectoryError:

@@ -311,7 +311,6 @@ class _Worker:
                 continue
 
     def _decode(self, readers: dict, gen: int, i: int) -> _Item:
-        a = self.asset
         try:
             colour = self._load(readers, "color", i) if self.want_color else None
             depth = self._load(readers, "depth", i) if self.want_depth else None
@@ -329,6 +328,6 @@ class _Worker:
         if kind not in readers:
             from lfplay.asset.video import VideoReader
 
-            readers[kind] = VideoReader(a.color_files[0] if kind == "color" else a.depth_files[0], video, kind)
+            readers[kind] = VideoReader(a.video_source(kind), video, kind)  # the file pinned at open
         raw = readers[kind].read(i)
         return a.color_from_atlas(raw) if kind == "color" else a.depth_from_codes(raw)

@@ -19,14 +19,15 @@ Two kinds of folder:
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from lfplay.asset.images import read_image
+import lfplay.validate as V
+from lfplay import limits
+from lfplay.asset.images import exr_size, read_image
 from lfplay.asset.writer import AssetWriter
 from lfplay.errors import Error
 from lfplay.geometry.axes import AXES, pose_from_blender
@@ -79,6 +80,8 @@ def _exr_channels(path: Path) -> dict:
 
     if not path.is_file():
         raise Error(f"{path}: file not found")
+    with open(path, "rb") as fh:
+        limits.check_pixels(*exr_size(fh, str(path)), str(path))  # from the header, before decoding
     try:
         with OpenEXR.File(str(path)) as f:
             out = {}
@@ -86,7 +89,7 @@ def _exr_channels(path: Path) -> dict:
                 for k, v in part.channels.items():
                     out[k] = np.array(v.pixels, dtype=np.float32)
             return out
-    except Exception as e:  # OpenEXR raises several types for corrupt files
+    except (OSError, ValueError, RuntimeError, EOFError) as e:  # OpenEXR's errors for corrupt files
         raise Error(f"{path}: cannot read EXR ({type(e).__name__}: {e})") from None
 
 
@@ -170,14 +173,7 @@ def read_capture(folder) -> CaptureFolder:
     """Validate a Blender capture folder (plan and files) without decoding images."""
     root = Path(folder)
     cj = root / CAPTURE_FILE
-    try:
-        plan = json.loads(cj.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise Error(f"{cj}: not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise Error(f"{cj}: cannot read ({e})") from None
-    except json.JSONDecodeError as e:
-        raise Error(f"{cj}: invalid JSON ({e.msg} at line {e.lineno})") from None
+    plan = V.read_json(cj)  # size and nesting checked first (lfplay.limits)
     where = CAPTURE_FILE
     if not isinstance(plan, dict) or plan.get("format") != CAPTURE_FORMAT:
         raise Error(f"{cj}: format is not {CAPTURE_FORMAT!r}")

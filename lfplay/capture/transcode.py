@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 
-from lfplay.asset.images import read_exr
 from lfplay.asset.reader import read_asset
 from lfplay.asset.video import psnr
 from lfplay.asset.writer import AssetWriter
@@ -46,7 +45,7 @@ def pack_asset(src, out, codec: str = "h264", crf: int | None = None, pix_fmt: s
         for i in range(a.frames):
             w.add_frame(a.load_color(i), a.load_depth(i))
         for r in a.references:
-            w.add_reference(r.name, r.camera, r.load(), read_exr(r.depth_path, "Z") if r.depth_path else None)
+            w.add_reference(r.name, r.camera, r.load(), r.load_depth())
         if a.proxies:
             pd = a.load_proxy_depth()
             for j, (cam, d) in enumerate(zip(a.proxies, pd)):

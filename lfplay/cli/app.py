@@ -257,8 +257,10 @@ def describe_asset(path) -> str:
     lines.append(f"focus modes: {', '.join(asset.focus_modes)}, or a distance")
     imp = m.get("import")
     if isinstance(imp, dict):
+        res = imp.get("residual", 0)
+        res = f"{res:.3g}" if isinstance(res, (int, float)) and not isinstance(res, bool) else repr(res)
         lines.append(f"imported from: {imp.get('format')} {imp.get('source')} (surface {imp.get('surface')}, "
-                     f"residual {imp.get('residual', 0):.3g})")
+                     f"residual {res})")
     return "\n".join(lines)
 
 
