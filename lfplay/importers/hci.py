@@ -105,9 +105,7 @@ def read_hci_config(folder) -> HCIScene:
             f = float(v)
         except ValueError:
             raise Error(f"{cfgp}: [{section}] {key}: expected a number, got {v!r}") from None
-        if not math.isfinite(f):
-            raise Error(f"{cfgp}: [{section}] {key}: expected a finite number, got {v!r}")
-        return f
+        return V.number(f, f"{cfgp}: [{section}] {key}")
 
     def count(section, key):
         v = num(section, key)

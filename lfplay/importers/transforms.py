@@ -84,17 +84,6 @@ def _read_depth_file(path: Path, scale: float) -> np.ndarray:
     return d
 
 
-def _num_field(d: dict, key: str, where: str, required=True, default=None):
-    if key not in d:
-        if required:
-            raise Error(f"{where}: missing field {key!r}")
-        return default
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise Error(f"{where}.{key}: expected a finite number, got {v!r}")
-    return float(v)
-
-
 def _angle(v: float, key: str, where: str) -> float:
     """A field of view in radians: 0 < angle < pi."""
     if not 0 < v < math.pi:
@@ -124,7 +113,7 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto", skip_missi
         raise Error(f"{where}: expected an object with a non-empty 'frames' list")
     limits.check("cameras", len(data["frames"]), f"{where}.frames: frame count")
     root = jpath.parent
-    scale = _num_field(data, "depth_unit_scale_factor", where, required=False, default=1e-3)
+    scale = V.number_field(data, "depth_unit_scale_factor", where, default=1e-3)
     cams, images, depths, notes = [], [], [], []
     size0 = None
     any_depth = None
@@ -151,8 +140,8 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto", skip_missi
 
         def get(key, default=None, required=False):
             if key in fr:
-                return _num_field(fr, key, fw)
-            return _num_field(data, key, where, required=required, default=default)
+                return V.number_field(fr, key, fw)
+            return V.number_field(data, key, where) if required else V.number_field(data, key, where, default=default)
 
         fw_, fh_ = get("w", w), get("h", h)
         if (int(fw_), int(fh_)) != (w, h):

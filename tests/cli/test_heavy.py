@@ -8,13 +8,18 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import synthetic
-import test_fuzz as fuzz
-import test_safety as safety
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the fuzzers and the race live beside this file
+import test_fuzz as fuzz  # noqa: E402
+import test_safety as safety  # noqa: E402
 
 from lfplay.asset.writer import AssetWriter
 from lfplay.geometry.rig import load_rig

@@ -33,7 +33,7 @@ from lfplay.geometry.rig import load_rig
 
 RIG = {"kind": "planar", "nx": 2, "ny": 2, "spacing": [0.1, 0.1], "resolution": [8, 8], "fov_y_deg": 40.0,
        "position": [0, 0, 2], "look_at": [0, 0, 0]}
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 MB = 1024 * 1024
 
 
