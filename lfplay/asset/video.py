@@ -178,7 +178,7 @@ class VideoWriter:
             ms = max(1, int(1000 * (1 if codec == "ffv1" else self.gop) / float(self.rate)) - 1)
             self.container = a.open(str(self.path), "w", format=CONTAINER, options={"cluster_time_limit": str(ms)})
             s = self.container.add_stream(CODECS[codec][0], rate=self.rate)
-        except Exception as e:
+        except (a.FFmpegError, OSError, ValueError) as e:  # encoder missing, unwritable path
             raise Error(f"{self.path}: cannot open encoder {CODECS[codec][0]} ({type(e).__name__}: {e})") from None
         s.width, s.height, s.pix_fmt = self.vw, self.vh, pix_fmt
         cc = s.codec_context
