@@ -9,8 +9,10 @@ opened, and opens every file relative to that descriptor, one path component at 
   refused rather than followed, which also ends link loops);
 - a reader reads one version of an asset: when a writer swaps a new asset into place while
   a reader has the old one open, the reader keeps reading the folder it opened (the old
-  version), never a mix. When the old version is deleted under it, reading fails with an
-  ``lfplay.Error`` that says so.
+  version), never a mix. The reader holds a shared lock on that folder, and the writer
+  sets a locked old version aside (``.NAME.old-*``, deleted by a later write once no reader
+  holds it) instead of deleting it. Should it still be deleted under the reader (a reader
+  that had not yet taken its lock), reading fails with an ``lfplay.Error`` that says so.
 
 Video files, which are read through their whole life, are pinned as open files
 (:meth:`AssetDir.pin`) so they stay readable even once the old version is deleted.
@@ -56,6 +58,12 @@ class AssetDir:
         except OSError as e:
             raise Error(f"{self.root}: cannot open ({e.strerror})") from None
         self._close = weakref.finalize(self, os.close, self.fd)
+        try:  # a shared lock: a writer replacing this asset keeps this version until it is closed
+            import fcntl
+
+            fcntl.flock(self.fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except (ImportError, OSError):
+            pass
 
     def close(self) -> None:
         if self.fd is not None:

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import glob
 import os
 import shutil
+import time
 from pathlib import Path
 
 
@@ -37,17 +39,46 @@ def commit_folder(tmp: Path, out: Path) -> None:
 
     guard_replace(out)
     if out.exists() and _exchange(tmp, out):
-        if tmp.is_dir():
-            shutil.rmtree(tmp, ignore_errors=True)
-        else:
-            tmp.unlink(missing_ok=True)
+        _discard(tmp, out)
         return
     old = None
     if out.exists():
-        old = out.with_name(f".{out.name}.old-{os.getpid()}")
-        if old.exists():
-            shutil.rmtree(old) if old.is_dir() else old.unlink()
+        old = out.with_name(f".{out.name}.old-{os.getpid()}-{time.monotonic_ns()}")
         os.replace(out, old)
     os.replace(tmp, out)
     if old is not None:
-        shutil.rmtree(old, ignore_errors=True) if old.is_dir() else old.unlink(missing_ok=True)
+        _discard(old, out)
+
+
+def _discard(old: Path, out: Path) -> None:
+    """Delete the previous version ``old`` of ``out``, unless a reader still has it open
+    (``lfplay.asset.files.AssetDir`` holds a shared lock on the folder it reads): then it is
+    set aside as ``.NAME.old-*`` beside ``out`` and deleted by a later write once unused."""
+    if old.is_dir() and in_use(old):
+        os.replace(old, out.with_name(f".{out.name}.old-{os.getpid()}-{time.monotonic_ns()}"))
+    elif old.is_dir():
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        old.unlink(missing_ok=True)
+    for p in out.parent.glob(f".{glob.escape(out.name)}.old-*"):
+        if p.is_dir() and not in_use(p):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def in_use(folder: Path) -> bool:
+    """True when a reader holds ``folder`` open (a shared lock on it, see ``AssetDir``)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no reader locks to honour
+        return False
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return False
+    except OSError:
+        return True
+    finally:
+        os.close(fd)
