@@ -200,11 +200,14 @@ def parse_json(text: str, where: str):
     except json.JSONDecodeError as e:
         raise Error(f"{where}: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
     except RecursionError:
-        data = None
-        depth = math.inf
-    else:
-        depth = json_depth(data, limits.limit("json_depth") + 1)
-    limits.check("json_depth", depth, f"{where}: JSON nesting")
+        lim = limits.limit("json_depth")
+        raise Error(f"{where}: JSON nested deeper than the limit of {lim} levels (set "
+                    f"{limits.env_name('json_depth')} to raise it)") from None
+    depth = json_depth(data, limits.limit("json_depth") + 1)
+    if depth > limits.limit("json_depth"):
+        lim = limits.limit("json_depth")
+        raise Error(f"{where}: JSON nested deeper than the limit of {lim} levels (set "
+                    f"{limits.env_name('json_depth')} to raise it)")
     return data
 
 
