@@ -307,6 +307,19 @@ def test_reader_never_sees_a_mix_of_two_versions(tmp_path):
     assert ok > 0
 
 
+def test_an_open_asset_keeps_its_version_until_closed_then_it_is_swept(tmp_path):
+    p = write_asset(tmp_path / "a.lf", frames=2, mark=3)
+    a = read_asset(p)
+    write_asset(p, frames=2, mark=9)  # replaced while `a` is open: the old version is set aside, not deleted
+    assert np.all(np.round(a.load_color(1) * 255) == 3) and np.all(a.load_depth(1) == 4.0)
+    assert np.all(np.round(read_asset(p).load_color(1) * 255) == 9)
+    assert len(list(tmp_path.glob(".a.lf.old-*"))) == 1
+    a.files.close()
+    del a
+    write_asset(p, frames=2, mark=5)  # the next write sweeps versions no reader holds
+    assert not list(tmp_path.glob(".a.lf.old-*")) and sorted(q.name for q in tmp_path.iterdir()) == ["a.lf"]
+
+
 def test_an_open_video_asset_keeps_reading_its_version_after_a_swap(tmp_path):
     a_path = write_asset(tmp_path / "v.lf", frames=2, enc="video", codec="ffv1", mark=3)
     a = read_asset(a_path)
