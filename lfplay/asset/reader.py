@@ -63,6 +63,20 @@ def camera_from_json(d: dict, where: str) -> Camera:
     return Camera(Pose(pos, q), k, name if isinstance(name, str) else "")
 
 
+def _safe_path(root: Path, rel, where: str) -> Path:
+    """A path inside the asset folder for a name from a file: relative, no ``..``, no symbolic
+    link on the way (the file itself need not exist). Readers open files through
+    ``Asset.files`` (``lfplay.asset.files.AssetDir``), which also pins one version."""
+    rel = V.relative_path(rel, where)
+    p = Path(root)
+    for part in rel.split("/"):
+        p = p / part
+        if p.is_symlink():
+            raise Error(f"{where}: {rel!r} passes a symbolic link ({part!r}); lfplay does not follow links "
+                        "inside an asset")
+    return p
+
+
 def _list(m: dict, key: str, where: str) -> list:
     """An optional list field (absent or null: empty)."""
     v = m.get(key)
