@@ -24,7 +24,7 @@ import synthetic
 
 import lfplay
 from lfplay import Error
-from lfplay.asset.images import write_png
+from lfplay.asset.images import write_exr, write_png
 from lfplay.asset.outputs import MARK
 from lfplay.asset.reader import read_asset
 from lfplay.asset.writer import AssetWriter
@@ -373,6 +373,21 @@ def test_bomb_atlas_larger_than_the_manifest_is_refused_before_decoding(tmp_path
     rc, err, peak = bomb("play", a, "--path", path_json(tmp_path, 0.0), "--out", tmp_path / "o.mp4", "--size", "8x8")
     assert rc == 2 and "13000x13000" in err and "expected 16x16" in err, err
     assert peak < 500, peak
+
+
+def test_exr_and_video_headers_are_checked_against_the_manifest(capsys, tmp_path):
+    a = write_asset(tmp_path / "a.lf")
+    write_exr(a / "frames" / "depth_000000.exr", {"Z": np.ones((64, 64), np.float32)})
+    with pytest.raises(Error, match=r"depth_000000.exr: image is 64x64 px, expected 16x16"):
+        read_asset(a).load_depth(0)
+    v = write_asset(tmp_path / "v.lf", frames=2, enc="video", codec="ffv1")
+    rig = load_rig(dict(RIG, resolution=[16, 16]))
+    with AssetWriter(tmp_path / "big.lf", rig.cameras, rig.surface, fps=10.0, color_encoding="video", codec="ffv1") as w:
+        for _ in range(2):
+            w.add_frame(*synthetic.capture(rig))
+    shutil.copy(tmp_path / "big.lf" / "frames" / "color.mkv", v / "frames" / "color.mkv")
+    with pytest.raises(Error, match=r"color.mkv: video is 32x32 px, the manifest says 16x16"):
+        read_asset(v).load_color(0)
 
 
 @pytest.mark.parametrize("case", ["rig", "fps", "duration", "csv", "json", "hci_cams", "hci_disp"])
