@@ -442,7 +442,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", required=True, help="asset folder to write")
     sp.add_argument("--holdout", action="append", default=None, metavar="CAM",
                     help="keep a camera out as a reference view: grid 'ROW,COL', a camera name, or an index "
-                         "written '#N' (a bare number is taken as a name when a camera has it); repeatable "
+                         "written '#N' (a bare number is an index, refused as ambiguous when another camera's name "
+                         "ends in it); repeatable "
                          "(default: 4,4 for hci, none otherwise)")
     sp.add_argument("--surface", choices=("auto", "plane", "sphere-in", "sphere-out"), default="auto",
                     help="parameterisation surface (transforms only; auto fits plane and sphere)")
