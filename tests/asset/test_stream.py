@@ -99,13 +99,9 @@ def test_only_requested_streams_are_decoded(tmp_path):
 
 
 def test_realtime_pacing(tmp_path):
+    """A real-time reader hands frames out no faster than the asset's rate (a lower bound on
+    wall time, which load cannot break; how fast a free-running reader is belongs to benchmarks/)."""
     a = make(tmp_path, frames=8)
-    with StreamReader(a, realtime=False) as r:
-        next(r)
-        t0 = time.perf_counter()
-        for _ in range(6):
-            next(r)
-        fast = time.perf_counter() - t0
     with StreamReader(a, realtime=True) as r:
         next(r)
         t0 = time.perf_counter()
@@ -113,7 +109,6 @@ def test_realtime_pacing(tmp_path):
             next(r)
         paced = time.perf_counter() - t0
     assert paced >= 6 / FPS * 0.95
-    assert fast < paced
 
 
 def test_memory_is_bounded_by_queue_depth(tmp_path):
