@@ -108,6 +108,14 @@ def _positive(name: str, v, integer=False):
     return None if v is None else V.number(v, name, positive=True)
 
 
+def _output(a, sources=()):
+    """The ``--out`` of a command, checked before any work (``lfplay.asset.outputs``): it may
+    replace only lfplay's own output unless ``--force``, and never a source of the command."""
+    from lfplay.asset.outputs import output
+
+    return output(a.out, sources=[s for s in sources if s], force=bool(getattr(a, "force", False)))
+
+
 def _err(msg: str) -> None:
     print(f"{PROG}: error: {msg}".replace("\n", " "), file=sys.stderr)
 
@@ -149,8 +157,10 @@ def cmd_capture(a) -> int:
 
         probes.parse_spec(a.probes, scenes.get(a.scene))
     t0 = time.perf_counter()
-    _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf, probes=a.probes,
-          probe_spp=a.probe_spp)
+    sources = [v for v in (a.rig, a.probes) if v and Path(v).exists()]
+    with _output(a, sources=sources):
+        _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf, probes=a.probes,
+              probe_spp=a.probe_spp)
     print(f"captured {a.scene} to {a.out} in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -159,8 +169,10 @@ def cmd_pack(a) -> int:
     pack = _lazy("lfplay.capture.pack", "pack_folder", "pack")
     if not Path(a.images).exists():
         raise Error(f"{a.images}: image folder not found")
-    _call(pack, a.images, a.rig, a.out, codec=a.codec, crf=a.crf, pix_fmt=a.pix_fmt, color_encoding=a.color_encoding,
-          depth_encoding=a.depth_encoding, fps=a.fps, progress=sys.stderr.isatty())
+    with _output(a, sources=[a.images, a.rig if a.rig and Path(a.rig).exists() else None]):
+        _call(pack, a.images, a.rig, a.out, codec=a.codec, crf=a.crf, pix_fmt=a.pix_fmt,
+              color_encoding=a.color_encoding, depth_encoding=a.depth_encoding, fps=a.fps,
+              progress=sys.stderr.isatty())
     print(f"packed {a.images} to {a.out}")
     return 0
 
@@ -189,7 +201,14 @@ def cmd_import(a) -> int:
     holdout = a.holdout
     if holdout is None and a.format == "hci":
         holdout = ["4,4"]
-    rep = import_light_field(a.format, a.src, a.out, holdout or [], surface=a.surface, fov_y_deg=_positive("--fov", a.fov))
+    if a.skip_missing and a.format != "transforms":
+        raise Error(f"--skip-missing: only for the transforms format, not {a.format}")
+    if a.spacing is not None and a.format != "grid":
+        raise Error(f"--spacing: only for the grid format, not {a.format}")
+    opts = dict(surface=a.surface, fov_y_deg=_positive("--fov", a.fov), spacing=_positive("--spacing", a.spacing),
+                skip_missing=a.skip_missing or None)
+    with _output(a, sources=[a.src]):
+        rep = import_light_field(a.format, a.src, a.out, holdout or [], **{k: v for k, v in opts.items() if v is not None})
     print(rep.summary())
     print(f"wrote {a.out}")
     return 0
@@ -243,14 +262,18 @@ def describe_asset(path) -> str:
     lines.append(f"focus modes: {', '.join(asset.focus_modes)}, or a distance")
     pr = m.get("probes")
     if isinstance(pr, dict):  # issue 16: light probes
-        grid = (pr.get("grid") or {}).get("shape")
-        lines.append(f"light probes: {len(pr.get('positions') or [])} ("
+        grid = pr.get("grid").get("shape") if isinstance(pr.get("grid"), dict) else None
+        grid = grid if isinstance(grid, list) else None
+        pos = pr.get("positions")
+        lines.append(f"light probes: {len(pos) if isinstance(pos, list) else '?'} ("
                      + ("grid " + "x".join(map(str, grid)) if grid else str(pr.get("layout")))
                      + f", {pr.get('frames')} frame(s), {pr.get('source')})")
     imp = m.get("import")
     if isinstance(imp, dict):
+        res = imp.get("residual", 0)
+        res = f"{res:.3g}" if isinstance(res, (int, float)) and not isinstance(res, bool) else repr(res)
         lines.append(f"imported from: {imp.get('format')} {imp.get('source')} (surface {imp.get('surface')}, "
-                     f"residual {imp.get('residual', 0):.3g})")
+                     f"residual {res})")
     return "\n".join(lines)
 
 
@@ -262,6 +285,7 @@ def cmd_info(a) -> int:
 def cmd_play(a) -> int:
     import numpy as np
 
+    from lfplay import limits
     from lfplay.geometry.paths import load_path
     from lfplay.geometry.pose import StereoRig
     from lfplay.playback.output import open_output
@@ -287,7 +311,9 @@ def cmd_play(a) -> int:
 
     ms = []
     t_all = time.perf_counter()
-    with open_output(a.out, fps=fps) as out:
+    limits.check("frames", path.duration * fps + 1, f"--path {a.path} at {fps:g} fps: frames to render "
+                 f"({path.duration:g} s x {fps:g} fps)")
+    with _output(a, sources=[a.asset, a.path]), open_output(a.out, fps=fps) as out:
         for t in tqdm(times, desc="play", unit="frame", file=sys.stderr, disable=None):
             pose = path.pose_at(t)
             t_rel = float(t - path.start)
@@ -312,10 +338,18 @@ def cmd_eval(a) -> int:
     evaluate = _lazy("lfplay.eval.evaluate", "evaluate", "eval")
     fmt = _lazy("lfplay.eval.evaluate", "format_table", "eval")
     focus = parse_focus(a.focus, allow_all=True)
+    size = parse_size(a.size) if a.size is not None else None
+    from lfplay.asset.outputs import check_output
     from lfplay.asset.reader import read_asset
 
     read_asset(a.asset)  # validate first: a bad asset is bad input
-    res = _call(evaluate, a.asset, focus=focus, save=a.save)
+    if a.json:
+        check_output(a.json, sources=[a.asset], force=True, option="--json")
+        if Path(a.json).is_dir():
+            raise Error(f"--json {a.json}: is a folder, expected a file name")
+    if a.save:
+        check_output(a.save, sources=[a.asset], force=True, option="--save")
+    res = _call(evaluate, a.asset, focus=focus, save=a.save, size=size)
     print(fmt(res))
     if a.json:
         p = Path(a.json)
@@ -378,6 +412,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--probes", default=None, metavar="SPEC",
                     help="light probes per frame: NXxNYxNZ (a grid over the scene) or a JSON list of [x, y, z] points (or file)")
     sp.add_argument("--probe-spp", type=int, default=None, help="samples per probe pixel (default 16)")
+    sp.add_argument("--force", action="store_true",
+                    help="replace --out even when it is not an lfplay asset (never the source)")
 
     sp = add("pack", "pack images rendered elsewhere (one per camera and frame) into an asset", cmd_pack)
     sp.add_argument("images", help="folder of images")
@@ -393,21 +429,32 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--depth-encoding", choices=("exr", "ffv1"), default="exr",
                     help="float EXR or 16-bit FFV1 video")
     sp.add_argument("--fps", type=float, default=None, help="frame rate (default: the capture's, 24 for plain folders)")
+    sp.add_argument("--force", action="store_true",
+                    help="replace --out even when it is not an lfplay asset (never the source)")
 
     add("scenes", "list the built-in scenes (name, frames, the rig kind that suits it)", cmd_scenes)
 
     sp = add("import", "import a light field made elsewhere (transforms.json, HCI benchmark, Stanford archive)",
              cmd_import)
-    sp.add_argument("format", choices=("transforms", "hci", "stanford"), help="source format")
-    sp.add_argument("src", help="transforms.json (or its folder), HCI scene folder, or Stanford archive folder")
+    sp.add_argument("format", choices=("transforms", "hci", "stanford", "grid"), help="source format")
+    sp.add_argument("src", help="transforms.json (or its folder), HCI scene folder, Stanford archive folder, or a "
+                                "folder of RR_CC.png sub-aperture images (grid)")
     sp.add_argument("--out", required=True, help="asset folder to write")
     sp.add_argument("--holdout", action="append", default=None, metavar="CAM",
-                    help="keep a camera out as a reference view: grid 'ROW,COL', a camera name or an index; "
-                         "repeatable (default: 4,4 for hci, none otherwise)")
+                    help="keep a camera out as a reference view: grid 'ROW,COL', a camera name, or an index "
+                         "written '#N' (a bare number is an index, refused as ambiguous when another camera's name "
+                         "ends in it); repeatable "
+                         "(default: 4,4 for hci, none otherwise)")
     sp.add_argument("--surface", choices=("auto", "plane", "sphere-in", "sphere-out"), default="auto",
                     help="parameterisation surface (transforms only; auto fits plane and sphere)")
     sp.add_argument("--fov", type=float, default=None,
-                    help="vertical field of view in degrees (stanford only; default 40, an assumption)")
+                    help="vertical field of view in degrees (stanford and grid; default 40, an assumption)")
+    sp.add_argument("--spacing", type=float, default=None,
+                    help="distance between neighbouring cameras in metres (grid only; default 0.01, an assumption)")
+    sp.add_argument("--skip-missing", action="store_true",
+                    help="transforms only: leave out frames whose image file is missing (and say how many)")
+    sp.add_argument("--force", action="store_true",
+                    help="replace --out even when it is not an lfplay asset (never the source)")
 
     sp = add("info", "describe an asset: rig, cameras, frames, streams, sizes, focus modes", cmd_info)
     sp.add_argument("asset", help="asset folder")
@@ -426,10 +473,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--iterations", type=int, default=16, help="depth-search iterations")
     sp.add_argument("--stereo", action="store_true", help="render both eyes side by side")
     sp.add_argument("--ipd", type=float, default=0.063, help="interpupillary distance for --stereo")
+    sp.add_argument("--force", action="store_true",
+                    help="replace --out even when it is not lfplay's own video or frames folder (never the source)")
 
     sp = add("eval", "score playback against the asset's reference views: error against run time", cmd_eval)
     sp.add_argument("asset", help="asset folder")
-    sp.add_argument("--focus", default="all", help="'depth', 'plane', 'all' or a focus distance")
+    sp.add_argument("--focus", default="all", help="'depth', 'plane', 'all' or a focus distance from the rig")
+    sp.add_argument("--size", default=None,
+                    help="render and score at WxH (the references are resampled; default: their own size)")
     sp.add_argument("--json", default=None, help="also write the results as JSON to this file")
     sp.add_argument("--save", default=None, help="folder for the rendered and error images")
 
