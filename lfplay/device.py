@@ -18,15 +18,12 @@ _WP = None
 
 
 def _warp():
-    """Warp, initialised once and quietly (the same start-up as the kernels)."""
+    """Warp, initialised once and quietly (``lfplay.warp_init``)."""
     global _WP
     if _WP is None:
-        import warp as wp
+        from lfplay import warp_init
 
-        import lfplay.kernels  # noqa: F401  (sets Warp's log level before init)
-
-        wp.init()
-        _WP = wp
+        _WP = warp_init.init()
     return _WP
 
 

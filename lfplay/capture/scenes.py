@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 import warp as wp
 
+from lfplay import warp_init
 from lfplay.device import resolve as resolve_device
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
@@ -546,7 +547,7 @@ def _ensure_loaded(device: str = "cpu"):
     if device not in _LOADED:
         with _LOAD_LOCK:
             if device not in _LOADED:
-                wp.init()
+                warp_init.init(device)  # quietly where there is no GPU driver (lfplay.warp_init)
                 wp.load_module(pathtrace, device=device)
                 _LOADED.add(device)
 
