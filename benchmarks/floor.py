@@ -21,13 +21,15 @@ import warp as wp
 from lfplay.kernels.common import (
     FAR_DEPTH,
     aperture_weight,
+    distance,
     fetch_bilinear,
     in_image,
     pixel_ray,
     project,
     ray_plane,
+    run_of,
 )
-from lfplay.kernels.planar import PlanarRig, View, cell_of, nearest_camera
+from lfplay.kernels.planar import PlanarRig, View, nearest, window
 
 from lfplay.playback.parallel import run_bands
 
@@ -47,6 +49,7 @@ def texel_flat(c: int, u: float, v: float, h: int, w: int, k: int) -> int:
 def record_texels(
     view: View,
     rig: PlanarRig,
+    dep: wp.array3d(dtype=float),
     h: int,
     w: int,
     focus: float,
@@ -68,31 +71,27 @@ def record_texels(
     if t_uv >= FAR_DEPTH or t_f <= 0.0 or t_f >= FAR_DEPTH:
         count[i, j] = 0
         return
-    x = o + d * t_uv
-    a = wp.dot(x, rig.u_axis)
-    b = wp.dot(x, rig.v_axis)
+    xr = o + d * t_uv
+    x = wp.vec3(wp.dot(xr, rig.u_axis), wp.dot(xr, rig.v_axis), 0.0)
     p = o + d * t_f
-    i0 = cell_of(rig, a - alpha, rig.grid_origin[0], rig.gnx)
-    i1 = cell_of(rig, a + alpha, rig.grid_origin[0], rig.gnx)
-    j0 = cell_of(rig, b - alpha, rig.grid_origin[1], rig.gny)
-    j1 = cell_of(rig, b + alpha, rig.grid_origin[1], rig.gny)
-    for gj in range(j0, j1 + 1):
-        for gi in range(i0, i1 + 1):
-            cidx = gj * rig.gnx + gi
-            for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
-                c = rig.cell_items[e]
-                dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
-                if dd < alpha:
-                    wt = aperture_weight(dd, 0.0, alpha, s)
-                    uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
-                    if wt > 0.0 and in_image(uvz, w, h) and n < maxk:
-                        for q in range(4):
-                            texels[i, j, n * 4 + q] = texel_flat(c, uvz[0], uvz[1], h, w, q)
-                        n += 1
+    cams = rig.cams
+    win = window(rig, x, alpha)
+    for r in range(win[3]):
+        run = run_of(cams, win, r)
+        for e in range(run[0], run[1]):
+            c = cams.cell_items[e]
+            dd = distance(cams, c, x)
+            if dd < alpha:
+                wt = aperture_weight(dd, 0.0, alpha, s)
+                uvz = project(p, cams.pos[c], cams.rot[c], cams.k[c])
+                if wt > 0.0 and in_image(uvz, w, h) and n < maxk:
+                    for q in range(4):
+                        texels[i, j, n * 4 + q] = texel_flat(c, uvz[0], uvz[1], h, w, q)
+                    n += 1
     if n == 0:
-        c = nearest_camera(rig, a, b, p, w, h, 1)
+        c = nearest(rig, x, p, alpha, 1, w, h, dep, 0.0)
         if c >= 0:
-            uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
+            uvz = project(p, cams.pos[c], cams.rot[c], cams.k[c])
             for q in range(4):
                 texels[i, j, q] = texel_flat(c, uvz[0], uvz[1], h, w, q)
             n = 1
@@ -134,7 +133,7 @@ def texture_control(
     o = view.origin
     t_f = ray_plane(o, d, -rig.n * focus, rig.n)
     p = o + d * t_f
-    uvz = project(p, rig.cam_pos[cam], rig.cam_rot[cam], rig.cam_k[cam])
+    uvz = project(p, rig.cams.pos[cam], rig.cams.rot[cam], rig.cams.k[cam])
     out[i, j] = fetch_bilinear(colour, cam, uvz[0], uvz[1])
 
 
@@ -160,7 +159,7 @@ class Floor:
 
             def band(r0, r1):
                 wp.launch(record_texels, dim=(r1 - r0, self.w),
-                          inputs=[state._view(pose, k, r0), state.rig, th, tw, float(focus), float(alpha), float(s), int(maxk)],
+                          inputs=[state._view(pose, k, r0), state.rig, state.depth, th, tw, float(focus), float(alpha), float(s), int(maxk)],
                           outputs=[self.count, self.texels], device="cpu")
 
             run_bands(band, self.h, threads)

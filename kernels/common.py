@@ -1,8 +1,27 @@
-"""Shared ``@wp.func`` helpers: rays, intersections, projection, texel fetches, weights.
+"""What every kernel family shares: rays, intersections, projection, texel fetches, the
+aperture weight, the depth search, and the blend skeleton (``Family``).
 
 All geometry arrives relative to the rig origin (the host subtracts it in float64), so
 float32 keeps its precision for rigs far from the world origin.
+
+A rig kind (planar.py, sphere.py) supplies only its surface and its camera lookup, as five
+``@wp.func``: ``surface`` (where a view ray crosses the rig, in the rig's surface
+coordinates), ``bracket`` (the depth-search interval along the ray), ``focus_t`` (the
+focus surface), ``foot`` (the surface point whose cameras face a scene point) and
+``window`` (the lookup cells holding every camera within a radius of a surface point). ``Family`` builds the blend, the k-nearest depth search, the fallback
+order and the kernels from them, once for every kind.
+
+Coverage (the third output), one rule for every kind:
+
+- 1: cameras inside the aperture saw the point (their weighted mean);
+- ``FALLBACK_COVERAGE`` (0.5): no camera inside the aperture saw it; the nearest camera on
+  the rig that sees it (in its image and, with depth, not occluded) gave the colour;
+- 0: no camera saw the point; the host's extension pass (``lfplay.kernels.fill``) fills the
+  pixel from the nearest covered pixels (rgb), depth is 0.
 """
+
+from types import SimpleNamespace
+from typing import Any
 
 import warp as wp
 
@@ -11,6 +30,9 @@ import warp as wp
 FAR_DEPTH = wp.constant(1.0e30)
 # |l.n| below this is a ray parallel to the plane: no intersection (seed 7.4 dot-product form).
 GRAZING_EPS = wp.constant(1.0e-12)
+# Coverage of a pixel whose colour comes from one fallback camera (module docstring).
+FALLBACK_COVERAGE = 0.5
+FALLBACK_COV = wp.constant(FALLBACK_COVERAGE)
 
 
 @wp.func
@@ -131,22 +153,6 @@ def visible(dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3, tol: float) -> b
 
 
 @wp.func
-def weighted_mean(acc: wp.vec3, wsum: float, wall: float) -> wp.vec4:
-    """(rgb, coverage) of accumulated weighted colour: rgb = acc / wsum, coverage = wsum / wall."""
-    rgb = acc / wsum
-    return wp.vec4(rgb[0], rgb[1], rgb[2], wp.clamp(wsum / wall, 0.0, 1.0))
-
-
-@wp.func
-def single_camera(colour: wp.array3d(dtype=wp.vec3), c: int, p: wp.vec3, pos: wp.vec3, rot: wp.mat33,
-                  k: wp.vec4) -> wp.vec4:
-    """(rgb, 1): camera c's bilinear colour at point p (a fallback; the caller checked p is in view)."""
-    uvz = project(p, pos, rot, k)
-    col = fetch_bilinear(colour, c, uvz[0], uvz[1])
-    return wp.vec4(col[0], col[1], col[2], 1.0)
-
-
-@wp.func
 def put(out_rgb: wp.array2d(dtype=wp.vec3), out_depth: wp.array2d(dtype=float), out_cov: wp.array2d(dtype=float),
         i: int, j: int, r: wp.vec4, t: float):
     """Write one output pixel: rgb, depth t along the ray (0 where coverage is 0), coverage."""
@@ -245,3 +251,345 @@ def search_camera(
         if a[1] - b[1] > sp.tol * wp.max(b[1], 1.0e-6) + 1.0e-6:
             edge = 1.0
     return wp.vec3(t, found, edge)
+
+
+# ------------------------------------------------------------------------ the blend skeleton
+@wp.struct
+class View:
+    """The viewer for one band of rows."""
+
+    origin: wp.vec3  # viewer position, relative to the rig origin
+    rot: wp.mat33  # world_from_camera
+    k: wp.vec4  # fx, fy, cx, cy
+    row0: int  # first row of this band
+
+
+@wp.struct
+class RigCameras:
+    """What every rig kind uploads: its cameras and the CSR lists of its lookup cells.
+
+    ``x`` is each camera's point in the rig's surface coordinates, where a plain distance
+    is the aperture distance (planar: (u, v, 0) on the plane; sphere: radius times the
+    camera's direction, so distances are chords). A lookup ``window`` (wp.vec4i: base cell,
+    cells per row, cell stride between rows, rows) names ``rows`` runs of consecutive cells
+    of ``cell_start``/``cell_items``: a rectangle of grid cells, or one cube-map cell."""
+
+    pos: wp.array(dtype=wp.vec3)  # [C] relative to the rig origin
+    rot: wp.array(dtype=wp.mat33)  # [C] camera_from_world
+    k: wp.array(dtype=wp.vec4)  # [C]
+    x: wp.array(dtype=wp.vec3)  # [C] surface coordinates
+    cell_start: wp.array(dtype=int)  # [cells + 1]
+    cell_items: wp.array(dtype=int)
+    near: float  # a radius whose window holds the nearest cameras of any point (k-nearest search)
+
+
+@wp.func
+def run_of(cams: RigCameras, win: wp.vec4i, r: int) -> wp.vec2i:
+    """[e0, e1) in ``cell_items`` of run r of a lookup window."""
+    c0 = win[0] + r * win[2]
+    return wp.vec2i(cams.cell_start[c0], cams.cell_start[c0 + win[1]])
+
+
+@wp.func
+def distance(cams: RigCameras, c: int, x: wp.vec3) -> float:
+    """Aperture distance between camera c and the surface point x."""
+    return wp.length(cams.x[c] - x)
+
+
+@wp.func
+def look(cams: RigCameras, c: int, p: wp.vec3, w: int, h: int, dep: wp.array3d(dtype=float), tol: float,
+         mode: int) -> wp.vec3:
+    """(u, v, z) of point p in camera c when the camera sees it, else z = -1. mode 0: any
+    camera; 1: p in its image; 2: in its image and not occluded (its own depth)."""
+    uvz = project(p, cams.pos[c], cams.rot[c], cams.k[c])
+    if mode == 0:
+        return uvz
+    if not in_image(uvz, w, h):
+        return wp.vec3(uvz[0], uvz[1], -1.0)
+    if mode == 2:
+        if not visible(dep, c, uvz, tol):
+            return wp.vec3(uvz[0], uvz[1], -1.0)
+    return uvz
+
+
+# how many cameras past the k nearest a ray that leaves their view may still be searched against
+EXTRA_SEARCH = 8
+
+
+@wp.func
+def leaves_view(o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, pos: wp.array(dtype=wp.vec3),
+                rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4), c: int, dep: wp.array3d(dtype=float)) -> bool:
+    """True when the ray's points at t_lo or t_hi fall outside camera c's image."""
+    w = dep.shape[2]
+    h = dep.shape[1]
+    a = project(o + d * t_lo, pos[c], rot[c], ks[c])
+    b = project(o + d * t_hi, pos[c], rot[c], ks[c])
+    return not (in_image(a, w, h) and in_image(b, w, h))
+
+
+def Family(rig_type, window, surface, bracket, focus_t, foot, module: str):
+    """The kernels of one rig kind, from its surface and lookup functions (module docstring).
+
+    Args:
+        rig_type: the kind's ``@wp.struct`` (with a field ``cams: RigCameras``).
+        window: ``(rig, x: vec3, r: float) -> vec4i``, cells holding every camera within r of x.
+        surface: ``(rig, o, d) -> vec4``, (x, t) of the ray's rig crossing; t = FAR_DEPTH: none.
+        bracket: ``(rig, o, d, t_x, sp: Search) -> vec2``, (t_lo, t_hi) of the depth search.
+        focus_t: ``(rig, o, d, focus) -> float``, ray parameter of the focus surface.
+        foot: ``(rig, p) -> vec3``, the surface point whose cameras face point p.
+        module: the Warp module the kernels belong to (the kind's, so each compiles apart).
+
+    Returns a namespace with ``render_focus``, ``render_depth[(occlusion, proxy)]`` (kernels)
+    and the helpers ``nearest``, ``k_nearest``, ``blend[occlusion]``, ``focus_depth[proxy]``.
+    """
+
+    @wp.func
+    def nearest_after(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
+                      dep: wp.array3d(dtype=float), tol: float, after_d: float, after_c: int) -> int:
+        """The camera nearest to x (ties: lower index) that sees p (``look`` mode) and comes
+        after (after_d, after_c) in that order, or -1: windows of radius r0, 2 r0, 4 r0, ...
+        until one holds a match within its radius (then no camera outside it can be nearer)
+        or holds every camera."""
+        cams = rig.cams
+        n = cams.pos.shape[0]
+        r = wp.max(r0, cams.near)
+        best = int(-1)
+        best_d = float(3.0e38)
+        for it in range(64):
+            win = window(rig, x, r)
+            visited = int(0)
+            for q in range(win[3]):
+                run = run_of(cams, win, q)
+                for e in range(run[0], run[1]):
+                    c = cams.cell_items[e]
+                    visited += 1
+                    dd = distance(cams, c, x)
+                    after = dd > after_d or (dd == after_d and c > after_c)
+                    if after and (dd < best_d or (dd == best_d and c < best)):
+                        if look(cams, c, p, w, h, dep, tol, mode)[2] > 0.0 or mode == 0:
+                            best = c
+                            best_d = dd
+            if (best >= 0 and best_d <= r) or visited >= n:
+                return best
+            r = r * 2.0
+        return best
+
+    @wp.func
+    def nearest(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
+                dep: wp.array3d(dtype=float), tol: float) -> int:
+        """The camera nearest to x (ties: lower index) that sees p (``look`` mode), or -1."""
+        return nearest_after(rig, x, p, r0, mode, w, h, dep, tol, -1.0, -1)
+
+    @wp.func
+    def k_nearest(rig: Any, x: wp.vec3, kmax: int, dep: wp.array3d(dtype=float)) -> wp.vec4i:
+        """The kmax (<= 4) cameras nearest to x in its ``near`` window, nearest first (ties:
+        lower index; -1 where missing); an empty window gives the rig's nearest camera."""
+        cams = rig.cams
+        kc = wp.vec4i(-1, -1, -1, -1)
+        kd = wp.vec4(3.0e38, 3.0e38, 3.0e38, 3.0e38)
+        win = window(rig, x, cams.near)
+        for r in range(win[3]):
+            run = run_of(cams, win, r)
+            for e in range(run[0], run[1]):
+                c = cams.cell_items[e]
+                dd = distance(cams, c, x)
+                pos = int(kmax)
+                for q in range(kmax):
+                    if pos == kmax and (dd < kd[q] or (dd == kd[q] and c < kc[q])):
+                        pos = q
+                if pos < kmax:
+                    q = kmax - 1
+                    while q > pos:
+                        kd[q] = kd[q - 1]
+                        kc[q] = kc[q - 1]
+                        q -= 1
+                    kd[pos] = dd
+                    kc[pos] = c
+        if kc[0] < 0:
+            kc[0] = nearest(rig, x, x, cams.near, 0, 0, 0, dep, 0.0)
+        return kc
+
+    def make_blend(occlusion: bool):
+        mode = 2 if occlusion else 1
+
+        @wp.func
+        def blend(rig: Any, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), x: wp.vec3, p: wp.vec3,
+                  alpha: float, s: float, tol: float) -> wp.vec4:
+            """(r, g, b, coverage) at focus point p of a ray crossing the rig at x, in the one
+            fallback order: the cameras inside the aperture that see p, weighted by
+            (alpha - |x - c|)^s (seed 7.4; coverage 1); else the nearest camera on the rig
+            that sees p (coverage FALLBACK_COVERAGE); else nothing (coverage 0). 'Sees':
+            p in its image and, in the occlusion variant, not behind its own depth."""
+            cams = rig.cams
+            h = colour.shape[1]
+            w = colour.shape[2]
+            win = window(rig, x, alpha)
+            # the nearest camera inside the aperture: weights are normalised by it, so that
+            # huge exponents never underflow to 0/0
+            dmin = float(alpha)
+            for r in range(win[3]):
+                run = run_of(cams, win, r)
+                for e in range(run[0], run[1]):
+                    dmin = wp.min(dmin, distance(cams, cams.cell_items[e], x))
+            acc = wp.vec3(0.0)
+            wsum = float(0.0)
+            if dmin < alpha:
+                for r in range(win[3]):
+                    run = run_of(cams, win, r)
+                    for e in range(run[0], run[1]):
+                        c = cams.cell_items[e]
+                        dd = distance(cams, c, x)
+                        if dd < alpha:
+                            wt = aperture_weight(dd, dmin, alpha, s)
+                            if wt > 0.0:
+                                uvz = look(cams, c, p, w, h, dep, tol, wp.static(mode))
+                                if uvz[2] > 0.0:
+                                    acc += fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
+                                    wsum += wt
+            if wsum > 0.0:
+                rgb = acc / wsum
+                return wp.vec4(rgb[0], rgb[1], rgb[2], 1.0)
+            c = nearest(rig, x, p, alpha, wp.static(mode), w, h, dep, tol)
+            if c >= 0:
+                uvz = project(p, cams.pos[c], cams.rot[c], cams.k[c])
+                col = fetch_bilinear(colour, c, uvz[0], uvz[1])
+                return wp.vec4(col[0], col[1], col[2], FALLBACK_COV)
+            return wp.vec4(0.0, 0.0, 0.0, 0.0)
+
+        return blend
+
+    blend = {occ: make_blend(occ) for occ in (False, True)}
+
+    def make_focus_depth(proxy: bool):
+        @wp.func
+        def focus_depth(rig: Any, dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3, x: wp.vec3, t_lo: float,
+                        t_hi: float, sp: Search, s_pos: wp.array(dtype=wp.vec3), s_rot: wp.array(dtype=wp.mat33),
+                        s_k: wp.array(dtype=wp.vec4), s_dep: wp.array3d(dtype=float)) -> float:
+            """Seed 7.6.1 depth-based focusing, extended: the ray's focus parameter t.
+
+            Searches the ray against the ``sp.cams`` cameras nearest to x (or every depth
+            proxy) and takes the nearest crossing that is not a depth edge seen from its
+            camera. With none, where those cameras saw the ray pass behind an occluder or
+            the ray leaves the nearest one's view inside the bracket (past the rig's edge),
+            up to EXTRA_SEARCH cameras facing the bracket's middle are searched, nearest
+            first, until one finds a surface. With none still (no crossing, or only
+            depth edges: the ray passes behind what those cameras see), t_hi.
+            """
+            best = float(t_hi)
+            if wp.static(proxy):
+                for c in range(s_pos.shape[0]):
+                    rp = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
+                    if rp[1] > 0.0 and rp[2] == 0.0 and rp[0] < best:
+                        best = rp[0]
+            else:
+                kmax = wp.clamp(sp.cams, 1, 4)
+                kc = k_nearest(rig, x, kmax, dep)
+                edged = int(0)
+                for q in range(kmax):
+                    c = kc[q]
+                    if c >= 0:
+                        rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
+                        if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < best:
+                            best = rq[0]
+                        if rq[2] != 0.0:
+                            edged = 1
+                # no surface there, but the ray passes behind an occluder those cameras see, or
+                # leaves the nearest one's view inside the bracket (past the rig's edge): the
+                # cameras nearest to the foot of the bracket's middle (those facing it), in turn
+                if best >= t_hi and (edged == 1 or leaves_view(o, d, t_lo, t_hi, s_pos, s_rot, s_k, kc[0], s_dep)):
+                    xm = foot(rig, o + d * (2.0 / (1.0 / t_lo + 1.0 / t_hi)))
+                    last = int(-1)
+                    last_d = float(-1.0)
+                    for m in range(EXTRA_SEARCH):
+                        if last >= -1:
+                            c = nearest_after(rig, xm, xm, rig.cams.near, 0, 0, 0, dep, 0.0, last_d, last)
+                            last = wp.where(c >= 0, c, -2)
+                            if c >= 0:
+                                last_d = distance(rig.cams, c, xm)
+                                rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
+                                if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < best:
+                                    best = rq[0]
+                                    last = -2
+            return best
+
+        return focus_depth
+
+    focus_depth = {proxy: make_focus_depth(proxy) for proxy in (False, True)}
+    blend_plain = blend[False]
+
+    @wp.kernel(enable_backward=False, module=module)
+    def render_focus(
+        view: View,
+        rig: rig_type,
+        colour: wp.array3d(dtype=wp.vec3),
+        dep: wp.array3d(dtype=float),
+        focus: float,
+        alpha: float,
+        s: float,
+        # outputs
+        out_rgb: wp.array2d(dtype=wp.vec3),
+        out_depth: wp.array2d(dtype=float),
+        out_cov: wp.array2d(dtype=float),
+    ):
+        """Seed 7.4: cross the rig surface and the focus surface, blend at the focus point."""
+        bi, j = wp.tid()
+        i = bi + view.row0
+        d = pixel_ray(i, j, view.rot, view.k)
+        o = view.origin
+        sx = surface(rig, o, d)
+        t_f = focus_t(rig, o, d, focus)
+        if sx[3] >= FAR_DEPTH or t_f <= 0.0 or t_f >= FAR_DEPTH:
+            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
+            return
+        r = blend_plain(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + d * t_f, alpha, s, 0.0)
+        put(out_rgb, out_depth, out_cov, i, j, r, t_f)
+
+    def make_render_depth(occlusion: bool, proxy: bool):
+        blend_d = blend[occlusion]
+        focus_d = focus_depth[proxy]
+
+        @wp.kernel(enable_backward=False, module=module)
+        def render_depth(
+            view: View,
+            rig: rig_type,
+            colour: wp.array3d(dtype=wp.vec3),
+            dep: wp.array3d(dtype=float),
+            s_pos: wp.array(dtype=wp.vec3),
+            s_rot: wp.array(dtype=wp.mat33),
+            s_k: wp.array(dtype=wp.vec4),
+            s_dep: wp.array3d(dtype=float),
+            sp: Search,
+            alpha: float,
+            s: float,
+            # outputs
+            out_rgb: wp.array2d(dtype=wp.vec3),
+            out_depth: wp.array2d(dtype=float),
+            out_cov: wp.array2d(dtype=float),
+        ):
+            """Depth-based focusing (seed 7.6.1): search the focus depth per pixel, then blend.
+            The search cameras (s_*) are the rig's own cameras or its depth proxies."""
+            bi, j = wp.tid()
+            i = bi + view.row0
+            d = pixel_ray(i, j, view.rot, view.k)
+            o = view.origin
+            sx = surface(rig, o, d)
+            if sx[3] >= FAR_DEPTH:
+                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
+                return
+            br = bracket(rig, o, d, sx[3], sp)
+            t_lo = br[0]
+            t_hi = br[1]
+            if not (t_hi > t_lo) or t_hi <= 0.0:
+                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
+                return
+            x = wp.vec3(sx[0], sx[1], sx[2])
+            t = focus_d(rig, dep, o, d, x, t_lo, t_hi, sp, s_pos, s_rot, s_k, s_dep)
+            r = blend_d(rig, colour, dep, x, o + d * t, alpha, s, sp.tol)
+            put(out_rgb, out_depth, out_cov, i, j, r, t)
+
+        return render_depth
+
+    render_depth = {(occ, proxy): make_render_depth(occ, proxy) for occ in (False, True) for proxy in (False, True)}
+
+    return SimpleNamespace(nearest=nearest, k_nearest=k_nearest, blend=blend, focus_depth=focus_depth,
+                           render_focus=render_focus, render_depth=render_depth)

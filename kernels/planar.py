@@ -1,25 +1,24 @@
 """Planar light-field kernels (seed 7.3-7.6): focus-plane and depth-based focusing.
 
-One kernel per focus mode, so the focus-plane path never pays for the depth search.
-Cameras inside the virtual aperture are found through a uniform grid of cells over the
-rig plane (CSR lists), so per-pixel cost depends on the aperture, not the camera count.
+What is planar here is only the surface (the rig plane, a focus plane parallel to it, the
+near/far bracket as plane depths) and the camera lookup (a uniform grid of cells over the
+plane, CSR lists, so per-pixel cost depends on the aperture, not the camera count); the
+blend, the depth search and the fallback order are ``common.Family``'s. One kernel per
+focus mode, so the focus-plane path never pays for the depth search. Plus the refocus
+fast path (a viewer on the plane of a parallel rig).
 """
 
 import warp as wp
 
 from .common import (
-    put,
-    single_camera,
-    visible,
-    weighted_mean,
-    Search,
-    search_camera,
+    FALLBACK_COV,
     FAR_DEPTH,
-    aperture_weight,
+    Family,
+    RigCameras,
+    Search,  # noqa: F401  (the host builds it from this module)
+    View,
     fetch_bilinear,
-    in_image,
     pixel_ray,
-    project,
     ray_plane,
 )
 
@@ -28,295 +27,72 @@ wp.set_module_options({"enable_backward": False})
 
 
 @wp.struct
-class View:
-    origin: wp.vec3  # viewer position, relative to the rig origin
-    rot: wp.mat33  # world_from_camera
-    k: wp.vec4  # fx, fy, cx, cy
-    row0: int  # first row of this band
-
-
-@wp.struct
 class PlanarRig:
     n: wp.vec3  # rig plane normal (towards the viewer side); plane passes through 0
     u_axis: wp.vec3
     v_axis: wp.vec3
-    cam_pos: wp.array(dtype=wp.vec3)  # [C]
-    cam_rot: wp.array(dtype=wp.mat33)  # [C] camera_from_world
-    cam_k: wp.array(dtype=wp.vec4)  # [C]
-    cam_uv: wp.array(dtype=wp.vec2)  # [C] camera centre in plane coordinates
+    cams: RigCameras  # x = (u, v, 0): camera centres in plane coordinates; near = cell
     grid_origin: wp.vec2
     cell: float
     gnx: int
     gny: int
-    cell_start: wp.array(dtype=int)  # [gnx * gny + 1]
-    cell_items: wp.array(dtype=int)  # [C]
 
 
 @wp.func
 def cell_of(rig: PlanarRig, a: float, gx0: float, gn: int) -> int:
-    c = int(wp.floor((a - gx0) / rig.cell))
-    return wp.clamp(c, 0, gn - 1)
+    """Grid column (or row) of plane coordinate a, clamped to the grid (in float: no int overflow)."""
+    return int(wp.clamp(wp.floor((a - gx0) / rig.cell), 0.0, float(gn - 1)))
 
 
 @wp.func
-def nearest_camera(rig: PlanarRig, a: float, b: float, p: wp.vec3, w: int, h: int, seeing: int) -> int:
-    """Nearest camera centre to plane point (a, b), by a ring search over grid cells; with
-    ``seeing`` set, the nearest whose image contains the point p (the blend's fallback when
-    no camera inside the aperture sees p). Ties go to the lower camera index; -1 if none."""
-    ci = cell_of(rig, a, rig.grid_origin[0], rig.gnx)
-    cj = cell_of(rig, b, rig.grid_origin[1], rig.gny)
-    best = int(-1)
-    best_d = float(3.0e38)
-    found_ring = int(-1)
-    rmax = wp.max(rig.gnx, rig.gny)
-    r = int(0)
-    while r <= rmax:
-        for gj in range(cj - r, cj + r + 1):
-            for gi in range(ci - r, ci + r + 1):
-                if gi >= 0 and gj >= 0 and gi < rig.gnx and gj < rig.gny:
-                    if wp.max(wp.abs(gi - ci), wp.abs(gj - cj)) == r:
-                        cidx = gj * rig.gnx + gi
-                        for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
-                            c = rig.cell_items[e]
-                            dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
-                            if dd < best_d or (dd == best_d and c < best):
-                                ok = True
-                                if seeing != 0:
-                                    ok = in_image(project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c]), w, h)
-                                if ok:
-                                    best_d = dd
-                                    best = c
-        if best >= 0 and found_ring < 0:
-            found_ring = r
-        if found_ring >= 0 and r >= found_ring + 1:
-            break
-        r += 1
-    return best
+def window(rig: PlanarRig, x: wp.vec3, r: float) -> wp.vec4i:
+    """The rectangle of grid cells that overlaps the square of half-side r around x: its
+    rows are runs of consecutive cells (cells are numbered row by row)."""
+    i0 = cell_of(rig, x[0] - r, rig.grid_origin[0], rig.gnx)
+    i1 = cell_of(rig, x[0] + r, rig.grid_origin[0], rig.gnx)
+    j0 = cell_of(rig, x[1] - r, rig.grid_origin[1], rig.gny)
+    j1 = cell_of(rig, x[1] + r, rig.grid_origin[1], rig.gny)
+    return wp.vec4i(j0 * rig.gnx + i0, i1 - i0 + 1, rig.gnx, j1 - j0 + 1)
 
 
-def _make_blend(occlusion: bool):
-    @wp.func
-    def blend(
-        rig: PlanarRig,
-        colour: wp.array3d(dtype=wp.vec3),
-        dep: wp.array3d(dtype=float),
-        p: wp.vec3,
-        a: float,
-        b: float,
-        alpha: float,
-        s: float,
-        tol: float,
-    ) -> wp.vec4:
-        """Aperture-weighted blend at focus point p (seed 7.4); returns (r, g, b, coverage).
-
-        Cameras inside the aperture disc around (a, b) are weighted by
-        (alpha - |x - c|)^s. In the occlusion-aware variant, cameras whose own depth
-        shows an occluder in front of p are left out (unless no camera sees p). When no
-        camera inside the aperture sees p, the nearest camera is used.
-        """
-        h = colour.shape[1]
-        w = colour.shape[2]
-        acc = wp.vec3(0.0)
-        wsum = float(0.0)
-        wall = float(0.0)
-        acc_o = wp.vec3(0.0)  # occluded but in image: used only when nobody sees p
-        wsum_o = float(0.0)
-        i0 = cell_of(rig, a - alpha, rig.grid_origin[0], rig.gnx)
-        i1 = cell_of(rig, a + alpha, rig.grid_origin[0], rig.gnx)
-        j0 = cell_of(rig, b - alpha, rig.grid_origin[1], rig.gny)
-        j1 = cell_of(rig, b + alpha, rig.grid_origin[1], rig.gny)
-        # One pass with weights normalised by alpha (the ratio is unchanged); only when every
-        # weight underflows (huge exponents) a second pass normalises by the nearest camera.
-        norm_d = float(0.0)
-        passes = int(0)
-        while passes < 2:
-            acc = wp.vec3(0.0)
-            wsum = float(0.0)
-            wall = float(0.0)
-            acc_o = wp.vec3(0.0)
-            wsum_o = float(0.0)
-            dmin = float(alpha)
-            for gj in range(j0, j1 + 1):
-                for gi in range(i0, i1 + 1):
-                    cidx = gj * rig.gnx + gi
-                    for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
-                        c = rig.cell_items[e]
-                        dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
-                        if dd < alpha:
-                            dmin = wp.min(dmin, dd)
-                            wt = aperture_weight(dd, norm_d, alpha, s)
-                            wall += wt
-                            if wt > 0.0:
-                                uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
-                                if in_image(uvz, w, h):
-                                    col = fetch_bilinear(colour, c, uvz[0], uvz[1])
-                                    seen = True
-                                    if wp.static(occlusion):
-                                        seen = visible(dep, c, uvz, tol)
-                                    if seen:
-                                        acc += col * wt
-                                        wsum += wt
-                                    else:
-                                        acc_o += col * wt
-                                        wsum_o += wt
-            passes += 1
-            if passes == 1 and dmin < alpha and wall < 1.0e-30:
-                norm_d = dmin
-            else:
-                passes = 2
-        if wsum > 0.0:
-            return weighted_mean(acc, wsum, wall)
-        if wsum_o > 0.0:
-            return weighted_mean(acc_o, wsum_o, wall)
-        c = nearest_camera(rig, a, b, p, w, h, 1)
-        if c >= 0:
-            return single_camera(colour, c, p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
-        return wp.vec4(0.0, 0.0, 0.0, 0.0)
-
-    return blend
+@wp.func
+def surface(rig: PlanarRig, o: wp.vec3, d: wp.vec3) -> wp.vec4:
+    """(u, v, 0, t): where the view line crosses the rig plane (t may be negative: a viewer
+    in front of the rig); t = FAR_DEPTH for a ray parallel to the plane."""
+    t = ray_plane(o, d, wp.vec3(0.0), rig.n)
+    if t >= FAR_DEPTH:
+        return wp.vec4(0.0, 0.0, 0.0, FAR_DEPTH)
+    x = o + d * t
+    return wp.vec4(wp.dot(x, rig.u_axis), wp.dot(x, rig.v_axis), 0.0, t)
 
 
-blend_plain = _make_blend(False)
-blend_occlusion = _make_blend(True)
+@wp.func
+def bracket(rig: PlanarRig, o: wp.vec3, d: wp.vec3, t_x: float, sp: Search) -> wp.vec2:
+    """Ray parameters of the scene's near and far planes (plane depths from the rig plane)."""
+    zo = -wp.dot(o, rig.n)
+    dz = -wp.dot(d, rig.n)
+    t1 = (sp.near - zo) / dz
+    t2 = (sp.far - zo) / dz
+    t_hi = wp.max(t1, t2)
+    return wp.vec2(wp.max(wp.min(t1, t2), t_hi * 1.0e-6), t_hi)
 
 
-@wp.kernel
-def render_focus_plane(
-    view: View,
-    rig: PlanarRig,
-    colour: wp.array3d(dtype=wp.vec3),
-    dep: wp.array3d(dtype=float),
-    focus: float,
-    alpha: float,
-    s: float,
-    # outputs
-    out_rgb: wp.array2d(dtype=wp.vec3),
-    out_depth: wp.array2d(dtype=float),
-    out_cov: wp.array2d(dtype=float),
-):
-    """Seed 7.4: intersect the rig plane and the focus plane, blend the aperture's cameras."""
-    bi, j = wp.tid()
-    i = bi + view.row0
-    d = pixel_ray(i, j, view.rot, view.k)
-    o = view.origin
-    t_uv = ray_plane(o, d, wp.vec3(0.0), rig.n)
-    t_f = ray_plane(o, d, -rig.n * focus, rig.n)
-    if t_uv >= FAR_DEPTH or t_f <= 0.0 or t_f >= FAR_DEPTH:
-        put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-        return
-    x = o + d * t_uv
-    a = wp.dot(x, rig.u_axis)
-    b = wp.dot(x, rig.v_axis)
-    r = blend_plain(rig, colour, dep, o + d * t_f, a, b, alpha, s, 0.0)
-    put(out_rgb, out_depth, out_cov, i, j, r, t_f)
+@wp.func
+def focus_t(rig: PlanarRig, o: wp.vec3, d: wp.vec3, focus: float) -> float:
+    """Ray parameter of the focus plane, ``focus`` behind the rig plane (seed 7.4)."""
+    return ray_plane(o, d, -rig.n * focus, rig.n)
 
 
-def _make_render_depth(occlusion: bool, proxy: bool):
-    blend = blend_occlusion if occlusion else blend_plain
-
-    @wp.kernel
-    def render_depth(
-        view: View,
-        rig: PlanarRig,
-        colour: wp.array3d(dtype=wp.vec3),
-        dep: wp.array3d(dtype=float),
-        s_pos: wp.array(dtype=wp.vec3),
-        s_rot: wp.array(dtype=wp.mat33),
-        s_k: wp.array(dtype=wp.vec4),
-        s_dep: wp.array3d(dtype=float),
-        sp: Search,
-        alpha: float,
-        s: float,
-        # outputs
-        out_rgb: wp.array2d(dtype=wp.vec3),
-        out_depth: wp.array2d(dtype=float),
-        out_cov: wp.array2d(dtype=float),
-    ):
-        """Seed 7.6.1 depth-based focusing: search the focus depth per pixel, then blend.
-
-        The search marches the ray in disparity steps between the scene's near and far
-        planes against the nearest camera's depth (or the depth proxies), takes the first
-        crossing, refines it by bisection, and skips crossings that are depth edges seen
-        from that camera in favour of a second camera's surface crossing.
-        """
-        bi, j = wp.tid()
-        i = bi + view.row0
-        d = pixel_ray(i, j, view.rot, view.k)
-        o = view.origin
-        zo = -wp.dot(o, rig.n)
-        dz = -wp.dot(d, rig.n)
-        if wp.abs(dz) < 1.0e-12:
-            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-            return
-        t1 = (sp.near - zo) / dz
-        t2 = (sp.far - zo) / dz
-        t_hi = wp.max(t1, t2)
-        t_lo = wp.max(wp.min(t1, t2), t_hi * 1.0e-6)
-        if not (t_hi > t_lo) or t_hi <= 0.0:
-            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-            return
-        x = o + d * (-zo / dz)
-        a = wp.dot(x, rig.u_axis)
-        b = wp.dot(x, rig.v_axis)
-        best = float(t_hi)
-        have = int(0)
-        fallback = float(t_hi)
-        if wp.static(proxy):
-            for c in range(s_pos.shape[0]):
-                rp = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
-                if rp[1] > 0.0:
-                    if rp[2] == 0.0 and rp[0] < best:
-                        best = rp[0]
-                        have = 1
-                    fallback = wp.min(fallback, rp[0])
-        else:
-            # the K nearest cameras (K = sp.cams <= 4) from the 3x3 cells around (a, b)
-            kc = wp.vector(-1, -1, -1, -1, dtype=int)
-            kd = wp.vector(3.0e38, 3.0e38, 3.0e38, 3.0e38, dtype=float)
-            kmax = wp.clamp(sp.cams, 1, 4)
-            ci = cell_of(rig, a, rig.grid_origin[0], rig.gnx)
-            cj = cell_of(rig, b, rig.grid_origin[1], rig.gny)
-            for gj in range(wp.max(cj - 1, 0), wp.min(cj + 2, rig.gny)):
-                for gi in range(wp.max(ci - 1, 0), wp.min(ci + 2, rig.gnx)):
-                    cidx = gj * rig.gnx + gi
-                    for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
-                        c = rig.cell_items[e]
-                        dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
-                        # insertion into the sorted list of the kmax nearest (ties: lower index)
-                        pos = int(kmax)
-                        for q in range(kmax):
-                            if pos == kmax and (dd < kd[q] or (dd == kd[q] and c < kc[q])):
-                                pos = q
-                        if pos < kmax:
-                            q = kmax - 1
-                            while q > pos:
-                                kd[q] = kd[q - 1]
-                                kc[q] = kc[q - 1]
-                                q -= 1
-                            kd[pos] = dd
-                            kc[pos] = c
-            if kc[0] < 0:
-                kc[0] = nearest_camera(rig, a, b, wp.vec3(0.0), 0, 0, 0)
-            for q in range(kmax):
-                c = kc[q]
-                if c >= 0:
-                    rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
-                    if rq[1] > 0.0:
-                        if q == 0:
-                            fallback = rq[0]
-                        if rq[2] == 0.0 and rq[0] < best:
-                            best = rq[0]
-                            have = 1
-        t = wp.where(have == 1, best, fallback)
-        r = blend(rig, colour, dep, o + d * t, a, b, alpha, s, sp.tol)
-        put(out_rgb, out_depth, out_cov, i, j, r, t)
-
-    return render_depth
+@wp.func
+def foot(rig: PlanarRig, p: wp.vec3) -> wp.vec3:
+    """Plane coordinates of p's orthogonal projection on the rig plane."""
+    return wp.vec3(wp.dot(p, rig.u_axis), wp.dot(p, rig.v_axis), 0.0)
 
 
-render_depth = {
-    (occ, proxy): _make_render_depth(occ, proxy) for occ in (False, True) for proxy in (False, True)
-}
+_family = Family(PlanarRig, window, surface, bracket, focus_t, foot, __name__)
+render_focus = _family.render_focus  # (view, rig, colour, dep, focus, alpha, s) -> rgb, depth, coverage
+render_depth = _family.render_depth  # [(occlusion, proxy)] (view, rig, colour, dep, search cameras, sp, alpha, s)
+nearest = _family.nearest
 
 
 # ----------------------------------------------------------------------------------------
@@ -412,7 +188,8 @@ def refocus_fallback(
     # outputs
     acc: wp.array2d(dtype=wp.vec4),
 ):
-    """For pixels no aperture camera saw (acc.w == 0): this camera's sample, marked by w = -1."""
+    """For pixels no aperture camera saw (acc.w == 0): this camera's sample, marked by w = -1
+    (the nearest camera first, as the general kernel's fallback)."""
     bi, j = wp.tid()
     i = bi + row0
     if acc[i, j][3] == 0.0:
@@ -426,7 +203,6 @@ def refocus_fallback(
 @wp.kernel
 def refocus_finalize(
     acc: wp.array2d(dtype=wp.vec4),
-    wall: float,
     view: View,
     n: wp.vec3,
     focus: float,
@@ -435,7 +211,8 @@ def refocus_finalize(
     out_depth: wp.array2d(dtype=float),
     out_cov: wp.array2d(dtype=float),
 ):
-    """rgb = acc.rgb / acc.w, coverage = acc.w / (all aperture weight), depth along the ray."""
+    """rgb = acc.rgb / acc.w (coverage 1), or a fallback camera's sample (w = -1: coverage
+    FALLBACK_COVERAGE), depth along the ray; nothing (coverage 0) where no camera saw it."""
     bi, j = wp.tid()
     i = bi + view.row0
     a = acc[i, j]
@@ -443,11 +220,11 @@ def refocus_finalize(
     t_f = ray_plane(view.origin, d, -n * focus, n)
     if a[3] > 0.0:
         out_rgb[i, j] = wp.vec3(a[0], a[1], a[2]) / a[3]
-        out_cov[i, j] = wp.clamp(a[3] / wall, 0.0, 1.0)
+        out_cov[i, j] = 1.0
         out_depth[i, j] = t_f
     elif a[3] < 0.0:
         out_rgb[i, j] = wp.vec3(a[0], a[1], a[2])
-        out_cov[i, j] = 1.0
+        out_cov[i, j] = FALLBACK_COV
         out_depth[i, j] = t_f
     else:
         out_rgb[i, j] = wp.vec3(0.0)

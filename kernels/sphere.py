@@ -1,5 +1,9 @@
 """Spherical light-field kernels (seed 9.1.4): cameras on a sphere facing in or out.
 
+What is spherical here is only the surface (the rig sphere's crossing, the focus sphere, the
+search bracket) and the camera lookup (a cube map); the blend, the depth search and the
+fallback order are ``common.Family``'s, shared with the planar kernels.
+
 A view ray is parameterised by the point x where its line crosses the rig sphere: the
 entry point for inward rigs (the camera there looks along the ray, into the sphere) and
 the exit point for outward rigs (the camera there looks out, along the ray). Cameras
@@ -16,18 +20,11 @@ Everything arrives relative to the sphere centre (the host subtracts it in float
 import warp as wp
 
 from .common import (
-    put,
-    single_camera,
-    visible,
-    weighted_mean,
     FAR_DEPTH,
-    Search,
-    search_camera,
-    aperture_weight,
-    fetch_bilinear,
-    in_image,
-    pixel_ray,
-    project,
+    Family,
+    RigCameras,
+    Search,  # noqa: F401  (the host builds it from this module)
+    View,  # noqa: F401
     ray_sphere,
 )
 
@@ -38,24 +35,12 @@ QUARTER_PI_INV = wp.constant(1.2732395447351628)  # 4 / pi
 
 
 @wp.struct
-class View:
-    origin: wp.vec3  # viewer position, relative to the sphere centre
-    rot: wp.mat33  # world_from_camera
-    k: wp.vec4  # fx, fy, cx, cy
-    row0: int  # first row of this band
-
-
-@wp.struct
 class SphereRig:
     radius: float
     facing: float  # +1: inward rig (entry point), -1: outward rig (exit point)
-    cam_pos: wp.array(dtype=wp.vec3)  # [C] relative to the centre
-    cam_rot: wp.array(dtype=wp.mat33)  # [C] camera_from_world
-    cam_k: wp.array(dtype=wp.vec4)  # [C]
-    cam_dir: wp.array(dtype=wp.vec3)  # [C] unit direction of each camera from the centre
-    grid: int  # cube-map cells per face edge
-    cell_start: wp.array(dtype=int)  # [6 * grid * grid + 1]
-    cell_items: wp.array(dtype=int)  # CSR camera lists
+    cams: RigCameras  # x = radius * direction of each camera from the centre; near = reach
+    grid: int  # cube-map cells per face edge; cell 6 grid^2 lists every camera
+    reach: float  # every cell's list holds all cameras within this chord of any point in it
 
 
 @wp.func
@@ -90,225 +75,57 @@ def cell_of(u: wp.vec3, g: int) -> int:
 
 
 @wp.func
-def chord(rig: SphereRig, u: wp.vec3, c: int) -> float:
-    """Chord distance on the rig sphere between the point at unit direction u and camera c."""
-    return rig.radius * wp.length(u - rig.cam_dir[c])
+def window(rig: SphereRig, x: wp.vec3, r: float) -> wp.vec4i:
+    """x's cube-map cell while r is within the lists' reach, else the list of every camera."""
+    if r <= rig.reach:
+        return wp.vec4i(cell_of(x, rig.grid), 1, 0, 1)
+    return wp.vec4i(6 * rig.grid * rig.grid, 1, 0, 1)
 
 
 @wp.func
-def nearest_two(rig: SphereRig, u: wp.vec3) -> wp.vec2i:
-    """The two cameras nearest to direction u (-1 where missing), from u's cell list."""
-    cell = cell_of(u, rig.grid)
-    b0 = int(-1)
-    b1 = int(-1)
-    d0 = float(3.0e38)
-    d1 = float(3.0e38)
-    for e in range(rig.cell_start[cell], rig.cell_start[cell + 1]):
-        c = rig.cell_items[e]
-        dd = chord(rig, u, c)
-        if dd < d0 or (dd == d0 and c < b0):
-            b1 = b0
-            d1 = d0
-            b0 = c
-            d0 = dd
-        elif dd < d1 or (dd == d1 and c < b1):
-            b1 = c
-            d1 = dd
-    return wp.vec2i(b0, b1)
-
-
-def _make_blend(occlusion: bool):
-    @wp.func
-    def blend(
-        rig: SphereRig,
-        colour: wp.array3d(dtype=wp.vec3),
-        dep: wp.array3d(dtype=float),
-        p: wp.vec3,
-        u: wp.vec3,
-        alpha: float,
-        s: float,
-        tol: float,
-    ) -> wp.vec4:
-        """Aperture-weighted blend at focus point p for a ray crossing the rig at direction u.
-
-        Returns (r, g, b, coverage). Order of resort: the cameras inside the aperture that
-        see p; else the nearest camera within 2 alpha that sees p; else the aperture's
-        cameras that have p in their image but occluded; else the nearest camera within
-        2 alpha with p in its image; else nothing (coverage 0).
-        """
-        h = colour.shape[1]
-        w = colour.shape[2]
-        cell = cell_of(u, rig.grid)
-        e0 = rig.cell_start[cell]
-        e1 = rig.cell_start[cell + 1]
-        dmin = float(alpha)
-        for e in range(e0, e1):
-            dmin = wp.min(dmin, chord(rig, u, rig.cell_items[e]))
-        acc = wp.vec3(0.0)
-        wsum = float(0.0)
-        wall = float(0.0)
-        acc_o = wp.vec3(0.0)
-        wsum_o = float(0.0)
-        if dmin < alpha:
-            for e in range(e0, e1):
-                c = rig.cell_items[e]
-                dd = chord(rig, u, c)
-                if dd < alpha:
-                    wt = aperture_weight(dd, dmin, alpha, s)
-                    wall += wt
-                    uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
-                    if wt > 0.0 and in_image(uvz, w, h):
-                        col = fetch_bilinear(colour, c, uvz[0], uvz[1])
-                        seen = bool(True)
-                        if wp.static(occlusion):
-                            seen = visible(dep, c, uvz, tol)
-                        if seen:
-                            acc += col * wt
-                            wsum += wt
-                        else:
-                            acc_o += col * wt
-                            wsum_o += wt
-        if wsum > 0.0:
-            return weighted_mean(acc, wsum, wall)
-        # fallback: nearest camera within 2 alpha that sees p (or at least has it in view)
-        best_s = int(-1)
-        best_sd = float(3.0e38)
-        best_i = int(-1)
-        best_id = float(3.0e38)
-        for e in range(e0, e1):
-            c = rig.cell_items[e]
-            dd = chord(rig, u, c)
-            if dd < 2.0 * alpha and (dd < best_sd or dd < best_id):
-                uvz = project(p, rig.cam_pos[c], rig.cam_rot[c], rig.cam_k[c])
-                if in_image(uvz, w, h):
-                    if dd < best_id or (dd == best_id and c < best_i):
-                        best_i = c
-                        best_id = dd
-                    seen = bool(True)
-                    if wp.static(occlusion):
-                        seen = visible(dep, c, uvz, tol)
-                    if seen and (dd < best_sd or (dd == best_sd and c < best_s)):
-                        best_s = c
-                        best_sd = dd
-        if best_s >= 0:
-            return single_camera(colour, best_s, p, rig.cam_pos[best_s], rig.cam_rot[best_s], rig.cam_k[best_s])
-        if wsum_o > 0.0:
-            return weighted_mean(acc_o, wsum_o, wall)
-        if best_i >= 0:
-            return single_camera(colour, best_i, p, rig.cam_pos[best_i], rig.cam_rot[best_i], rig.cam_k[best_i])
-        return wp.vec4(0.0, 0.0, 0.0, 0.0)
-
-    return blend
-
-
-blend_plain = _make_blend(False)
-blend_occlusion = _make_blend(True)
-
-
-@wp.func
-def rig_crossing(o: wp.vec3, d: wp.vec3, rig: SphereRig) -> wp.vec2:
-    """(t, hit) of the point where the view line crosses the rig sphere: the entry point
-    (smaller root) for inward rigs, the exit point (larger root) for outward rigs."""
+def surface(rig: SphereRig, o: wp.vec3, d: wp.vec3) -> wp.vec4:
+    """(radius * u, t) where the view line crosses the rig sphere: the entry point (smaller
+    root) for inward rigs, the exit point (larger root) for outward rigs; u is the unit
+    direction of the crossing from the centre. t = FAR_DEPTH where the line misses it."""
     h = ray_sphere(o, d, wp.vec3(0.0), rig.radius)
     if h[2] == 0.0:
-        return wp.vec2(FAR_DEPTH, 0.0)
-    return wp.vec2(wp.where(rig.facing > 0.0, h[0], h[1]), 1.0)
+        return wp.vec4(0.0, 0.0, 0.0, FAR_DEPTH)
+    t = wp.where(rig.facing > 0.0, h[0], h[1])
+    x = wp.normalize(o + d * t) * rig.radius
+    return wp.vec4(x[0], x[1], x[2], t)
 
 
-@wp.kernel
-def render_focus_sphere(
-    view: View,
-    rig: SphereRig,
-    colour: wp.array3d(dtype=wp.vec3),
-    dep: wp.array3d(dtype=float),
-    focus_radius: float,
-    alpha: float,
-    s: float,
-    # outputs
-    out_rgb: wp.array2d(dtype=wp.vec3),
-    out_depth: wp.array2d(dtype=float),
-    out_cov: wp.array2d(dtype=float),
-):
-    """Focus on a concentric sphere: its near side for inward rigs, its far side for outward
-    rigs; a line that misses it is focused at its closest approach to the centre."""
-    bi, j = wp.tid()
-    i = bi + view.row0
-    d = pixel_ray(i, j, view.rot, view.k)
-    o = view.origin
-    x = rig_crossing(o, d, rig)
-    hf = ray_sphere(o, d, wp.vec3(0.0), focus_radius)
+@wp.func
+def bracket(rig: SphereRig, o: wp.vec3, d: wp.vec3, t_x: float, sp: Search) -> wp.vec2:
+    """From the rig crossing x plus ``near`` to x plus ``far`` / cos(incidence) (capture
+    z-depth is the distance from x along the camera axis, which the ray meets at the
+    incidence angle), the cosine clamped to 0.05 (20x)."""
+    u = wp.normalize(o + d * t_x)
+    cosg = wp.max(wp.abs(wp.dot(d, u)), 0.05)
+    t_hi = t_x + sp.far / cosg
+    return wp.vec2(wp.max(t_x + sp.near, t_hi * 1.0e-6), t_hi)
+
+
+@wp.func
+def focus_t(rig: SphereRig, o: wp.vec3, d: wp.vec3, focus: float) -> float:
+    """The concentric focus sphere of radius ``focus``: its near side for inward rigs, its far
+    side for outward rigs; a line that misses it is focused at its closest approach."""
+    hf = ray_sphere(o, d, wp.vec3(0.0), focus)
     t_f = -wp.dot(o, d)
     if hf[2] > 0.0:
         t_f = wp.where(rig.facing > 0.0, hf[0], hf[1])
-    if x[1] == 0.0 or t_f <= 0.0:
-        put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-        return
-    u = wp.normalize(o + d * x[0])
-    r = blend_plain(rig, colour, dep, o + d * t_f, u, alpha, s, 0.0)
-    put(out_rgb, out_depth, out_cov, i, j, r, t_f)
+    return t_f
 
 
-def _make_render_depth(occlusion: bool):
-    blend = blend_occlusion if occlusion else blend_plain
-
-    @wp.kernel
-    def render_depth(
-        view: View,
-        rig: SphereRig,
-        colour: wp.array3d(dtype=wp.vec3),
-        dep: wp.array3d(dtype=float),
-        sp: Search,
-        alpha: float,
-        s: float,
-        # outputs
-        out_rgb: wp.array2d(dtype=wp.vec3),
-        out_depth: wp.array2d(dtype=float),
-        out_cov: wp.array2d(dtype=float),
-    ):
-        """Depth-based focusing on a sphere rig: search the focus depth, then blend.
-
-        The bracket along the ray starts at the rig crossing x plus ``near`` and ends at
-        x plus ``far`` / cos(incidence) (capture z-depth is the distance from x along the
-        camera axis, which the ray meets at the incidence angle), clamped to 20x.
-        """
-        bi, j = wp.tid()
-        i = bi + view.row0
-        d = pixel_ray(i, j, view.rot, view.k)
-        o = view.origin
-        x = rig_crossing(o, d, rig)
-        if x[1] == 0.0:
-            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-            return
-        xp = o + d * x[0]
-        u = wp.normalize(xp)
-        cosg = wp.max(wp.abs(wp.dot(d, u)), 0.05)
-        t_hi = x[0] + sp.far / cosg
-        t_lo = wp.max(x[0] + sp.near, t_hi * 1.0e-6)
-        if not (t_hi > t_lo) or t_hi <= 0.0:
-            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-            return
-        nn = nearest_two(rig, u)
-        best = float(t_hi)
-        have = int(0)
-        r0 = search_camera(o, d, t_lo, t_hi, t_hi, nn[0], sp, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
-        if r0[1] > 0.0 and r0[2] == 0.0:
-            best = r0[0]
-            have = 1
-        if sp.cams > 1 and nn[1] >= 0 and (have == 0 or sp.steps > 0):
-            r1 = search_camera(o, d, t_lo, t_hi, t_hi, nn[1], sp, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
-            if r1[1] > 0.0 and r1[2] == 0.0 and r1[0] < best:
-                best = r1[0]
-                have = 1
-        # no surface crossing (or only depth edges: the ray passes behind what those cameras
-        # see): focus at the far end of the bracket
-        t = wp.where(have == 1, best, t_hi)
-        r = blend(rig, colour, dep, o + d * t, u, alpha, s, sp.tol)
-        put(out_rgb, out_depth, out_cov, i, j, r, t)
-
-    return render_depth
+@wp.func
+def foot(rig: SphereRig, p: wp.vec3) -> wp.vec3:
+    """The rig sphere's point in p's direction from the centre."""
+    return wp.normalize(p) * rig.radius
 
 
-render_depth = {occ: _make_render_depth(occ) for occ in (False, True)}
+_family = Family(SphereRig, window, surface, bracket, focus_t, foot, __name__)
+render_focus = _family.render_focus  # (view, rig, colour, dep, focus radius, alpha, s) -> rgb, depth, coverage
+render_depth = _family.render_depth  # [(occlusion, proxy)]
 
 
 @wp.kernel

@@ -10,6 +10,7 @@ import lfplay.reference.planar as reference
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
+from lfplay.kernels.common import FALLBACK_COVERAGE
 from lfplay.playback.planar import PlanarGPUState
 from lfplay.playback.state import search_for_iterations
 
@@ -92,7 +93,8 @@ def test_no_camera_in_aperture_falls_back_to_nearest(lf):
     pose = POSES[0]
     rgb, _, cov = st.render(pose, K, focus=2.0, alpha=1e-6, s=1.0)
     assert np.isfinite(rgb).all()
-    assert cov.mean() > 0.9  # the nearest camera covers the view, never black
+    # the nearest camera that sees the point covers the view, never black; coverage says so
+    assert (cov == FALLBACK_COVERAGE).mean() > 0.9 and set(np.unique(cov)) <= {0.0, FALLBACK_COVERAGE}
 
 
 def test_tilted_rig_equals_untilted_with_viewer_moved():

@@ -18,6 +18,7 @@ from lfplay import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
+from lfplay.kernels.common import FALLBACK_COVERAGE
 from lfplay.playback.planar import PlanarGPUState
 from lfplay.playback.state import sanitize_depth, search_for_iterations
 
@@ -36,10 +37,16 @@ def _finite(*arrays):
 def _check_frame(rgb, dep, cov):
     _finite(rgb, dep, cov)
     assert rgb.min() >= 0.0 and rgb.max() <= 1.0
-    assert cov.min() >= 0.0 and cov.max() <= 1.0
-    # the defined background: coverage 0 pixels are black with depth 0
+    assert set(np.unique(cov)) <= {0.0, FALLBACK_COVERAGE, 1.0}
+    # the defined background: coverage 0 pixels have depth 0 and are black when nothing in the
+    # frame is covered, else extended: each holds the colour of a covered pixel
     bg = cov == 0
-    assert np.all(rgb[bg] == 0.0) and np.all(dep[bg] == 0.0)
+    assert np.all(dep[bg] == 0.0)
+    if not (~bg).any():
+        assert np.all(rgb == 0.0)
+        return
+    covered = {tuple(c) for c in rgb[~bg]}
+    assert all(tuple(c) in covered for c in rgb[bg])
 
 
 @pytest.fixture(scope="module")
@@ -216,7 +223,7 @@ def test_far_viewer_matches_nearest_camera_fallback(lf):
     k = Intrinsics.from_fov(16, 16, 1e-4)
     rgb, dep, cov = st.render(pose, k, focus=2.0, alpha=0.05, s=1.0)
     _check_frame(rgb, dep, cov)
-    assert cov.min() > 0.99
+    assert cov.min() >= FALLBACK_COVERAGE  # the aperture's cameras or the nearest that sees the point
 
 
 # ----------------------------------------------------------------------------------- aperture
@@ -227,7 +234,7 @@ def test_aperture_extremes(lf, s, alpha):
     rig, colour, depth, st = lf
     rgb, dep, cov = st.render(VIEW, K, focus=2.0, alpha=alpha, s=s)
     _check_frame(rgb, dep, cov)
-    assert cov.mean() > 0.5  # the view sees the rig's images: never black from underflow
+    assert (cov > 0).mean() > 0.5  # the view sees the rig's images: never black from underflow
     b = reference.render(rig.surface, rig.cameras, colour, depth, VIEW, K, focus=2.0, alpha=alpha, s=s)
     assert (np.abs(rgb - b[0]).max(axis=-1) > 2e-3).mean() < 0.01
 

@@ -13,6 +13,7 @@ from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.surfaces import PlaneSurface, typical_spacing
+from lfplay.playback.aperture import aperture_weights
 from lfplay.playback.parallel import run_bands
 from lfplay.playback.state import KernelState, SearchSettings, sanitize_depth, warp
 
@@ -46,13 +47,11 @@ class PlanarGPUState(KernelState):
         rig.n = wp.vec3(*surface.normal.astype(np.float32))
         rig.u_axis = wp.vec3(*surface.u_axis.astype(np.float32))
         rig.v_axis = wp.vec3(*surface.v_axis.astype(np.float32))
-        rig.cam_pos, rig.cam_rot, rig.cam_k = self.cam_pos, self.cam_rot, self.cam_k
-        rig.cam_uv = wp.array(uv.astype(np.float32), dtype=wp.vec2, device=self.device)
+        x = np.concatenate([uv, np.zeros((len(uv), 1))], axis=1)  # surface coordinates (u, v, 0)
+        rig.cams = self._rig_cameras(x, self.cell_start, self.cell_items, self.cell)
         rig.grid_origin = wp.vec2(*self.grid_origin.astype(np.float32))
         rig.cell = float(self.cell)
         rig.gnx, rig.gny = int(self.gnx), int(self.gny)
-        rig.cell_start = wp.array(self.cell_start, dtype=int, device=self.device)
-        rig.cell_items = wp.array(self.cell_items, dtype=int, device=self.device)
         self.rig = rig
         self.parallel = _parallel_rig(surface, cameras, rel)
         self.allow_refocus = True  # the refocus fast path where it applies (tests switch it off)
@@ -105,7 +104,7 @@ class PlanarGPUState(KernelState):
             out = self._outputs(k)
             self._refocus(pose, k, f, shifts, *out, threads)
             return self._finish(out)
-        return self._launch(kp.render_focus_plane, pose, k, [self.rig, self.colour, self.depth, f, float(alpha), float(s)], threads)
+        return self._launch(kp.render_focus, pose, k, [self.rig, self.colour, self.depth, f, float(alpha), float(s)], threads)
 
     # ------------------------------------------------------------------ refocus path
     def _refocus_shifts(self, pose: Pose, k: Intrinsics, focus: float, alpha: float, s: float):
@@ -133,14 +132,7 @@ class PlanarGPUState(KernelState):
         order = np.lexsort((np.arange(len(dd)), dd))  # nearest first, ties by index (as the kernels)
         du = centres[:, 0] - k.cx - k.fx * (self.cam_uv[:, 0] - ab[0]) / focus
         dv = centres[:, 1] - k.cy + k.fy * (self.cam_uv[:, 1] - ab[1]) / focus
-        inside = dd < alpha
-        w = np.zeros(len(dd))
-        if inside.any():
-            for norm in (0.0, dd[inside].min()):  # the kernels' normalisation, see aperture_weight
-                r = np.clip((alpha - dd) / max(alpha - norm, 1e-30), 0.0, 1.0)
-                w = np.where(inside, 1.0 if s == 0 else np.where(r > 0, r ** s, 0.0), 0.0).astype(np.float32)
-                if w.sum() >= 1e-30:
-                    break
+        w = aperture_weights(dd, alpha, s)[1].astype(np.float32)
         return order, du, dv, w
 
     def _refocus(self, pose, k, focus, shifts, out_rgb, out_depth, out_cov, threads):
@@ -150,7 +142,6 @@ class PlanarGPUState(KernelState):
         h, wd = k.height, k.width
         acc = wp.zeros((h, wd), dtype=wp.vec4, device=self.device)
         acc_np = acc.numpy()  # a view of the same memory on the CPU
-        wall = float(w.astype(np.float64).sum())
         active = [c for c in order if w[c] > 0]
         cams = wp.array(np.array(active, np.int32), dtype=int, device=self.device)
         params = wp.array(np.array([[du[c], dv[c], w[c]] for c in active], np.float32).reshape(-1, 3), dtype=wp.vec3, device=self.device)
@@ -163,11 +154,12 @@ class PlanarGPUState(KernelState):
                       outputs=[acc], device=self.device)
             if (acc_np[r0:r1, :, 3] == 0).any():
                 for c in order:  # nobody in the aperture saw these pixels: the nearest camera that does
+                    # (the general kernel's fallback: in focus-plane mode, 'sees' is 'has it in view')
                     wp.launch(kp.refocus_fallback, dim=dim, inputs=[self.colour, int(c), float(du[c]), float(dv[c]), r0],
                               outputs=[acc], device=self.device)
                     if not (acc_np[r0:r1, :, 3] == 0).any():
                         break
-            wp.launch(kp.refocus_finalize, dim=dim, inputs=[acc, wall, self._view(pose, k, r0), n, float(focus)],
+            wp.launch(kp.refocus_finalize, dim=dim, inputs=[acc, self._view(pose, k, r0), n, float(focus)],
                       outputs=[out_rgb, out_depth, out_cov], device=self.device)
 
         run_bands(band, h, threads)

@@ -33,7 +33,10 @@ class Frame:
     Attributes:
         rgb: (H, W, 3) float32 in [0, 1], in the colour space of the asset's images.
         depth: (H, W) float32 distance along each view ray (0 where coverage is 0).
-        coverage: (H, W) float32 in [0, 1]: how much of the pixel the light field covers.
+        coverage: (H, W) float32, which step of the one fallback order gave the pixel: 1 where
+            cameras inside the aperture saw the point, FALLBACK_COVERAGE (0.5) where the
+            nearest camera that sees it did, 0 where no camera saw it (the pixel is extended
+            from the nearest covered pixels; its depth is 0). See README "How it works".
         t: the time rendered (seconds); frame: the asset frame index used.
         ms: wall time of the render in milliseconds.
     """

@@ -24,7 +24,7 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.sphere_rig import frame_from_up
 from lfplay.geometry.surfaces import SphereSurface, typical_spacing
-from lfplay.playback.state import KernelState, SearchSettings, warp
+from lfplay.playback.state import KernelState, SearchSettings
 
 FALLBACK_REACH = 2.0  # the fallback looks for a camera that sees the point within this many alphas
 
@@ -143,7 +143,6 @@ class SphereGPUState(KernelState):
     """
 
     def __init__(self, surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, depth):
-        wp = warp()
         from lfplay.kernels import sphere as ks
 
         self.kernels = ks
@@ -159,22 +158,23 @@ class SphereGPUState(KernelState):
         self.spacing = typical_spacing(self.cam_dir * self.radius)
         self._grid = None
         self._lookups: dict[float, tuple[SphereLookup, object]] = {}
-        self.cam_dir_wp = wp.array(self.cam_dir.astype(np.float32), dtype=wp.vec3, device=self.device)
 
     def lookup(self, alpha: float) -> tuple[SphereLookup, object]:
         """The cube-map lookup for aperture ``alpha`` and its kernel struct (cached per alpha)."""
         key = float(alpha)
         if key not in self._lookups:
-            wp = warp()
             lk = SphereLookup(self.cam_dir, self.radius, key, self._grid)
             self._grid = lk.grid
             rig = self.kernels.SphereRig()
             rig.radius = self.radius
             rig.facing = 1.0 if self.surface.facing == "in" else -1.0
-            rig.cam_pos, rig.cam_rot, rig.cam_k, rig.cam_dir = self.cam_pos, self.cam_rot, self.cam_k, self.cam_dir_wp
             rig.grid = lk.grid
-            rig.cell_start = wp.array(lk.cell_start, dtype=int, device=self.device)
-            rig.cell_items = wp.array(lk.cell_items, dtype=int, device=self.device)
+            rig.reach = FALLBACK_REACH * key
+            # the cube map's lists, then one more that lists every camera (windows past the reach)
+            n = len(self.cam_dir)
+            starts = np.concatenate([lk.cell_start, [lk.cell_start[-1] + n]])
+            items = np.concatenate([lk.cell_items, np.arange(n)])
+            rig.cams = self._rig_cameras(self.cam_dir * self.radius, starts, items, rig.reach)
             if len(self._lookups) >= 8:
                 self._lookups.pop(next(iter(self._lookups)))
             self._lookups[key] = (lk, rig)
@@ -202,10 +202,11 @@ class SphereGPUState(KernelState):
                 raise Error("focus='depth': this asset has no depth; pass a focus distance instead")
             if search is None:
                 raise Error("focus='depth': search settings are required")
-            return self._launch(kp.render_depth[bool(search.occlusion)], pose, k,
-                                [rig, self.colour, self.depth, self._search(search), float(alpha), float(s)], threads)
+            return self._launch(kp.render_depth[(bool(search.occlusion), False)], pose, k,
+                                [rig, self.colour, self.depth, self.cam_pos, self.cam_rot, self.cam_k, self.depth,
+                                 self._search(search), float(alpha), float(s)], threads)
         fr = float(self.focus_radius(float(focus)))
-        return self._launch(kp.render_focus_sphere, pose, k, [rig, self.colour, self.depth, fr, float(alpha), float(s)], threads)
+        return self._launch(kp.render_focus, pose, k, [rig, self.colour, self.depth, fr, float(alpha), float(s)], threads)
 
 
 

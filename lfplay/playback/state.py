@@ -1,5 +1,6 @@
 """What every kernel family shares on the host: Warp's start-up, the depth-search settings,
-the upload of cameras and tiles, and one launch path (output arrays, row bands, clipping).
+the upload of cameras and tiles, and one launch path (output arrays, row bands, the
+extension of uncovered pixels, clipping).
 
 Users call ``Player.render``; ``planar.py`` and ``sphere.py`` subclass :class:`KernelState`
 with what differs (the surface's camera lookup and the kernels they launch).
@@ -96,6 +97,21 @@ class KernelState:
         return rel
 
     device = DEFAULT_DEVICE
+    extend = True  # fill coverage-0 pixels from the nearest covered ones (lfplay.kernels.fill)
+
+    def _rig_cameras(self, x: np.ndarray, cell_start: np.ndarray, cell_items: np.ndarray, near: float):
+        """The kernels' ``RigCameras``: the uploaded cameras, their surface coordinates x (C, 3)
+        and the rig's lookup lists (see ``lfplay.kernels.common.RigCameras``)."""
+        wp = warp()
+        from lfplay.kernels.common import RigCameras
+
+        rc = RigCameras()
+        rc.pos, rc.rot, rc.k = self.cam_pos, self.cam_rot, self.cam_k
+        rc.x = wp.array(np.asarray(x, np.float32), dtype=wp.vec3, device=self.device)
+        rc.cell_start = wp.array(np.asarray(cell_start, np.int32), dtype=int, device=self.device)
+        rc.cell_items = wp.array(np.asarray(cell_items, np.int32), dtype=int, device=self.device)
+        rc.near = float(near)
+        return rc
 
     def _view(self, pose: Pose, k: Intrinsics, row0: int):
         wp = warp()
@@ -135,10 +151,26 @@ class KernelState:
         run_bands(band, k.height, threads)
         return self._finish(out)
 
-    @staticmethod
-    def _finish(out):
+    def _finish(self, out):
+        """The frame as NumPy: uncovered pixels extended (``extend``), rgb clipped to [0, 1]."""
+        cov = out[2].numpy()
+        if self.extend and (cov <= 0).any() and (cov > 0).any():
+            wp = warp()
+            from lfplay.kernels import fill
+
+            h, w = cov.shape
+            near = wp.empty((h, w, 4), dtype=int, device=self.device)
+            src = out[2]
+            for _ in range(2):  # the second round fills rows and columns with no covered pixel
+                nxt = wp.empty((h, w), dtype=float, device=self.device)
+                wp.launch(fill.nearest_covered, dim=h, inputs=[src, 0], outputs=[near], device=self.device)
+                wp.launch(fill.nearest_covered, dim=w, inputs=[src, 1], outputs=[near], device=self.device)
+                wp.launch(fill.extend, dim=(h, w), inputs=[src, out[1], near], outputs=[out[0], nxt], device=self.device)
+                src = nxt
+                if (nxt.numpy() > 0).all():
+                    break
         rgb = out[0].numpy()
-        return np.clip(rgb, 0.0, 1.0, out=rgb), out[1].numpy(), out[2].numpy()
+        return np.clip(rgb, 0.0, 1.0, out=rgb), out[1].numpy(), cov
 
 
 def sanitize_depth(depth: np.ndarray) -> np.ndarray:

@@ -1,8 +1,8 @@
 """NumPy reference of the spherical kernels, and analytic scenes to test them against.
 
-The reference visits every camera for every pixel (no cube map) and runs in float64; the
-Warp kernels in ``lfplay.kernels.sphere`` are held to it by the tests. The analytic scenes
-are ray-cast exactly in NumPy (textured spheres inside a textured box or in the void), so
+The reference visits every camera for every pixel (no cube map) and runs in float64; what is
+spherical here is the surface, the rest is ``lfplay.reference.common``'s. The Warp kernels
+in ``lfplay.kernels.sphere`` are held to it by the tests. The analytic scenes are ray-cast exactly in NumPy (textured spheres inside a textured box or in the void), so
 ground truth has no Monte Carlo noise: colour depends only on the surface point (view
 independent), and depth is exact z-depth (inf where nothing is hit).
 """
@@ -16,78 +16,9 @@ import numpy as np
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import SphereSurface
-from lfplay.playback.sphere import FALLBACK_REACH, ray_sphere
-from lfplay.playback.state import SearchSettings, sanitize_depth
-from lfplay.reference.planar import (
-    _bilinear,
-    _in_image,
-    _nearest_texel,
-    _pixel_rays,
-    _project,
-    _search,
-    aperture_weights,
-)
-
-
-def _blend(cams, colour, dep, p, u, cam_dir, radius, alpha, s, occlusion, tol, valid):
-    """Twin of kernels.sphere blend: rgb (N, 3), coverage (N,)."""
-    n = len(p)
-    h, w = colour.shape[1:3]
-    dist = radius * np.linalg.norm(u[:, None, :] - cam_dir[None, :, :], axis=-1)  # (N, C) chords
-    inside, wgt = aperture_weights(dist, alpha, s)
-    wall = wgt.sum(axis=1)
-    acc = np.zeros((n, 3))
-    wsum = np.zeros(n)
-    acc_o = np.zeros((n, 3))
-    wsum_o = np.zeros(n)
-    reach = dist < FALLBACK_REACH * alpha
-    best_s = np.full(n, -1)
-    best_sd = np.full(n, np.inf)
-    best_i = np.full(n, -1)
-    best_id = np.full(n, np.inf)
-    for c, cam in enumerate(cams):
-        uu, vv, z = _project(p, cam)
-        inimg = _in_image(uu, vv, z, w, h) & valid
-        seen = inimg.copy()
-        if occlusion:
-            seen &= _nearest_texel(dep[c], uu, vv) >= z * (1 - tol)
-        ok = inside[:, c] & (wgt[:, c] > 0) & inimg
-        if ok.any():
-            col = np.zeros((n, 3))
-            col[ok] = _bilinear(colour[c], uu[ok], vv[ok])
-            m = ok & seen
-            acc[m] += col[m] * wgt[m, c][:, None]
-            wsum[m] += wgt[m, c]
-            m = ok & ~seen
-            acc_o[m] += col[m] * wgt[m, c][:, None]
-            wsum_o[m] += wgt[m, c]
-        d = dist[:, c]
-        m = reach[:, c] & inimg & (d < best_id)
-        best_i[m], best_id[m] = c, d[m]
-        m = reach[:, c] & seen & (d < best_sd)
-        best_s[m], best_sd[m] = c, d[m]
-    rgb = np.zeros((n, 3))
-    cov = np.zeros(n)
-    done = wsum > 0
-    rgb[done] = acc[done] / wsum[done, None]
-    cov[done] = np.clip(wsum[done] / wall[done], 0, 1)
-
-    def nearest(sel, idx):
-        for c in np.unique(idx[sel]):
-            m = sel & (idx == c)
-            uu, vv, _ = _project(p[m], cams[c])
-            rgb[m] = _bilinear(colour[c], uu, vv)
-            cov[m] = 1.0
-
-    m = ~done & (best_s >= 0)
-    nearest(m, best_s)
-    done |= m
-    m = ~done & (wsum_o > 0)
-    rgb[m] = acc_o[m] / wsum_o[m, None]
-    cov[m] = np.clip(wsum_o[m] / wall[m], 0, 1)
-    done |= m
-    nearest(~done & (best_i >= 0), best_i)
-    return rgb, cov
+from lfplay.playback.sphere import ray_sphere
+from lfplay.playback.state import SearchSettings
+from lfplay.reference.common import blend, finish, focus_depth, pixel_rays, relative, tiles
 
 
 def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, depth, pose: Pose, k: Intrinsics, *,
@@ -95,17 +26,17 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
     """Reference spherical render; same arguments and outputs as ``SphereGPUState.render``."""
     centre = np.asarray(surface.center, np.float64)
     radius = float(surface.radius)
-    cams = [Camera(Pose(c.pose.position - centre, c.pose.orientation), c.intrinsics) for c in cameras]
+    cams = relative(cameras, centre)
     cam_dir = np.array([c.pose.position for c in cams])
     cam_dir /= np.linalg.norm(cam_dir, axis=1, keepdims=True)
-    o, d = _pixel_rays(Pose(pose.position - centre, pose.orientation), k)
-    colour = np.asarray(colour, np.float64)
-    dep = sanitize_depth(depth).astype(np.float64) if depth is not None else None
+    o, d = pixel_rays(pose, k, centre)
+    colour, dep = tiles(colour, depth)
     inward = surface.facing == "in"
     t0, t1, hit = ray_sphere(o, d, np.zeros(3), radius)
     t_x = np.where(hit, np.where(inward, t0, t1), 0.0)
-    x = o + d * t_x[:, None]
-    u = x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300)
+    xp = o + d * t_x[:, None]
+    u = xp / np.maximum(np.linalg.norm(xp, axis=1, keepdims=True), 1e-300)
+    x = radius * u
     if focus == "depth":
         cosg = np.maximum(np.abs(np.sum(d * u, 1)), 0.05)
         t_hi = t_x + search.far / cosg
@@ -113,20 +44,10 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
         valid = hit & (t_hi > t_lo) & (t_hi > 0)
         t_lo = np.where(valid, t_lo, 1.0)
         t_hi = np.where(valid, t_hi, 2.0)
-        dist = np.linalg.norm(u[:, None, :] - cam_dir[None, :, :], axis=-1)
-        order = np.argsort(dist, axis=1, kind="stable")
-        c0 = order[:, 0]
-        t, found, edge = _search(o, d, t_lo, t_hi, c0, search, cams, dep)
-        have = found & ~edge
-        best = np.where(have, t, t_hi)
-        if search.cams > 1 and len(cams) > 1:
-            c1 = order[:, 1]
-            need = ~have | (search.steps > 0)
-            t, found, edge = _search(o, d, t_lo, t_hi, c1, search, cams, dep)
-            good = need & found & ~edge & (t < best)
-            best = np.where(good, t, best)
-            have |= good
-        t_f = np.where(have, best, t_hi)
+        def foot(p):
+            return radius * p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-300)
+
+        t_f = focus_depth(o, d, x, radius * cam_dir, t_lo, t_hi, search, cams, dep, foot=foot)
         occlusion, tol = bool(search.occlusion), search.tol
     else:
         f = float(focus)
@@ -136,14 +57,8 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
         valid = hit & (t_f > 0)
         occlusion, tol = False, 0.0
     t_f = np.where(valid, t_f, 0.0)
-    p = o + d * t_f[:, None]
-    rgb, cov = _blend(cams, colour, dep, p, u, cam_dir, radius, alpha, s, occlusion, tol, valid)
-    rgb[~valid] = 0
-    cov[~valid] = 0
-    depth_out = np.where(cov > 0, t_f, 0.0)
-    h, w = k.height, k.width
-    return (np.clip(rgb, 0, 1).reshape(h, w, 3).astype(np.float32), depth_out.reshape(h, w).astype(np.float32),
-            cov.reshape(h, w).astype(np.float32))
+    rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, radius * cam_dir, alpha, s, occlusion, tol, valid)
+    return finish(rgb, cov, t_f, valid, k)
 
 
 # ------------------------------------------------------------------------ analytic scenes

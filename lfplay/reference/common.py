@@ -1,0 +1,226 @@
+"""The NumPy twin of ``lfplay.kernels.common``: projection, fetches, the depth search, the
+blend and its fallback order, written once for the planar and spherical references.
+
+Written for clarity, not speed: every camera is visited for every pixel, in float64. A rig
+kind supplies only its surface: per pixel ray, the crossing x in surface coordinates (where
+plain distances to the cameras' ``cam_x`` are aperture distances), the focus parameter or
+the search bracket.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.kernels.common import EXTRA_SEARCH, FALLBACK_COVERAGE
+from lfplay.playback.aperture import aperture_weights
+from lfplay.playback.state import SearchSettings, sanitize_depth
+from lfplay.reference.fill import extend
+
+FAR = 1.0e30
+
+
+def relative(cameras: list[Camera], origin) -> list[Camera]:
+    """Cameras with positions relative to the rig origin (as the host uploads them)."""
+    return [Camera(Pose(c.pose.position - origin, c.pose.orientation), c.intrinsics) for c in cameras]
+
+
+def pixel_rays(pose: Pose, k: Intrinsics, origin):
+    o, d = Camera(Pose(pose.position - origin, pose.orientation), k).rays()
+    return o.reshape(-1, 3), d.reshape(-1, 3)
+
+
+def tiles(colour, depth):
+    """float64 colour and sanitised depth (None without depth)."""
+    return np.asarray(colour, np.float64), (sanitize_depth(depth).astype(np.float64) if depth is not None else None)
+
+
+def project(p, cam: Camera):
+    """(N, 3) points -> u, v, z (N,) in camera ``cam``; z <= 0 behind."""
+    q = (p - cam.pose.position) @ cam.pose.rotation
+    z = -q[:, 2]
+    ok = z > 1e-20
+    zs = np.where(ok, z, 1.0)
+    u = np.where(ok, cam.intrinsics.fx * q[:, 0] / zs + cam.intrinsics.cx, -1e9)
+    v = np.where(ok, cam.intrinsics.cy - cam.intrinsics.fy * q[:, 1] / zs, -1e9)
+    return u, v, z
+
+
+def in_image(u, v, z, w, h):
+    return (z > 0) & (u >= 0) & (v >= 0) & (u <= w) & (v <= h)
+
+
+def bilinear(img, u, v):
+    """img (H, W, 3); u, v (N,) pixel coordinates -> (N, 3), clamped at borders."""
+    h, w = img.shape[:2]
+    x = u - 0.5
+    y = v - 0.5
+    x0f = np.floor(x)
+    y0f = np.floor(y)
+    fx = (x - x0f)[:, None]
+    fy = (y - y0f)[:, None]
+    x0 = np.clip(x0f.astype(np.int64), 0, w - 1)
+    y0 = np.clip(y0f.astype(np.int64), 0, h - 1)
+    x1 = np.clip(x0f.astype(np.int64) + 1, 0, w - 1)
+    y1 = np.clip(y0f.astype(np.int64) + 1, 0, h - 1)
+    a = img[y0, x0] * (1 - fx) + img[y0, x1] * fx
+    b = img[y1, x0] * (1 - fx) + img[y1, x1] * fx
+    return a * (1 - fy) + b * fy
+
+
+def nearest_texel(dep, u, v):
+    h, w = dep.shape
+    x = np.clip(np.floor(u).astype(np.int64), 0, w - 1)
+    y = np.clip(np.floor(v).astype(np.int64), 0, h - 1)
+    return dep[y, x]
+
+
+def depth_sign(o, d, t, cidx, cameras, depth):
+    """(camera depth - point z-depth, camera depth) per ray for per-ray camera indices."""
+    n = len(o)
+    p = o + d * t[:, None]
+    sgn = np.full(n, FAR)
+    dc = np.full(n, FAR)
+    h, w = depth.shape[1:3]
+    for c in np.unique(cidx):
+        sel = cidx == c
+        u, v, z = project(p[sel], cameras[c])
+        ok = in_image(u, v, z, w, h)
+        dd = nearest_texel(depth[c], u, v)
+        idx = np.flatnonzero(sel)
+        sgn[idx[ok]] = dd[ok] - z[ok]
+        dc[idx[ok]] = dd[ok]
+    return sgn, dc
+
+
+def search(o, d, t_lo, t_hi, cidx, sp: SearchSettings, cameras, depth):
+    """Vectorised twin of kernels.common.search_camera: returns t, found, edge (N,)."""
+    n = len(o)
+    lo = t_lo.copy()
+    hi = t_hi.copy()
+    found = np.zeros(n, bool)
+    done = np.zeros(n, bool)  # resolved before bisection (hit at t_lo, or no crossing)
+    t_out = np.zeros(n)
+    if sp.steps > 0:
+        s0, _ = depth_sign(o, d, t_lo, cidx, cameras, depth)
+        at_lo = s0 <= 0
+        t_out[at_lo] = t_lo[at_lo]
+        found[at_lo] = True
+        done |= at_lo
+        prev = t_lo.copy()
+        crossed = np.zeros(n, bool)
+        for m in range(1, sp.steps + 1):
+            f = m / sp.steps
+            t = 1.0 / (1.0 / t_lo + f * (1.0 / t_hi - 1.0 / t_lo))
+            sg, _ = depth_sign(o, d, t, cidx, cameras, depth)
+            hit = ~done & ~crossed & (sg <= 0)
+            lo[hit] = prev[hit]
+            hi[hit] = t[hit]
+            crossed |= hit
+            prev = np.where(crossed | done, prev, t)
+        found |= crossed
+        miss = ~done & ~crossed
+        t_out[miss] = t_hi[miss]
+        done |= miss
+    for _ in range(sp.bisect):
+        mid = 0.5 * (lo + hi)
+        sg, _ = depth_sign(o, d, mid, cidx, cameras, depth)
+        front = sg > 0
+        lo = np.where(front, mid, lo)
+        hi = np.where(front, hi, mid)
+        found |= ~front & ~done
+    t = np.where(done, t_out, 0.5 * (lo + hi))
+    edge = np.zeros(n, bool)
+    if sp.steps > 0:
+        _, da = depth_sign(o, d, lo, cidx, cameras, depth)
+        _, db = depth_sign(o, d, hi, cidx, cameras, depth)
+        edge = ~done & (da - db > sp.tol * np.maximum(db, 1e-6) + 1e-6)
+    return t, found, edge
+
+
+def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxies=(), proxy_dep=None, foot=None):
+    """Twin of the kernels' focus_depth: the nearest edge-free crossing among the ``sp.cams``
+    cameras nearest to x (or every proxy); for rays that pass behind an occluder or leave the
+    nearest camera's view, up to EXTRA_SEARCH cameras nearest to ``foot`` of the bracket's
+    middle (a function of points (N, 3)), until one finds a surface; else t_hi."""
+    n = len(o)
+    best = t_hi.copy()
+
+    edged = np.zeros(n, bool)
+
+    def step(cs, ds, cidx, active):
+        t, found, edge = search(o, d, t_lo, t_hi, cidx, sp, cs, ds)
+        edged[:] |= active & edge
+        return np.where(active & found & ~edge & (t < best), t, best)
+
+    if proxies:
+        for c in range(len(proxies)):
+            best = step(proxies, proxy_dep, np.full(n, c), np.ones(n, bool))
+        return best
+    dist = np.linalg.norm(x[:, None, :] - cam_x[None, :, :], axis=-1)
+    order = np.lexsort((np.broadcast_to(np.arange(len(cams)), dist.shape), dist), axis=1)
+    kmax = min(int(np.clip(sp.cams, 1, 4)), len(cams))
+    for q in range(kmax):
+        best = step(cams, dep, order[:, q], np.ones(n, bool))
+    h, w = dep.shape[1:3]
+    leaves = np.zeros(n, bool)
+    for c in np.unique(order[:, 0]):
+        m = order[:, 0] == c
+        for t in (t_lo, t_hi):
+            u, v, z = project(o[m] + d[m] * t[m, None], cams[c])
+            leaves[m] |= ~in_image(u, v, z, w, h)
+    more = (leaves | edged) & (best >= t_hi)
+    xm = foot(o + d * (2.0 / (1.0 / t_lo + 1.0 / t_hi))[:, None])
+    dist = np.linalg.norm(xm[:, None, :] - cam_x[None, :, :], axis=-1)
+    order = np.lexsort((np.broadcast_to(np.arange(len(cams)), dist.shape), dist), axis=1)
+    for q in range(min(EXTRA_SEARCH, len(cams))):
+        best = step(cams, dep, order[:, q], more & (best >= t_hi))
+    return best
+
+
+def blend(cams, colour, dep, p, x, cam_x, alpha, s, occlusion, tol, valid):
+    """Twin of the kernels' blend, in the one fallback order: the aperture's cameras that see
+    p (coverage 1), else the nearest camera that sees p (FALLBACK_COVERAGE), else nothing (0).
+    Returns rgb (N, 3), coverage (N,)."""
+    n = len(p)
+    h, w = colour.shape[1:3]
+    dist = np.linalg.norm(x[:, None, :] - cam_x[None, :, :], axis=-1)  # (N, C)
+    inside, wgt = aperture_weights(dist, alpha, s)
+    acc = np.zeros((n, 3))
+    wsum = np.zeros(n)
+    dsee = np.full(dist.shape, np.inf)  # distances of the cameras that see p
+    for c, cam in enumerate(cams):
+        u, v, z = project(p, cam)
+        seen = in_image(u, v, z, w, h) & valid
+        if occlusion:
+            seen &= nearest_texel(dep[c], u, v) >= z * (1 - tol)
+        dsee[:, c] = np.where(seen, dist[:, c], np.inf)
+        ok = seen & inside[:, c] & (wgt[:, c] > 0)
+        if ok.any():
+            acc[ok] += bilinear(colour[c], u[ok], v[ok]) * wgt[ok, c][:, None]
+            wsum[ok] += wgt[ok, c]
+    rgb = np.zeros((n, 3))
+    cov = np.zeros(n)
+    m = wsum > 0
+    rgb[m] = acc[m] / wsum[m, None]
+    cov[m] = 1.0
+    near = np.argmin(dsee, axis=1)  # ties: the lower index
+    fb = ~m & np.isfinite(dsee[np.arange(n), near])
+    for c in np.unique(near[fb]):
+        sel = fb & (near == c)
+        u, v, _ = project(p[sel], cams[c])
+        rgb[sel] = bilinear(colour[c], u, v)
+        cov[sel] = FALLBACK_COVERAGE
+    return rgb, cov
+
+
+def finish(rgb, cov, t_f, valid, k: Intrinsics):
+    """Frame outputs as the host returns them: uncovered pixels extended, rgb clipped."""
+    rgb[~valid] = 0
+    cov[~valid] = 0
+    depth_out = np.where(cov > 0, t_f, 0.0)
+    h, w = k.height, k.width
+    rgb = extend(rgb.reshape(h, w, 3), depth_out.reshape(h, w), cov.reshape(h, w))
+    return (np.clip(rgb, 0, 1).astype(np.float32), depth_out.reshape(h, w).astype(np.float32),
+            cov.reshape(h, w).astype(np.float32))

@@ -1,0 +1,65 @@
+"""NumPy twin of ``lfplay.kernels.fill``: extend uncovered pixels from the nearest covered
+ones, the far side first (see that module for the rule)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lfplay.kernels.fill import REACH, SLACK
+
+
+def _last_covered(cov: np.ndarray) -> np.ndarray:
+    """Per pixel, the column of the nearest covered pixel strictly left of it in its row (-1: none)."""
+    h, w = cov.shape
+    idx = np.where(cov, np.arange(w)[None, :], -1)
+    run = np.maximum.accumulate(idx, axis=1)
+    out = np.full((h, w), -1, np.int64)
+    out[:, 1:] = run[:, :-1]
+    return out
+
+
+def extend(rgb: np.ndarray, depth: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """rgb (H, W, 3) with every coverage-0 pixel filled from a covered neighbour (a copy):
+    a round from the covered pixels, and a second from those and the first round's."""
+    rgb = np.array(rgb, copy=True)
+    src = cov > 0
+    if not src.any():
+        return rgb
+    for _ in range(2):
+        if src.all():
+            break
+        rgb, src = _round(rgb, depth, src)
+    return rgb
+
+
+def _round(rgb, depth, cov):
+    h, w = cov.shape
+    left = _last_covered(cov)
+    right = w - 1 - _last_covered(cov[:, ::-1])[:, ::-1]
+    right[right == w] = -1
+    up = _last_covered(cov.T).T
+    down = h - 1 - _last_covered(cov[::-1, :].T).T[::-1, :]
+    down[down == h] = -1
+    ii, jj = np.mgrid[0:h, 0:w]
+    cand = [(ii, left, np.abs(left - jj)), (ii, right, np.abs(right - jj)),
+            (up, jj, np.abs(up - ii)), (down, jj, np.abs(down - ii))]
+    have = [(left >= 0), (right >= 0), (up >= 0), (down >= 0)]
+    dist = np.stack([np.where(m, c[2], np.inf) for c, m in zip(cand, have)])  # (4, H, W)
+    dmin = dist.min(axis=0)
+    lim = REACH * dmin + SLACK
+    best = np.full((h, w), -1)
+    best_z = np.full((h, w), -1.0)
+    best_d = np.full((h, w), np.inf)
+    for q, (si, sj, _) in enumerate(cand):
+        ok = have[q] & (dist[q] <= lim)
+        z = np.where(ok, depth[np.clip(si, 0, h - 1), np.clip(sj, 0, w - 1)], -np.inf)
+        take = ok & ((best < 0) | (z > best_z) | ((z == best_z) & (dist[q] < best_d)))
+        best = np.where(take, q, best)
+        best_z = np.where(take, z, best_z)
+        best_d = np.where(take, dist[q], best_d)
+    fill = ~cov & (best >= 0)
+    out = rgb.copy()
+    for q, (si, sj, _) in enumerate(cand):
+        m = fill & (best == q)
+        out[m] = rgb[si[m], sj[m]]
+    return out, cov | fill

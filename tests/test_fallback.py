@@ -1,0 +1,191 @@
+"""The one fallback order (issue 11): never black where a capture camera saw the point.
+
+Views past the rig's edge of the analytic light field (``synthetic``): where the aperture
+holds no camera, the nearest camera that sees the point fills in (coverage
+FALLBACK_COVERAGE); where no camera saw it, the extension pass (coverage 0). Planar and
+sphere kernels follow the same order (the same cameras played through both), and the
+NumPy references are held to the kernels with stated tolerances.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import synthetic
+
+import lfplay.reference.fill as ref_fill
+import lfplay.reference.planar as ref_planar
+import lfplay.reference.sphere as ref_sphere
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.geometry.rig import load_rig
+from lfplay.geometry.surfaces import SphereSurface
+from lfplay.kernels.common import FALLBACK_COVERAGE
+from lfplay.playback.planar import PlanarGPUState
+from lfplay.playback.sphere import SphereGPUState
+from lfplay.playback.state import search_for_iterations, warp
+
+RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [40, 40], "fov_y_deg": 40.0,
+       "position": [0, 0, 2], "look_at": [0, 0, 0]}
+K = Intrinsics.from_fov(40, 40, 40.0)
+SEARCH = search_for_iterations(0.9, 2.1, 16)
+# Views past the rig's edge (it spans +-0.2): from beside the rig, from in front looking
+# sideways, and from behind its corner looking out across the scene.
+EDGE_POSES = {
+    "beside": Pose.look_at((0.45, 0.0, 2.2), (0.5, 0.0, 0.0)),
+    "front_sideways": Pose.look_at((0.1, 0.05, 1.6), (0.9, 0.2, 0.0)),
+    "corner": Pose.look_at((-0.3, 0.3, 2.5), (-0.8, 0.7, 0.0)),
+}
+# a sphere of this radius through the rig plane plays the planar rig's cameras (facing in)
+BIG = 1.0e3
+# Stated tolerances, Warp float32 against the float64 NumPy references: rgb and depth within
+# ATOL / RTOL except at near-ties that flip a camera choice or a search step.
+ATOL = 2e-4
+RTOL = 1e-4
+MAX_FLIPPED = 0.01
+
+
+@pytest.fixture(scope="module")
+def lf():
+    rig = load_rig(RIG)
+    colour, depth = synthetic.capture(rig)
+    return rig, colour, depth, PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+
+
+@pytest.fixture(scope="module")
+def as_sphere(lf):
+    rig, colour, depth, _ = lf
+    surface = SphereSurface(np.array([0.0, 0.0, 2.0 - BIG]), BIG, "in")
+    return surface, SphereGPUState(surface, rig.cameras, colour, depth)
+
+
+def _seen(rig, depth, pose, k, tol=0.02):
+    """Per pixel of the view: whether a capture camera saw its true surface point (a pixel
+    or more inside its image, the capture depth there within tol of the point's z-depth)."""
+    cam = Camera(pose, k)
+    _, z = synthetic.shoot(cam)
+    o, d = cam.rays()
+    p = o + d * (z / (d @ pose.forward))[..., None]
+    seen = np.zeros(z.shape, bool)
+    for c, rc in enumerate(rig.cameras):
+        q = (p - rc.pose.position) @ rc.pose.rotation
+        zc = -q[..., 2]
+        kk = rc.intrinsics
+        u = kk.fx * q[..., 0] / zc + kk.cx
+        v = kk.cy - kk.fy * q[..., 1] / zc
+        ok = (zc > 0) & (u >= 1) & (v >= 1) & (u < kk.width - 1) & (v < kk.height - 1)
+        dc = depth[c][np.clip(v.astype(int), 0, kk.height - 1), np.clip(u.astype(int), 0, kk.width - 1)]
+        seen |= ok & (np.abs(dc - zc) <= tol * zc)
+    return seen
+
+
+@pytest.mark.parametrize("name", sorted(EDGE_POSES))
+def test_never_black_where_a_camera_saw_the_surface(lf, name):
+    rig, colour, depth, st = lf
+    pose = EDGE_POSES[name]
+    seen = _seen(rig, depth, pose, K)
+    assert 0.2 < seen.mean() < 1.0  # the view runs past what the rig saw
+    rgb, dep, cov = st.render(pose, K, focus="depth", alpha=0.12, s=1.0, search=SEARCH)
+    assert set(np.unique(cov)) <= {0.0, FALLBACK_COVERAGE, 1.0}
+    # every pixel whose surface point some camera saw is blended or taken from a camera, but
+    # for deep disocclusions that only cameras far across the rig see (measured: 97.9 % and
+    # more covered); those and what no camera saw are extended, so never black
+    assert (cov[seen] > 0).mean() > 0.97, (cov[seen] > 0).mean()
+    assert (cov == FALLBACK_COVERAGE).any()  # the aperture alone would leave holes here
+    # and nothing is black: what no camera saw is extended from covered pixels
+    assert (rgb.max(axis=-1) > 0.02).all()
+    gt, _ = synthetic.shoot(Camera(pose, K))
+    err = np.abs(rgb - gt).max(axis=-1)
+    assert np.median(err[seen & (cov == FALLBACK_COVERAGE)]) < 0.05  # the fallback camera shows the point
+
+
+@pytest.mark.parametrize("name", sorted(EDGE_POSES))
+def test_focus_plane_falls_back_to_cameras_that_see_the_focus_point(lf, name):
+    """Focus-plane mode (and assets without depth): 'sees' is 'has the focus point in view'."""
+    rig, colour, _, _ = lf
+    st = PlanarGPUState(rig.surface, rig.cameras, colour, None)  # no depth
+    pose = EDGE_POSES[name]
+    rgb, dep, cov = st.render(pose, K, focus=2.0, alpha=0.12, s=1.0)
+    cam = Camera(pose, K)
+    o, d = cam.rays()
+    n = rig.surface.normal
+    t = (-2.0 - (o - rig.surface.origin) @ n) / (d @ n)
+    p = o + d * t[..., None]
+    in_view = np.zeros(t.shape, bool)
+    for rc in rig.cameras:
+        q = (p - rc.pose.position) @ rc.pose.rotation
+        zc = -q[..., 2]
+        kk = rc.intrinsics
+        u = kk.fx * q[..., 0] / zc + kk.cx
+        v = kk.cy - kk.fy * q[..., 1] / zc
+        in_view |= (t > 0) & (zc > 0) & (u > 0.01) & (v > 0.01) & (u < kk.width - 0.01) & (v < kk.height - 0.01)
+    assert np.array_equal(cov > 0, in_view | (cov > 0)) and (cov[in_view] > 0).all()
+    assert (cov[~in_view] == 0).all()
+    assert (rgb.max(axis=-1) > 0.02).all()
+
+
+@pytest.mark.parametrize("name", sorted(EDGE_POSES))
+@pytest.mark.parametrize("focus", [2.0, "depth"])
+def test_references_match_kernels_past_the_edge(lf, as_sphere, name, focus):
+    rig, colour, depth, st = lf
+    surface, sst = as_sphere
+    pose = EDGE_POSES[name]
+    sp = SEARCH if focus == "depth" else None
+    cases = [(st.render(pose, K, focus=focus, alpha=0.12, s=1.0, search=sp),
+              ref_planar.render(rig.surface, rig.cameras, colour, depth, pose, K, focus=focus, alpha=0.12, s=1.0,
+                                search=sp))]
+    sf = focus if focus == "depth" else 2.0  # the focus sphere through the focus plane's centre
+    cases.append((sst.render(pose, K, focus=sf, alpha=0.12, s=1.0, search=sp),
+                  ref_sphere.render(surface, rig.cameras, colour, depth, pose, K, focus=sf, alpha=0.12, s=1.0,
+                                    search=sp)))
+    for a, b in cases:
+        drgb = np.abs(a[0] - b[0]).max(axis=-1)
+        assert (drgb > ATOL).mean() <= MAX_FLIPPED, (drgb > ATOL).mean()
+        ddep = np.abs(a[1] - b[1])
+        assert (ddep > ATOL + RTOL * np.abs(b[1])).mean() <= MAX_FLIPPED
+        assert (a[2] != b[2]).mean() <= MAX_FLIPPED
+
+
+@pytest.mark.parametrize("name", sorted(EDGE_POSES))
+@pytest.mark.parametrize("alpha", [1e-6, 0.12])
+def test_planar_and_sphere_follow_one_fallback_order(lf, as_sphere, name, alpha):
+    """The planar rig's cameras played as a planar rig and as a sphere of radius 1e3 through
+    the rig plane: the same cameras in the aperture and the same fallback cameras, so the same
+    coverage class and colour (but for camera-distance near-ties and the sphere's curvature)."""
+    rig, colour, depth, st = lf
+    _, sst = as_sphere
+    pose = EDGE_POSES[name]
+    for focus in (2.0, "depth"):
+        sp = SEARCH if focus == "depth" else None
+        a = st.render(pose, K, focus=focus, alpha=alpha, s=1.0, search=sp)
+        b = sst.render(pose, K, focus=focus, alpha=alpha, s=1.0, search=sp)
+        assert (a[2] != b[2]).mean() <= 0.01, (focus, (a[2] != b[2]).mean())
+        drgb = np.abs(a[0] - b[0]).max(axis=-1)
+        assert (drgb > 2e-3).mean() <= 0.02, (focus, (drgb > 2e-3).mean())
+        if alpha < 1e-3:  # no camera in any aperture: fallback cameras or extension only
+            assert set(np.unique(a[2])) <= {0.0, FALLBACK_COVERAGE} and (a[2] > 0).mean() > 0.3
+
+
+def test_fill_kernel_matches_numpy_twin(rng):
+    """The extension pass against its NumPy twin on random holes, a corner block with no
+    covered pixel in its rows and columns, and an empty frame: the same pixels, exactly."""
+    from lfplay.kernels import fill
+
+    wp = warp()
+    h, w = 24, 32
+    for case in range(4):
+        cov = (rng.random((h, w)) > (0.3, 0.8, 0.97, 1.0)[case]).astype(np.float32)
+        if case == 1:
+            cov[:10, :12] = 0.0
+            cov[:10, :] = 0.0
+            cov[:, :12] = 0.0
+        dep = np.where(cov > 0, rng.uniform(1, 3, (h, w)), 0).astype(np.float32)
+        rgb = np.where(cov[..., None] > 0, rng.random((h, w, 3)), 0).astype(np.float32)
+        out = [wp.array(rgb, dtype=wp.vec3), wp.array(dep, dtype=float), wp.array(cov, dtype=float)]
+        st = PlanarGPUState.__new__(PlanarGPUState)
+        got = st._finish(out)[0]
+        want = np.clip(ref_fill.extend(rgb, dep, cov), 0, 1)
+        assert np.array_equal(got, want), case
+        if cov.any():
+            assert (got.max(axis=-1) > 0).all()
+        assert fill.REACH >= 1.0
