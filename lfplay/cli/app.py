@@ -19,6 +19,7 @@ import time
 import traceback
 from pathlib import Path
 
+import lfplay.validate as V
 from lfplay.errors import Error
 
 PROG = "lfplay"
@@ -103,11 +104,8 @@ def parse_focus(text: str, allow_all: bool = False):
 
 
 def _positive(name: str, v, integer=False):
-    if v is None:
-        return None
-    if not (math.isfinite(v) and v > 0):
-        raise Error(f"{name}: expected a positive {'integer' if integer else 'number'}, got {v}")
-    return v
+    """None, or a positive finite number (a CLI option; argparse already made it int or float)."""
+    return None if v is None else V.number(v, name, positive=True)
 
 
 def _err(msg: str) -> None:
@@ -417,6 +415,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--focus", default="all", help="'depth', 'plane', 'all' or a focus distance")
     sp.add_argument("--json", default=None, help="also write the results as JSON to this file")
     sp.add_argument("--save", default=None, help="folder for the rendered and error images")
+
+    from lfplay.viewer.command import add_view_command  # issue 15: lfplay view, in lfplay/viewer/
+
+    add_view_command(add, parse_size, Unavailable)
     return p
 
 
