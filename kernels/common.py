@@ -419,7 +419,10 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str):
             fallback order: the cameras inside the aperture that see p, weighted by
             (alpha - |x - c|)^s (seed 7.4; coverage 1); else the nearest camera on the rig
             that sees p (coverage FALLBACK_COVERAGE); else nothing (coverage 0). 'Sees':
-            p in its image and, in the occlusion variant, not behind its own depth."""
+            p in its image and, in the occlusion variant, not behind its own depth. In the
+            occlusion variant, where no camera sees p (a point off the surface: depth edges,
+            thin objects), the aperture's cameras that have p in their image, blended, else
+            the nearest such camera, stand in (coverage FALLBACK_COVERAGE)."""
             cams = rig.cams
             h = colour.shape[1]
             w = colour.shape[2]
@@ -433,6 +436,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str):
                     dmin = wp.min(dmin, distance(cams, cams.cell_items[e], x))
             acc = wp.vec3(0.0)
             wsum = float(0.0)
+            acc_o = wp.vec3(0.0)  # in their image but behind their own depth: used only when nobody sees p
+            wsum_o = float(0.0)
             if dmin < alpha:
                 for r in range(win[3]):
                     run = run_of(cams, win, r)
@@ -442,14 +447,30 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str):
                         if dd < alpha:
                             wt = aperture_weight(dd, dmin, alpha, s)
                             if wt > 0.0:
-                                uvz = look(cams, c, p, w, h, dep, tol, wp.static(mode))
+                                uvz = look(cams, c, p, w, h, dep, tol, 1)
                                 if uvz[2] > 0.0:
-                                    acc += fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
-                                    wsum += wt
+                                    col = fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
+                                    seen = True
+                                    if wp.static(occlusion):
+                                        seen = visible(dep, c, uvz, tol)
+                                    if seen:
+                                        acc += col
+                                        wsum += wt
+                                    else:
+                                        acc_o += col
+                                        wsum_o += wt
             if wsum > 0.0:
                 rgb = acc / wsum
                 return wp.vec4(rgb[0], rgb[1], rgb[2], 1.0)
             c = nearest(rig, x, p, alpha, wp.static(mode), w, h, dep, tol)
+            if wp.static(occlusion):
+                # nobody sees p (its depth is off: edges, thin objects): the cameras that have it
+                # in view, the aperture's first
+                if c < 0:
+                    if wsum_o > 0.0:
+                        rgb = acc_o / wsum_o
+                        return wp.vec4(rgb[0], rgb[1], rgb[2], FALLBACK_COV)
+                    c = nearest(rig, x, p, alpha, 1, w, h, dep, tol)
             if c >= 0:
                 uvz = project(p, cams.pos[c], cams.rot[c], cams.k[c])
                 col = fetch_bilinear(colour, c, uvz[0], uvz[1])

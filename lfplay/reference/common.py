@@ -181,37 +181,56 @@ def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxi
 
 def blend(cams, colour, dep, p, x, cam_x, alpha, s, occlusion, tol, valid):
     """Twin of the kernels' blend, in the one fallback order: the aperture's cameras that see
-    p (coverage 1), else the nearest camera that sees p (FALLBACK_COVERAGE), else nothing (0).
-    Returns rgb (N, 3), coverage (N,)."""
+    p (coverage 1), else the nearest camera that sees p (FALLBACK_COVERAGE), with occlusion
+    then the aperture's cameras that have p in view, else the nearest such camera
+    (FALLBACK_COVERAGE), else nothing (0). Returns rgb (N, 3), coverage (N,)."""
     n = len(p)
     h, w = colour.shape[1:3]
     dist = np.linalg.norm(x[:, None, :] - cam_x[None, :, :], axis=-1)  # (N, C)
     inside, wgt = aperture_weights(dist, alpha, s)
-    acc = np.zeros((n, 3))
-    wsum = np.zeros(n)
+    acc, wsum = np.zeros((n, 3)), np.zeros(n)
+    acc_o, wsum_o = np.zeros((n, 3)), np.zeros(n)  # in view, behind the camera's own depth
     dsee = np.full(dist.shape, np.inf)  # distances of the cameras that see p
+    dview = np.full(dist.shape, np.inf)  # ... that have p in view
     for c, cam in enumerate(cams):
         u, v, z = project(p, cam)
-        seen = in_image(u, v, z, w, h) & valid
-        if occlusion:
-            seen &= nearest_texel(dep[c], u, v) >= z * (1 - tol)
+        view = in_image(u, v, z, w, h) & valid
+        seen = view & (nearest_texel(dep[c], u, v) >= z * (1 - tol)) if occlusion else view
         dsee[:, c] = np.where(seen, dist[:, c], np.inf)
-        ok = seen & inside[:, c] & (wgt[:, c] > 0)
+        dview[:, c] = np.where(view, dist[:, c], np.inf)
+        ok = view & inside[:, c] & (wgt[:, c] > 0)
         if ok.any():
-            acc[ok] += bilinear(colour[c], u[ok], v[ok]) * wgt[ok, c][:, None]
-            wsum[ok] += wgt[ok, c]
+            col = np.zeros((n, 3))
+            col[ok] = bilinear(colour[c], u[ok], v[ok]) * wgt[ok, c][:, None]
+            m = ok & seen
+            acc[m] += col[m]
+            wsum[m] += wgt[m, c]
+            m = ok & ~seen
+            acc_o[m] += col[m]
+            wsum_o[m] += wgt[m, c]
     rgb = np.zeros((n, 3))
     cov = np.zeros(n)
-    m = wsum > 0
-    rgb[m] = acc[m] / wsum[m, None]
-    cov[m] = 1.0
-    near = np.argmin(dsee, axis=1)  # ties: the lower index
-    fb = ~m & np.isfinite(dsee[np.arange(n), near])
-    for c in np.unique(near[fb]):
-        sel = fb & (near == c)
-        u, v, _ = project(p[sel], cams[c])
-        rgb[sel] = bilinear(colour[c], u, v)
-        cov[sel] = FALLBACK_COVERAGE
+    done = wsum > 0
+    rgb[done] = acc[done] / wsum[done, None]
+    cov[done] = 1.0
+
+    def nearest(sel, d):
+        near = np.argmin(d, axis=1)  # ties: the lower index
+        sel = sel & np.isfinite(d[np.arange(n), near])
+        for c in np.unique(near[sel]):
+            m = sel & (near == c)
+            u, v, _ = project(p[m], cams[c])
+            rgb[m] = bilinear(colour[c], u, v)
+            cov[m] = FALLBACK_COVERAGE
+        return sel
+
+    done |= nearest(~done, dsee)
+    if occlusion:  # nobody sees p: the aperture's cameras that have it in view, else the nearest such
+        m = ~done & (wsum_o > 0)
+        rgb[m] = acc_o[m] / wsum_o[m, None]
+        cov[m] = FALLBACK_COVERAGE
+        done |= m
+        nearest(~done, dview)
     return rgb, cov
 
 
