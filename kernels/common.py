@@ -15,7 +15,9 @@ Coverage (the third output), one rule for every kind:
 
 - 1: cameras inside the aperture saw the point (their weighted mean);
 - ``FALLBACK_COVERAGE`` (0.5): no camera inside the aperture saw it; the nearest camera on
-  the rig that sees it (in its image and, with depth, not occluded) gave the colour;
+  the rig that sees it (in its image and, with depth, not occluded) gave the colour; with
+  depth, where no camera sees it (the point's depth is off), the aperture's cameras that
+  have it in view, else the nearest such camera;
 - 0: no camera saw the point; the host's extension pass (``lfplay.kernels.fill``) fills the
   pixel from the nearest covered pixels (rgb), depth is 0.
 """
