@@ -329,7 +329,7 @@ def leaves_view(o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, pos: wp.array(
     return not (in_image(a, w, h) and in_image(b, w, h))
 
 
-def Family(rig_type, window, surface, bracket, focus_t, foot, module: str):
+def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxies: bool = True):
     """The kernels of one rig kind, from its surface and lookup functions (module docstring).
 
     Args:
@@ -340,6 +340,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str):
         focus_t: ``(rig, o, d, focus) -> float``, ray parameter of the focus surface.
         foot: ``(rig, p) -> vec3``, the surface point whose cameras face point p.
         module: the Warp module the kernels belong to (the kind's, so each compiles apart).
+        proxies: also build the depth kernels that search depth proxies instead of the cameras.
 
     Returns a namespace with ``render_focus``, ``render_depth[(occlusion, proxy)]`` (kernels)
     and the helpers ``nearest``, ``k_nearest``, ``blend[occlusion]``, ``focus_depth[proxy]``.
@@ -612,7 +613,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str):
 
         return render_depth
 
-    render_depth = {(occ, proxy): make_render_depth(occ, proxy) for occ in (False, True) for proxy in (False, True)}
+    render_depth = {(occ, proxy): make_render_depth(occ, proxy) for occ in (False, True)
+                    for proxy in ((False, True) if proxies else (False,))}
 
     return SimpleNamespace(nearest=nearest, k_nearest=k_nearest, blend=blend, focus_depth=focus_depth,
                            render_focus=render_focus, render_depth=render_depth)

@@ -123,9 +123,9 @@ def foot(rig: SphereRig, p: wp.vec3) -> wp.vec3:
     return wp.normalize(p) * rig.radius
 
 
-_family = Family(SphereRig, window, surface, bracket, focus_t, foot, __name__)
+_family = Family(SphereRig, window, surface, bracket, focus_t, foot, __name__, proxies=False)
 render_focus = _family.render_focus  # (view, rig, colour, dep, focus radius, alpha, s) -> rgb, depth, coverage
-render_depth = _family.render_depth  # [(occlusion, proxy)]
+render_depth = _family.render_depth  # [(occlusion, False)]
 
 
 @wp.kernel
