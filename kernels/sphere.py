@@ -38,7 +38,9 @@ QUARTER_PI_INV = wp.constant(1.2732395447351628)  # 4 / pi
 class SphereRig:
     radius: float
     facing: float  # +1: inward rig (entry point), -1: outward rig (exit point)
-    cams: RigCameras  # x = radius * direction of each camera from the centre; near = reach
+    cams: RigCameras  # x = radius * direction of each camera from the centre; near = reach (a cell's
+    # list holds the two cameras nearest to any point in it for sure; the k-nearest search takes
+    # its 3rd and 4th from the list too)
     grid: int  # cube-map cells per face edge; cell 6 grid^2 lists every camera
     reach: float  # every cell's list holds all cameras within this chord of any point in it
 

@@ -204,7 +204,7 @@ class SphereGPUState(KernelState):
                 raise Error("focus='depth': search settings are required")
             return self._launch(kp.render_depth[(bool(search.occlusion), False)], pose, k,
                                 [rig, self.colour, self.depth, self.cam_pos, self.cam_rot, self.cam_k, self.depth,
-                                 self._search(search, max_cams=2), float(alpha), float(s)], threads)
+                                 self._search(search), float(alpha), float(s)], threads)
         fr = float(self.focus_radius(float(focus)))
         return self._launch(kp.render_focus, pose, k, [rig, self.colour, self.depth, fr, float(alpha), float(s)], threads)
 

@@ -122,12 +122,11 @@ class KernelState:
         v.row0 = int(row0)
         return v
 
-    def _search(self, search: SearchSettings, max_cams: int = 4):
-        """The kernels' ``Search`` struct for host-side settings; a rig kind whose lookup
-        guarantees fewer nearest cameras caps ``cams`` (sphere: the cube map's two)."""
+    def _search(self, search: SearchSettings):
+        """The kernels' ``Search`` struct for host-side settings."""
         sp = self.kernels.Search()
         sp.near, sp.far = float(search.near), float(search.far)
-        sp.steps, sp.bisect, sp.cams = int(search.steps), int(search.bisect), min(int(search.cams), int(max_cams))
+        sp.steps, sp.bisect, sp.cams = int(search.steps), int(search.bisect), int(search.cams)
         sp.tol = float(search.tol)
         return sp
 

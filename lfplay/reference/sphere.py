@@ -9,7 +9,6 @@ independent), and depth is exact z-depth (inf where nothing is hit).
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,8 +47,7 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
         def foot(p):
             return radius * p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-300)
 
-        sp2 = dataclasses.replace(search, cams=min(search.cams, 2))  # as SphereGPUState: the two nearest
-        t_f = focus_depth(o, d, x, radius * cam_dir, t_lo, t_hi, sp2, cams, dep, foot=foot)
+        t_f = focus_depth(o, d, x, radius * cam_dir, t_lo, t_hi, search, cams, dep, foot=foot)
         occlusion, tol = bool(search.occlusion), search.tol
     else:
         f = float(focus)
