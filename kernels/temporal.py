@@ -14,13 +14,14 @@ starts from the previous frame's depth reprojected to the new pose.
   (sky) are confirmed by the nearest camera's march and a look at the others' depth at the
   middle and far end of the bracket. Anywhere else (no prior: disocclusions, the first
   frame; a failed check: a moved edge, a new asset frame) the pixel runs the full search
-  of ``planar.render_depth``. The blend is the full one: no colour is reused.
+  of the kind's ``render_depth`` (``common.Family``). The blend is the full one: no colour
+  is reused. One kernel per rig kind (planar, sphere) from the kind's surface and lookup.
 """
 
 import warp as wp
 
-from .common import FAR_DEPTH, Search, depth_sign, march_t, pixel_ray, put, search_camera
-from .planar import PlanarRig, View, blend_occlusion, blend_plain, cell_of, nearest_camera
+from . import planar, sphere
+from .common import FAR_DEPTH, Search, View, depth_sign, march_t, pixel_ray, put, search_camera
 
 wp.set_module_options({"enable_backward": False})
 
@@ -75,37 +76,6 @@ def splat_depth(
 
 
 @wp.func
-def nearest_k(rig: PlanarRig, a: float, b: float, kmax: int) -> wp.vec4i:
-    """The kmax (<= 4) nearest cameras to plane point (a, b) from the 3x3 cells around it,
-    nearest first, ties to the lower index, -1 for none (as ``planar.render_depth``)."""
-    kc = wp.vec4i(-1, -1, -1, -1)
-    kd = wp.vec4(3.0e38, 3.0e38, 3.0e38, 3.0e38)
-    ci = cell_of(rig, a, rig.grid_origin[0], rig.gnx)
-    cj = cell_of(rig, b, rig.grid_origin[1], rig.gny)
-    for gj in range(wp.max(cj - 1, 0), wp.min(cj + 2, rig.gny)):
-        for gi in range(wp.max(ci - 1, 0), wp.min(ci + 2, rig.gnx)):
-            cidx = gj * rig.gnx + gi
-            for e in range(rig.cell_start[cidx], rig.cell_start[cidx + 1]):
-                c = rig.cell_items[e]
-                dd = wp.length(rig.cam_uv[c] - wp.vec2(a, b))
-                pos = int(kmax)
-                for q in range(kmax):
-                    if pos == kmax and (dd < kd[q] or (dd == kd[q] and c < kc[q])):
-                        pos = q
-                if pos < kmax:
-                    q = kmax - 1
-                    while q > pos:
-                        kd[q] = kd[q - 1]
-                        kc[q] = kc[q - 1]
-                        q -= 1
-                    kd[pos] = dd
-                    kc[pos] = c
-    if kc[0] < 0:
-        kc[0] = nearest_camera(rig, a, b, wp.vec3(0.0), 0, 0, 0)
-    return kc
-
-
-@wp.func
 def refine(o: wp.vec3, d: wp.vec3, t0: float, t_lo: float, t_hi: float, c: int, sp: Search, width: float, steps: int,
            pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4),
            dep: wp.array3d(dtype=float)) -> wp.vec2:
@@ -141,13 +111,15 @@ def behind(o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3
     return depth_sign(rot[c] * (o - pos[c]), rot[c] * d, t, ks[c], c, dep)[0] <= 0.0
 
 
-def _make(occlusion: bool):
-    blend = blend_occlusion if occlusion else blend_plain
+def _make(fam, rig_type, surface, bracket, occlusion: bool, module: str):
+    blend = fam.blend[occlusion]
+    k_nearest = fam.k_nearest
+    focus_depth = fam.focus_depth[False]
 
-    @wp.kernel
+    @wp.kernel(enable_backward=False, module=module)
     def render_depth_prior(
         view: View,
-        rig: PlanarRig,
+        rig: rig_type,
         colour: wp.array3d(dtype=wp.vec3),
         dep: wp.array3d(dtype=float),
         sp: Search,
@@ -163,31 +135,30 @@ def _make(occlusion: bool):
         out_depth: wp.array2d(dtype=float),
         out_cov: wp.array2d(dtype=float),
     ):
-        """``planar.render_depth`` with a per-pixel depth prior. status[i, j]: 0 refined from the
-        prior, 1 full search, 2 no surface found (checked against the nearest camera only where
-        the last frame found none there either), 3 no surface found by the full search."""
+        """The kind's ``render_depth`` with a per-pixel depth prior. status[i, j]: 0 refined from
+        the prior, 1 full search, 2 no surface (confirmed by the nearest cameras where the last
+        frame found none there either), 3 no surface found by the full search."""
         bi, j = wp.tid()
         i = bi + view.row0
         d = pixel_ray(i, j, view.rot, view.k)
         o = view.origin
-        zo = -wp.dot(o, rig.n)
-        dz = -wp.dot(d, rig.n)
         status[i, j] = wp.int8(0)
-        if wp.abs(dz) < 1.0e-12:
+        sx = surface(rig, o, d)
+        if sx[3] >= FAR_DEPTH:
             put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
             return
-        t1 = (sp.near - zo) / dz
-        t2 = (sp.far - zo) / dz
-        t_hi = wp.max(t1, t2)
-        t_lo = wp.max(wp.min(t1, t2), t_hi * 1.0e-6)
+        br = bracket(rig, o, d, sx[3], sp)
+        t_lo = br[0]
+        t_hi = br[1]
         if not (t_hi > t_lo) or t_hi <= 0.0:
             put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
             return
-        x = o + d * (-zo / dz)
-        a = wp.dot(x, rig.u_axis)
-        b = wp.dot(x, rig.v_axis)
+        x = wp.vec3(sx[0], sx[1], sx[2])
+        cp = rig.cams.pos
+        cr = rig.cams.rot
+        ck = rig.cams.k
         kmax = wp.clamp(sp.cams, 1, 4)
-        kc = nearest_k(rig, a, b, kmax)
+        kc = k_nearest(rig, x, kmax, dep)
         t = float(t_hi)
         done = int(0)
         t0 = prior[i, j]
@@ -196,7 +167,7 @@ def _make(occlusion: bool):
             for q in range(wp.min(kmax, 2)):
                 c = kc[q]
                 if done == 0 and c >= 0:
-                    r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
+                    r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, cp, cr, ck, dep)
                     if r[1] > 0.0:
                         t = r[0]
                         done = 1
@@ -206,47 +177,39 @@ def _make(occlusion: bool):
                 # already behind another camera's surface in front of the bracket needs it
                 t_chk = wp.max(t0 * (1.0 - width), t_lo)
                 for q in range(kmax):
-                    if nearer == 0 and kc[q] >= 0 and behind(o, d, t_chk, kc[q], rig.cam_pos, rig.cam_rot, rig.cam_k, dep):
+                    if nearer == 0 and kc[q] >= 0 and behind(o, d, t_chk, kc[q], cp, cr, ck, dep):
                         nearer = 1
                 if nearer == 1:
                     done = 0
         elif sky[i, j] == wp.int8(1) and kc[0] >= 0:
             # no surface here last frame: the nearest camera's march confirms it, and the other
             # cameras show nothing in front of the bracket's middle and far end (else full search)
-            r0 = search_camera(o, d, t_lo, t_hi, t_hi, kc[0], sp, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
+            r0 = search_camera(o, d, t_lo, t_hi, t_hi, kc[0], sp, cp, cr, ck, dep)
             if r0[1] == 0.0:
                 clear = int(1)
                 t_mid = march_t(t_lo, t_hi, 1, 2)
                 for q in range(1, kmax):
                     if clear == 1 and kc[q] >= 0:
-                        if behind(o, d, t_mid, kc[q], rig.cam_pos, rig.cam_rot, rig.cam_k, dep) or behind(
-                                o, d, t_hi, kc[q], rig.cam_pos, rig.cam_rot, rig.cam_k, dep):
+                        if behind(o, d, t_mid, kc[q], cp, cr, ck, dep) or behind(o, d, t_hi, kc[q], cp, cr, ck, dep):
                             clear = 0
                 if clear == 1:
                     done = 1
                     status[i, j] = wp.int8(2)
         if done == 0:
             status[i, j] = wp.int8(1)
-            best = float(t_hi)
-            have = int(0)
-            fallback = float(t_hi)
-            for q in range(kmax):
-                c = kc[q]
-                if c >= 0:
-                    rq = search_camera(o, d, t_lo, t_hi, best, c, sp, rig.cam_pos, rig.cam_rot, rig.cam_k, dep)
-                    if rq[1] > 0.0:
-                        if q == 0:
-                            fallback = rq[0]
-                        if rq[2] == 0.0 and rq[0] < best:
-                            best = rq[0]
-                            have = 1
-            t = wp.where(have == 1, best, fallback)
-            if have == 0 and fallback >= t_hi:
+            t = focus_depth(rig, dep, o, d, x, t_lo, t_hi, sp, cp, cr, ck, dep)
+            if t >= t_hi:
                 status[i, j] = wp.int8(3)
-        rr = blend(rig, colour, dep, o + d * t, a, b, alpha, s, sp.tol)
+        rr = blend(rig, colour, dep, x, o + d * t, alpha, s, sp.tol)
         put(out_rgb, out_depth, out_cov, i, j, rr, t)
 
     return render_depth_prior
 
 
-render_depth_prior = {occ: _make(occ) for occ in (False, True)}
+# [(surface kind, occlusion)]: the planar and sphere families
+_KINDS = {
+    "plane": (planar._family, planar.PlanarRig, planar.surface, planar.bracket),
+    "sphere": (sphere._family, sphere.SphereRig, sphere.surface, sphere.bracket),
+}
+render_depth_prior = {(kind, occ): _make(*spec, occ, f"{__name__}_{kind}") for kind, spec in _KINDS.items()
+                      for occ in (False, True)}

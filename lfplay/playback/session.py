@@ -92,7 +92,7 @@ class Session:
         stereo: render both eyes (``frame.rgb`` is then left and right side by side).
         ipd: interpupillary distance for stereo.
         reuse_depth: seed each pixel's depth search from the previous frame's depth
-            reprojected to the new pose (``lfplay.playback.temporal``; planar assets with
+            reprojected to the new pose (``lfplay.playback.temporal``; planar and sphere assets with
             depth); colour is never reused. False: every frame searches in full.
         preview_scale: size factor (0, 1] of ``submit(..., preview=True)`` requests; None:
             previews are rendered at full size and nothing is refined.

@@ -40,7 +40,8 @@ class TemporalDepth:
     """Renders depth-focused frames of consecutive poses, each search seeded by the last frame.
 
     One per eye (a stereo session keeps two). ``supports(state, search)`` says where it applies
-    (planar assets with per-camera depth); elsewhere callers render as usual.
+    (planar and sphere assets with per-camera depth, not depth proxies); elsewhere callers
+    render as usual.
     """
 
     def __init__(self, bracket: float = BRACKET, steps: int = REFINE_STEPS):
@@ -54,7 +55,7 @@ class TemporalDepth:
 
     @staticmethod
     def supports(state, search: SearchSettings | None) -> bool:
-        return (search is not None and getattr(state, "rig", None) is not None and state.has_depth
+        return (search is not None and state.surface.kind in ("plane", "sphere") and state.has_depth
                 and not getattr(state, "proxies", None))
 
     def render(self, state, pose: Pose, k: Intrinsics, *, alpha: float, s: float, search: SearchSettings, threads=None):
@@ -81,8 +82,10 @@ class TemporalDepth:
         status = wp.empty((h, w), dtype=wp.int8, device=dev)
         out = state._outputs(k)
         occ = bool(search.occlusion and state.has_depth)
-        rgb, depth, cov = state._launch(kt.render_depth_prior[occ], pose, k,
-                                        [state.rig, state.colour, state.depth, state._search(search), float(alpha), float(s),
+        kind = state.surface.kind
+        rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
+        rgb, depth, cov = state._launch(kt.render_depth_prior[(kind, occ)], pose, k,
+                                        [rig, state.colour, state.depth, state._search(search), float(alpha), float(s),
                                          prior, sky, self.bracket, self.steps, status], threads, out=out)
         self._prev = (state, pose, k, out[1], status)
         self.stats.frames += 1

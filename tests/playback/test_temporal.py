@@ -118,3 +118,24 @@ def test_no_surface_pixels_are_confirmed_cheaply_and_match(lf):
         assert psnr(fast[0], full[0]) >= MIN_DB_VS_FULL, f"frame {f}"
     assert (tm.status == 2).mean() > 0.05  # sky confirmed without the full search
     assert tm.stats.full_fraction < 0.2
+
+
+def test_sphere_rig_seeded_frames_match_the_full_render():
+    """The same fast path on an inward sphere rig (the sphere family's kernels)."""
+    import lfplay.playback.sphere as S
+    import lfplay.reference.sphere as R
+
+    rig = load_rig({"kind": "sphere", "facing": "in", "count": 200, "radius": 2.0, "center": [0.0, 0.0, 0.0],
+                    "resolution": [48, 48], "fov_y_deg": 50.0, "layout": "fibonacci"})
+    colour, depth = R.object_scene().capture(rig.cameras)
+    st = S.SphereGPUState(rig.surface, rig.cameras, colour, depth)
+    fin = depth[np.isfinite(depth)]
+    sp = search_for_iterations(float(fin.min()), float(fin.max()), 16)
+    tm = TemporalDepth()
+    kw = dict(alpha=st.spacing, s=4.0, search=sp)
+    assert TemporalDepth.supports(st, sp)
+    for f, pose in enumerate(head_path(5, start=(0.3, 0.2, 2.6))):
+        full = st.render(pose, K, focus="depth", **kw)
+        fast = tm.render(st, pose, K, **kw)
+        assert psnr(fast[0], full[0]) >= MIN_DB_VS_FULL, f"frame {f}"
+    assert tm.stats.full_fraction < 0.35  # a 64x64 view of a small object: its edges are a large share
