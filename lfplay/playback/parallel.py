@@ -45,13 +45,14 @@ def bands(height: int, threads: int) -> list[tuple[int, int]]:
 SPLIT = 4
 
 
-def run_bands(fn, height: int, threads: int | None = None) -> None:
-    """Call ``fn(row_start, row_stop)`` for each band, ``threads`` at a time; re-raises the first error."""
+def run_bands(fn, height: int, threads: int | None = None, split: int = SPLIT) -> None:
+    """Call ``fn(row_start, row_stop)`` for each of ``threads * split`` bands, ``threads`` at a
+    time; re-raises the first error."""
     threads = default_threads() if threads is None else max(1, int(threads))
     if threads == 1:
         fn(0, height)
         return
-    bs = bands(height, threads * SPLIT)
+    bs = bands(height, threads * max(1, int(split)))
     if len(bs) == 1:
         fn(*bs[0])
         return

@@ -171,7 +171,8 @@ class PlanarGPUState(KernelState):
             wp.launch(kp.refocus_finalize, dim=dim, inputs=[acc, self._view(pose, k, r0), n, float(focus)],
                       outputs=[out_rgb, out_depth, out_cov], device=self.device)
 
-        run_bands(band, h, self._bands(threads))
+        # one band per thread: each band's Python-side coverage checks hold the GIL
+        run_bands(band, h, self._bands(threads), split=1)
 
 
 def _parallel_rig(surface: PlaneSurface, cameras: list[Camera], rel: np.ndarray):
