@@ -103,7 +103,16 @@ def section(ctx) -> dict:
             self.i += 1
 
     mono, stereo, mono1 = Walker(False), Walker(True), Walker(False, threads=1)
-    eyes = lfplay.StereoRig(0.063).eyes(start)
+
+    # the single-frame modes walk the same path (each call the next pose), so that every mode
+    # renders the same views
+    def along(render):
+        it = iter(range(10**9))
+        return lambda: render(poses[(warm + next(it)) % len(poses)])
+
+    def stereo_pair(pose, **kw_):
+        return [player.render(e, **kw_, **kw) for e in lfplay.StereoRig(0.063).eyes(pose)]
+
     # refocus fast path: on the rig plane with a camera's own orientation and intrinsics (256x256)
     cam = a.cameras[centre]
     rpose = Pose(cam.pose.position + 0.3 * st.spacing * srf.u_axis, cam.pose.orientation)
@@ -112,17 +121,17 @@ def section(ctx) -> dict:
     sph = _sphere_state()
     fns = {
         "texture_control": lambda: run_texture_control(st, start, k, focus=fdist, cam=centre, out=ctrl_out),
-        "plane": lambda: player.render(start, focus="plane", **kw),
-        "depth": lambda: player.render(start, focus="depth", **kw),
+        "plane": along(lambda q: player.render(q, focus="plane", **kw)),
+        "depth": along(lambda q: player.render(q, focus="depth", **kw)),
         "session_depth": mono,
-        "stereo_plane": lambda: [player.render(e, focus="plane", **kw) for e in eyes],
-        "stereo_depth": lambda: [player.render(e, focus="depth", **kw) for e in eyes],
+        "stereo_plane": along(lambda q: stereo_pair(q, focus="plane")),
+        "stereo_depth": along(lambda q: stereo_pair(q, focus="depth")),
         "stereo_session_depth": stereo,
         "refocus": lambda: st.render(rpose, rk, focus=fdist, alpha=alpha, s=4.0),
         "sphere_plane": lambda: sph[0].render(sph[1], sph[2], focus=0.5, alpha=sph[0].spacing * 1.5, s=4.0),
         "sphere_depth": lambda: sph[0].render(sph[1], sph[2], focus="depth", alpha=sph[0].spacing * 1.5, s=4.0, search=sph[3]),
-        "plane_1t": lambda: player.render(start, focus="plane", threads=1, **kw),
-        "depth_1t": lambda: player.render(start, focus="depth", threads=1, **kw),
+        "plane_1t": along(lambda q: player.render(q, focus="plane", threads=1, **kw)),
+        "depth_1t": along(lambda q: player.render(q, focus="depth", threads=1, **kw)),
         "session_depth_1t": mono1,
         "refocus_1t": lambda: st.render(rpose, rk, focus=fdist, alpha=alpha, s=4.0, threads=1),
         "sphere_plane_1t": lambda: sph[0].render(sph[1], sph[2], focus=0.5, alpha=sph[0].spacing * 1.5, s=4.0, threads=1),

@@ -303,7 +303,7 @@ class Session:
             if req is None:
                 return
             try:
-                frame = self._render(req)
+                frame = self._render(req, refine)
             except BaseException as e:
                 with self._cv:
                     if not (self.hold_errors and isinstance(e, Exception)):
@@ -350,7 +350,9 @@ class Session:
             except Exception:  # noqa: S110 - the message is in last_error; the session goes on
                 pass
 
-    def _render(self, req: _Request) -> Frame:
+    def _render(self, req: _Request, refine: bool = False) -> Frame:
+        """Render one request; a refinement (the pose at rest) searches in full: the frame a
+        still viewer keeps is the single-frame render, with no depth history in it."""
         p = self.player
         want = p.frame_index(req.t, self.loop)
         use = want
@@ -376,7 +378,7 @@ class Session:
             w, h = (max(1, round(v * self.preview_scale)) for v in (w, h))
         kw = dict(req.kw, width=w, height=h, fov_y_deg=req.fov, loop=self.loop)
         t0 = time.perf_counter()
-        tmp = self.temporal or [None, None]
+        tmp = [None, None] if refine or self.temporal is None else self.temporal
         if req.stereo is not None:
             left, right = (p.render(e, t=t_use, temporal=tm, **kw) for e, tm in zip(req.stereo.eyes(req.pose), tmp))
             f = Frame(np.concatenate([left.rgb, right.rgb], axis=1), np.concatenate([left.depth, right.depth], axis=1),

@@ -333,11 +333,17 @@ def test_an_open_video_asset_keeps_reading_its_version_after_a_swap(tmp_path):
 
 
 # ---------------------------------------------------------------------- bounded by design
+# the peak of this process only: Linux keeps ru_maxrss across exec (a child forked from a big
+# pytest process reports the parent's size), while VmHWM belongs to the new address space
 BOMB = textwrap.dedent("""
     import resource, sys
     from lfplay.cli.app import main
     rc = main(sys.argv[1:])
-    print("PEAK_MB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    try:
+        hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:")][0].split()[1]
+        print("PEAK_MB", int(hwm) / 1024)
+    except (OSError, IndexError):
+        print("PEAK_MB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
     sys.exit(rc)
 """)
 
