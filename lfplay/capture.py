@@ -8,7 +8,9 @@ poses (behind, in front of and on the rig surface, between cameras), the ground 
 
 from __future__ import annotations
 
+import contextlib
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -89,7 +91,8 @@ def reference_poses(rig: Rig, target_distance: float) -> list[tuple[str, Pose]]:
 def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = None, references: bool = True,
             seed: int = 0, color_encoding: str = "png", progress: bool = True, threads: int | None = None,
             reference_spp: int | None = None, codec: str | None = None, crf: int | None = None,
-            pix_fmt: str | None = None) -> Path:
+            pix_fmt: str | None = None, workers: int | None = None, scheduler: str | None = None,
+            batch: int = 1) -> Path:
     """Render ``scene`` through ``rig`` into the asset folder ``out``.
 
     Args:
@@ -103,6 +106,11 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
         codec: pack the frames as video ("h264", "h265", "av1", "ffv1") with depth in 16-bit
             FFV1 (quantised in inverse depth), instead of PNG/EXR atlases; crf, pix_fmt: its
             quality and pixel format.
+        workers: render on a local Dask cluster of this many single-threaded worker
+            processes; scheduler: on the Dask cluster at this address instead (both need the
+            ``cluster`` extra, see :mod:`lfplay.cluster`). The asset is the same bit for bit;
+            a capture stopped part-way resumes from its staging folder beside ``out``.
+        batch: views per cluster task (views of one frame).
 
     Returns:
         The asset path.
@@ -123,30 +131,65 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
     bar = _progress(total, f"capture {sc.name}", progress)
     k0 = r.cameras[0].intrinsics
     scene_info = {"name": sc.name, "source": "builtin", "spp": spp, "description": sc.description}
+    # every view, in the order the writer takes them: frame-major capture cameras, then references
+    jobs = [ViewJob(f, cam, spp, seed) for f in range(n) for cam in r.cameras]
+    jobs += [ViewJob(0, cam, reference_spp or spp, seed + 1) for cam in refs]
     try:
         video = {}
         if codec is not None:
             video = dict(color_encoding="video", codec=codec, crf=crf, pix_fmt=pix_fmt, depth_encoding="ffv1")
         else:
             video = dict(color_encoding=color_encoding)
-        with AssetWriter(out, r.cameras, r.surface, rig_spec=r.spec, fps=sc.fps, scene=scene_info, **video) as w:
+        if workers is None and scheduler is None:
+            source = contextlib.nullcontext(_render_in_process(sc, jobs, threads, bar))
+        else:
+            from .cluster.capture import cluster_views
+
+            source = cluster_views(sc, jobs, out, workers=workers, scheduler=scheduler, batch=batch, bar=bar,
+                                   log=_stderr if progress else None)
+        with source as views, AssetWriter(out, r.cameras, r.surface, rig_spec=r.spec, fps=sc.fps, scene=scene_info,
+                                          **video) as w:
             for f in range(n):
                 colour = np.empty((len(r.cameras), k0.height, k0.width, 3), np.float32)
                 depth = np.empty((len(r.cameras), k0.height, k0.width), np.float32)
-                for i, cam in enumerate(r.cameras):
-                    colour[i], depth[i] = scenes.render(sc, cam, spp=spp, frame=f, seed=seed, threads=threads)
-                    bar.update(1)
+                for i in range(len(r.cameras)):
+                    colour[i], depth[i] = next(views)
                 w.add_frame(colour, depth)
             for cam in refs:
-                rgb, dep = scenes.render(sc, cam, spp=reference_spp or spp, frame=0, seed=seed + 1, threads=threads)
+                rgb, dep = next(views)
                 w.add_reference(cam.name, cam, rgb)
-                bar.update(1)
             if sc.plane_distance:
                 w.extra["focus_distance"] = float(sc.plane_distance)
             w.extra["default_pose"] = sc.default_view.to_json()
     finally:
         bar.close()
     return Path(out)
+
+
+@dataclass(frozen=True)
+class ViewJob:
+    """One view to path-trace: camera ``camera`` at scene frame ``frame`` with ``spp`` and ``seed``."""
+
+    frame: int
+    camera: Camera
+    spp: int
+    seed: int
+
+
+def _render_in_process(sc, jobs: list[ViewJob], threads, bar):
+    """(rgb, depth) of each job in order, rendered here (the band threads of lfplay.parallel)."""
+    from . import scenes
+
+    for job in jobs:
+        out = scenes.render(sc, job.camera, spp=job.spp, frame=job.frame, seed=job.seed, threads=threads)
+        bar.update(1)
+        yield out
+
+
+def _stderr(msg: str) -> None:
+    import sys
+
+    print(msg, file=sys.stderr, flush=True)
 
 
 def _target_distance(r: Rig, sc) -> float:

@@ -146,8 +146,25 @@ def cmd_capture(a) -> int:
     _positive("--frames", a.frames, True)
     _positive("--spp", a.spp, True)
     t0 = time.perf_counter()
-    _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf)
+    cluster = {}
+    if a.workers is not None or a.scheduler is not None:  # lfplay.cluster: Dask
+        from .cluster import check_workers, require_distributed
+
+        check_workers(a.workers, a.scheduler)
+        require_distributed()
+        cluster = dict(workers=a.workers, scheduler=a.scheduler, batch=a.batch)
+    _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf, **cluster)
     print(f"captured {a.scene} to {a.out} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def cmd_capture_blender(a, script_args) -> int:
+    run = _lazy("lfplay.cluster.blender", "capture_blender", "capture-blender")
+    t0 = time.perf_counter()
+    res = run(a.blend, a.rig, a.out, script_args, workers=a.workers, scheduler=a.scheduler, batch=a.batch,
+              blender=a.blender)
+    print(f"captured {a.blend} to {a.out} in {time.perf_counter() - t0:.1f} s ({res['rendered']} views rendered, "
+          f"{res['kept']} kept); pack it with: lfplay pack {a.out} --out ASSET")
     return 0
 
 
@@ -332,6 +349,16 @@ def _json_default(o):
 
 
 # ------------------------------------------------------------------------------- parser
+def _cluster_arguments(sp, batch_default=1) -> None:
+    sp.add_argument("--workers", type=int, default=None,
+                    help="render on a local Dask cluster of N single-threaded worker processes "
+                         "(needs the cluster extra: pip install 'lfplay[cluster]')")
+    sp.add_argument("--scheduler", default=None, help="render on the running Dask cluster at this address "
+                    "(tcp://HOST:8786) instead")
+    sp.add_argument("--batch", type=int, default=batch_default,
+                    help="views per cluster task" + ("" if batch_default else " (default: about 4 tasks per worker)"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, formatter_class=_Formatter,
                 description="Light-field playback: capture a scene through a camera rig, import light fields "
@@ -362,6 +389,17 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--codec", default=None, choices=["h264", "h265", "av1", "ffv1"],
                     help="pack frames as video (depth as 16-bit FFV1) instead of PNG/EXR atlases")
     sp.add_argument("--crf", type=int, default=None, help="video quality (codec default when omitted)")
+    _cluster_arguments(sp)
+
+    sp = add("capture-blender", "capture a .blend with Blender (Cycles) through a rig, on a Dask cluster or here; "
+             "options after the known ones go to rigs/blender_capture.py (--frames, --samples, --resolution, "
+             "--references, --anchor, --color, --seed, --threads)", cmd_capture_blender)
+    sp.add_argument("blend", help="the .blend file (on storage every worker sees, at the same path)")
+    sp.add_argument("--rig", required=True, help="rig preset name or rig JSON file")
+    sp.add_argument("--out", required=True, help="capture folder (resumed if it holds the same capture); "
+                    "'lfplay pack DIR --out ASSET' reads it")
+    sp.add_argument("--blender", default=None, help="Blender executable (default: $LFPLAY_BLENDER or blender on PATH)")
+    _cluster_arguments(sp, batch_default=None)
 
     sp = add("pack", "pack images rendered elsewhere (one per camera and frame) into an asset", cmd_pack)
     sp.add_argument("images", help="folder of images")
@@ -416,10 +454,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
         if getattr(args, "func", None) is None:
             parser.print_help()
             return 2
+        if args.func is cmd_capture_blender:  # the rest goes to the Blender script
+            return int(args.func(args, extra) or 0)
+        if extra:
+            parser.parse_args(argv)  # the usual error for unknown arguments
         return int(args.func(args) or 0)
     except UsageError as e:
         _err(str(e))

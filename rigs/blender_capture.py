@@ -4,7 +4,7 @@ Run inside Blender, headless::
 
     blender -b SCENE.blend --python rigs/blender_capture.py -- --rig planar-3x3 --out DIR \\
         [--frames A:B] [--samples N] [--resolution N] [--references K] [--anchor NAME|world] \\
-        [--color png|exr] [--threads N]
+        [--color png|exr] [--threads N] [--views A:B]
 
 It builds the rig's cameras in the scene (planar or sphere, from the same rig JSON that
 lfplay uses), renders colour and z-depth for every camera and frame with Cycles, renders
@@ -41,6 +41,13 @@ Resume: every file is written under a temporary name and renamed into place, and
 whose files are all on disk is not rendered again, so an interrupted capture picks up where
 it stopped. A folder that holds a different capture (other rig, samples, resolution) is
 refused rather than mixed.
+
+Views: ``--views A:B`` renders only views A to B-1 of the capture's list (frame-major
+cameras, then the references), so several Blender processes can share one capture folder
+(``lfplay capture-blender`` runs one per cluster task). Such a run writes ``capture.json``
+only where it is missing or plans other views, removes only its own views' half-written
+files, and leaves ``complete`` to whoever finished the last view (``--views 0:0`` renders
+nothing: it writes the plan).
 """
 
 from __future__ import annotations
@@ -507,6 +514,7 @@ def parse_args(argv):
     ap.add_argument("--color", choices=("png", "exr"), default="png", help="colour files: 8-bit sRGB PNG (default) or linear EXR only")
     ap.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     ap.add_argument("--seed", type=int, default=0, help="Cycles seed (fixed: renders are repeatable)")
+    ap.add_argument("--views", default=None, help="A:B, render only views A..B-1 (frame-major cameras, then references)")
 
     def error(msg):
         raise CaptureError(msg)
@@ -519,7 +527,23 @@ def parse_args(argv):
         raise CaptureError(f"--resolution: expected 1 to 16384 pixels, got {a.resolution}")
     if a.references < 0:
         raise CaptureError(f"--references: expected 0 or more, got {a.references}")
+    if a.views is not None:
+        a.views = parse_views(a.views)
     return a
+
+
+def parse_views(text):
+    """``A:B`` -> (A, B), 0 <= A <= B (a half-open range of view indices)."""
+    parts = str(text).split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        a, b = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise CaptureError(f"--views: expected A:B (view indices, B excluded), got {text!r}") from None
+    if not 0 <= a <= b:
+        raise CaptureError(f"--views: expected 0 <= A <= B, got {text!r}")
+    return a, b
 
 
 def parse_frames(text, scene):
@@ -651,6 +675,20 @@ def _done(paths) -> bool:
     return all(p.is_file() and p.stat().st_size > 0 for p in paths)
 
 
+def _plan_differs(cj: Path, plan: dict) -> bool:
+    """True where capture.json is missing or plans other views than ``plan`` (its progress
+    fields aside)."""
+    try:
+        old = json.loads(cj.read_text())
+    except (OSError, ValueError):
+        return True
+    if not isinstance(old, dict):
+        return True
+    skip = ("complete", "rendered", "render_seconds", "blender")
+    new = json.loads(json.dumps(plan))
+    return {k: v for k, v in old.items() if k not in skip} != {k: v for k, v in new.items() if k not in skip}
+
+
 def _signature(plan: dict) -> dict:
     """What must match for a folder to be resumed."""
     return {k: plan.get(k) for k in ("rig", "samples", "seed", "color", "blend_file", "tile")} | {
@@ -749,10 +787,6 @@ def capture(args) -> dict:
         diff = [key for key in a if a[key] != b[key]]
         if diff:
             raise CaptureError(f"{out}: holds a different capture ({', '.join(diff)} differ); use a new --out or delete it")
-    for stale in out.rglob("*.tmp-*"):  # half-written files of an interrupted run
-        stale.unlink()
-    _write_json(cj, plan)
-
     jobs = []
     for f in frames:
         for (n, o), c in zip(objs, plan["cameras"]):
@@ -760,8 +794,26 @@ def capture(args) -> dict:
             jobs.append((f, n, o, out / fl["color"], out / fl["depth"]))
     for (n, o), r in zip(robjs, plan["references"]):
         jobs.append((frames[0], "ref " + n, o, out / r["color"], out / r["depth"]))
-    todo = [j for j in jobs if not _done({j[3], j[4]})]
-    print(f"[lfplay] {len(jobs)} views, {len(jobs) - len(todo)} already on disk, rendering {len(todo)}", flush=True)
+    if args.views is None:
+        for stale in out.rglob("*.tmp-*"):  # half-written files of an interrupted run
+            stale.unlink()
+        _write_json(cj, plan)
+        mine = jobs
+    else:  # one of several processes sharing the folder: touch only its own views
+        a_, b_ = args.views
+        if b_ > len(jobs):
+            raise CaptureError(f"--views {a_}:{b_}: this capture has {len(jobs)} views")
+        mine = jobs[a_:b_]
+        for j in mine:
+            for p in {j[3], j[4]}:
+                for stale in p.parent.glob(f"{p.stem}.tmp-*{p.suffix}"):
+                    stale.unlink(missing_ok=True)
+        if _plan_differs(cj, plan):
+            _write_json(cj, plan)
+    todo = [j for j in mine if not _done({j[3], j[4]})]
+    where = "" if args.views is None else f" (views {args.views[0]}:{args.views[1]} of {len(jobs)})"
+    print(f"[lfplay] {len(mine)} views{where}, {len(mine) - len(todo)} already on disk, rendering {len(todo)}",
+          flush=True)
     t0 = time.perf_counter()
     current = None
     for i, (f, n, o, cp, dp) in enumerate(todo):
@@ -772,6 +824,9 @@ def capture(args) -> dict:
         t1 = time.perf_counter()
         render_view(bpy, scene, o, cp, dp, args.color)
         print(f"[lfplay] {i + 1}/{len(todo)} frame {f} {n}: {time.perf_counter() - t1:.2f} s", flush=True)
+    if args.views is not None:
+        print(f"[lfplay] done: {len(todo)} views in {time.perf_counter() - t0:.1f} s -> {out}", flush=True)
+        return plan
     plan["complete"] = True
     plan["rendered"] = len(todo)
     plan["render_seconds"] = round(time.perf_counter() - t0, 3)
