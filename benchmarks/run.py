@@ -27,14 +27,26 @@ from benchmarks import report as R  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
 
 SECTIONS = ["assets", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time", "hci",
-            "codecs"]
+            "codecs", "cluster"]
 GOALS = {
     "speedup_vs_plenpy_refocus": (">=", 50.0),
     "speedup_vs_numpy_reference": (">=", 20.0),
     "ratio_to_gather_floor": ("<=", 2.0),
     "compression_ratio_at_38db": (">=", 100.0),
     "decode_large_atlas_realtime_factor_30fps": (">=", 2.0),
+    "cluster_throughput_2_vs_1_workers": (">=", 1.8),
 }
+
+
+def _cluster(ctx):
+    """benchmarks/bench_cluster.py: Dask capture throughput and per-task overhead (needs the cluster extra)."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return {"status": "skipped: dask[distributed] not installed (pip install -e '.[cluster]')"}
+    from benchmarks import bench_cluster
+
+    return bench_cluster.run(ctx)
 
 
 def main(argv=None) -> int:
@@ -64,7 +76,7 @@ def main(argv=None) -> int:
     wanted = set(args.only or SECTIONS) | {"assets"}
     funcs = {"assets": S.prepare_assets, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
-             "hci": S.hci_rows, "codecs": S.codecs}
+             "hci": S.hci_rows, "codecs": S.codecs, "cluster": _cluster}
     import lfplay.render
 
     lfplay.render.warp()  # initialise Warp quietly before anything is timed
@@ -121,6 +133,9 @@ def headline(summary: dict) -> None:
     cod = sec.get("codecs") or {}
     summary["compression_ratio_at_38db"] = cod.get("best_ratio_at_38db")
     summary["decode_large_atlas_realtime_factor_30fps"] = (cod.get("decode") or {}).get("realtime_factor_30fps")
+    clu = sec.get("cluster") or {}
+    summary["cluster_throughput_2_vs_1_workers"] = clu.get("throughput_2_vs_1_workers")
+    summary["cluster_overhead_per_task_ms"] = clu.get("overhead_per_task_ms")
     summary["goals"] = {}
     for key, (op, goal) in GOALS.items():
         v = summary.get(key)

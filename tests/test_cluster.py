@@ -49,8 +49,13 @@ def _distributed():
 def dask_cluster():
     distributed = _distributed()
     env = {"LFPLAY_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                       silence_logs=logging.CRITICAL, env=env)
+    import dask
+
+    from lfplay.cluster import LOCAL_CONFIG
+
+    with dask.config.set(LOCAL_CONFIG):
+        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                           silence_logs=logging.CRITICAL, env=env)
     client = distributed.Client(cluster)
     client.run(_warm)  # Warp's start-up in each worker, once
     yield cluster, client

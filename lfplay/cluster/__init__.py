@@ -27,6 +27,7 @@ import os
 
 from ..errors import Error
 
+LOCAL_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.system-monitor.gil.enabled": False}
 INSTALL_HINT = "pip install 'lfplay[cluster]' (or: pip install 'dask[distributed]')"
 
 
@@ -70,8 +71,13 @@ def open_client(workers: int | None = None, scheduler: str | None = None, *, tim
         return
     # one thread per worker, and Warp/NumPy in each keep to it (the band pool of lfplay.parallel too)
     env = {"LFPLAY_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.CRITICAL, env=env)
+    import dask
+
+    # the workers' statistical profiler samples every thread each 10 ms: about 20 % more CPU
+    # per path-traced view on this machine; nothing here reads its profiles
+    with dask.config.set(LOCAL_CONFIG):
+        cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.CRITICAL, env=env)
     try:
         client = distributed.Client(cluster)
         try:

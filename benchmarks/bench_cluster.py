@@ -1,0 +1,159 @@
+"""Capture on a Dask cluster: throughput of 2 single-threaded workers against 1, and the cost
+of a task against the same view rendered in-process.
+
+``run(ctx)`` returns a dict for the suite (section ``cluster``); run alone::
+
+    python benchmarks/bench_cluster.py [--quick] [--out DIR]
+
+What it measures (every time in one run, so the ratios compare like with like):
+
+- ``throughput_2_vs_1_workers``: wall time of one capture (``views`` path-traced views, no
+  references) on a local cluster of 1 single-threaded worker process divided by that on 2
+  (issue 17's goal: >= 1.8 for at least 50 views on this 2-core machine). The clusters
+  are started and warmed up (Warp loaded in every worker) outside the timings; each time is
+  the median of ``repeats`` captures into a fresh asset folder (so nothing is resumed).
+- ``overhead_per_task_ms``: (capture on 1 worker - the same capture in-process with
+  ``threads=1``) / tasks, on tiny views (8x8 px, 1 spp) where the render costs next to
+  nothing: what a task costs the scheduler, the transfer, the staging file and the
+  ordering. ``overhead_ratio_heavy`` is the same comparison on the throughput capture.
+- ``inprocess_2_threads_s``: today's capture (2 row bands) for context.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _rig(n: int, res: int) -> dict:
+    return {"kind": "planar", "nx": n, "ny": n, "spacing": [0.1, 0.1], "resolution": [res, res], "fov_y_deg": 40.0,
+            "position": [0, 0, 3], "look_at": [0, 0, 0]}
+
+
+def _warm():
+    import lfplay.cluster.capture as cc
+    from lfplay import scenes
+
+    cc.renderer_fingerprint()
+    scenes._ensure_loaded()
+    for f in range(4):  # the animated scene's meshes, built once per worker as in a long capture
+        scenes.get("animated").geometry(f)
+
+
+def _time(fn, repeats: int) -> dict:
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        runs.append(time.perf_counter() - t0)
+    return {"s": statistics.median(runs), "runs": [round(r, 3) for r in runs]}
+
+
+def run(ctx=None, quick: bool | None = None, log=print) -> dict:
+    import dask
+    import distributed
+
+    from lfplay.capture import capture
+    from lfplay.cluster import LOCAL_CONFIG
+
+    quick = getattr(ctx, "quick", False) if quick is None else quick
+    log = getattr(ctx, "log", log)
+    repeats = 3 if quick else 5
+    # 5x5 cameras x 2 frames = 50 views (quick: 48 px, 24 spp; full: 64 px, 32 spp)
+    heavy = dict(scene="animated", rig=_rig(5, 48 if quick else 64), frames=2, spp=24 if quick else 32)
+    tiny = dict(scene="animated", rig=_rig(5, 8), frames=2, spp=1)
+    n_views = 25 * 2
+    tmp = Path(tempfile.mkdtemp(prefix="lfplay-bench-cluster-"))
+    count = [0]
+    _warm()  # the client's own Warp and geometry, for the in-process cases
+
+    def cap(spec, **kw):
+        count[0] += 1
+        out = tmp / f"a{count[0]}.lf"
+        capture(spec["scene"], spec["rig"], out, spp=spec["spp"], frames=spec["frames"], references=False,
+                progress=False, **kw)
+        shutil.rmtree(out)
+
+    res = {"views": n_views, "heavy": {"res": heavy["rig"]["resolution"][0], "spp": heavy["spp"], "frames": 2},
+           "tiny": {"res": 8, "spp": 1}, "repeats": repeats, "nproc": os.cpu_count(),
+           "loadavg_at_start": [round(x, 2) for x in os.getloadavg()]}
+    env = {"LFPLAY_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    runs = {}
+    try:
+        with contextlib.ExitStack() as stack:
+            addr = {}
+            for n in (1, 2):  # both clusters up and warm before anything is timed
+                t0 = time.perf_counter()
+                stack.enter_context(dask.config.set(LOCAL_CONFIG))
+                cl = stack.enter_context(distributed.LocalCluster(
+                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                    silence_logs=logging.CRITICAL, env=env))
+                c = stack.enter_context(distributed.Client(cl))
+                c.run(_warm)
+                res[f"cluster_start_{n}_s"] = round(time.perf_counter() - t0, 2)
+                addr[n] = cl.scheduler_address
+            cases = {
+                "inprocess_1_thread": lambda: cap(heavy, threads=1),
+                "inprocess_2_threads": lambda: cap(heavy, threads=2),
+                "workers_1": lambda: cap(heavy, scheduler=addr[1]),
+                "workers_2": lambda: cap(heavy, scheduler=addr[2]),
+                "workers_1_batch5": lambda: cap(heavy, scheduler=addr[1], batch=5),
+                "tiny_inprocess_1_thread": lambda: cap(tiny, threads=1),
+                "tiny_workers_1": lambda: cap(tiny, scheduler=addr[1]),
+                "tiny_workers_1_batch10": lambda: cap(tiny, scheduler=addr[1], batch=10),
+            }
+            for fn in cases.values():  # warm-up: first tasks, client-side imports, geometry
+                fn()
+            for r in range(repeats):  # interleaved: the machine's other load hits every case alike
+                for name, fn in cases.items():
+                    t0 = time.perf_counter()
+                    fn()
+                    runs.setdefault(name, []).append(time.perf_counter() - t0)
+                log(f"  round {r + 1}/{repeats}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in runs.items()
+                                                             if not k.startswith("tiny")))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    s = {k: statistics.median(v) for k, v in runs.items()}
+    res["seconds"] = {k: round(v, 3) for k, v in s.items()}
+    res["runs"] = {k: [round(x, 3) for x in v] for k, v in runs.items()}
+    res["throughput_2_vs_1_workers"] = round(s["workers_1"] / s["workers_2"], 3)
+    res["throughput_2_vs_1_workers_per_round"] = [round(a / b, 3) for a, b in zip(runs["workers_1"], runs["workers_2"])]
+    res["overhead_ratio_heavy"] = round(s["workers_1"] / s["inprocess_1_thread"], 3)
+    res["overhead_ratio_heavy_batch5"] = round(s["workers_1_batch5"] / s["inprocess_1_thread"], 3)
+    res["overhead_per_task_ms"] = round(1e3 * (s["tiny_workers_1"] - s["tiny_inprocess_1_thread"]) / n_views, 2)
+    res["overhead_per_task_ms_batch10"] = round(
+        1e3 * (s["tiny_workers_1_batch10"] - s["tiny_inprocess_1_thread"]) / (n_views / 10), 2)
+    res["view_ms_inprocess_1_thread"] = round(1e3 * s["inprocess_1_thread"] / n_views, 1)
+    res["speedup_2_workers_vs_inprocess_2_threads"] = round(s["inprocess_2_threads"] / s["workers_2"], 3)
+    res["goal_throughput_2_vs_1"] = ">= 1.8"
+    res["loadavg_at_end"] = [round(x, 2) for x in os.getloadavg()]
+    return res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="smaller views, 2 repeats")
+    ap.add_argument("--out", default=None, help="folder for cluster.json")
+    a = ap.parse_args(argv)
+    res = run(quick=a.quick)
+    text = json.dumps(res, indent=1)
+    print(text)
+    if a.out:
+        Path(a.out).mkdir(parents=True, exist_ok=True)
+        (Path(a.out) / "cluster.json").write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    if __package__ in (None, ""):
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    sys.exit(main())
