@@ -16,7 +16,12 @@ What it measures (every time in one run, so the ratios compare like with like):
   ``threads=1``) / tasks, on tiny views (8x8 px, 1 spp) where the render costs next to
   nothing: what a task costs the scheduler, the transfer, the staging file and the
   ordering. ``overhead_ratio_heavy`` is the same comparison on the throughput capture.
-- ``inprocess_2_threads_s``: today's capture (2 row bands) for context.
+- ``cpu_seconds``, ``cpu_overhead_ratio_heavy``, ``cpu_overhead_per_task_ms``: the same
+  comparisons in CPU seconds (the client process, which also runs the local schedulers,
+  plus the workers), which other users of a shared machine do not inflate as they do wall
+  time. ``throughput_2_vs_1_workers_best_of_rounds``: the ratio of the fastest rounds.
+- full run only: ``speedup_2_workers_vs_inprocess_2_threads`` (today's capture, 2 row
+  bands, against 2 workers) and ``overhead_ratio_heavy_batch5`` (5 views a task).
 """
 
 from __future__ import annotations
@@ -49,6 +54,14 @@ def _warm():
         scenes.get("animated").geometry(f)
 
 
+def _cpu() -> float:
+    """CPU seconds of this process (all threads), user + system."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def _time(fn, repeats: int) -> dict:
     runs = []
     for _ in range(repeats):
@@ -67,7 +80,7 @@ def run(ctx=None, quick: bool | None = None, log=print) -> dict:
 
     quick = getattr(ctx, "quick", False) if quick is None else quick
     log = getattr(ctx, "log", log)
-    repeats = 3 if quick else 5
+    repeats = 3
     # 5x5 cameras x 2 frames = 50 views (quick: 48 px, 24 spp; full: 64 px, 32 spp)
     heavy = dict(scene="animated", rig=_rig(5, 48 if quick else 64), frames=2, spp=24 if quick else 32)
     tiny = dict(scene="animated", rig=_rig(5, 8), frames=2, spp=1)
@@ -87,37 +100,46 @@ def run(ctx=None, quick: bool | None = None, log=print) -> dict:
            "tiny": {"res": 8, "spp": 1}, "repeats": repeats, "nproc": os.cpu_count(),
            "loadavg_at_start": [round(x, 2) for x in os.getloadavg()]}
     env = {"LFPLAY_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    runs = {}
+    runs, cpu = {}, {}
     try:
         with contextlib.ExitStack() as stack:
-            addr = {}
+            addr, clients = {}, {}
             for n in (1, 2):  # both clusters up and warm before anything is timed
                 t0 = time.perf_counter()
                 stack.enter_context(dask.config.set(LOCAL_CONFIG))
                 cl = stack.enter_context(distributed.LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                     silence_logs=logging.CRITICAL, env=env))
                 c = stack.enter_context(distributed.Client(cl))
                 c.run(_warm)
                 res[f"cluster_start_{n}_s"] = round(time.perf_counter() - t0, 2)
                 addr[n] = cl.scheduler_address
+                clients[n] = c
             cases = {
                 "inprocess_1_thread": lambda: cap(heavy, threads=1),
-                "inprocess_2_threads": lambda: cap(heavy, threads=2),
                 "workers_1": lambda: cap(heavy, scheduler=addr[1]),
                 "workers_2": lambda: cap(heavy, scheduler=addr[2]),
-                "workers_1_batch5": lambda: cap(heavy, scheduler=addr[1], batch=5),
                 "tiny_inprocess_1_thread": lambda: cap(tiny, threads=1),
                 "tiny_workers_1": lambda: cap(tiny, scheduler=addr[1]),
                 "tiny_workers_1_batch10": lambda: cap(tiny, scheduler=addr[1], batch=10),
             }
-            for fn in cases.values():  # warm-up: first tasks, client-side imports, geometry
-                fn()
+            if not quick:
+                cases["inprocess_2_threads"] = lambda: cap(heavy, threads=2)
+                cases["workers_1_batch5"] = lambda: cap(heavy, scheduler=addr[1], batch=5)
+            for fn in (cases["workers_1"], cases["workers_2"], cases["tiny_workers_1"]):  # warm-up: first tasks,
+                fn()  # client-side imports (the in-process cases were warmed by _warm)
+            def workers_cpu(n):
+                return sum(clients[n].run(_cpu).values()) if n else 0.0
+
             for r in range(repeats):  # interleaved: the machine's other load hits every case alike
                 for name, fn in cases.items():
-                    t0 = time.perf_counter()
+                    n = 2 if name.startswith("workers_2") else 1 if "workers_1" in name else 0
+                    w0, c0, t0 = workers_cpu(n), _cpu(), time.perf_counter()
                     fn()
                     runs.setdefault(name, []).append(time.perf_counter() - t0)
+                    # CPU of the client (writer, scheduler, staging) and of the workers: what a
+                    # task costs, whatever else the machine runs
+                    cpu.setdefault(name, []).append(_cpu() - c0 + workers_cpu(n) - w0)
                 log(f"  round {r + 1}/{repeats}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in runs.items()
                                                              if not k.startswith("tiny")))
     finally:
@@ -125,15 +147,21 @@ def run(ctx=None, quick: bool | None = None, log=print) -> dict:
     s = {k: statistics.median(v) for k, v in runs.items()}
     res["seconds"] = {k: round(v, 3) for k, v in s.items()}
     res["runs"] = {k: [round(x, 3) for x in v] for k, v in runs.items()}
+    c = {k: statistics.median(v) for k, v in cpu.items()}
+    res["cpu_seconds"] = {k: round(v, 3) for k, v in c.items()}
     res["throughput_2_vs_1_workers"] = round(s["workers_1"] / s["workers_2"], 3)
+    res["throughput_2_vs_1_workers_best_of_rounds"] = round(min(runs["workers_1"]) / min(runs["workers_2"]), 3)
+    res["cpu_overhead_ratio_heavy"] = round(c["workers_1"] / c["inprocess_1_thread"], 3)
+    res["cpu_overhead_per_task_ms"] = round(1e3 * (c["tiny_workers_1"] - c["tiny_inprocess_1_thread"]) / n_views, 2)
     res["throughput_2_vs_1_workers_per_round"] = [round(a / b, 3) for a, b in zip(runs["workers_1"], runs["workers_2"])]
     res["overhead_ratio_heavy"] = round(s["workers_1"] / s["inprocess_1_thread"], 3)
-    res["overhead_ratio_heavy_batch5"] = round(s["workers_1_batch5"] / s["inprocess_1_thread"], 3)
+    if "workers_1_batch5" in s:
+        res["overhead_ratio_heavy_batch5"] = round(s["workers_1_batch5"] / s["inprocess_1_thread"], 3)
+        res["speedup_2_workers_vs_inprocess_2_threads"] = round(s["inprocess_2_threads"] / s["workers_2"], 3)
     res["overhead_per_task_ms"] = round(1e3 * (s["tiny_workers_1"] - s["tiny_inprocess_1_thread"]) / n_views, 2)
     res["overhead_per_task_ms_batch10"] = round(
         1e3 * (s["tiny_workers_1_batch10"] - s["tiny_inprocess_1_thread"]) / (n_views / 10), 2)
     res["view_ms_inprocess_1_thread"] = round(1e3 * s["inprocess_1_thread"] / n_views, 1)
-    res["speedup_2_workers_vs_inprocess_2_threads"] = round(s["inprocess_2_threads"] / s["workers_2"], 3)
     res["goal_throughput_2_vs_1"] = ">= 1.8"
     res["loadavg_at_end"] = [round(x, 2) for x in os.getloadavg()]
     return res

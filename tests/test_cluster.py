@@ -54,7 +54,7 @@ def dask_cluster():
     from lfplay.cluster import LOCAL_CONFIG
 
     with dask.config.set(LOCAL_CONFIG):
-        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                                            silence_logs=logging.CRITICAL, env=env)
     client = distributed.Client(cluster)
     client.run(_warm)  # Warp's start-up in each worker, once
@@ -104,7 +104,19 @@ def test_cluster_capture_equals_in_process_bit_for_bit(dask_cluster, reference, 
                 batch=batch)
         assert_same_asset(reference, out)
         assert _leftovers(out) == []  # staging removed once the asset was swapped in
-    # one view arrives out of order and none is kept in memory: still the same sequence
+    # a video asset (FFV1 colour, 16-bit FFV1 depth): the same manifest (with each frame's
+    # CRC) and decoded frames; Matroska itself writes a random segment UID into every file,
+    # so two in-process captures differ there too
+    from lfplay.asset import read_asset
+
+    one = capture(SCENE, RIG, tmp_path / "v1.lf", spp=SPP, frames=2, references=False, codec="ffv1", progress=False)
+    two = capture(SCENE, RIG, tmp_path / "v2.lf", spp=SPP, frames=2, references=False, codec="ffv1", progress=False,
+                  scheduler=cluster.scheduler_address, batch=2)
+    va, vb = read_asset(one), read_asset(two)
+    assert va.manifest == vb.manifest and vb.is_video
+    for f in range(2):
+        assert np.array_equal(va.load_color(f), vb.load_color(f))
+        assert np.array_equal(va.load_depth(f), vb.load_depth(f))
     from lfplay.cluster.capture import batches
 
     class J:

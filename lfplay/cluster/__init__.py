@@ -75,9 +75,11 @@ def open_client(workers: int | None = None, scheduler: str | None = None, *, tim
 
     # the workers' statistical profiler samples every thread each 10 ms: about 20 % more CPU
     # per path-traced view on this machine; nothing here reads its profiles
+    # dashboard_address ":0": the scheduler's HTTP server on a free port (None still takes 8787,
+    # with a warning where another cluster has it)
     with dask.config.set(LOCAL_CONFIG):
         cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                                           dashboard_address=None, silence_logs=logging.CRITICAL, env=env)
+                                           dashboard_address=":0", silence_logs=logging.CRITICAL, env=env)
     try:
         client = distributed.Client(cluster)
         try:

@@ -34,6 +34,7 @@ from ..errors import Error
 from . import auto_batch, check_workers, default_threads_per_task, open_client, require_distributed, worker_count
 
 CAPTURE_FILE = "capture.json"
+SCRIPT = "{lfplay.rigs/blender_capture.py}"  # in a task's command: the script where the task runs
 _DONE = re.compile(r"\[lfplay\] (\d+) views.*?, (\d+) already on disk, rendering (\d+)")
 # options that capture-blender sets itself
 _OWN = ("--views", "--out", "--rig")
@@ -69,7 +70,10 @@ def run_views(cmd: list[str], a: int | None, b: int | None, timeout: float | Non
     Returns {"views", "kept", "rendered"}; a bad-input exit (2) raises Error with the
     script's own message, any other failure RuntimeError with the end of Blender's output.
     """
-    full = list(cmd) + ([] if a is None else ["--views", f"{a}:{b}"])
+    # the script and Blender as installed where this runs (a worker's paths may differ from the client's)
+    full = [str(script_path()) if x == SCRIPT else x for x in cmd] + ([] if a is None else ["--views", f"{a}:{b}"])
+    if os.sep not in full[0]:
+        full[0] = find_blender(full[0])
     prctl = _pdeathsig() if sys.platform.startswith("linux") else None
 
     def pre():
@@ -171,7 +175,7 @@ def capture_blender(blend, rig, out, script_args=(), *, workers: int | None = No
     out = Path(out).resolve()
     rig_arg = str(Path(rig).resolve()) if Path(rig).is_file() else str(rig)
     exe = find_blender(blender) if scheduler is None else (blender or os.environ.get("LFPLAY_BLENDER") or "blender")
-    cmd = [exe, "-b", str(blend), "--python-exit-code", "1", "--python", str(script_path()), "--",
+    cmd = [exe, "-b", str(blend), "--python-exit-code", "1", "--python", SCRIPT, "--",
            "--rig", rig_arg, "--out", str(out), *script_args]
     if workers is None and scheduler is None:
         res = run_views(cmd, None, None)
