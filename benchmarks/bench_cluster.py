@@ -45,8 +45,8 @@ def _rig(n: int, res: int) -> dict:
 
 
 def _warm():
-    import lfplay.cluster.capture as cc
-    from lfplay import scenes
+    import lfplay.capture.cluster as cc
+    from lfplay.capture import scenes
 
     cc.renderer_fingerprint()
     scenes._ensure_loaded()
@@ -75,8 +75,8 @@ def run(ctx=None, quick: bool | None = None, log=print) -> dict:
     import dask
     import distributed
 
-    from lfplay.capture import capture
-    from lfplay.cluster import LOCAL_CONFIG
+    from lfplay.capture.rig_capture import capture
+    from lfplay.capture.cluster import LOCAL_CONFIG
 
     quick = getattr(ctx, "quick", False) if quick is None else quick
     log = getattr(ctx, "log", log)
