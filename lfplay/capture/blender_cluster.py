@@ -28,6 +28,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import uuid
 from importlib import resources
 from pathlib import Path
 
@@ -203,7 +204,7 @@ def capture_blender(blend, rig, out, script_args=(), *, workers: int | None = No
         if todo and plan.get("complete"):
             plan["complete"] = False
             _write_json(cj, plan)
-        tag = hashlib.sha256(" ".join(cmd).encode()).hexdigest()[:12]
+        tag = f"{hashlib.sha256(' '.join(cmd).encode()).hexdigest()[:12]}-{uuid.uuid4().hex[:8]}"  # this run's own
         futures = {client.submit(run_views, cmd, a, b, key=f"lfplay-blender-{tag}-{a}-{b}", retries=1,
                                  priority=len(parts) - i, pure=False): (a, b) for i, (a, b) in enumerate(parts)}
         bar = _progress(len(views), progress)

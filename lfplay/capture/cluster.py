@@ -44,6 +44,7 @@ import os
 import shutil
 import socket
 import sys
+import uuid
 import zipfile
 from pathlib import Path
 
@@ -93,7 +94,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None, *, tim
         finally:
             client.close()
         return
-    # one thread per worker, and Warp/NumPy in each keep to it (the band pool of lfplay.parallel too)
+    # one thread per worker, and Warp/NumPy in each keep to it (the band pool of lfplay.playback.parallel too)
     env = {"LFPLAY_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     import dask
 
@@ -125,12 +126,6 @@ def worker_count(client) -> int:
 def default_threads_per_task(workers: int | None) -> int:
     """CPU threads one task may use on a local cluster of ``workers`` processes."""
     return max(1, (os.cpu_count() or 1) // max(1, workers or 1))
-
-
-def split(n: int, size: int) -> list[tuple[int, int]]:
-    """[(a, b), ...]: ``range(n)`` in consecutive pieces of at most ``size``."""
-    size = max(1, int(size))
-    return [(a, min(n, a + size)) for a in range(0, n, size)]
 
 
 def auto_batch(n: int, workers: int, per_worker: int = 4, cap: int = 32) -> int:
@@ -408,10 +403,13 @@ def _stream(client, st: Staging, name: str, jobs, todo, done: set, batch: int, b
     if todo:
         fp = renderer_fingerprint()
         groups = batches(jobs, todo, batch)
-        tag = digest(st.sig)
+        # keys unique to this run: a scheduler that still holds an earlier run's results (a
+        # client that closed late) must not hand them to this one in place of new tasks
+        tag = f"{digest(st.sig)}-{uuid.uuid4().hex[:8]}"
         for g, idx in enumerate(groups):
             items = [(j, jobs[j].frame, jobs[j].camera, jobs[j].spp, jobs[j].seed) for j in idx]
-            futures.append(client.submit(render_batch, name, items, fp, key=f"lfplay-view-{tag}-{idx[0]:06d}-{idx[-1]:06d}",
+            key = f"lfplay-view-{tag}-{idx[0]:06d}-{idx[-1]:06d}"
+            futures.append(client.submit(render_batch, name, items, fp, key=key,
                                          retries=RETRIES, priority=len(groups) - g, pure=False))
     results = distributed.as_completed(futures, with_results=True, raise_errors=True)
     buffer = {}

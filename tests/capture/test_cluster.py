@@ -96,10 +96,12 @@ def _leftovers(out: Path) -> list[str]:
 
 
 # ------------------------------------------------------------------------------ path tracer
+@pytest.mark.slow
 def test_cluster_capture_equals_in_process_bit_for_bit(dask_cluster, reference, tmp_path):
     cluster, _ = dask_cluster
-    for batch in (1, 4):  # finish order and task size differ; the asset does not
-        out = tmp_path / f"b{batch}.lf"
+    for batch in (1, 4, 1):  # finish order and task size differ; the asset does not (and a rerun
+        # on the same scheduler renders afresh)
+        out = tmp_path / f"b{batch}-{len(list(tmp_path.iterdir()))}.lf"
         capture(SCENE, RIG, out, spp=SPP, frames=FRAMES, progress=False, scheduler=cluster.scheduler_address,
                 batch=batch)
         assert_same_asset(reference, out)
@@ -127,6 +129,7 @@ def test_cluster_capture_equals_in_process_bit_for_bit(dask_cluster, reference, 
     assert batches(jobs, [0, 1, 2, 4, 5, 6, 7], 2) == [[0, 1], [2], [4], [5, 6], [7]]
 
 
+@pytest.mark.slow
 def test_killed_worker_is_retried(dask_cluster, reference, tmp_path):
     cluster, client = dask_cluster
     out = tmp_path / "kw.lf"
@@ -157,6 +160,7 @@ def test_killed_worker_is_retried(dask_cluster, reference, tmp_path):
     client.wait_for_workers(2, timeout=60)  # the nanny restarted it
 
 
+@pytest.mark.slow
 def test_killed_client_rerun_renders_only_missing(dask_cluster, reference, tmp_path, capsys):
     cluster, _ = dask_cluster
     (tmp_path / "rig.json").write_text(json.dumps(RIG))
@@ -198,7 +202,7 @@ def test_killed_client_rerun_renders_only_missing(dask_cluster, reference, tmp_p
     assert (int(m[1]), int(m[2]), int(m[3])) == (VIEWS, len(kept), VIEWS - len(kept))
     # what the cluster rendered: one task per missing view, none of the kept ones
     ran = {e[0] for e in list(cluster.scheduler.transition_log)[n_log:] if e[2] == "memory"}
-    starts = {int(k.split("-")[-2]) for k in ran}
+    starts = {int(k.split("-")[-2]) for k in ran}  # lfplay-view-DIGEST-RUN-FIRST-LAST
     assert len(ran) == VIEWS - len(kept) and not starts & {int(v.stem) for v in kept}
     assert_same_asset(reference, out)
     assert _leftovers(out) == []  # staging and the dead client's temporary asset folder are gone
