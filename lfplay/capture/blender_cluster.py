@@ -211,7 +211,8 @@ def capture_blender(blend, rig, out, script_args=(), *, workers: int | None = No
         bar.update(kept)
         rendered = 0
         try:
-            for fut, res in distributed.as_completed(list(futures), with_results=True, raise_errors=True):
+            for fut, res in distributed.as_completed(list(futures), with_results=True, raise_errors=True,
+                                                     loop=client.loop):  # this client's loop, see cluster.py
                 rendered += res["rendered"]
                 a, b = futures[fut]
                 bar.update(b - a)

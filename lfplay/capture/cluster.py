@@ -44,6 +44,7 @@ import os
 import shutil
 import socket
 import sys
+import time
 import uuid
 import zipfile
 from pathlib import Path
@@ -86,7 +87,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None, *, tim
     distributed = require_distributed()
     if scheduler is not None:
         try:
-            client = distributed.Client(scheduler, timeout=timeout)
+            client = distributed.Client(scheduler, timeout=timeout, set_as_default=False)
         except (OSError, TimeoutError, ValueError) as e:
             raise Error(f"--scheduler {scheduler}: cannot connect ({type(e).__name__}: {e})") from None
         try:
@@ -106,7 +107,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None, *, tim
         cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
                                            dashboard_address=":0", silence_logs=logging.CRITICAL, env=env)
     try:
-        client = distributed.Client(cluster)
+        client = distributed.Client(cluster, set_as_default=False)
         try:
             yield client
         finally:
@@ -138,6 +139,7 @@ PLAN = "plan.json"
 FORMAT = "lfplay.capture-staging"
 VERSION = 1
 RETRIES = 2  # a task that raises runs up to three times (a lost worker is counted separately)
+STALL_S = 10.0  # no result for this long: ask the scheduler whether one went unheard
 
 
 # ------------------------------------------------------------------------------ fingerprint
@@ -399,32 +401,69 @@ def cluster_views(scene, jobs, out, *, workers: int | None = None, scheduler: st
 
 def _stream(client, st: Staging, name: str, jobs, todo, done: set, batch: int, bar, ahead: int):
     distributed = require_distributed()
-    futures = []
-    if todo:
-        fp = renderer_fingerprint()
-        groups = batches(jobs, todo, batch)
-        # keys unique to this run: a scheduler that still holds an earlier run's results (a
-        # client that closed late) must not hand them to this one in place of new tasks
-        tag = f"{digest(st.sig)}-{uuid.uuid4().hex[:8]}"
+    futures = {}  # future -> the view indices it renders
+    fp = renderer_fingerprint() if todo else None
+    # keys unique to this run: a scheduler that still holds an earlier run's results (a
+    # client that closed late) must not hand them to this one in place of new tasks
+    tag = f"{digest(st.sig)}-{uuid.uuid4().hex[:8]}"
+
+    def submit(groups, again=0):
+        out = []
         for g, idx in enumerate(groups):
             items = [(j, jobs[j].frame, jobs[j].camera, jobs[j].spp, jobs[j].seed) for j in idx]
-            key = f"lfplay-view-{tag}-{idx[0]:06d}-{idx[-1]:06d}"
-            futures.append(client.submit(render_batch, name, items, fp, key=key,
-                                         retries=RETRIES, priority=len(groups) - g, pure=False))
-    results = distributed.as_completed(futures, with_results=True, raise_errors=True)
+            key = f"lfplay-view-{tag}-{idx[0]:06d}-{idx[-1]:06d}" + (f"-again{again}" if again else "")
+            f = client.submit(render_batch, name, items, fp, key=key, retries=RETRIES,
+                              priority=len(groups) - g, pure=False)
+            futures[f] = idx
+            out.append(f)
+        return out
+
+    first = submit(batches(jobs, todo, batch)) if todo else []
+    # on this client's own event loop (as_completed otherwise tracks futures on the default
+    # client's loop, which need not be this one)
+    results = distributed.as_completed(first, with_results=True, raise_errors=True, loop=client.loop) if first else None
     buffer = {}
     have = set(done)
+    again = 0
+
+    def next_result():
+        """The next finished task's result. Where no result comes for a while although the
+        scheduler holds the missing views' results (a completion this client never heard of,
+        seen under heavy load), those views are submitted again under new keys: the tracer
+        is deterministic, so whichever copy arrives first is the same view."""
+        nonlocal again
+        quiet = time.monotonic()
+        while not results.has_ready():
+            if results.is_empty():
+                raise StopIteration
+            time.sleep(0.02)
+            if time.monotonic() - quiet > STALL_S:
+                quiet = time.monotonic()
+                waiting = [f for f in futures if f.status == "pending" and not set(futures[f]) <= have]
+                held = client.who_has(waiting) if waiting else {}
+                lost = [f for f in waiting if held.get(f.key)]
+                if lost:
+                    again += 1
+                    results.update(submit([futures[f] for f in lost], again))
+                    for f in lost:
+                        f.cancel()
+        return next(results)
+
     try:
         for j in range(len(jobs)):
             while j not in have:
                 try:
-                    _fut, res = next(results)
+                    _fut, res = next_result()
                 except StopIteration:
                     raise Error(f"capture: the cluster returned no result for view {j}") from None
                 except distributed.KilledWorker as e:
                     raise Error(f"capture: a task kept killing its workers and was given up ({e}); "
                                 "see the workers' logs (memory limit?)") from None
+                if isinstance(res, BaseException):  # a cancelled duplicate
+                    continue
                 for k, rgb, depth in res:
+                    if k in have:
+                        continue
                     st.save(k, rgb, depth)
                     have.add(k)
                     if k - j < ahead:
