@@ -73,13 +73,14 @@ def display_image(rgb: np.ndarray, color_space: str, coverage: np.ndarray | None
 def ray_depth_at(depth: np.ndarray, coverage: np.ndarray, screen_pos) -> float | None:
     """The rendered depth (distance along the view ray) under a click at ``screen_pos``
     ((x, y) in [0, 1], OpenCV image coordinates), the median of a 5x5 window of covered
-    pixels; None where nothing is covered."""
+    pixels (any coverage above 0: the aperture or a fallback camera saw them); None where
+    nothing is covered."""
     h, w = depth.shape
     x = min(max(int(float(screen_pos[0]) * w), 0), w - 1)
     y = min(max(int(float(screen_pos[1]) * h), 0), h - 1)
     d = depth[max(0, y - 2): y + 3, max(0, x - 2): x + 3]
     c = coverage[max(0, y - 2): y + 3, max(0, x - 2): x + 3]
-    ok = np.isfinite(d) & (d > 0) & (c > 0.5)
+    ok = np.isfinite(d) & (d > 0) & (c > 0)  # coverage 0: filled by extension, no depth of its own
     return float(np.median(d[ok])) if ok.any() else None
 
 
