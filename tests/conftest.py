@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -11,7 +12,8 @@ import pytest
 # tests/ on the path (not the repo root): test helpers like ``synthetic`` import by name
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+# ../shared/data beside the repo; LFPLAY_SHARED_DATA points elsewhere (a git worktree's checkout)
+SHARED_DATA = Path(os.environ.get("LFPLAY_SHARED_DATA") or Path(__file__).resolve().parents[1].parent / "shared" / "data")
 
 
 @pytest.fixture

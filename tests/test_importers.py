@@ -21,7 +21,7 @@ from lfplay import Camera, Error, Intrinsics, Pose
 from lfplay.asset.images import read_exr, write_exr, write_png
 from lfplay.asset.reader import read_asset
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import SHARED_DATA as DATA  # noqa: E402  (LFPLAY_SHARED_DATA or ../shared/data)
 HCI = DATA / "hci"
 STANFORD = DATA / "stanford_lego_knights"
 

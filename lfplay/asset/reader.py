@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lfplay.asset.depth import SKY_DEPTH, clean_depth, surface_range
 from lfplay.asset.images import (
     read_exr,
     read_image,
@@ -216,7 +217,24 @@ class Asset:
         q = self.depth_video["quantisation"]
         w, h = self.tile
         tiles = unpack_atlas(codes, len(self.cameras), self.columns, h, w, str(self.depth_files[0]))
-        return dequantise_depth(tiles, q["near"], q["far"], q["bits"])
+        return clean_depth(dequantise_depth(tiles, q["near"], q["far"], q["bits"]))
+
+    @property
+    def up(self) -> np.ndarray:
+        """The capture's world up (unit 3-vector): the manifest's ``up`` (importers record it),
+        else the rig's (+y for lfplay's own rig kinds), else the mean of the cameras' up axes. Poses built for this
+        asset (default pose, camera paths, the CLI) use it where no up is given."""
+        for src in (self.manifest, self.rig_spec):
+            v = src.get("up") if isinstance(src, dict) else None
+            try:
+                u = np.asarray(v, np.float64)
+            except (TypeError, ValueError):
+                continue
+            if u.shape == (3,) and np.all(np.isfinite(u)) and np.linalg.norm(u) > 0:
+                return u / np.linalg.norm(u)
+        if isinstance(self.rig_spec, dict) and self.rig_spec.get("kind") in ("planar", "sphere"):
+            return np.array([0.0, 1.0, 0.0])  # lfplay's rig builders: +y unless the rig says otherwise
+        return mean_up(self.cameras)
 
     @property
     def rig_kind(self) -> str:
@@ -254,7 +272,7 @@ class Asset:
         if d.ndim != 2:
             raise Error(f"{f}: expected one depth channel, got shape {d.shape}")
         w, h = self.tile
-        return unpack_atlas(d, len(self.cameras), self.columns, h, w, str(f))
+        return clean_depth(unpack_atlas(d, len(self.cameras), self.columns, h, w, str(f)))
 
     def load_proxy_depth(self) -> np.ndarray | None:
         if not self.proxies:
@@ -266,7 +284,7 @@ class Asset:
             k = cam.intrinsics
             if d.shape != (k.height, k.width) or d.shape != (k0.height, k0.width):
                 raise Error(f"{f}: expected a {k.width}x{k.height} depth map, got shape {d.shape}")
-            maps.append(d)
+            maps.append(clean_depth(d))
         return np.stack(maps)
 
 
@@ -383,8 +401,23 @@ def _parse(root: Path, m: dict, where: str) -> Asset:
         refs.append(Reference(str(r.get("name") or f"ref{i}"), cam, cp, dp))
     rig_spec = m.get("rig") if isinstance(m.get("rig"), dict) else {}
     scene = m.get("scene") if isinstance(m.get("scene"), dict) else {}
-    return Asset(root, m, cameras, surface, (tw, th), columns, count, fps, enc, space, color_files, depth_files,
-                 depth_range, proxies, proxy_files, refs, rig_spec, scene, color_video, depth_video)
+    asset = Asset(root, m, cameras, surface, (tw, th), columns, count, fps, enc, space, color_files, depth_files,
+                  depth_range, proxies, proxy_files, refs, rig_spec, scene, color_video, depth_video)
+    if depth_range is not None and depth_range[1] >= SKY_DEPTH:
+        # an asset written before the "no surface" rule, with Cycles' sky in its range: the
+        # range of its real surfaces (first frame and proxies) replaces it
+        maps = [d.ravel() for d in (asset.load_depth(0), asset.load_proxy_depth()) if d is not None]
+        asset.depth_range = surface_range(np.concatenate(maps), 0.02) if maps else None
+        if asset.depth_range is None:
+            raise Error(f"{where}.depth_range: {list(depth_range)} holds no real surface (sky >= {SKY_DEPTH:g} only)")
+    return asset
+
+
+def mean_up(cameras) -> np.ndarray:
+    """Unit mean of the cameras' up (y) axes; +y when they cancel out."""
+    u = np.sum([c.pose.rotation[:, 1] for c in cameras], axis=0) if cameras else np.zeros(3)
+    n = float(np.linalg.norm(u))
+    return u / n if n > 1e-9 else np.array([0.0, 1.0, 0.0])
 
 
 def _atlas_size(tw: int, th: int, columns: int, rows: int) -> tuple[int, int]:

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from lfplay.asset.folders import commit_folder
+from lfplay.asset.depth import clean_depth, no_surface
 from lfplay.asset.images import pack_atlas, write_exr, write_png
 from lfplay.asset.reader import (
     COLOR_ENCODINGS,
@@ -123,7 +124,7 @@ class AssetWriter:
         if (depth is not None) != self.has_depth:
             raise Error(f"frame {i}: every frame needs depth, or none")
         if depth is not None:
-            depth = np.asarray(depth, np.float32)
+            depth = clean_depth(depth)
             if depth.shape != (c, h, w):
                 raise Error(f"frame {i}: depth shape {depth.shape}, expected {(c, h, w)}")
             self._note_range(depth)
@@ -174,7 +175,7 @@ class AssetWriter:
             self.depth_video = info
 
     def _note_range(self, depth: np.ndarray) -> None:
-        fin = depth[np.isfinite(depth) & (depth > 0) & (depth < 1e29)]
+        fin = depth[~no_surface(depth)]
         if fin.size:
             self.dmin = min(self.dmin, float(fin.min()))
             self.dmax = max(self.dmax, float(fin.max()))
@@ -186,15 +187,16 @@ class AssetWriter:
         write_png(self.tmp / entry["color"], rgb)
         if depth is not None:
             entry["depth"] = f"references/{safe}_depth.exr"
-            write_exr(self.tmp / entry["depth"], {"Z": depth})
+            write_exr(self.tmp / entry["depth"], {"Z": clean_depth(depth)})
         self.refs.append(entry)
 
     def add_depth_proxy(self, name: str, camera: Camera, depth: np.ndarray) -> None:
         safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
         (self.tmp / "proxies").mkdir(exist_ok=True)
         entry = {"name": name, **camera.pose.to_json(), **camera.intrinsics.to_json(), "file": f"proxies/{safe}.exr"}
-        write_exr(self.tmp / entry["file"], {"Z": np.asarray(depth, np.float32)})
-        self._note_range(np.asarray(depth, np.float32))
+        depth = clean_depth(depth)
+        write_exr(self.tmp / entry["file"], {"Z": depth})
+        self._note_range(depth)
         self.proxies.append(entry)
 
     def manifest(self) -> dict:

@@ -26,16 +26,18 @@ from pathlib import Path
 
 import numpy as np
 
+from lfplay.asset.depth import SKY_DEPTH, DepthStats, clean_depth, depth_mode
 from lfplay.asset.images import read_image
 from lfplay.asset.writer import AssetWriter
 from lfplay.errors import Error
 from lfplay.geometry.axes import AXES, pose_from_blender
 from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.capture.depth_estimate import auto_bracket, estimate_depth
 from lfplay.geometry.rig import PlaneSurface, Rig, SphereSurface, load_rig, rig_pose
 
 CAPTURE_FILE = "capture.json"
 CAPTURE_FORMAT = "lfplay.blender-capture"
-SKY_THRESHOLD = 1.0e9  # Cycles writes 1e10 for rays that hit nothing
+SKY_THRESHOLD = SKY_DEPTH  # Cycles writes 1e10 for rays that hit nothing (lfplay.asset.depth's rule)
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".exr")
 
 
@@ -92,7 +94,12 @@ def _exr_channels(path: Path) -> dict:
 
 def read_depth(path: Path) -> np.ndarray:
     """(H, W) float32 z-depth from an EXR (a ``Z``, ``*.Depth.Z``, ``depth`` or single channel);
-    sky (>= 1e9, Cycles' 1e10), 0, negative and NaN become inf (nothing there)."""
+    sky (>= 1e9, Cycles' 1e10), 0, negative and NaN become inf (nothing there: ``lfplay.asset.depth``)."""
+    return clean_depth(read_exr_depth(path))
+
+
+def read_exr_depth(path: Path) -> np.ndarray:
+    """(H, W) float32 z-depth channel of an EXR, as stored (before the "no surface" rule)."""
     ch = _exr_channels(path)
     names = [k for k in ch if k == "Z" or k.endswith(".Z") or k.lower() in ("depth", "y", "r")]
     if not names and len(ch) == 1 and next(iter(ch.values())).ndim == 2:
@@ -102,9 +109,7 @@ def read_depth(path: Path) -> np.ndarray:
     d = ch[names[0]]
     if d.ndim != 2:
         raise Error(f"{path}: depth channel {names[0]!r} has shape {d.shape}, expected (H, W)")
-    d = d.copy()
-    d[~np.isfinite(d) | (d <= 0) | (d >= SKY_THRESHOLD)] = np.inf
-    return d
+    return np.asarray(d, np.float32)
 
 
 def read_color(path: Path, linear: bool | None = None) -> np.ndarray:
@@ -303,7 +308,7 @@ def read_plain(folder, rig) -> CaptureFolder:
 # ------------------------------------------------------------------------------ packing
 def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf: int | None = None,
                 pix_fmt: str | None = None, color_encoding: str | None = None, depth_encoding: str = "exr",
-                fps: float | None = None, progress: bool = False) -> Path:
+                fps: float | None = None, progress: bool = False, depth: str = "auto") -> Path:
     """Turn a capture folder (or a plain image folder plus ``rig``) into an asset at ``out``.
 
     Args:
@@ -315,10 +320,16 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
         color_encoding: "png" (default) or "exr" atlases when ``codec`` is None.
         depth_encoding: "exr" (float, exact) or "ffv1" (16-bit inverse-depth video).
         fps: frame rate override (default: the capture's, 24 for plain folders).
+        depth: "auto" (the folder's depth files where it has them), "none" (colour only) or
+            "estimate" (per-camera depth estimated from the colour, ``lfplay.capture.depth_estimate``).
+            Depth files go through the one "no surface" rule (``lfplay.asset.depth``): sky
+            (>= 1e9), 0, negative, NaN and Inf are nothing there, counted in the manifest's
+            ``depth_stats``; depth with no surface in any file is refused.
 
     Returns:
         The asset path.
     """
+    mode = depth_mode(depth)
     if out is None:
         raise Error("pack: an output folder (--out) is required")
     src = Path(images_dir)
@@ -350,19 +361,37 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
     try:
         with AssetWriter(out, cap.cameras, cap.surface, rig_spec=cap.rig_spec, fps=fps or cap.fps, color_encoding=enc,
                          scene=cap.scene, depth_encoding=depth_encoding, **kw) as w:
-            has_depth = cap.frames[0][0][1] is not None
+            has_depth = cap.frames[0][0][1] is not None and mode == "auto"
+            stats, first_depth, bracket = DepthStats(), None, None
             for frame in cap.frames:
                 colour = np.empty((n, k.height, k.width, 3), np.float32)
                 depth = np.empty((n, k.height, k.width), np.float32) if has_depth else None
                 for i, (cp, dp) in enumerate(frame):
                     colour[i] = _sized(read_color(cp), k, cp)
                     if has_depth:
-                        depth[i] = _sized(read_depth(dp), k, dp)
+                        raw = _sized(read_exr_depth(dp), k, dp)
+                        stats.add(raw)
+                        first_depth = first_depth or dp
+                        depth[i] = clean_depth(raw)
                     bar.update(1)
+                if mode == "estimate":
+                    if bracket is None:
+                        bracket = auto_bracket(cap.cameras, list(colour))
+                    est = estimate_depth(cap.cameras, list(colour), *bracket)
+                    depth = np.stack([est[i] for i in range(n)])
                 w.add_frame(colour, depth)
+            if has_depth:
+                if stats.surface == 0:
+                    raise Error(f"{first_depth} (and the other depth files of {src}): no valid depth anywhere "
+                                f"({stats.sky} sky, {stats.invalid} invalid of {stats.texels} texels); fix the depth "
+                                "or pack without it (--depth none)")
+                w.extra["depth_stats"] = stats.to_json()
+            if mode == "estimate":
+                w.extra["depth_estimate"] = {"near": bracket[0], "far": bracket[1], "from": "colour (plane sweep)"}
             for name, cam, cp, dp in cap.references:
                 ki = cam.intrinsics
-                w.add_reference(name, cam, _sized(read_color(cp), ki, cp), _sized(read_depth(dp), ki, dp) if dp else None)
+                w.add_reference(name, cam, _sized(read_color(cp), ki, cp),
+                                _sized(read_depth(dp), ki, dp) if dp and mode != "none" else None)
                 bar.update(1)
             w.extra.update(cap.extra)
             w.extra["packed_from"] = str(src)

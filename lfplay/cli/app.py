@@ -22,6 +22,9 @@ from pathlib import Path
 from lfplay.errors import Error
 
 PROG = "lfplay"
+DEPTH_CHOICES = ("auto", "estimate", "none")
+DEPTH_HELP = ("auto: the data's own depth (none where it has none); none: drop it; estimate: per-camera depth "
+              "estimated from the views (plane sweep over each camera's neighbours)")
 
 
 class UsageError(Exception):
@@ -156,8 +159,11 @@ def cmd_pack(a) -> int:
     if not Path(a.images).exists():
         raise Error(f"{a.images}: image folder not found")
     _call(pack, a.images, a.rig, a.out, codec=a.codec, crf=a.crf, pix_fmt=a.pix_fmt, color_encoding=a.color_encoding,
-          depth_encoding=a.depth_encoding, fps=a.fps, progress=sys.stderr.isatty())
+          depth_encoding=a.depth_encoding, fps=a.fps, progress=sys.stderr.isatty(), depth=a.depth)
     print(f"packed {a.images} to {a.out}")
+    st = json.loads((Path(a.out) / "lightfield.json").read_text(encoding="utf-8")).get("depth_stats")
+    if isinstance(st, dict):
+        print(f"  depth texels: {st.get('sky')} of {st.get('texels')} sky, {st.get('invalid')} invalid: nothing there")
     return 0
 
 
@@ -185,7 +191,8 @@ def cmd_import(a) -> int:
     holdout = a.holdout
     if holdout is None and a.format == "hci":
         holdout = ["4,4"]
-    rep = import_light_field(a.format, a.src, a.out, holdout or [], surface=a.surface, fov_y_deg=_positive("--fov", a.fov))
+    rep = import_light_field(a.format, a.src, a.out, holdout or [], surface=a.surface, fov_y_deg=_positive("--fov", a.fov),
+                             depth=a.depth, progress=sys.stderr.isatty())
     print(rep.summary())
     print(f"wrote {a.out}")
     return 0
@@ -264,8 +271,8 @@ def cmd_play(a) -> int:
     _positive("--aperture", a.aperture)
     if a.stereo:
         StereoRig(a.ipd)
-    path = load_path(a.path)
     player = open_player(a.asset)
+    path = load_path(a.path, up=player.up)  # keyframes without "up" use the asset's
     if focus == "depth" and not player.asset.has_depth:
         raise Error(f"--focus depth: asset {a.asset} has no depth; use --focus plane or a distance")
     fps = a.fps or player.fps
@@ -378,6 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--depth-encoding", choices=("exr", "ffv1"), default="exr",
                     help="float EXR or 16-bit FFV1 video")
     sp.add_argument("--fps", type=float, default=None, help="frame rate (default: the capture's, 24 for plain folders)")
+    sp.add_argument("--depth", choices=DEPTH_CHOICES, default="auto", help=DEPTH_HELP)
 
     add("scenes", "list the built-in scenes (name, frames, the rig kind that suits it)", cmd_scenes)
 
@@ -393,6 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="parameterisation surface (transforms only; auto fits plane and sphere)")
     sp.add_argument("--fov", type=float, default=None,
                     help="vertical field of view in degrees (stanford only; default 40, an assumption)")
+    sp.add_argument("--depth", choices=DEPTH_CHOICES, default="auto", help=DEPTH_HELP)
 
     sp = add("info", "describe an asset: rig, cameras, frames, streams, sizes, focus modes", cmd_info)
     sp.add_argument("asset", help="asset folder")

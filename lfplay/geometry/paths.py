@@ -7,7 +7,8 @@ Keyframe JSON::
         {"t": 1.0, "position": [x, y, z], "orientation": [qw, qx, qy, qz]}]}
 
 Each keyframe has a time ``t`` (seconds, strictly increasing), a ``position`` and either a
-``look_at`` target (with an optional ``up``, default +y) or an ``orientation`` quaternion
+``look_at`` target (with an optional ``up``; default the ``up`` the loader is given, which the
+CLI sets to the asset's ``player.up``, else +y) or an ``orientation`` quaternion
 (w, x, y, z, ``world_from_camera``). Positions are interpolated with a centripetal
 Catmull-Rom spline through the keyframes (smooth, no overshoot or cusps on uneven spacing),
 orientations with slerp between neighbouring keyframes.
@@ -133,8 +134,9 @@ def _vec(kf: dict, key: str, n: int, where: str) -> np.ndarray:
     return np.asarray(v, dtype=np.float64)
 
 
-def path_from_json(data, source: str = "path") -> CameraPath:
-    """A keyframe path from its parsed JSON (see the module docstring)."""
+def path_from_json(data, source: str = "path", up=None) -> CameraPath:
+    """A keyframe path from its parsed JSON (see the module docstring); ``up`` as in :func:`load_path`."""
+    default_up = (0.0, 1.0, 0.0) if up is None else tuple(float(v) for v in np.asarray(up, np.float64).reshape(3))
     if not isinstance(data, dict) or "keyframes" not in data:
         raise Error(f"{source}: expected a JSON object with a 'keyframes' list")
     kfs = data["keyframes"]
@@ -160,7 +162,7 @@ def path_from_json(data, source: str = "path") -> CameraPath:
             if has_q:
                 pose = Pose(pos, _vec(kf, "orientation", 4, where))
             else:
-                up = _vec(kf, "up", 3, where) if "up" in kf else (0.0, 1.0, 0.0)
+                up = _vec(kf, "up", 3, where) if "up" in kf else default_up
                 pose = Pose.look_at(pos, _vec(kf, "look_at", 3, where), up)
         except Error as e:
             if str(e).startswith(where):
@@ -199,8 +201,11 @@ def trace_from_csv(text: str, source: str = "trace") -> CameraPath:
     return CameraPath(np.array(times), poses, spline=False, source=source)
 
 
-def load_path(path) -> CameraPath:
-    """A camera path from a keyframe ``.json`` file or a head-trace ``.csv`` file."""
+def load_path(path, up=None) -> CameraPath:
+    """A camera path from a keyframe ``.json`` file or a head-trace ``.csv`` file.
+
+    ``up``: the world up of ``look_at`` keyframes that give none (pass the asset's
+    ``player.up``); default +y."""
     p = Path(path)
     if not p.is_file():
         raise Error(f"{p}: camera path file not found")
@@ -216,4 +221,4 @@ def load_path(path) -> CameraPath:
         raise Error(f"{p}: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
     except RecursionError:
         raise Error(f"{p}: invalid JSON (nested too deeply)") from None
-    return path_from_json(data, str(p))
+    return path_from_json(data, str(p), up)

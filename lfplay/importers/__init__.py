@@ -6,6 +6,10 @@ Formats, one module each (a new format is a module and one entry in ``IMPORTERS`
 - ``hci``: a scene folder of the HCI 4D Light Field Benchmark (9x9 shifted-sensor cameras).
 - ``stanford``: a folder of the Stanford (New) Light Field Archive (``out_RR_CC_Y_X.png|jpg``).
 
+Every importer takes ``depth`` ("auto": the data's own depth, none where it has none;
+"none": colour only; "estimate": per-camera depth estimated from the views) and applies the
+one "no surface" rule of ``lfplay.asset.depth`` to whatever depth it reads.
+
 Each importer returns an :class:`ImportReport` (cameras, surface fit, residual, notes), also
 stored in the manifest under ``"import"``. ``holdout`` keeps chosen cameras out of the light
 field and stores them as reference views, so ``lfplay eval`` can score playback against
@@ -14,6 +18,7 @@ real images.
 
 from __future__ import annotations
 
+from lfplay.asset.depth import depth_mode
 from lfplay.errors import Error
 from lfplay.importers.common import (
     SURFACES,
@@ -31,15 +36,18 @@ __all__ = ["FORMATS", "IMPORTERS", "ImportReport", "SURFACES", "fit_surface", "i
 
 
 def _transforms(src, out, holdout, **kw):
-    return import_transforms(src, out, holdout or (), surface=kw.get("surface") or "auto")
+    return import_transforms(src, out, holdout or (), surface=kw.get("surface") or "auto",
+                             depth=kw.get("depth") or "auto", progress=bool(kw.get("progress")))
 
 
 def _hci(src, out, holdout, **kw):
-    return import_hci(src, out, ("4,4",) if holdout is None else holdout)
+    return import_hci(src, out, ("4,4",) if holdout is None else holdout, depth=kw.get("depth") or "auto",
+                      progress=bool(kw.get("progress")))
 
 
 def _stanford(src, out, holdout, **kw):
-    return import_stanford(src, out, holdout or (), fov_y_deg=kw.get("fov_y_deg"))
+    return import_stanford(src, out, holdout or (), fov_y_deg=kw.get("fov_y_deg"), depth=kw.get("depth") or "auto",
+                           progress=bool(kw.get("progress")))
 
 
 # format name -> importer(src, out, holdout, **options)
@@ -52,6 +60,7 @@ def import_light_field(fmt: str, src, out, holdout=(), **kw) -> ImportReport:
     """Dispatch to the importer of ``fmt`` (one of FORMATS)."""
     if fmt not in IMPORTERS:
         raise Error(f"import format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
+    depth_mode(kw.get("depth"))
     if fmt in PLANAR_ONLY and kw.get("surface") not in (None, "auto", "plane"):
         raise Error(f"--surface {kw['surface']}: the {fmt} format is always planar")
     return IMPORTERS[fmt](src, out, holdout, **kw)

@@ -5,15 +5,26 @@ from __future__ import annotations
 
 import math
 import re
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from lfplay.asset.depth import check_depth, clean_depth, no_surface, surface_range
+from lfplay.asset.reader import mean_up
 from lfplay.asset.writer import AssetWriter
+from lfplay.capture.depth_estimate import (
+    EstimateSettings,
+    auto_bracket,
+    central_camera,
+    default_bracket,
+    estimate_depth,
+    photo_consistent_focus,
+)
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
-from lfplay.geometry.rig import SphereSurface, plane_from_cameras
+from lfplay.geometry.rig import SphereSurface, plane_from_cameras, typical_spacing
 
 SURFACES = ("auto", "plane", "sphere-in", "sphere-out")
 
@@ -44,12 +55,17 @@ class ImportReport:
     depth: str = "none"
     depth_range: list | None = None
     notes: list = field(default_factory=list)
+    depth_stats: dict | None = None  # the "no surface" rule's counts over the source depth (lfplay.asset.depth)
+    surface_reason: str = ""  # why this surface (coverage of the cameras' views, or the user's choice)
+    focus: dict | None = None  # the default focus distance and how it was chosen
+    estimate: dict | None = None  # --depth estimate: bracket, settings, time
 
     def to_json(self) -> dict:
         return {
             "format": self.format, "source": self.source, "cameras": self.cameras, "holdout": list(self.holdout),
             "surface": self.surface, "fit": self.fit, "residual": float(self.residual), "depth": self.depth,
-            "depth_range": self.depth_range, "notes": list(self.notes),
+            "depth_range": self.depth_range, "notes": list(self.notes), "depth_stats": self.depth_stats,
+            "surface_reason": self.surface_reason, "focus": self.focus, "estimate": self.estimate,
         }
 
     def summary(self) -> str:
@@ -63,6 +79,16 @@ class ImportReport:
             lines.append(f"  sphere fit: centre {np.round(sf['center'], 4).tolist()}, radius {sf['radius']:.4g}, "
                          f"rms residual {sf['rms']:.4g}, facing {sf['facing']}")
         lines.append(f"  surface: {self.surface} (residual {self.residual:.4g}); depth: {self.depth}")
+        if self.surface_reason:
+            lines.append(f"  surface choice: {self.surface_reason}")
+        if self.depth_stats is not None:
+            st = self.depth_stats
+            lines.append(f"  depth texels: {st['sky']} of {st['texels']} sky ({100 * st['sky_fraction']:.3g} %), "
+                         f"{st['invalid']} invalid ({100 * st['invalid_fraction']:.3g} %): nothing there")
+        if self.depth_range is not None:
+            lines.append(f"  depth range (real surfaces): {self.depth_range[0]:.4g} .. {self.depth_range[1]:.4g}")
+        if self.focus is not None:
+            lines.append(f"  default focus: {self.focus['distance']:.4g} ({self.focus['criterion']})")
         for n in self.notes:
             lines.append(f"  note: {n}")
         return "\n".join(lines)
@@ -152,13 +178,90 @@ def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:
     return c, r, res
 
 
-def fit_surface(cameras: list[Camera], choice: str = "auto"):
+def typical_depth(cameras: list[Camera]) -> float:
+    """A scene depth from the rig alone: the z-depth of the point nearest every optical axis
+    when the cameras converge on it, else 10 camera spacings."""
+    pts = np.array([c.pose.position for c in cameras])
+    fwd = np.array([c.pose.forward for c in cameras])
+    sp = typical_spacing(pts)
+    a = np.zeros((3, 3))
+    b = np.zeros(3)
+    for p, f in zip(pts, fwd):
+        m = np.eye(3) - np.outer(f, f)
+        a += m
+        b += m @ p
+    w = np.linalg.eigvalsh(a)
+    if w[0] > 1e-3 * len(cameras):
+        x = np.linalg.solve(a, b)
+        zd = np.einsum("ij,ij->i", x - pts, fwd)
+        if np.median(zd) > 0:
+            return float(np.median(zd[zd > 0]))
+    return 10.0 * sp
+
+
+def view_coverage(cameras: list[Camera], surface, depth: float, *, aperture: float = 1.5, rays: int = 8,
+                  max_viewers: int = 48) -> float:
+    """How well a surface covers the cameras' own views, leave-one-out: the fraction of view
+    rays of each camera (a ``rays`` x ``rays`` grid) for which another camera within the
+    aperture (``aperture`` camera spacings of the ray's point on the surface) sees the ray's
+    point at z-depth ``depth``. 1: every ray of every view is played from cameras that saw it."""
+    pts = np.array([c.pose.position for c in cameras])
+    n = len(cameras)
+    alpha = aperture * typical_spacing(pts)
+    if surface.kind == "plane":
+        cam_s = surface.to_plane_coords(pts)
+    else:
+        cdir = pts - surface.center
+        cdir /= np.maximum(np.linalg.norm(cdir, axis=1, keepdims=True), 1e-300)
+    viewers = np.unique(np.linspace(0, n - 1, min(n, max_viewers)).round().astype(int))
+    total = 0.0
+    for i in viewers:
+        cam = cameras[i]
+        k = cam.intrinsics
+        uu, vv = np.meshgrid((np.arange(rays) + 0.5) * k.width / rays, (np.arange(rays) + 0.5) * k.height / rays)
+        d = np.stack([(uu - k.cx) / k.fx, -(vv - k.cy) / k.fy, -np.ones_like(uu)], -1).reshape(-1, 3)
+        d = d @ cam.pose.rotation.T
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        o = cam.pose.position
+        if surface.kind == "plane":
+            den = d @ surface.normal
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = ((surface.origin - o) @ surface.normal) / den
+            ok = np.abs(den) > 1e-6
+            x = o + d * np.where(ok, t, 0.0)[:, None]
+            dist = np.linalg.norm(surface.to_plane_coords(x)[:, None, :] - cam_s[None], axis=-1)
+        else:
+            oc = o - surface.center
+            bq = d @ oc
+            disc = bq * bq - (oc @ oc - surface.radius ** 2)
+            ok = disc >= 0
+            sq = np.sqrt(np.maximum(disc, 0.0))
+            t = -bq - sq if surface.facing == "in" else -bq + sq
+            x = o + d * t[:, None]
+            xd = x - surface.center
+            xd /= np.maximum(np.linalg.norm(xd, axis=1, keepdims=True), 1e-300)
+            dist = surface.radius * np.arccos(np.clip(xd @ cdir.T, -1.0, 1.0))
+        fwd = cam.pose.forward
+        pnt = o + d * (depth / np.maximum(d @ fwd, 1e-3))[:, None]
+        within = (dist < alpha) & ok[:, None]
+        within[:, i] = False
+        sees = np.zeros_like(within)
+        for j in np.flatnonzero(within.any(axis=0)):
+            uv, z = cameras[j].project(pnt)
+            kj = cameras[j].intrinsics
+            sees[:, j] = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] <= kj.width) & (uv[:, 1] >= 0) & (uv[:, 1] <= kj.height)
+        total += float(np.mean((within & sees).any(axis=1)))
+    return total / len(viewers)
+
+
+def fit_surface(cameras: list[Camera], choice: str = "auto", *, depth: float | None = None):
     """Fit the parameterisation surface to camera centres.
 
     Returns (surface, name, residual, fit) with name one of "plane", "sphere-in", "sphere-out".
-    ``auto`` takes the plane unless the cameras lie clearly better on a sphere (plane residual
-    above 5% of the rig's extent and at least twice the sphere's); the sphere faces in when
-    the cameras look towards its centre on average.
+    ``auto`` takes the surface that covers the cameras' views better (:func:`view_coverage`,
+    leave-one-out, with the scene at z-depth ``depth``, default :func:`typical_depth`), the
+    plane on a tie; the sphere faces in when the cameras look towards its centre on average.
+    ``fit["reason"]`` says why.
     """
     if choice not in SURFACES:
         raise Error(f"--surface: expected one of {', '.join(SURFACES)}, got {choice!r}")
@@ -171,12 +274,25 @@ def fit_surface(cameras: list[Camera], choice: str = "auto"):
     facing_score = float(np.mean(np.sum(fwd * to_c, axis=1) / np.maximum(np.linalg.norm(to_c, axis=1), 1e-12)))
     facing = "in" if facing_score > 0 else "out"
     fit = {"plane": {"rms": float(prms), "origin": plane.origin.tolist(), "normal": plane.normal.tolist()}}
+    sphere_ok = math.isfinite(r) and r < 1e3 * extent
     if math.isfinite(r):
         fit["sphere"] = {"center": c.tolist(), "radius": float(r), "rms": float(srms), "facing": facing,
                          "mean_cos_towards_centre": facing_score}
     if choice == "auto":
-        sphere_better = math.isfinite(r) and prms > 0.05 * extent and srms * 2 < prms and r < 1e3 * extent
-        choice = f"sphere-{facing}" if sphere_better else "plane"
+        if not sphere_ok or len(cameras) < 4:
+            choice = "plane"
+            fit["reason"] = "plane: the camera centres determine no sphere"
+        else:
+            z = typical_depth(cameras) if depth is None else float(depth)
+            sph = SphereSurface(np.asarray(c, np.float64), float(r), facing)
+            cov = {"plane": view_coverage(cameras, plane, z), f"sphere-{facing}": view_coverage(cameras, sph, z)}
+            fit["coverage"] = cov
+            choice = f"sphere-{facing}" if cov[f"sphere-{facing}"] > cov["plane"] + 0.02 else "plane"
+            fit["reason"] = (f"{choice}: it covers the cameras' views better (leave-one-out rays seen by a camera in "
+                             f"a 1.5-spacing aperture, scene at depth {z:.3g}: plane {100 * cov['plane']:.0f} %, "
+                             f"sphere-{facing} {100 * cov[f'sphere-{facing}']:.0f} %)")
+    else:
+        fit.setdefault("reason", f"{choice}: chosen by the user or the format")
     if choice == "plane":
         return plane, "plane", float(prms), fit
     if not math.isfinite(r):
@@ -185,37 +301,112 @@ def fit_surface(cameras: list[Camera], choice: str = "auto"):
     return SphereSurface(np.asarray(c, np.float64), float(r), want), choice, float(srms), fit
 
 
+def read_depth_maps(maps, files, report: ImportReport, where: str):
+    """The data's own depth through the one "no surface" rule: cleaned maps (inf where
+    nothing is there), counts in the report; refused when no texel is a surface."""
+    stats = check_depth(maps, files, where)
+    report.depth_stats = stats.to_json()
+    if stats.sky or stats.invalid:
+        report.notes.append(stats.summary())
+    return [clean_depth(m) for m in maps]
+
+
+def estimate_for_import(cameras: list[Camera], images, hold, report: ImportReport, bracket=None,
+                        settings: EstimateSettings | None = None, progress: bool = False) -> list:
+    """``--depth estimate``: per-camera depth of every kept camera from its kept neighbours
+    (a held-out camera is never used); None for the held-out ones."""
+    keep = [i for i in range(len(cameras)) if i not in hold]
+    kc = [cameras[i] for i in keep]
+    ki = [images[i] for i in keep]
+    t0 = time.perf_counter()
+    src = "the format's disparity range"
+    if bracket is None:
+        bracket = auto_bracket(kc, ki)
+        src = "a coarse sweep of the central camera"
+    near, far = float(bracket[0]), float(bracket[1])
+    s = settings or EstimateSettings()
+    est = estimate_depth(kc, ki, near, far, s, progress=progress)
+    out = [None] * len(cameras)
+    for n, i in enumerate(keep):
+        out[i] = est[n]
+    report.depth = "per-camera (estimated: plane sweep over each camera's neighbours)"
+    report.estimate = {"near": near, "far": far, "bracket_from": src, "neighbours": s.neighbours,
+                       "seconds": time.perf_counter() - t0}
+    report.notes.append(f"depth estimated from the views (bracket {near:.4g} .. {far:.4g} from {src}, "
+                        f"{s.neighbours} neighbours per camera, {time.perf_counter() - t0:.1f} s)")
+    return out
+
+
+def focus_depth(cameras: list[Camera], images, depths, hold, report: ImportReport, bracket=None) -> float:
+    """The scene's typical z-depth from the central kept camera, recorded in ``report.focus``
+    (:func:`focus_on_surface` turns it into the default focus distance).
+
+    With depth: the median inverse depth of the central kept camera's real surfaces. Without:
+    :func:`photo_consistent_focus` over the kept views (a held-out view is never used)."""
+    keep = [i for i in range(len(cameras)) if i not in hold]
+    kc = [cameras[i] for i in keep]
+    c = central_camera(kc)
+    if depths is not None and depths[keep[c]] is not None:
+        d = np.asarray(depths[keep[c]])
+        real = d[~no_surface(d)]
+        z = 1.0 / float(np.median(1.0 / real)) if real.size else typical_depth(kc)
+        how = {"criterion": f"median inverse depth of {kc[c].name}'s real surfaces", "camera": kc[c].name}
+    else:
+        near, far = bracket if bracket is not None else default_bracket(kc)
+        z, how = photo_consistent_focus(kc, [images[i] for i in keep], near, far)
+        how["criterion"] = f"photo-consistent: {how['criterion']} of {how['camera']}"
+    report.focus = {"z_depth": float(z), **how}
+    return float(z)
+
+
+def focus_on_surface(report: ImportReport, cameras: list[Camera], surface) -> float:
+    """``report.focus``'s z-depth (seen from its camera) as a focus distance from the rig surface."""
+    cam = next(c for c in cameras if c.name == report.focus["camera"])
+    z = report.focus["z_depth"]
+    if surface.kind == "plane":
+        off = float((cam.pose.position - surface.origin) @ surface.normal)
+        dist = z * abs(float(cam.pose.forward @ surface.normal)) + off
+    else:  # inward: towards the centre; outward: away from it (lfplay.playback.sphere)
+        dist = z
+    dist = float(max(dist, 1e-6))
+    report.focus["distance"] = dist
+    return dist
+
+
 def _write(out, report: ImportReport, cameras, surface, images, depths, hold, rig_spec, *, proxies=(),
-           depth_range=None, extra=None, fps=24.0):
-    """Write the asset: kept cameras as the light field, ``hold`` as references."""
+           depth_range=None, extra=None, fps=24.0, focus=None):
+    """Write the asset: kept cameras as the light field, ``hold`` as references.
+
+    Records the capture's up (the kept cameras' mean up axis, unless ``extra`` gives one) and
+    ``focus`` (the default focus distance) in the manifest."""
     keep = [i for i in range(len(cameras)) if i not in hold]
     report.cameras = len(keep)
     report.holdout = [cameras[i].name for i in hold]
     colour = np.stack([images[i] for i in keep]).astype(np.float32)
     depth = None
     if depths is not None:
-        depth = np.stack([depths[i] for i in keep]).astype(np.float32)
+        depth = np.stack([clean_depth(depths[i]) for i in keep])
+        if depth_range is None:
+            depth_range = surface_range(depth, 0.02)
+    extra = dict(extra or {})
+    extra.setdefault("up", mean_up([cameras[i] for i in keep]).tolist())
+    if focus is not None:
+        extra["focus_distance"] = float(focus)
     with AssetWriter(out, [cameras[i] for i in keep], surface, rig_spec=rig_spec, fps=fps) as w:
         w.add_frame(colour, depth)
         for i in hold:
-            w.add_reference(cameras[i].name, cameras[i], images[i], None if depths is None else depths[i])
+            w.add_reference(cameras[i].name, cameras[i], images[i],
+                            None if depths is None or depths[i] is None else depths[i])
         for name, cam, d in proxies:
             w.add_depth_proxy(name, cam, d)
         if depth_range is not None:
             w.depth_range_override = depth_range
         report.depth_range = None if depth_range is None else [float(v) for v in depth_range]
         w.extra["import"] = report.to_json()
-        if extra:
-            w.extra.update(extra)
+        w.extra.update(extra)
     return report
 
 
 def _margin_range(d: np.ndarray, margin: float = 0.05):
-    fin = d[np.isfinite(d) & (d > 0) & (d < 1e29)]
-    if not fin.size:
-        return None
-    lo, hi = float(fin.min()), float(fin.max())
-    return (lo * (1 - margin), max(hi * (1 + margin), lo * (1 + margin) + 1e-6))
-
-
-# --------------------------------------------------------------------------------- HCI
+    """(near, far) of the real surfaces in ``d`` (lfplay.asset.depth's rule), widened by ``margin``."""
+    return surface_range(d, margin)

@@ -14,12 +14,16 @@ from lfplay.asset.images import read_image
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose, matrix_to_quat
+from lfplay.asset.depth import depth_mode, surface_range
 from lfplay.importers.common import (
     ImportReport,
-    _margin_range,
     _write,
+    estimate_for_import,
     fit_surface,
+    focus_depth,
+    focus_on_surface,
     parse_holdout,
+    read_depth_maps,
     read_pfm,
 )
 
@@ -74,7 +78,8 @@ class HCIScene:
         """Metric z-depth from disparity in pixels per camera step: 1/Z = d/(f b) + 1/F."""
         inv = np.asarray(disp, np.float64) / (self.focal_px * self.baseline) + 1.0 / self.focus_distance
         with np.errstate(divide="ignore"):
-            z = np.where(inv > 0, 1.0 / np.where(inv > 0, inv, 1.0), np.inf)
+            z = np.where(inv > 0, 1.0 / np.where(inv > 0, inv, 1.0), np.inf)  # at or beyond infinity: sky
+        z = np.where(np.isnan(inv), np.nan, z)  # no disparity: invalid (lfplay.asset.depth counts both)
         return z.astype(np.float32)
 
     def disparity_from_depth(self, z: np.ndarray) -> np.ndarray:
@@ -221,7 +226,25 @@ def sweep_disparity(sc: HCIScene, images, hold, lo: float, hi: float) -> float:
     return float(fine[int(np.argmin([cost(d) for d in fine]))])
 
 
-def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> ImportReport:
+def hci_bracket(sc: HCIScene, margin_px: float = 0.3) -> tuple[float, float]:
+    """(near, far) z-depth of the scene's stated disparity range (``[meta] frustum_disp_min/max``,
+    default -3..3 px) widened by ``margin_px``."""
+    meta = sc.cfg.get("meta", {})
+    try:
+        lo = float(meta.get("frustum_disp_min", meta.get("disp_min", -3.0)))
+        hi = float(meta.get("frustum_disp_max", meta.get("disp_max", 3.0)))
+    except ValueError:
+        lo, hi = -3.0, 3.0
+    z = sc.depth_from_disparity(np.array([hi + margin_px, lo - margin_px]))
+    near, far = float(z[0]), float(z[1])
+    if not (0 < near < far and math.isfinite(far)):
+        far = 1e3 * near if 0 < near and math.isfinite(near) else sc.focus_distance * 10
+        near = min(near, 0.5 * far) if near > 0 else 0.1 * sc.focus_distance
+    return near, far
+
+
+def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True, depth: str = "auto",
+               progress: bool = False) -> ImportReport:
     """Import an HCI 4D benchmark scene folder.
 
     Args:
@@ -231,7 +254,14 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> Impo
         holdout: cameras to keep as reference views (default the centre, ``"4,4"``).
         camera_depth: also store per-camera depth warped from the proxy (for occlusion-aware
             blending); the proxy itself is always stored.
+        depth: "auto" (the ground-truth disparity as a depth proxy where the folder has one),
+            "none" (colour only) or "estimate" (per-camera depth estimated from the views over
+            the scene's disparity range; the ground truth is ignored).
+
+    The default focus distance is photo-consistent: the median of the per-pixel most
+    photo-consistent depths seen from the central kept camera (inputs only).
     """
+    mode = depth_mode(depth)
     src = Path(src)
     sc = read_hci_config(src)
     cams = sc.cameras()
@@ -248,13 +278,15 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> Impo
     keep = [i for i in range(len(cams)) if i not in hold]
     surface, _, resid, fit = fit_surface([cams[i] for i in keep], "plane")
     report.surface, report.residual, report.fit = "plane", resid, fit
+    report.surface_reason = "plane: the HCI benchmark's cameras are a planar grid"
     report.notes.append(f"shifted-sensor cameras: focal {sc.focal_px:.6g} px, baseline {sc.baseline:g} m, "
                         f"disparity 0 at {sc.focus_distance:g} m")
     proxies, depths, dr = [], None, None
     dfile = next((src / n for n in ("gt_disp_lowres.pfm", "gt_disp_highres.pfm") if (src / n).is_file()), None)
     extra = {"focus_distance": sc.focus_distance, "hci": {"focal_px": sc.focal_px, "baseline_m": sc.baseline,
                                                           "focus_distance_m": sc.focus_distance, "grid": [sc.ny, sc.nx]}}
-    if dfile is not None:
+    bracket = hci_bracket(sc)
+    if dfile is not None and mode == "auto":
         disp = read_pfm(dfile)
         if disp.ndim != 2:
             raise Error(f"{dfile}: expected a single-channel disparity map, got shape {disp.shape}")
@@ -264,9 +296,9 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> Impo
             # a high-resolution map: its own intrinsics, scaled from the centre camera's
             k = k.scaled(disp.shape[1], disp.shape[0])
             centre = Camera(centre.pose, k, centre.name)
-        z = sc.depth_from_disparity(disp)
+        (z,) = read_depth_maps([sc.depth_from_disparity(disp)], [dfile], report, str(dfile))
         proxies.append(("centre_gt", Camera(centre.pose, k, "centre_gt"), z))
-        dr = _margin_range(z, 0.03)
+        dr = surface_range(z, 0.03)
         med = float(np.median(disp[np.isfinite(disp)]))
         extra["hci"]["median_disparity"] = med
         extra["hci"]["median_depth"] = float(sc.depth_from_disparity(np.array([med]))[0])
@@ -276,19 +308,19 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> Impo
         if camera_depth:
             depths = depth_from_proxy(cams, proxies[0][1], z)
             report.depth = "proxy+per-camera (warped from the proxy)"
+    elif mode == "estimate":
+        depths = estimate_for_import(cams, images, hold, report, bracket=bracket, progress=progress)
+        if dfile is not None:
+            report.notes.append(f"{dfile.name} ignored (--depth estimate)")
+    elif dfile is not None:
+        report.notes.append(f"--depth none: {dfile.name} not used; focus-plane playback only")
     else:
         report.notes.append("no gt_disp*.pfm: focus-plane playback only")
-    # default focus plane: the most photo-consistent plane seen from the centre (inputs only)
-    lo = float(sc.cfg.get("meta", {}).get("frustum_disp_min", -3.0))
-    hi = float(sc.cfg.get("meta", {}).get("frustum_disp_max", 3.0))
-    d_best = sweep_disparity(sc, images, hold, lo, hi)
-    extra["focus_distance"] = float(sc.depth_from_disparity(np.array([d_best]))[0])
-    extra["hci"]["focus_disparity"] = d_best
-    report.notes.append(f"default focus plane {extra['focus_distance']:.4g} m (disparity {d_best:.2f} px, "
-                        "most photo-consistent plane of the views around the centre)")
+    # default focus plane: photo-consistent, from the inputs only (never a held-out view)
+    focus_depth(cams, images, None, hold, report, bracket)
+    focus = focus_on_surface(report, cams, surface)
+    extra["hci"]["focus_disparity"] = float(sc.disparity_from_depth(np.array([report.focus["z_depth"]]))[0])
     spec = {"kind": "imported", "format": "hci", "nx": sc.nx, "ny": sc.ny, "spacing": [sc.baseline, sc.baseline],
             "resolution": [sc.width, sc.height]}
-    return _write(out, report, cams, surface, images, depths, hold, spec, proxies=proxies, depth_range=dr, extra=extra)
-
-
-# ---------------------------------------------------------------------------- Stanford
+    return _write(out, report, cams, surface, images, depths, hold, spec, proxies=proxies, depth_range=dr, extra=extra,
+                  focus=focus)

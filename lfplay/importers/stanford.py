@@ -13,7 +13,16 @@ from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import typical_spacing
-from lfplay.importers.common import ImportReport, _write, fit_surface, parse_holdout
+from lfplay.asset.depth import depth_mode
+from lfplay.importers.common import (
+    ImportReport,
+    _write,
+    estimate_for_import,
+    fit_surface,
+    focus_depth,
+    focus_on_surface,
+    parse_holdout,
+)
 
 _STANFORD_NAME = re.compile(r"out_(\d+)_(\d+)_(-?[0-9.]+)_(-?[0-9.]+)\.(png|jpe?g)$", re.IGNORECASE)
 
@@ -24,7 +33,7 @@ STANFORD_PLANE_M = 0.5  # distance of the plane the archive's images were rectif
 
 
 def import_stanford(src, out, holdout=(), *, fov_y_deg: float | None = None, unit_m: float = STANFORD_UNIT_M,
-                    plane_m: float = STANFORD_PLANE_M) -> ImportReport:
+                    plane_m: float = STANFORD_PLANE_M, depth: str = "auto", progress: bool = False) -> ImportReport:
     """Import a Stanford (New) Light Field Archive folder of ``out_RR_CC_Y_X.png|jpg``.
 
     The archive gives each camera's gantry position (Y, X) in its file name but no focal
@@ -38,8 +47,12 @@ def import_stanford(src, out, holdout=(), *, fov_y_deg: float | None = None, uni
     - the rectification plane lies ``plane_m`` in front of the rig: cameras are parallel with
       shifted sensors (as in the HCI benchmark), so disparity 0 lies there.
 
-    Playback is focus-plane only (no depth); the default focus distance is that plane.
+    The archive has no depth: ``depth`` "auto" and "none" give focus-plane playback,
+    "estimate" estimates per-camera depth from the views (``lfplay.capture.depth_estimate``).
+    The default focus distance is photo-consistent (the median of the central kept camera's
+    per-pixel most photo-consistent depths), not the rectification plane.
     """
+    mode = depth_mode(depth)
     src = Path(src)
     if not src.is_dir():
         raise Error(f"{src}: not a folder")
@@ -81,17 +94,24 @@ def import_stanford(src, out, holdout=(), *, fov_y_deg: float | None = None, uni
     hold = parse_holdout(holdout, [c.name for c in cams], grid)
     keep = [i for i in range(len(cams)) if i not in hold]
     surface, name, resid, fit = fit_surface([cams[i] for i in keep], "plane")
-    report = ImportReport("stanford", str(src), surface=name, residual=resid, fit=fit)
+    report = ImportReport("stanford", str(src), surface=name, residual=resid, fit=fit,
+                          surface_reason="plane: the archive's cameras are a planar gantry grid")
     report.notes += [
         f"gantry units taken as {unit_m:g} m; camera x runs with the column index (gantry X reversed)",
         f"assumed vertical field of view {fov:g} degrees (focal {k0.fy:.4g} px); the archive records none",
-        f"images rectified to a plane taken {plane_m:g} m in front of the rig (shifted sensors); "
-        "no depth: focus-plane playback only",
+        f"images rectified to a plane taken {plane_m:g} m in front of the rig (shifted sensors)",
     ]
+    depths = None
+    if mode == "estimate":
+        depths = estimate_for_import(cams, images, hold, report, progress=progress)
+    else:
+        report.notes.append("no depth: focus-plane playback only")
+    focus_depth(cams, images, depths, hold, report)
+    focus = focus_on_surface(report, cams, surface)
     spec = {"kind": "imported", "format": "stanford", "nx": len(cols), "ny": len(rows),
             "spacing": [float(typical_spacing(np.stack([px, py, 0 * px], 1)))] * 2, "resolution": [w, h]}
-    extra = {"focus_distance": float(plane_m)}
-    return _write(out, report, cams, surface, images, None, hold, spec, extra=extra)
+    extra = {"stanford": {"rectification_plane_m": float(plane_m)}}
+    return _write(out, report, cams, surface, images, depths, hold, spec, extra=extra, focus=focus)
 
 
 # -------------------------------------------------------------------------- transforms

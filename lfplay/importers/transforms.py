@@ -12,13 +12,18 @@ from lfplay.asset.images import read_exr, read_image
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
+from lfplay.asset.depth import depth_mode
 from lfplay.importers.common import (
     ImportReport,
-    _margin_range,
     _write,
+    estimate_for_import,
     fit_surface,
+    focus_depth,
+    focus_on_surface,
     parse_holdout,
+    read_depth_maps,
 )
+from lfplay.importers.lens import lens_from_json, undistort_image
 
 _IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".exr", ".PNG", ".JPG", ".JPEG")
 
@@ -59,7 +64,6 @@ def _read_depth_file(path: Path, scale: float) -> np.ndarray:
     if a.dtype != np.uint16:
         raise Error(f"{path}: expected a 16-bit PNG depth map, got {a.dtype}")
     d = a.astype(np.float32) * scale
-    d[a == 0] = np.inf  # 0 is 'no depth'
     return d
 
 
@@ -74,7 +78,8 @@ def _num_field(d: dict, key: str, where: str, required=True, default=None):
     return float(v)
 
 
-def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportReport:
+def import_transforms(src, out, holdout=(), *, surface: str = "auto", depth: str = "auto",
+                      progress: bool = False) -> ImportReport:
     """Import a NeRF-style ``transforms.json`` (nerfstudio / instant-ngp conventions).
 
     Per frame: ``transform_matrix`` (4x4 camera-to-world, OpenGL camera axes), ``file_path``
@@ -82,8 +87,17 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportR
     EXR z-depth in metres, channel Z or the only one, or a 16-bit PNG times
     ``depth_unit_scale_factor``, default 0.001). Intrinsics ``fl_x``, ``fl_y``, ``cx``, ``cy``,
     ``w``, ``h`` at the top level or per frame (``camera_angle_x`` is accepted for ``fl_x``).
-    Every camera must share one resolution. Lens distortion is ignored (noted in the report).
+    Every camera must share one resolution. Lens models (``camera_model`` OPENCV with ``k1 k2
+    p1 p2 [k3]``, OPENCV_FISHEYE with ``k1..k4``, top level or per frame) are undistorted at
+    import (``lfplay.importers.lens``), depth maps too.
+
+    ``depth``: "auto" (the frames' depth files where given, else none), "none" (colour
+    only) or "estimate" (per-camera depth from the views, ``lfplay.capture.depth_estimate``).
+    Depth goes through the one "no surface" rule (``lfplay.asset.depth``): Cycles' 1e10 sky,
+    0, negative, NaN and Inf are nothing there, counted in the report; depth with no
+    surface anywhere is refused.
     """
+    mode = depth_mode(depth)
     src = Path(src)
     jpath = src / "transforms.json" if src.is_dir() else src
     if not jpath.is_file():
@@ -99,7 +113,8 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportR
         raise Error(f"{where}: expected an object with a non-empty 'frames' list")
     root = jpath.parent
     scale = _num_field(data, "depth_unit_scale_factor", where, required=False, default=1e-3)
-    cams, images, depths, notes = [], [], [], []
+    cams, images, depths, dfiles, notes = [], [], [], [], []
+    undistorted = 0
     size0 = None
     any_depth = None
     for i, fr in enumerate(data["frames"]):
@@ -139,12 +154,14 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportR
         if fly is None and get("camera_angle_y") is not None:
             fly = 0.5 * h / math.tan(0.5 * get("camera_angle_y"))
         cx, cy = get("cx", w / 2), get("cy", h / 2)
-        if any(abs(get(kk, 0.0) or 0.0) > 0 for kk in ("k1", "k2", "k3", "p1", "p2")) and not notes:
-            notes.append("lens distortion coefficients ignored (images are used as pinhole images)")
         try:
             k = Intrinsics(w, h, flx, fly, cx, cy)
         except Error as e:
             raise Error(f"{fw}: {e}") from None
+        lens = lens_from_json(fr, data, fw)
+        if lens is not None:
+            img = undistort_image(img, k, lens)
+            undistorted += 1
         name = Path(str(fr.get("file_path"))).stem or f"frame_{i:04d}"
         cams.append(Camera(pose, k, name))
         images.append(img)
@@ -153,24 +170,35 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto") -> ImportR
             any_depth = dp is not None
         elif any_depth != (dp is not None):
             raise Error(f"{fw}: depth_file_path must be given for every frame or for none")
-        if dp is not None:
+        if dp is not None and mode == "auto":
             dpath = _resolve_image(root, dp, f"{fw}.depth_file_path")
             d = _read_depth_file(dpath, scale)
             if d.shape != (h, w):
                 raise Error(f"{fw}.depth_file_path: {dpath.name} is {d.shape[1]}x{d.shape[0]}, expected {w}x{h}")
-            depths.append(d)
+            depths.append(undistort_image(d, k, lens, nearest=True))
+            dfiles.append(dpath)
     names = [c.name for c in cams]
     if len(set(names)) != len(names):
         names = [f"{n}_{i}" for i, n in enumerate(names)]
         cams = [Camera(c.pose, c.intrinsics, n) for c, n in zip(cams, names)]
     hold = parse_holdout(holdout, names)
     keep = [i for i in range(len(cams)) if i not in hold]
-    surf, sname, resid, fit = fit_surface([cams[i] for i in keep], surface)
-    report = ImportReport("transforms", str(jpath), surface=sname, residual=resid, fit=fit, notes=notes)
-    report.depth = "per-camera" if any_depth else "none"
-    dstack = np.stack(depths) if any_depth else None
-    dr = _margin_range(dstack[keep], 0.02) if dstack is not None else None
+    report = ImportReport("transforms", str(jpath), notes=notes)
+    if undistorted:
+        notes.append(f"lens model undistorted in {undistorted} of {len(cams)} images (same pinhole intrinsics)")
+    dlist = None
+    if mode == "auto" and any_depth:
+        dlist = read_depth_maps(depths, dfiles, report, where)
+        report.depth = "per-camera"
+    elif mode == "estimate":
+        dlist = estimate_for_import(cams, images, hold, report, progress=progress)
+    elif any_depth is not None and mode == "none" and any(fr.get("depth_file_path") for fr in data["frames"]):
+        notes.append("--depth none: the frames' depth files are not used")
+    z = focus_depth(cams, images, dlist, hold, report)
+    surf, sname, resid, fit = fit_surface([cams[i] for i in keep], surface, depth=z)
+    report.surface, report.residual, report.fit, report.surface_reason = sname, resid, fit, fit.get("reason", "")
+    focus = focus_on_surface(report, cams, surf)
     spec = {"kind": "imported", "format": "transforms", "surface": sname}
-    return _write(out, report, cams, surf, images, dstack, hold, spec, depth_range=dr)
+    return _write(out, report, cams, surf, images, dlist, hold, spec, focus=focus)
 
 

@@ -104,12 +104,28 @@ class Player:
             except Error:
                 pass
         s = self.asset.surface
-        if s.kind == "plane":
-            rot = np.stack([s.u_axis, s.v_axis, s.normal], axis=1)
+        if s.kind == "plane":  # at the rig centre, looking along -normal, upright in the asset's up
+            up = self.up
+            x = np.cross(up, s.normal)
+            if np.linalg.norm(x) < 1e-6:  # up along the view: keep the rig's own axes
+                rot = np.stack([s.u_axis, s.v_axis, s.normal], axis=1)
+            else:
+                x = x / np.linalg.norm(x)
+                rot = np.stack([x, np.cross(s.normal, x), s.normal], axis=1)
             return Pose(s.origin, matrix_to_quat(rot))
         if s.kind == "sphere":  # inward: outside looking at the centre; outward: at the centre
             return sphere_default_pose(self.asset)
         raise Error("default_pose: unsupported surface")
+
+    @property
+    def up(self) -> np.ndarray:
+        """The asset's world up (``Asset.up``: recorded by importers, else the rig's, else the
+        cameras' mean up). Default poses and camera paths without an up use it."""
+        return self.asset.up
+
+    def look_at(self, eye, target, up=None) -> Pose:
+        """``Pose.look_at`` with this asset's up unless ``up`` is given."""
+        return Pose.look_at(eye, target, self.up if up is None else up)
 
     @property
     def focus_distance(self) -> float:

@@ -235,10 +235,7 @@ def default_pose(asset) -> Pose:
     the centre) looking at the centre, from the direction of the camera nearest to 'front,
     a little above'; outward rigs, at the centre looking that way."""
     s = asset.surface
-    up = np.asarray(asset.rig_spec.get("up", (0.0, 1.0, 0.0)), np.float64) if isinstance(asset.rig_spec, dict) else None
-    if up is None or up.shape != (3,) or not np.all(np.isfinite(up)) or not np.linalg.norm(up) > 0:
-        up = np.array([0.0, 1.0, 0.0])
-    up = up / np.linalg.norm(up)
+    up = asset.up  # the manifest's, else the rig's, else the cameras' mean up
     front = -frame_from_up(up)[:, 1]  # +z for the default up (0, 1, 0)
     want = front + 0.35 * up
     dirs = np.array([c.pose.position for c in asset.cameras]) - s.center

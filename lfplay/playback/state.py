@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lfplay.asset.depth import no_surface
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
@@ -144,7 +145,7 @@ class KernelState:
 def sanitize_depth(depth: np.ndarray) -> np.ndarray:
     """Depth tiles for the kernels: float32, with 0, negative, NaN and Inf as 'nothing there'."""
     d = np.array(depth, dtype=np.float32, copy=True)
-    bad = ~np.isfinite(d) | (d <= 0)
+    bad = no_surface(d)  # lfplay.asset.depth's rule (sky >= 1e9 included)
     d[bad] = 1.0e30
     return np.ascontiguousarray(np.minimum(d, 1.0e30))
 

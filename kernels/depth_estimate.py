@@ -1,0 +1,155 @@
+"""Plane-sweep matching cost for depth estimation (``lfplay.capture.depth_estimate``).
+
+One launch fills a cost volume (D, H, W) for one reference camera: for each fronto-parallel
+plane d of the reference (z-depth ``1 / inv_z[d]``), each reference pixel's point on the
+plane is projected into every neighbour, the neighbour's colour and gradient are sampled
+bilinearly, and the per-neighbour cost is the truncated colour + gradient difference
+(Hosni et al. 2011). The neighbours' costs are combined robustly: the mean of the ``keep``
+smallest, so that the neighbours that see an occluder instead do not count.
+"""
+
+import warp as wp
+
+MAX_NEIGHBOURS = 16
+vec16 = wp.types.vector(length=MAX_NEIGHBOURS, dtype=wp.float32)
+
+
+@wp.func
+def sample3(img: wp.array3d(dtype=wp.vec3), n: int, u: float, v: float) -> wp.vec3:
+    """Bilinear sample of image n at continuous pixel coordinates (pixel j's centre at j + 0.5), clamped."""
+    h = img.shape[1]
+    w = img.shape[2]
+    x = wp.clamp(u - 0.5, 0.0, float(w - 1))
+    y = wp.clamp(v - 0.5, 0.0, float(h - 1))
+    x0 = wp.min(int(x), w - 2)
+    y0 = wp.min(int(y), h - 2)
+    x0 = wp.max(x0, 0)
+    y0 = wp.max(y0, 0)
+    fx = x - float(x0)
+    fy = y - float(y0)
+    x1 = wp.min(x0 + 1, w - 1)
+    y1 = wp.min(y0 + 1, h - 1)
+    a = img[n, y0, x0] * (1.0 - fx) + img[n, y0, x1] * fx
+    b = img[n, y1, x0] * (1.0 - fx) + img[n, y1, x1] * fx
+    return a * (1.0 - fy) + b * fy
+
+
+@wp.kernel
+def sweep_cost(
+    ref: wp.array3d(dtype=wp.vec3),  # (1, H, W): r, g, b of the reference
+    ref_g: wp.array3d(dtype=wp.vec3),  # (1, H, W): gx, gy, 0 of the reference's grey image
+    nb: wp.array3d(dtype=wp.vec3),  # (K, Hn, Wn) neighbours' colour
+    nb_g: wp.array3d(dtype=wp.vec3),  # (K, Hn, Wn) neighbours' gradients
+    ref_k: wp.vec4,  # fx, fy, cx, cy of the reference
+    nb_k: wp.array(dtype=wp.vec4),
+    nb_rot: wp.array(dtype=wp.mat33),  # neighbour-from-reference rotation
+    nb_t: wp.array(dtype=wp.vec3),  # neighbour-from-reference translation
+    inv_z: wp.array(dtype=float),  # (D,) plane inverse depths
+    n_nb: int,
+    keep: int,
+    tau_c: float,
+    tau_g: float,
+    alpha: float,
+    row0: int,
+    cost: wp.array3d(dtype=float),  # (D, H, W)
+):
+    d, ii, j = wp.tid()
+    i = ii + row0
+    z = 1.0 / inv_z[d]
+    p = wp.vec3((float(j) + 0.5 - ref_k[2]) / ref_k[0] * z, -(float(i) + 0.5 - ref_k[3]) / ref_k[1] * z, -z)
+    c0 = ref[0, i, j]
+    g0 = ref_g[0, i, j]
+    cs = vec16()
+    nv = int(0)
+    hn = float(nb.shape[1])
+    wn = float(nb.shape[2])
+    for n in range(n_nb):
+        q = nb_rot[n] * p + nb_t[n]
+        zq = -q[2]
+        if zq > 1.0e-9:
+            k = nb_k[n]
+            u = k[0] * q[0] / zq + k[2]
+            v = k[3] - k[1] * q[1] / zq
+            if u >= 0.0 and v >= 0.0 and u <= wn and v <= hn:
+                c1 = sample3(nb, n, u, v)
+                g1 = sample3(nb_g, n, u, v)
+                dc = (wp.abs(c1[0] - c0[0]) + wp.abs(c1[1] - c0[1]) + wp.abs(c1[2] - c0[2])) / 3.0
+                dg = wp.abs(g1[0] - g0[0]) + wp.abs(g1[1] - g0[1])
+                cs[nv] = (1.0 - alpha) * wp.min(dc, tau_c) + alpha * wp.min(dg, tau_g)
+                nv += 1
+    worst = (1.0 - alpha) * tau_c + alpha * tau_g
+    if nv == 0:
+        cost[d, i, j] = worst
+        return
+    m = wp.min(keep, nv)
+    total = float(0.0)
+    for r in range(m):  # the m smallest, by repeated selection (n_nb <= 16)
+        best = float(1.0e30)
+        bi = int(0)
+        for n in range(nv):
+            if cs[n] < best:
+                best = cs[n]
+                bi = n
+        total += best
+        cs[bi] = 1.0e30
+    cost[d, i, j] = total / float(m)
+
+
+# ---------------------------------------------------------------- guided filter (He et al.)
+@wp.kernel
+def box_rows(src: wp.array3d(dtype=float), r: int, dst: wp.array3d(dtype=float)):
+    """Mean over [j - r, j + r] along each row (clipped at the borders), one thread per row."""
+    d, i = wp.tid()
+    w = src.shape[2]
+    acc = float(0.0)
+    for j in range(wp.min(r, w - 1) + 1):
+        acc += src[d, i, j]
+    for j in range(w):
+        lo = wp.max(j - r, 0)
+        hi = wp.min(j + r, w - 1)
+        dst[d, i, j] = acc / float(hi - lo + 1)
+        if j + r + 1 < w:
+            acc += src[d, i, j + r + 1]
+        if j - r >= 0:
+            acc -= src[d, i, j - r]
+
+
+@wp.kernel
+def box_cols(src: wp.array3d(dtype=float), r: int, dst: wp.array3d(dtype=float)):
+    """Mean over [i - r, i + r] along each column, one thread per column."""
+    d, j = wp.tid()
+    h = src.shape[1]
+    acc = float(0.0)
+    for i in range(wp.min(r, h - 1) + 1):
+        acc += src[d, i, j]
+    for i in range(h):
+        lo = wp.max(i - r, 0)
+        hi = wp.min(i + r, h - 1)
+        dst[d, i, j] = acc / float(hi - lo + 1)
+        if i + r + 1 < h:
+            acc += src[d, i + r + 1, j]
+        if i - r >= 0:
+            acc -= src[d, i - r, j]
+
+
+@wp.kernel
+def times_guide(p: wp.array3d(dtype=float), g: wp.array2d(dtype=float), out: wp.array3d(dtype=float)):
+    d, i, j = wp.tid()
+    out[d, i, j] = p[d, i, j] * g[i, j]
+
+
+@wp.kernel
+def guided_ab(mp: wp.array3d(dtype=float), mpg: wp.array3d(dtype=float), mg: wp.array2d(dtype=float),
+              vg: wp.array2d(dtype=float), eps: float, a: wp.array3d(dtype=float), b: wp.array3d(dtype=float)):
+    d, i, j = wp.tid()
+    cov = mpg[d, i, j] - mg[i, j] * mp[d, i, j]
+    aa = cov / (vg[i, j] + eps)
+    a[d, i, j] = aa
+    b[d, i, j] = mp[d, i, j] - aa * mg[i, j]
+
+
+@wp.kernel
+def guided_out(ma: wp.array3d(dtype=float), mb: wp.array3d(dtype=float), g: wp.array2d(dtype=float),
+               out: wp.array3d(dtype=float)):
+    d, i, j = wp.tid()
+    out[d, i, j] = ma[d, i, j] * g[i, j] + mb[d, i, j]

@@ -1,0 +1,158 @@
+"""``--depth estimate``: the Warp plane sweep against its NumPy reference, the estimate on an
+analytic two-plane scene and on downscaled HCI scenes (benchmark metrics), and the playback it gives."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import shared_data
+
+import lfplay
+from lfplay import Camera, Intrinsics, Pose
+from lfplay.asset.images import write_png
+from lfplay.asset.reader import read_asset
+from lfplay.capture import depth_estimate as de
+from lfplay.eval.depth_metrics import hci_metrics
+from lfplay.importers import import_transforms
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def texture(x, y, seed=0.0):
+    return np.clip(np.stack([0.5 + 0.3 * np.sin(23 * x + 1 + seed) * np.cos(17 * y),
+                             0.5 + 0.3 * np.sin(19 * y - 11 * x + seed),
+                             0.5 + 0.25 * np.cos(29 * x + 13 * y)], -1), 0, 1)
+
+
+CARD = (-0.6, 0.12)  # z and half-size of the near card; the background plane is at z = -1.5
+
+
+def two_planes(cam):
+    """(rgb, z-depth) of a textured card at z = -0.6 in front of a background plane at z = -1.5."""
+    o, d = cam.rays()
+    tb = (-1.5 - o[..., 2]) / d[..., 2]
+    tc = (CARD[0] - o[..., 2]) / d[..., 2]
+    pb = o + d * tb[..., None]
+    pc = o + d * tc[..., None]
+    card = (np.abs(pc[..., 0]) < CARD[1]) & (np.abs(pc[..., 1]) < CARD[1])
+    rgb = np.where(card[..., None], texture(pc[..., 0], pc[..., 1], 2.0), texture(pb[..., 0], pb[..., 1]))
+    p = np.where(card[..., None], pc, pb)
+    return rgb.astype(np.float32), cam.project(p)[1].astype(np.float32)
+
+
+def grid(n=5, spacing=0.04, res=40, f=40.0):
+    k = Intrinsics(res, res, f, f, res / 2, res / 2)
+    return [Camera(Pose(((c - (n - 1) / 2) * spacing, ((n - 1) / 2 - r) * spacing, 0.0)), k, f"cam_{r:02d}_{c:02d}")
+            for r in range(n) for c in range(n)]
+
+
+def test_warp_sweep_matches_numpy_reference():
+    cams = grid(3, res=20)
+    imgs = [two_planes(c)[0] for c in cams]
+    s = de.EstimateSettings(neighbours=8)
+    nbs = de.neighbours(cams, 4, 8, 0.0)
+    assert sorted(nbs) == [0, 1, 2, 3, 5, 6, 7, 8]
+    iz = de.inverse_planes(0.5, 2.0, 7)
+    a = de.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], iz, s)
+    b = de.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], iz, s, impl="numpy")
+    assert a.shape == (7, 20, 20) and np.isfinite(a).all()
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    g = imgs[4].mean(-1)
+    np.testing.assert_allclose(de.guided_filter(g, a, 3, 1e-3), de.guided_filter(g, a, 3, 1e-3, impl="numpy"), atol=2e-5)
+
+
+def test_spread_neighbours_take_longer_baselines():
+    cams = grid(5)
+    near = de.neighbours(cams, 12, 8, 0.0)
+    far = de.neighbours(cams, 12, 8, 2.9)
+    assert len(far) == 8 and len(set(far)) == 8 and 12 not in far
+    p = np.array([c.pose.position for c in cams])
+    dist = lambda ids: np.linalg.norm(p[ids] - p[12], axis=1)  # noqa: E731
+    assert dist(far).min() > dist(near).max() - 1e-9  # the ring two steps out
+    ang = np.sort(np.arctan2(*(p[far] - p[12])[:, 1::-1].T))
+    assert np.diff(ang).max() < np.pi / 2  # every direction
+
+
+def test_estimate_recovers_two_planes():
+    cams = grid()
+    imgs, zs = zip(*[two_planes(c) for c in cams])
+    z = de.estimate_camera(12, cams, imgs, 0.4, 3.0)
+    truth = zs[12]
+    rel = np.abs(z - truth) / truth
+    inner = (slice(4, -4), slice(4, -4))
+    assert np.median(rel[inner]) < 0.02
+    assert np.mean(rel[inner] < 0.05) > 0.85  # edges of the card may blur by a pixel or two
+    near, far = de.auto_bracket(cams, imgs)
+    assert near < 0.6 * 0.98 and far > 1.5 * 1.02 and far < 10 and near > 0.1
+
+
+def write_scene(root, cams):
+    (root / "images").mkdir(parents=True)
+    k = cams[0].intrinsics
+    data = {"fl_x": k.fx, "fl_y": k.fy, "cx": k.cx, "cy": k.cy, "w": k.width, "h": k.height, "frames": []}
+    for cam in cams:
+        write_png(root / "images" / f"{cam.name}.png", two_planes(cam)[0])
+        data["frames"].append({"file_path": f"images/{cam.name}.png", "transform_matrix": cam.pose.matrix().tolist()})
+    (root / "transforms.json").write_text(json.dumps(data))
+    return root / "transforms.json"
+
+
+def psnr(a, b, border=4):
+    e = (np.asarray(a, np.float64) - b)[border:-border, border:-border]
+    return float(10 * np.log10(1 / np.mean(e ** 2)))
+
+
+def test_estimated_depth_playback_beats_every_focus_plane(tmp_path):
+    """Import a depthless capture with --depth estimate, play the held-out centre with depth."""
+    cams = grid()
+    js = write_scene(tmp_path / "src", cams)
+    rep = import_transforms(js, tmp_path / "a", holdout=["cam_02_02"], depth="estimate")
+    assert rep.depth.startswith("per-camera (estimated") and rep.estimate["near"] < 0.6 < 1.5 < rep.estimate["far"]
+    a = read_asset(tmp_path / "a")
+    assert a.depth_files is not None and a.focus_modes == ["plane", "depth"]
+    ref = a.references[0]
+    gt = ref.load()
+    player = lfplay.open(tmp_path / "a")
+    kw = dict(intrinsics=ref.camera.intrinsics, aperture_radius=0.06, aperture_exponent=4.0)
+    depth = psnr(player.render(ref.camera.pose, focus="depth", **kw).rgb, gt)
+    planes = [psnr(player.render(ref.camera.pose, focus=float(z), **kw).rgb, gt) for z in np.geomspace(0.5, 2.0, 15)]
+    assert depth > max(planes) + 1.0, (depth, max(planes))
+    # --depth none on the same data: no depth, focus-plane only
+    import_transforms(js, tmp_path / "b", depth="none")
+    assert read_asset(tmp_path / "b").depth_files is None
+
+
+# ------------------------------------------------------------------ HCI (downscaled x4)
+@pytest.mark.parametrize("scene,bounds", [("antinous", (3.0, 45.0)),
+                                          pytest.param("backgammon", (3.0, 40.0), marks=pytest.mark.slow)])
+def test_hci_estimate_metrics_downscaled(tmp_path, scene, bounds):
+    """The centre camera's estimate from all 81 views (ground truth ignored) on the scene at
+    128 x 128 px: MSE x 100 and BadPix 0.07 (in the downscaled pixels) within bounds measured
+    on it; the full-resolution numbers are in benchmarks/depth_estimate.py's output."""
+    src = shared_data(f"hci/{scene}")
+    sys.path.insert(0, str(REPO))
+    from benchmarks.depth_estimate import metrics
+    from hci_small import downscale_hci
+
+    small = downscale_hci(src, tmp_path / scene, 4)
+    m = metrics(small)
+    assert m["mse_x100"] < bounds[0] and m["badpix_007"] < bounds[1], m
+    # and far better than a constant disparity (the median of the ground truth)
+    from lfplay.importers.common import read_pfm
+
+    gt = read_pfm(small / "gt_disp_lowres.pfm")
+    flat = hci_metrics(np.full_like(gt, np.median(gt)), gt)
+    assert m["mse_x100"] < 0.5 * flat["mse_x100"] and m["badpix_007"] < flat["badpix_007"] - 15
+
+
+def test_hci_metrics_definition():
+    gt = np.zeros((60, 60))
+    d = gt.copy()
+    d[:, :30] = 0.1  # half the pixels off by 0.1 px
+    m = hci_metrics(d, gt, boundary=0)
+    assert m["badpix_007"] == pytest.approx(50.0) and m["mse_x100"] == pytest.approx(100 * 0.01 / 2)
+    d[0, 40] = np.nan
+    assert hci_metrics(d, gt, boundary=0)["badpix_007"] > 50.0
+    assert hci_metrics(d, gt)["boundary"] == 2  # 15 px at 512, scaled

@@ -1,0 +1,215 @@
+"""Defaults that fit the data: photo-consistent focus, the surface that covers the views,
+the capture's up, lens models undistorted at import."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import shared_data
+
+import lfplay
+from lfplay import Camera, Intrinsics, Pose
+from lfplay.asset.images import read_image, write_png
+from lfplay.asset.reader import read_asset
+from lfplay.geometry.paths import path_from_json
+from lfplay.importers import fit_surface, import_hci, import_transforms
+from lfplay.importers.lens import distort, undistort_image
+
+
+def texture(x, y):
+    return np.clip(np.stack([0.5 + 0.3 * np.sin(13 * x + 1) * np.cos(7 * y), 0.5 + 0.3 * np.sin(11 * y - 5 * x),
+                             0.5 + 0.25 * np.cos(9 * x + 12 * y)], -1), 0, 1)
+
+
+def plane_rgb(cam, z_plane, rays=None):
+    o, d = cam.rays() if rays is None else rays
+    t = (z_plane - o[..., 2]) / d[..., 2]
+    p = o + d * t[..., None]
+    return texture(p[..., 0], p[..., 1]).astype(np.float32)
+
+
+def write_transforms(root, cams, images, extra=None, frame_extra=None):
+    (root / "images").mkdir(parents=True)
+    k = cams[0].intrinsics
+    data = {"fl_x": k.fx, "fl_y": k.fy, "cx": k.cx, "cy": k.cy, "w": k.width, "h": k.height, "frames": [],
+            **(extra or {})}
+    for i, (cam, img) in enumerate(zip(cams, images)):
+        write_png(root / "images" / f"f{i:02d}.png", img)
+        data["frames"].append({"file_path": f"images/f{i:02d}.png", "transform_matrix": cam.pose.matrix().tolist(),
+                               **((frame_extra or {}).get(i, {}))})
+    (root / "transforms.json").write_text(json.dumps(data))
+    return root / "transforms.json"
+
+
+def grid(n=3, spacing=0.1, res=40, f=40.0, z=0.0):
+    k = Intrinsics(res, res, f, f, res / 2, res / 2)
+    return [Camera(Pose(((c - (n - 1) / 2) * spacing, ((n - 1) / 2 - r) * spacing, z)), k, f"f{r * n + c:02d}")
+            for r in range(n) for c in range(n)]
+
+
+def psnr(a, b, border=4):
+    e = (np.asarray(a, np.float64) - b)[border:-border, border:-border]
+    return float(10 * np.log10(1 / np.mean(e ** 2)))
+
+
+# -------------------------------------------------------------------------------- focus
+@pytest.mark.parametrize("z_plane", [-4.0, -0.5])
+def test_depthless_import_focuses_on_the_scene_whatever_its_scale(tmp_path, z_plane):
+    """A depthless transforms import used to focus at 1.0 whatever the scene's scale."""
+    cams = grid(spacing=0.1 * abs(z_plane))
+    js = write_transforms(tmp_path / "src", cams, [plane_rgb(c, z_plane) for c in cams])
+    rep = import_transforms(js, tmp_path / "a", holdout=["f04"])
+    assert rep.focus["distance"] == pytest.approx(abs(z_plane), rel=0.03)
+    assert "leave-one-out" in rep.focus["criterion"] and "default focus" in rep.summary()
+    player = lfplay.open(tmp_path / "a")
+    assert player.focus_distance == pytest.approx(abs(z_plane), rel=0.03)
+    ref = read_asset(tmp_path / "a").references[0]
+    f = player.render(ref.camera.pose, intrinsics=ref.camera.intrinsics, focus="plane",
+                      aperture_radius=0.15 * abs(z_plane))
+    assert psnr(f.rgb, ref.load()) > 35
+
+
+# ------------------------------------------------------------------------------ surface
+def ring(n=24, radius=2.0, heights=3, arc=2 * math.pi, facing="in", res=24):
+    k = Intrinsics(res, res, 30.0, 30.0, res / 2, res / 2)
+    cams = []
+    for i in range(n):
+        phi = arc * i / n
+        th = math.pi / 2 - (0.3 * (i % heights) / max(heights - 1, 1) if heights > 1 else 0.0)
+        p = radius * np.array([math.sin(th) * math.cos(phi), math.cos(th), math.sin(th) * math.sin(phi)])
+        target = np.zeros(3) if facing == "in" else 2 * p
+        cams.append(Camera(Pose.look_at(p, target, (0, 1, 0)), k, f"r{i:02d}"))
+    return cams
+
+
+def test_surface_is_the_one_that_covers_the_views():
+    _, name, _, fit = fit_surface(grid())
+    assert name == "plane" and fit["reason"].startswith("plane")
+    for facing in ("in", "out"):
+        _, name, _, fit = fit_surface(ring(facing=facing))
+        cov = fit["coverage"]
+        assert name == f"sphere-{facing}" and cov[name] > cov["plane"] + 0.2, fit
+        assert "covers the cameras' views better" in fit["reason"] and f"sphere-{facing}" in fit["reason"]
+    # an arc at one height around an object (the fox): the choice is the better-covering one, said why
+    _, name, _, fit = fit_surface(ring(n=30, heights=1, arc=math.pi / 2))
+    cov = fit["coverage"]
+    assert name == max(cov, key=lambda k: (cov[k] - (0.02 if k != "plane" else 0.0)))
+    assert f"{100 * cov[name]:.0f} %" in fit["reason"]
+    # the user's choice wins, and says so
+    _, name, _, fit = fit_surface(ring(), "plane")
+    assert name == "plane" and "chosen by the user" in fit["reason"]
+
+
+def test_import_report_says_why(tmp_path):
+    cams = ring(n=16, facing="in")
+    imgs = [np.full((24, 24, 3), 0.1 + 0.05 * (i % 5), np.float32) for i in range(len(cams))]
+    js = write_transforms(tmp_path / "src", cams, imgs)
+    rep = import_transforms(js, tmp_path / "a")
+    assert rep.surface == "sphere-in" and "surface choice: sphere-in" in rep.summary()
+    assert read_asset(tmp_path / "a").manifest["import"]["surface_reason"] == rep.surface_reason
+
+
+# ----------------------------------------------------------------------------------- up
+def test_z_up_capture_plays_upright(tmp_path):
+    """A COLMAP/Blender-style z-up capture: an arc of cameras around the origin, up +z."""
+    k = Intrinsics(24, 24, 30.0, 30.0, 12.0, 12.0)
+    cams = []
+    for i in range(12):
+        a = math.radians(-40 + 80 * i / 11)
+        p = np.array([3 * math.cos(a), 3 * math.sin(a), 0.8 + 0.1 * (i % 2)])
+        cams.append(Camera(Pose.look_at(p, (0, 0, 0), up=(0, 0, 1)), k, f"c{i}"))
+    rng = np.random.default_rng(0)
+    js = write_transforms(tmp_path / "src", cams, [rng.random((24, 24, 3)).astype(np.float32) for _ in cams])
+    import_transforms(js, tmp_path / "a")
+    player = lfplay.open(tmp_path / "a")
+    assert player.up @ np.array([0, 0, 1.0]) > 0.95
+    assert player.default_pose.rotation[:, 1] @ player.up > 0.9  # not sideways
+    path = path_from_json({"keyframes": [{"t": 0, "position": [4, 0, 1], "look_at": [0, 0, 0]},
+                                         {"t": 1, "position": [4, 1, 1], "look_at": [0, 0, 0]}]}, up=player.up)
+    assert path.pose_at(0.5).rotation[:, 1] @ np.array([0, 0, 1.0]) > 0.95
+    assert player.look_at([4, 0, 1], [0, 0, 0]).rotation[:, 1] @ np.array([0, 0, 1.0]) > 0.95
+    # Pose.look_at keeps its explicit up (+y by default); paths without an asset too
+    assert Pose.look_at([4, 0, 1], [0, 0, 0]).rotation[:, 1] @ np.array([0, 1.0, 0]) > 0.95
+    p0 = path_from_json({"keyframes": [{"t": 0, "position": [4, 0, 1], "look_at": [0, 0, 0]}]})
+    assert p0.pose_at(0).rotation[:, 1] @ np.array([0, 1.0, 0]) > 0.95
+
+
+def test_hci_records_its_up(tmp_path):
+    src = shared_data("hci/antinous")
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from hci_small import downscale_hci
+
+    from lfplay.importers.hci import read_hci_config
+
+    small = downscale_hci(src, tmp_path / "s", 8)
+    import_hci(small, tmp_path / "a", depth="none")
+    player = lfplay.open(tmp_path / "a")
+    want = read_hci_config(small).center_pose.rotation[:, 1]
+    np.testing.assert_allclose(player.up, want, atol=1e-9)
+    assert want[2] > 0.9  # Blender's world is z-up: the HCI cameras' up is about +z
+    assert player.default_pose.rotation[:, 1] @ want > 0.999
+
+
+# --------------------------------------------------------------------------------- lens
+def distorted_view(cam, lens, z_plane=-1.0):
+    """The plane seen through ``lens``: each distorted pixel's undistorted ray, by fixed-point iteration."""
+    k = cam.intrinsics
+    uu, vv = np.meshgrid(np.arange(k.width) + 0.5, np.arange(k.height) + 0.5)
+    xd, yd = (uu - k.cx) / k.fx, (vv - k.cy) / k.fy
+    x, y = xd.copy(), yd.copy()
+    for _ in range(200):  # x <- x + (target - distort(x))
+        dx, dy = distort(x, y, lens)
+        x, y = x + (xd - dx), y + (yd - dy)
+    d = np.stack([x, -y, -np.ones_like(x)], -1) @ cam.pose.rotation.T
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    o = np.broadcast_to(cam.pose.position, d.shape)
+    return plane_rgb(cam, z_plane, (o, d))
+
+
+@pytest.mark.parametrize("model,coef", [("OPENCV", {"k1": -0.25, "k2": 0.08, "p1": 0.004, "p2": -0.003, "k3": -0.01}),
+                                        ("OPENCV_FISHEYE", {"k1": 0.12, "k2": -0.03, "k3": 0.01, "k4": -0.002})])
+def test_lens_models_undistorted_at_import(tmp_path, model, coef):
+    cams = grid(res=48, f=44.0)
+    lens = {"model": model, **coef}
+    raw = [distorted_view(c, lens) for c in cams]
+    js = write_transforms(tmp_path / "src", cams, raw, extra={"camera_model": model, **coef})
+    rep = import_transforms(js, tmp_path / "a")
+    assert any("undistorted in 9 of 9" in n for n in rep.notes)
+    got = read_asset(tmp_path / "a").load_color(0)
+    for i in (0, 4, 8):
+        want = plane_rgb(cams[i], -1.0)
+        assert psnr(got[i], want, 6) > 33, psnr(got[i], want, 6)
+        assert psnr(raw[i], want, 6) < psnr(got[i], want, 6) - 8  # the raw photo is far off
+    # undistort_image is the identity without a lens model
+    assert undistort_image(raw[0], cams[0].intrinsics, None) is raw[0]
+
+
+# ---------------------------------------------------------------------- HCI default focus
+@pytest.mark.slow
+@pytest.mark.parametrize("scene", ["backgammon", "antinous"])
+def test_hci_default_focus_at_least_the_median_disparity_plane(tmp_path, scene, capsys):
+    """The old criterion (least variance across 4 views) gave 33.1 dB on backgammon where the
+    median-disparity plane gives 35.7; the leave-one-out plane must be as good."""
+    src = shared_data(f"hci/{scene}")
+    from lfplay.importers.common import read_pfm
+    from lfplay.importers.hci import read_hci_config
+
+    rep = import_hci(src, tmp_path / "a", depth="none")
+    sc = read_hci_config(src)
+    a = read_asset(tmp_path / "a")
+    ref = a.references[0]
+    gt = ref.load()
+    player = lfplay.open(tmp_path / "a")
+    med = float(sc.depth_from_disparity(np.array([np.median(read_pfm(src / "gt_disp_lowres.pfm"))]))[0])
+    kw = dict(intrinsics=ref.camera.intrinsics, aperture_radius=1.01 * sc.baseline, aperture_exponent=4.0)
+    p_def = psnr(player.render(ref.camera.pose, focus="plane", **kw).rgb, gt, 16)
+    p_med = psnr(player.render(ref.camera.pose, focus=med, **kw).rgb, gt, 16)
+    with capsys.disabled():
+        print(f"\n{scene}: default focus {rep.focus['distance']:.4g} m {p_def:.2f} dB, "
+              f"median-disparity plane {med:.4g} m {p_med:.2f} dB")
+    assert p_def >= p_med - 0.1
+    assert read_image(src / "input_Cam040.png").shape == gt.shape
