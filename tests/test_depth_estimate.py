@@ -156,3 +156,35 @@ def test_hci_metrics_definition():
     d[0, 40] = np.nan
     assert hci_metrics(d, gt, boundary=0)["badpix_007"] > 50.0
     assert hci_metrics(d, gt)["boundary"] == 2  # 15 px at 512, scaled
+
+
+def test_pack_depth_estimate_and_cli(tmp_path):
+    """``lfplay pack --depth estimate`` on a plain folder without depth files; bad values exit 2."""
+    import subprocess
+
+    from lfplay.geometry.rig import load_rig
+
+    rig = {"kind": "planar", "nx": 3, "ny": 3, "spacing": [0.04, 0.04], "resolution": [40, 40], "fov_y_deg": 53.13,
+           "position": [0, 0, 0], "look_at": [0, 0, -1]}
+    r = load_rig(rig)
+    (tmp_path / "imgs").mkdir()
+    truth = {}
+    for cam in r.cameras:
+        rgb, z = two_planes(cam)
+        write_png(tmp_path / "imgs" / f"{cam.name}.png", rgb)
+        truth[cam.name] = z
+    (tmp_path / "rig.json").write_text(json.dumps(rig))
+    cmd = [sys.executable, "-m", "lfplay.cli", "pack", str(tmp_path / "imgs"), "--rig", str(tmp_path / "rig.json")]
+    p = subprocess.run(cmd + ["--out", str(tmp_path / "a"), "--depth", "estimate"], capture_output=True, text=True,
+                       timeout=600)
+    assert p.returncode == 0, p.stderr
+    a = read_asset(tmp_path / "a")
+    assert a.depth_files is not None and a.manifest["depth_estimate"]["near"] < 0.6
+    d = a.load_depth(0)
+    centre = [c.name for c in a.cameras].index("cam_01_01")
+    rel = np.abs(d[centre] - truth["cam_01_01"]) / truth["cam_01_01"]
+    assert np.median(rel[4:-4, 4:-4]) < 0.03
+    p = subprocess.run(cmd + ["--out", str(tmp_path / "b"), "--depth", "guess"], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 2 and "--depth" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "b").exists()

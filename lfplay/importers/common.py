@@ -204,7 +204,10 @@ def view_coverage(cameras: list[Camera], surface, depth: float, *, aperture: flo
     """How well a surface covers the cameras' own views, leave-one-out: the fraction of view
     rays of each camera (a ``rays`` x ``rays`` grid) for which another camera within the
     aperture (``aperture`` camera spacings of the ray's point on the surface) sees the ray's
-    point at z-depth ``depth``. 1: every ray of every view is played from cameras that saw it."""
+    point on the focus surface ``depth`` from the rig surface (a plane parallel to the rig
+    plane, met in front of the viewer; a concentric sphere, or the point at z-depth
+    ``depth`` where the ray misses it). 1: every ray of every view is played from cameras
+    that saw it; a plane the views run along (an arc of cameras) scores low."""
     pts = np.array([c.pose.position for c in cameras])
     n = len(cameras)
     alpha = aperture * typical_spacing(pts)
@@ -241,8 +244,24 @@ def view_coverage(cameras: list[Camera], surface, depth: float, *, aperture: flo
             xd = x - surface.center
             xd /= np.maximum(np.linalg.norm(xd, axis=1, keepdims=True), 1e-300)
             dist = surface.radius * np.arccos(np.clip(xd @ cdir.T, -1.0, 1.0))
-        fwd = cam.pose.forward
-        pnt = o + d * (depth / np.maximum(d @ fwd, 1e-3))[:, None]
+        # the ray's point on the focus surface (what focus-surface playback shows there)
+        if surface.kind == "plane":
+            fn = surface.normal
+            den = d @ fn
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tf = ((surface.origin - fn * depth - o) @ fn) / den
+            ok &= np.isfinite(tf) & (tf > 0)
+            pnt = o + d * np.where(ok, tf, 0.0)[:, None]
+        else:  # the concentric focus sphere; where the ray misses it, the point at that depth
+            rf = max(surface.radius - depth, 0.01 * surface.radius) if surface.facing == "in" else surface.radius + depth
+            oc = o - surface.center
+            bq = d @ oc
+            disc = bq * bq - (oc @ oc - rf ** 2)
+            sq = np.sqrt(np.maximum(disc, 0.0))
+            tf = -bq - sq if surface.facing == "in" else -bq + sq
+            hit = (disc >= 0) & (tf > 0)
+            tz = depth / np.maximum(d @ cam.pose.forward, 1e-3)
+            pnt = o + d * np.where(hit, tf, tz)[:, None]
         within = (dist < alpha) & ok[:, None]
         within[:, i] = False
         sees = np.zeros_like(within)
