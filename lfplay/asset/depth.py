@@ -61,6 +61,17 @@ class DepthStats:
         self.invalid += bad
         return self
 
+    def require_surface(self, files, where: str) -> "DepthStats":
+        """Raise :class:`lfplay.Error` naming the first of ``files`` when texels were seen and
+        none is a surface (depth that is entirely invalid); else return self."""
+        if self.texels and self.surface == 0:
+            files = [str(f) for f in files]
+            first = files[0] if files else where
+            more = f" (and the other {len(files) - 1} depth files)" if len(files) > 1 else ""
+            raise Error(f"{first}{more}: no valid depth anywhere ({self.sky} sky, {self.invalid} invalid of "
+                        f"{self.texels} texels); fix the depth or leave it out (--depth none)")
+        return self
+
     def to_json(self) -> dict:
         n = max(self.texels, 1)
         return {"texels": self.texels, "sky": self.sky, "invalid": self.invalid, "surface": self.surface,
@@ -92,13 +103,7 @@ def check_depth(maps, files, where: str) -> DepthStats:
     st = DepthStats()
     for m in maps:
         st.add(m)
-    if st.texels and st.surface == 0:
-        files = [str(f) for f in files]
-        first = files[0] if files else where
-        more = f" (and the other {len(files) - 1} depth files)" if len(files) > 1 else ""
-        raise Error(f"{first}{more}: no valid depth anywhere ({st.sky} sky, {st.invalid} invalid of {st.texels} "
-                    f"texels); fix the depth or import without it (--depth none)")
-    return st
+    return st.require_surface(files, where)
 
 
 def depth_mode(v) -> str:

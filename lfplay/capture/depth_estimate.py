@@ -509,5 +509,5 @@ def photo_consistent_focus(cameras: list[Camera], images, near: float, far: floa
             best = fine[j] + 0.5 * (ef[j - 1] - ef[j + 1]) / den * (fine[1] - fine[0])
     return 1.0 / float(best), {"camera": cameras[c].name, "neighbours": [cameras[n].name for n in nbs],
                                "prediction_mse": float(ef[j]),
-                               "criterion": "leave-one-out: the plane through which its 4 nearest neighbours best "
-                                            "predict it"}
+                               "criterion": f"leave-one-out: the plane through which {cameras[c].name}'s 4 nearest "
+                                            "neighbours best predict its image"}

@@ -362,7 +362,7 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
         with AssetWriter(out, cap.cameras, cap.surface, rig_spec=cap.rig_spec, fps=fps or cap.fps, color_encoding=enc,
                          scene=cap.scene, depth_encoding=depth_encoding, **kw) as w:
             has_depth = cap.frames[0][0][1] is not None and mode == "auto"
-            stats, first_depth, bracket = DepthStats(), None, None
+            stats, depth_files, bracket = DepthStats(), [], None
             for frame in cap.frames:
                 colour = np.empty((n, k.height, k.width, 3), np.float32)
                 depth = np.empty((n, k.height, k.width), np.float32) if has_depth else None
@@ -371,7 +371,7 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
                     if has_depth:
                         raw = _sized(read_exr_depth(dp), k, dp)
                         stats.add(raw)
-                        first_depth = first_depth or dp
+                        depth_files.append(dp)
                         depth[i] = clean_depth(raw)
                     bar.update(1)
                 if mode == "estimate":
@@ -380,12 +380,8 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
                     est = estimate_depth(cap.cameras, list(colour), *bracket)
                     depth = np.stack([est[i] for i in range(n)])
                 w.add_frame(colour, depth)
-            if has_depth:
-                if stats.surface == 0:
-                    raise Error(f"{first_depth} (and the other depth files of {src}): no valid depth anywhere "
-                                f"({stats.sky} sky, {stats.invalid} invalid of {stats.texels} texels); fix the depth "
-                                "or pack without it (--depth none)")
-                w.extra["depth_stats"] = stats.to_json()
+            if has_depth:  # depth with no surface anywhere is refused, naming a file
+                w.extra["depth_stats"] = stats.require_surface(depth_files, str(src)).to_json()
             if mode == "estimate":
                 w.extra["depth_estimate"] = {"near": bracket[0], "far": bracket[1], "from": "colour (plane sweep)"}
             for name, cam, cp, dp in cap.references:

@@ -373,7 +373,7 @@ def focus_depth(cameras: list[Camera], images, depths, hold, report: ImportRepor
     else:
         near, far = bracket if bracket is not None else default_bracket(kc)
         z, how = photo_consistent_focus(kc, [images[i] for i in keep], near, far)
-        how["criterion"] = f"photo-consistent: {how['criterion']} of {how['camera']}"
+        how["criterion"] = f"photo-consistent, {how['criterion']}"
     report.focus = {"z_depth": float(z), **how}
     return float(z)
 
