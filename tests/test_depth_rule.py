@@ -225,3 +225,13 @@ def test_hci_depth_at_infinity_is_nothing_there(tmp_path):
     assert np.isfinite(a.load_depth(0)).any()
     # the kernels never see sky as a surface
     assert SKY_DEPTH == 1e9
+
+
+def test_holdout_none_keeps_every_camera():
+    from lfplay.importers import parse_holdout
+
+    names = [f"cam_{r:02d}_{c:02d}" for r in range(3) for c in range(3)]
+    grid_ = {(r, c): 3 * r + c for r in range(3) for c in range(3)}
+    assert parse_holdout(["none"], names, grid_) == []
+    assert parse_holdout(["1,1"], names, grid_) == [4]
+    assert parse_holdout(["none"], ["none", "b"]) == [0]  # a camera named "none" is that camera

@@ -396,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", required=True, help="asset folder to write")
     sp.add_argument("--holdout", action="append", default=None, metavar="CAM",
                     help="keep a camera out as a reference view: grid 'ROW,COL', a camera name or an index; "
-                         "repeatable (default: 4,4 for hci, none otherwise)")
+                         "repeatable; 'none' holds nothing out (default: 4,4 for hci, none otherwise)")
     sp.add_argument("--surface", choices=("auto", "plane", "sphere-in", "sphere-out"), default="auto",
                     help="parameterisation surface (transforms only; auto fits plane and sphere)")
     sp.add_argument("--fov", type=float, default=None,

@@ -132,11 +132,12 @@ def parse_holdout(specs, names: list[str], grid: dict | None = None) -> list[int
 
     Each spec is ``"R,C"`` (grid row, column; needs ``grid`` {(r, c): index}), a camera
     name, or a camera index; a string may hold several separated by ``;`` or spaces.
+    ``none`` holds nothing out (``lfplay import hci --holdout none`` keeps all 81 views).
     """
     out: list[int] = []
     for spec in specs or []:
         for s in re.split(r"[;\s]+", str(spec).strip()):
-            if not s:
+            if not s or (s.lower() == "none" and s not in names):  # "--holdout none": keep every camera
                 continue
             idx = None
             m = re.fullmatch(r"(\d+),(\d+)", s)
