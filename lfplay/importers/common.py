@@ -279,8 +279,10 @@ def fit_surface(cameras: list[Camera], choice: str = "auto", *, depth: float | N
 
     Returns (surface, name, residual, fit) with name one of "plane", "sphere-in", "sphere-out".
     ``auto`` takes the surface that covers the cameras' views better (:func:`view_coverage`,
-    leave-one-out, with the scene at z-depth ``depth``, default :func:`typical_depth`), the
-    plane on a tie; the sphere faces in when the cameras look towards its centre on average.
+    leave-one-out, with the scene at z-depth ``depth``, default :func:`typical_depth`); on a
+    tie (within 2 %), the sphere where the cameras lie clearly better on it (plane residual
+    above 5 % of the rig's extent and twice the sphere's), else the plane. The sphere faces
+    in when the cameras look towards its centre on average.
     ``fit["reason"]`` says why.
     """
     if choice not in SURFACES:
@@ -307,10 +309,18 @@ def fit_surface(cameras: list[Camera], choice: str = "auto", *, depth: float | N
             sph = SphereSurface(np.asarray(c, np.float64), float(r), facing)
             cov = {"plane": view_coverage(cameras, plane, z), f"sphere-{facing}": view_coverage(cameras, sph, z)}
             fit["coverage"] = cov
-            choice = f"sphere-{facing}" if cov[f"sphere-{facing}"] > cov["plane"] + 0.02 else "plane"
-            fit["reason"] = (f"{choice}: it covers the cameras' views better (leave-one-out rays seen by a camera in "
-                             f"a 1.5-spacing aperture, scene at depth {z:.3g}: plane {100 * cov['plane']:.0f} %, "
-                             f"sphere-{facing} {100 * cov[f'sphere-{facing}']:.0f} %)")
+            cs, cp = cov[f"sphere-{facing}"], cov["plane"]
+            numbers = (f"leave-one-out rays seen by a camera in a 1.5-spacing aperture, scene at depth {z:.3g}: "
+                       f"plane {100 * cp:.0f} %, sphere-{facing} {100 * cs:.0f} %")
+            if abs(cs - cp) > 0.02:
+                choice = f"sphere-{facing}" if cs > cp else "plane"
+                fit["reason"] = f"{choice}: it covers the cameras' views better ({numbers})"
+            else:  # as good as each other: the surface the cameras lie on (clearly) better
+                sphere_better = prms > 0.05 * extent and srms * 2 < prms
+                choice = f"sphere-{facing}" if sphere_better else "plane"
+                fit["reason"] = (f"{choice}: both cover the cameras' views alike ({numbers}); the camera centres lie "
+                                 f"{'better on the sphere' if sphere_better else 'on the plane as well'} "
+                                 f"(rms {srms:.3g} vs {prms:.3g})")
     else:
         fit.setdefault("reason", f"{choice}: chosen by the user or the format")
     if choice == "plane":

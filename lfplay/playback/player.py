@@ -63,14 +63,6 @@ def make_state(asset, colour: np.ndarray, depth):
     return STATES[kind](asset, colour, depth)
 
 
-def _check_number(name, v, lo=None, hi=None, lo_open=False):
-    return V.number(v, name, lo=lo, hi=hi, lo_open=lo_open)
-
-
-def _check_size(name, v):
-    return V.size(v, name)
-
-
 class Player:
     """Plays an asset back from any pose.
 
@@ -140,7 +132,7 @@ class Player:
 
     def frame_index(self, t: float, loop: bool = True) -> int:
         """Frame shown at time t: floor(t * fps), looped or clamped to the sequence."""
-        t = _check_number("t", t)
+        t = V.number(t, "t")
         i = math.floor(t * self.fps + 1e-9)
         if self.frames == 1:
             return 0
@@ -228,18 +220,18 @@ class Player:
         if not isinstance(pose, Pose):
             raise Error(f"pose: expected lfplay.Pose, got {type(pose).__name__}")
         if intrinsics is None:
-            k = Intrinsics.from_fov(_check_size("width", width), _check_size("height", height), fov_y_deg)
+            k = Intrinsics.from_fov(V.size(width, "width"), V.size(height, "height"), fov_y_deg)
         elif isinstance(intrinsics, Intrinsics):
             k = intrinsics
         else:
             raise Error(f"intrinsics: expected lfplay.Intrinsics, got {type(intrinsics).__name__}")
         mode, fdist = self._focus(focus)
-        s = _check_number("aperture_exponent", aperture_exponent, 0.0, 1.0e4)
-        t = _check_number("t", t)
+        s = V.number(aperture_exponent, "aperture_exponent", lo=0.0, hi=1.0e4)
+        t = V.number(t, "t")
         frame = self.frame_index(t, loop)
         t0 = time.perf_counter()
         # every argument checked before any decode, upload or kernel (issue 6)
-        alpha = None if aperture_radius is None else _check_number("aperture_radius", aperture_radius, 0.0, lo_open=True)
+        alpha = None if aperture_radius is None else V.number(aperture_radius, "aperture_radius", lo=0.0, lo_open=True)
         sp = None
         if mode == "depth":
             near, far = self.asset.depth_range
@@ -260,8 +252,41 @@ class Player:
             if focus == "plane":
                 return "plane", self.focus_distance
             raise Error(f"focus: expected 'depth', 'plane' or a distance, got {focus!r}")
-        f = _check_number("focus", focus, 0.0, 1e12, lo_open=True)
+        f = V.number(focus, "focus", lo=0.0, hi=1e12, lo_open=True)
         return "plane", f
+
+    # ---------------------------------------- real-time objects in the light field (issue 16)
+    @property
+    def probes(self) -> np.ndarray:
+        """(P, 3) world positions of the asset's light probes ((0, 3) without probes)."""
+        from lfplay.playback.probes import field_of
+
+        f = field_of(self.asset)
+        return np.zeros((0, 3)) if f is None else f.positions.copy()
+
+    def radiance_sh(self, points, t: float = 0.0, loop: bool = True) -> np.ndarray:
+        """(N, 9, 3) incident-radiance harmonics at world points, interpolated from the probes."""
+        from lfplay.playback.probes import query
+
+        return query(self.asset, "radiance_sh", points, None, self.frame_index(t, loop))
+
+    def irradiance(self, points, normals, t: float = 0.0, loop: bool = True) -> np.ndarray:
+        """(N, 3) linear irradiance at world points on surfaces with the given normals."""
+        from lfplay.playback.probes import query
+
+        return query(self.asset, "irradiance", points, normals, self.frame_index(t, loop))
+
+    def raycast(self, origins, directions, t: float = 0.0, max_distance=np.inf, *, loop: bool = True, **kw):
+        """(distance (N,), inf on a miss; normal (N, 3)) of rays against the light field's depth."""
+        from lfplay.playback.geometry_query import raycast
+
+        return raycast(self._state(self.frame_index(t, loop))[0], origins, directions, max_distance, **kw)
+
+    def collide_sphere(self, centres, radii, t: float = 0.0, *, loop: bool = True, **kw):
+        """Contacts (point, normal, penetration depth, hit) of spheres with the light field's depth."""
+        from lfplay.playback.geometry_query import collide_sphere
+
+        return collide_sphere(self._state(self.frame_index(t, loop))[0], centres, radii, **kw)
 
     def render_stereo(self, head_pose: Pose, t: float = 0.0, ipd: float = 0.063, **kw) -> tuple[Frame, Frame]:
         """Render both eyes of a head pose; eyes offset by +-ipd/2 along the head's x axis."""

@@ -17,7 +17,7 @@ from lfplay.capture import depth_estimate as de
 from lfplay.eval.depth_metrics import hci_metrics
 from lfplay.importers import import_transforms
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def texture(x, y, seed=0.0):

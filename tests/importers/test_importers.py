@@ -269,6 +269,7 @@ def hci_assets(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 @pytest.mark.parametrize("scene", ["antinous", "backgammon"])
 def test_hci_held_out_centre_view(hci_assets, scene, capsys):
     rep, path = hci_assets(scene)
@@ -315,6 +316,7 @@ def test_hci_held_out_centre_view(hci_assets, scene, capsys):
 
 
 # --------------------------------------------------------------------------- Stanford
+@pytest.mark.slow
 @pytest.mark.slow
 def test_stanford_lego_knights(tmp_path, capsys):
     if not STANFORD.is_dir() or not any(STANFORD.glob("out_*")):

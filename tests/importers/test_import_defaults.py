@@ -94,8 +94,7 @@ def test_surface_is_the_one_that_covers_the_views():
     # an arc at one height around an object (the fox): the choice is the better-covering one, said why
     _, name, _, fit = fit_surface(ring(n=30, heights=1, arc=math.pi / 2))
     cov = fit["coverage"]
-    assert name == max(cov, key=lambda k: (cov[k] - (0.02 if k != "plane" else 0.0)))
-    assert f"{100 * cov[name]:.0f} %" in fit["reason"]
+    assert name == "sphere-in" and cov["sphere-in"] > cov["plane"] + 0.2 and f"{100 * cov[name]:.0f} %" in fit["reason"]
     # the user's choice wins, and says so
     _, name, _, fit = fit_surface(ring(), "plane")
     assert name == "plane" and "chosen by the user" in fit["reason"]
@@ -137,11 +136,7 @@ def test_z_up_capture_plays_upright(tmp_path):
 
 def test_hci_records_its_up(tmp_path):
     src = shared_data("hci/antinous")
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from hci_small import downscale_hci
+    from hci_small import downscale_hci  # tests/ is on the path (conftest)
 
     from lfplay.importers.hci import read_hci_config
 
