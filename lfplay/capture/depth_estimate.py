@@ -50,6 +50,8 @@ class EstimateSettings:
         tau_c, tau_g, alpha: truncations of the colour and gradient terms, and their mix.
         radius: guided-filter radius in pixels (0: 9 px at 512 px, scaled with the image).
         eps: guided-filter regulariser.
+        max_size: views whose shorter side is larger are estimated downscaled to about this
+            size (box filter), and the depth upsampled (bilinear in inverse depth).
     """
 
     neighbours: int = 8
@@ -61,6 +63,7 @@ class EstimateSettings:
     alpha: float = 0.9
     radius: int = 0
     eps: float = 1e-4
+    max_size: int = 1024
 
 
 # ------------------------------------------------------------------------------ inputs
@@ -368,10 +371,18 @@ def estimate_depth(cameras: list[Camera], images, near: float, far: float, s: Es
     """{camera index: (H, W) z-depth} for the cameras in ``which`` (default all), each from its
     neighbours among ``cameras`` (pass only the cameras that may be used: never a hold-out)."""
     which = range(len(cameras)) if which is None else which
+    s = s or EstimateSettings()
+    k0 = cameras[0].intrinsics
+    f = max(1, min(k0.width, k0.height) // max(int(s.max_size), 1))
+    full = (k0.height, k0.width)
+    if f > 1:
+        images = [_downscale(im, f) for im in images]
+        cameras = _scaled_cameras(cameras, f)
     out = {}
     t0 = time.perf_counter()
     for n, i in enumerate(which):
-        out[i] = estimate_camera(i, cameras, images, near, far, s, impl=impl)
+        z = estimate_camera(i, cameras, images, near, far, s, impl=impl)
+        out[i] = z if f == 1 else _upsample_depth(z, full)
         if progress:
             import sys
 
@@ -382,6 +393,18 @@ def estimate_depth(cameras: list[Camera], images, near: float, far: float, s: Es
 
         print(file=sys.stderr)
     return out
+
+
+def _upsample_depth(z: np.ndarray, shape) -> np.ndarray:
+    """(h, w) z-depth -> ``shape`` (H, W), bilinear in inverse depth (pixel centres aligned)."""
+    h, w = z.shape
+    hh, ww = shape
+    inv = 1.0 / z.astype(np.float64)
+    u = (np.arange(ww) + 0.5) * w / ww
+    v = (np.arange(hh) + 0.5) * h / hh
+    uu, vv = np.meshgrid(u, v)
+    out = _bilinear(inv[..., None], uu, vv)[..., 0]
+    return (1.0 / out).astype(np.float32)
 
 
 # ---------------------------------------------------------------------- bracket and focus
@@ -500,7 +523,10 @@ def photo_consistent_focus(cameras: list[Camera], images, near: float, far: floa
     step = iz[1] - iz[0]
     lo, hi = max(iz[0], iz[m] - 2 * step), min(iz[-1], iz[m] + 2 * step)
     fine = np.linspace(lo, hi, 17)
-    ef = _predict_errors(cameras, images, c, nbs, fine, max(1, min(k.width, k.height) // 16))
+    f2 = max(1, min(k.width, k.height) // 1024)  # "full resolution", up to about 1024 px
+    fimg = {i: _downscale(images[i], f2) for i in use}
+    fcams = _scaled_cameras(cameras, f2) if f2 > 1 else cameras
+    ef = _predict_errors(fcams, fimg, c, nbs, fine, max(1, min(k.width, k.height) // (16 * f2)))
     j = int(np.argmin(ef))
     best = fine[j]
     if 0 < j < len(fine) - 1:
