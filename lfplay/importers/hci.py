@@ -182,49 +182,6 @@ def _fill_holes(d: np.ndarray) -> np.ndarray:
     return d
 
 
-def _shift(img: np.ndarray, dx: float, dy: float) -> np.ndarray:
-    """img sampled at (x + dx, y + dy), bilinear, clamped at the borders."""
-    h, w = img.shape[:2]
-    x = np.arange(w) + dx
-    y = np.arange(h) + dy
-    x0 = np.floor(x).astype(int)
-    y0 = np.floor(y).astype(int)
-    fx = (x - x0)[None, :, None]
-    fy = (y - y0)[:, None, None]
-    xa, xb = np.clip(x0, 0, w - 1), np.clip(x0 + 1, 0, w - 1)
-    ya, yb = np.clip(y0, 0, h - 1), np.clip(y0 + 1, 0, h - 1)
-    top = img[ya][:, xa] * (1 - fx) + img[ya][:, xb] * fx
-    bot = img[yb][:, xa] * (1 - fx) + img[yb][:, xb] * fx
-    return top * (1 - fy) + bot * fy
-
-
-def sweep_disparity(sc: HCIScene, images, hold, lo: float, hi: float) -> float:
-    """The disparity (pixels per step) of the most photo-consistent plane seen from the centre.
-
-    A plane sweep over [lo, hi]: the centre's four grid neighbours (those not held out) are
-    warped to the centre for each candidate disparity, and the candidate with the least
-    variance across them wins (coarse 0.25 px steps, then 0.05 px), at half resolution. It
-    uses the input views only, never a held-out one.
-    """
-    r0, c0 = sc.centre
-    nbs = [(r0, c0 - 1), (r0, c0 + 1), (r0 - 1, c0), (r0 + 1, c0), (r0 - 1, c0 - 1), (r0 + 1, c0 + 1)]
-    use = [(r, c) for r, c in nbs if 0 <= r < sc.ny and 0 <= c < sc.nx and r * sc.nx + c not in hold][:4]
-    if len(use) < 2:
-        return 0.0
-    small = {rc: images[rc[0] * sc.nx + rc[1]][::2, ::2].astype(np.float32) for rc in use}
-    b = max(2, min(sc.width, sc.height) // 32)
-
-    def cost(d):
-        # view (r, c) at centre pixel x is sampled at x - d (c - c0); half resolution halves d
-        ws = [_shift(small[(r, c)], -0.5 * d * (c - c0), -0.5 * d * (r - r0))[b:-b, b:-b] for r, c in use]
-        return float(np.mean(np.var(np.stack(ws), axis=0)))
-
-    cands = np.arange(lo, hi + 1e-9, 0.25)
-    best = float(cands[int(np.argmin([cost(d) for d in cands]))])
-    fine = np.arange(best - 0.25, best + 0.25 + 1e-9, 0.05)
-    return float(fine[int(np.argmin([cost(d) for d in fine]))])
-
-
 def hci_bracket(sc: HCIScene, margin_px: float = 0.3) -> tuple[float, float]:
     """(near, far) z-depth of the scene's stated disparity range (``[meta] frustum_disp_min/max``,
     default -3..3 px) widened by ``margin_px``."""
