@@ -58,3 +58,10 @@ def pytest_collection_modifyitems(config, items):
         if "blender" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.blender)
             item.add_marker(pytest.mark.slow)
+    # heavy stress runs (@pytest.mark.heavy) run only when -m names them (python -m pytest -m heavy):
+    # never in the default run, nor in the fast loop -m "not slow"
+    if "heavy" not in (config.option.markexpr or ""):
+        heavy = [it for it in items if it.get_closest_marker("heavy") is not None]
+        if heavy:
+            config.hook.pytest_deselected(items=heavy)
+            items[:] = [it for it in items if it.get_closest_marker("heavy") is None]

@@ -5,6 +5,7 @@ Formats, one module each (a new format is a module and one entry in ``IMPORTERS`
 - ``transforms``: a NeRF-style ``transforms.json`` (nerfstudio / instant-ngp conventions).
 - ``hci``: a scene folder of the HCI 4D Light Field Benchmark (9x9 shifted-sensor cameras).
 - ``stanford``: a folder of the Stanford (New) Light Field Archive (``out_RR_CC_Y_X.png|jpg``).
+- ``grid``: a plain folder of ``RR_CC.png`` sub-aperture images (no calibration: assumed spacing, fov).
 
 Every importer takes ``depth`` ("auto": the data's own depth, none where it has none;
 "none": colour only; "estimate": per-camera depth estimated from the views) and applies the
@@ -27,17 +28,19 @@ from lfplay.importers.common import (
     parse_holdout,
     read_pfm,
 )
+from lfplay.importers.grid import import_grid
 from lfplay.importers.hci import import_hci, read_hci_config
 from lfplay.importers.stanford import import_stanford
 from lfplay.importers.transforms import import_transforms
 
-__all__ = ["FORMATS", "IMPORTERS", "ImportReport", "SURFACES", "fit_surface", "import_hci", "import_light_field",
+__all__ = ["FORMATS", "IMPORTERS", "ImportReport", "SURFACES", "fit_surface", "import_grid", "import_hci", "import_light_field",
            "import_stanford", "import_transforms", "parse_holdout", "read_hci_config", "read_pfm"]
 
 
 def _transforms(src, out, holdout, **kw):
     return import_transforms(src, out, holdout or (), surface=kw.get("surface") or "auto",
-                             depth=kw.get("depth") or "auto", progress=bool(kw.get("progress")))
+                             skip_missing=bool(kw.get("skip_missing")), depth=kw.get("depth") or "auto",
+                             progress=bool(kw.get("progress")))
 
 
 def _hci(src, out, holdout, **kw):
@@ -50,10 +53,15 @@ def _stanford(src, out, holdout, **kw):
                            progress=bool(kw.get("progress")))
 
 
+def _grid(src, out, holdout, **kw):
+    return import_grid(src, out, holdout or (), spacing=kw.get("spacing"), fov_y_deg=kw.get("fov_y_deg"),
+                       depth=kw.get("depth") or "auto", progress=bool(kw.get("progress")))
+
+
 # format name -> importer(src, out, holdout, **options)
-IMPORTERS = {"transforms": _transforms, "hci": _hci, "stanford": _stanford}
+IMPORTERS = {"transforms": _transforms, "hci": _hci, "stanford": _stanford, "grid": _grid}
 FORMATS = tuple(IMPORTERS)
-PLANAR_ONLY = ("hci", "stanford")
+PLANAR_ONLY = ("hci", "stanford", "grid")
 
 
 def import_light_field(fmt: str, src, out, holdout=(), **kw) -> ImportReport:

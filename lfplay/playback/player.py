@@ -33,7 +33,10 @@ class Frame:
     Attributes:
         rgb: (H, W, 3) float32 in [0, 1], in the colour space of the asset's images.
         depth: (H, W) float32 distance along each view ray (0 where coverage is 0).
-        coverage: (H, W) float32 in [0, 1]: how much of the pixel the light field covers.
+        coverage: (H, W) float32, which step of the one fallback order gave the pixel: 1 where
+            cameras inside the aperture saw the point, FALLBACK_COVERAGE (0.5) where the
+            nearest camera that sees it did, 0 where no camera saw it (the pixel is extended
+            from the nearest covered pixels; its depth is 0). See README "How it works".
         t: the time rendered (seconds); frame: the asset frame index used.
         ms: wall time of the render in milliseconds.
     """
@@ -133,9 +136,12 @@ class Player:
     def frame_index(self, t: float, loop: bool = True) -> int:
         """Frame shown at time t: floor(t * fps), looped or clamped to the sequence."""
         t = V.number(t, "t")
-        i = math.floor(t * self.fps + 1e-9)
         if self.frames == 1:
             return 0
+        x = t * self.fps + 1e-9
+        if not math.isfinite(x) or abs(x) > 2**62:
+            raise Error(f"t: {t!r} s at {self.fps:g} fps is beyond any frame index")
+        i = math.floor(x)
         return i % self.frames if loop else min(max(i, 0), self.frames - 1)
 
     def has_state(self, frame: int, need_depth: bool = True) -> bool:
@@ -223,9 +229,13 @@ class Player:
             k = Intrinsics.from_fov(V.size(width, "width"), V.size(height, "height"), fov_y_deg)
         elif isinstance(intrinsics, Intrinsics):
             k = intrinsics
+            V.size(k.width, "intrinsics.width")
+            V.size(k.height, "intrinsics.height")
         else:
             raise Error(f"intrinsics: expected lfplay.Intrinsics, got {type(intrinsics).__name__}")
         mode, fdist = self._focus(focus)
+        if threads is not None:
+            threads = V.integer(threads, "threads", lo=1, hi=1024)
         s = V.number(aperture_exponent, "aperture_exponent", lo=0.0, hi=1.0e4)
         t = V.number(t, "t")
         frame = self.frame_index(t, loop)
