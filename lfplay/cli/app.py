@@ -23,6 +23,9 @@ import lfplay.validate as V
 from lfplay.errors import Error
 
 PROG = "lfplay"
+DEPTH_CHOICES = ("auto", "estimate", "none")
+DEPTH_HELP = ("auto: the data's own depth (none where it has none); none: drop it; estimate: per-camera depth "
+              "estimated from the views (plane sweep over each camera's neighbours)")
 
 
 class UsageError(Exception):
@@ -172,8 +175,11 @@ def cmd_pack(a) -> int:
     with _output(a, sources=[a.images, a.rig if a.rig and Path(a.rig).exists() else None]):
         _call(pack, a.images, a.rig, a.out, codec=a.codec, crf=a.crf, pix_fmt=a.pix_fmt,
               color_encoding=a.color_encoding, depth_encoding=a.depth_encoding, fps=a.fps,
-              progress=sys.stderr.isatty())
+              progress=sys.stderr.isatty(), depth=a.depth)
     print(f"packed {a.images} to {a.out}")
+    st = json.loads((Path(a.out) / "lightfield.json").read_text(encoding="utf-8")).get("depth_stats")
+    if isinstance(st, dict):
+        print(f"  depth texels: {st.get('sky')} of {st.get('texels')} sky, {st.get('invalid')} invalid: nothing there")
     return 0
 
 
@@ -206,7 +212,7 @@ def cmd_import(a) -> int:
     if a.spacing is not None and a.format != "grid":
         raise Error(f"--spacing: only for the grid format, not {a.format}")
     opts = dict(surface=a.surface, fov_y_deg=_positive("--fov", a.fov), spacing=_positive("--spacing", a.spacing),
-                skip_missing=a.skip_missing or None)
+                skip_missing=a.skip_missing or None, depth=a.depth, progress=sys.stderr.isatty())
     with _output(a, sources=[a.src]):
         rep = import_light_field(a.format, a.src, a.out, holdout or [], **{k: v for k, v in opts.items() if v is not None})
     print(rep.summary())
@@ -298,8 +304,8 @@ def cmd_play(a) -> int:
     _positive("--aperture", a.aperture)
     if a.stereo:
         StereoRig(a.ipd)
-    path = load_path(a.path)
     player = open_player(a.asset)
+    path = load_path(a.path, up=player.up)  # keyframes without "up" use the asset's
     if focus == "depth" and not player.asset.has_depth:
         raise Error(f"--focus depth: asset {a.asset} has no depth; use --focus plane or a distance")
     fps = a.fps or player.fps
@@ -429,6 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--depth-encoding", choices=("exr", "ffv1"), default="exr",
                     help="float EXR or 16-bit FFV1 video")
     sp.add_argument("--fps", type=float, default=None, help="frame rate (default: the capture's, 24 for plain folders)")
+    sp.add_argument("--depth", choices=DEPTH_CHOICES, default="auto", help=DEPTH_HELP)
     sp.add_argument("--force", action="store_true",
                     help="replace --out even when it is not an lfplay asset (never the source)")
 
@@ -443,7 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--holdout", action="append", default=None, metavar="CAM",
                     help="keep a camera out as a reference view: grid 'ROW,COL', a camera name, or an index "
                          "written '#N' (a bare number is an index, refused as ambiguous when another camera's name "
-                         "ends in it); repeatable "
+                         "ends in it); repeatable; 'none' holds nothing out "
                          "(default: 4,4 for hci, none otherwise)")
     sp.add_argument("--surface", choices=("auto", "plane", "sphere-in", "sphere-out"), default="auto",
                     help="parameterisation surface (transforms only; auto fits plane and sphere)")
@@ -455,6 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="transforms only: leave out frames whose image file is missing (and say how many)")
     sp.add_argument("--force", action="store_true",
                     help="replace --out even when it is not an lfplay asset (never the source)")
+    sp.add_argument("--depth", choices=DEPTH_CHOICES, default="auto", help=DEPTH_HELP)
 
     sp = add("info", "describe an asset: rig, cameras, frames, streams, sizes, focus modes", cmd_info)
     sp.add_argument("asset", help="asset folder")

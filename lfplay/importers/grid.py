@@ -11,7 +11,16 @@ from lfplay.asset.images import read_image
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.importers.common import ImportReport, _write, fit_surface, parse_holdout
+from lfplay.asset.depth import depth_mode
+from lfplay.importers.common import (
+    ImportReport,
+    _write,
+    estimate_for_import,
+    fit_surface,
+    focus_depth,
+    focus_on_surface,
+    parse_holdout,
+)
 
 # RR_CC.png (also .jpg/.jpeg/.tif), optionally after a prefix shared by every file (view_02_03.png)
 _GRID_NAME = re.compile(r"(.*?)(\d+)_(\d+)\.(png|jpe?g|tiff?)$", re.IGNORECASE)
@@ -20,14 +29,16 @@ GRID_SPACING_M = 0.01  # assumed distance between neighbouring views (the files 
 GRID_FOV_Y_DEG = 40.0  # assumed vertical field of view
 
 
-def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg: float | None = None) -> ImportReport:
+def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg: float | None = None,
+                depth: str = "auto", progress: bool = False) -> ImportReport:
     """Import a folder of sub-aperture images named ``RR_CC.png`` (row, column from 0 or 1).
 
     Nothing about the cameras is recorded in such a folder, so the importer assumes (and
     notes in the manifest under ``"import"``) parallel pinhole cameras on a regular grid:
     ``spacing`` metres apart (default 0.01), row 0 at the top, column 0 at the left, a
-    vertical field of view of ``fov_y_deg`` (default 40 degrees). Playback is focus-plane
-    only (no depth).
+    vertical field of view of ``fov_y_deg`` (default 40 degrees). The folder has no depth:
+    ``depth`` "auto" and "none" give focus-plane playback, "estimate" estimates per-camera
+    depth from the views. The default focus distance is photo-consistent (as for every importer).
     """
     src = Path(src)
     if not src.is_dir():
@@ -77,8 +88,14 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
     report.notes += [
         f"{len(rows)}x{len(cols)} views; assumed parallel cameras {sp:g} m apart (--spacing), row 0 at the top",
         f"assumed vertical field of view {fov:g} degrees (--fov); the folder records none",
-        "no depth: focus-plane playback only",
     ]
+    depths = None
+    if depth_mode(depth) == "estimate":
+        depths = estimate_for_import(cams, images, hold, report, progress=progress)
+    else:
+        report.notes.append("no depth: focus-plane playback only")
+    focus_depth(cams, images, depths, hold, report)
+    focus = focus_on_surface(report, cams, surface)
     spec = {"kind": "imported", "format": "grid", "nx": len(cols), "ny": len(rows), "spacing": [sp, sp],
             "resolution": [w, h]}
-    return _write(out, report, cams, surface, images, None, hold, spec)
+    return _write(out, report, cams, surface, images, depths, hold, spec, focus=focus)
