@@ -23,11 +23,15 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
     __package__ = "benchmarks"
 
 from benchmarks import common as C  # noqa: E402
+from benchmarks import corpus_bench as CB  # noqa: E402
 from benchmarks import report as R  # noqa: E402
+from benchmarks import objects as O  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
 
 SECTIONS = ["assets", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time", "hci",
-            "codecs", "cluster"]
+            "codecs", "objects", "corpus", "cluster"]
+# the Blender corpus (benchmarks/corpus_bench.py) renders for about an hour on a fresh cache: asked for by name
+OPT_IN = {"corpus"}
 GOALS = {
     "speedup_vs_plenpy_refocus": (">=", 50.0),
     "speedup_vs_numpy_reference": (">=", 20.0),
@@ -73,10 +77,11 @@ def main(argv=None) -> int:
     ctx = S.Ctx(out=out, cache=cache, quick=args.quick, log=log)
     summary = {"suite": "lfplay benchmarks", "quick": args.quick, "machine": C.machine_info(), "sections": {},
                "section_seconds": {}, "errors": {}}
-    wanted = set(args.only or SECTIONS) | {"assets"}
+    wanted = set(args.only or [x for x in SECTIONS if x not in OPT_IN]) | {"assets"}
     funcs = {"assets": S.prepare_assets, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
-             "hci": S.hci_rows, "codecs": S.codecs, "cluster": _cluster}
+             "hci": S.hci_rows, "codecs": S.codecs, "objects": O.objects, "corpus": CB.section,
+             "cluster": _cluster}
     import lfplay.playback.state
 
     lfplay.playback.state.warp()  # initialise Warp quietly before anything is timed
@@ -133,6 +138,7 @@ def headline(summary: dict) -> None:
     cod = sec.get("codecs") or {}
     summary["compression_ratio_at_38db"] = cod.get("best_ratio_at_38db")
     summary["decode_large_atlas_realtime_factor_30fps"] = (cod.get("decode") or {}).get("realtime_factor_30fps")
+    summary["objects_ms_per_10k"] = (sec.get("objects") or {}).get("ms_per_10k")
     clu = sec.get("cluster") or {}
     summary["cluster_throughput_2_vs_1_workers"] = clu.get("throughput_2_vs_1_workers")
     summary["cluster_overhead_per_task_ms"] = clu.get("overhead_per_task_ms")

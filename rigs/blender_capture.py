@@ -4,12 +4,18 @@ Run inside Blender, headless::
 
     blender -b SCENE.blend --python rigs/blender_capture.py -- --rig planar-3x3 --out DIR \\
         [--frames A:B] [--samples N] [--resolution N] [--references K] [--anchor NAME|world] \\
-        [--color png|exr] [--threads N] [--views A:B]
+        [--color png|exr] [--threads N] [--views A:B] [--probes NXxNYxNZ|JSON] [--probe-size WxH]
+        [--reference-file FILE] [--reference-samples N] [--noise-renders SAMPLES:SEED,...]
 
 It builds the rig's cameras in the scene (planar or sphere, from the same rig JSON that
 lfplay uses), renders colour and z-depth for every camera and frame with Cycles, renders
 ``K`` reference views at held-out poses, and writes ``DIR/capture.json``, which
-``lfplay pack DIR --out ASSET`` turns into an asset. Only bpy and the standard library are
+``lfplay pack DIR --out ASSET`` turns into an asset. With ``--probes`` it also renders a
+light probe per point and frame: an equirectangular panoramic Cycles camera (linear EXR,
+row 0 up, the centre column looking along lfplay's -z), on a grid ``NXxNYxNZ`` over the
+bounding box of the scene's meshes (shrunk by 2 %) or at a JSON list of [x, y, z] points in
+lfplay world axes; ``lfplay pack`` projects them on spherical harmonics (``lfplay.capture.probes``).
+Only bpy and the standard library are
 used (this file ships as package data of ``lfplay.rigs`` and never imports lfplay); bpy is
 imported inside the functions that need it, so the placement maths can be tested with
 plain Python.
@@ -36,6 +42,18 @@ Files::
     DIR/frames/FFFFFF/cam_00_00.png        colour, 8-bit sRGB ("Standard" view transform)
     DIR/frames/FFFFFF/cam_00_00.exr        multilayer EXR: Depth.Z (z-depth; sky 1e10) + linear Combined
     DIR/references/NAME.png / NAME.exr     reference views (rendered at the first frame)
+    DIR/probes/FFFFFF/probe_PPPP.exr       light probes (--probes): linear equirectangular RGB
+    DIR/references/NAME__sS_seedK.png/.exr extra renders of a reference (--noise-renders), to
+                                           measure the render noise floor
+
+Each reference in ``capture.json`` has a ``kind``: where it sits against the rig's coverage
+(``inside``, ``between``, ``front``, ``behind``, ``edge``, or ``turned``), given in
+``--reference-file`` or derived from the built-in pose's name. ``--reference-file`` holds
+``{"references": [{"name", "kind", "position": [x, y, z], "look_at": [x, y, z], "up": [x, y, z],
+"focal_scale": 1.25, "noise_renders": "32:1"}]}`` in lfplay world axes (Blender's world
+converted; the anchor is not applied), replacing the built-in poses; ``focal_scale``
+multiplies the rig's focal length; ``noise_renders`` (optional) replaces --noise-renders for
+that reference.
 
 Resume: every file is written under a temporary name and renamed into place, and a view
 whose files are all on disk is not rendered again, so an interrupted capture picks up where
@@ -43,7 +61,8 @@ it stopped. A folder that holds a different capture (other rig, samples, resolut
 refused rather than mixed.
 
 Views: ``--views A:B`` renders only views A to B-1 of the capture's list (frame-major
-cameras, then the references), so several Blender processes can share one capture folder
+cameras, then the references each followed by its noise renders, then the light probes
+frame-major), so several Blender processes can share one capture folder
 (``lfplay capture-blender`` runs one per cluster task). Such a run writes ``capture.json``
 only where it is missing or plans other views, removes only its own views' half-written
 files, and leaves ``complete`` to whoever finished the last view (``--views 0:0`` renders
@@ -476,6 +495,76 @@ def reference_views(wspec, cams, count: int):
     return out
 
 
+REFERENCE_KINDS = ("inside", "between", "front", "behind", "edge", "turned")
+
+
+def default_reference_kind(name: str, kind: str) -> str:
+    """The ``kind`` label of a built-in reference pose (see ``reference_views``)."""
+    if kind == "planar":
+        for prefix, k in (("between", "between"), ("behind", "behind"), ("front", "front"), ("turned", "turned")):
+            if name.startswith(prefix):
+                return k
+        return "inside"
+    return "behind" if name.startswith("outside") else "inside"
+
+
+def load_reference_file(path: str) -> list[dict]:
+    """Reference poses from ``--reference-file``: [{name, kind, rot, pos, focal_scale}] in lfplay world axes."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise CaptureError(f"--reference-file {p}: not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise CaptureError(f"--reference-file {p}: cannot read ({e})") from None
+    except json.JSONDecodeError as e:
+        raise CaptureError(f"--reference-file {p}: invalid JSON ({e.msg} at line {e.lineno})") from None
+    refs = doc.get("references") if isinstance(doc, dict) else None
+    if not isinstance(refs, list) or not refs:
+        raise CaptureError(f"--reference-file {p}: expected {{\"references\": [...]}} with at least one entry")
+    out, names = [], set()
+    for i, r in enumerate(refs):
+        where = f"--reference-file {p}: references[{i}]"
+        if not isinstance(r, dict):
+            raise CaptureError(f"{where}: expected an object")
+        name, kind = r.get("name"), r.get("kind")
+        if not isinstance(name, str) or not name or any(c in name for c in "/\\ ") or name in names:
+            raise CaptureError(f"{where}.name: expected a unique file-safe name, got {name!r}")
+        if kind not in REFERENCE_KINDS:
+            raise CaptureError(f"{where}.kind: expected one of {', '.join(REFERENCE_KINDS)}, got {kind!r}")
+        names.add(name)
+        try:
+            pos = _vec(r, "position", 3)
+            target = _vec(r, "look_at", 3)
+            up = _vec(r, "up", 3, default=[0.0, 1.0, 0.0])
+            fs = _num(r, "focal_scale", default=1.25)
+        except CaptureError as e:
+            raise CaptureError(f"{where}: {str(e).replace('rig: ', '')}") from None
+        noise = r.get("noise_renders")
+        if noise is not None and not isinstance(noise, str):
+            raise CaptureError(f"{where}.noise_renders: expected a string SAMPLES:SEED[,...], got {noise!r}")
+        out.append({"name": name, "kind": kind, "rot": look_at(pos, target, up), "pos": pos, "focal_scale": fs,
+                    "noise": None if noise is None else parse_noise_renders(noise)})
+    return out
+
+
+def parse_noise_renders(text):
+    """``"32:1,128:1"`` -> [(32, 1), (128, 1)]: extra (samples, seed) renders of every reference."""
+    if not text:
+        return []
+    out = []
+    for part in text.split(","):
+        try:
+            a, b = part.split(":")
+            n, k = int(a), int(b)
+        except ValueError:
+            raise CaptureError(f"--noise-renders: expected SAMPLES:SEED[,SAMPLES:SEED...], got {text!r}") from None
+        if n < 1 or k < 0:
+            raise CaptureError(f"--noise-renders: samples must be >= 1 and seeds >= 0, got {part!r}")
+        out.append((n, k))
+    return out
+
+
 def load_rig_json(ref: str) -> dict:
     """A rig JSON file, or a preset name looked up beside this script (``rigs/NAME.json``)."""
     p = Path(ref)
@@ -514,7 +603,14 @@ def parse_args(argv):
     ap.add_argument("--color", choices=("png", "exr"), default="png", help="colour files: 8-bit sRGB PNG (default) or linear EXR only")
     ap.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     ap.add_argument("--seed", type=int, default=0, help="Cycles seed (fixed: renders are repeatable)")
-    ap.add_argument("--views", default=None, help="A:B, render only views A..B-1 (frame-major cameras, then references)")
+    ap.add_argument("--views", default=None, help="A:B, render only views A..B-1 (frame-major cameras, references, probes)")
+    ap.add_argument("--reference-file", default=None, help="JSON of labelled reference poses replacing the built-in ones")
+    ap.add_argument("--reference-samples", type=int, default=None, help="Cycles samples of the references (default: --samples)")
+    ap.add_argument("--noise-renders", default=None,
+                    help="extra renders of every reference, SAMPLES:SEED[,...], to measure the noise floor")
+    ap.add_argument("--probes", default=None, help="light probes: NXxNYxNZ (grid over the scene's meshes) or a JSON "
+                    "list of [x, y, z] points in lfplay world axes (inline or a file)")
+    ap.add_argument("--probe-size", default="32x16", help="equirectangular probe image size WxH (default 32x16)")
 
     def error(msg):
         raise CaptureError(msg)
@@ -527,9 +623,60 @@ def parse_args(argv):
         raise CaptureError(f"--resolution: expected 1 to 16384 pixels, got {a.resolution}")
     if a.references < 0:
         raise CaptureError(f"--references: expected 0 or more, got {a.references}")
+    if a.reference_samples is not None and a.reference_samples < 1:
+        raise CaptureError(f"--reference-samples: expected a positive integer, got {a.reference_samples}")
+    a.noise = parse_noise_renders(a.noise_renders)
+    a.probe_spec = parse_probes(a.probes) if a.probes is not None else None
+    try:
+        pw, ph = (int(v) for v in a.probe_size.lower().split("x"))
+    except ValueError:
+        raise CaptureError(f"--probe-size: expected WxH, got {a.probe_size!r}") from None
+    if not (1 <= pw <= 4096 and 1 <= ph <= 2048):
+        raise CaptureError(f"--probe-size: expected 1-4096 x 1-2048 pixels, got {a.probe_size!r}")
+    a.probe_wh = (pw, ph)
     if a.views is not None:
         a.views = parse_views(a.views)
     return a
+
+
+def parse_probes(text):
+    """("grid", (nx, ny, nz)) or ("points", [[x, y, z], ...]) from --probes (as lfplay.capture.probes does)."""
+    parts = text.lower().split("x")
+    if len(parts) == 3 and all(p.strip().isdigit() for p in parts):
+        shape = tuple(int(p) for p in parts)
+        if not all(1 <= n <= 64 for n in shape) or shape[0] * shape[1] * shape[2] > 4096:
+            raise CaptureError(f"--probes: grid {text!r}: each size must be 1-64 and at most 4096 probes in all")
+        return ("grid", shape)
+    src = text
+    if not text.strip().startswith("["):
+        try:
+            src = Path(text).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise CaptureError(f"--probes: {text!r} is neither NXxNYxNZ, a JSON list of points, nor a readable file ({e})") from None
+    try:
+        pts = json.loads(src)
+    except json.JSONDecodeError as e:
+        raise CaptureError(f"--probes: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+    if not isinstance(pts, list) or not pts:
+        raise CaptureError("--probes: expected a non-empty list of [x, y, z] points")
+    for i, p in enumerate(pts):
+        if not (isinstance(p, list) and len(p) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                            and math.isfinite(v) for v in p)):
+            raise CaptureError(f"--probes[{i}]: expected [x, y, z] (3 finite numbers), got {p!r}")
+    return ("points", [[float(v) for v in p] for p in pts])
+
+
+def probe_positions(spec, bounds):
+    """Probe points in lfplay world axes: a grid over bounds (lo, hi), x fastest, or the points."""
+    kind, val = spec
+    if kind == "points":
+        return val
+    lo, hi = bounds
+    axes = []
+    for a in range(3):
+        n = val[a]
+        axes.append([0.5 * (lo[a] + hi[a])] if n == 1 else [lo[a] + (hi[a] - lo[a]) * i / (n - 1) for i in range(n)])
+    return [[x, y, z] for z in axes[2] for y in axes[1] for x in axes[0]]
 
 
 def parse_views(text):
@@ -602,6 +749,66 @@ def setup_render(scene, args, width, height):
     for vl in scene.view_layers:
         vl.use_pass_z = True
     scene.use_nodes = False  # the compositor would alter the saved Render Result
+
+
+def mesh_bounds(scene):
+    """(lo, hi) in lfplay world axes of every mesh object's world bounding box, shrunk by 2 %."""
+    from mathutils import Vector
+
+    lo, hi = [math.inf] * 3, [-math.inf] * 3
+    for obj in scene.objects:
+        if obj.type != "MESH":
+            continue
+        mw = obj.matrix_world
+        for corner in obj.bound_box:
+            wc = mw @ Vector(corner)
+            p = lfplay_from_blender_point((wc[0], wc[1], wc[2]))
+            lo = [min(a, b) for a, b in zip(lo, p)]
+            hi = [max(a, b) for a, b in zip(hi, p)]
+    if not math.isfinite(lo[0]):
+        raise CaptureError("--probes: a grid needs mesh objects in the scene for its bounds (or give points)")
+    c = [(a + b) / 2 for a, b in zip(lo, hi)]
+    h = [0.49 * (b - a) for a, b in zip(lo, hi)]
+    return [ci - hi_ for ci, hi_ in zip(c, h)], [ci + hi_ for ci, hi_ in zip(c, h)]
+
+
+def probe_camera(bpy, collection, name, p, clip):
+    """An equirectangular panoramic camera at lfplay point p: rotated (90, 0, 0) degrees, so its
+    image has row 0 up (lfplay +y = Blender +z), the centre looking along lfplay -z (Blender +y)
+    and lfplay +x (Blender +x) three quarters across."""
+    data = bpy.data.cameras.new(f"lfplay_{name}")
+    data.type = "PANO"
+    if hasattr(data, "panorama_type"):  # Blender 3.5+
+        data.panorama_type = "EQUIRECTANGULAR"
+    else:
+        data.cycles.panorama_type = "EQUIRECTANGULAR"
+    data.clip_start, data.clip_end = clip
+    obj = bpy.data.objects.new(f"lfplay_{name}", data)
+    collection.objects.link(obj)
+    obj.location = (p[0], -p[2], p[1])  # Blender (x, y, z) = lfplay (x, -z, y)
+    obj.rotation_euler = (math.pi / 2, 0.0, 0.0)
+    return obj
+
+
+def render_probe(bpy, scene, obj, path: Path, size) -> None:
+    """Render one probe panorama at size (W, H) as a linear float RGB EXR, atomically."""
+    r = scene.render
+    keep = (r.resolution_x, r.resolution_y)
+    r.resolution_x, r.resolution_y = size
+    try:
+        scene.camera = obj
+        bpy.ops.render.render(write_still=False)
+        img = bpy.data.images["Render Result"]
+        s = r.image_settings
+        s.file_format = "OPEN_EXR"
+        s.color_mode = "RGB"
+        s.color_depth = "32"
+        s.exr_codec = "ZIP"
+        tmp = path.with_name(path.stem + f".tmp-{os.getpid()}" + path.suffix)
+        img.save_render(str(tmp), scene=scene)
+        os.replace(tmp, path)
+    finally:
+        r.resolution_x, r.resolution_y = keep
 
 
 def blender_camera(bpy, collection, name, rot, pos, k, clip):
@@ -691,7 +898,9 @@ def _plan_differs(cj: Path, plan: dict) -> bool:
 
 def _signature(plan: dict) -> dict:
     """What must match for a folder to be resumed."""
-    return {k: plan.get(k) for k in ("rig", "samples", "seed", "color", "blend_file", "tile")} | {
+    keys = ("rig", "samples", "seed", "color", "blend_file", "tile", "probes", "reference_samples", "reference_set",
+            "noise_renders")
+    return {k: plan.get(k) for k in keys} | {
         "cameras": [(c["name"], [[round(x, 6) for x in r] for r in c["matrix_world"]]) for c in plan.get("cameras", [])]
     }
 
@@ -723,7 +932,11 @@ def capture(args) -> dict:
     if spec.get("kind") == "planar" and "look_at" in spec:
         wspec["_target_distance"] = norm(sub(_vec(spec, "look_at", 3), _vec(spec, "position", 3)))
     cams = rig_cameras(wspec)
-    refs = reference_views(wspec, cams, args.references)
+    if args.reference_file:
+        refs = load_reference_file(args.reference_file)
+    else:
+        refs = [{"name": n, "kind": default_reference_kind(n, wspec["kind"]), "rot": r, "pos": p, "focal_scale": 1.25}
+                for n, r, p in reference_views(wspec, cams, args.references)]
     frames = parse_frames(args.frames, scene)
     clip = (0.01, 1000.0)
     if scene.camera is not None and scene.camera.type == "CAMERA":
@@ -732,10 +945,20 @@ def capture(args) -> dict:
     setup_render(scene, args, k["width"], k["height"])
     coll = bpy.data.collections.new("lfplay_rig")
     scene.collection.children.link(coll)
-    # references look a little narrower than the cameras so they stay inside the captured rays
-    kr = dict(k, fx=k["fx"] * 1.25, fy=k["fy"] * 1.25)
+    # references look a little narrower than the cameras (focal_scale 1.25 unless the
+    # reference file says otherwise) so they stay inside the captured rays
     objs = [(n, blender_camera(bpy, coll, n, r, p, k, clip)) for n, r, p in cams]
-    robjs = [(n, blender_camera(bpy, coll, "ref_" + n, r, p, kr, clip)) for n, r, p in refs]
+    robjs = [(r["name"], blender_camera(bpy, coll, "ref_" + r["name"], r["rot"], r["pos"],
+                                        dict(k, fx=k["fx"] * r["focal_scale"], fy=k["fy"] * r["focal_scale"]), clip))
+             for r in refs]
+    ref_samples = args.reference_samples or args.samples
+
+    def _noise(r):
+        return args.noise if r.get("noise") is None else r["noise"]
+    probe_pts = []
+    if args.probe_spec is not None:
+        probe_pts = probe_positions(args.probe_spec, mesh_bounds(scene) if args.probe_spec[0] == "grid" else None)
+    pobjs = [probe_camera(bpy, coll, f"probe_{i:04d}", p, clip) for i, p in enumerate(probe_pts)]
     bpy.context.view_layer.update()
 
     out = Path(args.out)
@@ -769,11 +992,31 @@ def capture(args) -> dict:
         "cameras": [{"name": n, "matrix_world": matrix_rows(o.matrix_world),
                      "intrinsics": intrinsics_from_blender(o.data, k["width"], k["height"]),
                      "frames": [files(f"frames/{f:06d}", n) for f in frames]} for n, o in objs],
-        "references": [{"name": n, "frame": frames[0], "matrix_world": matrix_rows(o.matrix_world),
+        "references": [{"name": n, "kind": r["kind"], "frame": frames[0], "matrix_world": matrix_rows(o.matrix_world),
                         "intrinsics": intrinsics_from_blender(o.data, k["width"], k["height"]),
-                        **files("references", n)} for n, o in robjs],
+                        "samples": ref_samples, **files("references", n),
+                        **({"noise": [{"samples": ns, "seed": nk, **files("references", f"{n}__s{ns}_seed{nk}")}
+                                      for ns, nk in _noise(r)]} if _noise(r) else {})}
+                       for (n, o), r in zip(robjs, refs)],
         "complete": False,
     }
+    if args.reference_samples is not None:
+        plan["reference_samples"] = args.reference_samples
+    if args.reference_file:
+        plan["reference_set"] = [(r["name"], r["kind"], [round(x, 6) for x in r["pos"]],
+                                  [[round(x, 6) for x in row] for row in r["rot"]], r["focal_scale"])
+                                 + ((r["noise"],) if r.get("noise") is not None else ()) for r in refs]
+    if args.noise:
+        plan["noise_renders"] = [list(x) for x in args.noise]
+    if probe_pts:
+        kind, val = args.probe_spec
+        plan["probes"] = {"layout": kind, "positions": probe_pts, "width": args.probe_wh[0], "height": args.probe_wh[1],
+                          "mapping": "equirectangular, row 0 up (+y), centre column along -z, lfplay world axes",
+                          "space": "linear",
+                          "files": [[f"probes/{f:06d}/probe_{i:04d}.exr" for i in range(len(probe_pts))] for f in frames]}
+        if kind == "grid":
+            lo, hi = probe_pts[0], probe_pts[-1]
+            plan["probes"]["grid"] = {"shape": list(val), "min": lo, "max": hi}
     out.mkdir(parents=True, exist_ok=True)
     cj = out / "capture.json"
     if cj.is_file():
@@ -791,9 +1034,16 @@ def capture(args) -> dict:
     for f in frames:
         for (n, o), c in zip(objs, plan["cameras"]):
             fl = c["frames"][frames.index(f)]
-            jobs.append((f, n, o, out / fl["color"], out / fl["depth"]))
+            jobs.append((f, n, o, out / fl["color"], out / fl["depth"], args.samples, args.seed))
     for (n, o), r in zip(robjs, plan["references"]):
-        jobs.append((frames[0], "ref " + n, o, out / r["color"], out / r["depth"]))
+        jobs.append((frames[0], "ref " + n, o, out / r["color"], out / r["depth"], ref_samples, args.seed))
+        for e in r.get("noise", []):
+            jobs.append((frames[0], f"ref {n} ({e['samples']} spp, seed {e['seed']})", o, out / e["color"],
+                         out / e["depth"], e["samples"], e["seed"]))
+    for fi, f in enumerate(frames):
+        for i, o in enumerate(pobjs):
+            pf = out / plan["probes"]["files"][fi][i]
+            jobs.append((f, f"probe {i}", o, pf, pf, args.samples, args.seed))
     if args.views is None:
         for stale in out.rglob("*.tmp-*"):  # half-written files of an interrupted run
             stale.unlink()
@@ -816,13 +1066,17 @@ def capture(args) -> dict:
           flush=True)
     t0 = time.perf_counter()
     current = None
-    for i, (f, n, o, cp, dp) in enumerate(todo):
+    for i, (f, n, o, cp, dp, spp, seed) in enumerate(todo):
         if f != current:
             scene.frame_set(f)
             current = f
+        scene.cycles.samples, scene.cycles.seed = spp, seed
         cp.parent.mkdir(parents=True, exist_ok=True)
         t1 = time.perf_counter()
-        render_view(bpy, scene, o, cp, dp, args.color)
+        if n.startswith("probe "):
+            render_probe(bpy, scene, o, cp, args.probe_wh)
+        else:
+            render_view(bpy, scene, o, cp, dp, args.color)
         print(f"[lfplay] {i + 1}/{len(todo)} frame {f} {n}: {time.perf_counter() - t1:.2f} s", flush=True)
     if args.views is not None:
         print(f"[lfplay] done: {len(todo)} views in {time.perf_counter() - t0:.1f} s -> {out}", flush=True)

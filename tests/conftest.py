@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -12,7 +13,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent / "capture"))  # golden.py
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+# ../shared/data beside the repo; LFPLAY_SHARED_DATA points elsewhere (a git worktree's checkout)
+SHARED_DATA = Path(os.environ.get("LFPLAY_SHARED_DATA") or Path(__file__).resolve().parents[1].parent / "shared" / "data")
 
 
 @pytest.fixture
@@ -56,3 +58,10 @@ def pytest_collection_modifyitems(config, items):
         if "blender" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.blender)
             item.add_marker(pytest.mark.slow)
+    # heavy stress runs (@pytest.mark.heavy) run only when -m names them (python -m pytest -m heavy):
+    # never in the default run, nor in the fast loop -m "not slow"
+    if "heavy" not in (config.option.markexpr or ""):
+        heavy = [it for it in items if it.get_closest_marker("heavy") is not None]
+        if heavy:
+            config.hook.pytest_deselected(items=heavy)
+            items[:] = [it for it in items if it.get_closest_marker("heavy") is None]

@@ -101,7 +101,8 @@ def _done(p: Path) -> bool:
 
 
 def plan_views(out: Path) -> list[tuple[Path, ...]]:
-    """The files of every view of the plan in ``out/capture.json``, in the script's view order."""
+    """The files of every view of the plan in ``out/capture.json``, in the script's view order
+    (frame-major cameras, references each followed by its noise renders, light probes)."""
     plan = json.loads((out / CAPTURE_FILE).read_text())
     views = []
     for fi in range(len(plan["frames"])):
@@ -110,6 +111,11 @@ def plan_views(out: Path) -> list[tuple[Path, ...]]:
             views.append(tuple(sorted({out / e["color"], out / e["depth"]})))
     for r in plan.get("references") or []:
         views.append(tuple(sorted({out / r["color"], out / r["depth"]})))
+        for e in r.get("noise") or []:  # extra renders of the reference (the noise floor)
+            views.append(tuple(sorted({out / e["color"], out / e["depth"]})))
+    probes = plan.get("probes") or {}
+    for per_frame in probes.get("files") or []:  # light probes, frame-major
+        views.extend((out / f,) for f in per_frame)
     return views
 
 

@@ -91,8 +91,8 @@ def reference_poses(rig: Rig, target_distance: float) -> list[tuple[str, Pose]]:
 def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = None, references: bool = True,
             seed: int = 0, color_encoding: str = "png", progress: bool = True, threads: int | None = None,
             reference_spp: int | None = None, codec: str | None = None, crf: int | None = None,
-            pix_fmt: str | None = None, workers: int | None = None, scheduler: str | None = None,
-            batch: int = 1) -> Path:
+            pix_fmt: str | None = None, probes=None, probe_spp: int = 16, workers: int | None = None,
+            scheduler: str | None = None, batch: int = 1) -> Path:
     """Render ``scene`` through ``rig`` into the asset folder ``out``.
 
     Args:
@@ -106,6 +106,8 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
         codec: pack the frames as video ("h264", "h265", "av1", "ffv1") with depth in 16-bit
             FFV1 (quantised in inverse depth), instead of PNG/EXR atlases; crf, pix_fmt: its
             quality and pixel format.
+        probes: light probes to record per frame (lfplay.capture.probes: "NXxNYxNZ" over the
+            scene's volume, or a JSON list of points); probe_spp: their samples per pixel.
         workers: render on a local Dask cluster of this many single-threaded worker
             processes; scheduler: on the Dask cluster at this address instead (both need the
             ``cluster`` extra, see :mod:`lfplay.capture.cluster`). The asset is the same bit for bit;
@@ -158,6 +160,10 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
             for cam in refs:
                 rgb, dep = next(views)
                 w.add_reference(cam.name, cam, rgb)
+            if probes is not None:
+                from .probes import capture_probes
+
+                capture_probes(w, sc, probes, n, spp=probe_spp, seed=seed, threads=threads)
             if sc.plane_distance:
                 w.extra["focus_distance"] = float(sc.plane_distance)
             w.extra["default_pose"] = sc.default_view.to_json()

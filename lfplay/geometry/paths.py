@@ -7,7 +7,8 @@ Keyframe JSON::
         {"t": 1.0, "position": [x, y, z], "orientation": [qw, qx, qy, qz]}]}
 
 Each keyframe has a time ``t`` (seconds, strictly increasing), a ``position`` and either a
-``look_at`` target (with an optional ``up``, default +y) or an ``orientation`` quaternion
+``look_at`` target (with an optional ``up``; default the ``up`` the loader is given, which the
+CLI sets to the asset's ``player.up``, else +y) or an ``orientation`` quaternion
 (w, x, y, z, ``world_from_camera``). Positions are interpolated with a centripetal
 Catmull-Rom spline through the keyframes (smooth, no overshoot or cusps on uneven spacing),
 orientations with slerp between neighbouring keyframes.
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 import lfplay.validate as V
+from lfplay import limits
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose, slerp_quat
 
@@ -118,8 +120,10 @@ class CameraPath:
 
     def sample_times(self, fps: float) -> np.ndarray:
         """Frame times from start to end inclusive at ``fps`` (at least one)."""
-        if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        if isinstance(fps, bool) or not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
             raise Error(f"fps: expected a positive frame rate, got {fps!r}")
+        limits.check("frames", self.duration * fps + 1,
+                     f"{self.source}: frames to render ({self.duration:g} s x {fps:g} fps)")
         n = int(math.floor(self.duration * fps + 1e-9)) + 1
         return self.start + np.arange(n) / float(fps)
 
@@ -133,13 +137,15 @@ def _vec(kf: dict, key: str, n: int, where: str) -> np.ndarray:
     return np.asarray(v, dtype=np.float64)
 
 
-def path_from_json(data, source: str = "path") -> CameraPath:
-    """A keyframe path from its parsed JSON (see the module docstring)."""
+def path_from_json(data, source: str = "path", up=None) -> CameraPath:
+    """A keyframe path from its parsed JSON (see the module docstring); ``up`` as in :func:`load_path`."""
+    default_up = (0.0, 1.0, 0.0) if up is None else tuple(float(v) for v in np.asarray(up, np.float64).reshape(3))
     if not isinstance(data, dict) or "keyframes" not in data:
         raise Error(f"{source}: expected a JSON object with a 'keyframes' list")
     kfs = data["keyframes"]
     if not isinstance(kfs, list) or not kfs:
         raise Error(f"{source}.keyframes: expected a non-empty list of keyframes")
+    limits.check("trace_samples", len(kfs), f"{source}.keyframes: keyframe count")
     times, poses = [], []
     for i, kf in enumerate(kfs):
         where = f"{source}.keyframes[{i}]"
@@ -160,7 +166,7 @@ def path_from_json(data, source: str = "path") -> CameraPath:
             if has_q:
                 pose = Pose(pos, _vec(kf, "orientation", 4, where))
             else:
-                up = _vec(kf, "up", 3, where) if "up" in kf else (0.0, 1.0, 0.0)
+                up = _vec(kf, "up", 3, where) if "up" in kf else default_up
                 pose = Pose.look_at(pos, _vec(kf, "look_at", 3, where), up)
         except Error as e:
             if str(e).startswith(where):
@@ -173,6 +179,8 @@ def path_from_json(data, source: str = "path") -> CameraPath:
 
 def trace_from_csv(text: str, source: str = "trace") -> CameraPath:
     """A head trace from CSV text: ``t, x, y, z, qw, qx, qy, qz`` per line."""
+    limits.check("file_bytes", len(text), f"{source}: text size")
+    limits.check("trace_samples", text.count("\n") + 1, f"{source}: lines (one sample per line)")
     times, poses = [], []
     first = True
     for ln, line in enumerate(text.splitlines(), 1):
@@ -199,15 +207,16 @@ def trace_from_csv(text: str, source: str = "trace") -> CameraPath:
     return CameraPath(np.array(times), poses, spline=False, source=source)
 
 
-def load_path(path) -> CameraPath:
-    """A camera path from a keyframe ``.json`` file or a head-trace ``.csv`` file."""
+def load_path(path, up=None) -> CameraPath:
+    """A camera path from a keyframe ``.json`` file or a head-trace ``.csv`` file.
+
+    ``up``: the world up of ``look_at`` keyframes that give none (pass the asset's
+    ``player.up``); default +y."""
     p = Path(path)
     if not p.is_file():
         raise Error(f"{p}: camera path file not found")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise Error(f"{p}: cannot read ({e})") from None
+    # size (and JSON nesting) checked against lfplay.limits before the text is parsed
+    text = V.read_text(p, str(p), kind="CSV" if p.suffix.lower() == ".csv" else "JSON")
     if p.suffix.lower() == ".csv":
         return trace_from_csv(text, str(p))
-    return path_from_json(V.parse_json(text, str(p)), str(p))
+    return path_from_json(V.parse_json(text, str(p)), str(p), up)

@@ -11,16 +11,21 @@ from pathlib import Path
 import numpy as np
 
 import lfplay.validate as V
+from lfplay import limits
 from lfplay.asset.images import read_image
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose, matrix_to_quat
+from lfplay.asset.depth import depth_mode, surface_range
 from lfplay.importers.common import (
     ImportReport,
-    _margin_range,
     _write,
+    estimate_for_import,
     fit_surface,
+    focus_depth,
+    focus_on_surface,
     parse_holdout,
+    read_depth_maps,
     read_pfm,
 )
 
@@ -75,7 +80,8 @@ class HCIScene:
         """Metric z-depth from disparity in pixels per camera step: 1/Z = d/(f b) + 1/F."""
         inv = np.asarray(disp, np.float64) / (self.focal_px * self.baseline) + 1.0 / self.focus_distance
         with np.errstate(divide="ignore"):
-            z = np.where(inv > 0, 1.0 / np.where(inv > 0, inv, 1.0), np.inf)
+            z = np.where(inv > 0, 1.0 / np.where(inv > 0, inv, 1.0), np.inf)  # at or beyond infinity: sky
+        z = np.where(np.isnan(inv), np.nan, z)  # no disparity: invalid (lfplay.asset.depth counts both)
         return z.astype(np.float32)
 
     def disparity_from_depth(self, z: np.ndarray) -> np.ndarray:
@@ -89,9 +95,9 @@ def read_hci_config(folder) -> HCIScene:
         raise Error(f"{folder}: not an HCI scene folder (no parameters.cfg)")
     cp = configparser.ConfigParser()
     try:
-        cp.read_string(cfgp.read_text(encoding="utf-8"))
-    except (configparser.Error, UnicodeDecodeError, OSError) as e:
-        raise Error(f"{cfgp}: cannot parse ({e})") from None
+        cp.read_string(V.read_text(cfgp, kind="config"))  # size checked first (lfplay.limits)
+    except configparser.Error as e:
+        raise Error(f"{cfgp}: cannot parse ({str(e).splitlines()[0]})") from None
 
     def num(section, key, default=None):
         try:
@@ -106,12 +112,20 @@ def read_hci_config(folder) -> HCIScene:
             raise Error(f"{cfgp}: [{section}] {key}: expected a number, got {v!r}") from None
         return V.number(f, f"{cfgp}: [{section}] {key}")
 
-    w = int(num("intrinsics", "image_resolution_x_px"))
-    h = int(num("intrinsics", "image_resolution_y_px"))
+    def count(section, key):
+        v = num(section, key)
+        if v != int(v) or v < 1:
+            raise Error(f"{cfgp}: [{section}] {key}: expected a positive integer, got {cp.get(section, key)!r}")
+        return int(v)
+
+    w = count("intrinsics", "image_resolution_x_px")
+    h = count("intrinsics", "image_resolution_y_px")
+    limits.check_pixels(w, h, f"{cfgp}: image_resolution")
     fl = num("intrinsics", "focal_length_mm")
     sensor = num("intrinsics", "sensor_size_mm")
-    nx = int(num("extrinsics", "num_cams_x"))
-    ny = int(num("extrinsics", "num_cams_y"))
+    nx = count("extrinsics", "num_cams_x")
+    ny = count("extrinsics", "num_cams_y")
+    limits.check("cameras", nx * ny, f"{cfgp}: num_cams_x x num_cams_y = {nx} x {ny} cameras")
     b = num("extrinsics", "baseline_mm") / 1000.0
     fd = num("extrinsics", "focus_distance_m")
     for name, v in (("image size", min(w, h)), ("focal_length_mm", fl), ("sensor_size_mm", sensor),
@@ -123,6 +137,15 @@ def read_hci_config(folder) -> HCIScene:
     # the sensor size is the larger image side (Blender's sensor fit "auto")
     f_px = fl / sensor * max(w, h)
     cfg = {s: dict(cp.items(s)) for s in cp.sections()}
+    # the plane sweep's disparity range: numbers, lo < hi, within half the image (else the sweep
+    # would run for minutes over shifts that leave no overlap)
+    lo = num("meta", "frustum_disp_min", -3.0) if cp.has_section("meta") else -3.0
+    hi = num("meta", "frustum_disp_max", 3.0) if cp.has_section("meta") else 3.0
+    lim = max(w, h) / 2
+    if not (-lim <= lo < hi <= lim):
+        raise Error(f"{cfgp}: [meta] frustum_disp_min/max: expected min < max within +-{lim:g} px (half the "
+                    f"image), got {lo:g} and {hi:g}")
+    cfg.setdefault("meta", {}).update({"frustum_disp_min": lo, "frustum_disp_max": hi})
     return HCIScene(nx, ny, w, h, f_px, b, fd, Pose(pos, matrix_to_quat(rot)), cfg)
 
 
@@ -177,50 +200,25 @@ def _fill_holes(d: np.ndarray) -> np.ndarray:
     return d
 
 
-def _shift(img: np.ndarray, dx: float, dy: float) -> np.ndarray:
-    """img sampled at (x + dx, y + dy), bilinear, clamped at the borders."""
-    h, w = img.shape[:2]
-    x = np.arange(w) + dx
-    y = np.arange(h) + dy
-    x0 = np.floor(x).astype(int)
-    y0 = np.floor(y).astype(int)
-    fx = (x - x0)[None, :, None]
-    fy = (y - y0)[:, None, None]
-    xa, xb = np.clip(x0, 0, w - 1), np.clip(x0 + 1, 0, w - 1)
-    ya, yb = np.clip(y0, 0, h - 1), np.clip(y0 + 1, 0, h - 1)
-    top = img[ya][:, xa] * (1 - fx) + img[ya][:, xb] * fx
-    bot = img[yb][:, xa] * (1 - fx) + img[yb][:, xb] * fx
-    return top * (1 - fy) + bot * fy
+def hci_bracket(sc: HCIScene, margin_px: float = 0.3) -> tuple[float, float]:
+    """(near, far) z-depth of the scene's stated disparity range (``[meta] frustum_disp_min/max``,
+    default -3..3 px) widened by ``margin_px``."""
+    meta = sc.cfg.get("meta", {})
+    try:
+        lo = float(meta.get("frustum_disp_min", meta.get("disp_min", -3.0)))
+        hi = float(meta.get("frustum_disp_max", meta.get("disp_max", 3.0)))
+    except ValueError:
+        lo, hi = -3.0, 3.0
+    z = sc.depth_from_disparity(np.array([hi + margin_px, lo - margin_px]))
+    near, far = float(z[0]), float(z[1])
+    if not (0 < near < far and math.isfinite(far)):
+        far = 1e3 * near if 0 < near and math.isfinite(near) else sc.focus_distance * 10
+        near = min(near, 0.5 * far) if near > 0 else 0.1 * sc.focus_distance
+    return near, far
 
 
-def sweep_disparity(sc: HCIScene, images, hold, lo: float, hi: float) -> float:
-    """The disparity (pixels per step) of the most photo-consistent plane seen from the centre.
-
-    A plane sweep over [lo, hi]: the centre's four grid neighbours (those not held out) are
-    warped to the centre for each candidate disparity, and the candidate with the least
-    variance across them wins (coarse 0.25 px steps, then 0.05 px), at half resolution. It
-    uses the input views only, never a held-out one.
-    """
-    r0, c0 = sc.centre
-    nbs = [(r0, c0 - 1), (r0, c0 + 1), (r0 - 1, c0), (r0 + 1, c0), (r0 - 1, c0 - 1), (r0 + 1, c0 + 1)]
-    use = [(r, c) for r, c in nbs if 0 <= r < sc.ny and 0 <= c < sc.nx and r * sc.nx + c not in hold][:4]
-    if len(use) < 2:
-        return 0.0
-    small = {rc: images[rc[0] * sc.nx + rc[1]][::2, ::2].astype(np.float32) for rc in use}
-    b = max(2, min(sc.width, sc.height) // 32)
-
-    def cost(d):
-        # view (r, c) at centre pixel x is sampled at x - d (c - c0); half resolution halves d
-        ws = [_shift(small[(r, c)], -0.5 * d * (c - c0), -0.5 * d * (r - r0))[b:-b, b:-b] for r, c in use]
-        return float(np.mean(np.var(np.stack(ws), axis=0)))
-
-    cands = np.arange(lo, hi + 1e-9, 0.25)
-    best = float(cands[int(np.argmin([cost(d) for d in cands]))])
-    fine = np.arange(best - 0.25, best + 0.25 + 1e-9, 0.05)
-    return float(fine[int(np.argmin([cost(d) for d in fine]))])
-
-
-def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> ImportReport:
+def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True, depth: str = "auto",
+               progress: bool = False) -> ImportReport:
     """Import an HCI 4D benchmark scene folder.
 
     Args:
@@ -230,16 +228,28 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> Impo
         holdout: cameras to keep as reference views (default the centre, ``"4,4"``).
         camera_depth: also store per-camera depth warped from the proxy (for occlusion-aware
             blending); the proxy itself is always stored.
+        depth: "auto" (the ground-truth disparity as a depth proxy where the folder has one),
+            "none" (colour only) or "estimate" (per-camera depth estimated from the views over
+            the scene's disparity range; the ground truth is ignored).
+
+    The default focus distance is photo-consistent: the median of the per-pixel most
+    photo-consistent depths seen from the central kept camera (inputs only).
     """
+    mode = depth_mode(depth)
     src = Path(src)
     sc = read_hci_config(src)
     cams = sc.cameras()
     grid = {(r, c): r * sc.nx + c for r in range(sc.ny) for c in range(sc.nx)}
     hold = parse_holdout(holdout, [c.name for c in cams], grid)
+    missing = [f"input_Cam{i:03d}.png" for i in range(len(cams)) if not (src / f"input_Cam{i:03d}.png").is_file()]
+    if missing:
+        raise Error(f"{src}: the HCI importer needs all {len(cams)} views input_Cam000.png .. "
+                    f"input_Cam{len(cams) - 1:03d}.png ({sc.ny}x{sc.nx} in parameters.cfg); {len(missing)} missing: "
+                    f"{', '.join(missing[:4])}{', ...' if len(missing) > 4 else ''}")
     images = []
     for i, cam in enumerate(cams):
         f = src / f"input_Cam{i:03d}.png"
-        img = read_image(f)
+        img = read_image(f, expect=(sc.width, sc.height))
         if img.shape[:2] != (sc.height, sc.width):
             raise Error(f"{f}: expected {sc.width}x{sc.height} (parameters.cfg), got {img.shape[1]}x{img.shape[0]}")
         images.append(img)
@@ -247,13 +257,15 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> Impo
     keep = [i for i in range(len(cams)) if i not in hold]
     surface, _, resid, fit = fit_surface([cams[i] for i in keep], "plane")
     report.surface, report.residual, report.fit = "plane", resid, fit
+    report.surface_reason = "plane: the HCI benchmark's cameras are a planar grid"
     report.notes.append(f"shifted-sensor cameras: focal {sc.focal_px:.6g} px, baseline {sc.baseline:g} m, "
                         f"disparity 0 at {sc.focus_distance:g} m")
     proxies, depths, dr = [], None, None
     dfile = next((src / n for n in ("gt_disp_lowres.pfm", "gt_disp_highres.pfm") if (src / n).is_file()), None)
     extra = {"focus_distance": sc.focus_distance, "hci": {"focal_px": sc.focal_px, "baseline_m": sc.baseline,
                                                           "focus_distance_m": sc.focus_distance, "grid": [sc.ny, sc.nx]}}
-    if dfile is not None:
+    bracket = hci_bracket(sc)
+    if dfile is not None and mode == "auto":
         disp = read_pfm(dfile)
         if disp.ndim != 2:
             raise Error(f"{dfile}: expected a single-channel disparity map, got shape {disp.shape}")
@@ -263,9 +275,9 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> Impo
             # a high-resolution map: its own intrinsics, scaled from the centre camera's
             k = k.scaled(disp.shape[1], disp.shape[0])
             centre = Camera(centre.pose, k, centre.name)
-        z = sc.depth_from_disparity(disp)
+        (z,) = read_depth_maps([sc.depth_from_disparity(disp)], [dfile], report, str(dfile))
         proxies.append(("centre_gt", Camera(centre.pose, k, "centre_gt"), z))
-        dr = _margin_range(z, 0.03)
+        dr = surface_range(z, 0.03)
         med = float(np.median(disp[np.isfinite(disp)]))
         extra["hci"]["median_disparity"] = med
         extra["hci"]["median_depth"] = float(sc.depth_from_disparity(np.array([med]))[0])
@@ -275,19 +287,19 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True) -> Impo
         if camera_depth:
             depths = depth_from_proxy(cams, proxies[0][1], z)
             report.depth = "proxy+per-camera (warped from the proxy)"
+    elif mode == "estimate":
+        depths = estimate_for_import(cams, images, hold, report, bracket=bracket, progress=progress)
+        if dfile is not None:
+            report.notes.append(f"{dfile.name} ignored (--depth estimate)")
+    elif dfile is not None:
+        report.notes.append(f"--depth none: {dfile.name} not used; focus-plane playback only")
     else:
         report.notes.append("no gt_disp*.pfm: focus-plane playback only")
-    # default focus plane: the most photo-consistent plane seen from the centre (inputs only)
-    lo = float(sc.cfg.get("meta", {}).get("frustum_disp_min", -3.0))
-    hi = float(sc.cfg.get("meta", {}).get("frustum_disp_max", 3.0))
-    d_best = sweep_disparity(sc, images, hold, lo, hi)
-    extra["focus_distance"] = float(sc.depth_from_disparity(np.array([d_best]))[0])
-    extra["hci"]["focus_disparity"] = d_best
-    report.notes.append(f"default focus plane {extra['focus_distance']:.4g} m (disparity {d_best:.2f} px, "
-                        "most photo-consistent plane of the views around the centre)")
+    # default focus plane: photo-consistent, from the inputs only (never a held-out view)
+    focus_depth(cams, images, None, hold, report, bracket)
+    focus = focus_on_surface(report, cams, surface)
+    extra["hci"]["focus_disparity"] = float(sc.disparity_from_depth(np.array([report.focus["z_depth"]]))[0])
     spec = {"kind": "imported", "format": "hci", "nx": sc.nx, "ny": sc.ny, "spacing": [sc.baseline, sc.baseline],
             "resolution": [sc.width, sc.height]}
-    return _write(out, report, cams, surface, images, depths, hold, spec, proxies=proxies, depth_range=dr, extra=extra)
-
-
-# ---------------------------------------------------------------------------- Stanford
+    return _write(out, report, cams, surface, images, depths, hold, spec, proxies=proxies, depth_range=dr, extra=extra,
+                  focus=focus)

@@ -33,7 +33,10 @@ class Frame:
     Attributes:
         rgb: (H, W, 3) float32 in [0, 1], in the colour space of the asset's images.
         depth: (H, W) float32 distance along each view ray (0 where coverage is 0).
-        coverage: (H, W) float32 in [0, 1]: how much of the pixel the light field covers.
+        coverage: (H, W) float32, which step of the one fallback order gave the pixel: 1 where
+            cameras inside the aperture saw the point, FALLBACK_COVERAGE (0.5) where the
+            nearest camera that sees it did, 0 where no camera saw it (the pixel is extended
+            from the nearest covered pixels; its depth is 0). See README "How it works".
         t: the time rendered (seconds); frame: the asset frame index used.
         ms: wall time of the render in milliseconds.
     """
@@ -96,12 +99,28 @@ class Player:
             except Error:
                 pass
         s = self.asset.surface
-        if s.kind == "plane":
-            rot = np.stack([s.u_axis, s.v_axis, s.normal], axis=1)
+        if s.kind == "plane":  # at the rig centre, looking along -normal, upright in the asset's up
+            up = self.up
+            x = np.cross(up, s.normal)
+            if np.linalg.norm(x) < 1e-6:  # up along the view: keep the rig's own axes
+                rot = np.stack([s.u_axis, s.v_axis, s.normal], axis=1)
+            else:
+                x = x / np.linalg.norm(x)
+                rot = np.stack([x, np.cross(s.normal, x), s.normal], axis=1)
             return Pose(s.origin, matrix_to_quat(rot))
         if s.kind == "sphere":  # inward: outside looking at the centre; outward: at the centre
             return sphere_default_pose(self.asset)
         raise Error("default_pose: unsupported surface")
+
+    @property
+    def up(self) -> np.ndarray:
+        """The asset's world up (``Asset.up``: recorded by importers, else the rig's, else the
+        cameras' mean up). Default poses and camera paths without an up use it."""
+        return self.asset.up
+
+    def look_at(self, eye, target, up=None) -> Pose:
+        """``Pose.look_at`` with this asset's up unless ``up`` is given."""
+        return Pose.look_at(eye, target, self.up if up is None else up)
 
     @property
     def focus_distance(self) -> float:
@@ -117,9 +136,12 @@ class Player:
     def frame_index(self, t: float, loop: bool = True) -> int:
         """Frame shown at time t: floor(t * fps), looped or clamped to the sequence."""
         t = V.number(t, "t")
-        i = math.floor(t * self.fps + 1e-9)
         if self.frames == 1:
             return 0
+        x = t * self.fps + 1e-9
+        if not math.isfinite(x) or abs(x) > 2**62:
+            raise Error(f"t: {t!r} s at {self.fps:g} fps is beyond any frame index")
+        i = math.floor(x)
         return i % self.frames if loop else min(max(i, 0), self.frames - 1)
 
     def has_state(self, frame: int, need_depth: bool = True) -> bool:
@@ -207,9 +229,13 @@ class Player:
             k = Intrinsics.from_fov(V.size(width, "width"), V.size(height, "height"), fov_y_deg)
         elif isinstance(intrinsics, Intrinsics):
             k = intrinsics
+            V.size(k.width, "intrinsics.width")
+            V.size(k.height, "intrinsics.height")
         else:
             raise Error(f"intrinsics: expected lfplay.Intrinsics, got {type(intrinsics).__name__}")
         mode, fdist = self._focus(focus)
+        if threads is not None:
+            threads = V.integer(threads, "threads", lo=1, hi=1024)
         s = V.number(aperture_exponent, "aperture_exponent", lo=0.0, hi=1.0e4)
         t = V.number(t, "t")
         frame = self.frame_index(t, loop)
@@ -238,6 +264,39 @@ class Player:
             raise Error(f"focus: expected 'depth', 'plane' or a distance, got {focus!r}")
         f = V.number(focus, "focus", lo=0.0, hi=1e12, lo_open=True)
         return "plane", f
+
+    # ---------------------------------------- real-time objects in the light field (issue 16)
+    @property
+    def probes(self) -> np.ndarray:
+        """(P, 3) world positions of the asset's light probes ((0, 3) without probes)."""
+        from lfplay.playback.probes import field_of
+
+        f = field_of(self.asset)
+        return np.zeros((0, 3)) if f is None else f.positions.copy()
+
+    def radiance_sh(self, points, t: float = 0.0, loop: bool = True) -> np.ndarray:
+        """(N, 9, 3) incident-radiance harmonics at world points, interpolated from the probes."""
+        from lfplay.playback.probes import query
+
+        return query(self.asset, "radiance_sh", points, None, self.frame_index(t, loop))
+
+    def irradiance(self, points, normals, t: float = 0.0, loop: bool = True) -> np.ndarray:
+        """(N, 3) linear irradiance at world points on surfaces with the given normals."""
+        from lfplay.playback.probes import query
+
+        return query(self.asset, "irradiance", points, normals, self.frame_index(t, loop))
+
+    def raycast(self, origins, directions, t: float = 0.0, max_distance=np.inf, *, loop: bool = True, **kw):
+        """(distance (N,), inf on a miss; normal (N, 3)) of rays against the light field's depth."""
+        from lfplay.playback.geometry_query import raycast
+
+        return raycast(self._state(self.frame_index(t, loop))[0], origins, directions, max_distance, **kw)
+
+    def collide_sphere(self, centres, radii, t: float = 0.0, *, loop: bool = True, **kw):
+        """Contacts (point, normal, penetration depth, hit) of spheres with the light field's depth."""
+        from lfplay.playback.geometry_query import collide_sphere
+
+        return collide_sphere(self._state(self.frame_index(t, loop))[0], centres, radii, **kw)
 
     def render_stereo(self, head_pose: Pose, t: float = 0.0, ipd: float = 0.063, **kw) -> tuple[Frame, Frame]:
         """Render both eyes of a head pose; eyes offset by +-ipd/2 along the head's x axis."""
