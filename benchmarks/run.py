@@ -30,7 +30,7 @@ from benchmarks import objects as O  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
 
 SECTIONS = ["assets", "realtime", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time",
-            "hci", "codecs", "objects", "corpus"]
+            "hci", "codecs", "objects", "corpus", "cluster"]
 # the Blender corpus (benchmarks/corpus_bench.py) renders for about an hour on a fresh cache: asked for by name
 OPT_IN = {"corpus"}
 GOALS = {
@@ -39,6 +39,7 @@ GOALS = {
     "ratio_to_gather_floor": ("<=", 2.0),
     "compression_ratio_at_38db": (">=", 100.0),
     "decode_large_atlas_realtime_factor_30fps": (">=", 2.0),
+    "cluster_throughput_2_vs_1_workers": (">=", 1.8),
     # issue 14
     "overhead_vs_texture_control_plane": ("<=", 1.5),
     "overhead_vs_texture_control_session_depth": ("<=", 3.0),
@@ -49,6 +50,17 @@ GOALS = {
     "decode_large_atlas_realtime_factor_30fps_with_conversion": (">=", 2.0),
     "speedup_vs_seed_numpy_baseline": (">=", 50.0),
 }
+
+
+def _cluster(ctx):
+    """benchmarks/bench_cluster.py: Dask capture throughput and per-task overhead (needs the cluster extra)."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return {"status": "skipped: dask[distributed] not installed (pip install -e '.[cluster]')"}
+    from benchmarks import bench_cluster
+
+    return bench_cluster.run(ctx)
 
 
 def main(argv=None) -> int:
@@ -78,7 +90,8 @@ def main(argv=None) -> int:
     wanted = set(args.only or [x for x in SECTIONS if x not in OPT_IN]) | {"assets"}
     funcs = {"assets": S.prepare_assets, "realtime": RT.section, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
-             "hci": S.hci_rows, "codecs": S.codecs, "objects": O.objects, "corpus": CB.section}
+             "hci": S.hci_rows, "codecs": S.codecs, "objects": O.objects, "corpus": CB.section,
+             "cluster": _cluster}
     import lfplay.playback.state
 
     lfplay.playback.state.warp()  # initialise Warp quietly before anything is timed
@@ -152,6 +165,9 @@ def headline(summary: dict) -> None:
     if summary["speedup_vs_seed_numpy_baseline"] is None:
         summary["speedup_vs_seed_numpy_baseline_status"] = rt.get("seed_baseline_status", "realtime section not run")
     summary["objects_ms_per_10k"] = (sec.get("objects") or {}).get("ms_per_10k")
+    clu = sec.get("cluster") or {}
+    summary["cluster_throughput_2_vs_1_workers"] = clu.get("throughput_2_vs_1_workers")
+    summary["cluster_overhead_per_task_ms"] = clu.get("overhead_per_task_ms")
     summary["goals"] = {}
     for key, (op, goal) in GOALS.items():
         v = summary.get(key)

@@ -4,7 +4,7 @@ Run inside Blender, headless::
 
     blender -b SCENE.blend --python rigs/blender_capture.py -- --rig planar-3x3 --out DIR \\
         [--frames A:B] [--samples N] [--resolution N] [--references K] [--anchor NAME|world] \\
-        [--color png|exr] [--threads N] [--probes NXxNYxNZ|JSON] [--probe-size WxH]
+        [--color png|exr] [--threads N] [--views A:B] [--probes NXxNYxNZ|JSON] [--probe-size WxH]
         [--reference-file FILE] [--reference-samples N] [--noise-renders SAMPLES:SEED,...]
 
 It builds the rig's cameras in the scene (planar or sphere, from the same rig JSON that
@@ -59,6 +59,14 @@ Resume: every file is written under a temporary name and renamed into place, and
 whose files are all on disk is not rendered again, so an interrupted capture picks up where
 it stopped. A folder that holds a different capture (other rig, samples, resolution) is
 refused rather than mixed.
+
+Views: ``--views A:B`` renders only views A to B-1 of the capture's list (frame-major
+cameras, then the references each followed by its noise renders, then the light probes
+frame-major), so several Blender processes can share one capture folder
+(``lfplay capture-blender`` runs one per cluster task). Such a run writes ``capture.json``
+only where it is missing or plans other views, removes only its own views' half-written
+files, and leaves ``complete`` to whoever finished the last view (``--views 0:0`` renders
+nothing: it writes the plan).
 """
 
 from __future__ import annotations
@@ -595,6 +603,7 @@ def parse_args(argv):
     ap.add_argument("--color", choices=("png", "exr"), default="png", help="colour files: 8-bit sRGB PNG (default) or linear EXR only")
     ap.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     ap.add_argument("--seed", type=int, default=0, help="Cycles seed (fixed: renders are repeatable)")
+    ap.add_argument("--views", default=None, help="A:B, render only views A..B-1 (frame-major cameras, references, probes)")
     ap.add_argument("--reference-file", default=None, help="JSON of labelled reference poses replacing the built-in ones")
     ap.add_argument("--reference-samples", type=int, default=None, help="Cycles samples of the references (default: --samples)")
     ap.add_argument("--noise-renders", default=None,
@@ -625,6 +634,8 @@ def parse_args(argv):
     if not (1 <= pw <= 4096 and 1 <= ph <= 2048):
         raise CaptureError(f"--probe-size: expected 1-4096 x 1-2048 pixels, got {a.probe_size!r}")
     a.probe_wh = (pw, ph)
+    if a.views is not None:
+        a.views = parse_views(a.views)
     return a
 
 
@@ -666,6 +677,20 @@ def probe_positions(spec, bounds):
         n = val[a]
         axes.append([0.5 * (lo[a] + hi[a])] if n == 1 else [lo[a] + (hi[a] - lo[a]) * i / (n - 1) for i in range(n)])
     return [[x, y, z] for z in axes[2] for y in axes[1] for x in axes[0]]
+
+
+def parse_views(text):
+    """``A:B`` -> (A, B), 0 <= A <= B (a half-open range of view indices)."""
+    parts = str(text).split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        a, b = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise CaptureError(f"--views: expected A:B (view indices, B excluded), got {text!r}") from None
+    if not 0 <= a <= b:
+        raise CaptureError(f"--views: expected 0 <= A <= B, got {text!r}")
+    return a, b
 
 
 def parse_frames(text, scene):
@@ -857,6 +882,20 @@ def _done(paths) -> bool:
     return all(p.is_file() and p.stat().st_size > 0 for p in paths)
 
 
+def _plan_differs(cj: Path, plan: dict) -> bool:
+    """True where capture.json is missing or plans other views than ``plan`` (its progress
+    fields aside)."""
+    try:
+        old = json.loads(cj.read_text())
+    except (OSError, ValueError):
+        return True
+    if not isinstance(old, dict):
+        return True
+    skip = ("complete", "rendered", "render_seconds", "blender")
+    new = json.loads(json.dumps(plan))
+    return {k: v for k, v in old.items() if k not in skip} != {k: v for k, v in new.items() if k not in skip}
+
+
 def _signature(plan: dict) -> dict:
     """What must match for a folder to be resumed."""
     keys = ("rig", "samples", "seed", "color", "blend_file", "tile", "probes", "reference_samples", "reference_set",
@@ -991,10 +1030,6 @@ def capture(args) -> dict:
         diff = [key for key in a if a[key] != b[key]]
         if diff:
             raise CaptureError(f"{out}: holds a different capture ({', '.join(diff)} differ); use a new --out or delete it")
-    for stale in out.rglob("*.tmp-*"):  # half-written files of an interrupted run
-        stale.unlink()
-    _write_json(cj, plan)
-
     jobs = []
     for f in frames:
         for (n, o), c in zip(objs, plan["cameras"]):
@@ -1009,8 +1044,26 @@ def capture(args) -> dict:
         for i, o in enumerate(pobjs):
             pf = out / plan["probes"]["files"][fi][i]
             jobs.append((f, f"probe {i}", o, pf, pf, args.samples, args.seed))
-    todo = [j for j in jobs if not _done({j[3], j[4]})]
-    print(f"[lfplay] {len(jobs)} views, {len(jobs) - len(todo)} already on disk, rendering {len(todo)}", flush=True)
+    if args.views is None:
+        for stale in out.rglob("*.tmp-*"):  # half-written files of an interrupted run
+            stale.unlink()
+        _write_json(cj, plan)
+        mine = jobs
+    else:  # one of several processes sharing the folder: touch only its own views
+        a_, b_ = args.views
+        if b_ > len(jobs):
+            raise CaptureError(f"--views {a_}:{b_}: this capture has {len(jobs)} views")
+        mine = jobs[a_:b_]
+        for j in mine:
+            for p in {j[3], j[4]}:
+                for stale in p.parent.glob(f"{p.stem}.tmp-*{p.suffix}"):
+                    stale.unlink(missing_ok=True)
+        if _plan_differs(cj, plan):
+            _write_json(cj, plan)
+    todo = [j for j in mine if not _done({j[3], j[4]})]
+    where = "" if args.views is None else f" (views {args.views[0]}:{args.views[1]} of {len(jobs)})"
+    print(f"[lfplay] {len(mine)} views{where}, {len(mine) - len(todo)} already on disk, rendering {len(todo)}",
+          flush=True)
     t0 = time.perf_counter()
     current = None
     for i, (f, n, o, cp, dp, spp, seed) in enumerate(todo):
@@ -1025,6 +1078,9 @@ def capture(args) -> dict:
         else:
             render_view(bpy, scene, o, cp, dp, args.color)
         print(f"[lfplay] {i + 1}/{len(todo)} frame {f} {n}: {time.perf_counter() - t1:.2f} s", flush=True)
+    if args.views is not None:
+        print(f"[lfplay] done: {len(todo)} views in {time.perf_counter() - t0:.1f} s -> {out}", flush=True)
+        return plan
     plan["complete"] = True
     plan["rendered"] = len(todo)
     plan["render_seconds"] = round(time.perf_counter() - t0, 3)

@@ -23,6 +23,9 @@ import lfplay.validate as V
 from lfplay.errors import Error
 
 PROG = "lfplay"
+DEPTH_CHOICES = ("auto", "estimate", "none")
+DEPTH_HELP = ("auto: the data's own depth (none where it has none); none: drop it; estimate: per-camera depth "
+              "estimated from the views (plane sweep over each camera's neighbours)")
 
 
 class UsageError(Exception):
@@ -170,11 +173,28 @@ def cmd_capture(a) -> int:
         probes.parse_spec(a.probes, scenes.get(a.scene))
     device = parse_device(a.device)
     t0 = time.perf_counter()
+    cluster = {}
+    if a.workers is not None or a.scheduler is not None:  # on Dask: lfplay.capture.cluster
+        from lfplay.capture.cluster import check_workers, require_distributed
+
+        check_workers(a.workers, a.scheduler)
+        require_distributed()
+        cluster = dict(workers=a.workers, scheduler=a.scheduler, batch=a.batch)
     sources = [v for v in (a.rig, a.probes) if v and Path(v).exists()]
     with _output(a, sources=sources):
         _call(capture, a.scene, rig, a.out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf, probes=a.probes,
-              probe_spp=a.probe_spp, device=device)
+              probe_spp=a.probe_spp, device=device, **cluster)
     print(f"captured {a.scene} to {a.out} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def cmd_capture_blender(a, script_args) -> int:
+    run = _lazy("lfplay.capture.blender_cluster", "capture_blender", "capture-blender")
+    t0 = time.perf_counter()
+    res = run(a.blend, a.rig, a.out, script_args, workers=a.workers, scheduler=a.scheduler, batch=a.batch,
+              blender=a.blender)
+    print(f"captured {a.blend} to {a.out} in {time.perf_counter() - t0:.1f} s ({res['rendered']} views rendered, "
+          f"{res['kept']} kept); pack it with: lfplay pack {a.out} --out ASSET")
     return 0
 
 
@@ -185,8 +205,11 @@ def cmd_pack(a) -> int:
     with _output(a, sources=[a.images, a.rig if a.rig and Path(a.rig).exists() else None]):
         _call(pack, a.images, a.rig, a.out, codec=a.codec, crf=a.crf, pix_fmt=a.pix_fmt,
               color_encoding=a.color_encoding, depth_encoding=a.depth_encoding, fps=a.fps,
-              progress=sys.stderr.isatty())
+              progress=sys.stderr.isatty(), depth=a.depth)
     print(f"packed {a.images} to {a.out}")
+    st = json.loads((Path(a.out) / "lightfield.json").read_text(encoding="utf-8")).get("depth_stats")
+    if isinstance(st, dict):
+        print(f"  depth texels: {st.get('sky')} of {st.get('texels')} sky, {st.get('invalid')} invalid: nothing there")
     return 0
 
 
@@ -219,7 +242,7 @@ def cmd_import(a) -> int:
     if a.spacing is not None and a.format != "grid":
         raise Error(f"--spacing: only for the grid format, not {a.format}")
     opts = dict(surface=a.surface, fov_y_deg=_positive("--fov", a.fov), spacing=_positive("--spacing", a.spacing),
-                skip_missing=a.skip_missing or None)
+                skip_missing=a.skip_missing or None, depth=a.depth, progress=sys.stderr.isatty())
     with _output(a, sources=[a.src]):
         rep = import_light_field(a.format, a.src, a.out, holdout or [], **{k: v for k, v in opts.items() if v is not None})
     print(rep.summary())
@@ -312,8 +335,8 @@ def cmd_play(a) -> int:
     if a.stereo:
         StereoRig(a.ipd)
     device = parse_device(a.device)
-    path = load_path(a.path)
     player = open_player(a.asset, device=device)
+    path = load_path(a.path, up=player.up)  # keyframes without "up" use the asset's
     if focus == "depth" and not player.asset.has_depth:
         raise Error(f"--focus depth: asset {a.asset} has no depth; use --focus plane or a distance")
     fps = a.fps or player.fps
@@ -392,6 +415,16 @@ def _json_default(o):
 
 
 # ------------------------------------------------------------------------------- parser
+def _cluster_arguments(sp, batch_default=1) -> None:
+    sp.add_argument("--workers", type=int, default=None,
+                    help="render on a local Dask cluster of N single-threaded worker processes "
+                         "(needs the cluster extra: pip install 'lfplay[cluster]')")
+    sp.add_argument("--scheduler", default=None, help="render on the running Dask cluster at this address "
+                    "(tcp://HOST:8786) instead")
+    sp.add_argument("--batch", type=int, default=batch_default,
+                    help="views per cluster task" + ("" if batch_default else " (default: about 4 tasks per worker)"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, formatter_class=_Formatter,
                 description="Light-field playback: capture a scene through a camera rig, import light fields "
@@ -431,6 +464,17 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--force", action="store_true",
                     help="replace --out even when it is not an lfplay asset (never the source)")
     sp.add_argument("--device", default="cpu", help=DEVICE_HELP)
+    _cluster_arguments(sp)
+
+    sp = add("capture-blender", "capture a .blend with Blender (Cycles) through a rig, on a Dask cluster or here; "
+             "options after the known ones go to rigs/blender_capture.py (--frames, --samples, --resolution, "
+             "--references, --anchor, --color, --seed, --threads)", cmd_capture_blender)
+    sp.add_argument("blend", help="the .blend file (on storage every worker sees, at the same path)")
+    sp.add_argument("--rig", required=True, help="rig preset name or rig JSON file")
+    sp.add_argument("--out", required=True, help="capture folder (resumed if it holds the same capture); "
+                    "'lfplay pack DIR --out ASSET' reads it")
+    sp.add_argument("--blender", default=None, help="Blender executable (default: $LFPLAY_BLENDER or blender on PATH)")
+    _cluster_arguments(sp, batch_default=None)
 
     sp = add("pack", "pack images rendered elsewhere (one per camera and frame) into an asset", cmd_pack)
     sp.add_argument("images", help="folder of images")
@@ -446,6 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--depth-encoding", choices=("exr", "ffv1"), default="exr",
                     help="float EXR or 16-bit FFV1 video")
     sp.add_argument("--fps", type=float, default=None, help="frame rate (default: the capture's, 24 for plain folders)")
+    sp.add_argument("--depth", choices=DEPTH_CHOICES, default="auto", help=DEPTH_HELP)
     sp.add_argument("--force", action="store_true",
                     help="replace --out even when it is not an lfplay asset (never the source)")
 
@@ -460,7 +505,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--holdout", action="append", default=None, metavar="CAM",
                     help="keep a camera out as a reference view: grid 'ROW,COL', a camera name, or an index "
                          "written '#N' (a bare number is an index, refused as ambiguous when another camera's name "
-                         "ends in it); repeatable "
+                         "ends in it); repeatable; 'none' holds nothing out "
                          "(default: 4,4 for hci, none otherwise)")
     sp.add_argument("--surface", choices=("auto", "plane", "sphere-in", "sphere-out"), default="auto",
                     help="parameterisation surface (transforms only; auto fits plane and sphere)")
@@ -472,6 +517,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="transforms only: leave out frames whose image file is missing (and say how many)")
     sp.add_argument("--force", action="store_true",
                     help="replace --out even when it is not an lfplay asset (never the source)")
+    sp.add_argument("--depth", choices=DEPTH_CHOICES, default="auto", help=DEPTH_HELP)
 
     sp = add("info", "describe an asset: rig, cameras, frames, streams, sizes, focus modes", cmd_info)
     sp.add_argument("asset", help="asset folder")
@@ -512,10 +558,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
         if getattr(args, "func", None) is None:
             parser.print_help()
             return 2
+        if args.func is cmd_capture_blender:  # the rest goes to the Blender script
+            return int(args.func(args, extra) or 0)
+        if extra:
+            parser.parse_args(argv)  # the usual error for unknown arguments
         return int(args.func(args) or 0)
     except UsageError as e:
         _err(str(e))
