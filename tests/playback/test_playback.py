@@ -11,6 +11,7 @@ from lfplay.eval.metrics import psnr
 from lfplay.geometry.camera import Camera
 
 
+@pytest.mark.slow  # the occlusion capture fixture takes ~13 s
 def test_capture_camera_pose_reproduces_its_image(plane_asset, occlusion_asset):
     for path in (plane_asset, occlusion_asset):
         p = lfplay.open(path)
@@ -32,6 +33,7 @@ def test_focus_plane_at_true_depth(plane_asset):
     assert min(vals) >= 40.0, vals
 
 
+@pytest.mark.slow  # the occlusion capture fixture takes ~13 s
 def test_depth_focus_beats_every_single_focus_plane(occlusion_asset):
     p = lfplay.open(occlusion_asset)
     refs = p.asset.references
@@ -45,6 +47,7 @@ def test_depth_focus_beats_every_single_focus_plane(occlusion_asset):
         assert np.mean(plane) < np.mean(list(depth.values())) - 3.0
 
 
+@pytest.mark.slow  # the occlusion capture fixture takes ~13 s
 def test_occlusion_aware_search_beats_the_seeds_bisection(occlusion_asset):
     p = lfplay.open(occlusion_asset)
     ours, seed = [], []
@@ -56,6 +59,7 @@ def test_occlusion_aware_search_beats_the_seeds_bisection(occlusion_asset):
     assert np.mean(ours) > np.mean(seed) + 0.5, (ours, seed)
 
 
+@pytest.mark.slow  # the occlusion capture fixture takes ~13 s
 def test_depth_output_matches_the_scene(occlusion_asset):
     p = lfplay.open(occlusion_asset)
     ref = next(r for r in p.asset.references if r.name == "behind")
@@ -69,6 +73,7 @@ def test_depth_output_matches_the_scene(occlusion_asset):
     assert np.isfinite(f.depth).all() and np.isfinite(f.rgb).all()
 
 
+@pytest.mark.slow  # the occlusion capture fixture takes ~13 s
 def test_render_is_deterministic_and_well_formed(occlusion_asset):
     p = lfplay.open(occlusion_asset)
     pose = lfplay.Pose.look_at((0.03, 0.02, 3.2), (0, 0, 0))
