@@ -205,6 +205,35 @@ def march_t(t_lo: float, t_hi: float, m: int, steps: int) -> float:
 
 
 @wp.func
+def bisect_crossing(q0: wp.vec3, q1: wp.vec3, kc: wp.vec4, c: int, dep: wp.array3d(dtype=float), lo: float,
+                    hi: float, steps: int) -> wp.vec3:
+    """``steps`` bisections of [lo, hi] for the ray's crossing behind camera c's depth surface
+    (the ray point at t is q0 + t q1 in c's frame). Returns (lo, hi, moved): moved = 1 when
+    some midpoint lay behind the surface (a crossing was seen)."""
+    a = float(lo)
+    b = float(hi)
+    moved = float(0.0)
+    for it in range(steps):
+        mid = 0.5 * (a + b)
+        if depth_sign(q0, q1, mid, kc, c, dep)[0] > 0.0:
+            a = mid
+        else:
+            b = mid
+            moved = 1.0
+    return wp.vec3(a, b, moved)
+
+
+@wp.func
+def depth_jump(q0: wp.vec3, q1: wp.vec3, kc: wp.vec4, c: int, dep: wp.array3d(dtype=float), lo: float, hi: float,
+               tol: float) -> bool:
+    """True when camera c's depth jumps between the ray points at lo and hi: the bracket holds
+    an occlusion boundary seen from c, not a surface."""
+    a = depth_sign(q0, q1, lo, kc, c, dep)
+    b = depth_sign(q0, q1, hi, kc, c, dep)
+    return a[1] - b[1] > tol * wp.max(b[1], 1.0e-6) + 1.0e-6
+
+
+@wp.func
 def search_camera(
     o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, t_stop: float, c: int, sp: Search,
     pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4),
@@ -242,20 +271,14 @@ def search_camera(
             prev = t
         if found == 0.0:
             return wp.vec3(t_hi, 0.0, 0.0)
-    for it in range(sp.bisect):
-        mid = 0.5 * (lo + hi)
-        sg = depth_sign(q0, q1, mid, kc, c, dep)
-        if sg[0] > 0.0:
-            lo = mid
-        else:
-            hi = mid
-            found = 1.0
+    bs = bisect_crossing(q0, q1, kc, c, dep, lo, hi, sp.bisect)
+    lo = bs[0]
+    hi = bs[1]
+    found = wp.max(found, bs[2])
     t = 0.5 * (lo + hi)
     edge = float(0.0)
     if sp.steps > 0:
-        a = depth_sign(q0, q1, lo, kc, c, dep)
-        b = depth_sign(q0, q1, hi, kc, c, dep)
-        if a[1] - b[1] > sp.tol * wp.max(b[1], 1.0e-6) + 1.0e-6:
+        if depth_jump(q0, q1, kc, c, dep, lo, hi, sp.tol):
             edge = 1.0
     return wp.vec3(t, found, edge)
 

@@ -23,7 +23,7 @@ origin, ``rot`` = camera_from_world, ``k`` = (fx, fy, cx, cy), depth tiles (C, H
 
 import warp as wp
 
-from .common import FAR_DEPTH, depth_sign, fetch_depth, project
+from .common import FAR_DEPTH, bisect_crossing, depth_jump, depth_sign, project
 
 wp.set_module_options({"enable_backward": False})
 
@@ -105,18 +105,12 @@ def ray_camera(o: wp.vec3, d: wp.vec3, t_hi: float, t_stop: float, c: int, steps
         prev = t
     if found == 0.0:
         return wp.vec3(t_hi, 0.0, 0.0)
-    for it in range(bisect):
-        mid = 0.5 * (lo + hi)
-        sg = depth_sign(q0, q1, mid, kc, c, dep)
-        if sg[0] > 0.0:
-            lo = mid
-        else:
-            hi = mid
+    bs = bisect_crossing(q0, q1, kc, c, dep, lo, hi, bisect)
+    lo = bs[0]
+    hi = bs[1]
     t = 0.5 * (lo + hi)
     edge = float(0.0)
-    a = depth_sign(q0, q1, lo, kc, c, dep)
-    b = depth_sign(q0, q1, hi, kc, c, dep)
-    if a[1] - b[1] > tol * wp.max(b[1], 1.0e-6) + 1.0e-6:
+    if depth_jump(q0, q1, kc, c, dep, lo, hi, tol):
         edge = 1.0
     return wp.vec3(t, found, edge)
 

@@ -21,7 +21,17 @@ starts from the previous frame's depth reprojected to the new pose.
 import warp as wp
 
 from . import planar, sphere
-from .common import FAR_DEPTH, Search, View, depth_sign, march_t, pixel_ray, put, search_camera
+from .common import (
+    FAR_DEPTH,
+    Search,
+    View,
+    bisect_crossing,
+    depth_sign,
+    march_t,
+    pixel_ray,
+    put,
+    search_camera,
+)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -94,14 +104,8 @@ def refine(o: wp.vec3, d: wp.vec3, t0: float, t_lo: float, t_hi: float, c: int, 
         return wp.vec2(t0, 0.0)
     if a[1] - b[1] > sp.tol * wp.max(b[1], 1.0e-6) + 1.0e-6:  # a depth jump: an edge seen from c
         return wp.vec2(t0, 0.0)
-    for it in range(steps):
-        mid = 0.5 * (lo + hi)
-        sg = depth_sign(q0, q1, mid, kc, c, dep)
-        if sg[0] > 0.0:
-            lo = mid
-        else:
-            hi = mid
-    return wp.vec2(0.5 * (lo + hi), 1.0)
+    bs = bisect_crossing(q0, q1, kc, c, dep, lo, hi, steps)
+    return wp.vec2(0.5 * (bs[0] + bs[1]), 1.0)
 
 
 @wp.func
