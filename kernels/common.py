@@ -371,7 +371,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         proxies: also build the depth kernels that search depth proxies instead of the cameras.
 
     Returns a namespace with ``render_focus``, ``render_depth[(occlusion, proxy)]`` (kernels)
-    and the helpers ``nearest``, ``k_nearest``, ``blend[occlusion]``, ``focus_depth[proxy]``.
+    and the helpers ``nearest``, ``k_nearest``, ``blend[occlusion]``, ``focus_depth[proxy]``,
+    ``depth_bracket``.
     """
 
     @wp.func
@@ -596,6 +597,17 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         r = blend_plain(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + d * t_f, alpha, s, 0.0)
         put(out_rgb, out_depth, out_cov, i, j, r, t_f)
 
+    @wp.func
+    def depth_bracket(rig: Any, o: wp.vec3, d: wp.vec3, sx: wp.vec4, sp: Search) -> wp.vec3:
+        """(t_lo, t_hi, ok) of the depth search along a ray that crosses the rig at sx
+        (``surface``'s result); ok = 0 where it misses the rig or the bracket is empty."""
+        if sx[3] >= FAR_DEPTH:
+            return wp.vec3(0.0, 0.0, 0.0)
+        br = bracket(rig, o, d, sx[3], sp)
+        if not (br[1] > br[0]) or br[1] <= 0.0:
+            return wp.vec3(br[0], br[1], 0.0)
+        return wp.vec3(br[0], br[1], 1.0)
+
     def make_render_depth(occlusion: bool, proxy: bool):
         blend_d = blend[occlusion]
         focus_d = focus_depth[proxy]
@@ -625,15 +637,12 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             d = pixel_ray(i, j, view.rot, view.k)
             o = view.origin
             sx = surface(rig, o, d)
-            if sx[3] >= FAR_DEPTH:
+            br = depth_bracket(rig, o, d, sx, sp)
+            if br[2] == 0.0:
                 put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
                 return
-            br = bracket(rig, o, d, sx[3], sp)
             t_lo = br[0]
             t_hi = br[1]
-            if not (t_hi > t_lo) or t_hi <= 0.0:
-                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-                return
             x = wp.vec3(sx[0], sx[1], sx[2])
             t = focus_d(rig, dep, o, d, x, t_lo, t_hi, sp, s_pos, s_rot, s_k, s_dep)
             r = blend_d(rig, colour, dep, x, o + d * t, alpha, s, sp.tol)
@@ -645,4 +654,4 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                     for proxy in ((False, True) if proxies else (False,))}
 
     return SimpleNamespace(nearest=nearest, k_nearest=k_nearest, blend=blend, focus_depth=focus_depth,
-                           render_focus=render_focus, render_depth=render_depth)
+                           depth_bracket=depth_bracket, render_focus=render_focus, render_depth=render_depth)

@@ -115,10 +115,11 @@ def behind(o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3
     return depth_sign(rot[c] * (o - pos[c]), rot[c] * d, t, ks[c], c, dep)[0] <= 0.0
 
 
-def _make(fam, rig_type, surface, bracket, occlusion: bool, module: str):
+def _make(fam, rig_type, surface, occlusion: bool, module: str):
     blend = fam.blend[occlusion]
     k_nearest = fam.k_nearest
     focus_depth = fam.focus_depth[False]
+    depth_bracket = fam.depth_bracket
 
     @wp.kernel(enable_backward=False, module=module)
     def render_depth_prior(
@@ -148,15 +149,12 @@ def _make(fam, rig_type, surface, bracket, occlusion: bool, module: str):
         o = view.origin
         status[i, j] = wp.int8(0)
         sx = surface(rig, o, d)
-        if sx[3] >= FAR_DEPTH:
+        br = depth_bracket(rig, o, d, sx, sp)
+        if br[2] == 0.0:
             put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
             return
-        br = bracket(rig, o, d, sx[3], sp)
         t_lo = br[0]
         t_hi = br[1]
-        if not (t_hi > t_lo) or t_hi <= 0.0:
-            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-            return
         x = wp.vec3(sx[0], sx[1], sx[2])
         cp = rig.cams.pos
         cr = rig.cams.rot
@@ -212,8 +210,8 @@ def _make(fam, rig_type, surface, bracket, occlusion: bool, module: str):
 
 # [(surface kind, occlusion)]: the planar and sphere families
 _KINDS = {
-    "plane": (planar._family, planar.PlanarRig, planar.surface, planar.bracket),
-    "sphere": (sphere._family, sphere.SphereRig, sphere.surface, sphere.bracket),
+    "plane": (planar._family, planar.PlanarRig, planar.surface),
+    "sphere": (sphere._family, sphere.SphereRig, sphere.surface),
 }
 render_depth_prior = {(kind, occ): _make(*spec, occ, f"{__name__}_{kind}") for kind, spec in _KINDS.items()
                       for occ in (False, True)}
