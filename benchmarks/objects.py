@@ -26,6 +26,9 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
 
 from benchmarks import common as C  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import synthetic  # noqa: E402  (tests/synthetic.py: the test factories)
+
 PROBES = "4x3x4"
 
 
@@ -47,14 +50,7 @@ def probe_asset(cache: Path, log=print) -> Path:
 def queries(player, n: int, seed: int = 0):
     """Rays from poses the rig covers, sphere centres over the scene, points and normals in the probe hull."""
     rng = np.random.default_rng(seed)
-    s = player.asset.surface
-    o = (s.origin + rng.uniform(-0.2, 0.2, (n, 1)) * s.u_axis + rng.uniform(-0.2, 0.2, (n, 1)) * s.v_axis
-         + rng.uniform(-1.0, 0.3, (n, 1)) * s.normal)
-    k = player.asset.cameras[0].intrinsics
-    half = np.tan(np.arctan(0.5 * k.height / k.fy) * 0.8)
-    a, b = rng.uniform(-half, half, (2, n))
-    d = -s.normal + a[:, None] * s.u_axis + b[:, None] * s.v_axis
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o, d = synthetic.covered_rays(player, n, rng)  # the raycast tests' own factory
     lo, hi = player.probes.min(0), player.probes.max(0)
     pts = lo + rng.random((n, 3)) * (hi - lo)
     nrm = rng.normal(size=(n, 3))

@@ -38,3 +38,16 @@ def shoot(cam: Camera, world_from_scene=None):
 def capture(rig, world_from_scene=None):
     cols, deps = zip(*[shoot(c, world_from_scene) for c in rig.cameras])
     return np.stack(cols), np.stack(deps)
+
+
+def covered_rays(player, n: int, rng):
+    """(N, 3) origins and unit directions of rays from poses the rig covers: origins near the
+    rig plane (up to 1 m towards the scene), directions inside the cameras' field of view."""
+    s = player.asset.surface
+    o = (s.origin + rng.uniform(-0.2, 0.2, (n, 1)) * s.u_axis + rng.uniform(-0.2, 0.2, (n, 1)) * s.v_axis
+         + rng.uniform(-1.0, 0.3, (n, 1)) * s.normal)
+    k = player.asset.cameras[0].intrinsics
+    half = np.tan(np.arctan(0.5 * k.height / k.fy) * 0.8)
+    a, b = rng.uniform(-half, half, (2, n))
+    d = -s.normal + a[:, None] * s.u_axis + b[:, None] * s.v_axis
+    return o, d / np.linalg.norm(d, axis=1, keepdims=True)

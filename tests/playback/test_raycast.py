@@ -8,6 +8,7 @@ import pytest
 
 import lfplay
 import objects_assets
+import synthetic
 from lfplay.capture import scenes
 from lfplay.reference import geometry as ref
 from lfplay.errors import Error
@@ -25,17 +26,7 @@ def player(tmp_path_factory):
 
 
 def covered_rays(player, n, seed=0):
-    """Rays from poses the rig covers: origins near the rig plane (up to 1 m towards the
-    scene), directions inside the cameras' field of view."""
-    rng = np.random.default_rng(seed)
-    s = player.asset.surface
-    o = (s.origin + rng.uniform(-0.2, 0.2, (n, 1)) * s.u_axis + rng.uniform(-0.2, 0.2, (n, 1)) * s.v_axis
-         + rng.uniform(-1.0, 0.3, (n, 1)) * s.normal)
-    k = player.asset.cameras[0].intrinsics
-    half = np.tan(np.arctan(0.5 * k.height / k.fy) * 0.8)
-    a, b = rng.uniform(-half, half, (2, n))
-    d = -s.normal + a[:, None] * s.u_axis + b[:, None] * s.v_axis
-    return o, d / np.linalg.norm(d, axis=1, keepdims=True)
+    return synthetic.covered_rays(player, n, np.random.default_rng(seed))
 
 
 def mesh_raycast(scene, o, d):
