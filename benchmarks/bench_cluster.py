@@ -81,8 +81,9 @@ def run(ctx=None, quick: bool | None = None, log=print) -> dict:
     quick = getattr(ctx, "quick", False) if quick is None else quick
     log = getattr(ctx, "log", log)
     repeats = 3
-    # 5x5 cameras x 2 frames = 50 views (quick: 48 px, 24 spp; full: 64 px, 32 spp)
-    heavy = dict(scene="animated", rig=_rig(5, 48 if quick else 64), frames=2, spp=24 if quick else 32)
+    # 5x5 cameras x 2 frames = 50 views (quick: 48 px, 24 spp, about 60 ms a view; full: 96 px,
+    # 32 spp, about 0.25 s a view: still far lighter than a production view, seconds to minutes)
+    heavy = dict(scene="animated", rig=_rig(5, 48 if quick else 96), frames=2, spp=24 if quick else 32)
     tiny = dict(scene="animated", rig=_rig(5, 8), frames=2, spp=1)
     n_views = 25 * 2
     tmp = Path(tempfile.mkdtemp(prefix="lfplay-bench-cluster-"))
