@@ -426,11 +426,14 @@ def _stream(client, st: Staging, name: str, jobs, todo, done: set, batch: int, b
     have = set(done)
     again = 0
 
+    delivered = set()  # futures as_completed has handed over
+
     def next_result():
-        """The next finished task's result. Where no result comes for a while although the
-        scheduler holds the missing views' results (a completion this client never heard of,
-        seen under heavy load), those views are submitted again under new keys: the tracer
-        is deterministic, so whichever copy arrives first is the same view."""
+        """The next finished task's result. Where no result comes for ``STALL_S`` although
+        views are missing (a completion this client never heard of, seen under heavy load):
+        a task that has finished is read directly; one whose result the scheduler holds while
+        this client still waits for it is submitted again under a new key (the tracer is
+        deterministic, so whichever copy arrives first is the same view)."""
         nonlocal again
         quiet = time.monotonic()
         while not results.has_ready():
@@ -439,15 +442,23 @@ def _stream(client, st: Staging, name: str, jobs, todo, done: set, batch: int, b
             time.sleep(0.02)
             if time.monotonic() - quiet > STALL_S:
                 quiet = time.monotonic()
-                waiting = [f for f in futures if f.status == "pending" and not set(futures[f]) <= have]
-                held = client.who_has(waiting) if waiting else {}
-                lost = [f for f in waiting if held.get(f.key)]
+                missing = [f for f in futures if f not in delivered and not f.cancelled()
+                           and not set(futures[f]) <= have]
+                for f in missing:
+                    if f.done():
+                        delivered.add(f)
+                        return f, f.result()
+                held = client.who_has(missing) if missing else {}
+                lost = [f for f in missing if held.get(f.key)]
                 if lost:
                     again += 1
                     results.update(submit([futures[f] for f in lost], again))
                     for f in lost:
+                        delivered.add(f)  # replaced by the copy
                         f.cancel()
-        return next(results)
+        f, res = next(results)
+        delivered.add(f)
+        return f, res
 
     try:
         for j in range(len(jobs)):

@@ -53,7 +53,8 @@ def dask_cluster():
 
     from lfplay.capture.cluster import LOCAL_CONFIG
 
-    with dask.config.set(LOCAL_CONFIG):
+    # the tests read the scheduler's transition log: long enough for the whole module
+    with dask.config.set({**LOCAL_CONFIG, "distributed.admin.low-level-log-length": 100_000}):
         cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                                            silence_logs=logging.CRITICAL, env=env)
     client = distributed.Client(cluster)
@@ -206,6 +207,83 @@ def test_killed_client_rerun_renders_only_missing(dask_cluster, reference, tmp_p
     assert len(ran) == VIEWS - len(kept) and not starts & {int(v.stem) for v in kept}
     assert_same_asset(reference, out)
     assert _leftovers(out) == []  # staging and the dead client's temporary asset folder are gone
+
+
+class _Unheard:
+    """``distributed.as_completed`` that never hands over the first future to finish (it stays
+    "not empty"): the lost completion seen under heavy load."""
+
+    victim = None
+    gave_up = False  # held for GIVE_UP_S and then handed over: the client never recovered it
+    GIVE_UP_S = 15.0
+
+    def __init__(self, futures, **kw):
+        import distributed
+
+        self.inner = distributed.client.as_completed(futures, **kw)
+        self.held = None
+        self.since = None
+
+    def _hide(self):
+        while self.held is None and type(self).victim is None and self.inner.has_ready():
+            f, res = next(self.inner)
+            if isinstance(res, BaseException):
+                self._next = (f, res)
+                return
+            type(self).victim = f.key
+            self.held, self.since = f, time.monotonic()
+        if self.held is not None and time.monotonic() - self.since > self.GIVE_UP_S:
+            type(self).gave_up = True
+            self._next = (self.held, self.held.result())
+            self.held = None
+
+    _next = None
+
+    def has_ready(self):
+        self._hide()
+        return self._next is not None or self.inner.has_ready()
+
+    def is_empty(self):
+        return self.held is None and self._next is None and self.inner.is_empty()
+
+    def update(self, futures):
+        self.inner.update(futures)
+
+    def __next__(self):
+        if self._next is not None:
+            out, self._next = self._next, None
+            return out
+        return next(self.inner)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pending", [False, True], ids=["finished", "held-by-scheduler"])
+def test_a_completion_never_heard_is_recovered(dask_cluster, reference, tmp_path, monkeypatch, pending):
+    """A task whose completion never reaches the client: after ``STALL_S`` without news it is
+    read directly (finished) or submitted again under a new key (the scheduler holds its result
+    but the client's future says pending); the asset is the same bit for bit."""
+    import distributed
+
+    import lfplay.capture.cluster as cc
+
+    cluster, _ = dask_cluster
+    _Unheard.victim, _Unheard.gave_up = None, False
+    monkeypatch.setattr(cc, "STALL_S", 0.5)
+    monkeypatch.setattr(distributed, "as_completed", _Unheard)
+    if pending:  # the client's copy also says not done, as seen while the scheduler held the result
+        done = distributed.Future.done
+        monkeypatch.setattr(distributed.Future, "done", lambda f: False if f.key == _Unheard.victim else done(f))
+    out = tmp_path / "u.lf"
+    capture(SCENE, RIG, out, spp=SPP, frames=FRAMES, progress=False, scheduler=cluster.scheduler_address)
+    assert _Unheard.victim is not None  # a completion was in fact withheld
+    assert not _Unheard.gave_up, f"the client waited {_Unheard.GIVE_UP_S} s for a result it never heard of"
+    assert_same_asset(reference, out)
+    # the scheduler's (bounded) transition log; keys are unique to a run, the victim's included
+    again = {e[0] for e in cluster.scheduler.transition_log if e[2] == "memory" and str(e[0]).startswith(
+        f"{_Unheard.victim}-again")}
+    # finished: nothing rendered twice; held: exactly the withheld task again, under a new key
+    assert again == ({f"{_Unheard.victim}-again1"} if pending else set())
+    assert _leftovers(out) == []
 
 
 def _gone(pgid: int, timeout: float = 20.0) -> None:
