@@ -176,7 +176,9 @@ class VideoWriter:
         try:
             # one Matroska cluster per GOP: a cut file loses at most the GOP it was cut in
             ms = max(1, int(1000 * (1 if codec == "ffv1" else self.gop) / float(self.rate)) - 1)
-            self.container = a.open(str(self.path), "w", format=CONTAINER, options={"cluster_time_limit": str(ms)})
+            # bitexact: no random segment UID, so the same frames make the same file, byte for byte
+            self.container = a.open(str(self.path), "w", format=CONTAINER,
+                                    options={"cluster_time_limit": str(ms), "fflags": "+bitexact"})
             s = self.container.add_stream(CODECS[codec][0], rate=self.rate)
         except (a.FFmpegError, OSError, ValueError) as e:  # encoder missing, unwritable path
             raise Error(f"{self.path}: cannot open encoder {CODECS[codec][0]} ({type(e).__name__}: {e})") from None

@@ -107,19 +107,13 @@ def test_cluster_capture_equals_in_process_bit_for_bit(dask_cluster, reference, 
                 batch=batch)
         assert_same_asset(reference, out)
         assert _leftovers(out) == []  # staging removed once the asset was swapped in
-    # a video asset (FFV1 colour, 16-bit FFV1 depth): the same manifest (with each frame's
-    # CRC) and decoded frames; Matroska itself writes a random segment UID into every file,
-    # so two in-process captures differ there too
-    from lfplay.asset.reader import read_asset
-
+    # a video asset (FFV1 colour, 16-bit FFV1 depth; Matroska written bitexact): the same bytes too
     one = capture(SCENE, RIG, tmp_path / "v1.lf", spp=SPP, frames=2, references=False, codec="ffv1", progress=False)
     two = capture(SCENE, RIG, tmp_path / "v2.lf", spp=SPP, frames=2, references=False, codec="ffv1", progress=False,
                   scheduler=cluster.scheduler_address, batch=2)
-    va, vb = read_asset(one), read_asset(two)
-    assert va.manifest == vb.manifest and vb.is_video
-    for f in range(2):
-        assert np.array_equal(va.load_color(f), vb.load_color(f))
-        assert np.array_equal(va.load_depth(f), vb.load_depth(f))
+    fa, fb = _files(one), _files(two)
+    assert sorted(fa) == sorted(fb) and "frames/color.mkv" in fa and "frames/depth.mkv" in fa
+    assert all(fa[k] == fb[k] for k in fa), [k for k in fa if fa[k] != fb[k]]
     from lfplay.capture.cluster import batches
 
     class J:
