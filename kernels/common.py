@@ -153,6 +153,103 @@ def ray_sphere(o: wp.vec3, d: wp.vec3, c: wp.vec3, r: float) -> wp.vec3:
 
 
 
+# Per-texel depth consistency in the depth-mode blend (RVS/TMIV-style: a camera's texels
+# that show something in front of the point, an occluder's edge in its footprint, weigh less):
+# a texel nearer than the point by more than OCCLUDER_SLACK times the search tolerance (of
+# the point's z-depth) weighs 1 / (1 + e^2) in the excess e (in that unit), never below
+# OCCLUDER_FLOOR. Farther texels keep their weight: the found depth of thin or fringe pixels
+# is often a little in front of the truth, and there the farther texels are right.
+OCCLUDER_SLACK = 8.0
+OCCLUDER_FLOOR = 1.0e-3
+_OCCLUDER_SLACK = wp.constant(OCCLUDER_SLACK)
+_OCCLUDER_FLOOR = wp.constant(OCCLUDER_FLOOR)
+# a 2x2 footprint whose consistency weights sum to at least this is free of occluder edges:
+# the blend samples it with Catmull-Rom (sharper than bilinear, the texture detail kept)
+CUBIC_MIN = 0.999
+_CUBIC_MIN = wp.constant(CUBIC_MIN)
+
+
+@wp.func
+def consistency(dt: float, z: float, tol: float) -> float:
+    """Weight of a texel of depth dt for a point at z-depth z (see OCCLUDER_SLACK): 1 unless
+    the texel is nearer than z by more than OCCLUDER_SLACK * tol * z."""
+    band = _OCCLUDER_SLACK * tol * z + 1.0e-6
+    e = wp.max(z - dt - band, 0.0) / band
+    return wp.max(1.0 / (1.0 + e * e), _OCCLUDER_FLOOR)
+
+
+@wp.func
+def fetch_consistent(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), c: int, u: float, v: float,
+                     z: float, tol: float) -> wp.vec4:
+    """Depth-aware bilinear fetch: (sum of w_i colour_i, sum of w_i) over the 2x2 footprint at
+    (u, v) of tile c, w_i the bilinear weight times the texel's ``consistency`` with z-depth z
+    (clamped at the borders as ``fetch_bilinear``)."""
+    h = img.shape[1]
+    w = img.shape[2]
+    x = u - 0.5
+    y = v - 0.5
+    x0f = wp.floor(x)
+    y0f = wp.floor(y)
+    fx = x - x0f
+    fy = y - y0f
+    x0 = wp.clamp(int(x0f), 0, w - 1)
+    y0 = wp.clamp(int(y0f), 0, h - 1)
+    x1 = wp.clamp(int(x0f) + 1, 0, w - 1)
+    y1 = wp.clamp(int(y0f) + 1, 0, h - 1)
+    w00 = (1.0 - fx) * (1.0 - fy) * consistency(dep[c, y0, x0], z, tol)
+    w01 = fx * (1.0 - fy) * consistency(dep[c, y0, x1], z, tol)
+    w10 = (1.0 - fx) * fy * consistency(dep[c, y1, x0], z, tol)
+    w11 = fx * fy * consistency(dep[c, y1, x1], z, tol)
+    col = img[c, y0, x0] * w00 + img[c, y0, x1] * w01 + img[c, y1, x0] * w10 + img[c, y1, x1] * w11
+    return wp.vec4(col[0], col[1], col[2], w00 + w01 + w10 + w11)
+
+
+@wp.func
+def cr_weights(f: float) -> wp.vec4:
+    """Catmull-Rom weights of the taps at -1, 0, 1, 2 for a fraction f in [0, 1)."""
+    f2 = f * f
+    f3 = f2 * f
+    return wp.vec4(0.5 * (-f3 + 2.0 * f2 - f), 0.5 * (3.0 * f3 - 5.0 * f2 + 2.0), 0.5 * (-3.0 * f3 + 4.0 * f2 + f),
+                   0.5 * (f3 - f2))
+
+
+@wp.func
+def fetch_bicubic(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) -> wp.vec3:
+    """Catmull-Rom colour at pixel coordinates (u, v) of tile c, clamped at the borders."""
+    h = img.shape[1]
+    w = img.shape[2]
+    x = u - 0.5
+    y = v - 0.5
+    x0f = wp.floor(x)
+    y0f = wp.floor(y)
+    wx = cr_weights(x - x0f)
+    wy = cr_weights(y - y0f)
+    ix = int(x0f)
+    iy = int(y0f)
+    col = wp.vec3(0.0)
+    for b in range(4):
+        yy = wp.clamp(iy - 1 + b, 0, h - 1)
+        row = wp.vec3(0.0)
+        for a in range(4):
+            row += img[c, yy, wp.clamp(ix - 1 + a, 0, w - 1)] * wx[a]
+        col += row * wy[b]
+    return col
+
+
+@wp.func
+def blend_sample(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3,
+                 tol: float) -> wp.vec4:
+    """What a camera that sees the point at uvz gives the depth-mode blend: (weighted colour,
+    weight), the weight in [OCCLUDER_FLOOR, 1] multiplying its aperture weight. Its 2x2
+    footprint weighted by each texel's ``consistency``; where no texel there is an occluder
+    (weights summing to CUBIC_MIN or more), the Catmull-Rom colour with weight 1."""
+    cw = fetch_consistent(img, dep, c, uvz[0], uvz[1], uvz[2], tol)
+    if cw[3] >= _CUBIC_MIN:
+        col = fetch_bicubic(img, c, uvz[0], uvz[1])
+        return wp.vec4(col[0], col[1], col[2], 1.0)
+    return cw
+
+
 @wp.func
 def visible(dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3, tol: float) -> bool:
     """True unless camera c's own depth shows an occluder in front of the point at uvz."""
@@ -481,15 +578,19 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                             if wt > 0.0:
                                 uvz = look(cams, c, p, w, h, dep, tol, 1)
                                 if uvz[2] > 0.0:
-                                    col = fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
                                     seen = True
                                     if wp.static(occlusion):
                                         seen = visible(dep, c, uvz, tol)
                                     if seen:
-                                        acc += col
-                                        wsum += wt
+                                        if wp.static(occlusion):
+                                            cw = blend_sample(colour, dep, c, uvz, tol)
+                                            acc += wp.vec3(cw[0], cw[1], cw[2]) * wt
+                                            wsum += cw[3] * wt
+                                        else:
+                                            acc += fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
+                                            wsum += wt
                                     else:
-                                        acc_o += col
+                                        acc_o += fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
                                         wsum_o += wt
             if wsum > 0.0:
                 rgb = acc / wsum

@@ -9,7 +9,9 @@ largest depth among the candidates no further than ``REACH`` times the nearest o
 distance plus ``SLACK`` pixels (ties: the nearer, then left, right, up, down). A pixel
 whose row and column hold no covered pixel is filled by a second round that takes the
 first round's pixels as sources (after it, every row and column with a covered pixel is
-full, so two rounds fill the frame). Coverage and depth of the filled pixels stay 0. The
+full, so two rounds fill the frame); there a source's distance counts its own way back to
+its covered pixel (``gap``), so such a corner takes the nearer covered pixel's colour
+rather than a long stretch that ran past it, as a clamped texture lookup would. Coverage and depth of the filled pixels stay 0. The
 NumPy twin is ``lfplay.reference.fill.extend``.
 """
 
@@ -59,14 +61,18 @@ def extend(
     src: wp.array2d(dtype=float),
     depth: wp.array2d(dtype=float),
     near: wp.array3d(dtype=int),
+    gap: wp.array2d(dtype=float),
     # outputs
     rgb: wp.array2d(dtype=wp.vec3),
     src_next: wp.array2d(dtype=float),
+    gap_next: wp.array2d(dtype=float),
 ):
-    """rgb of each non-source pixel from one of its four nearest sources (module docstring);
-    src_next = 1 where the pixel is a source or was filled (the next round's sources)."""
+    """rgb of each non-source pixel from one of its four nearest sources (module docstring),
+    a source's distance being its own plus its ``gap`` (0 for covered pixels); src_next = 1
+    where the pixel is a source or was filled (the next round's sources), gap_next its gap."""
     i, j = wp.tid()
     src_next[i, j] = wp.where(src[i, j] > 0.0, 1.0, 0.0)
+    gap_next[i, j] = gap[i, j]
     if src[i, j] > 0.0:
         return
     dist = wp.vec4(0.0)
@@ -85,6 +91,7 @@ def extend(
                 si[q] = n
                 sj[q] = j
                 dist[q] = float(wp.abs(n - i))
+            dist[q] += gap[si[q], sj[q]]
             dmin = wp.min(dmin, dist[q])
     if dmin >= 3.0e38:
         return
@@ -99,3 +106,4 @@ def extend(
                 best_z = z
     rgb[i, j] = rgb[si[best], sj[best]]
     src_next[i, j] = 1.0
+    gap_next[i, j] = dist[best]

@@ -152,12 +152,15 @@ class KernelState:
             h, w = cov.shape
             near = wp.empty((h, w, 4), dtype=int, device=self.device)
             src = out[2]
+            gap = wp.zeros((h, w), dtype=float, device=self.device)
             for _ in range(2):  # the second round fills rows and columns with no covered pixel
                 nxt = wp.empty((h, w), dtype=float, device=self.device)
+                gap_nxt = wp.empty((h, w), dtype=float, device=self.device)
                 wp.launch(fill.nearest_covered, dim=h, inputs=[src, 0], outputs=[near], device=self.device)
                 wp.launch(fill.nearest_covered, dim=w, inputs=[src, 1], outputs=[near], device=self.device)
-                wp.launch(fill.extend, dim=(h, w), inputs=[src, out[1], near], outputs=[out[0], nxt], device=self.device)
-                src = nxt
+                wp.launch(fill.extend, dim=(h, w), inputs=[src, out[1], near, gap], outputs=[out[0], nxt, gap_nxt],
+                          device=self.device)
+                src, gap = nxt, gap_nxt
                 if (nxt.numpy() > 0).all():
                     break
         rgb = out[0].numpy()

@@ -13,7 +13,7 @@ import numpy as np
 
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.kernels.common import EXTRA_SEARCH, FALLBACK_COVERAGE
+from lfplay.kernels.common import CUBIC_MIN, EXTRA_SEARCH, FALLBACK_COVERAGE, OCCLUDER_FLOOR, OCCLUDER_SLACK
 from lfplay.playback.aperture import aperture_weights
 from lfplay.playback.state import SearchSettings, sanitize_depth
 from lfplay.reference.fill import extend
@@ -67,6 +67,61 @@ def bilinear(img, u, v):
     a = img[y0, x0] * (1 - fx) + img[y0, x1] * fx
     b = img[y1, x0] * (1 - fx) + img[y1, x1] * fx
     return a * (1 - fy) + b * fy
+
+
+def _footprint(shape, u, v):
+    """Texel rows/columns (clamped) and fractions of the 2x2 footprint at (u, v)."""
+    h, w = shape
+    x0f = np.floor(u - 0.5)
+    y0f = np.floor(v - 0.5)
+    fx, fy = u - 0.5 - x0f, v - 0.5 - y0f
+    ix, iy = x0f.astype(np.int64), y0f.astype(np.int64)
+    return ix, iy, fx, fy, w, h
+
+
+def consistency(dt, z, tol):
+    """Twin of kernels.common.consistency: 1 unless the texel (depth dt) is nearer than the
+    point (z-depth z) by more than OCCLUDER_SLACK * tol * z, then 1 / (1 + e^2), floored."""
+    band = OCCLUDER_SLACK * tol * z + 1e-6
+    e = np.maximum(z - dt - band, 0.0) / band
+    return np.maximum(1.0 / (1.0 + e * e), OCCLUDER_FLOOR)
+
+
+def bicubic(img, u, v):
+    """Catmull-Rom colour (N, 3) of img (H, W, 3) at pixel coordinates u, v, clamped at borders."""
+    ix, iy, fx, fy, w, h = _footprint(img.shape[:2], u, v)
+
+    def weights(f):
+        f2, f3 = f * f, f * f * f
+        return [0.5 * (-f3 + 2 * f2 - f), 0.5 * (3 * f3 - 5 * f2 + 2), 0.5 * (-3 * f3 + 4 * f2 + f), 0.5 * (f3 - f2)]
+
+    wx, wy = weights(fx), weights(fy)
+    out = np.zeros((len(u), 3))
+    for b in range(4):
+        yy = np.clip(iy - 1 + b, 0, h - 1)
+        for a in range(4):
+            out += img[yy, np.clip(ix - 1 + a, 0, w - 1)] * (wx[a] * wy[b])[:, None]
+    return out
+
+
+def blend_sample(img, dep, u, v, z, tol):
+    """Twin of kernels.common.blend_sample: (weighted colour (N, 3), weight (N,)) of a camera
+    that sees the points: its 2x2 footprint weighted by each texel's consistency, or, where no
+    texel there is an occluder, the Catmull-Rom colour with weight 1."""
+    ix, iy, fx, fy, w, h = _footprint(img.shape[:2], u, v)
+    x0, x1 = np.clip(ix, 0, w - 1), np.clip(ix + 1, 0, w - 1)
+    y0, y1 = np.clip(iy, 0, h - 1), np.clip(iy + 1, 0, h - 1)
+    col = np.zeros((len(u), 3))
+    wsum = np.zeros(len(u))
+    for yy, xx, bw in ((y0, x0, (1 - fx) * (1 - fy)), (y0, x1, fx * (1 - fy)), (y1, x0, (1 - fx) * fy),
+                       (y1, x1, fx * fy)):
+        wt = bw * consistency(dep[yy, xx], z, tol)
+        col += img[yy, xx] * wt[:, None]
+        wsum += wt
+    clean = wsum >= CUBIC_MIN
+    col[clean] = bicubic(img, u[clean], v[clean])
+    wsum[clean] = 1.0
+    return col, wsum
 
 
 def nearest_texel(dep, u, v):
@@ -203,8 +258,13 @@ def blend(cams, colour, dep, p, x, cam_x, alpha, s, occlusion, tol, valid):
             col = np.zeros((n, 3))
             col[ok] = bilinear(colour[c], u[ok], v[ok]) * wgt[ok, c][:, None]
             m = ok & seen
-            acc[m] += col[m]
-            wsum[m] += wgt[m, c]
+            if occlusion:  # the depth-mode blend: occluder texels weigh less, clean footprints Catmull-Rom
+                cs, ws = blend_sample(colour[c], dep[c], u[m], v[m], z[m], tol)
+                acc[m] += cs * wgt[m, c][:, None]
+                wsum[m] += ws * wgt[m, c]
+            else:
+                acc[m] += col[m]
+                wsum[m] += wgt[m, c]
             m = ok & ~seen
             acc_o[m] += col[m]
             wsum_o[m] += wgt[m, c]

@@ -25,14 +25,16 @@ def extend(rgb: np.ndarray, depth: np.ndarray, cov: np.ndarray) -> np.ndarray:
     src = cov > 0
     if not src.any():
         return rgb
+    gap = np.zeros(cov.shape)
     for _ in range(2):
         if src.all():
             break
-        rgb, src = _round(rgb, depth, src)
+        rgb, src, gap = _round(rgb, depth, src, gap)
     return rgb
 
 
-def _round(rgb, depth, cov):
+def _round(rgb, depth, cov, gap):
+    """One round: (rgb, sources, gaps) after it; a source's distance is its own plus its gap."""
     h, w = cov.shape
     left = _last_covered(cov)
     right = w - 1 - _last_covered(cov[:, ::-1])[:, ::-1]
@@ -44,7 +46,8 @@ def _round(rgb, depth, cov):
     cand = [(ii, left, np.abs(left - jj)), (ii, right, np.abs(right - jj)),
             (up, jj, np.abs(up - ii)), (down, jj, np.abs(down - ii))]
     have = [(left >= 0), (right >= 0), (up >= 0), (down >= 0)]
-    dist = np.stack([np.where(m, c[2], np.inf) for c, m in zip(cand, have)])  # (4, H, W)
+    dist = np.stack([np.where(m, c[2] + gap[np.clip(c[0], 0, h - 1), np.clip(c[1], 0, w - 1)], np.inf)
+                     for c, m in zip(cand, have)])  # (4, H, W)
     dmin = dist.min(axis=0)
     lim = REACH * dmin + SLACK
     best = np.full((h, w), -1)
@@ -59,7 +62,9 @@ def _round(rgb, depth, cov):
         best_d = np.where(take, dist[q], best_d)
     fill = ~cov & (best >= 0)
     out = rgb.copy()
+    gap_out = gap.copy()
     for q, (si, sj, _) in enumerate(cand):
         m = fill & (best == q)
         out[m] = rgb[si[m], sj[m]]
-    return out, cov | fill
+        gap_out[m] = dist[q][m]
+    return out, cov | fill, gap_out
