@@ -159,7 +159,7 @@ def ray_sphere(o: wp.vec3, d: wp.vec3, c: wp.vec3, r: float) -> wp.vec3:
 # the point's z-depth) weighs 1 / (1 + e^2) in the excess e (in that unit), never below
 # OCCLUDER_FLOOR. Farther texels keep their weight: the found depth of thin or fringe pixels
 # is often a little in front of the truth, and there the farther texels are right.
-OCCLUDER_SLACK = 8.0
+OCCLUDER_SLACK = 3.0
 OCCLUDER_FLOOR = 1.0e-3
 _OCCLUDER_SLACK = wp.constant(OCCLUDER_SLACK)
 _OCCLUDER_FLOOR = wp.constant(OCCLUDER_FLOOR)

@@ -189,3 +189,25 @@ def test_fill_kernel_matches_numpy_twin(rng):
         if cov.any():
             assert (got.max(axis=-1) > 0).all()
         assert fill.REACH >= 1.0
+
+
+def test_fill_corner_takes_the_nearer_covered_pixel():
+    """A corner whose rows and columns hold no covered pixel (a view past two edges of the
+    rig) takes the colour whose way back to a covered pixel is shorter, as a clamped texture
+    lookup would: not the column stretched down from a covered pixel far above."""
+    h, w = 20, 20
+    cov = np.ones((h, w), np.float32)
+    cov[15:, :] = 0.0  # bottom strip
+    cov[:, :5] = 0.0  # left strip
+    cov[4:, 5] = 0.0  # column 5 covered only at its top: its stretch down runs from row 3
+    rgb = np.zeros((h, w, 3), np.float32)
+    rgb[cov > 0] = (0.2, 0.6, 0.2)
+    rgb[:4, 5] = (0.9, 0.9, 1.0)  # far up: what the long stretch would bring down
+    dep = np.where(cov > 0, 2.0, 0.0).astype(np.float32)
+    wp = warp()
+    st = PlanarGPUState.__new__(PlanarGPUState)
+    got = st._finish([wp.array(rgb, dtype=wp.vec3), wp.array(dep, dtype=float), wp.array(cov, dtype=float)])[0]
+    want = np.clip(ref_fill.extend(rgb, dep, cov), 0, 1)
+    assert np.array_equal(got, want)
+    corner = got[15:, :5]
+    assert np.allclose(corner, (0.2, 0.6, 0.2)), corner.reshape(-1, 3)[:5]

@@ -1,0 +1,172 @@
+"""The depth-mode blend at depth edges and on fine texture (issue 11): a camera's texels that
+show an occluder in front of the point weigh less (no foreground ghosting onto the background
+beside it), and footprints free of occluders are sampled with Catmull-Rom (texture detail
+kept). Against ground truth, against the plain bilinear blend it replaced (the NumPy
+reference with its per-camera sample swapped back), and Warp against NumPy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import lfplay.reference.common as ref_common
+from lfplay.kernels.common import blend_sample
+import lfplay.reference.planar as reference
+from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.geometry.pose import Pose
+from lfplay.geometry.rig import load_rig
+from lfplay.playback.planar import PlanarGPUState
+from lfplay.playback.state import search_for_iterations, warp
+
+wp = warp()
+
+RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.08, 0.08], "resolution": [64, 64], "fov_y_deg": 40.0,
+       "position": [0, 0, 2], "look_at": [0, 0, 0]}
+K = Intrinsics.from_fov(64, 64, 34.0)
+# on the rig plane between cameras, and behind it: every pixel blends several cameras
+POSES = {"between": Pose.look_at((0.04, -0.04, 2.0), (0.04, -0.04, 0.0)),
+         "behind": Pose.look_at((-0.03, 0.05, 2.4), (0.0, 0.0, 0.0))}
+SEARCH = search_for_iterations(0.9, 2.1, 16)
+ALPHA = 0.12  # 1.5 camera spacings, the Player's default
+
+
+def _texture(p, f):
+    """Fine texture (a period of a few capture pixels): where resampling shows."""
+    return np.stack([0.5 + 0.35 * np.sin(f * p[..., 0]) * np.cos(0.7 * f * p[..., 1]),
+                     0.5 + 0.3 * np.sin(0.8 * f * p[..., 1] + 1.0),
+                     0.45 + 0.3 * np.cos(0.6 * f * (p[..., 0] + p[..., 1]))], -1)
+
+
+def shoot(cam: Camera, ss: int = 1):
+    """rgb, z-depth of the scene: a finely textured plane z = 0 and a bright card at z = 1
+    (x in [-0.1, 0.25], y in [-0.12, 0.12]) with its own texture; colour ss x ss supersampled
+    (1: at the pixel centre, as the depth: every texel's colour and depth agree), pixel-centre
+    depth."""
+    k = cam.intrinsics
+    big = Camera(cam.pose, k.scaled(k.width * ss, k.height * ss))
+
+    def cast(c):
+        o, d = c.rays()
+        t = -o[..., 2] / d[..., 2]
+        t2 = (1.0 - o[..., 2]) / d[..., 2]
+        p, p2 = o + d * t[..., None], o + d * t2[..., None]
+        card = (p2[..., 0] > -0.1) & (p2[..., 0] < 0.25) & (np.abs(p2[..., 1]) < 0.12) & (t2 > 0)
+        col = np.where(card[..., None], 0.25 + 0.7 * _texture(p2 * 1.3 + 0.4, 60.0), 0.6 * _texture(p, 60.0))
+        z = np.where(card, t2, t) * (d @ c.pose.forward)
+        return col, z
+
+    col, _ = cast(big)
+    col = col.reshape(k.height, ss, k.width, ss, 3).mean(axis=(1, 3))
+    _, z = cast(cam)
+    return col.astype(np.float32), z.astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def lf():
+    rig = load_rig(RIG)
+    cols, deps = zip(*[shoot(c) for c in rig.cameras])
+    colour, depth = np.stack(cols), np.stack(deps)
+    return rig, colour, depth, PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+
+
+def _bilinear_sample(img, dep, u, v, z, tol):
+    """The blend's per-camera sample before issue 11: plain bilinear, weight 1."""
+    return ref_common.bilinear(img, u, v), np.ones(len(u))
+
+
+def _masks(z):
+    """Background pixels within 2 px of the card's silhouette (where a foreground texel falls in
+    the cameras' footprints), and pixels 3 px or more from any depth edge (texture only)."""
+    card = z < 1.5
+    grow = card.copy()
+    far = card.copy()
+    for _ in range(2):
+        grow = grow | np.roll(grow, 1, 0) | np.roll(grow, -1, 0) | np.roll(grow, 1, 1) | np.roll(grow, -1, 1)
+    band = grow & ~card
+    edge = card != np.roll(card, 1, 0)
+    edge |= card != np.roll(card, 1, 1)
+    for _ in range(3):
+        edge = edge | np.roll(edge, 1, 0) | np.roll(edge, -1, 0) | np.roll(edge, 1, 1) | np.roll(edge, -1, 1)
+    inner = ~edge
+    inner[:3], inner[-3:], inner[:, :3], inner[:, -3:] = False, False, False, False
+    return band, inner
+
+
+def _mse(a, b, m):
+    return float(((np.asarray(a, np.float64) - b) ** 2).mean(axis=-1)[m].mean())
+
+
+@pytest.mark.parametrize("name", sorted(POSES))
+def test_blend_keeps_the_texture_sharp_and_matches_numpy(lf, name, monkeypatch):
+    rig, colour, depth, st = lf
+    pose = POSES[name]
+    gt, gz = shoot(Camera(pose, K))
+    band, inner = _masks(gz)
+    assert band.sum() > 50 and inner.mean() > 0.5
+    warp_rgb, warp_t, cov = st.render(pose, K, focus="depth", alpha=ALPHA, s=4.0, search=SEARCH)
+    new = reference.render(rig.surface, rig.cameras, colour, depth, pose, K, focus="depth", alpha=ALPHA, s=4.0,
+                           search=SEARCH)
+    monkeypatch.setattr(ref_common, "blend_sample", _bilinear_sample)
+    old = reference.render(rig.surface, rig.cameras, colour, depth, pose, K, focus="depth", alpha=ALPHA, s=4.0,
+                           search=SEARCH)
+    assert (cov == 1.0).mean() > 0.99
+    # Warp and NumPy agree (float32 against float64; a few search near-ties at the edges)
+    d = np.abs(warp_rgb - new[0]).max(axis=-1)
+    assert (d > 2e-4).mean() <= 0.005, (d > 2e-4).mean()
+    # away from edges: Catmull-Rom keeps the fine texture that bilinear blurs
+    i_new, i_old = _mse(new[0], gt, inner), _mse(old[0], gt, inner)
+    assert i_new < 0.3 * i_old, (i_new, i_old)
+    # beside the card, where the depth was found: no worse for the occluder in the footprints
+    _, dr = Camera(pose, K).rays()
+    right = band & (np.abs(new[1] - gz / (dr @ pose.forward)) < 0.05 * gz)
+    assert right.sum() > 0.5 * band.sum()
+    e_new, e_old = _mse(new[0], gt, right), _mse(old[0], gt, right)
+    assert e_new < 0.7 * e_old, (e_new, e_old)
+
+
+@wp.kernel
+def _sample(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), uvz: wp.array(dtype=wp.vec3), tol: float,
+            out: wp.array(dtype=wp.vec4)):
+    i = wp.tid()
+    out[i] = blend_sample(img, dep, 0, uvz[i], tol)
+
+
+def test_occluder_texels_do_not_bleed_into_the_sample(rng):
+    """One tile: a background at depth 4 and an occluder at depth 1 over its left half. Points
+    on the background just right of the occluder's edge (the nearest texel background, the
+    footprint straddling the edge): the sample is the background's colour, where plain
+    bilinear mixes in up to half the occluder's; points clear of the edge: Catmull-Rom, weight
+    1. Warp and the NumPy twin agree."""
+    h, w = 16, 16
+    img = rng.uniform(0.0, 0.3, (h, w, 3))
+    dep = np.full((h, w), 4.0)
+    img[:, :8] = rng.uniform(0.8, 1.0, (h, 8, 3))  # the bright occluder
+    dep[:, :8] = 1.0
+    n = 400
+    u = rng.uniform(8.0, 8.5, n)  # nearest texel: column 8 (background); footprint: columns 7 and 8
+    v = rng.uniform(2.0, 14.0, n)
+    z = np.full(n, 4.0)
+    tol = 0.03
+    col, wt = ref_common.blend_sample(img, dep, u, v, z, tol)
+    rgb = col / wt[:, None]
+    bg_only = ref_common.bilinear(np.where(dep[..., None] > 2, img, np.roll(img, -1, axis=1)), u, v)
+    plain = ref_common.bilinear(img, u, v)
+    assert np.abs(rgb - bg_only).max() < 0.03  # the occluder's texels weigh about 2 % here
+    assert np.abs(plain - bg_only).max() > 0.2  # (what plain bilinear would have given)
+    # the camera itself weighs less, by the occluded part of its footprint (up to half here)
+    assert ((wt > 0.5) & (wt < 1.0 - 1e-3)).all()
+    # clear of the edge: Catmull-Rom, weight 1
+    uc = rng.uniform(10.5, 13.5, n)
+    cc, wc = ref_common.blend_sample(img, dep, uc, v, z, tol)
+    assert (wc == 1.0).all() and np.allclose(cc, ref_common.bicubic(img, uc, v))
+    # Warp against NumPy, both cases
+    uu, vv, zz = np.concatenate([u, uc]), np.concatenate([v, v]), np.concatenate([z, z])
+    out = wp.zeros(2 * n, dtype=wp.vec4, device="cpu")
+    wp.launch(_sample, dim=2 * n, inputs=[wp.array(img[None].astype(np.float32), dtype=wp.vec3, device="cpu"),
+                                         wp.array(dep[None].astype(np.float32), dtype=float, device="cpu"),
+                                         wp.array(np.stack([uu, vv, zz], 1).astype(np.float32), dtype=wp.vec3,
+                                                  device="cpu"), tol], outputs=[out], device="cpu")
+    got = out.numpy()
+    want_c, want_w = ref_common.blend_sample(img, dep, uu, vv, zz, tol)
+    assert np.allclose(got[:, 3], want_w, atol=1e-5)
+    assert np.allclose(got[:, :3], want_c, atol=1e-5)
