@@ -551,7 +551,9 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             p in its image and, in the occlusion variant, not behind its own depth. In the
             occlusion variant, where no camera sees p (a point off the surface: depth edges,
             thin objects), the aperture's cameras that have p in their image, blended, else
-            the nearest such camera, stand in (coverage FALLBACK_COVERAGE)."""
+            the nearest such camera, stand in (coverage FALLBACK_COVERAGE). In the occlusion
+            (depth-mode) variant each camera that sees p gives ``blend_sample`` (occluder
+            texels down-weighted, Catmull-Rom where its footprint is clean); elsewhere bilinear."""
             cams = rig.cams
             h = colour.shape[1]
             w = colour.shape[2]

@@ -238,7 +238,8 @@ def blend(cams, colour, dep, p, x, cam_x, alpha, s, occlusion, tol, valid):
     """Twin of the kernels' blend, in the one fallback order: the aperture's cameras that see
     p (coverage 1), else the nearest camera that sees p (FALLBACK_COVERAGE), with occlusion
     then the aperture's cameras that have p in view, else the nearest such camera
-    (FALLBACK_COVERAGE), else nothing (0). Returns rgb (N, 3), coverage (N,)."""
+    (FALLBACK_COVERAGE), else nothing (0); with occlusion the cameras that see p give
+    ``blend_sample``. Returns rgb (N, 3), coverage (N,)."""
     n = len(p)
     h, w = colour.shape[1:3]
     dist = np.linalg.norm(x[:, None, :] - cam_x[None, :, :], axis=-1)  # (N, C)
