@@ -186,22 +186,21 @@ def fetch_consistent(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float
     (clamped at the borders as ``fetch_bilinear``)."""
     h = img.shape[1]
     w = img.shape[2]
-    x = u - 0.5
-    y = v - 0.5
-    x0f = wp.floor(x)
-    y0f = wp.floor(y)
-    fx = x - x0f
-    fy = y - y0f
-    x0 = wp.clamp(int(x0f), 0, w - 1)
-    y0 = wp.clamp(int(y0f), 0, h - 1)
-    x1 = wp.clamp(int(x0f) + 1, 0, w - 1)
-    y1 = wp.clamp(int(y0f) + 1, 0, h - 1)
-    w00 = (1.0 - fx) * (1.0 - fy) * consistency(dep[c, y0, x0], z, tol)
-    w01 = fx * (1.0 - fy) * consistency(dep[c, y0, x1], z, tol)
-    w10 = (1.0 - fx) * fy * consistency(dep[c, y1, x0], z, tol)
-    w11 = fx * fy * consistency(dep[c, y1, x1], z, tol)
-    col = img[c, y0, x0] * w00 + img[c, y0, x1] * w01 + img[c, y1, x0] * w10 + img[c, y1, x1] * w11
-    return wp.vec4(col[0], col[1], col[2], w00 + w01 + w10 + w11)
+    x0f = wp.floor(u - 0.5)
+    y0f = wp.floor(v - 0.5)
+    fx = u - 0.5 - x0f
+    fy = v - 0.5 - y0f
+    col = wp.vec3(0.0)
+    wsum = float(0.0)
+    for b in range(2):
+        yy = wp.clamp(int(y0f) + b, 0, h - 1)
+        wy = wp.where(b == 0, 1.0 - fy, fy)
+        for a in range(2):
+            xx = wp.clamp(int(x0f) + a, 0, w - 1)
+            wt = wy * wp.where(a == 0, 1.0 - fx, fx) * consistency(dep[c, yy, xx], z, tol)
+            col += img[c, yy, xx] * wt
+            wsum += wt
+    return wp.vec4(col[0], col[1], col[2], wsum)
 
 
 @wp.func
@@ -216,22 +215,16 @@ def cr_weights(f: float) -> wp.vec4:
 @wp.func
 def fetch_bicubic(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) -> wp.vec3:
     """Catmull-Rom colour at pixel coordinates (u, v) of tile c, clamped at the borders."""
-    h = img.shape[1]
-    w = img.shape[2]
-    x = u - 0.5
-    y = v - 0.5
-    x0f = wp.floor(x)
-    y0f = wp.floor(y)
-    wx = cr_weights(x - x0f)
-    wy = cr_weights(y - y0f)
-    ix = int(x0f)
-    iy = int(y0f)
+    x0f = wp.floor(u - 0.5)
+    y0f = wp.floor(v - 0.5)
+    wx = cr_weights(u - 0.5 - x0f)
+    wy = cr_weights(v - 0.5 - y0f)
     col = wp.vec3(0.0)
     for b in range(4):
-        yy = wp.clamp(iy - 1 + b, 0, h - 1)
+        yy = wp.clamp(int(y0f) - 1 + b, 0, img.shape[1] - 1)
         row = wp.vec3(0.0)
         for a in range(4):
-            row += img[c, yy, wp.clamp(ix - 1 + a, 0, w - 1)] * wx[a]
+            row += img[c, yy, wp.clamp(int(x0f) - 1 + a, 0, img.shape[2] - 1)] * wx[a]
         col += row * wy[b]
     return col
 
