@@ -211,8 +211,11 @@ def scene_rows(folder: Path, log=print, maps: int = 3, map_dir: Path | None = No
         log(f"    {info['scene']:<16} {ref.name:<10} {meta['kind']:<8} depth {row['lfplay_depth']['psnr']:6.2f} "
             f"plane {row['lfplay_plane_best']['psnr']:6.2f} seed {row['seed']['psnr']:6.2f} "
             f"nearest {row['nearest']['psnr']:6.2f} floor {row.get('floor_capture_spp', float('nan')):6.2f}")
+    from lfplay.playback.noise import cubic_weight
+
+    sigma = player.noise_sigma  # the capture's estimated noise and the "auto" resampling weight it gives
     player.close()
-    return {"scene": info["scene"], "held_out": info.get("held_out", False), "rig": asset.rig_kind,
+    return {"scene": info["scene"], "noise_sigma": round(sigma, 5), "cubic_weight": round(cubic_weight(sigma), 3), "held_out": info.get("held_out", False), "rig": asset.rig_kind,
             "about": info.get("about"), "cameras": len(asset.cameras), "tile": list(asset.tile),
             "samples": info["samples"], "reference_samples": info["reference_samples"],
             "depth_range": [round(near, 4), round(far, 3)], "depth_ratio": round(far / near, 1), "views": views,
@@ -315,13 +318,14 @@ def markdown(res) -> str:
                 lines.append(f"| {s['scene']} | {s['rig']} | {kind} | {b['views']} | " + " | ".join(cells)
                              + f" | {_f(b['floor_capture_spp'])} |")
         lines.append("")
-    lines += ["### Noise floor per scene", "", "| scene | cameras | depth range | 32 spp vs ref | ref vs ref (128 spp, 2 seeds) |",
-              "|---|---|---|---|---|"]
+    lines += ["### Noise floor per scene", "", "| scene | cameras | depth range | 32 spp vs ref | ref vs ref (128 spp, 2 seeds) "
+              "| estimated sigma (Catmull-Rom weight) |", "|---|---|---|---|---|---|"]
     for s in res["scenes"]:
         nf = s["noise_floor"]
         lines.append(f"| {s['scene']}{' (held out)' if s['held_out'] else ''} | {s['cameras']} | "
                      f"{s['depth_range'][0]:g}-{s['depth_range'][1]:g} (1:{s['depth_ratio']:g}) | "
-                     f"{_f(nf['capture_spp_vs_ref'])} | {_f(nf['ref_vs_ref'])} |")
+                     f"{_f(nf['capture_spp_vs_ref'])} | {_f(nf['ref_vs_ref'])} | "
+                     f"{_f(s.get('noise_sigma'), 4)} ({_f(s.get('cubic_weight'), 2)}) |")
     lines += ["", "### Where lfplay's depth-mode error is", "",
               "Per cause: share of lfplay's squared error / share of the pixels / the seed's mean squared error on "
               "those pixels as a multiple of lfplay's (x1.0: the same; above 1: lfplay is better there).", "",

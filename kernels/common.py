@@ -231,14 +231,18 @@ def fetch_bicubic(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) ->
 
 @wp.func
 def blend_sample(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3,
-                 tol: float) -> wp.vec4:
+                 tol: float, cubic: float) -> wp.vec4:
     """What a camera that sees the point at uvz gives the depth-mode blend: (weighted colour,
     weight), the weight in [OCCLUDER_FLOOR, 1] multiplying its aperture weight. Its 2x2
     footprint weighted by each texel's ``consistency``; where no texel there is an occluder
-    (weights summing to CUBIC_MIN or more), the Catmull-Rom colour with weight 1."""
+    (weights summing to CUBIC_MIN or more) and cubic > 0, bilinear + cubic x (Catmull-Rom -
+    bilinear) with weight 1 (cubic: ``Search.cubic``, 1 = Catmull-Rom, 0 = bilinear)."""
     cw = fetch_consistent(img, dep, c, uvz[0], uvz[1], uvz[2], tol)
-    if cw[3] >= _CUBIC_MIN:
+    if cw[3] >= _CUBIC_MIN and cubic > 0.0:
         col = fetch_bicubic(img, c, uvz[0], uvz[1])
+        if cubic < 1.0:
+            lin = wp.vec3(cw[0], cw[1], cw[2]) / cw[3]
+            col = lin + (col - lin) * cubic
         return wp.vec4(col[0], col[1], col[2], 1.0)
     return cw
 
@@ -267,6 +271,7 @@ class Search:
     bisect: int  # bisection steps
     cams: int  # how many nearest cameras the search consults (1 = seed)
     tol: float  # relative depth tolerance (edge and occlusion tests)
+    cubic: float  # depth-mode clean footprints: weight of Catmull-Rom over bilinear (blend_sample)
 
 
 @wp.func
@@ -536,7 +541,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
 
         @wp.func
         def blend(rig: Any, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), x: wp.vec3, p: wp.vec3,
-                  alpha: float, s: float, tol: float) -> wp.vec4:
+                  alpha: float, s: float, tol: float, cubic: float) -> wp.vec4:
             """(r, g, b, coverage) at focus point p of a ray crossing the rig at x, in the one
             fallback order: the cameras inside the aperture that see p, weighted by
             (alpha - |x - c|)^s (seed 7.4; coverage 1); else the nearest camera on the rig
@@ -546,7 +551,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             thin objects), the aperture's cameras that have p in their image, blended, else
             the nearest such camera, stand in (coverage FALLBACK_COVERAGE). In the occlusion
             (depth-mode) variant each camera that sees p gives ``blend_sample`` (occluder
-            texels down-weighted, Catmull-Rom where its footprint is clean); elsewhere bilinear."""
+            texels down-weighted, Catmull-Rom by weight cubic where its footprint is clean); elsewhere
+            bilinear."""
             cams = rig.cams
             h = colour.shape[1]
             w = colour.shape[2]
@@ -578,7 +584,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                                         seen = visible(dep, c, uvz, tol)
                                     if seen:
                                         if wp.static(occlusion):
-                                            cw = blend_sample(colour, dep, c, uvz, tol)
+                                            cw = blend_sample(colour, dep, c, uvz, tol, cubic)
                                             acc += wp.vec3(cw[0], cw[1], cw[2]) * wt
                                             wsum += cw[3] * wt
                                         else:
@@ -690,7 +696,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         if sx[3] >= FAR_DEPTH or t_f <= 0.0 or t_f >= FAR_DEPTH:
             put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
             return
-        r = blend_plain(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + d * t_f, alpha, s, 0.0)
+        r = blend_plain(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + d * t_f, alpha, s, 0.0, 0.0)
         put(out_rgb, out_depth, out_cov, i, j, r, t_f)
 
     @wp.func
@@ -741,7 +747,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             t_hi = br[1]
             x = wp.vec3(sx[0], sx[1], sx[2])
             t = focus_d(rig, dep, o, d, x, t_lo, t_hi, sp, s_pos, s_rot, s_k, s_dep)
-            r = blend_d(rig, colour, dep, x, o + d * t, alpha, s, sp.tol)
+            r = blend_d(rig, colour, dep, x, o + d * t, alpha, s, sp.tol, sp.cubic)
             put(out_rgb, out_depth, out_cov, i, j, r, t)
 
         return render_depth

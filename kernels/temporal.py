@@ -202,7 +202,7 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
             t = focus_depth(rig, dep, o, d, x, t_lo, t_hi, sp, cp, cr, ck, dep)
             if t >= t_hi:
                 status[i, j] = wp.int8(3)
-        rr = blend(rig, colour, dep, x, o + d * t, alpha, s, sp.tol)
+        rr = blend(rig, colour, dep, x, o + d * t, alpha, s, sp.tol, sp.cubic)
         put(out_rgb, out_depth, out_cov, i, j, rr, t)
 
     return render_depth_prior

@@ -342,7 +342,7 @@ def cmd_play(a) -> int:
     fps = a.fps or player.fps
     fov = a.fov or player.asset.cameras[len(player.asset.cameras) // 2].intrinsics.fov_y_deg
     kw = dict(width=w, height=h, fov_y_deg=fov, focus=focus, aperture_radius=a.aperture,
-              aperture_exponent=a.exponent, iterations=a.iterations)
+              aperture_exponent=a.exponent, iterations=a.iterations, resample=a.resample)
     times = path.sample_times(fps)
     from tqdm import tqdm
 
@@ -426,6 +426,8 @@ def _cluster_arguments(sp, batch_default=1) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from lfplay.playback.noise import RESAMPLE  # numpy only: no Warp at parse time
+
     p = _Parser(prog=PROG, formatter_class=_Formatter,
                 description="Light-field playback: capture a scene through a camera rig, import light fields "
                             "made elsewhere, and play them back from any head pose.")
@@ -534,6 +536,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="aperture radius in world units (default: 1.5 x the rig's camera spacing)")
     sp.add_argument("--exponent", type=float, default=4.0, help="aperture weight exponent s of (alpha - |x - c|)^s")
     sp.add_argument("--iterations", type=int, default=16, help="depth-search iterations")
+    sp.add_argument("--resample", choices=RESAMPLE, default="auto",
+                    help="depth mode: how a camera's clean footprint is sampled: 'bicubic' (sharper), 'bilinear' "
+                         "(passes less capture noise) or 'auto' (from the capture's estimated noise)")
     sp.add_argument("--stereo", action="store_true", help="render both eyes side by side")
     sp.add_argument("--ipd", type=float, default=0.063, help="interpupillary distance for --stereo")
     sp.add_argument("--force", action="store_true",

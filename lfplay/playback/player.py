@@ -17,6 +17,7 @@ from lfplay.device import resolve as resolve_device
 from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
+from lfplay.playback.noise import RESAMPLE, cubic_weight, estimate_sigma
 from lfplay.playback.planar import PlanarGPUState
 from lfplay.playback.sphere import SphereGPUState
 from lfplay.playback.sphere import default_pose as sphere_default_pose
@@ -95,6 +96,7 @@ class Player:
         self._cache_size = max(1, int(cache_frames))
         self._lock = threading.Lock()
         self.spacing = None
+        self._noise_sigma = None  # estimate_sigma of the first frame loaded with depth
 
     # ---------------------------------------------------------------------- properties
     @property
@@ -209,7 +211,7 @@ class Player:
     def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus="depth",
                t: float = 0.0, *, aperture_radius: float | None = None, aperture_exponent: float = 4.0,
                iterations: int = 16, search: str = "march", occlusion: bool = True, intrinsics: Intrinsics | None = None,
-               loop: bool = True, threads: int | None = None, temporal=None) -> Frame:
+               loop: bool = True, threads: int | None = None, temporal=None, resample: str = "auto") -> Frame:
         """Render the view from ``pose``.
 
         Args:
@@ -225,6 +227,10 @@ class Player:
             iterations: depth-search iterations (1-64).
             search: "march" (first surface, then bisection) or "bisect" (the seed's).
             occlusion: leave out cameras whose own depth shows an occluder.
+            resample: how the depth-mode blend samples a camera whose footprint is clean:
+                "bicubic" (Catmull-Rom: sharper), "bilinear" (passes less capture noise) or
+                "auto" (default: a weight between the two from the capture's noise,
+                ``noise_sigma`` and ``lfplay.playback.noise.cubic_weight``).
             intrinsics: full pinhole intrinsics instead of width/height/fov.
             temporal: a ``lfplay.playback.temporal.TemporalDepth`` (what a Session passes):
                 depth focusing seeded by the previous frame's depth where it applies.
@@ -246,6 +252,7 @@ class Player:
         if threads is not None:
             threads = V.integer(threads, "threads", lo=1, hi=1024)
         s = V.number(aperture_exponent, "aperture_exponent", lo=0.0, hi=1.0e4)
+        resample = V.choice(resample, "resample", RESAMPLE)
         t = V.number(t, "t")
         frame = self.frame_index(t, loop)
         t0 = time.perf_counter()
@@ -257,6 +264,10 @@ class Player:
             sp = search_for_iterations(near, far, iterations, search, occlusion=bool(occlusion))
         st, frame = self._state(frame, need_depth=(mode == "depth"))
         alpha = DEFAULT_APERTURE * st.spacing if alpha is None else alpha
+        if sp is not None:
+            sp.cubic = {"bilinear": 0.0, "bicubic": 1.0}.get(resample)
+            if sp.cubic is None:
+                sp.cubic = cubic_weight(self._sigma_of(st))
         if mode == "depth" and temporal is not None and temporal.supports(st, sp):
             rgb, depth, cov = temporal.render(st, pose, k, alpha=alpha, s=s, search=sp, threads=threads)
         else:
@@ -264,6 +275,24 @@ class Player:
                                         threads=threads)
         ms = (time.perf_counter() - t0) * 1e3
         return Frame(rgb, depth, cov, t, frame, ms)
+
+    @property
+    def noise_sigma(self) -> float:
+        """Estimated noise deviation of the asset's colour (``lfplay.playback.noise``), from the
+        first frame that playback loaded with depth (frame 0 when none was yet)."""
+        if self._noise_sigma is None:
+            self._sigma_of(self._state(0, need_depth=True)[0])
+        return self._noise_sigma
+
+    def _sigma_of(self, st) -> float:
+        """``noise_sigma``, estimated once, from the kernel state ``st`` on the first call."""
+        if self._noise_sigma is None:
+            dep = st.depth.numpy() if st.has_depth else None
+            sigma = estimate_sigma(st.colour.numpy(), dep)
+            with self._lock:
+                if self._noise_sigma is None:
+                    self._noise_sigma = sigma
+        return self._noise_sigma
 
     def _focus(self, focus):
         if isinstance(focus, str):

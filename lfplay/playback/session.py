@@ -35,6 +35,7 @@ import numpy as np
 import lfplay.validate as V
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose, StereoRig
+from lfplay.playback.noise import RESAMPLE
 from lfplay.playback.player import Frame, Player
 from lfplay.playback.temporal import TemporalDepth
 
@@ -80,7 +81,7 @@ class _Request:
     preview: bool = False
 
 # per-request settings that submit() accepts, besides width, height, fov_y_deg, stereo, ipd
-_RENDER_KEYS = ("focus", "aperture_radius", "aperture_exponent", "iterations", "search", "occlusion")
+_RENDER_KEYS = ("focus", "aperture_radius", "aperture_exponent", "iterations", "search", "occlusion", "resample")
 
 
 class Session:
@@ -152,7 +153,7 @@ class Session:
 
         ``preview``: render at ``preview_scale`` (the viewer is moving) and refine later.
         ``settings``: this request's width, height, fov_y_deg, stereo, ipd, focus,
-        aperture_radius, aperture_exponent, iterations, search or occlusion, in place of
+        aperture_radius, aperture_exponent, iterations, search, occlusion or resample, in place of
         the session's own (checked here, so a bad value raises ``lfplay.Error`` at once).
         """
         if not isinstance(head_pose, Pose):
@@ -193,6 +194,8 @@ class Session:
         for k, lo, lo_open in (("aperture_radius", 0.0, True), ("aperture_exponent", 0.0, False)):
             if kw.get(k) is not None:
                 kw[k] = V.number(kw[k], k, lo=lo, lo_open=lo_open)
+        if "resample" in kw:
+            V.choice(kw["resample"], "resample", RESAMPLE)
         return _Request(-1, pose, t, 0.0, w, h, fov, stereo, kw, focus == "depth", preview and self.preview_scale is not None)
 
     def latest(self) -> tuple[Frame | None, SessionStats]:

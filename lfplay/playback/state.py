@@ -32,6 +32,9 @@ class SearchSettings:
         cams: nearest cameras the search consults, 1 to 4 (1: the seed's nearest camera).
         tol: relative depth tolerance for edge and occlusion tests.
         occlusion: leave out cameras whose own depth shows an occluder.
+        cubic: in the depth-mode blend, the weight of the Catmull-Rom sample over the bilinear
+            one where a camera's footprint is clean (1: Catmull-Rom, 0: bilinear; the Player
+            sets it from the capture's noise, ``lfplay.playback.noise``).
     """
 
     near: float
@@ -41,6 +44,7 @@ class SearchSettings:
     cams: int = 4
     tol: float = 0.03
     occlusion: bool = True
+    cubic: float = 1.0
 
 
 def search_for_iterations(near: float, far: float, iterations: int, method: str = "march", **kw) -> SearchSettings:
@@ -119,6 +123,7 @@ class KernelState:
         sp.near, sp.far = float(search.near), float(search.far)
         sp.steps, sp.bisect, sp.cams = int(search.steps), int(search.bisect), int(search.cams)
         sp.tol = float(search.tol)
+        sp.cubic = float(search.cubic)
         return sp
 
     def _outputs(self, k: Intrinsics):

@@ -104,10 +104,11 @@ def bicubic(img, u, v):
     return out
 
 
-def blend_sample(img, dep, u, v, z, tol):
+def blend_sample(img, dep, u, v, z, tol, cubic=1.0):
     """Twin of kernels.common.blend_sample: (weighted colour (N, 3), weight (N,)) of a camera
     that sees the points: its 2x2 footprint weighted by each texel's consistency, or, where no
-    texel there is an occluder, the Catmull-Rom colour with weight 1."""
+    texel there is an occluder and cubic > 0, bilinear + cubic x (Catmull-Rom - bilinear) with
+    weight 1."""
     ix, iy, fx, fy, w, h = _footprint(img.shape[:2], u, v)
     x0, x1 = np.clip(ix, 0, w - 1), np.clip(ix + 1, 0, w - 1)
     y0, y1 = np.clip(iy, 0, h - 1), np.clip(iy + 1, 0, h - 1)
@@ -118,8 +119,9 @@ def blend_sample(img, dep, u, v, z, tol):
         wt = bw * consistency(dep[yy, xx], z, tol)
         col += img[yy, xx] * wt[:, None]
         wsum += wt
-    clean = wsum >= CUBIC_MIN
-    col[clean] = bicubic(img, u[clean], v[clean])
+    clean = (wsum >= CUBIC_MIN) & (cubic > 0)
+    lin = col[clean] / wsum[clean, None]
+    col[clean] = lin + (bicubic(img, u[clean], v[clean]) - lin) * cubic
     wsum[clean] = 1.0
     return col, wsum
 
@@ -234,12 +236,12 @@ def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxi
     return best
 
 
-def blend(cams, colour, dep, p, x, cam_x, alpha, s, occlusion, tol, valid):
+def blend(cams, colour, dep, p, x, cam_x, alpha, s, occlusion, tol, valid, cubic=1.0):
     """Twin of the kernels' blend, in the one fallback order: the aperture's cameras that see
     p (coverage 1), else the nearest camera that sees p (FALLBACK_COVERAGE), with occlusion
     then the aperture's cameras that have p in view, else the nearest such camera
     (FALLBACK_COVERAGE), else nothing (0); with occlusion the cameras that see p give
-    ``blend_sample``. Returns rgb (N, 3), coverage (N,)."""
+    ``blend_sample`` (Catmull-Rom by weight cubic). Returns rgb (N, 3), coverage (N,)."""
     n = len(p)
     h, w = colour.shape[1:3]
     dist = np.linalg.norm(x[:, None, :] - cam_x[None, :, :], axis=-1)  # (N, C)
@@ -260,7 +262,7 @@ def blend(cams, colour, dep, p, x, cam_x, alpha, s, occlusion, tol, valid):
             col[ok] = bilinear(colour[c], u[ok], v[ok]) * wgt[ok, c][:, None]
             m = ok & seen
             if occlusion:  # the depth-mode blend: occluder texels weigh less, clean footprints Catmull-Rom
-                cs, ws = blend_sample(colour[c], dep[c], u[m], v[m], z[m], tol)
+                cs, ws = blend_sample(colour[c], dep[c], u[m], v[m], z[m], tol, cubic)
                 acc[m] += cs * wgt[m, c][:, None]
                 wsum[m] += ws * wgt[m, c]
             else:

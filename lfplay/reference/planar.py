@@ -51,9 +51,9 @@ def render(surface: PlaneSurface, cameras: list[Camera], colour: np.ndarray, dep
             return np.stack([p @ surface.u_axis, p @ surface.v_axis, np.zeros(len(p))], axis=-1)
 
         t_f = focus_depth(o, d, x, cam_x, t_lo, t_hi, search, cams, dep, pc, pd, foot)
-        occlusion, tol = bool(search.occlusion and dep is not None), search.tol
+        occlusion, tol, cubic = bool(search.occlusion and dep is not None), search.tol, search.cubic
     else:
-        occlusion, tol = False, 0.0
+        occlusion, tol, cubic = False, 0.0, 0.0
     t_f = np.where(valid, t_f, 0.0)
-    rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, cam_x, alpha, s, occlusion, tol, valid)
+    rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, cam_x, alpha, s, occlusion, tol, valid, cubic)
     return finish(rgb, cov, t_f, valid, k)

@@ -48,16 +48,16 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
             return radius * p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-300)
 
         t_f = focus_depth(o, d, x, radius * cam_dir, t_lo, t_hi, search, cams, dep, foot=foot)
-        occlusion, tol = bool(search.occlusion), search.tol
+        occlusion, tol, cubic = bool(search.occlusion), search.tol, search.cubic
     else:
         f = float(focus)
         fr = max(radius - f, 0.01 * radius) if inward else radius + f
         f0, f1, fhit = ray_sphere(o, d, np.zeros(3), fr)
         t_f = np.where(fhit, np.where(inward, f0, f1), -np.sum(o * d, 1))
         valid = hit & (t_f > 0)
-        occlusion, tol = False, 0.0
+        occlusion, tol, cubic = False, 0.0, 0.0
     t_f = np.where(valid, t_f, 0.0)
-    rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, radius * cam_dir, alpha, s, occlusion, tol, valid)
+    rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, radius * cam_dir, alpha, s, occlusion, tol, valid, cubic)
     return finish(rgb, cov, t_f, valid, k)
 
 

@@ -2,19 +2,26 @@
 show an occluder in front of the point weigh less (no foreground ghosting onto the background
 beside it), and footprints free of occluders are sampled with Catmull-Rom (texture detail
 kept). Against ground truth, against the plain bilinear blend it replaced (the NumPy
-reference with its per-camera sample swapped back), and Warp against NumPy."""
+reference with its per-camera sample swapped back), and Warp against NumPy. Noise-aware
+resampling: the capture's noise estimate (lfplay.playback.noise), the Player's ``resample``
+option, and that "auto" picks the better filter against ground truth on a clean and on a noisy
+capture of the same light field (a fixed filter loses in one of the two)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+import lfplay
 import lfplay.reference.common as ref_common
+from lfplay.asset.writer import AssetWriter
+from lfplay.errors import Error
 from lfplay.kernels.common import blend_sample
 import lfplay.reference.planar as reference
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
+from lfplay.playback import noise
 from lfplay.playback.planar import PlanarGPUState
 from lfplay.playback.state import search_for_iterations, warp
 
@@ -69,7 +76,7 @@ def lf():
     return rig, colour, depth, PlanarGPUState(rig.surface, rig.cameras, colour, depth)
 
 
-def _bilinear_sample(img, dep, u, v, z, tol):
+def _bilinear_sample(img, dep, u, v, z, tol, cubic=1.0):
     """The blend's per-camera sample before issue 11: plain bilinear, weight 1."""
     return ref_common.bilinear(img, u, v), np.ones(len(u))
 
@@ -128,7 +135,7 @@ def test_blend_keeps_the_texture_sharp_and_matches_numpy(lf, name, monkeypatch):
 def _sample(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), uvz: wp.array(dtype=wp.vec3), tol: float,
             out: wp.array(dtype=wp.vec4)):
     i = wp.tid()
-    out[i] = blend_sample(img, dep, 0, uvz[i], tol)
+    out[i] = blend_sample(img, dep, 0, uvz[i], tol, 1.0)
 
 
 def test_occluder_texels_do_not_bleed_into_the_sample(rng):
@@ -170,3 +177,107 @@ def test_occluder_texels_do_not_bleed_into_the_sample(rng):
     want_c, want_w = ref_common.blend_sample(img, dep, uu, vv, zz, tol)
     assert np.allclose(got[:, 3], want_w, atol=1e-5)
     assert np.allclose(got[:, :3], want_c, atol=1e-5)
+
+
+
+def test_estimate_recovers_white_noise_and_ignores_sky(rng):
+    # a smooth ramp plus white noise of known deviation: the estimate finds the noise, not the ramp
+    h, w = 96, 96
+    yy, xx = np.mgrid[0:h, 0:w] / 96.0
+    ramp = (0.2 + 0.3 * xx + 0.2 * yy + 0.1 * xx * yy)[..., None].repeat(3, -1)
+    assert noise.estimate_sigma(ramp[None]) < 1e-3
+    for sigma in (0.01, 0.05):
+        # equal noise in r, g, b: the luminance's deviation is sigma x |LUMA|
+        n = rng.normal(0.0, sigma, (4, h, w, 1)).repeat(3, -1)
+        est = noise.estimate_sigma(ramp[None] + n)
+        assert abs(est - sigma) < 0.1 * sigma, (est, sigma)
+    # texels without a surface do not count: a noisy sky (2/3 of the tile) over a clean ground
+    # reads as clean
+    img = ramp.copy()
+    img[: 2 * h // 3] += rng.normal(0.0, 0.2, (2 * h // 3, w, 1))
+    dep = np.ones((h, w), np.float32)
+    dep[: 2 * h // 3] = 1e10  # Cycles' world background
+    assert noise.estimate_sigma(img[None], dep[None]) < 1e-3
+    assert noise.estimate_sigma(img[None]) > 0.05
+
+
+def test_cubic_weight_ramp():
+    assert noise.cubic_weight(0.0) == 1.0 and noise.cubic_weight(noise.SIGMA_CUBIC) == 1.0
+    assert noise.cubic_weight(noise.SIGMA_LINEAR) == 0.0 and noise.cubic_weight(1.0) == 0.0
+    mid = 0.5 * (noise.SIGMA_CUBIC + noise.SIGMA_LINEAR)
+    assert noise.cubic_weight(mid) == pytest.approx(0.5)
+
+
+@wp.kernel
+def _sample_w(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), uvz: wp.array(dtype=wp.vec3), tol: float,
+            cubic: float, out: wp.array(dtype=wp.vec4)):
+    i = wp.tid()
+    out[i] = blend_sample(img, dep, 0, uvz[i], tol, cubic)
+
+
+@pytest.mark.parametrize("cubic", [0.0, 0.3, 1.0])
+def test_blend_sample_weight_matches_numpy(rng, cubic):
+    """Clean footprints: bilinear + cubic x (Catmull-Rom - bilinear), Warp as its NumPy twin."""
+    h, w = 16, 16
+    img = rng.uniform(0.0, 1.0, (h, w, 3))
+    dep = np.full((h, w), 4.0)
+    n = 300
+    u, v, z = rng.uniform(2.0, 14.0, n), rng.uniform(2.0, 14.0, n), np.full(n, 4.0)
+    col, wt = ref_common.blend_sample(img, dep, u, v, z, 0.03, cubic)
+    lin, cr = ref_common.bilinear(img, u, v), ref_common.bicubic(img, u, v)
+    assert np.allclose(col / wt[:, None], lin + cubic * (cr - lin), atol=1e-9)
+    out = wp.zeros(n, dtype=wp.vec4, device="cpu")
+    wp.launch(_sample_w, dim=n, inputs=[wp.array(img[None].astype(np.float32), dtype=wp.vec3, device="cpu"),
+                                     wp.array(dep[None].astype(np.float32), dtype=float, device="cpu"),
+                                     wp.array(np.stack([u, v, z], 1).astype(np.float32), dtype=wp.vec3, device="cpu"),
+                                     0.03, float(cubic)], outputs=[out], device="cpu")
+    got = out.numpy()
+    assert np.allclose(got[:, :3] / got[:, 3:], col / wt[:, None], atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def captures(tmp_path_factory):
+    """The finely textured plane + card of test_blend_edges through a 5x5 rig, as PNG assets:
+    exact, and with white noise of deviation 0.08 added to the colour (a noisy capture)."""
+    rig = load_rig(RIG)
+    cols, deps = zip(*[shoot(c) for c in rig.cameras])
+    colour, depth = np.stack(cols), np.stack(deps)
+    rng = np.random.default_rng(7)
+    out = {}
+    for name, add in (("clean", 0.0), ("noisy", 0.08)):
+        c = np.clip(colour + rng.normal(0.0, add, colour.shape), 0.0, 1.0).astype(np.float32)
+        path = tmp_path_factory.mktemp("resample") / f"{name}.lf"
+        with AssetWriter(path, rig.cameras, rig.surface, rig_spec=rig.spec, fps=24.0) as w:
+            w.add_frame(c, depth)
+        out[name] = path
+    return out
+
+
+def _error(player, resample):
+    e = []
+    for pose in POSES.values():
+        gt, _ = shoot(Camera(pose, K))
+        f = player.render(pose, intrinsics=K, focus="depth", aperture_radius=ALPHA, resample=resample)
+        e.append(((f.rgb - gt) ** 2).mean())
+    return float(np.mean(e))
+
+
+def test_auto_picks_the_better_filter_clean_and_noisy(captures):
+    """Clean capture: Catmull-Rom beats bilinear against ground truth and "auto" takes it; noisy
+    capture: the other way round. A fixed filter would be the worse one in one of the two."""
+    clean, noisy = lfplay.open(captures["clean"]), lfplay.open(captures["noisy"])
+    assert clean.noise_sigma < noise.SIGMA_CUBIC < noise.SIGMA_LINEAR < noisy.noise_sigma
+    res = {}
+    for name, p in (("clean", clean), ("noisy", noisy)):
+        res[name] = {r: _error(p, r) for r in noise.RESAMPLE}
+    assert res["clean"]["bicubic"] < 0.9 * res["clean"]["bilinear"], res
+    assert res["noisy"]["bilinear"] < 0.93 * res["noisy"]["bicubic"], res
+    assert res["clean"]["auto"] == res["clean"]["bicubic"], res
+    assert res["noisy"]["auto"] == res["noisy"]["bilinear"], res
+
+
+def test_resample_checked_before_anything_is_loaded(captures):
+    p = lfplay.open(captures["clean"])
+    with pytest.raises(Error, match=r"resample: expected one of \['auto', 'bilinear', 'bicubic'\], got 'cubic'"):
+        p.render(p.default_pose, width=16, height=16, resample="cubic")
+    assert not p.has_state(0)

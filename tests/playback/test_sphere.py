@@ -3,6 +3,7 @@ playback against exact ground truth (analytic NumPy scenes, 2x2 supersampled, no
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from pathlib import Path
@@ -288,10 +289,12 @@ def test_reference_matches_warp(rig_name, request):
     else:
         pose = Pose.look_at((0.08, -0.05, 0.1), (1.0, 0.3, -1.0))
     alpha = cap.state.spacing
-    for focus, s in (("depth", 1.0), ("depth", 0.0), (0.8 * cap.near, 3.0)):
-        a = cap.state.render(pose, k, focus=focus, alpha=alpha, s=s, search=cap.search)
+    # cubic: the depth-mode blend's Catmull-Rom weight (1 by default; 0.4 a blend with bilinear)
+    for focus, s, cubic in (("depth", 1.0, 1.0), ("depth", 0.0, 1.0), ("depth", 1.0, 0.4), (0.8 * cap.near, 3.0, 1.0)):
+        sp = dataclasses.replace(cap.search, cubic=cubic)
+        a = cap.state.render(pose, k, focus=focus, alpha=alpha, s=s, search=sp)
         b = R.render(cap.rig.surface, cap.rig.cameras, cap.colour, cap.depth, pose, k, focus=focus, alpha=alpha, s=s,
-                     search=cap.search)
+                     search=sp)
         drgb = np.abs(a[0] - b[0]).max(axis=-1)
         # float32 vs float64: a depth-search step may flip on a few pixels, nothing more
         assert (drgb > 2e-3).mean() <= 0.01, (focus, (drgb > 2e-3).mean())
