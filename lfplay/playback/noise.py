@@ -3,9 +3,10 @@
 Path-traced captures carry per-texel noise. Where a camera's footprint is clean, the
 depth-mode blend samples it with Catmull-Rom (sharper than bilinear, texture detail kept),
 but Catmull-Rom also passes more of the noise: averaged over sub-texel offsets a bilinear
-sample keeps (2/3)^2 = 0.44 of the texel noise variance, a Catmull-Rom one 0.64 (1.44x; 1.6x
-at half-texel offsets). On a noisy capture that costs more than the sharpness gains, so the
-Player weighs the two samples by the capture's noise (``cubic_weight``).
+sample keeps (2/3)^2 = 0.44 of the texel noise variance, a Catmull-Rom one 0.66 (1.5x; 1.64x
+at half-texel offsets). The sharpness gain is fixed by the scene, the noise cost grows with
+sigma^2: past some sigma bilinear wins, so the Player weighs the two samples by the capture's
+noise (``cubic_weight``).
 
 The noise estimate is Immerkaer's ("Fast noise variance estimation", CVIU 1996): the
 luminance convolved with the 3x3 mask [1 -2 1; -2 4 -2; 1 -2 1] (the difference of two
@@ -27,8 +28,11 @@ from lfplay.asset.depth import no_surface
 LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
 MIN_TEXELS = 64  # a camera with fewer usable texels gives no estimate
 # cubic_weight's ramp (sigma in [0, 1] units of the stored colour): Catmull-Rom in full up to
-# SIGMA_CUBIC, bilinear from SIGMA_LINEAR on, linear in between (set on the six tuning scenes
-# of the Blender corpus, benchmarks/README.md "Noise-aware resampling")
+# SIGMA_CUBIC, bilinear from SIGMA_LINEAR on, linear in between. Set on the six tuning scenes
+# of the Blender corpus with white noise added to their captures: Catmull-Rom stops paying at
+# an estimated sigma of 0.029-0.037 on the four that gain from it (benchmarks/README.md,
+# "Noise-aware resampling"); the estimate counts fine texture too, so smoother scenes turn
+# over lower (there the ramp errs towards Catmull-Rom).
 SIGMA_CUBIC = 0.025
 SIGMA_LINEAR = 0.035
 RESAMPLE = ("auto", "bilinear", "bicubic")

@@ -258,7 +258,7 @@ def test_nan_inf_pose_orientation(q):
     (dict(t=math.nan), "t"), (dict(aperture_radius=0.0), "aperture_radius"),
     (dict(aperture_radius=math.inf), "aperture_radius"), (dict(aperture_exponent=-1.0), "aperture_exponent"),
     (dict(iterations=0), "iterations"), (dict(iterations=65), "iterations"), (dict(search="newton"), "search"),
-    (dict(intrinsics="k"), "intrinsics"),
+    (dict(intrinsics="k"), "intrinsics"), (dict(resample="lanczos"), "resample"), (dict(resample=None), "resample"),
 ])
 def test_render_arguments_rejected_before_any_kernel(player, no_kernel, kw, field):
     args = dict(width=8, height=8)

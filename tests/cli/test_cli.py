@@ -128,7 +128,8 @@ def test_play_video_png_stereo_and_trace(asset, path_json, tmp_path):
     assert len(pngs) == 5 and iio.imread(pngs[0]).shape == (16, 32, 3)
     trace = tmp_path / "trace.csv"
     trace.write_text("t,x,y,z,qw,qx,qy,qz\n0,0,0,0.1,1,0,0,0\n0.05,0.01,0,0.1,1,0,0,0\n0.1,0.02,0,0.1,1,0,0,0\n")
-    rc, out, err = run("play", asset, "--path", trace, "--out", tmp_path / "t", "--size", "16x16", "--focus", "1.2")
+    rc, out, err = run("play", asset, "--path", trace, "--out", tmp_path / "t", "--size", "16x16", "--focus", "1.2",
+                       "--resample", "bilinear")
     assert rc == 0, err
     assert len(list((tmp_path / "t").glob("*.png"))) == 3
 
@@ -246,6 +247,7 @@ def test_bad_input_exits_2_with_one_line(asset, path_json, tmp_path):
         assert_usage_error(*run("play", asset, "--path", path_json, "--out", out, "--size", size), "--size")
     for focus in ("sideways", "-1", "nan"):
         assert_usage_error(*run("play", asset, "--path", path_json, "--out", out, "--focus", focus), "--focus")
+    assert_usage_error(*run("play", asset, "--path", path_json, "--out", out, "--resample", "cubic"), "--resample")
     assert_usage_error(*run("eval", asset, "--focus", "blur"), "--focus")
     p = tmp_path / "p.json"
     p.write_text("{\"keyframes\": [{\"t\": 0}]}")

@@ -181,5 +181,7 @@ def test_session_stereo_and_bad_input(animated):
             s.submit("not a pose", 0.0)
         with pytest.raises(Error, match="t"):
             s.submit(Pose(), float("nan"))
+        with pytest.raises(Error, match=r"resample: expected one of \['auto', 'bilinear', 'bicubic'\], got 'sharp'"):
+            s.submit(Pose(), 0.0, resample="sharp")
     with pytest.raises(Error, match="closed"):
         s.submit(Pose(), 0.0)
