@@ -215,7 +215,8 @@ def scene_rows(folder: Path, log=print, maps: int = 3, map_dir: Path | None = No
 
     sigma = player.noise_sigma  # the capture's estimated noise and the "auto" resampling weight it gives
     player.close()
-    return {"scene": info["scene"], "noise_sigma": round(sigma, 5), "cubic_weight": round(cubic_weight(sigma), 3), "held_out": info.get("held_out", False), "rig": asset.rig_kind,
+    return {"scene": info["scene"], "noise_sigma": round(sigma, 5), "cubic_weight": round(cubic_weight(sigma), 3),
+            "held_out": info.get("held_out", False), "rig": asset.rig_kind,
             "about": info.get("about"), "cameras": len(asset.cameras), "tile": list(asset.tile),
             "samples": info["samples"], "reference_samples": info["reference_samples"],
             "depth_range": [round(near, 4), round(far, 3)], "depth_ratio": round(far / near, 1), "views": views,

@@ -57,7 +57,8 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
         valid = hit & (t_f > 0)
         occlusion, tol, cubic = False, 0.0, 0.0
     t_f = np.where(valid, t_f, 0.0)
-    rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, radius * cam_dir, alpha, s, occlusion, tol, valid, cubic)
+    rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, radius * cam_dir, alpha, s, occlusion, tol, valid,
+                     cubic)
     return finish(rgb, cov, t_f, valid, k)
 
 
