@@ -153,6 +153,100 @@ def ray_sphere(o: wp.vec3, d: wp.vec3, c: wp.vec3, r: float) -> wp.vec3:
 
 
 
+# Per-texel depth consistency in the depth-mode blend (RVS/TMIV-style: a camera's texels
+# that show something in front of the point, an occluder's edge in its footprint, weigh less):
+# a texel nearer than the point by more than OCCLUDER_SLACK times the search tolerance (of
+# the point's z-depth) weighs 1 / (1 + e^2) in the excess e (in that unit), never below
+# OCCLUDER_FLOOR. Farther texels keep their weight: the found depth of thin or fringe pixels
+# is often a little in front of the truth, and there the farther texels are right.
+OCCLUDER_SLACK = 3.0
+OCCLUDER_FLOOR = 1.0e-3
+_OCCLUDER_SLACK = wp.constant(OCCLUDER_SLACK)
+_OCCLUDER_FLOOR = wp.constant(OCCLUDER_FLOOR)
+# a 2x2 footprint whose consistency weights sum to at least this is free of occluder edges:
+# the blend samples it with Catmull-Rom (sharper than bilinear, the texture detail kept)
+CUBIC_MIN = 0.999
+_CUBIC_MIN = wp.constant(CUBIC_MIN)
+
+
+@wp.func
+def consistency(dt: float, z: float, tol: float) -> float:
+    """Weight of a texel of depth dt for a point at z-depth z (see OCCLUDER_SLACK): 1 unless
+    the texel is nearer than z by more than OCCLUDER_SLACK * tol * z."""
+    band = _OCCLUDER_SLACK * tol * z + 1.0e-6
+    e = wp.max(z - dt - band, 0.0) / band
+    return wp.max(1.0 / (1.0 + e * e), _OCCLUDER_FLOOR)
+
+
+@wp.func
+def fetch_consistent(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), c: int, u: float, v: float,
+                     z: float, tol: float) -> wp.vec4:
+    """Depth-aware bilinear fetch: (sum of w_i colour_i, sum of w_i) over the 2x2 footprint at
+    (u, v) of tile c, w_i the bilinear weight times the texel's ``consistency`` with z-depth z
+    (clamped at the borders as ``fetch_bilinear``)."""
+    h = img.shape[1]
+    w = img.shape[2]
+    x0f = wp.floor(u - 0.5)
+    y0f = wp.floor(v - 0.5)
+    fx = u - 0.5 - x0f
+    fy = v - 0.5 - y0f
+    col = wp.vec3(0.0)
+    wsum = float(0.0)
+    for b in range(2):
+        yy = wp.clamp(int(y0f) + b, 0, h - 1)
+        wy = wp.where(b == 0, 1.0 - fy, fy)
+        for a in range(2):
+            xx = wp.clamp(int(x0f) + a, 0, w - 1)
+            wt = wy * wp.where(a == 0, 1.0 - fx, fx) * consistency(dep[c, yy, xx], z, tol)
+            col += img[c, yy, xx] * wt
+            wsum += wt
+    return wp.vec4(col[0], col[1], col[2], wsum)
+
+
+@wp.func
+def cr_weights(f: float) -> wp.vec4:
+    """Catmull-Rom weights of the taps at -1, 0, 1, 2 for a fraction f in [0, 1)."""
+    f2 = f * f
+    f3 = f2 * f
+    return wp.vec4(0.5 * (-f3 + 2.0 * f2 - f), 0.5 * (3.0 * f3 - 5.0 * f2 + 2.0), 0.5 * (-3.0 * f3 + 4.0 * f2 + f),
+                   0.5 * (f3 - f2))
+
+
+@wp.func
+def fetch_bicubic(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) -> wp.vec3:
+    """Catmull-Rom colour at pixel coordinates (u, v) of tile c, clamped at the borders."""
+    x0f = wp.floor(u - 0.5)
+    y0f = wp.floor(v - 0.5)
+    wx = cr_weights(u - 0.5 - x0f)
+    wy = cr_weights(v - 0.5 - y0f)
+    col = wp.vec3(0.0)
+    for b in range(4):
+        yy = wp.clamp(int(y0f) - 1 + b, 0, img.shape[1] - 1)
+        row = wp.vec3(0.0)
+        for a in range(4):
+            row += img[c, yy, wp.clamp(int(x0f) - 1 + a, 0, img.shape[2] - 1)] * wx[a]
+        col += row * wy[b]
+    return col
+
+
+@wp.func
+def blend_sample(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3,
+                 tol: float, cubic: float) -> wp.vec4:
+    """What a camera that sees the point at uvz gives the depth-mode blend: (weighted colour,
+    weight), the weight in [OCCLUDER_FLOOR, 1] multiplying its aperture weight. Its 2x2
+    footprint weighted by each texel's ``consistency``; where no texel there is an occluder
+    (weights summing to CUBIC_MIN or more) and cubic > 0, bilinear + cubic x (Catmull-Rom -
+    bilinear) with weight 1 (cubic: ``Search.cubic``, 1 = Catmull-Rom, 0 = bilinear)."""
+    cw = fetch_consistent(img, dep, c, uvz[0], uvz[1], uvz[2], tol)
+    if cw[3] >= _CUBIC_MIN and cubic > 0.0:
+        col = fetch_bicubic(img, c, uvz[0], uvz[1])
+        if cubic < 1.0:
+            lin = wp.vec3(cw[0], cw[1], cw[2]) / cw[3]
+            col = lin + (col - lin) * cubic
+        return wp.vec4(col[0], col[1], col[2], 1.0)
+    return cw
+
+
 @wp.func
 def visible(dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3, tol: float) -> bool:
     """True unless camera c's own depth shows an occluder in front of the point at uvz."""
@@ -177,6 +271,7 @@ class Search:
     bisect: int  # bisection steps
     cams: int  # how many nearest cameras the search consults (1 = seed)
     tol: float  # relative depth tolerance (edge and occlusion tests)
+    cubic: float  # depth-mode clean footprints: weight of Catmull-Rom over bilinear (blend_sample)
 
 
 @wp.func
@@ -446,7 +541,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
 
         @wp.func
         def blend(rig: Any, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), x: wp.vec3, p: wp.vec3,
-                  alpha: float, s: float, tol: float) -> wp.vec4:
+                  alpha: float, s: float, tol: float, cubic: float) -> wp.vec4:
             """(r, g, b, coverage) at focus point p of a ray crossing the rig at x, in the one
             fallback order: the cameras inside the aperture that see p, weighted by
             (alpha - |x - c|)^s (seed 7.4; coverage 1); else the nearest camera on the rig
@@ -454,7 +549,10 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             p in its image and, in the occlusion variant, not behind its own depth. In the
             occlusion variant, where no camera sees p (a point off the surface: depth edges,
             thin objects), the aperture's cameras that have p in their image, blended, else
-            the nearest such camera, stand in (coverage FALLBACK_COVERAGE)."""
+            the nearest such camera, stand in (coverage FALLBACK_COVERAGE). In the occlusion
+            (depth-mode) variant each camera that sees p gives ``blend_sample`` (occluder
+            texels down-weighted, Catmull-Rom by weight cubic where its footprint is clean); elsewhere
+            bilinear."""
             cams = rig.cams
             h = colour.shape[1]
             w = colour.shape[2]
@@ -481,15 +579,19 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                             if wt > 0.0:
                                 uvz = look(cams, c, p, w, h, dep, tol, 1)
                                 if uvz[2] > 0.0:
-                                    col = fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
                                     seen = True
                                     if wp.static(occlusion):
                                         seen = visible(dep, c, uvz, tol)
                                     if seen:
-                                        acc += col
-                                        wsum += wt
+                                        if wp.static(occlusion):
+                                            cw = blend_sample(colour, dep, c, uvz, tol, cubic)
+                                            acc += wp.vec3(cw[0], cw[1], cw[2]) * wt
+                                            wsum += cw[3] * wt
+                                        else:
+                                            acc += fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
+                                            wsum += wt
                                     else:
-                                        acc_o += col
+                                        acc_o += fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
                                         wsum_o += wt
             if wsum > 0.0:
                 rgb = acc / wsum
@@ -594,7 +696,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         if sx[3] >= FAR_DEPTH or t_f <= 0.0 or t_f >= FAR_DEPTH:
             put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
             return
-        r = blend_plain(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + d * t_f, alpha, s, 0.0)
+        r = blend_plain(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + d * t_f, alpha, s, 0.0, 0.0)
         put(out_rgb, out_depth, out_cov, i, j, r, t_f)
 
     @wp.func
@@ -645,7 +747,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             t_hi = br[1]
             x = wp.vec3(sx[0], sx[1], sx[2])
             t = focus_d(rig, dep, o, d, x, t_lo, t_hi, sp, s_pos, s_rot, s_k, s_dep)
-            r = blend_d(rig, colour, dep, x, o + d * t, alpha, s, sp.tol)
+            r = blend_d(rig, colour, dep, x, o + d * t, alpha, s, sp.tol, sp.cubic)
             put(out_rgb, out_depth, out_cov, i, j, r, t)
 
         return render_depth

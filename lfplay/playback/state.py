@@ -32,6 +32,9 @@ class SearchSettings:
         cams: nearest cameras the search consults, 1 to 4 (1: the seed's nearest camera).
         tol: relative depth tolerance for edge and occlusion tests.
         occlusion: leave out cameras whose own depth shows an occluder.
+        cubic: in the depth-mode blend, the weight of the Catmull-Rom sample over the bilinear
+            one where a camera's footprint is clean (1: Catmull-Rom, 0: bilinear; the Player
+            sets it from the capture's noise, ``lfplay.playback.noise``).
     """
 
     near: float
@@ -41,6 +44,7 @@ class SearchSettings:
     cams: int = 4
     tol: float = 0.03
     occlusion: bool = True
+    cubic: float = 1.0
 
 
 def search_for_iterations(near: float, far: float, iterations: int, method: str = "march", **kw) -> SearchSettings:
@@ -119,6 +123,7 @@ class KernelState:
         sp.near, sp.far = float(search.near), float(search.far)
         sp.steps, sp.bisect, sp.cams = int(search.steps), int(search.bisect), int(search.cams)
         sp.tol = float(search.tol)
+        sp.cubic = float(search.cubic)
         return sp
 
     def _outputs(self, k: Intrinsics):
@@ -152,12 +157,15 @@ class KernelState:
             h, w = cov.shape
             near = wp.empty((h, w, 4), dtype=int, device=self.device)
             src = out[2]
+            gap = wp.zeros((h, w), dtype=float, device=self.device)
             for _ in range(2):  # the second round fills rows and columns with no covered pixel
                 nxt = wp.empty((h, w), dtype=float, device=self.device)
+                gap_nxt = wp.empty((h, w), dtype=float, device=self.device)
                 wp.launch(fill.nearest_covered, dim=h, inputs=[src, 0], outputs=[near], device=self.device)
                 wp.launch(fill.nearest_covered, dim=w, inputs=[src, 1], outputs=[near], device=self.device)
-                wp.launch(fill.extend, dim=(h, w), inputs=[src, out[1], near], outputs=[out[0], nxt], device=self.device)
-                src = nxt
+                wp.launch(fill.extend, dim=(h, w), inputs=[src, out[1], near, gap], outputs=[out[0], nxt, gap_nxt],
+                          device=self.device)
+                src, gap = nxt, gap_nxt
                 if (nxt.numpy() > 0).all():
                     break
         rgb = out[0].numpy()
