@@ -88,11 +88,16 @@ def window(rig: SphereRig, x: wp.vec3, r: float) -> wp.vec4i:
 def surface(rig: SphereRig, o: wp.vec3, d: wp.vec3) -> wp.vec4:
     """(radius * u, t) where the view line crosses the rig sphere: the entry point (smaller
     root) for inward rigs, the exit point (larger root) for outward rigs; u is the unit
-    direction of the crossing from the centre. t = FAR_DEPTH where the line misses it."""
+    direction of the crossing from the centre. Where the line misses the sphere: for
+    outward rigs (a viewer outside the cameras, looking past them) the line's closest
+    approach to the centre, whose direction names the cameras that look that way; for
+    inward rigs t = FAR_DEPTH (nothing there)."""
     h = ray_sphere(o, d, wp.vec3(0.0), rig.radius)
-    if h[2] == 0.0:
-        return wp.vec4(0.0, 0.0, 0.0, FAR_DEPTH)
     t = wp.where(rig.facing > 0.0, h[0], h[1])
+    if h[2] == 0.0:
+        if rig.facing > 0.0:
+            return wp.vec4(0.0, 0.0, 0.0, FAR_DEPTH)
+        t = -wp.dot(o, d)
     x = wp.normalize(o + d * t) * rig.radius
     return wp.vec4(x[0], x[1], x[2], t)
 

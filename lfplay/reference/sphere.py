@@ -33,7 +33,9 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
     colour, dep = tiles(colour, depth)
     inward = surface.facing == "in"
     t0, t1, hit = ray_sphere(o, d, np.zeros(3), radius)
-    t_x = np.where(hit, np.where(inward, t0, t1), 0.0)
+    # outward rigs: a line that misses the sphere crosses it at its closest approach (kernels.sphere.surface)
+    t_x = np.where(hit, np.where(inward, t0, t1), 0.0 if inward else -np.sum(o * d, 1))
+    hit = hit | (not inward)
     xp = o + d * t_x[:, None]
     u = xp / np.maximum(np.linalg.norm(xp, axis=1, keepdims=True), 1e-300)
     x = radius * u

@@ -325,3 +325,30 @@ def test_player_roundtrip_and_default_pose(inward, outward, tmp_path):
             assert f.rgb.std() > 0.02  # an image, not a flat fill
         gt, _ = cap.scene.render(Camera(pose, Intrinsics.from_fov(48, 48, fov)))
         assert psnr(player.render(pose, 48, 48, fov).rgb, gt) >= 30.0  # through the 8-bit PNG atlas
+
+
+def test_outward_viewer_outside_the_rig(outward):
+    """A viewer outside an outward rig (twice its radius from the centre) looking away from it:
+    most view lines miss the camera sphere. Each crosses it at its closest approach
+    (kernels.sphere.surface), so the cameras that look that way are searched and blended
+    (coverage > 0) instead of the picture being extended from a few covered pixels (before:
+    19.5 and 13.2 dB on these two views, with 54 % and 25 % of the pixels covered)."""
+    r = outward.rig.surface.radius
+    k = Intrinsics.from_fov(48, 48, 70.0)
+    poses = [Pose.look_at((2 * r, 0.0, 0.0), (3.0, 0.4, 0.2), (0.0, 1.0, 0.0)),
+             Pose.look_at((0.0, -1.5 * r, 1.5 * r), (0.3, -0.8, 3.0), (0.0, 1.0, 0.0))]
+    for pose in poses:
+        o, d = (np.asarray(v, np.float64) for v in R.pixel_rays(pose, k, np.zeros(3)))
+        miss = ~R.ray_sphere(o, d, np.zeros(3), r)[2]
+        assert miss.mean() > 0.3  # the case under test: many lines miss the rig sphere
+        rgb, depth, cov = outward.render(pose, k)
+        gt, _ = outward.scene.render(Camera(pose, k))
+        assert np.isfinite(rgb).all() and np.isfinite(depth).all()
+        assert (cov.reshape(-1)[miss] > 0).mean() > 0.95
+        print("outside viewer PSNR (dB):", round(psnr(rgb, gt), 2), "missing lines", round(float(miss.mean()), 2))
+        assert psnr(rgb, gt) >= 28.0
+        b = R.render(outward.rig.surface, outward.rig.cameras, outward.colour, outward.depth, pose, k, focus="depth",
+                     alpha=outward.state.spacing, s=1.0, search=outward.search)
+        drgb = np.abs(rgb - b[0]).max(axis=-1)
+        # float32 vs float64 (the room's walls are seen at grazing angles from out here)
+        assert drgb.mean() < 2e-3 and (drgb > 2e-2).mean() <= 0.01 and np.abs(cov - b[2]).max() < 1e-3
