@@ -35,6 +35,11 @@ GRAZING_EPS = wp.constant(1.0e-12)
 # Coverage of a pixel whose colour comes from one fallback camera (module docstring).
 FALLBACK_COVERAGE = 0.5
 FALLBACK_COV = wp.constant(FALLBACK_COVERAGE)
+# A camera whose aperture weight is below this fraction of the nearest aperture camera's
+# (weight 1 after the normalisation) is left out of the blend: it changes the colour by at
+# most this fraction and saves its texel fetches (issue 14; cost in dB: benchmarks/README.md).
+MIN_WEIGHT_FRACTION = 0.05
+MIN_WEIGHT = wp.constant(MIN_WEIGHT_FRACTION)
 
 
 @wp.func
@@ -109,7 +114,8 @@ def fetch_depth(dep: wp.array3d(dtype=float), c: int, u: float, v: float) -> flo
 @wp.func
 def aperture_weight(dist: float, dmin: float, alpha: float, s: float) -> float:
     """Seed 7.4 aperture weight (alpha - |x - c|)^s, normalised by the nearest camera's
-    (alpha - dmin) before the power so that huge exponents never underflow to 0/0."""
+    (alpha - dmin) before the power so that huge exponents never underflow to 0/0; 0 below
+    MIN_WEIGHT (a negligible camera)."""
     r = (alpha - dist) / wp.max(alpha - dmin, 1.0e-30)
     r = wp.clamp(r, 0.0, 1.0)
     if s == 0.0:
@@ -117,14 +123,17 @@ def aperture_weight(dist: float, dmin: float, alpha: float, s: float) -> float:
     if r <= 0.0:
         return 0.0
     # the common exponents without exp/log
+    wt = float(0.0)
     if s == 1.0:
-        return r
-    if s == 2.0:
-        return r * r
-    if s == 4.0:
+        wt = r
+    elif s == 2.0:
+        wt = r * r
+    elif s == 4.0:
         r2 = r * r
-        return r2 * r2
-    return wp.exp(s * wp.log(r))
+        wt = r2 * r2
+    else:
+        wt = wp.exp(s * wp.log(r))
+    return wp.where(wt < MIN_WEIGHT, 0.0, wt)
 
 
 @wp.func
@@ -327,6 +336,14 @@ def distance(cams: RigCameras, c: int, x: wp.vec3) -> float:
 
 
 @wp.func
+def distance2(cams: RigCameras, c: int, x: wp.vec3) -> float:
+    """Squared aperture distance in float32 (no square root: a cheap test for the window's
+    cameras well outside the aperture, see ``APERTURE2_SLACK``)."""
+    e = cams.x[c] - x
+    return wp.dot(e, e)
+
+
+@wp.func
 def look(cams: RigCameras, c: int, p: wp.vec3, w: int, h: int, dep: wp.array3d(dtype=float), tol: float,
          mode: int) -> wp.vec3:
     """(u, v, z) of point p in camera c when the camera sees it, else z = -1. mode 0: any
@@ -341,6 +358,10 @@ def look(cams: RigCameras, c: int, p: wp.vec3, w: int, h: int, dep: wp.array3d(d
             return wp.vec3(uvz[0], uvz[1], -1.0)
     return uvz
 
+
+# distance2 < alpha^2 (1 + slack) holds for every camera with distance < alpha (distance
+# rounds differently: it sums the squares in double precision)
+APERTURE2_SLACK = wp.constant(1.0e-4)
 
 # how many cameras past the k nearest a ray that leaves their view may still be searched against
 EXTRA_SEARCH = 8
@@ -461,11 +482,14 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             win = window(rig, x, alpha)
             # the nearest camera inside the aperture: weights are normalised by it, so that
             # huge exponents never underflow to 0/0
+            alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
             dmin = float(alpha)
             for r in range(win[3]):
                 run = run_of(cams, win, r)
                 for e in range(run[0], run[1]):
-                    dmin = wp.min(dmin, distance(cams, cams.cell_items[e], x))
+                    c = cams.cell_items[e]
+                    if distance2(cams, c, x) < alpha2:
+                        dmin = wp.min(dmin, distance(cams, c, x))
             acc = wp.vec3(0.0)
             wsum = float(0.0)
             acc_o = wp.vec3(0.0)  # in their image but behind their own depth: used only when nobody sees p
@@ -475,7 +499,9 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                     run = run_of(cams, win, r)
                     for e in range(run[0], run[1]):
                         c = cams.cell_items[e]
-                        dd = distance(cams, c, x)
+                        dd = float(alpha)
+                        if distance2(cams, c, x) < alpha2:
+                            dd = distance(cams, c, x)
                         if dd < alpha:
                             wt = aperture_weight(dd, dmin, alpha, s)
                             if wt > 0.0:
@@ -653,5 +679,5 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     render_depth = {(occ, proxy): make_render_depth(occ, proxy) for occ in (False, True)
                     for proxy in ((False, True) if proxies else (False,))}
 
-    return SimpleNamespace(nearest=nearest, k_nearest=k_nearest, blend=blend, focus_depth=focus_depth,
+    return SimpleNamespace(nearest=nearest, foot=foot, k_nearest=k_nearest, blend=blend, focus_depth=focus_depth,
                            depth_bracket=depth_bracket, render_focus=render_focus, render_depth=render_depth)

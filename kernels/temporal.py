@@ -57,15 +57,19 @@ def splat_depth(
     sky: wp.array2d(dtype=wp.int8),
 ):
     """prior[new pixel] = min over previous pixels landing there of their distance along the new
-    ray; sky[new pixel] = 1 where a previous pixel with no surface (status 2 or 3) lands."""
+    ray; sky[new pixel] = 1 where a previous pixel with no surface (status 2 or 3) lands (its
+    direction, reprojected at infinity)."""
     bi, j = wp.tid()
     i = bi + row0
     t = prev_t[i, j]
-    if t <= 0.0:
-        return
     nosurf = prev_status[i, j] >= wp.int8(2)
-    p = prev.origin + pixel_ray(i, j, prev.rot, prev.k) * t
-    q = wp.transpose(view.rot) * (p - view.origin)
+    if t <= 0.0 and not nosurf:
+        return
+    # a pixel with no surface (sky, or outside every camera's view: depth 0 there) moves as a
+    # direction at infinity; a surface point as the point
+    dp = pixel_ray(i, j, prev.rot, prev.k)
+    p = prev.origin + dp * t
+    q = wp.transpose(view.rot) * wp.where(nosurf, dp, p - view.origin)
     z = -q[2]
     if z <= 1.0e-9:
         return
@@ -118,6 +122,8 @@ def behind(o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3
 def _make(fam, rig_type, surface, occlusion: bool, module: str):
     blend = fam.blend[occlusion]
     k_nearest = fam.k_nearest
+    nearest = fam.nearest
+    foot = fam.foot
     focus_depth = fam.focus_depth[False]
     depth_bracket = fam.depth_bracket
 
@@ -135,6 +141,7 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
         width: float,
         steps: int,
         status: wp.array2d(dtype=wp.int8),
+        out_t: wp.array2d(dtype=float),
         # outputs
         out_rgb: wp.array2d(dtype=wp.vec3),
         out_depth: wp.array2d(dtype=float),
@@ -142,12 +149,14 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
     ):
         """The kind's ``render_depth`` with a per-pixel depth prior. status[i, j]: 0 refined from
         the prior, 1 full search, 2 no surface (confirmed by the nearest cameras where the last
-        frame found none there either), 3 no surface found by the full search."""
+        frame found none there either), 3 no surface found by the full search. out_t[i, j]: the
+        search's t (also where no camera gives the pixel a colour), the next frame's prior."""
         bi, j = wp.tid()
         i = bi + view.row0
         d = pixel_ray(i, j, view.rot, view.k)
         o = view.origin
         status[i, j] = wp.int8(0)
+        out_t[i, j] = 0.0
         sx = surface(rig, o, d)
         br = depth_bracket(rig, o, d, sx, sp)
         if br[2] == 0.0:
@@ -173,16 +182,33 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
                     if r[1] > 0.0:
                         t = r[0]
                         done = 1
+            if done == 0:
+                # past the rig's edge the nearest cameras may not see the point (the full search
+                # found it with the cameras facing it): the camera facing the prior point, where
+                # none of the nearest ones has the ray behind its surface at the bracket's far end
+                xf = foot(rig, o + d * t0)
+                c = nearest(rig, xf, xf, rig.cams.near, 0, 0, 0, dep, 0.0)
+                if c >= 0 and c != kc[0] and c != kc[1]:
+                    far_clear = int(1)
+                    for q in range(kmax):
+                        if far_clear == 1 and kc[q] >= 0 and behind(o, d, t_hi, kc[q], cp, cr, ck, dep):
+                            far_clear = 0
+                    if far_clear == 1:
+                        r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, cp, cr, ck, dep)
+                        if r[1] > 0.0:
+                            t = r[0]
+                            done = 1
             if done == 1:
-                nearer = int(0)
-                # the full search takes the nearest crossing of any of its cameras: one that is
-                # already behind another camera's surface in front of the bracket needs it
+                # the full search takes the nearest plain crossing of any of its cameras: where the
+                # ray is already behind another camera's surface in front of the bracket, that
+                # camera's own march up to the bracket (as the full search runs it) says whether its
+                # first crossing there is a surface (nearer: taken) or a depth edge (ignored)
                 t_chk = wp.max(t0 * (1.0 - width), t_lo)
                 for q in range(kmax):
-                    if nearer == 0 and kc[q] >= 0 and behind(o, d, t_chk, kc[q], cp, cr, ck, dep):
-                        nearer = 1
-                if nearer == 1:
-                    done = 0
+                    if kc[q] >= 0 and behind(o, d, t_chk, kc[q], cp, cr, ck, dep):
+                        rq = search_camera(o, d, t_lo, t_hi, t_chk, kc[q], sp, cp, cr, ck, dep)
+                        if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < t:
+                            t = rq[0]
         elif sky[i, j] == wp.int8(1) and kc[0] >= 0:
             # no surface here last frame: the nearest camera's march confirms it, and the other
             # cameras show nothing in front of the bracket's middle and far end (else full search)
@@ -202,6 +228,7 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
             t = focus_depth(rig, dep, o, d, x, t_lo, t_hi, sp, cp, cr, ck, dep)
             if t >= t_hi:
                 status[i, j] = wp.int8(3)
+        out_t[i, j] = t
         rr = blend(rig, colour, dep, x, o + d * t, alpha, s, sp.tol)
         put(out_rgb, out_depth, out_cov, i, j, rr, t)
 

@@ -5,11 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from lfplay.kernels.common import MIN_WEIGHT_FRACTION
+
 
 def aperture_weights(dist: np.ndarray, alpha: float, s: float) -> tuple[np.ndarray, np.ndarray]:
     """Seed 7.4 aperture weights (alpha - |x - c|)^s for distances (..., C) to the cameras,
     normalised by the nearest camera inside the aperture (as the kernels: huge exponents never
-    underflow to 0/0); returns (inside (..., C) bool, weights (..., C), 0 outside)."""
+    underflow to 0/0), 0 below ``MIN_WEIGHT_FRACTION`` (a negligible camera); returns
+    (inside (..., C) bool, weights (..., C), 0 outside)."""
     dist = np.asarray(dist, np.float64)
     inside = dist < alpha
     dmin = np.where(inside, dist, alpha).min(axis=-1, keepdims=True)
@@ -19,4 +22,4 @@ def aperture_weights(dist: np.ndarray, alpha: float, s: float) -> tuple[np.ndarr
     else:
         with np.errstate(divide="ignore"):
             wgt = np.where(r > 0, np.exp(s * np.log(np.maximum(r, 1e-300))), 0.0)
-    return inside, np.where(inside, wgt, 0.0)
+    return inside, np.where(inside & (wgt >= MIN_WEIGHT_FRACTION), wgt, 0.0)

@@ -47,7 +47,7 @@ class TemporalDepth:
     def __init__(self, bracket: float = BRACKET, steps: int = REFINE_STEPS):
         self.bracket = float(bracket)
         self.steps = int(steps)
-        self._prev = None  # (state, pose, k, depth wp array (t along the ray))
+        self._prev = None  # (state, pose, k, the search's t along the ray (wp array), status)
         self.stats = TemporalStats()
 
     def reset(self) -> None:
@@ -80,14 +80,15 @@ class TemporalDepth:
             wp.launch(kt.splat_depth, dim=(pk.height, pk.width), inputs=[pr, pdepth, pstatus, view, w, h, 0],
                       outputs=[prior, sky], device=dev)
         status = wp.empty((h, w), dtype=wp.int8, device=dev)
+        search_t = wp.empty((h, w), dtype=float, device=dev)
         out = state._outputs(k)
         occ = bool(search.occlusion and state.has_depth)
         kind = state.surface.kind
         rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
         rgb, depth, cov = state._launch(kt.render_depth_prior[(kind, occ)], pose, k,
                                         [rig, state.colour, state.depth, state._search(search), float(alpha), float(s),
-                                         prior, sky, self.bracket, self.steps, status], threads, out=out)
-        self._prev = (state, pose, k, out[1], status)
+                                         prior, sky, self.bracket, self.steps, status, search_t], threads, out=out)
+        self._prev = (state, pose, k, search_t, status)
         self.stats.frames += 1
         # per pixel of the last frame: 0 refined from the prior, 1 full search, 2 no surface
         # (confirmed by the nearest camera), 3 no surface (full search)
