@@ -397,17 +397,23 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     """
 
     @wp.func
-    def nearest_after(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
-                      dep: wp.array3d(dtype=float), tol: float, after_d: float, after_c: int) -> int:
+    def nearest_pair(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
+                     dep: wp.array3d(dtype=float), tol: float, after_d: float, after_c: int) -> wp.vec2i:
         """The camera nearest to x (ties: lower index) that sees p (``look`` mode) and comes
         after (after_d, after_c) in that order, or -1: windows of radius r0, 2 r0, 4 r0, ...
         until one holds a match within its radius (then no camera outside it can be nearer)
-        or holds every camera."""
+        or holds every camera. A camera within the last window's radius was looked at in that
+        window already: each window looks only at the cameras farther out. Second: in mode 2,
+        the nearest that has p in its image (mode 1; the same as the first elsewhere), from
+        the same looks."""
         cams = rig.cams
         n = cams.pos.shape[0]
         r = wp.max(r0, cams.near)
+        r_prev = float(-1.0)
         best = int(-1)
         best_d = float(3.0e38)
+        best1 = int(-1)
+        best1_d = float(3.0e38)
         for it in range(64):
             win = window(rig, x, r)
             visited = int(0)
@@ -418,14 +424,34 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                     visited += 1
                     dd = distance(cams, c, x)
                     after = dd > after_d or (dd == after_d and c > after_c)
-                    if after and (dd < best_d or (dd == best_d and c < best)):
-                        if look(cams, c, p, w, h, dep, tol, mode)[2] > 0.0 or mode == 0:
+                    if after and dd > r_prev and (dd < best1_d or (dd == best1_d and c < best1)
+                                                  or dd < best_d or (dd == best_d and c < best)):
+                        seen = mode == 0
+                        seen1 = seen
+                        if mode != 0:
+                            uvz = look(cams, c, p, w, h, dep, tol, 1)
+                            seen1 = uvz[2] > 0.0
+                            seen = seen1
+                            if mode == 2 and seen1:
+                                seen = visible(dep, c, uvz, tol)
+                        if seen and (dd < best_d or (dd == best_d and c < best)):
                             best = c
                             best_d = dd
+                        if seen1 and (dd < best1_d or (dd == best1_d and c < best1)):
+                            best1 = c
+                            best1_d = dd
             if (best >= 0 and best_d <= r) or visited >= n:
-                return best
+                return wp.vec2i(best, best1)
+            r_prev = r
             r = r * 2.0
-        return best
+        return wp.vec2i(best, best1)
+
+    @wp.func
+    def nearest_after(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
+                      dep: wp.array3d(dtype=float), tol: float, after_d: float, after_c: int) -> int:
+        """The camera nearest to x (ties: lower index) that sees p (``look`` mode) and comes
+        after (after_d, after_c) in that order, or -1 (``nearest_pair``'s first)."""
+        return nearest_pair(rig, x, p, r0, mode, w, h, dep, tol, after_d, after_c)[0]
 
     @wp.func
     def nearest(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
@@ -520,7 +546,9 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             if wsum > 0.0:
                 rgb = acc / wsum
                 return wp.vec4(rgb[0], rgb[1], rgb[2], 1.0)
-            c = nearest(rig, x, p, alpha, wp.static(mode), w, h, dep, tol)
+            # the nearest camera that sees p, and (occlusion) the nearest that has p in view
+            pair = nearest_pair(rig, x, p, alpha, wp.static(mode), w, h, dep, tol, -1.0, -1)
+            c = pair[0]
             if wp.static(occlusion):
                 # nobody sees p (its depth is off: edges, thin objects): the cameras that have it
                 # in view, the aperture's first
@@ -528,7 +556,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                     if wsum_o > 0.0:
                         rgb = acc_o / wsum_o
                         return wp.vec4(rgb[0], rgb[1], rgb[2], FALLBACK_COV)
-                    c = nearest(rig, x, p, alpha, 1, w, h, dep, tol)
+                    c = pair[1]
             if c >= 0:
                 uvz = project(p, cams.pos[c], cams.rot[c], cams.k[c])
                 col = fetch_bilinear(colour, c, uvz[0], uvz[1])
