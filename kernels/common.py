@@ -378,7 +378,13 @@ def leaves_view(o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, pos: wp.array(
     return not (in_image(a, w, h) and in_image(b, w, h))
 
 
-def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxies: bool = True):
+@wp.func
+def any_view(rig: Any, p: wp.vec3) -> bool:
+    """The default ``in_view``: any point may be in some camera's image."""
+    return True
+
+
+def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxies: bool = True, in_view=any_view):
     """The kernels of one rig kind, from its surface and lookup functions (module docstring).
 
     Args:
@@ -390,6 +396,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         foot: ``(rig, p) -> vec3``, the surface point whose cameras face point p.
         module: the Warp module the kernels belong to (the kind's, so each compiles apart).
         proxies: also build the depth kernels that search depth proxies instead of the cameras.
+        in_view: ``(rig, p) -> bool``, False only where no camera has p in its image (a cheap
+            conservative test: the blend then gives coverage 0 without looking at any camera).
 
     Returns a namespace with ``render_focus``, ``render_depth[(occlusion, proxy)]`` (kernels)
     and the helpers ``nearest``, ``k_nearest``, ``blend[occlusion]``, ``focus_depth[proxy]``,
@@ -502,6 +510,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             occlusion variant, where no camera sees p (a point off the surface: depth edges,
             thin objects), the aperture's cameras that have p in their image, blended, else
             the nearest such camera, stand in (coverage FALLBACK_COVERAGE)."""
+            if not in_view(rig, p):  # no camera has p in its image: nothing sees it
+                return wp.vec4(0.0, 0.0, 0.0, 0.0)
             cams = rig.cams
             h = colour.shape[1]
             w = colour.shape[2]

@@ -36,6 +36,14 @@ class PlanarRig:
     cell: float
     gnx: int
     gny: int
+    # a parallel rig's joint field of view (``in_view``; view_ok = 0: not parallel, no test):
+    # camera axes, the range of the centres along them (a_min, a_max, b_min, b_max) and the
+    # widening of the image edges per unit depth (left, right, bottom, top)
+    view_ok: int
+    view_x: wp.vec3
+    view_y: wp.vec3
+    view_ab: wp.vec4
+    view_slope: wp.vec4
 
 
 @wp.func
@@ -89,7 +97,32 @@ def foot(rig: PlanarRig, p: wp.vec3) -> wp.vec3:
     return wp.vec3(wp.dot(p, rig.u_axis), wp.dot(p, rig.v_axis), 0.0)
 
 
-_family = Family(PlanarRig, window, surface, bracket, focus_t, foot, __name__)
+@wp.func
+def in_view(rig: PlanarRig, p: wp.vec3) -> bool:
+    """False only where no camera of a parallel rig has p in its image: camera c (centre a_c,
+    b_c along the camera axes, principal point cx_c, cy_c) has it where p's coordinates (X, Y)
+    at depth z behind the plane lie in [a_c - cx_c z / fx, a_c + (w - cx_c) z / fx] and
+    [b_c - (h - cy_c) z / fy, b_c + cy_c z / fy]; the union lies in the bounds of those over
+    the rig (widened by 1e-4 of their size against rounding)."""
+    if rig.view_ok == 0:
+        return True
+    z = -wp.dot(p, rig.n)
+    if z <= 0.0:
+        return False
+    px = wp.dot(p, rig.view_x)
+    py = wp.dot(p, rig.view_y)
+    ab = rig.view_ab
+    sl = rig.view_slope
+    x0 = ab[0] - sl[0] * z
+    x1 = ab[1] + sl[1] * z
+    y0 = ab[2] - sl[2] * z
+    y1 = ab[3] + sl[3] * z
+    ex = 1.0e-4 * (x1 - x0) + 1.0e-6
+    ey = 1.0e-4 * (y1 - y0) + 1.0e-6
+    return px >= x0 - ex and px <= x1 + ex and py >= y0 - ey and py <= y1 + ey
+
+
+_family = Family(PlanarRig, window, surface, bracket, focus_t, foot, __name__, in_view=in_view)
 render_focus = _family.render_focus  # (view, rig, colour, dep, focus, alpha, s) -> rgb, depth, coverage
 render_depth = _family.render_depth  # [(occlusion, proxy)] (view, rig, colour, dep, search cameras, sp, alpha, s)
 nearest = _family.nearest

@@ -56,8 +56,9 @@ class PlanarGPUState(KernelState):
         rig.grid_origin = wp.vec2(*self.grid_origin.astype(np.float32))
         rig.cell = float(self.cell)
         rig.gnx, rig.gny = int(self.gnx), int(self.gny)
-        self.rig = rig
         self.parallel = _parallel_rig(surface, cameras, rel)
+        _joint_view(rig, self.parallel, cameras, rel)
+        self.rig = rig
         self.allow_refocus = True  # the refocus fast path where it applies (tests switch it off)
         self.proxies = list(proxies)
         if self.proxies:
@@ -192,6 +193,25 @@ def _parallel_rig(surface: PlaneSurface, cameras: list[Camera], rel: np.ndarray)
         if abs(float(p @ surface.normal)) > 1e-9 * scale:
             return None
     return rot0, k0, np.array([[c.intrinsics.cx, c.intrinsics.cy] for c in cameras])
+
+
+def _joint_view(rig, parallel, cameras: list[Camera], rel: np.ndarray) -> None:
+    """Set the planar kernels' joint field of view of a parallel rig (``kernels/planar.py``
+    ``in_view``); any other rig gets no test (view_ok = 0)."""
+    wp = warp()
+    rig.view_ok = 0
+    rig.view_x, rig.view_y = wp.vec3(1.0, 0.0, 0.0), wp.vec3(0.0, 1.0, 0.0)
+    rig.view_ab, rig.view_slope = wp.vec4(0.0), wp.vec4(0.0)
+    if parallel is None:
+        return
+    rot0, k0, centres = parallel
+    a, b = rel @ rot0[:, 0], rel @ rot0[:, 1]
+    cx, cy = centres[:, 0], centres[:, 1]
+    rig.view_ok = 1
+    rig.view_x, rig.view_y = wp.vec3(*rot0[:, 0].astype(np.float32)), wp.vec3(*rot0[:, 1].astype(np.float32))
+    rig.view_ab = wp.vec4(float(a.min()), float(a.max()), float(b.min()), float(b.max()))
+    rig.view_slope = wp.vec4(float(cx.max() / k0.fx), float((k0.width - cx.min()) / k0.fx),
+                             float((k0.height - cy.min()) / k0.fy), float(cy.max() / k0.fy))
 
 
 def _spacing(uv: np.ndarray) -> float:
