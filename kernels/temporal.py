@@ -8,11 +8,14 @@ starts from the previous frame's depth reprojected to the new pose.
   nearest camera's depth at t (1 - w) and t (1 + w): in front at the near end, behind at the
   far end, and no depth jump between them (a surface, not an occlusion edge) means the
   surface lies in that narrow bracket, and a short bisection refines it (the second-nearest
-  camera tries where the nearest does not see the point). Where another of the search's
-  cameras already shows a surface in front of the bracket, the full search decides (it
-  takes the nearest crossing of any camera). Pixels where the last frame found no surface
-  (sky) are confirmed by the nearest camera's march and a look at the others' depth at the
-  middle and far end of the bracket. Anywhere else (no prior: disocclusions, the first
+  camera tries where the nearest does not see the point, then, past the rig's edge, the
+  camera facing the prior point). Where another of the search's cameras already has the
+  ray behind its surface in front of the bracket, that camera's march up to the bracket
+  (as the full search runs it) decides: a plain crossing there is taken (the full search
+  takes the nearest crossing of any camera), a depth edge is ignored. Pixels where the
+  last frame found no surface (sky, or outside every camera's view: they reproject as
+  directions) are confirmed by the nearest camera's march and a look at the others' depth
+  at the middle and far end of the bracket. Anywhere else (no prior: disocclusions, the first
   frame; a failed check: a moved edge, a new asset frame) the pixel runs the full search
   of the kind's ``render_depth`` (``common.Family``). The blend is the full one: no colour
   is reused. One kernel per rig kind (planar, sphere) from the kind's surface and lookup.
