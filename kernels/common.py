@@ -363,6 +363,28 @@ def look(cams: RigCameras, c: int, p: wp.vec3, w: int, h: int, dep: wp.array3d(d
 # rounds differently: it sums the squares in double precision)
 APERTURE2_SLACK = wp.constant(1.0e-4)
 
+# the blend lists up to this many aperture cameras while it looks for the nearest, so that
+# its second pass visits only them (more: it walks the window again)
+LISTED = 16
+_vec_listed_i = wp.types.vector(length=LISTED, dtype=wp.int32)
+_vec_listed_f = wp.types.vector(length=LISTED, dtype=wp.float32)
+
+
+@wp.func
+def sample(cams: RigCameras, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), c: int, p: wp.vec3,
+           w: int, h: int, tol: float, occlusion: int) -> wp.vec4:
+    """(r, g, b, state) of camera c at p: state 1 seen (occlusion 0: in its image), 0 in its
+    image but behind its own depth, -1 not in its image."""
+    uvz = look(cams, c, p, w, h, dep, tol, 1)
+    if uvz[2] <= 0.0:
+        return wp.vec4(0.0, 0.0, 0.0, -1.0)
+    col = fetch_bilinear(colour, c, uvz[0], uvz[1])
+    seen = True
+    if occlusion != 0:
+        seen = visible(dep, c, uvz, tol)
+    return wp.vec4(col[0], col[1], col[2], wp.where(seen, 1.0, 0.0))
+
+
 # how many cameras past the k nearest a ray that leaves their view may still be searched against
 EXTRA_SEARCH = 8
 
@@ -520,17 +542,39 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             # huge exponents never underflow to 0/0
             alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
             dmin = float(alpha)
+            # the aperture's cameras in window order, with their distances (up to LISTED)
+            listed = _vec_listed_i()
+            listed_d = _vec_listed_f()
+            n_in = int(0)
             for r in range(win[3]):
                 run = run_of(cams, win, r)
                 for e in range(run[0], run[1]):
                     c = cams.cell_items[e]
                     if distance2(cams, c, x) < alpha2:
-                        dmin = wp.min(dmin, distance(cams, c, x))
+                        dd = distance(cams, c, x)
+                        if dd < alpha:
+                            dmin = wp.min(dmin, dd)
+                            if n_in < LISTED:
+                                listed[n_in] = c
+                                listed_d[n_in] = dd
+                            n_in += 1
             acc = wp.vec3(0.0)
             wsum = float(0.0)
             acc_o = wp.vec3(0.0)  # in their image but behind their own depth: used only when nobody sees p
             wsum_o = float(0.0)
-            if dmin < alpha:
+            occ = wp.static(1 if occlusion else 0)
+            if n_in <= LISTED:
+                for q in range(n_in):
+                    wt = aperture_weight(listed_d[q], dmin, alpha, s)
+                    if wt > 0.0:
+                        sm = sample(cams, colour, dep, listed[q], p, w, h, tol, occ)
+                        if sm[3] > 0.0:
+                            acc += wp.vec3(sm[0], sm[1], sm[2]) * wt
+                            wsum += wt
+                        elif sm[3] == 0.0:
+                            acc_o += wp.vec3(sm[0], sm[1], sm[2]) * wt
+                            wsum_o += wt
+            else:
                 for r in range(win[3]):
                     run = run_of(cams, win, r)
                     for e in range(run[0], run[1]):
@@ -541,18 +585,13 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                         if dd < alpha:
                             wt = aperture_weight(dd, dmin, alpha, s)
                             if wt > 0.0:
-                                uvz = look(cams, c, p, w, h, dep, tol, 1)
-                                if uvz[2] > 0.0:
-                                    col = fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
-                                    seen = True
-                                    if wp.static(occlusion):
-                                        seen = visible(dep, c, uvz, tol)
-                                    if seen:
-                                        acc += col
-                                        wsum += wt
-                                    else:
-                                        acc_o += col
-                                        wsum_o += wt
+                                sm = sample(cams, colour, dep, c, p, w, h, tol, occ)
+                                if sm[3] > 0.0:
+                                    acc += wp.vec3(sm[0], sm[1], sm[2]) * wt
+                                    wsum += wt
+                                elif sm[3] == 0.0:
+                                    acc_o += wp.vec3(sm[0], sm[1], sm[2]) * wt
+                                    wsum_o += wt
             if wsum > 0.0:
                 rgb = acc / wsum
                 return wp.vec4(rgb[0], rgb[1], rgb[2], 1.0)
