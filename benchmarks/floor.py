@@ -31,6 +31,7 @@ from lfplay.kernels.common import (
 )
 from lfplay.kernels.planar import PlanarRig, View, nearest, window
 
+from lfplay.playback.aperture import aperture_weights
 from lfplay.playback.parallel import run_bands
 
 
@@ -76,13 +77,20 @@ def record_texels(
     p = o + d * t_f
     cams = rig.cams
     win = window(rig, x, alpha)
+    # the nearest aperture camera normalises the weights (the render leaves out those below
+    # MIN_WEIGHT of its weight)
+    dmin = float(alpha)
+    for r in range(win[3]):
+        run = run_of(cams, win, r)
+        for e in range(run[0], run[1]):
+            dmin = wp.min(dmin, distance(cams, cams.cell_items[e], x))
     for r in range(win[3]):
         run = run_of(cams, win, r)
         for e in range(run[0], run[1]):
             c = cams.cell_items[e]
             dd = distance(cams, c, x)
             if dd < alpha:
-                wt = aperture_weight(dd, 0.0, alpha, s)
+                wt = aperture_weight(dd, dmin, alpha, s)
                 uvz = project(p, cams.pos[c], cams.rot[c], cams.k[c])
                 if wt > 0.0 and in_image(uvz, w, h) and n < maxk:
                     for q in range(4):
@@ -203,9 +211,10 @@ def run_texture_control(state, pose, k, *, focus: float, cam: int, out=None, thr
     return out
 
 
-def reference_texels(state, pose, k, *, focus: float, alpha: float) -> list[set]:
+def reference_texels(state, pose, k, *, focus: float, alpha: float, s: float = 1.0) -> list[set]:
     """NumPy twin of ``record_texels`` for tests: per pixel, the set of flat texel indices read
-    (cameras inside the aperture whose image contains the focus point; s > 0 weights)."""
+    (cameras inside the aperture, weighted at least MIN_WEIGHT of the nearest one's with
+    exponent s, whose image contains the focus point)."""
     from lfplay.geometry.camera import Camera
     from lfplay.geometry.pose import Pose
 
@@ -220,14 +229,16 @@ def reference_texels(state, pose, k, *, focus: float, alpha: float) -> list[set]
     ab = np.stack([x @ state.surface.u_axis, x @ state.surface.v_axis], -1)
     p = o + d * t_f[:, None]
     out = [set() for _ in range(len(o))]
+    dists = np.linalg.norm(ab[:, None, :] - state.cam_uv[None, :, :], axis=-1)
+    wgt = aperture_weights(dists, alpha, s)[1]  # 0 outside the aperture and below MIN_WEIGHT
     for c, cam in enumerate(state.cameras):
-        dist = np.linalg.norm(ab - state.cam_uv[c], axis=-1)
+        dist = dists[:, c]
         q = (p - (cam.pose.position - org)) @ cam.pose.rotation
         z = -q[:, 2]
         kk = cam.intrinsics
         u = kk.fx * q[:, 0] / z + kk.cx
         v = kk.cy - kk.fy * q[:, 1] / z
-        ok = (dist < alpha) & (z > 0) & (u >= 0) & (v >= 0) & (u <= tw) & (v <= th)
+        ok = (dist < alpha) & (wgt[:, c] > 0) & (z > 0) & (u >= 0) & (v >= 0) & (u <= tw) & (v <= th)
         for idx in np.flatnonzero(ok):
             x0, y0 = int(np.floor(u[idx] - 0.5)), int(np.floor(v[idx] - 0.5))
             for dy in (0, 1):
