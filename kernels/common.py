@@ -254,7 +254,8 @@ def search_camera(
     refined by bisection; ``edge`` is 1 when the crossing is a jump in c's depth (an
     occlusion boundary seen from c, not a surface). With ``steps`` = 0 this is the seed's
     bisection over the whole bracket. The march gives up (not found) once it passes
-    ``t_stop``: a later crossing could not beat a surface the caller already has.
+    ``t_stop``: a later crossing could not beat a surface the caller already has; nor does a
+    crossing in a march step that spans t_stop where the ray is still in front at t_stop.
     """
     q0 = rot[c] * (o - pos[c])
     q1 = rot[c] * d
@@ -280,6 +281,11 @@ def search_camera(
             prev = t
         if found == 0.0:
             return wp.vec3(t_hi, 0.0, 0.0)
+        if hi > t_stop:
+            # the crossing's step ends past the surface the caller has: where the ray is still
+            # in front at t_stop, this camera's crossing lies beyond it (no bisection for it)
+            if depth_sign(q0, q1, t_stop, kc, c, dep)[0] > 0.0:
+                return wp.vec3(t_hi, 0.0, 0.0)
     bs = bisect_crossing(q0, q1, kc, c, dep, lo, hi, sp.bisect)
     lo = bs[0]
     hi = bs[1]

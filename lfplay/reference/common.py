@@ -94,8 +94,10 @@ def depth_sign(o, d, t, cidx, cameras, depth):
     return sgn, dc
 
 
-def search(o, d, t_lo, t_hi, cidx, sp: SearchSettings, cameras, depth):
-    """Vectorised twin of kernels.common.search_camera: returns t, found, edge (N,)."""
+def search(o, d, t_lo, t_hi, cidx, sp: SearchSettings, cameras, depth, t_stop=None):
+    """Vectorised twin of kernels.common.search_camera: returns t, found, edge (N,).
+    ``t_stop`` (N,): the surface the caller has (t_hi where none): a crossing in a march step
+    that spans it counts (as in the kernel) only where the ray is behind at t_stop."""
     n = len(o)
     lo = t_lo.copy()
     hi = t_hi.copy()
@@ -123,6 +125,14 @@ def search(o, d, t_lo, t_hi, cidx, sp: SearchSettings, cameras, depth):
         miss = ~done & ~crossed
         t_out[miss] = t_hi[miss]
         done |= miss
+        if t_stop is not None:
+            span = ~done & (hi > t_stop)
+            if span.any():
+                sg, _ = depth_sign(o, d, t_stop, cidx, cameras, depth)
+                beyond = span & ((sg > 0) | (lo >= t_stop))  # the kernel's march stops at t_stop
+                found[beyond] = False
+                t_out[beyond] = t_hi[beyond]
+                done |= beyond
     for _ in range(sp.bisect):
         mid = 0.5 * (lo + hi)
         sg, _ = depth_sign(o, d, mid, cidx, cameras, depth)
@@ -150,7 +160,7 @@ def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxi
     edged = np.zeros(n, bool)
 
     def step(cs, ds, cidx, active):
-        t, found, edge = search(o, d, t_lo, t_hi, cidx, sp, cs, ds)
+        t, found, edge = search(o, d, t_lo, t_hi, cidx, sp, cs, ds, t_stop=best)
         edged[:] |= active & edge
         return np.where(active & found & ~edge & (t < best), t, best)
 
