@@ -165,3 +165,44 @@ def test_refocus_fast_path_only_where_it_applies(lf):
     assert st._refocus_shifts(cam.pose.translated((0, 0, 0.01)), cam.intrinsics, 2.0, 0.15, 4.0) is None  # off the plane
     assert st._refocus_shifts(POSES[1], cam.intrinsics, 2.0, 0.15, 4.0) is None  # turned
     assert st._refocus_shifts(cam.pose, K, 2.0, 0.15, 4.0) is None  # other intrinsics
+
+
+def test_joint_field_of_view_test_changes_no_pixel():
+    """The planar blend's joint field of view (``in_view``: coverage 0 at once where no camera of
+    a parallel rig can have the point in its image) gives the same frames as looking at every
+    camera, on a view turned partly past the capture, in focus-plane and depth mode."""
+    from lfplay.playback.state import search_for_iterations
+
+    rig = load_rig({"kind": "planar", "nx": 5, "ny": 4, "spacing": [0.05, 0.05], "resolution": [48, 48],
+                    "fov_y_deg": 40.0, "position": [0, 0, 2], "look_at": [0, 0, 0]})
+    colour, depth = synthetic.capture(rig)
+    st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    st.extend = False  # compare the kernels' own coverage
+    assert st.rig.view_ok == 1
+    pose = Pose.look_at((0.02, 0.01, 2.3), (0.9, 0.2, 0.0))
+    k = Intrinsics.from_fov(40, 32, 50.0)
+    kw = dict(alpha=1.5 * st.spacing, s=4.0)
+    sp = search_for_iterations(0.9, 2.1, 12)
+    with_test = [st.render(pose, k, focus=2.0, **kw), st.render(pose, k, focus="depth", search=sp, **kw)]
+    st.rig.view_ok = 0
+    without = [st.render(pose, k, focus=2.0, **kw), st.render(pose, k, focus="depth", search=sp, **kw)]
+    for a, b in zip(with_test, without):
+        assert ((a[2] == 0).mean() > 0.05) and ((a[2] > 0).mean() > 0.2)  # both kinds of pixel
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
+
+
+def test_negligible_cameras_are_left_out_of_the_weights():
+    """Host twin of the kernels' weights: the nearest aperture camera weighs 1, a camera under
+    MIN_WEIGHT_FRACTION of it 0, one just above it keeps its weight."""
+    from lfplay.kernels.common import MIN_WEIGHT_FRACTION
+    from lfplay.playback.aperture import aperture_weights
+
+    alpha, s = 1.0, 4.0
+    r_cut = MIN_WEIGHT_FRACTION ** (1 / s)  # (alpha - d) / (alpha - dmin) at the cut
+    dmin = 0.2
+    d_below = alpha - 0.9 * r_cut * (alpha - dmin)
+    d_above = alpha - 1.1 * r_cut * (alpha - dmin)
+    inside, w = aperture_weights(np.array([dmin, d_above, d_below, 1.2]), alpha, s)
+    assert inside.tolist() == [True, True, True, False]
+    assert w[0] == 1.0 and w[1] > MIN_WEIGHT_FRACTION and w[2] == 0.0 and w[3] == 0.0

@@ -139,3 +139,21 @@ def test_sphere_rig_seeded_frames_match_the_full_render():
         fast = tm.render(st, pose, K, **kw)
         assert psnr(fast[0], full[0]) >= MIN_DB_VS_FULL, f"frame {f}"
     assert tm.stats.full_fraction < 0.35  # a 64x64 view of a small object: its edges are a large share
+
+
+def test_views_turned_past_the_capture_are_confirmed_and_match(lf):
+    """A head turned so that part of the frame lies outside every camera's view (coverage 0
+    there, depth 0 in the output): those pixels reproject as directions and are confirmed as
+    'no surface' without the full search, and frames still match the full render."""
+    rig, st, sp = lf
+    tm = TemporalDepth()
+    kw = dict(alpha=1.5 * st.spacing, s=4.0, search=sp)
+    turned = [Pose.look_at(p.position, p.position + np.array([np.sin(a), 0.0, -np.cos(a)]))
+              for p, a in zip(head_path(6), np.radians(35.0 + np.arange(6) * 60.0 / 90.0))]
+    for f, pose in enumerate(turned):
+        full = st.render(pose, K, focus="depth", **kw)
+        fast = tm.render(st, pose, K, **kw)
+        assert psnr(fast[0], full[0]) >= MIN_DB_VS_FULL, f"frame {f}"
+    assert (full[2] == 0).mean() > 0.1  # the path really leaves the capture
+    assert (tm.status == 3).mean() < 0.02  # nothing there, and the last frame said so
+    assert tm.stats.full_fraction < 0.2
