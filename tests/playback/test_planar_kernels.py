@@ -171,7 +171,6 @@ def test_joint_field_of_view_test_changes_no_pixel():
     """The planar blend's joint field of view (``in_view``: coverage 0 at once where no camera of
     a parallel rig can have the point in its image) gives the same frames as looking at every
     camera, on a view turned partly past the capture, in focus-plane and depth mode."""
-    from lfplay.playback.state import search_for_iterations
 
     rig = load_rig({"kind": "planar", "nx": 5, "ny": 4, "spacing": [0.05, 0.05], "resolution": [48, 48],
                     "fov_y_deg": 40.0, "position": [0, 0, 2], "look_at": [0, 0, 0]})
