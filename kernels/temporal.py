@@ -92,6 +92,21 @@ def splat_depth(
                     wp.atomic_min(prior, y, x, tn)
 
 
+@wp.kernel
+def merge_prior(
+    other: wp.array2d(dtype=float),
+    other_sky: wp.array2d(dtype=wp.int8),
+    # outputs
+    prior: wp.array2d(dtype=float),
+    sky: wp.array2d(dtype=wp.int8),
+):
+    """prior = min(prior, other), sky = max(sky, other_sky): two bands' splats as one."""
+    i, j = wp.tid()
+    prior[i, j] = wp.min(prior[i, j], other[i, j])
+    if other_sky[i, j] > sky[i, j]:
+        sky[i, j] = other_sky[i, j]
+
+
 @wp.func
 def refine(o: wp.vec3, d: wp.vec3, t0: float, t_lo: float, t_hi: float, c: int, sp: Search, width: float, steps: int,
            pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4),

@@ -59,3 +59,14 @@ def run_bands(fn, height: int, threads: int | None = None, split: int = SPLIT) -
     futures = [_pool(min(threads, len(bs))).submit(fn, a, b) for a, b in bs]
     for f in futures:
         f.result()
+
+
+def run_tasks(fn, n: int) -> None:
+    """Call ``fn(i)`` for i in range(n) on the pool (inline when n is 1); re-raises the first error."""
+    if n <= 1:
+        if n == 1:
+            fn(0)
+        return
+    futures = [_pool(n).submit(fn, i) for i in range(n)]
+    for f in futures:
+        f.result()

@@ -19,6 +19,8 @@ import numpy as np
 
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose
+from lfplay.device import is_cpu
+from lfplay.playback.parallel import bands, default_threads, run_tasks
 from lfplay.playback.state import SearchSettings, warp
 
 # relative half-width of the bracket around the reprojected depth, and its bisection steps:
@@ -77,10 +79,23 @@ class TemporalDepth:
             pr.rot = wp.mat33(*ppose.rotation.astype(np.float32).reshape(-1))
             pr.k = wp.vec4(*pk.vector().astype(np.float32))
             view = state._view(pose, k, 0)
-            # one band: the splat's nearest-wins writes cross bands, and Warp's CPU atomics are
-            # not atomic across threads (a lost race would only cost a full search, but stay exact)
-            wp.launch(kt.splat_depth, dim=(pk.height, pk.width), inputs=[pr, pdepth, pstatus, view, w, h, 0],
-                      outputs=[prior, sky], device=dev)
+            # the splat's nearest-wins writes cross bands and Warp's CPU atomics are not atomic
+            # across threads: on the CPU each thread splats its band of the last frame's rows
+            # into its own prior, and the nearest of them is taken (deterministic)
+            n = state._bands(threads) if is_cpu(dev) else 1
+            n = min(default_threads() if n is None else max(1, int(n)), 4)
+            outs = [(prior, sky)] + [(wp.full((h, w), 1.0e30, dtype=float, device=dev),
+                                      wp.zeros((h, w), dtype=wp.int8, device=dev)) for _ in range(n - 1)]
+            spans = bands(pk.height, n)
+
+            def splat(q):
+                r0, r1 = spans[q]
+                wp.launch(kt.splat_depth, dim=(r1 - r0, pk.width), inputs=[pr, pdepth, pstatus, view, w, h, r0],
+                          outputs=list(outs[q]), device=dev)
+
+            run_tasks(splat, len(spans))
+            for p2, s2 in outs[1:len(spans)]:
+                wp.launch(kt.merge_prior, dim=(h, w), inputs=[p2, s2], outputs=[prior, sky], device=dev)
         status = wp.empty((h, w), dtype=wp.int8, device=dev)
         search_t = wp.empty((h, w), dtype=float, device=dev)
         out = state._outputs(k)
