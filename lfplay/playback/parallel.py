@@ -53,20 +53,16 @@ def run_bands(fn, height: int, threads: int | None = None, split: int = SPLIT) -
         fn(0, height)
         return
     bs = bands(height, threads * max(1, int(split)))
-    if len(bs) == 1:
-        fn(*bs[0])
-        return
-    futures = [_pool(min(threads, len(bs))).submit(fn, a, b) for a, b in bs]
-    for f in futures:
-        f.result()
+    run_tasks(lambda i: fn(*bs[i]), len(bs), threads)
 
 
-def run_tasks(fn, n: int) -> None:
-    """Call ``fn(i)`` for i in range(n) on the pool (inline when n is 1); re-raises the first error."""
+def run_tasks(fn, n: int, threads: int | None = None) -> None:
+    """Call ``fn(i)`` for i in range(n), ``threads`` (default n) at a time on the pool, inline
+    when n is 1; re-raises the first error."""
     if n <= 1:
         if n == 1:
             fn(0)
         return
-    futures = [_pool(n).submit(fn, i) for i in range(n)]
+    futures = [_pool(min(threads or n, n)).submit(fn, i) for i in range(n)]
     for f in futures:
         f.result()
