@@ -35,6 +35,11 @@ GRAZING_EPS = wp.constant(1.0e-12)
 # Coverage of a pixel whose colour comes from one fallback camera (module docstring).
 FALLBACK_COVERAGE = 0.5
 FALLBACK_COV = wp.constant(FALLBACK_COVERAGE)
+# A camera whose aperture weight is below this fraction of the nearest aperture camera's
+# (weight 1 after the normalisation) is left out of the blend: it changes the colour by at
+# most this fraction and saves its texel fetches (issue 14; cost in dB: benchmarks/README.md).
+MIN_WEIGHT_FRACTION = 0.05
+MIN_WEIGHT = wp.constant(MIN_WEIGHT_FRACTION)
 
 
 @wp.func
@@ -109,7 +114,8 @@ def fetch_depth(dep: wp.array3d(dtype=float), c: int, u: float, v: float) -> flo
 @wp.func
 def aperture_weight(dist: float, dmin: float, alpha: float, s: float) -> float:
     """Seed 7.4 aperture weight (alpha - |x - c|)^s, normalised by the nearest camera's
-    (alpha - dmin) before the power so that huge exponents never underflow to 0/0."""
+    (alpha - dmin) before the power so that huge exponents never underflow to 0/0; 0 below
+    MIN_WEIGHT (a negligible camera)."""
     r = (alpha - dist) / wp.max(alpha - dmin, 1.0e-30)
     r = wp.clamp(r, 0.0, 1.0)
     if s == 0.0:
@@ -117,14 +123,17 @@ def aperture_weight(dist: float, dmin: float, alpha: float, s: float) -> float:
     if r <= 0.0:
         return 0.0
     # the common exponents without exp/log
+    wt = float(0.0)
     if s == 1.0:
-        return r
-    if s == 2.0:
-        return r * r
-    if s == 4.0:
+        wt = r
+    elif s == 2.0:
+        wt = r * r
+    elif s == 4.0:
         r2 = r * r
-        return r2 * r2
-    return wp.exp(s * wp.log(r))
+        wt = r2 * r2
+    else:
+        wt = wp.exp(s * wp.log(r))
+    return wp.where(wt < MIN_WEIGHT, 0.0, wt)
 
 
 @wp.func
@@ -340,7 +349,8 @@ def search_camera(
     refined by bisection; ``edge`` is 1 when the crossing is a jump in c's depth (an
     occlusion boundary seen from c, not a surface). With ``steps`` = 0 this is the seed's
     bisection over the whole bracket. The march gives up (not found) once it passes
-    ``t_stop``: a later crossing could not beat a surface the caller already has.
+    ``t_stop``: a later crossing could not beat a surface the caller already has; nor does a
+    crossing in a march step that spans t_stop where the ray is still in front at t_stop.
     """
     q0 = rot[c] * (o - pos[c])
     q1 = rot[c] * d
@@ -366,6 +376,11 @@ def search_camera(
             prev = t
         if found == 0.0:
             return wp.vec3(t_hi, 0.0, 0.0)
+        if hi > t_stop:
+            # the crossing's step ends past the surface the caller has: where the ray is still
+            # in front at t_stop, this camera's crossing lies beyond it (no bisection for it)
+            if depth_sign(q0, q1, t_stop, kc, c, dep)[0] > 0.0:
+                return wp.vec3(t_hi, 0.0, 0.0)
     bs = bisect_crossing(q0, q1, kc, c, dep, lo, hi, sp.bisect)
     lo = bs[0]
     hi = bs[1]
@@ -422,6 +437,14 @@ def distance(cams: RigCameras, c: int, x: wp.vec3) -> float:
 
 
 @wp.func
+def distance2(cams: RigCameras, c: int, x: wp.vec3) -> float:
+    """Squared aperture distance in float32 (no square root: a cheap test for the window's
+    cameras well outside the aperture, see ``APERTURE2_SLACK``)."""
+    e = cams.x[c] - x
+    return wp.dot(e, e)
+
+
+@wp.func
 def look(cams: RigCameras, c: int, p: wp.vec3, w: int, h: int, dep: wp.array3d(dtype=float), tol: float,
          mode: int) -> wp.vec3:
     """(u, v, z) of point p in camera c when the camera sees it, else z = -1. mode 0: any
@@ -435,6 +458,37 @@ def look(cams: RigCameras, c: int, p: wp.vec3, w: int, h: int, dep: wp.array3d(d
         if not visible(dep, c, uvz, tol):
             return wp.vec3(uvz[0], uvz[1], -1.0)
     return uvz
+
+
+# distance2 < alpha^2 (1 + slack) holds for every camera with distance < alpha (distance
+# rounds differently: it sums the squares in double precision)
+APERTURE2_SLACK = wp.constant(1.0e-4)
+
+# the blend lists up to this many aperture cameras while it looks for the nearest, so that
+# its second pass visits only them (more: it walks the window again)
+LISTED = 16
+_vec_listed_i = wp.types.vector(length=LISTED, dtype=wp.int32)
+_vec_listed_f = wp.types.vector(length=LISTED, dtype=wp.float32)
+
+
+@wp.func
+def sample(cams: RigCameras, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), c: int, p: wp.vec3,
+           w: int, h: int, tol: float, occlusion: int, cubic: float) -> wp.vec4:
+    """(r, g, b, state) of camera c at p. State > 0: c sees p, and (r, g, b) is its colour
+    times that state, a weight in (0, 1] for the aperture weight (occlusion 0: bilinear,
+    weight 1; occlusion 1: ``blend_sample``, occluder texels down-weighted, Catmull-Rom by
+    weight ``cubic`` where the footprint is clean). 0: in its image but behind its own
+    depth (bilinear colour). -1: not in its image."""
+    uvz = look(cams, c, p, w, h, dep, tol, 1)
+    if uvz[2] <= 0.0:
+        return wp.vec4(0.0, 0.0, 0.0, -1.0)
+    if occlusion != 0:
+        if visible(dep, c, uvz, tol):
+            return blend_sample(colour, dep, c, uvz, tol, cubic)
+        col = fetch_bilinear(colour, c, uvz[0], uvz[1])
+        return wp.vec4(col[0], col[1], col[2], 0.0)
+    col = fetch_bilinear(colour, c, uvz[0], uvz[1])
+    return wp.vec4(col[0], col[1], col[2], 1.0)
 
 
 # how many cameras past the k nearest a ray that leaves their view may still be searched against
@@ -452,7 +506,13 @@ def leaves_view(o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, pos: wp.array(
     return not (in_image(a, w, h) and in_image(b, w, h))
 
 
-def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxies: bool = True):
+@wp.func
+def any_view(rig: Any, p: wp.vec3) -> bool:
+    """The default ``in_view``: any point may be in some camera's image."""
+    return True
+
+
+def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxies: bool = True, in_view=any_view):
     """The kernels of one rig kind, from its surface and lookup functions (module docstring).
 
     Args:
@@ -464,6 +524,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         foot: ``(rig, p) -> vec3``, the surface point whose cameras face point p.
         module: the Warp module the kernels belong to (the kind's, so each compiles apart).
         proxies: also build the depth kernels that search depth proxies instead of the cameras.
+        in_view: ``(rig, p) -> bool``, False only where no camera has p in its image (a cheap
+            conservative test: the blend then gives coverage 0 without looking at any camera).
 
     Returns a namespace with ``render_focus``, ``render_depth[(occlusion, proxy)]`` (kernels)
     and the helpers ``nearest``, ``k_nearest``, ``blend[occlusion]``, ``focus_depth[proxy]``,
@@ -471,17 +533,23 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     """
 
     @wp.func
-    def nearest_after(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
-                      dep: wp.array3d(dtype=float), tol: float, after_d: float, after_c: int) -> int:
+    def nearest_pair(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
+                     dep: wp.array3d(dtype=float), tol: float, after_d: float, after_c: int) -> wp.vec2i:
         """The camera nearest to x (ties: lower index) that sees p (``look`` mode) and comes
         after (after_d, after_c) in that order, or -1: windows of radius r0, 2 r0, 4 r0, ...
         until one holds a match within its radius (then no camera outside it can be nearer)
-        or holds every camera."""
+        or holds every camera. A camera within the last window's radius was looked at in that
+        window already: each window looks only at the cameras farther out. Second: in mode 2,
+        the nearest that has p in its image (mode 1; the same as the first elsewhere), from
+        the same looks."""
         cams = rig.cams
         n = cams.pos.shape[0]
         r = wp.max(r0, cams.near)
+        r_prev = float(-1.0)
         best = int(-1)
         best_d = float(3.0e38)
+        best1 = int(-1)
+        best1_d = float(3.0e38)
         for it in range(64):
             win = window(rig, x, r)
             visited = int(0)
@@ -492,14 +560,34 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                     visited += 1
                     dd = distance(cams, c, x)
                     after = dd > after_d or (dd == after_d and c > after_c)
-                    if after and (dd < best_d or (dd == best_d and c < best)):
-                        if look(cams, c, p, w, h, dep, tol, mode)[2] > 0.0 or mode == 0:
+                    if after and dd > r_prev and (dd < best1_d or (dd == best1_d and c < best1)
+                                                  or dd < best_d or (dd == best_d and c < best)):
+                        seen = mode == 0
+                        seen1 = seen
+                        if mode != 0:
+                            uvz = look(cams, c, p, w, h, dep, tol, 1)
+                            seen1 = uvz[2] > 0.0
+                            seen = seen1
+                            if mode == 2 and seen1:
+                                seen = visible(dep, c, uvz, tol)
+                        if seen and (dd < best_d or (dd == best_d and c < best)):
                             best = c
                             best_d = dd
+                        if seen1 and (dd < best1_d or (dd == best1_d and c < best1)):
+                            best1 = c
+                            best1_d = dd
             if (best >= 0 and best_d <= r) or visited >= n:
-                return best
+                return wp.vec2i(best, best1)
+            r_prev = r
             r = r * 2.0
-        return best
+        return wp.vec2i(best, best1)
+
+    @wp.func
+    def nearest_after(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
+                      dep: wp.array3d(dtype=float), tol: float, after_d: float, after_c: int) -> int:
+        """The camera nearest to x (ties: lower index) that sees p (``look`` mode) and comes
+        after (after_d, after_c) in that order, or -1 (``nearest_pair``'s first)."""
+        return nearest_pair(rig, x, p, r0, mode, w, h, dep, tol, after_d, after_c)[0]
 
     @wp.func
     def nearest(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
@@ -552,51 +640,73 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             the nearest such camera, stand in (coverage FALLBACK_COVERAGE). In the occlusion
             (depth-mode) variant each camera that sees p gives ``blend_sample`` (occluder
             texels down-weighted, Catmull-Rom by weight cubic where its footprint is clean); elsewhere
-            bilinear."""
+            bilinear (``sample``)."""
+            if not in_view(rig, p):  # no camera has p in its image: nothing sees it
+                return wp.vec4(0.0, 0.0, 0.0, 0.0)
             cams = rig.cams
             h = colour.shape[1]
             w = colour.shape[2]
             win = window(rig, x, alpha)
             # the nearest camera inside the aperture: weights are normalised by it, so that
             # huge exponents never underflow to 0/0
+            alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
             dmin = float(alpha)
+            # the aperture's cameras in window order, with their distances (up to LISTED)
+            listed = _vec_listed_i()
+            listed_d = _vec_listed_f()
+            n_in = int(0)
             for r in range(win[3]):
                 run = run_of(cams, win, r)
                 for e in range(run[0], run[1]):
-                    dmin = wp.min(dmin, distance(cams, cams.cell_items[e], x))
+                    c = cams.cell_items[e]
+                    if distance2(cams, c, x) < alpha2:
+                        dd = distance(cams, c, x)
+                        if dd < alpha:
+                            dmin = wp.min(dmin, dd)
+                            if n_in < LISTED:
+                                listed[n_in] = c
+                                listed_d[n_in] = dd
+                            n_in += 1
             acc = wp.vec3(0.0)
             wsum = float(0.0)
             acc_o = wp.vec3(0.0)  # in their image but behind their own depth: used only when nobody sees p
             wsum_o = float(0.0)
-            if dmin < alpha:
+            occ = wp.static(1 if occlusion else 0)
+            if n_in <= LISTED:
+                for q in range(n_in):
+                    wt = aperture_weight(listed_d[q], dmin, alpha, s)
+                    if wt > 0.0:
+                        sm = sample(cams, colour, dep, listed[q], p, w, h, tol, occ, cubic)
+                        if sm[3] > 0.0:
+                            acc += wp.vec3(sm[0], sm[1], sm[2]) * wt
+                            wsum += sm[3] * wt
+                        elif sm[3] == 0.0:
+                            acc_o += wp.vec3(sm[0], sm[1], sm[2]) * wt
+                            wsum_o += wt
+            else:
                 for r in range(win[3]):
                     run = run_of(cams, win, r)
                     for e in range(run[0], run[1]):
                         c = cams.cell_items[e]
-                        dd = distance(cams, c, x)
+                        dd = float(alpha)
+                        if distance2(cams, c, x) < alpha2:
+                            dd = distance(cams, c, x)
                         if dd < alpha:
                             wt = aperture_weight(dd, dmin, alpha, s)
                             if wt > 0.0:
-                                uvz = look(cams, c, p, w, h, dep, tol, 1)
-                                if uvz[2] > 0.0:
-                                    seen = True
-                                    if wp.static(occlusion):
-                                        seen = visible(dep, c, uvz, tol)
-                                    if seen:
-                                        if wp.static(occlusion):
-                                            cw = blend_sample(colour, dep, c, uvz, tol, cubic)
-                                            acc += wp.vec3(cw[0], cw[1], cw[2]) * wt
-                                            wsum += cw[3] * wt
-                                        else:
-                                            acc += fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
-                                            wsum += wt
-                                    else:
-                                        acc_o += fetch_bilinear(colour, c, uvz[0], uvz[1]) * wt
-                                        wsum_o += wt
+                                sm = sample(cams, colour, dep, c, p, w, h, tol, occ, cubic)
+                                if sm[3] > 0.0:
+                                    acc += wp.vec3(sm[0], sm[1], sm[2]) * wt
+                                    wsum += sm[3] * wt
+                                elif sm[3] == 0.0:
+                                    acc_o += wp.vec3(sm[0], sm[1], sm[2]) * wt
+                                    wsum_o += wt
             if wsum > 0.0:
                 rgb = acc / wsum
                 return wp.vec4(rgb[0], rgb[1], rgb[2], 1.0)
-            c = nearest(rig, x, p, alpha, wp.static(mode), w, h, dep, tol)
+            # the nearest camera that sees p, and (occlusion) the nearest that has p in view
+            pair = nearest_pair(rig, x, p, alpha, wp.static(mode), w, h, dep, tol, -1.0, -1)
+            c = pair[0]
             if wp.static(occlusion):
                 # nobody sees p (its depth is off: edges, thin objects): the cameras that have it
                 # in view, the aperture's first
@@ -604,7 +714,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                     if wsum_o > 0.0:
                         rgb = acc_o / wsum_o
                         return wp.vec4(rgb[0], rgb[1], rgb[2], FALLBACK_COV)
-                    c = nearest(rig, x, p, alpha, 1, w, h, dep, tol)
+                    c = pair[1]
             if c >= 0:
                 uvz = project(p, cams.pos[c], cams.rot[c], cams.k[c])
                 col = fetch_bilinear(colour, c, uvz[0], uvz[1])
@@ -755,5 +865,5 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     render_depth = {(occ, proxy): make_render_depth(occ, proxy) for occ in (False, True)
                     for proxy in ((False, True) if proxies else (False,))}
 
-    return SimpleNamespace(nearest=nearest, k_nearest=k_nearest, blend=blend, focus_depth=focus_depth,
+    return SimpleNamespace(nearest=nearest, foot=foot, k_nearest=k_nearest, blend=blend, focus_depth=focus_depth,
                            depth_bracket=depth_bracket, render_focus=render_focus, render_depth=render_depth)

@@ -19,13 +19,17 @@ import numpy as np
 
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose
+from lfplay.device import is_cpu
+from lfplay.playback.parallel import bands, default_threads, run_tasks
 from lfplay.playback.state import SearchSettings, warp
 
 # relative half-width of the bracket around the reprojected depth, and its bisection steps:
 # at 90 Hz a head moving 0.5 m/s moves 5.6 mm a frame, so depths change by well under 1 %
 # except at edges, which the bracket check sends to the full search
 BRACKET = 0.04
-REFINE_STEPS = 6
+# (4 steps: t to 0.25 % of itself; 6 steps cost 5 % more time for +0.1 dB against the full
+# render on the benchmark's head path, 52.6 dB already)
+REFINE_STEPS = 4
 
 
 @dataclass
@@ -47,7 +51,7 @@ class TemporalDepth:
     def __init__(self, bracket: float = BRACKET, steps: int = REFINE_STEPS):
         self.bracket = float(bracket)
         self.steps = int(steps)
-        self._prev = None  # (state, pose, k, depth wp array (t along the ray))
+        self._prev = None  # (state, pose, k, the search's t along the ray (wp array), status)
         self.stats = TemporalStats()
 
     def reset(self) -> None:
@@ -75,19 +79,33 @@ class TemporalDepth:
             pr.rot = wp.mat33(*ppose.rotation.astype(np.float32).reshape(-1))
             pr.k = wp.vec4(*pk.vector().astype(np.float32))
             view = state._view(pose, k, 0)
-            # one band: the splat's nearest-wins writes cross bands, and Warp's CPU atomics are
-            # not atomic across threads (a lost race would only cost a full search, but stay exact)
-            wp.launch(kt.splat_depth, dim=(pk.height, pk.width), inputs=[pr, pdepth, pstatus, view, w, h, 0],
-                      outputs=[prior, sky], device=dev)
+            # the splat's nearest-wins writes cross bands and Warp's CPU atomics are not atomic
+            # across threads: on the CPU each thread splats its band of the last frame's rows
+            # into its own prior, and the nearest of them is taken (deterministic)
+            n = state._bands(threads) if is_cpu(dev) else 1
+            n = min(default_threads() if n is None else max(1, int(n)), 4)
+            outs = [(prior, sky)] + [(wp.full((h, w), 1.0e30, dtype=float, device=dev),
+                                      wp.zeros((h, w), dtype=wp.int8, device=dev)) for _ in range(n - 1)]
+            spans = bands(pk.height, n)
+
+            def splat(q):
+                r0, r1 = spans[q]
+                wp.launch(kt.splat_depth, dim=(r1 - r0, pk.width), inputs=[pr, pdepth, pstatus, view, w, h, r0],
+                          outputs=list(outs[q]), device=dev)
+
+            run_tasks(splat, len(spans))
+            for p2, s2 in outs[1:len(spans)]:
+                wp.launch(kt.merge_prior, dim=(h, w), inputs=[p2, s2], outputs=[prior, sky], device=dev)
         status = wp.empty((h, w), dtype=wp.int8, device=dev)
+        search_t = wp.empty((h, w), dtype=float, device=dev)
         out = state._outputs(k)
         occ = bool(search.occlusion and state.has_depth)
         kind = state.surface.kind
         rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
         rgb, depth, cov = state._launch(kt.render_depth_prior[(kind, occ)], pose, k,
                                         [rig, state.colour, state.depth, state._search(search), float(alpha), float(s),
-                                         prior, sky, self.bracket, self.steps, status], threads, out=out)
-        self._prev = (state, pose, k, out[1], status)
+                                         prior, sky, self.bracket, self.steps, status, search_t], threads, out=out)
+        self._prev = (state, pose, k, search_t, status)
         self.stats.frames += 1
         # per pixel of the last frame: 0 refined from the prior, 1 full search, 2 no surface
         # (confirmed by the nearest camera), 3 no surface (full search)
