@@ -491,6 +491,28 @@ def sample(cams: RigCameras, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(
     return wp.vec4(col[0], col[1], col[2], 1.0)
 
 
+_Sums = wp.types.vector(length=8, dtype=wp.float32)
+
+
+@wp.func
+def gather(sums: _Sums, sm: wp.vec4, wt: float) -> _Sums:
+    """Adds camera sample ``sm`` (``sample``) with aperture weight wt to the blend's sums:
+    0-3 the cameras that see p (weighted colour, weight), 4-7 those that have p in their
+    image but behind their own depth."""
+    out = sums
+    if sm[3] > 0.0:
+        out[0] = out[0] + sm[0] * wt
+        out[1] = out[1] + sm[1] * wt
+        out[2] = out[2] + sm[2] * wt
+        out[3] = out[3] + sm[3] * wt
+    elif sm[3] == 0.0:
+        out[4] = out[4] + sm[0] * wt
+        out[5] = out[5] + sm[1] * wt
+        out[6] = out[6] + sm[2] * wt
+        out[7] = out[7] + wt
+    return out
+
+
 # how many cameras past the k nearest a ray that leaves their view may still be searched against
 EXTRA_SEARCH = 8
 
@@ -667,22 +689,15 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                                 listed[n_in] = c
                                 listed_d[n_in] = dd
                             n_in += 1
-            acc = wp.vec3(0.0)
-            wsum = float(0.0)
-            acc_o = wp.vec3(0.0)  # in their image but behind their own depth: used only when nobody sees p
-            wsum_o = float(0.0)
+            # (colour, weight) of the cameras that see p, and of those that have it in their image
+            # but behind their own depth (used only when nobody sees p): ``gather``
+            sums = _Sums()
             occ = wp.static(1 if occlusion else 0)
             if n_in <= LISTED:
                 for q in range(n_in):
                     wt = aperture_weight(listed_d[q], dmin, alpha, s)
                     if wt > 0.0:
-                        sm = sample(cams, colour, dep, listed[q], p, w, h, tol, occ, cubic)
-                        if sm[3] > 0.0:
-                            acc += wp.vec3(sm[0], sm[1], sm[2]) * wt
-                            wsum += sm[3] * wt
-                        elif sm[3] == 0.0:
-                            acc_o += wp.vec3(sm[0], sm[1], sm[2]) * wt
-                            wsum_o += wt
+                        sums = gather(sums, sample(cams, colour, dep, listed[q], p, w, h, tol, occ, cubic), wt)
             else:
                 for r in range(win[3]):
                     run = run_of(cams, win, r)
@@ -694,16 +709,13 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                         if dd < alpha:
                             wt = aperture_weight(dd, dmin, alpha, s)
                             if wt > 0.0:
-                                sm = sample(cams, colour, dep, c, p, w, h, tol, occ, cubic)
-                                if sm[3] > 0.0:
-                                    acc += wp.vec3(sm[0], sm[1], sm[2]) * wt
-                                    wsum += sm[3] * wt
-                                elif sm[3] == 0.0:
-                                    acc_o += wp.vec3(sm[0], sm[1], sm[2]) * wt
-                                    wsum_o += wt
+                                sums = gather(sums, sample(cams, colour, dep, c, p, w, h, tol, occ, cubic), wt)
+            wsum = sums[3]
             if wsum > 0.0:
-                rgb = acc / wsum
+                rgb = wp.vec3(sums[0], sums[1], sums[2]) / wsum
                 return wp.vec4(rgb[0], rgb[1], rgb[2], 1.0)
+            acc_o = wp.vec3(sums[4], sums[5], sums[6])
+            wsum_o = sums[7]
             # the nearest camera that sees p, and (occlusion) the nearest that has p in view
             pair = nearest_pair(rig, x, p, alpha, wp.static(mode), w, h, dep, tol, -1.0, -1)
             c = pair[0]
