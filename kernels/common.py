@@ -534,7 +534,8 @@ def any_view(rig: Any, p: wp.vec3) -> bool:
     return True
 
 
-def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxies: bool = True, in_view=any_view):
+def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxies: bool = True, in_view=any_view,
+           foot_view=None):
     """The kernels of one rig kind, from its surface and lookup functions (module docstring).
 
     Args:
@@ -548,11 +549,20 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         proxies: also build the depth kernels that search depth proxies instead of the cameras.
         in_view: ``(rig, p) -> bool``, False only where no camera has p in its image (a cheap
             conservative test: the blend then gives coverage 0 without looking at any camera).
+        foot_view: ``(rig, o, p) -> vec3``, the surface point whose cameras face p for a viewer
+            at o, for the depth search's extra cameras (None: ``foot``; a viewer outside an
+            inward sphere: its far side, looking across).
 
     Returns a namespace with ``render_focus``, ``render_depth[(occlusion, proxy)]`` (kernels)
     and the helpers ``nearest``, ``k_nearest``, ``blend[occlusion]``, ``focus_depth[proxy]``,
     ``depth_bracket``.
     """
+
+    has_view = foot_view is not None
+    if foot_view is None:  # (not compiled in: ``wp.static(has_view)``)
+        @wp.func
+        def foot_view(rig: Any, o: wp.vec3, p: wp.vec3) -> wp.vec3:
+            return foot(rig, p)
 
     @wp.func
     def nearest_pair(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
@@ -748,9 +758,10 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             proxy) and takes the nearest crossing that is not a depth edge seen from its
             camera. With none, where those cameras saw the ray pass behind an occluder or
             the ray leaves the nearest one's view inside the bracket (past the rig's edge),
-            up to EXTRA_SEARCH cameras facing the bracket's middle are searched, nearest
-            first, until one finds a surface. With none still (no crossing, or only
-            depth edges: the ray passes behind what those cameras see), t_hi.
+            up to EXTRA_SEARCH cameras facing the bracket's middle (``foot``, or ``foot_view``
+            for this viewer) are searched, nearest first, until one finds a surface. With none
+            still (no crossing, or only depth edges: the ray passes behind what those cameras
+            see), t_hi.
             """
             best = float(t_hi)
             if wp.static(proxy):
@@ -774,7 +785,16 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                 # leaves the nearest one's view inside the bracket (past the rig's edge): the
                 # cameras nearest to the foot of the bracket's middle (those facing it), in turn
                 if best >= t_hi and (edged == 1 or leaves_view(o, d, t_lo, t_hi, s_pos, s_rot, s_k, kc[0], s_dep)):
-                    xm = foot(rig, o + d * (2.0 / (1.0 / t_lo + 1.0 / t_hi)))
+                    pm = o + d * (2.0 / (1.0 / t_lo + 1.0 / t_hi))
+                    xm = foot(rig, pm)
+                    # cameras elsewhere than foot's (foot_view's far side) look across at the ray:
+                    # a crossing at its start there is an occluder between them, not a surface
+                    t_min = float(-1.0)
+                    if wp.static(has_view):
+                        xv = foot_view(rig, o, pm)
+                        if wp.length(xv - xm) > 0.0:
+                            t_min = t_lo
+                        xm = xv
                     last = int(-1)
                     last_d = float(-1.0)
                     for m in range(EXTRA_SEARCH):
@@ -784,7 +804,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                             if c >= 0:
                                 last_d = distance(rig.cams, c, xm)
                                 rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
-                                if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < best:
+                                if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < best and rq[0] > t_min:
                                     best = rq[0]
                                     last = -2
             return best

@@ -20,7 +20,6 @@ Everything arrives relative to the sphere centre (the host subtracts it in float
 import warp as wp
 
 from .common import (
-    FAR_DEPTH,
     Family,
     RigCameras,
     Search,  # noqa: F401  (the host builds it from this module)
@@ -88,15 +87,12 @@ def window(rig: SphereRig, x: wp.vec3, r: float) -> wp.vec4i:
 def surface(rig: SphereRig, o: wp.vec3, d: wp.vec3) -> wp.vec4:
     """(radius * u, t) where the view line crosses the rig sphere: the entry point (smaller
     root) for inward rigs, the exit point (larger root) for outward rigs; u is the unit
-    direction of the crossing from the centre. Where the line misses the sphere: for
-    outward rigs (a viewer outside the cameras, looking past them) the line's closest
-    approach to the centre, whose direction names the cameras that look that way; for
-    inward rigs t = FAR_DEPTH (nothing there)."""
+    direction of the crossing from the centre. Where the line misses the sphere (a viewer
+    outside the cameras, looking past them: an outward rig's surroundings, or the floor and
+    sky around an inward rig's objects) the line's closest approach to the centre."""
     h = ray_sphere(o, d, wp.vec3(0.0), rig.radius)
     t = wp.where(rig.facing > 0.0, h[0], h[1])
     if h[2] == 0.0:
-        if rig.facing > 0.0:
-            return wp.vec4(0.0, 0.0, 0.0, FAR_DEPTH)
         t = -wp.dot(o, d)
     x = wp.normalize(o + d * t) * rig.radius
     return wp.vec4(x[0], x[1], x[2], t)
@@ -130,7 +126,24 @@ def foot(rig: SphereRig, p: wp.vec3) -> wp.vec3:
     return wp.normalize(p) * rig.radius
 
 
-_family = Family(SphereRig, window, surface, bracket, focus_t, foot, __name__, proxies=False)
+# a viewer farther than this (in radii) from an inward rig's centre is outside it (foot_view)
+OUTSIDE = 1.1
+_OUTSIDE = wp.constant(OUTSIDE)
+
+
+@wp.func
+def foot_view(rig: SphereRig, o: wp.vec3, p: wp.vec3) -> wp.vec3:
+    """The rig sphere's point whose cameras face p for a viewer at o: ``foot``, except for a
+    viewer outside an inward rig (by OUTSIDE), where the cameras that see what the ones near
+    the view line do not (the floor below a hemisphere's band, the ground past the sphere)
+    are on the far side of the centre, looking across at p."""
+    u = foot(rig, p)
+    if rig.facing > 0.0 and wp.length(o) > _OUTSIDE * rig.radius:
+        return -u
+    return u
+
+
+_family = Family(SphereRig, window, surface, bracket, focus_t, foot, __name__, proxies=False, foot_view=foot_view)
 render_focus = _family.render_focus  # (view, rig, colour, dep, focus radius, alpha, s) -> rgb, depth, coverage
 render_depth = _family.render_depth  # [(occlusion, False)]
 

@@ -206,20 +206,23 @@ def search(o, d, t_lo, t_hi, cidx, sp: SearchSettings, cameras, depth, t_stop=No
     return t, found, edge
 
 
-def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxies=(), proxy_dep=None, foot=None):
+def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxies=(), proxy_dep=None, foot=None,
+                across=False):
     """Twin of the kernels' focus_depth: the nearest edge-free crossing among the ``sp.cams``
     cameras nearest to x (or every proxy); for rays that pass behind an occluder or leave the
     nearest camera's view, up to EXTRA_SEARCH cameras nearest to ``foot`` of the bracket's
-    middle (a function of points (N, 3)), until one finds a surface; else t_hi."""
+    middle (a function of points (N, 3)), until one finds a surface; else t_hi. ``across``:
+    those cameras look across at the ray (the kernels' foot_view differs from foot), and a
+    crossing at t_lo does not count for them."""
     n = len(o)
     best = t_hi.copy()
 
     edged = np.zeros(n, bool)
 
-    def step(cs, ds, cidx, active):
+    def step(cs, ds, cidx, active, t_min=-1.0):
         t, found, edge = search(o, d, t_lo, t_hi, cidx, sp, cs, ds, t_stop=best)
         edged[:] |= active & edge
-        return np.where(active & found & ~edge & (t < best), t, best)
+        return np.where(active & found & ~edge & (t < best) & (t > t_min), t, best)
 
     if proxies:
         for c in range(len(proxies)):
@@ -242,7 +245,7 @@ def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxi
     dist = np.linalg.norm(xm[:, None, :] - cam_x[None, :, :], axis=-1)
     order = np.lexsort((np.broadcast_to(np.arange(len(cams)), dist.shape), dist), axis=1)
     for q in range(min(EXTRA_SEARCH, len(cams))):
-        best = step(cams, dep, order[:, q], more & (best >= t_hi))
+        best = step(cams, dep, order[:, q], more & (best >= t_hi), t_lo if across else -1.0)
     return best
 
 

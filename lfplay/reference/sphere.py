@@ -16,6 +16,7 @@ import numpy as np
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import SphereSurface
+from lfplay.kernels.sphere import OUTSIDE
 from lfplay.playback.sphere import ray_sphere
 from lfplay.playback.state import SearchSettings
 from lfplay.reference.common import blend, finish, focus_depth, pixel_rays, relative, tiles
@@ -33,9 +34,8 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
     colour, dep = tiles(colour, depth)
     inward = surface.facing == "in"
     t0, t1, hit = ray_sphere(o, d, np.zeros(3), radius)
-    # outward rigs: a line that misses the sphere crosses it at its closest approach (kernels.sphere.surface)
-    t_x = np.where(hit, np.where(inward, t0, t1), 0.0 if inward else -np.sum(o * d, 1))
-    hit = hit | (not inward)
+    # a line that misses the sphere crosses it at its closest approach (kernels.sphere.surface)
+    t_x = np.where(hit, np.where(inward, t0, t1), -np.sum(o * d, 1))
     xp = o + d * t_x[:, None]
     u = xp / np.maximum(np.linalg.norm(xp, axis=1, keepdims=True), 1e-300)
     x = radius * u
@@ -43,20 +43,24 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
         cosg = np.maximum(np.abs(np.sum(d * u, 1)), 0.05)
         t_hi = t_x + search.far / cosg
         t_lo = np.maximum(t_x + search.near, t_hi * 1e-6)
-        valid = hit & (t_hi > t_lo) & (t_hi > 0)
+        valid = (t_hi > t_lo) & (t_hi > 0)
         t_lo = np.where(valid, t_lo, 1.0)
         t_hi = np.where(valid, t_hi, 2.0)
-        def foot(p):
-            return radius * p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-300)
+        # kernels.sphere.foot_view: for a viewer outside an inward rig, the far side's cameras
+        far_side = inward and float(np.linalg.norm(o[0])) > OUTSIDE * radius
 
-        t_f = focus_depth(o, d, x, radius * cam_dir, t_lo, t_hi, search, cams, dep, foot=foot)
+        def foot(p):
+            u = radius * p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-300)
+            return -u if far_side else u
+
+        t_f = focus_depth(o, d, x, radius * cam_dir, t_lo, t_hi, search, cams, dep, foot=foot, across=far_side)
         occlusion, tol, cubic = bool(search.occlusion), search.tol, search.cubic
     else:
         f = float(focus)
         fr = max(radius - f, 0.01 * radius) if inward else radius + f
         f0, f1, fhit = ray_sphere(o, d, np.zeros(3), fr)
         t_f = np.where(fhit, np.where(inward, f0, f1), -np.sum(o * d, 1))
-        valid = hit & (t_f > 0)
+        valid = t_f > 0
         occlusion, tol, cubic = False, 0.0, 0.0
     t_f = np.where(valid, t_f, 0.0)
     rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, radius * cam_dir, alpha, s, occlusion, tol, valid,
@@ -162,3 +166,9 @@ def room_scene() -> AnalyticScene:
         box=((-2.0, -1.2, -2.0), (2.0, 1.6, 2.0)),
         wall_freq=3.0,
     )
+
+
+def floor_scene() -> AnalyticScene:
+    """``object_scene``'s balls in a large textured box (a floor 1 m below the centre, walls
+    6 m out): for inward rigs of radius ~2, the floor runs on past the rig sphere."""
+    return AnalyticScene(balls=object_scene().balls, box=((-6.0, -1.0, -6.0), (6.0, 7.0, 6.0)), wall_freq=1.0)

@@ -352,3 +352,32 @@ def test_outward_viewer_outside_the_rig(outward):
         drgb = np.abs(rgb - b[0]).max(axis=-1)
         # float32 vs float64 (the room's walls are seen at grazing angles from out here)
         assert drgb.mean() < 2e-3 and (drgb > 2e-2).mean() <= 0.01 and np.abs(cov - b[2]).max() < 1e-3
+
+
+def test_inward_viewer_outside_the_rig_floor():
+    """Viewers 1.6-1.95 radii from an inward rig's centre, over a floor that runs on past the
+    sphere (issue 11's objects on a floor): lines that miss the rig sphere cross it at their
+    closest approach (before: nothing there, coverage 0, filled by extension), and the extra
+    depth search consults the cameras on the far side of the centre, which look across at
+    what the cameras near the view line do not see (kernels.sphere.foot_view). Before: 16.79,
+    16.22, 15.81 dB with 82, 89, 92 % of the pixels covered; after: 17.80, 16.38, 18.79 dB,
+    all covered (the rig's 50-degree cameras see the floor and walls out here only obliquely)."""
+    cap = Captured(IN_SPEC, R.floor_scene())
+    vals = []
+    for eye, target, fov in [((0.0, 1.8, 3.4), (0.0, -0.3, 0.0), 60.0), ((2.8, 0.6, -1.5), (0.0, -0.2, 0.0), 70.0),
+                             ((-1.0, 3.2, 2.0), (0.0, 0.0, 0.0), 55.0)]:
+        k = Intrinsics.from_fov(48, 48, fov)
+        pose = Pose.look_at(eye, target, (0.0, 1.0, 0.0))
+        o, d = R.pixel_rays(pose, k, np.zeros(3))
+        assert (~R.ray_sphere(o, d, np.zeros(3), 2.0)[2]).mean() > 0.05  # some lines miss the sphere
+        rgb, depth, cov = cap.render(pose, k)
+        gt, _ = cap.scene.render(Camera(pose, k))
+        assert np.isfinite(rgb).all() and np.isfinite(depth).all() and cov.min() > 0.0
+        vals.append(psnr(rgb, gt))
+        if len(vals) == 1:
+            b = R.render(cap.rig.surface, cap.rig.cameras, cap.colour, cap.depth, pose, k, focus="depth",
+                         alpha=cap.state.spacing, s=1.0, search=cap.search)
+            drgb = np.abs(rgb - b[0]).max(axis=-1)
+            assert drgb.mean() < 1e-3 and (drgb > 2e-2).mean() <= 0.01 and np.abs(cov - b[2]).max() < 1e-3
+    print("inward, viewer outside, floor PSNR (dB):", [round(v, 2) for v in vals])
+    assert vals[0] >= 17.3 and vals[1] >= 16.0 and vals[2] >= 18.3 and np.mean(vals) >= 17.3
