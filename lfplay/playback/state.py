@@ -168,6 +168,9 @@ class KernelState:
                 src, gap = nxt, gap_nxt
                 if (nxt.numpy() > 0).all():
                     break
+            tmp = wp.empty((h, w), dtype=wp.vec3, device=self.device)  # filled pixels: local mean of the border
+            wp.launch(fill.smooth, dim=(h, w), inputs=[out[2], gap, out[0], 0], outputs=[tmp], device=self.device)
+            wp.launch(fill.smooth, dim=(h, w), inputs=[out[2], gap, tmp, 1], outputs=[out[0]], device=self.device)
         rgb = out[0].numpy()
         return np.clip(rgb, 0.0, 1.0, out=rgb), out[1].numpy(), cov
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfplay.kernels.fill import REACH, SLACK
+from lfplay.kernels.fill import RADIUS, REACH, SLACK, SPREAD
 
 
 def _last_covered(cov: np.ndarray) -> np.ndarray:
@@ -20,7 +20,8 @@ def _last_covered(cov: np.ndarray) -> np.ndarray:
 
 def extend(rgb: np.ndarray, depth: np.ndarray, cov: np.ndarray) -> np.ndarray:
     """rgb (H, W, 3) with every coverage-0 pixel filled from a covered neighbour (a copy):
-    a round from the covered pixels, and a second from those and the first round's."""
+    a round from the covered pixels, and a second from those and the first round's; then
+    the filled pixels smoothed along rows, then columns (``smooth``)."""
     rgb = np.array(rgb, copy=True)
     src = cov > 0
     if not src.any():
@@ -30,7 +31,39 @@ def extend(rgb: np.ndarray, depth: np.ndarray, cov: np.ndarray) -> np.ndarray:
         if src.all():
             break
         rgb, src, gap = _round(rgb, depth, src, gap)
-    return rgb
+    filled = ~(cov > 0)
+    rad = np.where(filled, np.minimum(RADIUS, np.floor(np.float32(SPREAD) * gap.astype(np.float32))), 0).astype(np.int64)
+    return _smooth(_smooth(rgb, filled, rad, 1, gap), filled, rad, 0, gap)
+
+
+
+def _smooth(rgb, filled, rad, axis, gap):
+    """Each filled pixel with rad > 0: the mean of the filled pixels within rad of it along
+    ``axis`` (1: its row, 0: its column) whose gap is at most its own plus SLACK,
+    summed in float32 in the kernel's order."""
+    src = np.asarray(rgb, np.float32)
+    out = src.copy()
+    if not (rad > 0).any():
+        return out
+    n = filled.shape[axis]
+    pos = np.arange(n)[None, :] if axis == 1 else np.arange(n)[:, None]
+    acc = np.zeros(src.shape, np.float32)
+    cnt = np.zeros(filled.shape, np.float32)
+    lim = gap.astype(np.float32) + np.float32(SLACK)
+    gap = gap.astype(np.float32)
+    for t in range(-int(rad.max()), int(rad.max()) + 1):
+        q = pos + t
+        ok = (q >= 0) & (q < n) & (abs(t) <= rad)
+        qc = np.clip(q, 0, n - 1)
+        nb_filled = np.take_along_axis(filled, np.broadcast_to(qc, filled.shape), axis)
+        nb = np.take_along_axis(src, np.broadcast_to(qc, filled.shape)[..., None], axis)
+        g = np.take_along_axis(gap, np.broadcast_to(qc, filled.shape), axis)
+        ok = ok & nb_filled & (g <= lim)
+        acc = acc + np.where(ok[..., None], nb, np.float32(0.0))
+        cnt = cnt + ok.astype(np.float32)
+    sel = filled & (rad > 0)
+    out[sel] = acc[sel] / cnt[sel, None]
+    return out
 
 
 def _round(rgb, depth, cov, gap):
