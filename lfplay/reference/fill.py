@@ -18,10 +18,11 @@ def _last_covered(cov: np.ndarray) -> np.ndarray:
     return out
 
 
-def extend(rgb: np.ndarray, depth: np.ndarray, cov: np.ndarray) -> np.ndarray:
+def extend(rgb: np.ndarray, depth: np.ndarray, cov: np.ndarray, smooth: bool = True) -> np.ndarray:
     """rgb (H, W, 3) with every coverage-0 pixel filled from a covered neighbour (a copy):
     a round from the covered pixels, and a second from those and the first round's; then
-    the filled pixels smoothed along rows, then columns (``smooth``)."""
+    the filled pixels smoothed along rows, then columns (``smooth``; False: the plain
+    extension, a copy of the chosen covered pixel, for comparison)."""
     rgb = np.array(rgb, copy=True)
     src = cov > 0
     if not src.any():
@@ -31,6 +32,8 @@ def extend(rgb: np.ndarray, depth: np.ndarray, cov: np.ndarray) -> np.ndarray:
         if src.all():
             break
         rgb, src, gap = _round(rgb, depth, src, gap)
+    if not smooth:
+        return rgb
     filled = ~(cov > 0)
     rad = np.where(filled, np.minimum(RADIUS, np.floor(np.float32(SPREAD) * gap.astype(np.float32))), 0).astype(np.int64)
     return _smooth(_smooth(rgb, filled, rad, 1, gap), filled, rad, 0, gap)

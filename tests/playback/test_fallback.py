@@ -211,3 +211,33 @@ def test_fill_corner_takes_the_nearer_covered_pixel():
     assert np.array_equal(got, want)
     corner = got[15:, :5]
     assert np.allclose(corner, (0.2, 0.6, 0.2)), corner.reshape(-1, 3)[:5]
+
+
+@pytest.mark.parametrize("rig_kind", ["planar", "sphere"])
+def test_fill_past_the_rig_keeps_the_local_mean_of_the_border(lf, rig_kind):
+    """Past the rig's joint field of view (what no camera saw), a noisy capture's border
+    texels copied one by one carry their noise into every pixel of the stretch; the smoothed
+    extension (kernels/fill.py ``smooth``) is nearer the analytic scene there than the plain
+    copy, on planar and sphere rigs alike, with the kernel equal to its NumPy twin, coverage
+    0 and finite output."""
+    rig = lf[0]
+    colour, depth = synthetic.capture(rig)
+    noisy = np.clip(colour + np.random.default_rng(1).normal(0.0, 0.05, colour.shape), 0, 1).astype(np.float32)
+    if rig_kind == "planar":
+        st = PlanarGPUState(rig.surface, rig.cameras, noisy, depth)
+    else:
+        st = SphereGPUState(SphereSurface(np.array([0.0, 0.0, 2.0 - BIG]), BIG, "in"), rig.cameras, noisy, depth)
+    for name, pose in EDGE_POSES.items():
+        st.extend = False
+        rgb, dep, cov = st.render(pose, K, focus="depth", alpha=0.12, s=1.0, search=SEARCH)
+        st.extend = True
+        got, _, cov2 = st.render(pose, K, focus="depth", alpha=0.12, s=1.0, search=SEARCH)
+        assert np.array_equal(cov, cov2) and np.isfinite(got).all()
+        new = np.clip(ref_fill.extend(rgb, dep, cov), 0, 1)
+        old = np.clip(ref_fill.extend(rgb, dep, cov, smooth=False), 0, 1)
+        assert np.array_equal(got, new), name
+        gt, _ = synthetic.shoot(Camera(pose, K))
+        past = cov <= 0
+        assert past.mean() > 0.2, name
+        err_new, err_old = (((x - gt) ** 2).mean(axis=-1)[past].mean() for x in (new, old))
+        assert err_new < 0.995 * err_old, (name, err_new, err_old)  # measured: 1.7-2.4 % lower
