@@ -19,7 +19,7 @@ Coverage (the third output), one rule for every kind:
   depth, where no camera sees it (the point's depth is off), the aperture's cameras that
   have it in view, else the nearest such camera;
 - 0: no camera saw the point; the host's extension pass (``lfplay.kernels.fill``) fills the
-  pixel from the nearest covered pixels (rgb), depth is 0.
+  pixel from the nearest covered pixels (rgb, smoothed away from them), depth is 0.
 """
 
 from types import SimpleNamespace

@@ -39,7 +39,7 @@ class Frame:
         coverage: (H, W) float32, which step of the one fallback order gave the pixel: 1 where
             cameras inside the aperture saw the point, FALLBACK_COVERAGE (0.5) where the
             nearest camera that sees it did, 0 where no camera saw it (the pixel is extended
-            from the nearest covered pixels; its depth is 0). See README "How it works".
+            from the nearest covered pixels, smoothed away from them; its depth is 0). See README "How it works".
         t: the time rendered (seconds); frame: the asset frame index used.
         ms: wall time of the render in milliseconds.
     """

@@ -39,14 +39,15 @@ def _check_frame(rgb, dep, cov):
     assert rgb.min() >= 0.0 and rgb.max() <= 1.0
     assert set(np.unique(cov)) <= {0.0, FALLBACK_COVERAGE, 1.0}
     # the defined background: coverage 0 pixels have depth 0 and are black when nothing in the
-    # frame is covered, else extended: each holds the colour of a covered pixel
+    # frame is covered, else extended: each holds the colour of a covered pixel or a mean of
+    # such colours (the fill's smoothing), so within the covered pixels' range per channel
     bg = cov == 0
     assert np.all(dep[bg] == 0.0)
     if not (~bg).any():
         assert np.all(rgb == 0.0)
         return
-    covered = {tuple(c) for c in rgb[~bg]}
-    assert all(tuple(c) in covered for c in rgb[bg])
+    lo, hi = rgb[~bg].min(axis=0), rgb[~bg].max(axis=0)
+    assert np.all(rgb[bg] >= lo - 1e-6) and np.all(rgb[bg] <= hi + 1e-6)
 
 
 @pytest.fixture(scope="module")
