@@ -130,14 +130,16 @@ def smooth(
     gap: wp.array2d(dtype=float),
     src: wp.array2d(dtype=wp.vec3),
     columns: int,
+    row0: int,
     # outputs
     rgb: wp.array2d(dtype=wp.vec3),
 ):
     """rgb = src, but each filled pixel (cov <= 0) the mean of the filled pixels of src within
     min(RADIUS, floor(SPREAD * gap)) of it along its row (or, with ``columns``, its column)
     whose gap is at most its own plus SLACK (not a long stretch that ran past it), summed
-    in order from the first to the last."""
+    in order from the first to the last. Thread (i, j) is pixel (row0 + i, j): row bands."""
     i, j = wp.tid()
+    i += row0
     rgb[i, j] = src[i, j]
     if cov[i, j] > 0.0:
         return

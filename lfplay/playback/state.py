@@ -169,8 +169,13 @@ class KernelState:
                 if (nxt.numpy() > 0).all():
                     break
             tmp = wp.empty((h, w), dtype=wp.vec3, device=self.device)  # filled pixels: local mean of the border
-            wp.launch(fill.smooth, dim=(h, w), inputs=[out[2], gap, out[0], 0], outputs=[tmp], device=self.device)
-            wp.launch(fill.smooth, dim=(h, w), inputs=[out[2], gap, tmp, 1], outputs=[out[0]], device=self.device)
+
+            def smooth(src_rgb, columns, dst):
+                run_bands(lambda r0, r1: wp.launch(fill.smooth, dim=(r1 - r0, w), inputs=[out[2], gap, src_rgb, columns, r0],
+                                                   outputs=[dst], device=self.device), h, self._bands(None))
+
+            smooth(out[0], 0, tmp)  # along rows, then along columns
+            smooth(tmp, 1, out[0])
         rgb = out[0].numpy()
         return np.clip(rgb, 0.0, 1.0, out=rgb), out[1].numpy(), cov
 
