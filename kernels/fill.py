@@ -21,7 +21,7 @@ its own texture and noise into every pixel of its stretch (streaks), while what 
 it is unknown: further from the covered pixels the fill keeps the local mean of the
 border rather than single texels (on the corpus' edge views, past the rig, 0.05-1.1 dB
 over the plain extension). Only filled pixels are averaged, so a disocclusion keeps its
-far-side colour; pixels within 1 / SPREAD of their source stay as copied. Coverage and
+far-side colour; pixels nearer than 1 / SPREAD to their source stay as copied. Coverage and
 depth of the filled pixels stay 0 ("filled, no camera saw it"). The
 NumPy twin is ``lfplay.reference.fill.extend``.
 """
