@@ -19,7 +19,7 @@ its distance back to its covered source (neighbours whose own gap exceeds its by
 ``SLACK`` left out: not a long stretch that ran past it). A copied border texel carries
 its own texture and noise into every pixel of its stretch (streaks), while what lies past
 it is unknown: further from the covered pixels the fill keeps the local mean of the
-border rather than single texels (on the corpus' edge views, past the rig, 0.05-1.1 dB
+border rather than single texels (on the corpus' edge views, past the rig, 0.03-1.0 dB
 over the plain extension). Only filled pixels are averaged, so a disocclusion keeps its
 far-side colour; pixels nearer than 1 / SPREAD to their source stay as copied. Coverage and
 depth of the filled pixels stay 0 ("filled, no camera saw it"). The
