@@ -13,8 +13,12 @@ folder whose name carries a hash of the scene script, rig, references and settin
 edited scene is rebuilt and an unchanged one is reused. Blender runs with ``--threads 1``
 under ``nice -n 10`` (the machine is shared). A capture interrupted half way resumes.
 
-The six tuning scenes and the two held-out ones (``HELD_OUT``), reported apart: the
-held-out pair is not to be looked at while a method is being tuned.
+The six tuning scenes and the held-out ones (``HELD_OUT``), reported apart: held-out scenes
+are not to be looked at while a method is being tuned. The first held-out pair (harbour,
+atrium; ``scenes_bpy.py``) was looked at while the method changed, so a second pair
+(``HELD_OUT_2``: rail_yard, tea_table; ``scenes2_bpy.py``) was built after the method was
+settled, for the lead to evaluate once (``--scenes held-out-2``). ``--scenes held-out`` is
+all four, ``all`` every scene.
 """
 
 from __future__ import annotations
@@ -35,6 +39,9 @@ from lfplay.rigs import blender_capture as bc
 
 HERE = Path(__file__).resolve().parent
 SCENE_SCRIPT = HERE / "scenes_bpy.py"
+# the second held-out pair: its own file (it imports scenes_bpy's helpers), so scenes_bpy.py and
+# with it the cache keys of the first eight scenes stay as they were
+SCENE_SCRIPT_2 = HERE / "scenes2_bpy.py"
 CAPTURE_SCRIPT = Path(bc.__file__).resolve()
 KINDS = ("inside", "between", "front", "behind", "edge")
 
@@ -46,6 +53,8 @@ class CorpusScene:
     about: str
     held_out: bool = False
     refs: list = field(default_factory=list)  # filled by reference_set()
+    group: str = ""  # "held-out-2": the held-out pair built after the method was settled
+    scripts: tuple = (SCENE_SCRIPT,)  # hashed into the cache key; Blender runs the last one
 
 
 def _planar(position, look_at, spacing, fov=50.0, n=5):
@@ -76,9 +85,19 @@ SCENES = {s.name: s for s in [
                 about="glossy water, hulls with names, masts and rigging, pier 0.7 m, hills 60-120 m; sky"),
     CorpusScene("atrium", _sphere("out", [0, 1.5, 0], 0.25, [-40, 65], fov=75.0), held_out=True,
                 about="indoor atrium: skylight and window to the sky, book spines with text, glossy floor, railing 0.9 m"),
+    # the second held-out pair, made after the method was settled (issue 11)
+    CorpusScene("rail_yard", _planar([0, 1.6, 0], [0, 1.3, -10], 0.09), held_out=True, group="held-out-2",
+                scripts=(SCENE_SCRIPT, SCENE_SCRIPT_2),
+                about="canyon rail yard: rails and sleepers running off, catenary wires, chrome tank wagon, "
+                      "signs 2.6 m, rock wall, mesas 80-150 m; sky"),
+    CorpusScene("tea_table", _sphere("in", [0, 0.5, 0], 2.0, [8, 70], fov=45.0), held_out=True,
+                group="held-out-2", scripts=(SCENE_SCRIPT, SCENE_SCRIPT_2),
+                about="tea table on terracotta tiles running 150 m on: glossy teapot, chess, books, plant, "
+                      "spoked wheel, string of lights; trees 18-30 m, wall 38 m; sky"),
 ]}
 TUNING = [n for n, s in SCENES.items() if not s.held_out]
 HELD_OUT = [n for n, s in SCENES.items() if s.held_out]
+HELD_OUT_2 = [n for n, s in SCENES.items() if s.group == "held-out-2"]
 
 
 # ------------------------------------------------------------------------------ reference poses
@@ -216,7 +235,7 @@ def default_cache() -> Path:
 
 def scene_key(scene: CorpusScene, st: Settings) -> str:
     h = hashlib.sha256()
-    for p in (SCENE_SCRIPT,):
+    for p in scene.scripts:
         h.update(p.read_bytes())
     h.update(json.dumps([scene.name, scene.rig, reference_set(scene, Settings(st.samples, st.reference_samples,
                                                                               ref_vs_ref_all=True)),
@@ -255,7 +274,7 @@ def build(name: str, cache: Path | None = None, st: Settings | None = None, log=
             "samples": st.samples, "reference_samples": st.reference_samples, "threads": st.threads}
     blend = d / f"{name}.blend"
     if not blend.is_file():
-        secs, _ = _run(nice + [blender, "-b", "--factory-startup", "--python", str(SCENE_SCRIPT), "--",
+        secs, _ = _run(nice + [blender, "-b", "--factory-startup", "--python", str(scene.scripts[-1]), "--",
                                "--scene", name, "--save", str(blend)], log)
         info["build_s"] = round(secs, 1)
     (d / "rig.json").write_text(json.dumps(scene.rig, indent=1))
@@ -296,6 +315,8 @@ def select(text: str) -> list[str]:
         return list(TUNING)
     if text == "held-out":
         return list(HELD_OUT)
+    if text == "held-out-2":
+        return list(HELD_OUT_2)
     names = [t for t in text.split(",") if t]
     bad = [n for n in names if n not in SCENES]
     if bad:
@@ -305,7 +326,8 @@ def select(text: str) -> list[str]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.corpus.corpus", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scenes", default="all", help="all, tuning, held-out or NAME,NAME (default all)")
+    ap.add_argument("--scenes", default="all",
+                    help="all, tuning, held-out (all four), held-out-2 (the second pair) or NAME,NAME (default all)")
     ap.add_argument("--cache", type=Path, default=None, help="cache folder (default ~/.cache/lfplay-corpus)")
     ap.add_argument("--samples", type=int, default=32)
     ap.add_argument("--reference-samples", type=int, default=128)
@@ -314,7 +336,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.list:
         for n, s in SCENES.items():
-            print(f"{n:<16} {s.rig['kind']:<7} {s.rig.get('facing', ''):<4} {'held-out' if s.held_out else 'tuning':<9} {s.about}")
+            print(f"{n:<16} {s.rig['kind']:<7} {s.rig.get('facing', ''):<4} "
+                  f"{(s.group or 'held-out') if s.held_out else 'tuning':<10} {s.about}")
         return 0
     st = Settings(a.samples, a.reference_samples, a.threads)
     for n in select(a.scenes):
