@@ -90,7 +90,7 @@ SCENES = {s.name: s for s in [
                 scripts=(SCENE_SCRIPT, SCENE_SCRIPT_2),
                 about="canyon rail yard: rails and sleepers running off, catenary wires, chrome tank wagon, "
                       "signs 2.6 m, rock wall, mesas 80-150 m; sky"),
-    CorpusScene("tea_table", _sphere("in", [0, 0.5, 0], 2.0, [8, 70], fov=45.0), held_out=True,
+    CorpusScene("tea_table", _sphere("in", [0, 0.5, 0], 2.0, [8, 72], fov=45.0), held_out=True,
                 group="held-out-2", scripts=(SCENE_SCRIPT, SCENE_SCRIPT_2),
                 about="tea table on terracotta tiles running 150 m on: glossy teapot, chess, books, plant, "
                       "spoked wheel, string of lights; trees 18-30 m, wall 38 m; sky"),
