@@ -179,9 +179,9 @@ def tea_table():
     wall with arches at 38 m; evening sky. Centre (0, 0, 0.5)."""
     rng = random.Random(22)
     sky(zenith=(0.22, 0.3, 0.62), horizon=(0.98, 0.72, 0.5), clouds=0.85, cloud_scale=2.2)
-    sun((-0.55, -0.35, -0.5), 3.2)
+    sun((-0.55, -0.35, -0.5), 3.0)
     plane("terrace", (0, 0, 0), (300, 300), tiles("terracotta", (0.62, 0.3, 0.17), (0.5, 0.22, 0.12),
-                                                  (0.55, 0.55, 0.52), 0.3, rough=0.45))
+                                                  (0.55, 0.55, 0.52), 0.3, rough=0.7))
     # the low table
     lacquer = material("lacquer", (0.45, 0.08, 0.05), "wave", 9.0, 0.12, color2=(0.25, 0.04, 0.02))
     box("tabletop", (-0.55, -0.38, 0.40), (0.55, 0.38, 0.44), lacquer)
