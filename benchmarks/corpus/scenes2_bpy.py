@@ -98,7 +98,7 @@ def rail_yard():
     # catenary: masts on the left, a cantilever over both tracks, wires to the far end
     mast = material("mast", (0.3, 0.32, 0.3), rough=0.35, metal=0.8)
     wire = material("wire", (0.55, 0.35, 0.2), rough=0.25, metal=1.0)
-    white = material("paint", (0.93, 0.93, 0.9), rough=0.5)
+    white = material("paint", (0.7, 0.7, 0.68), rough=0.5)  # a board in full sun stays below white
     ink = material("ink", (0.02, 0.02, 0.02), rough=0.6)
     for i, y in enumerate(range(4, 150, 12)):
         cylinder(f"mast_{i}", (-1.9, y, 0), (-1.9, y, 7.2), 0.09, mast, 10)
