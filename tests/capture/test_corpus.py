@@ -105,6 +105,17 @@ def test_cache_key_follows_the_scene():
     assert C.scene_key(C.SCENES["atrium"], C.Settings()) != a
 
 
+def test_second_held_out_pair_is_selected_and_keyed_apart():
+    two = C.select("held-out-2")
+    assert len(two) >= 2 and all(C.SCENES[n].held_out for n in two)
+    assert {C.SCENES[n].rig["kind"] for n in two} == {"planar", "sphere"}
+    assert set(two) <= set(C.select("held-out")) and set(C.select("held-out")) <= set(C.select("all"))
+    assert not set(two) & set(C.select("tuning"))
+    # the pair's own script is in its key; the first scenes' keys hash scenes_bpy.py alone
+    assert all(C.SCENES[n].scripts[-1] == C.SCENE_SCRIPT_2 for n in two)
+    assert all(C.SCENES[n].scripts == (C.SCENE_SCRIPT,) for n in C.SCENES if n not in two)
+
+
 SCENE = textwrap.dedent('''
     import bpy, sys
     bpy.ops.wm.read_factory_settings(use_empty=True)
