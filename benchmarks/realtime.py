@@ -85,7 +85,9 @@ def section(ctx) -> dict:
     near, far = a.depth_range
     sp = search_for_iterations(near, far, 16, "march")
     alpha = DEFAULT_APERTURE * st.spacing
-    kw = dict(width=SIZE, height=SIZE, fov_y_deg=fov)
+    # the settings, pinned: depth mode's own default aperture is chosen per capture
+    # (lfplay.playback.crossval) and may be wider
+    kw = dict(width=SIZE, height=SIZE, fov_y_deg=fov, aperture_radius=alpha, aperture_exponent=4.0)
     ctrl_out = run_texture_control(st, start, k, focus=fdist, cam=centre)
 
     # the session callables render the next pose of the head path on each call
@@ -94,7 +96,8 @@ def section(ctx) -> dict:
             self.i = 0
             self.frames = []
             self.threads = threads
-            self.s = Session(player, SIZE, SIZE, fov, stereo=stereo, focus="depth", threads=threads)
+            self.s = Session(player, SIZE, SIZE, fov, stereo=stereo, focus="depth", threads=threads,
+                             aperture_radius=alpha, aperture_exponent=4.0)
 
         def __call__(self):
             p = poses[self.i % len(poses)]

@@ -533,8 +533,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--fov", type=float, default=None, help="vertical field of view in degrees (default: the rig's)")
     sp.add_argument("--focus", default="depth", help="'depth', 'plane' or a focus distance from the rig")
     sp.add_argument("--aperture", type=float, default=None,
-                    help="aperture radius in world units (default: 1.5 x the rig's camera spacing)")
-    sp.add_argument("--exponent", type=float, default=4.0, help="aperture weight exponent s of (alpha - |x - c|)^s")
+                    help="aperture radius in world units (default: 1.5 x the rig's camera spacing; depth focus "
+                         "with no --exponent either: the radius and exponent chosen for this capture by "
+                         "cross-validation on its own cameras)")
+    sp.add_argument("--exponent", type=float, default=None,
+                    help="aperture weight exponent s of (alpha - |x - c|)^s (default 4, or the chosen one, see --aperture)")
     sp.add_argument("--iterations", type=int, default=16, help="depth-search iterations")
     sp.add_argument("--resample", choices=RESAMPLE, default="auto",
                     help="depth mode: how a camera's clean footprint is sampled: 'bicubic' (sharper), 'bilinear' "

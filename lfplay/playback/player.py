@@ -17,6 +17,7 @@ from lfplay.device import resolve as resolve_device
 from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
+from lfplay.playback import crossval
 from lfplay.playback.noise import RESAMPLE, cubic_weight, estimate_sigma
 from lfplay.playback.planar import PlanarGPUState
 from lfplay.playback.sphere import SphereGPUState
@@ -26,7 +27,8 @@ from lfplay.playback.state import search_for_iterations
 FOCUS_MODES = ("depth", "plane")
 # default aperture radius in camera spacings, and exponent (seed 7.4), chosen on the
 # built-in scenes and the HCI benchmark (see the tests and benchmarks/)
-DEFAULT_APERTURE = 1.5
+DEFAULT_APERTURE = 1.5  # camera spacings: focus-plane modes, and depth mode's first candidate
+DEFAULT_EXPONENT = 4.0
 
 
 @dataclass
@@ -97,6 +99,7 @@ class Player:
         self._lock = threading.Lock()
         self.spacing = None
         self._noise_sigma = None  # estimate_sigma of the first frame loaded with depth
+        self._depth_aperture = None  # crossval.choose of the first frame rendered in depth mode
 
     # ---------------------------------------------------------------------- properties
     @property
@@ -209,7 +212,7 @@ class Player:
 
     # ------------------------------------------------------------------------- render
     def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus="depth",
-               t: float = 0.0, *, aperture_radius: float | None = None, aperture_exponent: float = 4.0,
+               t: float = 0.0, *, aperture_radius: float | None = None, aperture_exponent: float | None = None,
                iterations: int = 16, search: str = "march", occlusion: bool = True, intrinsics: Intrinsics | None = None,
                loop: bool = True, threads: int | None = None, temporal=None, resample: str = "auto") -> Frame:
         """Render the view from ``pose``.
@@ -221,9 +224,14 @@ class Player:
                 distance), or a focus-plane distance in world units from the rig plane.
             t: time in seconds (animated assets), looped unless ``loop`` is False.
             aperture_radius: virtual aperture radius alpha in world units on the rig
-                surface (default: 1.5 x the rig's camera spacing, so that a view between
-                cameras, or at a camera missing from the grid, blends its neighbours).
-            aperture_exponent: exponent s of the aperture weight (alpha - |x - c|)^s.
+                surface. Default in focus-plane modes: 1.5 x the rig's camera spacing (so
+                that a view between cameras, or at a camera missing from the grid, blends its
+                neighbours); in depth mode, with ``aperture_exponent`` also left out: the
+                radius and exponent ``depth_aperture`` chose for this capture by
+                cross-validation on its own cameras (1.5 to 3 spacings,
+                ``lfplay.playback.crossval``).
+            aperture_exponent: exponent s of the aperture weight (alpha - |x - c|)^s
+                (default 4; in depth mode with no radius given, ``depth_aperture``'s).
             iterations: depth-search iterations (1-64).
             search: "march" (first surface, then bisection) or "bisect" (the seed's).
             occlusion: leave out cameras whose own depth shows an occluder.
@@ -251,7 +259,7 @@ class Player:
         mode, fdist = self._focus(focus)
         if threads is not None:
             threads = V.integer(threads, "threads", lo=1, hi=1024)
-        s = V.number(aperture_exponent, "aperture_exponent", lo=0.0, hi=1.0e4)
+        s = None if aperture_exponent is None else V.number(aperture_exponent, "aperture_exponent", lo=0.0, hi=1.0e4)
         resample = V.choice(resample, "resample", RESAMPLE)
         t = V.number(t, "t")
         frame = self.frame_index(t, loop)
@@ -263,11 +271,15 @@ class Player:
             near, far = self.asset.depth_range
             sp = search_for_iterations(near, far, iterations, search, occlusion=bool(occlusion))
         st, frame = self._state(frame, need_depth=(mode == "depth"))
-        alpha = DEFAULT_APERTURE * st.spacing if alpha is None else alpha
         if sp is not None:
             sp.cubic = {"bilinear": 0.0, "bicubic": 1.0}.get(resample)
             if sp.cubic is None:
                 sp.cubic = cubic_weight(self._sigma_of(st))
+        if mode == "depth" and alpha is None and s is None:  # the pair, chosen together
+            auto = self._aperture_of(st, sp)
+            alpha, s = auto["radius"] * st.spacing, auto["exponent"]
+        alpha = DEFAULT_APERTURE * st.spacing if alpha is None else alpha
+        s = DEFAULT_EXPONENT if s is None else s
         if mode == "depth" and temporal is not None and temporal.supports(st, sp):
             rgb, depth, cov = temporal.render(st, pose, k, alpha=alpha, s=s, search=sp, threads=threads)
         else:
@@ -283,6 +295,32 @@ class Player:
         if self._noise_sigma is None:
             self._sigma_of(self._state(0, need_depth=True)[0])
         return self._noise_sigma
+
+    @property
+    def depth_aperture(self) -> dict:
+        """The depth-mode default aperture of this capture, chosen by cross-validation on its own
+        cameras (``lfplay.playback.crossval.choose``: {"radius" (camera spacings), "exponent",
+        "scores", "cameras", "pixels"}), from the first frame depth playback loaded (frame 0 when
+        none was yet); {"radius": 1.5, "exponent": 4.0} for an asset without depth."""
+        if self._depth_aperture is None:
+            if not self.asset.has_depth:
+                return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
+            near, far = self.asset.depth_range
+            sp = search_for_iterations(near, far, 16, "march")
+            st = self._state(0, need_depth=True)[0]
+            sp.cubic = cubic_weight(self._sigma_of(st))
+            self._aperture_of(st, sp)
+        return dict(self._depth_aperture)
+
+    def _aperture_of(self, st, sp) -> dict:
+        """``depth_aperture``, chosen once, from the kernel state ``st`` on the first call."""
+        if self._depth_aperture is None:
+            choice = crossval.choose(self.asset, st.colour.numpy(), st.depth.numpy(), st.spacing, sp, self.device,
+                                     STATES[self.asset.surface.kind])
+            with self._lock:
+                if self._depth_aperture is None:
+                    self._depth_aperture = choice
+        return self._depth_aperture
 
     def _sigma_of(self, st) -> float:
         """``noise_sigma``, estimated once, from the kernel state ``st`` on the first call."""

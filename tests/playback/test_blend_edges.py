@@ -21,7 +21,7 @@ import lfplay.reference.planar as reference
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
-from lfplay.playback import noise
+from lfplay.playback import crossval, noise
 from lfplay.playback.planar import PlanarGPUState
 from lfplay.playback.state import search_for_iterations, warp
 
@@ -281,3 +281,54 @@ def test_resample_checked_before_anything_is_loaded(captures):
     with pytest.raises(Error, match=r"resample: expected one of \['auto', 'bilinear', 'bicubic'\], got 'cubic'"):
         p.render(p.default_pose, width=16, height=16, resample="cubic")
     assert not p.has_state(0)
+
+
+# ------------------------------------------------------------------ the depth-mode aperture
+def _error_default(player, **kw):
+    e = []
+    for pose in POSES.values():
+        gt, _ = shoot(Camera(pose, K))
+        e.append(((player.render(pose, intrinsics=K, focus="depth", **kw).rgb - gt) ** 2).mean())
+    return float(np.mean(e))
+
+
+def test_depth_aperture_is_chosen_by_the_data(captures):
+    """Cross-validation on the capture's own cameras: the exact capture keeps the seed's 1.5 / 4
+    (averaging more cameras only blurs it), the noisy one takes a wider, flatter aperture,
+    and that choice is closer to the ground truth than 1.5 / 4 would be."""
+    clean, noisy = lfplay.open(captures["clean"]), lfplay.open(captures["noisy"])
+    c, n = clean.depth_aperture, noisy.depth_aperture
+    assert (c["radius"], c["exponent"]) == crossval.CANDIDATES[0] == (1.5, 4.0), c
+    assert n["radius"] > 1.5 and n["pixels"] >= crossval.MIN_PIXELS, n
+    # the scores that led there: the widest candidates predict held-out noisy cameras better
+    assert min(n["scores"][1:]) < (1 - crossval.MARGIN) * n["scores"][0], n
+    seed = dict(aperture_radius=ALPHA, aperture_exponent=4.0)
+    assert _error_default(clean) == _error_default(clean, **seed)
+    assert _error_default(noisy) < 0.8 * _error_default(noisy, **seed)
+
+
+def test_an_explicit_aperture_skips_the_choice(captures):
+    p = lfplay.open(captures["noisy"])
+    p.render(p.default_pose, width=16, height=16, focus="depth", aperture_radius=ALPHA)
+    p.render(p.default_pose, width=16, height=16, focus="plane")
+    assert p._depth_aperture is None  # neither rendered with a chosen aperture: nothing was cross-validated
+    a = p.render(p.default_pose, width=16, height=16, focus="depth", aperture_radius=ALPHA).rgb
+    b = p.render(p.default_pose, width=16, height=16, focus="depth", aperture_radius=ALPHA, aperture_exponent=4.0).rgb
+    assert np.array_equal(a, b)  # a radius alone keeps the exponent at 4
+
+
+def test_held_out_cameras_start_at_the_centre_and_spread():
+    g = np.array([[x, y, 0.0] for y in range(5) for x in range(5)], float)
+    picks = crossval.held_out(g)
+    assert picks[0] == 12 and len(set(picks)) == len(picks) == crossval.HELD_OUT
+    d = np.linalg.norm(g[picks] - g.mean(0), axis=1)
+    assert d.max() <= np.sort(np.linalg.norm(g - g.mean(0), axis=1))[12]  # all from the inner half
+    assert crossval.held_out(g[:2]) == []
+
+
+def test_window_renders_the_same_pixels():
+    k = Intrinsics.from_fov(200, 150, 40.0)
+    w, (y0, x0) = crossval.window(k, 64)
+    assert (w.width, w.height, y0, x0) == (64, 64, 43, 68)
+    cam_full, cam_win = Camera(POSES["between"], k), Camera(POSES["between"], w)
+    assert np.allclose(cam_full.rays()[1][y0:y0 + 64, x0:x0 + 64], cam_win.rays()[1], atol=1e-6)
