@@ -9,9 +9,10 @@ What it measures (every time in one run, so the ratios compare like with like):
 
 - ``throughput_2_vs_1_workers``: wall time of one capture (``views`` path-traced views, no
   references) on a local cluster of 1 single-threaded worker process divided by that on 2
-  (issue 17's goal: >= 1.8 for at least 50 views on this 2-core machine). The clusters
-  are started and warmed up (Warp loaded in every worker) outside the timings; each time is
-  the median of ``repeats`` captures into a fresh asset folder (so nothing is resumed).
+  (issue 17's goal: >= 1.8 for at least 50 views on this 2-core machine). Each round starts
+  one cluster at a time, warms it up (Warp loaded in every worker, a first tiny capture)
+  outside the timings and closes it after its cases; each time is the median over the
+  rounds of captures into a fresh asset folder (so nothing is resumed).
 - ``overhead_per_task_ms``: (capture on 1 worker - the same capture in-process with
   ``threads=1``) / tasks, on tiny views (8x8 px, 1 spp) where the render costs next to
   nothing: what a task costs the scheduler, the transfer, the staging file and the
@@ -80,10 +81,15 @@ def run(ctx=None, quick: bool | None = None, log=print) -> dict:
 
     quick = getattr(ctx, "quick", False) if quick is None else quick
     log = getattr(ctx, "log", log)
-    repeats = 3
-    # 5x5 cameras x 2 frames = 50 views (quick: 48 px, 24 spp, about 60 ms a view; full: 96 px,
-    # 32 spp, about 0.25 s a view: still far lighter than a production view, seconds to minutes)
-    heavy = dict(scene="animated", rig=_rig(5, 48 if quick else 96), frames=2, spp=24 if quick else 32)
+    # the machine's two cores are shared with other tenants: what 2 threads of the same process
+    # deliver moved from 1.44x to 1.91x between rounds a minute apart, so the full run takes the
+    # median of 5 interleaved rounds (quick: 3)
+    repeats = 3 if quick else 5
+    # 5x5 cameras x 2 frames = 50 views (quick: 48 px, 24 spp, about 60 ms a view; full: 128 px,
+    # 40 spp, about 0.5 s a view: still far lighter than a production view, seconds to minutes.
+    # The client's own CPU (scheduler, transfers, staging, atlas) lands on the workers' two cores
+    # here, a fixed ~7 ms a view: the lighter the view, the more of the 2-worker time it takes)
+    heavy = dict(scene="animated", rig=_rig(5, 48 if quick else 128), frames=2, spp=24 if quick else 40)
     tiny = dict(scene="animated", rig=_rig(5, 8), frames=2, spp=1)
     n_views = 25 * 2
     tmp = Path(tempfile.mkdtemp(prefix="lfplay-bench-cluster-"))
@@ -102,52 +108,56 @@ def run(ctx=None, quick: bool | None = None, log=print) -> dict:
            "loadavg_at_start": [round(x, 2) for x in os.getloadavg()]}
     env = {"LFPLAY_THREADS": "1", "OMP_NUM_THREADS": "1"}
     runs, cpu = {}, {}
-    try:
-        with contextlib.ExitStack() as stack:
-            addr, clients = {}, {}
-            for n in (1, 2):  # both clusters up and warm before anything is timed
-                t0 = time.perf_counter()
-                stack.enter_context(dask.config.set(LOCAL_CONFIG))
-                cl = stack.enter_context(distributed.LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                    silence_logs=logging.CRITICAL, env=env))
-                c = stack.enter_context(distributed.Client(cl))
-                c.run(_warm)
-                res[f"cluster_start_{n}_s"] = round(time.perf_counter() - t0, 2)
-                addr[n] = cl.scheduler_address
-                clients[n] = c
-            cases = {
-                "inprocess_1_thread": lambda: cap(heavy, threads=1),
-                "workers_1": lambda: cap(heavy, scheduler=addr[1]),
-                "workers_2": lambda: cap(heavy, scheduler=addr[2]),
-                "tiny_inprocess_1_thread": lambda: cap(tiny, threads=1),
-                "tiny_workers_1": lambda: cap(tiny, scheduler=addr[1]),
-                "tiny_workers_1_batch10": lambda: cap(tiny, scheduler=addr[1], batch=10),
-            }
-            if not quick:
-                cases["inprocess_2_threads"] = lambda: cap(heavy, threads=2)
-                cases["workers_1_batch5"] = lambda: cap(heavy, scheduler=addr[1], batch=5)
-            for fn in (cases["workers_1"], cases["workers_2"], cases["tiny_workers_1"]):  # warm-up: first tasks,
-                fn()  # client-side imports (the in-process cases were warmed by _warm)
-            def workers_cpu(n):
-                return sum(clients[n].run(_cpu).values()) if n else 0.0
 
-            for r in range(repeats):  # interleaved: the machine's other load hits every case alike
-                for name, fn in cases.items():
-                    n = 2 if name.startswith("workers_2") else 1 if "workers_1" in name else 0
-                    w0, c0, t0 = workers_cpu(n), _cpu(), time.perf_counter()
-                    fn()
-                    runs.setdefault(name, []).append(time.perf_counter() - t0)
-                    # CPU of the client (writer, scheduler, staging) and of the workers: what a
-                    # task costs, whatever else the machine runs
-                    cpu.setdefault(name, []).append(_cpu() - c0 + workers_cpu(n) - w0)
-                log(f"  round {r + 1}/{repeats}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in runs.items()
-                                                             if not k.startswith("tiny")))
+    @contextlib.contextmanager
+    def cluster(n):
+        """A local cluster of ``n`` single-threaded workers, up and warm (Warp loaded, a first
+        tiny capture done) before anything is timed; closed after its cases, so that no idle
+        cluster's workers and scheduler share the cores with the one being timed (a user's
+        ``--workers N`` starts exactly one)."""
+        t0 = time.perf_counter()
+        with dask.config.set(LOCAL_CONFIG), distributed.LocalCluster(
+                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                silence_logs=logging.CRITICAL, env=env) as cl, distributed.Client(cl) as c:
+            c.run(_warm)
+            cap(tiny, scheduler=cl.scheduler_address)
+            res.setdefault(f"cluster_start_{n}_s", round(time.perf_counter() - t0, 2))
+            yield cl.scheduler_address, c
+
+    def timed(name, fn, client=None):
+        wcpu = (lambda: sum(client.run(_cpu).values())) if client is not None else (lambda: 0.0)
+        w0, c0, t0 = wcpu(), _cpu(), time.perf_counter()
+        fn()
+        runs.setdefault(name, []).append(time.perf_counter() - t0)
+        # CPU of the client (writer, scheduler, staging) and of the workers: what a task costs,
+        # whatever else the machine runs
+        cpu.setdefault(name, []).append(_cpu() - c0 + wcpu() - w0)
+
+    try:
+        # interleaved rounds: the machine's other load hits every case alike
+        for r in range(repeats):
+            timed("inprocess_1_thread", lambda: cap(heavy, threads=1))
+            timed("tiny_inprocess_1_thread", lambda: cap(tiny, threads=1))
+            with cluster(1) as (addr, c):
+                timed("workers_1", lambda: cap(heavy, scheduler=addr), c)
+                timed("tiny_workers_1", lambda: cap(tiny, scheduler=addr), c)
+                timed("tiny_workers_1_batch10", lambda: cap(tiny, scheduler=addr, batch=10), c)
+                if not quick and r == repeats - 1:  # once: not a goal, and the rounds stay short
+                    timed("workers_1_batch5", lambda: cap(heavy, scheduler=addr, batch=5), c)
+            with cluster(2) as (addr, c):
+                timed("workers_2", lambda: cap(heavy, scheduler=addr), c)
+            if not quick:
+                timed("inprocess_2_threads", lambda: cap(heavy, threads=2))
+            log(f"  round {r + 1}/{repeats}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in runs.items()
+                                                         if not k.startswith("tiny") and len(v) == r + 1))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     s = {k: statistics.median(v) for k, v in runs.items()}
     res["seconds"] = {k: round(v, 3) for k, v in s.items()}
     res["runs"] = {k: [round(x, 3) for x in v] for k, v in runs.items()}
+    if "inprocess_2_threads" in runs:  # what the machine's two cores gave one process, round by round
+        res["inprocess_2_vs_1_threads_per_round"] = [round(a / b, 3) for a, b in zip(runs["inprocess_1_thread"],
+                                                                                     runs["inprocess_2_threads"])]
     c = {k: statistics.median(v) for k, v in cpu.items()}
     res["cpu_seconds"] = {k: round(v, 3) for k, v in c.items()}
     res["throughput_2_vs_1_workers"] = round(s["workers_1"] / s["workers_2"], 3)
@@ -170,7 +180,7 @@ def run(ctx=None, quick: bool | None = None, log=print) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true", help="smaller views, 2 repeats")
+    ap.add_argument("--quick", action="store_true", help="smaller views (48 px, 24 spp), 3 rounds (full: 128 px, 40 spp, 5 rounds)")
     ap.add_argument("--out", default=None, help="folder for cluster.json")
     a = ap.parse_args(argv)
     res = run(quick=a.quick)

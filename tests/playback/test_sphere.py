@@ -18,6 +18,7 @@ from lfplay.asset.writer import AssetWriter
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
+from lfplay.playback import crossval
 from lfplay.playback.state import search_for_iterations, warp
 
 IN_SPEC = {"kind": "sphere", "facing": "in", "count": 200, "radius": 2.0, "center": [0.0, 0.0, 0.0],
@@ -325,6 +326,9 @@ def test_player_roundtrip_and_default_pose(inward, outward, tmp_path):
             assert f.rgb.std() > 0.02  # an image, not a flat fill
         gt, _ = cap.scene.render(Camera(pose, Intrinsics.from_fov(48, 48, fov)))
         assert psnr(player.render(pose, 48, 48, fov).rgb, gt) >= 30.0  # through the 8-bit PNG atlas
+        ch = player.depth_aperture  # the default depth-mode aperture, cross-validated on sphere cameras too
+        assert ch["pixels"] >= crossval.MIN_PIXELS and (ch["radius"], ch["exponent"]) in crossval.CANDIDATES, ch
+        assert len(ch["cameras"]) == crossval.HELD_OUT and np.all(np.isfinite(ch["scores"])), ch
 
 
 def test_outward_viewer_outside_the_rig(outward):
