@@ -315,6 +315,8 @@ class Player:
     def _aperture_of(self, st, sp) -> dict:
         """``depth_aperture``, chosen once, from the kernel state ``st`` on the first call."""
         if self._depth_aperture is None:
+            if not st.has_depth:  # depth from proxies only: no per-camera images to hold out against
+                return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
             choice = crossval.choose(self.asset, st.colour.numpy(), st.depth.numpy(), st.spacing, sp, self.device,
                                      STATES[self.asset.surface.kind])
             with self._lock:
