@@ -87,7 +87,7 @@ def section(ctx) -> dict:
     alpha = DEFAULT_APERTURE * st.spacing
     # the settings, pinned: depth mode's own default aperture is chosen per capture
     # (lfplay.playback.crossval) and may be wider
-    kw = dict(width=SIZE, height=SIZE, fov_y_deg=fov, aperture_radius=alpha, aperture_exponent=4.0)
+    kw = dict(width=SIZE, height=SIZE, fov_y_deg=fov, aperture_radius=alpha, aperture_exponent=4.0, iterations=16)
     ctrl_out = run_texture_control(st, start, k, focus=fdist, cam=centre)
 
     # the session callables render the next pose of the head path on each call
@@ -97,7 +97,7 @@ def section(ctx) -> dict:
             self.frames = []
             self.threads = threads
             self.s = Session(player, SIZE, SIZE, fov, stereo=stereo, focus="depth", threads=threads,
-                             aperture_radius=alpha, aperture_exponent=4.0)
+                             aperture_radius=alpha, aperture_exponent=4.0, iterations=16)
 
         def __call__(self):
             p = poses[self.i % len(poses)]

@@ -427,6 +427,7 @@ def _cluster_arguments(sp, batch_default=1) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from lfplay.playback.noise import RESAMPLE  # numpy only: no Warp at parse time
+    from lfplay.playback.player import DEFAULT_ITERATIONS
 
     p = _Parser(prog=PROG, formatter_class=_Formatter,
                 description="Light-field playback: capture a scene through a camera rig, import light fields "
@@ -538,7 +539,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "cross-validation on its own cameras)")
     sp.add_argument("--exponent", type=float, default=None,
                     help="aperture weight exponent s of (alpha - |x - c|)^s (default 4, or the chosen one, see --aperture)")
-    sp.add_argument("--iterations", type=int, default=16, help="depth-search iterations")
+    sp.add_argument("--iterations", type=int, default=DEFAULT_ITERATIONS,
+                    help="depth-search iterations (half a disparity march, half bisection)")
     sp.add_argument("--resample", choices=RESAMPLE, default="auto",
                     help="depth mode: how a camera's clean footprint is sampled: 'bicubic' (sharper), 'bilinear' "
                          "(passes less capture noise) or 'auto' (from the capture's estimated noise)")

@@ -29,6 +29,11 @@ FOCUS_MODES = ("depth", "plane")
 # built-in scenes and the HCI benchmark (see the tests and benchmarks/)
 DEFAULT_APERTURE = 1.5  # camera spacings: focus-plane modes, and depth mode's first candidate
 DEFAULT_EXPONENT = 4.0
+# depth-search iterations: half a disparity march, half bisection. 8 march steps (16 in all) step
+# over surfaces across the corpus's 1:50-1:200 depth ranges: 16 + 16 gained 0.1-1.3 dB inside
+# coverage and up to 2.7 dB in front of the rig on every tuning scene, at 1.1-1.4x the time
+# (benchmarks/README.md, "Depth-search steps")
+DEFAULT_ITERATIONS = 32
 
 
 @dataclass
@@ -213,7 +218,7 @@ class Player:
     # ------------------------------------------------------------------------- render
     def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus="depth",
                t: float = 0.0, *, aperture_radius: float | None = None, aperture_exponent: float | None = None,
-               iterations: int = 16, search: str = "march", occlusion: bool = True, intrinsics: Intrinsics | None = None,
+               iterations: int = DEFAULT_ITERATIONS, search: str = "march", occlusion: bool = True, intrinsics: Intrinsics | None = None,
                loop: bool = True, threads: int | None = None, temporal=None, resample: str = "auto") -> Frame:
         """Render the view from ``pose``.
 
@@ -232,7 +237,7 @@ class Player:
                 ``lfplay.playback.crossval``).
             aperture_exponent: exponent s of the aperture weight (alpha - |x - c|)^s
                 (default 4; in depth mode with no radius given, ``depth_aperture``'s).
-            iterations: depth-search iterations (1-64).
+            iterations: depth-search iterations (1-64; default 32: 16 march steps, 16 bisections).
             search: "march" (first surface, then bisection) or "bisect" (the seed's).
             occlusion: leave out cameras whose own depth shows an occluder.
             resample: how the depth-mode blend samples a camera whose footprint is clean:
@@ -306,7 +311,7 @@ class Player:
             if not self.asset.has_depth:
                 return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
             near, far = self.asset.depth_range
-            sp = search_for_iterations(near, far, 16, "march")
+            sp = search_for_iterations(near, far, DEFAULT_ITERATIONS, "march")
             st = self._state(0, need_depth=True)[0]
             sp.cubic = cubic_weight(self._sigma_of(st))
             self._aperture_of(st, sp)

@@ -385,3 +385,27 @@ def test_inward_viewer_outside_the_rig_floor():
             assert drgb.mean() < 1e-3 and (drgb > 2e-2).mean() <= 0.01 and np.abs(cov - b[2]).max() < 1e-3
     print("inward, viewer outside, floor PSNR (dB):", [round(v, 2) for v in vals])
     assert vals[0] >= 17.3 and vals[1] >= 16.0 and vals[2] >= 18.3 and np.mean(vals) >= 17.3
+
+
+def test_default_search_steps_find_the_floor_from_inside_the_rig():
+    """Viewers inside an inward rig, over a floor that runs on past it (the corpus's front views):
+    8 march steps across the depth range step over surfaces; the default 32 iterations (16 steps,
+    16 bisections) render closer to the truth. 16 iterations: 32.37, 31.14, 31.91 dB; 32: 33.80,
+    31.20, 32.97."""
+    from lfplay.playback.player import DEFAULT_ITERATIONS
+
+    cap = Captured(IN_SPEC, R.floor_scene())
+    gain = []
+    for eye, target, fov in [((0.0, 0.6, 1.2), (0.0, -0.3, 0.0), 70.0), ((1.0, 0.3, -0.6), (0.0, -0.2, 0.0), 70.0),
+                             ((-0.5, 1.0, 0.7), (0.0, 0.0, 0.0), 60.0)]:
+        k = Intrinsics.from_fov(64, 64, fov)
+        pose = Pose.look_at(eye, target, (0.0, 1.0, 0.0))
+        gt, _ = cap.scene.render(Camera(pose, k))
+        q = []
+        for it in (16, DEFAULT_ITERATIONS):
+            sp = search_for_iterations(cap.near, cap.far, it)
+            rgb = cap.state.render(pose, k, focus="depth", alpha=1.5 * cap.state.spacing, s=4.0, search=sp)[0]
+            assert np.isfinite(rgb).all()
+            q.append(psnr(rgb, gt))
+        gain.append(q[1] - q[0])
+    assert DEFAULT_ITERATIONS == 32 and min(gain) > -0.1 and np.mean(gain) >= 0.5, gain
