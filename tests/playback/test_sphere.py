@@ -358,6 +358,11 @@ def test_outward_viewer_outside_the_rig(outward):
         assert drgb.mean() < 2e-3 and (drgb > 2e-2).mean() <= 0.01 and np.abs(cov - b[2]).max() < 1e-3
 
 
+def _views(specs, size: int):
+    """(pose, intrinsics) of square views from (eye, target, vertical fov) with y up."""
+    return [(Pose.look_at(eye, target, (0.0, 1.0, 0.0)), Intrinsics.from_fov(size, size, fov)) for eye, target, fov in specs]
+
+
 def test_inward_viewer_outside_the_rig_floor():
     """Viewers 1.6-1.95 radii from an inward rig's centre, over a floor that runs on past the
     sphere (issue 11's objects on a floor): lines that miss the rig sphere cross it at their
@@ -368,10 +373,8 @@ def test_inward_viewer_outside_the_rig_floor():
     all covered (the rig's 50-degree cameras see the floor and walls out here only obliquely)."""
     cap = Captured(IN_SPEC, R.floor_scene())
     vals = []
-    for eye, target, fov in [((0.0, 1.8, 3.4), (0.0, -0.3, 0.0), 60.0), ((2.8, 0.6, -1.5), (0.0, -0.2, 0.0), 70.0),
-                             ((-1.0, 3.2, 2.0), (0.0, 0.0, 0.0), 55.0)]:
-        k = Intrinsics.from_fov(48, 48, fov)
-        pose = Pose.look_at(eye, target, (0.0, 1.0, 0.0))
+    for pose, k in _views([((0.0, 1.8, 3.4), (0.0, -0.3, 0.0), 60.0), ((2.8, 0.6, -1.5), (0.0, -0.2, 0.0), 70.0),
+                           ((-1.0, 3.2, 2.0), (0.0, 0.0, 0.0), 55.0)], 48):
         o, d = R.pixel_rays(pose, k, np.zeros(3))
         assert (~R.ray_sphere(o, d, np.zeros(3), 2.0)[2]).mean() > 0.05  # some lines miss the sphere
         rgb, depth, cov = cap.render(pose, k)
@@ -396,10 +399,8 @@ def test_default_search_steps_find_the_floor_from_inside_the_rig():
 
     cap = Captured(IN_SPEC, R.floor_scene())
     gain = []
-    for eye, target, fov in [((0.0, 0.6, 1.2), (0.0, -0.3, 0.0), 70.0), ((1.0, 0.3, -0.6), (0.0, -0.2, 0.0), 70.0),
-                             ((-0.5, 1.0, 0.7), (0.0, 0.0, 0.0), 60.0)]:
-        k = Intrinsics.from_fov(64, 64, fov)
-        pose = Pose.look_at(eye, target, (0.0, 1.0, 0.0))
+    for pose, k in _views([((0.0, 0.6, 1.2), (0.0, -0.3, 0.0), 70.0), ((1.0, 0.3, -0.6), (0.0, -0.2, 0.0), 70.0),
+                           ((-0.5, 1.0, 0.7), (0.0, 0.0, 0.0), 60.0)], 64):
         gt, _ = cap.scene.render(Camera(pose, k))
         q = []
         for it in (16, DEFAULT_ITERATIONS):
