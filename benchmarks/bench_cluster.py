@@ -63,15 +63,6 @@ def _cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def _time(fn, repeats: int) -> dict:
-    runs = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        runs.append(time.perf_counter() - t0)
-    return {"s": statistics.median(runs), "runs": [round(r, 3) for r in runs]}
-
-
 def run(ctx=None, quick: bool | None = None, log=print) -> dict:
     import dask
     import distributed

@@ -101,10 +101,6 @@ HELD_OUT_2 = [n for n, s in SCENES.items() if s.group == "held-out-2"]
 
 
 # ------------------------------------------------------------------------------ reference poses
-def _v(*a):
-    return [float(x) for x in a]
-
-
 def _lin(*terms):
     out = [0.0, 0.0, 0.0]
     for s, v in terms:

@@ -277,9 +277,7 @@ class Player:
             sp = search_for_iterations(near, far, iterations, search, occlusion=bool(occlusion))
         st, frame = self._state(frame, need_depth=(mode == "depth"))
         if sp is not None:
-            sp.cubic = {"bilinear": 0.0, "bicubic": 1.0}.get(resample)
-            if sp.cubic is None:
-                sp.cubic = cubic_weight(self._sigma_of(st))
+            self._set_resample(sp, st, resample)
         if mode == "depth" and alpha is None and s is None:  # the pair, chosen together
             auto = self._aperture_of(st, sp)
             alpha, s = auto["radius"] * st.spacing, auto["exponent"]
@@ -313,31 +311,37 @@ class Player:
             near, far = self.asset.depth_range
             sp = search_for_iterations(near, far, DEFAULT_ITERATIONS, "march")
             st = self._state(0, need_depth=True)[0]
-            sp.cubic = cubic_weight(self._sigma_of(st))
+            self._set_resample(sp, st, "auto")
             self._aperture_of(st, sp)
         return dict(self._depth_aperture)
 
+    def _once(self, attr: str, compute):
+        """``self.<attr>``, computed by ``compute()`` on the first call (the first result kept
+        when two threads race)."""
+        if getattr(self, attr) is None:
+            value = compute()
+            with self._lock:
+                if getattr(self, attr) is None:
+                    setattr(self, attr, value)
+        return getattr(self, attr)
+
     def _aperture_of(self, st, sp) -> dict:
         """``depth_aperture``, chosen once, from the kernel state ``st`` on the first call."""
-        if self._depth_aperture is None:
-            if not st.has_depth:  # depth from proxies only: no per-camera images to hold out against
-                return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
-            choice = crossval.choose(self.asset, st.colour.numpy(), st.depth.numpy(), st.spacing, sp, self.device,
-                                     STATES[self.asset.surface.kind])
-            with self._lock:
-                if self._depth_aperture is None:
-                    self._depth_aperture = choice
-        return self._depth_aperture
+        if not st.has_depth:  # depth from proxies only: no per-camera images to hold out against
+            return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
+        return self._once("_depth_aperture", lambda: crossval.choose(
+            self.asset, st.colour.numpy(), st.depth.numpy(), st.spacing, sp, self.device, STATES[self.asset.surface.kind]))
 
     def _sigma_of(self, st) -> float:
         """``noise_sigma``, estimated once, from the kernel state ``st`` on the first call."""
-        if self._noise_sigma is None:
-            dep = st.depth.numpy() if st.has_depth else None
-            sigma = estimate_sigma(st.colour.numpy(), dep)
-            with self._lock:
-                if self._noise_sigma is None:
-                    self._noise_sigma = sigma
-        return self._noise_sigma
+        return self._once("_noise_sigma", lambda: estimate_sigma(st.colour.numpy(),
+                                                                 st.depth.numpy() if st.has_depth else None))
+
+    def _set_resample(self, sp, st, resample: str) -> None:
+        """The depth-mode blend's Catmull-Rom weight ``sp.cubic`` for ``resample`` (RESAMPLE)."""
+        sp.cubic = {"bilinear": 0.0, "bicubic": 1.0}.get(resample)
+        if sp.cubic is None:
+            sp.cubic = cubic_weight(self._sigma_of(st))
 
     def _focus(self, focus):
         if isinstance(focus, str):
