@@ -11,15 +11,23 @@ fast path (a viewer on the plane of a parallel rig).
 import warp as wp
 
 from .common import (
+    APERTURE2_SLACK,
     FALLBACK_COV,
     FAR_DEPTH,
+    GRAZING_EPS,
+    MIN_WEIGHT,
     Family,
     RigCameras,
     Search,  # noqa: F401  (the host builds it from this module)
     View,
+    aperture_weight,
     fetch_bilinear,
+    in_image,
     pixel_ray,
+    project,
+    put,
     ray_plane,
+    run_of,
 )
 
 # forward passes only: no adjoint code to compile (planar: 10 s instead of 17 s here)
@@ -126,6 +134,7 @@ _family = Family(PlanarRig, window, surface, bracket, focus_t, foot, __name__, i
 render_focus = _family.render_focus  # (view, rig, colour, dep, focus, alpha, s) -> rgb, depth, coverage
 render_depth = _family.render_depth  # [(occlusion, proxy)] (view, rig, colour, dep, search cameras, sp, alpha, s)
 nearest = _family.nearest
+_blend_plain = _family.blend[False]
 
 
 # ----------------------------------------------------------------------------------------
@@ -263,3 +272,256 @@ def refocus_finalize(
         out_rgb[i, j] = wp.vec3(0.0)
         out_cov[i, j] = 0.0
         out_depth[i, j] = 0.0
+
+
+# ----------------------------------------------------------------------------------------
+# Focus-plane fast path (issue 14): the general blend of ``common.Family`` specialised to the
+# plane. A thread renders a run of ``span`` pixels of a row. Along a row the unnormalised view
+# ray d(j) is linear in the column j, and so, times d(j).n, are the rig crossing and every
+# camera's homogeneous image coordinates of the focus point: a pixel costs one division for the
+# crossing and one per camera it samples. The run's cameras are listed once, with those linear
+# forms: the cameras within the aperture of the bounding box of the run's rig crossings (every
+# crossing lies on the segment between the run's first and last when no ray of the run is
+# parallel to the plane). A pixel tests only them, in squared distance, against the radius
+# where a camera's weight reaches MIN_WEIGHT of the nearest's; it projects, fetches and weighs
+# only those. The same cameras, weights and fallback as ``render_focus``; a run the fast path
+# cannot list for (its box reaches more than FAST_LIST cameras, a ray of it is parallel to the
+# plane) runs the general blend.
+FAST_LIST = 32
+_vec_fast_i = wp.types.vector(length=FAST_LIST, dtype=wp.int32)
+_vec_fast_f = wp.types.vector(length=FAST_LIST, dtype=wp.float32)
+
+
+@wp.func
+def pixel_dir(i: int, j: float, rot: wp.mat33, k: wp.vec4) -> wp.vec3:
+    """The unnormalised world direction through pixel (row i, column j) (``pixel_ray``'s before
+    its normalisation)."""
+    return rot * wp.vec3((j + 0.5 - k[2]) / k[0], -(float(i) + 0.5 - k[3]) / k[1], -1.0)
+
+
+@wp.func
+def image_form(pos: wp.vec3, rot: wp.mat33, kc: wp.vec4, a: wp.vec3) -> wp.vec3:
+    """(U, V, Z) of camera (pos, rot = camera_from_world, kc) for the homogeneous point offset a
+    from its centre: u = U / Z, v = V / Z, in front where Z > 0 (linear in a)."""
+    q = rot * a
+    z = -q[2]
+    return wp.vec3(kc[0] * q[0] + kc[2] * z, kc[3] * z - kc[1] * q[1], z)
+
+
+@wp.func
+def ratio_weight(r: float, s: float) -> float:
+    """``aperture_weight`` from its ratio r = (alpha - d) / (alpha - dmin) (the same rounding for
+    the exponents it special-cases)."""
+    r = wp.clamp(r, 0.0, 1.0)
+    if s == 0.0:
+        return 1.0
+    if r <= 0.0:
+        return 0.0
+    wt = float(0.0)
+    if s == 4.0:
+        r2 = r * r
+        wt = r2 * r2
+    elif s == 2.0:
+        wt = r * r
+    elif s == 1.0:
+        wt = r
+    else:
+        wt = wp.exp(s * wp.log(r))
+    return wp.where(wt < MIN_WEIGHT, 0.0, wt)
+
+
+@wp.func
+def fetch_inside(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) -> wp.vec3:
+    """``fetch_bilinear`` at (u, v) in [0, w] x [0, h]: no clamping where the footprint is inside."""
+    x = u - 0.5
+    y = v - 0.5
+    if x >= 0.0 and y >= 0.0 and x < float(img.shape[2] - 1) and y < float(img.shape[1] - 1):
+        x0 = int(x)
+        y0 = int(y)
+        fx = x - float(x0)
+        fy = y - float(y0)
+        a = img[c, y0, x0] + (img[c, y0, x0 + 1] - img[c, y0, x0]) * fx
+        b = img[c, y0 + 1, x0] + (img[c, y0 + 1, x0 + 1] - img[c, y0 + 1, x0]) * fx
+        return a + (b - a) * fy
+    return fetch_bilinear(img, c, u, v)
+
+
+@wp.kernel
+def render_focus_fast(
+    view: View,
+    rig: PlanarRig,
+    colour: wp.array3d(dtype=wp.vec3),
+    dep: wp.array3d(dtype=float),
+    focus: float,
+    alpha: float,
+    s: float,
+    span: int,
+    # outputs
+    out_rgb: wp.array2d(dtype=wp.vec3),
+    out_depth: wp.array2d(dtype=float),
+    out_cov: wp.array2d(dtype=float),
+):
+    """``render_focus`` for the runs of ``span`` pixels of each row (module section above)."""
+    bi, jb = wp.tid()
+    i = bi + view.row0
+    width = out_rgb.shape[1]
+    j0 = jb * span
+    j1 = wp.min(j0 + span, width)
+    if j0 >= j1:
+        return
+    o = view.origin
+    n = rig.n
+    cams = rig.cams
+    h = colour.shape[1]
+    w = colour.shape[2]
+    fw = float(w)
+    fh = float(h)
+    # d(j) = da + (j - j0) db along the run, and d(j).n = nda + (j - j0) ndb (offsets from the
+    # run's first pixel: small multipliers keep float32's rounding at the crossing's own)
+    da = pixel_dir(i, float(j0), view.rot, view.k)
+    db = view.rot * wp.vec3(1.0 / view.k[0], 0.0, 0.0)
+    on = wp.dot(o, n)
+    nda = wp.dot(da, n)
+    ndb = wp.dot(db, n)
+    # the rig crossing times d.n: (ou - on u.d(j)/d.n) d.n, linear in j
+    ou = wp.dot(o, rig.u_axis)
+    ov = wp.dot(o, rig.v_axis)
+    xa = wp.vec2(ou * nda - on * wp.dot(da, rig.u_axis), ov * nda - on * wp.dot(da, rig.v_axis))
+    xb = wp.vec2(ou * ndb - on * wp.dot(db, rig.u_axis), ov * ndb - on * wp.dot(db, rig.v_axis))
+    ff = -focus - on  # the focus point is o + d(j) ff / d(j).n
+    dn0 = nda
+    dn1 = nda + float(j1 - 1 - j0) * ndb
+    listed = _vec_fast_i()
+    cu = _vec_fast_f()
+    cv = _vec_fast_f()
+    ua = _vec_fast_f()
+    va = _vec_fast_f()
+    za = _vec_fast_f()
+    ub = _vec_fast_f()
+    vb = _vec_fast_f()
+    zb = _vec_fast_f()
+    n_list = int(-1)  # -1: no list (every pixel runs the general blend)
+    # a camera's weight reaches MIN_WEIGHT of the nearest's where (alpha - d) / (alpha - dmin)
+    # reaches r_min; a little below it here (rounding), the weight itself decides
+    r_min = float(0.0)
+    if s > 0.0:
+        r_min = wp.exp(wp.log(MIN_WEIGHT) / s) * (1.0 - 1.0e-4)
+    # the focus points of the run lie on the segment between its ends, and the joint view is
+    # convex: both ends in it, every point is
+    all_in = int(0)
+    sgn = wp.where(dn0 > 0.0, 1.0, -1.0)
+    if dn0 * dn1 > 0.0 and wp.abs(dn0) >= GRAZING_EPS and wp.abs(dn1) >= GRAZING_EPS:
+        a0 = xa / dn0
+        a1 = (xa + xb * float(j1 - 1 - j0)) / dn1
+        lo = wp.vec2(wp.min(a0[0], a1[0]), wp.min(a0[1], a1[1]))
+        hi = wp.vec2(wp.max(a0[0], a1[0]), wp.max(a0[1], a1[1]))
+        half = wp.max(hi[0] - lo[0], hi[1] - lo[1]) * 0.5
+        mid = wp.vec3(0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0)
+        # slack for the per-pixel rounding of the crossings (relative to the coordinates' size)
+        ext = alpha * (1.0 + 1.0e-3) + 1.0e-5 * (wp.abs(mid[0]) + wp.abs(mid[1]) + half)
+        if half < 1.0e15 and ext < 1.0e15:
+            win = window(rig, mid, half + ext)
+            # an upper bound on every pixel's nearest-camera distance: the least, over the
+            # window's cameras, of the farthest corner of the box; a camera farther from the
+            # box than where its weight could reach MIN_WEIGHT of the nearest's is not listed
+            dbound = float(3.0e38)
+            for r in range(win[3]):
+                run = run_of(cams, win, r)
+                for e in range(run[0], run[1]):
+                    cx = cams.x[cams.cell_items[e]]
+                    fx = wp.max(wp.abs(cx[0] - lo[0]), wp.abs(cx[0] - hi[0]))
+                    fy = wp.max(wp.abs(cx[1] - lo[1]), wp.abs(cx[1] - hi[1]))
+                    dbound = wp.min(dbound, fx * fx + fy * fy)
+            dbound = wp.sqrt(dbound)
+            if dbound < alpha and s > 0.0:
+                ext = wp.min(ext, (alpha - r_min * (alpha - dbound)) * (1.0 + 1.0e-3) + 1.0e-5 * (wp.abs(mid[0]) + wp.abs(mid[1]) + half))
+            n_list = int(0)
+            ext2 = ext * ext
+            for r in range(win[3]):
+                run = run_of(cams, win, r)
+                for e in range(run[0], run[1]):
+                    c = cams.cell_items[e]
+                    cx = cams.x[c]
+                    ex = cx[0] - wp.clamp(cx[0], lo[0], hi[0])
+                    ey = cx[1] - wp.clamp(cx[1], lo[1], hi[1])
+                    if ex * ex + ey * ey <= ext2 and n_list >= 0:
+                        if n_list < FAST_LIST:
+                            rel = o - cams.pos[c]
+                            fa = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * nda + da * ff)
+                            fb = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * ndb + db * ff)
+                            listed[n_list] = c
+                            cu[n_list] = cx[0]
+                            cv[n_list] = cx[1]
+                            ua[n_list] = fa[0] * sgn
+                            va[n_list] = fa[1] * sgn
+                            za[n_list] = fa[2] * sgn
+                            ub[n_list] = fb[0] * sgn
+                            vb[n_list] = fb[1] * sgn
+                            zb[n_list] = fb[2] * sgn
+                            n_list += 1
+                        else:
+                            n_list = int(-1)
+    alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
+    if n_list >= 0:
+        pa = o + da * (ff / dn0)
+        pb = o + (da + db * float(j1 - 1 - j0)) * (ff / dn1)
+        if ff / dn0 > 0.0 and in_view(rig, pa) and in_view(rig, pb):
+            all_in = 1
+    for j in range(j0, j1):
+        fj = float(j - j0)
+        dn = nda + ndb * fj
+        d = da + db * fj
+        dl = wp.length(d)
+        general = n_list < 0 or wp.abs(dn) < GRAZING_EPS * dl  # a ray parallel to the plane as it tells one
+        if not general:
+            inv = 1.0 / dn
+            t_f = ff * inv
+            if t_f <= 0.0 or t_f * dl >= FAR_DEPTH or (all_in == 0 and not in_view(rig, o + d * t_f)):
+                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
+                continue
+            xu = (xa[0] + xb[0] * fj) * inv
+            xv = (xa[1] + xb[1] * fj) * inv
+            dmin2 = alpha2
+            for q in range(n_list):
+                ex = xu - cu[q]
+                ey = xv - cv[q]
+                dmin2 = wp.min(dmin2, ex * ex + ey * ey)
+            col = wp.vec3(0.0)
+            wsum = float(0.0)
+            if dmin2 < alpha2:
+                dmin = wp.sqrt(dmin2)
+                if dmin < alpha:
+                    dthr = alpha - r_min * (alpha - dmin)
+                    dthr2 = dthr * dthr * (1.0 + APERTURE2_SLACK)
+                    inv_den = 1.0 / wp.max(alpha - dmin, 1.0e-30)
+                    for q in range(n_list):
+                        ex = xu - cu[q]
+                        ey = xv - cv[q]
+                        dd2 = ex * ex + ey * ey
+                        if dd2 <= dthr2 and dd2 < alpha2:
+                            dd = wp.sqrt(dd2)
+                            if dd < alpha:
+                                wt = ratio_weight((alpha - dd) * inv_den, s)
+                                z = za[q] + zb[q] * fj
+                                if wt > 0.0 and z > 1.0e-20 * wp.abs(dn):
+                                    iz = 1.0 / z
+                                    u = (ua[q] + ub[q] * fj) * iz
+                                    v = (va[q] + vb[q] * fj) * iz
+                                    if u >= 0.0 and v >= 0.0 and u <= fw and v <= fh:
+                                        col += fetch_inside(colour, listed[q], u, v) * wt
+                                        wsum += wt
+            if wsum > 0.0:
+                iw = 1.0 / wsum
+                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(col[0] * iw, col[1] * iw, col[2] * iw, 1.0), t_f * dl)
+                continue
+        # the general kernel's pixel: no list, a ray parallel to the plane, or nobody in the
+        # aperture has the point in view (the fallback, from the same crossing as there: ties
+        # between equally near cameras break the same way)
+        du = d / dl
+        sx = surface(rig, o, du)
+        t_g = focus_t(rig, o, du, focus)
+        if sx[3] >= FAR_DEPTH or t_g <= 0.0 or t_g >= FAR_DEPTH:
+            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
+        else:
+            rg = _blend_plain(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + du * t_g, alpha, s, 0.0, 0.0)
+            put(out_rgb, out_depth, out_cov, i, j, rg, t_g)

@@ -19,6 +19,10 @@ from lfplay.playback.parallel import run_bands
 from lfplay.playback.state import KernelState, SearchSettings, sanitize_depth, warp
 
 
+# pixels a thread of the focus-plane fast kernel renders (kernels/planar.py render_focus_fast)
+FOCUS_SPAN = 64
+
+
 class PlanarGPUState(KernelState):
     """Everything the planar kernels read for one frame, uploaded once and reused.
 
@@ -60,6 +64,9 @@ class PlanarGPUState(KernelState):
         _joint_view(rig, self.parallel, cameras, rel)
         self.rig = rig
         self.allow_refocus = True  # the refocus fast path where it applies (tests switch it off)
+        # the focus-plane kernel's run-of-pixels form on the CPU (a GPU keeps a thread per pixel);
+        # tests compare it with the general one
+        self.fast_focus = is_cpu(device)
         self.proxies = list(proxies)
         if self.proxies:
             self.p_pos = wp.array((np.array([p.pose.position for p in self.proxies]) - self.origin).astype(np.float32), dtype=wp.vec3, device=self.device)
@@ -109,7 +116,10 @@ class PlanarGPUState(KernelState):
             out = self._outputs(k)
             self._refocus(pose, k, f, shifts, *out, threads)
             return self._finish(out)
-        return self._launch(kp.render_focus, pose, k, [self.rig, self.colour, self.depth, f, float(alpha), float(s)], threads)
+        args = [self.rig, self.colour, self.depth, f, float(alpha), float(s)]
+        if self.fast_focus:
+            return self._launch(kp.render_focus_fast, pose, k, args, threads, span=FOCUS_SPAN)
+        return self._launch(kp.render_focus, pose, k, args, threads)
 
     # ------------------------------------------------------------------ refocus path
     def _refocus_shifts(self, pose: Pose, k: Intrinsics, focus: float, alpha: float, s: float):

@@ -133,15 +133,17 @@ class KernelState:
         return (wp.empty((h, w), dtype=wp.vec3, device=self.device), wp.empty((h, w), dtype=float, device=self.device),
                 wp.empty((h, w), dtype=float, device=self.device))
 
-    def _launch(self, kernel, pose: Pose, k: Intrinsics, args: list, threads=None, out=None):
+    def _launch(self, kernel, pose: Pose, k: Intrinsics, args: list, threads=None, out=None, span: int = 1):
         """The one launch path of every kernel family: ``kernel(view, *args, rgb, depth, coverage)``
         over the frame's rows in bands (several per thread, see ``run_bands``); returns the
-        frame as NumPy (rgb clipped to [0, 1])."""
+        frame as NumPy (rgb clipped to [0, 1]). ``span`` > 1: a thread renders that many pixels
+        of a row, and the kernel takes ``span`` as its last input."""
         wp = warp()
         out = out or self._outputs(k)
+        cols, extra = (k.width, []) if span <= 1 else (-(-k.width // span), [int(span)])
 
         def band(r0, r1):
-            wp.launch(kernel, dim=(r1 - r0, k.width), inputs=[self._view(pose, k, r0), *args], outputs=list(out),
+            wp.launch(kernel, dim=(r1 - r0, cols), inputs=[self._view(pose, k, r0), *args, *extra], outputs=list(out),
                       device=self.device)
 
         run_bands(band, k.height, self._bands(threads))

@@ -205,3 +205,64 @@ def test_negligible_cameras_are_left_out_of_the_weights():
     inside, w = aperture_weights(np.array([dmin, d_above, d_below, 1.2]), alpha, s)
     assert inside.tolist() == [True, True, True, False]
     assert w[0] == 1.0 and w[1] > MIN_WEIGHT_FRACTION and w[2] == 0.0 and w[3] == 0.0
+
+
+def _converged_rig(n=7, spacing=0.08, jitter=0.0, seed=0):
+    """A planar rig of n x n cameras that all look at one point (no two parallel), the
+    centres jittered in the plane by ``jitter`` spacings, with their captures."""
+    rng = np.random.default_rng(seed)
+    rig = load_rig({"kind": "planar", "nx": n, "ny": n, "spacing": [spacing, spacing], "resolution": [40, 36],
+                    "fov_y_deg": 45.0, "position": [0, 0, 2], "look_at": [0, 0, 0]})
+    cams = []
+    for cam in rig.cameras:
+        p = np.asarray(cam.pose.position, float) + np.r_[rng.uniform(-jitter, jitter, 2) * spacing, 0.0]
+        cams.append(Camera(Pose.look_at(p, (0.05, -0.03, 0.0)), cam.intrinsics))
+    rig.cameras = cams
+    colour, depth = synthetic.capture(rig)
+    return rig, colour, depth
+
+
+FAST_POSES = {
+    "behind": Pose.look_at((0.13, 0.07, 2.6), (0, 0, 0)),
+    "between": Pose.look_at((-0.05, 0.05, 2.0), (0, 0.1, 0)),
+    "front": Pose.look_at((0.02, -0.11, 1.7), (0, 0, 0)),
+    "grazing": Pose.look_at((0.0, 0.0, 2.05), (1.0, 0.2, 2.05)),
+    "far": Pose.look_at((30.0, -20.0, 120.0), (0, 0, 0)),
+    "turned": Pose.look_at((0.02, 0.01, 2.3), (0.9, 0.2, 0.0)),
+}
+
+
+@pytest.mark.parametrize("layout", ["parallel", "converged", "jittered"])
+@pytest.mark.parametrize("alpha,s", [(0.15, 4.0), (0.05, 0.0), (0.12, 7.3), (0.3, 300.0), (0.9, 1.0)])
+def test_focus_plane_fast_kernel_matches_the_general_one(lf, layout, alpha, s):
+    """The focus-plane kernel's run-of-pixels form (``render_focus_fast``: the default on planar
+    rigs) gives the general kernel's frames: parallel and converged rigs, jittered centres,
+    viewers behind, on and in front of the plane, along it and far away; apertures from one
+    with fallback pixels to one that reaches more cameras than a run lists; exponents 0 to
+    300; a width that is no multiple of the run."""
+    from lfplay.playback.planar import FOCUS_SPAN
+
+    if layout == "parallel":
+        rig, colour, depth, st = lf
+    else:
+        rig, colour, depth = _converged_rig(jitter=0.3 if layout == "jittered" else 0.0)
+        st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    st.extend = False  # the kernels' own coverage
+    k = Intrinsics.from_fov(FOCUS_SPAN + 13, 37, 50.0)
+    try:
+        for name, pose in FAST_POSES.items():
+            for focus in (0.7, 2.0):
+                fast = st.render(pose, k, focus=focus, alpha=alpha, s=s)
+                st.fast_focus = False
+                try:
+                    general = st.render(pose, k, focus=focus, alpha=alpha, s=s)
+                finally:
+                    st.fast_focus = True
+                assert np.isfinite(fast[0]).all() and np.isfinite(fast[1]).all()
+                off = np.abs(fast[0] - general[0]).max(axis=-1) > 1e-4
+                assert off.mean() <= 0.005, (name, focus, off.mean())
+                assert (fast[2] != general[2]).mean() <= 0.005, name
+                close = np.isclose(fast[1], general[1], rtol=1e-4, atol=1e-6)
+                assert close.mean() >= 0.995, name
+    finally:
+        st.extend = True
