@@ -60,13 +60,14 @@ def scan(src: wp.array2d(dtype=float), near: wp.array3d(dtype=int), q: int, colu
 def nearest_covered(
     src: wp.array2d(dtype=float),
     columns: int,
+    q0: int,
     # outputs
     near: wp.array3d(dtype=int),
 ):
-    """Thread q: row q, near[i, j, 0/1] = column of the nearest source pixel (src > 0) left /
-    right of (i, j) in its row (-1: none); with ``columns``, column q, near[i, j, 2/3] = the
-    row of the nearest above / below."""
-    q = wp.tid()
+    """Thread q: row q0 + q, near[i, j, 0/1] = column of the nearest source pixel (src > 0) left /
+    right of (i, j) in its row (-1: none); with ``columns``, column q0 + q, near[i, j, 2/3] = the
+    row of the nearest above / below (rows and columns write apart: they may run at once)."""
+    q = wp.tid() + q0
     scan(src, near, q, columns, 0)
     scan(src, near, q, columns, 1)
 
@@ -77,6 +78,7 @@ def extend(
     depth: wp.array2d(dtype=float),
     near: wp.array3d(dtype=int),
     gap: wp.array2d(dtype=float),
+    row0: int,
     # outputs
     rgb: wp.array2d(dtype=wp.vec3),
     src_next: wp.array2d(dtype=float),
@@ -84,8 +86,11 @@ def extend(
 ):
     """rgb of each non-source pixel from one of its four nearest sources (module docstring),
     a source's distance being its own plus its ``gap`` (0 for covered pixels); src_next = 1
-    where the pixel is a source or was filled (the next round's sources), gap_next its gap."""
+    where the pixel is a source or was filled (the next round's sources), gap_next its gap.
+    Thread (i, j) is pixel (row0 + i, j): row bands (a pixel reads only sources, which no
+    thread writes)."""
     i, j = wp.tid()
+    i += row0
     src_next[i, j] = wp.where(src[i, j] > 0.0, 1.0, 0.0)
     gap_next[i, j] = gap[i, j]
     if src[i, j] > 0.0:

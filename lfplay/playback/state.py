@@ -18,7 +18,7 @@ from lfplay.device import _warp as warp  # noqa: F401  (Warp, initialised once; 
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.playback.parallel import run_bands
+from lfplay.playback.parallel import bands, default_threads, run_bands, run_tasks
 
 
 @dataclass
@@ -157,16 +157,23 @@ class KernelState:
             from lfplay.kernels import fill
 
             h, w = cov.shape
+            n_threads = self._bands(None)
+            n_threads = default_threads() if n_threads is None else n_threads
+            n_bands = 2 * n_threads if n_threads > 1 else 1
             near = wp.empty((h, w, 4), dtype=int, device=self.device)
             src = out[2]
             gap = wp.zeros((h, w), dtype=float, device=self.device)
             for _ in range(2):  # the second round fills rows and columns with no covered pixel
                 nxt = wp.empty((h, w), dtype=float, device=self.device)
                 gap_nxt = wp.empty((h, w), dtype=float, device=self.device)
-                wp.launch(fill.nearest_covered, dim=h, inputs=[src, 0], outputs=[near], device=self.device)
-                wp.launch(fill.nearest_covered, dim=w, inputs=[src, 1], outputs=[near], device=self.device)
-                wp.launch(fill.extend, dim=(h, w), inputs=[src, out[1], near, gap], outputs=[out[0], nxt, gap_nxt],
-                          device=self.device)
+                # the row and column scans in bands at once, then the extension in row bands
+                scans = [(0, r0, r1) for r0, r1 in bands(h, n_bands)] + [(1, c0, c1) for c0, c1 in bands(w, n_bands)]
+                run_tasks(lambda q, src=src: wp.launch(fill.nearest_covered, dim=scans[q][2] - scans[q][1],
+                                                       inputs=[src, scans[q][0], scans[q][1]], outputs=[near],
+                                                       device=self.device), len(scans), n_threads)
+                run_bands(lambda r0, r1, src=src, gap=gap, nxt=nxt, gap_nxt=gap_nxt: wp.launch(
+                    fill.extend, dim=(r1 - r0, w), inputs=[src, out[1], near, gap, r0], outputs=[out[0], nxt, gap_nxt],
+                    device=self.device), h, n_threads)
                 src, gap = nxt, gap_nxt
                 if (nxt.numpy() > 0).all():
                     break
