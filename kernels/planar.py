@@ -287,7 +287,7 @@ def refocus_finalize(
 # only those. The same cameras, weights and fallback as ``render_focus``; a run the fast path
 # cannot list for (its box reaches more than FAST_LIST cameras, a ray of it is parallel to the
 # plane) runs the general blend.
-FAST_LIST = 32
+FAST_LIST = 48
 _vec_fast_i = wp.types.vector(length=FAST_LIST, dtype=wp.int32)
 _vec_fast_f = wp.types.vector(length=FAST_LIST, dtype=wp.float32)
 
@@ -401,6 +401,8 @@ def render_focus_fast(
     vb = _vec_fast_f()
     zb = _vec_fast_f()
     n_list = int(-1)  # -1: no list (every pixel runs the general blend)
+    n_all = int(-1)  # the blend's cameras and the fallback's after them
+    reach = float(0.0)  # every camera within reach of the run's box is listed
     # a camera's weight reaches MIN_WEIGHT of the nearest's where (alpha - d) / (alpha - dmin)
     # reaches r_min; a little below it here (rounding), the weight itself decides
     r_min = float(0.0)
@@ -461,6 +463,44 @@ def render_focus_fast(
                             n_list += 1
                         else:
                             n_list = int(-1)
+            # then, for the pixels that fall back to the nearest camera with the point in view,
+            # the cameras out to ext_fb (all of them, or none: the list is then complete out to
+            # ext only, ``reach``)
+            n_all = n_list
+            reach = ext
+            if n_list >= 0:
+                ext_fb = 2.0 * ext
+                win_fb = window(rig, mid, half + ext_fb)
+                fb2 = ext_fb * ext_fb
+                for r in range(win_fb[3]):
+                    run = run_of(cams, win_fb, r)
+                    for e in range(run[0], run[1]):
+                        c = cams.cell_items[e]
+                        cx = cams.x[c]
+                        ex = cx[0] - wp.clamp(cx[0], lo[0], hi[0])
+                        ey = cx[1] - wp.clamp(cx[1], lo[1], hi[1])
+                        e2 = ex * ex + ey * ey
+                        if e2 > ext2 and e2 <= fb2 and n_all >= 0:
+                            if n_all < FAST_LIST:
+                                rel = o - cams.pos[c]
+                                fa = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * nda + da * ff)
+                                fb = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * ndb + db * ff)
+                                listed[n_all] = c
+                                cu[n_all] = cx[0]
+                                cv[n_all] = cx[1]
+                                ua[n_all] = fa[0] * sgn
+                                va[n_all] = fa[1] * sgn
+                                za[n_all] = fa[2] * sgn
+                                ub[n_all] = fb[0] * sgn
+                                vb[n_all] = fb[1] * sgn
+                                zb[n_all] = fb[2] * sgn
+                                n_all += 1
+                            else:
+                                n_all = int(-1)
+                if n_all >= 0:
+                    reach = ext_fb
+                else:
+                    n_all = n_list
     alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
     if n_list >= 0:
         pa = o + da * (ff / dn0)
@@ -513,6 +553,36 @@ def render_focus_fast(
             if wsum > 0.0:
                 iw = 1.0 / wsum
                 put(out_rgb, out_depth, out_cov, i, j, wp.vec4(col[0] * iw, col[1] * iw, col[2] * iw, 1.0), t_f * dl)
+                continue
+            # nobody in the aperture has the point in view: the nearest listed camera that has,
+            # where nothing unlisted can be nearer and no other is as near (a tie breaks by index
+            # in the general kernel)
+            best = int(-1)
+            best2 = float(3.0e38)
+            next2 = float(3.0e38)
+            bu = float(0.0)
+            bv = float(0.0)
+            for q in range(n_all):
+                z = za[q] + zb[q] * fj
+                if z > 1.0e-20 * wp.abs(dn):
+                    iz = 1.0 / z
+                    u = (ua[q] + ub[q] * fj) * iz
+                    v = (va[q] + vb[q] * fj) * iz
+                    if u >= 0.0 and v >= 0.0 and u <= fw and v <= fh:
+                        ex = xu - cu[q]
+                        ey = xv - cv[q]
+                        dd2 = ex * ex + ey * ey
+                        if dd2 < best2:
+                            next2 = best2
+                            best2 = dd2
+                            best = q
+                            bu = u
+                            bv = v
+                        elif dd2 < next2:
+                            next2 = dd2
+            if best >= 0 and best2 < reach * reach * (1.0 - 1.0e-4) and next2 > best2 * (1.0 + 1.0e-4) + 1.0e-30:
+                cl = fetch_bilinear(colour, listed[best], bu, bv)
+                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(cl[0], cl[1], cl[2], FALLBACK_COV), t_f * dl)
                 continue
         # the general kernel's pixel: no list, a ray parallel to the plane, or nobody in the
         # aperture has the point in view (the fallback, from the same crossing as there: ties
