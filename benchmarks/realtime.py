@@ -144,7 +144,8 @@ def section(ctx) -> dict:
     for _ in range(warm):  # kernels loaded, session histories in steady state
         for name in ("session_depth", "stereo_session_depth", "session_depth_1t"):
             fns[name]()
-    pt = _paired_cpu(fns, repeats=rounds, warmup=1)
+    # untimed: the control (2 threads) for ~30 ms before each round
+    pt = _paired_cpu(fns, repeats=rounds, warmup=1, prime=lambda: [fns["texture_control"]() for _ in range(4)])
     ms, rt = pt["ms"], pt["ratios_to_first"]
     full_frac = [w.s.temporal[0].stats.full_fraction for w in (mono, stereo)]
     for w in (mono, stereo, mono1):
@@ -221,11 +222,14 @@ def _seed_baseline(player, pose, k, near, far, depth_ms, ctx) -> dict:
             "seed_baseline_status": "measured (one run; lfplay's time is the interleaved median above)"}
 
 
-def _paired_cpu(fns: dict, repeats: int, warmup: int) -> dict:
+def _paired_cpu(fns: dict, repeats: int, warmup: int, prime=None) -> dict:
     """``common.paired`` plus the process CPU time of each call (``cpu_ms``, medians) and its
     ratios to the first function (``cpu_ratios_to_first``): on a machine busy with other
     work the wall time of a 2-thread frame shows the share of the CPU it got, the CPU time
-    the work it did."""
+    the work it did. ``prime``: called untimed at the start of every round (a round ends with
+    the 1-thread runs, and a virtual machine's idle core comes back slowly: on this one the
+    first 2-thread call after them ran 1.3-1.7x its steady time; an application's frames come
+    back to back)."""
     names = list(fns)
     for _ in range(max(0, warmup)):
         for n in names:
@@ -233,6 +237,8 @@ def _paired_cpu(fns: dict, repeats: int, warmup: int) -> dict:
     wall = {n: [] for n in names}
     cpu = {n: [] for n in names}
     for _ in range(max(1, repeats)):
+        if prime is not None:
+            prime()
         for n in names:
             c0, t0 = time.process_time(), time.perf_counter()
             fns[n]()

@@ -403,6 +403,11 @@ def render_focus_fast(
     n_list = int(-1)  # -1: no list (every pixel runs the general blend)
     n_all = int(-1)  # the blend's cameras and the fallback's after them
     reach = float(0.0)  # every camera within reach of the run's box is listed
+    fb_built = int(0)  # the fallback's cameras are listed when a pixel of the run first needs them
+    box_lo = wp.vec2(0.0)
+    box_hi = wp.vec2(0.0)
+    box_mid = wp.vec3(0.0)
+    box_half = float(0.0)
     # a camera's weight reaches MIN_WEIGHT of the nearest's where (alpha - d) / (alpha - dmin)
     # reaches r_min; a little below it here (rounding), the weight itself decides
     r_min = float(0.0)
@@ -463,44 +468,12 @@ def render_focus_fast(
                             n_list += 1
                         else:
                             n_list = int(-1)
-            # then, for the pixels that fall back to the nearest camera with the point in view,
-            # the cameras out to ext_fb (all of them, or none: the list is then complete out to
-            # ext only, ``reach``)
             n_all = n_list
             reach = ext
-            if n_list >= 0:
-                ext_fb = 2.0 * ext
-                win_fb = window(rig, mid, half + ext_fb)
-                fb2 = ext_fb * ext_fb
-                for r in range(win_fb[3]):
-                    run = run_of(cams, win_fb, r)
-                    for e in range(run[0], run[1]):
-                        c = cams.cell_items[e]
-                        cx = cams.x[c]
-                        ex = cx[0] - wp.clamp(cx[0], lo[0], hi[0])
-                        ey = cx[1] - wp.clamp(cx[1], lo[1], hi[1])
-                        e2 = ex * ex + ey * ey
-                        if e2 > ext2 and e2 <= fb2 and n_all >= 0:
-                            if n_all < FAST_LIST:
-                                rel = o - cams.pos[c]
-                                fa = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * nda + da * ff)
-                                fb = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * ndb + db * ff)
-                                listed[n_all] = c
-                                cu[n_all] = cx[0]
-                                cv[n_all] = cx[1]
-                                ua[n_all] = fa[0] * sgn
-                                va[n_all] = fa[1] * sgn
-                                za[n_all] = fa[2] * sgn
-                                ub[n_all] = fb[0] * sgn
-                                vb[n_all] = fb[1] * sgn
-                                zb[n_all] = fb[2] * sgn
-                                n_all += 1
-                            else:
-                                n_all = int(-1)
-                if n_all >= 0:
-                    reach = ext_fb
-                else:
-                    n_all = n_list
+            box_lo = lo
+            box_hi = hi
+            box_mid = mid
+            box_half = half
     alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
     if n_list >= 0:
         pa = o + da * (ff / dn0)
@@ -556,7 +529,43 @@ def render_focus_fast(
                 continue
             # nobody in the aperture has the point in view: the nearest listed camera that has,
             # where nothing unlisted can be nearer and no other is as near (a tie breaks by index
-            # in the general kernel)
+            # in the general kernel). The first such pixel of the run lists the cameras out to
+            # ext_fb after the blend's (all of them, or none: the list then reaches ext only).
+            if fb_built == 0:
+                fb_built = 1
+                ext_fb = 2.0 * reach
+                ext2 = reach * reach
+                win_fb = window(rig, box_mid, box_half + ext_fb)
+                fb2 = ext_fb * ext_fb
+                for r in range(win_fb[3]):
+                    run = run_of(cams, win_fb, r)
+                    for e in range(run[0], run[1]):
+                        c = cams.cell_items[e]
+                        cx = cams.x[c]
+                        ex = cx[0] - wp.clamp(cx[0], box_lo[0], box_hi[0])
+                        ey = cx[1] - wp.clamp(cx[1], box_lo[1], box_hi[1])
+                        e2 = ex * ex + ey * ey
+                        if e2 > ext2 and e2 <= fb2 and n_all >= 0:
+                            if n_all < FAST_LIST:
+                                rel = o - cams.pos[c]
+                                fa = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * nda + da * ff)
+                                fb = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * ndb + db * ff)
+                                listed[n_all] = c
+                                cu[n_all] = cx[0]
+                                cv[n_all] = cx[1]
+                                ua[n_all] = fa[0] * sgn
+                                va[n_all] = fa[1] * sgn
+                                za[n_all] = fa[2] * sgn
+                                ub[n_all] = fb[0] * sgn
+                                vb[n_all] = fb[1] * sgn
+                                zb[n_all] = fb[2] * sgn
+                                n_all += 1
+                            else:
+                                n_all = int(-1)
+                if n_all >= 0:
+                    reach = ext_fb
+                else:
+                    n_all = n_list
             best = int(-1)
             best2 = float(3.0e38)
             next2 = float(3.0e38)
