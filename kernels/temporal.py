@@ -25,10 +25,19 @@ import warp as wp
 
 from . import planar, sphere
 from .common import (
+    APERTURE2_SLACK,
     FAR_DEPTH,
+    MIN_WEIGHT,
     Search,
     View,
+    _Sums,
+    aperture_weight,
     bisect_crossing,
+    distance,
+    distance2,
+    gather,
+    run_of,
+    sample,
     depth_sign,
     march_t,
     pixel_ray,
@@ -37,6 +46,12 @@ from .common import (
 )
 
 wp.set_module_options({"enable_backward": False})
+
+# list capacities of the run form (``_make_runs``): k_nearest's candidates, the blend's
+K_LIST = 16
+B_LIST = 32
+_vec_k_i = wp.types.vector(length=K_LIST, dtype=wp.int32)
+_vec_b_i = wp.types.vector(length=B_LIST, dtype=wp.int32)
 
 
 @wp.struct
@@ -253,6 +268,316 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
     return render_depth_prior
 
 
+@wp.struct
+class KList:
+    """The cameras that ``k_nearest`` can pick for any rig crossing in a box (``run_k_list``):
+    n of them (-1: none listed), with their grid cells."""
+
+    n: int
+    c: _vec_k_i
+    gi: _vec_k_i
+    gj: _vec_k_i
+
+
+@wp.func
+def run_k_list(rig: planar.PlanarRig, lo: wp.vec2, hi: wp.vec2, kmax: int, slack: float) -> KList:
+    """The cameras ``k_nearest(rig, x, kmax)`` can pick for any x in the box [lo, hi]: S, the
+    cameras in every such x's window (cells within ``near`` of the box's far sides); D, the
+    kmax-th least farthest-box-corner distance over S. Every x has kmax window cameras within
+    D, so its kmax nearest window cameras are among the cameras of the union window within D
+    of the box. n = -1 where S holds fewer than kmax cameras or they are more than K_LIST."""
+    cams = rig.cams
+    near = cams.near
+    out = KList()
+    out.n = -1
+    si0 = planar.cell_of(rig, hi[0] - near, rig.grid_origin[0], rig.gnx)
+    si1 = planar.cell_of(rig, lo[0] + near, rig.grid_origin[0], rig.gnx)
+    sj0 = planar.cell_of(rig, hi[1] - near, rig.grid_origin[1], rig.gny)
+    sj1 = planar.cell_of(rig, lo[1] + near, rig.grid_origin[1], rig.gny)
+    top = wp.vec4(3.0e38, 3.0e38, 3.0e38, 3.0e38)
+    n_s = int(0)
+    for gj in range(sj0, sj1 + 1):
+        for gi in range(si0, si1 + 1):
+            cell = gj * rig.gnx + gi
+            for e in range(cams.cell_start[cell], cams.cell_start[cell + 1]):
+                cx = cams.x[cams.cell_items[e]]
+                fx = wp.max(wp.abs(cx[0] - lo[0]), wp.abs(cx[0] - hi[0]))
+                fy = wp.max(wp.abs(cx[1] - lo[1]), wp.abs(cx[1] - hi[1]))
+                fd = wp.sqrt(fx * fx + fy * fy)
+                n_s += 1
+                q = kmax - 1
+                if fd < top[q]:
+                    while q > 0 and top[q - 1] > fd:
+                        top[q] = top[q - 1]
+                        q -= 1
+                    top[q] = fd
+    if n_s < kmax:
+        return out
+    dk = top[kmax - 1] * (1.0 + 1.0e-5) + slack
+    ui0 = planar.cell_of(rig, lo[0] - near, rig.grid_origin[0], rig.gnx)
+    ui1 = planar.cell_of(rig, hi[0] + near, rig.grid_origin[0], rig.gnx)
+    uj0 = planar.cell_of(rig, lo[1] - near, rig.grid_origin[1], rig.gny)
+    uj1 = planar.cell_of(rig, hi[1] + near, rig.grid_origin[1], rig.gny)
+    n = int(0)
+    for gj in range(uj0, uj1 + 1):
+        for gi in range(ui0, ui1 + 1):
+            cell = gj * rig.gnx + gi
+            for e in range(cams.cell_start[cell], cams.cell_start[cell + 1]):
+                c = cams.cell_items[e]
+                cx = cams.x[c]
+                ex = cx[0] - wp.clamp(cx[0], lo[0], hi[0])
+                ey = cx[1] - wp.clamp(cx[1], lo[1], hi[1])
+                if n >= 0 and ex * ex + ey * ey <= dk * dk:
+                    if n < K_LIST:
+                        out.c[n] = c
+                        out.gi[n] = gi
+                        out.gj[n] = gj
+                        n += 1
+                    else:
+                        n = int(-1)
+    out.n = n
+    return out
+
+
+@wp.func
+def list_k_nearest(rig: planar.PlanarRig, kl: KList, x: wp.vec3, kmax: int) -> wp.vec4i:
+    """``k_nearest(rig, x, kmax)`` from a ``run_k_list`` of a box holding x: the listed cameras
+    in x's window, nearest first (ties: lower index)."""
+    near = rig.cams.near
+    kc = wp.vec4i(-1, -1, -1, -1)
+    kd = wp.vec4(3.0e38, 3.0e38, 3.0e38, 3.0e38)
+    wi0 = planar.cell_of(rig, x[0] - near, rig.grid_origin[0], rig.gnx)
+    wi1 = planar.cell_of(rig, x[0] + near, rig.grid_origin[0], rig.gnx)
+    wj0 = planar.cell_of(rig, x[1] - near, rig.grid_origin[1], rig.gny)
+    wj1 = planar.cell_of(rig, x[1] + near, rig.grid_origin[1], rig.gny)
+    for e in range(kl.n):
+        gi = kl.gi[e]
+        gj = kl.gj[e]
+        if gi >= wi0 and gi <= wi1 and gj >= wj0 and gj <= wj1:
+            c = kl.c[e]
+            dd = distance(rig.cams, c, x)
+            pos = int(kmax)
+            for q in range(kmax):
+                if pos == kmax and (dd < kd[q] or (dd == kd[q] and c < kc[q])):
+                    pos = q
+            if pos < kmax:
+                q = kmax - 1
+                while q > pos:
+                    kd[q] = kd[q - 1]
+                    kc[q] = kc[q - 1]
+                    q -= 1
+                kd[pos] = dd
+                kc[pos] = c
+    return kc
+
+
+def _make_runs(fam, occlusion: bool, module: str):
+    """``render_depth_prior`` for planar rigs, a thread for a run of ``span`` pixels of a row:
+    the cameras that ``k_nearest`` and the blend can pick for any pixel of the run are listed
+    once (the run's rig crossings lie in the box between its first and last one's), so a
+    pixel looks at a few cameras instead of walking the grid. The same cameras as the
+    per-pixel kernel (``k_nearest``'s window rule included); the blend's sums in another
+    order (rounding); a run that cannot list (crossings out of reach, too many cameras) and
+    a pixel that no listed aperture camera sees run the per-pixel code."""
+    blend = fam.blend[occlusion]
+    k_nearest = fam.k_nearest
+    nearest = fam.nearest
+    foot = fam.foot
+    focus_depth = fam.focus_depth[False]
+    depth_bracket = fam.depth_bracket
+    surface = planar.surface
+    occ_c = 1 if occlusion else 0
+
+    @wp.kernel(enable_backward=False, module=module)
+    def render_depth_prior_runs(
+        view: View,
+        rig: planar.PlanarRig,
+        colour: wp.array3d(dtype=wp.vec3),
+        dep: wp.array3d(dtype=float),
+        sp: Search,
+        alpha: float,
+        s: float,
+        prior: wp.array2d(dtype=float),
+        sky: wp.array2d(dtype=wp.int8),
+        width: float,
+        steps: int,
+        status: wp.array2d(dtype=wp.int8),
+        out_t: wp.array2d(dtype=float),
+        span: int,
+        # outputs
+        out_rgb: wp.array2d(dtype=wp.vec3),
+        out_depth: wp.array2d(dtype=float),
+        out_cov: wp.array2d(dtype=float),
+    ):
+        bi, jb = wp.tid()
+        i = bi + view.row0
+        j0 = jb * span
+        j1 = wp.min(j0 + span, out_rgb.shape[1])
+        if j0 >= j1:
+            return
+        o = view.origin
+        cams = rig.cams
+        ch = colour.shape[1]
+        cw = colour.shape[2]
+        occ_i = wp.static(occ_c)
+        near = cams.near
+        kmax = wp.clamp(sp.cams, 1, 4)
+        alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
+        n_b = int(-1)
+        kl = KList()
+        kl.n = -1
+        bl = _vec_b_i()
+        # the box of the run's rig crossings
+        da = pixel_ray(i, j0, view.rot, view.k)
+        db = pixel_ray(i, j1 - 1, view.rot, view.k)
+        sa = surface(rig, o, da)
+        sb = surface(rig, o, db)
+        if sa[3] < FAR_DEPTH and sb[3] < FAR_DEPTH and wp.dot(da, rig.n) * wp.dot(db, rig.n) > 0.0:
+            slack = 1.0e-5 * (wp.abs(sa[0]) + wp.abs(sa[1]) + wp.abs(sb[0]) + wp.abs(sb[1])) + 1.0e-6 * rig.cell
+            lo = wp.vec2(wp.min(sa[0], sb[0]) - slack, wp.min(sa[1], sb[1]) - slack)
+            hi = wp.vec2(wp.max(sa[0], sb[0]) + slack, wp.max(sa[1], sb[1]) + slack)
+            if hi[0] - lo[0] < 1.0e15 and hi[1] - lo[1] < 1.0e15:
+                kl = run_k_list(rig, lo, hi, kmax, slack)
+                # the blend: the cameras within alpha of the box that can weigh MIN_WEIGHT of
+                # the nearest's (render_focus_fast's bound)
+                mid = wp.vec3(0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0)
+                half = 0.5 * wp.max(hi[0] - lo[0], hi[1] - lo[1])
+                ext = alpha * (1.0 + 1.0e-3) + slack
+                win = planar.window(rig, mid, half + ext)
+                dbound = float(3.0e38)
+                for wr in range(win[3]):
+                    run = run_of(cams, win, wr)
+                    for e in range(run[0], run[1]):
+                        cx = cams.x[cams.cell_items[e]]
+                        fx = wp.max(wp.abs(cx[0] - lo[0]), wp.abs(cx[0] - hi[0]))
+                        fy = wp.max(wp.abs(cx[1] - lo[1]), wp.abs(cx[1] - hi[1]))
+                        dbound = wp.min(dbound, fx * fx + fy * fy)
+                dbound = wp.sqrt(dbound)
+                if dbound < alpha and s > 0.0:
+                    r_min = wp.exp(wp.log(MIN_WEIGHT) / s) * (1.0 - 1.0e-4)
+                    ext = wp.min(ext, (alpha - r_min * (alpha - dbound)) * (1.0 + 1.0e-3) + slack)
+                n_b = int(0)
+                for wr in range(win[3]):
+                    run = run_of(cams, win, wr)
+                    for e in range(run[0], run[1]):
+                        c = cams.cell_items[e]
+                        cx = cams.x[c]
+                        ex = cx[0] - wp.clamp(cx[0], lo[0], hi[0])
+                        ey = cx[1] - wp.clamp(cx[1], lo[1], hi[1])
+                        if n_b >= 0 and ex * ex + ey * ey <= ext * ext:
+                            if n_b < B_LIST:
+                                bl[n_b] = c
+                                n_b += 1
+                            else:
+                                n_b = int(-1)
+        for j in range(j0, j1):
+            d = pixel_ray(i, j, view.rot, view.k)
+            status[i, j] = wp.int8(0)
+            out_t[i, j] = 0.0
+            sx = surface(rig, o, d)
+            br = depth_bracket(rig, o, d, sx, sp)
+            if br[2] == 0.0:
+                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
+                continue
+            t_lo = br[0]
+            t_hi = br[1]
+            x = wp.vec3(sx[0], sx[1], sx[2])
+            cp = rig.cams.pos
+            cr = rig.cams.rot
+            ck = rig.cams.k
+            kmax = wp.clamp(sp.cams, 1, 4)
+            kc = wp.vec4i(-1, -1, -1, -1)
+            if kl.n >= 0:
+                kc = list_k_nearest(rig, kl, x, kmax)
+            else:
+                kc = k_nearest(rig, x, kmax, dep)
+            t = float(t_hi)
+            done = int(0)
+            t0 = prior[i, j]
+            if t0 < FAR_DEPTH:
+                # the nearest camera, then the second (the nearest may not see the point)
+                for q in range(wp.min(kmax, 2)):
+                    c = kc[q]
+                    if done == 0 and c >= 0:
+                        r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, cp, cr, ck, dep)
+                        if r[1] > 0.0:
+                            t = r[0]
+                            done = 1
+                if done == 0:
+                    # past the rig's edge the nearest cameras may not see the point (the full search
+                    # found it with the cameras facing it): the camera facing the prior point, where
+                    # none of the nearest ones has the ray behind its surface at the bracket's far end
+                    xf = foot(rig, o + d * t0)
+                    c = nearest(rig, xf, xf, rig.cams.near, 0, 0, 0, dep, 0.0)
+                    if c >= 0 and c != kc[0] and c != kc[1]:
+                        far_clear = int(1)
+                        for q in range(kmax):
+                            if far_clear == 1 and kc[q] >= 0 and behind(o, d, t_hi, kc[q], cp, cr, ck, dep):
+                                far_clear = 0
+                        if far_clear == 1:
+                            r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, cp, cr, ck, dep)
+                            if r[1] > 0.0:
+                                t = r[0]
+                                done = 1
+                if done == 1:
+                    # the full search takes the nearest plain crossing of any of its cameras: where the
+                    # ray is already behind another camera's surface in front of the bracket, that
+                    # camera's own march up to the bracket (as the full search runs it) says whether its
+                    # first crossing there is a surface (nearer: taken) or a depth edge (ignored)
+                    t_chk = wp.max(t0 * (1.0 - width), t_lo)
+                    for q in range(kmax):
+                        if kc[q] >= 0 and behind(o, d, t_chk, kc[q], cp, cr, ck, dep):
+                            rq = search_camera(o, d, t_lo, t_hi, t_chk, kc[q], sp, cp, cr, ck, dep)
+                            if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < t:
+                                t = rq[0]
+            elif sky[i, j] == wp.int8(1) and kc[0] >= 0:
+                # no surface here last frame: the nearest camera's march confirms it, and the other
+                # cameras show nothing in front of the bracket's middle and far end (else full search)
+                r0 = search_camera(o, d, t_lo, t_hi, t_hi, kc[0], sp, cp, cr, ck, dep)
+                if r0[1] == 0.0:
+                    clear = int(1)
+                    t_mid = march_t(t_lo, t_hi, 1, 2)
+                    for q in range(1, kmax):
+                        if clear == 1 and kc[q] >= 0:
+                            if behind(o, d, t_mid, kc[q], cp, cr, ck, dep) or behind(o, d, t_hi, kc[q], cp, cr, ck, dep):
+                                clear = 0
+                    if clear == 1:
+                        done = 1
+                        status[i, j] = wp.int8(2)
+            if done == 0:
+                status[i, j] = wp.int8(1)
+                t = focus_depth(rig, dep, o, d, x, t_lo, t_hi, sp, cp, cr, ck, dep)
+                if t >= t_hi:
+                    status[i, j] = wp.int8(3)
+            out_t[i, j] = t
+            pt = o + d * t
+            rr = wp.vec4(0.0, 0.0, 0.0, -1.0)
+            if n_b >= 0 and planar.in_view(rig, pt):
+                # the blend's aperture cameras from the run's list (blend's own when none sees p)
+                dmin = float(alpha)
+                for q in range(n_b):
+                    c = bl[q]
+                    if distance2(rig.cams, c, x) < alpha2:
+                        dmin = wp.min(dmin, distance(rig.cams, c, x))
+                sums = _Sums()
+                for q in range(n_b):
+                    c = bl[q]
+                    if distance2(rig.cams, c, x) < alpha2:
+                        dd = distance(rig.cams, c, x)
+                        if dd < alpha:
+                            wt = aperture_weight(dd, dmin, alpha, s)
+                            if wt > 0.0:
+                                sums = gather(sums, sample(rig.cams, colour, dep, c, pt, cw, ch, sp.tol, occ_i, sp.cubic), wt)
+                if sums[3] > 0.0:
+                    rr = wp.vec4(sums[0] / sums[3], sums[1] / sums[3], sums[2] / sums[3], 1.0)
+            if rr[3] < 0.0:
+                rr = blend(rig, colour, dep, x, pt, alpha, s, sp.tol, sp.cubic)
+            put(out_rgb, out_depth, out_cov, i, j, rr, t)
+
+
+    return render_depth_prior_runs
+
+
 # [(surface kind, occlusion)]: the planar and sphere families
 _KINDS = {
     "plane": (planar._family, planar.PlanarRig, planar.surface),
@@ -260,3 +585,5 @@ _KINDS = {
 }
 render_depth_prior = {(kind, occ): _make(*spec, occ, f"{__name__}_{kind}") for kind, spec in _KINDS.items()
                       for occ in (False, True)}
+# the planar kernels' run form (pixels a thread renders: lfplay.playback.temporal.RUN_SPAN)
+render_depth_prior_runs = {occ: _make_runs(planar._family, occ, f"{__name__}_plane_runs") for occ in (False, True)}

@@ -30,6 +30,8 @@ BRACKET = 0.04
 # (4 steps: t to 0.25 % of itself; 6 steps cost 5 % more time for +0.1 dB against the full
 # render on the benchmark's head path, 52.6 dB already)
 REFINE_STEPS = 4
+# pixels a thread of the planar run-form kernel renders (kernels/temporal.py _make_runs)
+RUN_SPAN = 32
 
 
 @dataclass
@@ -52,6 +54,7 @@ class TemporalDepth:
         self.bracket = float(bracket)
         self.steps = int(steps)
         self._prev = None  # (state, pose, k, the search's t along the ray (wp array), status)
+        self.runs = True  # planar rigs on the CPU: the run-form kernel (tests compare it with the per-pixel one)
         self.stats = TemporalStats()
 
     def reset(self) -> None:
@@ -102,9 +105,13 @@ class TemporalDepth:
         occ = bool(search.occlusion and state.has_depth)
         kind = state.surface.kind
         rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
-        rgb, depth, cov = state._launch(kt.render_depth_prior[(kind, occ)], pose, k,
-                                        [rig, state.colour, state.depth, state._search(search), float(alpha), float(s),
-                                         prior, sky, self.bracket, self.steps, status, search_t], threads, out=out)
+        args = [rig, state.colour, state.depth, state._search(search), float(alpha), float(s), prior, sky, self.bracket,
+                self.steps, status, search_t]
+        if kind == "plane" and self.runs and is_cpu(dev):
+            # a thread per run of pixels on the CPU, the cameras listed once a run (same frames)
+            rgb, depth, cov = state._launch(kt.render_depth_prior_runs[occ], pose, k, args, threads, out=out, span=RUN_SPAN)
+        else:
+            rgb, depth, cov = state._launch(kt.render_depth_prior[(kind, occ)], pose, k, args, threads, out=out)
         self._prev = (state, pose, k, search_t, status)
         self.stats.frames += 1
         # per pixel of the last frame: 0 refined from the prior, 1 full search, 2 no surface

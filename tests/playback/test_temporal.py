@@ -157,3 +157,88 @@ def test_views_turned_past_the_capture_are_confirmed_and_match(lf):
     assert (full[2] == 0).mean() > 0.1  # the path really leaves the capture
     assert (tm.status == 3).mean() < 0.02  # nothing there, and the last frame said so
     assert tm.stats.full_fraction < 0.2
+
+
+def _rigs():
+    """The module's parallel rig, a converged one (every camera looks at one point) with
+    jittered centres, and a sparse wide one (its crossings' windows hold few cameras)."""
+    yield "parallel", load_rig(RIG)
+    conv = load_rig(dict(RIG, nx=6, ny=5))
+    rng = np.random.default_rng(3)
+    conv.cameras = [Camera(Pose.look_at(np.asarray(c.pose.position) + np.r_[rng.uniform(-0.3, 0.3, 2) * 0.05, 0.0],
+                                        (0.04, -0.02, 0.0)), c.intrinsics) for c in conv.cameras]
+    yield "converged", conv
+    yield "sparse", load_rig(dict(RIG, nx=3, ny=2, spacing=[0.3, 0.2]))
+
+
+@pytest.mark.parametrize("occlusion", [True, False])
+def test_run_form_kernel_gives_the_per_pixel_kernels_frames(occlusion):
+    """The planar session kernel's run form (a thread per run of pixels, the cameras listed
+    once a run: the CPU default) finds the same depths, statuses and frames as the per-pixel
+    kernel along a head path that turns past the capture, on parallel, converged and sparse
+    rigs and two apertures (one with pixels that no aperture camera sees)."""
+    sp = search_for_iterations(0.9, 2.1, 16, occlusion=occlusion)
+    k = Intrinsics.from_fov(45, 29, 40.0)  # a width that is no multiple of the run
+    for name, rig in _rigs():
+        colour, depth = synthetic.capture(rig)
+        st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+        st.extend = False
+        for alpha in (1.5 * st.spacing, 0.3 * st.spacing):
+            runs, pixel = TemporalDepth(), TemporalDepth()
+            pixel.runs = False
+            for f, pose in enumerate(head_path(10)):
+                a = runs.render(st, pose, k, alpha=alpha, s=4.0, search=sp)
+                b = pixel.render(st, pose, k, alpha=alpha, s=4.0, search=sp)
+                assert np.array_equal(runs.status, pixel.status), (name, f)
+                np.testing.assert_allclose(a[1], b[1], rtol=1e-6, atol=1e-6, err_msg=f"{name} frame {f}")
+                assert np.array_equal(a[2], b[2]), (name, f)
+                assert np.abs(a[0] - b[0]).max() < 1e-5, (name, f)
+                assert (a[2] > 0).mean() > 0.3, (name, f)  # a view, not an empty frame
+
+
+def test_run_lists_pick_the_cameras_k_nearest_picks():
+    """``run_k_list`` / ``list_k_nearest`` (the run form's k-nearest) against ``k_nearest`` for
+    points in random boxes over and past a regular and a jittered rig, kmax 1 to 4: the same
+    cameras in the same order wherever a box gets a list, and many boxes get one."""
+    import warp as wp
+
+    from lfplay.kernels import planar as kp
+    from lfplay.kernels import temporal as kt
+
+    @wp.kernel
+    def check(rig: kp.PlanarRig, dep: wp.array3d(dtype=float), boxes: wp.array(dtype=wp.vec4),
+              pts: wp.array2d(dtype=wp.vec2), kmax: int, listed: wp.array(dtype=int), got: wp.array2d(dtype=wp.vec4i),
+              want: wp.array2d(dtype=wp.vec4i)):
+        b = wp.tid()
+        bx = boxes[b]
+        kl = kt.run_k_list(rig, wp.vec2(bx[0], bx[1]), wp.vec2(bx[2], bx[3]), kmax, 0.0)
+        listed[b] = kl.n
+        for q in range(pts.shape[1]):
+            x = wp.vec3(pts[b, q][0], pts[b, q][1], 0.0)
+            want[b, q] = kp._family.k_nearest(rig, x, kmax, dep)
+            if kl.n >= 0:
+                got[b, q] = kt.list_k_nearest(rig, kl, x, kmax)
+
+    rng = np.random.default_rng(7)
+    for jitter in (0.0, 0.35):
+        rig = load_rig(RIG)
+        sp_ = 0.05
+        rig.cameras = [Camera(c.pose.translated(np.r_[rng.uniform(-jitter, jitter, 2) * sp_, 0.0]), c.intrinsics)
+                       for c in rig.cameras]
+        colour = np.zeros((len(rig.cameras), 4, 4, 3), np.float32)
+        st = PlanarGPUState(rig.surface, rig.cameras, colour, np.ones(colour.shape[:3], np.float32))
+        n = 400
+        lo = rng.uniform(-0.22, 0.22, (n, 2))  # the rig spans +-0.15
+        size = rng.uniform(0.0, 0.5 * sp_, (n, 2)) * (rng.random((n, 1)) < 0.9)
+        hi = lo + size
+        pts = lo[:, None, :] + rng.random((n, 12, 2)) * size[:, None, :]
+        pts[:, 0], pts[:, 1] = lo, hi  # the corners too
+        for kmax in (1, 2, 3, 4):
+            listed = wp.zeros(n, dtype=int)
+            got = wp.full((n, 12), wp.vec4i(-7, -7, -7, -7), dtype=wp.vec4i)
+            want = wp.zeros((n, 12), dtype=wp.vec4i)
+            wp.launch(check, dim=n, inputs=[st.rig, st.depth, wp.array(np.c_[lo, hi].astype(np.float32), dtype=wp.vec4),
+                                            wp.array(pts.astype(np.float32), dtype=wp.vec2), kmax, listed, got, want])
+            ok = listed.numpy() >= 0
+            assert ok.mean() > 0.3, (jitter, kmax, ok.mean())
+            np.testing.assert_array_equal(got.numpy()[ok], want.numpy()[ok])
