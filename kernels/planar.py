@@ -284,9 +284,13 @@ def refocus_finalize(
 # crossing lies on the segment between the run's first and last when no ray of the run is
 # parallel to the plane). A pixel tests only them, in squared distance, against the radius
 # where a camera's weight reaches MIN_WEIGHT of the nearest's; it projects, fetches and weighs
-# only those. The same cameras, weights and fallback as ``render_focus``; a run the fast path
-# cannot list for (its box reaches more than FAST_LIST cameras, a ray of it is parallel to the
-# plane) runs the general blend.
+# only those. A pixel that no aperture camera sees falls back, as ``render_focus`` does, to the
+# nearest camera that has the point in view: the first such pixel of a run lists the cameras out
+# to twice that reach, and the answer is taken where nothing unlisted can be nearer and no other
+# camera is as near (a tie breaks by index there). The same cameras, weights and fallback as
+# ``render_focus``; a run the fast path cannot list for (its box reaches more than FAST_LIST
+# cameras, a ray of it is parallel to the plane) and a fallback it cannot settle run the
+# general kernel's pixel.
 FAST_LIST = 48
 _vec_fast_i = wp.types.vector(length=FAST_LIST, dtype=wp.int32)
 _vec_fast_f = wp.types.vector(length=FAST_LIST, dtype=wp.float32)

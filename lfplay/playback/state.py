@@ -168,9 +168,16 @@ class KernelState:
                 gap_nxt = wp.empty((h, w), dtype=float, device=self.device)
                 # the row and column scans in bands at once, then the extension in row bands
                 scans = [(0, r0, r1) for r0, r1 in bands(h, n_bands)] + [(1, c0, c1) for c0, c1 in bands(w, n_bands)]
-                run_tasks(lambda q, src=src: wp.launch(fill.nearest_covered, dim=scans[q][2] - scans[q][1],
-                                                       inputs=[src, scans[q][0], scans[q][1]], outputs=[near],
-                                                       device=self.device), len(scans), n_threads)
+
+                def scan(q, src=src):
+                    wp.launch(fill.nearest_covered, dim=scans[q][2] - scans[q][1], inputs=[src, scans[q][0], scans[q][1]],
+                              outputs=[near], device=self.device)
+
+                if n_threads > 1:
+                    run_tasks(scan, len(scans), n_threads)
+                else:  # one thread (a GPU: one launch each, from this thread)
+                    for q in range(len(scans)):
+                        scan(q)
                 run_bands(lambda r0, r1, src=src, gap=gap, nxt=nxt, gap_nxt=gap_nxt: wp.launch(
                     fill.extend, dim=(r1 - r0, w), inputs=[src, out[1], near, gap, r0], outputs=[out[0], nxt, gap_nxt],
                     device=self.device), h, n_threads)
