@@ -513,6 +513,27 @@ def gather(sums: _Sums, sm: wp.vec4, wt: float) -> _Sums:
     return out
 
 
+@wp.func
+def insert_nearest(kc: wp.vec4i, kd: wp.vec4, c: int, dd: float, kmax: int) -> tuple[wp.vec4i, wp.vec4]:
+    """The kmax (<= 4) nearest so far (cameras kc at distances kd, nearest first; ties: lower
+    index) with camera c at distance dd added where it belongs."""
+    pos = int(kmax)
+    for q in range(kmax):
+        if pos == kmax and (dd < kd[q] or (dd == kd[q] and c < kc[q])):
+            pos = q
+    oc = kc
+    od = kd
+    if pos < kmax:
+        q = kmax - 1
+        while q > pos:
+            od[q] = od[q - 1]
+            oc[q] = oc[q - 1]
+            q -= 1
+        od[pos] = dd
+        oc[pos] = c
+    return oc, od
+
+
 # how many cameras past the k nearest a ray that leaves their view may still be searched against
 EXTRA_SEARCH = 8
 
@@ -639,19 +660,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             run = run_of(cams, win, r)
             for e in range(run[0], run[1]):
                 c = cams.cell_items[e]
-                dd = distance(cams, c, x)
-                pos = int(kmax)
-                for q in range(kmax):
-                    if pos == kmax and (dd < kd[q] or (dd == kd[q] and c < kc[q])):
-                        pos = q
-                if pos < kmax:
-                    q = kmax - 1
-                    while q > pos:
-                        kd[q] = kd[q - 1]
-                        kc[q] = kc[q - 1]
-                        q -= 1
-                    kd[pos] = dd
-                    kc[pos] = c
+                kc, kd = insert_nearest(kc, kd, c, distance(cams, c, x), kmax)
         if kc[0] < 0:
             kc[0] = nearest(rig, x, x, cams.near, 0, 0, 0, dep, 0.0)
         return kc
@@ -814,6 +823,18 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     focus_depth = {proxy: make_focus_depth(proxy) for proxy in (False, True)}
     blend_plain = blend[False]
 
+    @wp.func
+    def focus_pixel(rig: Any, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3,
+                    focus: float, alpha: float, s: float) -> tuple[wp.vec4, float]:
+        """((r, g, b, coverage), t) of the focus-plane render along the unit ray o + t d (seed 7.4):
+        cross the rig surface and the focus surface, blend at the focus point; nothing where
+        the ray misses either."""
+        sx = surface(rig, o, d)
+        t_f = focus_t(rig, o, d, focus)
+        if sx[3] >= FAR_DEPTH or t_f <= 0.0 or t_f >= FAR_DEPTH:
+            return wp.vec4(0.0), 0.0
+        return blend_plain(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + d * t_f, alpha, s, 0.0, 0.0), t_f
+
     @wp.kernel(enable_backward=False, module=module)
     def render_focus(
         view: View,
@@ -831,14 +852,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         """Seed 7.4: cross the rig surface and the focus surface, blend at the focus point."""
         bi, j = wp.tid()
         i = bi + view.row0
-        d = pixel_ray(i, j, view.rot, view.k)
-        o = view.origin
-        sx = surface(rig, o, d)
-        t_f = focus_t(rig, o, d, focus)
-        if sx[3] >= FAR_DEPTH or t_f <= 0.0 or t_f >= FAR_DEPTH:
-            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-            return
-        r = blend_plain(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + d * t_f, alpha, s, 0.0, 0.0)
+        r, t_f = focus_pixel(rig, colour, dep, view.origin, pixel_ray(i, j, view.rot, view.k), focus, alpha, s)
         put(out_rgb, out_depth, out_cov, i, j, r, t_f)
 
     @wp.func
@@ -897,5 +911,5 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     render_depth = {(occ, proxy): make_render_depth(occ, proxy) for occ in (False, True)
                     for proxy in ((False, True) if proxies else (False,))}
 
-    return SimpleNamespace(nearest=nearest, foot=foot, k_nearest=k_nearest, blend=blend, focus_depth=focus_depth,
+    return SimpleNamespace(nearest=nearest, foot=foot, k_nearest=k_nearest, blend=blend, focus_depth=focus_depth, focus_pixel=focus_pixel,
                            depth_bracket=depth_bracket, render_focus=render_focus, render_depth=render_depth)

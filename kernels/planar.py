@@ -134,7 +134,7 @@ _family = Family(PlanarRig, window, surface, bracket, focus_t, foot, __name__, i
 render_focus = _family.render_focus  # (view, rig, colour, dep, focus, alpha, s) -> rgb, depth, coverage
 render_depth = _family.render_depth  # [(occlusion, proxy)] (view, rig, colour, dep, search cameras, sp, alpha, s)
 nearest = _family.nearest
-_blend_plain = _family.blend[False]
+_focus_pixel = _family.focus_pixel
 
 
 # ----------------------------------------------------------------------------------------
@@ -350,6 +350,43 @@ def fetch_inside(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) -> 
     return fetch_bilinear(img, c, u, v)
 
 
+@wp.func
+def far_corner(p: wp.vec3, lo: wp.vec2, hi: wp.vec2) -> float:
+    """Distance from p (plane coordinates) to the farthest corner of the box [lo, hi]: no point
+    of the box is farther."""
+    fx = wp.max(wp.abs(p[0] - lo[0]), wp.abs(p[0] - hi[0]))
+    fy = wp.max(wp.abs(p[1] - lo[1]), wp.abs(p[1] - hi[1]))
+    return wp.sqrt(fx * fx + fy * fy)
+
+
+@wp.func
+def box_gap2(p: wp.vec3, lo: wp.vec2, hi: wp.vec2) -> float:
+    """Squared distance from p (plane coordinates) to the box [lo, hi]: no point of the box is nearer."""
+    ex = p[0] - wp.clamp(p[0], lo[0], hi[0])
+    ey = p[1] - wp.clamp(p[1], lo[1], hi[1])
+    return ex * ex + ey * ey
+
+
+@wp.func
+def listing_reach(rig: PlanarRig, win: wp.vec4i, lo: wp.vec2, hi: wp.vec2, alpha: float, s: float, slack: float) -> float:
+    """How far from the box [lo, hi] a camera can be and still weigh MIN_WEIGHT of the nearest
+    aperture camera's for some point of the box (exponent s): every point's nearest camera is
+    within the least farthest-corner distance over the window's cameras (dbound), and a
+    camera's weight reaches MIN_WEIGHT at alpha - r_min (alpha - dmin); alpha where dbound is
+    not under alpha (``slack`` added, and 1e-3 of it)."""
+    cams = rig.cams
+    dbound = float(3.0e38)
+    for r in range(win[3]):
+        run = run_of(cams, win, r)
+        for e in range(run[0], run[1]):
+            dbound = wp.min(dbound, far_corner(cams.x[cams.cell_items[e]], lo, hi))
+    reach = alpha
+    if dbound < alpha and s > 0.0:
+        r_min = wp.exp(wp.log(MIN_WEIGHT) / s) * (1.0 - 1.0e-4)
+        reach = wp.min(alpha, alpha - r_min * (alpha - dbound))
+    return reach * (1.0 + 1.0e-3) + slack
+
+
 @wp.kernel
 def render_focus_fast(
     view: View,
@@ -432,20 +469,9 @@ def render_focus_fast(
         ext = alpha * (1.0 + 1.0e-3) + 1.0e-5 * (wp.abs(mid[0]) + wp.abs(mid[1]) + half)
         if half < 1.0e15 and ext < 1.0e15:
             win = window(rig, mid, half + ext)
-            # an upper bound on every pixel's nearest-camera distance: the least, over the
-            # window's cameras, of the farthest corner of the box; a camera farther from the
-            # box than where its weight could reach MIN_WEIGHT of the nearest's is not listed
-            dbound = float(3.0e38)
-            for r in range(win[3]):
-                run = run_of(cams, win, r)
-                for e in range(run[0], run[1]):
-                    cx = cams.x[cams.cell_items[e]]
-                    fx = wp.max(wp.abs(cx[0] - lo[0]), wp.abs(cx[0] - hi[0]))
-                    fy = wp.max(wp.abs(cx[1] - lo[1]), wp.abs(cx[1] - hi[1]))
-                    dbound = wp.min(dbound, fx * fx + fy * fy)
-            dbound = wp.sqrt(dbound)
-            if dbound < alpha and s > 0.0:
-                ext = wp.min(ext, (alpha - r_min * (alpha - dbound)) * (1.0 + 1.0e-3) + 1.0e-5 * (wp.abs(mid[0]) + wp.abs(mid[1]) + half))
+            # a camera farther from the box than where its weight could reach MIN_WEIGHT of
+            # the nearest's is not listed
+            ext = listing_reach(rig, win, lo, hi, alpha, s, 1.0e-5 * (wp.abs(mid[0]) + wp.abs(mid[1]) + half))
             n_list = int(0)
             ext2 = ext * ext
             for r in range(win[3]):
@@ -453,9 +479,7 @@ def render_focus_fast(
                 for e in range(run[0], run[1]):
                     c = cams.cell_items[e]
                     cx = cams.x[c]
-                    ex = cx[0] - wp.clamp(cx[0], lo[0], hi[0])
-                    ey = cx[1] - wp.clamp(cx[1], lo[1], hi[1])
-                    if ex * ex + ey * ey <= ext2 and n_list >= 0:
+                    if box_gap2(cx, lo, hi) <= ext2 and n_list >= 0:
                         if n_list < FAST_LIST:
                             rel = o - cams.pos[c]
                             fa = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * nda + da * ff)
@@ -546,9 +570,7 @@ def render_focus_fast(
                     for e in range(run[0], run[1]):
                         c = cams.cell_items[e]
                         cx = cams.x[c]
-                        ex = cx[0] - wp.clamp(cx[0], box_lo[0], box_hi[0])
-                        ey = cx[1] - wp.clamp(cx[1], box_lo[1], box_hi[1])
-                        e2 = ex * ex + ey * ey
+                        e2 = box_gap2(cx, box_lo, box_hi)
                         if e2 > ext2 and e2 <= fb2 and n_all >= 0:
                             if n_all < FAST_LIST:
                                 rel = o - cams.pos[c]
@@ -600,11 +622,5 @@ def render_focus_fast(
         # the general kernel's pixel: no list, a ray parallel to the plane, or nobody in the
         # aperture has the point in view (the fallback, from the same crossing as there: ties
         # between equally near cameras break the same way)
-        du = d / dl
-        sx = surface(rig, o, du)
-        t_g = focus_t(rig, o, du, focus)
-        if sx[3] >= FAR_DEPTH or t_g <= 0.0 or t_g >= FAR_DEPTH:
-            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-        else:
-            rg = _blend_plain(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + du * t_g, alpha, s, 0.0, 0.0)
-            put(out_rgb, out_depth, out_cov, i, j, rg, t_g)
+        rg, t_g = _focus_pixel(rig, colour, dep, o, d / dl, focus, alpha, s)
+        put(out_rgb, out_depth, out_cov, i, j, rg, t_g)

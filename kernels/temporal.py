@@ -27,7 +27,6 @@ from . import planar, sphere
 from .common import (
     APERTURE2_SLACK,
     FAR_DEPTH,
-    MIN_WEIGHT,
     Search,
     View,
     _Sums,
@@ -36,6 +35,7 @@ from .common import (
     distance,
     distance2,
     gather,
+    insert_nearest,
     run_of,
     sample,
     depth_sign,
@@ -152,12 +152,90 @@ def behind(o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3
     return depth_sign(rot[c] * (o - pos[c]), rot[c] * d, t, ks[c], c, dep)[0] <= 0.0
 
 
-def _make(fam, rig_type, surface, occlusion: bool, module: str):
-    blend = fam.blend[occlusion]
-    k_nearest = fam.k_nearest
+def _make_search(fam, rig_type):
+    """The seeded depth search of one pixel (module docstring), for both forms of the kind's
+    kernel: (t, status) for a ray o + t d crossing the rig at x, with bracket [t_lo, t_hi], its
+    kmax nearest cameras kc (``k_nearest``'s), the prior t0 (FAR_DEPTH: none) and sky_prev = 1
+    where the last frame found no surface there. status: 0 refined from the prior, 1 full
+    search, 2 no surface (confirmed), 3 no surface found by the full search."""
     nearest = fam.nearest
     foot = fam.foot
     focus_depth = fam.focus_depth[False]
+
+    @wp.func
+    def seeded_depth(rig: rig_type, dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3, x: wp.vec3, t_lo: float,
+                     t_hi: float, sp: Search, kc: wp.vec4i, kmax: int, t0: float, sky_prev: int, width: float,
+                     steps: int) -> wp.vec2:
+        t = float(t_hi)
+        done = int(0)
+        st_ = int(0)
+        cp = rig.cams.pos
+        cr = rig.cams.rot
+        ck = rig.cams.k
+        if t0 < FAR_DEPTH:
+            # the nearest camera, then the second (the nearest may not see the point)
+            for q in range(wp.min(kmax, 2)):
+                c = kc[q]
+                if done == 0 and c >= 0:
+                    r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, cp, cr, ck, dep)
+                    if r[1] > 0.0:
+                        t = r[0]
+                        done = 1
+            if done == 0:
+                # past the rig's edge the nearest cameras may not see the point (the full search
+                # found it with the cameras facing it): the camera facing the prior point, where
+                # none of the nearest ones has the ray behind its surface at the bracket's far end
+                xf = foot(rig, o + d * t0)
+                c = nearest(rig, xf, xf, rig.cams.near, 0, 0, 0, dep, 0.0)
+                if c >= 0 and c != kc[0] and c != kc[1]:
+                    far_clear = int(1)
+                    for q in range(kmax):
+                        if far_clear == 1 and kc[q] >= 0 and behind(o, d, t_hi, kc[q], cp, cr, ck, dep):
+                            far_clear = 0
+                    if far_clear == 1:
+                        r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, cp, cr, ck, dep)
+                        if r[1] > 0.0:
+                            t = r[0]
+                            done = 1
+            if done == 1:
+                # the full search takes the nearest plain crossing of any of its cameras: where the
+                # ray is already behind another camera's surface in front of the bracket, that
+                # camera's own march up to the bracket (as the full search runs it) says whether its
+                # first crossing there is a surface (nearer: taken) or a depth edge (ignored)
+                t_chk = wp.max(t0 * (1.0 - width), t_lo)
+                for q in range(kmax):
+                    if kc[q] >= 0 and behind(o, d, t_chk, kc[q], cp, cr, ck, dep):
+                        rq = search_camera(o, d, t_lo, t_hi, t_chk, kc[q], sp, cp, cr, ck, dep)
+                        if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < t:
+                            t = rq[0]
+        elif sky_prev == 1 and kc[0] >= 0:
+            # no surface here last frame: the nearest camera's march confirms it, and the other
+            # cameras show nothing in front of the bracket's middle and far end (else full search)
+            r0 = search_camera(o, d, t_lo, t_hi, t_hi, kc[0], sp, cp, cr, ck, dep)
+            if r0[1] == 0.0:
+                clear = int(1)
+                t_mid = march_t(t_lo, t_hi, 1, 2)
+                for q in range(1, kmax):
+                    if clear == 1 and kc[q] >= 0:
+                        if behind(o, d, t_mid, kc[q], cp, cr, ck, dep) or behind(o, d, t_hi, kc[q], cp, cr, ck, dep):
+                            clear = 0
+                if clear == 1:
+                    done = 1
+                    st_ = int(2)
+        if done == 0:
+            st_ = int(1)
+            t = focus_depth(rig, dep, o, d, x, t_lo, t_hi, sp, cp, cr, ck, dep)
+            if t >= t_hi:
+                st_ = int(3)
+        return wp.vec2(t, float(st_))
+
+    return seeded_depth
+
+
+def _make(fam, rig_type, surface, occlusion: bool, module: str):
+    seeded_depth = _make_search(fam, rig_type)
+    blend = fam.blend[occlusion]
+    k_nearest = fam.k_nearest
     depth_bracket = fam.depth_bracket
 
     @wp.kernel(enable_backward=False, module=module)
@@ -198,69 +276,11 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
         t_lo = br[0]
         t_hi = br[1]
         x = wp.vec3(sx[0], sx[1], sx[2])
-        cp = rig.cams.pos
-        cr = rig.cams.rot
-        ck = rig.cams.k
         kmax = wp.clamp(sp.cams, 1, 4)
         kc = k_nearest(rig, x, kmax, dep)
-        t = float(t_hi)
-        done = int(0)
-        t0 = prior[i, j]
-        if t0 < FAR_DEPTH:
-            # the nearest camera, then the second (the nearest may not see the point)
-            for q in range(wp.min(kmax, 2)):
-                c = kc[q]
-                if done == 0 and c >= 0:
-                    r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, cp, cr, ck, dep)
-                    if r[1] > 0.0:
-                        t = r[0]
-                        done = 1
-            if done == 0:
-                # past the rig's edge the nearest cameras may not see the point (the full search
-                # found it with the cameras facing it): the camera facing the prior point, where
-                # none of the nearest ones has the ray behind its surface at the bracket's far end
-                xf = foot(rig, o + d * t0)
-                c = nearest(rig, xf, xf, rig.cams.near, 0, 0, 0, dep, 0.0)
-                if c >= 0 and c != kc[0] and c != kc[1]:
-                    far_clear = int(1)
-                    for q in range(kmax):
-                        if far_clear == 1 and kc[q] >= 0 and behind(o, d, t_hi, kc[q], cp, cr, ck, dep):
-                            far_clear = 0
-                    if far_clear == 1:
-                        r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, cp, cr, ck, dep)
-                        if r[1] > 0.0:
-                            t = r[0]
-                            done = 1
-            if done == 1:
-                # the full search takes the nearest plain crossing of any of its cameras: where the
-                # ray is already behind another camera's surface in front of the bracket, that
-                # camera's own march up to the bracket (as the full search runs it) says whether its
-                # first crossing there is a surface (nearer: taken) or a depth edge (ignored)
-                t_chk = wp.max(t0 * (1.0 - width), t_lo)
-                for q in range(kmax):
-                    if kc[q] >= 0 and behind(o, d, t_chk, kc[q], cp, cr, ck, dep):
-                        rq = search_camera(o, d, t_lo, t_hi, t_chk, kc[q], sp, cp, cr, ck, dep)
-                        if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < t:
-                            t = rq[0]
-        elif sky[i, j] == wp.int8(1) and kc[0] >= 0:
-            # no surface here last frame: the nearest camera's march confirms it, and the other
-            # cameras show nothing in front of the bracket's middle and far end (else full search)
-            r0 = search_camera(o, d, t_lo, t_hi, t_hi, kc[0], sp, cp, cr, ck, dep)
-            if r0[1] == 0.0:
-                clear = int(1)
-                t_mid = march_t(t_lo, t_hi, 1, 2)
-                for q in range(1, kmax):
-                    if clear == 1 and kc[q] >= 0:
-                        if behind(o, d, t_mid, kc[q], cp, cr, ck, dep) or behind(o, d, t_hi, kc[q], cp, cr, ck, dep):
-                            clear = 0
-                if clear == 1:
-                    done = 1
-                    status[i, j] = wp.int8(2)
-        if done == 0:
-            status[i, j] = wp.int8(1)
-            t = focus_depth(rig, dep, o, d, x, t_lo, t_hi, sp, cp, cr, ck, dep)
-            if t >= t_hi:
-                status[i, j] = wp.int8(3)
+        sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, prior[i, j], int(sky[i, j]), width, steps)
+        t = sd[0]
+        status[i, j] = wp.int8(int(sd[1]))
         out_t[i, j] = t
         rr = blend(rig, colour, dep, x, o + d * t, alpha, s, sp.tol, sp.cubic)
         put(out_rgb, out_depth, out_cov, i, j, rr, t)
@@ -300,10 +320,7 @@ def run_k_list(rig: planar.PlanarRig, lo: wp.vec2, hi: wp.vec2, kmax: int, slack
         for gi in range(si0, si1 + 1):
             cell = gj * rig.gnx + gi
             for e in range(cams.cell_start[cell], cams.cell_start[cell + 1]):
-                cx = cams.x[cams.cell_items[e]]
-                fx = wp.max(wp.abs(cx[0] - lo[0]), wp.abs(cx[0] - hi[0]))
-                fy = wp.max(wp.abs(cx[1] - lo[1]), wp.abs(cx[1] - hi[1]))
-                fd = wp.sqrt(fx * fx + fy * fy)
+                fd = planar.far_corner(cams.x[cams.cell_items[e]], lo, hi)
                 n_s += 1
                 q = kmax - 1
                 if fd < top[q]:
@@ -324,10 +341,7 @@ def run_k_list(rig: planar.PlanarRig, lo: wp.vec2, hi: wp.vec2, kmax: int, slack
             cell = gj * rig.gnx + gi
             for e in range(cams.cell_start[cell], cams.cell_start[cell + 1]):
                 c = cams.cell_items[e]
-                cx = cams.x[c]
-                ex = cx[0] - wp.clamp(cx[0], lo[0], hi[0])
-                ey = cx[1] - wp.clamp(cx[1], lo[1], hi[1])
-                if n >= 0 and ex * ex + ey * ey <= dk * dk:
+                if n >= 0 and planar.box_gap2(cams.x[c], lo, hi) <= dk * dk:
                     if n < K_LIST:
                         out.c[n] = c
                         out.gi[n] = gi
@@ -355,19 +369,7 @@ def list_k_nearest(rig: planar.PlanarRig, kl: KList, x: wp.vec3, kmax: int) -> w
         gj = kl.gj[e]
         if gi >= wi0 and gi <= wi1 and gj >= wj0 and gj <= wj1:
             c = kl.c[e]
-            dd = distance(rig.cams, c, x)
-            pos = int(kmax)
-            for q in range(kmax):
-                if pos == kmax and (dd < kd[q] or (dd == kd[q] and c < kc[q])):
-                    pos = q
-            if pos < kmax:
-                q = kmax - 1
-                while q > pos:
-                    kd[q] = kd[q - 1]
-                    kc[q] = kc[q - 1]
-                    q -= 1
-                kd[pos] = dd
-                kc[pos] = c
+            kc, kd = insert_nearest(kc, kd, c, distance(rig.cams, c, x), kmax)
     return kc
 
 
@@ -379,11 +381,9 @@ def _make_runs(fam, occlusion: bool, module: str):
     per-pixel kernel (``k_nearest``'s window rule included); the blend's sums in another
     order (rounding); a run that cannot list (crossings out of reach, too many cameras) and
     a pixel that no listed aperture camera sees run the per-pixel code."""
+    seeded_depth = _make_search(fam, planar.PlanarRig)
     blend = fam.blend[occlusion]
     k_nearest = fam.k_nearest
-    nearest = fam.nearest
-    foot = fam.foot
-    focus_depth = fam.focus_depth[False]
     depth_bracket = fam.depth_bracket
     surface = planar.surface
     occ_c = 1 if occlusion else 0
@@ -439,32 +439,18 @@ def _make_runs(fam, occlusion: bool, module: str):
             if hi[0] - lo[0] < 1.0e15 and hi[1] - lo[1] < 1.0e15:
                 kl = run_k_list(rig, lo, hi, kmax, slack)
                 # the blend: the cameras within alpha of the box that can weigh MIN_WEIGHT of
-                # the nearest's (render_focus_fast's bound)
+                # the nearest's (planar.listing_reach)
                 mid = wp.vec3(0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0)
                 half = 0.5 * wp.max(hi[0] - lo[0], hi[1] - lo[1])
                 ext = alpha * (1.0 + 1.0e-3) + slack
                 win = planar.window(rig, mid, half + ext)
-                dbound = float(3.0e38)
-                for wr in range(win[3]):
-                    run = run_of(cams, win, wr)
-                    for e in range(run[0], run[1]):
-                        cx = cams.x[cams.cell_items[e]]
-                        fx = wp.max(wp.abs(cx[0] - lo[0]), wp.abs(cx[0] - hi[0]))
-                        fy = wp.max(wp.abs(cx[1] - lo[1]), wp.abs(cx[1] - hi[1]))
-                        dbound = wp.min(dbound, fx * fx + fy * fy)
-                dbound = wp.sqrt(dbound)
-                if dbound < alpha and s > 0.0:
-                    r_min = wp.exp(wp.log(MIN_WEIGHT) / s) * (1.0 - 1.0e-4)
-                    ext = wp.min(ext, (alpha - r_min * (alpha - dbound)) * (1.0 + 1.0e-3) + slack)
+                ext = planar.listing_reach(rig, win, lo, hi, alpha, s, slack)
                 n_b = int(0)
                 for wr in range(win[3]):
                     run = run_of(cams, win, wr)
                     for e in range(run[0], run[1]):
                         c = cams.cell_items[e]
-                        cx = cams.x[c]
-                        ex = cx[0] - wp.clamp(cx[0], lo[0], hi[0])
-                        ey = cx[1] - wp.clamp(cx[1], lo[1], hi[1])
-                        if n_b >= 0 and ex * ex + ey * ey <= ext * ext:
+                        if n_b >= 0 and planar.box_gap2(cams.x[c], lo, hi) <= ext * ext:
                             if n_b < B_LIST:
                                 bl[n_b] = c
                                 n_b += 1
@@ -482,73 +468,15 @@ def _make_runs(fam, occlusion: bool, module: str):
             t_lo = br[0]
             t_hi = br[1]
             x = wp.vec3(sx[0], sx[1], sx[2])
-            cp = rig.cams.pos
-            cr = rig.cams.rot
-            ck = rig.cams.k
             kmax = wp.clamp(sp.cams, 1, 4)
             kc = wp.vec4i(-1, -1, -1, -1)
             if kl.n >= 0:
                 kc = list_k_nearest(rig, kl, x, kmax)
             else:
                 kc = k_nearest(rig, x, kmax, dep)
-            t = float(t_hi)
-            done = int(0)
-            t0 = prior[i, j]
-            if t0 < FAR_DEPTH:
-                # the nearest camera, then the second (the nearest may not see the point)
-                for q in range(wp.min(kmax, 2)):
-                    c = kc[q]
-                    if done == 0 and c >= 0:
-                        r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, cp, cr, ck, dep)
-                        if r[1] > 0.0:
-                            t = r[0]
-                            done = 1
-                if done == 0:
-                    # past the rig's edge the nearest cameras may not see the point (the full search
-                    # found it with the cameras facing it): the camera facing the prior point, where
-                    # none of the nearest ones has the ray behind its surface at the bracket's far end
-                    xf = foot(rig, o + d * t0)
-                    c = nearest(rig, xf, xf, rig.cams.near, 0, 0, 0, dep, 0.0)
-                    if c >= 0 and c != kc[0] and c != kc[1]:
-                        far_clear = int(1)
-                        for q in range(kmax):
-                            if far_clear == 1 and kc[q] >= 0 and behind(o, d, t_hi, kc[q], cp, cr, ck, dep):
-                                far_clear = 0
-                        if far_clear == 1:
-                            r = refine(o, d, t0, t_lo, t_hi, c, sp, width, steps, cp, cr, ck, dep)
-                            if r[1] > 0.0:
-                                t = r[0]
-                                done = 1
-                if done == 1:
-                    # the full search takes the nearest plain crossing of any of its cameras: where the
-                    # ray is already behind another camera's surface in front of the bracket, that
-                    # camera's own march up to the bracket (as the full search runs it) says whether its
-                    # first crossing there is a surface (nearer: taken) or a depth edge (ignored)
-                    t_chk = wp.max(t0 * (1.0 - width), t_lo)
-                    for q in range(kmax):
-                        if kc[q] >= 0 and behind(o, d, t_chk, kc[q], cp, cr, ck, dep):
-                            rq = search_camera(o, d, t_lo, t_hi, t_chk, kc[q], sp, cp, cr, ck, dep)
-                            if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < t:
-                                t = rq[0]
-            elif sky[i, j] == wp.int8(1) and kc[0] >= 0:
-                # no surface here last frame: the nearest camera's march confirms it, and the other
-                # cameras show nothing in front of the bracket's middle and far end (else full search)
-                r0 = search_camera(o, d, t_lo, t_hi, t_hi, kc[0], sp, cp, cr, ck, dep)
-                if r0[1] == 0.0:
-                    clear = int(1)
-                    t_mid = march_t(t_lo, t_hi, 1, 2)
-                    for q in range(1, kmax):
-                        if clear == 1 and kc[q] >= 0:
-                            if behind(o, d, t_mid, kc[q], cp, cr, ck, dep) or behind(o, d, t_hi, kc[q], cp, cr, ck, dep):
-                                clear = 0
-                    if clear == 1:
-                        done = 1
-                        status[i, j] = wp.int8(2)
-            if done == 0:
-                status[i, j] = wp.int8(1)
-                t = focus_depth(rig, dep, o, d, x, t_lo, t_hi, sp, cp, cr, ck, dep)
-                if t >= t_hi:
-                    status[i, j] = wp.int8(3)
+            sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, prior[i, j], int(sky[i, j]), width, steps)
+            t = sd[0]
+            status[i, j] = wp.int8(int(sd[1]))
             out_t[i, j] = t
             pt = o + d * t
             rr = wp.vec4(0.0, 0.0, 0.0, -1.0)
@@ -573,7 +501,6 @@ def _make_runs(fam, occlusion: bool, module: str):
             if rr[3] < 0.0:
                 rr = blend(rig, colour, dep, x, pt, alpha, s, sp.tol, sp.cubic)
             put(out_rgb, out_depth, out_cov, i, j, rr, t)
-
 
     return render_depth_prior_runs
 
