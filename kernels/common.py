@@ -534,6 +534,9 @@ def insert_nearest(kc: wp.vec4i, kd: wp.vec4, c: int, dd: float, kmax: int) -> t
     return oc, od
 
 
+# ``focus_depth``'s kc argument where the caller has not looked up the nearest cameras
+LOOK_UP = wp.constant(wp.vec4i(-2, -2, -2, -2))
+
 # how many cameras past the k nearest a ray that leaves their view may still be searched against
 EXTRA_SEARCH = 8
 
@@ -760,8 +763,9 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         @wp.func
         def focus_depth(rig: Any, dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3, x: wp.vec3, t_lo: float,
                         t_hi: float, sp: Search, s_pos: wp.array(dtype=wp.vec3), s_rot: wp.array(dtype=wp.mat33),
-                        s_k: wp.array(dtype=wp.vec4), s_dep: wp.array3d(dtype=float)) -> float:
-            """Seed 7.6.1 depth-based focusing, extended: the ray's focus parameter t.
+                        s_k: wp.array(dtype=wp.vec4), s_dep: wp.array3d(dtype=float), kc_in: wp.vec4i) -> float:
+            """Seed 7.6.1 depth-based focusing, extended: the ray's focus parameter t. ``kc_in``:
+            ``k_nearest(rig, x, sp.cams)`` where the caller has it, else ``LOOK_UP``.
 
             Searches the ray against the ``sp.cams`` cameras nearest to x (or every depth
             proxy) and takes the nearest crossing that is not a depth edge seen from its
@@ -780,7 +784,9 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                         best = rp[0]
             else:
                 kmax = wp.clamp(sp.cams, 1, 4)
-                kc = k_nearest(rig, x, kmax, dep)
+                kc = kc_in
+                if kc[0] == -2:
+                    kc = k_nearest(rig, x, kmax, dep)
                 edged = int(0)
                 for q in range(kmax):
                     c = kc[q]
@@ -902,7 +908,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             t_lo = br[0]
             t_hi = br[1]
             x = wp.vec3(sx[0], sx[1], sx[2])
-            t = focus_d(rig, dep, o, d, x, t_lo, t_hi, sp, s_pos, s_rot, s_k, s_dep)
+            t = focus_d(rig, dep, o, d, x, t_lo, t_hi, sp, s_pos, s_rot, s_k, s_dep, LOOK_UP)
             r = blend_d(rig, colour, dep, x, o + d * t, alpha, s, sp.tol, sp.cubic)
             put(out_rgb, out_depth, out_cov, i, j, r, t)
 

@@ -12,6 +12,7 @@ import warp as wp
 
 from .common import (
     APERTURE2_SLACK,
+    _Sums,
     FALLBACK_COV,
     FAR_DEPTH,
     GRAZING_EPS,
@@ -21,6 +22,10 @@ from .common import (
     Search,  # noqa: F401  (the host builds it from this module)
     View,
     aperture_weight,
+    distance,
+    distance2,
+    gather,
+    insert_nearest,
     fetch_bilinear,
     in_image,
     pixel_ray,
@@ -28,6 +33,7 @@ from .common import (
     put,
     ray_plane,
     run_of,
+    sample,
 )
 
 # forward passes only: no adjoint code to compile (planar: 10 s instead of 17 s here)
@@ -135,6 +141,269 @@ render_focus = _family.render_focus  # (view, rig, colour, dep, focus, alpha, s)
 render_depth = _family.render_depth  # [(occlusion, proxy)] (view, rig, colour, dep, search cameras, sp, alpha, s)
 nearest = _family.nearest
 _focus_pixel = _family.focus_pixel
+
+
+# ----------------------------------------------------------------------------------------
+# Run lists (issue 14): the cameras that a lookup can pick for any pixel of a run of a row,
+# listed once for the run (the depth kernels' run form here and in ``temporal.py``). A run's
+# rig crossings lie in the box between its first and last (``run_box``).
+K_LIST = 16
+B_LIST = 32
+_vec_k_i = wp.types.vector(length=K_LIST, dtype=wp.int32)
+_vec_b_i = wp.types.vector(length=B_LIST, dtype=wp.int32)
+
+
+@wp.func
+def run_box(rig: PlanarRig, view: View, i: int, j0: int, j1: int) -> tuple[int, wp.vec2, wp.vec2, float]:
+    """(ok, lo, hi, slack): the box of the rig crossings of row i's pixels j0 to j1 - 1 (unit
+    rays, as the per-pixel kernels cast them), widened by slack against their rounding; ok = 0
+    where a ray of the run may miss the plane or run parallel to it."""
+    o = view.origin
+    da = pixel_ray(i, j0, view.rot, view.k)
+    db = pixel_ray(i, j1 - 1, view.rot, view.k)
+    sa = surface(rig, o, da)
+    sb = surface(rig, o, db)
+    if sa[3] < FAR_DEPTH and sb[3] < FAR_DEPTH and wp.dot(da, rig.n) * wp.dot(db, rig.n) > 0.0:
+        slack = 1.0e-5 * (wp.abs(sa[0]) + wp.abs(sa[1]) + wp.abs(sb[0]) + wp.abs(sb[1])) + 1.0e-6 * rig.cell
+        lo = wp.vec2(wp.min(sa[0], sb[0]) - slack, wp.min(sa[1], sb[1]) - slack)
+        hi = wp.vec2(wp.max(sa[0], sb[0]) + slack, wp.max(sa[1], sb[1]) + slack)
+        if hi[0] - lo[0] < 1.0e15 and hi[1] - lo[1] < 1.0e15:
+            return 1, lo, hi, slack
+    return 0, wp.vec2(0.0), wp.vec2(0.0), 0.0
+
+
+@wp.struct
+class KList:
+    """The cameras that ``k_nearest`` can pick for any rig crossing in a box (``run_k_list``):
+    n of them (-1: none listed), with their grid cells."""
+
+    n: int
+    c: _vec_k_i
+    gi: _vec_k_i
+    gj: _vec_k_i
+    all_in: int  # 1: every listed camera is in every crossing's window (no per-pixel window test)
+
+
+@wp.func
+def run_k_list(rig: PlanarRig, lo: wp.vec2, hi: wp.vec2, kmax: int, slack: float) -> KList:
+    """The cameras ``k_nearest(rig, x, kmax)`` can pick for any x in the box [lo, hi]: S, the
+    cameras in every such x's window (cells within ``near`` of the box's far sides); D, the
+    kmax-th least farthest-box-corner distance over S. Every x has kmax window cameras within
+    D, so its kmax nearest window cameras are among the cameras of the union window within D
+    of the box. n = -1 where S holds fewer than kmax cameras or they are more than K_LIST."""
+    cams = rig.cams
+    near = cams.near
+    out = KList()
+    out.n = -1
+    si0 = cell_of(rig, hi[0] - near, rig.grid_origin[0], rig.gnx)
+    si1 = cell_of(rig, lo[0] + near, rig.grid_origin[0], rig.gnx)
+    sj0 = cell_of(rig, hi[1] - near, rig.grid_origin[1], rig.gny)
+    sj1 = cell_of(rig, lo[1] + near, rig.grid_origin[1], rig.gny)
+    top = wp.vec4(3.0e38, 3.0e38, 3.0e38, 3.0e38)
+    n_s = int(0)
+    for gj in range(sj0, sj1 + 1):
+        for gi in range(si0, si1 + 1):
+            cell = gj * rig.gnx + gi
+            for e in range(cams.cell_start[cell], cams.cell_start[cell + 1]):
+                fd = far_corner(cams.x[cams.cell_items[e]], lo, hi)
+                n_s += 1
+                q = kmax - 1
+                if fd < top[q]:
+                    while q > 0 and top[q - 1] > fd:
+                        top[q] = top[q - 1]
+                        q -= 1
+                    top[q] = fd
+    if n_s < kmax:
+        return out
+    dk = top[kmax - 1] * (1.0 + 1.0e-5) + slack
+    ui0 = cell_of(rig, lo[0] - near, rig.grid_origin[0], rig.gnx)
+    ui1 = cell_of(rig, hi[0] + near, rig.grid_origin[0], rig.gnx)
+    uj0 = cell_of(rig, lo[1] - near, rig.grid_origin[1], rig.gny)
+    uj1 = cell_of(rig, hi[1] + near, rig.grid_origin[1], rig.gny)
+    n = int(0)
+    all_in = int(1)
+    for gj in range(uj0, uj1 + 1):
+        for gi in range(ui0, ui1 + 1):
+            cell = gj * rig.gnx + gi
+            for e in range(cams.cell_start[cell], cams.cell_start[cell + 1]):
+                c = cams.cell_items[e]
+                if n >= 0 and box_gap2(cams.x[c], lo, hi) <= dk * dk:
+                    if n < K_LIST:
+                        out.c[n] = c
+                        out.gi[n] = gi
+                        out.gj[n] = gj
+                        n += 1
+                        if gi < si0 or gi > si1 or gj < sj0 or gj > sj1:
+                            all_in = 0
+                    else:
+                        n = int(-1)
+    out.n = n
+    out.all_in = all_in
+    return out
+
+
+@wp.func
+def list_k_nearest(rig: PlanarRig, kl: KList, x: wp.vec3, kmax: int) -> wp.vec4i:
+    """``k_nearest(rig, x, kmax)`` from a ``run_k_list`` of a box holding x: the listed cameras
+    in x's window, nearest first (ties: lower index)."""
+    near = rig.cams.near
+    kc = wp.vec4i(-1, -1, -1, -1)
+    kd = wp.vec4(3.0e38, 3.0e38, 3.0e38, 3.0e38)
+    wi0 = int(0)
+    wi1 = int(0)
+    wj0 = int(0)
+    wj1 = int(0)
+    if kl.all_in == 0:
+        wi0 = cell_of(rig, x[0] - near, rig.grid_origin[0], rig.gnx)
+        wi1 = cell_of(rig, x[0] + near, rig.grid_origin[0], rig.gnx)
+        wj0 = cell_of(rig, x[1] - near, rig.grid_origin[1], rig.gny)
+        wj1 = cell_of(rig, x[1] + near, rig.grid_origin[1], rig.gny)
+    for e in range(kl.n):
+        gi = kl.gi[e]
+        gj = kl.gj[e]
+        if kl.all_in == 1 or (gi >= wi0 and gi <= wi1 and gj >= wj0 and gj <= wj1):
+            c = kl.c[e]
+            kc, kd = insert_nearest(kc, kd, c, distance(rig.cams, c, x), kmax)
+    return kc
+
+
+
+@wp.struct
+class BList:
+    """The cameras the blend can weigh for any rig crossing in a box (``run_b_list``): n of
+    them (-1: none listed)."""
+
+    n: int
+    c: _vec_b_i
+
+
+@wp.func
+def run_b_list(rig: PlanarRig, lo: wp.vec2, hi: wp.vec2, alpha: float, s: float, slack: float) -> BList:
+    """The cameras within ``listing_reach`` of the box [lo, hi]: every camera that can weigh
+    MIN_WEIGHT of the nearest aperture camera's for a point of the box; n = -1 past B_LIST."""
+    cams = rig.cams
+    out = BList()
+    mid = wp.vec3(0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0)
+    half = 0.5 * wp.max(hi[0] - lo[0], hi[1] - lo[1])
+    win = window(rig, mid, half + alpha * (1.0 + 1.0e-3) + slack)
+    ext = listing_reach(rig, win, lo, hi, alpha, s, slack)
+    n = int(0)
+    for r in range(win[3]):
+        run = run_of(cams, win, r)
+        for e in range(run[0], run[1]):
+            c = cams.cell_items[e]
+            if n >= 0 and box_gap2(cams.x[c], lo, hi) <= ext * ext:
+                if n < B_LIST:
+                    out.c[n] = c
+                    n += 1
+                else:
+                    n = int(-1)
+    out.n = n
+    return out
+
+
+@wp.func
+def listed_blend(rig: PlanarRig, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), bl: BList,
+                 x: wp.vec3, p: wp.vec3, alpha: float, s: float, tol: float, occlusion: int, cubic: float) -> wp.vec4:
+    """The blend's aperture step (``common.Family``'s blend) from a ``run_b_list`` of a box
+    holding x: (r, g, b, 1) where a listed aperture camera sees p; (0, 0, 0, -1) where none
+    does or p is in no camera's view: the caller's general blend decides (its fallbacks)."""
+    if not in_view(rig, p):
+        return wp.vec4(0.0, 0.0, 0.0, -1.0)
+    cams = rig.cams
+    alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
+    dmin = float(alpha)
+    for q in range(bl.n):
+        c = bl.c[q]
+        if distance2(cams, c, x) < alpha2:
+            dmin = wp.min(dmin, distance(cams, c, x))
+    sums = _Sums()
+    for q in range(bl.n):
+        c = bl.c[q]
+        if distance2(cams, c, x) < alpha2:
+            dd = distance(cams, c, x)
+            if dd < alpha:
+                wt = aperture_weight(dd, dmin, alpha, s)
+                if wt > 0.0:
+                    sums = gather(sums, sample(cams, colour, dep, c, p, colour.shape[2], colour.shape[1], tol, occlusion,
+                                               cubic), wt)
+    if sums[3] > 0.0:
+        return wp.vec4(sums[0] / sums[3], sums[1] / sums[3], sums[2] / sums[3], 1.0)
+    return wp.vec4(0.0, 0.0, 0.0, -1.0)
+
+
+def _make_depth_runs(occlusion: bool):
+    blend = _family.blend[occlusion]
+    focus_depth = _family.focus_depth[False]
+    depth_bracket = _family.depth_bracket
+    k_nearest = _family.k_nearest
+    occ_c = 1 if occlusion else 0
+
+    @wp.kernel(enable_backward=False)
+    def render_depth_runs(
+        view: View,
+        rig: PlanarRig,
+        colour: wp.array3d(dtype=wp.vec3),
+        dep: wp.array3d(dtype=float),
+        s_pos: wp.array(dtype=wp.vec3),
+        s_rot: wp.array(dtype=wp.mat33),
+        s_k: wp.array(dtype=wp.vec4),
+        s_dep: wp.array3d(dtype=float),
+        sp: Search,
+        alpha: float,
+        s: float,
+        span: int,
+        # outputs
+        out_rgb: wp.array2d(dtype=wp.vec3),
+        out_depth: wp.array2d(dtype=float),
+        out_cov: wp.array2d(dtype=float),
+    ):
+        """``render_depth[(occlusion, False)]`` for runs of ``span`` pixels of each row: the
+        nearest cameras and the blend's from the run's lists (the same cameras), the search
+        and the fallbacks the per-pixel kernel's."""
+        bi, jb = wp.tid()
+        i = bi + view.row0
+        j0 = jb * span
+        j1 = wp.min(j0 + span, out_rgb.shape[1])
+        if j0 >= j1:
+            return
+        o = view.origin
+        kmax = wp.clamp(sp.cams, 1, 4)
+        kl = KList()
+        kl.n = -1
+        bl = BList()
+        bl.n = -1
+        box = run_box(rig, view, i, j0, j1)
+        if box[0] == 1:
+            kl = run_k_list(rig, box[1], box[2], kmax, box[3])
+            bl = run_b_list(rig, box[1], box[2], alpha, s, box[3])
+        for j in range(j0, j1):
+            d = pixel_ray(i, j, view.rot, view.k)
+            sx = surface(rig, o, d)
+            br = depth_bracket(rig, o, d, sx, sp)
+            if br[2] == 0.0:
+                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
+                continue
+            x = wp.vec3(sx[0], sx[1], sx[2])
+            kc = wp.vec4i(-1, -1, -1, -1)
+            if kl.n >= 0:
+                kc = list_k_nearest(rig, kl, x, kmax)
+            else:
+                kc = k_nearest(rig, x, kmax, dep)
+            t = focus_depth(rig, dep, o, d, x, br[0], br[1], sp, s_pos, s_rot, s_k, s_dep, kc)
+            pt = o + d * t
+            r = wp.vec4(0.0, 0.0, 0.0, -1.0)
+            if bl.n >= 0:
+                r = listed_blend(rig, colour, dep, bl, x, pt, alpha, s, sp.tol, wp.static(occ_c), sp.cubic)
+            if r[3] < 0.0:
+                r = blend(rig, colour, dep, x, pt, alpha, s, sp.tol, sp.cubic)
+            put(out_rgb, out_depth, out_cov, i, j, r, t)
+
+    return render_depth_runs
+
+
+# [occlusion]: the depth kernel's run form (no depth proxies), for the CPU
+render_depth_runs = {occ: _make_depth_runs(occ) for occ in (False, True)}
 
 
 # ----------------------------------------------------------------------------------------

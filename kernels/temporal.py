@@ -25,19 +25,10 @@ import warp as wp
 
 from . import planar, sphere
 from .common import (
-    APERTURE2_SLACK,
     FAR_DEPTH,
     Search,
     View,
-    _Sums,
-    aperture_weight,
     bisect_crossing,
-    distance,
-    distance2,
-    gather,
-    insert_nearest,
-    run_of,
-    sample,
     depth_sign,
     march_t,
     pixel_ray,
@@ -46,12 +37,6 @@ from .common import (
 )
 
 wp.set_module_options({"enable_backward": False})
-
-# list capacities of the run form (``_make_runs``): k_nearest's candidates, the blend's
-K_LIST = 16
-B_LIST = 32
-_vec_k_i = wp.types.vector(length=K_LIST, dtype=wp.int32)
-_vec_b_i = wp.types.vector(length=B_LIST, dtype=wp.int32)
 
 
 @wp.struct
@@ -224,7 +209,7 @@ def _make_search(fam, rig_type):
                     st_ = int(2)
         if done == 0:
             st_ = int(1)
-            t = focus_depth(rig, dep, o, d, x, t_lo, t_hi, sp, cp, cr, ck, dep)
+            t = focus_depth(rig, dep, o, d, x, t_lo, t_hi, sp, cp, cr, ck, dep, kc)
             if t >= t_hi:
                 st_ = int(3)
         return wp.vec2(t, float(st_))
@@ -288,91 +273,6 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
     return render_depth_prior
 
 
-@wp.struct
-class KList:
-    """The cameras that ``k_nearest`` can pick for any rig crossing in a box (``run_k_list``):
-    n of them (-1: none listed), with their grid cells."""
-
-    n: int
-    c: _vec_k_i
-    gi: _vec_k_i
-    gj: _vec_k_i
-
-
-@wp.func
-def run_k_list(rig: planar.PlanarRig, lo: wp.vec2, hi: wp.vec2, kmax: int, slack: float) -> KList:
-    """The cameras ``k_nearest(rig, x, kmax)`` can pick for any x in the box [lo, hi]: S, the
-    cameras in every such x's window (cells within ``near`` of the box's far sides); D, the
-    kmax-th least farthest-box-corner distance over S. Every x has kmax window cameras within
-    D, so its kmax nearest window cameras are among the cameras of the union window within D
-    of the box. n = -1 where S holds fewer than kmax cameras or they are more than K_LIST."""
-    cams = rig.cams
-    near = cams.near
-    out = KList()
-    out.n = -1
-    si0 = planar.cell_of(rig, hi[0] - near, rig.grid_origin[0], rig.gnx)
-    si1 = planar.cell_of(rig, lo[0] + near, rig.grid_origin[0], rig.gnx)
-    sj0 = planar.cell_of(rig, hi[1] - near, rig.grid_origin[1], rig.gny)
-    sj1 = planar.cell_of(rig, lo[1] + near, rig.grid_origin[1], rig.gny)
-    top = wp.vec4(3.0e38, 3.0e38, 3.0e38, 3.0e38)
-    n_s = int(0)
-    for gj in range(sj0, sj1 + 1):
-        for gi in range(si0, si1 + 1):
-            cell = gj * rig.gnx + gi
-            for e in range(cams.cell_start[cell], cams.cell_start[cell + 1]):
-                fd = planar.far_corner(cams.x[cams.cell_items[e]], lo, hi)
-                n_s += 1
-                q = kmax - 1
-                if fd < top[q]:
-                    while q > 0 and top[q - 1] > fd:
-                        top[q] = top[q - 1]
-                        q -= 1
-                    top[q] = fd
-    if n_s < kmax:
-        return out
-    dk = top[kmax - 1] * (1.0 + 1.0e-5) + slack
-    ui0 = planar.cell_of(rig, lo[0] - near, rig.grid_origin[0], rig.gnx)
-    ui1 = planar.cell_of(rig, hi[0] + near, rig.grid_origin[0], rig.gnx)
-    uj0 = planar.cell_of(rig, lo[1] - near, rig.grid_origin[1], rig.gny)
-    uj1 = planar.cell_of(rig, hi[1] + near, rig.grid_origin[1], rig.gny)
-    n = int(0)
-    for gj in range(uj0, uj1 + 1):
-        for gi in range(ui0, ui1 + 1):
-            cell = gj * rig.gnx + gi
-            for e in range(cams.cell_start[cell], cams.cell_start[cell + 1]):
-                c = cams.cell_items[e]
-                if n >= 0 and planar.box_gap2(cams.x[c], lo, hi) <= dk * dk:
-                    if n < K_LIST:
-                        out.c[n] = c
-                        out.gi[n] = gi
-                        out.gj[n] = gj
-                        n += 1
-                    else:
-                        n = int(-1)
-    out.n = n
-    return out
-
-
-@wp.func
-def list_k_nearest(rig: planar.PlanarRig, kl: KList, x: wp.vec3, kmax: int) -> wp.vec4i:
-    """``k_nearest(rig, x, kmax)`` from a ``run_k_list`` of a box holding x: the listed cameras
-    in x's window, nearest first (ties: lower index)."""
-    near = rig.cams.near
-    kc = wp.vec4i(-1, -1, -1, -1)
-    kd = wp.vec4(3.0e38, 3.0e38, 3.0e38, 3.0e38)
-    wi0 = planar.cell_of(rig, x[0] - near, rig.grid_origin[0], rig.gnx)
-    wi1 = planar.cell_of(rig, x[0] + near, rig.grid_origin[0], rig.gnx)
-    wj0 = planar.cell_of(rig, x[1] - near, rig.grid_origin[1], rig.gny)
-    wj1 = planar.cell_of(rig, x[1] + near, rig.grid_origin[1], rig.gny)
-    for e in range(kl.n):
-        gi = kl.gi[e]
-        gj = kl.gj[e]
-        if gi >= wi0 and gi <= wi1 and gj >= wj0 and gj <= wj1:
-            c = kl.c[e]
-            kc, kd = insert_nearest(kc, kd, c, distance(rig.cams, c, x), kmax)
-    return kc
-
-
 def _make_runs(fam, occlusion: bool, module: str):
     """``render_depth_prior`` for planar rigs, a thread for a run of ``span`` pixels of a row:
     the cameras that ``k_nearest`` and the blend can pick for any pixel of the run are listed
@@ -416,46 +316,16 @@ def _make_runs(fam, occlusion: bool, module: str):
         if j0 >= j1:
             return
         o = view.origin
-        cams = rig.cams
-        ch = colour.shape[1]
-        cw = colour.shape[2]
         occ_i = wp.static(occ_c)
-        near = cams.near
         kmax = wp.clamp(sp.cams, 1, 4)
-        alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
-        n_b = int(-1)
-        kl = KList()
+        kl = planar.KList()
         kl.n = -1
-        bl = _vec_b_i()
-        # the box of the run's rig crossings
-        da = pixel_ray(i, j0, view.rot, view.k)
-        db = pixel_ray(i, j1 - 1, view.rot, view.k)
-        sa = surface(rig, o, da)
-        sb = surface(rig, o, db)
-        if sa[3] < FAR_DEPTH and sb[3] < FAR_DEPTH and wp.dot(da, rig.n) * wp.dot(db, rig.n) > 0.0:
-            slack = 1.0e-5 * (wp.abs(sa[0]) + wp.abs(sa[1]) + wp.abs(sb[0]) + wp.abs(sb[1])) + 1.0e-6 * rig.cell
-            lo = wp.vec2(wp.min(sa[0], sb[0]) - slack, wp.min(sa[1], sb[1]) - slack)
-            hi = wp.vec2(wp.max(sa[0], sb[0]) + slack, wp.max(sa[1], sb[1]) + slack)
-            if hi[0] - lo[0] < 1.0e15 and hi[1] - lo[1] < 1.0e15:
-                kl = run_k_list(rig, lo, hi, kmax, slack)
-                # the blend: the cameras within alpha of the box that can weigh MIN_WEIGHT of
-                # the nearest's (planar.listing_reach)
-                mid = wp.vec3(0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0)
-                half = 0.5 * wp.max(hi[0] - lo[0], hi[1] - lo[1])
-                ext = alpha * (1.0 + 1.0e-3) + slack
-                win = planar.window(rig, mid, half + ext)
-                ext = planar.listing_reach(rig, win, lo, hi, alpha, s, slack)
-                n_b = int(0)
-                for wr in range(win[3]):
-                    run = run_of(cams, win, wr)
-                    for e in range(run[0], run[1]):
-                        c = cams.cell_items[e]
-                        if n_b >= 0 and planar.box_gap2(cams.x[c], lo, hi) <= ext * ext:
-                            if n_b < B_LIST:
-                                bl[n_b] = c
-                                n_b += 1
-                            else:
-                                n_b = int(-1)
+        bl = planar.BList()
+        bl.n = -1
+        box = planar.run_box(rig, view, i, j0, j1)
+        if box[0] == 1:
+            kl = planar.run_k_list(rig, box[1], box[2], kmax, box[3])
+            bl = planar.run_b_list(rig, box[1], box[2], alpha, s, box[3])
         for j in range(j0, j1):
             d = pixel_ray(i, j, view.rot, view.k)
             status[i, j] = wp.int8(0)
@@ -471,7 +341,7 @@ def _make_runs(fam, occlusion: bool, module: str):
             kmax = wp.clamp(sp.cams, 1, 4)
             kc = wp.vec4i(-1, -1, -1, -1)
             if kl.n >= 0:
-                kc = list_k_nearest(rig, kl, x, kmax)
+                kc = planar.list_k_nearest(rig, kl, x, kmax)
             else:
                 kc = k_nearest(rig, x, kmax, dep)
             sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, prior[i, j], int(sky[i, j]), width, steps)
@@ -480,24 +350,8 @@ def _make_runs(fam, occlusion: bool, module: str):
             out_t[i, j] = t
             pt = o + d * t
             rr = wp.vec4(0.0, 0.0, 0.0, -1.0)
-            if n_b >= 0 and planar.in_view(rig, pt):
-                # the blend's aperture cameras from the run's list (blend's own when none sees p)
-                dmin = float(alpha)
-                for q in range(n_b):
-                    c = bl[q]
-                    if distance2(rig.cams, c, x) < alpha2:
-                        dmin = wp.min(dmin, distance(rig.cams, c, x))
-                sums = _Sums()
-                for q in range(n_b):
-                    c = bl[q]
-                    if distance2(rig.cams, c, x) < alpha2:
-                        dd = distance(rig.cams, c, x)
-                        if dd < alpha:
-                            wt = aperture_weight(dd, dmin, alpha, s)
-                            if wt > 0.0:
-                                sums = gather(sums, sample(rig.cams, colour, dep, c, pt, cw, ch, sp.tol, occ_i, sp.cubic), wt)
-                if sums[3] > 0.0:
-                    rr = wp.vec4(sums[0] / sums[3], sums[1] / sums[3], sums[2] / sums[3], 1.0)
+            if bl.n >= 0:
+                rr = planar.listed_blend(rig, colour, dep, bl, x, pt, alpha, s, sp.tol, occ_i, sp.cubic)
             if rr[3] < 0.0:
                 rr = blend(rig, colour, dep, x, pt, alpha, s, sp.tol, sp.cubic)
             put(out_rgb, out_depth, out_cov, i, j, rr, t)

@@ -19,8 +19,10 @@ from lfplay.playback.parallel import run_bands
 from lfplay.playback.state import KernelState, SearchSettings, sanitize_depth, warp
 
 
-# pixels a thread of the focus-plane fast kernel renders (kernels/planar.py render_focus_fast)
+# pixels a thread of the focus-plane fast kernel renders (kernels/planar.py render_focus_fast),
+# and of the depth kernel's run form (render_depth_runs)
 FOCUS_SPAN = 64
+DEPTH_SPAN = 32
 
 
 class PlanarGPUState(KernelState):
@@ -64,8 +66,8 @@ class PlanarGPUState(KernelState):
         _joint_view(rig, self.parallel, cameras, rel)
         self.rig = rig
         self.allow_refocus = True  # the refocus fast path where it applies (tests switch it off)
-        # the focus-plane kernel's run-of-pixels form on the CPU (a GPU keeps a thread per pixel);
-        # tests compare it with the general one
+        # the run-of-pixels forms of the focus-plane and depth kernels on the CPU (a GPU keeps a
+        # thread per pixel); tests compare them with the general ones
         self.fast_focus = is_cpu(device)
         self.proxies = list(proxies)
         if self.proxies:
@@ -108,8 +110,10 @@ class PlanarGPUState(KernelState):
                 raise Error("focus='depth': this asset has no depth; pass a focus distance instead")
             occ = bool(search.occlusion and self.has_depth)
             sargs = [self.p_pos, self.p_rot, self.p_k, self.p_dep] if proxy else [self.cam_pos, self.cam_rot, self.cam_k, self.depth]
-            return self._launch(kp.render_depth[(occ, proxy)], pose, k,
-                                [self.rig, self.colour, self.depth, *sargs, self._search(search), float(alpha), float(s)], threads)
+            args = [self.rig, self.colour, self.depth, *sargs, self._search(search), float(alpha), float(s)]
+            if self.fast_focus and not proxy:
+                return self._launch(kp.render_depth_runs[occ], pose, k, args, threads, span=DEPTH_SPAN)
+            return self._launch(kp.render_depth[(occ, proxy)], pose, k, args, threads)
         f = float(focus)
         shifts = self._refocus_shifts(pose, k, f, alpha, s) if self.allow_refocus else None
         if shifts is not None:

@@ -266,3 +266,36 @@ def test_focus_plane_fast_kernel_matches_the_general_one(lf, layout, alpha, s):
                 assert close.mean() >= 0.995, name
     finally:
         st.extend = True
+
+
+@pytest.mark.parametrize("layout", ["parallel", "converged", "jittered"])
+@pytest.mark.parametrize("method,occlusion", [("march", True), ("bisect", False), ("march", False)])
+def test_depth_kernel_run_form_matches_the_per_pixel_one(lf, layout, method, occlusion):
+    """The depth kernel's run form (``render_depth_runs``: the CPU default on planar rigs, the
+    nearest cameras and the blend's listed once per run of pixels) finds the per-pixel kernel's
+    depths and coverage and its colour within rounding, for every pose of the focus-plane test
+    and two apertures (one with pixels that no aperture camera sees)."""
+    from lfplay.playback.planar import DEPTH_SPAN
+
+    if layout == "parallel":
+        rig, colour, depth, st = lf
+    else:
+        rig, colour, depth = _converged_rig(jitter=0.3 if layout == "jittered" else 0.0)
+        st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    st.extend = False
+    sp = search_for_iterations(0.9, 2.1, 12, method, occlusion=occlusion)
+    k = Intrinsics.from_fov(DEPTH_SPAN + 9, 31, 50.0)
+    try:
+        for name, pose in FAST_POSES.items():
+            for alpha in (1.5 * st.spacing, 0.3 * st.spacing):
+                runs = st.render(pose, k, focus="depth", alpha=alpha, s=4.0, search=sp)
+                st.fast_focus = False
+                try:
+                    pixel = st.render(pose, k, focus="depth", alpha=alpha, s=4.0, search=sp)
+                finally:
+                    st.fast_focus = True
+                np.testing.assert_array_equal(runs[1], pixel[1], err_msg=name)
+                np.testing.assert_array_equal(runs[2], pixel[2], err_msg=name)
+                assert np.abs(runs[0] - pixel[0]).max() < 1e-5, name
+    finally:
+        st.extend = True

@@ -203,7 +203,6 @@ def test_run_lists_pick_the_cameras_k_nearest_picks():
     import warp as wp
 
     from lfplay.kernels import planar as kp
-    from lfplay.kernels import temporal as kt
 
     @wp.kernel
     def check(rig: kp.PlanarRig, dep: wp.array3d(dtype=float), boxes: wp.array(dtype=wp.vec4),
@@ -211,13 +210,13 @@ def test_run_lists_pick_the_cameras_k_nearest_picks():
               want: wp.array2d(dtype=wp.vec4i)):
         b = wp.tid()
         bx = boxes[b]
-        kl = kt.run_k_list(rig, wp.vec2(bx[0], bx[1]), wp.vec2(bx[2], bx[3]), kmax, 0.0)
+        kl = kp.run_k_list(rig, wp.vec2(bx[0], bx[1]), wp.vec2(bx[2], bx[3]), kmax, 0.0)
         listed[b] = kl.n
         for q in range(pts.shape[1]):
             x = wp.vec3(pts[b, q][0], pts[b, q][1], 0.0)
             want[b, q] = kp._family.k_nearest(rig, x, kmax, dep)
             if kl.n >= 0:
-                got[b, q] = kt.list_k_nearest(rig, kl, x, kmax)
+                got[b, q] = kp.list_k_nearest(rig, kl, x, kmax)
 
     rng = np.random.default_rng(7)
     for jitter in (0.0, 0.35):
