@@ -183,7 +183,10 @@ def consistency(dt: float, z: float, tol: float) -> float:
     """Weight of a texel of depth dt for a point at z-depth z (see OCCLUDER_SLACK): 1 unless
     the texel is nearer than z by more than OCCLUDER_SLACK * tol * z."""
     band = _OCCLUDER_SLACK * tol * z + 1.0e-6
-    e = wp.max(z - dt - band, 0.0) / band
+    ex = z - dt - band
+    if ex <= 0.0:  # the common case: no occluder in front (weight 1, no divisions)
+        return 1.0
+    e = ex / band
     return wp.max(1.0 / (1.0 + e * e), _OCCLUDER_FLOOR)
 
 
