@@ -18,7 +18,9 @@ starts from the previous frame's depth reprojected to the new pose.
   at the middle and far end of the bracket. Anywhere else (no prior: disocclusions, the first
   frame; a failed check: a moved edge, a new asset frame) the pixel runs the full search
   of the kind's ``render_depth`` (``common.Family``). The blend is the full one: no colour
-  is reused. One kernel per rig kind (planar, sphere) from the kind's surface and lookup.
+  is reused. One kernel per rig kind (planar, sphere) from the kind's surface and lookup, and
+  for planar rigs on the CPU its run form (``render_depth_prior_runs``: a thread per run of
+  pixels, the cameras listed once a run; the same frames).
 """
 
 import warp as wp
@@ -338,7 +340,6 @@ def _make_runs(fam, occlusion: bool, module: str):
             t_lo = br[0]
             t_hi = br[1]
             x = wp.vec3(sx[0], sx[1], sx[2])
-            kmax = wp.clamp(sp.cams, 1, 4)
             kc = wp.vec4i(-1, -1, -1, -1)
             if kl.n >= 0:
                 kc = planar.list_k_nearest(rig, kl, x, kmax)
