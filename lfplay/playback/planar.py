@@ -68,7 +68,7 @@ class PlanarGPUState(KernelState):
         self.allow_refocus = True  # the refocus fast path where it applies (tests switch it off)
         # the run-of-pixels forms of the focus-plane and depth kernels on the CPU (a GPU keeps a
         # thread per pixel); tests compare them with the general ones
-        self.fast_focus = is_cpu(device)
+        self.run_form = is_cpu(device)
         self.proxies = list(proxies)
         if self.proxies:
             self.p_pos = wp.array((np.array([p.pose.position for p in self.proxies]) - self.origin).astype(np.float32), dtype=wp.vec3, device=self.device)
@@ -111,7 +111,7 @@ class PlanarGPUState(KernelState):
             occ = bool(search.occlusion and self.has_depth)
             sargs = [self.p_pos, self.p_rot, self.p_k, self.p_dep] if proxy else [self.cam_pos, self.cam_rot, self.cam_k, self.depth]
             args = [self.rig, self.colour, self.depth, *sargs, self._search(search), float(alpha), float(s)]
-            if self.fast_focus and not proxy:
+            if self.run_form and not proxy:
                 return self._launch(kp.render_depth_runs[occ], pose, k, args, threads, span=DEPTH_SPAN)
             return self._launch(kp.render_depth[(occ, proxy)], pose, k, args, threads)
         f = float(focus)
@@ -121,7 +121,7 @@ class PlanarGPUState(KernelState):
             self._refocus(pose, k, f, shifts, *out, threads)
             return self._finish(out)
         args = [self.rig, self.colour, self.depth, f, float(alpha), float(s)]
-        if self.fast_focus:
+        if self.run_form:
             return self._launch(kp.render_focus_fast, pose, k, args, threads, span=FOCUS_SPAN)
         return self._launch(kp.render_focus, pose, k, args, threads)
 

@@ -54,7 +54,7 @@ class TemporalDepth:
         self.bracket = float(bracket)
         self.steps = int(steps)
         self._prev = None  # (state, pose, k, the search's t along the ray (wp array), status)
-        self.runs = True  # planar rigs on the CPU: the run-form kernel (tests compare it with the per-pixel one)
+        self.run_form = True  # planar rigs on the CPU: the run-form kernel (tests compare it with the per-pixel one)
         self.stats = TemporalStats()
 
     def reset(self) -> None:
@@ -107,7 +107,7 @@ class TemporalDepth:
         rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
         args = [rig, state.colour, state.depth, state._search(search), float(alpha), float(s), prior, sky, self.bracket,
                 self.steps, status, search_t]
-        if kind == "plane" and self.runs and is_cpu(dev):
+        if kind == "plane" and self.run_form and is_cpu(dev):
             # a thread per run of pixels on the CPU, the cameras listed once a run (same frames)
             rgb, depth, cov = state._launch(kt.render_depth_prior_runs[occ], pose, k, args, threads, out=out, span=RUN_SPAN)
         else:

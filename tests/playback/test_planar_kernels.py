@@ -253,11 +253,11 @@ def test_focus_plane_fast_kernel_matches_the_general_one(lf, layout, alpha, s):
         for name, pose in FAST_POSES.items():
             for focus in (0.7, 2.0):
                 fast = st.render(pose, k, focus=focus, alpha=alpha, s=s)
-                st.fast_focus = False
+                st.run_form = False
                 try:
                     general = st.render(pose, k, focus=focus, alpha=alpha, s=s)
                 finally:
-                    st.fast_focus = True
+                    st.run_form = True
                 assert np.isfinite(fast[0]).all() and np.isfinite(fast[1]).all()
                 off = np.abs(fast[0] - general[0]).max(axis=-1) > 1e-4
                 assert off.mean() <= 0.005, (name, focus, off.mean())
@@ -289,11 +289,11 @@ def test_depth_kernel_run_form_matches_the_per_pixel_one(lf, layout, method, occ
         for name, pose in FAST_POSES.items():
             for alpha in (1.5 * st.spacing, 0.3 * st.spacing):
                 runs = st.render(pose, k, focus="depth", alpha=alpha, s=4.0, search=sp)
-                st.fast_focus = False
+                st.run_form = False
                 try:
                     pixel = st.render(pose, k, focus="depth", alpha=alpha, s=4.0, search=sp)
                 finally:
-                    st.fast_focus = True
+                    st.run_form = True
                 np.testing.assert_array_equal(runs[1], pixel[1], err_msg=name)
                 np.testing.assert_array_equal(runs[2], pixel[2], err_msg=name)
                 assert np.abs(runs[0] - pixel[0]).max() < 1e-5, name

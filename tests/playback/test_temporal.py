@@ -185,7 +185,7 @@ def test_run_form_kernel_gives_the_per_pixel_kernels_frames(occlusion):
         st.extend = False
         for alpha in (1.5 * st.spacing, 0.3 * st.spacing):
             runs, pixel = TemporalDepth(), TemporalDepth()
-            pixel.runs = False
+            pixel.run_form = False
             for f, pose in enumerate(head_path(10)):
                 a = runs.render(st, pose, k, alpha=alpha, s=4.0, search=sp)
                 b = pixel.render(st, pose, k, alpha=alpha, s=4.0, search=sp)
