@@ -573,9 +573,9 @@ def pixel_dir(i: int, j: float, rot: wp.mat33, k: wp.vec4) -> wp.vec3:
 
 
 @wp.func
-def image_form(pos: wp.vec3, rot: wp.mat33, kc: wp.vec4, a: wp.vec3) -> wp.vec3:
-    """(U, V, Z) of camera (pos, rot = camera_from_world, kc) for the homogeneous point offset a
-    from its centre: u = U / Z, v = V / Z, in front where Z > 0 (linear in a)."""
+def image_form(rot: wp.mat33, kc: wp.vec4, a: wp.vec3) -> wp.vec3:
+    """(U, V, Z) of a camera (rot = camera_from_world, intrinsics kc) for the homogeneous point
+    offset a from its centre: u = U / Z, v = V / Z, in front where Z > 0 (linear in a)."""
     q = rot * a
     z = -q[2]
     return wp.vec3(kc[0] * q[0] + kc[2] * z, kc[3] * z - kc[1] * q[1], z)
@@ -751,8 +751,8 @@ def render_focus_fast(
                     if box_gap2(cx, lo, hi) <= ext2 and n_list >= 0:
                         if n_list < FAST_LIST:
                             rel = o - cams.pos[c]
-                            fa = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * nda + da * ff)
-                            fb = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * ndb + db * ff)
+                            fa = image_form(cams.rot[c], cams.k[c], rel * nda + da * ff)
+                            fb = image_form(cams.rot[c], cams.k[c], rel * ndb + db * ff)
                             listed[n_list] = c
                             cu[n_list] = cx[0]
                             cv[n_list] = cx[1]
@@ -843,8 +843,8 @@ def render_focus_fast(
                         if e2 > ext2 and e2 <= fb2 and n_all >= 0:
                             if n_all < FAST_LIST:
                                 rel = o - cams.pos[c]
-                                fa = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * nda + da * ff)
-                                fb = image_form(cams.pos[c], cams.rot[c], cams.k[c], rel * ndb + db * ff)
+                                fa = image_form(cams.rot[c], cams.k[c], rel * nda + da * ff)
+                                fb = image_form(cams.rot[c], cams.k[c], rel * ndb + db * ff)
                                 listed[n_all] = c
                                 cu[n_all] = cx[0]
                                 cv[n_all] = cx[1]
