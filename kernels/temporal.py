@@ -98,12 +98,15 @@ def splat_depth(
 def merge_prior(
     other: wp.array2d(dtype=float),
     other_sky: wp.array2d(dtype=wp.int8),
+    row0: int,
     # outputs
     prior: wp.array2d(dtype=float),
     sky: wp.array2d(dtype=wp.int8),
 ):
-    """prior = min(prior, other), sky = max(sky, other_sky): two bands' splats as one."""
+    """prior = min(prior, other), sky = max(sky, other_sky): two bands' splats as one (thread
+    (i, j): pixel (row0 + i, j))."""
     i, j = wp.tid()
+    i += row0
     prior[i, j] = wp.min(prior[i, j], other[i, j])
     if other_sky[i, j] > sky[i, j]:
         sky[i, j] = other_sky[i, j]

@@ -97,8 +97,15 @@ class TemporalDepth:
                           outputs=list(outs[q]), device=dev)
 
             run_tasks(splat, len(spans))
-            for p2, s2 in outs[1:len(spans)]:
-                wp.launch(kt.merge_prior, dim=(h, w), inputs=[p2, s2], outputs=[prior, sky], device=dev)
+            rows = bands(h, len(spans))
+
+            def merge(q):  # the new view's rows in bands, each taking the min over the splats
+                r0, r1 = rows[q]
+                for p2, s2 in outs[1:len(spans)]:
+                    wp.launch(kt.merge_prior, dim=(r1 - r0, w), inputs=[p2, s2, r0], outputs=[prior, sky], device=dev)
+
+            if len(spans) > 1:
+                run_tasks(merge, len(rows))
         status = wp.empty((h, w), dtype=wp.int8, device=dev)
         search_t = wp.empty((h, w), dtype=float, device=dev)
         out = state._outputs(k)
@@ -117,6 +124,7 @@ class TemporalDepth:
         # per pixel of the last frame: 0 refined from the prior, 1 full search, 2 no surface
         # (confirmed by the nearest camera), 3 no surface (full search)
         self.status = status.numpy()
-        self.stats.full_fraction = float(np.isin(self.status, (1, 3)).mean())
+        # statuses 1 and 3 (the full search) are the odd ones (a tenth of np.isin's time here)
+        self.stats.full_fraction = float(np.count_nonzero(self.status & 1)) / max(1, self.status.size)
         return rgb, depth, cov
 
