@@ -20,6 +20,7 @@ import numpy as np
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.device import is_cpu
+from lfplay.errors import Error
 from lfplay.playback.parallel import bands, default_threads, run_tasks
 from lfplay.playback.state import SearchSettings, warp
 
@@ -66,7 +67,16 @@ class TemporalDepth:
                 and not getattr(state, "proxies", None))
 
     def render(self, state, pose: Pose, k: Intrinsics, *, alpha: float, s: float, search: SearchSettings, threads=None):
-        """(rgb, depth, coverage) of ``pose`` as ``state.render(..., focus="depth")`` would give them."""
+        """(rgb, depth, coverage) of ``pose`` as ``state.render(..., focus="depth")`` would give them.
+
+        Raises ``lfplay.Error`` where ``supports`` says no (no search settings, no per-camera
+        depth, depth proxies, another rig kind): ``state.render`` renders those."""
+        if not self.supports(state, search):
+            why = ("no search settings" if search is None else "its depth proxies (the full render searches them)"
+                   if getattr(state, "proxies", None) else "no per-camera depth" if not state.has_depth
+                   else f"a {state.surface.kind!r} rig")
+            raise Error(f"TemporalDepth.render: this asset's frames cannot be seeded ({why}); use state.render(..., "
+                        "focus='depth')")
         wp = warp()
         from lfplay.kernels import temporal as kt
 

@@ -241,3 +241,18 @@ def test_run_lists_pick_the_cameras_k_nearest_picks():
             ok = listed.numpy() >= 0
             assert ok.mean() > 0.3, (jitter, kmax, ok.mean())
             np.testing.assert_array_equal(got.numpy()[ok], want.numpy()[ok])
+
+
+def test_render_refuses_what_it_cannot_seed(lf):
+    """Depth proxies (the full render searches them, not the cameras) and an asset without
+    per-camera depth get a clear error from ``TemporalDepth.render``, not a frame that differs
+    from the full render."""
+    rig, st, sp = lf
+    colour, depth = synthetic.capture(rig)
+    proxy = PlanarGPUState(rig.surface, rig.cameras, colour, depth, proxies=[rig.cameras[0]], proxy_depth=depth[:1])
+    assert not TemporalDepth.supports(proxy, sp)
+    with pytest.raises(lfplay.Error, match="depth proxies"):
+        TemporalDepth().render(proxy, head_path(1)[0], K, alpha=0.05, s=4.0, search=sp)
+    flat = PlanarGPUState(rig.surface, rig.cameras, colour, None)
+    with pytest.raises(lfplay.Error, match="no per-camera depth"):
+        TemporalDepth().render(flat, head_path(1)[0], K, alpha=0.05, s=4.0, search=sp)
