@@ -562,7 +562,11 @@ def refocus_finalize(
 # general kernel's pixel.
 FAST_LIST = 48
 _vec_fast_i = wp.types.vector(length=FAST_LIST, dtype=wp.int32)
-_vec_fast_f = wp.types.vector(length=FAST_LIST, dtype=wp.float32)
+# a listed camera's row: its plane coordinates (u, v) and the linear forms (U, V, Z at the run's
+# first pixel, then their steps per column) of its image coordinates, signed so that Z > 0 in front
+_row8 = wp.types.vector(length=8, dtype=wp.float32)
+_mat_fast = wp.types.matrix(shape=(FAST_LIST, 8), dtype=wp.float32)
+CU, CV, UA, VA, ZA, UB, VB, ZB = (wp.constant(q) for q in range(8))
 
 
 @wp.func
@@ -579,6 +583,18 @@ def image_form(rot: wp.mat33, kc: wp.vec4, a: wp.vec3) -> wp.vec3:
     q = rot * a
     z = -q[2]
     return wp.vec3(kc[0] * q[0] + kc[2] * z, kc[3] * z - kc[1] * q[1], z)
+
+
+@wp.func
+def fast_row(cams: RigCameras, c: int, o: wp.vec3, da: wp.vec3, db: wp.vec3, nda: float, ndb: float, ff: float,
+             sgn: float) -> _row8:
+    """Camera c's row of ``render_focus_fast``'s table for a run whose rays are da + j db (their
+    components along the normal nda, ndb) and focus points o + d ff / d.n (module section)."""
+    rel = o - cams.pos[c]
+    fa = image_form(cams.rot[c], cams.k[c], rel * nda + da * ff) * sgn
+    fb = image_form(cams.rot[c], cams.k[c], rel * ndb + db * ff) * sgn
+    cx = cams.x[c]
+    return _row8(cx[0], cx[1], fa[0], fa[1], fa[2], fb[0], fb[1], fb[2])
 
 
 @wp.func
@@ -702,22 +718,16 @@ def render_focus_fast(
     dn0 = nda
     dn1 = nda + float(j1 - 1 - j0) * ndb
     listed = _vec_fast_i()
-    cu = _vec_fast_f()
-    cv = _vec_fast_f()
-    ua = _vec_fast_f()
-    va = _vec_fast_f()
-    za = _vec_fast_f()
-    ub = _vec_fast_f()
-    vb = _vec_fast_f()
-    zb = _vec_fast_f()
+    tab = _mat_fast()
     n_list = int(-1)  # -1: no list (every pixel runs the general blend)
     n_all = int(-1)  # the blend's cameras and the fallback's after them
     reach = float(0.0)  # every camera within reach of the run's box is listed
     fb_built = int(0)  # the fallback's cameras are listed when a pixel of the run first needs them
-    box_lo = wp.vec2(0.0)
-    box_hi = wp.vec2(0.0)
-    box_mid = wp.vec3(0.0)
-    box_half = float(0.0)
+    # the box of the run's rig crossings (its centre and half its larger side)
+    lo = wp.vec2(0.0)
+    hi = wp.vec2(0.0)
+    mid = wp.vec3(0.0)
+    half = float(0.0)
     # a camera's weight reaches MIN_WEIGHT of the nearest's where (alpha - d) / (alpha - dmin)
     # reaches r_min; a little below it here (rounding), the weight itself decides
     r_min = float(0.0)
@@ -735,42 +745,28 @@ def render_focus_fast(
         half = wp.max(hi[0] - lo[0], hi[1] - lo[1]) * 0.5
         mid = wp.vec3(0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0)
         # slack for the per-pixel rounding of the crossings (relative to the coordinates' size)
-        ext = alpha * (1.0 + 1.0e-3) + 1.0e-5 * (wp.abs(mid[0]) + wp.abs(mid[1]) + half)
+        slack = 1.0e-5 * (wp.abs(mid[0]) + wp.abs(mid[1]) + half)
+        ext = alpha * (1.0 + 1.0e-3) + slack
         if half < 1.0e15 and ext < 1.0e15:
             win = window(rig, mid, half + ext)
             # a camera farther from the box than where its weight could reach MIN_WEIGHT of
             # the nearest's is not listed
-            ext = listing_reach(rig, win, lo, hi, alpha, s, 1.0e-5 * (wp.abs(mid[0]) + wp.abs(mid[1]) + half))
+            ext = listing_reach(rig, win, lo, hi, alpha, s, slack)
             n_list = int(0)
             ext2 = ext * ext
             for r in range(win[3]):
                 run = run_of(cams, win, r)
                 for e in range(run[0], run[1]):
                     c = cams.cell_items[e]
-                    cx = cams.x[c]
-                    if box_gap2(cx, lo, hi) <= ext2 and n_list >= 0:
+                    if box_gap2(cams.x[c], lo, hi) <= ext2 and n_list >= 0:
                         if n_list < FAST_LIST:
-                            rel = o - cams.pos[c]
-                            fa = image_form(cams.rot[c], cams.k[c], rel * nda + da * ff)
-                            fb = image_form(cams.rot[c], cams.k[c], rel * ndb + db * ff)
                             listed[n_list] = c
-                            cu[n_list] = cx[0]
-                            cv[n_list] = cx[1]
-                            ua[n_list] = fa[0] * sgn
-                            va[n_list] = fa[1] * sgn
-                            za[n_list] = fa[2] * sgn
-                            ub[n_list] = fb[0] * sgn
-                            vb[n_list] = fb[1] * sgn
-                            zb[n_list] = fb[2] * sgn
+                            tab[n_list] = fast_row(cams, c, o, da, db, nda, ndb, ff, sgn)
                             n_list += 1
                         else:
                             n_list = int(-1)
             n_all = n_list
             reach = ext
-            box_lo = lo
-            box_hi = hi
-            box_mid = mid
-            box_half = half
     alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
     if n_list >= 0:
         pa = o + da * (ff / dn0)
@@ -793,8 +789,8 @@ def render_focus_fast(
             xv = (xa[1] + xb[1] * fj) * inv
             dmin2 = alpha2
             for q in range(n_list):
-                ex = xu - cu[q]
-                ey = xv - cv[q]
+                ex = xu - tab[q, CU]
+                ey = xv - tab[q, CV]
                 dmin2 = wp.min(dmin2, ex * ex + ey * ey)
             col = wp.vec3(0.0)
             wsum = float(0.0)
@@ -805,18 +801,18 @@ def render_focus_fast(
                     dthr2 = dthr * dthr * (1.0 + APERTURE2_SLACK)
                     inv_den = 1.0 / wp.max(alpha - dmin, 1.0e-30)
                     for q in range(n_list):
-                        ex = xu - cu[q]
-                        ey = xv - cv[q]
+                        ex = xu - tab[q, CU]
+                        ey = xv - tab[q, CV]
                         dd2 = ex * ex + ey * ey
                         if dd2 <= dthr2 and dd2 < alpha2:
                             dd = wp.sqrt(dd2)
                             if dd < alpha:
                                 wt = ratio_weight((alpha - dd) * inv_den, s)
-                                z = za[q] + zb[q] * fj
+                                z = tab[q, ZA] + tab[q, ZB] * fj
                                 if wt > 0.0 and z > 1.0e-20 * wp.abs(dn):
                                     iz = 1.0 / z
-                                    u = (ua[q] + ub[q] * fj) * iz
-                                    v = (va[q] + vb[q] * fj) * iz
+                                    u = (tab[q, UA] + tab[q, UB] * fj) * iz
+                                    v = (tab[q, VA] + tab[q, VB] * fj) * iz
                                     if u >= 0.0 and v >= 0.0 and u <= fw and v <= fh:
                                         col += fetch_inside(colour, listed[q], u, v) * wt
                                         wsum += wt
@@ -832,28 +828,17 @@ def render_focus_fast(
                 fb_built = 1
                 ext_fb = 2.0 * reach
                 ext2 = reach * reach
-                win_fb = window(rig, box_mid, box_half + ext_fb)
+                win_fb = window(rig, mid, half + ext_fb)
                 fb2 = ext_fb * ext_fb
                 for r in range(win_fb[3]):
                     run = run_of(cams, win_fb, r)
                     for e in range(run[0], run[1]):
                         c = cams.cell_items[e]
-                        cx = cams.x[c]
-                        e2 = box_gap2(cx, box_lo, box_hi)
+                        e2 = box_gap2(cams.x[c], lo, hi)
                         if e2 > ext2 and e2 <= fb2 and n_all >= 0:
                             if n_all < FAST_LIST:
-                                rel = o - cams.pos[c]
-                                fa = image_form(cams.rot[c], cams.k[c], rel * nda + da * ff)
-                                fb = image_form(cams.rot[c], cams.k[c], rel * ndb + db * ff)
                                 listed[n_all] = c
-                                cu[n_all] = cx[0]
-                                cv[n_all] = cx[1]
-                                ua[n_all] = fa[0] * sgn
-                                va[n_all] = fa[1] * sgn
-                                za[n_all] = fa[2] * sgn
-                                ub[n_all] = fb[0] * sgn
-                                vb[n_all] = fb[1] * sgn
-                                zb[n_all] = fb[2] * sgn
+                                tab[n_all] = fast_row(cams, c, o, da, db, nda, ndb, ff, sgn)
                                 n_all += 1
                             else:
                                 n_all = int(-1)
@@ -867,14 +852,14 @@ def render_focus_fast(
             bu = float(0.0)
             bv = float(0.0)
             for q in range(n_all):
-                z = za[q] + zb[q] * fj
+                z = tab[q, ZA] + tab[q, ZB] * fj
                 if z > 1.0e-20 * wp.abs(dn):
                     iz = 1.0 / z
-                    u = (ua[q] + ub[q] * fj) * iz
-                    v = (va[q] + vb[q] * fj) * iz
+                    u = (tab[q, UA] + tab[q, UB] * fj) * iz
+                    v = (tab[q, VA] + tab[q, VB] * fj) * iz
                     if u >= 0.0 and v >= 0.0 and u <= fw and v <= fh:
-                        ex = xu - cu[q]
-                        ey = xv - cv[q]
+                        ex = xu - tab[q, CU]
+                        ey = xv - tab[q, CV]
                         dd2 = ex * ex + ey * ey
                         if dd2 < best2:
                             next2 = best2

@@ -108,6 +108,12 @@ class KernelState:
         """Row bands per frame: several per thread on the CPU, one launch for the whole frame on a GPU."""
         return threads if is_cpu(self.device) else 1
 
+    def _threads(self, threads) -> int:
+        """How many threads a frame's launches use: ``threads`` (default ``default_threads()``) on
+        the CPU, 1 on a GPU."""
+        n = self._bands(threads)
+        return default_threads() if n is None else max(1, int(n))
+
     def _view(self, pose: Pose, k: Intrinsics, row0: int):
         wp = warp()
         v = self.kernels.View()
@@ -157,8 +163,7 @@ class KernelState:
             from lfplay.kernels import fill
 
             h, w = cov.shape
-            n_threads = self._bands(None)
-            n_threads = default_threads() if n_threads is None else n_threads
+            n_threads = self._threads(None)
             n_bands = 2 * n_threads if n_threads > 1 else 1
             near = wp.empty((h, w, 4), dtype=int, device=self.device)
             src = out[2]

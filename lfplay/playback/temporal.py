@@ -19,9 +19,8 @@ import numpy as np
 
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.device import is_cpu
 from lfplay.errors import Error
-from lfplay.playback.parallel import bands, default_threads, run_tasks
+from lfplay.playback.parallel import bands, run_tasks
 from lfplay.playback.state import SearchSettings, warp
 
 # relative half-width of the bracket around the reprojected depth, and its bisection steps:
@@ -55,7 +54,6 @@ class TemporalDepth:
         self.bracket = float(bracket)
         self.steps = int(steps)
         self._prev = None  # (state, pose, k, the search's t along the ray (wp array), status)
-        self.run_form = True  # planar rigs on the CPU: the run-form kernel (tests compare it with the per-pixel one)
         self.stats = TemporalStats()
 
     def reset(self) -> None:
@@ -95,8 +93,7 @@ class TemporalDepth:
             # the splat's nearest-wins writes cross bands and Warp's CPU atomics are not atomic
             # across threads: on the CPU each thread splats its band of the last frame's rows
             # into its own prior, and the nearest of them is taken (deterministic)
-            n = state._bands(threads) if is_cpu(dev) else 1
-            n = min(default_threads() if n is None else max(1, int(n)), 4)
+            n = min(state._threads(threads), 4)
             outs = [(prior, sky)] + [(wp.full((h, w), 1.0e30, dtype=float, device=dev),
                                       wp.zeros((h, w), dtype=wp.int8, device=dev)) for _ in range(n - 1)]
             spans = bands(pk.height, n)
@@ -124,8 +121,9 @@ class TemporalDepth:
         rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
         args = [rig, state.colour, state.depth, state._search(search), float(alpha), float(s), prior, sky, self.bracket,
                 self.steps, status, search_t]
-        if kind == "plane" and self.run_form and is_cpu(dev):
-            # a thread per run of pixels on the CPU, the cameras listed once a run (same frames)
+        if kind == "plane" and state.run_form:
+            # the state's choice (the CPU's): a thread per run of pixels, the cameras listed once a
+            # run (the same frames)
             rgb, depth, cov = state._launch(kt.render_depth_prior_runs[occ], pose, k, args, threads, out=out, span=RUN_SPAN)
         else:
             rgb, depth, cov = state._launch(kt.render_depth_prior[(kind, occ)], pose, k, args, threads, out=out)

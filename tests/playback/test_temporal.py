@@ -185,10 +185,13 @@ def test_run_form_kernel_gives_the_per_pixel_kernels_frames(occlusion):
         st.extend = False
         for alpha in (1.5 * st.spacing, 0.3 * st.spacing):
             runs, pixel = TemporalDepth(), TemporalDepth()
-            pixel.run_form = False
             for f, pose in enumerate(head_path(10)):
                 a = runs.render(st, pose, k, alpha=alpha, s=4.0, search=sp)
-                b = pixel.render(st, pose, k, alpha=alpha, s=4.0, search=sp)
+                st.run_form = False
+                try:
+                    b = pixel.render(st, pose, k, alpha=alpha, s=4.0, search=sp)
+                finally:
+                    st.run_form = True
                 assert np.array_equal(runs.status, pixel.status), (name, f)
                 np.testing.assert_allclose(a[1], b[1], rtol=1e-6, atol=1e-6, err_msg=f"{name} frame {f}")
                 assert np.array_equal(a[2], b[2]), (name, f)
