@@ -20,6 +20,7 @@ import numpy as np
 import warp as wp
 from lfplay.kernels.common import (
     FAR_DEPTH,
+    Tiles,
     aperture_weight,
     distance,
     fetch_bilinear,
@@ -128,7 +129,7 @@ def gather_floor(
 def texture_control(
     view: View,
     rig: PlanarRig,
-    colour: wp.array3d(dtype=wp.vec3),
+    colour: Tiles,  # the render's tiles (the same fetch as the kernels)
     cam: int,
     focus: float,
     # outputs
@@ -158,9 +159,9 @@ class Floor:
     def __init__(self, state, pose, k, *, focus: float, alpha: float, s: float, maxk: int = 16, threads=None):
         self.state, self.pose, self.k = state, pose, k
         self.h, self.w = k.height, k.width
-        _, th, tw = state.colour.shape
+        _, th, tw = state.colour.f.shape
         self.tile = (th, tw)
-        self.flat = state.colour.flatten()
+        self.flat = state.colour.f.flatten()
         while True:
             self.count = wp.zeros((self.h, self.w), dtype=int)
             self.texels = wp.zeros((self.h, self.w, 4 * maxk), dtype=int)
@@ -218,7 +219,7 @@ def reference_texels(state, pose, k, *, focus: float, alpha: float, s: float = 1
     from lfplay.geometry.camera import Camera
     from lfplay.geometry.pose import Pose
 
-    _, th, tw = state.colour.shape
+    _, th, tw = state.colour.f.shape
     org = state.origin
     o, d = Camera(Pose(pose.position - org, pose.orientation), k).rays()
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)

@@ -328,8 +328,10 @@ def markdown(s: dict, plots: dict) -> str:
               f"Best ratio at >= 38 dB: {_f(cod.get('best_ratio_at_38db'), 0)}:1 ({cod.get('best_setting_at_38db')}). "
               f"Decode {cod['decode']['atlas']} ({cod['decode']['codec']}, reader opened outside the timing): "
               f"{_f(cod['decode']['decode_fps'], 1)} fps = {_f(cod['decode']['realtime_factor_30fps'])}x real time at "
-              f"30 fps to RGB8; {_f(cod['decode'].get('decode_float_fps'), 1)} fps "
-              f"({_f(cod['decode'].get('float_realtime_factor_30fps'))}x) also converted to float32 tiles.", ""]
+              f"30 fps to RGB8; {_f(cod['decode'].get('decode_for_kernels_fps'), 1)} fps "
+              f"({_f(cod['decode'].get('for_kernels_realtime_factor_30fps'))}x) handed to the kernels as playback "
+              f"does (the 8-bit atlas, read in place); {_f(cod['decode'].get('decode_float_fps'), 1)} fps "
+              f"({_f(cod['decode'].get('float_realtime_factor_30fps'))}x) converted to float32 tiles instead.", ""]
     mem = sec.get("memory") or {}
     if mem.get("rows"):
         L += ["## Peak memory against sequence length", "",

@@ -159,7 +159,10 @@ def headline(summary: dict) -> None:
     db = (rt.get("session_db_cost_at_references") or {}).get("max_cost_db")
     summary["session_depth_db_below_full"] = db
     summary["session_depth_psnr_vs_full_db"] = (rt.get("session_psnr_vs_full_db") or {}).get("min")
-    summary["decode_large_atlas_realtime_factor_30fps_with_conversion"] = (cod.get("decode") or {}).get("float_realtime_factor_30fps")
+    # with what the kernels need of a decoded frame: since the fifth session they read the 8-bit atlas in place
+    summary["decode_large_atlas_realtime_factor_30fps_with_conversion"] = (cod.get("decode") or {}).get(
+        "for_kernels_realtime_factor_30fps")
+    summary["decode_large_atlas_realtime_factor_30fps_float_tiles"] = (cod.get("decode") or {}).get("float_realtime_factor_30fps")
     # the quality issue's frozen NumPy seed baseline (lfplay.reference.seed) where main has it
     summary["speedup_vs_seed_numpy_baseline"] = rt.get("speedup_vs_seed_numpy_baseline")
     if summary["speedup_vs_seed_numpy_baseline"] is None:

@@ -579,40 +579,44 @@ def decode_scaling(ctx: Ctx) -> dict:
             info_f.write_text(json.dumps(info))
         info = json.loads(info_f.read_text())
 
-        dfps, ffps = _decode_fps(video, f, info, frames, 2 if ctx.quick else 3)
+        dfps, kfps, ffps = _decode_fps(video, f, info, frames, 2 if ctx.quick else 3)
         rows.append({"atlas": f"{n}x{n}", "frames": frames, "ms_per_frame": 1e3 / dfps, "decode_fps": dfps,
-                     "realtime_factor": dfps / fps, "decode_float_fps": ffps, "bytes": f.stat().st_size})
+                     "realtime_factor": dfps / fps, "decode_for_kernels_fps": kfps, "decode_float_fps": ffps,
+                     "bytes": f.stat().st_size})
     return {"codec": "h264 yuv420p crf 18 (preset veryfast), decode + RGB conversion via lfplay.asset.video.VideoReader",
             "sequence_fps": fps, "rows": rows, "decode_realtime_factor": rows[-1]["realtime_factor"],
             "decode_realtime_factor_atlas": rows[-1]["atlas"]}
 
 
-def _decode_fps(video, f, info, frames: int, repeats: int) -> tuple[float, float]:
+def _decode_fps(video, f, info, frames: int, repeats: int) -> tuple[float, float, float]:
     """Steady-state decode speed of a whole sequence, played through from frame 0 (a seek
     back to the first keyframe included), with the reader opened (and its index built)
-    outside the timing: (frames/s decoded to RGB8, frames/s also turned into the float32
-    tiles the kernels read, as ``Asset.color_from_atlas`` makes them, and handed to Warp)."""
-    import warp as wp
-
-    from lfplay.asset.images import atlas_to_float_tiles
+    outside the timing: (frames/s decoded to RGB8; frames/s also handed to the kernels as
+    playback does, the 8-bit atlas read in place (``Asset.color_atlas`` and
+    ``lfplay.playback.state.upload_colour``); frames/s turned into float32 tiles as
+    ``Asset.color_from_atlas`` makes them (what the kernels read before they took 8-bit
+    atlases) and handed to Warp). The three are interleaved, round by round."""
+    from lfplay.asset.images import ColourAtlas, atlas_to_float_tiles
+    from lfplay.playback.state import upload_colour
 
     with video.VideoReader(f, info, "color") as r:
         r.read(0)
+        t = r.read(0).shape[0] // 8
 
         def plain():
             for i in range(frames):
                 r.read(i)
 
-        def to_float():  # the conversion the kernels need: 8x8 float32 tiles, uploaded (in place on the CPU)
+        def in_place():  # as the player uploads a video frame (8x8 tiles, on the CPU: no copy)
             for i in range(frames):
-                a = r.read(i)
-                t = a.shape[0] // 8
-                tiles = atlas_to_float_tiles(a, 64, 8, t, a.shape[1] // 8)
-                wp.array(tiles, dtype=wp.vec3, device="cpu", copy=False)
+                upload_colour(ColourAtlas(r.read(i), 64, 8, t, t), "cpu")
 
-        t = C.timeit(plain, repeats, 1)
-        tf = C.timeit(to_float, repeats, 1)
-    return frames / (t["ms"] / 1e3), frames / (tf["ms"] / 1e3)
+        def to_float():  # float32 tiles, uploaded (in place on the CPU)
+            for i in range(frames):
+                upload_colour(atlas_to_float_tiles(r.read(i), 64, 8, t, t), "cpu")
+
+        p = C.paired({"plain": plain, "in_place": in_place, "float": to_float}, repeats, 1)
+    return tuple(frames / (p["ms"][n] / 1e3) for n in ("plain", "in_place", "float"))
 
 
 # ---------------------------------------------------------------------------- memory
@@ -788,11 +792,12 @@ def codecs(ctx: Ctx) -> dict:
         info_f.write_text(json.dumps(wr.close()))
     info = json.loads(info_f.read_text())
 
-    dfps, ffps = _decode_fps(video, f, info, nframes, 2 if ctx.quick else 3)
+    dfps, kfps, ffps = _decode_fps(video, f, info, nframes, 2 if ctx.quick else 3)
     return {"source": f"animated scene, {frames} frames, 5x5 rig of 96 px tiles, 16 spp (PNG asset)",
             "render": f"{len(poses)} poses x {len(times)} times at {size}x{size}, depth focus, against the PNG asset",
             "rows": rows, "best_ratio_at_38db": best and best["ratio"], "best_setting_at_38db": best and
             f"{best['codec']} crf {best['crf']} {best['pix_fmt']}",
             "decode": {"atlas": f"{n}x{n}", "codec": "h264 yuv420p crf 23", "decode_fps": dfps,
-                       "realtime_factor_30fps": dfps / seq_fps, "decode_float_fps": ffps,
+                       "realtime_factor_30fps": dfps / seq_fps, "decode_for_kernels_fps": kfps,
+                       "for_kernels_realtime_factor_30fps": kfps / seq_fps, "decode_float_fps": ffps,
                        "float_realtime_factor_30fps": ffps / seq_fps}}

@@ -81,11 +81,39 @@ def in_image(uvz: wp.vec3, w: int, h: int) -> bool:
     return uvz[2] > 0.0 and uvz[0] >= 0.0 and uvz[1] >= 0.0 and uvz[0] <= float(w) and uvz[1] <= float(h)
 
 
+INV_255 = wp.constant(1.0 / 255.0)
+
+
+@wp.struct
+class Tiles:
+    """The cameras' colour as the kernels read it (``lfplay.playback.state`` fills it):
+    float32 tiles (count, h, w) in ``f``; or, with ``is8`` = 1, an 8-bit atlas as a video
+    frame decodes to it, read in place (no float32 conversion per frame), tile c at rows
+    (c / cols) * h and columns (c % cols) * w of ``b``. The unused array is 1x1."""
+
+    f: wp.array3d(dtype=wp.vec3)
+    b: wp.array2d(dtype=wp.vec3ub)
+    cols: int
+    h: int
+    w: int
+    is8: int
+
+
 @wp.func
-def fetch_bilinear(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) -> wp.vec3:
+def texel(img: Tiles, c: int, y: int, x: int) -> wp.vec3:
+    """Colour of texel (row y, column x) of camera c's tile, in [0, 1] for 8-bit tiles."""
+    if img.is8 != 0:
+        r = c / img.cols
+        q = img.b[r * img.h + y, (c - r * img.cols) * img.w + x]
+        return wp.vec3(float(q[0]), float(q[1]), float(q[2])) * INV_255
+    return img.f[c, y, x]
+
+
+@wp.func
+def fetch_bilinear(img: Tiles, c: int, u: float, v: float) -> wp.vec3:
     """Bilinear colour at pixel coordinates (u, v) of tile c, clamped at the borders."""
-    h = img.shape[1]
-    w = img.shape[2]
+    h = img.h
+    w = img.w
     x = u - 0.5
     y = v - 0.5
     x0f = wp.floor(x)
@@ -96,8 +124,8 @@ def fetch_bilinear(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) -
     y0 = wp.clamp(int(y0f), 0, h - 1)
     x1 = wp.clamp(int(x0f) + 1, 0, w - 1)
     y1 = wp.clamp(int(y0f) + 1, 0, h - 1)
-    a = img[c, y0, x0] * (1.0 - fx) + img[c, y0, x1] * fx
-    b = img[c, y1, x0] * (1.0 - fx) + img[c, y1, x1] * fx
+    a = texel(img, c, y0, x0) * (1.0 - fx) + texel(img, c, y0, x1) * fx
+    b = texel(img, c, y1, x0) * (1.0 - fx) + texel(img, c, y1, x1) * fx
     return a * (1.0 - fy) + b * fy
 
 
@@ -191,13 +219,13 @@ def consistency(dt: float, z: float, tol: float) -> float:
 
 
 @wp.func
-def fetch_consistent(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), c: int, u: float, v: float,
+def fetch_consistent(img: Tiles, dep: wp.array3d(dtype=float), c: int, u: float, v: float,
                      z: float, tol: float) -> wp.vec4:
     """Depth-aware bilinear fetch: (sum of w_i colour_i, sum of w_i) over the 2x2 footprint at
     (u, v) of tile c, w_i the bilinear weight times the texel's ``consistency`` with z-depth z
     (clamped at the borders as ``fetch_bilinear``)."""
-    h = img.shape[1]
-    w = img.shape[2]
+    h = img.h
+    w = img.w
     x0f = wp.floor(u - 0.5)
     y0f = wp.floor(v - 0.5)
     fx = u - 0.5 - x0f
@@ -210,7 +238,7 @@ def fetch_consistent(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float
         for a in range(2):
             xx = wp.clamp(int(x0f) + a, 0, w - 1)
             wt = wy * wp.where(a == 0, 1.0 - fx, fx) * consistency(dep[c, yy, xx], z, tol)
-            col += img[c, yy, xx] * wt
+            col += texel(img, c, yy, xx) * wt
             wsum += wt
     return wp.vec4(col[0], col[1], col[2], wsum)
 
@@ -225,7 +253,7 @@ def cr_weights(f: float) -> wp.vec4:
 
 
 @wp.func
-def fetch_bicubic(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) -> wp.vec3:
+def fetch_bicubic(img: Tiles, c: int, u: float, v: float) -> wp.vec3:
     """Catmull-Rom colour at pixel coordinates (u, v) of tile c, clamped at the borders."""
     x0f = wp.floor(u - 0.5)
     y0f = wp.floor(v - 0.5)
@@ -233,16 +261,16 @@ def fetch_bicubic(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) ->
     wy = cr_weights(v - 0.5 - y0f)
     col = wp.vec3(0.0)
     for b in range(4):
-        yy = wp.clamp(int(y0f) - 1 + b, 0, img.shape[1] - 1)
+        yy = wp.clamp(int(y0f) - 1 + b, 0, img.h - 1)
         row = wp.vec3(0.0)
         for a in range(4):
-            row += img[c, yy, wp.clamp(int(x0f) - 1 + a, 0, img.shape[2] - 1)] * wx[a]
+            row += texel(img, c, yy, wp.clamp(int(x0f) - 1 + a, 0, img.w - 1)) * wx[a]
         col += row * wy[b]
     return col
 
 
 @wp.func
-def blend_sample(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3,
+def blend_sample(img: Tiles, dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3,
                  tol: float, cubic: float) -> wp.vec4:
     """What a camera that sees the point at uvz gives the depth-mode blend: (weighted colour,
     weight), the weight in [OCCLUDER_FLOOR, 1] multiplying its aperture weight. Its 2x2
@@ -475,7 +503,7 @@ _vec_listed_f = wp.types.vector(length=LISTED, dtype=wp.float32)
 
 
 @wp.func
-def sample(cams: RigCameras, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), c: int, p: wp.vec3,
+def sample(cams: RigCameras, colour: Tiles, dep: wp.array3d(dtype=float), c: int, p: wp.vec3,
            w: int, h: int, tol: float, occlusion: int, cubic: float) -> wp.vec4:
     """(r, g, b, state) of camera c at p. State > 0: c sees p, and (r, g, b) is its colour
     times that state, a weight in (0, 1] for the aperture weight (occlusion 0: bilinear,
@@ -675,7 +703,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         mode = 2 if occlusion else 1
 
         @wp.func
-        def blend(rig: Any, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), x: wp.vec3, p: wp.vec3,
+        def blend(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), x: wp.vec3, p: wp.vec3,
                   alpha: float, s: float, tol: float, cubic: float) -> wp.vec4:
             """(r, g, b, coverage) at focus point p of a ray crossing the rig at x, in the one
             fallback order: the cameras inside the aperture that see p, weighted by
@@ -691,8 +719,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             if not in_view(rig, p):  # no camera has p in its image: nothing sees it
                 return wp.vec4(0.0, 0.0, 0.0, 0.0)
             cams = rig.cams
-            h = colour.shape[1]
-            w = colour.shape[2]
+            h = colour.h
+            w = colour.w
             win = window(rig, x, alpha)
             # the nearest camera inside the aperture: weights are normalised by it, so that
             # huge exponents never underflow to 0/0
@@ -833,7 +861,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     blend_plain = blend[False]
 
     @wp.func
-    def focus_pixel(rig: Any, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3,
+    def focus_pixel(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3,
                     focus: float, alpha: float, s: float) -> tuple[wp.vec4, float]:
         """((r, g, b, coverage), t) of the focus-plane render along the unit ray o + t d (seed 7.4):
         cross the rig surface and the focus surface, blend at the focus point; nothing where
@@ -848,7 +876,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     def render_focus(
         view: View,
         rig: rig_type,
-        colour: wp.array3d(dtype=wp.vec3),
+        colour: Tiles,
         dep: wp.array3d(dtype=float),
         focus: float,
         alpha: float,
@@ -883,7 +911,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         def render_depth(
             view: View,
             rig: rig_type,
-            colour: wp.array3d(dtype=wp.vec3),
+            colour: Tiles,
             dep: wp.array3d(dtype=float),
             s_pos: wp.array(dtype=wp.vec3),
             s_rot: wp.array(dtype=wp.mat33),

@@ -20,6 +20,7 @@ from .common import (
     Family,
     RigCameras,
     Search,  # noqa: F401  (the host builds it from this module)
+    Tiles,
     View,
     aperture_weight,
     distance,
@@ -34,6 +35,7 @@ from .common import (
     ray_plane,
     run_of,
     sample,
+    texel,
 )
 
 # forward passes only: no adjoint code to compile (planar: 10 s instead of 17 s here)
@@ -303,7 +305,7 @@ def run_b_list(rig: PlanarRig, lo: wp.vec2, hi: wp.vec2, alpha: float, s: float,
 
 
 @wp.func
-def listed_blend(rig: PlanarRig, colour: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), bl: BList,
+def listed_blend(rig: PlanarRig, colour: Tiles, dep: wp.array3d(dtype=float), bl: BList,
                  x: wp.vec3, p: wp.vec3, alpha: float, s: float, tol: float, occlusion: int, cubic: float) -> wp.vec4:
     """The blend's aperture step (``common.Family``'s blend) from a ``run_b_list`` of a box
     holding x: (r, g, b, 1) where a listed aperture camera sees p; (0, 0, 0, -1) where none
@@ -325,7 +327,7 @@ def listed_blend(rig: PlanarRig, colour: wp.array3d(dtype=wp.vec3), dep: wp.arra
             if dd < alpha:
                 wt = aperture_weight(dd, dmin, alpha, s)
                 if wt > 0.0:
-                    sums = gather(sums, sample(cams, colour, dep, c, p, colour.shape[2], colour.shape[1], tol, occlusion,
+                    sums = gather(sums, sample(cams, colour, dep, c, p, colour.w, colour.h, tol, occlusion,
                                                cubic), wt)
     if sums[3] > 0.0:
         return wp.vec4(sums[0] / sums[3], sums[1] / sums[3], sums[2] / sums[3], 1.0)
@@ -343,7 +345,7 @@ def _make_depth_runs(occlusion: bool):
     def render_depth_runs(
         view: View,
         rig: PlanarRig,
-        colour: wp.array3d(dtype=wp.vec3),
+        colour: Tiles,
         dep: wp.array3d(dtype=float),
         s_pos: wp.array(dtype=wp.vec3),
         s_rot: wp.array(dtype=wp.mat33),
@@ -414,20 +416,21 @@ render_depth_runs = {occ: _make_depth_runs(occ) for occ in (False, True)}
 # shifted images, streamed one camera at a time (no geometry per pixel).
 @wp.func
 def clamped_tap(
-    colour: wp.array3d(dtype=wp.vec3), c: int, y0: int, y1: int, x: int,
+    colour: Tiles, c: int, y0: int, y1: int, x: int,
     w00: float, w01: float, w10: float, w11: float, wt: float,
 ) -> wp.vec4:
     """A weighted 2x2 footprint at column x whose columns are clamped to the image."""
-    w = colour.shape[2]
+    w = colour.w
     x0 = wp.clamp(x, 0, w - 1)
     x1 = wp.clamp(x + 1, 0, w - 1)
-    col = colour[c, y0, x0] * w00 + colour[c, y0, x1] * w01 + colour[c, y1, x0] * w10 + colour[c, y1, x1] * w11
+    col = (texel(colour, c, y0, x0) * w00 + texel(colour, c, y0, x1) * w01 + texel(colour, c, y1, x0) * w10
+           + texel(colour, c, y1, x1) * w11)
     return wp.vec4(col[0], col[1], col[2], wt)
 
 
 @wp.kernel
 def refocus_accumulate(
-    colour: wp.array3d(dtype=wp.vec3),
+    colour: Tiles,
     cams: wp.array(dtype=int),
     shifts: wp.array(dtype=wp.vec3),
     row0: int,
@@ -444,8 +447,8 @@ def refocus_accumulate(
     """
     bi, jb = wp.tid()
     i = bi + row0
-    h = colour.shape[1]
-    w = colour.shape[2]
+    h = colour.h
+    w = colour.w
     j0 = jb * span
     j1 = wp.min(j0 + span, acc.shape[1])
     for q in range(cams.shape[0]):
@@ -474,11 +477,11 @@ def refocus_accumulate(
             jb2 = wp.max(wp.min(jhi, w - 1 - ix), ja)
             if jb2 > ja:
                 # the right texels of one pixel are the left texels of the next: 2 loads a pixel
-                a0 = colour[c, y0, ja + ix]
-                b0 = colour[c, y1, ja + ix]
+                a0 = texel(colour, c, y0, ja + ix)
+                b0 = texel(colour, c, y1, ja + ix)
                 for j in range(ja, jb2):
-                    a1 = colour[c, y0, j + ix + 1]
-                    b1 = colour[c, y1, j + ix + 1]
+                    a1 = texel(colour, c, y0, j + ix + 1)
+                    b1 = texel(colour, c, y1, j + ix + 1)
                     col = a0 * w00 + a1 * w01 + b0 * w10 + b1 * w11
                     acc[i, j] = acc[i, j] + wp.vec4(col[0], col[1], col[2], wt)
                     a0 = a1
@@ -491,7 +494,7 @@ def refocus_accumulate(
 
 @wp.kernel
 def refocus_fallback(
-    colour: wp.array3d(dtype=wp.vec3),
+    colour: Tiles,
     c: int,
     du: float,
     dv: float,
@@ -506,7 +509,7 @@ def refocus_fallback(
     if acc[i, j][3] == 0.0:
         u = float(j) + 0.5 + du
         v = float(i) + 0.5 + dv
-        if u >= 0.0 and v >= 0.0 and u <= float(colour.shape[2]) and v <= float(colour.shape[1]):
+        if u >= 0.0 and v >= 0.0 and u <= float(colour.w) and v <= float(colour.h):
             col = fetch_bilinear(colour, c, u, v)
             acc[i, j] = wp.vec4(col[0], col[1], col[2], -1.0)
 
@@ -620,17 +623,19 @@ def ratio_weight(r: float, s: float) -> float:
 
 
 @wp.func
-def fetch_inside(img: wp.array3d(dtype=wp.vec3), c: int, u: float, v: float) -> wp.vec3:
+def fetch_inside(img: Tiles, c: int, u: float, v: float) -> wp.vec3:
     """``fetch_bilinear`` at (u, v) in [0, w] x [0, h]: no clamping where the footprint is inside."""
     x = u - 0.5
     y = v - 0.5
-    if x >= 0.0 and y >= 0.0 and x < float(img.shape[2] - 1) and y < float(img.shape[1] - 1):
+    if x >= 0.0 and y >= 0.0 and x < float(img.w - 1) and y < float(img.h - 1):
         x0 = int(x)
         y0 = int(y)
         fx = x - float(x0)
         fy = y - float(y0)
-        a = img[c, y0, x0] + (img[c, y0, x0 + 1] - img[c, y0, x0]) * fx
-        b = img[c, y0 + 1, x0] + (img[c, y0 + 1, x0 + 1] - img[c, y0 + 1, x0]) * fx
+        a0 = texel(img, c, y0, x0)
+        b0 = texel(img, c, y0 + 1, x0)
+        a = a0 + (texel(img, c, y0, x0 + 1) - a0) * fx
+        b = b0 + (texel(img, c, y0 + 1, x0 + 1) - b0) * fx
         return a + (b - a) * fy
     return fetch_bilinear(img, c, u, v)
 
@@ -676,7 +681,7 @@ def listing_reach(rig: PlanarRig, win: wp.vec4i, lo: wp.vec2, hi: wp.vec2, alpha
 def render_focus_fast(
     view: View,
     rig: PlanarRig,
-    colour: wp.array3d(dtype=wp.vec3),
+    colour: Tiles,
     dep: wp.array3d(dtype=float),
     focus: float,
     alpha: float,
@@ -698,8 +703,8 @@ def render_focus_fast(
     o = view.origin
     n = rig.n
     cams = rig.cams
-    h = colour.shape[1]
-    w = colour.shape[2]
+    h = colour.h
+    w = colour.w
     fw = float(w)
     fh = float(h)
     # d(j) = da + (j - j0) db along the run, and d(j).n = nda + (j - j0) ndb (offsets from the

@@ -29,6 +29,7 @@ from . import planar, sphere
 from .common import (
     FAR_DEPTH,
     Search,
+    Tiles,
     View,
     bisect_crossing,
     depth_sign,
@@ -232,7 +233,7 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
     def render_depth_prior(
         view: View,
         rig: rig_type,
-        colour: wp.array3d(dtype=wp.vec3),
+        colour: Tiles,
         dep: wp.array3d(dtype=float),
         sp: Search,
         alpha: float,
@@ -297,7 +298,7 @@ def _make_runs(fam, occlusion: bool, module: str):
     def render_depth_prior_runs(
         view: View,
         rig: planar.PlanarRig,
-        colour: wp.array3d(dtype=wp.vec3),
+        colour: Tiles,
         dep: wp.array3d(dtype=float),
         sp: Search,
         alpha: float,

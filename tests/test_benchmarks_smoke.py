@@ -77,7 +77,7 @@ def test_gather_floor_reads_the_render_texels():
     assert count.max() >= 2 and fl.maxk > count.max()
     assert same >= 0.97 * len(want)  # float32 vs float64 at aperture and image borders
     # the floor reads those texels: its output is their sum
-    colour = st.colour.numpy().reshape(-1, 3)
+    colour = st.colour_tiles().reshape(-1, 3)
     out = fl.run().numpy()
     for i in range(k.height):
         for j in range(k.width):

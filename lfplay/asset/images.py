@@ -234,6 +234,57 @@ def atlas_to_float_tiles(atlas: np.ndarray, count: int, columns: int, h: int, w:
     return out
 
 
+class ColourAtlas:
+    """One frame's colour as an 8-bit atlas, (H', W', 3) uint8 as a video frame decodes to
+    it, with ``count`` tiles of ``w`` x ``h`` in ``columns`` columns (row-major, as
+    ``pack_atlas`` lays them out). The playback kernels read it in place, so a video frame
+    needs no float32 conversion (``lfplay.kernels.common.Tiles``); ``tiles()`` gives the
+    float32 tiles ``unpack_atlas`` / 255 would, for host code.
+
+    Attributes:
+        atlas: the uint8 atlas (C-contiguous); count, columns, h, w: its tile layout;
+        shape: (count, h, w, 3), the shape of ``tiles()``; what: the name errors use.
+    """
+
+    def __init__(self, atlas: np.ndarray, count: int, columns: int, h: int, w: int, what: str = "atlas"):
+        a = np.asarray(atlas)
+        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
+            raise Error(f"{what}: expected an 8-bit RGB atlas (H, W, 3) uint8, got {a.dtype} {a.shape}")
+        if count < 1 or columns < 1 or h < 1 or w < 1:
+            raise Error(f"{what}: expected a positive tile layout, got {count} tiles of {w}x{h} in {columns} columns")
+        rows = -(-count // columns)
+        if a.shape[0] < rows * h or a.shape[1] < min(columns, count) * w:
+            raise Error(f"{what}: size {a.shape[1]}x{a.shape[0]} is too small for {count} tiles of {w}x{h} in {columns} columns")
+        self.atlas = np.ascontiguousarray(a)
+        self.count, self.columns, self.h, self.w = int(count), int(columns), int(h), int(w)
+        self.what = what
+
+    @property
+    def shape(self) -> tuple:
+        return (self.count, self.h, self.w, 3)
+
+    def tiles(self) -> np.ndarray:
+        """(count, h, w, 3) float32 tiles in [0, 1]."""
+        return atlas_to_float_tiles(self.atlas, self.count, self.columns, self.h, self.w, self.what)
+
+    def __getitem__(self, idx) -> np.ndarray:
+        """Tiles by index, as float32 (``tiles()[idx]``; one tile is converted alone)."""
+        if isinstance(idx, (int, np.integer)):
+            c = int(idx) % self.count if -self.count <= int(idx) < self.count else None
+            if c is None:
+                raise IndexError(f"{self.what}: tile {idx} out of range for {self.count} tiles")
+            r, q = divmod(c, self.columns)
+            return self.atlas[r * self.h:(r + 1) * self.h, q * self.w:(q + 1) * self.w] / np.float32(255.0)
+        return self.tiles()[idx]
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __array__(self, dtype=None, copy=None):
+        t = self.tiles()
+        return t if dtype is None else t.astype(dtype, copy=False)
+
+
 def unpack_atlas(atlas: np.ndarray, count: int, columns: int, h: int, w: int, what: str = "atlas") -> np.ndarray:
     """Inverse of ``pack_atlas``; checks the atlas is large enough for ``count`` tiles."""
     rows = -(-count // columns)

@@ -30,6 +30,7 @@ from lfplay import limits
 from lfplay.asset.files import AssetDir
 from lfplay.asset.depth import SKY_DEPTH, clean_depth, surface_range
 from lfplay.asset.images import (
+    ColourAtlas,
     atlas_to_float_tiles,
     read_exr,
     read_image,
@@ -221,6 +222,13 @@ class Asset:
         w, h = self.tile
         # one pass on two threads, and the same values as read_image gives a PNG atlas (bit-identical for FFV1)
         return atlas_to_float_tiles(atlas, len(self.cameras), self.columns, h, w, str(self.color_files[0]))
+
+    def color_atlas(self, atlas: np.ndarray) -> ColourAtlas:
+        """(H', W', 3) uint8 decoded video atlas -> the same frame as the playback kernels read
+        it, in place (``ColourAtlas``: no float32 conversion; its ``tiles()`` are
+        ``color_from_atlas``'s)."""
+        w, h = self.tile
+        return ColourAtlas(atlas, len(self.cameras), self.columns, h, w, str(self.color_files[0]))
 
     def depth_from_codes(self, codes: np.ndarray) -> np.ndarray:
         """(H', W') uint16 decoded depth codes -> (C, H, W) float32 z-depth tiles (inf: no surface)."""

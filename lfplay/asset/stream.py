@@ -39,7 +39,8 @@ class StreamFrame:
 
     Attributes:
         index: frame index in the sequence; t: its start time (index / fps).
-        color: (C, H, W, 3) float32 tiles, or None if colour was not asked for.
+        color: (C, H, W, 3) float32 tiles, or None if colour was not asked for; with
+            ``color_layout="atlas"``, a video's frames as decoded (``ColourAtlas``).
         depth: (C, H, W) float32 z-depth tiles (inf: no surface), or None.
         held: True when this is the last good frame repeated in place of one that failed.
     """
@@ -91,10 +92,16 @@ class StreamReader:
             decode error (with a warning); False: as fast as possible, errors raise.
         loop: wrap around at the end (else iteration stops, ``frame_at`` clamps).
         start: time in seconds of the first frame.
+        color_layout: "tiles" (float32 tiles) or "atlas": a colour video's frames stay the
+            8-bit atlas they decode to (``lfplay.asset.images.ColourAtlas``), which the
+            playback kernels read in place (the player's choice: no float32 conversion per
+            frame); PNG and EXR streams give float32 tiles either way.
     """
 
     def __init__(self, asset, *, color: bool = True, depth: bool = False, queue_depth: int = 4,
-                 realtime: bool = False, loop: bool = True, start: float = 0.0):
+                 realtime: bool = False, loop: bool = True, start: float = 0.0, color_layout: str = "tiles"):
+        if color_layout not in ("tiles", "atlas"):
+            raise Error(f"color_layout: expected 'tiles' or 'atlas', got {color_layout!r}")
         if isinstance(queue_depth, bool) or not isinstance(queue_depth, int) or queue_depth < 1:
             raise Error(f"queue_depth: expected a positive integer, got {queue_depth!r}")
         if depth and asset.depth_files is None:
@@ -104,7 +111,8 @@ class StreamReader:
         self.want_color, self.want_depth = bool(color), bool(depth)
         self.queue_depth = queue_depth
         self.realtime, self.loop = bool(realtime), bool(loop)
-        self._w = w = _Worker(asset, self.want_color, self.want_depth, self.loop, queue_depth, self.index(start))
+        self._w = w = _Worker(asset, self.want_color, self.want_depth, self.loop, queue_depth, self.index(start),
+                              atlas=color_layout == "atlas")
         self._q, self._cv = w.q, w.cv
         self._expect = w.pos  # index of the next frame the consumer will receive
         self._last: StreamFrame | None = None  # last good frame handed out
@@ -243,7 +251,7 @@ class StreamReader:
 class _Worker:
     """The decode thread's side: owns the decoders; shares only the queue and the seek state."""
 
-    def __init__(self, asset, color: bool, depth: bool, loop: bool, queue_depth: int, pos: int):
+    def __init__(self, asset, color: bool, depth: bool, loop: bool, queue_depth: int, pos: int, atlas: bool = False):
         self.asset, self.want_color, self.want_depth, self.loop = asset, color, depth, loop
         self.frames, self.fps = asset.frames, asset.fps
         self.q: queue.Queue = queue.Queue(maxsize=queue_depth)
@@ -251,6 +259,7 @@ class _Worker:
         self.gen = 0
         self.pos = pos  # where decoding (re)starts after a seek
         self.stop = False
+        self.atlas = atlas  # colour video frames as ColourAtlas (StreamReader's color_layout)
 
     def restart(self, i: int) -> None:
         with self.cv:
@@ -330,4 +339,6 @@ class _Worker:
 
             readers[kind] = VideoReader(a.video_source(kind), video, kind)  # the file pinned at open
         raw = readers[kind].read(i)
-        return a.color_from_atlas(raw) if kind == "color" else a.depth_from_codes(raw)
+        if kind == "color":
+            return a.color_atlas(raw) if self.atlas else a.color_from_atlas(raw)
+        return a.depth_from_codes(raw)

@@ -203,8 +203,9 @@ class Player:
             if r is None or (need_depth and not r.want_depth):
                 if r is not None:
                     r.close()
+                # colour frames as decoded: the kernels read the 8-bit atlas in place
                 r = self._stream = StreamReader(self.asset, color=True, depth=need_depth, queue_depth=self.queue_depth,
-                                                realtime=self.realtime, loop=True)
+                                                realtime=self.realtime, loop=True, color_layout="atlas")
             return r
 
     def close(self) -> None:
@@ -330,11 +331,11 @@ class Player:
         if not st.has_depth:  # depth from proxies only: no per-camera images to hold out against
             return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
         return self._once("_depth_aperture", lambda: crossval.choose(
-            self.asset, st.colour.numpy(), st.depth.numpy(), st.spacing, sp, self.device, STATES[self.asset.surface.kind]))
+            self.asset, st.colour_tiles(), st.depth.numpy(), st.spacing, sp, self.device, STATES[self.asset.surface.kind]))
 
     def _sigma_of(self, st) -> float:
         """``noise_sigma``, estimated once, from the kernel state ``st`` on the first call."""
-        return self._once("_noise_sigma", lambda: estimate_sigma(st.colour.numpy(),
+        return self._once("_noise_sigma", lambda: estimate_sigma(st.colour_tiles(),
                                                                  st.depth.numpy() if st.has_depth else None))
 
     def _set_resample(self, sp, st, resample: str) -> None:

@@ -66,26 +66,38 @@ class KernelState:
     (set by the subclass first: the host subtracts it in float64), colour and depth tiles,
     and the per-view struct. Subclasses set ``self.kernels`` to their kernel module."""
 
-    def _upload(self, cameras: list[Camera], colour: np.ndarray, depth) -> np.ndarray:
-        """Check and upload tiles and cameras; returns camera centres relative to the origin (C, 3)."""
+    def _upload(self, cameras: list[Camera], colour, depth) -> np.ndarray:
+        """Check and upload tiles and cameras; returns camera centres relative to the origin (C, 3).
+        ``colour``: (C, H, W, 3) float tiles, or a ``lfplay.asset.images.ColourAtlas`` (8-bit,
+        read in place by the kernels on the CPU: a video frame needs no float32 conversion)."""
         wp = warp()
+        from lfplay.asset.images import ColourAtlas
         c = len(cameras)
-        if colour.ndim != 4 or colour.shape[0] != c or colour.shape[3] != 3:
-            raise Error(f"colour atlas: expected shape ({c}, H, W, 3), got {colour.shape}")
-        if colour.shape[1] * colour.shape[2] * 12 >= 2**31:
-            raise Error(f"colour atlas: a {colour.shape[2]}x{colour.shape[1]} tile is too large (per-tile offsets are 32-bit)")
-        if depth is not None and depth.shape != colour.shape[:3]:
-            raise Error(f"depth atlas: expected shape {colour.shape[:3]} to match colour, got {depth.shape}")
+        eight = isinstance(colour, ColourAtlas)
+        shape = colour.shape if eight else np.shape(colour)
+        if len(shape) != 4 or shape[0] != c or shape[3] != 3:
+            raise Error(f"colour atlas: expected shape ({c}, H, W, 3), got {tuple(shape)}")
+        if shape[1] * shape[2] * 12 >= 2**31 or (eight and colour.atlas.size >= 2**31):
+            raise Error(f"colour atlas: a {shape[2]}x{shape[1]} tile is too large (per-tile offsets are 32-bit)")
+        if depth is not None and depth.shape != tuple(shape[:3]):
+            raise Error(f"depth atlas: expected shape {tuple(shape[:3])} to match colour, got {depth.shape}")
         rel = np.array([cam.pose.position for cam in cameras], np.float64) - self.origin
         self.cam_pos = wp.array(rel.astype(np.float32), dtype=wp.vec3, device=self.device)
         self.cam_rot = wp.array(np.array([cam.pose.rotation.T for cam in cameras], np.float32), dtype=wp.mat33, device=self.device)
         self.cam_k = wp.array(np.array([cam.intrinsics.vector() for cam in cameras], np.float32), dtype=wp.vec4, device=self.device)
-        colour = np.ascontiguousarray(colour, np.float32)
-        # on the CPU the kernels read the decoded float32 tiles in place (no second copy)
-        self.colour = wp.array(colour, dtype=wp.vec3, device=self.device, copy=not is_cpu(self.device))
+        t = upload_colour(colour, self.device)
+        self._colour_atlas = colour if eight else None
+        self.colour = t  # the kernels' ``Tiles``
         self.has_depth = depth is not None
         self.depth = wp.array(sanitize_depth(depth), dtype=float, device=self.device) if depth is not None else wp.zeros((1, 1, 1), dtype=float, device=self.device)
         return rel
+
+    def colour_tiles(self) -> np.ndarray:
+        """The uploaded colour as (C, H, W, 3) float32 NumPy tiles (for host code; 8-bit
+        atlases are converted here)."""
+        if self._colour_atlas is not None:
+            return self._colour_atlas.tiles()
+        return self.colour.f.numpy()
 
     device = DEFAULT_DEVICE  # a Warp device name (lfplay.device.resolve); subclasses set it before _upload
     extend = True  # fill coverage-0 pixels from the nearest covered ones (lfplay.kernels.fill)
@@ -209,3 +221,27 @@ def sanitize_depth(depth: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.minimum(d, 1.0e30))
 
 
+
+
+def upload_colour(colour, device: str = DEFAULT_DEVICE):
+    """The kernels' ``lfplay.kernels.common.Tiles`` for (C, H, W, 3) float tiles or an 8-bit
+    ``ColourAtlas``: read in place on the CPU (no copy of C-contiguous float32 tiles or of
+    the atlas), copied to a GPU."""
+    wp = warp()
+    from lfplay.asset.images import ColourAtlas
+    from lfplay.kernels.common import Tiles
+
+    t = Tiles()
+    copy = not is_cpu(device)
+    if isinstance(colour, ColourAtlas):
+        t.h, t.w = colour.h, colour.w
+        t.f = wp.zeros((1, 1, 1), dtype=wp.vec3, device=device)
+        t.b = wp.array(colour.atlas, dtype=wp.vec3ub, device=device, copy=copy)
+        t.cols, t.is8 = colour.columns, 1
+    else:
+        a = np.ascontiguousarray(colour, np.float32)
+        t.h, t.w = int(a.shape[1]), int(a.shape[2])
+        t.f = wp.array(a, dtype=wp.vec3, device=device, copy=copy)
+        t.b = wp.zeros((1, 1), dtype=wp.vec3ub, device=device)
+        t.cols, t.is8 = 1, 0
+    return t

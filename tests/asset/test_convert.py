@@ -36,5 +36,5 @@ def test_kernels_read_the_tiles_in_place_on_the_cpu():
                     "position": [0, 0, 2], "look_at": [0, 0, 0]})
     colour, depth = synthetic.capture(rig)
     st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
-    np.testing.assert_array_equal(st.colour.numpy(), colour)
-    assert st.colour.numpy().ctypes.data == colour.ctypes.data  # no copy
+    np.testing.assert_array_equal(st.colour.f.numpy(), colour)
+    assert st.colour.f.numpy().ctypes.data == colour.ctypes.data  # no copy

@@ -16,7 +16,8 @@ import lfplay
 import lfplay.reference.common as ref_common
 from lfplay.asset.writer import AssetWriter
 from lfplay.errors import Error
-from lfplay.kernels.common import blend_sample
+from lfplay.kernels.common import Tiles, blend_sample
+from lfplay.playback.state import upload_colour
 import lfplay.reference.planar as reference
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
@@ -132,7 +133,7 @@ def test_blend_keeps_the_texture_sharp_and_matches_numpy(lf, name, monkeypatch):
 
 
 @wp.kernel
-def _sample(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), uvz: wp.array(dtype=wp.vec3), tol: float,
+def _sample(img: Tiles, dep: wp.array3d(dtype=float), uvz: wp.array(dtype=wp.vec3), tol: float,
             out: wp.array(dtype=wp.vec4)):
     i = wp.tid()
     out[i] = blend_sample(img, dep, 0, uvz[i], tol, 1.0)
@@ -169,7 +170,7 @@ def test_occluder_texels_do_not_bleed_into_the_sample(rng):
     # Warp against NumPy, both cases
     uu, vv, zz = np.concatenate([u, uc]), np.concatenate([v, v]), np.concatenate([z, z])
     out = wp.zeros(2 * n, dtype=wp.vec4, device="cpu")
-    wp.launch(_sample, dim=2 * n, inputs=[wp.array(img[None].astype(np.float32), dtype=wp.vec3, device="cpu"),
+    wp.launch(_sample, dim=2 * n, inputs=[upload_colour(img[None], "cpu"),
                                          wp.array(dep[None].astype(np.float32), dtype=float, device="cpu"),
                                          wp.array(np.stack([uu, vv, zz], 1).astype(np.float32), dtype=wp.vec3,
                                                   device="cpu"), tol], outputs=[out], device="cpu")
@@ -209,7 +210,7 @@ def test_cubic_weight_ramp():
 
 
 @wp.kernel
-def _sample_w(img: wp.array3d(dtype=wp.vec3), dep: wp.array3d(dtype=float), uvz: wp.array(dtype=wp.vec3), tol: float,
+def _sample_w(img: Tiles, dep: wp.array3d(dtype=float), uvz: wp.array(dtype=wp.vec3), tol: float,
             cubic: float, out: wp.array(dtype=wp.vec4)):
     i = wp.tid()
     out[i] = blend_sample(img, dep, 0, uvz[i], tol, cubic)
@@ -227,7 +228,7 @@ def test_blend_sample_weight_matches_numpy(rng, cubic):
     lin, cr = ref_common.bilinear(img, u, v), ref_common.bicubic(img, u, v)
     assert np.allclose(col / wt[:, None], lin + cubic * (cr - lin), atol=1e-9)
     out = wp.zeros(n, dtype=wp.vec4, device="cpu")
-    wp.launch(_sample_w, dim=n, inputs=[wp.array(img[None].astype(np.float32), dtype=wp.vec3, device="cpu"),
+    wp.launch(_sample_w, dim=n, inputs=[upload_colour(img[None], "cpu"),
                                      wp.array(dep[None].astype(np.float32), dtype=float, device="cpu"),
                                      wp.array(np.stack([u, v, z], 1).astype(np.float32), dtype=wp.vec3, device="cpu"),
                                      0.03, float(cubic)], outputs=[out], device="cpu")

@@ -95,10 +95,16 @@ def test_cli_device_errors_exit_2_before_any_work(cmd, device, small_asset, tmp_
 
 # ------------------------------------------------------------------------ CUDA against CPU
 @needs_cuda
+@pytest.mark.parametrize("eight", [False, True], ids=["float-tiles", "8-bit-atlas"])
 @pytest.mark.parametrize("mode", ["plane", "depth", "refocus"])
-def test_planar_kernels_cuda_match_cpu(mode):
+def test_planar_kernels_cuda_match_cpu(mode, eight):
     rig = load_rig(RIG)
     colour, depth = synthetic.capture(rig)
+    if eight:  # a video frame's atlas as decoded, copied to the GPU as it is
+        from lfplay.asset.images import ColourAtlas, pack_atlas
+
+        q = np.round(np.clip(colour, 0, 1) * 255).astype(np.uint8)
+        colour = ColourAtlas(pack_atlas(q, 4), len(q), 4, q.shape[1], q.shape[2])
     cpu = PlanarGPUState(rig.surface, rig.cameras, colour, depth, device="cpu")
     gpu = PlanarGPUState(rig.surface, rig.cameras, colour, depth, device="cuda:0")
     k = Intrinsics.from_fov(64, 64, 30.0)
