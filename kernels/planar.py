@@ -428,29 +428,24 @@ def clamped_tap(
     return wp.vec4(col[0], col[1], col[2], wt)
 
 
-@wp.kernel
+@wp.func
 def refocus_accumulate(
     colour: Tiles,
     cams: wp.array(dtype=int),
     shifts: wp.array(dtype=wp.vec3),
-    row0: int,
-    span: int,
-    # outputs
+    i: int,
+    j0: int,
+    j1: int,
     acc: wp.array2d(dtype=wp.vec4),
 ):
-    """acc += w_c * (bilinear colour of camera c at the pixel shifted by (du_c, dv_c), 1) for
-    every camera c of ``cams`` (shifts[q] = (du, dv, w)), where the shifted pixel is in image.
+    """acc[i, j0:j1] += w_c * (bilinear colour of camera c at the pixel shifted by (du_c, dv_c), 1)
+    for every camera c of ``cams`` (shifts[q] = (du, dv, w)), where the shifted pixel is in image.
 
-    Each camera's shift is the same for every pixel, so are its bilinear weights: a thread
-    walks ``span`` pixels of a row for one camera after another, its accumulators staying
-    in cache (a thread per pixel costs more than the work here).
+    Each camera's shift is the same for every pixel, so are its bilinear weights: the row's
+    pixels are walked for one camera after another, the accumulators staying in cache.
     """
-    bi, jb = wp.tid()
-    i = bi + row0
     h = colour.h
     w = colour.w
-    j0 = jb * span
-    j1 = wp.min(j0 + span, acc.shape[1])
     for q in range(cams.shape[0]):
         c = cams[q]
         sh = shifts[q]
@@ -493,57 +488,53 @@ def refocus_accumulate(
 
 
 @wp.kernel
-def refocus_fallback(
-    colour: Tiles,
-    c: int,
-    du: float,
-    dv: float,
-    row0: int,
-    # outputs
-    acc: wp.array2d(dtype=wp.vec4),
-):
-    """For pixels no aperture camera saw (acc.w == 0): this camera's sample, marked by w = -1
-    (the nearest camera first, as the general kernel's fallback)."""
-    bi, j = wp.tid()
-    i = bi + row0
-    if acc[i, j][3] == 0.0:
-        u = float(j) + 0.5 + du
-        v = float(i) + 0.5 + dv
-        if u >= 0.0 and v >= 0.0 and u <= float(colour.w) and v <= float(colour.h):
-            col = fetch_bilinear(colour, c, u, v)
-            acc[i, j] = wp.vec4(col[0], col[1], col[2], -1.0)
-
-
-@wp.kernel
-def refocus_finalize(
-    acc: wp.array2d(dtype=wp.vec4),
+def refocus_rows(
     view: View,
+    colour: Tiles,
+    cams: wp.array(dtype=int),
+    shifts: wp.array(dtype=wp.vec3),
+    order: wp.array(dtype=int),
+    order_shifts: wp.array(dtype=wp.vec2),
     n: wp.vec3,
     focus: float,
+    acc: wp.array2d(dtype=wp.vec4),
     # outputs
     out_rgb: wp.array2d(dtype=wp.vec3),
     out_depth: wp.array2d(dtype=float),
     out_cov: wp.array2d(dtype=float),
 ):
-    """rgb = acc.rgb / acc.w (coverage 1), or a fallback camera's sample (w = -1: coverage
-    FALLBACK_COVERAGE), depth along the ray; nothing (coverage 0) where no camera saw it."""
-    bi, j = wp.tid()
+    """The refocus fast path, a thread per row (long runs amortise the per-thread cost best
+    here): the aperture cameras ``cams`` accumulated (``refocus_accumulate``), then each
+    pixel: rgb = acc.rgb / acc.w (coverage 1); where no aperture camera saw it, the first
+    camera of ``order`` (every camera, nearest first; order_shifts[q] its (du, dv)) that has the
+    shifted pixel in its image, as the general kernel's fallback (in focus-plane mode, 'sees'
+    is 'has it in view'; coverage FALLBACK_COVERAGE); nothing (coverage 0) where none has.
+    Depth: along the ray to the focus plane."""
+    bi, _ = wp.tid()
     i = bi + view.row0
-    a = acc[i, j]
-    d = pixel_ray(i, j, view.rot, view.k)
-    t_f = ray_plane(view.origin, d, -n * focus, n)
-    if a[3] > 0.0:
-        out_rgb[i, j] = wp.vec3(a[0], a[1], a[2]) / a[3]
-        out_cov[i, j] = 1.0
-        out_depth[i, j] = t_f
-    elif a[3] < 0.0:
-        out_rgb[i, j] = wp.vec3(a[0], a[1], a[2])
-        out_cov[i, j] = FALLBACK_COV
-        out_depth[i, j] = t_f
-    else:
-        out_rgb[i, j] = wp.vec3(0.0)
-        out_cov[i, j] = 0.0
-        out_depth[i, j] = 0.0
+    wd = out_rgb.shape[1]
+    for j in range(wd):
+        acc[i, j] = wp.vec4(0.0)
+    refocus_accumulate(colour, cams, shifts, i, 0, wd, acc)
+    for j in range(wd):
+        a = acc[i, j]
+        if a[3] > 0.0:
+            out_rgb[i, j] = wp.vec3(a[0], a[1], a[2]) / a[3]
+            out_cov[i, j] = 1.0
+        else:
+            out_rgb[i, j] = wp.vec3(0.0)
+            out_cov[i, j] = 0.0
+            for q in range(order.shape[0]):
+                u = float(j) + 0.5 + order_shifts[q][0]
+                v = float(i) + 0.5 + order_shifts[q][1]
+                if u >= 0.0 and v >= 0.0 and u <= float(colour.w) and v <= float(colour.h):
+                    out_rgb[i, j] = fetch_bilinear(colour, order[q], u, v)
+                    out_cov[i, j] = FALLBACK_COV
+                    break
+        if out_cov[i, j] > 0.0:
+            out_depth[i, j] = ray_plane(view.origin, pixel_ray(i, j, view.rot, view.k), -n * focus, n)
+        else:
+            out_depth[i, j] = 0.0
 
 
 # ----------------------------------------------------------------------------------------

@@ -6,6 +6,7 @@ on two halves of a frame use both cores.
 
 from __future__ import annotations
 
+import itertools
 import os
 from concurrent.futures import ThreadPoolExecutor
 
@@ -57,12 +58,37 @@ def run_bands(fn, height: int, threads: int | None = None, split: int = SPLIT) -
 
 
 def run_tasks(fn, n: int, threads: int | None = None) -> None:
-    """Call ``fn(i)`` for i in range(n), ``threads`` (default n) at a time on the pool, inline
-    when n is 1; re-raises the first error."""
-    if n <= 1:
-        if n == 1:
-            fn(0)
+    """Call ``fn(i)`` for i in range(n), ``threads`` (default n) at a time; re-raises the
+    first error.
+
+    The calling thread works too: it and ``threads - 1`` pool threads each take the next task
+    until none is left. A frame of a few milliseconds then waits for one pool thread, not
+    for all (on a virtual machine an idle core takes a while to wake up), and the tasks of
+    a call made from a pool thread never wait for a pool thread: a helper that has not
+    started when the tasks run out is cancelled.
+    """
+    t = min(threads or n, n)
+    if t <= 1:
+        for i in range(n):
+            fn(i)
         return
-    futures = [_pool(min(threads or n, n)).submit(fn, i) for i in range(n)]
-    for f in futures:
-        f.result()
+    nxt = itertools.count()  # next() is atomic under the GIL
+    failed = []
+
+    def loop():
+        while not failed:
+            i = next(nxt)
+            if i >= n:
+                return
+            try:
+                fn(i)
+            except BaseException as e:  # noqa: BLE001 - re-raised by the caller below
+                failed.append(e)
+
+    helpers = [_pool(t - 1).submit(loop) for _ in range(t - 1)]
+    loop()
+    for h in helpers:
+        if not h.cancel():
+            h.result()
+    if failed:
+        raise failed[0]

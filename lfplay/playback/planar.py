@@ -139,9 +139,10 @@ class PlanarGPUState(KernelState):
         if self.parallel is None:
             return None
         rot0, k0, centres = self.parallel
-        if not np.allclose(pose.rotation, rot0, atol=1e-9, rtol=0):
+        # (plain comparisons: np.allclose costs 20 us a call, a sixth of a refocus frame's host work)
+        if float(np.abs(pose.rotation - rot0).max()) > 1e-9:
             return None
-        if (k.width, k.height) != (k0.width, k0.height) or not np.allclose([k.fx, k.fy], [k0.fx, k0.fy], rtol=1e-9, atol=0):
+        if (k.width, k.height) != (k0.width, k0.height) or abs(k.fx - k0.fx) > 1e-9 * abs(k0.fx) or abs(k.fy - k0.fy) > 1e-9 * abs(k0.fy):
             return None
         o = pose.position - self.origin
         if abs(float(o @ self.surface.normal)) > 1e-9 * max(self.spacing, 1e-300):
@@ -156,38 +157,18 @@ class PlanarGPUState(KernelState):
 
     def _refocus(self, pose, k, focus, shifts, out_rgb, out_depth, out_cov, threads):
         wp = warp()
-        kp = self.kernels
         order, du, dv, w = shifts
         h, wd = k.height, k.width
-        acc = wp.zeros((h, wd), dtype=wp.vec4, device=self.device)
-        on_cpu = is_cpu(self.device)
-        acc_np = acc.numpy() if on_cpu else None  # on the CPU a view of the same memory
-
-        def uncovered(r0, r1):
-            a = acc_np if on_cpu else acc.numpy()  # a GPU's accumulator is copied back to look
-            return bool((a[r0:r1, :, 3] == 0).any())
-        active = [c for c in order if w[c] > 0]
-        cams = wp.array(np.array(active, np.int32), dtype=int, device=self.device)
-        params = wp.array(np.array([[du[c], dv[c], w[c]] for c in active], np.float32).reshape(-1, 3), dtype=wp.vec3, device=self.device)
-        n = wp.vec3(*self.surface.normal.astype(np.float32))
-
-        def band(r0, r1):
-            dim = (r1 - r0, wd)
-            # a thread per row: long runs amortise the per-thread cost best here
-            wp.launch(kp.refocus_accumulate, dim=(r1 - r0, 1), inputs=[self.colour, cams, params, r0, wd],
-                      outputs=[acc], device=self.device)
-            if uncovered(r0, r1):
-                for c in order:  # nobody in the aperture saw these pixels: the nearest camera that does
-                    # (the general kernel's fallback: in focus-plane mode, 'sees' is 'has it in view')
-                    wp.launch(kp.refocus_fallback, dim=dim, inputs=[self.colour, int(c), float(du[c]), float(dv[c]), r0],
-                              outputs=[acc], device=self.device)
-                    if not uncovered(r0, r1):
-                        break
-            wp.launch(kp.refocus_finalize, dim=dim, inputs=[acc, self._view(pose, k, r0), n, float(focus)],
-                      outputs=[out_rgb, out_depth, out_cov], device=self.device)
-
-        # one band per thread: each band's Python-side coverage checks hold the GIL
-        run_bands(band, h, self._bands(threads), split=1)
+        active = order[w[order] > 0]
+        dev = self.device
+        args = [self.colour, wp.array(active.astype(np.int32), dtype=int, device=dev),
+                wp.array(np.stack([du[active], dv[active], w[active]], 1).astype(np.float32), dtype=wp.vec3, device=dev),
+                wp.array(order.astype(np.int32), dtype=int, device=dev),
+                wp.array(np.stack([du[order], dv[order]], 1).astype(np.float32), dtype=wp.vec2, device=dev),
+                wp.vec3(*self.surface.normal.astype(np.float32)), float(focus),
+                wp.empty((h, wd), dtype=wp.vec4, device=dev)]  # each row's accumulators (a thread zeroes its own)
+        run_bands(lambda r0, r1: wp.launch(self.kernels.refocus_rows, dim=(r1 - r0, 1), inputs=[self._view(pose, k, r0), *args],
+                                           outputs=[out_rgb, out_depth, out_cov], device=dev), h, self._bands(threads), split=1)
 
 
 def _parallel_rig(surface: PlaneSurface, cameras: list[Camera], rel: np.ndarray):
