@@ -331,7 +331,12 @@ def markdown(s: dict, plots: dict) -> str:
               f"30 fps to RGB8; {_f(cod['decode'].get('decode_for_kernels_fps'), 1)} fps "
               f"({_f(cod['decode'].get('for_kernels_realtime_factor_30fps'))}x) handed to the kernels as playback "
               f"does (the 8-bit atlas, read in place); {_f(cod['decode'].get('decode_float_fps'), 1)} fps "
-              f"({_f(cod['decode'].get('float_realtime_factor_30fps'))}x) converted to float32 tiles instead.", ""]
+              f"({_f(cod['decode'].get('float_realtime_factor_30fps'))}x) converted to float32 tiles instead."
+              + (f" Depth {dd['atlas']} ({dd['codec']}, {dd['tiles']}): decode {_f(dd['decode_fps'], 1)} fps "
+                 f"({_f(dd['realtime_factor_30fps'])}x); with the one-pass lookup into the kernels' depth tiles "
+                 f"{_f(dd['for_kernels_fps'], 1)} fps ({_f(dd['for_kernels_realtime_factor_30fps'])}x); with the four "
+                 f"NumPy passes before it {_f(dd['four_pass_fps'], 1)} fps ({_f(dd['four_pass_realtime_factor_30fps'])}x)."
+                 if (dd := cod.get("depth_decode")) else ""), ""]
     mem = sec.get("memory") or {}
     if mem.get("rows"):
         L += ["## Peak memory against sequence length", "",

@@ -619,6 +619,54 @@ def _decode_fps(video, f, info, frames: int, repeats: int) -> tuple[float, float
     return tuple(frames / (p["ms"][n] / 1e3) for n in ("plain", "in_place", "float"))
 
 
+def _depth_decode_fps(ctx, video, depth_tiles, columns: int, n: int, frames: int, seq_fps: float, repeats: int) -> dict:
+    """A lossless (FFV1 gray16) depth atlas sequence of n x n: decode alone, decode plus the
+    one-pass lookup into the kernels' depth tiles (``Asset.depth_from_codes(kernels=True)``,
+    what playback does), and decode plus the path before it (unpack, dequantise, clean,
+    sanitize: four NumPy passes), interleaved."""
+    from lfplay.asset.depth import clean_depth
+    from lfplay.asset.images import atlas_lookup_tiles, pack_atlas, unpack_atlas
+    from lfplay.playback.state import sanitize_depth
+
+    near, far = 0.5, 50.0
+    f = ctx.cache / f"decode_depth_{n}_30fps.mkv"
+    info_f = f.with_suffix(".json")
+    tile = pack_atlas(np.where(np.isfinite(depth_tiles), depth_tiles, np.inf).astype(np.float32), columns)
+    th = depth_tiles.shape[1]
+    if not (f.exists() and info_f.exists()):
+        big = np.tile(tile, (n // tile.shape[0] + 1, n // tile.shape[1] + 1))[:n, :n]
+        wr = video.VideoWriter(f, n, n, seq_fps, codec="ffv1", kind="depth")
+        for i in range(frames):
+            wr.write(video.quantise_depth(np.roll(big, 4 * i, axis=1), near, far))
+        info_f.write_text(json.dumps(wr.close()))
+    info = json.loads(info_f.read_text())
+    t = n // th
+    count, cols = t * t, t
+    lut = video.depth_lut(near, far, kernels=True)
+
+    with video.VideoReader(f, info, "depth") as r:
+        r.read(0)
+
+        def plain():
+            for i in range(frames):
+                r.read(i)
+
+        def one_pass():
+            for i in range(frames):
+                atlas_lookup_tiles(r.read(i), lut, count, cols, th, th)
+
+        def before():
+            for i in range(frames):
+                sanitize_depth(clean_depth(video.dequantise_depth(unpack_atlas(r.read(i), count, cols, th, th), near, far)))
+
+        p = C.paired({"plain": plain, "one_pass": one_pass, "before": before}, repeats, 1)
+    fps = {k: frames / (v / 1e3) for k, v in p["ms"].items()}
+    return {"atlas": f"{n}x{n}", "codec": "ffv1 gray16le", "tiles": f"{count} of {th}x{th}", "decode_fps": fps["plain"],
+            "for_kernels_fps": fps["one_pass"], "four_pass_fps": fps["before"],
+            "realtime_factor_30fps": fps["plain"] / seq_fps, "for_kernels_realtime_factor_30fps": fps["one_pass"] / seq_fps,
+            "four_pass_realtime_factor_30fps": fps["before"] / seq_fps}
+
+
 # ---------------------------------------------------------------------------- memory
 def memory(ctx: Ctx) -> dict:
     """Peak RSS of playing an animated (video) asset through, for several sequence lengths."""
@@ -793,6 +841,8 @@ def codecs(ctx: Ctx) -> dict:
     info = json.loads(info_f.read_text())
 
     dfps, kfps, ffps = _decode_fps(video, f, info, nframes, 2 if ctx.quick else 3)
+    depth_dec = _depth_decode_fps(ctx, video, base.asset.load_depth(0), base.asset.columns, n, nframes, seq_fps,
+                                  2 if ctx.quick else 3)
     return {"source": f"animated scene, {frames} frames, 5x5 rig of 96 px tiles, 16 spp (PNG asset)",
             "render": f"{len(poses)} poses x {len(times)} times at {size}x{size}, depth focus, against the PNG asset",
             "rows": rows, "best_ratio_at_38db": best and best["ratio"], "best_setting_at_38db": best and
@@ -800,4 +850,5 @@ def codecs(ctx: Ctx) -> dict:
             "decode": {"atlas": f"{n}x{n}", "codec": "h264 yuv420p crf 23", "decode_fps": dfps,
                        "realtime_factor_30fps": dfps / seq_fps, "decode_for_kernels_fps": kfps,
                        "for_kernels_realtime_factor_30fps": kfps / seq_fps, "decode_float_fps": ffps,
-                       "float_realtime_factor_30fps": ffps / seq_fps}}
+                       "float_realtime_factor_30fps": ffps / seq_fps},
+            "depth_decode": depth_dec}

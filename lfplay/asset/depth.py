@@ -113,3 +113,35 @@ def depth_mode(v) -> str:
     if v not in DEPTH_MODES:
         raise Error(f"--depth: expected one of {', '.join(DEPTH_MODES)}, got {v!r}")
     return str(v)
+
+
+class KernelDepth:
+    """Depth tiles as the playback kernels read them: (C, H, W) float32 z-depth with "nothing
+    there" as 1e30 (``lfplay.playback.state.sanitize_depth``'s form), made in one pass from a
+    decoded depth video frame (``Asset.depth_for_kernels``); the kernels take them without a
+    copy. ``clean()`` (and ``np.asarray``) give the +inf form (``clean_depth``'s)."""
+
+    FAR = np.float32(1.0e30)
+
+    def __init__(self, tiles: np.ndarray):
+        t = np.asarray(tiles)
+        if t.dtype != np.float32 or t.ndim != 3:
+            raise Error(f"kernel depth: expected (C, H, W) float32 tiles, got {t.dtype} {t.shape}")
+        self.tiles = np.ascontiguousarray(t)
+
+    @property
+    def shape(self) -> tuple:
+        return self.tiles.shape
+
+    def __len__(self) -> int:
+        return self.tiles.shape[0]
+
+    def clean(self) -> np.ndarray:
+        return np.where(self.tiles >= self.FAR, np.float32(np.inf), self.tiles)
+
+    def __getitem__(self, idx):
+        return self.clean()[idx]
+
+    def __array__(self, dtype=None, copy=None):
+        d = self.clean()
+        return d if dtype is None else d.astype(dtype, copy=False)

@@ -210,7 +210,6 @@ def atlas_to_float_tiles(atlas: np.ndarray, count: int, columns: int, h: int, w:
     """(H', W', 3) uint8 atlas -> (count, h, w, 3) float32 tiles in [0, 1], the layout the kernels
     read: one pass per row of tiles straight from the atlas (no uint8 tile copy), rows of tiles
     split over ``threads`` threads (NumPy releases the GIL). Same values as ``unpack_atlas`` / 255."""
-    global _CONVERT_POOL
     rows = -(-count // columns)
     if atlas.shape[0] < rows * h or atlas.shape[1] < columns * w:
         raise Error(f"{what}: size {atlas.shape[1]}x{atlas.shape[0]} is too small for {count} tiles of {w}x{h} in {columns} columns")
@@ -222,16 +221,41 @@ def atlas_to_float_tiles(atlas: np.ndarray, count: int, columns: int, h: int, w:
         v = atlas[r * h:(r + 1) * h, : n * w].reshape((h, n, w) + atlas.shape[2:]).swapaxes(0, 1)
         np.divide(v, scale, out=out[r * columns:r * columns + n], dtype=np.float32)
 
+    _rows(row, rows, threads)
+    return out
+
+
+def atlas_lookup_tiles(atlas: np.ndarray, lut: np.ndarray, count: int, columns: int, h: int, w: int, what: str = "atlas",
+                       threads: int = 2) -> np.ndarray:
+    """(H', W') integer-coded atlas -> (count, h, w) tiles of ``lut[code]``: one pass per row of
+    tiles straight from the atlas (no tile copy), rows split over ``threads`` threads. The
+    same values as ``lut[unpack_atlas(...)]``."""
+    rows = -(-count // columns)
+    if atlas.shape[0] < rows * h or atlas.shape[1] < min(columns, count) * w:
+        raise Error(f"{what}: size {atlas.shape[1]}x{atlas.shape[0]} is too small for {count} tiles of {w}x{h} in {columns} columns")
+    out = np.empty((count, h, w), lut.dtype)
+
+    def row(r):
+        n = min(columns, count - r * columns)
+        v = atlas[r * h:(r + 1) * h, : n * w].reshape(h, n, w).swapaxes(0, 1)
+        np.take(lut, v, out=out[r * columns:r * columns + n])
+
+    _rows(row, rows, threads)
+    return out
+
+
+def _rows(row, rows: int, threads: int) -> None:
+    """``row(r)`` for every row of tiles, on the conversion pool where there are several."""
+    global _CONVERT_POOL
     if threads <= 1 or rows == 1:
         for r in range(rows):
             row(r)
-    else:
-        if _CONVERT_POOL is None:
-            from concurrent.futures import ThreadPoolExecutor
+        return
+    if _CONVERT_POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
 
-            _CONVERT_POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="lfplay-convert")
-        list(_CONVERT_POOL.map(row, range(rows)))
-    return out
+        _CONVERT_POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="lfplay-convert")
+    list(_CONVERT_POOL.map(row, range(rows)))
 
 
 class ColourAtlas:

@@ -28,9 +28,10 @@ import numpy as np
 import lfplay.validate as V
 from lfplay import limits
 from lfplay.asset.files import AssetDir
-from lfplay.asset.depth import SKY_DEPTH, clean_depth, surface_range
+from lfplay.asset.depth import SKY_DEPTH, KernelDepth, clean_depth, surface_range
 from lfplay.asset.images import (
     ColourAtlas,
+    atlas_lookup_tiles,
     atlas_to_float_tiles,
     read_exr,
     read_image,
@@ -230,14 +231,19 @@ class Asset:
         w, h = self.tile
         return ColourAtlas(atlas, len(self.cameras), self.columns, h, w, str(self.color_files[0]))
 
-    def depth_from_codes(self, codes: np.ndarray) -> np.ndarray:
-        """(H', W') uint16 decoded depth codes -> (C, H, W) float32 z-depth tiles (inf: no surface)."""
-        from lfplay.asset.video import dequantise_depth
+    def depth_from_codes(self, codes: np.ndarray, kernels: bool = False):
+        """(H', W') uint16 decoded depth codes -> (C, H, W) float32 z-depth tiles (inf: no
+        surface), in one pass on two threads (a lookup per texel, ``video.depth_lut``). With
+        ``kernels``: the same depths as the playback kernels read them (``KernelDepth``, no
+        surface as 1e30, no further copy at upload)."""
+        from lfplay.asset.video import depth_lut
 
         q = self.depth_video["quantisation"]
         w, h = self.tile
-        tiles = unpack_atlas(codes, len(self.cameras), self.columns, h, w, str(self.depth_files[0]))
-        return clean_depth(dequantise_depth(tiles, q["near"], q["far"], q["bits"]))
+        lut = depth_lut(q["near"], q["far"], q["bits"], kernels=kernels)
+        tiles = atlas_lookup_tiles(np.asarray(codes, np.uint16), lut, len(self.cameras), self.columns, h, w,
+                                   str(self.depth_files[0]))
+        return KernelDepth(tiles) if kernels else tiles
 
     @property
     def up(self) -> np.ndarray:

@@ -40,8 +40,9 @@ class StreamFrame:
     Attributes:
         index: frame index in the sequence; t: its start time (index / fps).
         color: (C, H, W, 3) float32 tiles, or None if colour was not asked for; with
-            ``color_layout="atlas"``, a video's frames as decoded (``ColourAtlas``).
-        depth: (C, H, W) float32 z-depth tiles (inf: no surface), or None.
+            ``layout="kernels"``, a colour video's frames as decoded (``ColourAtlas``).
+        depth: (C, H, W) float32 z-depth tiles (inf: no surface), or None; with
+            ``layout="kernels"``, a depth video's as the kernels read them (``KernelDepth``).
         held: True when this is the last good frame repeated in place of one that failed.
     """
 
@@ -92,16 +93,18 @@ class StreamReader:
             decode error (with a warning); False: as fast as possible, errors raise.
         loop: wrap around at the end (else iteration stops, ``frame_at`` clamps).
         start: time in seconds of the first frame.
-        color_layout: "tiles" (float32 tiles) or "atlas": a colour video's frames stay the
-            8-bit atlas they decode to (``lfplay.asset.images.ColourAtlas``), which the
-            playback kernels read in place (the player's choice: no float32 conversion per
-            frame); PNG and EXR streams give float32 tiles either way.
+        layout: "tiles" (float32 tiles) or "kernels", the player's choice: a colour video's
+            frames stay the 8-bit atlas they decode to (``lfplay.asset.images.ColourAtlas``),
+            which the playback kernels read in place (no float32 conversion per frame), and a
+            depth video's become the kernels' depth tiles in one pass
+            (``lfplay.asset.depth.KernelDepth``: no copy at upload); PNG and EXR streams give
+            float32 tiles either way.
     """
 
     def __init__(self, asset, *, color: bool = True, depth: bool = False, queue_depth: int = 4,
-                 realtime: bool = False, loop: bool = True, start: float = 0.0, color_layout: str = "tiles"):
-        if color_layout not in ("tiles", "atlas"):
-            raise Error(f"color_layout: expected 'tiles' or 'atlas', got {color_layout!r}")
+                 realtime: bool = False, loop: bool = True, start: float = 0.0, layout: str = "tiles"):
+        if layout not in ("tiles", "kernels"):
+            raise Error(f"layout: expected 'tiles' or 'kernels', got {layout!r}")
         if isinstance(queue_depth, bool) or not isinstance(queue_depth, int) or queue_depth < 1:
             raise Error(f"queue_depth: expected a positive integer, got {queue_depth!r}")
         if depth and asset.depth_files is None:
@@ -112,7 +115,7 @@ class StreamReader:
         self.queue_depth = queue_depth
         self.realtime, self.loop = bool(realtime), bool(loop)
         self._w = w = _Worker(asset, self.want_color, self.want_depth, self.loop, queue_depth, self.index(start),
-                              atlas=color_layout == "atlas")
+                              kernels=layout == "kernels")
         self._q, self._cv = w.q, w.cv
         self._expect = w.pos  # index of the next frame the consumer will receive
         self._last: StreamFrame | None = None  # last good frame handed out
@@ -251,7 +254,7 @@ class StreamReader:
 class _Worker:
     """The decode thread's side: owns the decoders; shares only the queue and the seek state."""
 
-    def __init__(self, asset, color: bool, depth: bool, loop: bool, queue_depth: int, pos: int, atlas: bool = False):
+    def __init__(self, asset, color: bool, depth: bool, loop: bool, queue_depth: int, pos: int, kernels: bool = False):
         self.asset, self.want_color, self.want_depth, self.loop = asset, color, depth, loop
         self.frames, self.fps = asset.frames, asset.fps
         self.q: queue.Queue = queue.Queue(maxsize=queue_depth)
@@ -259,7 +262,7 @@ class _Worker:
         self.gen = 0
         self.pos = pos  # where decoding (re)starts after a seek
         self.stop = False
-        self.atlas = atlas  # colour video frames as ColourAtlas (StreamReader's color_layout)
+        self.kernels = kernels  # video frames as the kernels read them (StreamReader's layout)
 
     def restart(self, i: int) -> None:
         with self.cv:
@@ -340,5 +343,5 @@ class _Worker:
             readers[kind] = VideoReader(a.video_source(kind), video, kind)  # the file pinned at open
         raw = readers[kind].read(i)
         if kind == "color":
-            return a.color_atlas(raw) if self.atlas else a.color_from_atlas(raw)
-        return a.depth_from_codes(raw)
+            return a.color_atlas(raw) if self.kernels else a.color_from_atlas(raw)
+        return a.depth_from_codes(raw, kernels=self.kernels)

@@ -90,6 +90,24 @@ def dequantise_depth(codes: np.ndarray, near: float, far: float, bits: int = DEP
     return _depth_lut(float(near), float(far), int(bits))[np.asarray(codes, np.uint16)]
 
 
+def depth_lut(near: float, far: float, bits: int = DEPTH_BITS, kernels: bool = False) -> np.ndarray:
+    """The 65536 float32 depths of the codes, lfplay.asset.depth's "nothing there" rule
+    applied: +inf (``clean_depth``'s convention), or with ``kernels`` 1e30 (the kernels'
+    FAR_DEPTH, ``lfplay.playback.state.sanitize_depth``'s). A lookup in it is
+    ``clean_depth(dequantise_depth(...))`` (or its ``sanitize_depth``) in one pass."""
+    key = (float(near), float(far), int(bits), bool(kernels))
+    lut = _LUTS.get(key)
+    if lut is None:
+        from lfplay.asset.depth import no_surface
+
+        lut = _depth_lut(float(near), float(far), int(bits)).copy()
+        lut[no_surface(lut)] = np.float32(1.0e30) if kernels else np.inf
+        if kernels:
+            np.minimum(lut, np.float32(1.0e30), out=lut)
+        _LUTS[key] = lut
+    return lut
+
+
 _LUTS: dict = {}
 
 

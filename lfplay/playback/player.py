@@ -203,9 +203,9 @@ class Player:
             if r is None or (need_depth and not r.want_depth):
                 if r is not None:
                     r.close()
-                # colour frames as decoded: the kernels read the 8-bit atlas in place
+                # frames as the kernels read them: the 8-bit colour atlas in place, depth in one pass
                 r = self._stream = StreamReader(self.asset, color=True, depth=need_depth, queue_depth=self.queue_depth,
-                                                realtime=self.realtime, loop=True, color_layout="atlas")
+                                                realtime=self.realtime, loop=True, layout="kernels")
             return r
 
     def close(self) -> None:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfplay.asset.depth import no_surface
+from lfplay.asset.depth import KernelDepth, no_surface
 from lfplay.device import DEFAULT_DEVICE, is_cpu
 from lfplay.device import _warp as warp  # noqa: F401  (Warp, initialised once; lfplay.playback.state.warp)
 from lfplay.errors import Error
@@ -79,7 +79,7 @@ class KernelState:
             raise Error(f"colour atlas: expected shape ({c}, H, W, 3), got {tuple(shape)}")
         if shape[1] * shape[2] * 12 >= 2**31 or (eight and colour.atlas.size >= 2**31):
             raise Error(f"colour atlas: a {shape[2]}x{shape[1]} tile is too large (per-tile offsets are 32-bit)")
-        if depth is not None and depth.shape != tuple(shape[:3]):
+        if depth is not None and tuple(depth.shape) != tuple(shape[:3]):
             raise Error(f"depth atlas: expected shape {tuple(shape[:3])} to match colour, got {depth.shape}")
         rel = np.array([cam.pose.position for cam in cameras], np.float64) - self.origin
         self.cam_pos = wp.array(rel.astype(np.float32), dtype=wp.vec3, device=self.device)
@@ -89,7 +89,12 @@ class KernelState:
         self._colour_atlas = colour if eight else None
         self.colour = t  # the kernels' ``Tiles``
         self.has_depth = depth is not None
-        self.depth = wp.array(sanitize_depth(depth), dtype=float, device=self.device) if depth is not None else wp.zeros((1, 1, 1), dtype=float, device=self.device)
+        if depth is None:
+            self.depth = wp.zeros((1, 1, 1), dtype=float, device=self.device)
+        elif isinstance(depth, KernelDepth):  # a decoded video frame, already in the kernels' form: read in place
+            self.depth = wp.array(depth.tiles, dtype=float, device=self.device, copy=not is_cpu(self.device))
+        else:
+            self.depth = wp.array(sanitize_depth(depth), dtype=float, device=self.device)
         return rel
 
     def colour_tiles(self) -> np.ndarray:

@@ -1,6 +1,7 @@
-"""8-bit colour atlases read in place by the kernels (issue 14: a video frame needs no float32
-conversion): every kernel gives the frame the float32 tiles of the same colour give, on planar
-and sphere rigs, and a video asset's Player reads its frames that way."""
+"""Video frames as the kernels read them (issue 14: no float32 tile conversion per frame): 8-bit
+colour atlases read in place give every kernel's frame the float32 tiles of the same colour
+give, on planar and sphere rigs; decoded depth codes become the kernels' depth tiles in one
+lookup; a video asset's Player reads its frames that way."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ import synthetic
 
 import lfplay
 import lfplay.reference.sphere as R
-from lfplay.asset.images import ColourAtlas, pack_atlas
+from lfplay.asset.depth import KernelDepth, clean_depth
+from lfplay.asset.images import ColourAtlas, pack_atlas, unpack_atlas
 from lfplay.asset.reader import read_asset
 from lfplay.asset.stream import StreamReader
 from lfplay.asset.writer import AssetWriter
@@ -20,7 +22,8 @@ from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
 from lfplay.playback.planar import PlanarGPUState
 from lfplay.playback.sphere import SphereGPUState
-from lfplay.playback.state import search_for_iterations
+from lfplay.asset.video import dequantise_depth
+from lfplay.playback.state import sanitize_depth, search_for_iterations
 from lfplay.playback.temporal import TemporalDepth
 
 # 7 x 4 cameras laid out 5 to a row: the last row of the atlas is part empty, so a wrong
@@ -121,18 +124,32 @@ def test_colour_atlas_checks_its_layout():
         PlanarGPUState(rig.surface, rig.cameras, ca, None)
 
 
-def test_a_video_assets_player_reads_its_decoded_atlas_in_place(tmp_path):
+def test_a_video_assets_player_reads_its_decoded_frames_in_place(tmp_path):
     rig = load_rig(dict(PLANAR, nx=3, ny=3, resolution=[31, 23]))  # odd-sized: the H.264 atlas is padded
     colour, depth = synthetic.capture(rig)
+    depth = depth.copy()
+    depth[:, :4] = np.inf  # sky: the "nothing there" codes
     with AssetWriter(tmp_path / "v", rig.cameras, rig.surface, rig_spec=rig.spec, fps=24, color_encoding="video",
                      codec="h264", crf=12, pix_fmt="yuv420p", depth_encoding="ffv1", depth_range=(0.5, 10.0)) as wr:
         for _ in range(2):
             wr.add_frame(colour, depth)
     a = read_asset(tmp_path / "v")
-    with StreamReader(a, color_layout="atlas") as r8, StreamReader(a) as rf:
-        f8, ff = r8.frame(1), rf.frame(1)
-    assert isinstance(f8.color, ColourAtlas) and f8.color.atlas.shape[:2] == (70, 94)  # padded: read around it
-    np.testing.assert_array_equal(f8.color.tiles(), ff.color)
+    with StreamReader(a, depth=True, layout="kernels") as rk, StreamReader(a, depth=True) as rf:
+        fk, ff = rk.frame(1), rf.frame(1)
+    assert isinstance(fk.color, ColourAtlas) and fk.color.atlas.shape[:2] == (70, 94)  # padded: read around it
+    np.testing.assert_array_equal(fk.color.tiles(), ff.color)
+    # depth: one lookup per texel gives what unpacking, dequantising and cleaning gave
+    assert isinstance(fk.depth, KernelDepth)
+    np.testing.assert_array_equal(fk.depth.clean(), ff.depth)
+    np.testing.assert_array_equal(fk.depth.tiles, sanitize_depth(ff.depth))
+    codes = a.video_reader("depth").read(1)
+    q = a.depth_video["quantisation"]
+    old = clean_depth(dequantise_depth(unpack_atlas(codes, 9, a.columns, 23, 31), q["near"], q["far"], q["bits"]))
+    np.testing.assert_array_equal(ff.depth, old)
+    assert np.isinf(ff.depth[:, :4]).all() and np.isfinite(ff.depth[:, 4:]).all()
+    st_k = PlanarGPUState(rig.surface, rig.cameras, fk.color, fk.depth)  # on the CPU: no copy of either
+    assert st_k.depth.ptr == fk.depth.tiles.ctypes.data and st_k.colour.b.ptr == fk.color.atlas.ctypes.data
+
     p = lfplay.open(tmp_path / "v")
     pose = Pose.look_at((0.05, 0.02, 2.5), (0, 0, 0))
     k = Intrinsics.from_fov(40, 32, 32.0)
@@ -141,10 +158,20 @@ def test_a_video_assets_player_reads_its_decoded_atlas_in_place(tmp_path):
     st = p.state(1, need_depth=True)
     assert st.colour.is8 == 1  # the frame as decoded, no float32 tiles
     np.testing.assert_array_equal(st.colour_tiles(), ff.color)
+    np.testing.assert_array_equal(st.depth.numpy(), sanitize_depth(ff.depth))
     sp = search_for_iterations(*a.depth_range, 32)
-    want = PlanarGPUState(rig.surface, rig.cameras, ff.color, a.load_depth(1))
+    want = PlanarGPUState(rig.surface, rig.cameras, ff.color, ff.depth)
     kw = dict(focus="depth", alpha=1.5 * st.spacing, s=4.0, search=sp)
     same(st.render(pose, k, **kw), want.render(pose, k, **kw))
     p.close()
-    with pytest.raises(Error, match="color_layout: expected 'tiles' or 'atlas', got 'rgb'"):
-        StreamReader(a, color_layout="rgb")
+    with pytest.raises(Error, match="layout: expected 'tiles' or 'kernels', got 'rgb'"):
+        StreamReader(a, layout="rgb")
+
+
+def test_kernel_depth_reads_as_clean_depth():
+    t = np.array([[[1.0, 1.0e30], [2.5, 1.0e30]]], np.float32)
+    kd = KernelDepth(t)
+    assert kd.shape == (1, 2, 2) and len(kd) == 1
+    np.testing.assert_array_equal(np.asarray(kd), [[[1.0, np.inf], [2.5, np.inf]]])
+    with pytest.raises(Error, match="kernel depth: expected"):
+        KernelDepth(t.astype(np.float64))
