@@ -6,12 +6,13 @@ on two halves of a frame use both cores.
 
 from __future__ import annotations
 
-import itertools
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 _POOL: ThreadPoolExecutor | None = None
 _POOL_SIZE = 0
+_PREFIX = "lfplay-band"
 
 
 def default_threads() -> int:
@@ -29,7 +30,7 @@ def _pool(n: int) -> ThreadPoolExecutor:
     if _POOL is None or _POOL_SIZE < n:
         if _POOL is not None:
             _POOL.shutdown(wait=False)
-        _POOL = ThreadPoolExecutor(max_workers=n, thread_name_prefix="lfplay-band")
+        _POOL = ThreadPoolExecutor(max_workers=n, thread_name_prefix=_PREFIX)
         _POOL_SIZE = n
     return _POOL
 
@@ -58,37 +59,16 @@ def run_bands(fn, height: int, threads: int | None = None, split: int = SPLIT) -
 
 
 def run_tasks(fn, n: int, threads: int | None = None) -> None:
-    """Call ``fn(i)`` for i in range(n), ``threads`` (default n) at a time; re-raises the
-    first error.
+    """Call ``fn(i)`` for i in range(n), ``threads`` (default n) at a time on the pool, inline
+    when n is 1; re-raises the first error. A call from a pool thread (a task that splits
+    further) runs its tasks inline: waiting on the pool from inside it could deadlock.
 
-    The calling thread works too: it and ``threads - 1`` pool threads each take the next task
-    until none is left. A frame of a few milliseconds then waits for one pool thread, not
-    for all (on a virtual machine an idle core takes a while to wake up), and the tasks of
-    a call made from a pool thread never wait for a pool thread: a helper that has not
-    started when the tasks run out is cancelled.
-    """
-    t = min(threads or n, n)
-    if t <= 1:
+    The calling thread only waits: its running tasks itself as well made every mode 15-20 %
+    slower on this 2-core machine (benchmarks/README.md, fifth session)."""
+    if n <= 1 or threading.current_thread().name.startswith(_PREFIX):
         for i in range(n):
             fn(i)
         return
-    nxt = itertools.count()  # next() is atomic under the GIL
-    failed = []
-
-    def loop():
-        while not failed:
-            i = next(nxt)
-            if i >= n:
-                return
-            try:
-                fn(i)
-            except BaseException as e:  # noqa: BLE001 - re-raised by the caller below
-                failed.append(e)
-
-    helpers = [_pool(t - 1).submit(loop) for _ in range(t - 1)]
-    loop()
-    for h in helpers:
-        if not h.cancel():
-            h.result()
-    if failed:
-        raise failed[0]
+    futures = [_pool(min(threads or n, n)).submit(fn, i) for i in range(n)]
+    for f in futures:
+        f.result()

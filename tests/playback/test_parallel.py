@@ -1,10 +1,9 @@
 """The band thread pool: every task once, errors re-raised, calls from pool threads do not wait
-on the pool (they would deadlock a pool whose threads all wait)."""
+on the pool (that would deadlock a pool whose threads all wait)."""
 
 from __future__ import annotations
 
 import threading
-import time
 
 import pytest
 
@@ -23,28 +22,13 @@ def test_every_task_runs_once(n, threads):
     assert sorted(seen) == list(range(n))
 
 
-def test_the_caller_works_too():
-    who = set()
-
+def test_the_first_error_is_raised():
     def task(i):
-        who.add(threading.current_thread().name)
-        time.sleep(0.002)
-
-    run_tasks(task, 20, 2)
-    assert threading.current_thread().name in who  # the calling thread took tasks, not only the pool
-
-
-def test_the_first_error_is_raised_and_no_task_after_it_starts_late():
-    started = []
-
-    def task(i):
-        started.append(i)
         if i == 3:
             raise ValueError("band 3 failed")
 
     with pytest.raises(ValueError, match="band 3 failed"):
-        run_tasks(task, 400, 2)
-    assert 3 in started and len(started) < 400
+        run_tasks(task, 8, 2)
 
 
 def test_nested_calls_from_pool_threads_finish():
