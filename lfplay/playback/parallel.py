@@ -63,8 +63,9 @@ def run_tasks(fn, n: int, threads: int | None = None) -> None:
     when n is 1; re-raises the first error. A call from a pool thread (a task that splits
     further) runs its tasks inline: waiting on the pool from inside it could deadlock.
 
-    The calling thread only waits: its running tasks itself as well made every mode 15-20 %
-    slower on this 2-core machine (benchmarks/README.md, fifth session)."""
+    The calling thread only waits: letting it take tasks too made the texture control 10 % and
+    the focus plane 6 % slower on the 2-core benchmark machine (alternating rounds in one
+    process; depth and session equal)."""
     if n <= 1 or threading.current_thread().name.startswith(_PREFIX):
         for i in range(n):
             fn(i)
