@@ -7,8 +7,9 @@ One short script for a machine with a GPU (it exits 3 with a message where Warp 
 1. capture: the occlusion scene through a 9x9 rig of 256x256 cameras, path-traced on the GPU
    (``capture(device="cuda")``); one camera also path-traced on the CPU and compared.
 2. playback on CUDA against the CPU, same asset: focus plane, depth-based, the refocus fast
-   path, and a Session along a 90 Hz head path; per mode the max |diff| and the fraction
-   of pixels differing by > 1e-3.
+   path, depth-based from an 8-bit atlas (a video frame as playback uploads it), and a
+   Session along a 90 Hz head path; per mode the max |diff| and the fraction of pixels
+   differing by > 1e-3.
 3. timings (median of interleaved rounds after a warm-up, compile outside): 1024x1024 mono
    and a 2x1024x1024 stereo pair, plane / depth / session depth, CUDA and CPU.
 
@@ -116,6 +117,21 @@ def main(argv=None) -> int:
     a = st_c.render(rpose, rc.intrinsics, focus=pc.focus_distance, alpha=alpha, s=4.0)
     b = st_g.render(rpose, rc.intrinsics, focus=pc.focus_distance, alpha=alpha, s=4.0)
     res["checks"]["refocus"] = _cmp(a[0], b[0])
+    # a video frame as playback hands it over: the 8-bit atlas, copied to the GPU as it is
+    from lfplay.asset.images import ColourAtlas, pack_atlas
+    from lfplay.playback.player import make_state
+
+    tiles = st_c.colour_tiles()
+    q = np.round(np.clip(tiles, 0, 1) * 255).astype(np.uint8)
+    a8 = ColourAtlas(pack_atlas(q, pc.asset.columns), len(q), pc.asset.columns, q.shape[1], q.shape[2])
+    st8 = make_state(pg.asset, a8, pg.asset.load_depth(0), dut)
+    k = Intrinsics.from_fov(size, size, fov)
+    from lfplay.playback.state import search_for_iterations
+
+    sp = search_for_iterations(*pc.asset.depth_range, 32)
+    a = st_c.render(start, k, focus="depth", alpha=alpha, s=4.0, search=sp)
+    b = st8.render(start, k, focus="depth", alpha=alpha, s=4.0, search=sp)
+    res["checks"]["depth_8bit_atlas"] = _cmp(a[0], b[0])
     poses = head_path(start, 40)
     frames = {}
     for name, p in (("cpu", pc), ("cuda", pg)):
