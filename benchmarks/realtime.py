@@ -122,6 +122,12 @@ def section(ctx) -> dict:
     rk = cam.intrinsics
     assert st._refocus_shifts(rpose, rk, fdist, alpha, 4.0) is not None
     sph = _sphere_state()
+    # the same frame as a video asset hands it to the kernels: the 8-bit atlas read in place
+    from lfplay.asset.images import ColourAtlas, pack_atlas
+    from lfplay.playback.player import make_state
+
+    q = np.round(np.clip(st.colour_tiles(), 0, 1) * 255).astype(np.uint8)
+    st8 = make_state(a, ColourAtlas(pack_atlas(q, a.columns), len(q), a.columns, q.shape[1], q.shape[2]), a.load_depth(0))
     fns = {
         "texture_control": lambda: run_texture_control(st, start, k, focus=fdist, cam=centre, out=ctrl_out),
         "plane": along(lambda q: player.render(q, focus="plane", **kw)),
@@ -131,6 +137,10 @@ def section(ctx) -> dict:
         "stereo_depth": along(lambda q: stereo_pair(q, focus="depth")),
         "stereo_session_depth": stereo,
         "refocus": lambda: st.render(rpose, rk, focus=fdist, alpha=alpha, s=4.0),
+        "plane_8bit": along(lambda q: st8.render(q, k, focus=fdist, alpha=alpha, s=4.0)),
+        "depth_8bit": along(lambda q: st8.render(q, k, focus="depth", alpha=alpha, s=4.0, search=sp)),
+        "plane_float_tiles": along(lambda q: st.render(q, k, focus=fdist, alpha=alpha, s=4.0)),
+        "depth_float_tiles": along(lambda q: st.render(q, k, focus="depth", alpha=alpha, s=4.0, search=sp)),
         "sphere_plane": lambda: sph[0].render(sph[1], sph[2], focus=0.5, alpha=sph[0].spacing * 1.5, s=4.0),
         "sphere_depth": lambda: sph[0].render(sph[1], sph[2], focus="depth", alpha=sph[0].spacing * 1.5, s=4.0, search=sph[3]),
         "plane_1t": along(lambda q: player.render(q, focus="plane", threads=1, **kw)),
@@ -196,6 +206,8 @@ def section(ctx) -> dict:
                                 f"not measurable in this run: a 2-thread frame got {cores:.2f} cores of CPU time per "
                                 "second of wall time (the machine is busy with other work)"),
         "session_db_cost_at_references": cost,
+        # a video asset's frame (8-bit atlas read in place) against float32 tiles, same kernels and views
+        "cost_of_8bit_atlas": {m: C.ratio(rt[f"{m}_8bit"], rt[f"{m}_float_tiles"]) for m in ("plane", "depth")},
         **seed,
     }
 

@@ -225,7 +225,10 @@ def markdown(s: dict, plots: dict) -> str:
                        f"median {_f((rt.get('stereo_session_psnr_vs_full_db') or {}).get('median'), 1)} dB"],
                       ["refocus fast path (256x256, on the rig plane)", _f(ms["refocus"]), "", "", _f(th.get("refocus")) + "x", ""],
                       ["sphere focus sphere (200 cameras, 256x256)", _f(ms["sphere_plane"]), "", "", _f(th.get("sphere_plane")) + "x", ""],
-                      ["sphere depth-based (200 cameras, 256x256)", _f(ms["sphere_depth"]), "", "", _f(th.get("sphere_depth")) + "x", ""]]),
+                      ["sphere depth-based (200 cameras, 256x256)", _f(ms["sphere_depth"]), "", "", _f(th.get("sphere_depth")) + "x", ""]]
+                     + [[f"{m} from an 8-bit atlas (a video frame, read in place) / from float32 tiles", f"{_f(ms.get(f'{m}_8bit'))} / "
+                         f"{_f(ms.get(f'{m}_float_tiles'))}", f"{_f((rt.get('cost_of_8bit_atlas') or {}).get(m))}x the float", "", "", ""]
+                        for m in ("plane", "depth") if f"{m}_8bit" in ms]),
               f"\nAsset `{rt.get('asset')}`: {rt.get('cameras')} cameras of {rt.get('tile')}x{rt.get('tile')}, output {rt.get('size')}, "
               f"{rt.get('settings')}. Session: {rt.get('head_path')}; every pose fully rendered, no colour reused; "
               f"pixels that ran the full search: {json.dumps(rt.get('session_full_search_fraction'))}. "
