@@ -16,7 +16,7 @@ from lfplay.geometry.pose import Pose
 from lfplay.geometry.surfaces import PlaneSurface, typical_spacing
 from lfplay.playback.aperture import aperture_weights
 from lfplay.playback.parallel import run_bands
-from lfplay.playback.state import KernelState, SearchSettings, sanitize_depth, warp
+from lfplay.playback.state import EVEN_SPLIT, KernelState, SearchSettings, sanitize_depth, warp
 
 
 # pixels a thread of the focus-plane fast kernel renders (kernels/planar.py render_focus_fast),
@@ -122,8 +122,8 @@ class PlanarGPUState(KernelState):
             return self._finish(out)
         args = [self.rig, self.colour, self.depth, f, float(alpha), float(s)]
         if self.run_form:
-            return self._launch(kp.render_focus_fast, pose, k, args, threads, span=FOCUS_SPAN)
-        return self._launch(kp.render_focus, pose, k, args, threads)
+            return self._launch(kp.render_focus_fast, pose, k, args, threads, span=FOCUS_SPAN, split=EVEN_SPLIT)
+        return self._launch(kp.render_focus, pose, k, args, threads, split=EVEN_SPLIT)
 
     # ------------------------------------------------------------------ refocus path
     def _refocus_shifts(self, pose: Pose, k: Intrinsics, focus: float, alpha: float, s: float):

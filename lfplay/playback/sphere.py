@@ -24,7 +24,7 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.sphere_rig import frame_from_up
 from lfplay.geometry.surfaces import SphereSurface, typical_spacing
-from lfplay.playback.state import KernelState, SearchSettings
+from lfplay.playback.state import EVEN_SPLIT, KernelState, SearchSettings
 
 FALLBACK_REACH = 2.0  # the fallback looks for a camera that sees the point within this many alphas
 
@@ -207,7 +207,8 @@ class SphereGPUState(KernelState):
                                 [rig, self.colour, self.depth, self.cam_pos, self.cam_rot, self.cam_k, self.depth,
                                  self._search(search), float(alpha), float(s)], threads)
         fr = float(self.focus_radius(float(focus)))
-        return self._launch(kp.render_focus, pose, k, [rig, self.colour, self.depth, fr, float(alpha), float(s)], threads)
+        return self._launch(kp.render_focus, pose, k, [rig, self.colour, self.depth, fr, float(alpha), float(s)], threads,
+                            split=EVEN_SPLIT)
 
 
 

@@ -18,7 +18,7 @@ from lfplay.device import _warp as warp  # noqa: F401  (Warp, initialised once; 
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.playback.parallel import bands, default_threads, run_bands, run_tasks
+from lfplay.playback.parallel import SPLIT, bands, default_threads, run_bands, run_tasks
 
 
 @dataclass
@@ -59,6 +59,13 @@ def search_for_iterations(near: float, far: float, iterations: int, method: str 
         raise Error(f"search: expected 'march' or 'bisect', got {method!r}")
     steps = max(1, (iterations + 1) // 2)
     return SearchSettings(near, far, steps=steps, bisect=iterations - steps, **kw)
+
+
+# bands per thread for kernels whose rows cost alike (the focus plane or sphere: the same blend
+# in every pixel): one. Against four, in alternating rounds of one process at 512x512 on the
+# 2-core benchmark machine: the focus plane 11.7 -> 10.8 ms (thread speed-up 1.69 -> 1.86x),
+# fewer launches and waits; the depth kernels keep SPLIT (sky rows and surface rows differ).
+EVEN_SPLIT = 1
 
 
 class KernelState:
@@ -156,11 +163,13 @@ class KernelState:
         return (wp.empty((h, w), dtype=wp.vec3, device=self.device), wp.empty((h, w), dtype=float, device=self.device),
                 wp.empty((h, w), dtype=float, device=self.device))
 
-    def _launch(self, kernel, pose: Pose, k: Intrinsics, args: list, threads=None, out=None, span: int = 1):
+    def _launch(self, kernel, pose: Pose, k: Intrinsics, args: list, threads=None, out=None, span: int = 1,
+                split: int = SPLIT):
         """The one launch path of every kernel family: ``kernel(view, *args, rgb, depth, coverage)``
-        over the frame's rows in bands (several per thread, see ``run_bands``); returns the
+        over the frame's rows in bands (``split`` per thread, see ``run_bands``); returns the
         frame as NumPy (rgb clipped to [0, 1]). ``span`` > 1: a thread renders that many pixels
-        of a row, and the kernel takes ``span`` as its last input."""
+        of a row, and the kernel takes ``span`` as its last input. ``EVEN_SPLIT`` suits kernels
+        whose rows cost alike (focus plane or sphere)."""
         wp = warp()
         out = out or self._outputs(k)
         cols, extra = (k.width, []) if span <= 1 else (-(-k.width // span), [int(span)])
@@ -169,7 +178,7 @@ class KernelState:
             wp.launch(kernel, dim=(r1 - r0, cols), inputs=[self._view(pose, k, r0), *args, *extra], outputs=list(out),
                       device=self.device)
 
-        run_bands(band, k.height, self._bands(threads))
+        run_bands(band, k.height, self._bands(threads), split=split)
         return self._finish(out)
 
     def _finish(self, out):
