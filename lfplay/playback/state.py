@@ -112,6 +112,7 @@ class KernelState:
         return self.colour.f.numpy()
 
     device = DEFAULT_DEVICE  # a Warp device name (lfplay.device.resolve); subclasses set it before _upload
+    _colour_atlas = None  # the ColourAtlas the kernels read, where the colour came as one
     extend = True  # fill coverage-0 pixels from the nearest covered ones (lfplay.kernels.fill)
 
     def _rig_cameras(self, x: np.ndarray, cell_start: np.ndarray, cell_items: np.ndarray, near: float):
