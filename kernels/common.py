@@ -294,10 +294,19 @@ def visible(dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3, tol: float) -> b
 
 
 @wp.func
+def unit_rgb(c: wp.vec3) -> wp.vec3:
+    """c clamped to [0, 1] per channel (a NaN becomes 0)."""
+    return wp.vec3(wp.clamp(wp.where(c[0] == c[0], c[0], 0.0), 0.0, 1.0), wp.clamp(wp.where(c[1] == c[1], c[1], 0.0), 0.0, 1.0),
+                   wp.clamp(wp.where(c[2] == c[2], c[2], 0.0), 0.0, 1.0))
+
+
+@wp.func
 def put(out_rgb: wp.array2d(dtype=wp.vec3), out_depth: wp.array2d(dtype=float), out_cov: wp.array2d(dtype=float),
         i: int, j: int, r: wp.vec4, t: float):
-    """Write one output pixel: rgb, depth t along the ray (0 where coverage is 0), coverage."""
-    out_rgb[i, j] = wp.vec3(r[0], r[1], r[2])
+    """Write one output pixel: rgb clamped to [0, 1] (what a frame holds: Catmull-Rom
+    overshoot and HDR tiles end here, and the host needs no clip pass), depth t along the ray
+    (0 where coverage is 0), coverage."""
+    out_rgb[i, j] = unit_rgb(wp.vec3(r[0], r[1], r[2]))
     out_depth[i, j] = wp.where(r[3] > 0.0, t, 0.0)
     out_cov[i, j] = r[3]
 

@@ -36,6 +36,7 @@ from .common import (
     run_of,
     sample,
     texel,
+    unit_rgb,
 )
 
 # forward passes only: no adjoint code to compile (planar: 10 s instead of 17 s here)
@@ -506,10 +507,10 @@ def refocus_rows(
     """The refocus fast path, a thread per row (long runs amortise the per-thread cost best
     here): the aperture cameras ``cams`` accumulated (``refocus_accumulate``), then each
     pixel: rgb = acc.rgb / acc.w (coverage 1); where no aperture camera saw it, the first
-    camera of ``order`` (every camera, nearest first; order_shifts[q] its (du, dv)) that has the
-    shifted pixel in its image, as the general kernel's fallback (in focus-plane mode, 'sees'
-    is 'has it in view'; coverage FALLBACK_COVERAGE); nothing (coverage 0) where none has.
-    Depth: along the ray to the focus plane."""
+    camera of ``order`` (every camera, nearest first; order_shifts[q] its (du, dv)) that has
+    the shifted pixel in its image, as the general kernel's fallback (in focus-plane mode,
+    'sees' is 'has it in view'; coverage FALLBACK_COVERAGE); nothing (coverage 0) where none
+    has. rgb clamped to [0, 1] as ``put`` does; depth along the ray to the focus plane."""
     bi, _ = wp.tid()
     i = bi + view.row0
     wd = out_rgb.shape[1]
@@ -519,7 +520,7 @@ def refocus_rows(
     for j in range(wd):
         a = acc[i, j]
         if a[3] > 0.0:
-            out_rgb[i, j] = wp.vec3(a[0], a[1], a[2]) / a[3]
+            out_rgb[i, j] = unit_rgb(wp.vec3(a[0], a[1], a[2]) / a[3])
             out_cov[i, j] = 1.0
         else:
             out_rgb[i, j] = wp.vec3(0.0)
@@ -528,7 +529,7 @@ def refocus_rows(
                 u = float(j) + 0.5 + order_shifts[q][0]
                 v = float(i) + 0.5 + order_shifts[q][1]
                 if u >= 0.0 and v >= 0.0 and u <= float(colour.w) and v <= float(colour.h):
-                    out_rgb[i, j] = fetch_bilinear(colour, order[q], u, v)
+                    out_rgb[i, j] = unit_rgb(fetch_bilinear(colour, order[q], u, v))
                     out_cov[i, j] = FALLBACK_COV
                     break
         if out_cov[i, j] > 0.0:

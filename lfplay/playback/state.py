@@ -168,7 +168,7 @@ class KernelState:
                 split: int = SPLIT):
         """The one launch path of every kernel family: ``kernel(view, *args, rgb, depth, coverage)``
         over the frame's rows in bands (``split`` per thread, see ``run_bands``); returns the
-        frame as NumPy (rgb clipped to [0, 1]). ``span`` > 1: a thread renders that many pixels
+        frame as NumPy (rgb in [0, 1]). ``span`` > 1: a thread renders that many pixels
         of a row, and the kernel takes ``span`` as its last input. ``EVEN_SPLIT`` suits kernels
         whose rows cost alike (focus plane or sphere)."""
         wp = warp()
@@ -183,7 +183,7 @@ class KernelState:
         return self._finish(out)
 
     def _finish(self, out):
-        """The frame as NumPy: uncovered pixels extended (``extend``), rgb clipped to [0, 1]."""
+        """The frame as NumPy: uncovered pixels extended (``extend``); rgb in [0, 1] (the kernels clamp)."""
         cov = out[2].numpy()
         if self.extend and (cov <= 0).any() and (cov > 0).any():
             wp = warp()
@@ -224,8 +224,9 @@ class KernelState:
 
             smooth(out[0], 0, tmp)  # along rows, then along columns
             smooth(tmp, 1, out[0])
-        rgb = out[0].numpy()
-        return np.clip(rgb, 0.0, 1.0, out=rgb), out[1].numpy(), cov
+        # rgb is in [0, 1] already: the kernels clamp what they write (kernels.common.put), and
+        # the extension and smoothing only mix such values
+        return out[0].numpy(), out[1].numpy(), cov
 
 
 def sanitize_depth(depth: np.ndarray) -> np.ndarray:
