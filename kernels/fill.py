@@ -4,7 +4,7 @@ first, since what no camera saw next to a surface is mostly a disocclusion of ba
 
 Passes over the finished frame: ``nearest_covered`` finds, for every pixel, the nearest
 source pixel (covered) to its left, right, above and below (a thread per row, then a thread
-per column); ``extend`` picks among those four, per uncovered pixel, the one with the
+per column; only rows and columns that hold a pixel to fill); ``extend`` picks among those four, per uncovered pixel, the one with the
 largest depth among the candidates no further than ``REACH`` times the nearest one's
 distance plus ``SLACK`` pixels (ties: the nearer, then left, right, up, down). A pixel
 whose row and column hold no covered pixel is filled by a second round that takes the
@@ -41,9 +41,11 @@ _RADIUS = wp.constant(RADIUS)
 
 
 @wp.func
-def scan(src: wp.array2d(dtype=float), near: wp.array3d(dtype=int), q: int, columns: int, backwards: int):
+def scan(src: wp.array2d(dtype=float), near: wp.array3d(dtype=int), q: int, columns: int, backwards: int, lo: int,
+         hi: int):
     """Walk row q (or column q) forwards or backwards, writing into near's slot for that
-    direction the position of the last source pixel passed (-1: none yet)."""
+    direction the position of the last source pixel passed (-1: none yet), at positions lo to
+    hi - 1 along it (where the pixels to fill are)."""
     n = wp.where(columns == 1, src.shape[0], src.shape[1])
     slot = 2 * columns + backwards
     last = int(-1)
@@ -51,7 +53,8 @@ def scan(src: wp.array2d(dtype=float), near: wp.array3d(dtype=int), q: int, colu
         p = wp.where(backwards == 1, n - 1 - m, m)
         i = wp.where(columns == 1, p, q)
         j = wp.where(columns == 1, q, p)
-        near[i, j, slot] = last
+        if p >= lo and p < hi:
+            near[i, j, slot] = last
         if src[i, j] > 0.0:
             last = p
 
@@ -60,16 +63,22 @@ def scan(src: wp.array2d(dtype=float), near: wp.array3d(dtype=int), q: int, colu
 def nearest_covered(
     src: wp.array2d(dtype=float),
     columns: int,
+    lines: wp.array(dtype=int),
     q0: int,
+    lo: int,
+    hi: int,
     # outputs
     near: wp.array3d(dtype=int),
 ):
-    """Thread q: row q0 + q, near[i, j, 0/1] = column of the nearest source pixel (src > 0) left /
-    right of (i, j) in its row (-1: none); with ``columns``, column q0 + q, near[i, j, 2/3] = the
-    row of the nearest above / below (rows and columns write apart: they may run at once)."""
-    q = wp.tid() + q0
-    scan(src, near, q, columns, 0)
-    scan(src, near, q, columns, 1)
+    """Thread q: row lines[q0 + q], near[i, j, 0/1] = column of the nearest source pixel (src > 0)
+    left / right of (i, j) in its row (-1: none); with ``columns``, column lines[q0 + q],
+    near[i, j, 2/3] = the row of the nearest above / below (rows and columns write apart: they
+    may run at once). ``lines``: the rows (columns) that hold a non-source pixel; entries are
+    written from column (row) lo to hi - 1 only: ``extend`` reads those of non-source pixels
+    alone, and they all lie in that box."""
+    q = lines[wp.tid() + q0]
+    scan(src, near, q, columns, 0, lo, hi)
+    scan(src, near, q, columns, 1, lo, hi)
 
 
 @wp.kernel
@@ -79,6 +88,7 @@ def extend(
     near: wp.array3d(dtype=int),
     gap: wp.array2d(dtype=float),
     row0: int,
+    col0: int,
     # outputs
     rgb: wp.array2d(dtype=wp.vec3),
     src_next: wp.array2d(dtype=float),
@@ -87,11 +97,13 @@ def extend(
     """rgb of each non-source pixel from one of its four nearest sources (module docstring),
     a source's distance being its own plus its ``gap`` (0 for covered pixels); src_next = 1
     where the pixel is a source or was filled (the next round's sources), gap_next its gap.
-    Thread (i, j) is pixel (row0 + i, j): row bands (a pixel reads only sources, which no
-    thread writes)."""
+    Thread (i, j) is pixel (row0 + i, col0 + j): row bands of the box that holds the pixels to
+    fill (a pixel reads only sources, which no thread writes; outside the box src_next and
+    gap_next come in as copies of src and gap, as these lines would write them)."""
     i, j = wp.tid()
     i += row0
-    src_next[i, j] = wp.where(src[i, j] > 0.0, 1.0, 0.0)
+    j += col0
+    src_next[i, j] = src[i, j]
     gap_next[i, j] = gap[i, j]
     if src[i, j] > 0.0:
         return
@@ -136,15 +148,18 @@ def smooth(
     src: wp.array2d(dtype=wp.vec3),
     columns: int,
     row0: int,
+    col0: int,
     # outputs
     rgb: wp.array2d(dtype=wp.vec3),
 ):
     """rgb = src, but each filled pixel (cov <= 0) the mean of the filled pixels of src within
     min(RADIUS, floor(SPREAD * gap)) of it along its row (or, with ``columns``, its column)
     whose gap is at most its own plus SLACK (not a long stretch that ran past it), summed
-    in order from the first to the last. Thread (i, j) is pixel (row0 + i, j): row bands."""
+    in order from the first to the last. Thread (i, j) is pixel (row0 + i, col0 + j): row
+    bands of the box that holds every filled pixel (outside it nothing changes)."""
     i, j = wp.tid()
     i += row0
+    j += col0
     rgb[i, j] = src[i, j]
     if cov[i, j] > 0.0:
         return

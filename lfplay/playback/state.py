@@ -195,15 +195,24 @@ class KernelState:
             near = wp.empty((h, w, 4), dtype=int, device=self.device)
             src = out[2]
             gap = wp.zeros((h, w), dtype=float, device=self.device)
+            todo = cov <= 0
+            filled = _box(todo)  # every pixel to fill lies in it: outside, nothing changes
             for _ in range(2):  # the second round fills rows and columns with no covered pixel
-                nxt = wp.empty((h, w), dtype=float, device=self.device)
-                gap_nxt = wp.empty((h, w), dtype=float, device=self.device)
-                # the row and column scans in bands at once, then the extension in row bands
-                scans = [(0, r0, r1) for r0, r1 in bands(h, n_bands)] + [(1, c0, c1) for c0, c1 in bands(w, n_bands)]
+                # outside the box of this round's pixels to fill, extend would copy src and gap
+                nxt, gap_nxt = wp.clone(src), wp.clone(gap)
+                # the row and column scans in bands at once, only of the rows and columns that hold
+                # a pixel to fill (a strip past one edge of the rig: a few columns), then the
+                # extension in row bands
+                lines = [wp.array(np.flatnonzero(todo.any(axis=1 - a)).astype(np.int32), dtype=int, device=self.device)
+                         for a in (0, 1)]
+                scans = [(a, q0, q1) for a in (0, 1) for q0, q1 in bands(lines[a].shape[0], n_bands)]
+                b0, b1, c0, c1 = _box(todo)
+                span = ((c0, c1), (b0, b1))  # where along a row (a column) the pixels to fill lie
 
-                def scan(q, src=src):
-                    wp.launch(fill.nearest_covered, dim=scans[q][2] - scans[q][1], inputs=[src, scans[q][0], scans[q][1]],
-                              outputs=[near], device=self.device)
+                def scan(q, src=src, span=span):
+                    a, q0, q1 = scans[q]
+                    wp.launch(fill.nearest_covered, dim=q1 - q0, inputs=[src, a, lines[a], q0, *span[a]], outputs=[near],
+                              device=self.device)
 
                 if n_threads > 1:
                     run_tasks(scan, len(scans), n_threads)
@@ -211,22 +220,32 @@ class KernelState:
                     for q in range(len(scans)):
                         scan(q)
                 run_bands(lambda r0, r1, src=src, gap=gap, nxt=nxt, gap_nxt=gap_nxt: wp.launch(
-                    fill.extend, dim=(r1 - r0, w), inputs=[src, out[1], near, gap, r0], outputs=[out[0], nxt, gap_nxt],
-                    device=self.device), h, n_threads)
+                    fill.extend, dim=(r1 - r0, c1 - c0), inputs=[src, out[1], near, gap, b0 + r0, c0],
+                    outputs=[out[0], nxt, gap_nxt], device=self.device), b1 - b0, n_threads)
                 src, gap = nxt, gap_nxt
-                if (nxt.numpy() > 0).all():
+                todo = nxt.numpy() <= 0
+                if not todo.any():
                     break
             tmp = wp.empty((h, w), dtype=wp.vec3, device=self.device)  # filled pixels: local mean of the border
 
+            b0, b1, c0, c1 = filled
+
             def smooth(src_rgb, columns, dst):
-                run_bands(lambda r0, r1: wp.launch(fill.smooth, dim=(r1 - r0, w), inputs=[out[2], gap, src_rgb, columns, r0],
-                                                   outputs=[dst], device=self.device), h, self._bands(None))
+                run_bands(lambda r0, r1: wp.launch(fill.smooth, dim=(r1 - r0, c1 - c0),
+                                                   inputs=[out[2], gap, src_rgb, columns, b0 + r0, c0], outputs=[dst],
+                                                   device=self.device), b1 - b0, self._bands(None))
 
             smooth(out[0], 0, tmp)  # along rows, then along columns
             smooth(tmp, 1, out[0])
         # rgb is in [0, 1] already: the kernels clamp what they write (kernels.common.put), and
         # the extension and smoothing only mix such values
         return out[0].numpy(), out[1].numpy(), cov
+
+
+def _box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """(row0, row1, col0, col1): the bounding box of a non-empty boolean mask (half-open)."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
 
 
 def sanitize_depth(depth: np.ndarray) -> np.ndarray:

@@ -168,17 +168,27 @@ def test_planar_and_sphere_follow_one_fallback_order(lf, as_sphere, name, alpha)
 
 def test_fill_kernel_matches_numpy_twin(rng):
     """The extension pass against its NumPy twin on random holes, a corner block with no
-    covered pixel in its rows and columns, and an empty frame: the same pixels, exactly."""
+    covered pixel in its rows and columns, an empty frame, and holes in a few columns only
+    (the passes work only in the box that holds the pixels to fill): the same pixels, exactly."""
     from lfplay.kernels import fill
 
     wp = warp()
     h, w = 24, 32
-    for case in range(4):
-        cov = (rng.random((h, w)) > (0.3, 0.8, 0.97, 1.0)[case]).astype(np.float32)
+    for case in range(7):
+        cov = (rng.random((h, w)) > (0.3, 0.8, 0.97, 1.0, 0.0, 0.0, 0.0)[case]).astype(np.float32)
         if case == 1:
             cov[:10, :12] = 0.0
             cov[:10, :] = 0.0
             cov[:, :12] = 0.0
+        if case == 4:  # a strip past the rig's right edge
+            cov[:, 29:] = 0.0
+        if case == 5:  # a small disocclusion and a strip, fallback coverage among the sources
+            cov[rng.random((h, w)) < 0.3] = 0.5
+            cov[9:12, 4:7] = 0.0
+            cov[3:20, 25:27] = 0.0
+        if case == 6:  # past two edges: the corner (no covered pixel in its rows or columns) takes the second round
+            cov[18:, :] = 0.0
+            cov[:, 26:] = 0.0
         dep = np.where(cov > 0, rng.uniform(1, 3, (h, w)), 0).astype(np.float32)
         rgb = np.where(cov[..., None] > 0, rng.random((h, w, 3)), 0).astype(np.float32)
         out = [wp.array(rgb, dtype=wp.vec3), wp.array(dep, dtype=float), wp.array(cov, dtype=float)]
