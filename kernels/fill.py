@@ -41,22 +41,48 @@ _RADIUS = wp.constant(RADIUS)
 
 
 @wp.func
+def line_at(a: wp.array2d(dtype=float), q: int, p: int, columns: int) -> float:
+    """a at position p of row q (or, with ``columns``, of column q)."""
+    if columns == 1:
+        return a[p, q]
+    return a[q, p]
+
+
+@wp.func
 def scan(src: wp.array2d(dtype=float), near: wp.array3d(dtype=int), q: int, columns: int, backwards: int, lo: int,
          hi: int):
-    """Walk row q (or column q) forwards or backwards, writing into near's slot for that
-    direction the position of the last source pixel passed (-1: none yet), at positions lo to
-    hi - 1 along it (where the pixels to fill are)."""
+    """Into near's slot for one direction along row q (or column q), at positions lo to hi - 1
+    (where the pixels to fill are): the position of the nearest source pixel before it in that
+    direction (-1: none). The walk starts at the nearest source outside [lo, hi) on the near
+    side, not at the line's end: the same entries at a fraction of the reads."""
     n = wp.where(columns == 1, src.shape[0], src.shape[1])
     slot = 2 * columns + backwards
     last = int(-1)
-    for m in range(n):
-        p = wp.where(backwards == 1, n - 1 - m, m)
-        i = wp.where(columns == 1, p, q)
-        j = wp.where(columns == 1, q, p)
-        if p >= lo and p < hi:
+    if backwards == 0:
+        p = lo - 1
+        while p >= 0 and last < 0:
+            if line_at(src, q, p, columns) > 0.0:
+                last = p
+            p -= 1
+        for p2 in range(lo, hi):
+            i = wp.where(columns == 1, p2, q)
+            j = wp.where(columns == 1, q, p2)
             near[i, j, slot] = last
-        if src[i, j] > 0.0:
-            last = p
+            if src[i, j] > 0.0:
+                last = p2
+    else:
+        p = hi
+        while p < n and last < 0:
+            if line_at(src, q, p, columns) > 0.0:
+                last = p
+            p += 1
+        for m in range(hi - lo):
+            p2 = hi - 1 - m
+            i = wp.where(columns == 1, p2, q)
+            j = wp.where(columns == 1, q, p2)
+            near[i, j, slot] = last
+            if src[i, j] > 0.0:
+                last = p2
 
 
 @wp.kernel
