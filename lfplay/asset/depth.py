@@ -118,7 +118,7 @@ def depth_mode(v) -> str:
 class KernelDepth:
     """Depth tiles as the playback kernels read them: (C, H, W) float32 z-depth with "nothing
     there" as 1e30 (``lfplay.playback.state.sanitize_depth``'s form), made in one pass from a
-    decoded depth video frame (``Asset.depth_for_kernels``); the kernels take them without a
+    decoded depth video frame (``Asset.depth_from_codes(..., kernels=True)``); the kernels take them without a
     copy. ``clean()`` (and ``np.asarray``) give the +inf form (``clean_depth``'s)."""
 
     FAR = np.float32(1.0e30)
