@@ -107,6 +107,51 @@ def nearest_covered(
     scan(src, near, q, columns, 1, lo, hi)
 
 
+# columns a thread of ``nearest_covered_columns`` walks side by side
+COLUMN_BLOCK = 16
+_block_i = wp.types.vector(length=COLUMN_BLOCK, dtype=wp.int32)
+
+
+@wp.kernel
+def nearest_covered_columns(
+    src: wp.array2d(dtype=float),
+    c0: int,
+    c1: int,
+    lo: int,
+    hi: int,
+    # outputs
+    near: wp.array3d(dtype=int),
+):
+    """``nearest_covered``'s column scans (near[i, j, 2/3]: the row of the nearest source pixel
+    above / below, -1: none) for the columns c0 to c1 - 1, written at rows lo to hi - 1. Thread
+    t walks COLUMN_BLOCK adjacent columns at once, row by row: the reads and writes of a row
+    are contiguous (a thread per column strides through memory). The same entries."""
+    t = wp.tid()
+    j0 = c0 + t * COLUMN_BLOCK
+    nj = wp.min(COLUMN_BLOCK, c1 - j0)
+    h = src.shape[0]
+    last = _block_i()
+    for m in range(COLUMN_BLOCK):
+        last[m] = -1
+    for i in range(hi):  # downwards
+        for m in range(nj):
+            j = j0 + m
+            if i >= lo:
+                near[i, j, 2] = last[m]
+            if src[i, j] > 0.0:
+                last[m] = i
+    for m in range(COLUMN_BLOCK):
+        last[m] = -1
+    for ii in range(h - lo):  # upwards
+        i = h - 1 - ii
+        for m in range(nj):
+            j = j0 + m
+            if i < hi:
+                near[i, j, 3] = last[m]
+            if src[i, j] > 0.0:
+                last[m] = i
+
+
 @wp.kernel
 def extend(
     src: wp.array2d(dtype=float),

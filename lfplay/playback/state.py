@@ -200,19 +200,24 @@ class KernelState:
             for _ in range(2):  # the second round fills rows and columns with no covered pixel
                 # outside the box of this round's pixels to fill, extend would copy src and gap
                 nxt, gap_nxt = wp.clone(src), wp.clone(gap)
-                # the row and column scans in bands at once, only of the rows and columns that hold
-                # a pixel to fill (a strip past one edge of the rig: a few columns), then the
-                # extension in row bands
-                lines = [wp.array(np.flatnonzero(todo.any(axis=1 - a)).astype(np.int32), dtype=int, device=self.device)
-                         for a in (0, 1)]
-                scans = [(a, q0, q1) for a in (0, 1) for q0, q1 in bands(lines[a].shape[0], n_bands)]
+                # the row and column scans in bands at once, only of the rows (and, in blocks, the
+                # columns of the box) that hold a pixel to fill, then the extension in row bands
+                rows = wp.array(np.flatnonzero(todo.any(axis=1)).astype(np.int32), dtype=int, device=self.device)
                 b0, b1, c0, c1 = _box(todo)
-                span = ((c0, c1), (b0, b1))  # where along a row (a column) the pixels to fill lie
+                # rows: a thread each; columns: a thread per block of adjacent ones (contiguous access)
+                blocks = -(-(c1 - c0) // fill.COLUMN_BLOCK)
+                scans = ([(0, q0, q1) for q0, q1 in bands(rows.shape[0], n_bands)]
+                         + [(1, q0, q1) for q0, q1 in bands(blocks, n_bands)])
 
-                def scan(q, src=src, span=span):
+                def scan(q, src=src, rows=rows, box=(b0, b1, c0, c1)):
                     a, q0, q1 = scans[q]
-                    wp.launch(fill.nearest_covered, dim=q1 - q0, inputs=[src, a, lines[a], q0, *span[a]], outputs=[near],
-                              device=self.device)
+                    if a == 0:
+                        wp.launch(fill.nearest_covered, dim=q1 - q0, inputs=[src, 0, rows, q0, box[2], box[3]],
+                                  outputs=[near], device=self.device)
+                    else:
+                        wp.launch(fill.nearest_covered_columns, dim=q1 - q0,
+                                  inputs=[src, box[2] + q0 * fill.COLUMN_BLOCK, box[3], box[0], box[1]], outputs=[near],
+                                  device=self.device)
 
                 if n_threads > 1:
                     run_tasks(scan, len(scans), n_threads)
