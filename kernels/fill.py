@@ -3,8 +3,8 @@ kernel family: each such pixel takes the colour of a nearby covered pixel, the f
 first, since what no camera saw next to a surface is mostly a disocclusion of background.
 
 Passes over the finished frame: ``nearest_covered`` finds, for every pixel, the nearest
-source pixel (covered) to its left, right, above and below (a thread per row, then a thread
-per column; only rows and columns that hold a pixel to fill); ``extend`` picks among those four, per uncovered pixel, the one with the
+source pixel (covered) to its left, right, above and below (a thread per row, a thread per
+block of adjacent columns; only where there are pixels to fill); ``extend`` picks among those four, per uncovered pixel, the one with the
 largest depth among the candidates no further than ``REACH`` times the nearest one's
 distance plus ``SLACK`` pixels (ties: the nearer, then left, right, up, down). A pixel
 whose row and column hold no covered pixel is filled by a second round that takes the
@@ -41,70 +41,53 @@ _RADIUS = wp.constant(RADIUS)
 
 
 @wp.func
-def line_at(a: wp.array2d(dtype=float), q: int, p: int, columns: int) -> float:
-    """a at position p of row q (or, with ``columns``, of column q)."""
-    if columns == 1:
-        return a[p, q]
-    return a[q, p]
-
-
-@wp.func
-def scan(src: wp.array2d(dtype=float), near: wp.array3d(dtype=int), q: int, columns: int, backwards: int, lo: int,
-         hi: int):
-    """Into near's slot for one direction along row q (or column q), at positions lo to hi - 1
-    (where the pixels to fill are): the position of the nearest source pixel before it in that
-    direction (-1: none). The walk starts at the nearest source outside [lo, hi) on the near
-    side, not at the line's end: the same entries at a fraction of the reads."""
-    n = wp.where(columns == 1, src.shape[0], src.shape[1])
-    slot = 2 * columns + backwards
+def scan_row(src: wp.array2d(dtype=float), near: wp.array3d(dtype=int), i: int, backwards: int, lo: int, hi: int):
+    """Into near's slot for one direction along row i, at columns lo to hi - 1 (where the
+    pixels to fill are): the column of the nearest source pixel before it in that direction
+    (-1: none). The walk starts at the nearest source outside [lo, hi) on the near side, not at
+    the row's end: the same entries at a fraction of the reads."""
     last = int(-1)
     if backwards == 0:
         p = lo - 1
         while p >= 0 and last < 0:
-            if line_at(src, q, p, columns) > 0.0:
+            if src[i, p] > 0.0:
                 last = p
             p -= 1
-        for p2 in range(lo, hi):
-            i = wp.where(columns == 1, p2, q)
-            j = wp.where(columns == 1, q, p2)
-            near[i, j, slot] = last
+        for j in range(lo, hi):
+            near[i, j, 0] = last
             if src[i, j] > 0.0:
-                last = p2
+                last = j
     else:
         p = hi
-        while p < n and last < 0:
-            if line_at(src, q, p, columns) > 0.0:
+        while p < src.shape[1] and last < 0:
+            if src[i, p] > 0.0:
                 last = p
             p += 1
         for m in range(hi - lo):
-            p2 = hi - 1 - m
-            i = wp.where(columns == 1, p2, q)
-            j = wp.where(columns == 1, q, p2)
-            near[i, j, slot] = last
+            j = hi - 1 - m
+            near[i, j, 1] = last
             if src[i, j] > 0.0:
-                last = p2
+                last = j
 
 
 @wp.kernel
 def nearest_covered(
     src: wp.array2d(dtype=float),
-    columns: int,
-    lines: wp.array(dtype=int),
+    rows: wp.array(dtype=int),
     q0: int,
     lo: int,
     hi: int,
     # outputs
     near: wp.array3d(dtype=int),
 ):
-    """Thread q: row lines[q0 + q], near[i, j, 0/1] = column of the nearest source pixel (src > 0)
-    left / right of (i, j) in its row (-1: none); with ``columns``, column lines[q0 + q],
-    near[i, j, 2/3] = the row of the nearest above / below (rows and columns write apart: they
-    may run at once). ``lines``: the rows (columns) that hold a non-source pixel; entries are
-    written from column (row) lo to hi - 1 only: ``extend`` reads those of non-source pixels
-    alone, and they all lie in that box."""
-    q = lines[wp.tid() + q0]
-    scan(src, near, q, columns, 0, lo, hi)
-    scan(src, near, q, columns, 1, lo, hi)
+    """Thread q: row i = rows[q0 + q], near[i, j, 0/1] = the column of the nearest source pixel
+    (src > 0) left / right of (i, j) in its row (-1: none), written at columns lo to hi - 1.
+    ``rows``: the rows that hold a non-source pixel; ``extend`` reads the entries of those
+    alone, and they all lie in that box. (Columns: ``nearest_covered_columns``; rows and
+    columns write apart: they may run at once.)"""
+    i = rows[wp.tid() + q0]
+    scan_row(src, near, i, 0, lo, hi)
+    scan_row(src, near, i, 1, lo, hi)
 
 
 # columns a thread of ``nearest_covered_columns`` walks side by side

@@ -212,7 +212,7 @@ class KernelState:
                 def scan(q, src=src, rows=rows, box=(b0, b1, c0, c1)):
                     a, q0, q1 = scans[q]
                     if a == 0:
-                        wp.launch(fill.nearest_covered, dim=q1 - q0, inputs=[src, 0, rows, q0, box[2], box[3]],
+                        wp.launch(fill.nearest_covered, dim=q1 - q0, inputs=[src, rows, q0, box[2], box[3]],
                                   outputs=[near], device=self.device)
                     else:
                         wp.launch(fill.nearest_covered_columns, dim=q1 - q0,
