@@ -38,6 +38,7 @@ _REACH = wp.constant(REACH)
 _SLACK = wp.constant(SLACK)
 _SPREAD = wp.constant(SPREAD)
 _RADIUS = wp.constant(RADIUS)
+_COVERED = wp.constant(3.0e38)  # smooth_gap's mark of a covered pixel
 
 
 @wp.func
@@ -196,9 +197,25 @@ def extend(
 
 
 @wp.kernel
-def smooth(
+def smooth_gap(
     cov: wp.array2d(dtype=float),
     gap: wp.array2d(dtype=float),
+    row0: int,
+    col0: int,
+    # outputs
+    sgap: wp.array2d(dtype=float),
+):
+    """``smooth``'s input: each filled pixel's gap (cov <= 0), 3e38 for covered pixels (one read
+    per tap in ``smooth`` instead of two). Thread (i, j) is pixel (row0 + i, col0 + j)."""
+    i, j = wp.tid()
+    i += row0
+    j += col0
+    sgap[i, j] = wp.where(cov[i, j] > 0.0, _COVERED, gap[i, j])
+
+
+@wp.kernel
+def smooth(
+    sgap: wp.array2d(dtype=float),
     src: wp.array2d(dtype=wp.vec3),
     columns: int,
     row0: int,
@@ -206,31 +223,39 @@ def smooth(
     # outputs
     rgb: wp.array2d(dtype=wp.vec3),
 ):
-    """rgb = src, but each filled pixel (cov <= 0) the mean of the filled pixels of src within
-    min(RADIUS, floor(SPREAD * gap)) of it along its row (or, with ``columns``, its column)
-    whose gap is at most its own plus SLACK (not a long stretch that ran past it), summed
-    in order from the first to the last. Thread (i, j) is pixel (row0 + i, col0 + j): row
-    bands of the box that holds every filled pixel (outside it nothing changes)."""
+    """rgb = src, but each filled pixel (``sgap`` below 3e38: its gap) the mean of the filled
+    pixels of src within min(RADIUS, floor(SPREAD * gap)) of it along its row (or, with
+    ``columns``, its column) whose gap is at most its own plus SLACK (not a long stretch that
+    ran past it), summed in order from the first to the last. Thread (i, j) is pixel
+    (row0 + i, col0 + j): row bands of the box that holds every filled pixel (outside it
+    nothing changes)."""
     i, j = wp.tid()
     i += row0
     j += col0
     rgb[i, j] = src[i, j]
-    if cov[i, j] > 0.0:
+    g = sgap[i, j]
+    if g >= _COVERED:
         return
-    r = wp.min(_RADIUS, int(wp.floor(_SPREAD * gap[i, j])))
+    r = wp.min(_RADIUS, int(wp.floor(_SPREAD * g)))
     if r <= 0:
         return
     n = wp.where(columns == 1, src.shape[0], src.shape[1])
     p0 = wp.where(columns == 1, i, j)
-    lim = gap[i, j] + _SLACK
+    lim = g + _SLACK
     acc = wp.vec3(0.0)
     cnt = float(0.0)
-    for t in range(-r, r + 1):
-        p = p0 + t
-        if p >= 0 and p < n:
-            a = wp.where(columns == 1, p, i)
-            b = wp.where(columns == 1, j, p)
-            if cov[a, b] <= 0.0 and gap[a, b] <= lim:
-                acc += src[a, b]
+    lo = wp.max(-r, -p0)
+    hi = wp.min(r, n - 1 - p0)
+    if columns == 1:
+        for t in range(lo, hi + 1):
+            a = p0 + t
+            if sgap[a, j] <= lim:
+                acc += src[a, j]
+                cnt += 1.0
+    else:
+        for t in range(lo, hi + 1):
+            b = p0 + t
+            if sgap[i, b] <= lim:
+                acc += src[i, b]
                 cnt += 1.0
     rgb[i, j] = acc / cnt

@@ -232,12 +232,18 @@ class KernelState:
                 if not todo.any():
                     break
             tmp = wp.empty((h, w), dtype=wp.vec3, device=self.device)  # filled pixels: local mean of the border
-
             b0, b1, c0, c1 = filled
+            # the filled pixels' gaps, covered ones marked, in the box grown by the smoothing
+            # radius (what smooth reads: its windows around the filled pixels)
+            sgap = wp.empty((h, w), dtype=float, device=self.device)
+            g0, g1 = max(0, b0 - fill.RADIUS), min(h, b1 + fill.RADIUS)
+            e0, e1 = max(0, c0 - fill.RADIUS), min(w, c1 + fill.RADIUS)
+            run_bands(lambda r0, r1: wp.launch(fill.smooth_gap, dim=(r1 - r0, e1 - e0), inputs=[out[2], gap, g0 + r0, e0],
+                                               outputs=[sgap], device=self.device), g1 - g0, self._bands(None))
 
             def smooth(src_rgb, columns, dst):
                 run_bands(lambda r0, r1: wp.launch(fill.smooth, dim=(r1 - r0, c1 - c0),
-                                                   inputs=[out[2], gap, src_rgb, columns, b0 + r0, c0], outputs=[dst],
+                                                   inputs=[sgap, src_rgb, columns, b0 + r0, c0], outputs=[dst],
                                                    device=self.device), b1 - b0, self._bands(None))
 
             smooth(out[0], 0, tmp)  # along rows, then along columns
