@@ -165,6 +165,28 @@ def padded_size(width: int, height: int, pix_fmt: str) -> tuple[int, int]:
 
 
 # ------------------------------------------------------------------------------- encoding
+def _scheduling():
+    """The calling thread's scheduling policy and parameters (None where the OS has none)."""
+    try:
+        return os.sched_getscheduler(0), os.sched_getparam(0)
+    except (AttributeError, OSError):
+        return None
+
+
+def _keep_scheduling(state) -> None:
+    """Put the calling thread's scheduling back to ``state``. FFmpeg's SVT-AV1 encoder, when it
+    may (running as root), switches the thread that starts it to SCHED_FIFO at the highest
+    priority: every thread and process started from that thread afterwards would run in real
+    time (a busy child, a browser say, then starves the machine; seen in this repo's tests)."""
+    if state is None:
+        return
+    try:
+        if os.sched_getscheduler(0) != state[0]:
+            os.sched_setscheduler(0, state[0], state[1])
+    except OSError:
+        pass
+
+
 class VideoWriter:
     """Encode one stream of atlases into a Matroska file, frame by frame.
 
@@ -183,6 +205,7 @@ class VideoWriter:
                  crf: int | None = None, gop: int = 12, preset: str | None = None, kind: str = "color"):
         pix_fmt, crf = check_codec(codec, pix_fmt, crf, kind)
         a = av()
+        self._sched = _scheduling()  # what the encoder may change (_keep_scheduling)
         self.path = Path(path)
         self.kind = kind
         self.codec, self.pix_fmt, self.crf = codec, pix_fmt, crf
@@ -251,6 +274,7 @@ class VideoWriter:
         self.count += 1
 
     def _mux(self, packets) -> None:
+        _keep_scheduling(self._sched)
         for p in packets:
             self.container.mux(p)
         if self.time_base is None and self.count >= 0:

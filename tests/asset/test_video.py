@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 import textwrap
@@ -70,8 +71,13 @@ CASES = [
 
 @pytest.mark.parametrize("codec,pix_fmt,crf,floor", CASES, ids=[f"{c[0]}-{c[1]}" for c in CASES])
 def test_codec_round_trip(tmp_path, codec, pix_fmt, crf, floor):
+    policy = os.sched_getscheduler(0) if hasattr(os, "sched_getscheduler") else None
     a = write(tmp_path / "a", color_encoding="video", codec=codec, pix_fmt=pix_fmt, crf=crf, gop=3,
               depth_encoding="ffv1")
+    # SVT-AV1 switches the thread that starts it to real-time scheduling where it may (as root):
+    # the writer puts it back, or every process started later (a browser in the viewer tests)
+    # would inherit SCHED_FIFO
+    assert policy is None or os.sched_getscheduler(0) == policy, f"{codec}: the encoder changed the thread's scheduling"
     c = len(a.cameras)
     assert a.color_video["codec"] == codec and a.color_video["frame_count"] == FRAMES
     for i in [4, 0, 5, 2, 2, 1, 3]:  # random access, backwards and repeated
