@@ -4,26 +4,27 @@ first, since what no camera saw next to a surface is mostly a disocclusion of ba
 
 Passes over the finished frame: ``nearest_covered`` finds, for every pixel, the nearest
 source pixel (covered) to its left, right, above and below (a thread per row, a thread per
-block of adjacent columns; only where there are pixels to fill); ``extend`` picks among those four, per uncovered pixel, the one with the
-largest depth among the candidates no further than ``REACH`` times the nearest one's
-distance plus ``SLACK`` pixels (ties: the nearer, then left, right, up, down). A pixel
-whose row and column hold no covered pixel is filled by a second round that takes the
-first round's pixels as sources (after it, every row and column with a covered pixel is
-full, so two rounds fill the frame); there a source's distance counts its own way back to
-its covered pixel (``gap``), so such a corner takes the nearer covered pixel's colour
-rather than a long stretch that ran past it, as a clamped texture lookup would.
+block of adjacent columns; only where there are pixels to fill); ``extend`` picks among
+those four, per uncovered pixel, the one with the largest depth among the candidates no
+further than ``REACH`` times the nearest one's distance plus ``SLACK`` pixels (ties: the
+nearer, then left, right, up, down). A pixel whose row and column hold no covered pixel is
+filled by a second round that takes the first round's pixels as sources (after it, every row
+and column with a covered pixel is full, so two rounds fill the frame); there a source's
+distance counts its own way back to its covered pixel (``gap``), so such a corner takes the
+nearer covered pixel's colour rather than a long stretch that ran past it, as a clamped
+texture lookup would.
 
-Then ``smooth`` (twice: along rows, then along columns) replaces each filled pixel by the
-mean of the filled pixels within ``min(RADIUS, floor(SPREAD * gap))`` of it, ``gap`` being
-its distance back to its covered source (neighbours whose own gap exceeds its by more than
-``SLACK`` left out: not a long stretch that ran past it). A copied border texel carries
-its own texture and noise into every pixel of its stretch (streaks), while what lies past
-it is unknown: further from the covered pixels the fill keeps the local mean of the
-border rather than single texels (on the corpus' edge views, past the rig, 0.03-1.0 dB
-over the plain extension). Only filled pixels are averaged, so a disocclusion keeps its
-far-side colour; pixels nearer than 1 / SPREAD to their source stay as copied. Coverage and
-depth of the filled pixels stay 0 ("filled, no camera saw it"). The
-NumPy twin is ``lfplay.reference.fill.extend``.
+Then ``smooth`` (twice: along rows, then along columns; ``smooth_gap`` marks its input)
+replaces each filled pixel by the mean of the filled pixels within ``min(RADIUS,
+floor(SPREAD * gap))`` of it, ``gap`` being its distance back to its covered source
+(neighbours whose own gap exceeds its by more than ``SLACK`` left out: not a long stretch
+that ran past it). A copied border texel carries its own texture and noise into every pixel
+of its stretch (streaks), while what lies past it is unknown: further from the covered
+pixels the fill keeps the local mean of the border rather than single texels (on the corpus'
+edge views, past the rig, 0.03-1.0 dB over the plain extension). Only filled pixels are
+averaged, so a disocclusion keeps its far-side colour; pixels nearer than 1 / SPREAD to
+their source stay as copied. Coverage and depth of the filled pixels stay 0 ("filled, no
+camera saw it"). The NumPy twin is ``lfplay.reference.fill.extend``.
 """
 
 import warp as wp
@@ -150,8 +151,9 @@ def extend(
     gap_next: wp.array2d(dtype=float),
 ):
     """rgb of each non-source pixel from one of its four nearest sources (module docstring),
-    a source's distance being its own plus its ``gap`` (0 for covered pixels); src_next = 1
-    where the pixel is a source or was filled (the next round's sources), gap_next its gap.
+    a source's distance being its own plus its ``gap`` (0 for covered pixels); src_next > 0
+    where the pixel is a source (its src value) or was filled (1): the next round's sources;
+    gap_next its gap.
     Thread (i, j) is pixel (row0 + i, col0 + j): row bands of the box that holds the pixels to
     fill (a pixel reads only sources, which no thread writes; outside the box src_next and
     gap_next come in as copies of src and gap, as these lines would write them)."""
