@@ -304,6 +304,22 @@ def run_b_list(rig: PlanarRig, lo: wp.vec2, hi: wp.vec2, alpha: float, s: float,
 
 
 @wp.func
+def run_lists(rig: PlanarRig, view: View, i: int, j0: int, j1: int, kmax: int, alpha: float,
+              s: float) -> tuple[KList, BList]:
+    """The depth kernels' run lists of pixels j0 to j1 - 1 of row i: ``run_k_list``'s and
+    ``run_b_list``'s; n = -1 (the per-pixel lookups) where the run has no box."""
+    kl = KList()
+    kl.n = -1
+    bl = BList()
+    bl.n = -1
+    box = run_box(rig, view, i, j0, j1)
+    if box[0] == 1:
+        kl = run_k_list(rig, box[1], box[2], kmax, box[3])
+        bl = run_b_list(rig, box[1], box[2], alpha, s, box[3])
+    return kl, bl
+
+
+@wp.func
 def listed_blend(rig: PlanarRig, colour: Tiles, dep: wp.array3d(dtype=float), bl: BList,
                  x: wp.vec3, p: wp.vec3, alpha: float, s: float, tol: float, occlusion: int, cubic: float) -> wp.vec4:
     """The blend's aperture step (``common.Family``'s blend) from a ``run_b_list`` of a box
@@ -370,14 +386,7 @@ def _make_depth_runs(occlusion: bool):
             return
         o = view.origin
         kmax = wp.clamp(sp.cams, 1, 4)
-        kl = KList()
-        kl.n = -1
-        bl = BList()
-        bl.n = -1
-        box = run_box(rig, view, i, j0, j1)
-        if box[0] == 1:
-            kl = run_k_list(rig, box[1], box[2], kmax, box[3])
-            bl = run_b_list(rig, box[1], box[2], alpha, s, box[3])
+        kl, bl = run_lists(rig, view, i, j0, j1, kmax, alpha, s)
         for j in range(j0, j1):
             d = pixel_ray(i, j, view.rot, view.k)
             sx = surface(rig, o, d)

@@ -324,14 +324,7 @@ def _make_runs(fam, occlusion: bool, module: str):
         o = view.origin
         occ_i = wp.static(occ_c)
         kmax = wp.clamp(sp.cams, 1, 4)
-        kl = planar.KList()
-        kl.n = -1
-        bl = planar.BList()
-        bl.n = -1
-        box = planar.run_box(rig, view, i, j0, j1)
-        if box[0] == 1:
-            kl = planar.run_k_list(rig, box[1], box[2], kmax, box[3])
-            bl = planar.run_b_list(rig, box[1], box[2], alpha, s, box[3])
+        kl, bl = planar.run_lists(rig, view, i, j0, j1, kmax, alpha, s)
         for j in range(j0, j1):
             d = pixel_ray(i, j, view.rot, view.k)
             status[i, j] = wp.int8(0)

@@ -140,7 +140,8 @@ class KernelDepth:
         return np.where(self.tiles >= self.FAR, np.float32(np.inf), self.tiles)
 
     def __getitem__(self, idx):
-        return self.clean()[idx]
+        t = self.tiles[idx]
+        return np.where(t >= self.FAR, np.float32(np.inf), t)
 
     def __array__(self, dtype=None, copy=None):
         d = self.clean()

@@ -202,6 +202,14 @@ def pack_atlas(tiles: np.ndarray, columns: int) -> np.ndarray:
     return out
 
 
+def check_atlas_size(shape, count: int, columns: int, h: int, w: int, what: str = "atlas") -> None:
+    """Raise ``Error`` unless an atlas of ``shape`` (H', W', ...) holds ``count`` tiles of w x h
+    in ``columns`` columns (larger is fine: a video frame is padded)."""
+    rows = -(-count // columns)
+    if shape[0] < rows * h or shape[1] < columns * w:
+        raise Error(f"{what}: size {shape[1]}x{shape[0]} is too small for {count} tiles of {w}x{h} in {columns} columns")
+
+
 _CONVERT_POOL = None
 
 
@@ -210,9 +218,8 @@ def atlas_to_float_tiles(atlas: np.ndarray, count: int, columns: int, h: int, w:
     """(H', W', 3) uint8 atlas -> (count, h, w, 3) float32 tiles in [0, 1], the layout the kernels
     read: one pass per row of tiles straight from the atlas (no uint8 tile copy), rows of tiles
     split over ``threads`` threads (NumPy releases the GIL). Same values as ``unpack_atlas`` / 255."""
+    check_atlas_size(atlas.shape, count, columns, h, w, what)
     rows = -(-count // columns)
-    if atlas.shape[0] < rows * h or atlas.shape[1] < columns * w:
-        raise Error(f"{what}: size {atlas.shape[1]}x{atlas.shape[0]} is too small for {count} tiles of {w}x{h} in {columns} columns")
     out = np.empty((count, h, w) + atlas.shape[2:], np.float32)
     scale = np.float32(255.0)
 
@@ -230,9 +237,8 @@ def atlas_lookup_tiles(atlas: np.ndarray, lut: np.ndarray, count: int, columns: 
     """(H', W') integer-coded atlas -> (count, h, w) tiles of ``lut[code]``: one pass per row of
     tiles straight from the atlas (no tile copy), rows split over ``threads`` threads. The
     same values as ``lut[unpack_atlas(...)]``."""
+    check_atlas_size(atlas.shape, count, columns, h, w, what)
     rows = -(-count // columns)
-    if atlas.shape[0] < rows * h or atlas.shape[1] < min(columns, count) * w:
-        raise Error(f"{what}: size {atlas.shape[1]}x{atlas.shape[0]} is too small for {count} tiles of {w}x{h} in {columns} columns")
     out = np.empty((count, h, w), lut.dtype)
 
     def row(r):
@@ -276,9 +282,7 @@ class ColourAtlas:
             raise Error(f"{what}: expected an 8-bit RGB atlas (H, W, 3) uint8, got {a.dtype} {a.shape}")
         if count < 1 or columns < 1 or h < 1 or w < 1:
             raise Error(f"{what}: expected a positive tile layout, got {count} tiles of {w}x{h} in {columns} columns")
-        rows = -(-count // columns)
-        if a.shape[0] < rows * h or a.shape[1] < min(columns, count) * w:
-            raise Error(f"{what}: size {a.shape[1]}x{a.shape[0]} is too small for {count} tiles of {w}x{h} in {columns} columns")
+        check_atlas_size(a.shape, count, columns, h, w, what)
         self.atlas = np.ascontiguousarray(a)
         self.count, self.columns, self.h, self.w = int(count), int(columns), int(h), int(w)
         self.what = what
@@ -294,10 +298,9 @@ class ColourAtlas:
     def __getitem__(self, idx) -> np.ndarray:
         """Tiles by index, as float32 (``tiles()[idx]``; one tile is converted alone)."""
         if isinstance(idx, (int, np.integer)):
-            c = int(idx) % self.count if -self.count <= int(idx) < self.count else None
-            if c is None:
+            if not -self.count <= idx < self.count:
                 raise IndexError(f"{self.what}: tile {idx} out of range for {self.count} tiles")
-            r, q = divmod(c, self.columns)
+            r, q = divmod(int(idx) % self.count, self.columns)
             return self.atlas[r * self.h:(r + 1) * self.h, q * self.w:(q + 1) * self.w] / np.float32(255.0)
         return self.tiles()[idx]
 
@@ -311,9 +314,8 @@ class ColourAtlas:
 
 def unpack_atlas(atlas: np.ndarray, count: int, columns: int, h: int, w: int, what: str = "atlas") -> np.ndarray:
     """Inverse of ``pack_atlas``; checks the atlas is large enough for ``count`` tiles."""
+    check_atlas_size(atlas.shape, count, columns, h, w, what)
     rows = -(-count // columns)
-    if atlas.shape[0] < rows * h or atlas.shape[1] < columns * w:
-        raise Error(f"{what}: size {atlas.shape[1]}x{atlas.shape[0]} is too small for {count} tiles of {w}x{h} in {columns} columns")
     a = atlas[: rows * h, : columns * w]
     a = a.reshape((rows, h, columns, w) + atlas.shape[2:])
     a = np.moveaxis(a, 2, 1).reshape((rows * columns, h, w) + atlas.shape[2:])

@@ -185,7 +185,8 @@ class KernelState:
     def _finish(self, out):
         """The frame as NumPy: uncovered pixels extended (``extend``); rgb in [0, 1] (the kernels clamp)."""
         cov = out[2].numpy()
-        if self.extend and (cov <= 0).any() and (cov > 0).any():
+        todo = cov <= 0  # this round's pixels to fill
+        if self.extend and todo.any() and not todo.all():
             wp = warp()
             from lfplay.kernels import fill
 
@@ -195,15 +196,15 @@ class KernelState:
             near = wp.empty((h, w, 4), dtype=int, device=self.device)
             src = out[2]
             gap = wp.zeros((h, w), dtype=float, device=self.device)
-            todo = cov <= 0
-            filled = _box(todo)  # every pixel to fill lies in it: outside, nothing changes
+            filled = None  # the box of every pixel to fill (the first round's): outside, nothing changes
             for _ in range(2):  # the second round fills rows and columns with no covered pixel
                 # outside the box of this round's pixels to fill, extend would copy src and gap
                 nxt, gap_nxt = wp.clone(src), wp.clone(gap)
                 # the row and column scans in bands at once, only of the rows (and, in blocks, the
                 # columns of the box) that hold a pixel to fill, then the extension in row bands
-                rows = wp.array(np.flatnonzero(todo.any(axis=1)).astype(np.int32), dtype=int, device=self.device)
-                b0, b1, c0, c1 = _box(todo)
+                rows, (b0, b1, c0, c1) = _box(todo)
+                filled = filled or (b0, b1, c0, c1)
+                rows = wp.array(rows, dtype=int, device=self.device)
                 # rows: a thread each; columns: a thread per block of adjacent ones (contiguous access)
                 blocks = -(-(c1 - c0) // fill.COLUMN_BLOCK)
                 scans = ([(0, q0, q1) for q0, q1 in bands(rows.shape[0], n_bands)]
@@ -253,10 +254,11 @@ class KernelState:
         return out[0].numpy(), out[1].numpy(), cov
 
 
-def _box(mask: np.ndarray) -> tuple[int, int, int, int]:
-    """(row0, row1, col0, col1): the bounding box of a non-empty boolean mask (half-open)."""
-    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+def _box(mask: np.ndarray):
+    """(the rows that hold a True (int32), (row0, row1, col0, col1): the bounding box, half-open)
+    of a non-empty boolean mask."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)).astype(np.int32), np.flatnonzero(mask.any(axis=0))
+    return rows, (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
 
 
 def sanitize_depth(depth: np.ndarray) -> np.ndarray:
