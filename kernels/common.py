@@ -599,7 +599,7 @@ def any_view(rig: Any, p: wp.vec3) -> bool:
 
 
 def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxies: bool = True, in_view=any_view,
-           foot_view=None):
+           foot_view=None, k_window=None):
     """The kernels of one rig kind, from its surface and lookup functions (module docstring).
 
     Args:
@@ -616,6 +616,9 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         foot_view: ``(rig, o, p) -> vec3``, the surface point whose cameras face p for a viewer
             at o, for the depth search's extra cameras (None: ``foot``; a viewer outside an
             inward sphere: its far side, looking across).
+        k_window: ``(rig, x: vec3) -> vec4i``, cells holding the cameras ``k_nearest`` takes
+            from x's ``near`` window (a subset of it that holds x's four nearest there; None:
+            that window itself).
 
     Returns a namespace with ``render_focus``, ``render_depth[(occlusion, proxy)]`` (kernels)
     and the helpers ``nearest``, ``k_nearest``, ``blend[occlusion]``, ``focus_depth[proxy]``,
@@ -627,6 +630,11 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         @wp.func
         def foot_view(rig: Any, o: wp.vec3, p: wp.vec3) -> wp.vec3:
             return foot(rig, p)
+
+    if k_window is None:
+        @wp.func
+        def k_window(rig: Any, x: wp.vec3) -> wp.vec4i:
+            return window(rig, x, rig.cams.near)
 
     @wp.func
     def nearest_pair(rig: Any, x: wp.vec3, p: wp.vec3, r0: float, mode: int, w: int, h: int,
@@ -698,7 +706,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         cams = rig.cams
         kc = wp.vec4i(-1, -1, -1, -1)
         kd = wp.vec4(3.0e38, 3.0e38, 3.0e38, 3.0e38)
-        win = window(rig, x, cams.near)
+        win = k_window(rig, x)
         for r in range(win[3]):
             run = run_of(cams, win, r)
             for e in range(run[0], run[1]):

@@ -42,6 +42,9 @@ class SphereRig:
     # its 3rd and 4th from the list too)
     grid: int  # cube-map cells per face edge; cell 6 grid^2 lists every camera
     reach: float  # every cell's list holds all cameras within this chord of any point in it
+    reach_a: float  # the aperture lists (cells aperture_cells + cell) hold those within this chord
+    aperture_cells: int
+    k_cells: int  # the k-nearest lists: cells k_cells + cell (the cameras k_nearest can take there)
 
 
 @wp.func
@@ -77,10 +80,20 @@ def cell_of(u: wp.vec3, g: int) -> int:
 
 @wp.func
 def window(rig: SphereRig, x: wp.vec3, r: float) -> wp.vec4i:
-    """x's cube-map cell while r is within the lists' reach, else the list of every camera."""
+    """x's cube-map cell while r is within the lists' reach (its aperture list while r is
+    within the aperture's), else the list of every camera."""
+    if r <= rig.reach_a:
+        return wp.vec4i(rig.aperture_cells + cell_of(x, rig.grid), 1, 0, 1)
     if r <= rig.reach:
         return wp.vec4i(cell_of(x, rig.grid), 1, 0, 1)
     return wp.vec4i(6 * rig.grid * rig.grid, 1, 0, 1)
+
+
+@wp.func
+def k_window(rig: SphereRig, x: wp.vec3) -> wp.vec4i:
+    """x's cube-map cell in the k-nearest lists: the cameras of its cell's list (``window`` at
+    the reach) that can be among the four nearest of a point in the cell."""
+    return wp.vec4i(rig.k_cells + cell_of(x, rig.grid), 1, 0, 1)
 
 
 @wp.func
@@ -143,7 +156,8 @@ def foot_view(rig: SphereRig, o: wp.vec3, p: wp.vec3) -> wp.vec3:
     return u
 
 
-_family = Family(SphereRig, window, surface, bracket, focus_t, foot, __name__, proxies=False, foot_view=foot_view)
+_family = Family(SphereRig, window, surface, bracket, focus_t, foot, __name__, proxies=False, foot_view=foot_view,
+                 k_window=k_window)
 render_focus = _family.render_focus  # (view, rig, colour, dep, focus radius, alpha, s) -> rgb, depth, coverage
 render_depth = _family.render_depth  # [(occlusion, False)]
 

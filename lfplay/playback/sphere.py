@@ -68,8 +68,18 @@ class SphereLookup:
     camera and A the angle of the fallback reach (2 alpha as a chord). So for any query in
     the cell the list holds its two nearest cameras and every camera within 2 alpha.
 
+    A second list per cell holds only the cameras within rho + A_alpha of m (A_alpha: the
+    angle of alpha as a chord): every camera inside the aperture of any query in the cell.
+    The blend walks that one (about a third as many cameras). A third holds the cameras of
+    the first within d4 + 2 rho of m, d4 the angle from m to its fourth-nearest camera of that
+    list: every query in the cell has four of them within d4 + rho, so its four nearest of the
+    first list are among them (what the k-nearest search takes). Every list keeps the cameras in
+    index order, so a walk visits the same cameras in the same order from either.
+
     Attributes:
-        grid: cells per face edge (6 grid^2 cells); cell_start (6 grid^2 + 1,), cell_items (M,) int32.
+        grid: cells per face edge (6 grid^2 cells); cell_start (6 grid^2 + 1,), cell_items (M,) int32;
+        cell_start_a, cell_items_a: the aperture lists; cell_start_k, cell_items_k: the k-nearest
+        lists, the same layout.
     """
 
     def __init__(self, cam_dir: np.ndarray, radius: float, alpha: float, grid: int | None = None):
@@ -98,7 +108,10 @@ class SphereLookup:
         rho = np.concatenate(rho) + 1e-6  # float32 slack in the kernel's cell test
         reach = min(FALLBACK_REACH * alpha / (2 * radius), 1.0)
         a_reach = 2 * math.asin(reach) + 1e-6
+        a_alpha = 2 * math.asin(min(alpha / (2 * radius), 1.0)) + 1e-6
         starts, items = [0], []
+        starts_a, items_a = [0], []
+        starts_k, items_k = [0], []
         for i in range(0, len(centres), 256):
             ang = np.arccos(np.clip(centres[i : i + 256] @ cam_dir.T, -1, 1))  # (cells, C)
             if n >= 2:
@@ -106,16 +119,34 @@ class SphereLookup:
             else:
                 d2 = ang[:, 0]
             lim = np.maximum(d2 + 2 * rho[i : i + 256], rho[i : i + 256] + a_reach) + 1e-6
-            for row, li in zip(ang, lim):
+            lim_a = rho[i : i + 256] + a_alpha + 1e-6
+            for row, li, la, rh in zip(ang, lim, lim_a, rho[i : i + 256]):
                 sel = np.flatnonzero(row <= li)
                 items.append(sel)
                 starts.append(starts[-1] + len(sel))
+                ks = sel
+                if len(sel) > 4:
+                    d4 = np.partition(row[sel], 3)[3]
+                    ks = sel[row[sel] <= d4 + 2 * rh + 1e-5]
+                items_k.append(ks)
+                starts_k.append(starts_k[-1] + len(ks))
+                sel = np.flatnonzero(row <= la)
+                items_a.append(sel)
+                starts_a.append(starts_a[-1] + len(sel))
         self.cell_start = np.asarray(starts, np.int32)
         self.cell_items = np.concatenate(items).astype(np.int32) if items else np.zeros(0, np.int32)
+        self.cell_start_a = np.asarray(starts_a, np.int32)
+        self.cell_items_a = np.concatenate(items_a).astype(np.int32) if items_a else np.zeros(0, np.int32)
+        self.cell_start_k = np.asarray(starts_k, np.int32)
+        self.cell_items_k = np.concatenate(items_k).astype(np.int32) if items_k else np.zeros(0, np.int32)
 
     @property
     def mean_list(self) -> float:
         return float(len(self.cell_items)) / (len(self.cell_start) - 1)
+
+    @property
+    def mean_list_aperture(self) -> float:
+        return float(len(self.cell_items_a)) / (len(self.cell_start_a) - 1)
 
 
 def _nn_angles(dirs: np.ndarray) -> np.ndarray:
@@ -171,10 +202,17 @@ class SphereGPUState(KernelState):
             rig.facing = 1.0 if self.surface.facing == "in" else -1.0
             rig.grid = lk.grid
             rig.reach = FALLBACK_REACH * key
-            # the cube map's lists, then one more that lists every camera (windows past the reach)
+            rig.reach_a = key
+            # the cube map's lists, one more that lists every camera (windows past the reach),
+            # then the aperture lists (cells from aperture_cells on) and the k-nearest lists
             n = len(self.cam_dir)
-            starts = np.concatenate([lk.cell_start, [lk.cell_start[-1] + n]])
-            items = np.concatenate([lk.cell_items, np.arange(n)])
+            cells = len(lk.cell_start) - 1
+            rig.aperture_cells = cells + 1
+            rig.k_cells = 2 * cells + 1
+            e0 = lk.cell_start[-1] + n
+            e1 = e0 + lk.cell_start_a[-1]
+            starts = np.concatenate([lk.cell_start, [e0], lk.cell_start_a[1:] + e0, lk.cell_start_k[1:] + e1])
+            items = np.concatenate([lk.cell_items, np.arange(n), lk.cell_items_a, lk.cell_items_k])
             rig.cams = self._rig_cameras(self.cam_dir * self.radius, starts, items, rig.reach)
             if len(self._lookups) >= 8:
                 self._lookups.pop(next(iter(self._lookups)))

@@ -173,10 +173,50 @@ def test_lookup_lists_hold_neighbours(count, layout):
     chord = 2.0 * np.linalg.norm(q[:, None] - dirs[None], axis=-1)
     order = np.argsort(chord, axis=1)
     for i in range(len(q)):
-        lst = set(lk.cell_items[lk.cell_start[cells[i]]:lk.cell_start[cells[i] + 1]].tolist())
+        cell = cells[i]
+        full = lk.cell_items[lk.cell_start[cell]:lk.cell_start[cell + 1]]
+        lst = set(full.tolist())
         assert {order[i, 0], order[i, 1]} <= lst
         assert set(np.flatnonzero(chord[i] < S.FALLBACK_REACH * spacing).tolist()) <= lst
+        # the aperture list: every camera inside the aperture, a subset of the full list, in index order
+        ap = lk.cell_items_a[lk.cell_start_a[cell]:lk.cell_start_a[cell + 1]]
+        assert set(np.flatnonzero(chord[i] < spacing).tolist()) <= set(ap.tolist()) <= lst
+        assert np.all(np.diff(ap) > 0)
+        # the k-nearest list: the query's four nearest of the full list, a subset of it, in index order
+        kl = lk.cell_items_k[lk.cell_start_k[cell]:lk.cell_start_k[cell + 1]]
+        near4 = full[np.argsort(chord[i, full], kind="stable")[:4]]
+        assert set(near4.tolist()) <= set(kl.tolist()) <= lst
+        assert np.all(np.diff(kl) > 0)
     assert lk.mean_list < 40  # bounded by the aperture, not the camera count
+    assert lk.mean_list_aperture < 0.5 * lk.mean_list  # the blend walks far fewer cameras
+
+
+@pytest.mark.parametrize("rig_name", ["inward", "outward"])
+def test_short_lists_render_what_the_full_lists_render(rig_name, request):
+    """The blend's aperture lists and the k-nearest lists change no pixel: the same frames as a
+    rig whose windows all name the full lists (focus sphere and depth, apertures with and
+    without fallback pixels, a view outside the rig and one inside)."""
+    cap = request.getfixturevalue(rig_name)
+    st = cap.state
+    poses = _inward_poses()[:3] if rig_name == "inward" else [
+        (Pose.look_at((0.05, 0.02, 0.0), (1.0, 0.2, 0.3)), Intrinsics.from_fov(48, 40, 80.0)),
+        (Pose.look_at((0.0, 0.1, 0.1), (-0.4, -1.0, 0.2)), Intrinsics.from_fov(40, 48, 100.0))]
+    for ap in (0.7, 1.5, 3.0):
+        alpha = ap * st.spacing
+        lk, rig = st.lookup(alpha)
+        full = st.kernels.SphereRig()
+        for f in ("radius", "facing", "cams", "grid", "reach", "reach_a"):
+            setattr(full, f, getattr(rig, f))
+        full.aperture_cells = full.k_cells = 0  # every window: the full list of its cell
+        for pose, k in poses:
+            for focus in ("depth", 0.5 * cap.near):
+                st._lookups[float(alpha)] = (lk, rig)
+                a = cap.render(pose, k, focus=focus, alpha=alpha, s=4.0)
+                st._lookups[float(alpha)] = (lk, full)
+                b = cap.render(pose, k, focus=focus, alpha=alpha, s=4.0)
+                st._lookups[float(alpha)] = (lk, rig)
+                for x, y in zip(a, b):
+                    assert np.array_equal(x, y)
 
 
 # --------------------------------------------------------------------------- playback
