@@ -577,8 +577,92 @@ def insert_nearest(kc: wp.vec4i, kd: wp.vec4, c: int, dd: float, kmax: int) -> t
 # ``focus_depth``'s kc argument where the caller has not looked up the nearest cameras
 LOOK_UP = wp.constant(wp.vec4i(-2, -2, -2, -2))
 
-# how many cameras past the k nearest a ray that leaves their view may still be searched against
-EXTRA_SEARCH = 8
+# A ray the k nearest cameras find no surface on, where it leaves their view or passes behind
+# an occluder they see, is searched against other cameras: the EXTRA_SEARCH nearest to the foot
+# of the bracket's middle, nearest first, those that have part of the ray's bracket in their
+# image (``sees_segment``: the others could find nothing), until one finds a surface. On the
+# Blender corpus' sphere-in views from outside the rig and at its edges the surface is often
+# seen only by cameras far from the foot: 8 cameras (before) left 23 % of a view's pixels with
+# no depth where 48 leave 4 % (toy_city behind_1 17.9 -> 25.0 dB, corpus mean +0.27 dB).
+EXTRA_SEARCH = 48
+# ... and the search ends once this many of them, with the whole bracket in their image, saw the
+# ray pass in front of everything they see (no crossing at all: nothing there)
+EXTRA_CLEAR = 4
+_vec_extra_i = wp.types.vector(length=EXTRA_SEARCH, dtype=wp.int32)
+_vec_extra_f = wp.types.vector(length=EXTRA_SEARCH, dtype=wp.float32)
+# pixels of slack around the image in ``sees_segment`` (float32 rounding of the projections)
+SEGMENT_MARGIN = 1.0
+
+
+@wp.struct
+class ExtraList:
+    """The extra search's candidates (``Family``'s extra_candidates): n cameras, nearest first."""
+
+    n: int
+    c: _vec_extra_i
+
+
+@wp.func
+def clip_edge(p: float, q: float, t01: wp.vec2) -> wp.vec2:
+    """One Liang-Barsky step: the parameter range t01 of a segment inside p t <= q (empty:
+    t01[0] > t01[1])."""
+    out = t01
+    if p == 0.0:
+        if q < 0.0:
+            out = wp.vec2(1.0, 0.0)
+    else:
+        r = q / p
+        if p < 0.0:
+            out = wp.vec2(wp.max(out[0], r), out[1])
+        else:
+            out = wp.vec2(out[0], wp.min(out[1], r))
+    return out
+
+
+@wp.func
+def sees_segment(o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, c: int, pos: wp.array(dtype=wp.vec3),
+                 rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4), w: int, h: int) -> int:
+    """0 only where no point of the ray between t_lo and t_hi lies in front of camera c and
+    projects into its image (SEGMENT_MARGIN of slack): a march against c finds nothing there;
+    2 where both ends do (the whole bracket is in view); else 1. The part in front of the
+    camera projects to a straight segment, clipped against the image."""
+    q0 = rot[c] * (o - pos[c])
+    q1 = rot[c] * d
+    a = q0 + q1 * t_lo
+    b = q0 + q1 * t_hi
+    za = -a[2]
+    zb = -b[2]
+    eps = 1.0e-6 * (wp.abs(za) + wp.abs(zb)) + 1.0e-20
+    if za <= eps and zb <= eps:
+        return 0
+    k = ks[c]
+    if za > eps and zb > eps:
+        ua = k[0] * a[0] / za + k[2]
+        va = k[3] - k[1] * a[1] / za
+        ub = k[0] * b[0] / zb + k[2]
+        vb = k[3] - k[1] * b[1] / zb
+        if (ua >= 0.0 and va >= 0.0 and ua <= float(w) and va <= float(h) and ub >= 0.0 and vb >= 0.0
+                and ub <= float(w) and vb <= float(h)):
+            return 2
+    if za < eps:
+        a = a + (b - a) * ((eps - za) / (zb - za))
+    elif zb < eps:
+        b = b + (a - b) * ((eps - zb) / (za - zb))
+    za = wp.max(-a[2], eps)
+    zb = wp.max(-b[2], eps)
+    ua = k[0] * a[0] / za + k[2]
+    va = k[3] - k[1] * a[1] / za
+    ub = k[0] * b[0] / zb + k[2]
+    vb = k[3] - k[1] * b[1] / zb
+    m = SEGMENT_MARGIN
+    du = ub - ua
+    dv = vb - va
+    t01 = wp.vec2(0.0, 1.0)
+    t01 = clip_edge(-du, ua + m, t01)
+    t01 = clip_edge(du, float(w) + m - ua, t01)
+    t01 = clip_edge(-dv, va + m, t01)
+    t01 = clip_edge(dv, float(h) + m - va, t01)
+    return wp.where(t01[0] <= t01[1], 1, 0)
 
 
 @wp.func
@@ -599,7 +683,7 @@ def any_view(rig: Any, p: wp.vec3) -> bool:
 
 
 def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxies: bool = True, in_view=any_view,
-           foot_view=None, k_window=None):
+           foot_view=None, k_window=None, extra_window=None):
     """The kernels of one rig kind, from its surface and lookup functions (module docstring).
 
     Args:
@@ -619,6 +703,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         k_window: ``(rig, x: vec3) -> vec4i``, cells holding the cameras ``k_nearest`` takes
             from x's ``near`` window (a subset of it that holds x's four nearest there; None:
             that window itself).
+        extra_window: ``(rig, x: vec3) -> vec4i``, cells that hold x's EXTRA_SEARCH nearest
+            cameras (the depth search's extra cameras; None: windows of growing radius).
 
     Returns a namespace with ``render_focus``, ``render_depth[(occlusion, proxy)]`` (kernels)
     and the helpers ``nearest``, ``k_nearest``, ``blend[occlusion]``, ``focus_depth[proxy]``,
@@ -630,6 +716,12 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         @wp.func
         def foot_view(rig: Any, o: wp.vec3, p: wp.vec3) -> wp.vec3:
             return foot(rig, p)
+
+    has_extra_window = extra_window is not None
+    if extra_window is None:  # (not compiled in: ``wp.static(has_extra_window)``)
+        @wp.func
+        def extra_window(rig: Any, x: wp.vec3) -> wp.vec4i:
+            return wp.vec4i(0, 0, 0, 0)
 
     if k_window is None:
         @wp.func
@@ -698,6 +790,50 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                 dep: wp.array3d(dtype=float), tol: float) -> int:
         """The camera nearest to x (ties: lower index) that sees p (``look`` mode), or -1."""
         return nearest_after(rig, x, p, r0, mode, w, h, dep, tol, -1.0, -1)
+
+    @wp.func
+    def extra_candidates(rig: Any, x: wp.vec3) -> ExtraList:
+        """The EXTRA_SEARCH cameras nearest to x (all where there are fewer), nearest first
+        (ties: lower index): windows of radius near, 2 near, ... until one holds that many
+        within its radius or holds every camera."""
+        cams = rig.cams
+        n_all = cams.pos.shape[0]
+        r = cams.near
+        out = ExtraList()
+        for it in range(64):
+            win = window(rig, x, r)
+            if wp.static(has_extra_window):  # the kind's lists hold them: one pass
+                win = extra_window(rig, x)
+                r = 3.0e38
+            ids = _vec_extra_i()
+            ds = _vec_extra_f()
+            cnt = int(0)
+            within = int(0)
+            visited = int(0)
+            for q in range(win[3]):
+                run = run_of(cams, win, q)
+                for e in range(run[0], run[1]):
+                    c = cams.cell_items[e]
+                    visited += 1
+                    dd = distance(cams, c, x)
+                    if dd <= r:
+                        within += 1
+                    last = EXTRA_SEARCH - 1
+                    if cnt < EXTRA_SEARCH or dd < ds[last] or (dd == ds[last] and c < ids[last]):
+                        pos = wp.min(cnt, last)
+                        while pos > 0 and (ds[pos - 1] > dd or (ds[pos - 1] == dd and ids[pos - 1] > c)):
+                            ds[pos] = ds[pos - 1]
+                            ids[pos] = ids[pos - 1]
+                            pos -= 1
+                        ds[pos] = dd
+                        ids[pos] = c
+                        cnt = wp.min(cnt + 1, EXTRA_SEARCH)
+            out.n = cnt
+            out.c = ids
+            if within >= EXTRA_SEARCH or visited >= n_all:
+                return out
+            r = r * 2.0
+        return out
 
     @wp.func
     def k_nearest(rig: Any, x: wp.vec3, kmax: int, dep: wp.array3d(dtype=float)) -> wp.vec4i:
@@ -819,10 +955,11 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             proxy) and takes the nearest crossing that is not a depth edge seen from its
             camera. With none, where those cameras saw the ray pass behind an occluder or
             the ray leaves the nearest one's view inside the bracket (past the rig's edge),
-            up to EXTRA_SEARCH cameras facing the bracket's middle (``foot``, or ``foot_view``
-            for this viewer) are searched, nearest first, until one finds a surface. With none
-            still (no crossing, or only depth edges: the ray passes behind what those cameras
-            see), t_hi.
+            the EXTRA_SEARCH cameras nearest to the foot of the bracket's middle (``foot``, or
+            ``foot_view`` for this viewer, then ``foot`` where that differs) that have part of
+            the bracket in their image are searched, nearest first, until one finds a surface.
+            With none still (no crossing, or only depth edges: the ray passes
+            behind what those cameras see), t_hi.
             """
             best = float(t_hi)
             if wp.static(proxy):
@@ -850,26 +987,34 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                 if best >= t_hi and (edged == 1 or leaves_view(o, d, t_lo, t_hi, s_pos, s_rot, s_k, kc[0], s_dep)):
                     pm = o + d * (2.0 / (1.0 / t_lo + 1.0 / t_hi))
                     xm = foot(rig, pm)
-                    # cameras elsewhere than foot's (foot_view's far side) look across at the ray:
-                    # a crossing at its start there is an occluder between them, not a surface
-                    t_min = float(-1.0)
+                    # these cameras are not the ray's nearest: a crossing at the bracket's start
+                    # (the ray starts behind what such a camera sees) is an occluder in front of
+                    # it, not the ray's surface, and does not count
+                    x_foot = xm
+                    sides = int(1)
                     if wp.static(has_view):
                         xv = foot_view(rig, o, pm)
                         if wp.length(xv - xm) > 0.0:
-                            t_min = t_lo
+                            sides = 2  # where the far side finds nothing, the foot's cameras next
                         xm = xv
-                    last = int(-1)
-                    last_d = float(-1.0)
-                    for m in range(EXTRA_SEARCH):
-                        if last >= -1:
-                            c = nearest_after(rig, xm, xm, rig.cams.near, 0, 0, 0, dep, 0.0, last_d, last)
-                            last = wp.where(c >= 0, c, -2)
-                            if c >= 0:
-                                last_d = distance(rig.cams, c, xm)
-                                rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
-                                if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < best and rq[0] > t_min:
-                                    best = rq[0]
-                                    last = -2
+                    sw = s_dep.shape[2]
+                    sh = s_dep.shape[1]
+                    clear = int(0)
+                    for side in range(sides):
+                        if side == 1:
+                            xm = x_foot
+                        if best >= t_hi and clear < EXTRA_CLEAR:
+                            el = extra_candidates(rig, xm)
+                            for q in range(el.n):
+                                c = el.c[q]
+                                if best >= t_hi and clear < EXTRA_CLEAR:
+                                    seen = sees_segment(o, d, t_lo, t_hi, c, s_pos, s_rot, s_k, sw, sh)
+                                    if seen > 0:
+                                        rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
+                                        if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < best and rq[0] > t_lo:
+                                            best = rq[0]
+                                        if rq[1] == 0.0 and seen == 2:
+                                            clear += 1
             return best
 
         return focus_depth

@@ -45,6 +45,7 @@ class SphereRig:
     reach_a: float  # the aperture lists (cells aperture_cells + cell) hold those within this chord
     aperture_cells: int
     k_cells: int  # the k-nearest lists: cells k_cells + cell (the cameras k_nearest can take there)
+    x_cells: int  # the extra search's lists: cells x_cells + cell (those that can be a point's EXTRA_SEARCH nearest)
 
 
 @wp.func
@@ -94,6 +95,13 @@ def k_window(rig: SphereRig, x: wp.vec3) -> wp.vec4i:
     """x's cube-map cell in the k-nearest lists: the cameras of its cell's list (``window`` at
     the reach) that can be among the four nearest of a point in the cell."""
     return wp.vec4i(rig.k_cells + cell_of(x, rig.grid), 1, 0, 1)
+
+
+@wp.func
+def extra_window(rig: SphereRig, x: wp.vec3) -> wp.vec4i:
+    """x's cube-map cell in the extra search's lists: the cameras that can be among the
+    EXTRA_SEARCH nearest of a point in the cell."""
+    return wp.vec4i(rig.x_cells + cell_of(x, rig.grid), 1, 0, 1)
 
 
 @wp.func
@@ -157,7 +165,7 @@ def foot_view(rig: SphereRig, o: wp.vec3, p: wp.vec3) -> wp.vec3:
 
 
 _family = Family(SphereRig, window, surface, bracket, focus_t, foot, __name__, proxies=False, foot_view=foot_view,
-                 k_window=k_window)
+                 k_window=k_window, extra_window=extra_window)
 render_focus = _family.render_focus  # (view, rig, colour, dep, focus radius, alpha, s) -> rgb, depth, coverage
 render_depth = _family.render_depth  # [(occlusion, False)]
 

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from lfplay.errors import Error
+from lfplay.kernels.common import EXTRA_SEARCH
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.sphere_rig import frame_from_up
@@ -68,6 +69,10 @@ class SphereLookup:
     camera and A the angle of the fallback reach (2 alpha as a chord). So for any query in
     the cell the list holds its two nearest cameras and every camera within 2 alpha.
 
+    A fourth holds the cameras within dx + 2 rho of m, dx the angle to its EXTRA_SEARCH-th
+    nearest: every query in the cell has its EXTRA_SEARCH nearest among them (the depth
+    search's extra cameras, ``kernels.common``'s EXTRA_SEARCH).
+
     A second list per cell holds only the cameras within rho + A_alpha of m (A_alpha: the
     angle of alpha as a chord): every camera inside the aperture of any query in the cell.
     The blend walks that one (about a third as many cameras). A third holds the cameras of
@@ -79,7 +84,7 @@ class SphereLookup:
     Attributes:
         grid: cells per face edge (6 grid^2 cells); cell_start (6 grid^2 + 1,), cell_items (M,) int32;
         cell_start_a, cell_items_a: the aperture lists; cell_start_k, cell_items_k: the k-nearest
-        lists, the same layout.
+        lists; cell_start_x, cell_items_x: the extra search's, the same layout.
     """
 
     def __init__(self, cam_dir: np.ndarray, radius: float, alpha: float, grid: int | None = None):
@@ -112,6 +117,8 @@ class SphereLookup:
         starts, items = [0], []
         starts_a, items_a = [0], []
         starts_k, items_k = [0], []
+        starts_x, items_x = [0], []
+        n_x = min(EXTRA_SEARCH, n)
         for i in range(0, len(centres), 256):
             ang = np.arccos(np.clip(centres[i : i + 256] @ cam_dir.T, -1, 1))  # (cells, C)
             if n >= 2:
@@ -121,6 +128,11 @@ class SphereLookup:
             lim = np.maximum(d2 + 2 * rho[i : i + 256], rho[i : i + 256] + a_reach) + 1e-6
             lim_a = rho[i : i + 256] + a_alpha + 1e-6
             for row, li, la, rh in zip(ang, lim, lim_a, rho[i : i + 256]):
+                # every camera that can be among the EXTRA_SEARCH nearest of a point in the cell
+                dx = np.partition(row, n_x - 1)[n_x - 1] if n > n_x else np.inf
+                xs = np.flatnonzero(row <= dx + 2 * rh + 1e-5)
+                items_x.append(xs)
+                starts_x.append(starts_x[-1] + len(xs))
                 sel = np.flatnonzero(row <= li)
                 items.append(sel)
                 starts.append(starts[-1] + len(sel))
@@ -137,6 +149,8 @@ class SphereLookup:
         self.cell_items = np.concatenate(items).astype(np.int32) if items else np.zeros(0, np.int32)
         self.cell_start_a = np.asarray(starts_a, np.int32)
         self.cell_items_a = np.concatenate(items_a).astype(np.int32) if items_a else np.zeros(0, np.int32)
+        self.cell_start_x = np.asarray(starts_x, np.int32)
+        self.cell_items_x = np.concatenate(items_x).astype(np.int32) if items_x else np.zeros(0, np.int32)
         self.cell_start_k = np.asarray(starts_k, np.int32)
         self.cell_items_k = np.concatenate(items_k).astype(np.int32) if items_k else np.zeros(0, np.int32)
 
@@ -204,15 +218,19 @@ class SphereGPUState(KernelState):
             rig.reach = FALLBACK_REACH * key
             rig.reach_a = key
             # the cube map's lists, one more that lists every camera (windows past the reach),
-            # then the aperture lists (cells from aperture_cells on) and the k-nearest lists
+            # then the aperture lists (cells from aperture_cells on), the k-nearest lists and the
+            # extra search's
             n = len(self.cam_dir)
             cells = len(lk.cell_start) - 1
             rig.aperture_cells = cells + 1
             rig.k_cells = 2 * cells + 1
+            rig.x_cells = 3 * cells + 1
             e0 = lk.cell_start[-1] + n
             e1 = e0 + lk.cell_start_a[-1]
-            starts = np.concatenate([lk.cell_start, [e0], lk.cell_start_a[1:] + e0, lk.cell_start_k[1:] + e1])
-            items = np.concatenate([lk.cell_items, np.arange(n), lk.cell_items_a, lk.cell_items_k])
+            e2 = e1 + lk.cell_start_k[-1]
+            starts = np.concatenate([lk.cell_start, [e0], lk.cell_start_a[1:] + e0, lk.cell_start_k[1:] + e1,
+                                     lk.cell_start_x[1:] + e2])
+            items = np.concatenate([lk.cell_items, np.arange(n), lk.cell_items_a, lk.cell_items_k, lk.cell_items_x])
             rig.cams = self._rig_cameras(self.cam_dir * self.radius, starts, items, rig.reach)
             if len(self._lookups) >= 8:
                 self._lookups.pop(next(iter(self._lookups)))

@@ -13,7 +13,15 @@ import numpy as np
 
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.kernels.common import CUBIC_MIN, EXTRA_SEARCH, FALLBACK_COVERAGE, OCCLUDER_FLOOR, OCCLUDER_SLACK
+from lfplay.kernels.common import (
+    CUBIC_MIN,
+    EXTRA_CLEAR,
+    EXTRA_SEARCH,
+    FALLBACK_COVERAGE,
+    OCCLUDER_FLOOR,
+    OCCLUDER_SLACK,
+    SEGMENT_MARGIN,
+)
 from lfplay.playback.aperture import aperture_weights
 from lfplay.playback.state import SearchSettings, sanitize_depth
 from lfplay.reference.fill import extend
@@ -206,14 +214,57 @@ def search(o, d, t_lo, t_hi, cidx, sp: SearchSettings, cameras, depth, t_stop=No
     return t, found, edge
 
 
+def sees_segment(o, d, t_lo, t_hi, cidx, cameras, w, h):
+    """Twin of kernels.common.sees_segment for per-ray camera indices: 0 only where no point of
+    the ray between t_lo and t_hi lies in front of the camera and projects into its image
+    (SEGMENT_MARGIN of slack), 2 where both ends do, else 1."""
+    out = np.zeros(len(o), int)
+    for c in np.unique(cidx):
+        sel = np.flatnonzero(cidx == c)
+        cam = cameras[c]
+        rot, pos, k = cam.pose.rotation, cam.pose.position, cam.intrinsics
+        a = (o[sel] + d[sel] * t_lo[sel, None] - pos) @ rot
+        b = (o[sel] + d[sel] * t_hi[sel, None] - pos) @ rot
+        za, zb = -a[:, 2], -b[:, 2]
+        eps = 1e-6 * (np.abs(za) + np.abs(zb)) + 1e-20
+        front = (za > eps) | (zb > eps)
+        whole = (za > eps) & (zb > eps)
+        for q, z in ((a, za), (b, zb)):
+            zs = np.where(z > eps, z, 1.0)
+            u, v = k.fx * q[:, 0] / zs + k.cx, k.cy - k.fy * q[:, 1] / zs
+            whole &= (u >= 0) & (v >= 0) & (u <= w) & (v <= h)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sa = np.where(za < eps, (eps - za) / (zb - za), 0.0)
+            sb = np.where((za >= eps) & (zb < eps), (eps - zb) / (za - zb), 0.0)
+        a2 = a + (b - a) * sa[:, None]
+        b2 = b + (a - b) * sb[:, None]
+        za, zb = np.maximum(-a2[:, 2], eps), np.maximum(-b2[:, 2], eps)
+        ua, va = k.fx * a2[:, 0] / za + k.cx, k.cy - k.fy * a2[:, 1] / za
+        ub, vb = k.fx * b2[:, 0] / zb + k.cx, k.cy - k.fy * b2[:, 1] / zb
+        m = SEGMENT_MARGIN
+        t0, t1 = np.zeros(len(sel)), np.ones(len(sel))
+        du, dv = ub - ua, vb - va
+        for p, q in ((-du, ua + m), (du, w + m - ua), (-dv, va + m), (dv, h + m - va)):  # Liang-Barsky
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = q / p
+            t0 = np.where(p < 0, np.maximum(t0, r), t0)
+            t1 = np.where(p > 0, np.minimum(t1, r), t1)
+            t0 = np.where((p == 0) & (q < 0), 1.0, t0)
+            t1 = np.where((p == 0) & (q < 0), 0.0, t1)
+        out[sel] = np.where(whole, 2, np.where(front & (t0 <= t1), 1, 0))
+    return out
+
+
 def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxies=(), proxy_dep=None, foot=None,
-                across=False):
+                across=False, foot_near=None):
     """Twin of the kernels' focus_depth: the nearest edge-free crossing among the ``sp.cams``
     cameras nearest to x (or every proxy); for rays that pass behind an occluder or leave the
-    nearest camera's view, up to EXTRA_SEARCH cameras nearest to ``foot`` of the bracket's
-    middle (a function of points (N, 3)), until one finds a surface; else t_hi. ``across``:
-    those cameras look across at the ray (the kernels' foot_view differs from foot), and a
-    crossing at t_lo does not count for them."""
+    nearest camera's view, the EXTRA_SEARCH cameras nearest to ``foot`` of the bracket's
+    middle (a function of points (N, 3)) that have part of the bracket in their image, nearest
+    first, until one finds a surface (a crossing at t_lo does not count for them) or
+    EXTRA_CLEAR that have all of it in their image found no crossing at all; else t_hi.
+    ``across``: those cameras look across at the ray (the kernels' foot_view differs from foot);
+    then, where they find none, the same from ``foot_near`` (the kernels' foot)."""
     n = len(o)
     best = t_hi.copy()
 
@@ -241,11 +292,20 @@ def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxi
             u, v, z = project(o[m] + d[m] * t[m, None], cams[c])
             leaves[m] |= ~in_image(u, v, z, w, h)
     more = (leaves | edged) & (best >= t_hi)
-    xm = foot(o + d * (2.0 / (1.0 / t_lo + 1.0 / t_hi))[:, None])
-    dist = np.linalg.norm(xm[:, None, :] - cam_x[None, :, :], axis=-1)
-    order = np.lexsort((np.broadcast_to(np.arange(len(cams)), dist.shape), dist), axis=1)
-    for q in range(min(EXTRA_SEARCH, len(cams))):
-        best = step(cams, dep, order[:, q], more & (best >= t_hi), t_lo if across else -1.0)
+    pm = o + d * (2.0 / (1.0 / t_lo + 1.0 / t_hi))[:, None]
+    clear = np.zeros(n, int)
+    for side_foot in [foot] + ([foot_near] if across and foot_near is not None else []):
+        xm = side_foot(pm)
+        dist = np.linalg.norm(xm[:, None, :] - cam_x[None, :, :], axis=-1)
+        order = np.lexsort((np.broadcast_to(np.arange(len(cams)), dist.shape), dist), axis=1)
+        for q in range(min(EXTRA_SEARCH, len(cams))):
+            seen = sees_segment(o, d, t_lo, t_hi, order[:, q], cams, w, h)
+            active = more & (best >= t_hi) & (clear < EXTRA_CLEAR) & (seen > 0)
+            if not active.any():
+                continue
+            t, found, edge = search(o, d, t_lo, t_hi, order[:, q], sp, cams, dep, t_stop=best)
+            clear += active & ~found & (seen == 2)
+            best = np.where(active & found & ~edge & (t < best) & (t > t_lo), t, best)
     return best
 
 

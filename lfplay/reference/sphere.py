@@ -49,11 +49,14 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
         # kernels.sphere.foot_view: for a viewer outside an inward rig, the far side's cameras
         far_side = inward and float(np.linalg.norm(o[0])) > OUTSIDE * radius
 
-        def foot(p):
-            u = radius * p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-300)
-            return -u if far_side else u
+        def foot_near(p):
+            return radius * p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-300)
 
-        t_f = focus_depth(o, d, x, radius * cam_dir, t_lo, t_hi, search, cams, dep, foot=foot, across=far_side)
+        def foot(p):
+            return -foot_near(p) if far_side else foot_near(p)
+
+        t_f = focus_depth(o, d, x, radius * cam_dir, t_lo, t_hi, search, cams, dep, foot=foot, across=far_side,
+                          foot_near=foot_near)
         occlusion, tol, cubic = bool(search.occlusion), search.tol, search.cubic
     else:
         f = float(focus)

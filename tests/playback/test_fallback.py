@@ -251,3 +251,63 @@ def test_fill_past_the_rig_keeps_the_local_mean_of_the_border(lf, rig_kind):
         assert past.mean() > 0.2, name
         err_new, err_old = (((x - gt) ** 2).mean(axis=-1)[past].mean() for x in (new, old))
         assert err_new < 0.995 * err_old, (name, err_new, err_old)  # measured: 1.7-2.4 % lower
+
+
+def _sees_kernel():
+    wp = warp()
+    from lfplay.kernels.common import sees_segment
+
+    @wp.kernel(enable_backward=False)
+    def sees(o: wp.array(dtype=wp.vec3), d: wp.array(dtype=wp.vec3), t_lo: wp.array(dtype=float),
+             t_hi: wp.array(dtype=float), pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33),
+             ks: wp.array(dtype=wp.vec4), w: int, h: int, out: wp.array(dtype=int)):
+        i = wp.tid()
+        out[i] = sees_segment(o[i], d[i], t_lo[i], t_hi[i], 0, pos, rot, ks, w, h)
+
+    return sees
+
+
+def test_sees_segment_is_sound_and_matches_numpy():
+    """The extra depth search skips a camera only where no point of the ray's bracket lies in
+    front of it and inside its image (a march there can find nothing): random segments through,
+    past, behind and across a turned camera (some cross its plane), against 4000 points along
+    each; where it says yes, a point lies within the slack of the image; where it says all of
+    it, both ends are in the image. Warp as its NumPy twin."""
+    wp = warp()
+    from lfplay.kernels.common import SEGMENT_MARGIN
+    from lfplay.reference.common import in_image, project, sees_segment
+
+    rng = np.random.default_rng(7)
+    cam = Camera(Pose.look_at((0.1, -0.2, 0.3), (0.6, 0.1, -2.0)), Intrinsics.from_fov(48, 32, 50.0))
+    n = 3000
+    o = rng.uniform(-2.0, 2.0, (n, 3))
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    t_lo = rng.uniform(0.01, 1.0, n)
+    t_hi = t_lo + rng.uniform(0.01, 6.0, n)
+    k = cam.intrinsics
+    f32 = lambda a, t: wp.array(np.asarray(a, np.float32), dtype=t)  # noqa: E731
+    out = wp.zeros(n, dtype=int)
+    wp.launch(_sees_kernel(), dim=n, inputs=[f32(o, wp.vec3), f32(d, wp.vec3), f32(t_lo, float), f32(t_hi, float),
+                                             f32([cam.pose.position], wp.vec3), f32([cam.pose.rotation.T], wp.mat33),
+                                             f32([[k.fx, k.fy, k.cx, k.cy]], wp.vec4), k.width, k.height, out])
+    seen = out.numpy()
+    twin = sees_segment(o, d, t_lo, t_hi, np.zeros(n, int), [cam], k.width, k.height)
+    assert (seen != twin).mean() <= 0.002
+    got = seen > 0
+    s = np.linspace(0.0, 1.0, 4000)
+    inside, near = np.zeros(n, bool), np.zeros(n, bool)
+    for i in range(n):
+        p = o[i] + d[i] * (t_lo[i] + s[:, None] * (t_hi[i] - t_lo[i]))
+        u, v, z = project(p, cam)
+        inside[i] = in_image(u, v, z, k.width, k.height).any()
+        m = 1.5 * SEGMENT_MARGIN
+        near[i] = ((z > 0) & (u >= -m) & (v >= -m) & (u <= k.width + m) & (v <= k.height + m)).any()
+    assert 0.1 < got.mean() < 0.9 and (seen == 2).any() and (seen == 1).any()  # every answer occurs
+    assert not (inside & ~got).any()  # sound: never skips a camera that could find a crossing
+    assert not (got & ~near).any()  # and says yes only where the segment comes that close
+    ends = []
+    for t in (t_lo, t_hi):
+        u, v, z = project(o + d * t[:, None], cam)
+        ends.append(in_image(u, v, z, k.width, k.height))
+    assert np.array_equal(seen == 2, ends[0] & ends[1])

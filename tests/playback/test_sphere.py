@@ -14,6 +14,7 @@ import pytest
 import lfplay
 import lfplay.playback.sphere as S
 import lfplay.reference.sphere as R
+from lfplay.kernels.common import EXTRA_SEARCH
 from lfplay.asset.writer import AssetWriter
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
@@ -187,6 +188,10 @@ def test_lookup_lists_hold_neighbours(count, layout):
         near4 = full[np.argsort(chord[i, full], kind="stable")[:4]]
         assert set(near4.tolist()) <= set(kl.tolist()) <= lst
         assert np.all(np.diff(kl) > 0)
+        # the extra search's list: the query's EXTRA_SEARCH nearest of all cameras, in index order
+        xl = lk.cell_items_x[lk.cell_start_x[cell]:lk.cell_start_x[cell + 1]]
+        assert set(order[i, :EXTRA_SEARCH].tolist()) <= set(xl.tolist())
+        assert np.all(np.diff(xl) > 0)
     assert lk.mean_list < 40  # bounded by the aperture, not the camera count
     assert lk.mean_list_aperture < 0.5 * lk.mean_list  # the blend walks far fewer cameras
 
@@ -205,7 +210,7 @@ def test_short_lists_render_what_the_full_lists_render(rig_name, request):
         alpha = ap * st.spacing
         lk, rig = st.lookup(alpha)
         full = st.kernels.SphereRig()
-        for f in ("radius", "facing", "cams", "grid", "reach", "reach_a"):
+        for f in ("radius", "facing", "cams", "grid", "reach", "reach_a", "x_cells"):
             setattr(full, f, getattr(rig, f))
         full.aperture_cells = full.k_cells = 0  # every window: the full list of its cell
         for pose, k in poses:
@@ -410,7 +415,10 @@ def test_inward_viewer_outside_the_rig_floor():
     depth search consults the cameras on the far side of the centre, which look across at
     what the cameras near the view line do not see (kernels.sphere.foot_view). Before: 16.79,
     16.22, 15.81 dB with 82, 89, 92 % of the pixels covered; after: 17.80, 16.38, 18.79 dB,
-    all covered (the rig's 50-degree cameras see the floor and walls out here only obliquely)."""
+    all covered (the rig's 50-degree cameras see the floor and walls out here only obliquely).
+    With the extra search over the 48 cameras nearest to the foot that have the ray in view
+    (was: the 8 nearest), then the near side's where the far side's find nothing: 18.82, 17.21,
+    30.06 dB."""
     cap = Captured(IN_SPEC, R.floor_scene())
     vals = []
     for pose, k in _views([((0.0, 1.8, 3.4), (0.0, -0.3, 0.0), 60.0), ((2.8, 0.6, -1.5), (0.0, -0.2, 0.0), 70.0),
@@ -427,7 +435,7 @@ def test_inward_viewer_outside_the_rig_floor():
             drgb = np.abs(rgb - b[0]).max(axis=-1)
             assert drgb.mean() < 1e-3 and (drgb > 2e-2).mean() <= 0.01 and np.abs(cov - b[2]).max() < 1e-3
     print("inward, viewer outside, floor PSNR (dB):", [round(v, 2) for v in vals])
-    assert vals[0] >= 17.3 and vals[1] >= 16.0 and vals[2] >= 18.3 and np.mean(vals) >= 17.3
+    assert vals[0] >= 18.5 and vals[1] >= 16.9 and vals[2] >= 29.0 and np.mean(vals) >= 21.5
 
 
 def test_default_search_steps_find_the_floor_from_inside_the_rig():
