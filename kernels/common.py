@@ -585,9 +585,11 @@ LOOK_UP = wp.constant(wp.vec4i(-2, -2, -2, -2))
 # seen only by cameras far from the foot: 8 cameras (before) left 23 % of a view's pixels with
 # no depth where 48 leave 4 % (toy_city behind_1 17.9 -> 25.0 dB, corpus mean +0.27 dB).
 EXTRA_SEARCH = 48
-# ... and the search ends once this many of them, with the whole bracket in their image, saw the
-# ray pass in front of everything they see (no crossing at all: nothing there)
-EXTRA_CLEAR = 4
+# ... and ends once this many of them saw the ray pass in front of everything they see (no
+# crossing at all): a ray with nothing there costs about what the 8 before did. (Going on past
+# them gains up to 3.6 dB more on the corpus' sphere-in edge views, for 1.3-1.9x the time of a
+# frame that looks past the capture: the benchmark's view, an object against empty space.)
+EXTRA_CLEAR = 8
 _vec_extra_i = wp.types.vector(length=EXTRA_SEARCH, dtype=wp.int32)
 _vec_extra_f = wp.types.vector(length=EXTRA_SEARCH, dtype=wp.float32)
 # pixels of slack around the image in ``sees_segment`` (float32 rounding of the projections)
@@ -621,11 +623,10 @@ def clip_edge(p: float, q: float, t01: wp.vec2) -> wp.vec2:
 
 @wp.func
 def sees_segment(o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, c: int, pos: wp.array(dtype=wp.vec3),
-                 rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4), w: int, h: int) -> int:
-    """0 only where no point of the ray between t_lo and t_hi lies in front of camera c and
-    projects into its image (SEGMENT_MARGIN of slack): a march against c finds nothing there;
-    2 where both ends do (the whole bracket is in view); else 1. The part in front of the
-    camera projects to a straight segment, clipped against the image."""
+                 rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4), w: int, h: int) -> bool:
+    """False only where no point of the ray between t_lo and t_hi lies in front of camera c and
+    projects into its image (SEGMENT_MARGIN of slack): a march against c finds nothing there.
+    The part in front of the camera projects to a straight segment, clipped against the image."""
     q0 = rot[c] * (o - pos[c])
     q1 = rot[c] * d
     a = q0 + q1 * t_lo
@@ -634,16 +635,8 @@ def sees_segment(o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, c: int, pos: 
     zb = -b[2]
     eps = 1.0e-6 * (wp.abs(za) + wp.abs(zb)) + 1.0e-20
     if za <= eps and zb <= eps:
-        return 0
+        return False
     k = ks[c]
-    if za > eps and zb > eps:
-        ua = k[0] * a[0] / za + k[2]
-        va = k[3] - k[1] * a[1] / za
-        ub = k[0] * b[0] / zb + k[2]
-        vb = k[3] - k[1] * b[1] / zb
-        if (ua >= 0.0 and va >= 0.0 and ua <= float(w) and va <= float(h) and ub >= 0.0 and vb >= 0.0
-                and ub <= float(w) and vb <= float(h)):
-            return 2
     if za < eps:
         a = a + (b - a) * ((eps - za) / (zb - za))
     elif zb < eps:
@@ -662,7 +655,7 @@ def sees_segment(o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, c: int, pos: 
     t01 = clip_edge(du, float(w) + m - ua, t01)
     t01 = clip_edge(-dv, va + m, t01)
     t01 = clip_edge(dv, float(h) + m - va, t01)
-    return wp.where(t01[0] <= t01[1], 1, 0)
+    return t01[0] <= t01[1]
 
 
 @wp.func
@@ -703,8 +696,9 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         k_window: ``(rig, x: vec3) -> vec4i``, cells holding the cameras ``k_nearest`` takes
             from x's ``near`` window (a subset of it that holds x's four nearest there; None:
             that window itself).
-        extra_window: ``(rig, x: vec3) -> vec4i``, cells that hold x's EXTRA_SEARCH nearest
-            cameras (the depth search's extra cameras; None: windows of growing radius).
+        extra_window: ``(rig, x: vec3) -> vec4i``, one cell listing the depth search's extra
+            cameras for x in the order they are tried (None: the EXTRA_SEARCH nearest to x,
+            nearest first, from windows of growing radius).
 
     Returns a namespace with ``render_focus``, ``render_depth[(occlusion, proxy)]`` (kernels)
     and the helpers ``nearest``, ``k_nearest``, ``blend[occlusion]``, ``focus_depth[proxy]``,
@@ -800,11 +794,14 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         n_all = cams.pos.shape[0]
         r = cams.near
         out = ExtraList()
+        if wp.static(has_extra_window):  # the kind's list, in its order
+            run = run_of(cams, extra_window(rig, x), 0)
+            out.n = wp.min(run[1] - run[0], EXTRA_SEARCH)
+            for q in range(out.n):
+                out.c[q] = cams.cell_items[run[0] + q]
+            return out
         for it in range(64):
             win = window(rig, x, r)
-            if wp.static(has_extra_window):  # the kind's lists hold them: one pass
-                win = extra_window(rig, x)
-                r = 3.0e38
             ids = _vec_extra_i()
             ds = _vec_extra_f()
             cnt = int(0)
@@ -957,8 +954,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             the ray leaves the nearest one's view inside the bracket (past the rig's edge),
             the EXTRA_SEARCH cameras nearest to the foot of the bracket's middle (``foot``, or
             ``foot_view`` for this viewer, then ``foot`` where that differs) that have part of
-            the bracket in their image are searched, nearest first, until one finds a surface.
-            With none still (no crossing, or only depth edges: the ray passes
+            the bracket in their image are searched, nearest first, until one finds a surface
+            or EXTRA_CLEAR find no crossing at all. With none still (no crossing, or only depth edges: the ray passes
             behind what those cameras see), t_hi.
             """
             best = float(t_hi)
@@ -1008,12 +1005,11 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                             for q in range(el.n):
                                 c = el.c[q]
                                 if best >= t_hi and clear < EXTRA_CLEAR:
-                                    seen = sees_segment(o, d, t_lo, t_hi, c, s_pos, s_rot, s_k, sw, sh)
-                                    if seen > 0:
+                                    if sees_segment(o, d, t_lo, t_hi, c, s_pos, s_rot, s_k, sw, sh):
                                         rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
                                         if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < best and rq[0] > t_lo:
                                             best = rq[0]
-                                        if rq[1] == 0.0 and seen == 2:
+                                        if rq[1] == 0.0:
                                             clear += 1
             return best
 

@@ -45,7 +45,7 @@ class SphereRig:
     reach_a: float  # the aperture lists (cells aperture_cells + cell) hold those within this chord
     aperture_cells: int
     k_cells: int  # the k-nearest lists: cells k_cells + cell (the cameras k_nearest can take there)
-    x_cells: int  # the extra search's lists: cells x_cells + cell (those that can be a point's EXTRA_SEARCH nearest)
+    x_cells: int  # the extra search's lists: cells x_cells + cell (the cameras nearest the cell's centre)
 
 
 @wp.func
@@ -99,8 +99,8 @@ def k_window(rig: SphereRig, x: wp.vec3) -> wp.vec4i:
 
 @wp.func
 def extra_window(rig: SphereRig, x: wp.vec3) -> wp.vec4i:
-    """x's cube-map cell in the extra search's lists: the cameras that can be among the
-    EXTRA_SEARCH nearest of a point in the cell."""
+    """x's cube-map cell in the extra search's lists: the EXTRA_SEARCH cameras nearest to the
+    cell's centre, nearest first."""
     return wp.vec4i(rig.x_cells + cell_of(x, rig.grid), 1, 0, 1)
 
 

@@ -69,9 +69,9 @@ class SphereLookup:
     camera and A the angle of the fallback reach (2 alpha as a chord). So for any query in
     the cell the list holds its two nearest cameras and every camera within 2 alpha.
 
-    A fourth holds the cameras within dx + 2 rho of m, dx the angle to its EXTRA_SEARCH-th
-    nearest: every query in the cell has its EXTRA_SEARCH nearest among them (the depth
-    search's extra cameras, ``kernels.common``'s EXTRA_SEARCH).
+    A fourth holds the EXTRA_SEARCH cameras nearest to m, nearest first: the depth search's
+    extra cameras for a query in the cell, in the order it tries them (``kernels.common``'s
+    EXTRA_SEARCH; one list a cell, no per-pixel sort).
 
     A second list per cell holds only the cameras within rho + A_alpha of m (A_alpha: the
     angle of alpha as a chord): every camera inside the aperture of any query in the cell.
@@ -128,9 +128,7 @@ class SphereLookup:
             lim = np.maximum(d2 + 2 * rho[i : i + 256], rho[i : i + 256] + a_reach) + 1e-6
             lim_a = rho[i : i + 256] + a_alpha + 1e-6
             for row, li, la, rh in zip(ang, lim, lim_a, rho[i : i + 256]):
-                # every camera that can be among the EXTRA_SEARCH nearest of a point in the cell
-                dx = np.partition(row, n_x - 1)[n_x - 1] if n > n_x else np.inf
-                xs = np.flatnonzero(row <= dx + 2 * rh + 1e-5)
+                xs = np.lexsort((np.arange(n), row))[:n_x]  # nearest to the cell's centre first (ties: index)
                 items_x.append(xs)
                 starts_x.append(starts_x[-1] + len(xs))
                 sel = np.flatnonzero(row <= li)

@@ -215,10 +215,10 @@ def search(o, d, t_lo, t_hi, cidx, sp: SearchSettings, cameras, depth, t_stop=No
 
 
 def sees_segment(o, d, t_lo, t_hi, cidx, cameras, w, h):
-    """Twin of kernels.common.sees_segment for per-ray camera indices: 0 only where no point of
-    the ray between t_lo and t_hi lies in front of the camera and projects into its image
-    (SEGMENT_MARGIN of slack), 2 where both ends do, else 1."""
-    out = np.zeros(len(o), int)
+    """Twin of kernels.common.sees_segment for per-ray camera indices: False only where no
+    point of the ray between t_lo and t_hi lies in front of the camera and projects into its
+    image (SEGMENT_MARGIN of slack)."""
+    out = np.zeros(len(o), bool)
     for c in np.unique(cidx):
         sel = np.flatnonzero(cidx == c)
         cam = cameras[c]
@@ -228,11 +228,6 @@ def sees_segment(o, d, t_lo, t_hi, cidx, cameras, w, h):
         za, zb = -a[:, 2], -b[:, 2]
         eps = 1e-6 * (np.abs(za) + np.abs(zb)) + 1e-20
         front = (za > eps) | (zb > eps)
-        whole = (za > eps) & (zb > eps)
-        for q, z in ((a, za), (b, zb)):
-            zs = np.where(z > eps, z, 1.0)
-            u, v = k.fx * q[:, 0] / zs + k.cx, k.cy - k.fy * q[:, 1] / zs
-            whole &= (u >= 0) & (v >= 0) & (u <= w) & (v <= h)
         with np.errstate(divide="ignore", invalid="ignore"):
             sa = np.where(za < eps, (eps - za) / (zb - za), 0.0)
             sb = np.where((za >= eps) & (zb < eps), (eps - zb) / (za - zb), 0.0)
@@ -251,20 +246,22 @@ def sees_segment(o, d, t_lo, t_hi, cidx, cameras, w, h):
             t1 = np.where(p > 0, np.minimum(t1, r), t1)
             t0 = np.where((p == 0) & (q < 0), 1.0, t0)
             t1 = np.where((p == 0) & (q < 0), 0.0, t1)
-        out[sel] = np.where(whole, 2, np.where(front & (t0 <= t1), 1, 0))
+        out[sel] = front & (t0 <= t1)
     return out
 
 
 def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxies=(), proxy_dep=None, foot=None,
-                across=False, foot_near=None):
+                across=False, foot_near=None, candidates=None):
     """Twin of the kernels' focus_depth: the nearest edge-free crossing among the ``sp.cams``
     cameras nearest to x (or every proxy); for rays that pass behind an occluder or leave the
     nearest camera's view, the EXTRA_SEARCH cameras nearest to ``foot`` of the bracket's
     middle (a function of points (N, 3)) that have part of the bracket in their image, nearest
     first, until one finds a surface (a crossing at t_lo does not count for them) or
-    EXTRA_CLEAR that have all of it in their image found no crossing at all; else t_hi.
+    EXTRA_CLEAR found no crossing at all; else t_hi.
     ``across``: those cameras look across at the ray (the kernels' foot_view differs from foot);
-    then, where they find none, the same from ``foot_near`` (the kernels' foot)."""
+    then, where they find none, the same from ``foot_near`` (the kernels' foot).
+    ``candidates``: (N, 3) feet -> (N, K) camera indices in the order they are tried, -1 for
+    none (the kernels' extra_window); None: the EXTRA_SEARCH nearest to each foot."""
     n = len(o)
     best = t_hi.copy()
 
@@ -296,15 +293,19 @@ def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxi
     clear = np.zeros(n, int)
     for side_foot in [foot] + ([foot_near] if across and foot_near is not None else []):
         xm = side_foot(pm)
-        dist = np.linalg.norm(xm[:, None, :] - cam_x[None, :, :], axis=-1)
-        order = np.lexsort((np.broadcast_to(np.arange(len(cams)), dist.shape), dist), axis=1)
-        for q in range(min(EXTRA_SEARCH, len(cams))):
-            seen = sees_segment(o, d, t_lo, t_hi, order[:, q], cams, w, h)
-            active = more & (best >= t_hi) & (clear < EXTRA_CLEAR) & (seen > 0)
+        if candidates is not None:
+            order = candidates(xm)
+        else:
+            dist = np.linalg.norm(xm[:, None, :] - cam_x[None, :, :], axis=-1)
+            order = np.lexsort((np.broadcast_to(np.arange(len(cams)), dist.shape), dist), axis=1)[:, :EXTRA_SEARCH]
+        for q in range(order.shape[1]):
+            cq = np.maximum(order[:, q], 0)
+            seen = (order[:, q] >= 0) & sees_segment(o, d, t_lo, t_hi, cq, cams, w, h)
+            active = more & (best >= t_hi) & (clear < EXTRA_CLEAR) & seen
             if not active.any():
                 continue
-            t, found, edge = search(o, d, t_lo, t_hi, order[:, q], sp, cams, dep, t_stop=best)
-            clear += active & ~found & (seen == 2)
+            t, found, edge = search(o, d, t_lo, t_hi, cq, sp, cams, dep, t_stop=best)
+            clear += active & ~found
             best = np.where(active & found & ~edge & (t < best) & (t > t_lo), t, best)
     return best
 

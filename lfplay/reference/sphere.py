@@ -55,8 +55,21 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
         def foot(p):
             return -foot_near(p) if far_side else foot_near(p)
 
+        # kernels.sphere.extra_window: the cube-map cell's list of the cameras nearest its centre
+        from lfplay.playback.sphere import SphereLookup, cell_index
+
+        lk = SphereLookup(cam_dir, radius, alpha)
+
+        def candidates(xm):
+            cell = cell_index(xm, lk.grid)
+            lo, hi = lk.cell_start_x[cell], lk.cell_start_x[cell + 1]
+            out = np.full((len(xm), int((hi - lo).max(initial=0))), -1)
+            for q in range(out.shape[1]):
+                out[:, q] = np.where(lo + q < hi, lk.cell_items_x[np.minimum(lo + q, len(lk.cell_items_x) - 1)], -1)
+            return out
+
         t_f = focus_depth(o, d, x, radius * cam_dir, t_lo, t_hi, search, cams, dep, foot=foot, across=far_side,
-                          foot_near=foot_near)
+                          foot_near=foot_near, candidates=candidates)
         occlusion, tol, cubic = bool(search.occlusion), search.tol, search.cubic
     else:
         f = float(focus)

@@ -262,7 +262,7 @@ def _sees_kernel():
              t_hi: wp.array(dtype=float), pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33),
              ks: wp.array(dtype=wp.vec4), w: int, h: int, out: wp.array(dtype=int)):
         i = wp.tid()
-        out[i] = sees_segment(o[i], d[i], t_lo[i], t_hi[i], 0, pos, rot, ks, w, h)
+        out[i] = wp.where(sees_segment(o[i], d[i], t_lo[i], t_hi[i], 0, pos, rot, ks, w, h), 1, 0)
 
     return sees
 
@@ -271,8 +271,7 @@ def test_sees_segment_is_sound_and_matches_numpy():
     """The extra depth search skips a camera only where no point of the ray's bracket lies in
     front of it and inside its image (a march there can find nothing): random segments through,
     past, behind and across a turned camera (some cross its plane), against 4000 points along
-    each; where it says yes, a point lies within the slack of the image; where it says all of
-    it, both ends are in the image. Warp as its NumPy twin."""
+    each; where it says yes, a point lies within the slack of the image. Warp as its NumPy twin."""
     wp = warp()
     from lfplay.kernels.common import SEGMENT_MARGIN
     from lfplay.reference.common import in_image, project, sees_segment
@@ -291,10 +290,9 @@ def test_sees_segment_is_sound_and_matches_numpy():
     wp.launch(_sees_kernel(), dim=n, inputs=[f32(o, wp.vec3), f32(d, wp.vec3), f32(t_lo, float), f32(t_hi, float),
                                              f32([cam.pose.position], wp.vec3), f32([cam.pose.rotation.T], wp.mat33),
                                              f32([[k.fx, k.fy, k.cx, k.cy]], wp.vec4), k.width, k.height, out])
-    seen = out.numpy()
+    got = out.numpy().astype(bool)
     twin = sees_segment(o, d, t_lo, t_hi, np.zeros(n, int), [cam], k.width, k.height)
-    assert (seen != twin).mean() <= 0.002
-    got = seen > 0
+    assert (got != twin).mean() <= 0.002
     s = np.linspace(0.0, 1.0, 4000)
     inside, near = np.zeros(n, bool), np.zeros(n, bool)
     for i in range(n):
@@ -303,11 +301,6 @@ def test_sees_segment_is_sound_and_matches_numpy():
         inside[i] = in_image(u, v, z, k.width, k.height).any()
         m = 1.5 * SEGMENT_MARGIN
         near[i] = ((z > 0) & (u >= -m) & (v >= -m) & (u <= k.width + m) & (v <= k.height + m)).any()
-    assert 0.1 < got.mean() < 0.9 and (seen == 2).any() and (seen == 1).any()  # every answer occurs
+    assert 0.1 < got.mean() < 0.9  # both answers occur
     assert not (inside & ~got).any()  # sound: never skips a camera that could find a crossing
     assert not (got & ~near).any()  # and says yes only where the segment comes that close
-    ends = []
-    for t in (t_lo, t_hi):
-        u, v, z = project(o + d * t[:, None], cam)
-        ends.append(in_image(u, v, z, k.width, k.height))
-    assert np.array_equal(seen == 2, ends[0] & ends[1])

@@ -188,10 +188,11 @@ def test_lookup_lists_hold_neighbours(count, layout):
         near4 = full[np.argsort(chord[i, full], kind="stable")[:4]]
         assert set(near4.tolist()) <= set(kl.tolist()) <= lst
         assert np.all(np.diff(kl) > 0)
-        # the extra search's list: the query's EXTRA_SEARCH nearest of all cameras, in index order
+        # the extra search's list: the EXTRA_SEARCH cameras nearest the cell's centre, nearest
+        # first; they include the query's nearest few
         xl = lk.cell_items_x[lk.cell_start_x[cell]:lk.cell_start_x[cell + 1]]
-        assert set(order[i, :EXTRA_SEARCH].tolist()) <= set(xl.tolist())
-        assert np.all(np.diff(xl) > 0)
+        assert len(xl) == min(EXTRA_SEARCH, len(dirs)) and len(set(xl.tolist())) == len(xl)
+        assert set(order[i, :4].tolist()) <= set(xl.tolist())
     assert lk.mean_list < 40  # bounded by the aperture, not the camera count
     assert lk.mean_list_aperture < 0.5 * lk.mean_list  # the blend walks far fewer cameras
 
@@ -417,8 +418,8 @@ def test_inward_viewer_outside_the_rig_floor():
     16.22, 15.81 dB with 82, 89, 92 % of the pixels covered; after: 17.80, 16.38, 18.79 dB,
     all covered (the rig's 50-degree cameras see the floor and walls out here only obliquely).
     With the extra search over the 48 cameras nearest to the foot that have the ray in view
-    (was: the 8 nearest), then the near side's where the far side's find nothing: 18.82, 17.21,
-    30.06 dB."""
+    (was: the 8 nearest), then the near side's where the far side's find nothing: 18.80, 17.22,
+    29.84 dB."""
     cap = Captured(IN_SPEC, R.floor_scene())
     vals = []
     for pose, k in _views([((0.0, 1.8, 3.4), (0.0, -0.3, 0.0), 60.0), ((2.8, 0.6, -1.5), (0.0, -0.2, 0.0), 70.0),
