@@ -583,7 +583,8 @@ LOOK_UP = wp.constant(wp.vec4i(-2, -2, -2, -2))
 # image (``sees_segment``: the others could find nothing), until one finds a surface. On the
 # Blender corpus' sphere-in views from outside the rig and at its edges the surface is often
 # seen only by cameras far from the foot: 8 cameras (before) left 23 % of a view's pixels with
-# no depth where 48 leave 4 % (toy_city behind_1 17.9 -> 25.0 dB, corpus mean +0.27 dB).
+# no depth where 48 leave 4 % (toy_city behind_1 17.9 -> 25.0 dB; over the corpus' 100 views
+# and HCI and Stanford's, with the end below, +0.18 dB mean, worst -0.09; benchmarks/README.md).
 EXTRA_SEARCH = 48
 # ... and ends once this many of them saw the ray pass in front of everything they see (no
 # crossing at all): a ray with nothing there costs about what the 8 before did. (Going on past
@@ -955,8 +956,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             the EXTRA_SEARCH cameras nearest to the foot of the bracket's middle (``foot``, or
             ``foot_view`` for this viewer, then ``foot`` where that differs) that have part of
             the bracket in their image are searched, nearest first, until one finds a surface
-            or EXTRA_CLEAR find no crossing at all. With none still (no crossing, or only depth edges: the ray passes
-            behind what those cameras see), t_hi.
+            or EXTRA_CLEAR find no crossing at all. With none still (no crossing, or only depth
+            edges: the ray passes behind what those cameras see), t_hi.
             """
             best = float(t_hi)
             if wp.static(proxy):

@@ -69,17 +69,16 @@ class SphereLookup:
     camera and A the angle of the fallback reach (2 alpha as a chord). So for any query in
     the cell the list holds its two nearest cameras and every camera within 2 alpha.
 
-    A fourth holds the EXTRA_SEARCH cameras nearest to m, nearest first: the depth search's
-    extra cameras for a query in the cell, in the order it tries them (``kernels.common``'s
-    EXTRA_SEARCH; one list a cell, no per-pixel sort).
-
     A second list per cell holds only the cameras within rho + A_alpha of m (A_alpha: the
     angle of alpha as a chord): every camera inside the aperture of any query in the cell.
     The blend walks that one (about a third as many cameras). A third holds the cameras of
     the first within d4 + 2 rho of m, d4 the angle from m to its fourth-nearest camera of that
     list: every query in the cell has four of them within d4 + rho, so its four nearest of the
-    first list are among them (what the k-nearest search takes). Every list keeps the cameras in
-    index order, so a walk visits the same cameras in the same order from either.
+    first list are among them (what the k-nearest search takes). These three keep the cameras
+    in index order, so a walk visits the same cameras in the same order from either. A fourth
+    holds the EXTRA_SEARCH cameras nearest to m, nearest first (ties: index): the depth
+    search's extra cameras for a query in the cell, in the order it tries them
+    (``kernels.common``'s EXTRA_SEARCH; one list a cell, no sort per pixel).
 
     Attributes:
         grid: cells per face edge (6 grid^2 cells); cell_start (6 grid^2 + 1,), cell_items (M,) int32;
@@ -121,14 +120,16 @@ class SphereLookup:
         n_x = min(EXTRA_SEARCH, n)
         for i in range(0, len(centres), 256):
             ang = np.arccos(np.clip(centres[i : i + 256] @ cam_dir.T, -1, 1))  # (cells, C)
+            # the extra search's: the n_x nearest of each cell's centre, nearest first (ties: index)
+            near_x = np.argpartition(ang, n_x - 1, axis=1)[:, :n_x] if n_x < n else np.tile(np.arange(n), (len(ang), 1))
+            near_x = np.take_along_axis(near_x, np.lexsort((near_x, np.take_along_axis(ang, near_x, 1)), axis=1), 1)
             if n >= 2:
                 d2 = np.partition(ang, 1, axis=1)[:, 1]
             else:
                 d2 = ang[:, 0]
             lim = np.maximum(d2 + 2 * rho[i : i + 256], rho[i : i + 256] + a_reach) + 1e-6
             lim_a = rho[i : i + 256] + a_alpha + 1e-6
-            for row, li, la, rh in zip(ang, lim, lim_a, rho[i : i + 256]):
-                xs = np.lexsort((np.arange(n), row))[:n_x]  # nearest to the cell's centre first (ties: index)
+            for row, li, la, rh, xs in zip(ang, lim, lim_a, rho[i : i + 256], near_x):
                 items_x.append(xs)
                 starts_x.append(starts_x[-1] + len(xs))
                 sel = np.flatnonzero(row <= li)
