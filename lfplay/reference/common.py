@@ -299,14 +299,14 @@ def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxi
             dist = np.linalg.norm(xm[:, None, :] - cam_x[None, :, :], axis=-1)
             order = np.lexsort((np.broadcast_to(np.arange(len(cams)), dist.shape), dist), axis=1)[:, :EXTRA_SEARCH]
         for q in range(order.shape[1]):
-            cq = np.maximum(order[:, q], 0)
-            seen = (order[:, q] >= 0) & sees_segment(o, d, t_lo, t_hi, cq, cams, w, h)
-            active = more & (best >= t_hi) & (clear < EXTRA_CLEAR) & seen
-            if not active.any():
+            # (only the rays still searching: the same answers, less work)
+            i = np.flatnonzero(more & (best >= t_hi) & (clear < EXTRA_CLEAR) & (order[:, q] >= 0))
+            i = i[sees_segment(o[i], d[i], t_lo[i], t_hi[i], order[i, q], cams, w, h)]
+            if not len(i):
                 continue
-            t, found, edge = search(o, d, t_lo, t_hi, cq, sp, cams, dep, t_stop=best)
-            clear += active & ~found
-            best = np.where(active & found & ~edge & (t < best) & (t > t_lo), t, best)
+            t, found, edge = search(o[i], d[i], t_lo[i], t_hi[i], order[i, q], sp, cams, dep, t_stop=best[i])
+            clear[i] += ~found
+            best[i] = np.where(found & ~edge & (t < best[i]) & (t > t_lo[i]), t, best[i])
     return best
 
 
