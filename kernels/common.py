@@ -586,11 +586,14 @@ LOOK_UP = wp.constant(wp.vec4i(-2, -2, -2, -2))
 # no depth where 48 leave 4 % (toy_city behind_1 17.9 -> 25.0 dB; over the corpus' 100 views
 # and HCI and Stanford's, with the end below, +0.18 dB mean, worst -0.09; benchmarks/README.md).
 EXTRA_SEARCH = 48
-# ... and ends once this many of them saw the ray pass in front of everything they see (no
-# crossing at all): a ray with nothing there costs about what the 8 before did. (Going on past
-# them gains up to 3.6 dB more on the corpus' sphere-in edge views, for 1.3-1.9x the time of a
-# frame that looks past the capture: the benchmark's view, an object against empty space.)
+# ... and ends once this many of them that have at least CLEAR_SHARE of the bracket's projection
+# in their image saw the ray pass in front of everything they see (no crossing at all): a ray
+# with nothing there costs a bounded number of marches. (Going on past them gains little more;
+# counting every camera that finds nothing loses up to 3.4 dB on the corpus' sphere-in edge
+# views, counting only those that see all of the bracket costs 1.3-1.9x on frames that look
+# past the capture: benchmarks/README.md, "Sixth session".)
 EXTRA_CLEAR = 8
+CLEAR_SHARE = 0.5
 _vec_extra_i = wp.types.vector(length=EXTRA_SEARCH, dtype=wp.int32)
 _vec_extra_f = wp.types.vector(length=EXTRA_SEARCH, dtype=wp.float32)
 # pixels of slack around the image in ``sees_segment`` (float32 rounding of the projections)
@@ -624,10 +627,11 @@ def clip_edge(p: float, q: float, t01: wp.vec2) -> wp.vec2:
 
 @wp.func
 def sees_segment(o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, c: int, pos: wp.array(dtype=wp.vec3),
-                 rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4), w: int, h: int) -> bool:
-    """False only where no point of the ray between t_lo and t_hi lies in front of camera c and
-    projects into its image (SEGMENT_MARGIN of slack): a march against c finds nothing there.
-    The part in front of the camera projects to a straight segment, clipped against the image."""
+                 rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4), w: int, h: int) -> float:
+    """-1 only where no point of the ray between t_lo and t_hi lies in front of camera c and
+    projects into its image (SEGMENT_MARGIN of slack): a march against c finds nothing there;
+    else the share (0-1) of the projected segment inside the image. The part in front of the
+    camera projects to a straight segment, clipped against the image (Liang-Barsky)."""
     q0 = rot[c] * (o - pos[c])
     q1 = rot[c] * d
     a = q0 + q1 * t_lo
@@ -636,7 +640,7 @@ def sees_segment(o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, c: int, pos: 
     zb = -b[2]
     eps = 1.0e-6 * (wp.abs(za) + wp.abs(zb)) + 1.0e-20
     if za <= eps and zb <= eps:
-        return False
+        return -1.0
     k = ks[c]
     if za < eps:
         a = a + (b - a) * ((eps - za) / (zb - za))
@@ -656,7 +660,9 @@ def sees_segment(o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float, c: int, pos: 
     t01 = clip_edge(du, float(w) + m - ua, t01)
     t01 = clip_edge(-dv, va + m, t01)
     t01 = clip_edge(dv, float(h) + m - va, t01)
-    return t01[0] <= t01[1]
+    if t01[0] > t01[1]:
+        return -1.0
+    return t01[1] - t01[0]
 
 
 @wp.func
@@ -956,8 +962,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             the EXTRA_SEARCH cameras nearest to the foot of the bracket's middle (``foot``, or
             ``foot_view`` for this viewer, then ``foot`` where that differs) that have part of
             the bracket in their image are searched, nearest first, until one finds a surface
-            or EXTRA_CLEAR find no crossing at all. With none still (no crossing, or only depth
-            edges: the ray passes behind what those cameras see), t_hi.
+            or EXTRA_CLEAR that see CLEAR_SHARE of it find no crossing at all. With none still
+            (no crossing, or only depth edges: the ray passes behind what those cameras see), t_hi.
             """
             best = float(t_hi)
             if wp.static(proxy):
@@ -1006,11 +1012,12 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                             for q in range(el.n):
                                 c = el.c[q]
                                 if best >= t_hi and clear < EXTRA_CLEAR:
-                                    if sees_segment(o, d, t_lo, t_hi, c, s_pos, s_rot, s_k, sw, sh):
+                                    share = sees_segment(o, d, t_lo, t_hi, c, s_pos, s_rot, s_k, sw, sh)
+                                    if share >= 0.0:
                                         rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
                                         if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < best and rq[0] > t_lo:
                                             best = rq[0]
-                                        if rq[1] == 0.0:
+                                        if rq[1] == 0.0 and share >= CLEAR_SHARE:
                                             clear += 1
             return best
 

@@ -14,6 +14,7 @@ import numpy as np
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.kernels.common import (
+    CLEAR_SHARE,
     CUBIC_MIN,
     EXTRA_CLEAR,
     EXTRA_SEARCH,
@@ -215,10 +216,10 @@ def search(o, d, t_lo, t_hi, cidx, sp: SearchSettings, cameras, depth, t_stop=No
 
 
 def sees_segment(o, d, t_lo, t_hi, cidx, cameras, w, h):
-    """Twin of kernels.common.sees_segment for per-ray camera indices: False only where no
-    point of the ray between t_lo and t_hi lies in front of the camera and projects into its
-    image (SEGMENT_MARGIN of slack)."""
-    out = np.zeros(len(o), bool)
+    """Twin of kernels.common.sees_segment for per-ray camera indices: -1 only where no point of
+    the ray between t_lo and t_hi lies in front of the camera and projects into its image
+    (SEGMENT_MARGIN of slack), else the share of the projected segment inside the image."""
+    out = np.full(len(o), -1.0)
     for c in np.unique(cidx):
         sel = np.flatnonzero(cidx == c)
         cam = cameras[c]
@@ -246,7 +247,7 @@ def sees_segment(o, d, t_lo, t_hi, cidx, cameras, w, h):
             t1 = np.where(p > 0, np.minimum(t1, r), t1)
             t0 = np.where((p == 0) & (q < 0), 1.0, t0)
             t1 = np.where((p == 0) & (q < 0), 0.0, t1)
-        out[sel] = front & (t0 <= t1)
+        out[sel] = np.where(front & (t0 <= t1), t1 - t0, -1.0)
     return out
 
 
@@ -257,7 +258,7 @@ def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxi
     nearest camera's view, the EXTRA_SEARCH cameras nearest to ``foot`` of the bracket's
     middle (a function of points (N, 3)) that have part of the bracket in their image, nearest
     first, until one finds a surface (a crossing at t_lo does not count for them) or
-    EXTRA_CLEAR found no crossing at all; else t_hi.
+    EXTRA_CLEAR that see CLEAR_SHARE of it found no crossing at all; else t_hi.
     ``across``: those cameras look across at the ray (the kernels' foot_view differs from foot);
     then, where they find none, the same from ``foot_near`` (the kernels' foot).
     ``candidates``: (N, 3) feet -> (N, K) camera indices in the order they are tried, -1 for
@@ -301,11 +302,12 @@ def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxi
         for q in range(order.shape[1]):
             # (only the rays still searching: the same answers, less work)
             i = np.flatnonzero(more & (best >= t_hi) & (clear < EXTRA_CLEAR) & (order[:, q] >= 0))
-            i = i[sees_segment(o[i], d[i], t_lo[i], t_hi[i], order[i, q], cams, w, h)]
+            share = sees_segment(o[i], d[i], t_lo[i], t_hi[i], order[i, q], cams, w, h)
+            i, share = i[share >= 0], share[share >= 0]
             if not len(i):
                 continue
             t, found, edge = search(o[i], d[i], t_lo[i], t_hi[i], order[i, q], sp, cams, dep, t_stop=best[i])
-            clear[i] += ~found
+            clear[i] += ~found & (share >= CLEAR_SHARE)
             best[i] = np.where(found & ~edge & (t < best[i]) & (t > t_lo[i]), t, best[i])
     return best
 

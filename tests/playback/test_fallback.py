@@ -260,9 +260,9 @@ def _sees_kernel():
     @wp.kernel(enable_backward=False)
     def sees(o: wp.array(dtype=wp.vec3), d: wp.array(dtype=wp.vec3), t_lo: wp.array(dtype=float),
              t_hi: wp.array(dtype=float), pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33),
-             ks: wp.array(dtype=wp.vec4), w: int, h: int, out: wp.array(dtype=int)):
+             ks: wp.array(dtype=wp.vec4), w: int, h: int, out: wp.array(dtype=float)):
         i = wp.tid()
-        out[i] = wp.where(sees_segment(o[i], d[i], t_lo[i], t_hi[i], 0, pos, rot, ks, w, h), 1, 0)
+        out[i] = sees_segment(o[i], d[i], t_lo[i], t_hi[i], 0, pos, rot, ks, w, h)
 
     return sees
 
@@ -271,7 +271,8 @@ def test_sees_segment_is_sound_and_matches_numpy():
     """The extra depth search skips a camera only where no point of the ray's bracket lies in
     front of it and inside its image (a march there can find nothing): random segments through,
     past, behind and across a turned camera (some cross its plane), against 4000 points along
-    each; where it says yes, a point lies within the slack of the image. Warp as its NumPy twin."""
+    each; where it says yes, a point lies within the slack of the image, and the share it gives
+    is the share of the sampled points there. Warp as its NumPy twin."""
     wp = warp()
     from lfplay.kernels.common import SEGMENT_MARGIN
     from lfplay.reference.common import in_image, project, sees_segment
@@ -286,21 +287,36 @@ def test_sees_segment_is_sound_and_matches_numpy():
     t_hi = t_lo + rng.uniform(0.01, 6.0, n)
     k = cam.intrinsics
     f32 = lambda a, t: wp.array(np.asarray(a, np.float32), dtype=t)  # noqa: E731
-    out = wp.zeros(n, dtype=int)
+    out = wp.zeros(n, dtype=float)
     wp.launch(_sees_kernel(), dim=n, inputs=[f32(o, wp.vec3), f32(d, wp.vec3), f32(t_lo, float), f32(t_hi, float),
                                              f32([cam.pose.position], wp.vec3), f32([cam.pose.rotation.T], wp.mat33),
                                              f32([[k.fx, k.fy, k.cx, k.cy]], wp.vec4), k.width, k.height, out])
-    got = out.numpy().astype(bool)
+    share = out.numpy()
     twin = sees_segment(o, d, t_lo, t_hi, np.zeros(n, int), [cam], k.width, k.height)
-    assert (got != twin).mean() <= 0.002
+    got = share >= 0
+    assert (got != (twin >= 0)).mean() <= 0.002
+    both = got & (twin >= 0)
+    assert np.abs(share[both] - twin[both]).max() < 1e-3
     s = np.linspace(0.0, 1.0, 4000)
     inside, near = np.zeros(n, bool), np.zeros(n, bool)
+    frac = np.zeros(n)
     for i in range(n):
         p = o[i] + d[i] * (t_lo[i] + s[:, None] * (t_hi[i] - t_lo[i]))
         u, v, z = project(p, cam)
         inside[i] = in_image(u, v, z, k.width, k.height).any()
         m = 1.5 * SEGMENT_MARGIN
         near[i] = ((z > 0) & (u >= -m) & (v >= -m) & (u <= k.width + m) & (v <= k.height + m)).any()
+    # the share, where the whole bracket lies in front of the camera (its projection a plain
+    # segment): of points evenly spaced along the projected segment, those inside the slack
+    ua, va, za = project(o + d * t_lo[:, None], cam)
+    ub, vb, zb = project(o + d * t_hi[:, None], cam)
+    front = (za > 0) & (zb > 0)
+    m = SEGMENT_MARGIN
+    for i in np.flatnonzero(got & front):
+        u, v = ua[i] + (ub[i] - ua[i]) * s, va[i] + (vb[i] - va[i]) * s
+        frac[i] = ((u >= -m) & (v >= -m) & (u <= k.width + m) & (v <= k.height + m)).mean()
     assert 0.1 < got.mean() < 0.9  # both answers occur
     assert not (inside & ~got).any()  # sound: never skips a camera that could find a crossing
     assert not (got & ~near).any()  # and says yes only where the segment comes that close
+    sel = got & front
+    assert sel.sum() > 100 and np.abs(share[sel] - frac[sel]).max() < 0.01

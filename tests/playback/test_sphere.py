@@ -419,7 +419,7 @@ def test_inward_viewer_outside_the_rig_floor():
     all covered (the rig's 50-degree cameras see the floor and walls out here only obliquely).
     With the extra search over the 48 cameras nearest to the foot that have the ray in view
     (was: the 8 nearest), then the near side's where the far side's find nothing: 18.80, 17.22,
-    29.84 dB."""
+    29.85 dB."""
     cap = Captured(IN_SPEC, R.floor_scene())
     vals = []
     for pose, k in _views([((0.0, 1.8, 3.4), (0.0, -0.3, 0.0), 60.0), ((2.8, 0.6, -1.5), (0.0, -0.2, 0.0), 70.0),
