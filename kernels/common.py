@@ -584,7 +584,7 @@ LOOK_UP = wp.constant(wp.vec4i(-2, -2, -2, -2))
 # Blender corpus' sphere-in views from outside the rig and at its edges the surface is often
 # seen only by cameras far from the foot: 8 cameras (before) left 23 % of a view's pixels with
 # no depth where 48 leave 4 % (toy_city behind_1 17.9 -> 25.0 dB; over the corpus' 100 views
-# and HCI and Stanford's, with the end below, +0.18 dB mean, worst -0.09; benchmarks/README.md).
+# and HCI and Stanford's, with the end below, +0.26 dB mean, worst -0.09; benchmarks/README.md).
 EXTRA_SEARCH = 48
 # ... and ends once this many of them that have at least CLEAR_SHARE of the bracket's projection
 # in their image saw the ray pass in front of everything they see (no crossing at all): a ray
