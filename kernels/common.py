@@ -22,6 +22,7 @@ Coverage (the third output), one rule for every kind:
   pixel from the nearest covered pixels (rgb, smoothed away from them), depth is 0.
 """
 
+import os
 from types import SimpleNamespace
 from typing import Any
 
@@ -594,18 +595,14 @@ EXTRA_SEARCH = 48
 # past the capture: benchmarks/README.md, "Sixth session".)
 EXTRA_CLEAR = 8
 CLEAR_SHARE = 0.5
-_vec_extra_i = wp.types.vector(length=EXTRA_SEARCH, dtype=wp.int32)
-_vec_extra_f = wp.types.vector(length=EXTRA_SEARCH, dtype=wp.float32)
+# the extra search's buffer of cameras near the foot (rigs without an extra_window list); past
+# it the search takes them from ``nearest_after``, in the same order. LFPLAY_EXTRA_BUFFER sets
+# it (the tests set 1, to hold that path to the buffer's)
+EXTRA_BUFFER = max(1, int(os.environ.get("LFPLAY_EXTRA_BUFFER", "64")))
+_vec_buf_i = wp.types.vector(length=EXTRA_BUFFER, dtype=wp.int32)
+_vec_buf_f = wp.types.vector(length=EXTRA_BUFFER, dtype=wp.float32)
 # pixels of slack around the image in ``sees_segment`` (float32 rounding of the projections)
 SEGMENT_MARGIN = 1.0
-
-
-@wp.struct
-class ExtraList:
-    """The extra search's candidates (``Family``'s extra_candidates): n cameras, nearest first."""
-
-    n: int
-    c: _vec_extra_i
 
 
 @wp.func
@@ -704,8 +701,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             from x's ``near`` window (a subset of it that holds x's four nearest there; None:
             that window itself).
         extra_window: ``(rig, x: vec3) -> vec4i``, one cell listing the depth search's extra
-            cameras for x in the order they are tried (None: the EXTRA_SEARCH nearest to x,
-            nearest first, from windows of growing radius).
+            cameras for x in the order they are tried (None: the cameras nearest to x, nearest
+            first, found one at a time from windows of growing radius).
 
     Returns a namespace with ``render_focus``, ``render_depth[(occlusion, proxy)]`` (kernels)
     and the helpers ``nearest``, ``k_nearest``, ``blend[occlusion]``, ``focus_depth[proxy]``,
@@ -793,51 +790,9 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         return nearest_after(rig, x, p, r0, mode, w, h, dep, tol, -1.0, -1)
 
     @wp.func
-    def extra_candidates(rig: Any, x: wp.vec3) -> ExtraList:
-        """The EXTRA_SEARCH cameras nearest to x (all where there are fewer), nearest first
-        (ties: lower index): windows of radius near, 2 near, ... until one holds that many
-        within its radius or holds every camera."""
-        cams = rig.cams
-        n_all = cams.pos.shape[0]
-        r = cams.near
-        out = ExtraList()
-        if wp.static(has_extra_window):  # the kind's list, in its order
-            run = run_of(cams, extra_window(rig, x), 0)
-            out.n = wp.min(run[1] - run[0], EXTRA_SEARCH)
-            for q in range(out.n):
-                out.c[q] = cams.cell_items[run[0] + q]
-            return out
-        for it in range(64):
-            win = window(rig, x, r)
-            ids = _vec_extra_i()
-            ds = _vec_extra_f()
-            cnt = int(0)
-            within = int(0)
-            visited = int(0)
-            for q in range(win[3]):
-                run = run_of(cams, win, q)
-                for e in range(run[0], run[1]):
-                    c = cams.cell_items[e]
-                    visited += 1
-                    dd = distance(cams, c, x)
-                    if dd <= r:
-                        within += 1
-                    last = EXTRA_SEARCH - 1
-                    if cnt < EXTRA_SEARCH or dd < ds[last] or (dd == ds[last] and c < ids[last]):
-                        pos = wp.min(cnt, last)
-                        while pos > 0 and (ds[pos - 1] > dd or (ds[pos - 1] == dd and ids[pos - 1] > c)):
-                            ds[pos] = ds[pos - 1]
-                            ids[pos] = ids[pos - 1]
-                            pos -= 1
-                        ds[pos] = dd
-                        ids[pos] = c
-                        cnt = wp.min(cnt + 1, EXTRA_SEARCH)
-            out.n = cnt
-            out.c = ids
-            if within >= EXTRA_SEARCH or visited >= n_all:
-                return out
-            r = r * 2.0
-        return out
+    def extra_list(rig: Any, x: wp.vec3) -> wp.vec2i:
+        """The kind's extra-search list for x (``extra_window``): its run in cell_items."""
+        return run_of(rig.cams, extra_window(rig, x), 0)
 
     @wp.func
     def k_nearest(rig: Any, x: wp.vec3, kmax: int, dep: wp.array3d(dtype=float)) -> wp.vec4i:
@@ -1007,18 +962,80 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                     for side in range(sides):
                         if side == 1:
                             xm = x_foot
-                        if best >= t_hi and clear < EXTRA_CLEAR:
-                            el = extra_candidates(rig, xm)
-                            for q in range(el.n):
-                                c = el.c[q]
-                                if best >= t_hi and clear < EXTRA_CLEAR:
-                                    share = sees_segment(o, d, t_lo, t_hi, c, s_pos, s_rot, s_k, sw, sh)
-                                    if share >= 0.0:
-                                        rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
-                                        if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < best and rq[0] > t_lo:
-                                            best = rq[0]
-                                        if rq[1] == 0.0 and share >= CLEAR_SHARE:
-                                            clear += 1
+                        lst = wp.vec2i(0, 0)
+                        if wp.static(has_extra_window):
+                            lst = extra_list(rig, xm)
+                        # else the cameras in turn, nearest to xm first (ties: lower index),
+                        # found one at a time (a search that ends early looks at few): a
+                        # buffer holds every camera within r of xm (windows of radius near,
+                        # 2 near, ..., each adding its cameras past the last radius), and
+                        # the next is the buffer's nearest after the last, once there is one;
+                        # past EXTRA_BUFFER of them, ``nearest_after`` (the same order)
+                        buf_c = _vec_buf_i()
+                        buf_d = _vec_buf_f()
+                        nb = int(0)
+                        r = float(-1.0)
+                        every = int(0)  # 1: the last window held every camera; 2: all buffered
+                        over = int(0)
+                        c = int(-1)
+                        c_d = float(-1.0)
+                        for q in range(EXTRA_SEARCH):
+                            if best < t_hi or clear >= EXTRA_CLEAR:
+                                break
+                            if wp.static(has_extra_window):
+                                c = int(-1)
+                                if q < lst[1] - lst[0]:
+                                    c = rig.cams.cell_items[lst[0] + q]
+                            else:
+                                nxt = int(-1)
+                                for it in range(64):
+                                    if over == 0:
+                                        nxt_d = float(3.0e38)
+                                        for e in range(nb):
+                                            dd = buf_d[e]
+                                            ce = buf_c[e]
+                                            if (dd > c_d or (dd == c_d and ce > c)) and (dd < nxt_d or (dd == nxt_d and ce < nxt)):
+                                                nxt = ce
+                                                nxt_d = dd
+                                        if nxt >= 0 or every == 2:
+                                            break
+                                        r_prev = r
+                                        r = rig.cams.near
+                                        if every == 1:
+                                            r = float(3.0e38)
+                                        elif r_prev >= 0.0:
+                                            r = 2.0 * r_prev
+                                        win = window(rig, xm, wp.min(r, 1.0e30))
+                                        visited = int(0)
+                                        for wr in range(win[3]):
+                                            run = run_of(rig.cams, win, wr)
+                                            for e in range(run[0], run[1]):
+                                                ce = rig.cams.cell_items[e]
+                                                visited += 1
+                                                dd = distance(rig.cams, ce, xm)
+                                                if dd > r_prev and dd <= r:
+                                                    if nb < EXTRA_BUFFER:
+                                                        buf_c[nb] = ce
+                                                        buf_d[nb] = dd
+                                                        nb += 1
+                                                    else:
+                                                        over = 1
+                                        if visited >= rig.cams.pos.shape[0]:
+                                            every = wp.where(every == 1, 2, 1)
+                                    else:
+                                        nxt = nearest_after(rig, xm, xm, wp.max(c_d, 0.0), 0, 0, 0, dep, 0.0, c_d, c)
+                                        break
+                                c = nxt
+                            if c < 0:
+                                break
+                            c_d = distance(rig.cams, c, xm)
+                            share = sees_segment(o, d, t_lo, t_hi, c, s_pos, s_rot, s_k, sw, sh)
+                            if share >= 0.0:
+                                rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
+                                if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < best and rq[0] > t_lo:
+                                    best = rq[0]
+                                if rq[1] == 0.0 and share >= CLEAR_SHARE:
+                                    clear += 1
             return best
 
         return focus_depth

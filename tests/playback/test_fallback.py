@@ -320,3 +320,45 @@ def test_sees_segment_is_sound_and_matches_numpy():
     assert not (got & ~near).any()  # and says yes only where the segment comes that close
     sel = got & front
     assert sel.sum() > 100 and np.abs(share[sel] - frac[sel]).max() < 0.01
+
+
+_BUFFER_SCRIPT = """
+import sys, numpy as np
+sys.path.insert(0, {tests!r})
+from playback.test_fallback import edge_renders
+np.savez({out!r}, *edge_renders())
+"""
+
+
+def edge_renders():
+    """Depth renders of views past the edge of planar rigs (the fixture's 5x5, and a 9x9 of
+    half its spacing), where the extra depth search runs: rgb, depth and coverage of each."""
+    out = []
+    for spacing, n in ((0.1, 5), (0.05, 9)):
+        rig = load_rig(dict(RIG, nx=n, ny=n, spacing=[spacing, spacing]))
+        colour, depth = synthetic.capture(rig)
+        st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+        for name in sorted(EDGE_POSES):
+            out.extend(st.render(EDGE_POSES[name], K, focus="depth", alpha=0.12, s=1.0, search=SEARCH))
+    return out
+
+
+def test_extra_search_past_its_buffer_finds_the_same_cameras(tmp_path):
+    """The extra search takes its cameras from a buffer of those near the foot, and past the
+    buffer from ``nearest_after``: with a buffer of one camera (LFPLAY_EXTRA_BUFFER, in a
+    process of its own: it is compiled in) every view renders exactly as with the default."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tests = str(Path(__file__).resolve().parents[1])
+    out = tmp_path / "small_buffer.npz"
+    env = dict(os.environ, LFPLAY_EXTRA_BUFFER="1")
+    subprocess.run([sys.executable, "-c", _BUFFER_SCRIPT.format(tests=tests, out=str(out))], env=env, check=True,
+                   timeout=600)
+    small = np.load(out)
+    mine = edge_renders()
+    assert len(small.files) == len(mine) == 18
+    for i, a in enumerate(mine):
+        np.testing.assert_array_equal(a, small[f"arr_{i}"])
