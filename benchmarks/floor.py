@@ -22,6 +22,7 @@ from lfplay.kernels.common import (
     FAR_DEPTH,
     Tiles,
     aperture_weight,
+    band_row,
     distance,
     fetch_bilinear,
     in_image,
@@ -33,7 +34,8 @@ from lfplay.kernels.common import (
 from lfplay.kernels.planar import PlanarRig, View, nearest, window
 
 from lfplay.playback.aperture import aperture_weights
-from lfplay.playback.parallel import run_bands
+from lfplay.playback.parallel import run_bands, run_rows
+from lfplay.playback.state import EVEN_SPLIT
 
 
 @wp.func
@@ -64,7 +66,7 @@ def record_texels(
 ):
     """Texels read by render_focus_plane at each pixel: count[i, j] cameras, 4 texels each."""
     bi, j = wp.tid()
-    i = bi + view.row0
+    i = band_row(view, bi)
     d = pixel_ray(i, j, view.rot, view.k)
     o = view.origin
     t_uv = ray_plane(o, d, wp.vec3(0.0), rig.n)
@@ -110,6 +112,8 @@ def record_texels(
 @wp.kernel
 def gather_floor(
     row0: int,
+    row_step: int,
+    row_block: int,
     colour: wp.array(dtype=wp.vec3),
     count: wp.array2d(dtype=int),
     texels: wp.array3d(dtype=int),
@@ -118,7 +122,7 @@ def gather_floor(
 ):
     """Read the recorded texels and add them: the memory traffic of the render, no arithmetic."""
     bi, j = wp.tid()
-    i = bi + row0
+    i = row0 + (bi / row_block) * row_step + bi % row_block
     acc = wp.vec3(0.0)
     for e in range(count[i, j] * 4):
         acc += colour[texels[i, j, e]]
@@ -137,7 +141,7 @@ def texture_control(
 ):
     """Seed 8.2 control: the focus plane textured with one camera's image (one bilinear fetch)."""
     bi, j = wp.tid()
-    i = bi + view.row0
+    i = band_row(view, bi)
     d = pixel_ray(i, j, view.rot, view.k)
     o = view.origin
     t_f = ray_plane(o, d, -rig.n * focus, rig.n)
@@ -191,11 +195,11 @@ class Floor:
     def run(self, threads=None) -> np.ndarray:
         """One gather pass; returns the (H, W, 3) sums of the texels."""
 
-        def band(r0, r1):
-            wp.launch(gather_floor, dim=(r1 - r0, self.w), inputs=[int(r0), self.flat, self.count, self.texels],
-                      outputs=[self.out], device="cpu")
+        def band(r0, step, block, n):
+            wp.launch(gather_floor, dim=(n, self.w), inputs=[int(r0), int(step), int(block), self.flat, self.count,
+                                                             self.texels], outputs=[self.out], device="cpu")
 
-        run_bands(band, self.h, threads)
+        run_rows(band, self.h, threads, split=EVEN_SPLIT)
         return self.out
 
 
@@ -204,11 +208,11 @@ def run_texture_control(state, pose, k, *, focus: float, cam: int, out=None, thr
     h, w = k.height, k.width
     out = wp.empty((h, w), dtype=wp.vec3) if out is None else out
 
-    def band(r0, r1):
-        wp.launch(texture_control, dim=(r1 - r0, w), inputs=[state._view(pose, k, r0), state.rig, state.colour, int(cam), float(focus)],
-                  outputs=[out], device="cpu")
+    def band(r0, step, block, n):  # the rows as the kernels' launches take them (``run_rows``)
+        wp.launch(texture_control, dim=(n, w), inputs=[state._view(pose, k, r0, step, block), state.rig, state.colour,
+                                                       int(cam), float(focus)], outputs=[out], device="cpu")
 
-    run_bands(band, h, threads)
+    run_rows(band, h, threads, split=EVEN_SPLIT)
     return out
 
 

@@ -437,12 +437,21 @@ def search_camera(
 # ------------------------------------------------------------------------ the blend skeleton
 @wp.struct
 class View:
-    """The viewer for one band of rows."""
+    """The viewer for one band of rows: blocks of row_block consecutive rows, row_step apart,
+    from row0 (``band_row``)."""
 
     origin: wp.vec3  # viewer position, relative to the rig origin
     rot: wp.mat33  # world_from_camera
     k: wp.vec4  # fx, fy, cx, cy
     row0: int  # first row of this band
+    row_step: int  # rows from one block's start to the next's
+    row_block: int  # rows in a block
+
+
+@wp.func
+def band_row(view: View, bi: int) -> int:
+    """The frame row of the band's bi-th row."""
+    return view.row0 + (bi / view.row_block) * view.row_step + bi % view.row_block
 
 
 @wp.struct
@@ -1071,7 +1080,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     ):
         """Seed 7.4: cross the rig surface and the focus surface, blend at the focus point."""
         bi, j = wp.tid()
-        i = bi + view.row0
+        i = band_row(view, bi)
         r, t_f = focus_pixel(rig, colour, dep, view.origin, pixel_ray(i, j, view.rot, view.k), focus, alpha, s)
         put(out_rgb, out_depth, out_cov, i, j, r, t_f)
 
@@ -1111,7 +1120,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             """Depth-based focusing (seed 7.6.1): search the focus depth per pixel, then blend.
             The search cameras (s_*) are the rig's own cameras or its depth proxies."""
             bi, j = wp.tid()
-            i = bi + view.row0
+            i = band_row(view, bi)
             d = pixel_ray(i, j, view.rot, view.k)
             o = view.origin
             sx = surface(rig, o, d)

@@ -23,6 +23,7 @@ from .common import (
     Tiles,
     View,
     aperture_weight,
+    band_row,
     distance,
     distance2,
     gather,
@@ -379,7 +380,7 @@ def _make_depth_runs(occlusion: bool):
         nearest cameras and the blend's from the run's lists (the same cameras), the search
         and the fallbacks the per-pixel kernel's."""
         bi, jb = wp.tid()
-        i = bi + view.row0
+        i = band_row(view, bi)
         j0 = jb * span
         j1 = wp.min(j0 + span, out_rgb.shape[1])
         if j0 >= j1:
@@ -519,7 +520,7 @@ def refocus_rows(
     'sees' is 'has it in view'; coverage FALLBACK_COVERAGE); nothing (coverage 0) where none
     has. rgb clamped to [0, 1] as ``put`` does; depth along the ray to the focus plane."""
     bi, _ = wp.tid()
-    i = bi + view.row0
+    i = band_row(view, bi)
     wd = out_rgb.shape[1]
     for j in range(wd):
         acc[i, j] = wp.vec4(0.0)
@@ -693,7 +694,7 @@ def render_focus_fast(
 ):
     """``render_focus`` for the runs of ``span`` pixels of each row (module section above)."""
     bi, jb = wp.tid()
-    i = bi + view.row0
+    i = band_row(view, bi)
     width = out_rgb.shape[1]
     j0 = jb * span
     j1 = wp.min(j0 + span, width)

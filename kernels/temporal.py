@@ -31,6 +31,7 @@ from .common import (
     Search,
     Tiles,
     View,
+    band_row,
     bisect_crossing,
     depth_sign,
     march_t,
@@ -254,7 +255,7 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
         frame found none there either), 3 no surface found by the full search. out_t[i, j]: the
         search's t (also where no camera gives the pixel a colour), the next frame's prior."""
         bi, j = wp.tid()
-        i = bi + view.row0
+        i = band_row(view, bi)
         d = pixel_ray(i, j, view.rot, view.k)
         o = view.origin
         status[i, j] = wp.int8(0)
@@ -316,7 +317,7 @@ def _make_runs(fam, occlusion: bool, module: str):
         out_cov: wp.array2d(dtype=float),
     ):
         bi, jb = wp.tid()
-        i = bi + view.row0
+        i = band_row(view, bi)
         j0 = jb * span
         j1 = wp.min(j0 + span, out_rgb.shape[1])
         if j0 >= j1:

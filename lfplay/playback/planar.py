@@ -15,7 +15,7 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.surfaces import PlaneSurface, typical_spacing
 from lfplay.playback.aperture import aperture_weights
-from lfplay.playback.parallel import run_bands
+from lfplay.playback.parallel import run_rows
 from lfplay.playback.state import EVEN_SPLIT, KernelState, SearchSettings, sanitize_depth, warp
 
 
@@ -167,8 +167,10 @@ class PlanarGPUState(KernelState):
                 wp.array(np.stack([du[order], dv[order]], 1).astype(np.float32), dtype=wp.vec2, device=dev),
                 wp.vec3(*self.surface.normal.astype(np.float32)), float(focus),
                 wp.empty((h, wd), dtype=wp.vec4, device=dev)]  # each row's accumulators (a thread zeroes its own)
-        run_bands(lambda r0, r1: wp.launch(self.kernels.refocus_rows, dim=(r1 - r0, 1), inputs=[self._view(pose, k, r0), *args],
-                                           outputs=[out_rgb, out_depth, out_cov], device=dev), h, self._bands(threads), split=1)
+        run_rows(lambda r0, step, block, n: wp.launch(self.kernels.refocus_rows, dim=(n, 1),
+                                                      inputs=[self._view(pose, k, r0, step, block), *args],
+                                                      outputs=[out_rgb, out_depth, out_cov], device=dev),
+                 h, self._bands(threads), split=1)
 
 
 def _parallel_rig(surface: PlaneSurface, cameras: list[Camera], rel: np.ndarray):

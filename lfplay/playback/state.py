@@ -18,7 +18,7 @@ from lfplay.device import _warp as warp  # noqa: F401  (Warp, initialised once; 
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.playback.parallel import SPLIT, bands, default_threads, run_bands, run_tasks
+from lfplay.playback.parallel import SPLIT, bands, default_threads, run_bands, run_rows, run_tasks
 
 
 @dataclass
@@ -61,10 +61,11 @@ def search_for_iterations(near: float, far: float, iterations: int, method: str 
     return SearchSettings(near, far, steps=steps, bisect=iterations - steps, **kw)
 
 
-# bands per thread for kernels whose rows cost alike (the focus plane or sphere: the same blend
-# in every pixel): one. Against four, in alternating rounds of one process at 512x512 on the
-# 2-core benchmark machine: the focus plane 11.7 -> 10.8 ms (thread speed-up 1.69 -> 1.86x),
-# fewer launches and waits; the depth kernels keep SPLIT (sky rows and surface rows differ).
+# bands per thread for the focus-plane kernels (planar or sphere: the same blend in every pixel,
+# a frame of 10 ms at 512x512): one, each of blocks of rows from all down the frame. Against
+# four, in alternating rounds of one process on the 2-core benchmark machine: the focus plane
+# 11.7 -> 10.8 ms (thread speed-up 1.69 -> 1.86x), fewer launches and waits; the depth kernels
+# keep SPLIT (their frames take 100-200 ms, and a core that comes back late takes fewer bands).
 EVEN_SPLIT = 1
 
 
@@ -139,13 +140,16 @@ class KernelState:
         n = self._bands(threads)
         return default_threads() if n is None else max(1, int(n))
 
-    def _view(self, pose: Pose, k: Intrinsics, row0: int):
+    def _view(self, pose: Pose, k: Intrinsics, row0: int, row_step: int = 1, row_block: int = 1):
+        """The kernels' View for the band of rows ``band_row`` gives (default: from row0 on)."""
         wp = warp()
         v = self.kernels.View()
         v.origin = wp.vec3(*(pose.position - self.origin).astype(np.float32))
         v.rot = wp.mat33(*pose.rotation.astype(np.float32).reshape(-1))
         v.k = wp.vec4(*k.vector().astype(np.float32))
         v.row0 = int(row0)
+        v.row_step = int(row_step)
+        v.row_block = int(row_block)
         return v
 
     def _search(self, search: SearchSettings):
@@ -167,19 +171,19 @@ class KernelState:
     def _launch(self, kernel, pose: Pose, k: Intrinsics, args: list, threads=None, out=None, span: int = 1,
                 split: int = SPLIT):
         """The one launch path of every kernel family: ``kernel(view, *args, rgb, depth, coverage)``
-        over the frame's rows in bands (``split`` per thread, see ``run_bands``); returns the
-        frame as NumPy (rgb in [0, 1]). ``span`` > 1: a thread renders that many pixels
+        over the frame's rows in bands (``split`` per thread, each of blocks of rows dealt out in
+        turn, see ``run_rows``); returns the frame as NumPy (rgb in [0, 1]). ``span`` > 1: a thread renders that many pixels
         of a row, and the kernel takes ``span`` as its last input. ``EVEN_SPLIT`` suits kernels
         whose rows cost alike (focus plane or sphere)."""
         wp = warp()
         out = out or self._outputs(k)
         cols, extra = (k.width, []) if span <= 1 else (-(-k.width // span), [int(span)])
 
-        def band(r0, r1):
-            wp.launch(kernel, dim=(r1 - r0, cols), inputs=[self._view(pose, k, r0), *args, *extra], outputs=list(out),
-                      device=self.device)
+        def band(r0, step, block, n):
+            wp.launch(kernel, dim=(n, cols), inputs=[self._view(pose, k, r0, step, block), *args, *extra],
+                      outputs=list(out), device=self.device)
 
-        run_bands(band, k.height, self._bands(threads), split=split)
+        run_rows(band, k.height, self._bands(threads), split=split)
         return self._finish(out)
 
     def _finish(self, out):

@@ -7,7 +7,7 @@ import threading
 
 import pytest
 
-from lfplay.playback.parallel import bands, run_bands, run_tasks
+from lfplay.playback.parallel import bands, interleaved, run_bands, run_rows, run_tasks
 
 
 @pytest.mark.parametrize("n,threads", [(1, 2), (2, 2), (8, 2), (13, 3), (5, 1), (3, 8)])
@@ -20,6 +20,41 @@ def test_every_task_runs_once(n, threads):
 
     run_tasks(task, n, threads)
     assert sorted(seen) == list(range(n))
+
+
+@pytest.mark.parametrize("height,threads,split,block", [(512, 2, 4, 8), (100, 2, 4, 8), (7, 2, 4, 8), (513, 3, 4, 16),
+                                                        (30, 2, 4, 1), (1, 4, 4, 8), (64, 1, 4, 8)])
+def test_run_rows_renders_every_row_once(height, threads, split, block):
+    """A frame's rows in bands dealt out in blocks: each row of the frame exactly once, by at
+    most threads * split bands, each band's rows in blocks of ``block`` consecutive rows."""
+    rows, lock, calls = [], threading.Lock(), []
+
+    def band(r0, step, blk, n):
+        got = [r0 + (i // blk) * step + i % blk for i in range(n)]  # the kernels' ``band_row``
+        with lock:
+            rows.extend(got)
+            calls.append(got)
+
+    run_rows(band, height, threads, split=split, block=block)
+    assert sorted(rows) == list(range(height))
+    assert len(calls) <= max(1, threads * split)
+    if threads > 1 and height >= 2 * threads * split * block:
+        assert len(calls) == threads * split
+        for got in calls:  # every band reaches down the frame: runs of ``block`` rows, n blocks apart
+            runs = _runs(got)
+            assert len(runs) >= 2 and all(len(run) == block for run in runs[:-1])
+            assert all(b[0] - a[0] == threads * split * block for a, b in zip(runs, runs[1:]))
+    assert [b[3] for b in interleaved(height, threads * split, block)] == [len(c) for c in sorted(calls)] or threads == 1
+
+
+def _runs(rows):
+    out = [[rows[0]]]
+    for r in rows[1:]:
+        if r == out[-1][-1] + 1:
+            out[-1].append(r)
+        else:
+            out.append([r])
+    return out
 
 
 def test_the_first_error_is_raised():

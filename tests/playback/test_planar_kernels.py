@@ -136,6 +136,13 @@ def test_threads_do_not_change_the_image(lf):
     c = st.render(POSES[0], K, focus="depth", alpha=0.12, s=1.0, search=sp, threads=3)
     for x, y, z in zip(a, b, c):
         assert np.array_equal(x, y) and np.array_equal(x, z)
+    # a frame tall enough that each thread's bands hold blocks of rows from all down the frame
+    tall = Intrinsics.from_fov(24, 150, 60.0)
+    for focus in ("depth", 2.0):
+        one = st.render(POSES[0], tall, focus=focus, alpha=0.12, s=1.0, search=sp, threads=1)
+        for threads in (2, 3):
+            for x, y in zip(one, st.render(POSES[0], tall, focus=focus, alpha=0.12, s=1.0, search=sp, threads=threads)):
+                assert np.array_equal(x, y)
 
 
 @pytest.mark.parametrize("alpha,s", [(0.15, 4.0), (0.5, 0.0), (1e-6, 1.0), (0.12, 64.0)])
