@@ -975,11 +975,11 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                         if wp.static(has_extra_window):
                             lst = extra_list(rig, xm)
                         # else the cameras in turn, nearest to xm first (ties: lower index),
-                        # found one at a time (a search that ends early looks at few): a
-                        # buffer holds every camera within r of xm (windows of radius near,
-                        # 2 near, ..., each adding its cameras past the last radius), and
-                        # the next is the buffer's nearest after the last, once there is one;
-                        # past EXTRA_BUFFER of them, ``nearest_after`` (the same order)
+                        # found as the search goes (one that ends early looks at few): a
+                        # buffer holds every camera within r of xm in that order (windows of
+                        # radius near, 2 near, ..., each adding the ring of cameras past the
+                        # last radius, sorted, after the others), and the q-th is its q-th
+                        # once it holds q + 1; past EXTRA_BUFFER of them, ``nearest_after``
                         buf_c = _vec_buf_i()
                         buf_d = _vec_buf_f()
                         nb = int(0)
@@ -999,23 +999,20 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                                 nxt = int(-1)
                                 for it in range(64):
                                     if over == 0:
-                                        nxt_d = float(3.0e38)
-                                        for e in range(nb):
-                                            dd = buf_d[e]
-                                            ce = buf_c[e]
-                                            if (dd > c_d or (dd == c_d and ce > c)) and (dd < nxt_d or (dd == nxt_d and ce < nxt)):
-                                                nxt = ce
-                                                nxt_d = dd
-                                        if nxt >= 0 or every == 2:
+                                        if q < nb:
+                                            nxt = buf_c[q]
+                                            break
+                                        if every == 2:
                                             break
                                         r_prev = r
                                         r = rig.cams.near
-                                        if every == 1:
-                                            r = float(3.0e38)
+                                        if every == 1 or (r_prev < 0.0 and rig.cams.pos.shape[0] <= EXTRA_BUFFER):
+                                            r = float(3.0e38)  # every camera (a small rig: at once)
                                         elif r_prev >= 0.0:
                                             r = 2.0 * r_prev
                                         win = window(rig, xm, wp.min(r, 1.0e30))
                                         visited = int(0)
+                                        ring = nb  # this ring's cameras go after the buffer's
                                         for wr in range(win[3]):
                                             run = run_of(rig.cams, win, wr)
                                             for e in range(run[0], run[1]):
@@ -1024,13 +1021,20 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                                                 dd = distance(rig.cams, ce, xm)
                                                 if dd > r_prev and dd <= r:
                                                     if nb < EXTRA_BUFFER:
-                                                        buf_c[nb] = ce
-                                                        buf_d[nb] = dd
+                                                        pos = nb
+                                                        while pos > ring and (buf_d[pos - 1] > dd or (buf_d[pos - 1] == dd and buf_c[pos - 1] > ce)):
+                                                            buf_c[pos] = buf_c[pos - 1]
+                                                            buf_d[pos] = buf_d[pos - 1]
+                                                            pos -= 1
+                                                        buf_c[pos] = ce
+                                                        buf_d[pos] = dd
                                                         nb += 1
                                                     else:
                                                         over = 1
-                                        if visited >= rig.cams.pos.shape[0]:
-                                            every = wp.where(every == 1, 2, 1)
+                                        if r >= 3.0e38:
+                                            every = 2
+                                        elif visited >= rig.cams.pos.shape[0]:
+                                            every = 1
                                     else:
                                         nxt = nearest_after(rig, xm, xm, wp.max(c_d, 0.0), 0, 0, 0, dep, 0.0, c_d, c)
                                         break
