@@ -1005,11 +1005,12 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                                         if every == 2:
                                             break
                                         r_prev = r
-                                        r = rig.cams.near
-                                        if every == 1 or (r_prev < 0.0 and rig.cams.pos.shape[0] <= EXTRA_BUFFER):
-                                            r = float(3.0e38)  # every camera (a small rig: at once)
-                                        elif r_prev >= 0.0:
-                                            r = 2.0 * r_prev
+                                        r = float(3.0e38)  # every camera (a small rig: at once)
+                                        if every == 0 and rig.cams.pos.shape[0] > EXTRA_BUFFER:
+                                            if r_prev > 0.0:
+                                                r = 2.0 * r_prev
+                                            elif r_prev < 0.0 and rig.cams.near > 0.0:
+                                                r = rig.cams.near
                                         win = window(rig, xm, wp.min(r, 1.0e30))
                                         visited = int(0)
                                         ring = nb  # this ring's cameras go after the buffer's
