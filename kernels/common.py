@@ -343,6 +343,23 @@ def depth_sign(q0: wp.vec3, q1: wp.vec3, t: float, k: wp.vec4, c: int, dep: wp.a
 
 
 @wp.func
+def march_sign(a: wp.vec3, b: wp.vec3, m: float, sm: float, k: wp.vec4, c: int, dep: wp.array3d(dtype=float)) -> float:
+    """``depth_sign``'s first value times sm, for the march's step m at t = 1 / sm: its point
+    q0 + t q1 in camera c's frame is (a + m b) t, with a = q0 / t_lo + q1 and b = q0 (1 / t_hi
+    - 1 / t_lo) / steps, so the projection needs no t (one division, not three)."""
+    p = a + b * m
+    zs = -p[2]  # the point's z-depth times sm
+    if zs <= 1.0e-20 * sm:
+        return FAR_DEPTH
+    inv = 1.0 / zs
+    u = k[0] * p[0] * inv + k[2]
+    v = k[3] - k[1] * p[1] * inv
+    if u < 0.0 or v < 0.0 or u > float(dep.shape[2]) or v > float(dep.shape[1]):
+        return FAR_DEPTH
+    return fetch_depth(dep, c, u, v) * sm - zs
+
+
+@wp.func
 def march_t(t_lo: float, t_hi: float, m: int, steps: int) -> float:
     """Step m of ``steps`` between t_lo and t_hi, uniform in 1/t (uniform in disparity)."""
     f = float(m) / float(steps)
@@ -403,18 +420,23 @@ def search_camera(
         s0 = depth_sign(q0, q1, t_lo, kc, c, dep)
         if s0[0] <= 0.0:
             return wp.vec3(t_lo, 1.0, 0.0)
-        prev = t_lo
+        # steps uniform in 1/t (``march_t``), projected without t (``march_sign``)
+        ia = 1.0 / t_lo
+        ib = (1.0 / t_hi - ia) / float(sp.steps)
+        a = q0 * ia + q1
+        b = q0 * ib
+        s_stop = 1.0 / t_stop
+        s_prev = ia
         for m in range(1, sp.steps + 1):
-            if prev >= t_stop:
+            if s_prev <= s_stop:
                 break
-            t = march_t(t_lo, t_hi, m, sp.steps)
-            sg = depth_sign(q0, q1, t, kc, c, dep)
-            if sg[0] <= 0.0:
-                lo = prev
-                hi = t
+            sm = ia + ib * float(m)
+            if march_sign(a, b, float(m), sm, kc, c, dep) <= 0.0:
+                lo = wp.where(m == 1, t_lo, 1.0 / s_prev)
+                hi = wp.where(m == sp.steps, t_hi, 1.0 / sm)
                 found = 1.0
                 break
-            prev = t
+            s_prev = sm
         if found == 0.0:
             return wp.vec3(t_hi, 0.0, 0.0)
         if hi > t_stop:
