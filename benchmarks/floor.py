@@ -23,6 +23,7 @@ from lfplay.kernels.common import (
     Tiles,
     aperture_weight,
     band_row,
+    block_row,
     distance,
     fetch_bilinear,
     in_image,
@@ -122,7 +123,7 @@ def gather_floor(
 ):
     """Read the recorded texels and add them: the memory traffic of the render, no arithmetic."""
     bi, j = wp.tid()
-    i = row0 + (bi / row_block) * row_step + bi % row_block
+    i = block_row(row0, row_step, row_block, bi)
     acc = wp.vec3(0.0)
     for e in range(count[i, j] * 4):
         acc += colour[texels[i, j, e]]

@@ -325,38 +325,38 @@ class Search:
 
 
 @wp.func
+def camera_depth(p: wp.vec3, z_min: float, k: wp.vec4, c: int, dep: wp.array3d(dtype=float)) -> float:
+    """Camera c's depth where the camera-space point p (or any positive multiple of it: the
+    projection is the same) falls in its image; FAR_DEPTH ('nothing there') where p's z-depth is
+    not above z_min or it falls outside the image."""
+    z = -p[2]
+    if z <= z_min:
+        return FAR_DEPTH
+    u = k[0] * p[0] / z + k[2]
+    v = k[3] - k[1] * p[1] / z
+    if u < 0.0 or v < 0.0 or u > float(dep.shape[2]) or v > float(dep.shape[1]):
+        return FAR_DEPTH
+    return fetch_depth(dep, c, u, v)
+
+
+@wp.func
 def depth_sign(q0: wp.vec3, q1: wp.vec3, t: float, k: wp.vec4, c: int, dep: wp.array3d(dtype=float)) -> wp.vec2:
     """(camera depth - point z-depth, camera depth) for the ray point at t seen from camera c,
     whose camera-space position is q0 + t q1 (the search precomputes both per camera).
 
     A projection outside the camera's image counts as 'nothing there' (far)."""
     q = q0 + q1 * t
-    z = -q[2]
-    if z <= 1.0e-20:
-        return wp.vec2(FAR_DEPTH, FAR_DEPTH)
-    u = k[0] * q[0] / z + k[2]
-    v = k[3] - k[1] * q[1] / z
-    if u < 0.0 or v < 0.0 or u > float(dep.shape[2]) or v > float(dep.shape[1]):
-        return wp.vec2(FAR_DEPTH, FAR_DEPTH)
-    dc = fetch_depth(dep, c, u, v)
-    return wp.vec2(dc - z, dc)
+    dc = camera_depth(q, 1.0e-20, k, c, dep)
+    return wp.vec2(dc + q[2], dc)
 
 
 @wp.func
 def march_sign(a: wp.vec3, b: wp.vec3, m: float, sm: float, k: wp.vec4, c: int, dep: wp.array3d(dtype=float)) -> float:
     """``depth_sign``'s first value times sm, for the march's step m at t = 1 / sm: its point
     q0 + t q1 in camera c's frame is (a + m b) t, with a = q0 / t_lo + q1 and b = q0 (1 / t_hi
-    - 1 / t_lo) / steps, so the projection needs no t (one division, not three)."""
+    - 1 / t_lo) / steps, so the projection needs no t."""
     p = a + b * m
-    zs = -p[2]  # the point's z-depth times sm
-    if zs <= 1.0e-20 * sm:
-        return FAR_DEPTH
-    inv = 1.0 / zs
-    u = k[0] * p[0] * inv + k[2]
-    v = k[3] - k[1] * p[1] * inv
-    if u < 0.0 or v < 0.0 or u > float(dep.shape[2]) or v > float(dep.shape[1]):
-        return FAR_DEPTH
-    return fetch_depth(dep, c, u, v) * sm - zs
+    return camera_depth(p, 1.0e-20 * sm, k, c, dep) * sm + p[2]
 
 
 @wp.func
@@ -471,9 +471,16 @@ class View:
 
 
 @wp.func
+def block_row(row0: int, row_step: int, row_block: int, bi: int) -> int:
+    """The frame row of the bi-th row of a band of blocks of row_block rows, row_step apart,
+    from row0 (``lfplay.playback.parallel.run_rows``' bands)."""
+    return row0 + (bi / row_block) * row_step + bi % row_block
+
+
+@wp.func
 def band_row(view: View, bi: int) -> int:
-    """The frame row of the band's bi-th row."""
-    return view.row0 + (bi / view.row_block) * view.row_step + bi % view.row_block
+    """The frame row of the band's bi-th row (``block_row``)."""
+    return block_row(view.row0, view.row_step, view.row_block, bi)
 
 
 @wp.struct
@@ -1019,10 +1026,12 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                                     c = rig.cams.cell_items[lst[0] + q]
                             else:
                                 nxt = int(-1)
+                                nxt_d = float(-1.0)
                                 for it in range(64):
                                     if over == 0:
                                         if q < nb:
                                             nxt = buf_c[q]
+                                            nxt_d = buf_d[q]
                                             break
                                         if every == 2:
                                             break
@@ -1060,11 +1069,13 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                                             every = 1
                                     else:
                                         nxt = nearest_after(rig, xm, xm, wp.max(c_d, 0.0), 0, 0, 0, dep, 0.0, c_d, c)
+                                        if nxt >= 0:
+                                            nxt_d = distance(rig.cams, nxt, xm)
                                         break
                                 c = nxt
+                                c_d = nxt_d  # (what the next ``nearest_after`` comes after)
                             if c < 0:
                                 break
-                            c_d = distance(rig.cams, c, xm)
                             share = sees_segment(o, d, t_lo, t_hi, c, s_pos, s_rot, s_k, sw, sh)
                             if share >= 0.0:
                                 rq = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
