@@ -18,7 +18,20 @@ starts from the previous frame's depth reprojected to the new pose.
   at the middle and far end of the bracket. Anywhere else (no prior: disocclusions, the first
   frame; a failed check: a moved edge, a new asset frame) the pixel runs the full search
   of the kind's ``render_depth`` (``common.Family``). The blend is the full one: no colour
-  is reused. One kernel per rig kind (planar, sphere) from the kind's surface and lookup, and
+  is reused.
+* Two passes (``phase`` 1, 2) where the last frame showed the same asset frame: the first
+  searches the pixels of even rows and columns (a quarter), the second the rest, each of
+  which takes the mean depth of its two or four grid neighbours where they were refined
+  from their prior, agree to the bracket's width and the mean lies in the pixel's own prior
+  bracket (``from_coarse``; or all found no surface, and so did the last frame here) and
+  else searches itself as above. Its blend is the full one too. Phase 0: one pass, every
+  pixel searched (a new asset frame: its depth maps must confirm every prior).
+  On the benchmark's head path (2-core CPU, 512x512) 61 % of pixels take it: the session
+  frame 97 -> 88 ms on two threads, 168 -> 138 ms on one, 42.1 -> 42.0 dB from the full
+  render; at the 103 corpus and real-capture references the last frame of a 12-pose path
+  scores +0.004 dB mean against ground truth (-0.06 to +0.13 dB) against one pass.
+
+One kernel per rig kind (planar, sphere) from the kind's surface and lookup, and
   for planar rigs on the CPU its run form (``render_depth_prior_runs``: a thread per run of
   pixels, the cameras listed once a run; the same frames).
 """
@@ -64,12 +77,13 @@ def splat_depth(
     sky: wp.array2d(dtype=wp.int8),
 ):
     """prior[new pixel] = min over previous pixels landing there of their distance along the new
-    ray; sky[new pixel] = 1 where a previous pixel with no surface (status 2 or 3) lands (its
+    ray; sky[new pixel] = 1 where a previous pixel with no surface (status 2, 3 or 6) lands (its
     direction, reprojected at infinity)."""
     bi, j = wp.tid()
     i = bi + row0
     t = prev_t[i, j]
-    nosurf = prev_status[i, j] >= wp.int8(2)
+    ps = prev_status[i, j]
+    nosurf = ps == wp.int8(2) or ps == wp.int8(3) or ps == wp.int8(6)
     if t <= 0.0 and not nosurf:
         return
     # a pixel with no surface (sky, or outside every camera's view: depth 0 there) moves as a
@@ -142,6 +156,57 @@ def behind(o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3
            ks: wp.array(dtype=wp.vec4), dep: wp.array3d(dtype=float)) -> bool:
     """True when the ray point at t lies behind camera c's depth surface (a crossing before t)."""
     return depth_sign(rot[c] * (o - pos[c]), rot[c] * d, t, ks[c], c, dep)[0] <= 0.0
+
+
+
+
+@wp.func
+def on_coarse_grid(i: int, j: int) -> bool:
+    """The pixels that search in a two-pass frame's first pass: even rows and columns."""
+    return i % 2 == 0 and j % 2 == 0
+
+
+@wp.func
+def from_coarse(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float), i: int, j: int, t0: float,
+                sky_prev: int, width: float, t_lo: float, t_hi: float) -> wp.vec2:
+    """(t, status) of a pixel off the coarse grid from its coarse neighbours (the two or four
+    grid pixels around it, searched by the first pass): where all were refined from their prior
+    (status 0), their depths agree to ``width`` (the prior's bracket: no edge between them)
+    and their mean lies inside this pixel's own prior bracket t0 (1 -+ width) (what the last
+    frame found here: a thin surface splatted here, or no prior, fails), their mean, status 4;
+    where all found no surface and the last frame found none here either (no surface
+    splatted, a direction splatted: sky_prev), none: (t_hi, 6); else status -1, the pixel
+    searches itself."""
+    h = status.shape[0]
+    w = status.shape[1]
+    i0 = i - i % 2
+    j0 = j - j % 2
+    i1 = i0 + 2 * (i % 2)
+    j1 = j0 + 2 * (j % 2)
+    if i1 >= h or j1 >= w:
+        return wp.vec2(0.0, -1.0)
+    s00 = int(status[i0, j0])
+    s01 = int(status[i0, j1])
+    s10 = int(status[i1, j0])
+    s11 = int(status[i1, j1])
+    if s00 == 2 and s01 == 2 and s10 == 2 and s11 == 2:
+        if sky_prev == 1 and t0 >= FAR_DEPTH:
+            return wp.vec2(t_hi, 6.0)
+        return wp.vec2(0.0, -1.0)
+    if s00 != 0 or s01 != 0 or s10 != 0 or s11 != 0 or t0 >= FAR_DEPTH:
+        return wp.vec2(0.0, -1.0)
+    a = out_t[i0, j0]
+    b = out_t[i0, j1]
+    c = out_t[i1, j0]
+    e = out_t[i1, j1]
+    lo = wp.min(wp.min(a, b), wp.min(c, e))
+    hi = wp.max(wp.max(a, b), wp.max(c, e))
+    if not (lo > 0.0) or hi > lo * (1.0 + width):
+        return wp.vec2(0.0, -1.0)
+    tm = 0.25 * ((a + b) + (c + e))
+    if wp.abs(tm - t0) > width * t0 or tm < t_lo or tm > t_hi:
+        return wp.vec2(0.0, -1.0)
+    return wp.vec2(tm, 4.0)
 
 
 def _make_search(fam, rig_type):
@@ -243,6 +308,7 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
         sky: wp.array2d(dtype=wp.int8),
         width: float,
         steps: int,
+        phase: int,
         status: wp.array2d(dtype=wp.int8),
         out_t: wp.array2d(dtype=float),
         # outputs
@@ -252,10 +318,14 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
     ):
         """The kind's ``render_depth`` with a per-pixel depth prior. status[i, j]: 0 refined from
         the prior, 1 full search, 2 no surface (confirmed by the nearest cameras where the last
-        frame found none there either), 3 no surface found by the full search. out_t[i, j]: the
-        search's t (also where no camera gives the pixel a colour), the next frame's prior."""
+        frame found none there either), 3 no surface found by the full search, 4 a surface and
+        6 no surface from the coarse grid (``from_coarse``). out_t[i, j]: the search's t (also
+        where no camera gives the pixel a colour), the next frame's prior. phase 0: every pixel;
+        1: the coarse grid's; 2: the others (module docstring)."""
         bi, j = wp.tid()
         i = band_row(view, bi)
+        if phase != 0 and on_coarse_grid(i, j) != (phase == 1):
+            return
         d = pixel_ray(i, j, view.rot, view.k)
         o = view.origin
         status[i, j] = wp.int8(0)
@@ -268,9 +338,13 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
         t_lo = br[0]
         t_hi = br[1]
         x = wp.vec3(sx[0], sx[1], sx[2])
-        kmax = wp.clamp(sp.cams, 1, 4)
-        kc = k_nearest(rig, x, kmax, dep)
-        sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, prior[i, j], int(sky[i, j]), width, steps)
+        sd = wp.vec2(0.0, -1.0)
+        if phase == 2:
+            sd = from_coarse(status, out_t, i, j, prior[i, j], int(sky[i, j]), width, t_lo, t_hi)
+        if sd[1] < 0.0:
+            kmax = wp.clamp(sp.cams, 1, 4)
+            kc = k_nearest(rig, x, kmax, dep)
+            sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, prior[i, j], int(sky[i, j]), width, steps)
         t = sd[0]
         status[i, j] = wp.int8(int(sd[1]))
         out_t[i, j] = t
@@ -308,6 +382,7 @@ def _make_runs(fam, occlusion: bool, module: str):
         sky: wp.array2d(dtype=wp.int8),
         width: float,
         steps: int,
+        phase: int,
         status: wp.array2d(dtype=wp.int8),
         out_t: wp.array2d(dtype=float),
         span: int,
@@ -320,13 +395,15 @@ def _make_runs(fam, occlusion: bool, module: str):
         i = band_row(view, bi)
         j0 = jb * span
         j1 = wp.min(j0 + span, out_rgb.shape[1])
-        if j0 >= j1:
+        if j0 >= j1 or (phase == 1 and i % 2 == 1):
             return
         o = view.origin
         occ_i = wp.static(occ_c)
         kmax = wp.clamp(sp.cams, 1, 4)
         kl, bl = planar.run_lists(rig, view, i, j0, j1, kmax, alpha, s)
         for j in range(j0, j1):
+            if phase != 0 and on_coarse_grid(i, j) != (phase == 1):
+                continue
             d = pixel_ray(i, j, view.rot, view.k)
             status[i, j] = wp.int8(0)
             out_t[i, j] = 0.0
@@ -338,12 +415,17 @@ def _make_runs(fam, occlusion: bool, module: str):
             t_lo = br[0]
             t_hi = br[1]
             x = wp.vec3(sx[0], sx[1], sx[2])
-            kc = wp.vec4i(-1, -1, -1, -1)
-            if kl.n >= 0:
-                kc = planar.list_k_nearest(rig, kl, x, kmax)
-            else:
-                kc = k_nearest(rig, x, kmax, dep)
-            sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, prior[i, j], int(sky[i, j]), width, steps)
+            sd = wp.vec2(0.0, -1.0)
+            if phase == 2:
+                sd = from_coarse(status, out_t, i, j, prior[i, j], int(sky[i, j]), width, t_lo, t_hi)
+            if sd[1] < 0.0:
+                kc = wp.vec4i(-1, -1, -1, -1)
+                if kl.n >= 0:
+                    kc = planar.list_k_nearest(rig, kl, x, kmax)
+                else:
+                    kc = k_nearest(rig, x, kmax, dep)
+                sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, prior[i, j], int(sky[i, j]), width,
+                                  steps)
             t = sd[0]
             status[i, j] = wp.int8(int(sd[1]))
             out_t[i, j] = t

@@ -169,12 +169,13 @@ class KernelState:
                 wp.empty((h, w), dtype=float, device=self.device))
 
     def _launch(self, kernel, pose: Pose, k: Intrinsics, args: list, threads=None, out=None, span: int = 1,
-                split: int = SPLIT):
+                split: int = SPLIT, finish: bool = True):
         """The one launch path of every kernel family: ``kernel(view, *args, rgb, depth, coverage)``
         over the frame's rows in bands (``split`` per thread, each of blocks of rows dealt out in
         turn, see ``run_rows``); returns the frame as NumPy (rgb in [0, 1]). ``span`` > 1: a thread renders that many pixels
         of a row, and the kernel takes ``span`` as its last input. ``EVEN_SPLIT`` suits kernels
-        whose rows cost alike (focus plane or sphere)."""
+        whose rows cost alike (focus plane or sphere). ``finish=False``: a first pass that a
+        second launch into the same ``out`` completes; returns None."""
         wp = warp()
         out = out or self._outputs(k)
         cols, extra = (k.width, []) if span <= 1 else (-(-k.width // span), [int(span)])
@@ -184,7 +185,7 @@ class KernelState:
                       outputs=list(out), device=self.device)
 
         run_rows(band, k.height, self._bands(threads), split=split)
-        return self._finish(out)
+        return self._finish(out) if finish else None
 
     def _finish(self, out):
         """The frame as NumPy: uncovered pixels extended (``extend``); rgb in [0, 1] (the kernels clamp)."""

@@ -4,8 +4,11 @@ A :class:`TemporalDepth` keeps the depth of the last frame it rendered. For the 
 splats that depth into the new view (``kernels/temporal.py``) and launches the depth kernel
 with the prior: a pixel whose prior brackets a surface of the nearest camera's depth
 refines it with a short bisection; every other pixel (disocclusions, the first frame,
-moved edges, a new frame of an animated asset) runs the full search. Colour is never
-reused: every pose is blended in full.
+moved edges, a new frame of an animated asset) runs the full search. Where the last frame
+showed the same asset frame, a quarter of the pixels (even rows and columns) search first
+and the rest take their neighbours' mean depth where it is smooth and agrees with their
+own prior (``coarse``; else they search too). Colour is never reused: every pose is
+blended in full.
 
 Its cost in dB against the full single-frame render is measured by the benchmark
 (``benchmarks/realtime.py``) and bounded by ``tests/playback/test_temporal.py``.
@@ -36,10 +39,12 @@ RUN_SPAN = 32
 
 @dataclass
 class TemporalStats:
-    """Of the last frame: ``full_fraction`` of pixels that ran the full search (1.0 on a first frame)."""
+    """Of the last frame: ``full_fraction`` of pixels that ran the full search (1.0 on a first
+    frame), ``coarse_fraction`` of pixels whose depth came from the coarse grid (no search)."""
 
     frames: int = 0
     full_fraction: float = 1.0
+    coarse_fraction: float = 0.0
 
 
 class TemporalDepth:
@@ -47,12 +52,15 @@ class TemporalDepth:
 
     One per eye (a stereo session keeps two). ``supports(state, search)`` says where it applies
     (planar and sphere assets with per-camera depth, not depth proxies); elsewhere callers
-    render as usual.
+    render as usual. ``bracket``: the prior's relative half-width; ``steps``: its bisection
+    steps; ``coarse``: the two-pass frame (module docstring) where the asset frame is the
+    last one's.
     """
 
-    def __init__(self, bracket: float = BRACKET, steps: int = REFINE_STEPS):
+    def __init__(self, bracket: float = BRACKET, steps: int = REFINE_STEPS, coarse: bool = True):
         self.bracket = float(bracket)
         self.steps = int(steps)
+        self.coarse = bool(coarse)
         self._prev = None  # (state, pose, k, the search's t along the ray (wp array), status)
         self.stats = TemporalStats()
 
@@ -119,20 +127,29 @@ class TemporalDepth:
         occ = bool(search.occlusion and state.has_depth)
         kind = state.surface.kind
         rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
-        args = [rig, state.colour, state.depth, state._search(search), float(alpha), float(s), prior, sky, self.bracket,
-                self.steps, status, search_t]
-        if kind == "plane" and state.run_form:
-            # the state's choice (the CPU's): a thread per run of pixels, the cameras listed once a
-            # run (the same frames)
-            rgb, depth, cov = state._launch(kt.render_depth_prior_runs[occ], pose, k, args, threads, out=out, span=RUN_SPAN)
-        else:
-            rgb, depth, cov = state._launch(kt.render_depth_prior[(kind, occ)], pose, k, args, threads, out=out)
+        # two passes where the last frame is of this asset frame (the grid's pixels, then the rest
+        # from them); a new asset frame searches every pixel against its own depth
+        two = self.coarse and prev is not None and prev[0] is state
+        run = kind == "plane" and state.run_form  # the state's choice (the CPU's): a thread per run
+        # of pixels, the cameras listed once a run (the same frames)
+        kern = kt.render_depth_prior_runs[occ] if run else kt.render_depth_prior[(kind, occ)]
+        kw = dict(span=RUN_SPAN) if run else {}
+        head = [rig, state.colour, state.depth, state._search(search), float(alpha), float(s), prior, sky, self.bracket,
+                self.steps]
+        for phase in ((1, 2) if two else (0,)):
+            res = state._launch(kern, pose, k, head + [phase, status, search_t], threads, out=out, finish=phase != 1,
+                                **kw)
+        rgb, depth, cov = res
         self._prev = (state, pose, k, search_t, status)
         self.stats.frames += 1
         # per pixel of the last frame: 0 refined from the prior, 1 full search, 2 no surface
-        # (confirmed by the nearest camera), 3 no surface (full search)
+        # (confirmed by the nearest camera), 3 no surface (full search), 4 a surface and 6 no
+        # surface from the coarse grid
         self.status = status.numpy()
-        # statuses 1 and 3 (the full search) are the odd ones (a tenth of np.isin's time here)
-        self.stats.full_fraction = float(np.count_nonzero(self.status & 1)) / max(1, self.status.size)
+        # statuses 1 and 3 (the full search) are the odd ones, 4 and 6 have bit 2 (a tenth of
+        # np.isin's time here)
+        n = max(1, self.status.size)
+        self.stats.full_fraction = float(np.count_nonzero(self.status & 1)) / n
+        self.stats.coarse_fraction = float(np.count_nonzero(self.status & 4)) / n
         return rgb, depth, cov
 

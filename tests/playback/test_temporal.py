@@ -56,10 +56,103 @@ def test_seeded_frames_match_the_full_render_along_a_head_path(lf):
         assert psnr(fast[0], full[0]) >= MIN_DB_VS_FULL, f"frame {f}"
         if f == 0:
             assert tm.stats.full_fraction == 1.0  # nothing to start from
+            assert tm.stats.coarse_fraction == 0.0
         else:
             assert tm.stats.full_fraction < 0.2, f"frame {f}: the prior was not used"
+            assert tm.stats.coarse_fraction > 0.3, f"frame {f}: the coarse grid was not used"
         gt = synthetic.shoot(Camera(pose, K))[0]
         assert psnr(fast[0], gt) >= psnr(full[0], gt) - 0.5
+
+
+def _bars(cam):
+    """(rgb, distance along the ray, bar mask) of a textured plane z=0 behind thin vertical
+    bars at z=0.6, each 0.02 wide: about 1.3 pixels in the captures and 1.4 in K's view (so
+    that every bar is in every row of it: no aliasing)."""
+    o, d = cam.rays()
+    t = -o[..., 2] / d[..., 2]
+    p = o + d * t[..., None]
+    tb = (0.6 - o[..., 2]) / d[..., 2]
+    pb = o + d * tb[..., None]
+    xs = np.arange(-0.26, 0.27, 0.13)
+    bar = (np.abs(pb[..., 0:1] - xs).min(-1) < 0.01) & (np.abs(pb[..., 1]) < 0.3) & (tb > 0)
+    col = np.where(bar[..., None], np.array([0.95, 0.9, 0.2], np.float32), synthetic.texture(p))
+    dist = np.where(bar, tb, t)
+    return col.astype(np.float32), dist, bar
+
+
+def test_coarse_grid_keeps_thin_surfaces_and_the_single_pass_quality():
+    """The two-pass frame (a quarter of the pixels search, the rest take their neighbours'
+    depth where it is smooth and matches their own prior) keeps bars about a pixel wide in
+    front of a far background, where both grid neighbours of a bar pixel see the background:
+    those pixels' own prior (the last frame's bar, splatted) sends them to the search. Its
+    frames stay within 40 dB of the single-pass session's and score as well against ground
+    truth."""
+    rig = load_rig(RIG)
+    shots = [_bars(c) for c in rig.cameras]
+    colour = np.stack([a for a, _, _ in shots])
+    zdepth = np.stack([t * (c.rays()[1] @ c.pose.forward) for (_, t, _), c in zip(shots, rig.cameras)])
+    st = PlanarGPUState(rig.surface, rig.cameras, colour, zdepth.astype(np.float32))
+    sp = search_for_iterations(0.5, 2.1, 16)
+    kw = dict(alpha=1.5 * st.spacing, s=4.0, search=sp)
+    two, one = TemporalDepth(), TemporalDepth(coarse=False)
+    k = K
+    for f, pose in enumerate(head_path(8)):
+        a = two.render(st, pose, k, **kw)
+        b = one.render(st, pose, k, **kw)
+        gt, dist, bar = _bars(Camera(pose, k))
+        assert bar.sum() > 60, "the bars are in view"
+        if f == 0:
+            continue
+        assert two.stats.coarse_fraction > 0.2, f"frame {f}"
+        on = lambda r: (np.abs(r[1] - dist) < 0.05 * dist)[bar].mean()  # bar pixels found at the bar's depth
+        assert on(a) >= on(b) - 0.02 and on(a) > 0.6, (f, on(a), on(b))
+        assert psnr(a[0], b[0]) >= MIN_DB_VS_FULL, f"frame {f}"
+        assert psnr(a[0], gt) >= psnr(b[0], gt) - 0.1, f"frame {f}"
+
+
+def test_from_coarse_takes_the_grid_only_where_it_is_smooth_and_matches_the_prior():
+    """``from_coarse`` (the second pass's rule): a pixel takes its grid neighbours' mean depth
+    (status 4) only where all were refined (status 0), their depths agree to the bracket's
+    width and the mean lies inside the pixel's own prior bracket; no surface (6) only where
+    all found none and the last frame found none here; else it searches (-1)."""
+    import warp as wp
+
+    from lfplay.kernels import temporal as kt
+
+    @wp.kernel
+    def probe(status: wp.array2d(dtype=wp.int8), t: wp.array2d(dtype=float), ij: wp.vec2i, t0: float, sky: int,
+              out: wp.array(dtype=wp.vec2)):
+        r = kt.from_coarse(status, t, ij[0], ij[1], t0, sky, 0.04, 0.5, 10.0)
+        out[0] = wp.vec2(r[0], r[1])
+
+    def run(ij, t0=2.0, sky=0, st=0, tv=2.0, edit=None, shape=(3, 3)):
+        status = np.full(shape, st, np.int8)
+        t = np.full(shape, tv, np.float32)
+        if edit:
+            edit(status, t)
+        out = wp.zeros(1, dtype=wp.vec2)
+        wp.launch(probe, dim=1, inputs=[wp.array(status, dtype=wp.int8), wp.array(t, dtype=float), wp.vec2i(*ij),
+                                        float(t0), int(sky), out])
+        return tuple(out.numpy()[0])
+
+    def tilt(status, t):  # a smooth ramp: corners 1.98 .. 2.02
+        t[:] = 1.98 + 0.01 * np.add.outer(np.arange(3), np.arange(3))
+
+    assert run((1, 1)) == pytest.approx((2.0, 4.0))  # four corners
+    assert run((1, 1), edit=tilt) == pytest.approx((2.0, 4.0))
+    assert run((0, 1), t0=2.05) == pytest.approx((2.0, 4.0))  # left and right; the prior within 4 %
+    assert run((1, 0)) == pytest.approx((2.0, 4.0))  # above and below
+    assert run((1, 1), t0=2.2)[1] == -1  # the last frame saw another surface here (a thin one)
+    assert run((1, 1), t0=1.0e30)[1] == -1  # no prior: a disocclusion
+    assert run((1, 1), edit=lambda s_, t: t.__setitem__((2, 2), 2.2))[1] == -1  # an edge between
+    assert run((1, 1), edit=lambda s_, t: s_.__setitem__((0, 2), 1))[1] == -1  # a neighbour searched in full
+    assert run((0, 1), edit=lambda s_, t: s_.__setitem__((2, 2), 1)) == pytest.approx((2.0, 4.0))  # not its neighbour
+    assert run((3, 0), shape=(4, 4))[1] == -1  # the last row of an even height: no row below
+    assert run((0, 3), shape=(4, 4))[1] == -1
+    assert run((1, 1), t0=1.0e30, sky=1, st=2) == pytest.approx((10.0, 6.0))  # sky all round and here
+    assert run((1, 1), t0=2.0, sky=1, st=2)[1] == -1  # but a surface was splatted here
+    assert run((1, 1), t0=1.0e30, sky=0, st=2)[1] == -1
+    assert run((1, 1), t0=1.0e30, sky=1, st=3)[1] == -1  # the full search found nothing: not confirmed
 
 
 def test_a_jump_falls_back_to_the_full_search(lf):
@@ -116,7 +209,7 @@ def test_no_surface_pixels_are_confirmed_cheaply_and_match(lf):
         full = st.render(pose, K, focus="depth", **kw)
         fast = tm.render(st, pose, K, **kw)
         assert psnr(fast[0], full[0]) >= MIN_DB_VS_FULL, f"frame {f}"
-    assert (tm.status == 2).mean() > 0.05  # sky confirmed without the full search
+    assert np.isin(tm.status, (2, 6)).mean() > 0.05  # sky confirmed without the full search
     assert tm.stats.full_fraction < 0.2
 
 
