@@ -245,6 +245,24 @@ def fetch_consistent(img: Tiles, dep: wp.array3d(dtype=float), c: int, u: float,
 
 
 @wp.func
+def consistent_weight(dep: wp.array3d(dtype=float), c: int, u: float, v: float, z: float, tol: float, h: int,
+                      w: int) -> float:
+    """``fetch_consistent``'s sum of weights alone (the same sum, to the bit): no colour read."""
+    x0f = wp.floor(u - 0.5)
+    y0f = wp.floor(v - 0.5)
+    fx = u - 0.5 - x0f
+    fy = v - 0.5 - y0f
+    wsum = float(0.0)
+    for b in range(2):
+        yy = wp.clamp(int(y0f) + b, 0, h - 1)
+        wy = wp.where(b == 0, 1.0 - fy, fy)
+        for a in range(2):
+            xx = wp.clamp(int(x0f) + a, 0, w - 1)
+            wsum += wy * wp.where(a == 0, 1.0 - fx, fx) * consistency(dep[c, yy, xx], z, tol)
+    return wsum
+
+
+@wp.func
 def cr_weights(f: float) -> wp.vec4:
     """Catmull-Rom weights of the taps at -1, 0, 1, 2 for a fraction f in [0, 1)."""
     f2 = f * f
@@ -278,6 +296,13 @@ def blend_sample(img: Tiles, dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3,
     footprint weighted by each texel's ``consistency``; where no texel there is an occluder
     (weights summing to CUBIC_MIN or more) and cubic > 0, bilinear + cubic x (Catmull-Rom -
     bilinear) with weight 1 (cubic: ``Search.cubic``, 1 = Catmull-Rom, 0 = bilinear)."""
+    if cubic >= 1.0:
+        # Catmull-Rom in full: a clean footprint needs only its depth texels' weights (the
+        # common case: the bilinear colour would go unread)
+        if consistent_weight(dep, c, uvz[0], uvz[1], uvz[2], tol, img.h, img.w) >= _CUBIC_MIN:
+            col = fetch_bicubic(img, c, uvz[0], uvz[1])
+            return wp.vec4(col[0], col[1], col[2], 1.0)
+        return fetch_consistent(img, dep, c, uvz[0], uvz[1], uvz[2], tol)
     cw = fetch_consistent(img, dep, c, uvz[0], uvz[1], uvz[2], tol)
     if cw[3] >= _CUBIC_MIN and cubic > 0.0:
         col = fetch_bicubic(img, c, uvz[0], uvz[1])
