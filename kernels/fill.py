@@ -14,9 +14,9 @@ distance counts its own way back to its covered pixel (``gap``), so such a corne
 nearer covered pixel's colour rather than a long stretch that ran past it, as a clamped
 texture lookup would.
 
-Then ``smooth`` (twice: along rows, then along columns; ``smooth_gap`` marks its input)
-replaces each filled pixel by the mean of the filled pixels within ``min(RADIUS,
-floor(SPREAD * gap))`` of it, ``gap`` being its distance back to its covered source
+Then ``smooth`` (twice: along rows, then along columns) replaces each filled pixel by the
+mean of the filled pixels within ``min(RADIUS, floor(SPREAD * gap))`` of it, ``gap`` being
+its distance back to its covered source
 (neighbours whose own gap exceeds its by more than ``SLACK`` left out: not a long stretch
 that ran past it). A copied border texel carries its own texture and noise into every pixel
 of its stretch (streaks), while what lies past it is unknown: further from the covered
@@ -24,7 +24,9 @@ pixels the fill keeps the local mean of the border rather than single texels (on
 edge views, past the rig, 0.03-1.0 dB over the plain extension). Only filled pixels are
 averaged, so a disocclusion keeps its far-side colour; pixels nearer than 1 / SPREAD to
 their source stay as copied. Coverage and depth of the filled pixels stay 0 ("filled, no
-camera saw it"). The NumPy twin is ``lfplay.reference.fill.extend``.
+camera saw it"). ``extend`` and ``smooth`` run a thread per pixel to fill (a list of them),
+not per pixel of their box: on the benchmark's session frame (10 % of it to fill) the fill
+took 6.2 -> 5.0 ms. The NumPy twin is ``lfplay.reference.fill.extend``.
 """
 
 import warp as wp
@@ -39,7 +41,6 @@ _REACH = wp.constant(REACH)
 _SLACK = wp.constant(SLACK)
 _SPREAD = wp.constant(SPREAD)
 _RADIUS = wp.constant(RADIUS)
-_COVERED = wp.constant(3.0e38)  # smooth_gap's mark of a covered pixel
 
 
 @wp.func
@@ -143,27 +144,22 @@ def extend(
     depth: wp.array2d(dtype=float),
     near: wp.array3d(dtype=int),
     gap: wp.array2d(dtype=float),
-    row0: int,
-    col0: int,
+    todo: wp.array(dtype=int),
+    q0: int,
     # outputs
     rgb: wp.array2d(dtype=wp.vec3),
     src_next: wp.array2d(dtype=float),
     gap_next: wp.array2d(dtype=float),
 ):
-    """rgb of each non-source pixel from one of its four nearest sources (module docstring),
-    a source's distance being its own plus its ``gap`` (0 for covered pixels); src_next > 0
-    where the pixel is a source (its src value) or was filled (1): the next round's sources;
-    gap_next its gap.
-    Thread (i, j) is pixel (row0 + i, col0 + j): row bands of the box that holds the pixels to
-    fill (a pixel reads only sources, which no thread writes; outside the box src_next and
-    gap_next come in as copies of src and gap, as these lines would write them)."""
-    i, j = wp.tid()
-    i += row0
-    j += col0
-    src_next[i, j] = src[i, j]
-    gap_next[i, j] = gap[i, j]
-    if src[i, j] > 0.0:
-        return
+    """rgb of each pixel to fill (a non-source pixel) from one of its four nearest sources
+    (module docstring), a source's distance being its own plus its ``gap`` (0 for covered
+    pixels); there src_next = 1 (the next round's sources) and gap_next its gap. Thread q is
+    the pixel of flat index todo[q0 + q] (this round's pixels to fill); src_next and gap_next
+    come in as copies of src and gap (a pixel reads only sources, which no thread writes)."""
+    p = todo[wp.tid() + q0]
+    w = src.shape[1]
+    i = p / w
+    j = p - i * w
     dist = wp.vec4(0.0)
     si = wp.vec4i(0)
     sj = wp.vec4i(0)
@@ -199,49 +195,32 @@ def extend(
 
 
 @wp.kernel
-def smooth_gap(
+def smooth(
     cov: wp.array2d(dtype=float),
     gap: wp.array2d(dtype=float),
-    row0: int,
-    col0: int,
-    # outputs
-    sgap: wp.array2d(dtype=float),
-):
-    """``smooth``'s input: each filled pixel's gap (cov <= 0), 3e38 for covered pixels (one read
-    per tap in ``smooth`` instead of two). Thread (i, j) is pixel (row0 + i, col0 + j)."""
-    i, j = wp.tid()
-    i += row0
-    j += col0
-    sgap[i, j] = wp.where(cov[i, j] > 0.0, _COVERED, gap[i, j])
-
-
-@wp.kernel
-def smooth(
-    sgap: wp.array2d(dtype=float),
     src: wp.array2d(dtype=wp.vec3),
     columns: int,
-    row0: int,
-    col0: int,
+    filled: wp.array(dtype=int),
+    q0: int,
     # outputs
     rgb: wp.array2d(dtype=wp.vec3),
 ):
-    """rgb = src, but each filled pixel (``sgap`` below 3e38: its gap) the mean of the filled
-    pixels of src within min(RADIUS, floor(SPREAD * gap)) of it along its row (or, with
-    ``columns``, its column) whose gap is at most its own plus SLACK (not a long stretch that
-    ran past it), summed in order from the first to the last. Thread (i, j) is pixel
-    (row0 + i, col0 + j): row bands of the box that holds every filled pixel (outside it
-    nothing changes)."""
-    i, j = wp.tid()
-    i += row0
-    j += col0
-    rgb[i, j] = src[i, j]
-    g = sgap[i, j]
-    if g >= _COVERED:
-        return
+    """rgb of each filled pixel (thread q: flat index filled[q0 + q]; its gap: ``gap``) = the mean
+    of the filled pixels of src (cov <= 0) within min(RADIUS, floor(SPREAD * gap)) of it along
+    its row (or, with ``columns``, its column) whose gap is at most its own plus SLACK (not a
+    long stretch that ran past it), summed in order from the first to the last; src's value
+    where that radius is 0. Other pixels are not written: the row pass writes the filled
+    pixels of a scratch frame, which the column pass alone reads (its taps are filled pixels)."""
+    p = filled[wp.tid() + q0]
+    w = src.shape[1]
+    i = p / w
+    j = p - i * w
+    g = gap[i, j]
     r = wp.min(_RADIUS, int(wp.floor(_SPREAD * g)))
     if r <= 0:
+        rgb[i, j] = src[i, j]
         return
-    n = wp.where(columns == 1, src.shape[0], src.shape[1])
+    n = wp.where(columns == 1, src.shape[0], w)
     p0 = wp.where(columns == 1, i, j)
     lim = g + _SLACK
     acc = wp.vec3(0.0)
@@ -251,13 +230,13 @@ def smooth(
     if columns == 1:
         for t in range(lo, hi + 1):
             a = p0 + t
-            if sgap[a, j] <= lim:
+            if not (cov[a, j] > 0.0) and gap[a, j] <= lim:
                 acc += src[a, j]
                 cnt += 1.0
     else:
         for t in range(lo, hi + 1):
             b = p0 + t
-            if sgap[i, b] <= lim:
+            if not (cov[i, b] > 0.0) and gap[i, b] <= lim:
                 acc += src[i, b]
                 cnt += 1.0
     rgb[i, j] = acc / cnt

@@ -201,14 +201,31 @@ class KernelState:
             near = wp.empty((h, w, 4), dtype=int, device=self.device)
             src = out[2]
             gap = wp.zeros((h, w), dtype=float, device=self.device)
-            filled = None  # the box of every pixel to fill (the first round's): outside, nothing changes
+            filled = None  # every pixel to fill (the first round's), flat indices
+
+            def by_list(kernel, idx, inputs, outputs):
+                """``kernel`` over the pixels of the flat index list ``idx`` in bands (a thread each)."""
+                spans = bands(idx.shape[0], n_bands)
+
+                def one(q):
+                    q0, q1 = spans[q]
+                    wp.launch(kernel, dim=q1 - q0, inputs=[*inputs, idx, q0], outputs=outputs, device=self.device)
+
+                if n_threads > 1:
+                    run_tasks(one, len(spans), n_threads)
+                else:
+                    for q in range(len(spans)):
+                        one(q)
+
             for _ in range(2):  # the second round fills rows and columns with no covered pixel
-                # outside the box of this round's pixels to fill, extend would copy src and gap
+                # the next round's sources and gaps: this round's, and what extend fills
                 nxt, gap_nxt = wp.clone(src), wp.clone(gap)
                 # the row and column scans in bands at once, only of the rows (and, in blocks, the
-                # columns of the box) that hold a pixel to fill, then the extension in row bands
+                # columns of the box) that hold a pixel to fill, then the extension of those pixels
                 rows, (b0, b1, c0, c1) = _box(todo)
-                filled = filled or (b0, b1, c0, c1)
+                idx = wp.array(np.flatnonzero(todo).astype(np.int32), dtype=int, device=self.device)
+                if filled is None:
+                    filled = idx
                 rows = wp.array(rows, dtype=int, device=self.device)
                 # rows: a thread each; columns: a thread per block of adjacent ones (contiguous access)
                 blocks = -(-(c1 - c0) // fill.COLUMN_BLOCK)
@@ -230,30 +247,16 @@ class KernelState:
                 else:  # one thread (a GPU: one launch each, from this thread)
                     for q in range(len(scans)):
                         scan(q)
-                run_bands(lambda r0, r1, src=src, gap=gap, nxt=nxt, gap_nxt=gap_nxt: wp.launch(
-                    fill.extend, dim=(r1 - r0, c1 - c0), inputs=[src, out[1], near, gap, b0 + r0, c0],
-                    outputs=[out[0], nxt, gap_nxt], device=self.device), b1 - b0, n_threads)
+                by_list(fill.extend, idx, [src, out[1], near, gap], [out[0], nxt, gap_nxt])
                 src, gap = nxt, gap_nxt
                 todo = nxt.numpy() <= 0
                 if not todo.any():
                     break
-            tmp = wp.empty((h, w), dtype=wp.vec3, device=self.device)  # filled pixels: local mean of the border
-            b0, b1, c0, c1 = filled
-            # the filled pixels' gaps, covered ones marked, in the box grown by the smoothing
-            # radius (what smooth reads: its windows around the filled pixels)
-            sgap = wp.empty((h, w), dtype=float, device=self.device)
-            g0, g1 = max(0, b0 - fill.RADIUS), min(h, b1 + fill.RADIUS)
-            e0, e1 = max(0, c0 - fill.RADIUS), min(w, c1 + fill.RADIUS)
-            run_bands(lambda r0, r1: wp.launch(fill.smooth_gap, dim=(r1 - r0, e1 - e0), inputs=[out[2], gap, g0 + r0, e0],
-                                               outputs=[sgap], device=self.device), g1 - g0, self._bands(None))
-
-            def smooth(src_rgb, columns, dst):
-                run_bands(lambda r0, r1: wp.launch(fill.smooth, dim=(r1 - r0, c1 - c0),
-                                                   inputs=[sgap, src_rgb, columns, b0 + r0, c0], outputs=[dst],
-                                                   device=self.device), b1 - b0, self._bands(None))
-
-            smooth(out[0], 0, tmp)  # along rows, then along columns
-            smooth(tmp, 1, out[0])
+            # filled pixels: the local mean of the border, along rows (into a scratch frame), then
+            # along columns (back into the frame)
+            tmp = wp.empty((h, w), dtype=wp.vec3, device=self.device)
+            by_list(fill.smooth, filled, [out[2], gap, out[0], 0], [tmp])
+            by_list(fill.smooth, filled, [out[2], gap, tmp, 1], [out[0]])
         # rgb is in [0, 1] already: the kernels clamp what they write (kernels.common.put), and
         # the extension and smoothing only mix such values
         return out[0].numpy(), out[1].numpy(), cov
