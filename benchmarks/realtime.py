@@ -158,6 +158,7 @@ def section(ctx) -> dict:
     pt = _paired_cpu(fns, repeats=rounds, warmup=1, prime=lambda: [fns["texture_control"]() for _ in range(4)])
     ms, rt = pt["ms"], pt["ratios_to_first"]
     full_frac = [w.s.temporal[0].stats.full_fraction for w in (mono, stereo)]
+    coarse_frac = [w.s.temporal[0].stats.coarse_fraction for w in (mono, stereo)]
     for w in (mono, stereo, mono1):
         w.s.close()
 
@@ -197,6 +198,8 @@ def section(ctx) -> dict:
         "session_psnr_vs_full_db": {"median": float(np.median(db_mono)), "min": float(np.min(db_mono)), "frames": len(db_mono)},
         "stereo_session_psnr_vs_full_db": {"median": float(np.median(db_stereo)), "min": float(np.min(db_stereo))},
         "session_full_search_fraction": {"mono": full_frac[0], "stereo_left": full_frac[1]},
+        # of the last frame: pixels whose depth came from the coarse grid (no search)
+        "session_coarse_fraction": {"mono": coarse_frac[0], "stereo_left": coarse_frac[1]},
         "plane_psnr_vs_full_depth_db": plane_db,
         "fps": fps,
         "psnr_vs_full_quality_db": {"plane": plane_db, "depth": None, "session_depth": float(np.median(db_mono))},

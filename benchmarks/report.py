@@ -231,7 +231,8 @@ def markdown(s: dict, plots: dict) -> str:
                         for m in ("plane", "depth") if f"{m}_8bit" in ms]),
               f"\nAsset `{rt.get('asset')}`: {rt.get('cameras')} cameras of {rt.get('tile')}x{rt.get('tile')}, output {rt.get('size')}, "
               f"{rt.get('settings')}. Session: {rt.get('head_path')}; every pose fully rendered, no colour reused; "
-              f"pixels that ran the full search: {json.dumps(rt.get('session_full_search_fraction'))}. "
+              f"pixels that ran the full search: {json.dumps(rt.get('session_full_search_fraction'))}, whose depth came "
+              f"from the coarse grid (no search): {json.dumps(rt.get('session_coarse_fraction'))}. "
               f"Ratios are medians of per-round ratios over {rt.get('rounds')} interleaved rounds on a shared 2-core "
               "machine (other people's work comes and goes: absolute times are noisy, the ratios much less so).", ""]
         cr = rt.get("cpu_ratios_to_control") or {}
