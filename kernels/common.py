@@ -568,6 +568,14 @@ def look(cams: RigCameras, c: int, p: wp.vec3, w: int, h: int, dep: wp.array3d(d
 # rounds differently: it sums the squares in double precision)
 APERTURE2_SLACK = wp.constant(1.0e-4)
 
+# A set of a rig's cameras as bits (``CamMask``: MASK_CAMS at most): the cameras that can see any
+# focus point of a run of pixels (planar.run_mask), among which ``nearest_masked`` looks for the
+# fallback camera instead of walking the rig's windows
+MASK_WORDS = 8
+MASK_CAMS = 32 * MASK_WORDS
+CamMask = wp.types.vector(length=MASK_WORDS, dtype=wp.int32)
+
+
 # the blend lists up to this many aperture cameras while it looks for the nearest, so that
 # its second pass visits only them (more: it walks the window again)
 LISTED = 16
@@ -874,25 +882,11 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             kc[0] = nearest(rig, x, x, cams.near, 0, 0, 0, dep, 0.0)
         return kc
 
-    def make_blend(occlusion: bool):
-        mode = 2 if occlusion else 1
-
+    def make_aperture_sums(occlusion: bool):
         @wp.func
-        def blend(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), x: wp.vec3, p: wp.vec3,
-                  alpha: float, s: float, tol: float, cubic: float) -> wp.vec4:
-            """(r, g, b, coverage) at focus point p of a ray crossing the rig at x, in the one
-            fallback order: the cameras inside the aperture that see p, weighted by
-            (alpha - |x - c|)^s (seed 7.4; coverage 1); else the nearest camera on the rig
-            that sees p (coverage FALLBACK_COVERAGE); else nothing (coverage 0). 'Sees':
-            p in its image and, in the occlusion variant, not behind its own depth. In the
-            occlusion variant, where no camera sees p (a point off the surface: depth edges,
-            thin objects), the aperture's cameras that have p in their image, blended, else
-            the nearest such camera, stand in (coverage FALLBACK_COVERAGE). In the occlusion
-            (depth-mode) variant each camera that sees p gives ``blend_sample`` (occluder
-            texels down-weighted, Catmull-Rom by weight cubic where its footprint is clean); elsewhere
-            bilinear (``sample``)."""
-            if not in_view(rig, p):  # no camera has p in its image: nothing sees it
-                return wp.vec4(0.0, 0.0, 0.0, 0.0)
+        def aperture_sums(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), x: wp.vec3, p: wp.vec3,
+                          alpha: float, s: float, tol: float, cubic: float) -> _Sums:
+            """The blend's aperture step: ``gather``'s sums over the cameras inside the aperture."""
             cams = rig.cams
             h = colour.h
             w = colour.w
@@ -938,6 +932,36 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                             wt = aperture_weight(dd, dmin, alpha, s)
                             if wt > 0.0:
                                 sums = gather(sums, sample(cams, colour, dep, c, p, w, h, tol, occ, cubic), wt)
+            return sums
+
+        return aperture_sums
+
+    aperture_sums = {occ: make_aperture_sums(occ) for occ in (False, True)}
+
+    def make_blend(occlusion: bool):
+        mode = 2 if occlusion else 1
+        apert = aperture_sums[occlusion]
+
+        @wp.func
+        def blend(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), x: wp.vec3, p: wp.vec3,
+                  alpha: float, s: float, tol: float, cubic: float) -> wp.vec4:
+            """(r, g, b, coverage) at focus point p of a ray crossing the rig at x, in the one
+            fallback order: the cameras inside the aperture that see p, weighted by
+            (alpha - |x - c|)^s (seed 7.4; coverage 1); else the nearest camera on the rig
+            that sees p (coverage FALLBACK_COVERAGE); else nothing (coverage 0). 'Sees':
+            p in its image and, in the occlusion variant, not behind its own depth. In the
+            occlusion variant, where no camera sees p (a point off the surface: depth edges,
+            thin objects), the aperture's cameras that have p in their image, blended, else
+            the nearest such camera, stand in (coverage FALLBACK_COVERAGE). In the occlusion
+            (depth-mode) variant each camera that sees p gives ``blend_sample`` (occluder
+            texels down-weighted, Catmull-Rom by weight cubic where its footprint is clean); elsewhere
+            bilinear (``sample``)."""
+            if not in_view(rig, p):  # no camera has p in its image: nothing sees it
+                return wp.vec4(0.0, 0.0, 0.0, 0.0)
+            cams = rig.cams
+            h = colour.h
+            w = colour.w
+            sums = apert(rig, colour, dep, x, p, alpha, s, tol, cubic)
             wsum = sums[3]
             if wsum > 0.0:
                 rgb = wp.vec3(sums[0], sums[1], sums[2]) / wsum
@@ -1116,6 +1140,34 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     blend_plain = blend[False]
 
     @wp.func
+    def nearest_masked(rig: Any, x: wp.vec3, p: wp.vec3, w: int, h: int, dep: wp.array3d(dtype=float),
+                       mask: CamMask, hint: int) -> int:
+        """``nearest``'s camera in look mode 1 (nearest to x that has p in its image, ties: lower
+        index), looked for among the cameras of ``mask`` alone: the same camera wherever no camera
+        outside the mask has p in its image. ``hint`` (-1: none), a camera of the mask likely to
+        be the answer (a neighbouring pixel's), is looked at first: then only the cameras nearer
+        than it need a look."""
+        cams = rig.cams
+        best = int(-1)
+        best_d = float(3.0e38)
+        if hint >= 0:
+            if look(cams, hint, p, w, h, dep, 0.0, 1)[2] > 0.0:
+                best = hint
+                best_d = distance(cams, hint, x)
+        for q in range(MASK_WORDS):
+            bits = mask[q]
+            if bits != 0:
+                for b in range(32):
+                    if (bits >> b) & 1 != 0:
+                        c = q * 32 + b
+                        dd = distance(cams, c, x)
+                        if (dd < best_d or (dd == best_d and c < best)) and c != hint:
+                            if look(cams, c, p, w, h, dep, 0.0, 1)[2] > 0.0:
+                                best = c
+                                best_d = dd
+        return best
+
+    @wp.func
     def focus_pixel(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3,
                     focus: float, alpha: float, s: float) -> tuple[wp.vec4, float]:
         """((r, g, b, coverage), t) of the focus-plane render along the unit ray o + t d (seed 7.4):
@@ -1204,4 +1256,5 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                     for proxy in ((False, True) if proxies else (False,))}
 
     return SimpleNamespace(nearest=nearest, foot=foot, k_nearest=k_nearest, blend=blend, focus_depth=focus_depth, focus_pixel=focus_pixel,
+                           nearest_masked=nearest_masked,
                            depth_bracket=depth_bracket, render_focus=render_focus, render_depth=render_depth)

@@ -12,6 +12,8 @@ import warp as wp
 
 from .common import (
     APERTURE2_SLACK,
+    MASK_CAMS,
+    CamMask,
     _Sums,
     FALLBACK_COV,
     FAR_DEPTH,
@@ -30,6 +32,7 @@ from .common import (
     insert_nearest,
     fetch_bilinear,
     pixel_ray,
+    project,
     put,
     ray_plane,
     run_of,
@@ -143,6 +146,7 @@ render_focus = _family.render_focus  # (view, rig, colour, dep, focus, alpha, s)
 render_depth = _family.render_depth  # [(occlusion, proxy)] (view, rig, colour, dep, search cameras, sp, alpha, s)
 nearest = _family.nearest
 _focus_pixel = _family.focus_pixel
+_nearest_masked = _family.nearest_masked
 
 
 # ----------------------------------------------------------------------------------------
@@ -601,6 +605,54 @@ def fast_row(cams: RigCameras, c: int, o: wp.vec3, da: wp.vec3, db: wp.vec3, nda
 
 
 @wp.func
+def run_interval(a: float, b: float, lo_hi: wp.vec2) -> wp.vec2:
+    """lo_hi narrowed to where a + b j >= 0 (empty: lo > hi)."""
+    out = lo_hi
+    if b > 0.0:
+        out = wp.vec2(wp.max(out[0], -a / b), out[1])
+    elif b < 0.0:
+        out = wp.vec2(out[0], wp.min(out[1], -a / b))
+    elif a < 0.0:
+        out = wp.vec2(1.0, 0.0)
+    return out
+
+
+# pixels of slack around a camera's image in ``run_mask`` (float32 rounding of the linear forms
+# against ``project``'s)
+MASK_MARGIN = wp.constant(1.0)
+
+
+@wp.func
+def run_mask(cams: RigCameras, o: wp.vec3, da: wp.vec3, db: wp.vec3, nda: float, ndb: float, ff: float, sgn: float,
+             last: float, w: int, h: int) -> CamMask:
+    """The cameras of the rig (at most MASK_CAMS) that can have a focus point of the run in their
+    image: those where some j in [0, last] has Z > 0 and U / Z, V / Z inside the image (its
+    ``fast_row`` linear forms; MASK_MARGIN pixels and a relative slack of slack for rounding, so
+    that a camera left out has none of them in view by ``project``'s reckoning either)."""
+    m = CamMask()
+    fw = float(w) + MASK_MARGIN
+    fh = float(h) + MASK_MARGIN
+    for c in range(cams.pos.shape[0]):
+        row = fast_row(cams, c, o, da, db, nda, ndb, ff, sgn)
+        za = row[ZA]
+        zb = row[ZB]
+        ua = row[UA]
+        ub = row[UB]
+        va = row[VA]
+        vb = row[VB]
+        sl = 1.0e-3 * (wp.abs(za) + wp.abs(zb) * last) + 1.0e-30
+        iv = wp.vec2(-1.0e-3, last + 1.0e-3)
+        iv = run_interval(za + sl, zb, iv)
+        iv = run_interval(ua + MASK_MARGIN * za + sl * fw, ub + MASK_MARGIN * zb, iv)
+        iv = run_interval(fw * za - ua + sl * fw, fw * zb - ub, iv)
+        iv = run_interval(va + MASK_MARGIN * za + sl * fh, vb + MASK_MARGIN * zb, iv)
+        iv = run_interval(fh * za - va + sl * fh, fh * zb - vb, iv)
+        if iv[0] <= iv[1]:
+            m[c / 32] = m[c / 32] | (1 << (c % 32))
+    return m
+
+
+@wp.func
 def ratio_weight(r: float, s: float) -> float:
     """``aperture_weight`` from its ratio r = (alpha - d) / (alpha - dmin) (the same rounding for
     the exponents it special-cases)."""
@@ -728,6 +780,12 @@ def render_focus_fast(
     n_all = int(-1)  # the blend's cameras and the fallback's after them
     reach = float(0.0)  # every camera within reach of the run's box is listed
     fb_built = int(0)  # the fallback's cameras are listed when a pixel of the run first needs them
+    # the cameras that can see any of the run's focus points (run_mask), for a fallback the list
+    # cannot settle: built when a pixel first needs it (0), built (1), not possible (-1: more
+    # than MASK_CAMS cameras)
+    mask = CamMask()
+    mask_built = int(0)
+    hint = int(-1)  # the last such pixel's fallback camera
     # the box of the run's rig crossings (its centre and half its larger side)
     lo = wp.vec2(0.0)
     hi = wp.vec2(0.0)
@@ -878,6 +936,32 @@ def render_focus_fast(
                 cl = fetch_bilinear(colour, listed[best], bu, bv)
                 put(out_rgb, out_depth, out_cov, i, j, wp.vec4(cl[0], cl[1], cl[2], FALLBACK_COV), t_f * dl)
                 continue
+            # not settled: the nearest camera that has the point in view lies past the listed ones
+            # (a view turned past the capture: most of its pixels, their camera far across the
+            # rig). The general kernel's fallback from its own crossing and focus point, looked
+            # for among the cameras that can see any focus point of the run alone (``run_mask``,
+            # built when a pixel of the run first needs it; rigs of at most MASK_CAMS cameras)
+            # instead of walking the rig's windows: the same camera
+            if mask_built == 0:
+                mask_built = -1
+                if cams.pos.shape[0] <= MASK_CAMS:
+                    mask = run_mask(cams, o, da, db, nda, ndb, ff, sgn, float(j1 - 1 - j0), w, h)
+                    mask_built = 1
+            if mask_built == 1:
+                du = d / dl
+                sx = surface(rig, o, du)
+                t_g = focus_t(rig, o, du, focus)
+                if sx[3] < FAR_DEPTH and t_g > 0.0 and t_g < FAR_DEPTH:
+                    pg = o + du * t_g
+                    cf = _nearest_masked(rig, wp.vec3(sx[0], sx[1], sx[2]), pg, w, h, dep, mask, hint)
+                    if cf >= 0:
+                        hint = cf
+                        uvz = project(pg, cams.pos[cf], cams.rot[cf], cams.k[cf])
+                        cl = fetch_bilinear(colour, cf, uvz[0], uvz[1])
+                        put(out_rgb, out_depth, out_cov, i, j, wp.vec4(cl[0], cl[1], cl[2], FALLBACK_COV), t_g)
+                    else:
+                        put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
+                    continue
         # the general kernel's pixel: no list, a ray parallel to the plane, or nobody in the
         # aperture has the point in view (the fallback, from the same crossing as there: ties
         # between equally near cameras break the same way)

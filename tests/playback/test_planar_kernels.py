@@ -275,6 +275,107 @@ def test_focus_plane_fast_kernel_matches_the_general_one(lf, layout, alpha, s):
         st.extend = True
 
 
+@pytest.mark.parametrize("nx,jitter", [(9, 0.0), (9, 0.3), (17, 0.0)])
+def test_focus_plane_fast_kernel_past_the_capture_takes_the_general_fallback_camera(nx, jitter):
+    """Views turned past the capture, where pixels fall back to the nearest camera that has the
+    focus point in view, far across the rig: the run form looks for it among the cameras
+    that can see any focus point of the run (``run_mask``; 81 cameras, three words of the mask)
+    and gives the general kernel's frames; a rig of more than MASK_CAMS cameras (289) keeps
+    the window walk and gives them too."""
+    from lfplay.kernels.common import MASK_CAMS
+
+    spec = dict(RIG, nx=nx, ny=nx, spacing=[0.4 / nx, 0.4 / nx], resolution=[16, 16], fov_y_deg=100.0)
+    rig = load_rig(spec)
+    if jitter:
+        rng = np.random.default_rng(5)
+        rig.cameras = [Camera(c.pose.translated(np.r_[rng.uniform(-jitter, jitter, 2) * 0.4 / nx, 0.0]), c.intrinsics)
+                       for c in rig.cameras]
+    assert (len(rig.cameras) > MASK_CAMS) == (nx == 17)
+    colour, depth = synthetic.capture(rig)
+    st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    st.extend = False
+    k = Intrinsics.from_fov(70, 31, 50.0)
+    for yaw in (20.0, 40.0):
+        a = np.radians(yaw)
+        pose = Pose.look_at((0.03, -0.02, 2.6), (0.03 + np.sin(a), -0.02 + 0.1, 2.6 - np.cos(a)))
+        for alpha in (0.6 * 0.4 / nx, 1.5 * 0.4 / nx):
+            fast = st.render(pose, k, focus=1.0, alpha=alpha, s=4.0)
+            st.run_form = False
+            try:
+                general = st.render(pose, k, focus=1.0, alpha=alpha, s=4.0)
+            finally:
+                st.run_form = True
+            fb = (general[2] > 0) & (general[2] < 1)
+            assert fb.mean() > 0.15, (yaw, fb.mean())  # most far across the rig from their camera
+            off = np.abs(fast[0] - general[0]).max(axis=-1) > 1e-4
+            assert off.mean() <= 0.005, (nx, yaw, alpha, off.mean())
+            assert (fast[2] != general[2]).mean() <= 0.005, (nx, yaw, alpha)
+
+
+def test_run_mask_holds_every_camera_that_sees_a_focus_point_of_the_run():
+    """``run_mask`` (the focus-plane run form's fallback candidates) against brute force: for
+    every run of views turned past the capture of a jittered converged 9x9 rig, every camera
+    that has one of the run's focus points in its image (``look``, as the general kernel's
+    fallback) is in the mask, and it holds few others."""
+    import warp as wp
+
+    from lfplay.kernels import common as kc
+    from lfplay.kernels import planar as kp
+
+    @wp.kernel
+    def check(view: kp.View, rig: kp.PlanarRig, dep: wp.array3d(dtype=float), focus: float, span: int, width: int,
+              w: int, h: int, counts: wp.array(dtype=int)):
+        i, jb = wp.tid()
+        j0 = jb * span
+        j1 = wp.min(j0 + span, width)
+        o = view.origin
+        n = rig.n
+        da = kp.pixel_dir(i, float(j0), view.rot, view.k)
+        db = view.rot * wp.vec3(1.0 / view.k[0], 0.0, 0.0)
+        nda = wp.dot(da, n)
+        ndb = wp.dot(db, n)
+        dn1 = nda + float(j1 - 1 - j0) * ndb
+        if nda * dn1 <= 0.0:
+            return
+        m = kp.run_mask(rig.cams, o, da, db, nda, ndb, -focus - wp.dot(o, n), wp.where(nda > 0.0, 1.0, -1.0),
+                        float(j1 - 1 - j0), w, h)
+        for c in range(rig.cams.pos.shape[0]):
+            inm = (m[c / 32] >> (c % 32)) & 1
+            vis = int(0)
+            for j in range(j0, j1):
+                du = kc.pixel_ray(i, j, view.rot, view.k)
+                t = kp.focus_t(rig, o, du, focus)
+                if t > 0.0 and t < 1.0e29:
+                    if kc.look(rig.cams, c, o + du * t, w, h, dep, 0.0, 1)[2] > 0.0:
+                        vis = 1
+            if vis == 1 and inm == 0:
+                wp.atomic_add(counts, 0, 1)
+            wp.atomic_add(counts, 1, vis)
+            wp.atomic_add(counts, 2, inm)
+            wp.atomic_add(counts, 3, 1)
+
+    rig = load_rig(dict(RIG, nx=9, ny=9, spacing=[0.045, 0.045], resolution=[16, 16], fov_y_deg=100.0))
+    rng = np.random.default_rng(11)
+    rig.cameras = [Camera(Pose.look_at(np.asarray(c.pose.position) + np.r_[rng.uniform(-0.3, 0.3, 2) * 0.045, 0.0],
+                                       (0.05, -0.03, 0.0)), c.intrinsics) for c in rig.cameras]
+    colour, depth = synthetic.capture(rig)
+    st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    k = Intrinsics.from_fov(70, 31, 50.0)
+    span = 16
+    for yaw in (10.0, 30.0, 50.0):
+        a = np.radians(yaw)
+        for back in (0.2, 0.6):
+            pose = Pose.look_at((0.03, -0.02, 2 + back), (0.03 + np.sin(a), 0.08, 2 + back - np.cos(a)))
+            for focus in (0.5, 1.0, 3.0):
+                counts = wp.zeros(4, dtype=int)
+                wp.launch(check, dim=(k.height, -(-k.width // span)), inputs=[st._view(pose, k, 0), st.rig, st.depth,
+                                                                           focus, span, k.width, 16, 16, counts])
+                missed, seen, kept, total = counts.numpy()
+                assert missed == 0, (yaw, back, focus, missed)
+                # and little more: the cameras it holds that see none of the run's points are few
+                assert seen > 0 and kept <= 1.25 * seen + 0.02 * total, (yaw, back, focus, seen, kept, total)
+
+
 @pytest.mark.parametrize("layout", ["parallel", "converged", "jittered"])
 @pytest.mark.parametrize("method,occlusion", [("march", True), ("bisect", False), ("march", False)])
 def test_depth_kernel_run_form_matches_the_per_pixel_one(lf, layout, method, occlusion):
