@@ -627,7 +627,7 @@ def run_mask(cams: RigCameras, o: wp.vec3, da: wp.vec3, db: wp.vec3, nda: float,
              last: float, w: int, h: int) -> CamMask:
     """The cameras of the rig (at most MASK_CAMS) that can have a focus point of the run in their
     image: those where some j in [0, last] has Z > 0 and U / Z, V / Z inside the image (its
-    ``fast_row`` linear forms; MASK_MARGIN pixels and a relative slack of slack for rounding, so
+    ``fast_row`` linear forms, with MASK_MARGIN pixels and a relative slack for rounding, so
     that a camera left out has none of them in view by ``project``'s reckoning either)."""
     m = CamMask()
     fw = float(w) + MASK_MARGIN

@@ -158,8 +158,6 @@ def behind(o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3
     return depth_sign(rot[c] * (o - pos[c]), rot[c] * d, t, ks[c], c, dep)[0] <= 0.0
 
 
-
-
 @wp.func
 def on_coarse_grid(i: int, j: int) -> bool:
     """The pixels that search in a two-pass frame's first pass: even rows and columns."""
