@@ -220,27 +220,42 @@ def consistency(dt: float, z: float, tol: float) -> float:
 
 
 @wp.func
-def fetch_consistent(img: Tiles, dep: wp.array3d(dtype=float), c: int, u: float, v: float,
-                     z: float, tol: float) -> wp.vec4:
-    """Depth-aware bilinear fetch: (sum of w_i colour_i, sum of w_i) over the 2x2 footprint at
-    (u, v) of tile c, w_i the bilinear weight times the texel's ``consistency`` with z-depth z
-    (clamped at the borders as ``fetch_bilinear``)."""
-    h = img.h
-    w = img.w
+def consistent_weights(dep: wp.array3d(dtype=float), c: int, u: float, v: float, z: float, tol: float, h: int,
+                       w: int) -> wp.vec4:
+    """The 2x2 footprint at (u, v) of tile c (clamped at the borders as ``fetch_bilinear``):
+    each texel's bilinear weight times its ``consistency`` with z-depth z, in the order
+    (y0, x0), (y0, x1), (y1, x0), (y1, x1)."""
     x0f = wp.floor(u - 0.5)
     y0f = wp.floor(v - 0.5)
     fx = u - 0.5 - x0f
     fy = v - 0.5 - y0f
-    col = wp.vec3(0.0)
-    wsum = float(0.0)
+    out = wp.vec4(0.0)
     for b in range(2):
         yy = wp.clamp(int(y0f) + b, 0, h - 1)
         wy = wp.where(b == 0, 1.0 - fy, fy)
         for a in range(2):
             xx = wp.clamp(int(x0f) + a, 0, w - 1)
-            wt = wy * wp.where(a == 0, 1.0 - fx, fx) * consistency(dep[c, yy, xx], z, tol)
-            col += texel(img, c, yy, xx) * wt
-            wsum += wt
+            out[2 * b + a] = wy * wp.where(a == 0, 1.0 - fx, fx) * consistency(dep[c, yy, xx], z, tol)
+    return out
+
+
+@wp.func
+def fetch_consistent(img: Tiles, dep: wp.array3d(dtype=float), c: int, u: float, v: float,
+                     z: float, tol: float) -> wp.vec4:
+    """Depth-aware bilinear fetch: (sum of w_i colour_i, sum of w_i) over the 2x2 footprint at
+    (u, v) of tile c, w_i the bilinear weight times the texel's ``consistency`` with z-depth z
+    (``consistent_weights``)."""
+    wt = consistent_weights(dep, c, u, v, z, tol, img.h, img.w)
+    x0 = int(wp.floor(u - 0.5))
+    y0 = int(wp.floor(v - 0.5))
+    col = wp.vec3(0.0)
+    wsum = float(0.0)
+    for b in range(2):
+        yy = wp.clamp(y0 + b, 0, img.h - 1)
+        for a in range(2):
+            xx = wp.clamp(x0 + a, 0, img.w - 1)
+            col += texel(img, c, yy, xx) * wt[2 * b + a]
+            wsum += wt[2 * b + a]
     return wp.vec4(col[0], col[1], col[2], wsum)
 
 
@@ -248,18 +263,8 @@ def fetch_consistent(img: Tiles, dep: wp.array3d(dtype=float), c: int, u: float,
 def consistent_weight(dep: wp.array3d(dtype=float), c: int, u: float, v: float, z: float, tol: float, h: int,
                       w: int) -> float:
     """``fetch_consistent``'s sum of weights alone (the same sum, to the bit): no colour read."""
-    x0f = wp.floor(u - 0.5)
-    y0f = wp.floor(v - 0.5)
-    fx = u - 0.5 - x0f
-    fy = v - 0.5 - y0f
-    wsum = float(0.0)
-    for b in range(2):
-        yy = wp.clamp(int(y0f) + b, 0, h - 1)
-        wy = wp.where(b == 0, 1.0 - fy, fy)
-        for a in range(2):
-            xx = wp.clamp(int(x0f) + a, 0, w - 1)
-            wsum += wy * wp.where(a == 0, 1.0 - fx, fx) * consistency(dep[c, yy, xx], z, tol)
-    return wsum
+    wt = consistent_weights(dep, c, u, v, z, tol, h, w)
+    return ((wt[0] + wt[1]) + wt[2]) + wt[3]
 
 
 @wp.func
