@@ -672,9 +672,14 @@ EXTRA_SEARCH = 48
 EXTRA_CLEAR = 8
 CLEAR_SHARE = 0.5
 # the extra search's buffer of cameras near the foot (rigs without an extra_window list); past
-# it the search takes them from ``nearest_after``, in the same order. LFPLAY_EXTRA_BUFFER sets
-# it (the tests set 1, to hold that path to the buffer's)
-EXTRA_BUFFER = max(1, int(os.environ.get("LFPLAY_EXTRA_BUFFER", "64")))
+# it the search takes them from ``nearest_after``, in the same order (a window walk per camera:
+# with 64, a 9x9 rig overflowed it and a view turned past the capture took 1.8 s instead of
+# 0.5 s on two threads). LFPLAY_EXTRA_BUFFER sets it (the tests set 1, to hold that path to
+# the buffer's)
+EXTRA_BUFFER = max(1, int(os.environ.get("LFPLAY_EXTRA_BUFFER", "128")))
+# rigs of at most this many cameras (and no more than the buffer holds) are buffered at once; larger
+# ones ring by ring, so that a search that ends after a few cameras sorts only a few
+EXTRA_AT_ONCE = min(32, EXTRA_BUFFER)
 _vec_buf_i = wp.types.vector(length=EXTRA_BUFFER, dtype=wp.int32)
 _vec_buf_f = wp.types.vector(length=EXTRA_BUFFER, dtype=wp.float32)
 # pixels of slack around the image in ``sees_segment`` (float32 rounding of the projections)
@@ -1091,7 +1096,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                                             break
                                         r_prev = r
                                         r = float(3.0e38)  # every camera (a small rig: at once)
-                                        if every == 0 and rig.cams.pos.shape[0] > EXTRA_BUFFER:
+                                        if every == 0 and rig.cams.pos.shape[0] > EXTRA_AT_ONCE:
                                             if r_prev > 0.0:
                                                 r = 2.0 * r_prev
                                             elif r_prev < 0.0 and rig.cams.near > 0.0:
