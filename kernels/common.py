@@ -1067,7 +1067,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                         # buffer holds every camera within r of xm in that order (windows of
                         # radius near, 2 near, ..., each adding the ring of cameras past the
                         # last radius, sorted, after the others), and the q-th is its q-th
-                        # once it holds q + 1; past EXTRA_BUFFER of them, ``nearest_after``
+                        # once it holds q + 1 (a ring that overfills it keeps its nearest);
+                        # past EXTRA_BUFFER of them, ``nearest_after``
                         buf_c = _vec_buf_i()
                         buf_d = _vec_buf_f()
                         nb = int(0)
@@ -1087,11 +1088,11 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                                 nxt = int(-1)
                                 nxt_d = float(-1.0)
                                 for it in range(64):
+                                    if q < nb:
+                                        nxt = buf_c[q]
+                                        nxt_d = buf_d[q]
+                                        break
                                     if over == 0:
-                                        if q < nb:
-                                            nxt = buf_c[q]
-                                            nxt_d = buf_d[q]
-                                            break
                                         if every == 2:
                                             break
                                         r_prev = r
@@ -1111,17 +1112,24 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                                                 visited += 1
                                                 dd = distance(rig.cams, ce, xm)
                                                 if dd > r_prev and dd <= r:
-                                                    if nb < EXTRA_BUFFER:
-                                                        pos = nb
+                                                    pos = nb
+                                                    if nb == EXTRA_BUFFER:
+                                                        # full: the ring's nearest stay, its farthest
+                                                        # goes (the cameras past the buffer, later,
+                                                        # from ``nearest_after``)
+                                                        over = 1
+                                                        pos = nb - 1
+                                                        if pos < ring or buf_d[pos] < dd or (buf_d[pos] == dd and buf_c[pos] < ce):
+                                                            pos = -1
+                                                    else:
+                                                        nb += 1
+                                                    if pos >= 0:
                                                         while pos > ring and (buf_d[pos - 1] > dd or (buf_d[pos - 1] == dd and buf_c[pos - 1] > ce)):
                                                             buf_c[pos] = buf_c[pos - 1]
                                                             buf_d[pos] = buf_d[pos - 1]
                                                             pos -= 1
                                                         buf_c[pos] = ce
                                                         buf_d[pos] = dd
-                                                        nb += 1
-                                                    else:
-                                                        over = 1
                                         if r >= 3.0e38:
                                             every = 2
                                         elif visited >= rig.cams.pos.shape[0]:
