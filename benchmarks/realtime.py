@@ -174,6 +174,7 @@ def section(ctx) -> dict:
     plane_db = C.psnr(player.render(start, focus="plane", **kw).rgb, full(start))
     cost = _db_cost_at_references(player, sp, alpha)
     seed = _seed_baseline(player, start, k, near, far, ms["depth"], ctx)
+    turned = _turned(player, start, kw, ms)
 
     # how many cores the machine gave this process while a 2-thread frame ran: on a loaded
     # shared machine (Linux shares CPU per session, not per thread) the speed-up cannot show
@@ -211,8 +212,45 @@ def section(ctx) -> dict:
         "session_db_cost_at_references": cost,
         # a video asset's frame (8-bit atlas read in place) against float32 tiles, same kernels and views
         "cost_of_8bit_atlas": {m: C.ratio(rt[f"{m}_8bit"], rt[f"{m}_float_tiles"]) for m in ("plane", "depth")},
+        "turned_past_capture": turned,
         **seed,
     }
+
+
+# the head path walked on to this frame: the head turned TURN * TURNED / HZ degrees, most of the
+# view past the capture (the fallback camera across the rig, the extra depth search)
+TURNED = 60
+
+
+def _turned(player, start, kw, ms) -> dict:
+    """ms of each mode (2 threads, medians of a few frames, not interleaved) where the head path
+    has turned past the capture, and their ratio to the same modes facing it (the interleaved
+    medians above): what a user turning their head away sees the frame time do."""
+    from lfplay.playback.temporal import TemporalDepth
+
+    poses = head_path(start, TURNED + 1)
+    pose = poses[TURNED]
+
+    def median_ms(fn, n):
+        ts = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            fn()
+            ts.append((time.perf_counter() - t0) * 1e3)
+        return float(np.median(ts))
+
+    out = {"plane": median_ms(lambda: player.render(pose, focus="plane", **kw), 5),
+           "depth": median_ms(lambda: player.render(pose, focus="depth", **kw), 2)}
+    tm = TemporalDepth()
+    ts = []
+    for q in poses[TURNED - 12:]:  # a session walking into the turn, its last frames timed
+        t0 = time.perf_counter()
+        f = player.render(q, focus="depth", temporal=tm, **kw)
+        ts.append((time.perf_counter() - t0) * 1e3)
+    out["session_depth"] = float(np.median(ts[-5:]))
+    return {"frame": TURNED, "turned_deg": TURN * TURNED / HZ, "uncovered_fraction": float((f.coverage <= 0).mean()),
+            "fallback_fraction": float(((f.coverage > 0) & (f.coverage < 1)).mean()), "ms": out,
+            "ratio_to_facing": {m: C.ratio(v, ms[m]) for m, v in out.items()}}
 
 
 def _seed_baseline(player, pose, k, near, far, depth_ms, ctx) -> dict:

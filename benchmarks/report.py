@@ -233,6 +233,7 @@ def markdown(s: dict, plots: dict) -> str:
               f"{rt.get('settings')}. Session: {rt.get('head_path')}; every pose fully rendered, no colour reused; "
               f"pixels that ran the full search: {json.dumps(rt.get('session_full_search_fraction'))}, whose depth came "
               f"from the coarse grid (no search): {json.dumps(rt.get('session_coarse_fraction'))}. "
+              + _turned_line(rt.get("turned_past_capture")) +
               f"Ratios are medians of per-round ratios over {rt.get('rounds')} interleaved rounds on a shared 2-core "
               "machine (other people's work comes and goes: absolute times are noisy, the ratios much less so).", ""]
         cr = rt.get("cpu_ratios_to_control") or {}
@@ -367,3 +368,14 @@ def markdown(s: dict, plots: dict) -> str:
         L += ["## Assets", "", _table(["scene", "rig", "tile", "spp", "reference spp", "from cache", "capture s"],
                                      [[x["scene"], x["rig"], x["res"], x["spp"], x["ref_spp"], _f(x["cached"]), _f(x.get("capture_s"))] for x in a]), ""]
     return "\n".join(L) + "\n"
+
+
+def _turned_line(tp) -> str:
+    """The realtime report's sentence on the head path turned past the capture (``_turned``)."""
+    if not tp:
+        return ""
+    ms, r = tp["ms"], tp["ratio_to_facing"]
+    return (f"Turned past the capture (frame {tp['frame']} of the head path, {tp['turned_deg']:.0f} degrees, "
+            f"{100 * tp['uncovered_fraction']:.0f} % of the session frame uncovered, {100 * tp['fallback_fraction']:.0f} % "
+            f"from the fallback camera): plane {_f(ms['plane'])} ms ({_f(r['plane'])}x facing it), depth "
+            f"{_f(ms['depth'])} ms ({_f(r['depth'])}x), session {_f(ms['session_depth'])} ms ({_f(r['session_depth'])}x). ")
