@@ -680,8 +680,6 @@ EXTRA_BUFFER = max(1, int(os.environ.get("LFPLAY_EXTRA_BUFFER", "128")))
 # rigs of at most this many cameras (and no more than the buffer holds) are buffered at once; larger
 # ones ring by ring, so that a search that ends after a few cameras sorts only a few
 EXTRA_AT_ONCE = min(32, EXTRA_BUFFER)
-_vec_buf_i = wp.types.vector(length=EXTRA_BUFFER, dtype=wp.int32)
-_vec_buf_f = wp.types.vector(length=EXTRA_BUFFER, dtype=wp.float32)
 # pixels of slack around the image in ``sees_segment`` (float32 rounding of the projections)
 SEGMENT_MARGIN = 1.0
 
@@ -797,6 +795,10 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             return foot(rig, p)
 
     has_extra_window = extra_window is not None
+    # the extra search's sorted buffer (a kind with its own extra_window list needs none)
+    buf_len = 1 if has_extra_window else EXTRA_BUFFER
+    vec_buf_i = wp.types.vector(length=buf_len, dtype=wp.int32)
+    vec_buf_f = wp.types.vector(length=buf_len, dtype=wp.float32)
     if extra_window is None:  # (not compiled in: ``wp.static(has_extra_window)``)
         @wp.func
         def extra_window(rig: Any, x: wp.vec3) -> wp.vec4i:
@@ -892,11 +894,25 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
             kc[0] = nearest(rig, x, x, cams.near, 0, 0, 0, dep, 0.0)
         return kc
 
-    def make_aperture_sums(occlusion: bool):
+    def make_blend(occlusion: bool):
+        mode = 2 if occlusion else 1
+
         @wp.func
-        def aperture_sums(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), x: wp.vec3, p: wp.vec3,
-                          alpha: float, s: float, tol: float, cubic: float) -> _Sums:
-            """The blend's aperture step: ``gather``'s sums over the cameras inside the aperture."""
+        def blend(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), x: wp.vec3, p: wp.vec3,
+                  alpha: float, s: float, tol: float, cubic: float) -> wp.vec4:
+            """(r, g, b, coverage) at focus point p of a ray crossing the rig at x, in the one
+            fallback order: the cameras inside the aperture that see p, weighted by
+            (alpha - |x - c|)^s (seed 7.4; coverage 1); else the nearest camera on the rig
+            that sees p (coverage FALLBACK_COVERAGE); else nothing (coverage 0). 'Sees':
+            p in its image and, in the occlusion variant, not behind its own depth. In the
+            occlusion variant, where no camera sees p (a point off the surface: depth edges,
+            thin objects), the aperture's cameras that have p in their image, blended, else
+            the nearest such camera, stand in (coverage FALLBACK_COVERAGE). In the occlusion
+            (depth-mode) variant each camera that sees p gives ``blend_sample`` (occluder
+            texels down-weighted, Catmull-Rom by weight cubic where its footprint is clean); elsewhere
+            bilinear (``sample``)."""
+            if not in_view(rig, p):  # no camera has p in its image: nothing sees it
+                return wp.vec4(0.0, 0.0, 0.0, 0.0)
             cams = rig.cams
             h = colour.h
             w = colour.w
@@ -942,36 +958,6 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                             wt = aperture_weight(dd, dmin, alpha, s)
                             if wt > 0.0:
                                 sums = gather(sums, sample(cams, colour, dep, c, p, w, h, tol, occ, cubic), wt)
-            return sums
-
-        return aperture_sums
-
-    aperture_sums = {occ: make_aperture_sums(occ) for occ in (False, True)}
-
-    def make_blend(occlusion: bool):
-        mode = 2 if occlusion else 1
-        apert = aperture_sums[occlusion]
-
-        @wp.func
-        def blend(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), x: wp.vec3, p: wp.vec3,
-                  alpha: float, s: float, tol: float, cubic: float) -> wp.vec4:
-            """(r, g, b, coverage) at focus point p of a ray crossing the rig at x, in the one
-            fallback order: the cameras inside the aperture that see p, weighted by
-            (alpha - |x - c|)^s (seed 7.4; coverage 1); else the nearest camera on the rig
-            that sees p (coverage FALLBACK_COVERAGE); else nothing (coverage 0). 'Sees':
-            p in its image and, in the occlusion variant, not behind its own depth. In the
-            occlusion variant, where no camera sees p (a point off the surface: depth edges,
-            thin objects), the aperture's cameras that have p in their image, blended, else
-            the nearest such camera, stand in (coverage FALLBACK_COVERAGE). In the occlusion
-            (depth-mode) variant each camera that sees p gives ``blend_sample`` (occluder
-            texels down-weighted, Catmull-Rom by weight cubic where its footprint is clean); elsewhere
-            bilinear (``sample``)."""
-            if not in_view(rig, p):  # no camera has p in its image: nothing sees it
-                return wp.vec4(0.0, 0.0, 0.0, 0.0)
-            cams = rig.cams
-            h = colour.h
-            w = colour.w
-            sums = apert(rig, colour, dep, x, p, alpha, s, tol, cubic)
             wsum = sums[3]
             if wsum > 0.0:
                 rgb = wp.vec3(sums[0], sums[1], sums[2]) / wsum
@@ -1069,8 +1055,8 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                         # last radius, sorted, after the others), and the q-th is its q-th
                         # once it holds q + 1 (a ring that overfills it keeps its nearest);
                         # past EXTRA_BUFFER of them, ``nearest_after``
-                        buf_c = _vec_buf_i()
-                        buf_d = _vec_buf_f()
+                        buf_c = vec_buf_i()
+                        buf_d = vec_buf_f()
                         nb = int(0)
                         r = float(-1.0)
                         every = int(0)  # 1: the last window held every camera; 2: all buffered

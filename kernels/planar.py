@@ -15,6 +15,7 @@ from .common import (
     MASK_CAMS,
     CamMask,
     _Sums,
+    clip_edge,
     FALLBACK_COV,
     FAR_DEPTH,
     GRAZING_EPS,
@@ -604,19 +605,6 @@ def fast_row(cams: RigCameras, c: int, o: wp.vec3, da: wp.vec3, db: wp.vec3, nda
     return _row8(cx[0], cx[1], fa[0], fa[1], fa[2], fb[0], fb[1], fb[2])
 
 
-@wp.func
-def run_interval(a: float, b: float, lo_hi: wp.vec2) -> wp.vec2:
-    """lo_hi narrowed to where a + b j >= 0 (empty: lo > hi)."""
-    out = lo_hi
-    if b > 0.0:
-        out = wp.vec2(wp.max(out[0], -a / b), out[1])
-    elif b < 0.0:
-        out = wp.vec2(out[0], wp.min(out[1], -a / b))
-    elif a < 0.0:
-        out = wp.vec2(1.0, 0.0)
-    return out
-
-
 # pixels of slack around a camera's image in ``run_mask`` (float32 rounding of the linear forms
 # against ``project``'s)
 MASK_MARGIN = wp.constant(1.0)
@@ -627,8 +615,9 @@ def run_mask(cams: RigCameras, o: wp.vec3, da: wp.vec3, db: wp.vec3, nda: float,
              last: float, w: int, h: int) -> CamMask:
     """The cameras of the rig (at most MASK_CAMS) that can have a focus point of the run in their
     image: those where some j in [0, last] has Z > 0 and U / Z, V / Z inside the image (its
-    ``fast_row`` linear forms, with MASK_MARGIN pixels and a relative slack for rounding, so
-    that a camera left out has none of them in view by ``project``'s reckoning either)."""
+    ``fast_row`` linear forms: each bound a + b j >= 0 is a ``clip_edge`` step), with
+    MASK_MARGIN pixels and a relative slack for rounding, so that a camera left out has none
+    of them in view by ``project``'s reckoning either."""
     m = CamMask()
     fw = float(w) + MASK_MARGIN
     fh = float(h) + MASK_MARGIN
@@ -642,11 +631,11 @@ def run_mask(cams: RigCameras, o: wp.vec3, da: wp.vec3, db: wp.vec3, nda: float,
         vb = row[VB]
         sl = 1.0e-3 * (wp.abs(za) + wp.abs(zb) * last) + 1.0e-30
         iv = wp.vec2(-1.0e-3, last + 1.0e-3)
-        iv = run_interval(za + sl, zb, iv)
-        iv = run_interval(ua + MASK_MARGIN * za + sl * fw, ub + MASK_MARGIN * zb, iv)
-        iv = run_interval(fw * za - ua + sl * fw, fw * zb - ub, iv)
-        iv = run_interval(va + MASK_MARGIN * za + sl * fh, vb + MASK_MARGIN * zb, iv)
-        iv = run_interval(fh * za - va + sl * fh, fh * zb - vb, iv)
+        iv = clip_edge(-zb, za + sl, iv)
+        iv = clip_edge(-(ub + MASK_MARGIN * zb), ua + MASK_MARGIN * za + sl * fw, iv)
+        iv = clip_edge(-(fw * zb - ub), fw * za - ua + sl * fw, iv)
+        iv = clip_edge(-(vb + MASK_MARGIN * zb), va + MASK_MARGIN * za + sl * fh, iv)
+        iv = clip_edge(-(fh * zb - vb), fh * za - va + sl * fh, iv)
         if iv[0] <= iv[1]:
             m[c / 32] = m[c / 32] | (1 << (c % 32))
     return m

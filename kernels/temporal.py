@@ -159,9 +159,10 @@ def behind(o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3
 
 
 @wp.func
-def on_coarse_grid(i: int, j: int) -> bool:
-    """The pixels that search in a two-pass frame's first pass: even rows and columns."""
-    return i % 2 == 0 and j % 2 == 0
+def in_pass(phase: int, i: int, j: int) -> bool:
+    """Whether pixel (i, j) is rendered in ``phase``: 0 every pixel; 1 the coarse grid's (even
+    rows and columns); 2 the others."""
+    return phase == 0 or ((i % 2 == 0 and j % 2 == 0) == (phase == 1))
 
 
 @wp.func
@@ -322,7 +323,7 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
         1: the coarse grid's; 2: the others (module docstring)."""
         bi, j = wp.tid()
         i = band_row(view, bi)
-        if phase != 0 and on_coarse_grid(i, j) != (phase == 1):
+        if not in_pass(phase, i, j):
             return
         d = pixel_ray(i, j, view.rot, view.k)
         o = view.origin
@@ -400,7 +401,7 @@ def _make_runs(fam, occlusion: bool, module: str):
         kmax = wp.clamp(sp.cams, 1, 4)
         kl, bl = planar.run_lists(rig, view, i, j0, j1, kmax, alpha, s)
         for j in range(j0, j1):
-            if phase != 0 and on_coarse_grid(i, j) != (phase == 1):
+            if not in_pass(phase, i, j):
                 continue
             d = pixel_ray(i, j, view.rot, view.k)
             status[i, j] = wp.int8(0)

@@ -203,19 +203,18 @@ class KernelState:
             gap = wp.zeros((h, w), dtype=float, device=self.device)
             filled = None  # every pixel to fill (the first round's), flat indices
 
+            def tasks(fn, n):  # on the pool; with one thread (a GPU: one launch each) from this one
+                if n_threads > 1:
+                    run_tasks(fn, n, n_threads)
+                else:
+                    for q in range(n):
+                        fn(q)
+
             def by_list(kernel, idx, inputs, outputs):
                 """``kernel`` over the pixels of the flat index list ``idx`` in bands (a thread each)."""
                 spans = bands(idx.shape[0], n_bands)
-
-                def one(q):
-                    q0, q1 = spans[q]
-                    wp.launch(kernel, dim=q1 - q0, inputs=[*inputs, idx, q0], outputs=outputs, device=self.device)
-
-                if n_threads > 1:
-                    run_tasks(one, len(spans), n_threads)
-                else:
-                    for q in range(len(spans)):
-                        one(q)
+                tasks(lambda q: wp.launch(kernel, dim=spans[q][1] - spans[q][0], inputs=[*inputs, idx, spans[q][0]],
+                                          outputs=outputs, device=self.device), len(spans))
 
             for _ in range(2):  # the second round fills rows and columns with no covered pixel
                 # the next round's sources and gaps: this round's, and what extend fills
@@ -242,11 +241,7 @@ class KernelState:
                                   inputs=[src, box[2] + q0 * fill.COLUMN_BLOCK, box[3], box[0], box[1]], outputs=[near],
                                   device=self.device)
 
-                if n_threads > 1:
-                    run_tasks(scan, len(scans), n_threads)
-                else:  # one thread (a GPU: one launch each, from this thread)
-                    for q in range(len(scans)):
-                        scan(q)
+                tasks(scan, len(scans))
                 by_list(fill.extend, idx, [src, out[1], near, gap], [out[0], nxt, gap_nxt])
                 src, gap = nxt, gap_nxt
                 todo = nxt.numpy() <= 0

@@ -136,10 +136,9 @@ class TemporalDepth:
         kw = dict(span=RUN_SPAN) if run else {}
         head = [rig, state.colour, state.depth, state._search(search), float(alpha), float(s), prior, sky, self.bracket,
                 self.steps]
-        for phase in ((1, 2) if two else (0,)):
-            res = state._launch(kern, pose, k, head + [phase, status, search_t], threads, out=out, finish=phase != 1,
-                                **kw)
-        rgb, depth, cov = res
+        if two:
+            state._launch(kern, pose, k, head + [1, status, search_t], threads, out=out, finish=False, **kw)
+        rgb, depth, cov = state._launch(kern, pose, k, head + [2 if two else 0, status, search_t], threads, out=out, **kw)
         self._prev = (state, pose, k, search_t, status)
         self.stats.frames += 1
         # per pixel of the last frame: 0 refined from the prior, 1 full search, 2 no surface
