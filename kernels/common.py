@@ -575,8 +575,9 @@ APERTURE2_SLACK = wp.constant(1.0e-4)
 
 # A set of a rig's cameras as bits (``CamMask``: MASK_CAMS at most): the cameras that can see any
 # focus point of a run of pixels (planar.run_mask), among which ``nearest_masked`` looks for the
-# fallback camera instead of walking the rig's windows
-MASK_WORDS = 8
+# fallback camera instead of walking the rig's windows (512: the 17x17 Stanford gantry's 288
+# fit; with 256 its views turned past the capture kept the walk, 5x slower)
+MASK_WORDS = 16
 MASK_CAMS = 32 * MASK_WORDS
 CamMask = wp.types.vector(length=MASK_WORDS, dtype=wp.int32)
 

@@ -275,13 +275,13 @@ def test_focus_plane_fast_kernel_matches_the_general_one(lf, layout, alpha, s):
         st.extend = True
 
 
-@pytest.mark.parametrize("nx,jitter", [(9, 0.0), (9, 0.3), (17, 0.0)])
+@pytest.mark.parametrize("nx,jitter", [(9, 0.0), (9, 0.3), (17, 0.0), (23, 0.0)])
 def test_focus_plane_fast_kernel_past_the_capture_takes_the_general_fallback_camera(nx, jitter):
     """Views turned past the capture, where pixels fall back to the nearest camera that has the
     focus point in view, far across the rig: the run form looks for it among the cameras
-    that can see any focus point of the run (``run_mask``; 81 cameras, three words of the mask)
-    and gives the general kernel's frames; a rig of more than MASK_CAMS cameras (289) keeps
-    the window walk and gives them too."""
+    that can see any focus point of the run (``run_mask``; 81 and 289 cameras: three and ten
+    words of the mask) and gives the general kernel's frames; a rig of more than MASK_CAMS
+    cameras (529) keeps the window walk and gives them too."""
     from lfplay.kernels.common import MASK_CAMS
 
     spec = dict(RIG, nx=nx, ny=nx, spacing=[0.4 / nx, 0.4 / nx], resolution=[16, 16], fov_y_deg=100.0)
@@ -290,7 +290,7 @@ def test_focus_plane_fast_kernel_past_the_capture_takes_the_general_fallback_cam
         rng = np.random.default_rng(5)
         rig.cameras = [Camera(c.pose.translated(np.r_[rng.uniform(-jitter, jitter, 2) * 0.4 / nx, 0.0]), c.intrinsics)
                        for c in rig.cameras]
-    assert (len(rig.cameras) > MASK_CAMS) == (nx == 17)
+    assert (len(rig.cameras) > MASK_CAMS) == (nx == 23)
     colour, depth = synthetic.capture(rig)
     st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
     st.extend = False
