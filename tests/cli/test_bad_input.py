@@ -232,7 +232,7 @@ def no_kernel(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("a kernel ran before the argument check")
 
-    monkeypatch.setattr(R, "run_bands", boom)
+    monkeypatch.setattr(R, "run_rows", boom)
     import lfplay.playback.player as P
 
     monkeypatch.setattr(P, "make_state", boom)
