@@ -759,8 +759,14 @@ def any_view(rig: Any, p: wp.vec3) -> bool:
     return True
 
 
+@wp.func
+def any_segment_view(rig: Any, o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float) -> bool:
+    """The default ``segment_view``: any stretch of a ray may be in some camera's image."""
+    return True
+
+
 def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxies: bool = True, in_view=any_view,
-           foot_view=None, k_window=None, extra_window=None):
+           foot_view=None, k_window=None, extra_window=None, segment_view=any_segment_view):
     """The kernels of one rig kind, from its surface and lookup functions (module docstring).
 
     Args:
@@ -774,6 +780,9 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         proxies: also build the depth kernels that search depth proxies instead of the cameras.
         in_view: ``(rig, p) -> bool``, False only where no camera has p in its image (a cheap
             conservative test: the blend then gives coverage 0 without looking at any camera).
+        segment_view: ``(rig, o, d, t_lo, t_hi) -> bool``, False only where no camera has any
+            point of the ray between t_lo and t_hi in its image (conservative as ``in_view``:
+            the depth search then ends at once with what it would find there, nothing).
         foot_view: ``(rig, o, p) -> vec3``, the surface point whose cameras face p for a viewer
             at o, for the depth search's extra cameras (None: ``foot``; a viewer outside an
             inward sphere: its far side, looking across).
@@ -1010,7 +1019,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
                     rp = search_camera(o, d, t_lo, t_hi, best, c, sp, s_pos, s_rot, s_k, s_dep)
                     if rp[1] > 0.0 and rp[2] == 0.0 and rp[0] < best:
                         best = rp[0]
-            else:
+            elif segment_view(rig, o, d, t_lo, t_hi):  # else no camera can find a crossing
                 kmax = wp.clamp(sp.cams, 1, 4)
                 kc = kc_in
                 if kc[0] == -2:

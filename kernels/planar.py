@@ -142,7 +142,57 @@ def in_view(rig: PlanarRig, p: wp.vec3) -> bool:
     return px >= x0 - ex and px <= x1 + ex and py >= y0 - ey and py <= y1 + ey
 
 
-_family = Family(PlanarRig, window, surface, bracket, focus_t, foot, __name__, in_view=in_view)
+@wp.func
+def clip_linear(lo: float, hi: float, a: float, b: float) -> wp.vec2:
+    """[lo, hi] cut to where a + b t >= 0 (lo > hi: empty)."""
+    if b > 0.0:
+        lo = wp.max(lo, -a / b)
+    elif b < 0.0:
+        hi = wp.min(hi, -a / b)
+    elif a < 0.0:
+        hi = lo - 1.0
+    return wp.vec2(lo, hi)
+
+
+# the segment test's slack over ``in_view``'s (relative, and absolute in plane units)
+SEGMENT_SLACK_REL = wp.constant(1.0e-3)
+SEGMENT_SLACK_ABS = wp.constant(1.0e-5)
+
+
+@wp.func
+def segment_in_view(rig: PlanarRig, o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: float) -> bool:
+    """False only where no point of the ray between t_lo and t_hi passes ``in_view``'s test
+    (a parallel rig's joint field of view; True where the rig is not parallel). Each of that
+    test's bounds is linear in the ray parameter, so the ray's part inside is [t_lo, t_hi]
+    cut by five half-lines; the bounds get ten times ``in_view``'s slack and more, and only a
+    part empty by a margin counts, so rounding cannot turn away a ray that a camera sees."""
+    if rig.view_ok == 0:
+        return True
+    z0 = -wp.dot(o, rig.n)
+    z1 = -wp.dot(d, rig.n)
+    x0 = wp.dot(o, rig.view_x)
+    x1 = wp.dot(d, rig.view_x)
+    y0 = wp.dot(o, rig.view_y)
+    y1 = wp.dot(d, rig.view_y)
+    ab = rig.view_ab
+    sl = rig.view_slope
+    # slack e(z) = REL (size of the bounds at depth z) + ABS, as in_view's ex and ey
+    exa = SEGMENT_SLACK_REL * (ab[1] - ab[0]) + SEGMENT_SLACK_ABS
+    exb = SEGMENT_SLACK_REL * (sl[0] + sl[1])
+    eya = SEGMENT_SLACK_REL * (ab[3] - ab[2]) + SEGMENT_SLACK_ABS
+    eyb = SEGMENT_SLACK_REL * (sl[2] + sl[3])
+    r = wp.vec2(t_lo, t_hi)
+    r = clip_linear(r[0], r[1], z0 + SEGMENT_SLACK_ABS, z1)  # in front of the rig plane (z > 0)
+    # px >= ab0 - sl0 z - e(z); px <= ab1 + sl1 z + e(z); the same for py
+    r = clip_linear(r[0], r[1], x0 - ab[0] + (sl[0] + exb) * z0 + exa, x1 + (sl[0] + exb) * z1)
+    r = clip_linear(r[0], r[1], ab[1] - x0 + (sl[1] + exb) * z0 + exa, -x1 + (sl[1] + exb) * z1)
+    r = clip_linear(r[0], r[1], y0 - ab[2] + (sl[2] + eyb) * z0 + eya, y1 + (sl[2] + eyb) * z1)
+    r = clip_linear(r[0], r[1], ab[3] - y0 + (sl[3] + eyb) * z0 + eya, -y1 + (sl[3] + eyb) * z1)
+    return r[0] <= r[1] + 1.0e-4 * (wp.abs(r[0]) + wp.abs(r[1])) + 1.0e-20
+
+
+_family = Family(PlanarRig, window, surface, bracket, focus_t, foot, __name__, in_view=in_view,
+                 segment_view=segment_in_view)
 render_focus = _family.render_focus  # (view, rig, colour, dep, focus, alpha, s) -> rgb, depth, coverage
 render_depth = _family.render_depth  # [(occlusion, proxy)] (view, rig, colour, dep, search cameras, sp, alpha, s)
 nearest = _family.nearest

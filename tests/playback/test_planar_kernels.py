@@ -376,6 +376,70 @@ def test_run_mask_holds_every_camera_that_sees_a_focus_point_of_the_run():
                 assert seen > 0 and kept <= 1.25 * seen + 0.02 * total, (yaw, back, focus, seen, kept, total)
 
 
+@pytest.mark.parametrize("shifted", [False, True])
+def test_segment_view_never_turns_away_a_ray_a_camera_sees(shifted):
+    """``segment_in_view`` (a parallel rig's joint field of view for a ray's search bracket: where
+    False the depth search ends at once) against brute force on a 5x4 rig, its sensors centred or
+    shifted: no bracket it turns away has a point (of 400 along it, uniform in 1/t) in any
+    camera's image (views turned away, sideways, in front of the rig, from behind it). With
+    centred sensors the joint view is exact, and it turns away nearly all of those that have
+    none; shifted ones widen its bounds (the extreme shifts of any two cameras)."""
+    import warp as wp
+
+    from lfplay.kernels import common as kc
+    from lfplay.kernels import planar as kp
+
+    @wp.kernel
+    def check(view: kp.View, rig: kp.PlanarRig, sp: kc.Search, w: int, h: int, counts: wp.array(dtype=int)):
+        i, j = wp.tid()
+        o = view.origin
+        d = kc.pixel_ray(i, j, view.rot, view.k)
+        x = kp.surface(rig, o, d)
+        br = kp.bracket(rig, o, d, x[3], sp)
+        if not (br[0] > 0.0 and br[1] > br[0]):
+            return
+        ok = kp.segment_in_view(rig, o, d, br[0], br[1])
+        vis = int(0)
+        for m in range(401):
+            t = kc.march_t(br[0], br[1], m, 400)
+            for c in range(rig.cams.pos.shape[0]):
+                if kc.in_image(kc.project(o + d * t, rig.cams.pos[c], rig.cams.rot[c], rig.cams.k[c]), w, h):
+                    vis = 1
+        if vis == 1 and not ok:
+            wp.atomic_add(counts, 0, 1)
+        if vis == 0:
+            wp.atomic_add(counts, 1, 1)
+            if not ok:
+                wp.atomic_add(counts, 2, 1)
+        wp.atomic_add(counts, 3, 1)
+
+    base = load_rig(dict(RIG, nx=5, ny=4, resolution=[24, 20], fov_y_deg=50.0))
+    rng = np.random.default_rng(3)
+    cams = []
+    for c in base.cameras:
+        k0 = c.intrinsics
+        shift = rng.uniform(-6, 6, 2) if shifted else np.zeros(2)
+        cams.append(Camera(c.pose, Intrinsics(k0.width, k0.height, k0.fx, k0.fy, k0.cx + shift[0], k0.cy + shift[1])))
+    colour, depth = synthetic.capture(base)
+    st = PlanarGPUState(base.surface, cams, colour, depth)
+    assert st.rig.view_ok == 1
+    sp = st._search(search_for_iterations(0.5, 6.0, 16, "march"))
+    k = Intrinsics.from_fov(48, 36, 60.0)
+    turned = 0
+    for pos in ((0.05, -0.02, 2.3), (0.4, 0.1, 2.0), (-0.1, 0.0, 1.5)):
+        for yaw in (0.0, 35.0, 60.0, 90.0, 150.0):
+            a = np.radians(yaw)
+            pose = Pose.look_at(pos, (pos[0] + np.sin(a), pos[1] + 0.1, pos[2] - np.cos(a)))
+            counts = wp.zeros(4, dtype=int)
+            wp.launch(check, dim=(k.height, k.width), inputs=[st._view(pose, k, 0), st.rig, sp, 24, 20, counts])
+            wrong, unseen, away, total = counts.numpy()
+            assert wrong == 0, (pos, yaw, wrong)
+            if not shifted:
+                assert away >= 0.9 * unseen, (pos, yaw, away, unseen, total)
+            turned += away
+    assert turned > (0.15 if shifted else 0.2) * 15 * k.width * k.height, turned
+
+
 @pytest.mark.parametrize("layout", ["parallel", "converged", "jittered"])
 @pytest.mark.parametrize("method,occlusion", [("march", True), ("bisect", False), ("march", False)])
 def test_depth_kernel_run_form_matches_the_per_pixel_one(lf, layout, method, occlusion):
