@@ -18,7 +18,8 @@ are not to be looked at while a method is being tuned. The first held-out pair (
 atrium; ``scenes_bpy.py``) was looked at while the method changed, so a second pair
 (``HELD_OUT_2``: rail_yard, tea_table; ``scenes2_bpy.py``) was built after the method was
 settled, for the lead to evaluate once (``--scenes held-out-2``). ``--scenes held-out`` is
-all four, ``all`` every scene.
+all five, ``all`` every scene. A third (``HELD_OUT_3``: night_market; ``scenes3_bpy.py``) was made in the
+ninth session, unlike all ten before it, and evaluated once (``--scenes held-out-3``).
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ SCENE_SCRIPT = HERE / "scenes_bpy.py"
 # the second held-out pair: its own file (it imports scenes_bpy's helpers), so scenes_bpy.py and
 # with it the cache keys of the first eight scenes stay as they were
 SCENE_SCRIPT_2 = HERE / "scenes2_bpy.py"
+# the third held-out scene (ninth session): night, lit by its own lamps, glass that refracts
+SCENE_SCRIPT_3 = HERE / "scenes3_bpy.py"
 CAPTURE_SCRIPT = Path(bc.__file__).resolve()
 KINDS = ("inside", "between", "front", "behind", "edge")
 
@@ -94,10 +97,17 @@ SCENES = {s.name: s for s in [
                 group="held-out-2", scripts=(SCENE_SCRIPT, SCENE_SCRIPT_2),
                 about="tea table on terracotta tiles running 150 m on: glossy teapot, chess, books, plant, "
                       "spoked wheel, string of lights; trees 18-30 m, wall 38 m; sky"),
+    # the third, made after every playback change of eight sessions, unlike all ten above
+    CorpusScene("night_market", _planar([0, 1.5, 0], [0, 1.2, -10], 0.08), held_out=True, group="held-out-3",
+                scripts=(SCENE_SCRIPT, SCENE_SCRIPT_3),
+                about="night street market lit by its own lamps: bulb strings and neon text far above 1.0, "
+                      "glass bottles and lantern (refraction), wet glossy street, thin poles and cables, "
+                      "lit windows 30-60 m; dark sky"),
 ]}
 TUNING = [n for n, s in SCENES.items() if not s.held_out]
 HELD_OUT = [n for n, s in SCENES.items() if s.held_out]
 HELD_OUT_2 = [n for n, s in SCENES.items() if s.group == "held-out-2"]
+HELD_OUT_3 = [n for n, s in SCENES.items() if s.group == "held-out-3"]
 
 
 # ------------------------------------------------------------------------------ reference poses
@@ -313,6 +323,8 @@ def select(text: str) -> list[str]:
         return list(HELD_OUT)
     if text == "held-out-2":
         return list(HELD_OUT_2)
+    if text == "held-out-3":
+        return list(HELD_OUT_3)
     names = [t for t in text.split(",") if t]
     bad = [n for n in names if n not in SCENES]
     if bad:
@@ -323,7 +335,8 @@ def select(text: str) -> list[str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.corpus.corpus", description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenes", default="all",
-                    help="all, tuning, held-out (all four), held-out-2 (the second pair) or NAME,NAME (default all)")
+                    help="all, tuning, held-out (all five), held-out-2 (the second pair), held-out-3 (the third, "
+                         "night_market) or NAME,NAME (default all)")
     ap.add_argument("--cache", type=Path, default=None, help="cache folder (default ~/.cache/lfplay-corpus)")
     ap.add_argument("--samples", type=int, default=32)
     ap.add_argument("--reference-samples", type=int, default=128)

@@ -113,7 +113,10 @@ def test_second_held_out_pair_is_selected_and_keyed_apart():
     assert not set(two) & set(C.select("tuning"))
     # the pair's own script is in its key; the first scenes' keys hash scenes_bpy.py alone
     assert all(C.SCENES[n].scripts[-1] == C.SCENE_SCRIPT_2 for n in two)
-    assert all(C.SCENES[n].scripts == (C.SCENE_SCRIPT,) for n in C.SCENES if n not in two)
+    three = C.select("held-out-3")
+    assert three and all(C.SCENES[n].held_out and C.SCENES[n].scripts[-1] == C.SCENE_SCRIPT_3 for n in three)
+    assert set(three) <= set(C.select("held-out")) and not set(three) & set(two)
+    assert all(C.SCENES[n].scripts == (C.SCENE_SCRIPT,) for n in C.SCENES if n not in two + three)
 
 
 SCENE = textwrap.dedent('''
