@@ -18,7 +18,7 @@ from lfplay.device import _warp as warp  # noqa: F401  (Warp, initialised once; 
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.playback.parallel import SPLIT, default_threads, run_rows
+from lfplay.playback.parallel import SPLIT, bands, default_threads, run_rows, run_tasks
 
 
 @dataclass
@@ -196,20 +196,31 @@ class KernelState:
             from lfplay.kernels import fill
 
             h, w = cov.shape
+            n_threads = self._threads(None)
+            n_bands = 2 * n_threads if n_threads > 1 else 1
             near = wp.empty((h, w, 4), dtype=int, device=self.device)
             src = out[2]
             gap = wp.zeros((h, w), dtype=float, device=self.device)
             filled = None  # every pixel to fill (the first round's), flat indices
 
+            def tasks(fn, n):  # on the pool; with one thread (a GPU: one launch each) from this one
+                if n_threads > 1:
+                    run_tasks(fn, n, n_threads)
+                else:
+                    for q in range(n):
+                        fn(q)
+
             def by_list(kernel, idx, inputs, outputs):
-                """``kernel`` over the pixels of the flat index list ``idx`` (a thread each)."""
-                wp.launch(kernel, dim=idx.shape[0], inputs=[*inputs, idx, 0], outputs=outputs, device=self.device)
+                """``kernel`` over the pixels of the flat index list ``idx`` in bands (a thread each)."""
+                spans = bands(idx.shape[0], n_bands)
+                tasks(lambda q: wp.launch(kernel, dim=spans[q][1] - spans[q][0], inputs=[*inputs, idx, spans[q][0]],
+                                          outputs=outputs, device=self.device), len(spans))
 
             for _ in range(2):  # the second round fills rows and columns with no covered pixel
                 # the next round's sources and gaps: this round's, and what extend fills
                 nxt, gap_nxt = wp.clone(src), wp.clone(gap)
-                # the row and column scans, only of the rows (and, in blocks, the columns of the
-                # box) that hold a pixel to fill, then the extension of those pixels
+                # the row and column scans in bands at once, only of the rows (and, in blocks, the
+                # columns of the box) that hold a pixel to fill, then the extension of those pixels
                 rows, (b0, b1, c0, c1) = _box(todo)
                 idx = wp.array(np.flatnonzero(todo).astype(np.int32), dtype=int, device=self.device)
                 if filled is None:
@@ -217,10 +228,20 @@ class KernelState:
                 rows = wp.array(rows, dtype=int, device=self.device)
                 # rows: a thread each; columns: a thread per block of adjacent ones (contiguous access)
                 blocks = -(-(c1 - c0) // fill.COLUMN_BLOCK)
-                wp.launch(fill.nearest_covered, dim=rows.shape[0], inputs=[src, rows, 0, c0, c1], outputs=[near],
-                          device=self.device)
-                wp.launch(fill.nearest_covered_columns, dim=blocks, inputs=[src, c0, c1, b0, b1], outputs=[near],
-                          device=self.device)
+                scans = ([(0, q0, q1) for q0, q1 in bands(rows.shape[0], n_bands)]
+                         + [(1, q0, q1) for q0, q1 in bands(blocks, n_bands)])
+
+                def scan(q, src=src, rows=rows, box=(b0, b1, c0, c1)):
+                    a, q0, q1 = scans[q]
+                    if a == 0:
+                        wp.launch(fill.nearest_covered, dim=q1 - q0, inputs=[src, rows, q0, box[2], box[3]],
+                                  outputs=[near], device=self.device)
+                    else:
+                        wp.launch(fill.nearest_covered_columns, dim=q1 - q0,
+                                  inputs=[src, box[2] + q0 * fill.COLUMN_BLOCK, box[3], box[0], box[1]], outputs=[near],
+                                  device=self.device)
+
+                tasks(scan, len(scans))
                 by_list(fill.extend, idx, [src, out[1], near, gap], [out[0], nxt, gap_nxt])
                 src, gap = nxt, gap_nxt
                 todo = nxt.numpy() <= 0
