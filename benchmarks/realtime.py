@@ -18,6 +18,7 @@ from . import common as C
 RIG = {"nx": 9, "ny": 9, "resolution": [256, 256]}  # on the occlusion scene's suggested rig (spacing 0.1 m)
 SIZE = 512
 HZ, SPEED, TURN = 90.0, 0.5, 60.0  # head path: poses 1/90 s apart, 0.5 m/s, 60 deg/s
+AWAY = 90.0  # ``_turned``'s view looking away from the capture (yaw from the path's start, degrees)
 
 
 def rig_asset(ctx):
@@ -248,9 +249,21 @@ def _turned(player, start, kw, ms) -> dict:
         f = player.render(q, focus="depth", temporal=tm, **kw)
         ts.append((time.perf_counter() - t0) * 1e3)
     out["session_depth"] = float(np.median(ts[-5:]))
+    # the head turned 90 degrees from the start, looking along the rig plane: nothing there that a
+    # camera saw (the frame is coverage 0); what the frame costs to say so
+    from lfplay.geometry.pose import Pose, matrix_to_quat
+
+    a = np.radians(AWAY)
+    yaw = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    away = Pose(start.position, matrix_to_quat(yaw @ start.rotation))
+    f_away = player.render(away, focus="depth", **kw)
+    away_ms = {"plane": median_ms(lambda: player.render(away, focus="plane", **kw), 5),
+               "depth": median_ms(lambda: player.render(away, focus="depth", **kw), 3)}
     return {"frame": TURNED, "turned_deg": TURN * TURNED / HZ, "uncovered_fraction": float((f.coverage <= 0).mean()),
             "fallback_fraction": float(((f.coverage > 0) & (f.coverage < 1)).mean()), "ms": out,
-            "ratio_to_facing": {m: C.ratio(v, ms[m]) for m, v in out.items()}}
+            "ratio_to_facing": {m: C.ratio(v, ms[m]) for m, v in out.items()},
+            "looking_away": {"turned_deg": AWAY, "covered_fraction": float((f_away.coverage > 0).mean()), "ms": away_ms,
+                             "ratio_to_facing": {m: C.ratio(v, ms[m]) for m, v in away_ms.items()}}}
 
 
 def _seed_baseline(player, pose, k, near, far, depth_ms, ctx) -> dict:

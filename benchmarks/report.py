@@ -378,4 +378,15 @@ def _turned_line(tp) -> str:
     return (f"Turned past the capture (frame {tp['frame']} of the head path, {tp['turned_deg']:.0f} degrees, "
             f"{100 * tp['uncovered_fraction']:.0f} % of the session frame uncovered, {100 * tp['fallback_fraction']:.0f} % "
             f"from the fallback camera): plane {_f(ms['plane'])} ms ({_f(r['plane'])}x facing it), depth "
-            f"{_f(ms['depth'])} ms ({_f(r['depth'])}x), session {_f(ms['session_depth'])} ms ({_f(r['session_depth'])}x). ")
+            f"{_f(ms['depth'])} ms ({_f(r['depth'])}x), session {_f(ms['session_depth'])} ms ({_f(r['session_depth'])}x). "
+            + _away_line(tp.get("looking_away")))
+
+
+def _away_line(aw) -> str:
+    """The sentence on ``_turned``'s view looking away from the capture."""
+    if not aw:
+        return ""
+    ms, r = aw["ms"], aw["ratio_to_facing"]
+    return (f"Looking away ({aw['turned_deg']:.0f} degrees from the path's start, {100 * aw['covered_fraction']:.0f} % of "
+            f"the frame covered): plane {_f(ms['plane'])} ms ({_f(r['plane'])}x facing), depth {_f(ms['depth'])} ms "
+            f"({_f(r['depth'])}x). ")
