@@ -96,6 +96,10 @@ class ImportReport:
 
 
 # ------------------------------------------------------------------------------ helpers
+
+# what an import without depth adds to its note: how to get depth-based playback anyway
+ESTIMATE_HINT = "(--depth estimate: per-camera depth from the views, for depth-based playback)"
+
 def read_pfm(path) -> np.ndarray:
     """Read a PFM image as float32 (H, W) or (H, W, 3), top row first.
 

@@ -13,6 +13,7 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.asset.depth import depth_mode
 from lfplay.importers.common import (
+    ESTIMATE_HINT,
     ImportReport,
     _write,
     estimate_for_import,
@@ -93,7 +94,7 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
     if depth_mode(depth) == "estimate":
         depths = estimate_for_import(cams, images, hold, report, progress=progress)
     else:
-        report.notes.append("no depth: focus-plane playback only")
+        report.notes.append("no depth: focus-plane playback only " + ESTIMATE_HINT)
     focus_depth(cams, images, depths, hold, report)
     focus = focus_on_surface(report, cams, surface)
     spec = {"kind": "imported", "format": "grid", "nx": len(cols), "ny": len(rows), "spacing": [sp, sp],

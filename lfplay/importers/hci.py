@@ -18,6 +18,7 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose, matrix_to_quat
 from lfplay.asset.depth import depth_mode, surface_range
 from lfplay.importers.common import (
+    ESTIMATE_HINT,
     ImportReport,
     _write,
     estimate_for_import,
@@ -294,7 +295,7 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True, depth: 
     elif dfile is not None:
         report.notes.append(f"--depth none: {dfile.name} not used; focus-plane playback only")
     else:
-        report.notes.append("no gt_disp*.pfm: focus-plane playback only")
+        report.notes.append("no gt_disp*.pfm: focus-plane playback only " + ESTIMATE_HINT)
     # default focus plane: photo-consistent, from the inputs only (never a held-out view)
     focus_depth(cams, images, None, hold, report, bracket)
     focus = focus_on_surface(report, cams, surface)

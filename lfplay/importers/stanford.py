@@ -16,6 +16,7 @@ from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import typical_spacing
 from lfplay.asset.depth import depth_mode
 from lfplay.importers.common import (
+    ESTIMATE_HINT,
     ImportReport,
     _write,
     estimate_for_import,
@@ -109,7 +110,7 @@ def import_stanford(src, out, holdout=(), *, fov_y_deg: float | None = None, uni
     if mode == "estimate":
         depths = estimate_for_import(cams, images, hold, report, progress=progress)
     else:
-        report.notes.append("no depth: focus-plane playback only")
+        report.notes.append("no depth: focus-plane playback only " + ESTIMATE_HINT)
     focus_depth(cams, images, depths, hold, report)
     focus = focus_on_surface(report, cams, surface)
     spec = {"kind": "imported", "format": "stanford", "nx": len(cols), "ny": len(rows),
