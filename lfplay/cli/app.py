@@ -346,6 +346,12 @@ def cmd_play(a) -> int:
     times = path.sample_times(fps)
     from tqdm import tqdm
 
+    # --temporal: each eye's depth search seeded by its last frame (a Session's fast path)
+    tms = None
+    if a.temporal and focus == "depth":
+        from lfplay.playback.temporal import TemporalDepth
+
+        tms = [TemporalDepth(), TemporalDepth()]
     ms = []
     t_all = time.perf_counter()
     limits.check("frames", path.duration * fps + 1, f"--path {a.path} at {fps:g} fps: frames to render "
@@ -355,11 +361,12 @@ def cmd_play(a) -> int:
             pose = path.pose_at(t)
             t_rel = float(t - path.start)
             if a.stereo:
-                left, right = player.render_stereo(pose, t_rel, a.ipd, **kw)
+                left, right = (player.render(eye, t=t_rel, temporal=tms and tms[q], **kw)
+                               for q, eye in enumerate(StereoRig(a.ipd).eyes(pose)))
                 rgb = np.concatenate([left.rgb, right.rgb], axis=1)
                 ms.append(left.ms + right.ms)
             else:
-                f = player.render(pose, t=t_rel, **kw)
+                f = player.render(pose, t=t_rel, temporal=tms and tms[0], **kw)
                 rgb = f.rgb
                 ms.append(f.ms)
             out.write(rgb)
@@ -546,6 +553,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "(passes less capture noise) or 'auto' (from the capture's estimated noise)")
     sp.add_argument("--stereo", action="store_true", help="render both eyes side by side")
     sp.add_argument("--ipd", type=float, default=0.063, help="interpupillary distance for --stereo")
+    sp.add_argument("--temporal", action="store_true",
+                    help="depth focus: seed each frame's depth search with the last frame's depth (a Session's "
+                         "fast path: every frame fully rendered, no colour reused; about 2x faster where poses are "
+                         "close, the frames differing from the full render's mostly at depth edges)")
     sp.add_argument("--force", action="store_true",
                     help="replace --out even when it is not lfplay's own video or frames folder (never the source)")
     sp.add_argument("--device", default="cpu", help=DEVICE_HELP)

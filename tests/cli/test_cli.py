@@ -134,6 +134,57 @@ def test_play_video_png_stereo_and_trace(asset, path_json, tmp_path):
     assert len(list((tmp_path / "t").glob("*.png"))) == 3
 
 
+def test_play_temporal_matches_the_full_render(asset, path_json, tmp_path):
+    """--temporal (each eye's depth search seeded by its last frame): the first frame is the
+    full render's to the bit (no last frame), the rest close to it (a textured plane: no depth
+    edges to differ at); stereo frames too; and it changes nothing in focus-plane mode."""
+    import imageio.v3 as iio
+
+    def frames(folder):
+        return [iio.imread(p).astype(np.float64) for p in sorted(folder.glob("frame_*.png"))]
+
+    for extra in ([], ["--stereo"]):
+        outs = {}
+        for mode in ("full", "temporal"):
+            folder = tmp_path / f"{mode}{len(extra)}"
+            rc, out, err = run("play", asset, "--path", path_json, "--out", folder, "--size", "40x32", "--fps", "20",
+                               *extra, *(["--temporal"] if mode == "temporal" else []))
+            assert rc == 0, err
+            outs[mode] = frames(folder)
+        full, fast = outs["full"], outs["temporal"]
+        assert len(full) == len(fast) == 5 and fast[0].shape == (32, 80 if extra else 40, 3)
+        assert np.array_equal(full[0], fast[0])
+        for a, b in zip(full[1:], fast[1:]):
+            mse = np.mean((a - b) ** 2) / 255.0 ** 2
+            assert 10 * np.log10(1.0 / max(mse, 1e-12)) > 40.0
+    # (the frames of a plane can come out the same to the byte: that each eye's frames after the
+    # first were seeded is checked in the process)
+    from lfplay.cli.app import main
+    from lfplay.playback.temporal import TemporalDepth
+
+    seeded = []
+    orig = TemporalDepth.render
+
+    def counted(self, *a, **kw):
+        seeded.append((id(self), self._prev is not None))
+        return orig(self, *a, **kw)
+
+    TemporalDepth.render = counted
+    try:
+        assert main(["play", str(asset), "--path", str(path_json), "--out", str(tmp_path / "inproc"), "--size", "20x16",
+                     "--fps", "20", "--stereo", "--temporal"]) == 0
+    finally:
+        TemporalDepth.render = orig
+    assert len(seeded) == 10 and len({e for e, _ in seeded}) == 2  # one per eye and frame, two eyes
+    assert sum(p for _, p in seeded) == 8  # all but each eye's first frame had a last one
+    rc, out, err = run("play", asset, "--path", path_json, "--out", tmp_path / "pt", "--size", "20x16", "--fps", "20",
+                       "--focus", "plane", "--temporal")
+    assert rc == 0, err
+    rc, out, err = run("play", asset, "--path", path_json, "--out", tmp_path / "pf", "--size", "20x16", "--fps", "20",
+                       "--focus", "plane")
+    assert all(np.array_equal(a, b) for a, b in zip(frames(tmp_path / "pt"), frames(tmp_path / "pf")))
+
+
 def test_eval(asset, tmp_path):
     rc, out, err = run("eval", asset, "--json", tmp_path / "r.json", "--save", tmp_path / "imgs")
     assert rc == 0, err
