@@ -119,7 +119,7 @@ class PlanarGPUState(KernelState):
         if shifts is not None:
             out = self._outputs(k)
             self._refocus(pose, k, f, shifts, *out, threads)
-            return self._finish(out)
+            return self._finish(out, threads)
         args = [self.rig, self.colour, self.depth, f, float(alpha), float(s)]
         if self.run_form:
             return self._launch(kp.render_focus_fast, pose, k, args, threads, span=FOCUS_SPAN, split=EVEN_SPLIT)

@@ -185,10 +185,11 @@ class KernelState:
                       outputs=list(out), device=self.device)
 
         run_rows(band, k.height, self._bands(threads), split=split)
-        return self._finish(out) if finish else None
+        return self._finish(out, threads) if finish else None
 
-    def _finish(self, out):
-        """The frame as NumPy: uncovered pixels extended (``extend``); rgb in [0, 1] (the kernels clamp)."""
+    def _finish(self, out, threads=None):
+        """The frame as NumPy: uncovered pixels extended (``extend``, on ``threads`` as the frame's
+        launches); rgb in [0, 1] (the kernels clamp)."""
         cov = out[2].numpy()
         todo = cov <= 0  # this round's pixels to fill
         if self.extend and todo.any() and not todo.all():
@@ -196,7 +197,7 @@ class KernelState:
             from lfplay.kernels import fill
 
             h, w = cov.shape
-            n_threads = self._threads(None)
+            n_threads = self._threads(threads)
             n_bands = 2 * n_threads if n_threads > 1 else 1
             near = wp.empty((h, w, 4), dtype=int, device=self.device)
             src = out[2]
