@@ -361,12 +361,11 @@ def cmd_play(a) -> int:
             pose = path.pose_at(t)
             t_rel = float(t - path.start)
             if a.stereo:
-                left, right = (player.render(eye, t=t_rel, temporal=tms and tms[q], **kw)
-                               for q, eye in enumerate(StereoRig(a.ipd).eyes(pose)))
+                left, right = player.render_eyes(StereoRig(a.ipd).eyes(pose), t_rel, temporal=tms or (None, None), **kw)
                 rgb = np.concatenate([left.rgb, right.rgb], axis=1)
                 ms.append(left.ms + right.ms)
             else:
-                f = player.render(pose, t=t_rel, temporal=tms and tms[0], **kw)
+                f = player.render(pose, t=t_rel, temporal=tms[0] if tms else None, **kw)
                 rgb = f.rgb
                 ms.append(f.ms)
             out.write(rgb)

@@ -12,6 +12,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 _POOL: ThreadPoolExecutor | None = None
 _POOL_SIZE = 0
+_POOL_LOCK = threading.Lock()  # two callers at once (a stereo pair's eyes) may ask for it
 _PREFIX = "lfplay-band"
 
 
@@ -26,6 +27,11 @@ def default_threads() -> int:
 
 
 def _pool(n: int) -> ThreadPoolExecutor:
+    with _POOL_LOCK:
+        return _pool_locked(n)
+
+
+def _pool_locked(n: int) -> ThreadPoolExecutor:
     global _POOL, _POOL_SIZE
     if _POOL is None or _POOL_SIZE < n:
         if _POOL is not None:
@@ -33,6 +39,13 @@ def _pool(n: int) -> ThreadPoolExecutor:
         _POOL = ThreadPoolExecutor(max_workers=n, thread_name_prefix=_PREFIX)
         _POOL_SIZE = n
     return _POOL
+
+
+def reserve(n: int) -> None:
+    """Let the pool hold ``n`` threads: callers that run on several threads at once (a stereo
+    pair's eyes, each with n / 2) share it."""
+    with _POOL_LOCK:
+        _pool_locked(max(1, int(n)))
 
 
 def bands(height: int, threads: int) -> list[tuple[int, int]]:

@@ -12,13 +12,14 @@ import numpy as np
 
 import lfplay.validate as V
 from lfplay.asset.reader import Asset, read_asset
-from lfplay.device import DEFAULT_DEVICE
+from lfplay.device import DEFAULT_DEVICE, is_cpu
 from lfplay.device import resolve as resolve_device
 from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
 from lfplay.playback import crossval
 from lfplay.playback.noise import RESAMPLE, cubic_weight, estimate_sigma
+from lfplay.playback.parallel import default_threads, reserve
 from lfplay.playback.planar import PlanarGPUState
 from lfplay.playback.sphere import SphereGPUState
 from lfplay.playback.sphere import default_pose as sphere_default_pose
@@ -391,8 +392,60 @@ class Player:
 
     def render_stereo(self, head_pose: Pose, t: float = 0.0, ipd: float = 0.063, **kw) -> tuple[Frame, Frame]:
         """Render both eyes of a head pose; eyes offset by +-ipd/2 along the head's x axis."""
-        left, right = StereoRig(ipd).eyes(head_pose)
-        return self.render(left, t=t, **kw), self.render(right, t=t, **kw)
+        return self.render_eyes(StereoRig(ipd).eyes(head_pose), t=t, **kw)
+
+    def render_eyes(self, eyes, t: float = 0.0, *, temporal=(None, None), threads: int | None = None,
+                    **kw) -> tuple[Frame, Frame]:
+        """Render two eye poses with the same settings (``render``'s); ``temporal``: each eye's
+        ``TemporalDepth`` (a Session's), or None.
+
+        On the CPU with two or more threads, once this frame is loaded and the capture's one-off
+        choices (noise estimate, depth aperture) are made, the two eyes render at once, each on
+        half the threads: the same frames, with one wait for the threads per frame instead of one
+        per eye and pass (the benchmark's stereo Session frame 168-183 against 188-197 ms on two
+        cores). The first such frame renders its eyes one after the other."""
+        if threads is not None:
+            threads = V.integer(threads, "threads", lo=1, hi=1024)
+        n = default_threads() if threads is None else threads
+        if n >= 2 and is_cpu(self.device) and self._settled(t, kw):
+            reserve(n)  # both eyes' launches share the band pool
+            kw1 = dict(kw, threads=max(1, n // 2))
+            return tuple(_eye_pool().map(lambda q: self.render(eyes[q], t=t, temporal=temporal[q], **kw1), (0, 1)))
+        return tuple(self.render(e, t=t, temporal=tm, threads=threads, **kw) for e, tm in zip(eyes, temporal))
+
+    def _settled(self, t, kw) -> bool:
+        """Whether a render with these settings at time t would load nothing and choose nothing
+        once (its frame cached, the noise estimate and depth aperture it needs made): then two
+        may run at once without doing either twice."""
+        try:
+            mode, _ = self._focus(kw.get("focus", "depth"))
+            frame = self.frame_index(t, kw.get("loop", True))
+        except Error:
+            return False  # the render itself says what is wrong
+        depth = mode == "depth"
+        if not self.has_state(frame, depth):
+            return False
+        if depth and kw.get("resample", "auto") == "auto" and self._noise_sigma is None:
+            return False
+        if depth and kw.get("aperture_radius") is None and kw.get("aperture_exponent") is None:
+            return self._depth_aperture is not None
+        return True
+
+
+_EYES = None
+_EYES_LOCK = threading.Lock()
+
+
+def _eye_pool():
+    """Two threads that render a stereo pair's eyes at once (``Player.render_eyes``); each
+    eye's launches go to the band pool as usual."""
+    global _EYES
+    with _EYES_LOCK:
+        if _EYES is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            _EYES = ThreadPoolExecutor(max_workers=2, thread_name_prefix="lfplay-eye")
+        return _EYES
 
 
 def open(path, *, realtime: bool = False, device: str | None = None) -> Player:  # noqa: A001 - the public name is lfplay.open

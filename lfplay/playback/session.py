@@ -383,7 +383,7 @@ class Session:
         t0 = time.perf_counter()
         tmp = [None, None] if refine or self.temporal is None else self.temporal
         if req.stereo is not None:
-            left, right = (p.render(e, t=t_use, temporal=tm, **kw) for e, tm in zip(req.stereo.eyes(req.pose), tmp))
+            left, right = p.render_eyes(req.stereo.eyes(req.pose), t=t_use, temporal=tmp, **kw)
             f = Frame(np.concatenate([left.rgb, right.rgb], axis=1), np.concatenate([left.depth, right.depth], axis=1),
                       np.concatenate([left.coverage, right.coverage], axis=1), req.t, use, 0.0)
         else:

@@ -185,3 +185,43 @@ def test_session_stereo_and_bad_input(animated):
             s.submit(Pose(), 0.0, resample="sharp")
     with pytest.raises(Error, match="closed"):
         s.submit(Pose(), 0.0)
+
+
+def test_render_eyes_at_once_gives_the_frames_of_one_after_the_other(near_far_assets, monkeypatch):
+    """``Player.render_eyes`` on two threads renders a stereo pair's eyes at once (each on half the
+    threads) once the frame is loaded and the capture's one-off choices are made: the same
+    frames as the eyes one after the other on one thread, with and without a Session's depth
+    history; the first pair, before those choices, one after the other."""
+    from lfplay.playback.player import Player
+    from lfplay.playback.temporal import TemporalDepth
+
+    player = lfplay.open(near_far_assets[1.0])
+    names = []
+    orig = Player.render
+
+    def render(self, *a, **kw):
+        names.append((threading.current_thread().name, kw.get("threads")))
+        return orig(self, *a, **kw)
+
+    monkeypatch.setattr(Player, "render", render)
+    rig = StereoRig(0.06)
+    kw = dict(width=40, height=32, fov_y_deg=50.0, focus="depth")
+    for seeded in (False, True):
+        one, both = ([TemporalDepth(), TemporalDepth()] if seeded else [None, None] for _ in range(2))
+        for q in range(4):
+            eyes = rig.eyes(Pose((0.01 * q, 0.005 * q, 0.3)))
+            ref = [orig(player, e, temporal=tm, threads=1, **kw) for e, tm in zip(eyes, one)]
+            names.clear()
+            got = player.render_eyes(eyes, temporal=both, threads=2, **kw)
+            for a, b in zip(ref, got):
+                assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth)
+                assert np.array_equal(a.coverage, b.coverage)
+            assert [t for _, t in names] == [1, 1]  # each eye on half the threads
+            assert all(n.startswith("lfplay-eye") for n, _ in names)
+    # a first render of a frame (nothing chosen yet): one eye after the other, on this thread
+    fresh = lfplay.open(near_far_assets[2.0])
+    names.clear()
+    fresh.render_eyes(rig.eyes(Pose((0.0, 0.0, 0.3))), threads=2, **kw)
+    assert [n for n, _ in names] == [threading.current_thread().name] * 2
+    with pytest.raises(Error, match="threads"):
+        player.render_eyes(rig.eyes(Pose()), threads=0, **kw)
