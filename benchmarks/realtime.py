@@ -114,8 +114,8 @@ def section(ctx) -> dict:
         it = iter(range(10**9))
         return lambda: render(poses[(warm + next(it)) % len(poses)])
 
-    def stereo_pair(pose, **kw_):
-        return [player.render(e, **kw_, **kw) for e in lfplay.StereoRig(0.063).eyes(pose)]
+    def stereo_pair(pose, **kw_):  # as the API renders a pair (Player.render_eyes: both eyes at once)
+        return player.render_eyes(lfplay.StereoRig(0.063).eyes(pose), **kw_, **kw)
 
     # refocus fast path: on the rig plane with a camera's own orientation and intrinsics (256x256)
     cam = a.cameras[centre]
