@@ -406,6 +406,11 @@ class Player:
         cores). The first such frame renders its eyes one after the other."""
         if threads is not None:
             threads = V.integer(threads, "threads", lo=1, hi=1024)
+        if not (isinstance(temporal, (tuple, list)) and len(temporal) == 2):
+            raise Error(f"temporal: expected a pair (left eye's, right eye's TemporalDepth or None), got {temporal!r}")
+        eyes = tuple(eyes)
+        if len(eyes) != 2:
+            raise Error(f"eyes: expected two poses (left, right), got {len(eyes)}")
         n = default_threads() if threads is None else threads
         if n >= 2 and is_cpu(self.device) and self._settled(t, kw):
             reserve(n)  # both eyes' launches share the band pool

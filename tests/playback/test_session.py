@@ -225,3 +225,7 @@ def test_render_eyes_at_once_gives_the_frames_of_one_after_the_other(near_far_as
     assert [n for n, _ in names] == [threading.current_thread().name] * 2
     with pytest.raises(Error, match="threads"):
         player.render_eyes(rig.eyes(Pose()), threads=0, **kw)
+    with pytest.raises(Error, match="temporal: expected a pair"):
+        player.render_eyes(rig.eyes(Pose()), temporal=TemporalDepth(), **kw)
+    with pytest.raises(Error, match="eyes: expected two poses"):
+        player.render_eyes([Pose()], **kw)
