@@ -371,22 +371,18 @@ def markdown(s: dict, plots: dict) -> str:
 
 
 def _turned_line(tp) -> str:
-    """The realtime report's sentence on the head path turned past the capture (``_turned``)."""
+    """The realtime report's sentences on the head path turned past the capture (``_turned``)
+    and on the view looking away from it."""
     if not tp:
         return ""
     ms, r = tp["ms"], tp["ratio_to_facing"]
-    return (f"Turned past the capture (frame {tp['frame']} of the head path, {tp['turned_deg']:.0f} degrees, "
-            f"{100 * tp['uncovered_fraction']:.0f} % of the session frame uncovered, {100 * tp['fallback_fraction']:.0f} % "
-            f"from the fallback camera): plane {_f(ms['plane'])} ms ({_f(r['plane'])}x facing it), depth "
-            f"{_f(ms['depth'])} ms ({_f(r['depth'])}x), session {_f(ms['session_depth'])} ms ({_f(r['session_depth'])}x). "
-            + _away_line(tp.get("looking_away")))
-
-
-def _away_line(aw) -> str:
-    """The sentence on ``_turned``'s view looking away from the capture."""
-    if not aw:
-        return ""
-    ms, r = aw["ms"], aw["ratio_to_facing"]
-    return (f"Looking away ({aw['turned_deg']:.0f} degrees from the path's start, {100 * aw['covered_fraction']:.0f} % of "
-            f"the frame covered): plane {_f(ms['plane'])} ms ({_f(r['plane'])}x facing), depth {_f(ms['depth'])} ms "
-            f"({_f(r['depth'])}x). ")
+    out = (f"Turned past the capture (frame {tp['frame']} of the head path, {tp['turned_deg']:.0f} degrees, "
+           f"{100 * tp['uncovered_fraction']:.0f} % of the session frame uncovered, {100 * tp['fallback_fraction']:.0f} % "
+           f"from the fallback camera): plane {_f(ms['plane'])} ms ({_f(r['plane'])}x facing it), depth "
+           f"{_f(ms['depth'])} ms ({_f(r['depth'])}x), session {_f(ms['session_depth'])} ms ({_f(r['session_depth'])}x). ")
+    aw = tp.get("looking_away")
+    if aw:
+        out += (f"Looking away ({aw['turned_deg']:.0f} degrees from the path's start, {100 * aw['covered_fraction']:.0f} % "
+                f"of the frame covered): plane {_f(aw['ms']['plane'])} ms ({_f(aw['ratio_to_facing']['plane'])}x facing), "
+                f"depth {_f(aw['ms']['depth'])} ms ({_f(aw['ratio_to_facing']['depth'])}x). ")
+    return out
