@@ -233,12 +233,7 @@ def _turned(player, start, kw, ms) -> dict:
     pose = poses[TURNED]
 
     def median_ms(fn, n):
-        ts = []
-        for _ in range(n):
-            t0 = time.perf_counter()
-            fn()
-            ts.append((time.perf_counter() - t0) * 1e3)
-        return float(np.median(ts))
+        return C.timeit(fn, repeats=n, warmup=0)["ms"]
 
     out = {"plane": median_ms(lambda: player.render(pose, focus="plane", **kw), 5),
            "depth": median_ms(lambda: player.render(pose, focus="depth", **kw), 2)}
@@ -251,11 +246,7 @@ def _turned(player, start, kw, ms) -> dict:
     out["session_depth"] = float(np.median(ts[-5:]))
     # the head turned 90 degrees from the start, looking along the rig plane: nothing there that a
     # camera saw (the frame is coverage 0); what the frame costs to say so
-    from lfplay.geometry.pose import Pose, matrix_to_quat
-
-    a = np.radians(AWAY)
-    yaw = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
-    away = Pose(start.position, matrix_to_quat(yaw @ start.rotation))
+    away = head_path(start, 2, hz=1.0, speed=0.0, turn_deg_s=AWAY)[1]  # one step of AWAY degrees, in place
     f_away = player.render(away, focus="depth", **kw)
     away_ms = {"plane": median_ms(lambda: player.render(away, focus="plane", **kw), 5),
                "depth": median_ms(lambda: player.render(away, focus="depth", **kw), 3)}

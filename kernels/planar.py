@@ -142,18 +142,6 @@ def in_view(rig: PlanarRig, p: wp.vec3) -> bool:
     return px >= x0 - ex and px <= x1 + ex and py >= y0 - ey and py <= y1 + ey
 
 
-@wp.func
-def clip_linear(lo: float, hi: float, a: float, b: float) -> wp.vec2:
-    """[lo, hi] cut to where a + b t >= 0 (lo > hi: empty)."""
-    if b > 0.0:
-        lo = wp.max(lo, -a / b)
-    elif b < 0.0:
-        hi = wp.min(hi, -a / b)
-    elif a < 0.0:
-        hi = lo - 1.0
-    return wp.vec2(lo, hi)
-
-
 # the segment test's slack over ``in_view``'s (relative, and absolute in plane units)
 SEGMENT_SLACK_REL = wp.constant(1.0e-3)
 SEGMENT_SLACK_ABS = wp.constant(1.0e-5)
@@ -181,13 +169,14 @@ def segment_in_view(rig: PlanarRig, o: wp.vec3, d: wp.vec3, t_lo: float, t_hi: f
     exb = SEGMENT_SLACK_REL * (sl[0] + sl[1])
     eya = SEGMENT_SLACK_REL * (ab[3] - ab[2]) + SEGMENT_SLACK_ABS
     eyb = SEGMENT_SLACK_REL * (sl[2] + sl[3])
+    # each bound a + b t >= 0 is the Liang-Barsky step clip_edge(-b, a)
     r = wp.vec2(t_lo, t_hi)
-    r = clip_linear(r[0], r[1], z0 + SEGMENT_SLACK_ABS, z1)  # in front of the rig plane (z > 0)
+    r = clip_edge(-z1, z0 + SEGMENT_SLACK_ABS, r)  # in front of the rig plane (z > 0)
     # px >= ab0 - sl0 z - e(z); px <= ab1 + sl1 z + e(z); the same for py
-    r = clip_linear(r[0], r[1], x0 - ab[0] + (sl[0] + exb) * z0 + exa, x1 + (sl[0] + exb) * z1)
-    r = clip_linear(r[0], r[1], ab[1] - x0 + (sl[1] + exb) * z0 + exa, -x1 + (sl[1] + exb) * z1)
-    r = clip_linear(r[0], r[1], y0 - ab[2] + (sl[2] + eyb) * z0 + eya, y1 + (sl[2] + eyb) * z1)
-    r = clip_linear(r[0], r[1], ab[3] - y0 + (sl[3] + eyb) * z0 + eya, -y1 + (sl[3] + eyb) * z1)
+    r = clip_edge(-(x1 + (sl[0] + exb) * z1), x0 - ab[0] + (sl[0] + exb) * z0 + exa, r)
+    r = clip_edge(-(-x1 + (sl[1] + exb) * z1), ab[1] - x0 + (sl[1] + exb) * z0 + exa, r)
+    r = clip_edge(-(y1 + (sl[2] + eyb) * z1), y0 - ab[2] + (sl[2] + eyb) * z0 + eya, r)
+    r = clip_edge(-(-y1 + (sl[3] + eyb) * z1), ab[3] - y0 + (sl[3] + eyb) * z0 + eya, r)
     return r[0] <= r[1] + 1.0e-4 * (wp.abs(r[0]) + wp.abs(r[1])) + 1.0e-20
 
 
