@@ -173,21 +173,30 @@ class PlanarGPUState(KernelState):
                  h, self._bands(threads), split=1)
 
 
+# how far a rig may be from parallel and still count as parallel: the rounding of a rig stored
+# in single precision (a Blender capture's camera axis and its fitted plane's normal differ by
+# 1.4e-7; with 1e-9 no tilted capture counted, and its views lost the joint-view tests). The
+# joint view's slack (1e-4 of its size, ``kernels/planar.py`` in_view) covers far more.
+PARALLEL_TOL = 1e-6
+
+
 def _parallel_rig(surface: PlaneSurface, cameras: list[Camera], rel: np.ndarray):
     """(rotation, intrinsics, principal points (C, 2)) of a parallel planar rig, else None:
-    one orientation looking along -normal, centres on the plane, one focal length and size."""
+    one orientation looking along -normal, centres on the plane, one focal length and size
+    (to ``PARALLEL_TOL``)."""
     rot0 = cameras[0].pose.rotation
     k0 = cameras[0].intrinsics
-    if not np.allclose(rot0[:, 2], surface.normal, atol=1e-9, rtol=0):
+    if not np.allclose(rot0[:, 2], surface.normal, atol=PARALLEL_TOL, rtol=0):
         return None
     scale = max(float(np.abs(rel).max()), 1e-300)
     for cam, p in zip(cameras, rel):
         k = cam.intrinsics
-        if not np.allclose(cam.pose.rotation, rot0, atol=1e-9, rtol=0):
+        if not np.allclose(cam.pose.rotation, rot0, atol=PARALLEL_TOL, rtol=0):
             return None
-        if (k.width, k.height, k.fx, k.fy) != (k0.width, k0.height, k0.fx, k0.fy):
+        if (k.width, k.height) != (k0.width, k0.height) or not np.allclose((k.fx, k.fy), (k0.fx, k0.fy),
+                                                                            rtol=PARALLEL_TOL, atol=0):
             return None
-        if abs(float(p @ surface.normal)) > 1e-9 * scale:
+        if abs(float(p @ surface.normal)) > PARALLEL_TOL * scale:
             return None
     return rot0, k0, np.array([[c.intrinsics.cx, c.intrinsics.cy] for c in cameras])
 

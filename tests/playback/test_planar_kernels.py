@@ -174,6 +174,44 @@ def test_refocus_fast_path_only_where_it_applies(lf):
     assert st._refocus_shifts(cam.pose, K, 2.0, 0.15, 4.0) is None  # other intrinsics
 
 
+def test_a_tilted_rig_stored_in_single_precision_counts_as_parallel():
+    """A parallel rig looking down at a slant, its poses rounded to float32 as a stored capture's
+    are (a Blender capture's camera axis and plane normal differ by 1.4e-7), still gets the
+    joint field of view (``PARALLEL_TOL``), and with it the same frames as without (focus plane
+    and depth, a view turned 40 degrees, partly past the capture); a camera toed in by 1e-4 rad
+    does not."""
+    rig = load_rig({"kind": "planar", "nx": 5, "ny": 4, "spacing": [0.05, 0.05], "resolution": [48, 48],
+                    "fov_y_deg": 40.0, "position": [0, 1.5, 2], "look_at": [0, 1.2, -8]})
+    from lfplay.geometry.pose import matrix_to_quat
+
+    def turned_x(rot, a):
+        return rot @ np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+
+    # the capture's rounding: float32 centres, every camera's axis 1.4e-7 rad off the plane's normal
+    cams = [Camera(Pose(np.float32(c.pose.position), matrix_to_quat(turned_x(c.pose.rotation, 1.4e-7))), c.intrinsics)
+            for c in rig.cameras]
+    assert np.abs(cams[0].pose.rotation[:, 2] - rig.surface.normal).max() > 1e-8  # what a 1e-9 test refused
+    colour, depth = synthetic.capture(rig)
+    st = PlanarGPUState(rig.surface, cams, colour, depth)
+    st.extend = False
+    assert st.rig.view_ok == 1
+    a = np.radians(40.0)
+    pose = Pose.look_at((0.02, 1.51, 2.3), (0.02 + np.sin(a), 1.4, 2.3 - np.cos(a)))
+    k = Intrinsics.from_fov(40, 32, 50.0)
+    kw = dict(alpha=1.5 * st.spacing, s=4.0)
+    sp = search_for_iterations(0.9, 12.0, 12)
+    with_test = [st.render(pose, k, focus=3.0, **kw), st.render(pose, k, focus="depth", search=sp, **kw)]
+    st.rig.view_ok = 0
+    without = [st.render(pose, k, focus=3.0, **kw), st.render(pose, k, focus="depth", search=sp, **kw)]
+    for x, y in zip(with_test, without):
+        assert (x[2] == 0).mean() > 0.05 and (x[2] > 0).mean() > 0.05, (x[2] > 0).mean()  # both kinds of pixel
+        for u, v in zip(x, y):
+            np.testing.assert_array_equal(u, v)
+    toed = [cams[0], Camera(Pose(cams[1].pose.position, matrix_to_quat(turned_x(cams[1].pose.rotation, 1e-4))),
+                            cams[1].intrinsics)] + cams[2:]
+    assert PlanarGPUState(rig.surface, toed, colour, depth).rig.view_ok == 0
+
+
 def test_joint_field_of_view_test_changes_no_pixel():
     """The planar blend's joint field of view (``in_view``: coverage 0 at once where no camera of
     a parallel rig can have the point in its image) gives the same frames as looking at every
