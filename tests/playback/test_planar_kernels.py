@@ -197,16 +197,7 @@ def test_a_tilted_rig_stored_in_single_precision_counts_as_parallel():
     assert st.rig.view_ok == 1
     a = np.radians(40.0)
     pose = Pose.look_at((0.02, 1.51, 2.3), (0.02 + np.sin(a), 1.4, 2.3 - np.cos(a)))
-    k = Intrinsics.from_fov(40, 32, 50.0)
-    kw = dict(alpha=1.5 * st.spacing, s=4.0)
-    sp = search_for_iterations(0.9, 12.0, 12)
-    with_test = [st.render(pose, k, focus=3.0, **kw), st.render(pose, k, focus="depth", search=sp, **kw)]
-    st.rig.view_ok = 0
-    without = [st.render(pose, k, focus=3.0, **kw), st.render(pose, k, focus="depth", search=sp, **kw)]
-    for x, y in zip(with_test, without):
-        assert (x[2] == 0).mean() > 0.05 and (x[2] > 0).mean() > 0.05, (x[2] > 0).mean()  # both kinds of pixel
-        for u, v in zip(x, y):
-            np.testing.assert_array_equal(u, v)
+    _same_with_and_without_joint_view(st, pose, 3.0, search_for_iterations(0.9, 12.0, 12), covered=0.05)
     toed = [cams[0], Camera(Pose(cams[1].pose.position, matrix_to_quat(turned_x(cams[1].pose.rotation, 1e-4))),
                             cams[1].intrinsics)] + cams[2:]
     assert PlanarGPUState(rig.surface, toed, colour, depth).rig.view_ok == 0
@@ -224,14 +215,20 @@ def test_joint_field_of_view_test_changes_no_pixel():
     st.extend = False  # compare the kernels' own coverage
     assert st.rig.view_ok == 1
     pose = Pose.look_at((0.02, 0.01, 2.3), (0.9, 0.2, 0.0))
+    _same_with_and_without_joint_view(st, pose, 2.0, search_for_iterations(0.9, 2.1, 12), covered=0.2)
+
+
+def _same_with_and_without_joint_view(st, pose, focus, sp, covered):
+    """Focus-plane and depth frames of ``pose`` (40x32, 50 degrees) with the state's joint field
+    of view and without it (view_ok = 0): the same to the bit, each frame with more than 5 %
+    of its pixels uncovered and more than ``covered`` covered (both kinds of pixel)."""
     k = Intrinsics.from_fov(40, 32, 50.0)
     kw = dict(alpha=1.5 * st.spacing, s=4.0)
-    sp = search_for_iterations(0.9, 2.1, 12)
-    with_test = [st.render(pose, k, focus=2.0, **kw), st.render(pose, k, focus="depth", search=sp, **kw)]
+    with_test = [st.render(pose, k, focus=focus, **kw), st.render(pose, k, focus="depth", search=sp, **kw)]
     st.rig.view_ok = 0
-    without = [st.render(pose, k, focus=2.0, **kw), st.render(pose, k, focus="depth", search=sp, **kw)]
+    without = [st.render(pose, k, focus=focus, **kw), st.render(pose, k, focus="depth", search=sp, **kw)]
     for a, b in zip(with_test, without):
-        assert ((a[2] == 0).mean() > 0.05) and ((a[2] > 0).mean() > 0.2)  # both kinds of pixel
+        assert (a[2] == 0).mean() > 0.05 and (a[2] > 0).mean() > covered, (a[2] > 0).mean()
         for x, y in zip(a, b):
             np.testing.assert_array_equal(x, y)
 
