@@ -42,7 +42,7 @@ def _state(count: int, res: int, facing: str = "in"):
         scene = R.room_scene()
     rig = load_rig(spec)
     colour, depth = scene.capture(rig.cameras)
-    st = S.SphereGPUState(rig.surface, rig.cameras, colour, depth)
+    st = S.SphereState(rig.surface, rig.cameras, colour, depth)
     fin = depth[np.isfinite(depth)]
     return rig, scene, st, search_for_iterations(float(fin.min()), float(fin.max()), 16)
 
@@ -128,7 +128,7 @@ def _pathtraced_object(spp_capture: int = 64, spp_reference: int = 256) -> dict:
     caps = [scenes.render(sc, c, spp=spp_capture, seed=i) for i, c in enumerate(rig.cameras)]
     colour = np.stack([c[0] for c in caps])
     depth = np.stack([c[1] for c in caps])
-    st = S.SphereGPUState(rig.surface, rig.cameras, colour, depth)
+    st = S.SphereState(rig.surface, rig.cameras, colour, depth)
     fin = depth[np.isfinite(depth)]
     sp = search_for_iterations(float(fin.min()), float(fin.max()), 16)
     vals = []

@@ -152,10 +152,10 @@ def texture_control(
 
 
 class Floor:
-    """The gather floor of one focus-plane view of a ``PlanarGPUState``.
+    """The gather floor of one focus-plane view of a ``PlanarState``.
 
     Args:
-        state: the uploaded frame (``lfplay.playback.state.PlanarGPUState``).
+        state: the uploaded frame (``lfplay.playback.state.PlanarState``).
         pose, k: the view (``Pose``, ``Intrinsics``).
         focus, alpha, s: the focus-plane render's arguments.
         maxk: most cameras recorded per pixel (grown automatically when too small).

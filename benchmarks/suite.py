@@ -353,7 +353,7 @@ def plenpy_section(ctx: Ctx) -> dict:
     from lfplay.importers import read_hci_config
 
     from lfplay.geometry.rig import plane_from_cameras
-    from lfplay.playback.planar import PlanarGPUState
+    from lfplay.playback.planar import PlanarState
 
     from . import refocus as R
 
@@ -376,7 +376,7 @@ def plenpy_section(ctx: Ctx) -> dict:
     # ours: the focus-plane render from the centre camera, all 81 cameras, uniform weights (s = 0)
     surface, _ = plane_from_cameras(cams)
     ny, nx, h, w, _ = views.shape
-    st = PlanarGPUState(surface, cams, views.reshape(ny * nx, h, w, 3), None)
+    st = PlanarState(surface, cams, views.reshape(ny * nx, h, w, 3), None)
     centre = cams[sc.ny // 2 * sc.nx + sc.nx // 2]
     # focus plane distance from the rig plane: the plane is the cameras' plane, looking along -normal
     kw = dict(focus=z, alpha=1.0e3 * sc.baseline, s=0.0)
@@ -428,7 +428,7 @@ def plenpy_section(ctx: Ctx) -> dict:
 def synthetic_state(nx: int, ny: int, spacing: float = 0.05, tile: int = 32, seed: int = 0):
     """A planar rig of nx x ny cameras with random colour and a flat depth 3 m away (timing only)."""
     from lfplay.geometry.rig import load_rig
-    from lfplay.playback.planar import PlanarGPUState
+    from lfplay.playback.planar import PlanarState
 
     rig = load_rig({"kind": "planar", "nx": nx, "ny": ny, "spacing": [spacing, spacing], "resolution": [tile, tile],
                     "fov_y_deg": 40.0, "position": [0.0, 0.0, 3.0], "look_at": [0.0, 0.0, 0.0], "up": [0.0, 1.0, 0.0]})
@@ -436,7 +436,7 @@ def synthetic_state(nx: int, ny: int, spacing: float = 0.05, tile: int = 32, see
     c = len(rig.cameras)
     colour = rng.random((c, tile, tile, 3), dtype=np.float32)
     depth = np.full((c, tile, tile), 3.0, np.float32)
-    return PlanarGPUState(rig.surface, rig.cameras, colour, depth), rig
+    return PlanarState(rig.surface, rig.cameras, colour, depth), rig
 
 
 def camera_count(ctx: Ctx) -> dict:

@@ -25,7 +25,7 @@ FOCUS_SPAN = 64
 DEPTH_SPAN = 32
 
 
-class PlanarGPUState(KernelState):
+class PlanarState(KernelState):
     """Everything the planar kernels read for one frame, uploaded once and reused.
 
     Args:

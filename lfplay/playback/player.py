@@ -20,8 +20,8 @@ from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
 from lfplay.playback import crossval
 from lfplay.playback.noise import RESAMPLE, cubic_weight, estimate_sigma
 from lfplay.playback.parallel import default_threads, reserve
-from lfplay.playback.planar import PlanarGPUState
-from lfplay.playback.sphere import SphereGPUState
+from lfplay.playback.planar import PlanarState
+from lfplay.playback.sphere import SphereState
 from lfplay.playback.sphere import default_pose as sphere_default_pose
 from lfplay.playback.state import search_for_iterations
 
@@ -64,9 +64,9 @@ class Frame:
 # asset surface kind -> builder(asset, colour, depth) of its kernel state; a new
 # parameterisation is one entry here (and its state class)
 STATES = {
-    "plane": lambda a, colour, depth, device: PlanarGPUState(a.surface, a.cameras, colour, depth, a.proxies,
+    "plane": lambda a, colour, depth, device: PlanarState(a.surface, a.cameras, colour, depth, a.proxies,
                                                              a.load_proxy_depth(), device=device),
-    "sphere": lambda a, colour, depth, device: SphereGPUState(a.surface, a.cameras, colour, depth, device=device),
+    "sphere": lambda a, colour, depth, device: SphereState(a.surface, a.cameras, colour, depth, device=device),
 }
 
 

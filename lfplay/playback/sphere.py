@@ -173,7 +173,7 @@ def _nn_angles(dirs: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ the state
-class SphereGPUState(KernelState):
+class SphereState(KernelState):
     """Everything the spherical kernels read for one frame, uploaded once and reused.
 
     Args:

@@ -18,7 +18,7 @@ from lfplay.reference.common import FAR, blend, finish, focus_depth, pixel_rays,
 
 def render(surface: PlaneSurface, cameras: list[Camera], colour: np.ndarray, depth, pose: Pose, k: Intrinsics, *,
            focus, alpha: float, s: float, search: SearchSettings | None = None, proxies=(), proxy_depth=None):
-    """Reference planar render; same arguments and outputs as ``PlanarGPUState.render``."""
+    """Reference planar render; same arguments and outputs as ``PlanarState.render``."""
     origin = surface.origin
     cams = relative(cameras, origin)
     cam_x = np.array([[c.pose.position @ surface.u_axis, c.pose.position @ surface.v_axis, 0.0] for c in cams])

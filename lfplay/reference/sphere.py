@@ -24,7 +24,7 @@ from lfplay.reference.common import blend, finish, focus_depth, pixel_rays, rela
 
 def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, depth, pose: Pose, k: Intrinsics, *,
            focus, alpha: float, s: float, search: SearchSettings | None = None):
-    """Reference spherical render; same arguments and outputs as ``SphereGPUState.render``."""
+    """Reference spherical render; same arguments and outputs as ``SphereState.render``."""
     centre = np.asarray(surface.center, np.float64)
     radius = float(surface.radius)
     cams = relative(cameras, centre)

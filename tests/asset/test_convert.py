@@ -30,11 +30,11 @@ def test_kernels_read_the_tiles_in_place_on_the_cpu():
     import synthetic
 
     from lfplay.geometry.rig import load_rig
-    from lfplay.playback.planar import PlanarGPUState
+    from lfplay.playback.planar import PlanarState
 
     rig = load_rig({"kind": "planar", "nx": 2, "ny": 2, "spacing": [0.1, 0.1], "resolution": [8, 8], "fov_y_deg": 40.0,
                     "position": [0, 0, 2], "look_at": [0, 0, 0]})
     colour, depth = synthetic.capture(rig)
-    st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    st = PlanarState(rig.surface, rig.cameras, colour, depth)
     np.testing.assert_array_equal(st.colour.f.numpy(), colour)
     assert st.colour.f.numpy().ctypes.data == colour.ctypes.data  # no copy

@@ -20,8 +20,8 @@ from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
-from lfplay.playback.planar import PlanarGPUState
-from lfplay.playback.sphere import SphereGPUState
+from lfplay.playback.planar import PlanarState
+from lfplay.playback.sphere import SphereState
 from lfplay.asset.video import dequantise_depth
 from lfplay.playback.state import sanitize_depth, search_for_iterations
 from lfplay.playback.temporal import TemporalDepth
@@ -56,8 +56,8 @@ def planar():
     rig = load_rig(PLANAR)
     colour, depth = synthetic.capture(rig)
     tiles, atlas = eight_bit(colour, 5)
-    return (rig, PlanarGPUState(rig.surface, rig.cameras, tiles, depth),
-            PlanarGPUState(rig.surface, rig.cameras, atlas, depth), search_for_iterations(0.9, 2.1, 16))
+    return (rig, PlanarState(rig.surface, rig.cameras, tiles, depth),
+            PlanarState(rig.surface, rig.cameras, atlas, depth), search_for_iterations(0.9, 2.1, 16))
 
 
 POSES = [Pose.look_at((0.13, 0.07, 2.6), (0, 0, 0)), Pose.look_at((-0.05, 0.05, 2.0), (0, 0.1, 0)),
@@ -98,8 +98,8 @@ def test_sphere_kernels_read_an_8_bit_atlas_as_its_float_tiles():
     rig = load_rig(SPHERE)
     colour, depth = R.object_scene().capture(rig.cameras)
     tiles, atlas = eight_bit(colour, 11)
-    f32 = SphereGPUState(rig.surface, rig.cameras, tiles, depth)
-    u8 = SphereGPUState(rig.surface, rig.cameras, atlas, depth)
+    f32 = SphereState(rig.surface, rig.cameras, tiles, depth)
+    u8 = SphereState(rig.surface, rig.cameras, atlas, depth)
     fin = depth[np.isfinite(depth)]
     sp = search_for_iterations(float(fin.min()), float(fin.max()), 16)
     pose = Pose.look_at((0.3, 0.4, 2.6), (0, 0, 0))
@@ -121,7 +121,7 @@ def test_colour_atlas_checks_its_layout():
         ca[8]
     rig = load_rig(dict(PLANAR, nx=3, ny=3))
     with pytest.raises(Error, match=r"colour atlas: expected shape \(9, H, W, 3\), got \(8, 32, 20, 3\)"):
-        PlanarGPUState(rig.surface, rig.cameras, ca, None)
+        PlanarState(rig.surface, rig.cameras, ca, None)
 
 
 def test_a_video_assets_player_reads_its_decoded_frames_in_place(tmp_path):
@@ -147,7 +147,7 @@ def test_a_video_assets_player_reads_its_decoded_frames_in_place(tmp_path):
     old = clean_depth(dequantise_depth(unpack_atlas(codes, 9, a.columns, 23, 31), q["near"], q["far"], q["bits"]))
     np.testing.assert_array_equal(ff.depth, old)
     assert np.isinf(ff.depth[:, :4]).all() and np.isfinite(ff.depth[:, 4:]).all()
-    st_k = PlanarGPUState(rig.surface, rig.cameras, fk.color, fk.depth)  # on the CPU: no copy of either
+    st_k = PlanarState(rig.surface, rig.cameras, fk.color, fk.depth)  # on the CPU: no copy of either
     assert st_k.depth.ptr == fk.depth.tiles.ctypes.data and st_k.colour.b.ptr == fk.color.atlas.ctypes.data
 
     p = lfplay.open(tmp_path / "v")
@@ -160,7 +160,7 @@ def test_a_video_assets_player_reads_its_decoded_frames_in_place(tmp_path):
     np.testing.assert_array_equal(st.colour_tiles(), ff.color)
     np.testing.assert_array_equal(st.depth.numpy(), sanitize_depth(ff.depth))
     sp = search_for_iterations(*a.depth_range, 32)
-    want = PlanarGPUState(rig.surface, rig.cameras, ff.color, ff.depth)
+    want = PlanarState(rig.surface, rig.cameras, ff.color, ff.depth)
     kw = dict(focus="depth", alpha=1.5 * st.spacing, s=4.0, search=sp)
     same(st.render(pose, k, **kw), want.render(pose, k, **kw))
     p.close()

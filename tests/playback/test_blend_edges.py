@@ -23,7 +23,7 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
 from lfplay.playback import crossval, noise
-from lfplay.playback.planar import PlanarGPUState
+from lfplay.playback.planar import PlanarState
 from lfplay.playback.state import search_for_iterations, warp
 
 wp = warp()
@@ -74,7 +74,7 @@ def lf():
     rig = load_rig(RIG)
     cols, deps = zip(*[shoot(c) for c in rig.cameras])
     colour, depth = np.stack(cols), np.stack(deps)
-    return rig, colour, depth, PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    return rig, colour, depth, PlanarState(rig.surface, rig.cameras, colour, depth)
 
 
 def _bilinear_sample(img, dep, u, v, z, tol, cubic=1.0):

@@ -16,7 +16,7 @@ from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
-from lfplay.playback.planar import PlanarGPUState
+from lfplay.playback.planar import PlanarState
 from lfplay.playback.state import search_for_iterations
 
 RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [48, 48], "fov_y_deg": 40.0,
@@ -105,8 +105,8 @@ def test_planar_kernels_cuda_match_cpu(mode, eight):
 
         q = np.round(np.clip(colour, 0, 1) * 255).astype(np.uint8)
         colour = ColourAtlas(pack_atlas(q, 4), len(q), 4, q.shape[1], q.shape[2])
-    cpu = PlanarGPUState(rig.surface, rig.cameras, colour, depth, device="cpu")
-    gpu = PlanarGPUState(rig.surface, rig.cameras, colour, depth, device="cuda:0")
+    cpu = PlanarState(rig.surface, rig.cameras, colour, depth, device="cpu")
+    gpu = PlanarState(rig.surface, rig.cameras, colour, depth, device="cuda:0")
     k = Intrinsics.from_fov(64, 64, 30.0)
     pose = Pose.look_at((0.07, -0.03, 2.4), (0, 0, 0))
     kw = dict(focus=2.0, alpha=1.5 * cpu.spacing, s=4.0)

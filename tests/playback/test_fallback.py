@@ -21,8 +21,8 @@ from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
 from lfplay.geometry.surfaces import SphereSurface
 from lfplay.kernels.common import FALLBACK_COVERAGE
-from lfplay.playback.planar import PlanarGPUState
-from lfplay.playback.sphere import SphereGPUState
+from lfplay.playback.planar import PlanarState
+from lfplay.playback.sphere import SphereState
 from lfplay.playback.state import search_for_iterations, warp
 
 RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [40, 40], "fov_y_deg": 40.0,
@@ -49,14 +49,14 @@ MAX_FLIPPED = 0.01
 def lf():
     rig = load_rig(RIG)
     colour, depth = synthetic.capture(rig)
-    return rig, colour, depth, PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    return rig, colour, depth, PlanarState(rig.surface, rig.cameras, colour, depth)
 
 
 @pytest.fixture(scope="module")
 def as_sphere(lf):
     rig, colour, depth, _ = lf
     surface = SphereSurface(np.array([0.0, 0.0, 2.0 - BIG]), BIG, "in")
-    return surface, SphereGPUState(surface, rig.cameras, colour, depth)
+    return surface, SphereState(surface, rig.cameras, colour, depth)
 
 
 def _seen(rig, depth, pose, k, tol=0.02):
@@ -103,7 +103,7 @@ def test_never_black_where_a_camera_saw_the_surface(lf, name):
 def test_focus_plane_falls_back_to_cameras_that_see_the_focus_point(lf, name):
     """Focus-plane mode (and assets without depth): 'sees' is 'has the focus point in view'."""
     rig, colour, _, _ = lf
-    st = PlanarGPUState(rig.surface, rig.cameras, colour, None)  # no depth
+    st = PlanarState(rig.surface, rig.cameras, colour, None)  # no depth
     pose = EDGE_POSES[name]
     rgb, dep, cov = st.render(pose, K, focus=2.0, alpha=0.12, s=1.0)
     cam = Camera(pose, K)
@@ -192,7 +192,7 @@ def test_fill_kernel_matches_numpy_twin(rng):
         dep = np.where(cov > 0, rng.uniform(1, 3, (h, w)), 0).astype(np.float32)
         rgb = np.where(cov[..., None] > 0, rng.random((h, w, 3)), 0).astype(np.float32)
         out = [wp.array(rgb, dtype=wp.vec3), wp.array(dep, dtype=float), wp.array(cov, dtype=float)]
-        st = PlanarGPUState.__new__(PlanarGPUState)
+        st = PlanarState.__new__(PlanarState)
         got = st._finish(out)[0]
         want = np.clip(ref_fill.extend(rgb, dep, cov), 0, 1)
         assert np.array_equal(got, want), case
@@ -215,7 +215,7 @@ def test_fill_corner_takes_the_nearer_covered_pixel():
     rgb[:4, 5] = (0.9, 0.9, 1.0)  # far up: what the long stretch would bring down
     dep = np.where(cov > 0, 2.0, 0.0).astype(np.float32)
     wp = warp()
-    st = PlanarGPUState.__new__(PlanarGPUState)
+    st = PlanarState.__new__(PlanarState)
     got = st._finish([wp.array(rgb, dtype=wp.vec3), wp.array(dep, dtype=float), wp.array(cov, dtype=float)])[0]
     want = np.clip(ref_fill.extend(rgb, dep, cov), 0, 1)
     assert np.array_equal(got, want)
@@ -234,9 +234,9 @@ def test_fill_past_the_rig_keeps_the_local_mean_of_the_border(lf, rig_kind):
     colour, depth = synthetic.capture(rig)
     noisy = np.clip(colour + np.random.default_rng(1).normal(0.0, 0.05, colour.shape), 0, 1).astype(np.float32)
     if rig_kind == "planar":
-        st = PlanarGPUState(rig.surface, rig.cameras, noisy, depth)
+        st = PlanarState(rig.surface, rig.cameras, noisy, depth)
     else:
-        st = SphereGPUState(SphereSurface(np.array([0.0, 0.0, 2.0 - BIG]), BIG, "in"), rig.cameras, noisy, depth)
+        st = SphereState(SphereSurface(np.array([0.0, 0.0, 2.0 - BIG]), BIG, "in"), rig.cameras, noisy, depth)
     for name, pose in EDGE_POSES.items():
         st.extend = False
         rgb, dep, cov = st.render(pose, K, focus="depth", alpha=0.12, s=1.0, search=SEARCH)
@@ -337,7 +337,7 @@ def edge_renders():
     for spacing, n in ((0.1, 5), (0.05, 9)):
         rig = load_rig(dict(RIG, nx=n, ny=n, spacing=[spacing, spacing]))
         colour, depth = synthetic.capture(rig)
-        st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+        st = PlanarState(rig.surface, rig.cameras, colour, depth)
         for name in sorted(EDGE_POSES):
             out.extend(st.render(EDGE_POSES[name], K, focus="depth", alpha=0.12, s=1.0, search=SEARCH))
     return out

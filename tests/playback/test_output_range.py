@@ -11,8 +11,8 @@ import lfplay.reference.sphere as R
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
-from lfplay.playback.planar import PlanarGPUState
-from lfplay.playback.sphere import SphereGPUState
+from lfplay.playback.planar import PlanarState
+from lfplay.playback.sphere import SphereState
 from lfplay.playback.state import search_for_iterations
 from lfplay.playback.temporal import TemporalDepth
 
@@ -38,7 +38,7 @@ def test_planar_frames_are_in_unit_range(rng, run_form):
     rig = load_rig({"kind": "planar", "nx": 4, "ny": 4, "spacing": [0.1, 0.1], "resolution": [32, 32], "fov_y_deg": 40.0,
                     "position": [0, 0, 2], "look_at": [0, 0, 0]})
     colour, depth = synthetic.capture(rig)
-    st = PlanarGPUState(rig.surface, rig.cameras, hdr(colour, rng), depth)
+    st = PlanarState(rig.surface, rig.cameras, hdr(colour, rng), depth)
     st.run_form = run_form
     sp = search_for_iterations(0.9, 2.1, 16)
     kw = dict(alpha=1.5 * st.spacing, s=4.0)
@@ -57,7 +57,7 @@ def test_sphere_frames_are_in_unit_range(rng):
     rig = load_rig({"kind": "sphere", "facing": "in", "count": 80, "radius": 2.0, "center": [0.0, 0.0, 0.0],
                     "resolution": [32, 32], "fov_y_deg": 50.0, "layout": "fibonacci"})
     colour, depth = R.object_scene().capture(rig.cameras)
-    st = SphereGPUState(rig.surface, rig.cameras, hdr(colour, rng), depth)
+    st = SphereState(rig.surface, rig.cameras, hdr(colour, rng), depth)
     fin = depth[np.isfinite(depth)]
     sp = search_for_iterations(float(fin.min()), float(fin.max()), 16)
     pose = Pose.look_at((0.3, 0.4, 2.6), (0, 0, 0))

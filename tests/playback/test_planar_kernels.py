@@ -11,7 +11,7 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
 from lfplay.kernels.common import FALLBACK_COVERAGE
-from lfplay.playback.planar import PlanarGPUState
+from lfplay.playback.planar import PlanarState
 from lfplay.playback.state import search_for_iterations
 
 RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [48, 48], "fov_y_deg": 40.0,
@@ -32,7 +32,7 @@ MAX_FLIPPED = 0.005
 def lf():
     rig = load_rig(RIG)
     colour, depth = synthetic.capture(rig)
-    return rig, colour, depth, PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    return rig, colour, depth, PlanarState(rig.surface, rig.cameras, colour, depth)
 
 
 def _compare(a, b):
@@ -116,8 +116,8 @@ def test_tilted_rig_equals_untilted_with_viewer_moved():
     colour, depth = synthetic.capture(flat)
     colour_t, depth_t = synthetic.capture(tilted, world_from_scene)
     assert np.abs(colour - colour_t).max() < 1e-4  # the tilted rig saw the same images
-    a = PlanarGPUState(flat.surface, flat.cameras, colour, depth)
-    b = PlanarGPUState(tilted.surface, tilted.cameras, colour_t, depth_t)
+    a = PlanarState(flat.surface, flat.cameras, colour, depth)
+    b = PlanarState(tilted.surface, tilted.cameras, colour_t, depth_t)
     for pose in POSES:
         moved = m @ pose
         for focus in (2.0, "depth"):
@@ -192,7 +192,7 @@ def test_a_tilted_rig_stored_in_single_precision_counts_as_parallel():
             for c in rig.cameras]
     assert np.abs(cams[0].pose.rotation[:, 2] - rig.surface.normal).max() > 1e-8  # what a 1e-9 test refused
     colour, depth = synthetic.capture(rig)
-    st = PlanarGPUState(rig.surface, cams, colour, depth)
+    st = PlanarState(rig.surface, cams, colour, depth)
     st.extend = False
     assert st.rig.view_ok == 1
     a = np.radians(40.0)
@@ -200,7 +200,7 @@ def test_a_tilted_rig_stored_in_single_precision_counts_as_parallel():
     _same_with_and_without_joint_view(st, pose, 3.0, search_for_iterations(0.9, 12.0, 12), covered=0.05)
     toed = [cams[0], Camera(Pose(cams[1].pose.position, matrix_to_quat(turned_x(cams[1].pose.rotation, 1e-4))),
                             cams[1].intrinsics)] + cams[2:]
-    assert PlanarGPUState(rig.surface, toed, colour, depth).rig.view_ok == 0
+    assert PlanarState(rig.surface, toed, colour, depth).rig.view_ok == 0
 
 
 def test_joint_field_of_view_test_changes_no_pixel():
@@ -211,7 +211,7 @@ def test_joint_field_of_view_test_changes_no_pixel():
     rig = load_rig({"kind": "planar", "nx": 5, "ny": 4, "spacing": [0.05, 0.05], "resolution": [48, 48],
                     "fov_y_deg": 40.0, "position": [0, 0, 2], "look_at": [0, 0, 0]})
     colour, depth = synthetic.capture(rig)
-    st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    st = PlanarState(rig.surface, rig.cameras, colour, depth)
     st.extend = False  # compare the kernels' own coverage
     assert st.rig.view_ok == 1
     pose = Pose.look_at((0.02, 0.01, 2.3), (0.9, 0.2, 0.0))
@@ -288,7 +288,7 @@ def test_focus_plane_fast_kernel_matches_the_general_one(lf, layout, alpha, s):
         rig, colour, depth, st = lf
     else:
         rig, colour, depth = _converged_rig(jitter=0.3 if layout == "jittered" else 0.0)
-        st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+        st = PlanarState(rig.surface, rig.cameras, colour, depth)
     st.extend = False  # the kernels' own coverage
     k = Intrinsics.from_fov(FOCUS_SPAN + 13, 37, 50.0)
     try:
@@ -327,7 +327,7 @@ def test_focus_plane_fast_kernel_past_the_capture_takes_the_general_fallback_cam
                        for c in rig.cameras]
     assert (len(rig.cameras) > MASK_CAMS) == (nx == 23)
     colour, depth = synthetic.capture(rig)
-    st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    st = PlanarState(rig.surface, rig.cameras, colour, depth)
     st.extend = False
     k = Intrinsics.from_fov(70, 31, 50.0)
     for yaw in (20.0, 40.0):
@@ -394,7 +394,7 @@ def test_run_mask_holds_every_camera_that_sees_a_focus_point_of_the_run():
     rig.cameras = [Camera(Pose.look_at(np.asarray(c.pose.position) + np.r_[rng.uniform(-0.3, 0.3, 2) * 0.045, 0.0],
                                        (0.05, -0.03, 0.0)), c.intrinsics) for c in rig.cameras]
     colour, depth = synthetic.capture(rig)
-    st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    st = PlanarState(rig.surface, rig.cameras, colour, depth)
     k = Intrinsics.from_fov(70, 31, 50.0)
     span = 16
     for yaw in (10.0, 30.0, 50.0):
@@ -456,7 +456,7 @@ def test_segment_view_never_turns_away_a_ray_a_camera_sees(shifted):
         shift = rng.uniform(-6, 6, 2) if shifted else np.zeros(2)
         cams.append(Camera(c.pose, Intrinsics(k0.width, k0.height, k0.fx, k0.fy, k0.cx + shift[0], k0.cy + shift[1])))
     colour, depth = synthetic.capture(base)
-    st = PlanarGPUState(base.surface, cams, colour, depth)
+    st = PlanarState(base.surface, cams, colour, depth)
     assert st.rig.view_ok == 1
     sp = st._search(search_for_iterations(0.5, 6.0, 16, "march"))
     k = Intrinsics.from_fov(48, 36, 60.0)
@@ -488,7 +488,7 @@ def test_depth_kernel_run_form_matches_the_per_pixel_one(lf, layout, method, occ
         rig, colour, depth, st = lf
     else:
         rig, colour, depth = _converged_rig(jitter=0.3 if layout == "jittered" else 0.0)
-        st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+        st = PlanarState(rig.surface, rig.cameras, colour, depth)
     st.extend = False
     sp = search_for_iterations(0.9, 2.1, 12, method, occlusion=occlusion)
     k = Intrinsics.from_fov(DEPTH_SPAN + 9, 31, 50.0)

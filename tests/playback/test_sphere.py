@@ -41,7 +41,7 @@ class Captured:
         self.rig = load_rig(spec)
         self.scene = scene
         self.colour, self.depth = scene.capture(self.rig.cameras)
-        self.state = S.SphereGPUState(self.rig.surface, self.rig.cameras, self.colour, self.depth)
+        self.state = S.SphereState(self.rig.surface, self.rig.cameras, self.colour, self.depth)
         fin = self.depth[np.isfinite(self.depth)]
         self.near, self.far = float(fin.min()), float(fin.max())
         self.search = search_for_iterations(self.near, self.far, 16)

@@ -19,7 +19,7 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
 from lfplay.kernels.common import FALLBACK_COVERAGE
-from lfplay.playback.planar import PlanarGPUState
+from lfplay.playback.planar import PlanarState
 from lfplay.playback.state import sanitize_depth, search_for_iterations
 
 RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [32, 32], "fov_y_deg": 40.0,
@@ -54,7 +54,7 @@ def _check_frame(rgb, dep, cov):
 def lf():
     rig = load_rig(RIG)
     colour, depth = synthetic.capture(rig)
-    return rig, colour, depth, PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    return rig, colour, depth, PlanarState(rig.surface, rig.cameras, colour, depth)
 
 
 def _render_all(st, pose, k=K, alpha=0.12, s=1.0, iters=12, method="march"):
@@ -137,8 +137,8 @@ def test_rig_far_from_the_origin_equals_rig_at_origin(offset):
     base_rig, far_rig = _scaled_rig(1.0), _scaled_rig(1.0, offset)
     c0, d0 = _shoot_scaled(base_rig, 1.0, (0, 0, 0))
     c1, d1 = _shoot_scaled(far_rig, 1.0, offset)
-    a = PlanarGPUState(base_rig.surface, base_rig.cameras, c0, d0)
-    b = PlanarGPUState(far_rig.surface, far_rig.cameras, c1, d1)
+    a = PlanarState(base_rig.surface, base_rig.cameras, c0, d0)
+    b = PlanarState(far_rig.surface, far_rig.cameras, c1, d1)
     for focus in (2.0, "depth"):
         sp = search_for_iterations(NEAR, FAR, 12) if focus == "depth" else None
         ra = a.render(_viewer(1.0, (0, 0, 0)), K, focus=focus, alpha=0.12, s=1.0, search=sp)
@@ -156,8 +156,8 @@ def test_baseline_scale_invariance(scale):
     ref_rig, rig = _scaled_rig(1.0), _scaled_rig(scale)
     c0, d0 = _shoot_scaled(ref_rig, 1.0, (0, 0, 0))
     c1, d1 = _shoot_scaled(rig, scale, (0, 0, 0))
-    a = PlanarGPUState(ref_rig.surface, ref_rig.cameras, c0, d0)
-    b = PlanarGPUState(rig.surface, rig.cameras, c1, d1)
+    a = PlanarState(ref_rig.surface, ref_rig.cameras, c0, d0)
+    b = PlanarState(rig.surface, rig.cameras, c1, d1)
     for focus in (2.0, "depth"):
         sa = search_for_iterations(NEAR, FAR, 12) if focus == "depth" else None
         sb = search_for_iterations(NEAR * scale, FAR * scale, 12) if focus == "depth" else None
@@ -269,7 +269,7 @@ def test_sanitize_depth_maps_bad_values_to_far():
 @pytest.mark.parametrize("method", ["march", "bisect"])
 def test_depth_with_bad_regions_stays_in_bracket(lf, method):
     rig, colour, depth, _ = lf
-    st = PlanarGPUState(rig.surface, rig.cameras, colour, _broken_depth(depth))
+    st = PlanarState(rig.surface, rig.cameras, colour, _broken_depth(depth))
     for iters in (1, 2, 3, 8, 16, 32):
         sp = search_for_iterations(NEAR, FAR, iters, method)
         rgb, dep, cov = st.render(VIEW, K, focus="depth", alpha=0.12, s=1.0, search=sp)
@@ -347,7 +347,7 @@ def test_depth_iterations_1_to_32_finite(lf):
 def test_all_sky_depth_is_defined(lf):
     """A depth map with no surface at all: the search falls back to the far plane."""
     rig, colour, depth, _ = lf
-    st = PlanarGPUState(rig.surface, rig.cameras, colour, np.full_like(depth, np.inf))
+    st = PlanarState(rig.surface, rig.cameras, colour, np.full_like(depth, np.inf))
     sp = search_for_iterations(NEAR, FAR, 12)
     rgb, dep, cov = st.render(VIEW, K, focus="depth", alpha=0.12, s=1.0, search=sp)
     _check_frame(rgb, dep, cov)
@@ -361,7 +361,7 @@ def test_oversized_tile_rejected_before_allocation():
     rig = load_rig(dict(RIG, nx=1, ny=1))
     big = np.broadcast_to(np.zeros((1, 1, 1, 3), np.float32), (1, 16384, 16384, 3))
     with pytest.raises(Error, match="too large"):
-        PlanarGPUState(rig.surface, rig.cameras, big, None)
+        PlanarState(rig.surface, rig.cameras, big, None)
 
 
 def test_many_camera_atlas_uses_64_bit_offsets():

@@ -17,7 +17,7 @@ from lfplay.eval.metrics import psnr
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
-from lfplay.playback.planar import PlanarGPUState
+from lfplay.playback.planar import PlanarState
 from lfplay.playback.state import search_for_iterations
 from lfplay.playback.temporal import TemporalDepth
 
@@ -41,7 +41,7 @@ def head_path(n, start=(0.0, 0.0, 2.3), speed=0.5, turn_deg_s=60.0, hz=90.0):
 def lf():
     rig = load_rig(RIG)
     colour, depth = synthetic.capture(rig)
-    st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    st = PlanarState(rig.surface, rig.cameras, colour, depth)
     return rig, st, search_for_iterations(0.9, 2.1, 16)
 
 
@@ -91,7 +91,7 @@ def test_coarse_grid_keeps_thin_surfaces_and_the_single_pass_quality():
     shots = [_bars(c) for c in rig.cameras]
     colour = np.stack([a for a, _, _ in shots])
     zdepth = np.stack([t * (c.rays()[1] @ c.pose.forward) for (_, t, _), c in zip(shots, rig.cameras)])
-    st = PlanarGPUState(rig.surface, rig.cameras, colour, zdepth.astype(np.float32))
+    st = PlanarState(rig.surface, rig.cameras, colour, zdepth.astype(np.float32))
     sp = search_for_iterations(0.5, 2.1, 16)
     kw = dict(alpha=1.5 * st.spacing, s=4.0, search=sp)
     two, one = TemporalDepth(), TemporalDepth(coarse=False)
@@ -202,7 +202,7 @@ def test_no_surface_pixels_are_confirmed_cheaply_and_match(lf):
     sky[:, :20] = True  # the top rows of every camera see sky
     depth[sky] = np.inf
     colour[sky] = (0.4, 0.6, 0.9)
-    st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+    st = PlanarState(rig.surface, rig.cameras, colour, depth)
     tm = TemporalDepth()
     kw = dict(alpha=1.5 * st.spacing, s=4.0, search=sp)
     for f, pose in enumerate(head_path(5)):
@@ -221,7 +221,7 @@ def test_sphere_rig_seeded_frames_match_the_full_render():
     rig = load_rig({"kind": "sphere", "facing": "in", "count": 200, "radius": 2.0, "center": [0.0, 0.0, 0.0],
                     "resolution": [48, 48], "fov_y_deg": 50.0, "layout": "fibonacci"})
     colour, depth = R.object_scene().capture(rig.cameras)
-    st = S.SphereGPUState(rig.surface, rig.cameras, colour, depth)
+    st = S.SphereState(rig.surface, rig.cameras, colour, depth)
     fin = depth[np.isfinite(depth)]
     sp = search_for_iterations(float(fin.min()), float(fin.max()), 16)
     tm = TemporalDepth()
@@ -274,7 +274,7 @@ def test_run_form_kernel_gives_the_per_pixel_kernels_frames(occlusion):
     k = Intrinsics.from_fov(45, 29, 40.0)  # a width that is no multiple of the run
     for name, rig in _rigs():
         colour, depth = synthetic.capture(rig)
-        st = PlanarGPUState(rig.surface, rig.cameras, colour, depth)
+        st = PlanarState(rig.surface, rig.cameras, colour, depth)
         st.extend = False
         for alpha in (1.5 * st.spacing, 0.3 * st.spacing):
             runs, pixel = TemporalDepth(), TemporalDepth()
@@ -321,7 +321,7 @@ def test_run_lists_pick_the_cameras_k_nearest_picks():
         rig.cameras = [Camera(c.pose.translated(np.r_[rng.uniform(-jitter, jitter, 2) * sp_, 0.0]), c.intrinsics)
                        for c in rig.cameras]
         colour = np.zeros((len(rig.cameras), 4, 4, 3), np.float32)
-        st = PlanarGPUState(rig.surface, rig.cameras, colour, np.ones(colour.shape[:3], np.float32))
+        st = PlanarState(rig.surface, rig.cameras, colour, np.ones(colour.shape[:3], np.float32))
         n = 400
         lo = rng.uniform(-0.22, 0.22, (n, 2))  # the rig spans +-0.15
         size = rng.uniform(0.0, 0.5 * sp_, (n, 2)) * (rng.random((n, 1)) < 0.9)
@@ -345,10 +345,10 @@ def test_render_refuses_what_it_cannot_seed(lf):
     from the full render."""
     rig, st, sp = lf
     colour, depth = synthetic.capture(rig)
-    proxy = PlanarGPUState(rig.surface, rig.cameras, colour, depth, proxies=[rig.cameras[0]], proxy_depth=depth[:1])
+    proxy = PlanarState(rig.surface, rig.cameras, colour, depth, proxies=[rig.cameras[0]], proxy_depth=depth[:1])
     assert not TemporalDepth.supports(proxy, sp)
     with pytest.raises(lfplay.Error, match="depth proxies"):
         TemporalDepth().render(proxy, head_path(1)[0], K, alpha=0.05, s=4.0, search=sp)
-    flat = PlanarGPUState(rig.surface, rig.cameras, colour, None)
+    flat = PlanarState(rig.surface, rig.cameras, colour, None)
     with pytest.raises(lfplay.Error, match="no per-camera depth"):
         TemporalDepth().render(flat, head_path(1)[0], K, alpha=0.05, s=4.0, search=sp)
