@@ -11,7 +11,7 @@
 * ``texture_control``: the seed's control (section 8.2): one textured plane, i.e. one
   bilinear fetch per pixel from one camera's image, at the focus plane.
 
-These run in row bands on the same thread pool as the render (``lfplay.playback.parallel``).
+These run in row bands on the same thread pool as the render (``lfplay.parallel``).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from lfplay.kernels.common import (
 from lfplay.kernels.planar import PlanarRig, View, nearest, window
 
 from lfplay.playback.aperture import aperture_weights
-from lfplay.playback.parallel import run_bands, run_rows
+from lfplay.parallel import run_bands, run_rows
 from lfplay.playback.state import EVEN_SPLIT
 
 

@@ -503,7 +503,7 @@ class View:
 @wp.func
 def block_row(row0: int, row_step: int, row_block: int, bi: int) -> int:
     """The frame row of the bi-th row of a band of blocks of row_block rows, row_step apart,
-    from row0 (``lfplay.playback.parallel.run_rows``' bands)."""
+    from row0 (``lfplay.parallel.run_rows``' bands)."""
     return row0 + (bi / row_block) * row_step + bi % row_block
 
 

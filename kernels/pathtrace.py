@@ -1,7 +1,7 @@
 """A small, low-noise Warp path tracer over one triangle mesh per scene frame.
 
 Called only through :func:`lfplay.capture.scenes.render`, which checks arguments and launches
-:func:`render_band` once per row band (see :mod:`lfplay.playback.parallel`).
+:func:`render_band` once per row band (see :mod:`lfplay.parallel`).
 
 Design, chosen for low variance at moderate sample counts:
 

@@ -95,7 +95,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None, *, tim
         finally:
             client.close()
         return
-    # one thread per worker, and Warp/NumPy in each keep to it (the band pool of lfplay.playback.parallel too)
+    # one thread per worker, and Warp/NumPy in each keep to it (the band pool of lfplay.parallel too)
     env = {"LFPLAY_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     import dask
 

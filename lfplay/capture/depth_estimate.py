@@ -218,7 +218,7 @@ class _WarpSweep:
         self.s = s
 
     def run(self, inv_z, threads=None) -> np.ndarray:
-        from lfplay.playback.parallel import run_bands
+        from lfplay.parallel import run_bands
 
         wp, s = self.wp, self.s
         iz = wp.array(np.asarray(inv_z, np.float32), dtype=float, device=self.dev)
@@ -266,7 +266,7 @@ def guided_filter(guide: np.ndarray, vol: np.ndarray, r: int, eps: float, *, imp
     """Guided filter (He et al.) of each slice of ``vol`` (D, H, W) with the grey ``guide`` (H, W)
     (Warp kernels; ``impl="numpy"``: the NumPy reference)."""
     if impl == "warp":
-        from lfplay.playback.parallel import run_bands
+        from lfplay.parallel import run_bands
 
         out = np.empty(vol.shape, np.float32)
 

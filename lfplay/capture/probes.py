@@ -95,7 +95,7 @@ def record(scene, layout: ProbeLayout, frame: int = 0, *, spp: int = 16, size=(3
 
     from lfplay.capture import scenes
     from lfplay.kernels import probes as kp
-    from lfplay.playback.parallel import run_bands
+    from lfplay.parallel import run_bands
 
     scenes._ensure_loaded()
     wp.load_module(kp, device="cpu")
@@ -205,7 +205,7 @@ def path_traced_irradiance(scene, points, normals, frame: int = 0, *, spp: int =
 
     from lfplay.capture import scenes
     from lfplay.kernels import probes as kp
-    from lfplay.playback.parallel import run_bands
+    from lfplay.parallel import run_bands
 
     scenes._ensure_loaded()
     wp.load_module(kp, device="cpu")

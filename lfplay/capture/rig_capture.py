@@ -188,7 +188,7 @@ class ViewJob:
 
 
 def _render_in_process(sc, jobs: list[ViewJob], threads, bar, device=None):
-    """(rgb, depth) of each job in order, rendered here (the band threads of lfplay.playback.parallel,
+    """(rgb, depth) of each job in order, rendered here (the band threads of lfplay.parallel,
     or one launch a view on a GPU ``device``)."""
     from . import scenes
 

@@ -28,7 +28,7 @@ from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 from lfplay.geometry.pose import Pose
 from lfplay.kernels import pathtrace
-from lfplay.playback.parallel import default_threads, run_bands
+from lfplay.parallel import default_threads, run_bands
 
 __all__ = ["Scene", "Lighting", "names", "get", "render"]
 
@@ -608,7 +608,7 @@ def render(
         frame: frame index in [0, scene.frames).
         seed: any non-negative integer; the same arguments give the same image bit for bit.
         bounces: maximum indirect bounces, in [0, 16] (0 = direct light only).
-        threads: row bands rendered concurrently (default: lfplay.playback.parallel.default_threads()).
+        threads: row bands rendered concurrently (default: lfplay.parallel.default_threads()).
         depth_kind: "z" (distance along the camera's -z axis) or "range" (along the ray).
         clamp_indirect: per-sample clamp on indirect radiance (linear), > 0.
         device: "cpu" (default), "cuda", "cuda:N" or "auto" (``lfplay.device.resolve``).

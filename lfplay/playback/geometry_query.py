@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lfplay.errors import Error
-from lfplay.playback.parallel import run_bands
+from lfplay.parallel import run_bands
 
 FAR = 1.0e30
 

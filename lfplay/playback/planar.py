@@ -15,7 +15,7 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.surfaces import PlaneSurface, typical_spacing
 from lfplay.playback.aperture import aperture_weights
-from lfplay.playback.parallel import run_rows
+from lfplay.parallel import run_rows
 from lfplay.playback.state import EVEN_SPLIT, KernelState, SearchSettings, sanitize_depth, warp
 
 

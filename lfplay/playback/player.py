@@ -19,7 +19,7 @@ from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
 from lfplay.playback import crossval
 from lfplay.playback.noise import RESAMPLE, cubic_weight, estimate_sigma
-from lfplay.playback.parallel import default_threads, reserve
+from lfplay.parallel import default_threads, reserve
 from lfplay.playback.planar import PlanarState
 from lfplay.playback.sphere import SphereState
 from lfplay.playback.sphere import default_pose as sphere_default_pose

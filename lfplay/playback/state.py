@@ -18,7 +18,7 @@ from lfplay.device import _warp as warp  # noqa: F401  (Warp, initialised once; 
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.playback.parallel import SPLIT, bands, default_threads, run_rows, run_tasks
+from lfplay.parallel import SPLIT, bands, default_threads, run_rows, run_tasks
 
 
 @dataclass

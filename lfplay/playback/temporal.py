@@ -23,7 +23,7 @@ import numpy as np
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.errors import Error
-from lfplay.playback.parallel import bands, run_tasks
+from lfplay.parallel import bands, run_tasks
 from lfplay.playback.state import SearchSettings, warp
 
 # relative half-width of the bracket around the reprojected depth, and its bisection steps:

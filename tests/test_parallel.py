@@ -7,7 +7,7 @@ import threading
 
 import pytest
 
-from lfplay.playback.parallel import bands, interleaved, run_bands, run_rows, run_tasks
+from lfplay.parallel import bands, interleaved, run_bands, run_rows, run_tasks
 
 
 @pytest.mark.parametrize("n,threads", [(1, 2), (2, 2), (8, 2), (13, 3), (5, 1), (3, 8)])

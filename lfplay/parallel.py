@@ -1,7 +1,10 @@
-"""Split a frame into row bands and launch one Warp kernel per band on a small thread pool.
+"""The row-band thread pool that every Warp CPU launch of lfplay shares (playback's kernels,
+the path tracer, depth estimation, probe recording, the point queries).
 
-Warp CPU launches run on one thread and release the GIL, so two Python threads launching
-on two halves of a frame use both cores.
+Warp CPU launches run on one thread and release the GIL, so Python threads that launch on
+parts of a frame use several cores. One process-wide pool, grown to the largest thread count
+asked for; a call made from a pool thread runs its tasks inline (waiting on the pool from
+inside it could deadlock). ``LFPLAY_THREADS`` overrides the default thread count.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ _PREFIX = "lfplay-band"
 
 
 def default_threads() -> int:
+    """``LFPLAY_THREADS`` when set to an integer, else the CPU count capped at 8 (at least 1)."""
     env = os.environ.get("LFPLAY_THREADS")
     if env:
         try:
@@ -96,12 +100,7 @@ def run_rows(fn, height: int, threads: int | None = None, split: int = SPLIT, bl
     down its rows (sky at the top, an object in the middle), so bands dealt out in blocks cost
     alike where bands of consecutive rows do not; a block's rows still share their texels, and
     the queue keeps a core that comes back late (a shared machine) from holding the frame up.
-    Against ``run_bands``' bands of consecutive rows (medians of 10 rotated rounds in one
-    process, 2-core benchmark machine): the 200-camera sphere's depth frame 163 -> 146 ms
-    (thread speed-up 1.69 -> 1.91), a Session frame 140 -> 121 ms, the planar frames and the
-    texture control alike. Single rows instead of blocks (each band every eighth row) cost
-    the planar depth frame its texel reuse (speed-up 1.74 against 1.85); one band per thread
-    was as fast but waits for a core that comes back late."""
+    (Single rows dealt out in turn would lose that texel reuse.)"""
     threads = default_threads() if threads is None else max(1, int(threads))
     if threads == 1:
         fn(0, height, height, height)
@@ -115,9 +114,8 @@ def run_tasks(fn, n: int, threads: int | None = None) -> None:
     when n is 1; re-raises the first error. A call from a pool thread (a task that splits
     further) runs its tasks inline: waiting on the pool from inside it could deadlock.
 
-    The calling thread only waits: letting it take tasks too made the texture control 10 % and
-    the focus plane 6 % slower on the 2-core benchmark machine (alternating rounds in one
-    process; depth and session equal)."""
+    The calling thread only waits, rather than taking tasks too: on a machine with few cores it
+    would compete with the pool threads for them."""
     if n <= 1 or threading.current_thread().name.startswith(_PREFIX):
         for i in range(n):
             fn(i)
