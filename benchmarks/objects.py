@@ -61,6 +61,7 @@ def queries(player, n: int, seed: int = 0):
 
 def objects(ctx) -> dict:
     import lfplay
+    from lfplay import probe_format
     from lfplay.playback import probes
     from lfplay.reference import geometry as ref
 
@@ -76,7 +77,7 @@ def objects(ctx) -> dict:
     def tet_irr():
         i, w = tet.weights(pts)
         sh = np.einsum("nk,nkcd->ncd", w, pts_field._sh[0][i])
-        return probes.sh_irradiance(sh, nrm)
+        return probe_format.sh_irradiance(sh, nrm)
 
     pl.irradiance(pts[:10], nrm[:10])  # loads the probes
     fns = {

@@ -1,6 +1,6 @@
 """Light probes at capture (seed 9.1.1): ``capture --probes SPEC`` records, at each probe
 and frame, the path tracer's incident radiance (kernels/probes.py), writes it into the
-asset (the manifest field is documented in :mod:`lfplay.playback.probes`), and
+asset (the manifest field is documented in :mod:`lfplay.probe_format`), and
 ``lfplay pack`` carries probes rendered by Blender. Also the path tracer's own irradiance,
 the ground truth the probes are tested against.
 """
@@ -15,12 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from lfplay.errors import Error
-from lfplay.playback.probes import (
+from lfplay.parallel import run_bands
+from lfplay.probe_format import (
     BASIS,
     FORMAT,
     ProbeLayout,
-    _points_layout,
     grid_layout,
+    points_layout,
     sh_basis,
     sh_from_equirect,
 )
@@ -57,7 +58,7 @@ def parse_spec(spec, scene=None) -> ProbeLayout:
     if isinstance(spec, ProbeLayout):
         return spec
     if isinstance(spec, (list, tuple, np.ndarray)):
-        return _points_layout(spec, "probes")
+        return points_layout(spec, "probes")
     if not isinstance(spec, str):
         raise Error(f"probes: expected 'NXxNYxNZ' or a JSON list of points, got {spec!r}")
     m = _GRID.match(spec)
@@ -84,7 +85,7 @@ def parse_spec(spec, scene=None) -> ProbeLayout:
         pts = json.loads(text)
     except json.JSONDecodeError as e:
         raise Error(f"{where}: invalid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
-    return _points_layout(pts, where)
+    return points_layout(pts, where)
 
 # ------------------------------------------------------------------------------ record
 def record(scene, layout: ProbeLayout, frame: int = 0, *, spp: int = 16, size=(32, 16), light_samples: int = 1024,
@@ -95,8 +96,6 @@ def record(scene, layout: ProbeLayout, frame: int = 0, *, spp: int = 16, size=(3
 
     from lfplay.capture import scenes
     from lfplay.kernels import probes as kp
-    from lfplay.parallel import run_bands
-
     scenes._ensure_loaded()
     wp.load_module(kp, device="cpu")
     g = scene.geometry(frame)
@@ -205,8 +204,6 @@ def path_traced_irradiance(scene, points, normals, frame: int = 0, *, spp: int =
 
     from lfplay.capture import scenes
     from lfplay.kernels import probes as kp
-    from lfplay.parallel import run_bands
-
     scenes._ensure_loaded()
     wp.load_module(kp, device="cpu")
     g = scene.geometry(frame)
@@ -246,7 +243,7 @@ def pack_blender_probes(writer, src: Path, capture_file: str) -> None:
     where = f"{capture_file}.probes"
     if not isinstance(d, dict):
         raise Error(f"{where}: expected a JSON object")
-    lay = _points_layout(d.get("positions"), f"{where}.positions") if d.get("layout") == "points" else None
+    lay = points_layout(d.get("positions"), f"{where}.positions") if d.get("layout") == "points" else None
     if d.get("layout") == "grid":
         g = d.get("grid") or {}
         try:

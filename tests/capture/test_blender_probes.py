@@ -11,7 +11,7 @@ import pytest
 import lfplay
 from lfplay.capture import probes as cprobes
 from lfplay.capture import scenes
-from lfplay.playback import probes
+from lfplay import probe_format
 from test_blender import blender, build_blend, capture, check_ok, load_script  # noqa: F401  (fixture)
 
 # Three emitters in known directions around the origin: red along lfplay +x (Blender +x),
@@ -50,20 +50,20 @@ def test_parse_probes_matches_lfplay():
             mod.parse_probes(bad)
     lo, hi = (-1.0, 0.0, -2.0), (1.0, 1.0, 2.0)
     got = np.array(mod.probe_positions(("grid", (3, 2, 2)), (lo, hi)))
-    assert np.allclose(got, probes.grid_layout((3, 2, 2), lo, hi).positions)
+    assert np.allclose(got, probe_format.grid_layout((3, 2, 2), lo, hi).positions)
 
 
 def test_sh_from_equirect_matches_the_tracers_harmonics():
     # the path tracer's probe images, projected on the host, give the kernel's own harmonics
     # (less the sun, which has no pixel): the image layout is the one documented
     sc = scenes.get("plane")
-    lay = probes.ProbeLayout("points", np.array([[0.3, 0.2, 1.0], [-0.5, 0.0, 0.5]]))
+    lay = probe_format.ProbeLayout("points", np.array([[0.3, 0.2, 1.0], [-0.5, 0.0, 0.5]]))
     rec = cprobes.record(sc, lay, spp=16, size=(64, 32))
     s = np.asarray(sc.lighting.sun_direction, float)
     s /= np.linalg.norm(s)
-    sun = rec["sun_visibility"][:, None, None] * probes.sh_basis(s[None])[0][None, :, None] * np.asarray(sc.lighting.sun_irradiance)
+    sun = rec["sun_visibility"][:, None, None] * probe_format.sh_basis(s[None])[0][None, :, None] * np.asarray(sc.lighting.sun_irradiance)
     want = rec["sh"] - sun
-    got = probes.sh_from_equirect(rec["image"])
+    got = probe_format.sh_from_equirect(rec["image"])
     assert np.allclose(got, want, rtol=0.03, atol=0.01 * np.abs(want[:, 0]).max())
 
 

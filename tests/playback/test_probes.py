@@ -12,6 +12,7 @@ import lfplay
 import objects_assets
 from lfplay.capture import probes as cprobes
 from lfplay.capture import scenes
+from lfplay import probe_format
 from lfplay.playback import probes
 from lfplay.errors import Error
 
@@ -31,7 +32,7 @@ def free_points(scene, n, lo, hi, seed):
     """n random points in [lo, hi] that are not inside a closed object."""
     rng = np.random.default_rng(seed)
     q = lo + rng.random((3 * n, 3)) * (hi - lo)
-    valid = cprobes.record(scene, probes.ProbeLayout("points", q), spp=1, size=(8, 4))["valid"]
+    valid = cprobes.record(scene, probe_format.ProbeLayout("points", q), spp=1, size=(8, 4))["valid"]
     return q[valid][:n]
 
 
@@ -131,12 +132,12 @@ def test_sh_irradiance_of_known_radiance():
     # constant radiance L: irradiance pi L on every plane
     sh = np.zeros((50, 9, 3))
     sh[:, 0] = 0.7 / 0.282095
-    assert np.allclose(probes.sh_irradiance(sh, n), np.pi * 0.7, rtol=1e-5)
+    assert np.allclose(probe_format.sh_irradiance(sh, n), np.pi * 0.7, rtol=1e-5)
     # radiance L(w) = max(0, w.y) (projected numerically): irradiance of an upward plane ~ 2 pi / 3
     w = _unit(rng.normal(size=(200000, 3)))
     f = np.maximum(w[:, 1], 0)
-    c = (probes.sh_basis(w) * f[:, None]).mean(0) * 4 * np.pi
-    e = probes.sh_irradiance(np.repeat(c[None, :, None], 3, axis=2)[:1], np.array([[0.0, 1.0, 0.0]]))
+    c = (probe_format.sh_basis(w) * f[:, None]).mean(0) * 4 * np.pi
+    e = probe_format.sh_irradiance(np.repeat(c[None, :, None], 3, axis=2)[:1], np.array([[0.0, 1.0, 0.0]]))
     assert e[0, 0] == pytest.approx(2 * np.pi / 3, rel=0.03)
 
 
@@ -163,7 +164,7 @@ def test_tetrahedralisation_reproduces_linear_functions():
 
 
 def test_grid_weights_trilinear():
-    lay = probes.grid_layout((3, 2, 4), (0, 0, 0), (2, 1, 3))
+    lay = probe_format.grid_layout((3, 2, 4), (0, 0, 0), (2, 1, 3))
     f = lay.positions @ np.array([0.5, 2.0, -1.0])
     q = np.random.default_rng(2).random((100, 3)) * [2, 1, 3]
     i, w = probes.grid_weights(q, lay.shape, lay.lo, lay.hi)
