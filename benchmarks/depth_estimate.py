@@ -47,7 +47,7 @@ def scene_folder(scene: str, factor: int, work: Path) -> Path:
 
 def metrics(src: Path, settings=None) -> dict:
     from lfplay.asset.images import read_image
-    from lfplay.capture.depth_estimate import estimate_camera
+    from lfplay.depth.estimate import estimate_camera
     from lfplay.eval.depth_metrics import hci_metrics
     from lfplay.importers.common import read_pfm
     from lfplay.importers.hci import hci_bracket, read_hci_config

@@ -1,4 +1,4 @@
-"""Plane-sweep matching cost for depth estimation (``lfplay.capture.depth_estimate``).
+"""Plane-sweep matching cost for depth estimation (``lfplay.depth.estimate``).
 
 One launch fills a cost volume (D, H, W) for one reference camera: for each fronto-parallel
 plane d of the reference (z-depth ``1 / inv_z[d]``), each reference pixel's point on the

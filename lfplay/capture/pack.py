@@ -33,7 +33,7 @@ from lfplay.asset.writer import AssetWriter
 from lfplay.errors import Error
 from lfplay.geometry.axes import AXES, pose_from_blender
 from lfplay.geometry.camera import Camera, Intrinsics
-from lfplay.capture.depth_estimate import auto_bracket, estimate_depth
+from lfplay.depth.estimate import auto_bracket, estimate_depth
 from lfplay.geometry.rig import PlaneSurface, Rig, SphereSurface, load_rig, rig_pose
 
 CAPTURE_FILE = "capture.json"
@@ -308,7 +308,7 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
         depth_encoding: "exr" (float, exact) or "ffv1" (16-bit inverse-depth video).
         fps: frame rate override (default: the capture's, 24 for plain folders).
         depth: "auto" (the folder's depth files where it has them), "none" (colour only) or
-            "estimate" (per-camera depth estimated from the colour, ``lfplay.capture.depth_estimate``).
+            "estimate" (per-camera depth estimated from the colour, ``lfplay.depth.estimate``).
             Depth files go through the one "no surface" rule (``lfplay.asset.depth``): sky
             (>= 1e9), 0, negative, NaN and Inf are nothing there, counted in the manifest's
             ``depth_stats``; depth with no surface in any file is refused.

@@ -15,7 +15,7 @@ from lfplay import limits
 from lfplay.asset.depth import check_depth, clean_depth, no_surface, surface_range
 from lfplay.asset.reader import mean_up
 from lfplay.asset.writer import AssetWriter
-from lfplay.capture.depth_estimate import (
+from lfplay.depth.estimate import (
     EstimateSettings,
     auto_bracket,
     central_camera,

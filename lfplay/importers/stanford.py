@@ -52,7 +52,7 @@ def import_stanford(src, out, holdout=(), *, fov_y_deg: float | None = None, uni
       shifted sensors (as in the HCI benchmark), so disparity 0 lies there.
 
     The archive has no depth: ``depth`` "auto" and "none" give focus-plane playback,
-    "estimate" estimates per-camera depth from the views (``lfplay.capture.depth_estimate``).
+    "estimate" estimates per-camera depth from the views (``lfplay.depth.estimate``).
     The default focus distance is photo-consistent (the median of the central kept camera's
     per-pixel most photo-consistent depths), not the rectification plane.
     """

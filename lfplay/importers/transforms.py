@@ -109,7 +109,7 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto", skip_missi
     import (``lfplay.importers.lens``), depth maps too.
 
     ``depth``: "auto" (the frames' depth files where given, else none), "none" (colour
-    only) or "estimate" (per-camera depth from the views, ``lfplay.capture.depth_estimate``).
+    only) or "estimate" (per-camera depth from the views, ``lfplay.depth.estimate``).
     Depth goes through the one "no surface" rule (``lfplay.asset.depth``): Cycles' 1e10 sky,
     0, negative, NaN and Inf are nothing there, counted in the report; depth with no
     surface anywhere is refused.

@@ -13,7 +13,7 @@ import lfplay
 from lfplay import Camera, Intrinsics, Pose
 from lfplay.asset.images import write_png
 from lfplay.asset.reader import read_asset
-from lfplay.capture import depth_estimate as de
+from lfplay.depth import estimate as de
 from lfplay.eval.depth_metrics import hci_metrics
 from lfplay.importers import import_transforms
 

@@ -30,8 +30,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lfplay import warp_init
+from lfplay.device import DEFAULT_DEVICE
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
+from lfplay.parallel import run_bands
 
 MAX_NEIGHBOURS = 16  # the kernel's limit (lfplay.kernels.depth_estimate.MAX_NEIGHBOURS)
 
@@ -193,9 +196,7 @@ class _WarpSweep:
     """The Warp launch of ``sweep_cost`` for one reference (inputs uploaded once)."""
 
     def __init__(self, ref_img, ref_cam: Camera, nb_imgs, nb_cams, s: EstimateSettings):
-        from lfplay.playback.state import DEFAULT_DEVICE, warp
-
-        wp = warp()
+        wp = warp_init.init()
         from lfplay.kernels import depth_estimate as kd
 
         if len(nb_cams) > kd.MAX_NEIGHBOURS:
@@ -218,8 +219,6 @@ class _WarpSweep:
         self.s = s
 
     def run(self, inv_z, threads=None) -> np.ndarray:
-        from lfplay.parallel import run_bands
-
         wp, s = self.wp, self.s
         iz = wp.array(np.asarray(inv_z, np.float32), dtype=float, device=self.dev)
         out = wp.zeros((len(inv_z), self.h, self.w), dtype=float, device=self.dev)
@@ -266,8 +265,6 @@ def guided_filter(guide: np.ndarray, vol: np.ndarray, r: int, eps: float, *, imp
     """Guided filter (He et al.) of each slice of ``vol`` (D, H, W) with the grey ``guide`` (H, W)
     (Warp kernels; ``impl="numpy"``: the NumPy reference)."""
     if impl == "warp":
-        from lfplay.parallel import run_bands
-
         out = np.empty(vol.shape, np.float32)
 
         def part(d0, d1):  # slices are independent: split them over the thread pool
@@ -286,9 +283,7 @@ def guided_filter(guide: np.ndarray, vol: np.ndarray, r: int, eps: float, *, imp
 
 
 def _guided_warp(guide: np.ndarray, vol: np.ndarray, r: int, eps: float) -> np.ndarray:
-    from lfplay.playback.state import DEFAULT_DEVICE, warp
-
-    wp = warp()
+    wp = warp_init.init()
     from lfplay.kernels import depth_estimate as kd
 
     dev = DEFAULT_DEVICE
