@@ -16,7 +16,8 @@ from lfplay.geometry.pose import Pose
 from lfplay.geometry.surfaces import PlaneSurface, typical_spacing
 from lfplay.playback.aperture import aperture_weights
 from lfplay.parallel import run_rows
-from lfplay.playback.state import EVEN_SPLIT, KernelState, SearchSettings, sanitize_depth, warp
+from lfplay.playback.search_settings import SearchSettings
+from lfplay.playback.state import EVEN_SPLIT, KernelState, sanitize_depth, warp
 
 
 # pixels a thread of the focus-plane fast kernel renders (kernels/planar.py render_focus_fast),

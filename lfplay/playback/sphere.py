@@ -25,14 +25,15 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.sphere_rig import frame_from_up
 from lfplay.geometry.surfaces import SphereSurface, typical_spacing
-from lfplay.playback.state import EVEN_SPLIT, KernelState, SearchSettings
+from lfplay.playback.search_settings import SearchSettings
+from lfplay.playback.state import EVEN_SPLIT, KernelState
 
 FALLBACK_REACH = 2.0  # the fallback looks for a camera that sees the point within this many alphas
 
 
 # ------------------------------------------------------------------------ cube-map lookup
 def _face_dirs(face: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Directions on cube face ``face`` at face coordinates (a, b) (inverse of cell_index)."""
+    """Directions on cube face ``face`` at face coordinates (a, b) (the inverse of ``kernels.sphere.cell_of``)."""
     one = np.ones_like(a)
     s = 1.0 if face % 2 == 0 else -1.0
     if face < 2:
@@ -42,23 +43,6 @@ def _face_dirs(face: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     else:
         v = np.stack([a, b, s * one], -1)
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def cell_index(u: np.ndarray, g: int) -> np.ndarray:
-    """NumPy twin of kernels.sphere.cell_of: (N, 3) directions -> (N,) cube-map cells."""
-    u = np.asarray(u, np.float64)
-    ab = np.abs(u)
-    fx = (ab[:, 0] >= ab[:, 1]) & (ab[:, 0] >= ab[:, 2])
-    fy = ~fx & (ab[:, 1] >= ab[:, 2])
-    face = np.where(fx, np.where(u[:, 0] > 0, 0, 1), np.where(fy, np.where(u[:, 1] > 0, 2, 3), np.where(u[:, 2] > 0, 4, 5)))
-    m = np.where(fx, ab[:, 0], np.where(fy, ab[:, 1], ab[:, 2]))
-    a = np.where(fx, u[:, 1], np.where(fy, u[:, 2], u[:, 0])) / m
-    b = np.where(fx, u[:, 2], np.where(fy, u[:, 0], u[:, 1])) / m
-
-    def col(x):
-        return np.clip(np.floor((np.arctan(x) * 4 / math.pi + 1) * 0.5 * g).astype(int), 0, g - 1)
-
-    return (face * g + col(b)) * g + col(a)
 
 
 class SphereLookup:
@@ -269,25 +253,6 @@ class SphereState(KernelState):
 
 
 # ------------------------------------------------------------------------------ helpers
-def ray_sphere(o: np.ndarray, d: np.ndarray, c, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """NumPy twin of kernels.common.ray_sphere: (N, 3) origins and unit directions ->
-    t0, t1 (N,) with t0 <= t1 (inf on a miss), hit (N,) bool; same stable form."""
-    f = np.asarray(o, np.float64) - np.asarray(c, np.float64)
-    d = np.asarray(d, np.float64)
-    b = np.sum(d * f, -1)
-    lp = np.linalg.norm(f - d * b[..., None], axis=-1)
-    disc = (r - lp) * (r + lp)
-    hit = disc >= 0
-    fl = np.linalg.norm(f, axis=-1)
-    cc = (fl - r) * (fl + r)
-    q = -(b + np.where(b >= 0, 1.0, -1.0) * np.sqrt(np.maximum(disc, 0)))
-    qs = np.where(q == 0, 1.0, q)
-    ta = np.where(q == 0, 0.0, cc / qs)
-    t0 = np.where(hit, np.minimum(ta, q), np.inf)
-    t1 = np.where(hit, np.maximum(ta, q), np.inf)
-    return t0, t1, hit
-
-
 def default_pose(asset) -> Pose:
     """A good first pose for a sphere asset: inward rigs, outside the sphere (1.3 radii from
     the centre) looking at the centre, from the direction of the camera nearest to 'front,

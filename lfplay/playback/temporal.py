@@ -24,7 +24,8 @@ from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.errors import Error
 from lfplay.parallel import bands, run_tasks
-from lfplay.playback.state import SearchSettings, warp
+from lfplay.playback.search_settings import SearchSettings
+from lfplay.playback.state import warp
 
 # relative half-width of the bracket around the reprojected depth, and its bisection steps:
 # at 90 Hz a head moving 0.5 m/s moves 5.6 mm a frame, so depths change by well under 1 %

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lfplay.asset.depth import SKY_DEPTH
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.kernels.common import (
@@ -19,15 +20,15 @@ from lfplay.kernels.common import (
     EXTRA_CLEAR,
     EXTRA_SEARCH,
     FALLBACK_COVERAGE,
+    MIN_WEIGHT_FRACTION,
     OCCLUDER_FLOOR,
     OCCLUDER_SLACK,
     SEGMENT_MARGIN,
 )
-from lfplay.playback.aperture import aperture_weights
-from lfplay.playback.state import SearchSettings, sanitize_depth
+from lfplay.playback.search_settings import SearchSettings
 from lfplay.reference.fill import extend
 
-FAR = 1.0e30
+FAR = 1.0e30  # "nothing there" in a depth tile, as the kernels read it
 
 
 def relative(cameras: list[Camera], origin) -> list[Camera]:
@@ -41,8 +42,33 @@ def pixel_rays(pose: Pose, k: Intrinsics, origin):
 
 
 def tiles(colour, depth):
-    """float64 colour and sanitised depth (None without depth)."""
-    return np.asarray(colour, np.float64), (sanitize_depth(depth).astype(np.float64) if depth is not None else None)
+    """float64 colour and the depth as the kernels read it (None without depth): float32
+    values, FAR where a texel means nothing there (0, negative, NaN, inf, or at least
+    ``SKY_DEPTH``, the asset format's background)."""
+    colour = np.asarray(colour, np.float64)
+    if depth is None:
+        return colour, None
+    d = np.array(depth, np.float32)
+    with np.errstate(invalid="ignore"):
+        d[~np.isfinite(d) | (d <= 0) | (d >= SKY_DEPTH)] = FAR
+    return colour, d.astype(np.float64)
+
+
+def aperture_weights(dist: np.ndarray, alpha: float, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Aperture weights (alpha - |x - c|)^s (Cordingley 2017, section 7.4) for distances
+    (..., C) from the pixel's rig crossing to the cameras, divided by the nearest inside
+    camera's (alpha - dmin) before the power, as the kernels do; a weight under
+    MIN_WEIGHT_FRACTION counts as 0. Returns (inside (..., C), weights (..., C))."""
+    dist = np.asarray(dist, np.float64)
+    inside = dist < alpha
+    nearest = np.min(np.where(inside, dist, alpha), axis=-1, keepdims=True)
+    r = np.clip((alpha - dist) / np.maximum(alpha - nearest, 1e-30), 0.0, 1.0)
+    if s == 0:
+        w = np.ones_like(r)
+    else:
+        w = np.zeros_like(r)
+        w[r > 0] = r[r > 0] ** s
+    return inside, np.where(inside & (w >= MIN_WEIGHT_FRACTION), w, 0.0)
 
 
 def project(p, cam: Camera):

@@ -1,4 +1,5 @@
-"""NumPy twins of kernels/raycast.py (``lfplay.playback.geometry_query``) (float64), for tests: same cameras, same steps.
+"""NumPy twins of kernels/raycast.py (what ``lfplay.playback.geometry_query`` launches), in
+float64, for tests: the same cameras, the same steps.
 
 ``cams`` is (pos (C, 3) relative to the state's origin, camera_from_world (C, 3, 3),
 k (C, 4) = (fx, fy, cx, cy), depth (C, H, W) with 1e30 for nothing there).
@@ -12,10 +13,14 @@ FAR = 1.0e30
 
 
 def state_cameras(state):
-    """The arrays a frame state uploaded for the kernels, back on the host (float64)."""
-    from lfplay.playback.geometry_query import _cams
-
-    pos, rot, k, dep = _cams(state)
+    """The arrays a frame state uploaded for the kernels, back on the host (float64): the
+    colour cameras' with depth, else the depth proxies'."""
+    if getattr(state, "has_depth", False):
+        pos, rot, k, dep = state.cam_pos, state.cam_rot, state.cam_k, state.depth
+    elif getattr(state, "proxies", None):
+        pos, rot, k, dep = state.p_pos, state.p_rot, state.p_k, state.p_dep
+    else:
+        raise ValueError("the state has no depth to query")
     return (pos.numpy().astype(np.float64), rot.numpy().astype(np.float64), k.numpy().astype(np.float64),
             dep.numpy().astype(np.float64))
 

@@ -11,8 +11,8 @@ import numpy as np
 
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.geometry.rig import PlaneSurface
-from lfplay.playback.state import SearchSettings
+from lfplay.geometry.surfaces import PlaneSurface
+from lfplay.playback.search_settings import SearchSettings
 from lfplay.reference.common import FAR, blend, finish, focus_depth, pixel_rays, relative, tiles
 
 

@@ -15,10 +15,10 @@ import numpy as np
 
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.geometry.rig import SphereSurface
+from lfplay.geometry.surfaces import SphereSurface
+from lfplay.kernels.common import EXTRA_SEARCH
 from lfplay.kernels.sphere import OUTSIDE
-from lfplay.playback.sphere import ray_sphere
-from lfplay.playback.state import SearchSettings
+from lfplay.playback.search_settings import SearchSettings
 from lfplay.reference.common import blend, finish, focus_depth, pixel_rays, relative, tiles
 
 
@@ -55,18 +55,11 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
         def foot(p):
             return -foot_near(p) if far_side else foot_near(p)
 
-        # kernels.sphere.extra_window: the cube-map cell's list of the cameras nearest its centre
-        from lfplay.playback.sphere import SphereLookup, cell_index
-
-        lk = SphereLookup(cam_dir, radius, alpha)
+        # kernels.sphere.extra_window: the cameras nearest the centre of the point's cube-map cell
+        extra = ExtraLists(cam_dir)
 
         def candidates(xm):
-            cell = cell_index(xm, lk.grid)
-            lo, hi = lk.cell_start_x[cell], lk.cell_start_x[cell + 1]
-            out = np.full((len(xm), int((hi - lo).max(initial=0))), -1)
-            for q in range(out.shape[1]):
-                out[:, q] = np.where(lo + q < hi, lk.cell_items_x[np.minimum(lo + q, len(lk.cell_items_x) - 1)], -1)
-            return out
+            return extra.lists(xm)
 
         t_f = focus_depth(o, d, x, radius * cam_dir, t_lo, t_hi, search, cams, dep, foot=foot, across=far_side,
                           foot_near=foot_near, candidates=candidates)
@@ -82,6 +75,99 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
     rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, radius * cam_dir, alpha, s, occlusion, tol, valid,
                      cubic)
     return finish(rgb, cov, t_f, valid, k)
+
+
+# ------------------------------------------------------------------------ sphere helpers
+def ray_sphere(o: np.ndarray, d: np.ndarray, c, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where rays o + t d (unit d) meet the sphere |p - c| = r: t0 <= t1 (inf on a miss) and
+    hit (N,). The discriminant is taken as r^2 - |f - (d.f) d|^2, a product, and the roots as
+    q and (|f|^2 - r^2) / q, so neither cancels for tangent rays or small spheres far away."""
+    f = np.asarray(o, np.float64) - np.asarray(c, np.float64)
+    d = np.asarray(d, np.float64)
+    b = np.einsum("...i,...i->...", d, f)
+    miss = np.linalg.norm(f - b[..., None] * d, axis=-1)  # the ray's closest approach to c
+    disc = (r - miss) * (r + miss)
+    hit = disc >= 0
+    root = np.sqrt(np.where(hit, disc, 0.0))
+    q = -(b + np.where(b >= 0, root, -root))
+    dist = np.linalg.norm(f, axis=-1)
+    other = np.where(q != 0, (dist - r) * (dist + r) / np.where(q != 0, q, 1.0), 0.0)
+    t0 = np.where(hit, np.minimum(q, other), np.inf)
+    t1 = np.where(hit, np.maximum(q, other), np.inf)
+    return t0, t1, hit
+
+
+def cube_cell(u: np.ndarray, g: int) -> np.ndarray:
+    """Cube-map cell of each direction (N, 3): face 0..5 (+x, -x, +y, -y, +z, -z) by the
+    largest component, then an equi-angular g x g grid on the face: column from a, row from b,
+    where (a, b) = (y, z), (z, x) or (x, y) over the largest component."""
+    u = np.asarray(u, np.float64)
+    out = np.empty(len(u), np.int64)
+    ax = np.abs(u)
+    for i, (v, m) in enumerate(zip(u, ax)):
+        if m[0] >= m[1] and m[0] >= m[2]:
+            face, a, b = (0 if v[0] > 0 else 1), v[1] / m[0], v[2] / m[0]
+        elif m[1] >= m[2]:
+            face, a, b = (2 if v[1] > 0 else 3), v[2] / m[1], v[0] / m[1]
+        else:
+            face, a, b = (4 if v[2] > 0 else 5), v[0] / m[2], v[1] / m[2]
+
+        def column(t):
+            return min(max(int(np.floor((np.arctan(t) / (np.pi / 4) + 1.0) * 0.5 * g)), 0), g - 1)
+
+        out[i] = (face * g + column(b)) * g + column(a)
+    return out
+
+
+def cube_grid(cam_dir: np.ndarray) -> int:
+    """Cells per cube-face edge for a rig: about 2.2 cells per median angle between a camera
+    and its nearest neighbour, 1 to 96."""
+    if len(cam_dir) < 2:
+        theta = np.pi
+    else:
+        cos = cam_dir @ cam_dir.T
+        np.fill_diagonal(cos, -2.0)
+        theta = float(np.median(np.arccos(np.clip(cos.max(axis=1), -1.0, 1.0))))
+    return int(np.clip(np.ceil(2.2 / max(theta, 1e-6)), 1, 96))
+
+
+def cell_centre(cell: int, g: int) -> np.ndarray:
+    """Unit direction through the middle of a cube-map cell (the inverse of :func:`cube_cell`)."""
+    face, rest = divmod(int(cell), g * g)
+    row, col = divmod(rest, g)
+    mids = np.linspace(-1.0, 1.0, g + 1)
+    mids = 0.5 * (mids[:-1] + mids[1:])
+    a, b = np.tan(mids[col] * np.pi / 4), np.tan(mids[row] * np.pi / 4)
+    s = 1.0 if face % 2 == 0 else -1.0
+    v = np.array([s, a, b]) if face < 2 else np.array([b, s, a]) if face < 4 else np.array([a, b, s])
+    return v / np.linalg.norm(v)
+
+
+class ExtraLists:
+    """The depth search's extra cameras for a point on the rig sphere: the EXTRA_SEARCH cameras
+    nearest (by angle) to the centre of the point's cube-map cell, nearest first, ties by
+    index (one list a cell, as the kernels read them)."""
+
+    def __init__(self, cam_dir: np.ndarray):
+        self.cam_dir = np.asarray(cam_dir, np.float64)
+        self.grid = cube_grid(self.cam_dir)
+        self._cells: dict[int, np.ndarray] = {}
+
+    def of_cell(self, cell: int) -> np.ndarray:
+        if cell not in self._cells:
+            ang = np.arccos(np.clip(self.cam_dir @ cell_centre(cell, self.grid), -1.0, 1.0))
+            order = np.lexsort((np.arange(len(ang)), ang))
+            self._cells[cell] = order[: min(EXTRA_SEARCH, len(ang))]
+        return self._cells[cell]
+
+    def lists(self, xm: np.ndarray) -> np.ndarray:
+        """(N, K) camera indices per point (-1 pads a shorter list)."""
+        cells = cube_cell(xm, self.grid)
+        rows = [self.of_cell(c) for c in cells]
+        out = np.full((len(xm), max((len(r) for r in rows), default=0)), -1)
+        for i, r in enumerate(rows):
+            out[i, : len(r)] = r
+        return out
 
 
 # ------------------------------------------------------------------------ analytic scenes

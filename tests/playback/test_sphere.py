@@ -134,7 +134,7 @@ def test_ray_sphere_stable_in_float32():
     tgt = c + np.concatenate([off, np.zeros((64, 1))], 1)
     d = (tgt - o) / np.linalg.norm(tgt - o, axis=1, keepdims=True)
     d = d.astype(np.float32).astype(np.float64)  # the kernel sees the float32 direction
-    t0, t1, hit = S.ray_sphere(o, d, c, 1e-2)
+    t0, t1, hit = R.ray_sphere(o, d, c, 1e-2)
     out = _warp_ray_sphere(o, d, c, r)
     assert hit.all() and (out[:, 2] == 1).all()
     # float32 ulp at t = 1000 is 6e-5: errors stay within a few ulps, chord length (t1 - t0) too
@@ -148,7 +148,7 @@ def test_ray_sphere_stable_in_float32():
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     out = _warp_ray_sphere(o, d, np.zeros((64, 3)), np.full(64, 2.0))
     assert (out[:, 2] == 1).all() and np.abs(out[:, 0]).max() < 1e-5
-    t0, t1, _ = S.ray_sphere(o, d, np.zeros(3), 2.0)
+    t0, t1, _ = R.ray_sphere(o, d, np.zeros(3), 2.0)
     assert np.allclose(out[:, 1], t1, atol=1e-5)
     # 3. tangent and near-tangent rays: no NaN, hit flag consistent with the geometry
     o = np.tile([0.0, 1.0, 5.0], (3, 1))
@@ -170,7 +170,7 @@ def test_lookup_lists_hold_neighbours(count, layout):
     q = rng.normal(size=(4000, 3))
     q = np.concatenate([q, dirs, [[0, 1, 0], [0, -1, 0], [1, 1, 1], [1, 0, 0], [0, 0, -1]]])  # + poles and cube seams
     q /= np.linalg.norm(q, axis=1, keepdims=True)
-    cells = S.cell_index(q, lk.grid)
+    cells = R.cube_cell(q, lk.grid)
     chord = 2.0 * np.linalg.norm(q[:, None] - dirs[None], axis=-1)
     order = np.argsort(chord, axis=1)
     for i in range(len(q)):
