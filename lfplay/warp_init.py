@@ -41,11 +41,12 @@ def init(device: str | None = None):
     """``import warp; wp.init()`` once, quietly where there is no GPU and none was asked for."""
     import warp as wp
 
-    import lfplay.kernels  # noqa: F401  (sets Warp's log level before init)
-
     with _LOCK:
         if getattr(wp, "_lfplay_initialised", False):
             return wp
+        # lfplay prints its own progress: Warp's banner and module-load lines are noise (errors
+        # still show). lfplay.kernels sets the same level on import, for code that imports it first.
+        wp.config.log_level = wp.LOG_ERROR
         if gpu_requested(device) or cuda_driver_present():
             wp.init()
         else:
