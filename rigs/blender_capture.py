@@ -75,11 +75,14 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import time
 from pathlib import Path
 
 FORMAT = "lfplay.blender-capture"
+TMP_TAG = ".lfplay-tmp-"  # temporary files: NAME.lfplay-tmp-PID.EXT or .NAME.lfplay-tmp-PID; only these are cleaned
+TMP_NAME = re.compile(r".+\.lfplay-tmp-\d+(\.[A-Za-z0-9]+)?")
 VERSION = 1
 # lfplay_point = LFPLAY_FROM_BLENDER @ blender_point (rows). Kept equal to
 # lfplay.geometry.axes.LFPLAY_FROM_BLENDER (a test checks it).
@@ -804,7 +807,7 @@ def render_probe(bpy, scene, obj, path: Path, size) -> None:
         s.color_mode = "RGB"
         s.color_depth = "32"
         s.exr_codec = "ZIP"
-        tmp = path.with_name(path.stem + f".tmp-{os.getpid()}" + path.suffix)
+        tmp = path.with_name(path.stem + f"{TMP_TAG}{os.getpid()}" + path.suffix)
         img.save_render(str(tmp), scene=scene)
         os.replace(tmp, path)
     finally:
@@ -855,7 +858,7 @@ def render_view(bpy, scene, obj, color_path: Path, depth_path: Path, color: str)
     bpy.ops.render.render(write_still=False)
     img = bpy.data.images["Render Result"]
     s = scene.render.image_settings
-    tag = f".tmp-{os.getpid()}"
+    tag = f"{TMP_TAG}{os.getpid()}"
     s.file_format = "OPEN_EXR_MULTILAYER"
     s.color_depth = "32"
     s.exr_codec = "ZIP"
@@ -873,7 +876,7 @@ def render_view(bpy, scene, obj, color_path: Path, depth_path: Path, color: str)
 
 
 def _write_json(path: Path, obj) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp = path.with_name(f".{path.name}{TMP_TAG}{os.getpid()}")
     tmp.write_text(json.dumps(obj, indent=1))
     os.replace(tmp, path)
 
@@ -1045,8 +1048,9 @@ def capture(args) -> dict:
             pf = out / plan["probes"]["files"][fi][i]
             jobs.append((f, f"probe {i}", o, pf, pf, args.samples, args.seed))
     if args.views is None:
-        for stale in out.rglob("*.tmp-*"):  # half-written files of an interrupted run
-            stale.unlink()
+        for stale in out.rglob(f"*{TMP_TAG}*"):  # half-written files of an interrupted run: lfplay's names only
+            if TMP_NAME.fullmatch(stale.name) and stale.is_file() and not stale.is_symlink():
+                stale.unlink(missing_ok=True)
         _write_json(cj, plan)
         mine = jobs
     else:  # one of several processes sharing the folder: touch only its own views
@@ -1056,8 +1060,9 @@ def capture(args) -> dict:
         mine = jobs[a_:b_]
         for j in mine:
             for p in {j[3], j[4]}:
-                for stale in p.parent.glob(f"{p.stem}.tmp-*{p.suffix}"):
-                    stale.unlink(missing_ok=True)
+                for stale in p.parent.glob(f"{p.stem}{TMP_TAG}*{p.suffix}"):
+                    if TMP_NAME.fullmatch(stale.name) and not stale.is_symlink():
+                        stale.unlink(missing_ok=True)
         if _plan_differs(cj, plan):
             _write_json(cj, plan)
     todo = [j for j in mine if not _done({j[3], j[4]})]

@@ -4,9 +4,57 @@ from __future__ import annotations
 
 import glob
 import os
+import re
 import shutil
 import time
 from pathlib import Path
+
+
+def temp_name(out: Path, tag: str = "writing") -> Path:
+    """lfplay's own temporary name beside ``out``: ``.NAME.TAG-PID`` (this process's id).
+    Only names of this shape, of processes that are gone, are ever cleaned (:func:`remove_stale`)."""
+    out = Path(out)
+    return out.with_name(f".{out.name}.{tag}-{os.getpid()}")
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True
+    return True
+
+
+def leftovers(out) -> list[Path]:
+    """The temporary files and folders beside ``out`` that writers of ``out`` left when they were
+    killed: lfplay's own names (``.NAME.writing-PID``, ``.STEM.writing-PIDSUFFIX``,
+    ``.NAME.tmpPID``, ``.NAME.tmp-PID``) whose process is gone."""
+    out = Path(out)
+    name, stem, suffix = map(re.escape, (out.name, out.stem, out.suffix))
+    pat = re.compile(rf"\.(?:{name}\.(?:writing-|tmp-?)(\d+)|{stem}\.writing-(\d+){suffix})")
+    found = []
+    try:
+        names = os.listdir(out.parent)
+    except OSError:
+        return found
+    for n in names:
+        m = pat.fullmatch(n)
+        if m and not _alive(int(m.group(1) or m.group(2))):
+            found.append(out.parent / n)
+    return sorted(found)
+
+
+def remove_stale(out) -> None:
+    """Remove :func:`leftovers` of ``out`` (never a symbolic link's target)."""
+    for p in leftovers(out):
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -35,9 +83,10 @@ def commit_folder(tmp: Path, out: Path) -> None:
     Only what is lfplay's own is replaced (``lfplay.asset.outputs.guard_replace``): anything
     else at ``out`` is an Error unless permitted (``--force``).
     """
-    from lfplay.asset.outputs import guard_replace
+    from lfplay.asset.outputs import guard_replace, real_target
 
     guard_replace(out)
+    out = real_target(out)  # the path judged is the path replaced
     if out.exists() and _exchange(tmp, out):
         _discard(tmp, out)
         return
@@ -54,14 +103,14 @@ def _discard(old: Path, out: Path) -> None:
     """Delete the previous version ``old`` of ``out``, unless a reader still has it open
     (``lfplay.asset.files.AssetDir`` holds a shared lock on the folder it reads): then it is
     set aside as ``.NAME.old-*`` beside ``out`` and deleted by a later write once unused."""
-    if old.is_dir() and in_use(old):
+    if old.is_symlink() or not old.is_dir():
+        old.unlink(missing_ok=True)  # a link (--force) goes, never what it points to
+    elif in_use(old):
         os.replace(old, out.with_name(f".{out.name}.old-{os.getpid()}-{time.monotonic_ns()}"))
-    elif old.is_dir():
-        shutil.rmtree(old, ignore_errors=True)
     else:
-        old.unlink(missing_ok=True)
+        shutil.rmtree(old, ignore_errors=True)
     for p in out.parent.glob(f".{glob.escape(out.name)}.old-*"):
-        if p.is_dir() and not in_use(p):
+        if p.is_dir() and not p.is_symlink() and not in_use(p):
             shutil.rmtree(p, ignore_errors=True)
 
 

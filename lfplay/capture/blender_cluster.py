@@ -37,6 +37,7 @@ from lfplay.capture.cluster import (auto_batch, check_workers, default_threads_p
 from lfplay.errors import Error
 
 CAPTURE_FILE = "capture.json"
+_TMP_NAME = re.compile(r".+\.lfplay-tmp-\d+(\.[A-Za-z0-9]+)?")  # as rigs/blender_capture.py names them
 SCRIPT = "{lfplay.rigs/blender_capture.py}"  # in a task's command: the script where the task runs
 _DONE = re.compile(r"\[lfplay\] (\d+) views.*?, (\d+) already on disk, rendering (\d+)")
 # options that capture-blender sets itself
@@ -146,7 +147,7 @@ def _folder_lock(out: Path):
 
 
 def _write_json(path: Path, obj) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp = path.with_name(f".{path.name}.lfplay-tmp-{os.getpid()}")
     tmp.write_text(json.dumps(obj, indent=1))
     os.replace(tmp, path)
 
@@ -197,8 +198,9 @@ def capture_blender(blend, rig, out, script_args=(), *, workers: int | None = No
         # the plan first, on a worker: capture.json, and a different capture refused
         client.submit(run_views, cmd, 0, 0, pure=False).result()
         views = plan_views(out)
-        for stale in out.rglob("*.tmp-*"):  # half-written files of killed runs (no task runs now)
-            stale.unlink(missing_ok=True)
+        for stale in out.rglob("*.lfplay-tmp-*"):  # half-written files of killed runs (no task runs now)
+            if _TMP_NAME.fullmatch(stale.name) and stale.is_file() and not stale.is_symlink():
+                stale.unlink(missing_ok=True)  # lfplay's own temporary names only
         todo = [j for j, files in enumerate(views) if not all(_done(p) for p in files)]
         kept = len(views) - len(todo)
         size = batch or auto_batch(len(todo), worker_count(client))

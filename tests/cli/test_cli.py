@@ -90,8 +90,9 @@ def test_help_lists_every_command_and_each_has_help_with_defaults():
 
 
 def test_no_command_and_unknown_command():
-    rc, out, err = run()
-    assert rc == 2 and "COMMAND" in out
+    rc, out, err = run()  # as argparse does for a missing argument: the usage on stderr, stdout empty
+    assert rc == 2 and out == "" and err.startswith("usage: lfplay") and "COMMAND" in err
+    assert err.strip().splitlines()[-1] == "lfplay: error: a command is required (see 'lfplay --help')"
     assert_usage_error(*run("fly"), "invalid choice")
 
 
@@ -255,15 +256,6 @@ def test_demo(tmp_path):
     rc, out, err = run("demo", "--out", tmp_path / "demo", "--spp", "1", "--frames", "2", "--size", "32", timeout=900)
     assert rc == 0, err
     assert (tmp_path / "demo" / "demo.mp4").stat().st_size > 0 and "PSNR" in out
-
-
-def test_unfinished_command_exits_1(monkeypatch, capsys, tmp_path):
-    import lfplay.cli.app as cli
-
-    monkeypatch.setitem(sys.modules, "lfplay.eval.evaluate", None)  # import of it fails
-    assert cli.main(["eval", str(tmp_path)]) == 1
-    err = capsys.readouterr().err
-    assert err.startswith("lfplay: error: command 'eval' is not available") and err.count("\n") == 1
 
 
 def test_internal_error_exits_1(monkeypatch, capsys):

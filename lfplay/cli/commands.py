@@ -1,0 +1,271 @@
+"""The bodies of the ``lfplay`` commands: ``cmd_NAME(args) -> exit code``.
+
+Each checks its options, then its outputs (``common.output``: the real path to write, never
+on, around or inside an input), before any work; the library does the work."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from lfplay.cli.common import call, lazy, max_pixels, output, parse_device, parse_focus, parse_size, positive
+from lfplay.errors import Error
+
+
+def cmd_demo(a) -> int:
+    run = lazy("lfplay.demo", "run")
+    positive("--frames", a.frames)
+    positive("--spp", a.spp)
+    positive("--size", a.size)
+    if a.scene is not None:
+        from lfplay.capture import scenes
+
+        scenes.get(a.scene)
+    device = parse_device(a.device)
+    res = call(run, a.out, scene=a.scene, frames=a.frames, spp=a.spp, size=a.size, composite=a.composite or None,
+               device=device)
+    print(f"demo written to {Path(res['video']).parent if isinstance(res, dict) and res.get('video') else a.out}")
+    return 0
+
+
+def cmd_capture(a) -> int:
+    capture = lazy("lfplay.capture.rig_capture", "capture")
+    from lfplay.geometry.rig import load_rig
+
+    rig = a.rig
+    if rig is None:
+        from lfplay.capture import scenes
+
+        rig = scenes.get(a.scene).suggested_rig
+    else:
+        load_rig(rig)  # fail early, with the rig's own message
+    positive("--frames", a.frames)
+    positive("--spp", a.spp)
+    positive("--probe-spp", a.probe_spp)
+    if a.probes is not None:  # fail early, naming the spec
+        from lfplay.capture import probes, scenes
+
+        probes.parse_spec(a.probes, scenes.get(a.scene))
+    device = parse_device(a.device)
+    t0 = time.perf_counter()
+    cluster = {}
+    if a.workers is not None or a.scheduler is not None:  # on Dask: lfplay.capture.cluster
+        from lfplay.capture.cluster import check_workers, require_distributed
+
+        check_workers(a.workers, a.scheduler)
+        require_distributed()
+        cluster = dict(workers=a.workers, scheduler=a.scheduler, batch=a.batch)
+    sources = [v for v in (a.rig, a.probes) if v and Path(v).exists()]
+    with output(a, sources=sources) as out:
+        call(capture, a.scene, rig, out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf, probes=a.probes,
+             probe_spp=a.probe_spp, device=device, **cluster)
+    print(f"captured {a.scene} to {out} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def cmd_capture_blender(a, script_args) -> int:
+    run = lazy("lfplay.capture.blender_cluster", "capture_blender")
+    from lfplay.asset.outputs import check_output, what_is_there
+    from lfplay.capture.blender_cluster import CAPTURE_FILE
+
+    sources = [a.blend] + ([a.rig] if Path(a.rig).exists() else [])
+    out = check_output(a.out, sources=sources, force=True)  # never on, around or inside an input
+    there = what_is_there(out)
+    if there in ("file", "link", "video") or (there not in ("absent", "empty") and not (out / CAPTURE_FILE).is_file()):
+        raise Error(f"--out {a.out}: exists and is not a capture-blender folder (no {CAPTURE_FILE}); capture-blender "
+                    "writes into a new or empty folder, or resumes its own capture: choose a new path")
+    t0 = time.perf_counter()
+    res = run(a.blend, a.rig, out, script_args, workers=a.workers, scheduler=a.scheduler, batch=a.batch,
+              blender=a.blender)
+    print(f"captured {a.blend} to {out} in {time.perf_counter() - t0:.1f} s ({res['rendered']} views rendered, "
+          f"{res['kept']} kept); pack it with: lfplay pack {out} --out ASSET")
+    return 0
+
+
+def cmd_pack(a) -> int:
+    pack = lazy("lfplay.capture.pack", "pack_folder")
+    if not Path(a.images).exists():
+        raise Error(f"{a.images}: image folder not found")
+    with output(a, sources=[a.images, a.rig if a.rig and Path(a.rig).exists() else None]) as out:
+        call(pack, a.images, a.rig, out, codec=a.codec, crf=a.crf, pix_fmt=a.pix_fmt,
+             color_encoding=a.color_encoding, depth_encoding=a.depth_encoding, fps=a.fps,
+             progress=sys.stderr.isatty(), depth=a.depth)
+    print(f"packed {a.images} to {out}")
+    st = json.loads((out / "lightfield.json").read_text(encoding="utf-8")).get("depth_stats")
+    if isinstance(st, dict):
+        print(f"  depth texels: {st.get('sky')} of {st.get('texels')} sky, {st.get('invalid')} invalid: nothing there")
+    return 0
+
+
+def cmd_scenes(a) -> int:
+    from lfplay.capture import scenes
+
+    rows = []
+    for n in scenes.names():
+        s = scenes.get(n)
+        kind = s.suggested_rig.get("kind", "?")
+        if kind == "sphere":
+            kind = f"sphere-{s.suggested_rig.get('facing', '?')}"
+        rows.append((n, str(s.frames), f"{s.fps:g}", kind, s.description))
+    head = ("scene", "frames", "fps", "rig", "description")
+    wid = [max(len(r[i]) for r in rows + [head]) for i in range(4)]
+    print("  ".join(h.ljust(w) for h, w in zip(head[:4], wid)) + "  " + head[4])
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r[:4], wid)) + "  " + r[4])
+    return 0
+
+
+def cmd_import(a) -> int:
+    from lfplay.importers import import_light_field
+
+    holdout = a.holdout
+    if holdout is None and a.format == "hci":
+        holdout = ["4,4"]
+    if a.skip_missing and a.format != "transforms":
+        raise Error(f"--skip-missing: only for the transforms format, not {a.format}")
+    if a.spacing is not None and a.format != "grid":
+        raise Error(f"--spacing: only for the grid format, not {a.format}")
+    opts = dict(surface=a.surface, fov_y_deg=positive("--fov", a.fov), spacing=positive("--spacing", a.spacing),
+                skip_missing=a.skip_missing or None, depth=a.depth, progress=sys.stderr.isatty())
+    src = Path(a.src)
+    folder = src.parent if src.is_file() else src  # a transforms.json's images lie in its folder
+    with output(a, sources=[a.src, folder]) as out:
+        rep = import_light_field(a.format, a.src, out, holdout or [], **{k: v for k, v in opts.items() if v is not None})
+    print(rep.summary())
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_play(a) -> int:
+    import numpy as np
+
+    from lfplay import limits
+    from lfplay.geometry.paths import load_path
+    from lfplay.geometry.pose import StereoRig
+    from lfplay.playback.output import open_output
+    from lfplay.playback.player import DEFAULT_ITERATIONS
+    from lfplay.playback.player import open as open_player
+
+    w, h = parse_size(a.size, max_pixels(a))
+    focus = parse_focus(a.focus)
+    positive("--fps", a.fps)
+    positive("--fov", a.fov)
+    positive("--aperture", a.aperture)
+    if a.stereo:
+        StereoRig(a.ipd)
+    device = parse_device(a.device)
+    player = open_player(a.asset, device=device)
+    path = load_path(a.path, up=player.up)  # keyframes without "up" use the asset's
+    if focus == "depth" and not player.asset.has_depth:
+        raise Error(f"--focus depth: asset {a.asset} has no depth; use --focus plane or a distance")
+    fps = a.fps or player.fps
+    fov = a.fov or player.asset.cameras[len(player.asset.cameras) // 2].intrinsics.fov_y_deg
+    kw = dict(width=w, height=h, fov_y_deg=fov, focus=focus, aperture_radius=a.aperture,
+              aperture_exponent=a.exponent, iterations=DEFAULT_ITERATIONS if a.iterations is None else a.iterations,
+              resample=a.resample)
+    limits.check("frames", path.duration * fps + 1, f"--path {a.path} at {fps:g} fps: frames to render "
+                 f"({path.duration:g} s x {fps:g} fps)")
+    times = path.sample_times(fps)
+    from tqdm import tqdm
+
+    # --temporal: each eye's depth search seeded by its last frame (a Session's fast path)
+    tms = None
+    if a.temporal and focus == "depth":
+        from lfplay.playback.temporal import TemporalDepth
+
+        tms = [TemporalDepth(), TemporalDepth()]
+    ms = []
+    t_all = time.perf_counter()
+    with output(a, sources=[a.asset, a.path]) as dest, open_output(dest, fps=fps) as out:
+        for t in tqdm(times, desc="play", unit="frame", file=sys.stderr, disable=None):
+            pose = path.pose_at(t)
+            t_rel = float(t - path.start)
+            if a.stereo:
+                left, right = player.render_eyes(StereoRig(a.ipd).eyes(pose), t_rel, temporal=tms or (None, None), **kw)
+                rgb = np.concatenate([left.rgb, right.rgb], axis=1)
+                ms.append(left.ms + right.ms)
+            else:
+                f = player.render(pose, t=t_rel, temporal=tms[0] if tms else None, **kw)
+                rgb = f.rgb
+                ms.append(f.ms)
+            out.write(rgb)
+    total = time.perf_counter() - t_all
+    ms_arr = np.array(ms)
+    eyes = " (both eyes)" if a.stereo else ""
+    print(f"{len(ms)} frames {w * (2 if a.stereo else 1)}x{h} to {dest} in {total:.2f} s; render "
+          f"{ms_arr.mean():.1f} ms per frame{eyes} (median {np.median(ms_arr):.1f}, max {ms_arr.max():.1f})")
+    return 0
+
+
+def cmd_eval(a) -> int:
+    import contextlib
+
+    evaluate = lazy("lfplay.eval.evaluate", "evaluate")
+    fmt = lazy("lfplay.eval.evaluate", "format_table")
+    from lfplay.asset.folders import commit_folder, temp_name
+    from lfplay.asset.outputs import JSON_TAG, MARK, check_output, guard_replace, permit, what_is_there
+    from lfplay.asset.reader import read_asset
+
+    focus = parse_focus(a.focus, allow_all=True)
+    device = parse_device(a.device)
+    size = parse_size(a.size, max_pixels(a)) if a.size is not None else None
+    read_asset(a.asset)  # validate first: a bad asset is bad input
+    force = bool(a.force)
+    js = save = None
+    if a.json:
+        js = check_output(a.json, sources=[a.asset], force=force, option="--json")
+        if what_is_there(js) in ("empty", "asset", "folder") or (js.is_dir() and not js.is_symlink()):
+            raise Error(f"--json {a.json}: is a folder, expected a file name")
+    if a.save:
+        save = check_output(a.save, sources=[a.asset], force=force, option="--save")
+        if save.exists() and not save.is_dir():
+            raise Error(f"--save {a.save}: exists and is not a folder, expected a folder for the images")
+        if js is not None and (js == save or save in js.parents):
+            raise Error(f"--json {a.json}: lies inside --save {a.save}, which is replaced as a whole; "
+                        "choose a path outside it")
+    tmp_save = None
+    if save is not None:
+        tmp_save = temp_name(save)
+        shutil.rmtree(tmp_save, ignore_errors=True)
+        tmp_save.mkdir(parents=True)
+        (tmp_save / MARK).write_text("images written by lfplay eval --save; lfplay may replace this folder\n")
+    try:
+        res = call(evaluate, a.asset, focus=focus, save=tmp_save, size=size, device=device)
+        if tmp_save is not None:
+            with permit(save) if force else contextlib.nullcontext():
+                commit_folder(tmp_save, save)
+            tmp_save = None
+    finally:
+        if tmp_save is not None:
+            shutil.rmtree(tmp_save, ignore_errors=True)
+    print(fmt(res))
+    if js is not None:
+        body = json.dumps(res, indent=1, default=_json_default)
+        text = JSON_TAG.decode() + (", " + body[1:] if body.strip() != "{}" else "}")
+        js.parent.mkdir(parents=True, exist_ok=True)
+        tmp = temp_name(js)
+        tmp.write_text(text, encoding="utf-8")
+        try:
+            with permit(js) if force else contextlib.nullcontext():
+                guard_replace(js)  # at the swap, as every replace: the real target, lfplay's own or --force
+                os.replace(tmp, js)
+        finally:
+            tmp.unlink(missing_ok=True)
+        print(f"wrote {js}")
+    return 0
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
