@@ -9,7 +9,7 @@ What it measures (every time in one run, so the ratios compare like with like):
 
 - ``throughput_2_vs_1_workers``: wall time of one capture (``views`` path-traced views, no
   references) on a local cluster of 1 single-threaded worker process divided by that on 2
-  (issue 17's goal: >= 1.8 for at least 50 views on this 2-core machine). Each round starts
+  (goal: >= 1.8 for at least 50 views on a 2-core machine). Each round starts
   one cluster at a time, warms it up (Warp loaded in every worker, a first tiny capture)
   outside the timings and closes it after its cases; each time is the median over the
   rounds of captures into a fresh asset folder (so nothing is resumed).

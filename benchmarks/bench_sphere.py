@@ -4,7 +4,7 @@
 
 - ``camera_count_cost_ratio``: render time per pixel with 2,000 cameras divided by that
   with 200 (same scene, tile size, view and aperture = each rig's spacing); the cube-map
-  lookup should keep it near 1 (issue 5 asks for within 20 %).
+  lookup should keep it near 1 (the goal: within 20 %).
   ``camera_count_cost_ratio_focus_sphere`` is the same for focus-sphere renders (no depth
   search, no occlusion fallbacks: the lookup and blend alone).
 - ``ms_per_frame`` / ``ms_per_frame_focus_sphere``: median single-thread render times.

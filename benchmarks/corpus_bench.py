@@ -271,7 +271,7 @@ def section(ctx) -> dict:
 
 
 def goals(res) -> dict:
-    """Issue 11's goals per tuning scene: inside coverage (inside + between) >= seed + 1.5 dB
+    """The corpus goals per tuning scene: inside coverage (inside + between) >= seed + 1.5 dB
     or within 0.5 dB of the noise floor; at the edge >= the seed."""
     out = {}
     for sc in res["scenes"]:
@@ -296,7 +296,7 @@ def _f(v, nd=2):
 
 
 def markdown(res) -> str:
-    lines = ["## Blender corpus (issue 11)", "",
+    lines = ["## Blender corpus", "",
              "PSNR dB against Cycles' 128-spp render of each held-out view (mean over the views of that kind); "
              "ms per frame, median (lfplay: Warp CPU; seed and nearest: NumPy). `floor` = PSNR of a second "
              "render of the same views at capture samples (32 spp, another seed): what a perfect reconstruction "
@@ -343,7 +343,7 @@ def markdown(res) -> str:
                 sr = _mean([v["attribution"][c].get("seed_mse_ratio") for v in vs])
                 cells.append(f"{_f(es, 2)} / {_f(ps, 2)} / x{_f(sr, 1)}")
             lines.append(f"| {s['scene']} | {kind} | " + " | ".join(cells) + " |")
-    lines += ["", "### Goals (issue 11; inside = inside + between views)", "",
+    lines += ["", "### Goals (inside = inside + between views)", "",
               "| scene | inside: lfplay / seed / floor | met | edge: lfplay / seed | met |", "|---|---|---|---|---|"]
     for name, g in res["goals"].items():
         lines.append(f"| {name}{' (held out)' if g.get('held_out') else ''} | {_f(g['inside_lfplay'])} / {_f(g['inside_seed'])} / {_f(g['inside_floor'])} | "

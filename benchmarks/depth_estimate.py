@@ -1,4 +1,4 @@
-"""``--depth estimate`` on the HCI benchmark (issue 11): the estimate's metrics and the playback it gives.
+"""``--depth estimate`` on the HCI benchmark: the estimate's metrics and the playback it gives.
 
     python -m benchmarks.depth_estimate [--scenes antinous backgammon] [--factor 1] [--out DIR]
 

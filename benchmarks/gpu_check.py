@@ -1,4 +1,4 @@
-"""Prepared device check (issue 14): the same kernels on CUDA against the CPU, and timings.
+"""Prepared device check: the same kernels on CUDA against the CPU, and timings.
 
     python benchmarks/gpu_check.py --out DIR [--quick]
 

@@ -1,4 +1,4 @@
-"""Benchmark: real-time-object queries against a light field (issue 16), per 10,000 queries.
+"""Benchmark: real-time-object queries against a light field, per 10,000 queries.
 
     python benchmarks/objects.py [--quick] --out DIR [--cache CACHE]
 

@@ -1,4 +1,4 @@
-"""Issue 14's real-time section: cost over the seed's texture-mapped control at 512x512 from a
+"""The real-time section: cost over the seed's texture-mapped control at 512x512 from a
 9x9 rig of 256x256 cameras, a Session along a 90 Hz head path, frames per second mono and
 stereo, and the thread speed-up of every mode.
 

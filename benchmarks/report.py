@@ -196,7 +196,7 @@ def markdown(s: dict, plots: dict) -> str:
     L.append("")
     if s.get("errors"):
         L += ["**Sections that failed:** " + "; ".join(f"{k}: {v}" for k, v in s["errors"].items()), ""]
-    # issue 14: against the texture-mapped control, sessions, fps, threads
+    # real time: against the texture-mapped control, sessions, fps, threads
     rt = sec.get("realtime") or {}
     if rt.get("ms"):
         ms, rc = rt["ms"], rt.get("ratios_to_control") or {}
@@ -386,3 +386,104 @@ def _turned_line(tp) -> str:
                 f"of the frame covered): plane {_f(aw['ms']['plane'])} ms ({_f(aw['ratio_to_facing']['plane'])}x facing), "
                 f"depth {_f(aw['ms']['depth'])} ms ({_f(aw['ratio_to_facing']['depth'])}x). ")
     return out
+
+
+# ------------------------------------------------------------------- benchmarks/README.md table
+README = Path(__file__).resolve().parent / "README.md"
+TABLE_BEGIN = "<!-- results-table: begin (python benchmarks/report.py DIR/summary.json --update-readme) -->"
+TABLE_END = "<!-- results-table: end -->"
+# (summary key, unit) of the results table, in the order benchmarks/README.md explains them
+TABLE_KEYS = [
+    ("speedup_vs_numpy_reference", "x"), ("speedup_vs_seed_numpy_baseline", "x"), ("speedup_vs_plenpy_refocus", "x"),
+    ("speedup_vs_direct_render", "x"), ("ratio_to_gather_floor", "x"), ("thread_speedup", "x"),
+    ("thread_speedup_min", "x"), ("camera_count_cost_ratio", "x"),
+    ("overhead_vs_texture_control_plane", "x"), ("overhead_vs_texture_control_depth", "x"),
+    ("overhead_vs_texture_control_session_depth", "x"),
+    ("fps_mono_512_plane", "fps"), ("fps_mono_512_depth", "fps"), ("fps_mono_512_session_depth", "fps"),
+    ("fps_stereo_2x512_plane", "fps"), ("fps_stereo_2x512_depth", "fps"), ("fps_stereo_2x512_session_depth", "fps"),
+    ("session_depth_db_below_full", "dB"), ("session_depth_psnr_vs_full_db", "dB"),
+    ("decode_realtime_factor", "x"), ("decode_large_atlas_realtime_factor_30fps", "x"),
+    ("decode_large_atlas_realtime_factor_30fps_with_conversion", "x"),
+    ("decode_large_atlas_realtime_factor_30fps_float_tiles", "x"), ("compression_ratio_at_38db", ":1"),
+    ("cluster_throughput_2_vs_1_workers", "x"), ("cluster_overhead_per_task_ms", "ms"),
+]
+
+
+def results_table(s: dict) -> str:
+    """The results table of benchmarks/README.md from a run's summary: the machine, then one row
+    per headline key (value, goal, whether it is met), the best PSNR of each scene and focus mode
+    on the error-against-time grid, and the real-time-object queries."""
+    m = s.get("machine") or {}
+    v = m.get("versions") or {}
+    load = m.get("loadavg_at_start")
+    L = [f"Machine: **{m.get('cpu', 'unknown CPU')}**, {m.get('nproc')} cores, {m.get('mem_gb')} GB; load average at "
+         f"start {'/'.join(str(x) for x in load) if load else 'n/a'}; {m.get('platform')}; Python {v.get('python')}, "
+         f"NumPy {v.get('numpy')}, Warp {v.get('warp')}, PyAV {v.get('av')}. "
+         f"`python benchmarks/run.py{' --quick' if s.get('quick') else ''}`: {s.get('total_seconds')} s "
+         f"({', '.join(f'{k} {t}' for k, t in (s.get('section_seconds') or {}).items())}).", ""]
+    goals = s.get("goals") or {}
+    rows = []
+    for key, unit in TABLE_KEYS:
+        g = goals.get(key) or {}
+        val = s.get(key)
+        shown = "not run" if val is None else (f"{_f(val)}:1" if unit == ":1" else f"{_f(val)} {unit}".replace(" x", "x"))
+        met = g.get("met")
+        rows.append([f"`{key}`", shown, g.get("goal", ""), "" if not g else ("yes" if met else ("no" if met is False else "n/a"))])
+    best = {}
+    for r in s.get("pareto") or []:
+        if r.get("psnr") is None or r.get("error"):
+            continue
+        k = (r["scene"], r["mode"])
+        if k not in best or r["psnr"] > best[k]["psnr"]:
+            best[k] = r
+    for (scene, mode), r in sorted(best.items()):
+        st = ", ".join(f"{a}={b}" for a, b in (r.get("settings") or {}).items())
+        rows.append([f"`pareto` {scene}, {mode}: best PSNR", f"{_f(r['psnr'])} dB, {_f(r.get('ms'))} ms", "", st])
+    for q, ms in ((s.get("objects_ms_per_10k") or {}).items()):
+        rows.append([f"`objects_ms_per_10k.{q}`", f"{_f(ms)} ms", "", ""])
+    errors = s.get("errors") or {}
+    L.append(_table(["key", "value", "goal", "met / settings"], rows))
+    if errors:
+        L += ["", "Sections that failed: " + "; ".join(f"{k}: {e}" for k, e in errors.items())]
+    return "\n".join(L)
+
+
+def update_readme(summary: dict, readme: Path = README) -> None:
+    """Rewrite the results table between ``TABLE_BEGIN`` and ``TABLE_END`` in ``readme``."""
+    text = Path(readme).read_text(encoding="utf-8")
+    a, b = text.find(TABLE_BEGIN), text.find(TABLE_END)
+    if a < 0 or b < a:
+        raise ValueError(f"{readme}: expected the markers {TABLE_BEGIN!r} and {TABLE_END!r}, in that order")
+    new = text[:a + len(TABLE_BEGIN)] + "\n" + results_table(summary) + "\n" + text[b:]
+    Path(readme).write_text(new, encoding="utf-8")
+
+
+def main(argv=None) -> int:
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(description="benchmark report of a run's summary.json")
+    ap.add_argument("summary", help="summary.json written by benchmarks/run.py")
+    ap.add_argument("--update-readme", action="store_true",
+                    help="rewrite the results table in benchmarks/README.md (else print it)")
+    ap.add_argument("--readme", default=str(README), help="the README whose table to rewrite (default: %(default)s)")
+    a = ap.parse_args(argv)
+    try:
+        s = json.loads(Path(a.summary).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        print(f"report.py: cannot read {a.summary}: {e}", file=sys.stderr)
+        return 2
+    if not a.update_readme:
+        print(results_table(s))
+        return 0
+    try:
+        update_readme(s, Path(a.readme))
+    except (OSError, ValueError) as e:
+        print(f"report.py: {e}", file=sys.stderr)
+        return 2
+    print(f"report.py: rewrote the results table in {a.readme}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -40,7 +40,7 @@ GOALS = {
     "compression_ratio_at_38db": (">=", 100.0),
     "decode_large_atlas_realtime_factor_30fps": (">=", 2.0),
     "cluster_throughput_2_vs_1_workers": (">=", 1.8),
-    # issue 14
+    # real time (realtime.py)
     "overhead_vs_texture_control_plane": ("<=", 1.5),
     "overhead_vs_texture_control_session_depth": ("<=", 3.0),
     "session_depth_db_below_full": ("<=", 0.5),
@@ -159,7 +159,7 @@ def headline(summary: dict) -> None:
     db = (rt.get("session_db_cost_at_references") or {}).get("max_cost_db")
     summary["session_depth_db_below_full"] = db
     summary["session_depth_psnr_vs_full_db"] = (rt.get("session_psnr_vs_full_db") or {}).get("min")
-    # with what the kernels need of a decoded frame: since the fifth session they read the 8-bit atlas in place
+    # with what the kernels need of a decoded frame: the 8-bit atlas, read in place
     summary["decode_large_atlas_realtime_factor_30fps_with_conversion"] = (cod.get("decode") or {}).get(
         "for_kernels_realtime_factor_30fps")
     summary["decode_large_atlas_realtime_factor_30fps_float_tiles"] = (cod.get("decode") or {}).get("float_realtime_factor_30fps")

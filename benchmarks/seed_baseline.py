@@ -1,6 +1,6 @@
 """The seed's light-field renderer (dissertation sections 7.3-7.6.1), frozen, in NumPy.
 
-A baseline for the benchmark (issue 11): it must not move when lfplay's kernels do, so it
+A baseline for the benchmark: it must not move when lfplay's kernels do, so it
 imports nothing from lfplay (NumPy only) and takes plain arrays. Do not "improve" it: the
 point of the row is the seed's algorithm as written.
 

@@ -776,7 +776,7 @@ def stability(ctx: Ctx) -> dict:
 
 # ---------------------------------------------------------------------------- codecs
 def codecs(ctx: Ctx) -> dict:
-    """Issue 4's compression benchmark: per codec and CRF, the compression ratio against raw
+    """The compression benchmark: per codec and CRF, the compression ratio against raw
     8-bit atlases, the atlas PSNR, and the PSNR of playback renders from the packed asset
     against renders from the uncompressed (PNG) one; then decode speed of a 2048x2048 atlas
     sequence against 30 fps."""

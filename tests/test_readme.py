@@ -11,6 +11,7 @@ reason.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -105,3 +106,29 @@ def test_block_runs(block, demo_folder):
     r = subprocess.run(cmd, cwd=demo_folder, env=env, capture_output=True, text=True, timeout=TIMEOUT_S)
     assert r.returncode == 0, (f"README.md line {block['line']} ({block['lang']}) exited {r.returncode}\n"
                                f"--- stdout\n{r.stdout[-3000:]}\n--- stderr\n{r.stderr[-3000:]}")
+
+
+def test_benchmark_results_table_regenerates(tmp_path):
+    """``benchmarks/report.py SUMMARY --update-readme`` rewrites only what lies between the
+    markers of benchmarks/README.md, the same way twice, and names the machine."""
+    sys.path.insert(0, str(README.parent))
+    from benchmarks import report
+
+    readme = tmp_path / "README.md"
+    readme.write_text((README.parent / "benchmarks" / "README.md").read_text(encoding="utf-8"), encoding="utf-8")
+    summary = {"quick": True, "total_seconds": 1.0, "section_seconds": {"speed": 1.0},
+               "machine": {"cpu": "Test CPU", "nproc": 2, "mem_gb": 1.0, "versions": {}},
+               "speedup_vs_numpy_reference": 21.0, "goals": {"speedup_vs_numpy_reference": {"goal": ">= 20", "value": 21.0,
+                                                                                           "met": True}}}
+    path = tmp_path / "summary.json"
+    path.write_text(json.dumps(summary), encoding="utf-8")
+    assert report.main([str(path), "--update-readme", "--readme", str(readme)]) == 0
+    once = readme.read_text(encoding="utf-8")
+    assert report.main([str(path), "--update-readme", "--readme", str(readme)]) == 0
+    assert readme.read_text(encoding="utf-8") == once
+    inside = once.split(report.TABLE_BEGIN)[1].split(report.TABLE_END)[0]
+    assert "Test CPU" in inside and "| `speedup_vs_numpy_reference` | 21.00x | >= 20 | yes |" in inside
+    assert "not run" in inside  # keys the run did not measure
+    before = (README.parent / "benchmarks" / "README.md").read_text(encoding="utf-8")
+    assert once.split(report.TABLE_BEGIN)[0] == before.split(report.TABLE_BEGIN)[0]
+    assert once.split(report.TABLE_END)[1] == before.split(report.TABLE_END)[1]

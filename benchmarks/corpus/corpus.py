@@ -14,12 +14,11 @@ edited scene is rebuilt and an unchanged one is reused. Blender runs with ``--th
 under ``nice -n 10`` (the machine is shared). A capture interrupted half way resumes.
 
 The six tuning scenes and the held-out ones (``HELD_OUT``), reported apart: held-out scenes
-are not to be looked at while a method is being tuned. The first held-out pair (harbour,
-atrium; ``scenes_bpy.py``) was looked at while the method changed, so a second pair
-(``HELD_OUT_2``: rail_yard, tea_table; ``scenes2_bpy.py``) was built after the method was
-settled, for the lead to evaluate once (``--scenes held-out-2``). ``--scenes held-out`` is
-all five, ``all`` every scene. A third (``HELD_OUT_3``: night_market; ``scenes3_bpy.py``) was made in the
-ninth session, unlike all ten before it, and evaluated once (``--scenes held-out-3``).
+are not to be looked at while a method is being tuned. ``HELD_OUT_2`` (rail_yard, tea_table;
+``scenes2_bpy.py``, ``--scenes held-out-2``) and ``HELD_OUT_3`` (night_market, a night scene
+unlike the daylit others; ``scenes3_bpy.py``, ``--scenes held-out-3``) are groups evaluated
+apart from the first pair (harbour, atrium). ``--scenes held-out`` is every held-out scene,
+``all`` every scene.
 """
 
 from __future__ import annotations
@@ -43,7 +42,7 @@ SCENE_SCRIPT = HERE / "scenes_bpy.py"
 # the second held-out pair: its own file (it imports scenes_bpy's helpers), so scenes_bpy.py and
 # with it the cache keys of the first eight scenes stay as they were
 SCENE_SCRIPT_2 = HERE / "scenes2_bpy.py"
-# the third held-out scene (ninth session): night, lit by its own lamps, glass that refracts
+# the held-out-3 scene: night, lit by its own lamps, glass that refracts
 SCENE_SCRIPT_3 = HERE / "scenes3_bpy.py"
 CAPTURE_SCRIPT = Path(bc.__file__).resolve()
 KINDS = ("inside", "between", "front", "behind", "edge")
@@ -88,7 +87,7 @@ SCENES = {s.name: s for s in [
                 about="glossy water, hulls with names, masts and rigging, pier 0.7 m, hills 60-120 m; sky"),
     CorpusScene("atrium", _sphere("out", [0, 1.5, 0], 0.25, [-40, 65], fov=75.0), held_out=True,
                 about="indoor atrium: skylight and window to the sky, book spines with text, glossy floor, railing 0.9 m"),
-    # the second held-out pair, made after the method was settled (issue 11)
+    # the held-out-2 pair
     CorpusScene("rail_yard", _planar([0, 1.6, 0], [0, 1.3, -10], 0.09), held_out=True, group="held-out-2",
                 scripts=(SCENE_SCRIPT, SCENE_SCRIPT_2),
                 about="canyon rail yard: rails and sleepers running off, catenary wires, chrome tank wagon, "

@@ -1,4 +1,4 @@
-"""The second held-out pair of lfplay's Blender corpus (issue 11), built with bpy.
+"""The second held-out pair of lfplay's Blender corpus (``held-out-2``), built with bpy.
 
 Run headless like ``scenes_bpy.py`` (same helpers, same command line)::
 

@@ -1,4 +1,4 @@
-"""The third held-out scene of lfplay's Blender corpus, built with bpy (ninth session).
+"""The third held-out group of lfplay's Blender corpus (``held-out-3``), built with bpy.
 
 Run headless like ``scenes_bpy.py`` (same helpers, same command line)::
 

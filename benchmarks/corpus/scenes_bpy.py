@@ -1,4 +1,4 @@
-"""Blender corpus scenes for lfplay's benchmark, built procedurally with bpy (issue 11).
+"""Blender corpus scenes for lfplay's benchmark, built procedurally with bpy.
 
 Run headless; writes one .blend that ``rigs/blender_capture.py`` then captures::
 
