@@ -1,4 +1,4 @@
-"""``lfplay demo --composite``: a ball thrown into a light field (seed 9.1).
+"""``lfplay demo --composite``: a ball thrown into a light field (Cordingley 2017, section 9.1).
 
 The ball bounces off the light field's own surfaces (:meth:`Player.collide_sphere`, from
 the capture cameras' depth), is lit by the light probes (:meth:`Player.irradiance`,

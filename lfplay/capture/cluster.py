@@ -99,8 +99,8 @@ def open_client(workers: int | None = None, scheduler: str | None = None, *, tim
     env = {"LFPLAY_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     import dask
 
-    # the workers' statistical profiler samples every thread each 10 ms: about 20 % more CPU
-    # per path-traced view on this machine; nothing here reads its profiles
+    # the workers' statistical profiler samples every thread many times a second, a cost per
+    # path-traced view that buys nothing: nothing here reads its profiles
     # dashboard_address ":0": the scheduler's HTTP server on a free port (None still takes 8787,
     # with a warning where another cluster has it)
     with dask.config.set(LOCAL_CONFIG):

@@ -10,7 +10,7 @@ Two kinds of folder:
   asset's references, so ``lfplay eval ASSET`` scores playback against Cycles' own renders;
 - a plain folder of images named by camera (``cam_RR_CC.png`` for planar rigs,
   ``cam_NNNN.png`` for spheres), rendered anywhere (the seed's light-field image
-  compilation, seed 7.2), plus ``rig=`` (the rig JSON they were rendered with). One frame
+  compilation, Cordingley 2017, section 7.2), plus ``rig=`` (the rig JSON they were rendered with). One frame
   per folder: the images directly in ``DIR``, or one sub-folder per frame (sorted by
   name). Optional depth beside each image: ``NAME_depth.exr``, ``NAME.depth.exr`` or
   ``NAME.exr`` with a Z / Depth channel. Images of another size than the rig's, with the

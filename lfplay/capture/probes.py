@@ -1,4 +1,4 @@
-"""Light probes at capture (seed 9.1.1): ``capture --probes SPEC`` records, at each probe
+"""Light probes at capture (Cordingley 2017, section 9.1.1): ``capture --probes SPEC`` records, at each probe
 and frame, the path tracer's incident radiance (kernels/probes.py), writes it into the
 asset (the manifest field is documented in :mod:`lfplay.probe_format`), and
 ``lfplay pack`` carries probes rendered by Blender. Also the path tracer's own irradiance,

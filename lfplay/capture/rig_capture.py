@@ -1,6 +1,6 @@
 """Capture: render a built-in scene through a rig with the Warp path tracer into an asset.
 
-The stand-in for the seed's Maya + RenderMan capture (seed 7.1, 7.2): every camera of the
+The stand-in for the seed's Maya + RenderMan capture (Cordingley 2017, sections 7.1 and 7.2): every camera of the
 rig, every frame, colour and z-depth; plus reference views rendered directly at held-out
 poses (behind, in front of and on the rig surface, between cameras), the ground truth that
 ``lfplay eval`` scores playback against.

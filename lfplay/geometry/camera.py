@@ -77,7 +77,7 @@ class Intrinsics:
 
     @classmethod
     def from_film(cls, width: int, height: int, focal_length_mm: float, film_gate_mm) -> "Intrinsics":
-        """From a focal length and film gate (width, height) in millimetres (seed 7.3)."""
+        """From a focal length and film gate (width, height) in millimetres (Cordingley 2017, section 7.3)."""
         fl = V.number(focal_length_mm, "focal_length_mm", positive=True)
         gw, gh = (V.number(g, "film_gate_mm", positive=True) for g in film_gate_mm)
         return cls(width, height, fl * width / gw, fl * height / gh, width / 2, height / 2)

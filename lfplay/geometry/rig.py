@@ -2,7 +2,7 @@
 
 A rig is data. It is built from a rig JSON dict (a preset in ``rigs/`` or a user file):
 
-planar (seed 7.3: nx by ny cameras, spacing, focal length and film gate, resolution)::
+planar (Cordingley 2017, section 7.3: nx by ny cameras, spacing, focal length and film gate, resolution)::
 
     {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [128, 128],
      "fov_y_deg": 40.0,                       # or "focal_length_mm" + "film_gate_mm"

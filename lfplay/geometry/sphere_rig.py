@@ -1,4 +1,4 @@
-"""Sphere rigs (seed 9.1.4): camera layouts on a sphere, facing in or out.
+"""Sphere rigs (Cordingley 2017, section 9.1.4): camera layouts on a sphere, facing in or out.
 
 Rig JSON (``"kind": "sphere"``)::
 

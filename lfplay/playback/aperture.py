@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfplay.kernels.common import MIN_WEIGHT_FRACTION
+from lfplay.kernels.blend import MIN_WEIGHT_FRACTION
 
 
 def aperture_weights(dist: np.ndarray, alpha: float, s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Seed 7.4 aperture weights (alpha - |x - c|)^s for distances (..., C) to the cameras,
+    """Aperture weights of Cordingley 2017, section 7.4: (alpha - |x - c|)^s for distances (..., C) to the cameras,
     normalised by the nearest camera inside the aperture (as the kernels: huge exponents never
     underflow to 0/0), 0 below ``MIN_WEIGHT_FRACTION`` (a negligible camera); returns
     (inside (..., C) bool, weights (..., C), 0 outside)."""

@@ -1,4 +1,4 @@
-"""Depth compositing of real-time objects with a light-field frame (seed 9.1):
+"""Depth compositing of real-time objects with a light-field frame (Cordingley 2017, section 9.1):
 ``lfplay.composite(frame, rgba, depth)``."""
 
 from __future__ import annotations

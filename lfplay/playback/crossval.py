@@ -1,13 +1,11 @@
-"""The depth-mode aperture, chosen by cross-validation on the capture's own cameras (issue 11).
+"""The depth-mode aperture, chosen by cross-validation on the capture's own cameras.
 
 A wider virtual aperture with a flatter weight averages more cameras: less capture noise
 (path-traced captures carry a lot), more bias (view-dependent shading, small registration
-errors blur fine texture). Which wins is a property of the data, not of the method: on the
-Blender corpus (32-spp captures) a radius of 2.5 camera spacings with exponent 2 beat the
-seed's 1.5 / 4 on every scene and view kind (+0.3 to +1.9 dB); on HCI's clean renders it
-lost up to 1 dB (backgammon); on HCI with noise added it won by up to 4 dB
-(benchmarks/README.md, "Aperture by cross-validation"). One global noise threshold cannot
-tell these apart (fine texture reads as noise).
+errors blur fine texture). Which wins is a property of the data, not of the method: noisy
+path-traced captures favour a wide, flat aperture, clean renders (the HCI benchmark) the
+narrow default of Cordingley 2017, section 7.4 (1.5 spacings, exponent 4). One global noise
+threshold cannot tell these apart (fine texture reads as noise).
 
 So the player asks the data: it holds out a few capture cameras, renders each one's own view
 from its neighbours with every candidate aperture, and keeps the candidate with the lowest
@@ -34,7 +32,7 @@ from lfplay.geometry.camera import Intrinsics
 CANDIDATES = ((1.5, 4.0), (2.0, 3.0), (2.5, 2.0), (3.0, 2.0))
 HELD_OUT = 4  # cameras held out
 NEIGHBOURHOOD = 3.5  # spacings: the cameras a held-out view is rebuilt from (> the widest candidate)
-MARGIN = 0.05  # a wider candidate's error must be at least 5 % (0.22 dB) lower than the best so far
+MARGIN = 0.05  # a wider candidate's mean squared error must be at least 5 % lower than the best so far
 MIN_PIXELS = 256  # fewer scored pixels in all: keep the first candidate
 WINDOW = 128  # pixels: each held-out view is scored on its centred window of at most this size
 

@@ -1,4 +1,4 @@
-"""Rays and spheres against the light field's own depth (seed 9.1.2): ``Player.raycast``
+"""Rays and spheres against the light field's own depth (Cordingley 2017, section 9.1.2): ``Player.raycast``
 and ``Player.collide_sphere``, vectorised over N queries, in Warp (kernels/raycast.py).
 
 The geometry is what the capture cameras' depth maps show: surfaces no camera sees (the

@@ -1,4 +1,4 @@
-"""How noisy an asset's colour is, and the resampling filter that follows (issue 11).
+"""How noisy an asset's colour is, and the resampling filter that follows.
 
 Path-traced captures carry per-texel noise. Where a camera's footprint is clean, the
 depth-mode blend samples it with Catmull-Rom (sharper than bilinear, texture detail kept),
@@ -28,11 +28,10 @@ from lfplay.asset.depth import no_surface
 LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
 MIN_TEXELS = 64  # a camera with fewer usable texels gives no estimate
 # cubic_weight's ramp (sigma in [0, 1] units of the stored colour): Catmull-Rom in full up to
-# SIGMA_CUBIC, bilinear from SIGMA_LINEAR on, linear in between. Set on the six tuning scenes
-# of the Blender corpus with white noise added to their captures: Catmull-Rom stops paying at
-# an estimated sigma of 0.029-0.037 on the four that gain from it (benchmarks/README.md,
-# "Noise-aware resampling"); the estimate counts fine texture too, so smoother scenes turn
-# over lower (there the ramp errs towards Catmull-Rom).
+# SIGMA_CUBIC, bilinear from SIGMA_LINEAR on, linear in between: about the estimated sigma at
+# which Catmull-Rom stops paying on path-traced captures with noise added (benchmarks/README.md,
+# "Noise-aware resampling"); the estimate counts fine texture as noise too, so on smoother
+# scenes the ramp errs towards Catmull-Rom.
 SIGMA_CUBIC = 0.025
 SIGMA_LINEAR = 0.035
 RESAMPLE = ("auto", "bilinear", "bicubic")

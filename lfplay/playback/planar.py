@@ -1,4 +1,4 @@
-"""Playback state for planar assets (seed 7.3-7.6): the rig plane's camera grid, the
+"""Playback state for planar assets (Cordingley 2017, sections 7.3-7.6): the rig plane's camera grid, the
 refocus fast path, and the launches of the planar kernels.
 
 What is planar here is the camera lookup (a uniform grid of cells over the rig plane) and
@@ -135,7 +135,7 @@ class PlanarState(KernelState):
         and the viewer sits on the rig plane with that orientation, focal length and size:
         then the focus point of pixel (u, v) projects into camera c at (u + du_c, v + dv_c)
         for the whole frame, du_c = cx_c - cx - fx (a_c - a) / f and
-        dv_c = cy_c - cy + fy (b_c - b) / f (seed 7.4's ratios).
+        dv_c = cy_c - cy + fy (b_c - b) / f (the ratios of Cordingley 2017, section 7.4).
         """
         if self.parallel is None:
             return None

@@ -1,4 +1,4 @@
-"""The Player: open an asset, render any pose (seed 7.3-7.6) to a Frame."""
+"""The Player: open an asset, render any pose (Cordingley 2017, sections 7.3-7.6) to a Frame."""
 
 from __future__ import annotations
 
@@ -26,14 +26,13 @@ from lfplay.playback.sphere import default_pose as sphere_default_pose
 from lfplay.playback.state import search_for_iterations
 
 FOCUS_MODES = ("depth", "plane")
-# default aperture radius in camera spacings, and exponent (seed 7.4), chosen on the
-# built-in scenes and the HCI benchmark (see the tests and benchmarks/)
+# default aperture radius in camera spacings, and exponent (the weight (alpha - |x - c|)^s of
+# Cordingley 2017, section 7.4)
 DEFAULT_APERTURE = 1.5  # camera spacings: focus-plane modes, and depth mode's first candidate
 DEFAULT_EXPONENT = 4.0
-# depth-search iterations: half a disparity march, half bisection. 8 march steps (16 in all) step
-# over surfaces across the corpus's 1:50-1:200 depth ranges: 16 + 16 gained 0.1-1.3 dB inside
-# coverage and up to 2.7 dB in front of the rig on every tuning scene, at 1.1-1.4x the time
-# (benchmarks/README.md, "Depth-search steps")
+# depth-search iterations: half a disparity march, half bisection. 16 march steps keep the march
+# from stepping over thin surfaces across depth ranges of 1:50 to 1:200 (near : far), where 8
+# steps do; benchmarks/README.md, "Depth-search steps", compares them
 DEFAULT_ITERATIONS = 32
 
 
@@ -227,7 +226,7 @@ class Player:
         Args:
             pose: ``world_from_camera`` of the viewer.
             width, height: output size in pixels; fov_y_deg: vertical field of view.
-            focus: "depth" (depth-based focusing, seed 7.6.1), "plane" (the default focus
+            focus: "depth" (depth-based focusing, Cordingley 2017, section 7.6.1), "plane" (the default focus
                 distance), or a focus-plane distance in world units from the rig plane.
             t: time in seconds (animated assets), looped unless ``loop`` is False.
             aperture_radius: virtual aperture radius alpha in world units on the rig
@@ -271,7 +270,7 @@ class Player:
         t = V.number(t, "t")
         frame = self.frame_index(t, loop)
         t0 = time.perf_counter()
-        # every argument checked before any decode, upload or kernel (issue 6)
+        # every argument checked before any decode, upload or kernel
         alpha = None if aperture_radius is None else V.number(aperture_radius, "aperture_radius", lo=0.0, lo_open=True)
         sp = None
         if mode == "depth":
@@ -357,7 +356,7 @@ class Player:
         f = V.number(focus, "focus", lo=0.0, hi=1e12, lo_open=True)
         return "plane", f
 
-    # ---------------------------------------- real-time objects in the light field (issue 16)
+    # ---------------------------------------- real-time objects in the light field
     @property
     def probes(self) -> np.ndarray:
         """(P, 3) world positions of the asset's light probes ((0, 3) without probes)."""
@@ -402,8 +401,7 @@ class Player:
         On the CPU with two or more threads, once this frame is loaded and the capture's one-off
         choices (noise estimate, depth aperture) are made, the two eyes render at once, each on
         half the threads: the same frames, with one wait for the threads per frame instead of one
-        per eye and pass (the benchmark's stereo Session frame 168-183 against 188-197 ms on two
-        cores). The first such frame renders its eyes one after the other."""
+        per eye and pass. The first such frame renders its eyes one after the other."""
         if threads is not None:
             threads = V.integer(threads, "threads", lo=1, hi=1024)
         if not (isinstance(temporal, (tuple, list)) and len(temporal) == 2):

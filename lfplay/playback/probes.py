@@ -1,4 +1,4 @@
-"""Light probes (seed 9.1.1): the asset's probes, interpolated at play (recorded by
+"""Light probes (Cordingley 2017, section 9.1.1): the asset's probes, interpolated at play (recorded by
 :mod:`lfplay.capture.probes`).
 
 A real-time object inside a light field should take the scene's lighting. At capture the

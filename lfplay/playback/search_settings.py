@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 @dataclass
 class SearchSettings:
-    """Depth-search knobs (seed 7.6.1 and its extension).
+    """Depth-search knobs (Cordingley 2017, section 7.6.1, and its extension).
 
     Attributes:
         near, far: plane-depth bracket of the scene (world units, 0 < near < far).

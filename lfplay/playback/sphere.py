@@ -1,4 +1,4 @@
-"""Playback state for sphere assets (seed 9.1.4): the cube-map camera lookup and the launch.
+"""Playback state for sphere assets (Cordingley 2017, section 9.1.4): the cube-map camera lookup and the launch.
 
 Playback conventions for sphere assets:
 
@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from lfplay.errors import Error
-from lfplay.kernels.common import EXTRA_SEARCH
+from lfplay.kernels.search import EXTRA_SEARCH
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.sphere_rig import frame_from_up

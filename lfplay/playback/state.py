@@ -34,11 +34,10 @@ def search_for_iterations(near: float, far: float, iterations: int, method: str 
     return SearchSettings(near, far, steps=steps, bisect=iterations - steps, **kw)
 
 
-# bands per thread for the focus-plane kernels (planar or sphere: the same blend in every pixel,
-# a frame of 10 ms at 512x512): one, each of blocks of rows from all down the frame. Against
-# four, in alternating rounds of one process on the 2-core benchmark machine: the focus plane
-# 11.7 -> 10.8 ms (thread speed-up 1.69 -> 1.86x), fewer launches and waits; the depth kernels
-# keep SPLIT (their frames take 100-200 ms, and a core that comes back late takes fewer bands).
+# bands per thread for the focus-plane kernels (planar or sphere): one, each of blocks of rows
+# from all down the frame. Their pixels all cost about the same (one blend), so more bands only
+# add launches and waits; the depth kernels keep SPLIT (their rows cost unevenly, and a core that
+# comes back late then holds up less of the frame).
 EVEN_SPLIT = 1
 
 
@@ -93,7 +92,7 @@ class KernelState:
         """The kernels' ``RigCameras``: the uploaded cameras, their surface coordinates x (C, 3)
         and the rig's lookup lists (see ``lfplay.kernels.common.RigCameras``)."""
         wp = warp()
-        from lfplay.kernels.common import RigCameras
+        from lfplay.kernels.lookup import RigCameras
 
         rc = RigCameras()
         rc.pos, rc.rot, rc.k = self.cam_pos, self.cam_rot, self.cam_k
@@ -254,7 +253,7 @@ def upload_colour(colour, device: str = DEFAULT_DEVICE):
     the atlas), copied to a GPU."""
     wp = warp()
     from lfplay.asset.images import ColourAtlas
-    from lfplay.kernels.common import Tiles
+    from lfplay.kernels.sampling import Tiles
 
     t = Tiles()
     copy = not is_cpu(device)

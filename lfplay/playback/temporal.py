@@ -1,4 +1,4 @@
-"""Depth reuse across consecutive poses (issue 14): the session fast path of depth-based focusing.
+"""Depth reuse across consecutive poses: the session fast path of depth-based focusing.
 
 A :class:`TemporalDepth` keeps the depth of the last frame it rendered. For the next pose it
 splats that depth into the new view (``kernels/temporal.py``) and launches the depth kernel
@@ -10,8 +10,8 @@ and the rest take their neighbours' mean depth where it is smooth and agrees wit
 own prior (``coarse``; else they search too). Colour is never reused: every pose is
 blended in full.
 
-Its cost in dB against the full single-frame render is measured by the benchmark
-(``benchmarks/realtime.py``) and bounded by ``tests/playback/test_temporal.py``.
+Its frames differ from the full single-frame render's; ``tests/playback/test_temporal.py``
+bounds the difference and ``benchmarks/realtime.py`` reports it.
 """
 
 from __future__ import annotations
@@ -31,8 +31,7 @@ from lfplay.playback.state import warp
 # at 90 Hz a head moving 0.5 m/s moves 5.6 mm a frame, so depths change by well under 1 %
 # except at edges, which the bracket check sends to the full search
 BRACKET = 0.04
-# (4 steps: t to 0.25 % of itself; 6 steps cost 5 % more time for +0.1 dB against the full
-# render on the benchmark's head path, 52.6 dB already)
+# (4 steps halve the 4 % bracket to 0.25 % of t; more steps cost time for little change)
 REFINE_STEPS = 4
 # pixels a thread of the planar run-form kernel renders (kernels/temporal.py _make_runs)
 RUN_SPAN = 32

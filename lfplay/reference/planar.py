@@ -1,4 +1,4 @@
-"""NumPy reference of the planar kernels (seed 7.4 and 7.6.1 as lfplay extends them).
+"""NumPy reference of the planar kernels (Cordingley 2017, sections 7.4 and 7.6.1, as lfplay extends them).
 
 What is planar here is the surface (the rig plane's crossing, the focus plane, the bracket
 in plane depths); the blend, the search and the extension are ``lfplay.reference.common``'s.
