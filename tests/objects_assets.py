@@ -1,4 +1,4 @@
-"""Assets for the real-time-object tests (issue 16), built once per test session."""
+"""Assets for the real-time-object tests, built once per test session."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Decoded atlases straight into the float32 tiles the kernels read (issue 14)."""
+"""Decoded atlases straight into the float32 tiles the kernels read."""
 
 from __future__ import annotations
 

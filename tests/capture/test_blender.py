@@ -5,11 +5,9 @@ Tests that need Blender skip where it is missing, unless ``LFPLAY_REQUIRE_BLENDE
 (a checker ground, a cube, a sphere, a cylinder, a sun, a camera and an empty), renders
 are 32x32 at 8 samples with denoising off.
 
-Measured on the 2-core dev machine (Blender 3.4.1, 8 spp, 32x32): two renders of one view
-with different seeds agree to 27.6 dB (the noise floor); planar 3x3 playback at the held-out
-"between" view scores 27.3 dB against Cycles' own render (floor asserted: 23 dB; the
-nearest capture camera shown as-is scores 13 dB); the 12-camera hemisphere (facing in)
-scores 20.2 dB at "outside_0" (floor asserted: 16 dB).
+Playback of a planar 3x3 capture at the held-out "between" view and of a 12-camera
+hemisphere (facing in) at "outside_0" is held to PSNR floors against Cycles' own renders,
+below the noise floor of two 8-spp renders of one view.
 """
 
 from __future__ import annotations
@@ -42,8 +40,8 @@ from lfplay.geometry.axes import (
 )
 from lfplay.geometry.rig import load_rig
 
-PLANAR_FLOOR_DB = 23.0  # measured 27.3 dB; noise floor of 8 spp itself is 27.6 dB
-SPHERE_FLOOR_DB = 16.0  # measured 20.2 dB with 12 cameras on a hemisphere
+PLANAR_FLOOR_DB = 23.0  # below the noise floor of two 8-spp renders of one view
+SPHERE_FLOOR_DB = 16.0  # 12 cameras on a hemisphere, facing in
 SAMPLES = 8
 RES = 32
 

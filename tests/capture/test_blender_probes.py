@@ -1,4 +1,4 @@
-"""Light probes from Blender (issue 16): blender_capture.py --probes and lfplay pack."""
+"""Light probes from Blender: blender_capture.py --probes and lfplay pack."""
 
 from __future__ import annotations
 

@@ -31,7 +31,7 @@ from lfplay.capture.rig_capture import capture
 
 RIG = {"kind": "planar", "nx": 3, "ny": 3, "spacing": [0.1, 0.1], "resolution": [24, 24], "fov_y_deg": 40.0,
        "position": [0, 0, 3], "look_at": [0, 0, 0]}
-SCENE, FRAMES, SPP = "animated", 3, 48  # 27 camera views + 5 references, about 40 ms each
+SCENE, FRAMES, SPP = "animated", 3, 48  # 27 camera views + 5 references
 VIEWS = 9 * FRAMES + 5
 
 

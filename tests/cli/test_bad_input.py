@@ -1,4 +1,4 @@
-"""Bad input loses nothing (issue 6): manifest, files, API arguments, interrupted writes.
+"""Bad input loses nothing: manifest, files, API arguments, interrupted writes.
 
 Every case raises ``lfplay.Error`` naming the field or file, before any decode (manifest) or
 before any kernel runs (API); a writer killed halfway leaves the previous asset intact.

@@ -1,4 +1,4 @@
-"""Fuzz the manifest reader and the camera-path / head-trace parsers (issue 6): only
+"""Fuzz the manifest reader and the camera-path / head-trace parsers: only
 ``lfplay.Error`` escapes, never another exception."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Heavy stress runs (issue 12), outside the default test command: ``python -m pytest -m heavy``.
+"""Heavy stress runs, outside the default test command: ``python -m pytest -m heavy``.
 
 - 1,000 reader/writer races: a reader opening and decoding an asset while a writer swaps two
   versions of it never sees a mix (manifest of one version, colour or depth of the other);

@@ -1,4 +1,4 @@
-"""CLI for real-time objects (issue 16): capture --probes, demo --composite."""
+"""CLI for real-time objects: capture --probes, demo --composite."""
 
 from __future__ import annotations
 

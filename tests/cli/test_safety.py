@@ -1,6 +1,6 @@
-"""Nothing lost, nothing outside, nothing unbounded (issue 12).
+"""Nothing lost, nothing outside, nothing unbounded.
 
-Every case the issue found: the CLI exits 2 with a one-line message naming the file, field,
+In every case the CLI exits 2 with a one-line message naming the file, field,
 value or limit, the user's files are intact, nothing is written outside the target, and
 each resource bomb is refused before it allocates (peak memory of a fresh process, measured
 with ``resource.getrusage``, stays under 500 MB). An injected bug still exits 1.

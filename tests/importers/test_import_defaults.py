@@ -56,7 +56,7 @@ def psnr(a, b, border=4):
 # -------------------------------------------------------------------------------- focus
 @pytest.mark.parametrize("z_plane", [-4.0, -0.5])
 def test_depthless_import_focuses_on_the_scene_whatever_its_scale(tmp_path, z_plane):
-    """A depthless transforms import used to focus at 1.0 whatever the scene's scale."""
+    """A depthless transforms import focuses on the scene, not at a fixed 1.0, whatever its scale."""
     cams = grid(spacing=0.1 * abs(z_plane))
     js = write_transforms(tmp_path / "src", cams, [plane_rgb(c, z_plane) for c in cams])
     rep = import_transforms(js, tmp_path / "a", holdout=["f04"])
@@ -187,8 +187,7 @@ def test_lens_models_undistorted_at_import(tmp_path, model, coef):
 @pytest.mark.slow
 @pytest.mark.parametrize("scene", ["backgammon", "antinous"])
 def test_hci_default_focus_at_least_the_median_disparity_plane(tmp_path, scene, capsys):
-    """The old criterion (least variance across 4 views) gave 33.1 dB on backgammon where the
-    median-disparity plane gives 35.7; the leave-one-out plane must be as good."""
+    """The leave-one-out default focus plane is at least as good as the median-disparity plane."""
     src = shared_data(f"hci/{scene}")
     from lfplay.importers.common import read_pfm
     from lfplay.importers.hci import read_hci_config

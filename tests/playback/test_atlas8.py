@@ -1,4 +1,4 @@
-"""Video frames as the kernels read them (issue 14: no float32 tile conversion per frame): 8-bit
+"""Video frames as the kernels read them (no float32 tile conversion per frame): 8-bit
 colour atlases read in place give every kernel's frame the float32 tiles of the same colour
 give, on planar and sphere rigs; decoded depth codes become the kernels' depth tiles in one
 lookup; a video asset's Player reads its frames that way."""

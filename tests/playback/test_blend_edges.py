@@ -1,4 +1,4 @@
-"""The depth-mode blend at depth edges and on fine texture (issue 11): a camera's texels that
+"""The depth-mode blend at depth edges and on fine texture: a camera's texels that
 show an occluder in front of the point weigh less (no foreground ghosting onto the background
 beside it), and footprints free of occluders are sampled with Catmull-Rom (texture detail
 kept). Against ground truth, against the plain bilinear blend it replaced (the NumPy
@@ -78,7 +78,7 @@ def lf():
 
 
 def _bilinear_sample(img, dep, u, v, z, tol, cubic=1.0):
-    """The blend's per-camera sample before issue 11: plain bilinear, weight 1."""
+    """A per-camera sample without the depth-edge weighting: plain bilinear, weight 1."""
     return ref_common.bilinear(img, u, v), np.ones(len(u))
 
 

@@ -1,4 +1,4 @@
-"""Depth compositing (issue 16): lfplay.composite and the demo's thrown ball."""
+"""Depth compositing: lfplay.composite and the demo's thrown ball."""
 
 from __future__ import annotations
 

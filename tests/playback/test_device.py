@@ -1,4 +1,4 @@
-"""The ``device`` choice (issue 14): names, errors, and the same kernels on a GPU against the CPU.
+"""The ``device`` choice: names, errors, and the same kernels on a GPU against the CPU.
 
 The CUDA comparison runs where Warp finds a CUDA device and skips with the reason elsewhere.
 """

@@ -1,4 +1,4 @@
-"""The one fallback order (issue 11): never black where a capture camera saw the point.
+"""The one fallback order: never black where a capture camera saw the point.
 
 Views past the rig's edge of the analytic light field (``synthetic``): where the aperture
 holds no camera, the nearest camera that sees the point fills in (coverage
@@ -88,8 +88,8 @@ def test_never_black_where_a_camera_saw_the_surface(lf, name):
     rgb, dep, cov = st.render(pose, K, focus="depth", alpha=0.12, s=1.0, search=SEARCH)
     assert set(np.unique(cov)) <= {0.0, FALLBACK_COVERAGE, 1.0}
     # every pixel whose surface point some camera saw is blended or taken from a camera, but
-    # for deep disocclusions that only cameras far across the rig see (measured: 97.9 % and
-    # more covered); those and what no camera saw are extended, so never black
+    # for deep disocclusions that only cameras far across the rig see; those and what no camera
+    # saw are extended, so never black
     assert (cov[seen] > 0).mean() > 0.97, (cov[seen] > 0).mean()
     assert (cov == FALLBACK_COVERAGE).any()  # the aperture alone would leave holes here
     # and nothing is black: what no camera saw is extended from covered pixels
@@ -250,7 +250,7 @@ def test_fill_past_the_rig_keeps_the_local_mean_of_the_border(lf, rig_kind):
         past = cov <= 0
         assert past.mean() > 0.2, name
         err_new, err_old = (((x - gt) ** 2).mean(axis=-1)[past].mean() for x in (new, old))
-        assert err_new < 0.995 * err_old, (name, err_new, err_old)  # measured: 1.7-2.4 % lower
+        assert err_new < 0.995 * err_old, (name, err_new, err_old)
 
 
 def _sees_kernel():

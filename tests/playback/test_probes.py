@@ -1,4 +1,4 @@
-"""Light probes (issue 16): recorded by the path tracer, stored in the asset, interpolated
+"""Light probes: recorded by the path tracer, stored in the asset, interpolated
 by the player; checked against the path tracer's own irradiance."""
 
 from __future__ import annotations

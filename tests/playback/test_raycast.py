@@ -1,4 +1,4 @@
-"""Geometry from the light field's depth (issue 16): Player.raycast and collide_sphere
+"""Geometry from the light field's depth: Player.raycast and collide_sphere
 against the scene's true mesh, and against their NumPy twins."""
 
 from __future__ import annotations

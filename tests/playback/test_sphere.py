@@ -381,8 +381,7 @@ def test_outward_viewer_outside_the_rig(outward):
     """A viewer outside an outward rig (twice its radius from the centre) looking away from it:
     most view lines miss the camera sphere. Each crosses it at its closest approach
     (kernels.sphere.surface), so the cameras that look that way are searched and blended
-    (coverage > 0) instead of the picture being extended from a few covered pixels (before:
-    19.5 and 13.2 dB on these two views, with 54 % and 25 % of the pixels covered)."""
+    (coverage > 0) instead of the picture being extended from a few covered pixels."""
     r = outward.rig.surface.radius
     k = Intrinsics.from_fov(48, 48, 70.0)
     poses = [Pose.look_at((2 * r, 0.0, 0.0), (3.0, 0.4, 0.2), (0.0, 1.0, 0.0)),
@@ -411,15 +410,12 @@ def _views(specs, size: int):
 
 def test_inward_viewer_outside_the_rig_floor():
     """Viewers 1.6-1.95 radii from an inward rig's centre, over a floor that runs on past the
-    sphere (issue 11's objects on a floor): lines that miss the rig sphere cross it at their
-    closest approach (before: nothing there, coverage 0, filled by extension), and the extra
-    depth search consults the cameras on the far side of the centre, which look across at
-    what the cameras near the view line do not see (kernels.sphere.foot_view). Before: 16.79,
-    16.22, 15.81 dB with 82, 89, 92 % of the pixels covered; after: 17.80, 16.38, 18.79 dB,
-    all covered (the rig's 50-degree cameras see the floor and walls out here only obliquely).
-    With the extra search over the 48 cameras nearest to the foot that have the ray in view
-    (was: the 8 nearest), then the near side's where the far side's find nothing: 18.80, 17.22,
-    29.85 dB."""
+    sphere (objects on a floor): lines that miss the rig sphere cross it at their closest
+    approach, and the extra depth search consults the cameras nearest to the foot that have
+    the ray in view on the far side of the centre, which look across at what the cameras near
+    the view line do not see (kernels.sphere.foot_view), then the near side's where the far
+    side's find nothing (the rig's 50-degree cameras see the floor and walls out here only
+    obliquely)."""
     cap = Captured(IN_SPEC, R.floor_scene())
     vals = []
     for pose, k in _views([((0.0, 1.8, 3.4), (0.0, -0.3, 0.0), 60.0), ((2.8, 0.6, -1.5), (0.0, -0.2, 0.0), 70.0),
@@ -442,8 +438,7 @@ def test_inward_viewer_outside_the_rig_floor():
 def test_default_search_steps_find_the_floor_from_inside_the_rig():
     """Viewers inside an inward rig, over a floor that runs on past it (the corpus's front views):
     8 march steps across the depth range step over surfaces; the default 32 iterations (16 steps,
-    16 bisections) render closer to the truth. 16 iterations: 32.37, 31.14, 31.91 dB; 32: 33.80,
-    31.20, 32.97."""
+    16 bisections) render closer to the truth."""
     from lfplay.playback.player import DEFAULT_ITERATIONS
 
     cap = Captured(IN_SPEC, R.floor_scene())

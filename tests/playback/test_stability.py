@@ -1,4 +1,4 @@
-"""Numerical stability on stiff and extreme cases (issue 6): grazing rays, scale, viewers outside
+"""Numerical stability on stiff and extreme cases: grazing rays, scale, viewers outside
 the viewing volume, aperture extremes, depth-search robustness, large atlases, animated stiff cases.
 
 Every case renders the analytic light field of ``synthetic`` and asserts finite output plus a
@@ -319,8 +319,8 @@ def test_depth_search_does_not_oscillate_at_edges(lf, method):
 def test_march_is_as_robust_as_bisection(lf):
     """The default march is at least as close to the true depth as the seed's bisection at
     every iteration count from 6 to 32 (bisection alone picks the far surface at some card
-    edges: 96.5% right at any count, the march 99-100%). At 4 iterations the march (2 steps +
-    2 bisections) is coarser than 4 bisections: measured 90.6% vs 96.5%, bound 10%."""
+    edges). At 4 iterations the march (2 steps +
+    2 bisections) is coarser than 4 bisections, within 10%."""
     rig, _, _, st = lf
     _, gt_z = synthetic.shoot(Camera(VIEW, K))
     _, d = Camera(VIEW, K).rays()

@@ -1,4 +1,4 @@
-"""The session fast path (issue 14): depth search seeded by the previous frame's depth.
+"""The session fast path: depth search seeded by the previous frame's depth.
 
 Stated bound: along a head path at 90 Hz (0.5 m/s, 60 deg/s) every frame is within
 40 dB PSNR of the full single-frame render of its pose (the benchmark reports the figure on

@@ -1,4 +1,4 @@
-"""``lfplay view`` (issue 15): the web viewer in a real headless browser.
+"""``lfplay view``: the web viewer in a real headless browser.
 
 Debian's ``chromium`` driven by Playwright opens the viewer on tiny assets built here. The
 checks read the browser's own pixels (a screenshot of the canvas, after JPEG encoding,
