@@ -18,21 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 import warp as wp
-from lfplay.kernels.common import (
-    FAR_DEPTH,
-    Tiles,
-    aperture_weight,
-    band_row,
-    block_row,
-    distance,
-    fetch_bilinear,
-    in_image,
-    pixel_ray,
-    project,
-    ray_plane,
-    run_of,
-)
-from lfplay.kernels.planar import PlanarRig, View, nearest, window
+from lfplay.kernels.blend import aperture_weight
+from lfplay.kernels.common import FAR_DEPTH
+from lfplay.kernels.intersect import ray_plane
+from lfplay.kernels.lookup import distance, run_of
+from lfplay.kernels.planar import PlanarRig, nearest, window
+from lfplay.kernels.rays import View, band_row, block_row, in_image, pixel_ray, project
+from lfplay.kernels.sampling import Tiles, fetch_bilinear
 
 from lfplay.playback.aperture import aperture_weights
 from lfplay.parallel import run_bands, run_rows

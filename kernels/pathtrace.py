@@ -39,7 +39,7 @@ itself (one path from a ray), shared with the light-probe kernels (kernels/probe
 
 import warp as wp
 
-from .common import sensor_ray
+from .rays import sensor_ray
 
 wp.set_module_options({"enable_backward": False})
 

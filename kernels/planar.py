@@ -1,48 +1,32 @@
-"""Planar light-field kernels (seed 7.3-7.6): focus-plane and depth-based focusing.
+"""The planar rig kind (Cordingley 2017, sections 7.3-7.6): its surface, its camera lookup, and
+the kernels built from them (ray setup -> intersection -> camera lookup -> depth search ->
+sampling/weights -> blend -> fill).
 
 What is planar here is only the surface (the rig plane, a focus plane parallel to it, the
 near/far bracket as plane depths) and the camera lookup (a uniform grid of cells over the
-plane, CSR lists, so per-pixel cost depends on the aperture, not the camera count); the
-blend, the depth search and the fallback order are ``common.Family``'s. One kernel per
-focus mode, so the focus-plane path never pays for the depth search. Plus the refocus
-fast path (a viewer on the plane of a parallel rig).
+plane, CSR lists, so per-pixel cost depends on the aperture, not the camera count; and the run
+lists: the cameras a lookup can pick for any pixel of a run of a row, listed once per run).
+The blend, the depth search and the fallback order are ``family.Family``'s. One kernel per
+focus mode, so the focus-plane path never pays for the depth search; on the CPU the run forms
+(``render_depth_runs``, ``focus_fast.make_focus_fast``), and the refocus fast path
+(``refocus``) for a viewer on the plane of a parallel rig. Every kernel is built into this
+module's Warp module, so the planar kernels compile together.
 """
 
 import warp as wp
 
-from .common import (
-    APERTURE2_SLACK,
-    MASK_CAMS,
-    CamMask,
-    _Sums,
-    clip_edge,
-    FALLBACK_COV,
-    FAR_DEPTH,
-    GRAZING_EPS,
-    MIN_WEIGHT,
-    Family,
-    RigCameras,
-    Search,  # noqa: F401  (the host builds it from this module)
-    Tiles,
-    View,
-    aperture_weight,
-    band_row,
-    distance,
-    distance2,
-    gather,
-    insert_nearest,
-    fetch_bilinear,
-    pixel_ray,
-    project,
-    put,
-    ray_plane,
-    run_of,
-    sample,
-    texel,
-    unit_rgb,
-)
+from .blend import MIN_WEIGHT, _Sums, aperture_weight, gather, put, sample
+from .common import FAR_DEPTH
+from .family import Family
+from .focus_fast import make_focus_fast
+from .intersect import clip_edge, ray_plane
+from .lookup import APERTURE2_SLACK, RigCameras, distance, distance2, insert_nearest, run_of
+from .rays import View, band_row, pixel_ray
+from .refocus import make_refocus_rows
+from .sampling import Tiles
+from .search import Search
 
-# forward passes only: no adjoint code to compile (planar: 10 s instead of 17 s here)
+# forward passes only: no adjoint code to compile
 wp.set_module_options({"enable_backward": False})
 
 
@@ -190,7 +174,7 @@ _nearest_masked = _family.nearest_masked
 
 
 # ----------------------------------------------------------------------------------------
-# Run lists (issue 14): the cameras that a lookup can pick for any pixel of a run of a row,
+# Run lists: the cameras that a lookup can pick for any pixel of a run of a row,
 # listed once for the run (the depth kernels' run form here and in ``temporal.py``). A run's
 # rig crossings lie in the box between its first and last (``run_box``).
 K_LIST = 16
@@ -349,22 +333,6 @@ def run_b_list(rig: PlanarRig, lo: wp.vec2, hi: wp.vec2, alpha: float, s: float,
 
 
 @wp.func
-def run_lists(rig: PlanarRig, view: View, i: int, j0: int, j1: int, kmax: int, alpha: float,
-              s: float) -> tuple[KList, BList]:
-    """The depth kernels' run lists of pixels j0 to j1 - 1 of row i: ``run_k_list``'s and
-    ``run_b_list``'s; n = -1 (the per-pixel lookups) where the run has no box."""
-    kl = KList()
-    kl.n = -1
-    bl = BList()
-    bl.n = -1
-    box = run_box(rig, view, i, j0, j1)
-    if box[0] == 1:
-        kl = run_k_list(rig, box[1], box[2], kmax, box[3])
-        bl = run_b_list(rig, box[1], box[2], alpha, s, box[3])
-    return kl, bl
-
-
-@wp.func
 def listed_blend(rig: PlanarRig, colour: Tiles, dep: wp.array3d(dtype=float), bl: BList,
                  x: wp.vec3, p: wp.vec3, alpha: float, s: float, tol: float, occlusion: int, cubic: float) -> wp.vec4:
     """The blend's aperture step (``common.Family``'s blend) from a ``run_b_list`` of a box
@@ -394,12 +362,69 @@ def listed_blend(rig: PlanarRig, colour: Tiles, dep: wp.array3d(dtype=float), bl
     return wp.vec4(0.0, 0.0, 0.0, -1.0)
 
 
-def _make_depth_runs(occlusion: bool):
+
+@wp.struct
+class RunLists:
+    """A run's lists (``run_lists``), the ``lists`` of the run forms' hooks."""
+
+    k: KList
+    b: BList
+
+
+@wp.func
+def run_lists(rig: PlanarRig, view: View, i: int, j0: int, j1: int, kmax: int, alpha: float, s: float) -> RunLists:
+    """The depth kernels' run lists of pixels j0 to j1 - 1 of row i: ``run_k_list``'s and
+    ``run_b_list``'s; n = -1 (the per-pixel lookups) where the run has no box."""
+    out = RunLists()
+    out.k.n = -1
+    out.b.n = -1
+    box = run_box(rig, view, i, j0, j1)
+    if box[0] == 1:
+        out.k = run_k_list(rig, box[1], box[2], kmax, box[3])
+        out.b = run_b_list(rig, box[1], box[2], alpha, s, box[3])
+    return out
+
+
+@wp.func
+def listed_k(rig: PlanarRig, lists: RunLists, x: wp.vec3, kmax: int, dep: wp.array3d(dtype=float)) -> wp.vec4i:
+    """``k_hook`` of the run forms: ``k_nearest`` from the run's list where it has one."""
+    if lists.k.n >= 0:
+        return list_k_nearest(rig, lists.k, x, kmax)
+    return _family.k_nearest(rig, x, kmax, dep)
+
+
+def _make_listed_hook(occlusion: bool):
     blend = _family.blend[occlusion]
-    focus_depth = _family.focus_depth[False]
-    depth_bracket = _family.depth_bracket
-    k_nearest = _family.k_nearest
     occ_c = 1 if occlusion else 0
+
+    @wp.func
+    def listed_hook(rig: PlanarRig, colour: Tiles, dep: wp.array3d(dtype=float), lists: RunLists, x: wp.vec3,
+                    p: wp.vec3, alpha: float, s: float, sp: Search) -> wp.vec4:
+        """``blend_hook`` of the run forms: ``listed_blend`` where the run has a list and a listed
+        aperture camera sees p, else the kind's blend (its fallbacks)."""
+        r = wp.vec4(0.0, 0.0, 0.0, -1.0)
+        if lists.b.n >= 0:
+            r = listed_blend(rig, colour, dep, lists.b, x, p, alpha, s, sp.tol, wp.static(occ_c), sp.cubic)
+        if r[3] < 0.0:
+            r = blend(rig, colour, dep, x, p, alpha, s, sp.tol, sp.cubic)
+        return r
+
+    return listed_hook
+
+
+# [occlusion]: the run forms' blend hook (here and in ``temporal.py``)
+listed_hook = {occ: _make_listed_hook(occ) for occ in (False, True)}
+
+
+@wp.func
+def run_span(jb: int, span: int, width: int) -> wp.vec2i:
+    """[j0, j1): the jb-th run of ``span`` pixels of a row ``width`` pixels wide (empty past it)."""
+    j0 = jb * span
+    return wp.vec2i(j0, wp.min(j0 + span, width))
+
+
+def _make_depth_runs(occlusion: bool):
+    depth_pixel = _family.make_depth_pixel(False, listed_k, listed_hook[occlusion])
 
     @wp.kernel(enable_backward=False)
     def render_depth_runs(
@@ -422,303 +447,22 @@ def _make_depth_runs(occlusion: bool):
     ):
         """``render_depth[(occlusion, False)]`` for runs of ``span`` pixels of each row: the
         nearest cameras and the blend's from the run's lists (the same cameras), the search
-        and the fallbacks the per-pixel kernel's."""
+        and the fallbacks the per-pixel kernel's (``family.Family.make_depth_pixel``)."""
         bi, jb = wp.tid()
         i = band_row(view, bi)
-        j0 = jb * span
-        j1 = wp.min(j0 + span, out_rgb.shape[1])
-        if j0 >= j1:
-            return
-        o = view.origin
-        kmax = wp.clamp(sp.cams, 1, 4)
-        kl, bl = run_lists(rig, view, i, j0, j1, kmax, alpha, s)
-        for j in range(j0, j1):
-            d = pixel_ray(i, j, view.rot, view.k)
-            sx = surface(rig, o, d)
-            br = depth_bracket(rig, o, d, sx, sp)
-            if br[2] == 0.0:
-                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-                continue
-            x = wp.vec3(sx[0], sx[1], sx[2])
-            kc = wp.vec4i(-1, -1, -1, -1)
-            if kl.n >= 0:
-                kc = list_k_nearest(rig, kl, x, kmax)
-            else:
-                kc = k_nearest(rig, x, kmax, dep)
-            t = focus_depth(rig, dep, o, d, x, br[0], br[1], sp, s_pos, s_rot, s_k, s_dep, kc)
-            pt = o + d * t
-            r = wp.vec4(0.0, 0.0, 0.0, -1.0)
-            if bl.n >= 0:
-                r = listed_blend(rig, colour, dep, bl, x, pt, alpha, s, sp.tol, wp.static(occ_c), sp.cubic)
-            if r[3] < 0.0:
-                r = blend(rig, colour, dep, x, pt, alpha, s, sp.tol, sp.cubic)
-            put(out_rgb, out_depth, out_cov, i, j, r, t)
+        js = run_span(jb, span, out_rgb.shape[1])
+        if js[0] < js[1]:
+            lists = run_lists(rig, view, i, js[0], js[1], wp.clamp(sp.cams, 1, 4), alpha, s)
+            for j in range(js[0], js[1]):
+                r, t = depth_pixel(rig, colour, dep, lists, view.origin, pixel_ray(i, j, view.rot, view.k), s_pos,
+                                   s_rot, s_k, s_dep, sp, alpha, s)
+                put(out_rgb, out_depth, out_cov, i, j, r, t)
 
     return render_depth_runs
 
 
 # [occlusion]: the depth kernel's run form (no depth proxies), for the CPU
 render_depth_runs = {occ: _make_depth_runs(occ) for occ in (False, True)}
-
-
-# ----------------------------------------------------------------------------------------
-# Refocus fast path (seed 7.4's "ratios" simplification taken to its end): when the viewer
-# sits on the rig plane with the cameras' own orientation and intrinsics, and every camera
-# is parallel to the plane, each camera's image is only shifted by a constant for the whole
-# frame and its aperture weight is a constant too. The frame is then a weighted sum of
-# shifted images, streamed one camera at a time (no geometry per pixel).
-@wp.func
-def clamped_tap(
-    colour: Tiles, c: int, y0: int, y1: int, x: int,
-    w00: float, w01: float, w10: float, w11: float, wt: float,
-) -> wp.vec4:
-    """A weighted 2x2 footprint at column x whose columns are clamped to the image."""
-    w = colour.w
-    x0 = wp.clamp(x, 0, w - 1)
-    x1 = wp.clamp(x + 1, 0, w - 1)
-    col = (texel(colour, c, y0, x0) * w00 + texel(colour, c, y0, x1) * w01 + texel(colour, c, y1, x0) * w10
-           + texel(colour, c, y1, x1) * w11)
-    return wp.vec4(col[0], col[1], col[2], wt)
-
-
-@wp.func
-def refocus_accumulate(
-    colour: Tiles,
-    cams: wp.array(dtype=int),
-    shifts: wp.array(dtype=wp.vec3),
-    i: int,
-    j0: int,
-    j1: int,
-    acc: wp.array2d(dtype=wp.vec4),
-):
-    """acc[i, j0:j1] += w_c * (bilinear colour of camera c at the pixel shifted by (du_c, dv_c), 1)
-    for every camera c of ``cams`` (shifts[q] = (du, dv, w)), where the shifted pixel is in image.
-
-    Each camera's shift is the same for every pixel, so are its bilinear weights: the row's
-    pixels are walked for one camera after another, the accumulators staying in cache.
-    """
-    h = colour.h
-    w = colour.w
-    for q in range(cams.shape[0]):
-        c = cams[q]
-        sh = shifts[q]
-        v = float(i) + 0.5 + sh[1]
-        if v >= 0.0 and v <= float(h):
-            y = v - 0.5
-            y0f = wp.floor(y)
-            fy = y - y0f
-            y0 = wp.clamp(int(y0f), 0, h - 1)
-            y1 = wp.clamp(int(y0f) + 1, 0, h - 1)
-            x0f = wp.floor(sh[0])
-            fx = sh[0] - x0f
-            ix = int(x0f)
-            wt = sh[2]
-            w00 = (1.0 - fx) * (1.0 - fy) * wt
-            w01 = fx * (1.0 - fy) * wt
-            w10 = (1.0 - fx) * fy * wt
-            w11 = fx * fy * wt
-            # pixels whose shifted centre is in the image: 0 <= j + 0.5 + du <= w
-            jlo = wp.max(j0, int(wp.ceil(-0.5 - sh[0])))
-            jhi = wp.min(j1, int(wp.floor(float(w) - 0.5 - sh[0])) + 1)
-            # inside them, those whose 2x2 footprint needs no clamping
-            ja = wp.min(wp.max(jlo, -ix), jhi)
-            jb2 = wp.max(wp.min(jhi, w - 1 - ix), ja)
-            if jb2 > ja:
-                # the right texels of one pixel are the left texels of the next: 2 loads a pixel
-                a0 = texel(colour, c, y0, ja + ix)
-                b0 = texel(colour, c, y1, ja + ix)
-                for j in range(ja, jb2):
-                    a1 = texel(colour, c, y0, j + ix + 1)
-                    b1 = texel(colour, c, y1, j + ix + 1)
-                    col = a0 * w00 + a1 * w01 + b0 * w10 + b1 * w11
-                    acc[i, j] = acc[i, j] + wp.vec4(col[0], col[1], col[2], wt)
-                    a0 = a1
-                    b0 = b1
-            for j in range(jlo, ja):
-                acc[i, j] = acc[i, j] + clamped_tap(colour, c, y0, y1, j + ix, w00, w01, w10, w11, wt)
-            for j in range(jb2, jhi):
-                acc[i, j] = acc[i, j] + clamped_tap(colour, c, y0, y1, j + ix, w00, w01, w10, w11, wt)
-
-
-@wp.kernel
-def refocus_rows(
-    view: View,
-    colour: Tiles,
-    cams: wp.array(dtype=int),
-    shifts: wp.array(dtype=wp.vec3),
-    order: wp.array(dtype=int),
-    order_shifts: wp.array(dtype=wp.vec2),
-    n: wp.vec3,
-    focus: float,
-    acc: wp.array2d(dtype=wp.vec4),
-    # outputs
-    out_rgb: wp.array2d(dtype=wp.vec3),
-    out_depth: wp.array2d(dtype=float),
-    out_cov: wp.array2d(dtype=float),
-):
-    """The refocus fast path, a thread per row (long runs amortise the per-thread cost best
-    here): the aperture cameras ``cams`` accumulated (``refocus_accumulate``), then each
-    pixel: rgb = acc.rgb / acc.w (coverage 1); where no aperture camera saw it, the first
-    camera of ``order`` (every camera, nearest first; order_shifts[q] its (du, dv)) that has
-    the shifted pixel in its image, as the general kernel's fallback (in focus-plane mode,
-    'sees' is 'has it in view'; coverage FALLBACK_COVERAGE); nothing (coverage 0) where none
-    has. rgb clamped to [0, 1] as ``put`` does; depth along the ray to the focus plane."""
-    bi, _ = wp.tid()
-    i = band_row(view, bi)
-    wd = out_rgb.shape[1]
-    for j in range(wd):
-        acc[i, j] = wp.vec4(0.0)
-    refocus_accumulate(colour, cams, shifts, i, 0, wd, acc)
-    for j in range(wd):
-        a = acc[i, j]
-        if a[3] > 0.0:
-            out_rgb[i, j] = unit_rgb(wp.vec3(a[0], a[1], a[2]) / a[3])
-            out_cov[i, j] = 1.0
-        else:
-            out_rgb[i, j] = wp.vec3(0.0)
-            out_cov[i, j] = 0.0
-            for q in range(order.shape[0]):
-                u = float(j) + 0.5 + order_shifts[q][0]
-                v = float(i) + 0.5 + order_shifts[q][1]
-                if u >= 0.0 and v >= 0.0 and u <= float(colour.w) and v <= float(colour.h):
-                    out_rgb[i, j] = unit_rgb(fetch_bilinear(colour, order[q], u, v))
-                    out_cov[i, j] = FALLBACK_COV
-                    break
-        if out_cov[i, j] > 0.0:
-            out_depth[i, j] = ray_plane(view.origin, pixel_ray(i, j, view.rot, view.k), -n * focus, n)
-        else:
-            out_depth[i, j] = 0.0
-
-
-# ----------------------------------------------------------------------------------------
-# Focus-plane fast path (issue 14): the general blend of ``common.Family`` specialised to the
-# plane. A thread renders a run of ``span`` pixels of a row. Along a row the unnormalised view
-# ray d(j) is linear in the column j, and so, times d(j).n, are the rig crossing and every
-# camera's homogeneous image coordinates of the focus point: a pixel costs one division for the
-# crossing and one per camera it samples. The run's cameras are listed once, with those linear
-# forms: the cameras within the aperture of the bounding box of the run's rig crossings (every
-# crossing lies on the segment between the run's first and last when no ray of the run is
-# parallel to the plane). A pixel tests only them, in squared distance, against the radius
-# where a camera's weight reaches MIN_WEIGHT of the nearest's; it projects, fetches and weighs
-# only those. A pixel that no aperture camera sees falls back, as ``render_focus`` does, to the
-# nearest camera that has the point in view: the first such pixel of a run lists the cameras out
-# to twice that reach, and the answer is taken where nothing unlisted can be nearer and no other
-# camera is as near (a tie breaks by index there). The same cameras, weights and fallback as
-# ``render_focus``; a run the fast path cannot list for (its box reaches more than FAST_LIST
-# cameras, a ray of it is parallel to the plane) and a fallback it cannot settle run the
-# general kernel's pixel.
-FAST_LIST = 48
-_vec_fast_i = wp.types.vector(length=FAST_LIST, dtype=wp.int32)
-# a listed camera's row: its plane coordinates (u, v) and the linear forms (U, V, Z at the run's
-# first pixel, then their steps per column) of its image coordinates, signed so that Z > 0 in front
-_row8 = wp.types.vector(length=8, dtype=wp.float32)
-_mat_fast = wp.types.matrix(shape=(FAST_LIST, 8), dtype=wp.float32)
-CU, CV, UA, VA, ZA, UB, VB, ZB = (wp.constant(q) for q in range(8))
-
-
-@wp.func
-def pixel_dir(i: int, j: float, rot: wp.mat33, k: wp.vec4) -> wp.vec3:
-    """The unnormalised world direction through pixel (row i, column j) (``pixel_ray``'s before
-    its normalisation)."""
-    return rot * wp.vec3((j + 0.5 - k[2]) / k[0], -(float(i) + 0.5 - k[3]) / k[1], -1.0)
-
-
-@wp.func
-def image_form(rot: wp.mat33, kc: wp.vec4, a: wp.vec3) -> wp.vec3:
-    """(U, V, Z) of a camera (rot = camera_from_world, intrinsics kc) for the homogeneous point
-    offset a from its centre: u = U / Z, v = V / Z, in front where Z > 0 (linear in a)."""
-    q = rot * a
-    z = -q[2]
-    return wp.vec3(kc[0] * q[0] + kc[2] * z, kc[3] * z - kc[1] * q[1], z)
-
-
-@wp.func
-def fast_row(cams: RigCameras, c: int, o: wp.vec3, da: wp.vec3, db: wp.vec3, nda: float, ndb: float, ff: float,
-             sgn: float) -> _row8:
-    """Camera c's row of ``render_focus_fast``'s table for a run whose rays are da + j db (their
-    components along the normal nda, ndb) and focus points o + d ff / d.n (module section)."""
-    rel = o - cams.pos[c]
-    fa = image_form(cams.rot[c], cams.k[c], rel * nda + da * ff) * sgn
-    fb = image_form(cams.rot[c], cams.k[c], rel * ndb + db * ff) * sgn
-    cx = cams.x[c]
-    return _row8(cx[0], cx[1], fa[0], fa[1], fa[2], fb[0], fb[1], fb[2])
-
-
-# pixels of slack around a camera's image in ``run_mask`` (float32 rounding of the linear forms
-# against ``project``'s)
-MASK_MARGIN = wp.constant(1.0)
-
-
-@wp.func
-def run_mask(cams: RigCameras, o: wp.vec3, da: wp.vec3, db: wp.vec3, nda: float, ndb: float, ff: float, sgn: float,
-             last: float, w: int, h: int) -> CamMask:
-    """The cameras of the rig (at most MASK_CAMS) that can have a focus point of the run in their
-    image: those where some j in [0, last] has Z > 0 and U / Z, V / Z inside the image (its
-    ``fast_row`` linear forms: each bound a + b j >= 0 is a ``clip_edge`` step), with
-    MASK_MARGIN pixels and a relative slack for rounding, so that a camera left out has none
-    of them in view by ``project``'s reckoning either."""
-    m = CamMask()
-    fw = float(w) + MASK_MARGIN
-    fh = float(h) + MASK_MARGIN
-    for c in range(cams.pos.shape[0]):
-        row = fast_row(cams, c, o, da, db, nda, ndb, ff, sgn)
-        za = row[ZA]
-        zb = row[ZB]
-        ua = row[UA]
-        ub = row[UB]
-        va = row[VA]
-        vb = row[VB]
-        sl = 1.0e-3 * (wp.abs(za) + wp.abs(zb) * last) + 1.0e-30
-        iv = wp.vec2(-1.0e-3, last + 1.0e-3)
-        iv = clip_edge(-zb, za + sl, iv)
-        iv = clip_edge(-(ub + MASK_MARGIN * zb), ua + MASK_MARGIN * za + sl * fw, iv)
-        iv = clip_edge(-(fw * zb - ub), fw * za - ua + sl * fw, iv)
-        iv = clip_edge(-(vb + MASK_MARGIN * zb), va + MASK_MARGIN * za + sl * fh, iv)
-        iv = clip_edge(-(fh * zb - vb), fh * za - va + sl * fh, iv)
-        if iv[0] <= iv[1]:
-            m[c / 32] = m[c / 32] | (1 << (c % 32))
-    return m
-
-
-@wp.func
-def ratio_weight(r: float, s: float) -> float:
-    """``aperture_weight`` from its ratio r = (alpha - d) / (alpha - dmin) (the same rounding for
-    the exponents it special-cases)."""
-    r = wp.clamp(r, 0.0, 1.0)
-    if s == 0.0:
-        return 1.0
-    if r <= 0.0:
-        return 0.0
-    wt = float(0.0)
-    if s == 4.0:
-        r2 = r * r
-        wt = r2 * r2
-    elif s == 2.0:
-        wt = r * r
-    elif s == 1.0:
-        wt = r
-    else:
-        wt = wp.exp(s * wp.log(r))
-    return wp.where(wt < MIN_WEIGHT, 0.0, wt)
-
-
-@wp.func
-def fetch_inside(img: Tiles, c: int, u: float, v: float) -> wp.vec3:
-    """``fetch_bilinear`` at (u, v) in [0, w] x [0, h]: no clamping where the footprint is inside."""
-    x = u - 0.5
-    y = v - 0.5
-    if x >= 0.0 and y >= 0.0 and x < float(img.w - 1) and y < float(img.h - 1):
-        x0 = int(x)
-        y0 = int(y)
-        fx = x - float(x0)
-        fy = y - float(y0)
-        a0 = texel(img, c, y0, x0)
-        b0 = texel(img, c, y0 + 1, x0)
-        a = a0 + (texel(img, c, y0, x0 + 1) - a0) * fx
-        b = b0 + (texel(img, c, y0 + 1, x0 + 1) - b0) * fx
-        return a + (b - a) * fy
-    return fetch_bilinear(img, c, u, v)
-
 
 @wp.func
 def far_corner(p: wp.vec3, lo: wp.vec2, hi: wp.vec2) -> float:
@@ -757,241 +501,9 @@ def listing_reach(rig: PlanarRig, win: wp.vec4i, lo: wp.vec2, hi: wp.vec2, alpha
     return reach * (1.0 + 1.0e-3) + slack
 
 
-@wp.kernel
-def render_focus_fast(
-    view: View,
-    rig: PlanarRig,
-    colour: Tiles,
-    dep: wp.array3d(dtype=float),
-    focus: float,
-    alpha: float,
-    s: float,
-    span: int,
-    # outputs
-    out_rgb: wp.array2d(dtype=wp.vec3),
-    out_depth: wp.array2d(dtype=float),
-    out_cov: wp.array2d(dtype=float),
-):
-    """``render_focus`` for the runs of ``span`` pixels of each row (module section above)."""
-    bi, jb = wp.tid()
-    i = band_row(view, bi)
-    width = out_rgb.shape[1]
-    j0 = jb * span
-    j1 = wp.min(j0 + span, width)
-    if j0 >= j1:
-        return
-    o = view.origin
-    n = rig.n
-    cams = rig.cams
-    h = colour.h
-    w = colour.w
-    fw = float(w)
-    fh = float(h)
-    # d(j) = da + (j - j0) db along the run, and d(j).n = nda + (j - j0) ndb (offsets from the
-    # run's first pixel: small multipliers keep float32's rounding at the crossing's own)
-    da = pixel_dir(i, float(j0), view.rot, view.k)
-    db = view.rot * wp.vec3(1.0 / view.k[0], 0.0, 0.0)
-    on = wp.dot(o, n)
-    nda = wp.dot(da, n)
-    ndb = wp.dot(db, n)
-    # the rig crossing times d.n: (ou - on u.d(j)/d.n) d.n, linear in j
-    ou = wp.dot(o, rig.u_axis)
-    ov = wp.dot(o, rig.v_axis)
-    xa = wp.vec2(ou * nda - on * wp.dot(da, rig.u_axis), ov * nda - on * wp.dot(da, rig.v_axis))
-    xb = wp.vec2(ou * ndb - on * wp.dot(db, rig.u_axis), ov * ndb - on * wp.dot(db, rig.v_axis))
-    ff = -focus - on  # the focus point is o + d(j) ff / d(j).n
-    dn0 = nda
-    dn1 = nda + float(j1 - 1 - j0) * ndb
-    listed = _vec_fast_i()
-    tab = _mat_fast()
-    n_list = int(-1)  # -1: no list (every pixel runs the general blend)
-    n_all = int(-1)  # the blend's cameras and the fallback's after them
-    reach = float(0.0)  # every camera within reach of the run's box is listed
-    fb_built = int(0)  # the fallback's cameras are listed when a pixel of the run first needs them
-    # the cameras that can see any of the run's focus points (run_mask), for a fallback the list
-    # cannot settle: built when a pixel first needs it (0), built (1), not possible (-1: more
-    # than MASK_CAMS cameras)
-    mask = CamMask()
-    mask_built = int(0)
-    hint = int(-1)  # the last such pixel's fallback camera
-    # the box of the run's rig crossings (its centre and half its larger side)
-    lo = wp.vec2(0.0)
-    hi = wp.vec2(0.0)
-    mid = wp.vec3(0.0)
-    half = float(0.0)
-    # a camera's weight reaches MIN_WEIGHT of the nearest's where (alpha - d) / (alpha - dmin)
-    # reaches r_min; a little below it here (rounding), the weight itself decides
-    r_min = float(0.0)
-    if s > 0.0:
-        r_min = wp.exp(wp.log(MIN_WEIGHT) / s) * (1.0 - 1.0e-4)
-    # the focus points of the run lie on the segment between its ends, and the joint view is
-    # convex: both ends in it, every point is
-    all_in = int(0)
-    sgn = wp.where(dn0 > 0.0, 1.0, -1.0)
-    if dn0 * dn1 > 0.0 and wp.abs(dn0) >= GRAZING_EPS and wp.abs(dn1) >= GRAZING_EPS:
-        a0 = xa / dn0
-        a1 = (xa + xb * float(j1 - 1 - j0)) / dn1
-        lo = wp.vec2(wp.min(a0[0], a1[0]), wp.min(a0[1], a1[1]))
-        hi = wp.vec2(wp.max(a0[0], a1[0]), wp.max(a0[1], a1[1]))
-        half = wp.max(hi[0] - lo[0], hi[1] - lo[1]) * 0.5
-        mid = wp.vec3(0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0)
-        # slack for the per-pixel rounding of the crossings (relative to the coordinates' size)
-        slack = 1.0e-5 * (wp.abs(mid[0]) + wp.abs(mid[1]) + half)
-        ext = alpha * (1.0 + 1.0e-3) + slack
-        if half < 1.0e15 and ext < 1.0e15:
-            win = window(rig, mid, half + ext)
-            # a camera farther from the box than where its weight could reach MIN_WEIGHT of
-            # the nearest's is not listed
-            ext = listing_reach(rig, win, lo, hi, alpha, s, slack)
-            n_list = int(0)
-            ext2 = ext * ext
-            for r in range(win[3]):
-                run = run_of(cams, win, r)
-                for e in range(run[0], run[1]):
-                    c = cams.cell_items[e]
-                    if box_gap2(cams.x[c], lo, hi) <= ext2 and n_list >= 0:
-                        if n_list < FAST_LIST:
-                            listed[n_list] = c
-                            tab[n_list] = fast_row(cams, c, o, da, db, nda, ndb, ff, sgn)
-                            n_list += 1
-                        else:
-                            n_list = int(-1)
-            n_all = n_list
-            reach = ext
-    alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
-    if n_list >= 0:
-        pa = o + da * (ff / dn0)
-        pb = o + (da + db * float(j1 - 1 - j0)) * (ff / dn1)
-        if ff / dn0 > 0.0 and in_view(rig, pa) and in_view(rig, pb):
-            all_in = 1
-    for j in range(j0, j1):
-        fj = float(j - j0)
-        dn = nda + ndb * fj
-        d = da + db * fj
-        dl = wp.length(d)
-        general = n_list < 0 or wp.abs(dn) < GRAZING_EPS * dl  # a ray parallel to the plane as it tells one
-        if not general:
-            inv = 1.0 / dn
-            t_f = ff * inv
-            if t_f <= 0.0 or t_f * dl >= FAR_DEPTH or (all_in == 0 and not in_view(rig, o + d * t_f)):
-                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-                continue
-            xu = (xa[0] + xb[0] * fj) * inv
-            xv = (xa[1] + xb[1] * fj) * inv
-            dmin2 = alpha2
-            for q in range(n_list):
-                ex = xu - tab[q, CU]
-                ey = xv - tab[q, CV]
-                dmin2 = wp.min(dmin2, ex * ex + ey * ey)
-            col = wp.vec3(0.0)
-            wsum = float(0.0)
-            if dmin2 < alpha2:
-                dmin = wp.sqrt(dmin2)
-                if dmin < alpha:
-                    dthr = alpha - r_min * (alpha - dmin)
-                    dthr2 = dthr * dthr * (1.0 + APERTURE2_SLACK)
-                    inv_den = 1.0 / wp.max(alpha - dmin, 1.0e-30)
-                    for q in range(n_list):
-                        ex = xu - tab[q, CU]
-                        ey = xv - tab[q, CV]
-                        dd2 = ex * ex + ey * ey
-                        if dd2 <= dthr2 and dd2 < alpha2:
-                            dd = wp.sqrt(dd2)
-                            if dd < alpha:
-                                wt = ratio_weight((alpha - dd) * inv_den, s)
-                                z = tab[q, ZA] + tab[q, ZB] * fj
-                                if wt > 0.0 and z > 1.0e-20 * wp.abs(dn):
-                                    iz = 1.0 / z
-                                    u = (tab[q, UA] + tab[q, UB] * fj) * iz
-                                    v = (tab[q, VA] + tab[q, VB] * fj) * iz
-                                    if u >= 0.0 and v >= 0.0 and u <= fw and v <= fh:
-                                        col += fetch_inside(colour, listed[q], u, v) * wt
-                                        wsum += wt
-            if wsum > 0.0:
-                iw = 1.0 / wsum
-                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(col[0] * iw, col[1] * iw, col[2] * iw, 1.0), t_f * dl)
-                continue
-            # nobody in the aperture has the point in view: the nearest listed camera that has,
-            # where nothing unlisted can be nearer and no other is as near (a tie breaks by index
-            # in the general kernel). The first such pixel of the run lists the cameras out to
-            # ext_fb after the blend's (all of them, or none: the list then reaches ext only).
-            if fb_built == 0:
-                fb_built = 1
-                ext_fb = 2.0 * reach
-                ext2 = reach * reach
-                win_fb = window(rig, mid, half + ext_fb)
-                fb2 = ext_fb * ext_fb
-                for r in range(win_fb[3]):
-                    run = run_of(cams, win_fb, r)
-                    for e in range(run[0], run[1]):
-                        c = cams.cell_items[e]
-                        e2 = box_gap2(cams.x[c], lo, hi)
-                        if e2 > ext2 and e2 <= fb2 and n_all >= 0:
-                            if n_all < FAST_LIST:
-                                listed[n_all] = c
-                                tab[n_all] = fast_row(cams, c, o, da, db, nda, ndb, ff, sgn)
-                                n_all += 1
-                            else:
-                                n_all = int(-1)
-                if n_all >= 0:
-                    reach = ext_fb
-                else:
-                    n_all = n_list
-            best = int(-1)
-            best2 = float(3.0e38)
-            next2 = float(3.0e38)
-            bu = float(0.0)
-            bv = float(0.0)
-            for q in range(n_all):
-                z = tab[q, ZA] + tab[q, ZB] * fj
-                if z > 1.0e-20 * wp.abs(dn):
-                    iz = 1.0 / z
-                    u = (tab[q, UA] + tab[q, UB] * fj) * iz
-                    v = (tab[q, VA] + tab[q, VB] * fj) * iz
-                    if u >= 0.0 and v >= 0.0 and u <= fw and v <= fh:
-                        ex = xu - tab[q, CU]
-                        ey = xv - tab[q, CV]
-                        dd2 = ex * ex + ey * ey
-                        if dd2 < best2:
-                            next2 = best2
-                            best2 = dd2
-                            best = q
-                            bu = u
-                            bv = v
-                        elif dd2 < next2:
-                            next2 = dd2
-            if best >= 0 and best2 < reach * reach * (1.0 - 1.0e-4) and next2 > best2 * (1.0 + 1.0e-4) + 1.0e-30:
-                cl = fetch_bilinear(colour, listed[best], bu, bv)
-                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(cl[0], cl[1], cl[2], FALLBACK_COV), t_f * dl)
-                continue
-            # not settled: the nearest camera that has the point in view lies past the listed ones
-            # (a view turned past the capture: most of its pixels, their camera far across the
-            # rig). The general kernel's fallback from its own crossing and focus point, looked
-            # for among the cameras that can see any focus point of the run alone (``run_mask``,
-            # built when a pixel of the run first needs it; rigs of at most MASK_CAMS cameras)
-            # instead of walking the rig's windows: the same camera
-            if mask_built == 0:
-                mask_built = -1
-                if cams.pos.shape[0] <= MASK_CAMS:
-                    mask = run_mask(cams, o, da, db, nda, ndb, ff, sgn, float(j1 - 1 - j0), w, h)
-                    mask_built = 1
-            if mask_built == 1:
-                du = d / dl
-                sx = surface(rig, o, du)
-                t_g = focus_t(rig, o, du, focus)
-                if sx[3] < FAR_DEPTH and t_g > 0.0 and t_g < FAR_DEPTH:
-                    pg = o + du * t_g
-                    cf = _nearest_masked(rig, wp.vec3(sx[0], sx[1], sx[2]), pg, w, h, dep, mask, hint)
-                    if cf >= 0:
-                        hint = cf
-                        uvz = project(pg, cams.pos[cf], cams.rot[cf], cams.k[cf])
-                        cl = fetch_bilinear(colour, cf, uvz[0], uvz[1])
-                        put(out_rgb, out_depth, out_cov, i, j, wp.vec4(cl[0], cl[1], cl[2], FALLBACK_COV), t_g)
-                    else:
-                        put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-                    continue
-        # the general kernel's pixel: no list, a ray parallel to the plane, or nobody in the
-        # aperture has the point in view (the fallback, from the same crossing as there: ties
-        # between equally near cameras break the same way)
-        rg, t_g = _focus_pixel(rig, colour, dep, o, d / dl, focus, alpha, s)
-        put(out_rgb, out_depth, out_cov, i, j, rg, t_g)
+
+# the refocus fast path (a viewer on the plane of a parallel rig): ``refocus``
+refocus_rows = make_refocus_rows(__name__)
+# the focus-plane kernel's run form, for the CPU: ``focus_fast``
+render_focus_fast = make_focus_fast(PlanarRig, window, surface, focus_t, in_view, listing_reach, box_gap2,
+                                    _nearest_masked, _focus_pixel, __name__)

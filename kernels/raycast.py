@@ -23,7 +23,9 @@ origin, ``rot`` = camera_from_world, ``k`` = (fx, fy, cx, cy), depth tiles (C, H
 
 import warp as wp
 
-from .common import FAR_DEPTH, bisect_crossing, depth_jump, depth_sign, project
+from .common import FAR_DEPTH
+from .rays import project
+from .search import bisect_crossing, depth_jump, depth_sign
 
 wp.set_module_options({"enable_backward": False})
 

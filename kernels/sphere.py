@@ -19,15 +19,13 @@ Everything arrives relative to the sphere centre (the host subtracts it in float
 
 import warp as wp
 
-from .common import (
-    Family,
-    RigCameras,
-    Search,  # noqa: F401  (the host builds it from this module)
-    View,  # noqa: F401
-    ray_sphere,
-)
+from .family import Family
+from .intersect import ray_sphere
+from .lookup import RigCameras
+from .rays import View  # noqa: F401  (the host builds it from this module)
+from .search import Search
 
-# forward passes only: no adjoint code to compile (planar: 10 s instead of 17 s here)
+# forward passes only: no adjoint code to compile
 wp.set_module_options({"enable_backward": False})
 
 QUARTER_PI_INV = wp.constant(1.2732395447351628)  # 4 / pi

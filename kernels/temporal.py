@@ -36,22 +36,16 @@ One kernel per rig kind (planar, sphere) from the kind's surface and lookup, and
   pixels, the cameras listed once a run; the same frames).
 """
 
+from typing import Any
+
 import warp as wp
 
 from . import planar, sphere
-from .common import (
-    FAR_DEPTH,
-    Search,
-    Tiles,
-    View,
-    band_row,
-    bisect_crossing,
-    depth_sign,
-    march_t,
-    pixel_ray,
-    put,
-    search_camera,
-)
+from .blend import put
+from .common import FAR_DEPTH
+from .rays import View, band_row, pixel_ray
+from .sampling import Tiles
+from .search import Search, bisect_crossing, depth_sign, march_t, search_camera
 
 wp.set_module_options({"enable_backward": False})
 
@@ -208,7 +202,7 @@ def from_coarse(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float
     return wp.vec2(tm, 4.0)
 
 
-def _make_search(fam, rig_type):
+def _make_search(fam):
     """The seeded depth search of one pixel (module docstring), for both forms of the kind's
     kernel: (t, status) for a ray o + t d crossing the rig at x, with bracket [t_lo, t_hi], its
     kmax nearest cameras kc (``k_nearest``'s), the prior t0 (FAR_DEPTH: none) and sky_prev = 1
@@ -219,7 +213,7 @@ def _make_search(fam, rig_type):
     focus_depth = fam.focus_depth[False]
 
     @wp.func
-    def seeded_depth(rig: rig_type, dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3, x: wp.vec3, t_lo: float,
+    def seeded_depth(rig: Any, dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3, x: wp.vec3, t_lo: float,
                      t_hi: float, sp: Search, kc: wp.vec4i, kmax: int, t0: float, sky_prev: int, width: float,
                      steps: int) -> wp.vec2:
         t = float(t_hi)
@@ -288,11 +282,50 @@ def _make_search(fam, rig_type):
     return seeded_depth
 
 
-def _make(fam, rig_type, surface, occlusion: bool, module: str):
-    seeded_depth = _make_search(fam, rig_type)
-    blend = fam.blend[occlusion]
-    k_nearest = fam.k_nearest
+
+def _make_pixel(fam, surface, k_hook, blend_hook):
+    """One pixel of ``render_depth_prior`` (both forms): its rig crossing and bracket, the
+    second pass's grid rule (``from_coarse``), else the seeded search (the nearest cameras from
+    ``k_hook``), the blend at the found point (``blend_hook``); writes status, out_t and the
+    outputs (the kernel's docstring)."""
+    seeded_depth = _make_search(fam)
     depth_bracket = fam.depth_bracket
+
+    @wp.func
+    def prior_pixel(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), lists: Any, o: wp.vec3, d: wp.vec3,
+                    i: int, j: int, sp: Search, alpha: float, s: float, prior: wp.array2d(dtype=float),
+                    sky: wp.array2d(dtype=wp.int8), width: float, steps: int, phase: int,
+                    status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float),
+                    out_rgb: wp.array2d(dtype=wp.vec3), out_depth: wp.array2d(dtype=float),
+                    out_cov: wp.array2d(dtype=float)):
+        status[i, j] = wp.int8(0)
+        out_t[i, j] = 0.0
+        sx = surface(rig, o, d)
+        br = depth_bracket(rig, o, d, sx, sp)
+        if br[2] == 0.0:
+            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
+            return
+        t_lo = br[0]
+        t_hi = br[1]
+        x = wp.vec3(sx[0], sx[1], sx[2])
+        sd = wp.vec2(0.0, -1.0)
+        if phase == 2:
+            sd = from_coarse(status, out_t, i, j, prior[i, j], int(sky[i, j]), width, t_lo, t_hi)
+        if sd[1] < 0.0:
+            kmax = wp.clamp(sp.cams, 1, 4)
+            kc = k_hook(rig, lists, x, kmax, dep)
+            sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, prior[i, j], int(sky[i, j]), width, steps)
+        t = sd[0]
+        status[i, j] = wp.int8(int(sd[1]))
+        out_t[i, j] = t
+        rr = blend_hook(rig, colour, dep, lists, x, o + d * t, alpha, s, sp)
+        put(out_rgb, out_depth, out_cov, i, j, rr, t)
+
+    return prior_pixel
+
+
+def _make(fam, rig_type, surface, occlusion: bool, module: str):
+    prior_pixel = _make_pixel(fam, surface, fam.k_window_hook, fam.blend_hook[occlusion])
 
     @wp.kernel(enable_backward=False, module=module)
     def render_depth_prior(
@@ -323,32 +356,9 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
         1: the coarse grid's; 2: the others (module docstring)."""
         bi, j = wp.tid()
         i = band_row(view, bi)
-        if not in_pass(phase, i, j):
-            return
-        d = pixel_ray(i, j, view.rot, view.k)
-        o = view.origin
-        status[i, j] = wp.int8(0)
-        out_t[i, j] = 0.0
-        sx = surface(rig, o, d)
-        br = depth_bracket(rig, o, d, sx, sp)
-        if br[2] == 0.0:
-            put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-            return
-        t_lo = br[0]
-        t_hi = br[1]
-        x = wp.vec3(sx[0], sx[1], sx[2])
-        sd = wp.vec2(0.0, -1.0)
-        if phase == 2:
-            sd = from_coarse(status, out_t, i, j, prior[i, j], int(sky[i, j]), width, t_lo, t_hi)
-        if sd[1] < 0.0:
-            kmax = wp.clamp(sp.cams, 1, 4)
-            kc = k_nearest(rig, x, kmax, dep)
-            sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, prior[i, j], int(sky[i, j]), width, steps)
-        t = sd[0]
-        status[i, j] = wp.int8(int(sd[1]))
-        out_t[i, j] = t
-        rr = blend(rig, colour, dep, x, o + d * t, alpha, s, sp.tol, sp.cubic)
-        put(out_rgb, out_depth, out_cov, i, j, rr, t)
+        if in_pass(phase, i, j):
+            prior_pixel(rig, colour, dep, 0, view.origin, pixel_ray(i, j, view.rot, view.k), i, j, sp, alpha, s,
+                        prior, sky, width, steps, phase, status, out_t, out_rgb, out_depth, out_cov)
 
     return render_depth_prior
 
@@ -356,17 +366,11 @@ def _make(fam, rig_type, surface, occlusion: bool, module: str):
 def _make_runs(fam, occlusion: bool, module: str):
     """``render_depth_prior`` for planar rigs, a thread for a run of ``span`` pixels of a row:
     the cameras that ``k_nearest`` and the blend can pick for any pixel of the run are listed
-    once (the run's rig crossings lie in the box between its first and last one's), so a
-    pixel looks at a few cameras instead of walking the grid. The same cameras as the
-    per-pixel kernel (``k_nearest``'s window rule included); the blend's sums in another
-    order (rounding); a run that cannot list (crossings out of reach, too many cameras) and
-    a pixel that no listed aperture camera sees run the per-pixel code."""
-    seeded_depth = _make_search(fam, planar.PlanarRig)
-    blend = fam.blend[occlusion]
-    k_nearest = fam.k_nearest
-    depth_bracket = fam.depth_bracket
-    surface = planar.surface
-    occ_c = 1 if occlusion else 0
+    once (``planar.run_lists``), so a pixel looks at a few cameras instead of walking the grid.
+    The same cameras as the per-pixel kernel (``k_nearest``'s window rule included); the
+    blend's sums in another order (rounding); a run that cannot list (crossings out of reach,
+    too many cameras) and a pixel that no listed aperture camera sees run the per-pixel code."""
+    prior_pixel = _make_pixel(fam, planar.surface, planar.listed_k, planar.listed_hook[occlusion])
 
     @wp.kernel(enable_backward=False, module=module)
     def render_depth_prior_runs(
@@ -392,51 +396,16 @@ def _make_runs(fam, occlusion: bool, module: str):
     ):
         bi, jb = wp.tid()
         i = band_row(view, bi)
-        j0 = jb * span
-        j1 = wp.min(j0 + span, out_rgb.shape[1])
-        if j0 >= j1 or (phase == 1 and i % 2 == 1):
-            return
-        o = view.origin
-        occ_i = wp.static(occ_c)
-        kmax = wp.clamp(sp.cams, 1, 4)
-        kl, bl = planar.run_lists(rig, view, i, j0, j1, kmax, alpha, s)
-        for j in range(j0, j1):
-            if not in_pass(phase, i, j):
-                continue
-            d = pixel_ray(i, j, view.rot, view.k)
-            status[i, j] = wp.int8(0)
-            out_t[i, j] = 0.0
-            sx = surface(rig, o, d)
-            br = depth_bracket(rig, o, d, sx, sp)
-            if br[2] == 0.0:
-                put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
-                continue
-            t_lo = br[0]
-            t_hi = br[1]
-            x = wp.vec3(sx[0], sx[1], sx[2])
-            sd = wp.vec2(0.0, -1.0)
-            if phase == 2:
-                sd = from_coarse(status, out_t, i, j, prior[i, j], int(sky[i, j]), width, t_lo, t_hi)
-            if sd[1] < 0.0:
-                kc = wp.vec4i(-1, -1, -1, -1)
-                if kl.n >= 0:
-                    kc = planar.list_k_nearest(rig, kl, x, kmax)
-                else:
-                    kc = k_nearest(rig, x, kmax, dep)
-                sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, prior[i, j], int(sky[i, j]), width,
-                                  steps)
-            t = sd[0]
-            status[i, j] = wp.int8(int(sd[1]))
-            out_t[i, j] = t
-            pt = o + d * t
-            rr = wp.vec4(0.0, 0.0, 0.0, -1.0)
-            if bl.n >= 0:
-                rr = planar.listed_blend(rig, colour, dep, bl, x, pt, alpha, s, sp.tol, occ_i, sp.cubic)
-            if rr[3] < 0.0:
-                rr = blend(rig, colour, dep, x, pt, alpha, s, sp.tol, sp.cubic)
-            put(out_rgb, out_depth, out_cov, i, j, rr, t)
+        js = planar.run_span(jb, span, out_rgb.shape[1])
+        if js[0] < js[1] and not (phase == 1 and i % 2 == 1):
+            lists = planar.run_lists(rig, view, i, js[0], js[1], wp.clamp(sp.cams, 1, 4), alpha, s)
+            for j in range(js[0], js[1]):
+                if in_pass(phase, i, j):
+                    prior_pixel(rig, colour, dep, lists, view.origin, pixel_ray(i, j, view.rot, view.k), i, j, sp,
+                                alpha, s, prior, sky, width, steps, phase, status, out_t, out_rgb, out_depth, out_cov)
 
     return render_depth_prior_runs
+
 
 
 # [(surface kind, occlusion)]: the planar and sphere families

@@ -14,17 +14,10 @@ import numpy as np
 from lfplay.asset.depth import SKY_DEPTH
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
-from lfplay.kernels.common import (
-    CLEAR_SHARE,
-    CUBIC_MIN,
-    EXTRA_CLEAR,
-    EXTRA_SEARCH,
-    FALLBACK_COVERAGE,
-    MIN_WEIGHT_FRACTION,
-    OCCLUDER_FLOOR,
-    OCCLUDER_SLACK,
-    SEGMENT_MARGIN,
-)
+from lfplay.kernels.blend import MIN_WEIGHT_FRACTION
+from lfplay.kernels.common import FALLBACK_COVERAGE
+from lfplay.kernels.sampling import CUBIC_MIN, OCCLUDER_FLOOR, OCCLUDER_SLACK
+from lfplay.kernels.search import CLEAR_SHARE, EXTRA_CLEAR, EXTRA_SEARCH, SEGMENT_MARGIN
 from lfplay.playback.search_settings import SearchSettings
 from lfplay.reference.fill import extend
 

@@ -16,7 +16,7 @@ import numpy as np
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.surfaces import SphereSurface
-from lfplay.kernels.common import EXTRA_SEARCH
+from lfplay.kernels.search import EXTRA_SEARCH
 from lfplay.kernels.sphere import OUTSIDE
 from lfplay.playback.search_settings import SearchSettings
 from lfplay.reference.common import blend, finish, focus_depth, pixel_rays, relative, tiles

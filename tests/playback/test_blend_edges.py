@@ -16,7 +16,7 @@ import lfplay
 import lfplay.reference.common as ref_common
 from lfplay.asset.writer import AssetWriter
 from lfplay.errors import Error
-from lfplay.kernels.common import Tiles, blend_sample
+from lfplay.kernels.sampling import Tiles, blend_sample
 from lfplay.playback.state import upload_colour
 import lfplay.reference.planar as reference
 from lfplay.geometry.camera import Camera, Intrinsics

@@ -255,7 +255,7 @@ def test_fill_past_the_rig_keeps_the_local_mean_of_the_border(lf, rig_kind):
 
 def _sees_kernel():
     wp = warp()
-    from lfplay.kernels.common import sees_segment
+    from lfplay.kernels.search import sees_segment
 
     @wp.kernel(enable_backward=False)
     def sees(o: wp.array(dtype=wp.vec3), d: wp.array(dtype=wp.vec3), t_lo: wp.array(dtype=float),
@@ -274,7 +274,7 @@ def test_sees_segment_is_sound_and_matches_numpy():
     each; where it says yes, a point lies within the slack of the image, and the share it gives
     is the share of the sampled points there. Warp as its NumPy twin."""
     wp = warp()
-    from lfplay.kernels.common import SEGMENT_MARGIN
+    from lfplay.kernels.search import SEGMENT_MARGIN
     from lfplay.reference.common import in_image, project, sees_segment
 
     rng = np.random.default_rng(7)

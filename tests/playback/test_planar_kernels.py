@@ -236,7 +236,7 @@ def _same_with_and_without_joint_view(st, pose, focus, sp, covered):
 def test_negligible_cameras_are_left_out_of_the_weights():
     """Host twin of the kernels' weights: the nearest aperture camera weighs 1, a camera under
     MIN_WEIGHT_FRACTION of it 0, one just above it keeps its weight."""
-    from lfplay.kernels.common import MIN_WEIGHT_FRACTION
+    from lfplay.kernels.blend import MIN_WEIGHT_FRACTION
     from lfplay.playback.aperture import aperture_weights
 
     alpha, s = 1.0, 4.0
@@ -317,7 +317,7 @@ def test_focus_plane_fast_kernel_past_the_capture_takes_the_general_fallback_cam
     that can see any focus point of the run (``run_mask``; 81 and 289 cameras: three and ten
     words of the mask) and gives the general kernel's frames; a rig of more than MASK_CAMS
     cameras (529) keeps the window walk and gives them too."""
-    from lfplay.kernels.common import MASK_CAMS
+    from lfplay.kernels.lookup import MASK_CAMS
 
     spec = dict(RIG, nx=nx, ny=nx, spacing=[0.4 / nx, 0.4 / nx], resolution=[16, 16], fov_y_deg=100.0)
     rig = load_rig(spec)
@@ -354,34 +354,36 @@ def test_run_mask_holds_every_camera_that_sees_a_focus_point_of_the_run():
     fallback) is in the mask, and it holds few others."""
     import warp as wp
 
-    from lfplay.kernels import common as kc
+    from lfplay.kernels import focus_fast as kf
+    from lfplay.kernels import lookup as kl
+    from lfplay.kernels import rays as kr
     from lfplay.kernels import planar as kp
 
     @wp.kernel
-    def check(view: kp.View, rig: kp.PlanarRig, dep: wp.array3d(dtype=float), focus: float, span: int, width: int,
+    def check(view: kr.View, rig: kp.PlanarRig, dep: wp.array3d(dtype=float), focus: float, span: int, width: int,
               w: int, h: int, counts: wp.array(dtype=int)):
         i, jb = wp.tid()
         j0 = jb * span
         j1 = wp.min(j0 + span, width)
         o = view.origin
         n = rig.n
-        da = kp.pixel_dir(i, float(j0), view.rot, view.k)
+        da = kr.pixel_dir(i, float(j0), view.rot, view.k)
         db = view.rot * wp.vec3(1.0 / view.k[0], 0.0, 0.0)
         nda = wp.dot(da, n)
         ndb = wp.dot(db, n)
         dn1 = nda + float(j1 - 1 - j0) * ndb
         if nda * dn1 <= 0.0:
             return
-        m = kp.run_mask(rig.cams, o, da, db, nda, ndb, -focus - wp.dot(o, n), wp.where(nda > 0.0, 1.0, -1.0),
+        m = kf.run_mask(rig.cams, o, da, db, nda, ndb, -focus - wp.dot(o, n), wp.where(nda > 0.0, 1.0, -1.0),
                         float(j1 - 1 - j0), w, h)
         for c in range(rig.cams.pos.shape[0]):
             inm = (m[c / 32] >> (c % 32)) & 1
             vis = int(0)
             for j in range(j0, j1):
-                du = kc.pixel_ray(i, j, view.rot, view.k)
+                du = kr.pixel_ray(i, j, view.rot, view.k)
                 t = kp.focus_t(rig, o, du, focus)
                 if t > 0.0 and t < 1.0e29:
-                    if kc.look(rig.cams, c, o + du * t, w, h, dep, 0.0, 1)[2] > 0.0:
+                    if kl.look(rig.cams, c, o + du * t, w, h, dep, 0.0, 1)[2] > 0.0:
                         vis = 1
             if vis == 1 and inm == 0:
                 wp.atomic_add(counts, 0, 1)
@@ -421,14 +423,15 @@ def test_segment_view_never_turns_away_a_ray_a_camera_sees(shifted):
     none; shifted ones widen its bounds (the extreme shifts of any two cameras)."""
     import warp as wp
 
-    from lfplay.kernels import common as kc
+    from lfplay.kernels import rays as kr
+    from lfplay.kernels import search as ks
     from lfplay.kernels import planar as kp
 
     @wp.kernel
-    def check(view: kp.View, rig: kp.PlanarRig, sp: kc.Search, w: int, h: int, counts: wp.array(dtype=int)):
+    def check(view: kr.View, rig: kp.PlanarRig, sp: ks.Search, w: int, h: int, counts: wp.array(dtype=int)):
         i, j = wp.tid()
         o = view.origin
-        d = kc.pixel_ray(i, j, view.rot, view.k)
+        d = kr.pixel_ray(i, j, view.rot, view.k)
         x = kp.surface(rig, o, d)
         br = kp.bracket(rig, o, d, x[3], sp)
         if not (br[0] > 0.0 and br[1] > br[0]):
@@ -436,9 +439,9 @@ def test_segment_view_never_turns_away_a_ray_a_camera_sees(shifted):
         ok = kp.segment_in_view(rig, o, d, br[0], br[1])
         vis = int(0)
         for m in range(401):
-            t = kc.march_t(br[0], br[1], m, 400)
+            t = ks.march_t(br[0], br[1], m, 400)
             for c in range(rig.cams.pos.shape[0]):
-                if kc.in_image(kc.project(o + d * t, rig.cams.pos[c], rig.cams.rot[c], rig.cams.k[c]), w, h):
+                if kr.in_image(kr.project(o + d * t, rig.cams.pos[c], rig.cams.rot[c], rig.cams.k[c]), w, h):
                     vis = 1
         if vis == 1 and not ok:
             wp.atomic_add(counts, 0, 1)

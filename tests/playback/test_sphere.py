@@ -14,7 +14,7 @@ import pytest
 import lfplay
 import lfplay.playback.sphere as S
 import lfplay.reference.sphere as R
-from lfplay.kernels.common import EXTRA_SEARCH
+from lfplay.kernels.search import EXTRA_SEARCH
 from lfplay.asset.writer import AssetWriter
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
