@@ -45,27 +45,10 @@ def ratio_weight(r: float, s: float) -> float:
 
 @wp.func
 def aperture_weight(dist: float, dmin: float, alpha: float, s: float) -> float:
-    """Seed 7.4 aperture weight (alpha - |x - c|)^s, normalised by the nearest camera's
+    """Cordingley 2017, section 7.4 aperture weight (alpha - |x - c|)^s, normalised by the nearest camera's
     (alpha - dmin) before the power so that huge exponents never underflow to 0/0; 0 below
     MIN_WEIGHT (a negligible camera)."""
-    r = (alpha - dist) / wp.max(alpha - dmin, 1.0e-30)
-    r = wp.clamp(r, 0.0, 1.0)
-    if s == 0.0:
-        return 1.0
-    if r <= 0.0:
-        return 0.0
-    # the common exponents without exp/log
-    wt = float(0.0)
-    if s == 1.0:
-        wt = r
-    elif s == 2.0:
-        wt = r * r
-    elif s == 4.0:
-        r2 = r * r
-        wt = r2 * r2
-    else:
-        wt = wp.exp(s * wp.log(r))
-    return wp.where(wt < MIN_WEIGHT, 0.0, wt)
+    return ratio_weight((alpha - dist) / wp.max(alpha - dmin, 1.0e-30), s)
 
 # the blend lists up to this many aperture cameras while it looks for the nearest, so that
 # its second pass visits only them (more: it walks the window again)
@@ -143,7 +126,7 @@ def make_blend(window, in_view, nearest_pair, occlusion: bool):
               alpha: float, s: float, tol: float, cubic: float) -> wp.vec4:
         """(r, g, b, coverage) at focus point p of a ray crossing the rig at x, in the one
         fallback order: the cameras inside the aperture that see p, weighted by
-        (alpha - |x - c|)^s (seed 7.4; coverage 1); else the nearest camera on the rig
+        (alpha - |x - c|)^s (Cordingley 2017, section 7.4; coverage 1); else the nearest camera on the rig
         that sees p (coverage FALLBACK_COVERAGE); else nothing (coverage 0). 'Sees':
         p in its image and, in the occlusion variant, not behind its own depth. In the
         occlusion variant, where no camera sees p (a point off the surface: depth edges,

@@ -86,7 +86,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     @wp.func
     def focus_pixel(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3,
                     focus: float, alpha: float, s: float) -> tuple[wp.vec4, float]:
-        """((r, g, b, coverage), t) of the focus-plane render along the unit ray o + t d (seed 7.4):
+        """((r, g, b, coverage), t) of the focus-plane render along the unit ray o + t d (Cordingley 2017, section 7.4):
         cross the rig surface and the focus surface, blend at the focus point; nothing where
         the ray misses either."""
         sx = surface(rig, o, d)
@@ -109,7 +109,7 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
         out_depth: wp.array2d(dtype=float),
         out_cov: wp.array2d(dtype=float),
     ):
-        """Seed 7.4: cross the rig surface and the focus surface, blend at the focus point."""
+        """Cordingley 2017, section 7.4: cross the rig surface and the focus surface, blend at the focus point."""
         bi, j = wp.tid()
         i = band_row(view, bi)
         r, t_f = focus_pixel(rig, colour, dep, view.origin, pixel_ray(i, j, view.rot, view.k), focus, alpha, s)

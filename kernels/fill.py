@@ -20,13 +20,12 @@ its distance back to its covered source
 (neighbours whose own gap exceeds its by more than ``SLACK`` left out: not a long stretch
 that ran past it). A copied border texel carries its own texture and noise into every pixel
 of its stretch (streaks), while what lies past it is unknown: further from the covered
-pixels the fill keeps the local mean of the border rather than single texels (on the corpus'
-edge views, past the rig, 0.03-1.0 dB over the plain extension). Only filled pixels are
+pixels the fill keeps the local mean of the border rather than single texels (streaks are
+worse than a smooth guess). Only filled pixels are
 averaged, so a disocclusion keeps its far-side colour; pixels nearer than 1 / SPREAD to
 their source stay as copied. Coverage and depth of the filled pixels stay 0 ("filled, no
 camera saw it"). ``extend`` and ``smooth`` run a thread per pixel to fill (a list of them),
-not per pixel of their box: on the benchmark's session frame (10 % of it to fill) the fill
-took 6.2 -> 5.0 ms. The NumPy twin is ``lfplay.reference.fill.extend``.
+not per pixel of their box (a frame has few pixels to fill). The NumPy twin is ``lfplay.reference.fill.extend``.
 """
 
 import warp as wp

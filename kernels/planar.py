@@ -91,7 +91,7 @@ def bracket(rig: PlanarRig, o: wp.vec3, d: wp.vec3, t_x: float, sp: Search) -> w
 
 @wp.func
 def focus_t(rig: PlanarRig, o: wp.vec3, d: wp.vec3, focus: float) -> float:
-    """Ray parameter of the focus plane, ``focus`` behind the rig plane (seed 7.4)."""
+    """Ray parameter of the focus plane, ``focus`` behind the rig plane (Cordingley 2017, section 7.4)."""
     return ray_plane(o, d, -rig.n * focus, rig.n)
 
 

@@ -1,4 +1,4 @@
-"""Light probes recorded by the path tracer, and the tracer's own irradiance (seed 9.1.1).
+"""Light probes recorded by the path tracer, and the tracer's own irradiance (Cordingley 2017, section 9.1.1).
 
 A probe is a point in free space. :func:`probe_image_row` traces, for each probe and each
 pixel (one image row per launch) of a small equirectangular image, ``spp`` jittered directions through

@@ -1,4 +1,4 @@
-"""Geometry queries from the light field's own depth (seed 9.1.2): rays and spheres.
+"""Geometry queries from the light field's own depth (Cordingley 2017, section 9.1.2): rays and spheres.
 
 No mesh is kept; the capture cameras' depth maps are the geometry. A ray's surface is
 found with the depth test of depth-based playback (:func:`common.depth_sign`: the ray

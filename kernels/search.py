@@ -22,13 +22,13 @@ from .sampling import fetch_depth
 
 @wp.struct
 class Search:
-    """Depth-search settings (seed 7.6.1 and its extension), shared by every kernel family."""
+    """Depth-search settings (Cordingley 2017, section 7.6.1 and its extension), shared by every kernel family."""
 
     near: float  # depth bracket of the scene
     far: float
-    steps: int  # coarse march steps (0: the seed's pure bisection)
+    steps: int  # coarse march steps (0: pure bisection, as in Cordingley 2017, section 7.6.1)
     bisect: int  # bisection steps
-    cams: int  # how many nearest cameras the search consults (1 = seed)
+    cams: int  # how many nearest cameras the search consults (1: Cordingley 2017, section 7.6.1)
     tol: float  # relative depth tolerance (edge and occlusion tests)
     cubic: float  # depth-mode clean footprints: weight of Catmull-Rom over bilinear (blend_sample)
 
@@ -110,11 +110,11 @@ def search_camera(
     pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4),
     dep: wp.array3d(dtype=float),
 ) -> wp.vec3:
-    """Depth search along the view ray against camera c's depth (seed 7.6.1, extended).
+    """Depth search along the view ray against camera c's depth (Cordingley 2017, section 7.6.1, extended).
 
     Returns (t, found, edge): the first crossing of the ray behind c's depth surface,
     refined by bisection; ``edge`` is 1 when the crossing is a jump in c's depth (an
-    occlusion boundary seen from c, not a surface). With ``steps`` = 0 this is the seed's
+    occlusion boundary seen from c, not a surface). With ``steps`` = 0 this is the dissertation's
     bisection over the whole bracket. The march gives up (not found) once it passes
     ``t_stop``: a later crossing could not beat a surface the caller already has; nor does a
     crossing in a march step that spans t_stop where the ray is still in front at t_stop.
@@ -170,25 +170,21 @@ LOOK_UP = wp.constant(wp.vec4i(-2, -2, -2, -2))
 # A ray the k nearest cameras find no surface on, where it leaves their view or passes behind
 # an occluder they see, is searched against other cameras: the EXTRA_SEARCH nearest to the foot
 # of the bracket's middle, nearest first, those that have part of the ray's bracket in their
-# image (``sees_segment``: the others could find nothing), until one finds a surface. On the
-# Blender corpus' sphere-in views from outside the rig and at its edges the surface is often
-# seen only by cameras far from the foot: 8 cameras (before) left 23 % of a view's pixels with
-# no depth where 48 leave 4 % (toy_city behind_1 17.9 -> 25.0 dB; over the corpus' 100 views
-# and HCI and Stanford's, with the end below, +0.26 dB mean, worst -0.09; benchmarks/README.md).
+# image (``sees_segment``: the others could find nothing), until one finds a surface. Seen from
+# outside a rig or at its edges, the surface is often seen only by cameras far from the foot,
+# hence so many.
 EXTRA_SEARCH = 48
 # ... and ends once this many of them that have at least CLEAR_SHARE of the bracket's projection
 # in their image saw the ray pass in front of everything they see (no crossing at all): a ray
-# with nothing there costs a bounded number of marches. (Going on past them gains little more;
-# counting every camera that finds nothing loses up to 3.4 dB on the corpus' sphere-in edge
-# views, counting only those that see all of the bracket costs 1.3-1.9x on frames that look
-# past the capture: benchmarks/README.md, "Sixth session".)
+# with nothing there costs a bounded number of marches. Counting only such cameras (not every
+# camera that finds nothing) keeps edge views' surfaces; a ray that looks past the capture
+# still ends after a few marches.
 EXTRA_CLEAR = 8
 CLEAR_SHARE = 0.5
 # the extra search's buffer of cameras near the foot (rigs without an extra_window list); past
-# it the search takes them from ``nearest_after``, in the same order (a window walk per camera:
-# with 64, a 9x9 rig overflowed it and a view turned past the capture took 1.8 s instead of
-# 0.5 s on two threads). LFPLAY_EXTRA_BUFFER sets it (the tests set 1, to hold that path to
-# the buffer's)
+# it the search takes them from ``nearest_after``, in the same order (a window walk per camera,
+# far slower: the buffer holds a 9x9 rig's cameras). LFPLAY_EXTRA_BUFFER sets it (the tests set
+# 1, to hold that path to the buffer's)
 EXTRA_BUFFER = max(1, int(os.environ.get("LFPLAY_EXTRA_BUFFER", "128")))
 # rigs of at most this many cameras (and no more than the buffer holds) are buffered at once; larger
 # ones ring by ring, so that a search that ends after a few cameras sorts only a few
@@ -270,7 +266,7 @@ def make_focus_depth(proxy: bool, window, foot, foot_view, segment_view, lookup,
     def focus_depth(rig: Any, dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3, x: wp.vec3, t_lo: float,
                     t_hi: float, sp: Search, s_pos: wp.array(dtype=wp.vec3), s_rot: wp.array(dtype=wp.mat33),
                     s_k: wp.array(dtype=wp.vec4), s_dep: wp.array3d(dtype=float), kc_in: wp.vec4i) -> float:
-        """Seed 7.6.1 depth-based focusing, extended: the ray's focus parameter t. ``kc_in``:
+        """Cordingley 2017, section 7.6.1 depth-based focusing, extended: the ray's focus parameter t. ``kc_in``:
         ``k_nearest(rig, x, sp.cams)`` where the caller has it, else ``LOOK_UP``.
 
         Searches the ray against the ``sp.cams`` cameras nearest to x (or every depth

@@ -1,4 +1,4 @@
-"""Spherical light-field kernels (seed 9.1.4): cameras on a sphere facing in or out.
+"""Spherical light-field kernels (Cordingley 2017, section 9.1.4): cameras on a sphere facing in or out.
 
 What is spherical here is only the surface (the rig sphere's crossing, the focus sphere, the
 search bracket) and the camera lookup (a cube map); the blend, the depth search and the
@@ -8,7 +8,7 @@ A view ray is parameterised by the point x where its line crosses the rig sphere
 entry point for inward rigs (the camera there looks along the ray, into the sphere) and
 the exit point for outward rigs (the camera there looks out, along the ray). Cameras
 near x are weighted by their chord distance |x - c| on the sphere with the planar
-aperture (seed 7.4: (alpha - |x - c|)^s, normalised before the power). They are found
+aperture (Cordingley 2017, section 7.4: (alpha - |x - c|)^s, normalised before the power). They are found
 through a cube map over directions (equi-angular cells, CSR lists of the cameras within
 each cell's reach), so per-pixel cost depends on the aperture, not on the camera count.
 

@@ -1,4 +1,5 @@
-"""Depth-based focusing for consecutive head poses (issue 14): each pixel's depth search
+"""Depth-based focusing for consecutive head poses (the depth search stage of ray setup ->
+intersection -> camera lookup -> depth search -> sampling/weights -> blend -> fill): each pixel's depth search
 starts from the previous frame's depth reprojected to the new pose.
 
 * ``splat_depth``: every pixel of the previous frame with a depth is a 3D point; it is
@@ -26,10 +27,8 @@ starts from the previous frame's depth reprojected to the new pose.
   bracket (``from_coarse``; or all found no surface, and so did the last frame here) and
   else searches itself as above. Its blend is the full one too. Phase 0: one pass, every
   pixel searched (a new asset frame: its depth maps must confirm every prior).
-  On the benchmark's head path (2-core CPU, 512x512) 61 % of pixels take it: the session
-  frame 97 -> 88 ms on two threads, 168 -> 138 ms on one, 42.1 -> 42.0 dB from the full
-  render; at the 103 corpus and real-capture references the last frame of a 12-pose path
-  scores +0.004 dB mean against ground truth (-0.06 to +0.13 dB) against one pass.
+  The grid rule keeps the frame's quality (the tests hold it to the single pass) while a
+  quarter of the pixels search.
 
 One kernel per rig kind (planar, sphere) from the kind's surface and lookup, and
   for planar rigs on the CPU its run form (``render_depth_prior_runs``: a thread per run of
