@@ -23,6 +23,7 @@ _LAZY = {
     "FOCUS_MODES": "lfplay.playback.player", "Frame": "lfplay.playback.player", "Player": "lfplay.playback.player",
     "open": "lfplay.playback.player",
     "CameraPath": "lfplay.geometry.paths", "load_path": "lfplay.geometry.paths",
+    "RenderSettings": "lfplay.playback.settings",
     "Session": "lfplay.playback.session", "SessionStats": "lfplay.playback.session",
     "composite": "lfplay.playback.compositing",
 }

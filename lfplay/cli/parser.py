@@ -27,7 +27,7 @@ def _cluster_arguments(sp, batch_default=1) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from lfplay.playback.noise import RESAMPLE  # numpy only: no Warp at parse time
+    from lfplay.playback.settings import RESAMPLE  # numpy only: no Warp at parse time
 
     p = Parser(prog=PROG, formatter_class=Formatter,
                 description="Light-field playback: capture a scene through a camera rig, import light fields "

@@ -34,7 +34,6 @@ MIN_TEXELS = 64  # a camera with fewer usable texels gives no estimate
 # scenes the ramp errs towards Catmull-Rom.
 SIGMA_CUBIC = 0.025
 SIGMA_LINEAR = 0.035
-RESAMPLE = ("auto", "bilinear", "bicubic")
 
 
 def tile_sigma(lum: np.ndarray, mask: np.ndarray | None = None) -> float:

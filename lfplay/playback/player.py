@@ -18,22 +18,19 @@ from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
 from lfplay.playback import crossval
-from lfplay.playback.noise import RESAMPLE, cubic_weight, estimate_sigma
+from lfplay.playback.noise import cubic_weight, estimate_sigma
 from lfplay.parallel import default_threads, reserve
 from lfplay.playback.planar import PlanarState
 from lfplay.playback.sphere import SphereState
 from lfplay.playback.sphere import default_pose as sphere_default_pose
+from lfplay.playback.settings import DEFAULT_ITERATIONS, FOCUS_MODES, RenderSettings
+from lfplay.playback.settings import FIELDS as SETTING_FIELDS
 from lfplay.playback.state import search_for_iterations
 
-FOCUS_MODES = ("depth", "plane")
 # default aperture radius in camera spacings, and exponent (the weight (alpha - |x - c|)^s of
 # Cordingley 2017, section 7.4)
 DEFAULT_APERTURE = 1.5  # camera spacings: focus-plane modes, and depth mode's first candidate
 DEFAULT_EXPONENT = 4.0
-# depth-search iterations: half a disparity march, half bisection. 16 march steps keep the march
-# from stepping over thin surfaces across depth ranges of 1:50 to 1:200 (near : far), where 8
-# steps do; benchmarks/README.md, "Depth-search steps", compares them
-DEFAULT_ITERATIONS = 32
 
 
 @dataclass
@@ -217,18 +214,24 @@ class Player:
             self._cache.clear()
 
     # ------------------------------------------------------------------------- render
-    def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus="depth",
-               t: float = 0.0, *, aperture_radius: float | None = None, aperture_exponent: float | None = None,
-               iterations: int = DEFAULT_ITERATIONS, search: str = "march", occlusion: bool = True, intrinsics: Intrinsics | None = None,
-               loop: bool = True, threads: int | None = None, temporal=None, resample: str = "auto") -> Frame:
+    def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus=None,
+               t: float = 0.0, *, settings: RenderSettings | None = None, aperture_radius: float | None = None,
+               aperture_exponent: float | None = None, iterations: int | None = None, search: str | None = None,
+               occlusion: bool | None = None, resample: str | None = None, intrinsics: Intrinsics | None = None,
+               loop: bool = True, threads: int | None = None, temporal=None) -> Frame:
         """Render the view from ``pose``.
 
         Args:
             pose: ``world_from_camera`` of the viewer.
             width, height: output size in pixels; fov_y_deg: vertical field of view.
-            focus: "depth" (depth-based focusing, Cordingley 2017, section 7.6.1), "plane" (the default focus
-                distance), or a focus-plane distance in world units from the rig plane.
             t: time in seconds (animated assets), looped unless ``loop`` is False.
+            settings: a ``lfplay.RenderSettings`` (focus, aperture, depth search, resampling);
+                default ``RenderSettings()``. Each of ``focus``, ``aperture_radius``,
+                ``aperture_exponent``, ``iterations``, ``search``, ``occlusion`` and
+                ``resample`` given here (not None) replaces that field of ``settings``:
+            focus: "depth" (depth-based focusing, Cordingley 2017, section 7.6.1; the default),
+                "plane" (the default focus distance), or a focus-plane distance in world units
+                from the rig plane.
             aperture_radius: virtual aperture radius alpha in world units on the rig
                 surface. Default in focus-plane modes: 1.5 x the rig's camera spacing (so
                 that a view between cameras, or at a camera missing from the grid, blends its
@@ -239,19 +242,23 @@ class Player:
             aperture_exponent: exponent s of the aperture weight (alpha - |x - c|)^s
                 (default 4; in depth mode with no radius given, ``depth_aperture``'s).
             iterations: depth-search iterations (1-64; default 32: 16 march steps, 16 bisections).
-            search: "march" (first surface, then bisection) or "bisect" (the seed's).
-            occlusion: leave out cameras whose own depth shows an occluder.
+            search: "march" (first surface, then bisection; the default) or "bisect" (the seed's).
+            occlusion: leave out cameras whose own depth shows an occluder (default True).
             resample: how the depth-mode blend samples a camera whose footprint is clean:
                 "bicubic" (Catmull-Rom: sharper), "bilinear" (passes less capture noise) or
                 "auto" (default: a weight between the two from the capture's noise,
                 ``noise_sigma`` and ``lfplay.playback.noise.cubic_weight``).
             intrinsics: full pinhole intrinsics instead of width/height/fov.
+            threads: CPU threads for this frame's bands (default: all cores).
             temporal: a ``lfplay.playback.temporal.TemporalDepth`` (what a Session passes):
                 depth focusing seeded by the previous frame's depth where it applies.
 
         Returns:
             Frame with rgb (H, W, 3), depth (H, W), coverage (H, W).
         """
+        rs = RenderSettings.of(settings, focus=focus, aperture_radius=aperture_radius,
+                               aperture_exponent=aperture_exponent, iterations=iterations, search=search,
+                               occlusion=occlusion, resample=resample)
         if not isinstance(pose, Pose):
             raise Error(f"pose: expected lfplay.Pose, got {type(pose).__name__}")
         if intrinsics is None:
@@ -262,23 +269,21 @@ class Player:
             V.size(k.height, "intrinsics.height")
         else:
             raise Error(f"intrinsics: expected lfplay.Intrinsics, got {type(intrinsics).__name__}")
-        mode, fdist = self._focus(focus)
+        mode, fdist = self._focus(rs.focus)
         if threads is not None:
             threads = V.integer(threads, "threads", lo=1, hi=1024)
-        s = None if aperture_exponent is None else V.number(aperture_exponent, "aperture_exponent", lo=0.0, hi=1.0e4)
-        resample = V.choice(resample, "resample", RESAMPLE)
         t = V.number(t, "t")
         frame = self.frame_index(t, loop)
         t0 = time.perf_counter()
-        # every argument checked before any decode, upload or kernel
-        alpha = None if aperture_radius is None else V.number(aperture_radius, "aperture_radius", lo=0.0, lo_open=True)
+        # every argument is checked before any decode, upload or kernel
+        alpha, s = rs.aperture_radius, rs.aperture_exponent
         sp = None
         if mode == "depth":
             near, far = self.asset.depth_range
-            sp = search_for_iterations(near, far, iterations, search, occlusion=bool(occlusion))
+            sp = search_for_iterations(near, far, rs.iterations, rs.search, occlusion=rs.occlusion)
         st, frame = self._state(frame, need_depth=(mode == "depth"))
         if sp is not None:
-            self._set_resample(sp, st, resample)
+            self._set_resample(sp, st, rs.resample)
         if mode == "depth" and alpha is None and s is None:  # the pair, chosen together
             auto = self._aperture_of(st, sp)
             alpha, s = auto["radius"] * st.spacing, auto["exponent"]
@@ -421,16 +426,17 @@ class Player:
         once (its frame cached, the noise estimate and depth aperture it needs made): then two
         may run at once without doing either twice."""
         try:
-            mode, _ = self._focus(kw.get("focus", "depth"))
+            rs = RenderSettings.of(kw.get("settings"), **{k: kw.get(k) for k in SETTING_FIELDS})
+            mode, _ = self._focus(rs.focus)
             frame = self.frame_index(t, kw.get("loop", True))
         except Error:
             return False  # the render itself says what is wrong
         depth = mode == "depth"
         if not self.has_state(frame, depth):
             return False
-        if depth and kw.get("resample", "auto") == "auto" and self._noise_sigma is None:
+        if depth and rs.resample == "auto" and self._noise_sigma is None:
             return False
-        if depth and kw.get("aperture_radius") is None and kw.get("aperture_exponent") is None:
+        if depth and rs.aperture_radius is None and rs.aperture_exponent is None:
             return self._depth_aperture is not None
         return True
 

@@ -18,13 +18,14 @@ size (the camera is moving), and once no new request has come for ``refine_after
 the worker renders the newest request again at full size; a frame rendered stale is
 rendered again once its decode is done. Refinements only ever re-render the newest
 request, so no stale pose is queued. ``submit`` can also change the render settings of one
-request (``focus=``, ``aperture_radius=``, ``stereo=``, ``ipd=``, ``width=``, ...), and
+request (any field of ``lfplay.RenderSettings``: ``focus=``, ``aperture_radius=``, ``stereo=``, ``ipd=``, ``width=``, ...), and
 ``hold_errors=True`` keeps the worker alive when a frame fails: the last good frame stays
 ``latest()``, and ``errors`` / ``last_error`` say what failed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections import deque
@@ -35,7 +36,8 @@ import numpy as np
 import lfplay.validate as V
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose, StereoRig
-from lfplay.playback.noise import RESAMPLE
+from lfplay.playback.settings import FIELDS as SETTING_FIELDS
+from lfplay.playback.settings import RenderSettings
 from lfplay.playback.player import Frame, Player
 from lfplay.playback.temporal import TemporalDepth
 
@@ -76,12 +78,10 @@ class _Request:
     height: int = 0
     fov: float = 0.0
     stereo: StereoRig | None = None
-    kw: dict = field(default_factory=dict)
+    settings: RenderSettings = field(default_factory=RenderSettings)
     need_depth: bool = True
     preview: bool = False
 
-# per-request settings that submit() accepts, besides width, height, fov_y_deg, stereo, ipd
-_RENDER_KEYS = ("focus", "aperture_radius", "aperture_exponent", "iterations", "search", "occlusion", "resample")
 
 
 class Session:
@@ -102,22 +102,27 @@ class Session:
             worker goes on (the last good frame stays ``latest()``); else the session fails.
         on_frame: called on the worker thread with (frame, stats) after every finished frame.
         on_error: with ``hold_errors``, called with the message of every failure it holds.
-        **render_kw: passed to ``Player.render`` (focus, aperture_radius, iterations, ...).
+        settings: the session's ``lfplay.RenderSettings`` (focus, aperture, depth search,
+            resampling); each of those fields given as a keyword (``focus=``,
+            ``aperture_radius=``, ...) replaces that field of it.
     """
 
     def __init__(self, player: Player, width: int, height: int, fov_y_deg: float = 90.0, *, stereo: bool = False,
                  ipd: float = 0.063, loop: bool = True, preview_scale: float | None = None, refine_after: float = 0.15,
-                 hold_errors: bool = False, on_frame=None, on_error=None, reuse_depth: bool = True, **render_kw):
+                 hold_errors: bool = False, on_frame=None, on_error=None, reuse_depth: bool = True,
+                 settings: RenderSettings | None = None, **render_kw):
         if not isinstance(player, Player):
             raise Error(f"player: expected lfplay.Player, got {type(player).__name__}")
         self.player = player
         self.width, self.height, self.fov = width, height, fov_y_deg
         self.stereo = StereoRig(ipd) if stereo else None
         self.loop = loop
-        self.kw = dict(render_kw)
-        focus = self.kw.get("focus", "depth")
-        player._focus(focus)  # bad focus -> Error now, not on the worker
-        self.need_depth = focus == "depth"
+        unknown = sorted(set(render_kw) - set(SETTING_FIELDS))
+        if unknown:
+            raise Error(f"Session: unknown setting {unknown[0]!r} (expected one of {', '.join(SETTING_FIELDS)})")
+        self.settings = RenderSettings.of(settings, **render_kw)
+        player._focus(self.settings.focus)  # focus='depth' on an asset without depth -> Error now, not on the worker
+        self.need_depth = self.settings.depth
         # one depth history per eye (left or mono, right); requests may switch focus and stereo
         self.temporal = [TemporalDepth(), TemporalDepth()] if reuse_depth else None
         self.preview_scale = None if preview_scale is None else V.number(preview_scale, "preview_scale", lo=0.0,
@@ -177,7 +182,7 @@ class Session:
         return seq
 
     def _request(self, pose: Pose, t: float, preview: bool, settings: dict) -> _Request:
-        unknown = sorted(set(settings) - set(_RENDER_KEYS) - {"width", "height", "fov_y_deg", "stereo", "ipd"})
+        unknown = sorted(set(settings) - set(SETTING_FIELDS) - {"width", "height", "fov_y_deg", "stereo", "ipd"})
         if unknown:
             raise Error(f"submit: unknown setting {unknown[0]!r}")
         w = V.size(settings.get("width", self.width), "width")
@@ -187,16 +192,9 @@ class Session:
         if "stereo" in settings or "ipd" in settings:
             on = settings.get("stereo", stereo is not None)
             stereo = StereoRig(settings.get("ipd", stereo.ipd if stereo is not None else 0.063)) if on else None
-        kw = dict(self.kw)
-        kw.update({k: settings[k] for k in _RENDER_KEYS if k in settings})
-        focus = kw.get("focus", "depth")
-        self.player._focus(focus)
-        for k, lo, lo_open in (("aperture_radius", 0.0, True), ("aperture_exponent", 0.0, False)):
-            if kw.get(k) is not None:
-                kw[k] = V.number(kw[k], k, lo=lo, lo_open=lo_open)
-        if "resample" in kw:
-            V.choice(kw["resample"], "resample", RESAMPLE)
-        return _Request(-1, pose, t, 0.0, w, h, fov, stereo, kw, focus == "depth", preview and self.preview_scale is not None)
+        rs = self.settings.replace(**{k: settings[k] for k in SETTING_FIELDS if k in settings})
+        self.player._focus(rs.focus)
+        return _Request(-1, pose, t, 0.0, w, h, fov, stereo, rs, rs.depth, preview and self.preview_scale is not None)
 
     def latest(self) -> tuple[Frame | None, SessionStats]:
         """The newest finished frame (None before the first) and a copy of the stats."""
@@ -210,12 +208,12 @@ class Session:
         """What the newest finished frame was asked for (None before the first): its ``seq``,
         ``pose``, ``t``, ``preview`` (rendered at ``preview_scale``), ``width``, ``height``
         (full size, per eye), ``fov_y_deg``, ``ipd`` (None: not stereo) and the render settings
-        (``focus``, ``aperture_radius``, ...)."""
+        (each field of ``settings``, and ``settings`` itself)."""
         with self._cv:
             r = self._latest_req
             if r is None:
                 return None
-            return dict(r.kw, seq=r.seq, pose=r.pose, t=r.t, preview=r.preview, width=r.width, height=r.height,
+            return dict(dataclasses.asdict(r.settings), settings=r.settings, seq=r.seq, pose=r.pose, t=r.t, preview=r.preview, width=r.width, height=r.height,
                         fov_y_deg=r.fov, ipd=None if r.stereo is None else r.stereo.ipd)
 
     def wait(self, seq: int | None = None, timeout: float = 60.0) -> Frame:
@@ -379,7 +377,7 @@ class Session:
         w, h = req.width, req.height
         if req.preview:
             w, h = (max(1, round(v * self.preview_scale)) for v in (w, h))
-        kw = dict(req.kw, width=w, height=h, fov_y_deg=req.fov, loop=self.loop)
+        kw = dict(settings=req.settings, width=w, height=h, fov_y_deg=req.fov, loop=self.loop)
         t0 = time.perf_counter()
         tmp = [None, None] if refine or self.temporal is None else self.temporal
         if req.stereo is not None:

@@ -24,6 +24,7 @@ from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
 from lfplay.playback import crossval, noise
 from lfplay.playback.planar import PlanarState
+from lfplay.playback.settings import RESAMPLE
 from lfplay.playback.state import search_for_iterations, warp
 
 wp = warp()
@@ -270,7 +271,7 @@ def test_auto_picks_the_better_filter_clean_and_noisy(captures):
     assert clean.noise_sigma < noise.SIGMA_CUBIC < noise.SIGMA_LINEAR < noisy.noise_sigma
     res = {}
     for name, p in (("clean", clean), ("noisy", noisy)):
-        res[name] = {r: _error(p, r) for r in noise.RESAMPLE}
+        res[name] = {r: _error(p, r) for r in RESAMPLE}
     assert res["clean"]["bicubic"] < 0.9 * res["clean"]["bilinear"], res
     assert res["noisy"]["bilinear"] < 0.93 * res["noisy"]["bicubic"], res
     assert res["clean"]["auto"] == res["clean"]["bicubic"], res
