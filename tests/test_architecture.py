@@ -141,7 +141,7 @@ LAYERS: list[dict[str, tuple[str, ...]]] = [
     {"rigs": ("lfplay.rigs",)},
     {"geometry": ("lfplay.geometry",), "probe_format": ("lfplay.probe_format",)},
     {"asset": ("lfplay.asset",)},
-    {"runtime": ("lfplay.warp_init", "lfplay.device", "lfplay.parallel")},
+    {"runtime": ("lfplay.warp_init", "lfplay.device", "lfplay.parallel", "lfplay.kernel_cache")},
     {"kernels": ("lfplay.kernels",)},
     {"depth": ("lfplay.depth",)},
     {"capture": ("lfplay.capture",), "importers": ("lfplay.importers",), "playback": ("lfplay.playback",)},

@@ -23,7 +23,7 @@ from typing import Callable
 import numpy as np
 import warp as wp
 
-from lfplay import warp_init
+from lfplay import kernel_cache, warp_init
 from lfplay.capture.meshes import CHECKER, NOISE, RICH, STRIPES, TILES, Material, MeshBuilder
 from lfplay.device import resolve as resolve_device
 from lfplay.errors import Error
@@ -377,6 +377,7 @@ def _ensure_loaded(device: str = "cpu"):
         with _LOAD_LOCK:
             if device not in _LOADED:
                 warp_init.init(device)  # quietly where there is no GPU driver (lfplay.warp_init)
+                kernel_cache.notice(device, "path tracer", names=("pathtrace",))
                 wp.load_module(pathtrace, device=device)
                 _LOADED.add(device)
 

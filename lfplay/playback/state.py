@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lfplay import kernel_cache
 from lfplay.asset.depth import KernelDepth, no_surface
 from lfplay.device import DEFAULT_DEVICE, is_cpu
 from lfplay.device import _warp as warp  # noqa: F401  (Warp, initialised once; lfplay.playback.state.warp)
@@ -39,6 +40,9 @@ def search_for_iterations(near: float, far: float, iterations: int, method: str 
 # add launches and waits; the depth kernels keep SPLIT (their rows cost unevenly, and a core that
 # comes back late then holds up less of the frame).
 EVEN_SPLIT = 1
+# kernel modules of capture stages, left out of playback's compile notice
+CAPTURE_MODULES = ("pathtrace", "probes", "depth_estimate")
+_NOTICED: list = []  # playback's compile notice, given once per process (lfplay.kernel_cache)
 
 
 class KernelState:
@@ -51,6 +55,8 @@ class KernelState:
         ``colour``: (C, H, W, 3) float tiles, or a ``lfplay.asset.images.ColourAtlas`` (8-bit,
         read in place by the kernels on the CPU: a video frame needs no float32 conversion)."""
         wp = warp()
+        if not _NOTICED:  # before the first launch: say so if the kernels must compile
+            _NOTICED.append(kernel_cache.notice(self.device, "playback", exclude=CAPTURE_MODULES))
         from lfplay.asset.images import ColourAtlas
         c = len(cameras)
         eight = isinstance(colour, ColourAtlas)
