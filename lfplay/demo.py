@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from lfplay.asset.reader import MANIFEST
+from lfplay.errors import Error
 from lfplay.geometry.pose import Pose
 
 DEFAULT_SCENE = "occlusion"
@@ -42,6 +43,24 @@ def demo_path(player, n: int) -> list[Pose]:
              + s.normal * (0.1 * player.focus_distance * np.sin(a)))
         poses.append(Pose.look_at(p, target, s.v_axis))
     return poses
+
+
+def own_folder(out) -> Path:
+    """The demo's folder ``out`` (its real path), made and marked as lfplay's if new or empty.
+
+    The demo writes files into it, so it must be its own: a new or empty folder, or one an
+    earlier demo made (it holds ``lfplay.asset.outputs.MARK``); anything else is an Error."""
+    from lfplay.asset.outputs import MARK, real_target, what_is_there
+
+    out = real_target(out)
+    there = what_is_there(out)
+    if there in ("absent", "empty"):
+        out.mkdir(parents=True, exist_ok=True)
+        (out / MARK).write_text("written by lfplay demo; lfplay may write into and replace what it made here\n")
+    elif there != "marked":
+        raise Error(f"--out {out}: exists and is not a folder lfplay demo made (no {MARK} in it); the demo writes "
+                    "only into a new or empty folder, or its own: choose a new path")
+    return out
 
 
 def _read_json(p: Path):
@@ -78,8 +97,7 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
     from lfplay.device import resolve as resolve_device
 
     device = resolve_device(device)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = own_folder(out)
 
     # 1. static scene: quality against direct renders
     sc = scenes.get(scene)

@@ -26,6 +26,7 @@ DEFAULTS: dict[str, tuple[int, str]] = {
     "file_bytes": (64 * 1024 * 1024, "bytes per text file"),  # JSON, CSV and .cfg files read whole
     "json_depth": (64, "levels of JSON nesting"),
     "trace_samples": (500_000, "head-trace samples"),
+    "keyframes": (50_000, "camera-path keyframes"),  # each becomes a Pose (tens of microseconds)
     "output_pixels": (4096 * 4096, "output pixels per frame"),  # --size of play, eval and view (per eye)
     "json_values": (4_000_000, "JSON values per file"),  # counted from the text before it is parsed
     "video_packets": (1_000_000, "video packets"),  # a video stream's packet index (also bounded by its frames)

@@ -19,6 +19,17 @@ _POOL_LOCK = threading.Lock()  # two callers at once (a stereo pair's eyes) may 
 _PREFIX = "lfplay-band"
 
 
+def _after_fork_in_child() -> None:
+    """A forked child has none of the parent's pool threads (and maybe a lock held by one of
+    them): it starts with no pool and a new lock, and makes its own pool on first use."""
+    global _POOL, _POOL_SIZE, _POOL_LOCK
+    _POOL, _POOL_SIZE, _POOL_LOCK = None, 0, threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
 def default_threads() -> int:
     """``LFPLAY_THREADS`` when set to an integer, else the CPU count capped at 8 (at least 1)."""
     env = os.environ.get("LFPLAY_THREADS")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import stat
 from pathlib import Path
 
@@ -195,6 +196,7 @@ def parse_json(text: str, where: str):
     (``lfplay.limits``), is an Error naming ``where``."""
     if not text.strip():
         raise Error(f"{where}: empty file, expected JSON")
+    count_json_values(text, where)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as e:
@@ -209,6 +211,50 @@ def parse_json(text: str, where: str):
         raise Error(f"{where}: JSON nested deeper than the limit of {lim} levels (set "
                     f"{limits.env_name('json_depth')} to raise it)")
     return data
+
+
+def count_json_values(text: str, where: str) -> int:
+    """An upper bound on the values (array elements and object members) of JSON ``text``, counted
+    from its separators before it is parsed; over the ``json_values`` limit it is an Error (naming
+    the array with the most elements where that is quick to find), so no array of millions of
+    elements is ever built."""
+    n = text.count(",") + 1
+    lim = limits.limit("json_values")
+    if n > lim:
+        field = _largest_array(text)
+        hint = f", {field[1]:,} of them in {field[0]}" if field else ""
+        raise Error(f"{where}: about {n:,} JSON values{hint}: more than the limit of {lim:,} "
+                    f"{limits.DEFAULTS['json_values'][1]} (set {limits.env_name('json_values')} to raise it)")
+    return n
+
+
+_TOKENS = re.compile(r'"(?:[^"\\]|\\.)*"(\s*:)?|[\[\]{}]')
+
+
+def _largest_array(text: str, most_tokens: int = 200_000):
+    """(the field path, its element count) of the array with the most direct elements, or None
+    when the text has too many strings and brackets to find it quickly."""
+    if text.count('"') // 2 + text.count("[") + text.count("{") > most_tokens:
+        return None
+    stack, key, best = [], "", None  # stack: [path, start, commas in child arrays]
+    for m in _TOKENS.finditer(text):
+        tok = m.group(0)
+        if m.group(1):
+            key = tok[1:tok.rindex('"')]
+        elif tok in "[{":
+            parent = stack[-1][0] if stack else None
+            path = (f"{parent}.{key}" if parent else key) if key else (f"{parent}[]" if parent is not None else "")
+            stack.append([path, m.end(), 0])
+            key = ""
+        elif tok in "]}" and stack:
+            path, begin, inner = stack.pop()
+            total = text.count(",", begin, m.start())
+            if tok == "]" and (best is None or total - inner + 1 > best[1]):
+                best = (path or "the top-level array", total - inner + 1)
+            if stack:
+                stack[-1][2] += total + 1
+            key = ""
+    return best
 
 
 def json_depth(data, stop: int) -> int:

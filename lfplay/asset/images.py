@@ -210,7 +210,8 @@ def check_atlas_size(shape, count: int, columns: int, h: int, w: int, what: str 
         raise Error(f"{what}: size {shape[1]}x{shape[0]} is too small for {count} tiles of {w}x{h} in {columns} columns")
 
 
-_CONVERT_POOL = None
+_CONVERT_POOL = None  # the conversion pool of this process (made on first use)
+_CONVERT_PID = None
 
 
 def atlas_to_float_tiles(atlas: np.ndarray, count: int, columns: int, h: int, w: int, what: str = "atlas",
@@ -252,16 +253,27 @@ def atlas_lookup_tiles(atlas: np.ndarray, lut: np.ndarray, count: int, columns: 
 
 def _rows(row, rows: int, threads: int) -> None:
     """``row(r)`` for every row of tiles, on the conversion pool where there are several."""
-    global _CONVERT_POOL
+    global _CONVERT_POOL, _CONVERT_PID
     if threads <= 1 or rows == 1:
         for r in range(rows):
             row(r)
         return
-    if _CONVERT_POOL is None:
+    if _CONVERT_POOL is None or _CONVERT_PID != os.getpid():  # a forked child starts its own
         from concurrent.futures import ThreadPoolExecutor
 
         _CONVERT_POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="lfplay-convert")
+        _CONVERT_PID = os.getpid()
     list(_CONVERT_POOL.map(row, range(rows)))
+
+
+def _forget_pool() -> None:
+    """In a forked child: the parent's pool threads were not copied, so its pool is dropped."""
+    global _CONVERT_POOL, _CONVERT_PID
+    _CONVERT_POOL, _CONVERT_PID = None, None
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
 
 
 class ColourAtlas:

@@ -23,6 +23,7 @@ seeking is frame accurate whatever the container's time base.
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
 import threading
@@ -32,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lfplay import limits
 from lfplay.errors import Error
 
 CONTAINER = "matroska"
@@ -390,11 +392,18 @@ class VideoReader:
         rate = Fraction(*self.info["rate"]) if "rate" in self.info else _rate(float(self.info["fps"]))
         self._per_frame = tb * rate  # frame index = pts * time_base * rate, rounded
         found, bad = {}, set()
+        # packets beyond the manifest's frames are never read: the index is bounded by frame_count
+        # (plus the reordering of a few B-frames), whatever the file holds
+        most = min(self.expected + max(16, self.expected // 8), limits.limit("video_packets"))
         try:
-            for p in c.demux(s):
+            for count, p in enumerate(c.demux(s)):
+                if count >= most:
+                    break
                 if p.pts is None or p.size == 0:
                     continue
                 i = self._frame_of(p.pts)
+                if not 0 <= i < self.expected:
+                    continue  # a frame the manifest does not have
                 found[i] = (p.pts, bool(p.is_keyframe), zlib.crc32(memoryview(p)))
                 if p.is_corrupt:
                     bad.add(i)
@@ -416,9 +425,11 @@ class VideoReader:
         # a damaged packet spoils every frame of its GOP (B-frames before it in display order too)
         self.bad = set()
         for i in sorted(b for b in bad if b < n):
-            k = max([q for q in self.keys if q <= i], default=0)
-            nxt = min([q for q in self.keys if q > i], default=n)
-            self.bad.update(range(k, nxt))
+            j = bisect.bisect_right(self.keys, i)  # keys are sorted: the GOP of i in O(log n)
+            k = self.keys[j - 1] if j > 0 else 0
+            nxt = self.keys[j] if j < len(self.keys) else n
+            if k not in self.bad:
+                self.bad.update(range(k, nxt))
 
     def _frame_of(self, pts: int) -> int:
         return math.floor(pts * self._per_frame + Fraction(1, 2))

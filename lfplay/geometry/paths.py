@@ -145,7 +145,7 @@ def path_from_json(data, source: str = "path", up=None) -> CameraPath:
     kfs = data["keyframes"]
     if not isinstance(kfs, list) or not kfs:
         raise Error(f"{source}.keyframes: expected a non-empty list of keyframes")
-    limits.check("trace_samples", len(kfs), f"{source}.keyframes: keyframe count")
+    limits.check("keyframes", len(kfs), f"{source}.keyframes: keyframe count")
     times, poses = [], []
     for i, kf in enumerate(kfs):
         where = f"{source}.keyframes[{i}]"

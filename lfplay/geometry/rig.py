@@ -23,6 +23,7 @@ import numpy as np
 import lfplay.validate as V
 from lfplay import limits
 from lfplay.errors import Error
+from lfplay.limits import check_pixels
 from lfplay.geometry.camera import Camera
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.sphere_rig import sphere_rig
@@ -70,7 +71,15 @@ def rig_from_spec(spec) -> Rig:
     kind = spec.get("kind")
     if kind not in BUILDERS:
         raise Error(f"rig: field 'kind' must be one of {sorted(BUILDERS)}, got {kind!r}")
-    return BUILDERS[kind](spec)
+    res = spec.get("resolution")
+    if isinstance(res, (list, tuple)) and len(res) == 2 and all(isinstance(x, int) and x > 0 for x in res):
+        check_pixels(res[0], res[1], f"rig ({kind}).resolution")  # before any camera or image is made
+    rig = BUILDERS[kind](spec)
+    if rig.cameras:  # the capture's colour atlas: every camera's tile in one image
+        k = rig.cameras[0].intrinsics
+        check_pixels(k.width, k.height * len(rig.cameras),
+                     f"rig ({kind}).resolution: {len(rig.cameras)} cameras of {k.width}x{k.height} px in one atlas")
+    return rig
 
 
 def load_rig(ref) -> Rig:

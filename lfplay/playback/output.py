@@ -102,7 +102,14 @@ class VideoWriter:
             if exc_type is None:
                 raise Error(f"{self.path}: no frames were written")
             return False
-        os.replace(self.tmp, self.path)
+        from lfplay.asset.outputs import guard_replace, real_target
+
+        try:
+            guard_replace(self.path)  # at the swap too: the real target, lfplay's own (or permitted)
+        except BaseException:
+            self.tmp.unlink(missing_ok=True)
+            raise
+        os.replace(self.tmp, real_target(self.path))
         return False
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from collections import OrderedDict
@@ -443,6 +444,16 @@ class Player:
 
 _EYES = None
 _EYES_LOCK = threading.Lock()
+
+
+def _forget_eye_pool() -> None:
+    """In a forked child: the parent's eye threads were not copied; a new pool on first use."""
+    global _EYES, _EYES_LOCK
+    _EYES, _EYES_LOCK = None, threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_eye_pool)
 
 
 def _eye_pool():
