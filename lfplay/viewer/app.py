@@ -9,6 +9,7 @@ frame is sent to that tab as the background image.
 from __future__ import annotations
 
 import math
+import os
 import socket
 import threading
 import time
@@ -28,6 +29,14 @@ from lfplay.viewer.convert import (PathRecorder, display_image, focus_distance_a
 PREVIEW_SCALE = 0.25  # size factor of the renders while the camera moves
 REFINE_AFTER = 0.12  # seconds of rest before the full-size render
 MAX_FRUSTUMS = 400  # bigger rigs are drawn as points
+
+
+def record_folder(record_dir) -> Path:
+    """``--record-dir``: an existing folder (its real path); recordings are written only inside it."""
+    p = Path(record_dir).expanduser()
+    if not p.is_dir():
+        raise Error(f"--record-dir {record_dir}: not a folder (give an existing folder for recorded paths)")
+    return Path(os.path.realpath(p))
 
 
 def check_port(host: str, port: int) -> None:
@@ -63,14 +72,16 @@ class Viewer:
     """
 
     def __init__(self, player: Player, host: str = "127.0.0.1", port: int = 8080, size=(512, 512),
-                 record_dir=".", verbose: bool = False):
+                 record_dir=".", verbose: bool = False, token: str | None = None):
         import viser
+
+        from lfplay.viewer.guard import Guard
 
         check_port(host, port)
         self.player = player
         self.asset = player.asset
         self.size = (int(size[0]), int(size[1]))
-        self.record_dir = Path(record_dir)
+        self.record_dir = record_folder(record_dir)
         a = self.asset
         self.need_depth = a.has_depth
         st = player.state(0, need_depth=self.need_depth)  # a corrupt first frame fails here, before serving
@@ -86,7 +97,10 @@ class Viewer:
         self.focus_range = (max(1e-3, 0.5 * near), 2.0 * far if math.isfinite(far) else 4.0 * self.focus_default)
         self._warm()
 
-        self.server = viser.ViserServer(host=host, port=port, label="lfplay", verbose=verbose)
+        self.guard = Guard(host, port, token)  # the websocket's Origin, and the token where there is one
+        with self.guard.serving():
+            self.server = viser.ViserServer(host=host, port=port, label="lfplay", verbose=verbose)
+        self.guard.port = self.server.get_port()
         if port and self.server.get_port() != port:  # viser moves to the next free port; we do not
             self.server.stop()
             raise Error(f"--port {port}: address {host}:{port} is already in use (choose another with --port)")
@@ -110,7 +124,8 @@ class Viewer:
     @property
     def url(self) -> str:
         host = "127.0.0.1" if self.host in ("0.0.0.0", "") else self.host
-        return f"http://{host}:{self.port}"
+        token = f"/?token={self.guard.token}" if self.guard.token else ""
+        return f"http://{host}:{self.port}{token}"
 
     def _look_distance(self) -> float:
         s = self.asset.surface
@@ -399,7 +414,7 @@ class ClientView:
         self.record_btn.label = "Record path"
         name = time.strftime("lfplay-path-%Y%m%d-%H%M%S.json")
         try:
-            p = rec.save(self.v.record_dir / name)
+            p = rec.save_new(self.v.record_dir, name)
         except (Error, OSError) as e:
             self._message(f"record path: {e}")
             return

@@ -9,6 +9,9 @@ from __future__ import annotations
 import time
 
 
+MAX_PIXELS_HELP = ("the most pixels --size may ask for (default: $LFPLAY_MAX_OUTPUT_PIXELS, else 16,777,216)")
+
+
 def add_view_command(add, parse_size, unavailable: type[Exception]) -> None:
     """Add ``view`` with ``add(name, help, fn)``, the CLI's own sub-command registrar."""
 
@@ -17,30 +20,49 @@ def add_view_command(add, parse_size, unavailable: type[Exception]) -> None:
 
     sp = add("view", "serve an interactive web viewer of an asset (needs the 'viewer' extra)", cmd_view)
     sp.add_argument("asset", help="asset folder")
-    sp.add_argument("--host", default="127.0.0.1", help="address to listen on (0.0.0.0: every interface)")
+    sp.add_argument("--host", default="127.0.0.1", help="address to listen on (0.0.0.0: every interface; any "
+                    "address but loopback needs the token printed at start, see --no-token)")
+    sp.add_argument("--no-token", action="store_true",
+                    help="serve another host than loopback without a token: anyone who can reach it may use it")
     sp.add_argument("--port", type=int, default=8080, help="port to listen on (0: any free port)")
     sp.add_argument("--size", default="512x512",
                     help="full-size render WxH; the render takes the browser window's aspect inside it")
     sp.add_argument("--device", default="cpu",
                     help="where the kernels run: cpu, cuda, cuda:N, or auto (a GPU where Warp finds one, else cpu)")
-    sp.add_argument("--record-dir", default=".", help="folder for the camera paths that 'Record path' saves")
+    sp.add_argument("--record-dir", default=".", help="existing folder for the camera paths that 'Record path' "
+                    "saves (new files only, named by the viewer)")
+    sp.add_argument("--max-pixels", type=int, default=None, help=MAX_PIXELS_HELP)
 
 
 def run(a, parse_size, unavailable: type[Exception]) -> int:
     from lfplay.device import resolve as resolve_device
     from lfplay.playback.player import open as open_player
-    from lfplay.viewer.app import Viewer, check_port
+    import sys
 
-    size = parse_size(a.size)
+    import lfplay.validate as V
+    from lfplay.viewer.app import Viewer, check_port, record_folder
+    from lfplay.viewer.guard import is_loopback, new_token
+
+    size = parse_size(a.size, None if a.max_pixels is None else V.integer(a.max_pixels, "--max-pixels", lo=1))
+    record_folder(a.record_dir)  # an existing folder, before anything starts
+    token = None
+    if not is_loopback(a.host):
+        print(f"lfplay view: warning: serving on {a.host}, not loopback: anyone who can reach this address and "
+              + ("port can use the viewer (--no-token)" if a.no_token else "port and has the token can use the viewer"),
+              file=sys.stderr, flush=True)
+        token = None if a.no_token else new_token()
     device = resolve_device(a.device, "--device")  # an unknown or missing device: exit 2 before anything starts
     check_port(a.host, a.port)  # before the asset loads: a port in use is the quicker message
     player = open_player(a.asset, device=device)  # a frame that fails while viewing: a message in the page, the last good frame held
     try:
         import viser  # noqa: F401  (the optional extra, not an lfplay module)
-    except ImportError as e:
+    except ModuleNotFoundError as e:
         player.close()
-        raise unavailable(f"command 'view' needs viser: pip install -e '.[viewer]' ({e})") from None
-    viewer = Viewer(player, a.host, a.port, size, record_dir=a.record_dir)
+        if (e.name or "").split(".")[0] != "viser":
+            raise  # a package viser needs is broken: the bug it is
+        raise unavailable("command 'view' needs the optional package 'viser', which is not installed; install it "
+                          "with: pip install 'lfplay[viewer]'") from None
+    viewer = Viewer(player, a.host, a.port, size, record_dir=a.record_dir, token=token)
     print(f"lfplay view: {a.asset} at {viewer.url} (Ctrl-C to stop)", flush=True)
     try:
         while True:

@@ -112,6 +112,31 @@ class PathRecorder:
         return {"keyframes": [{"t": round(t, 4), "position": [float(v) for v in p.position],
                                "orientation": [float(v) for v in p.orientation]} for t, p in self.keys]}
 
+    def save_new(self, folder, name: str) -> Path:
+        """Write the path as a new file in ``folder`` (an existing folder): ``name``, or
+        ``STEM-2.json``, ``STEM-3.json``, ... when that is taken; never replacing a file, never
+        outside ``folder`` (``name`` is one plain file name the viewer made)."""
+        if not self.keys:
+            raise Error("record path: no camera poses recorded")
+        import lfplay.validate as V
+
+        V.file_name(name, "record path: file name")
+        folder = Path(os.path.realpath(folder))
+        tmp = folder / f".{name}.tmp-{os.getpid()}"
+        tmp.write_text(json.dumps(self.to_json(), indent=1))
+        try:
+            stem, suffix = os.path.splitext(name)
+            for i in range(1, 1000):
+                p = folder / (name if i == 1 else f"{stem}-{i}{suffix}")
+                try:
+                    os.link(tmp, p)  # atomic, and refused where anything (a file, a link) is there
+                    return p
+                except FileExistsError:
+                    continue
+            raise Error(f"record path: {folder} already holds 999 recordings named {stem}*")
+        finally:
+            tmp.unlink(missing_ok=True)
+
     def save(self, path) -> Path:
         if not self.keys:
             raise Error("record path: no camera poses recorded")
