@@ -1,0 +1,419 @@
+"""The light field drawn on the viewer's own GPU: a small HTTP server for the WebGL2 page.
+
+    server = serve("scene.lf")            # 127.0.0.1, any free port
+    print(server.url)                     # open it in a browser
+    server.close()
+
+The page (``lfplay/viewer/static/``: no build step, nothing loaded from the internet) runs the
+kernels' algorithm in a WebGL2 fragment shader, a thread per pixel: the planar or spherical
+surface, the focus surface with the aperture weights (alpha - |x - c|)^s normalised by the
+nearest camera, depth-based focusing (the disparity march, bisection and extra search against
+the cameras' depth), the one fallback order with its coverage, and the extension of uncovered
+pixels. Where the browser has no WebGL2 (or no ``EXT_color_buffer_float``), the page shows
+frames this server renders with ``Player.render`` (``/render``) and says so.
+
+What the server hands the page is what the kernels read, taken from the Player's own kernel
+state (so both sides use one set of numbers): cameras relative to the rig origin (subtracted in
+float64 on this side, as the kernels' host does), their surface coordinates, the lookup cells
+(the planar grid, the sphere's cube-map lists for an aperture), the colour tiles and the
+sanitised float32 depth tiles of each frame, the focus and search settings the Player would use
+(default focus distance, camera spacing, default apertures, the depth mode's cross-validated
+aperture and resampling weight), and the kernels' constants (``/constants.js``, generated from
+the Python modules on every start: never copied numbers).
+
+Endpoints (GET only):
+
+- ``/`` and ``/static/NAME``: the page and its scripts and shaders (``static/``);
+- ``/constants.js``: ``window.LFPLAY_CONSTANTS`` (numbers) and ``window.LFPLAY_GLSL_CONSTANTS``
+  (a GLSL ``#define`` block), from ``lfplay.kernels`` and ``lfplay.playback``;
+- ``/api/scene``: JSON, the rig, cameras, frames and settings (``scene_json``);
+- ``/api/lookup?alpha=A``: JSON, the camera lookup lists for aperture radius A (sphere rigs
+  build theirs per aperture; planar rigs have one grid);
+- ``/api/frame/N/colour``: the colour tiles of frame N, (C, H, W, 3) row-major, uint8 for 8-bit
+  assets (PNG or video atlases: the stored values, decoded here so that no browser colour
+  management touches them), float32 little-endian for float (EXR) assets;
+- ``/api/frame/N/depth``: (C, H, W) float32 little-endian z-depth, 'nothing there' as the
+  kernels' FAR_DEPTH;
+- ``/render?...``: one frame from ``Player.render`` as raw RGBA bytes, top row first (the
+  server-rendered fallback; parameters in ``_render``).
+
+Cross-site protection: every request whose ``Host`` is not this server's own (``HOST:PORT``,
+or a loopback alias ``localhost``, ``127.0.0.1``, ``[::1]`` with this port, when bound to
+loopback) or whose ``Origin``, when present, is not ``http://`` + such a host, is refused with
+HTTP 403. Bound to any other address than loopback, the server also requires a token: the
+``token`` query parameter (printed in ``url``), after which the page keeps it in a
+same-site cookie; a request without it gets HTTP 403.
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+import json
+import math
+import secrets
+import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from urllib.parse import parse_qs, urlsplit
+
+import numpy as np
+
+STATIC = Path(__file__).resolve().parent / "static"
+CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
+                 ".glsl": "text/plain; charset=utf-8", ".css": "text/css; charset=utf-8"}
+LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]")
+TOKEN_COOKIE = "lfplay_token"
+MAX_RENDER_SIDE = 4096  # /render's largest width or height
+
+
+def is_loopback(host: str) -> bool:
+    """True for a loopback address or ``localhost``."""
+    h = host.strip("[]")
+    if h == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(h).is_loopback
+    except ValueError:
+        return False
+
+
+# --------------------------------------------------------------------------- constants
+def kernel_constants() -> dict:
+    """The numbers the page's shader and fill share with the kernels, read from the Python
+    modules that define them (name -> value)."""
+    from lfplay.kernels import blend, common, fill, lookup, planar, sampling, search, sphere
+    from lfplay.playback import player
+
+    return {
+        "FAR_DEPTH": float(common.FAR_DEPTH), "GRAZING_EPS": float(common.GRAZING_EPS),
+        "FALLBACK_COVERAGE": float(common.FALLBACK_COVERAGE), "MIN_WEIGHT_FRACTION": float(blend.MIN_WEIGHT_FRACTION),
+        "APERTURE2_SLACK": float(lookup.APERTURE2_SLACK), "OCCLUDER_SLACK": float(sampling.OCCLUDER_SLACK),
+        "OCCLUDER_FLOOR": float(sampling.OCCLUDER_FLOOR), "CUBIC_MIN": float(sampling.CUBIC_MIN),
+        "EXTRA_SEARCH": int(search.EXTRA_SEARCH), "EXTRA_CLEAR": int(search.EXTRA_CLEAR),
+        "CLEAR_SHARE": float(search.CLEAR_SHARE), "SEGMENT_MARGIN": float(search.SEGMENT_MARGIN),
+        "SEGMENT_SLACK_REL": float(planar.SEGMENT_SLACK_REL), "SEGMENT_SLACK_ABS": float(planar.SEGMENT_SLACK_ABS),
+        "QUARTER_PI_INV": float(sphere.QUARTER_PI_INV), "OUTSIDE": float(sphere.OUTSIDE),
+        "FILL_REACH": float(fill.REACH), "FILL_SLACK": float(fill.SLACK), "FILL_SPREAD": float(fill.SPREAD),
+        "FILL_RADIUS": int(fill.RADIUS),
+        "DEFAULT_APERTURE": float(player.DEFAULT_APERTURE), "DEFAULT_EXPONENT": float(player.DEFAULT_EXPONENT),
+        "DEFAULT_ITERATIONS": int(player.DEFAULT_ITERATIONS),
+    }
+
+
+def glsl_constants(consts: dict) -> str:
+    """``#define`` lines for ``kernel_constants`` (floats with a decimal point and exponent, as GLSL wants)."""
+    lines = []
+    for k, v in consts.items():
+        lines.append(f"#define {k} {v:d}" if isinstance(v, int) else f"#define {k} {v:.9e}")
+    return "\n".join(lines) + "\n"
+
+
+def constants_js() -> str:
+    c = kernel_constants()
+    return (f"window.LFPLAY_CONSTANTS = {json.dumps(c)};\n"
+            f"window.LFPLAY_GLSL_CONSTANTS = {json.dumps(glsl_constants(c))};\n")
+
+
+# ------------------------------------------------------------------------------ scene
+def _f32(a) -> list:
+    """float32 values as JSON numbers (each one exactly: a float32 widens to a double without loss)."""
+    return [float(v) for v in np.asarray(a, np.float32).reshape(-1)]
+
+
+def _vec(v) -> list:
+    return [float(np.float32(x)) for x in v]
+
+
+class SceneData:
+    """What the page reads of one asset, taken from the Player's kernel state (module docstring)."""
+
+    def __init__(self, player):
+        from lfplay.playback.noise import cubic_weight
+        from lfplay.playback.player import DEFAULT_APERTURE, DEFAULT_EXPONENT, DEFAULT_ITERATIONS
+        from lfplay.playback.state import search_for_iterations
+
+        self.player = player
+        a = player.asset
+        self.kind = a.surface.kind
+        self.lock = threading.Lock()
+        st = player.state(0, need_depth=a.has_depth)
+        self.state0 = st
+        self.spacing = float(st.spacing)
+        self.origin = np.asarray(st.origin, np.float64)
+        s = {"focus_distance": float(player.focus_distance), "spacing": self.spacing,
+             "aperture_radius": DEFAULT_APERTURE * self.spacing, "aperture_exponent": DEFAULT_EXPONENT,
+             "has_depth": bool(a.has_depth)}
+        if a.has_depth and not a.proxies:
+            near, far = a.depth_range
+            sp = search_for_iterations(near, far, DEFAULT_ITERATIONS, "march")
+            da = player.depth_aperture
+            s.update(depth_aperture_radius=float(da["radius"]) * self.spacing,
+                     depth_aperture_exponent=float(da["exponent"]),
+                     search={"near": float(near), "far": float(far), "steps": int(sp.steps), "bisect": int(sp.bisect),
+                             "cams": int(sp.cams), "tol": float(sp.tol), "cubic": cubic_weight(player.noise_sigma)})
+        self.settings = s
+        self._lookups: dict[float, dict] = {}
+
+    def cameras(self) -> dict:
+        st = self.state0
+        rig = self._rig(self.settings["aperture_radius"])
+        return {"pos": _f32(st.cam_pos.numpy()), "rot": _f32(st.cam_rot.numpy()), "k": _f32(st.cam_k.numpy()),
+                "x": _f32(rig.cams.x.numpy())}
+
+    def _rig(self, alpha: float):
+        st = self.state0
+        return st.rig if self.kind == "plane" else st.lookup(float(alpha))[1]
+
+    def lookup(self, alpha: float) -> dict:
+        """The rig's lookup struct for aperture ``alpha`` as the kernels get it (planar: one grid)."""
+        key = 0.0 if self.kind == "plane" else float(alpha)
+        with self.lock:
+            if key in self._lookups:
+                return self._lookups[key]
+            rig = self._rig(alpha)
+            out = {"cell_start": [int(v) for v in rig.cams.cell_start.numpy()],
+                   "cell_items": [int(v) for v in rig.cams.cell_items.numpy()], "near": float(np.float32(rig.cams.near))}
+            if self.kind == "plane":
+                out.update(n=_vec(rig.n), u_axis=_vec(rig.u_axis), v_axis=_vec(rig.v_axis),
+                           grid_origin=_vec(rig.grid_origin), cell=float(np.float32(rig.cell)), gnx=int(rig.gnx),
+                           gny=int(rig.gny), view_ok=int(rig.view_ok), view_x=_vec(rig.view_x), view_y=_vec(rig.view_y),
+                           view_ab=_vec(rig.view_ab), view_slope=_vec(rig.view_slope))
+            else:
+                out.update(radius=float(np.float32(rig.radius)), facing=float(rig.facing), grid=int(rig.grid),
+                           reach=float(np.float32(rig.reach)), reach_a=float(np.float32(rig.reach_a)),
+                           aperture_cells=int(rig.aperture_cells), k_cells=int(rig.k_cells), x_cells=int(rig.x_cells))
+            if len(self._lookups) >= 8:
+                self._lookups.pop(next(iter(self._lookups)))
+            self._lookups[key] = out
+            return out
+
+    def scene_json(self) -> dict:
+        """The page's scene: the rig kind, the origin (float64), cameras, tile size, frames,
+        colour space and the settings ``Player.render`` would use."""
+        a = self.player.asset
+        w, h = a.tile
+        out = {"kind": self.kind, "origin": [float(v) for v in self.origin], "count": len(a.cameras),
+               "tile": [int(w), int(h)], "frames": int(a.frames), "fps": float(a.fps), "color_space": a.color_space,
+               "colour_dtype": "float32" if a.color_encoding == "exr" else "uint8",
+               "up": [float(v) for v in a.up], "settings": self.settings, "cameras": self.cameras()}
+        if self.kind == "sphere":
+            out["facing"] = a.surface.facing
+            out["radius"] = float(a.surface.radius)
+        dp = self.player.default_pose
+        out["default_pose"] = {"position": [float(v) for v in dp.position],
+                               "rotation": [float(v) for v in np.asarray(dp.rotation).reshape(-1)]}
+        return out
+
+    def frame_bytes(self, frame: int, what: str) -> bytes:
+        a = self.player.asset
+        if not 0 <= frame < a.frames:
+            raise KeyError(frame)
+        with self.lock:
+            st = self.player.state(frame, need_depth=(what == "depth"))
+            if what == "depth":
+                if not st.has_depth:
+                    raise KeyError(what)
+                return np.ascontiguousarray(st.depth.numpy(), "<f4").tobytes()
+            tiles = st.colour_tiles()
+        if a.color_encoding == "exr":
+            return np.ascontiguousarray(tiles, "<f4").tobytes()
+        return np.clip(np.rint(np.asarray(tiles, np.float32) * 255.0), 0, 255).astype(np.uint8).tobytes()
+
+
+# ----------------------------------------------------------------------------- server
+class WebGLServer:
+    """The page's HTTP server on its own thread (``serve``). Attributes: ``url`` (with the token
+    where one is required), ``host``, ``port``, ``token`` (None on loopback without one)."""
+
+    def __init__(self, asset_path, host: str = "127.0.0.1", port: int = 0, token: str | None = None,
+                 device: str | None = None):
+        from lfplay.playback.player import open as open_player
+
+        self.player = open_player(asset_path, device=device)
+        try:
+            self.scene = SceneData(self.player)
+        except BaseException:
+            self.player.close()
+            raise
+        self.loopback = is_loopback(host)
+        self.token = token if (token or self.loopback) else secrets.token_urlsafe(24)
+        self.host = host
+        self._render_lock = threading.Lock()
+        self._constants = constants_js().encode()
+        handler = type("Handler", (_Handler,), {"app": self})
+        self.httpd = ThreadingHTTPServer((host, int(port)), handler)
+        self.httpd.daemon_threads = True
+        self.port = int(self.httpd.server_address[1])
+        shown = f"[{host}]" if ":" in host and not host.startswith("[") else host
+        self.url = f"http://{shown}:{self.port}/" + (f"?token={self.token}" if self.token else "")
+        self._thread = threading.Thread(target=self.httpd.serve_forever, name="lfplay-webgl", daemon=True)
+        self._thread.start()
+
+    def allowed_hosts(self) -> set[str]:
+        """Host header values this server answers to (loopback binding; any host else, with the token)."""
+        hosts = {f"{self.host}:{self.port}"}
+        if self.loopback:
+            hosts |= {f"{n}:{self.port}" for n in LOOPBACK_NAMES}
+        return hosts
+
+    def close(self) -> None:
+        """Stop serving and close the player."""
+        self.httpd.shutdown()
+        self.httpd.server_close()
+        self._thread.join(timeout=5)
+        self.player.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def serve(asset_path, host: str = "127.0.0.1", port: int = 0, token: str | None = None,
+          device: str | None = None) -> WebGLServer:
+    """Serve the WebGL2 viewer of the asset at ``asset_path`` on ``host:port`` (0: any free port)
+    and return the running server (``.url``, ``.close()``). Bound to anything but loopback, a
+    token is required (``token``, else a random one, in ``.url``). ``device``: where the
+    server-rendered fallback's kernels run (``lfplay.device.resolve``)."""
+    return WebGLServer(asset_path, host, port, token, device)
+
+
+class _Handler(BaseHTTPRequestHandler):
+    app: WebGLServer = None
+    server_version = "lfplay"
+    protocol_version = "HTTP/1.1"
+
+    def log_message(self, fmt, *args):  # quiet: the CLI prints the URL, errors go back as status codes
+        pass
+
+    def _send(self, code: int, body: bytes, ctype: str = "text/plain; charset=utf-8", headers: dict | None = None):
+        self.send_response(code)
+        self.send_header("Content-Type", ctype)
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-store")
+        self.send_header("X-Content-Type-Options", "nosniff")
+        self.send_header("Referrer-Policy", "no-referrer")
+        for k, v in (headers or {}).items():
+            self.send_header(k, v)
+        self.end_headers()
+        self.wfile.write(body)
+
+    def _allowed(self, query: dict) -> tuple[bool, str]:
+        app = self.app
+        host = self.headers.get("Host", "")
+        if app.loopback and host not in app.allowed_hosts():
+            return False, "foreign Host"
+        origin = self.headers.get("Origin")
+        if origin is not None and origin != f"http://{host}":
+            return False, "foreign Origin"
+        if app.token:
+            given = (query.get("token") or [""])[0]
+            if not given:
+                for part in self.headers.get("Cookie", "").split(";"):
+                    k, _, v = part.strip().partition("=")
+                    if k == TOKEN_COOKIE:
+                        given = v
+            if not hmac.compare_digest(given.encode(), app.token.encode()):
+                return False, "missing or wrong token"
+        return True, ""
+
+    def do_POST(self):  # noqa: N802 - http.server's name
+        self._send(405, b"GET only\n", headers={"Allow": "GET"})
+
+    def do_GET(self):  # noqa: N802 - http.server's name
+        parts = urlsplit(self.path)
+        query = parse_qs(parts.query)
+        ok, why = self._allowed(query)
+        if not ok:
+            self._send(403, f"forbidden: {why}\n".encode())
+            return
+        try:
+            self._route(parts.path, query)
+        except (KeyError, ValueError) as e:
+            self._send(404 if isinstance(e, KeyError) else 400, f"{type(e).__name__}: {e}\n".encode())
+        except Exception as e:  # an lfplay.Error from a render, or a decode failure: the page shows it
+            from lfplay.errors import Error
+
+            if not isinstance(e, Error):
+                raise
+            self._send(500, f"{e}\n".encode())
+
+    def _route(self, path: str, query: dict):
+        app = self.app
+        if path in ("/", "/index.html"):
+            headers = {}
+            if app.token:
+                headers["Set-Cookie"] = f"{TOKEN_COOKIE}={app.token}; Path=/; HttpOnly; SameSite=Strict"
+            self._send(200, (STATIC / "index.html").read_bytes(), CONTENT_TYPES[".html"], headers)
+        elif path.startswith("/static/"):
+            name = path[len("/static/"):]
+            files = {p.name: p for p in STATIC.iterdir() if p.is_file() and p.suffix in CONTENT_TYPES}
+            if name not in files:
+                raise KeyError(name)
+            self._send(200, files[name].read_bytes(), CONTENT_TYPES[files[name].suffix])
+        elif path == "/constants.js":
+            self._send(200, app._constants, CONTENT_TYPES[".js"])
+        elif path == "/api/scene":
+            self._send(200, json.dumps(app.scene.scene_json()).encode(), "application/json")
+        elif path == "/api/lookup":
+            alpha = _num(query, "alpha", app.scene.settings["aperture_radius"])
+            if not (math.isfinite(alpha) and alpha > 0):
+                raise ValueError(f"alpha: expected a positive number, got {alpha!r}")
+            self._send(200, json.dumps(app.scene.lookup(alpha)).encode(), "application/json")
+        elif path.startswith("/api/frame/"):
+            rest = path[len("/api/frame/"):].split("/")
+            if len(rest) != 2 or not rest[0].isdigit() or rest[1] not in ("colour", "depth"):
+                raise KeyError(path)
+            self._send(200, app.scene.frame_bytes(int(rest[0]), rest[1]), "application/octet-stream")
+        elif path == "/render":
+            self._render(query)
+        else:
+            raise KeyError(path)
+
+    def _render(self, query: dict):
+        """``/render?px,py,pz`` (world position), ``rot`` (9 numbers, world_from_camera row by
+        row), ``w``, ``h``, ``fov`` (vertical, degrees), ``focus`` ("plane", "depth" or a
+        distance), optional ``aperture``, ``exponent``, ``t``: ``Player.render``'s frame as RGBA
+        bytes, top row first (the values PNG output writes: ``to_uint8`` of the render)."""
+        from lfplay.asset.images import to_uint8
+        from lfplay.geometry.pose import Pose, matrix_to_quat
+
+        app = self.app
+        pos = [_num(query, k) for k in ("px", "py", "pz")]
+        rot = np.array([float(v) for v in (query.get("rot") or [""])[0].split(",")], np.float64)
+        if rot.shape != (9,) or not np.isfinite(rot).all():
+            raise ValueError("rot: expected 9 comma-separated numbers")
+        u, _, vt = np.linalg.svd(rot.reshape(3, 3))  # the nearest rotation (the page sends float64 rounding)
+        r = u @ vt
+        w, h = int(_num(query, "w")), int(_num(query, "h"))
+        if not (1 <= w <= MAX_RENDER_SIDE and 1 <= h <= MAX_RENDER_SIDE):
+            raise ValueError(f"w, h: expected 1 to {MAX_RENDER_SIDE}")
+        focus = (query.get("focus") or ["plane"])[0]
+        if focus not in ("plane", "depth"):
+            focus = float(focus)
+        kw = {}
+        if "aperture" in query:
+            kw["aperture_radius"] = _num(query, "aperture")
+        if "exponent" in query:
+            kw["aperture_exponent"] = _num(query, "exponent")
+        with app._render_lock:
+            f = app.player.render(Pose(pos, matrix_to_quat(r)), w, h, _num(query, "fov", 40.0), focus=focus,
+                                  t=_num(query, "t", 0.0), **kw)
+        rgba = np.empty((h, w, 4), np.uint8)
+        rgba[..., :3] = to_uint8(f.rgb)
+        rgba[..., 3] = 255
+        self._send(200, rgba.tobytes(), "application/octet-stream", {"X-Lfplay-Ms": f"{f.ms:.3f}"})
+
+
+def _num(query: dict, key: str, default: float | None = None) -> float:
+    v = query.get(key)
+    if not v:
+        if default is None:
+            raise ValueError(f"{key}: missing")
+        return float(default)
+    x = float(v[0])
+    if not math.isfinite(x):
+        raise ValueError(f"{key}: expected a finite number, got {v[0]!r}")
+    return x
