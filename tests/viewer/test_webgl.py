@@ -1,0 +1,273 @@
+"""The WebGL2 viewer (``lfplay.viewer.webgl``) in a real headless browser.
+
+Debian's ``chromium`` (SwiftShader: WebGL2 on the CPU) driven by Playwright opens the page
+on tiny assets built here (the synthetic planar card scene; sphere rigs facing in and out on
+``lfplay.reference.sphere``'s object and room scenes) and reads ``window.lfplay.frame`` at
+SIZE x SIZE from three poses each, with the focus plane and with depth-based focusing; each
+frame is compared with ``Player.render`` of the same pose and settings. Then: with WebGL2
+taken away the page shows server-rendered frames and says so; the server refuses foreign
+origins and hosts and, off loopback, requests without the token.
+
+The browser tests skip where Playwright or chromium is missing, unless
+``LFPLAY_REQUIRE_BROWSER=1`` (CI sets it): then a missing piece is a failure.
+"""
+
+from __future__ import annotations
+
+import http.client
+import math
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lfplay import Pose
+from lfplay.asset.writer import AssetWriter
+from lfplay.geometry.rig import load_rig
+from lfplay.viewer.webgl import glsl_constants, kernel_constants, serve
+
+import synthetic
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader", "--headless=new",
+        "--disable-background-networking", "--disable-component-update", "--no-first-run"]
+SIZE = 256
+FLOOR = {"plane": 38.0, "depth": 34.0}  # PSNR (dB) against Player.render
+NO_WEBGL2 = """(() => {
+  const get = HTMLCanvasElement.prototype.getContext;
+  HTMLCanvasElement.prototype.getContext = function (type, ...rest) {
+    return type === "webgl2" ? null : get.call(this, type, ...rest);
+  };
+})();"""
+
+
+def _need(what: str, ok: bool):
+    if ok:
+        return
+    msg = f"{what} is not installed (pip install playwright; apt-get install -y chromium)"
+    if os.environ.get("LFPLAY_REQUIRE_BROWSER") == "1":
+        pytest.fail(f"LFPLAY_REQUIRE_BROWSER=1 but {msg}")
+    pytest.skip(msg)
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    d = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
+    return float("inf") if d == 0 else 10 * math.log10(255.0 ** 2 / d)
+
+
+def u8(rgb):
+    return (np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8)
+
+
+# ------------------------------------------------------------------------------ assets
+def _planar(root: Path) -> Path:
+    rig = load_rig({"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [48, 48],
+                    "fov_y_deg": 40.0, "position": [0.0, 0.0, 2.5], "look_at": [0.0, 0.0, 0.0]})
+    colour, depth = synthetic.capture(rig)
+    out = root / "planar.lf"
+    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec) as w:
+        w.add_frame(colour, depth)
+    return out
+
+
+def _sphere(root: Path, facing: str) -> Path:
+    from lfplay.reference import sphere as R
+
+    spec = {"kind": "sphere", "facing": facing, "count": 60, "center": [0.0, 0.0, 0.0], "resolution": [32, 32],
+            "layout": "fibonacci"}
+    if facing == "in":
+        spec.update(radius=2.0, fov_y_deg=50.0)
+        scene = R.object_scene()
+    else:
+        spec.update(radius=0.3, fov_y_deg=90.0)
+        scene = R.room_scene()
+    rig = load_rig(spec)
+    colour, depth = scene.capture(rig.cameras)
+    out = root / f"sphere_{facing}.lf"
+    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec) as w:
+        w.add_frame(colour, depth)
+    return out
+
+
+def _moved(pose: Pose, dx: float, dy: float, back: float) -> Pose:
+    r = pose.rotation
+    return Pose(pose.position + dx * r[:, 0] + dy * r[:, 1] + back * r[:, 2], pose.orientation)
+
+
+def _poses(kind: str, player) -> tuple[float, list[Pose]]:
+    """(vertical fov, three poses): the default one, one moved off it, one at or past the rig's
+    edge (fallback and uncovered pixels)."""
+    dp = player.default_pose
+    if kind == "planar":
+        return 40.0, [dp, _moved(dp, 0.03, -0.02, 0.2),
+                      Pose.look_at((0.32, 0.12, 2.3), (0.8, 0.3, 0.0), (0, 1, 0))]
+    if kind == "sphere_in":
+        return 30.0, [dp, Pose.look_at((0.0, 0.3, 3.5), (0.0, 0.0, 0.0), (0, 1, 0)),
+                      Pose.look_at((1.8, 0.2, 0.5), (-2.0, -1.0, 0.0), (0, 1, 0))]
+    return 60.0, [dp, _moved(dp, 0.03, 0.02, 0.05), Pose.look_at((0.25, 0.02, 0.0), (1.0, -0.5, 0.4), (0, 1, 0))]
+
+
+@pytest.fixture(scope="module")
+def servers(tmp_path_factory):
+    root = tmp_path_factory.mktemp("webgl")
+    out = {"planar": serve(_planar(root)), "sphere_in": serve(_sphere(root, "in")),
+           "sphere_out": serve(_sphere(root, "out"))}
+    yield out
+    for s in out.values():
+        s.close()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    import importlib.util
+
+    _need("Playwright", importlib.util.find_spec("playwright") is not None)
+    _need("chromium", os.path.exists(CHROMIUM))
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield b
+        b.close()
+
+
+def _open(browser, server, init_script: str | None = None, view: str = "16x16"):
+    page = browser.new_page()
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    if init_script:
+        page.add_init_script(init_script)
+    page.goto(server.url + ("&" if "?" in server.url else "?") + f"view={view}")
+    page.evaluate("() => window.lfplay.ready")
+    assert not errors, errors
+    return page
+
+
+def _frame(page, pose: Pose, fov: float, focus, size: int = SIZE) -> np.ndarray:
+    data = page.evaluate(
+        """async ([pos, rot, fov, focus, size]) => {
+             lfplay.setPose({position: pos, rotation: rot, fov_y_deg: fov});
+             lfplay.setFocus({focus: focus});
+             const f = await lfplay.frame({width: size, height: size});
+             let s = "";
+             for (let i = 0; i < f.data.length; i += 8192) s += String.fromCharCode.apply(null, f.data.subarray(i, i + 8192));
+             return [f.width, f.height, btoa(s)];
+           }""", [pose.position.tolist(), pose.rotation.reshape(-1).tolist(), fov, focus, size])
+    import base64
+
+    w, h, b64 = data
+    return np.frombuffer(base64.b64decode(b64), np.uint8).reshape(h, w, 4)
+
+
+# ----------------------------------------------------------------------------- browser
+@pytest.mark.parametrize("focus", ["plane", "depth"])
+@pytest.mark.parametrize("kind", ["planar", "sphere_in", "sphere_out"])
+def test_webgl_frames_match_player_render(kind, focus, servers, browser, tmp_path):
+    """Three poses, SIZE x SIZE: the page's WebGL2 frame against Player.render (PSNR floor per focus mode)."""
+    server = servers[kind]
+    page = _open(browser, server)
+    assert page.evaluate("() => lfplay.stats().renderer") == "webgl2"
+    player = server.player
+    fov, poses = _poses(kind, player)
+    for q, pose in enumerate(poses):
+        got = _frame(page, pose, fov, focus)
+        assert got.shape == (SIZE, SIZE, 4) and (got[..., 3] == 255).all()
+        ref = player.render(pose, SIZE, SIZE, fov, focus=focus)
+        score = psnr(got[..., :3], u8(ref.rgb))
+        print(f"{kind} {focus} pose {q}: {score:.1f} dB (coverage 0.5: {np.mean(ref.coverage == 0.5):.3f}, "
+              f"0: {np.mean(ref.coverage == 0):.3f})")
+        if score < FLOOR[focus]:
+            import imageio.v3 as iio
+
+            iio.imwrite(tmp_path / f"{kind}_{focus}_{q}.png", np.concatenate([got[..., :3], u8(ref.rgb)], 1))
+        assert score >= FLOOR[focus], f"{kind} {focus} pose {q}: {score:.1f} dB < {FLOOR[focus]} dB (images in {tmp_path})"
+    st = page.evaluate("() => lfplay.stats()")
+    assert st["renderer"] == "webgl2" and st["frames"] >= 3 and st["frame_ms"] > 0
+    page.close()
+
+
+def test_page_shows_the_renderer_and_frame_time(servers, browser, tmp_path):
+    page = _open(browser, servers["planar"], view="192x144")
+    page.wait_for_function("() => lfplay.stats().frames >= 1 && /ms/.test(document.getElementById('status').textContent)")
+    text = page.inner_text("#status")
+    assert "WebGL2" in text and re.search(r"\d+(\.\d+)? ms", text), text
+    # a drag orbits the view: a new frame from another pose
+    before = page.evaluate("() => lfplay.stats().frames")
+    box = page.locator("#view").bounding_box()
+    page.mouse.move(box["x"] + 90, box["y"] + 70)
+    page.mouse.down()
+    page.mouse.move(box["x"] + 120, box["y"] + 80, steps=3)
+    page.mouse.up()
+    page.wait_for_function(f"() => lfplay.stats().frames > {before}")
+    page.screenshot(path=str(tmp_path / "webgl.png"))
+    page.close()
+
+
+def test_without_webgl2_the_page_shows_server_frames_and_says_so(servers, browser):
+    server = servers["planar"]
+    page = _open(browser, server, NO_WEBGL2)
+    assert page.evaluate("() => lfplay.stats().renderer") == "server"
+    page.wait_for_function("() => /server/.test(document.getElementById('status').textContent)")
+    assert "WebGL2 is not available" in page.inner_text("#status")
+    fov, poses = _poses("planar", server.player)
+    got = _frame(page, poses[1], fov, "plane", 64)
+    ref = server.player.render(poses[1], 64, 64, fov, focus="plane")
+    assert psnr(got[..., :3], u8(ref.rgb)) >= 50.0
+    page.close()
+
+
+# ------------------------------------------------------------------------- no browser
+def _get(server, path: str, headers: dict | None = None, host: str | None = None) -> int:
+    c = http.client.HTTPConnection("127.0.0.1", server.port, timeout=30)
+    try:
+        c.putrequest("GET", path, skip_host=True)
+        c.putheader("Host", host or f"127.0.0.1:{server.port}")
+        for k, v in (headers or {}).items():
+            c.putheader(k, v)
+        c.endheaders()
+        r = c.getresponse()
+        r.read()
+        return r.status
+    finally:
+        c.close()
+
+
+def test_server_refuses_foreign_origins_and_hosts(servers):
+    s = servers["planar"]
+    assert s.url.startswith("http://127.0.0.1:") and "token" not in s.url
+    assert _get(s, "/api/scene") == 200
+    assert _get(s, "/api/scene", {"Origin": f"http://localhost:{s.port}"}, host=f"localhost:{s.port}") == 200
+    assert _get(s, "/api/scene", {"Origin": "http://evil.example"}) == 403
+    assert _get(s, "/api/frame/0/colour", {"Origin": "null"}) == 403
+    assert _get(s, "/", host=f"evil.example:{s.port}") == 403  # DNS rebinding
+    assert _get(s, "/", host="127.0.0.1:1") == 403
+    assert _get(s, "/static/../webgl.py") == 404 and _get(s, "/api/frame/9/colour") == 404
+
+
+def test_off_loopback_a_token_is_required(servers):
+    s = serve(servers["planar"].player.asset.path, host="0.0.0.0")
+    try:
+        token = s.token
+        assert token and s.url.endswith(f"?token={token}")
+        host = f"192.0.2.1:{s.port}"  # any name the machine is reached by, with the token
+        assert _get(s, "/api/scene", host=host) == 403
+        assert _get(s, "/api/scene?token=wrong", host=host) == 403
+        assert _get(s, f"/api/scene?token={token}", host=host) == 200
+        assert _get(s, "/static/lfplay.js", {"Cookie": f"lfplay_token={token}"}, host=host) == 200
+        assert _get(s, f"/api/scene?token={token}", {"Origin": "http://evil.example"}, host=host) == 403
+    finally:
+        s.close()
+
+
+def test_constants_come_from_the_kernels():
+    from lfplay.kernels import blend, common, search
+
+    c = kernel_constants()
+    assert c["FAR_DEPTH"] == common.FAR_DEPTH and c["FALLBACK_COVERAGE"] == common.FALLBACK_COVERAGE
+    assert c["MIN_WEIGHT_FRACTION"] == blend.MIN_WEIGHT_FRACTION and c["EXTRA_SEARCH"] == search.EXTRA_SEARCH
+    block = glsl_constants(c)
+    found = dict(re.findall(r"#define (\w+) (\S+)", block))
+    assert set(found) == set(c)
+    assert all(float(found[k]) == pytest.approx(v, rel=1e-8) for k, v in c.items())
