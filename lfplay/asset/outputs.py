@@ -11,7 +11,8 @@ An output path may be replaced only when what is there is lfplay's own:
 The path judged is the one the system will write (:func:`real_target`: symbolic links and
 ``..`` in the folder part resolved first), and the command writes that same path.
 
-Anything else (a user's folder, a regular file) is refused unless the user forces it
+A symbolic link is never replaced. Anything else (a user's folder, a regular file) is
+refused unless the user forces it
 (``--force``: :func:`permit`), and even then never a source of the same command, a folder
 that contains one or a path inside one, nor ``/`` or a folder that contains the current
 folder, nor anything inside an lfplay asset.
@@ -176,6 +177,9 @@ def check_output(out, *, sources=(), force: bool = False, option: str = "--out")
     p = real_target(out)
     _refuse_always(p, sources, option)
     there = what_is_there(p)
+    if there == "link":
+        raise Error(f"{option} {out}: is a symbolic link; refusing to replace it, even with --force (give the "
+                    "path it points to, or a new one)")
     if there not in REPLACEABLE:
         if not force:
             raise Error(f"{option} {out}: exists and is {_WHAT[there]}; refusing to replace it "
@@ -199,12 +203,14 @@ def guard_replace(out) -> None:
     p = real_target(out)
     _refuse_always(p, (), "output")
     there = what_is_there(p)
+    if there == "link":
+        raise Error(f"{out}: is a symbolic link; refusing to replace it (give the path it points to, or a new one)")
     if there not in REPLACEABLE:
         if not any(p == q for q in _permitted):
             raise Error(f"{out}: exists and is {_WHAT[there]}; refusing to replace it (choose a new path, or pass "
                         "--force / use lfplay.asset.outputs.permit to replace it)")
         _refuse_inside_asset(p, there, "output", out)
-    from lfplay.asset.folders import remove_stale
+    from lfplay.asset.temps import remove_stale
 
     remove_stale(p)
 

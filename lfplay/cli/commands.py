@@ -206,7 +206,8 @@ def cmd_eval(a) -> int:
 
     evaluate = lazy("lfplay.eval.evaluate", "evaluate")
     fmt = lazy("lfplay.eval.evaluate", "format_table")
-    from lfplay.asset.folders import commit_folder, temp_name
+    from lfplay.asset.folders import commit_folder
+    from lfplay.asset.temps import temp_name
     from lfplay.asset.outputs import JSON_TAG, MARK, check_output, guard_replace, permit, what_is_there
     from lfplay.asset.reader import read_asset
 

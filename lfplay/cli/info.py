@@ -68,7 +68,7 @@ def describe_asset(path) -> str:
 
 def leftovers_note(path) -> str | None:
     """A line about the temporary folders that killed writers of ``path`` left beside it, or None."""
-    from lfplay.asset.folders import leftovers
+    from lfplay.asset.temps import leftovers
     from lfplay.asset.outputs import real_target
 
     left = leftovers(real_target(path))
