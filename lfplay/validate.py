@@ -315,3 +315,39 @@ def read_json(path, what: str | None = None):
     """
     where = what or str(Path(path))
     return parse_json(read_text(path, where, kind="JSON"), where)
+
+
+def probes_field(pr, w: str, frames: int) -> None:
+    """The manifest's ``probes`` object (``lfplay.probe_format``): its format and layout enums, its
+    positions (finite [x, y, z], within the ``cameras`` limit), ``frames`` 1 or the asset's,
+    the grid's shape and bounds, and the types of its file entries."""
+    obj(pr, w)
+    choice(typed(pr, "format", str, w), f"{w}.format", ("lfplay.probes",))
+    layout = choice(typed(pr, "layout", str, w), f"{w}.layout", ("grid", "points"))
+    pos = typed(pr, "positions", list, w)
+    if not pos:
+        raise Error(f"{w}.positions: expected at least one [x, y, z] point")
+    limits.check("cameras", len(pos), f"{w}.positions: probe count")
+    for i, q in enumerate(pos):
+        vector(q, f"{w}.positions[{i}]", 3)
+    n = int_field(pr, "frames", w, lo=1)
+    if n not in (1, frames):
+        raise Error(f"{w}.frames: expected 1 or the asset's {frames} frames, got {n}")
+    if layout == "grid":
+        gr = typed(pr, "grid", dict, w)
+        shape = typed(gr, "shape", list, f"{w}.grid")
+        if len(shape) != 3 or not all(isinstance(k, int) and not isinstance(k, bool) and k >= 1 for k in shape) \
+                or math.prod(shape) != len(pos):
+            raise Error(f"{w}.grid.shape: expected 3 positive integers with product {len(pos)}, got {shape!r}")
+        vector_field(gr, "min", 3, f"{w}.grid")
+        vector_field(gr, "max", 3, f"{w}.grid")
+    typed(typed(pr, "sh", dict, w), "file", str, f"{w}.sh")
+    for key in ("valid", "sun", "equirect"):
+        if pr.get(key) is not None:
+            typed(pr, key, dict, w)
+    sun = pr.get("sun")
+    if sun is not None:
+        vector_field(sun, "direction", 3, f"{w}.sun")
+        vector_field(sun, "irradiance", 3, f"{w}.sun")
+    if pr.get("spp") is not None:
+        int_field(pr, "spp", w, lo=1)

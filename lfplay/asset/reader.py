@@ -20,7 +20,6 @@ pack leaves the previous asset, if any, intact.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -84,44 +83,11 @@ def _safe_path(root: Path, rel, where: str) -> Path:
 
 def _check_optional(m: dict, where: str, frames: int) -> None:
     """The optional top-level fields, checked when the asset is read (not when first used):
-    ``focus_distance`` a positive finite number, ``probes`` an object (or null) whose numbers,
-    lists and enums are what ``lfplay.probe_format`` documents."""
+    ``focus_distance`` a positive finite number, ``probes`` (``lfplay.validate.probes_field``)."""
     if m.get("focus_distance") is not None:
         V.number_field(m, "focus_distance", where, positive=True)
-    pr = m.get("probes")
-    if pr is None:
-        return
-    w = f"{where}.probes"
-    V.obj(pr, w)
-    V.choice(V.typed(pr, "format", str, w), f"{w}.format", ("lfplay.probes",))
-    layout = V.choice(V.typed(pr, "layout", str, w), f"{w}.layout", ("grid", "points"))
-    pos = V.typed(pr, "positions", list, w)
-    if not pos:
-        raise Error(f"{w}.positions: expected at least one [x, y, z] point")
-    limits.check("cameras", len(pos), f"{w}.positions: probe count")
-    for i, q in enumerate(pos):
-        V.vector(q, f"{w}.positions[{i}]", 3)
-    n = V.int_field(pr, "frames", w, lo=1)
-    if n not in (1, frames):
-        raise Error(f"{w}.frames: expected 1 or the asset's {frames} frames, got {n}")
-    if layout == "grid":
-        gr = V.typed(pr, "grid", dict, w)
-        shape = V.typed(gr, "shape", list, f"{w}.grid")
-        if len(shape) != 3 or not all(isinstance(k, int) and not isinstance(k, bool) and k >= 1 for k in shape) \
-                or math.prod(shape) != len(pos):
-            raise Error(f"{w}.grid.shape: expected 3 positive integers with product {len(pos)}, got {shape!r}")
-        V.vector_field(gr, "min", 3, f"{w}.grid")
-        V.vector_field(gr, "max", 3, f"{w}.grid")
-    V.typed(V.typed(pr, "sh", dict, w), "file", str, f"{w}.sh")
-    for key in ("valid", "sun", "equirect"):
-        if pr.get(key) is not None:
-            V.typed(pr, key, dict, w)
-    sun = pr.get("sun")
-    if sun is not None:
-        V.vector_field(sun, "direction", 3, f"{w}.sun")
-        V.vector_field(sun, "irradiance", 3, f"{w}.sun")
-    if pr.get("spp") is not None:
-        V.int_field(pr, "spp", w, lo=1)
+    if m.get("probes") is not None:
+        V.probes_field(m["probes"], f"{where}.probes", frames)
 
 
 def _list(m: dict, key: str, where: str) -> list:
