@@ -10,7 +10,9 @@ surface, the focus surface with the aperture weights (alpha - |x - c|)^s normali
 nearest camera, depth-based focusing (the disparity march, bisection and extra search against
 the cameras' depth), the one fallback order with its coverage, and the extension of uncovered
 pixels. Where the browser has no WebGL2 (or no ``EXT_color_buffer_float``), the page shows
-frames this server renders with ``Player.render`` (``/render``) and says so.
+frames this server renders with ``Player.render`` (``/render``) and says so; so it does for
+depth mode on planar assets whose depth search runs against depth proxies (the shader
+searches the cameras' own depth).
 
 What the server hands the page is what the kernels read, taken from the Player's own kernel
 state (so both sides use one set of numbers): cameras relative to the rig origin (subtracted in
@@ -52,6 +54,7 @@ import ipaddress
 import json
 import math
 import secrets
+import socket
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -143,7 +146,7 @@ class SceneData:
         self.origin = np.asarray(st.origin, np.float64)
         s = {"focus_distance": float(player.focus_distance), "spacing": self.spacing,
              "aperture_radius": DEFAULT_APERTURE * self.spacing, "aperture_exponent": DEFAULT_EXPONENT,
-             "has_depth": bool(a.has_depth)}
+             "has_depth": bool(a.has_depth), "depth_from_proxies": bool(a.proxies)}
         if a.has_depth and not a.proxies:
             near, far = a.depth_range
             sp = search_for_iterations(near, far, DEFAULT_ITERATIONS, "march")
@@ -242,17 +245,20 @@ class WebGLServer:
         self._render_lock = threading.Lock()
         self._constants = constants_js().encode()
         handler = type("Handler", (_Handler,), {"app": self})
-        self.httpd = ThreadingHTTPServer((host, int(port)), handler)
+        server_cls = ThreadingHTTPServer
+        if ":" in host:  # an IPv6 address
+            server_cls = type("Server6", (ThreadingHTTPServer,), {"address_family": socket.AF_INET6})
+        self.httpd = server_cls((host.strip("[]"), int(port)), handler)
         self.httpd.daemon_threads = True
         self.port = int(self.httpd.server_address[1])
-        shown = f"[{host}]" if ":" in host and not host.startswith("[") else host
+        shown = f"[{host.strip('[]')}]" if ":" in host else host
         self.url = f"http://{shown}:{self.port}/" + (f"?token={self.token}" if self.token else "")
         self._thread = threading.Thread(target=self.httpd.serve_forever, name="lfplay-webgl", daemon=True)
         self._thread.start()
 
     def allowed_hosts(self) -> set[str]:
         """Host header values this server answers to (loopback binding; any host else, with the token)."""
-        hosts = {f"{self.host}:{self.port}"}
+        hosts = {f"{self.host}:{self.port}", f"[{self.host.strip('[]')}]:{self.port}"}
         if self.loopback:
             hosts |= {f"{n}:{self.port}" for n in LOOPBACK_NAMES}
         return hosts

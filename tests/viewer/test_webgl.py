@@ -109,11 +109,25 @@ def _poses(kind: str, player) -> tuple[float, list[Pose]]:
     return 60.0, [dp, _moved(dp, 0.03, 0.02, 0.05), Pose.look_at((0.25, 0.02, 0.0), (1.0, -0.5, 0.4), (0, 1, 0))]
 
 
+def _animated(root: Path) -> Path:
+    """The card scene sliding along x, two frames at 8 fps."""
+    rig = load_rig({"kind": "planar", "nx": 3, "ny": 3, "spacing": [0.1, 0.1], "resolution": [32, 32],
+                    "fov_y_deg": 40.0, "position": [0.0, 0.0, 2.5], "look_at": [0.0, 0.0, 0.0]})
+    out = root / "anim.lf"
+    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec, fps=8.0) as w:
+        for f in range(2):
+            m = np.eye(4)
+            m[0, 3] = 0.15 * f
+            views = [synthetic.shoot(c, m) for c in rig.cameras]
+            w.add_frame(np.stack([v[0] for v in views]), np.stack([v[1] for v in views]))
+    return out
+
+
 @pytest.fixture(scope="module")
 def servers(tmp_path_factory):
     root = tmp_path_factory.mktemp("webgl")
     out = {"planar": serve(_planar(root)), "sphere_in": serve(_sphere(root, "in")),
-           "sphere_out": serve(_sphere(root, "out"))}
+           "sphere_out": serve(_sphere(root, "out")), "anim": serve(_animated(root))}
     yield out
     for s in out.values():
         s.close()
@@ -185,6 +199,21 @@ def test_webgl_frames_match_player_render(kind, focus, servers, browser, tmp_pat
         assert score >= FLOOR[focus], f"{kind} {focus} pose {q}: {score:.1f} dB < {FLOOR[focus]} dB (images in {tmp_path})"
     st = page.evaluate("() => lfplay.stats()")
     assert st["renderer"] == "webgl2" and st["frames"] >= 3 and st["frame_ms"] > 0
+    page.close()
+
+
+def test_set_time_draws_that_frame_of_an_animated_asset(servers, browser):
+    server = servers["anim"]
+    page = _open(browser, server)
+    pose = server.player.default_pose
+    shots = []
+    for t in (0.0, 1.0 / 8.0):
+        page.evaluate("(t) => lfplay.setTime(t)", t)
+        got = _frame(page, pose, 40.0, "depth", 64)
+        ref = server.player.render(pose, 64, 64, 40.0, focus="depth", t=t)
+        assert psnr(got[..., :3], u8(ref.rgb)) >= FLOOR["depth"]
+        shots.append(got)
+    assert np.abs(shots[0].astype(int) - shots[1]).mean() > 1.0  # the card moved
     page.close()
 
 

@@ -140,8 +140,16 @@ export class GLRenderer {
     this.fboSize = [w, h];
   }
 
-  /** Render one view (see the module comment); returns {rgb, depth, cov, width, height}, top row first. */
+  /** Render one view (see the module comment) and read it back: {rgb, depth, cov, width,
+   *  height}, top row first. */
   draw(view, settings) {
+    this.drawView(view, settings);
+    return this.read(view.width, view.height);
+  }
+
+  /** Render one view into the float targets (no read-back: a later pass, or an XR eye's
+   *  compositing, can take them from there). */
+  drawView(view, settings) {
     const gl = this.gl;
     const depthMode = settings.mode === "depth";
     const {p, loc} = this.program(this.scene.kind, depthMode, depthMode && settings.occlusion);
@@ -209,6 +217,12 @@ export class GLRenderer {
     gl.enableVertexAttribArray(0);
     gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
     gl.drawArrays(gl.TRIANGLES, 0, 3);
+  }
+
+  /** The last drawView's outputs as Float32Arrays, top row first. */
+  read(w, h) {
+    const gl = this.gl;
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.fbo);
     const a = new Float32Array(w * h * 4), b = new Float32Array(w * h * 4);
     gl.readBuffer(gl.COLOR_ATTACHMENT0);
     gl.readPixels(0, 0, w, h, gl.RGBA, gl.FLOAT, a);

@@ -13,7 +13,7 @@
 //                             distance from the rig, as Player.render takes it; null: its default
 //   frame({width, height})    a promise of {width, height, data}: RGBA bytes, top row first, the
 //                             values lfplay's PNG output writes for the same render
-//   stats()                   {renderer: "webgl2" | "server", frame_ms, frames}
+//   stats()                   {renderer: "webgl2" | "server" (what drew the last frame), frame_ms, frames}
 //
 // Poses and projections are per view (GLRenderer.draw takes one view: origin, rotation,
 // intrinsics, size), so a stereo or XR frame is one draw per eye.
@@ -128,7 +128,7 @@ class App {
     const f = this.focus;
     let mode = "plane", dist = S.focus_distance;
     if (f.focus === "depth") {
-      if (!S.has_depth || !S.search) throw new Error("focus='depth': this asset has no depth; use focus='plane' or a distance");
+      if (!S.has_depth) throw new Error("focus='depth': this asset has no depth; use focus='plane' or a distance");
       mode = "depth";
     } else if (f.focus !== "plane") {
       dist = Number(f.focus);
@@ -146,7 +146,7 @@ class App {
       const R = this.scene.radius;
       focus = this.scene.facing === "in" ? Math.max(R - dist, 0.01 * R) : R + dist;
     }
-    return {mode, focus, alpha, s, occlusion: true, search: mode === "depth" ? S.search : null};
+    return {mode, focus, alpha, s, occlusion: true, search: mode === "depth" ? S.search || null : null};
   }
 
   frameIndex(t) {
@@ -157,9 +157,15 @@ class App {
   }
 
   /** Loads what the next draw needs: the lookup for its aperture, the tiles of its frame. */
+  /** Whether the next frame comes from the server: no WebGL2 renderer, or depth mode on an
+   *  asset whose depth search runs against depth proxies (not in the shader). */
+  _onServer(st) {
+    return this.renderer !== "webgl2" || (st.mode === "depth" && this.scene.settings.depth_from_proxies);
+  }
+
   async _prepare() {
-    if (this.renderer !== "webgl2") return;
     const st = this.settings();
+    if (this._onServer(st)) return;
     const key = this.scene.kind === "plane" ? 0 : st.alpha;
     if (!this.lookups.has(key)) this.lookups.set(key, await get("/api/lookup", {alpha: st.alpha}));
     this.gl.setLookup(this.lookups.get(key));
@@ -167,7 +173,8 @@ class App {
     const needDepth = st.mode === "depth";
     if (fi !== this.loadedFrame || (needDepth && !this.loadedDepth)) {
       const colour = await get(`/api/frame/${fi}/colour`, {}, "bytes");
-      const depth = this.scene.settings.has_depth ? new Float32Array(await get(`/api/frame/${fi}/depth`, {}, "bytes")) : null;
+      // depth only for depth mode (a focus-plane draw never reads it, as the Player never decodes it)
+      const depth = needDepth ? new Float32Array(await get(`/api/frame/${fi}/depth`, {}, "bytes")) : null;
       this.gl.setFrame(this.scene.colour_dtype === "float32" ? new Float32Array(colour) : new Uint8Array(colour), depth);
       this.loadedFrame = fi;
       this.loadedDepth = depth !== null;
@@ -184,7 +191,8 @@ class App {
   async render(w, h) {
     const t0 = performance.now();
     let data;
-    if (this.renderer === "webgl2") {
+    const onServer = this._onServer(this.settings());
+    if (!onServer) {
       await this._prepare();
       const out = this.gl.draw(this._view(w, h), this.settings());
       extend(out.rgb, out.depth, out.cov, w, h, C);
@@ -196,16 +204,15 @@ class App {
         data[4 * q + 3] = 255;
       }
     } else {
-      const st = this.settings();
       const f = this.focus;
       const q = {px: this.pose.position[0], py: this.pose.position[1], pz: this.pose.position[2],
                  rot: this.pose.rot.join(","), w, h, fov: this.pose.fov, t: this.t,
                  focus: f.focus === "depth" || f.focus === "plane" ? f.focus : String(Number(f.focus))};
       if (f.aperture_radius != null) q.aperture = f.aperture_radius;
       if (f.aperture_exponent != null) q.exponent = f.aperture_exponent;
-      void st;
       data = new Uint8ClampedArray(await get("/render", q, "bytes"));
     }
+    this.lastRenderer = onServer ? "server" : "webgl2";
     this.frameMs = performance.now() - t0;
     this.frames += 1;
     return {width: w, height: h, data};
@@ -240,10 +247,11 @@ class App {
   }
 
   _say(extra) {
-    const r = this.renderer === "webgl2" ? "WebGL2 (this browser's GPU)" : `server (Player.render: ${this.why})`;
+    const why = this.renderer === "webgl2" ? "depth proxies are searched on the server" : this.why;
+    const r = (this.lastRenderer || this.renderer) === "webgl2" ? "WebGL2 (this browser's GPU)" : `server (Player.render: ${why})`;
     this.status.textContent = `renderer: ${r} | frame ${this.frameMs.toFixed(1)} ms | ${this.frames} frames`
       + (extra ? ` | ${extra}` : "");
-    this.status.dataset.renderer = this.renderer;
+    this.status.dataset.renderer = this.lastRenderer || this.renderer;
   }
 
   /** Drag: orbit about the focus point in front of the view; shift or right drag: pan; wheel: dolly. */
@@ -320,5 +328,5 @@ window.lfplay = {
   frame({width, height}) {
     return ready.then(() => app.enqueue(() => app.render(width, height)));
   },
-  stats() { return {renderer: app.renderer, frame_ms: app.frameMs, frames: app.frames}; },
+  stats() { return {renderer: app.lastRenderer || app.renderer, frame_ms: app.frameMs, frames: app.frames}; },
 };
