@@ -24,7 +24,7 @@ from lfplay.parallel import default_threads, reserve
 from lfplay.playback.planar import PlanarState
 from lfplay.playback.sphere import SphereState
 from lfplay.playback.sphere import default_pose as sphere_default_pose
-from lfplay.playback.settings import DEFAULT_ITERATIONS, FOCUS_MODES, RenderSettings
+from lfplay.playback.settings import DEFAULT, DEFAULT_ITERATIONS, FOCUS_MODES, RenderSettings
 from lfplay.playback.settings import FIELDS as SETTING_FIELDS
 from lfplay.playback.state import search_for_iterations
 
@@ -215,10 +215,10 @@ class Player:
             self._cache.clear()
 
     # ------------------------------------------------------------------------- render
-    def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus=None,
-               t: float = 0.0, *, settings: RenderSettings | None = None, aperture_radius: float | None = None,
-               aperture_exponent: float | None = None, iterations: int | None = None, search: str | None = None,
-               occlusion: bool | None = None, resample: str | None = None, intrinsics: Intrinsics | None = None,
+    def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus=DEFAULT,
+               t: float = 0.0, *, settings: RenderSettings | None = None, aperture_radius=DEFAULT,
+               aperture_exponent=DEFAULT, iterations=DEFAULT, search=DEFAULT, occlusion=DEFAULT, resample=DEFAULT,
+               intrinsics: Intrinsics | None = None,
                loop: bool = True, threads: int | None = None, temporal=None) -> Frame:
         """Render the view from ``pose``.
 
@@ -229,7 +229,7 @@ class Player:
             settings: a ``lfplay.RenderSettings`` (focus, aperture, depth search, resampling);
                 default ``RenderSettings()``. Each of ``focus``, ``aperture_radius``,
                 ``aperture_exponent``, ``iterations``, ``search``, ``occlusion`` and
-                ``resample`` given here (not None) replaces that field of ``settings``:
+                ``resample`` given here replaces that field of ``settings`` (``DEFAULT``: not given):
             focus: "depth" (depth-based focusing, Cordingley 2017, section 7.6.1; the default),
                 "plane" (the default focus distance), or a focus-plane distance in world units
                 from the rig plane.
@@ -427,7 +427,7 @@ class Player:
         once (its frame cached, the noise estimate and depth aperture it needs made): then two
         may run at once without doing either twice."""
         try:
-            rs = RenderSettings.of(kw.get("settings"), **{k: kw.get(k) for k in SETTING_FIELDS})
+            rs = RenderSettings.of(kw.get("settings"), **{k: kw[k] for k in SETTING_FIELDS if k in kw})
             mode, _ = self._focus(rs.focus)
             frame = self.frame_index(t, kw.get("loop", True))
         except Error:

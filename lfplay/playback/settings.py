@@ -32,6 +32,16 @@ DEFAULT_ITERATIONS = 32
 MAX_ITERATIONS = 64
 
 
+class _Default:
+    """The value of a keyword that was not given (``RenderSettings.of`` keeps that field)."""
+
+    def __repr__(self) -> str:
+        return "DEFAULT"
+
+
+DEFAULT = _Default()
+
+
 @dataclass(frozen=True)
 class RenderSettings:
     """How a view is focused and blended.
@@ -95,11 +105,13 @@ class RenderSettings:
 
     @classmethod
     def of(cls, settings: "RenderSettings | None" = None, **changes) -> "RenderSettings":
-        """``settings`` (default: the defaults) with the ``changes`` that are not None."""
+        """``settings`` (default: the defaults) with the ``changes`` that are given (not
+        ``DEFAULT``); a change to None is checked like any other value (None is an aperture's
+        "the capture's default" and an error elsewhere)."""
         if settings is not None and not isinstance(settings, cls):
             raise Error(f"settings: expected lfplay.RenderSettings, got {type(settings).__name__}")
         base = settings if settings is not None else cls()
-        given = {k: v for k, v in changes.items() if v is not None}
+        given = {k: v for k, v in changes.items() if v is not DEFAULT}
         return base.replace(**given) if given else base
 
 

@@ -10,7 +10,7 @@ import pytest
 
 import lfplay
 from lfplay.errors import Error
-from lfplay.playback.settings import FIELDS, RenderSettings
+from lfplay.playback.settings import DEFAULT, FIELDS, RenderSettings
 
 
 @pytest.mark.parametrize("field,value,words", [
@@ -31,7 +31,10 @@ def test_defaults_and_replace():
     assert t.focus == 2.0 and not t.depth and t.aperture_radius == 0.3 and s.focus == "depth"
     with pytest.raises(Error, match="unknown setting 'focal'"):
         s.replace(focal=2.0)
-    assert RenderSettings.of(t, focus=None, iterations=16) == t.replace(iterations=16)
+    assert RenderSettings.of(t, focus=DEFAULT, iterations=16) == t.replace(iterations=16)
+    assert RenderSettings.of(t, aperture_radius=None).aperture_radius is None
+    with pytest.raises(Error, match="resample"):
+        RenderSettings.of(t, resample=None)
     assert set(FIELDS) == {"focus", "aperture_radius", "aperture_exponent", "iterations", "search", "occlusion", "resample"}
 
 
