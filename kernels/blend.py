@@ -44,6 +44,16 @@ def ratio_weight(r: float, s: float) -> float:
 
 
 @wp.func
+def reach_ratio(s: float) -> float:
+    """The ratio r = (alpha - d) / (alpha - dmin) below which ``ratio_weight`` is under
+    MIN_WEIGHT for exponent s > 0, a little below it (rounding: the weight itself decides at
+    the edge); 0 for s = 0 (every aperture camera weighs 1)."""
+    if s > 0.0:
+        return wp.exp(wp.log(MIN_WEIGHT) / s) * (1.0 - 1.0e-4)
+    return 0.0
+
+
+@wp.func
 def aperture_weight(dist: float, dmin: float, alpha: float, s: float) -> float:
     """Cordingley 2017, section 7.4 aperture weight (alpha - |x - c|)^s, normalised by the nearest camera's
     (alpha - dmin) before the power so that huge exponents never underflow to 0/0; 0 below

@@ -15,13 +15,13 @@ module's Warp module, so the planar kernels compile together.
 
 import warp as wp
 
-from .blend import MIN_WEIGHT, _Sums, aperture_weight, gather, put, sample
+from .blend import _Sums, aperture_weight, gather, put, reach_ratio, sample
 from .common import FAR_DEPTH
 from .family import Family
 from .focus_fast import make_focus_fast
 from .intersect import clip_edge, ray_plane
 from .lookup import APERTURE2_SLACK, RigCameras, distance, distance2, insert_nearest, run_of
-from .rays import View, band_row, pixel_ray
+from .rays import View, band_row, pixel_ray, run_span
 from .refocus import make_refocus_rows
 from .sampling import Tiles
 from .search import Search
@@ -416,13 +416,6 @@ def _make_listed_hook(occlusion: bool):
 listed_hook = {occ: _make_listed_hook(occ) for occ in (False, True)}
 
 
-@wp.func
-def run_span(jb: int, span: int, width: int) -> wp.vec2i:
-    """[j0, j1): the jb-th run of ``span`` pixels of a row ``width`` pixels wide (empty past it)."""
-    j0 = jb * span
-    return wp.vec2i(j0, wp.min(j0 + span, width))
-
-
 def _make_depth_runs(occlusion: bool):
     depth_pixel = _family.make_depth_pixel(False, listed_k, listed_hook[occlusion])
 
@@ -496,8 +489,7 @@ def listing_reach(rig: PlanarRig, win: wp.vec4i, lo: wp.vec2, hi: wp.vec2, alpha
             dbound = wp.min(dbound, far_corner(cams.x[cams.cell_items[e]], lo, hi))
     reach = alpha
     if dbound < alpha and s > 0.0:
-        r_min = wp.exp(wp.log(MIN_WEIGHT) / s) * (1.0 - 1.0e-4)
-        reach = wp.min(alpha, alpha - r_min * (alpha - dbound))
+        reach = wp.min(alpha, alpha - reach_ratio(s) * (alpha - dbound))
     return reach * (1.0 + 1.0e-3) + slack
 
 

@@ -40,35 +40,39 @@ def unproject(c: int, x: int, y: int, z: float, pos: wp.array(dtype=wp.vec3), ro
 
 
 @wp.func
+def depth_tangent(c: int, x: int, y: int, ax: int, ay: int, z0: float, p0: wp.vec3, pos: wp.array(dtype=wp.vec3),
+                  rot: wp.array(dtype=wp.mat33), ks: wp.array(dtype=wp.vec4), dep: wp.array3d(dtype=float)) -> wp.vec3:
+    """The step along axis (ax, ay) of camera c's depth surface at texel (x, y) (its point p0,
+    z-depth z0): from p0 to the world point of the neighbour (x -+ ax, y -+ ay) whose depth is
+    nearest z0 (the side that continues the surface; the first on a tie), signed towards +axis;
+    zero where neither neighbour has a depth."""
+    h = dep.shape[1]
+    w = dep.shape[2]
+    t = wp.vec3(0.0, 0.0, 0.0)
+    best = float(1.0e30)
+    for sd in range(2):
+        xn = x + (2 * sd - 1) * ax
+        yn = y + (2 * sd - 1) * ay
+        if xn >= 0 and xn < w and yn >= 0 and yn < h:
+            zn = dep[c, yn, xn]
+            if zn < FAR_DEPTH and wp.abs(zn - z0) < best:
+                best = wp.abs(zn - z0)
+                t = (unproject(c, xn, yn, zn, pos, rot, ks) - p0) * float(2 * sd - 1)
+    return t
+
+
+@wp.func
 def depth_normal(c: int, x: int, y: int, pos: wp.array(dtype=wp.vec3), rot: wp.array(dtype=wp.mat33),
                  ks: wp.array(dtype=wp.vec4), dep: wp.array3d(dtype=float)) -> wp.vec4:
     """(unit surface normal, sample spacing) at texel (x, y) of camera c from its depth
     neighbours (one-sided on the side that continues the surface), the normal facing the
     camera, the spacing the longer of the two tangent steps; zeros where it cannot tell."""
-    h = dep.shape[1]
-    w = dep.shape[2]
     z0 = dep[c, y, x]
     if z0 >= FAR_DEPTH:
         return wp.vec4(0.0, 0.0, 0.0, 0.0)
     p0 = unproject(c, x, y, z0, pos, rot, ks)
-    tx = wp.vec3(0.0, 0.0, 0.0)
-    ty = wp.vec3(0.0, 0.0, 0.0)
-    best = float(1.0e30)
-    for sx in range(2):
-        xn = x - 1 + 2 * sx
-        if xn >= 0 and xn < w:
-            zn = dep[c, y, xn]
-            if zn < FAR_DEPTH and wp.abs(zn - z0) < best:
-                best = wp.abs(zn - z0)
-                tx = (unproject(c, xn, y, zn, pos, rot, ks) - p0) * float(2 * sx - 1)
-    best = float(1.0e30)
-    for sy in range(2):
-        yn = y - 1 + 2 * sy
-        if yn >= 0 and yn < h:
-            zn = dep[c, yn, x]
-            if zn < FAR_DEPTH and wp.abs(zn - z0) < best:
-                best = wp.abs(zn - z0)
-                ty = (unproject(c, x, yn, zn, pos, rot, ks) - p0) * float(2 * sy - 1)
+    tx = depth_tangent(c, x, y, 1, 0, z0, p0, pos, rot, ks, dep)
+    ty = depth_tangent(c, x, y, 0, 1, z0, p0, pos, rot, ks, dep)
     n = wp.cross(tx, ty)
     ln = wp.length(n)
     if ln < 1.0e-20:

@@ -69,3 +69,10 @@ def block_row(row0: int, row_step: int, row_block: int, bi: int) -> int:
 def band_row(view: View, bi: int) -> int:
     """The frame row of the band's bi-th row (``block_row``)."""
     return block_row(view.row0, view.row_step, view.row_block, bi)
+
+
+@wp.func
+def run_span(jb: int, span: int, width: int) -> wp.vec2i:
+    """[j0, j1): the jb-th run of ``span`` pixels of a row ``width`` pixels wide (empty past it)."""
+    j0 = jb * span
+    return wp.vec2i(j0, wp.min(j0 + span, width))

@@ -42,7 +42,7 @@ import warp as wp
 from . import planar, sphere
 from .blend import put
 from .common import FAR_DEPTH
-from .rays import View, band_row, pixel_ray
+from .rays import View, band_row, pixel_ray, run_span
 from .sampling import Tiles
 from .search import Search, bisect_crossing, depth_sign, march_t, search_camera
 
@@ -395,7 +395,7 @@ def _make_runs(fam, occlusion: bool, module: str):
     ):
         bi, jb = wp.tid()
         i = band_row(view, bi)
-        js = planar.run_span(jb, span, out_rgb.shape[1])
+        js = run_span(jb, span, out_rgb.shape[1])
         if js[0] < js[1] and not (phase == 1 and i % 2 == 1):
             lists = planar.run_lists(rig, view, i, js[0], js[1], wp.clamp(sp.cams, 1, 4), alpha, s)
             for j in range(js[0], js[1]):
