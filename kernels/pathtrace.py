@@ -47,6 +47,17 @@ wp.set_module_options({"enable_backward": False})
 R2_A1 = wp.constant(wp.uint32(3242174889))
 R2_A2 = wp.constant(wp.uint32(2447445413))
 R1_A = wp.constant(wp.uint32(2654435769))
+# The hashes' multipliers, as typed module constants: a literal above 2^31 - 1 written in a
+# kernel (even inside wp.uint32(...)) is emitted as an int32 constant first, which the C++
+# compiler warns about (the same bits either way).
+LOWBIAS_M1 = wp.constant(wp.uint32(0x7FEB352D))
+LOWBIAS_M2 = wp.constant(wp.uint32(0x846CA68B))
+KENSLER_M1 = wp.constant(wp.uint32(0xE170893D))
+KENSLER_M2 = wp.constant(wp.uint32(0x0929EB3F))
+KENSLER_M3 = wp.constant(wp.uint32(0x6935FA69))
+KENSLER_M4 = wp.constant(wp.uint32(0x74DCB303))
+KENSLER_M5 = wp.constant(wp.uint32(0x9E501CC3))
+KENSLER_M6 = wp.constant(wp.uint32(0xC860A3DF))
 PI = wp.constant(3.14159265358979)
 INV_2_24 = wp.constant(5.9604644775390625e-08)
 
@@ -55,16 +66,16 @@ INV_2_24 = wp.constant(5.9604644775390625e-08)
 def hash_u32(x: wp.uint32) -> wp.uint32:
     # lowbias32 (Chris Wellons)
     x = x ^ (x >> wp.uint32(16))
-    x = x * wp.uint32(0x7FEB352D)
+    x = x * LOWBIAS_M1
     x = x ^ (x >> wp.uint32(15))
-    x = x * wp.uint32(0x846CA68B)
+    x = x * LOWBIAS_M2
     x = x ^ (x >> wp.uint32(16))
     return x
 
 
 @wp.func
 def hash3_u32(a: wp.uint32, b: wp.uint32, c: wp.uint32) -> wp.uint32:
-    h = hash_u32(a ^ wp.uint32(0x9E3779B9))
+    h = hash_u32(a ^ R1_A)  # 0x9E3779B9
     h = hash_u32(h ^ b)
     h = hash_u32(h ^ c)
     return h
@@ -86,21 +97,21 @@ def permute(i: wp.uint32, n: wp.uint32, p: wp.uint32) -> wp.uint32:
     w = w | (w >> wp.uint32(16))
     for _it in range(64):
         i = i ^ p
-        i = i * wp.uint32(0xE170893D)
+        i = i * KENSLER_M1
         i = i ^ (p >> wp.uint32(16))
         i = i ^ ((i & w) >> wp.uint32(4))
         i = i ^ (p >> wp.uint32(8))
-        i = i * wp.uint32(0x0929EB3F)
+        i = i * KENSLER_M2
         i = i ^ (p >> wp.uint32(23))
         i = i ^ ((i & w) >> wp.uint32(1))
         i = i * (wp.uint32(1) | (p >> wp.uint32(27)))
-        i = i * wp.uint32(0x6935FA69)
+        i = i * KENSLER_M3
         i = i ^ ((i & w) >> wp.uint32(11))
-        i = i * wp.uint32(0x74DCB303)
+        i = i * KENSLER_M4
         i = i ^ ((i & w) >> wp.uint32(2))
-        i = i * wp.uint32(0x9E501CC3)
+        i = i * KENSLER_M5
         i = i ^ ((i & w) >> wp.uint32(2))
-        i = i * wp.uint32(0xC860A3DF)
+        i = i * KENSLER_M6
         i = i & w
         i = i ^ (i >> wp.uint32(5))
         if i < n:
