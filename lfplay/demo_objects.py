@@ -98,19 +98,22 @@ def render_ball(pose: Pose, k: Intrinsics, centre, radius: float, albedo, player
     return rgba.reshape(h, w, 4), depth.reshape(h, w)
 
 
-def mesh_penetration(scene, centres, radii, frame: int = 0) -> np.ndarray:
+def mesh_penetration(scene, centres, radii, frame: int = 0, device: str | None = None) -> np.ndarray:
     """How deep each sphere sinks into the scene's true mesh: radius - distance from the
-    centre to the nearest mesh point (<= 0: not touching). The check for the demo's ball."""
+    centre to the nearest mesh point (<= 0: not touching). The check for the demo's ball.
+    ``device``: "cpu" (default), "cuda", "cuda:N" or "auto" (``lfplay.device.resolve``)."""
     import warp as wp
 
     from lfplay.capture import scenes
+    from lfplay.device import resolve as resolve_device
 
-    scenes._ensure_loaded()
-    mesh = scene.geometry(frame).mesh
+    device = resolve_device(device)
+    scenes._ensure_loaded(device)
+    mesh = scene.geometry(frame, device).mesh
     pts = np.ascontiguousarray(np.atleast_2d(centres), np.float32)
-    out = wp.zeros(len(pts), dtype=float, device="cpu")
-    wp.launch(_closest_kernel(), dim=len(pts), inputs=[mesh.id, wp.array(pts, dtype=wp.vec3, device="cpu")],
-              outputs=[out], device="cpu")
+    out = wp.zeros(len(pts), dtype=float, device=device)
+    wp.launch(_closest_kernel(), dim=len(pts), inputs=[mesh.id, wp.array(pts, dtype=wp.vec3, device=device)],
+              outputs=[out], device=device)
     return np.asarray(radii, np.float64) - out.numpy().astype(np.float64)
 
 
@@ -135,10 +138,10 @@ def _closest_kernel():
 
 
 def run(out, static_asset, *, frames: int = 72, size: int = 256, throw: Throw | None = None, poses=None,
-        echo=print) -> dict:
+        echo=print, device: str | None = None) -> dict:
     """Throw a ball into ``static_asset`` (an asset with probes), play it along ``poses`` (one
     per frame; default: the asset's default pose), write ``out/composite.mp4``; returns
-    trajectory numbers."""
+    trajectory numbers. ``device``: where playback runs (``lfplay.open``'s)."""
     from pathlib import Path
 
     from lfplay.playback.compositing import composite
@@ -146,7 +149,7 @@ def run(out, static_asset, *, frames: int = 72, size: int = 256, throw: Throw | 
     from lfplay.playback.player import open as open_asset
 
     throw = throw or Throw()
-    pl = open_asset(static_asset)
+    pl = open_asset(static_asset, device=device)
     fps = 24.0
     pos, sub, contacts = simulate(pl, throw, frames, fps)
     poses = [pl.default_pose] * frames if poses is None else list(poses)

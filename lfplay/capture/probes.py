@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lfplay.device import resolve as resolve_device
 from lfplay.errors import Error
 from lfplay.parallel import run_bands
 from lfplay.probe_format import (
@@ -89,37 +90,40 @@ def parse_spec(spec, scene=None) -> ProbeLayout:
 
 # ------------------------------------------------------------------------------ record
 def record(scene, layout: ProbeLayout, frame: int = 0, *, spp: int = 16, size=(32, 16), light_samples: int = 1024,
-           seed: int = 0, bounces: int = 3, clamp_indirect: float = 4.0, threads: int | None = None) -> dict:
+           seed: int = 0, bounces: int = 3, clamp_indirect: float = 4.0, threads: int | None = None,
+           device: str | None = None) -> dict:
     """Path-trace the probes of one frame: {"sh": (P, 9, 3), "image": (P, H, W, 3), "valid": (P,),
-    "sun_visibility": (P,)} (linear radiance)."""
+    "sun_visibility": (P,)} (linear radiance). ``device``: "cpu" (default), "cuda", "cuda:N" or
+    "auto" (``lfplay.device.resolve``); on a GPU the rows launch one after another (no bands)."""
     import warp as wp
 
     from lfplay.capture import scenes
     from lfplay.kernels import probes as kp
-    scenes._ensure_loaded()
-    wp.load_module(kp, device="cpu")
-    g = scene.geometry(frame)
+    device = resolve_device(device)
+    scenes._ensure_loaded(device)
+    wp.load_module(kp, device=device)
+    g = scene.geometry(frame, device)
     geo, mat = g.structs()
     lt = scenes.lights_struct(scene.lighting)
     smp = scenes.sampling_struct(spp, bounces, seed, clamp_indirect)
     w, h = int(size[0]), int(size[1])
     pts = np.ascontiguousarray(layout.positions, np.float32)
     n = len(pts)
-    pts_wp = wp.array(pts, dtype=wp.vec3, device="cpu")
-    img = wp.zeros((n, h, w), dtype=wp.vec3, device="cpu")
-    shs = wp.zeros((n, h, w, 9), dtype=wp.vec3, device="cpu")
-    inside = wp.zeros((n, h, w), dtype=float, device="cpu")
-    sh_l = wp.zeros((n, 9), dtype=wp.vec3, device="cpu")
-    vis = wp.zeros(n, dtype=float, device="cpu")
+    pts_wp = wp.array(pts, dtype=wp.vec3, device=device)
+    img = wp.zeros((n, h, w), dtype=wp.vec3, device=device)
+    shs = wp.zeros((n, h, w, 9), dtype=wp.vec3, device=device)
+    inside = wp.zeros((n, h, w), dtype=float, device=device)
+    sh_l = wp.zeros((n, 9), dtype=wp.vec3, device=device)
+    vis = wp.zeros(n, dtype=float, device=device)
     wp.launch(kp.probe_lights, dim=n, inputs=[pts_wp, geo, lt, int(light_samples), int(seed) & 0x7FFFFFFF],
-              outputs=[sh_l, vis], device="cpu")
+              outputs=[sh_l, vis], device=device)
 
     def band(a, b):
         for r0 in range(a, b):  # one image row of every probe per launch, rows split over threads
             wp.launch(_row_kernel(), dim=(n, w), inputs=[pts_wp, geo, mat, lt, smp, w, h, r0],
-                      outputs=[img, shs, inside], device="cpu")
+                      outputs=[img, shs, inside], device=device)
 
-    run_bands(band, h, threads)
+    run_bands(band, h, _bands(threads, device))
     sh = shs.numpy().astype(np.float64).sum(axis=(1, 2)) + sh_l.numpy().astype(np.float64)
     sun_vis = vis.numpy().astype(np.float64)
     L = scene.lighting
@@ -130,6 +134,12 @@ def record(scene, layout: ProbeLayout, frame: int = 0, *, spp: int = 16, size=(3
     valid = inside.numpy().mean(axis=(1, 2)) < INSIDE_FRACTION
     return {"sh": sh.astype(np.float32), "image": img.numpy().reshape(n, h, w, 3).astype(np.float32),
             "valid": valid, "sun_visibility": sun_vis.astype(np.float32)}
+
+
+def _bands(threads: int | None, device: str) -> int | None:
+    """Row bands for ``run_bands``: ``threads`` on the CPU; one on a GPU (a launch there already
+    covers the rows in parallel)."""
+    return threads if device == "cpu" else 1
 
 
 _ROW_KERNEL = None
@@ -180,12 +190,13 @@ def write(tmp: Path, layout: ProbeLayout, frames: list[dict], *, sun=None, sourc
 
 
 def capture_probes(writer, scene, spec, frames: int, *, spp: int = 16, size=(32, 16), seed: int = 0,
-                   threads: int | None = None, progress=None) -> None:
-    """The capture hook: record ``spec``'s probes for ``frames`` frames into an open AssetWriter."""
+                   threads: int | None = None, progress=None, device: str | None = None) -> None:
+    """The capture hook: record ``spec``'s probes for ``frames`` frames into an open AssetWriter
+    (on ``device``, as ``record``)."""
     layout = parse_spec(spec, scene)
     recs = []
     for f in range(frames):
-        recs.append(record(scene, layout, f, spp=spp, size=size, seed=seed, threads=threads))
+        recs.append(record(scene, layout, f, spp=spp, size=size, seed=seed, threads=threads, device=device))
         if progress is not None:
             progress(1)
     L = scene.lighting
@@ -197,16 +208,18 @@ def capture_probes(writer, scene, spec, frames: int, *, spp: int = 16, size=(32,
 
 # ------------------------------------------------------------------- ground truth
 def path_traced_irradiance(scene, points, normals, frame: int = 0, *, spp: int = 256, seed: int = 1, bounces: int = 3,
-                           clamp_indirect: float = 4.0, threads: int | None = None):
+                           clamp_indirect: float = 4.0, threads: int | None = None, device: str | None = None):
     """The path tracer's own irradiance at free-space points on planes with unit normals:
-    (mean (N, 3), standard error of the mean (N, 3)). The ground truth for the probes."""
+    (mean (N, 3), standard error of the mean (N, 3)). The ground truth for the probes.
+    ``device`` as ``record``'s."""
     import warp as wp
 
     from lfplay.capture import scenes
     from lfplay.kernels import probes as kp
-    scenes._ensure_loaded()
-    wp.load_module(kp, device="cpu")
-    g = scene.geometry(frame)
+    device = resolve_device(device)
+    scenes._ensure_loaded(device)
+    wp.load_module(kp, device=device)
+    g = scene.geometry(frame, device)
     geo, mat = g.structs()
     lt = scenes.lights_struct(scene.lighting)
     smp = scenes.sampling_struct(spp, bounces, seed, clamp_indirect)
@@ -218,15 +231,15 @@ def path_traced_irradiance(scene, points, normals, frame: int = 0, *, spp: int =
     var = np.zeros((n, 3), np.float32)
 
     def band(a, b):
-        o = wp.zeros(b - a, dtype=wp.vec3, device="cpu")
-        v = wp.zeros(b - a, dtype=wp.vec3, device="cpu")
-        wp.launch(kp.irradiance_mc, dim=b - a, inputs=[wp.array(p[a:b], dtype=wp.vec3, device="cpu"),
-                                                       wp.array(nn[a:b], dtype=wp.vec3, device="cpu"), geo, mat, lt, smp],
-                  outputs=[o, v], device="cpu")
+        o = wp.zeros(b - a, dtype=wp.vec3, device=device)
+        v = wp.zeros(b - a, dtype=wp.vec3, device=device)
+        wp.launch(kp.irradiance_mc, dim=b - a, inputs=[wp.array(p[a:b], dtype=wp.vec3, device=device),
+                                                       wp.array(nn[a:b], dtype=wp.vec3, device=device), geo, mat, lt, smp],
+                  outputs=[o, v], device=device)
         out[a:b] = o.numpy()
         var[a:b] = v.numpy()
 
-    run_bands(band, n, threads)
+    run_bands(band, n, _bands(threads, device))
     return out.astype(np.float64), np.sqrt(np.maximum(var.astype(np.float64), 0.0) / spp)
 
 def pack_blender_probes(writer, src: Path, capture_file: str) -> None:

@@ -168,7 +168,7 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
             if probes is not None:
                 from .probes import capture_probes
 
-                capture_probes(w, sc, probes, n, spp=probe_spp, seed=seed, threads=threads)
+                capture_probes(w, sc, probes, n, spp=probe_spp, seed=seed, threads=threads, device=device)
             if sc.plane_distance:
                 w.extra["focus_distance"] = float(sc.plane_distance)
             w.extra["default_pose"] = sc.default_view.to_json()
