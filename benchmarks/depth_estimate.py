@@ -11,6 +11,15 @@ Per scene (ground truth ignored by the estimate):
    with depth-based focusing, against the best single focus plane (a sweep of 41 planes
    across the scene's disparity range, aperture 1.01 and 1.5 camera spacings).
 
+3. speed (``--speed``): ``estimate_depth`` over the 80 kept cameras (each camera after the
+   first seeded by its estimated neighbours, a band of planes around the seed) against the
+   full sweep per camera (``EstimateSettings(propagate=False)``, the path before the seeded
+   band), timed on ``--sample`` cameras and scaled to 80 (its cost is the same for every
+   camera), alternating the two in ``--rounds`` rounds in one process (a shared machine's
+   noise falls on both alike); printed as seconds and the ratio. Accuracy of the seeded band
+   at the centre camera: its estimate from its two nearest cameras' full-sweep depth
+   (``estimate_from_neighbours``), MSE x 100 and BadPix 0.07 beside the full sweep's.
+
 ``--factor N`` runs on the scene downscaled N times (the tests use it); numbers at
 ``--factor 1`` are the full-resolution ones the report quotes.
 """
@@ -96,6 +105,42 @@ def playback(src: Path, out: Path, settings=None) -> dict:
             "estimate_seconds": (rep.estimate or {}).get("seconds"), "finite": bool(np.isfinite(depth.rgb).all())}
 
 
+def speed(src: Path, rounds: int = 2, sample: int = 4) -> dict:
+    from lfplay.asset.images import read_image
+    from lfplay.depth.estimate import EstimateSettings, estimate_camera, estimate_depth, estimate_from_neighbours
+    from lfplay.eval.depth_metrics import hci_metrics
+    from lfplay.importers.common import read_pfm
+    from lfplay.importers.hci import hci_bracket, read_hci_config
+
+    sc = read_hci_config(src)
+    cams = sc.cameras()
+    imgs = [read_image(src / f"input_Cam{i:03d}.png") for i in range(len(cams))]
+    near, far = hci_bracket(sc)
+    c = sc.centre[0] * sc.nx + sc.centre[1]
+    keep = [i for i in range(len(cams)) if i != c]
+    kc, ki = [cams[i] for i in keep], [imgs[i] for i in keep]
+    old = EstimateSettings(propagate=False)
+    picks = [int(round(x)) for x in np.linspace(0, len(keep) - 1, sample)]
+    estimate_depth(kc, ki, near, far, which=picks[:2])  # compile, warm caches
+    t_new, t_old = [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        estimate_depth(kc, ki, near, far)
+        t_new.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        estimate_depth(kc, ki, near, far, old, which=picks)
+        t_old.append((time.perf_counter() - t0) * len(keep) / len(picks))
+    gt = read_pfm(src / "gt_disp_lowres.pfm")
+    full = {j: estimate_camera(j, cams, imgs, near, far) for j in (c - 1, c - sc.nx)}
+    band = estimate_from_neighbours(c, cams, imgs, full, near, far)
+    centre = estimate_camera(c, cams, imgs, near, far)
+    mb = hci_metrics(sc.disparity_from_depth(band), gt)
+    mf = hci_metrics(sc.disparity_from_depth(centre), gt)
+    return {"cameras": len(keep), "new_seconds": min(t_new), "old_seconds": min(t_old),
+            "speedup": min(t_old) / min(t_new), "band_centre": {k: mb[k] for k in ("mse_x100", "badpix_007")},
+            "full_centre": {k: mf[k] for k in ("mse_x100", "badpix_007")}}
+
+
 def read_hci_size(src: Path) -> list[int]:
     from lfplay.importers.hci import read_hci_config
 
@@ -110,6 +155,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="benchmarks/out/depth_estimate")
     ap.add_argument("--skip-playback", action="store_true")
     ap.add_argument("--skip-metrics", action="store_true")
+    ap.add_argument("--speed", action="store_true", help="time the seeded band against the full sweep per camera")
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--sample", type=int, default=4)
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -120,6 +168,9 @@ def main(argv=None) -> int:
         if not a.skip_metrics:
             r["metrics"] = metrics(src)
             print(scene, "metrics", json.dumps(r["metrics"]), flush=True)
+        if a.speed:
+            r["speed"] = speed(src, a.rounds, a.sample)
+            print(scene, "speed", json.dumps(r["speed"]), flush=True)
         if not a.skip_playback:
             r["playback"] = playback(src, out / f"{scene}_x{a.factor}.lf")
             print(scene, "playback", json.dumps(r["playback"]), flush=True)

@@ -1,7 +1,8 @@
 """Plane-sweep matching cost for depth estimation (``lfplay.depth.estimate``).
 
 One launch fills a cost volume (D, H, W) for one reference camera: for each fronto-parallel
-plane d of the reference (z-depth ``1 / inv_z[d]``), each reference pixel's point on the
+plane d of the reference (z-depth ``1 / inv_z[d]``; ``band_cost``: each pixel's own planes
+``1 / inv_z[d, i, j]``, the refinement around a coarser estimate), each reference pixel's point on the
 plane is projected into every neighbour, the neighbour's colour and gradient are sampled
 bilinearly, and the per-neighbour cost is the truncated colour + gradient difference
 (Hosni et al. 2011). The neighbours' costs are combined robustly: the mean of the ``keep``
@@ -12,6 +13,8 @@ import warp as wp
 
 MAX_NEIGHBOURS = 16
 vec16 = wp.types.vector(length=MAX_NEIGHBOURS, dtype=wp.float32)
+
+wp.set_module_options({"enable_backward": False})  # forward only: no adjoint code to compile
 
 
 @wp.func
@@ -34,28 +37,27 @@ def sample3(img: wp.array3d(dtype=wp.vec3), n: int, u: float, v: float) -> wp.ve
     return a * (1.0 - fy) + b * fy
 
 
-@wp.kernel
-def sweep_cost(
-    ref: wp.array3d(dtype=wp.vec3),  # (1, H, W): r, g, b of the reference
-    ref_g: wp.array3d(dtype=wp.vec3),  # (1, H, W): gx, gy, 0 of the reference's grey image
-    nb: wp.array3d(dtype=wp.vec3),  # (K, Hn, Wn) neighbours' colour
-    nb_g: wp.array3d(dtype=wp.vec3),  # (K, Hn, Wn) neighbours' gradients
-    ref_k: wp.vec4,  # fx, fy, cx, cy of the reference
+@wp.func
+def plane_cost(
+    ref: wp.array3d(dtype=wp.vec3),
+    ref_g: wp.array3d(dtype=wp.vec3),
+    nb: wp.array3d(dtype=wp.vec3),
+    nb_g: wp.array3d(dtype=wp.vec3),
+    ref_k: wp.vec4,
     nb_k: wp.array(dtype=wp.vec4),
-    nb_rot: wp.array(dtype=wp.mat33),  # neighbour-from-reference rotation
-    nb_t: wp.array(dtype=wp.vec3),  # neighbour-from-reference translation
-    inv_z: wp.array(dtype=float),  # (D,) plane inverse depths
+    nb_rot: wp.array(dtype=wp.mat33),
+    nb_t: wp.array(dtype=wp.vec3),
     n_nb: int,
     keep: int,
     tau_c: float,
     tau_g: float,
     alpha: float,
-    row0: int,
-    cost: wp.array3d(dtype=float),  # (D, H, W)
-):
-    d, ii, j = wp.tid()
-    i = ii + row0
-    z = 1.0 / inv_z[d]
+    i: int,
+    j: int,
+    z: float,
+) -> float:
+    """Reference pixel (i, j)'s cost on the plane at z-depth ``z``: the mean of the ``keep``
+    smallest truncated colour + gradient differences over the neighbours that see the point."""
     p = wp.vec3((float(j) + 0.5 - ref_k[2]) / ref_k[0] * z, -(float(i) + 0.5 - ref_k[3]) / ref_k[1] * z, -z)
     c0 = ref[0, i, j]
     g0 = ref_g[0, i, j]
@@ -77,10 +79,8 @@ def sweep_cost(
                 dg = wp.abs(g1[0] - g0[0]) + wp.abs(g1[1] - g0[1])
                 cs[nv] = (1.0 - alpha) * wp.min(dc, tau_c) + alpha * wp.min(dg, tau_g)
                 nv += 1
-    worst = (1.0 - alpha) * tau_c + alpha * tau_g
     if nv == 0:
-        cost[d, i, j] = worst
-        return
+        return (1.0 - alpha) * tau_c + alpha * tau_g
     m = wp.min(keep, nv)
     total = float(0.0)
     for r in range(m):  # the m smallest, by repeated selection (n_nb <= 16)
@@ -92,7 +92,59 @@ def sweep_cost(
                 bi = n
         total += best
         cs[bi] = 1.0e30
-    cost[d, i, j] = total / float(m)
+    return total / float(m)
+
+
+@wp.kernel
+def sweep_cost(
+    ref: wp.array3d(dtype=wp.vec3),  # (1, H, W): r, g, b of the reference
+    ref_g: wp.array3d(dtype=wp.vec3),  # (1, H, W): gx, gy, 0 of the reference's grey image
+    nb: wp.array3d(dtype=wp.vec3),  # (K, Hn, Wn) neighbours' colour
+    nb_g: wp.array3d(dtype=wp.vec3),  # (K, Hn, Wn) neighbours' gradients
+    ref_k: wp.vec4,  # fx, fy, cx, cy of the reference
+    nb_k: wp.array(dtype=wp.vec4),
+    nb_rot: wp.array(dtype=wp.mat33),  # neighbour-from-reference rotation
+    nb_t: wp.array(dtype=wp.vec3),  # neighbour-from-reference translation
+    inv_z: wp.array(dtype=float),  # (D,) plane inverse depths
+    n_nb: int,
+    keep: int,
+    tau_c: float,
+    tau_g: float,
+    alpha: float,
+    row0: int,
+    cost: wp.array3d(dtype=float),  # (D, H, W)
+):
+    """The full sweep: every pixel on the same D planes."""
+    d, ii, j = wp.tid()
+    i = ii + row0
+    cost[d, i, j] = plane_cost(ref, ref_g, nb, nb_g, ref_k, nb_k, nb_rot, nb_t, n_nb, keep, tau_c, tau_g, alpha,
+                               i, j, 1.0 / inv_z[d])
+
+
+@wp.kernel
+def band_cost(
+    ref: wp.array3d(dtype=wp.vec3),
+    ref_g: wp.array3d(dtype=wp.vec3),
+    nb: wp.array3d(dtype=wp.vec3),
+    nb_g: wp.array3d(dtype=wp.vec3),
+    ref_k: wp.vec4,
+    nb_k: wp.array(dtype=wp.vec4),
+    nb_rot: wp.array(dtype=wp.mat33),
+    nb_t: wp.array(dtype=wp.vec3),
+    inv_z: wp.array3d(dtype=float),  # (P, H, W): each pixel's own plane inverse depths
+    n_nb: int,
+    keep: int,
+    tau_c: float,
+    tau_g: float,
+    alpha: float,
+    row0: int,
+    cost: wp.array3d(dtype=float),  # (P, H, W)
+):
+    """The refinement: P planes per pixel, each pixel's own (a band around a coarser estimate)."""
+    d, ii, j = wp.tid()
+    i = ii + row0
+    cost[d, i, j] = plane_cost(ref, ref_g, nb, nb_g, ref_k, nb_k, nb_rot, nb_t, n_nb, keep, tau_c, tau_g, alpha,
+                               i, j, 1.0 / inv_z[d, i, j])
 
 
 # ---------------------------------------------------------------- guided filter (He et al.)
@@ -153,3 +205,27 @@ def guided_out(ma: wp.array3d(dtype=float), mb: wp.array3d(dtype=float), g: wp.a
                out: wp.array3d(dtype=float)):
     d, i, j = wp.tid()
     out[d, i, j] = ma[d, i, j] * g[i, j] + mb[d, i, j]
+
+
+# ------------------------------------------------------------- depth carried to another camera
+@wp.kernel
+def splat_inverse_depth(
+    inv: wp.array2d(dtype=float),  # (H, W) the source camera's inverse depth
+    src_k: wp.vec4,  # fx, fy, cx, cy of the source
+    dst_k: wp.vec4,
+    rot: wp.mat33,  # destination-from-source rotation
+    t: wp.vec3,  # destination-from-source translation
+    out: wp.array2d(dtype=float),  # (Hd, Wd) zeros in: the largest inverse depth landing in each pixel out
+):
+    """Forward-project each source pixel's point into the destination; the nearest point per
+    destination pixel wins (an atomic max of inverse depth: a z-buffer)."""
+    i, j = wp.tid()
+    z = 1.0 / inv[i, j]
+    p = wp.vec3((float(j) + 0.5 - src_k[2]) / src_k[0] * z, -(float(i) + 0.5 - src_k[3]) / src_k[1] * z, -z)
+    q = rot * p + t
+    zq = -q[2]
+    if zq > 1.0e-9:
+        u = wp.floor(dst_k[0] * q[0] / zq + dst_k[2])
+        v = wp.floor(dst_k[3] - dst_k[1] * q[1] / zq)
+        if u >= 0.0 and v >= 0.0 and u < float(out.shape[1]) and v < float(out.shape[0]):
+            wp.atomic_max(out, int(v), int(u), 1.0 / zq)

@@ -1,6 +1,6 @@
 """Per-camera depth estimated from the views themselves (``--depth estimate``).
 
-For each camera (the reference), a plane sweep over its nearest neighbours:
+For one camera (the reference), a plane sweep over its nearest neighbours:
 
 1. cost volume: for D fronto-parallel planes of the reference, uniform in inverse depth
    between ``near`` and ``far``, each reference pixel's point on the plane is projected into
@@ -15,6 +15,24 @@ For each camera (the reference), a plane sweep over its nearest neighbours:
    support follows colour edges instead of blurring depth across them;
 3. winner takes all per pixel, with a parabola through the neighbouring planes' costs for
    sub-plane precision, then a 3x3 median.
+
+For all the cameras of a capture (:func:`estimate_depth`), only the first camera (the one
+nearest the centroid, and any camera far from every camera estimated before it) pays for
+the whole sweep: the others are taken in :func:`propagation_order`, each seeded with its two
+nearest estimated cameras' depth forward-warped into it (:func:`warp_inverse_depth`, the
+holes an occluder uncovers filled with background, :func:`fill_background`), and matched on
+only ``band`` planes per pixel around that seed (``band_cost``: each pixel its own planes),
+then filtered and refined as above. The seed is within a plane or two of the answer almost
+everywhere, so the band finds what the whole sweep would, for a fraction of the planes.
+The band's planes are relative to each pixel's seed; the guided filter then averages a
+correction over its window, so a seed's own noise at the scale of that window passes
+through: a warped full-resolution depth has little, an upsampled coarse one much (which is
+why the pyramid below smooths its seed first).
+
+``coarse_size`` > 0 adds a resolution pyramid to the full sweep (for large views): the sweep
+on views halved while their shorter side stays at least ``coarse_size``, then at each finer
+level a band around the coarser estimate, smoothed and split at its edges
+(:func:`band_planes`).
 
 The bracket ``(near, far)`` is the importer's where the data states one (the HCI
 benchmark's disparity range), else :func:`auto_bracket` finds it with a coarse sweep over a
@@ -34,7 +52,7 @@ from lfplay import warp_init
 from lfplay.device import DEFAULT_DEVICE
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
-from lfplay.parallel import run_bands
+from lfplay.parallel import default_threads, run_bands
 
 MAX_NEIGHBOURS = 16  # the kernel's limit (lfplay.kernels.depth_estimate.MAX_NEIGHBOURS)
 
@@ -48,13 +66,27 @@ class EstimateSettings:
         spread: 0, the nearest centres; > 0, spread over directions within ``spread`` times
             the nearest distance (``neighbours``).
         keep: neighbours' costs averaged per pixel and plane (the smallest); 0: half of them.
-        planes: sweep planes (0: from the disparity span, half a pixel per plane at the
-            farthest neighbour, 32..128).
+        planes: planes of the full sweep at the coarsest level (0: from the disparity span,
+            half a pixel per plane at the farthest neighbour, 32..128).
         tau_c, tau_g, alpha: truncations of the colour and gradient terms, and their mix.
-        radius: guided-filter radius in pixels (0: 9 px at 512 px, scaled with the image).
+        radius: guided-filter radius in pixels at full resolution (0: 9 px at 512 px, scaled
+            with the image); each level scales it with its size.
         eps: guided-filter regulariser.
         max_size: views whose shorter side is larger are estimated downscaled to about this
             size (box filter), and the depth upsampled (bilinear in inverse depth).
+        coarse_size: the full sweep runs on views halved while their shorter side stays at
+            least this (a pyramid of box-filtered halvings); each finer level then matches only
+            ``band`` planes per pixel around the coarser estimate. 0: one full sweep at full
+            resolution (no pyramid).
+        band: planes per pixel at each finer level (odd, at least 3).
+        band_step: their spacing, in pixels of that level at the farthest neighbour.
+        refine_neighbours: neighbours in the band (0: ``neighbours``): the nearest of the full
+            sweep's.
+        propagate: :func:`estimate_depth` seeds each camera with its estimated neighbours'
+            depth and matches only the band (module docstring); False: the full sweep for every
+            camera.
+        reach: a camera whose nearest estimated camera is farther than ``reach`` times its own
+            nearest-neighbour distance gets the full sweep instead.
     """
 
     neighbours: int = 8
@@ -67,11 +99,18 @@ class EstimateSettings:
     radius: int = 0
     eps: float = 1e-4
     max_size: int = 1024
+    coarse_size: int = 0
+    band: int = 7
+    band_step: float = 0.5
+    refine_neighbours: int = 0
+    propagate: bool = True
+    reach: float = 1.5
 
 
 # ------------------------------------------------------------------------------ inputs
 def _grey(img: np.ndarray) -> np.ndarray:
-    return np.asarray(img, np.float32)[..., :3].mean(axis=-1)
+    a = np.asarray(img, np.float32)
+    return (a[..., 0] + a[..., 1] + a[..., 2]) * np.float32(1.0 / 3.0)
 
 
 def gradients(img: np.ndarray) -> np.ndarray:
@@ -136,7 +175,8 @@ def plane_count(ref: Camera, nbs: list[Camera], near: float, far: float, step_px
 
 # --------------------------------------------------------------------------- cost volume
 def cost_volume_numpy(ref_img, ref_cam: Camera, nb_imgs, nb_cams, inv_z, s: EstimateSettings) -> np.ndarray:
-    """NumPy reference of ``sweep_cost``: (D, H, W) float32 cost volume."""
+    """NumPy reference of ``sweep_cost`` (``inv_z`` (D,): every pixel on the same planes) and
+    of ``band_cost`` (``inv_z`` (D, H, W): each pixel's own planes): (D, H, W) float32 cost volume."""
     ref_img = np.asarray(ref_img, np.float32)
     h, w = ref_img.shape[:2]
     rg = gradients(ref_img)
@@ -147,8 +187,8 @@ def cost_volume_numpy(ref_img, ref_cam: Camera, nb_imgs, nb_cams, inv_z, s: Esti
     worst = (1 - s.alpha) * s.tau_c + s.alpha * s.tau_g
     out = np.empty((len(inv_z), h, w), np.float32)
     nbg = [gradients(im) for im in nb_imgs]
-    for d, iz in enumerate(inv_z):
-        p = ray * (1.0 / iz)
+    for d, iz in enumerate(np.asarray(inv_z, np.float64)):
+        p = ray * (1.0 / iz)[..., None]
         costs = []
         for im, gim, cam in zip(nb_imgs, nbg, nb_cams):
             r, t = relative(ref_cam, cam)
@@ -193,9 +233,13 @@ def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 class _WarpSweep:
-    """The Warp launch of ``sweep_cost`` for one reference (inputs uploaded once)."""
+    """The Warp launches of ``sweep_cost`` / ``band_cost`` for one reference (inputs uploaded once).
 
-    def __init__(self, ref_img, ref_cam: Camera, nb_imgs, nb_cams, s: EstimateSettings):
+    ``ref_grad`` / ``nb_grads``: the images' :func:`gradients` where the caller holds them
+    already (a pyramid computes each image's once for all the references it serves)."""
+
+    def __init__(self, ref_img, ref_cam: Camera, nb_imgs, nb_cams, s: EstimateSettings, ref_grad=None,
+                 nb_grads=None):
         wp = warp_init.init()
         from lfplay.kernels import depth_estimate as kd
 
@@ -205,10 +249,12 @@ class _WarpSweep:
         ref_img = np.asarray(ref_img, np.float32)
         self.h, self.w = ref_img.shape[:2]
         f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731
+        ref_grad = gradients(ref_img) if ref_grad is None else ref_grad
+        nb_grads = [gradients(im) for im in nb_imgs] if nb_grads is None else nb_grads
         self.ref = wp.array(f32(ref_img[None, ..., :3]), dtype=wp.vec3, device=self.dev)
-        self.ref_g = wp.array(f32(gradients(ref_img)[None]), dtype=wp.vec3, device=self.dev)
-        self.nb = wp.array(f32(np.stack([im[..., :3] for im in nb_imgs])), dtype=wp.vec3, device=self.dev)
-        self.nb_g = wp.array(f32(np.stack([gradients(im) for im in nb_imgs])), dtype=wp.vec3, device=self.dev)
+        self.ref_g = wp.array(f32(ref_grad[None]), dtype=wp.vec3, device=self.dev)
+        self.nb = wp.array(f32(np.stack([np.asarray(im)[..., :3] for im in nb_imgs])), dtype=wp.vec3, device=self.dev)
+        self.nb_g = wp.array(f32(np.stack(nb_grads)), dtype=wp.vec3, device=self.dev)
         rel = [relative(ref_cam, c) for c in nb_cams]
         self.rot = wp.array(f32(np.stack([r for r, _ in rel])), dtype=wp.mat33, device=self.dev)
         self.t = wp.array(f32(np.stack([t for _, t in rel])), dtype=wp.vec3, device=self.dev)
@@ -219,12 +265,19 @@ class _WarpSweep:
         self.s = s
 
     def run(self, inv_z, threads=None) -> np.ndarray:
+        """(D, H, W) cost at ``inv_z``: (D,) planes for every pixel, or (D, H, W) per pixel."""
         wp, s = self.wp, self.s
-        iz = wp.array(np.asarray(inv_z, np.float32), dtype=float, device=self.dev)
-        out = wp.zeros((len(inv_z), self.h, self.w), dtype=float, device=self.dev)
+        inv_z = np.asarray(inv_z, np.float32)
+        if inv_z.ndim == 1:
+            kernel, iz = self.kd.sweep_cost, wp.array(inv_z, dtype=float, device=self.dev)
+        elif inv_z.shape[1:] == (self.h, self.w):
+            kernel, iz = self.kd.band_cost, wp.array(np.ascontiguousarray(inv_z), dtype=float, device=self.dev)
+        else:
+            raise Error(f"depth estimate: planes of shape {inv_z.shape}, expected (D,) or (D, {self.h}, {self.w})")
+        out = wp.empty((len(inv_z), self.h, self.w), dtype=float, device=self.dev)
 
         def band(r0, r1):
-            wp.launch(self.kd.sweep_cost, dim=(len(inv_z), r1 - r0, self.w), device=self.dev,
+            wp.launch(kernel, dim=(len(inv_z), r1 - r0, self.w), device=self.dev,
                       inputs=[self.ref, self.ref_g, self.nb, self.nb_g, self.rk, self.nk, self.rot, self.t, iz, self.n,
                               self.keep, float(s.tau_c), float(s.tau_g), float(s.alpha), r0, out])
             wp.synchronize_device(self.dev)
@@ -235,7 +288,8 @@ class _WarpSweep:
 
 def cost_volume(ref_img, ref_cam, nb_imgs, nb_cams, inv_z, s: EstimateSettings | None = None, *, impl: str = "warp",
                 threads=None) -> np.ndarray:
-    """(D, H, W) plane-sweep cost of ``ref_cam`` against ``nb_cams`` at inverse depths ``inv_z``."""
+    """(D, H, W) plane-sweep cost of ``ref_cam`` against ``nb_cams`` at inverse depths ``inv_z``
+    ((D,) for every pixel, or (D, H, W): each pixel's own)."""
     s = s or EstimateSettings()
     if impl == "numpy":
         return cost_volume_numpy(ref_img, ref_cam, nb_imgs, nb_cams, inv_z, s)
@@ -264,17 +318,18 @@ def _box(a: np.ndarray, r: int) -> np.ndarray:
 def guided_filter(guide: np.ndarray, vol: np.ndarray, r: int, eps: float, *, impl: str = "warp") -> np.ndarray:
     """Guided filter (He et al.) of each slice of ``vol`` (D, H, W) with the grey ``guide`` (H, W)
     (Warp kernels; ``impl="numpy"``: the NumPy reference)."""
-    if impl == "warp":
-        out = np.empty(vol.shape, np.float32)
-
-        def part(d0, d1):  # slices are independent: split them over the thread pool
-            out[d0:d1] = _guided_warp(guide, vol[d0:d1], r, eps)
-
-        run_bands(part, vol.shape[0])
-        return out
-    g = np.asarray(guide, np.float32)
+    g = np.ascontiguousarray(guide, np.float32)
     mg = _box(g, r)
     vg = _box(g * g, r) - mg * mg
+    if impl == "warp":
+        out = np.empty(vol.shape, np.float32)
+        parts = min(default_threads(), vol.shape[0])
+
+        def part(d0, d1):  # slices are independent: split them over the thread pool
+            out[d0:d1] = _guided_warp(g, mg, vg, vol[d0:d1], r, eps)
+
+        run_bands(part, vol.shape[0], parts, split=1)
+        return out
     mp = _box(vol, r)
     cov = _box(vol * g[None], r) - mg[None] * mp
     a = cov / (vg[None] + eps)
@@ -282,14 +337,12 @@ def guided_filter(guide: np.ndarray, vol: np.ndarray, r: int, eps: float, *, imp
     return _box(a, r) * g[None] + _box(b, r)
 
 
-def _guided_warp(guide: np.ndarray, vol: np.ndarray, r: int, eps: float) -> np.ndarray:
+def _guided_warp(g: np.ndarray, mg: np.ndarray, vg: np.ndarray, vol: np.ndarray, r: int, eps: float) -> np.ndarray:
+    """The guided filter's Warp launches for slices ``vol`` given the guide's window mean and variance."""
     wp = warp_init.init()
     from lfplay.kernels import depth_estimate as kd
 
     dev = DEFAULT_DEVICE
-    g = np.ascontiguousarray(guide, np.float32)
-    mg = _box(g, r)
-    vg = _box(g * g, r) - mg * mg
     dn, h, w = vol.shape
     gw, mgw, vgw = (wp.array(x, dtype=float, device=dev) for x in (g, mg, vg))
     p = wp.array(np.ascontiguousarray(vol, np.float32), dtype=float, device=dev)
@@ -307,18 +360,26 @@ def _guided_warp(guide: np.ndarray, vol: np.ndarray, r: int, eps: float) -> np.n
     box(a, mp)
     box(b, mpg)
     wp.launch(kd.guided_out, dim=(dn, h, w), inputs=[mp, mpg, gw, p], device=dev)
+    wp.synchronize_device(dev)
     return p.numpy()
 
 
-def _median3(a: np.ndarray) -> np.ndarray:
+def _stack3(a: np.ndarray) -> np.ndarray:
     p = np.pad(a, 1, mode="edge")
     h, w = a.shape
-    st = np.stack([p[i:i + h, j:j + w] for i in range(3) for j in range(3)])
-    return np.median(st, axis=0)
+    return np.stack([p[i:i + h, j:j + w] for i in range(3) for j in range(3)])
+
+
+def _median3(a: np.ndarray) -> np.ndarray:
+    return np.median(_stack3(a), axis=0)
 
 
 def winner(vol: np.ndarray, inv_z: np.ndarray) -> np.ndarray:
-    """Per-pixel inverse depth of the least cost, refined by a parabola through its neighbours."""
+    """Per-pixel inverse depth of the least cost, refined by a parabola through its neighbours.
+
+    ``inv_z`` (D,): the planes of every pixel, uniform; (D, H, W): each pixel's own, ascending,
+    where the parabola is fitted only between planes evenly spaced about the winner (a band's
+    planes; not across the gap between two bands of an edge pixel)."""
     d = np.argmin(vol, axis=0)
     n = len(inv_z)
     dc = np.clip(d, 1, n - 2)
@@ -328,9 +389,19 @@ def winner(vol: np.ndarray, inv_z: np.ndarray) -> np.ndarray:
     den = cm - 2 * c0 + cp
     off = np.where(den > 1e-12, 0.5 * (cm - cp) / np.maximum(den, 1e-12), 0.0)
     off = np.where((d == dc) & (n >= 3), np.clip(off, -0.5, 0.5), 0.0)
-    idx = d + off
-    step = (inv_z[-1] - inv_z[0]) / max(n - 1, 1)
-    return (inv_z[0] + idx * step).astype(np.float64)
+    inv_z = np.asarray(inv_z, np.float64)
+    if inv_z.ndim == 1:
+        idx = d + off
+        step = (inv_z[-1] - inv_z[0]) / max(n - 1, 1)
+        return (inv_z[0] + idx * step).astype(np.float64)
+    z0 = np.take_along_axis(inv_z, d[None], 0)[0]
+    if n < 3:
+        return z0
+    zm = np.take_along_axis(inv_z, (dc - 1)[None], 0)[0]
+    zp = np.take_along_axis(inv_z, (dc + 1)[None], 0)[0]
+    sm, sp = np.take_along_axis(inv_z, dc[None], 0)[0] - zm, zp - np.take_along_axis(inv_z, dc[None], 0)[0]
+    even = (sp > 0) & (np.abs(sp - sm) <= 1e-3 * sp)
+    return z0 + np.where(even, off, 0.0) * sp
 
 
 # ------------------------------------------------------------------------------ the estimate
@@ -341,65 +412,431 @@ def inverse_planes(near: float, far: float, n: int) -> np.ndarray:
     return np.linspace(1.0 / far, 1.0 / near, n)
 
 
+def pyramid_factors(height: int, width: int, coarse_size: int) -> list[int]:
+    """Downscale factors of the levels, coarsest first: halvings while the shorter side stays
+    at least ``coarse_size`` (``[1]``: one level, the full sweep at full resolution)."""
+    f = 1
+    while coarse_size > 0 and min(height, width) // (2 * f) >= coarse_size:
+        f *= 2
+    out = []
+    while f >= 1:
+        out.append(f)
+        f //= 2
+    return out
+
+
+def band_planes(coarse: np.ndarray, shape, step: float, n: int, lo_lim: float, hi_lim: float,
+                smooth: int = 0, edges: bool = True) -> np.ndarray:
+    """(n, H, W) ascending inverse depths per pixel of ``shape`` around the coarser level's
+    inverse depth ``coarse`` (h, w), upsampled: n planes ``step`` apart centred on it; where
+    the coarse 3x3 neighbourhood spans more than the band (a depth edge, blurred by the coarse
+    level) and ``edges`` holds, (n - 1) / 2 planes around its least and its greatest inverse depth each and one at
+    the centre, so that the pixel can take either side of the edge. Clipped to [lo_lim, hi_lim].
+
+    NumPy reference and implementation (a few operations per pixel and plane)."""
+    if n < 3 or n % 2 == 0:
+        raise Error(f"depth estimate: band planes must be odd and at least 3, got {n}")
+    st = _stack3(coarse)
+    c = _upsample_inv(coarse, shape)
+    if smooth > 0:
+        c = _box(c, smooth).astype(np.float64)
+    lo = _upsample_inv(st.min(axis=0), shape)
+    hi = _upsample_inv(st.max(axis=0), shape)
+    half = (n - 1) // 2
+    out = c[None] + ((np.arange(n) - half) * step)[:, None, None]
+    edge = (hi - lo) > half * step
+    if edges and edge.any():
+        side = (np.arange(half) - (half - 1) / 2) * step
+        split = np.concatenate([lo[edge][None] + side[:, None], c[edge][None], hi[edge][None] + side[:, None]])
+        out[:, edge] = np.sort(split, axis=0)
+    return np.clip(out, lo_lim, hi_lim)
+
+
+def _upsample_inv(inv: np.ndarray, shape) -> np.ndarray:
+    """(h, w) -> ``shape``, bilinear (pixel centres aligned)."""
+    h, w = inv.shape
+    hh, ww = shape
+    if (h, w) == (hh, ww):
+        return np.asarray(inv, np.float64)
+    u = (np.arange(ww) + 0.5) * w / ww
+    v = (np.arange(hh) + 0.5) * h / hh
+    uu, vv = np.meshgrid(u, v)
+    return _bilinear(np.asarray(inv, np.float64)[..., None], uu, vv)[..., 0].astype(np.float64)
+
+
+class _Pyramid:
+    """The views at each level's downscale factor (box filter, intrinsics scaled exactly), with
+    their gradients, computed once per view and level and shared by every reference."""
+
+    def __init__(self, cameras: list[Camera], images, factors: list[int]):
+        self.cameras, self.images, self.factors = cameras, images, factors
+        self._img: dict = {}
+        self._grad: dict = {}
+        self._cams = {f: [_scale_camera(c, f) for c in cameras] for f in factors}
+
+    def cams(self, f: int) -> list[Camera]:
+        return self._cams[f]
+
+    def image(self, f: int, i: int) -> np.ndarray:
+        key = (f, i)
+        if key not in self._img:
+            src = np.asarray(self.images[i], np.float32)[..., :3] if f == 1 else None
+            if src is None:  # halve the next finer level (the same box filter as one step)
+                finer = f // 2
+                src = _downscale(self.image(finer, i), 2)
+            self._img[key] = np.ascontiguousarray(src, np.float32)
+        return self._img[key]
+
+    def grad(self, f: int, i: int) -> np.ndarray:
+        key = (f, i)
+        if key not in self._grad:
+            self._grad[key] = gradients(self.image(f, i))
+        return self._grad[key]
+
+    def release(self, f: int) -> None:
+        """Forget level ``f``'s views (finer levels need their own only)."""
+        for d in (self._img, self._grad):
+            for key in [k for k in d if k[0] == f]:
+                del d[key]
+
+
+def _scale_camera(c: Camera, f: int) -> Camera:
+    if f == 1:
+        return c
+    k = c.intrinsics
+    return Camera(c.pose, Intrinsics(k.width // f, k.height // f, k.fx / f, k.fy / f, k.cx / f, k.cy / f), c.name)
+
+
+class StageProgress:
+    """A progress line per stage of the estimate on stderr: on a terminal one line that counts
+    the cameras as they finish, elsewhere (a log, a pipe) one plain line per finished stage,
+    ``depth estimate: stage N/M NAME ... S s``. Stages are added as a caller plans them
+    (:func:`estimate_depth` adds its own to those its caller added)."""
+
+    def __init__(self, enabled: bool = True, stream=None):
+        import sys
+
+        self.enabled = bool(enabled)
+        self.stream = stream if stream is not None else sys.stderr
+        self.total = 0
+        self.done = 0
+        try:
+            self.tty = bool(self.stream.isatty())
+        except (AttributeError, ValueError):
+            self.tty = False
+        self._name, self._t0 = "", 0.0
+
+    def plan(self, n: int) -> None:
+        self.total += int(n)
+
+    def start(self, name: str) -> None:
+        self._name, self._t0 = name, time.perf_counter()
+        self.tick(0, 0)
+
+    def tick(self, k: int, n: int) -> None:
+        if self.enabled and self.tty:
+            count = f", {k}/{n} cameras" if n else ""
+            print(f"\r\x1b[Kdepth estimate: stage {self.done + 1}/{self.total} {self._name}{count}, "
+                  f"{time.perf_counter() - self._t0:.1f} s", end="", file=self.stream, flush=True)
+
+    def finish(self) -> None:
+        self.done += 1
+        if self.enabled:
+            line = (f"depth estimate: stage {self.done}/{self.total} {self._name} ... "
+                    f"{time.perf_counter() - self._t0:.1f} s")
+            print(("\r\x1b[K" if self.tty else "") + line, file=self.stream, flush=True)
+
+
+def _level_name(f: int, first: bool) -> str:
+    res = "full resolution" if f == 1 else f"1/{f} resolution"
+    return f"{'sweep' if first else 'refine'} at {res}"
+
+
+def _radius(s: EstimateSettings, h: int, w: int, f: int) -> int:
+    """Guided-filter radius at a level downscaled ``f`` times from (h, w) (the full-resolution
+    radius scaled with the image, at least 2)."""
+    r = s.radius or 9 * min(h, w) / 512
+    return max(2, round(r / f))
+
+
+def _camera_level(pyr: _Pyramid, f: int, i: int, nbs: list[int], prev, near: float, far: float,
+                  s: EstimateSettings, impl: str, threads, coarser: bool = True) -> np.ndarray:
+    """Camera i's inverse depth at the level of factor ``f``: the full sweep (``prev`` None) or
+    the band around ``prev`` (split at its edges, :func:`band_planes`): the coarser level's
+    inverse depth (``coarser``: smoothed first), else a seed at this level's size (the
+    neighbours' depth warped here); guided filter, winner, median."""
+    cams = pyr.cams(f)
+    img = pyr.image(f, i)
+    h, w = img.shape[:2]
+    lo, hi = 1.0 / far, 1.0 / near
+    if prev is None:
+        n = s.planes or plane_count(cams[i], [cams[j] for j in nbs], near, far)
+        planes = inverse_planes(near, far, n)
+    else:
+        k = cams[i].intrinsics
+        base = max((float(np.linalg.norm(relative(cams[i], cams[j])[1][:2])) for j in nbs), default=0.0)
+        step = s.band_step / (max(k.fx, k.fy) * base) if base > 0 else 0.0
+        if not (math.isfinite(step) and 0 < step < hi - lo):
+            step = (hi - lo) / (4 * max(s.band, 3))
+        k0 = pyr.cams(1)[i].intrinsics
+        full_step = (hi - lo) / max(plane_count(cams[i], [cams[j] for j in nbs], near, far) - 1, 1)
+        step = min(step, full_step)
+        planes = band_planes(prev, (h, w), step, s.band, lo, hi, _radius(s, k0.height, k0.width, f) if coarser else 0,
+                             edges=True)
+    nb_imgs = [pyr.image(f, j) for j in nbs]
+    nb_cams = [cams[j] for j in nbs]
+    if impl == "numpy":
+        vol = cost_volume_numpy(img, cams[i], nb_imgs, nb_cams, planes, s)
+    elif impl == "warp":
+        vol = _WarpSweep(img, cams[i], nb_imgs, nb_cams, s, pyr.grad(f, i), [pyr.grad(f, j) for j in nbs]).run(
+            planes, threads)
+    else:
+        raise Error(f"depth estimate impl: expected 'warp' or 'numpy', got {impl!r}")
+    k0 = pyr.cams(1)[i].intrinsics
+    vol = guided_filter(_grey(img), vol, _radius(s, k0.height, k0.width, f), s.eps,
+                        impl="warp" if impl == "warp" else "numpy")
+    return np.clip(_median3(winner(vol, planes)), lo, hi)
+
+
+def _level_neighbours(cameras, i: int, s: EstimateSettings, coarse: bool) -> list[int]:
+    nbs = neighbours(cameras, i, min(s.neighbours, MAX_NEIGHBOURS), s.spread)
+    if coarse or not s.refine_neighbours or s.refine_neighbours >= len(nbs):
+        return nbs
+    p = np.array([cameras[j].pose.position for j in nbs])
+    order = np.argsort(np.linalg.norm(p - cameras[i].pose.position, axis=1), kind="stable")
+    return [nbs[int(j)] for j in order[: max(1, s.refine_neighbours)]]
+
+
+def _estimate(cameras: list[Camera], images, which, near: float, far: float, s: EstimateSettings, impl: str,
+              threads, prog: StageProgress | None) -> dict[int, np.ndarray]:
+    """{i: (H, W) inverse depth} at the views' own size, level by level over all of ``which``."""
+    which = list(which)
+    k = cameras[0].intrinsics
+    factors = pyramid_factors(k.height, k.width, s.coarse_size)
+    pyr = _Pyramid(cameras, images, factors)
+    for i in which:
+        if not neighbours(cameras, i, 1, 0.0):
+            raise Error(f"depth estimate: camera {cameras[i].name!r} has no neighbour looking the same way")
+    nbs = {i: (_level_neighbours(cameras, i, s, True), _level_neighbours(cameras, i, s, False)) for i in which}
+    if s.propagate and len(which) > 1:
+        return _propagate(cameras, pyr, factors, which, nbs, near, far, s, impl, threads, prog)
+    if prog is not None:
+        prog.plan(len(factors))
+    inv: dict = {}
+    for L, f in enumerate(factors):
+        if prog is not None:
+            prog.start(_level_name(f, L == 0))
+        for n, i in enumerate(which):
+            inv[i] = _camera_level(pyr, f, i, nbs[i][0 if L == 0 else 1], inv.get(i), near, far, s, impl, threads)
+            if prog is not None:
+                prog.tick(n + 1, len(which))
+        pyr.release(f)
+        if prog is not None:
+            prog.finish()
+    return inv
+
+
+def propagation_order(cameras: list[Camera], which, reach: float) -> list[tuple[int, list[int]]]:
+    """[(camera, sources), ...]: the order in which :func:`estimate_depth` takes the cameras and,
+    for each, the cameras already estimated whose depth it starts from (empty: a full sweep).
+
+    The first is the camera of ``which`` nearest their centroid; then always the camera nearest
+    one already estimated, with its two nearest estimated cameras as sources (their views of
+    the scene overlap most), unless the nearest of them is farther than ``reach`` times the
+    camera's distance to its own nearest neighbour in ``which``: then it starts afresh."""
+    which = list(which)
+    p = np.array([cameras[i].pose.position for i in which], np.float64)
+    dd = np.linalg.norm(p[:, None] - p[None], axis=-1)
+    np.fill_diagonal(dd, np.inf)
+    own = dd.min(axis=1)
+    done = [int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))]
+    out = [(which[done[0]], [])]
+    left = set(range(len(which))) - set(done)
+    best = dd[done[0]].copy()
+    while left:
+        j = min(left, key=lambda n: (best[n], n))
+        near_done = sorted(done, key=lambda n: (dd[j, n], n))[:2]
+        ok = math.isfinite(own[j]) and dd[j, near_done[0]] <= reach * own[j] * (1 + 1e-9)
+        out.append((which[j], [which[n] for n in near_done] if ok else []))
+        done.append(j)
+        left.discard(j)
+        best = np.minimum(best, dd[j])
+    return out
+
+
+def warp_inverse_depth(src: Camera, inv: np.ndarray, dst: Camera, *, impl: str = "warp") -> np.ndarray:
+    """``src``'s per-pixel inverse depth seen from ``dst``: each pixel's point forward-projected
+    into ``dst`` (the nearest in each pixel: a z-buffer), NaN where no point lands. Warp kernel
+    ``splat_inverse_depth``; ``impl="numpy"``: its NumPy reference."""
+    if impl == "warp":
+        wp = warp_init.init()
+        from lfplay.kernels import depth_estimate as kd
+
+        r, t = relative(src, dst)
+        kd_ = dst.intrinsics
+        out = wp.zeros((kd_.height, kd_.width), dtype=float, device=DEFAULT_DEVICE)
+        wp.launch(kd.splat_inverse_depth, dim=inv.shape, device=DEFAULT_DEVICE,
+                  inputs=[wp.array(np.ascontiguousarray(inv, np.float32), dtype=float, device=DEFAULT_DEVICE),
+                          wp.vec4(*[float(x) for x in _kvec(src.intrinsics)]),
+                          wp.vec4(*[float(x) for x in _kvec(kd_)]), wp.mat33(*r.astype(np.float32).ravel()),
+                          wp.vec3(*[float(x) for x in t]), out])
+        a = out.numpy().astype(np.float64)
+        a[a <= 0] = np.nan
+        return a
+    if impl != "numpy":
+        raise Error(f"depth estimate impl: expected 'warp' or 'numpy', got {impl!r}")
+    k = src.intrinsics
+    h, w = inv.shape
+    jj, ii = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    z = 1.0 / np.asarray(inv, np.float64)
+    pts = np.stack([(jj - k.cx) / k.fx * z, -(ii - k.cy) / k.fy * z, -z], -1).reshape(-1, 3)
+    r, t = relative(src, dst)
+    q = pts @ r.T + t
+    kd = dst.intrinsics
+    zq = -q[:, 2]
+    ok = zq > 1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.floor(kd.fx * q[:, 0] / zq + kd.cx)
+        v = np.floor(kd.cy - kd.fy * q[:, 1] / zq)
+    ok &= (u >= 0) & (v >= 0) & (u < kd.width) & (v < kd.height)
+    idx = (v[ok] * kd.width + u[ok]).astype(np.int64)
+    zq = zq[ok]
+    # the nearest point per pixel: one sort by pixel, then depth (zq / zmax < 1 orders within a pixel)
+    o = np.argsort(idx + zq / (1.0001 * zq.max()) if zq.size else idx, kind="stable")
+    idx, zq = idx[o], zq[o]
+    first = np.ones(idx.size, bool)
+    first[1:] = idx[1:] != idx[:-1]
+    out = np.full(kd.height * kd.width, np.nan)
+    out[idx[first]] = 1.0 / zq[first]
+    return out.reshape(kd.height, kd.width)
+
+
+def fill_background(inv: np.ndarray) -> np.ndarray:
+    """NaN pixels of an inverse-depth map filled with the farther (smaller) of the nearest valid
+    values to their left and right in the row (a hole that a forward warp leaves is what an
+    occluder uncovered: background); rows without any valid value from the columns, then the
+    map's least value."""
+    def along_rows(a):
+        h, w = a.shape
+        valid = np.isfinite(a)
+        idx = np.where(valid, np.arange(w)[None], -1)
+        left = np.maximum.accumulate(idx, axis=1)
+        ridx = np.where(valid, np.arange(w)[None], w)
+        right = np.minimum.accumulate(ridx[:, ::-1], axis=1)[:, ::-1]
+        rows = np.arange(h)[:, None]
+        lv = np.where(left >= 0, a[rows, np.clip(left, 0, w - 1)], np.inf)
+        rv = np.where(right < w, a[rows, np.clip(right, 0, w - 1)], np.inf)
+        fill = np.minimum(lv, rv)
+        return np.where(valid, a, np.where(np.isfinite(fill), fill, np.nan))
+
+    out = along_rows(np.asarray(inv, np.float64))
+    if np.isnan(out).any():
+        out = along_rows(out.T).T
+    if np.isnan(out).any():
+        out[np.isnan(out)] = np.nanmin(out) if np.isfinite(out).any() else 0.0
+    return out
+
+
+def _propagate(cameras, pyr: _Pyramid, factors, which, nbs, near, far, s: EstimateSettings, impl, threads,
+               prog: StageProgress | None) -> dict:
+    """Every camera of ``which``: a full estimate where :func:`propagation_order` starts afresh,
+    else the band of ``s.band`` planes at full resolution around its sources' depth warped into
+    it (:func:`warp_inverse_depth`, holes :func:`fill_background`), matched against its own
+    neighbours. A camera whose neighbours have been estimated already knows its depth within a
+    pixel or two nearly everywhere, so a narrow band finds it; only the first cameras pay for
+    the whole sweep."""
+    order = propagation_order(cameras, which, s.reach)
+    fresh = [i for i, src in order if not src]
+    if prog is not None:
+        prog.plan(2)
+        prog.start(f"full sweep ({len(fresh)} camera{'s' if len(fresh) != 1 else ''})")
+    inv: dict = {}
+    for n, i in enumerate(fresh):
+        prev = None
+        for L, f in enumerate(factors):
+            prev = _camera_level(pyr, f, i, nbs[i][0 if L == 0 else 1], prev, near, far, s, impl, threads)
+        inv[i] = prev
+        if prog is not None:
+            prog.tick(n + 1, len(fresh))
+    for f in factors[:-1]:
+        pyr.release(f)
+    if prog is not None:
+        prog.finish()
+        prog.start(f"band around the neighbours' depth ({len(order) - len(fresh)} cameras)")
+    cams = pyr.cams(1)
+    n = 0
+    for i, src in order:
+        if not src:
+            continue
+        inv[i] = _from_sources(pyr, i, {j: inv[j] for j in src}, nbs[i][1], near, far, s, impl, threads)
+        n += 1
+        if prog is not None:
+            prog.tick(n, len(order) - len(fresh))
+    if prog is not None:
+        prog.finish()
+    return inv
+
+
+def _from_sources(pyr: _Pyramid, i: int, src: dict, nbs: list[int], near, far, s: EstimateSettings, impl, threads):
+    """Camera i's inverse depth: the band around the sources' inverse depths {j: (H, W)} warped into it."""
+    cams = pyr.cams(1)
+    warped = [warp_inverse_depth(cams[j], d, cams[i], impl="warp" if impl == "warp" else "numpy")
+              for j, d in src.items()]
+    with np.errstate(invalid="ignore"):
+        seed = np.fmax.reduce(np.stack(warped)) if len(warped) > 1 else warped[0]
+    seed = np.clip(fill_background(seed), 1.0 / far, 1.0 / near)
+    return _camera_level(pyr, 1, i, nbs, seed, near, far, s, impl, threads, coarser=False)
+
+
+def estimate_from_neighbours(i: int, cameras: list[Camera], images, depths: dict, near: float, far: float,
+                             s: EstimateSettings | None = None, *, impl: str = "warp") -> np.ndarray:
+    """(H, W) float32 z-depth of camera i by the band around ``depths`` ({camera index: (H, W)
+    z-depth} of other cameras, at the views' size) warped into it: what :func:`estimate_depth`
+    does for every camera after the first."""
+    s = s or EstimateSettings()
+    pyr = _Pyramid(cameras, images, [1])
+    inv = _from_sources(pyr, i, {j: 1.0 / np.asarray(z, np.float64) for j, z in depths.items()},
+                        _level_neighbours(cameras, i, s, False), near, far, s, impl, None)
+    return (1.0 / inv).astype(np.float32)
+
+
 def estimate_camera(i: int, cameras: list[Camera], images, near: float, far: float,
                     s: EstimateSettings | None = None, *, impl: str = "warp", threads=None) -> np.ndarray:
-    """(H, W) float32 z-depth of camera i from its neighbours (module docstring)."""
+    """(H, W) float32 z-depth of camera i from its neighbours (module docstring), at the views'
+    own size (no ``max_size`` downscale: :func:`estimate_depth` applies that)."""
     s = s or EstimateSettings()
-    nbs = neighbours(cameras, i, min(s.neighbours, MAX_NEIGHBOURS), s.spread)
-    img = np.asarray(images[i], np.float32)
-    h, w = img.shape[:2]
-    if not nbs:
-        raise Error(f"depth estimate: camera {cameras[i].name!r} has no neighbour looking the same way")
-    n = s.planes or plane_count(cameras[i], [cameras[j] for j in nbs], near, far)
-    iz = inverse_planes(near, far, n)
-    vol = cost_volume(img, cameras[i], [images[j] for j in nbs], [cameras[j] for j in nbs], iz, s, impl=impl,
-                      threads=threads)
-    r = s.radius or max(2, round(9 * min(h, w) / 512))
-    vol = guided_filter(_grey(img), vol, r, s.eps)
-    inv = _median3(winner(vol, iz))
-    inv = np.clip(inv, 1.0 / far, 1.0 / near)
+    inv = _estimate(cameras, images, [i], near, far, s, impl, threads, None)[i]
     return (1.0 / inv).astype(np.float32)
 
 
 def estimate_depth(cameras: list[Camera], images, near: float, far: float, s: EstimateSettings | None = None, *,
-                   which=None, impl: str = "warp", progress: bool = False) -> dict[int, np.ndarray]:
+                   which=None, impl: str = "warp", progress=False) -> dict[int, np.ndarray]:
     """{camera index: (H, W) z-depth} for the cameras in ``which`` (default all), each from its
-    neighbours among ``cameras`` (pass only the cameras that may be used: never a hold-out)."""
-    which = range(len(cameras)) if which is None else which
+    neighbours among ``cameras`` (pass only the cameras that may be used: never a hold-out).
+
+    ``progress``: True for a line per stage on stderr, or a :class:`StageProgress` that the
+    caller has planned its own stages on."""
+    which = list(range(len(cameras))) if which is None else list(which)
     s = s or EstimateSettings()
+    prog = progress if isinstance(progress, StageProgress) else (StageProgress() if progress else None)
     k0 = cameras[0].intrinsics
     f = max(1, min(k0.width, k0.height) // max(int(s.max_size), 1))
     full = (k0.height, k0.width)
     if f > 1:
         images = [_downscale(im, f) for im in images]
         cameras = _scaled_cameras(cameras, f)
+    inv = _estimate(cameras, images, which, near, far, s, impl, None, prog)
     out = {}
-    t0 = time.perf_counter()
-    for n, i in enumerate(which):
-        z = estimate_camera(i, cameras, images, near, far, s, impl=impl)
+    for i in which:
+        z = (1.0 / inv[i]).astype(np.float32)
         out[i] = z if f == 1 else _upsample_depth(z, full)
-        if progress:
-            import sys
-
-            print(f"\rdepth estimate: {n + 1}/{len(which)} cameras, {time.perf_counter() - t0:.0f} s", end="",
-                  file=sys.stderr, flush=True)
-    if progress:
-        import sys
-
-        print(file=sys.stderr)
     return out
 
 
 def _upsample_depth(z: np.ndarray, shape) -> np.ndarray:
     """(h, w) z-depth -> ``shape`` (H, W), bilinear in inverse depth (pixel centres aligned)."""
-    h, w = z.shape
-    hh, ww = shape
-    inv = 1.0 / z.astype(np.float64)
-    u = (np.arange(ww) + 0.5) * w / ww
-    v = (np.arange(hh) + 0.5) * h / hh
-    uu, vv = np.meshgrid(u, v)
-    out = _bilinear(inv[..., None], uu, vv)[..., 0]
-    return (1.0 / out).astype(np.float32)
+    inv = _upsample_inv(1.0 / z.astype(np.float64), shape)
+    return (1.0 / inv).astype(np.float32)
 
 
 # ---------------------------------------------------------------------- bracket and focus

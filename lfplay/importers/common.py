@@ -17,6 +17,7 @@ from lfplay.asset.reader import mean_up
 from lfplay.asset.writer import AssetWriter
 from lfplay.depth.estimate import (
     EstimateSettings,
+    StageProgress,
     auto_bracket,
     central_camera,
     default_bracket,
@@ -372,12 +373,16 @@ def estimate_for_import(cameras: list[Camera], images, hold, report: ImportRepor
     ki = [images[i] for i in keep]
     t0 = time.perf_counter()
     src = "the format's disparity range"
+    prog = StageProgress(progress)  # a line per stage, the bracket's and the estimate's
     if bracket is None:
+        prog.plan(1)
+        prog.start("bracket")
         bracket = auto_bracket(kc, ki)
+        prog.finish()
         src = "a coarse sweep of the central camera"
     near, far = float(bracket[0]), float(bracket[1])
     s = settings or EstimateSettings()
-    est = estimate_depth(kc, ki, near, far, s, progress=progress)
+    est = estimate_depth(kc, ki, near, far, s, progress=prog)
     out = [None] * len(cameras)
     for n, i in enumerate(keep):
         out[i] = est[n]

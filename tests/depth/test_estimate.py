@@ -63,6 +63,77 @@ def test_warp_sweep_matches_numpy_reference():
     np.testing.assert_allclose(de.guided_filter(g, a, 3, 1e-3), de.guided_filter(g, a, 3, 1e-3, impl="numpy"), atol=2e-5)
 
 
+def test_warp_band_and_splat_match_numpy_reference():
+    """The refinement's per-pixel planes (``band_cost``) and the depth carried to another camera
+    (``splat_inverse_depth``) against their NumPy references."""
+    cams = grid(3, res=20)
+    imgs, zs = zip(*[two_planes(c) for c in cams])
+    s = de.EstimateSettings(neighbours=8)
+    nbs = de.neighbours(cams, 4, 8, 0.0)
+    coarse = 1.0 / zs[4][::2, ::2]
+    planes = de.band_planes(coarse, (20, 20), 0.05, 5, 1 / 2.0, 1 / 0.5)
+    assert planes.shape == (5, 20, 20) and (np.diff(planes, axis=0) >= 0).all()
+    a = de.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], planes, s)
+    b = de.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], planes, s, impl="numpy")
+    assert a.shape == (5, 20, 20) and np.isfinite(a).all()
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    wa = de.warp_inverse_depth(cams[4], 1.0 / zs[4], cams[5])
+    wb = de.warp_inverse_depth(cams[4], 1.0 / zs[4], cams[5], impl="numpy")
+    assert (np.isnan(wa) == np.isnan(wb)).mean() > 0.99 and np.isnan(wb).mean() < 0.3
+    both = np.isfinite(wa) & np.isfinite(wb)
+    np.testing.assert_allclose(wa[both], wb[both], rtol=1e-5)
+
+
+def test_band_planes_split_at_edges_and_winner_per_pixel():
+    coarse = np.full((6, 6), 1.0)
+    coarse[:, 3:] = 2.0  # an edge between columns 2 and 3
+    planes = de.band_planes(coarse, (12, 12), 0.1, 7, 0.5, 3.0)
+    assert planes.shape == (7, 12, 12)
+    np.testing.assert_allclose(planes[:, 0, 0], 1.0 + 0.1 * np.arange(-3, 4))  # flat: a band around it
+    edge = planes[:, 0, 5]  # next to the edge: both sides
+    assert np.isclose(edge, 1.0, atol=0.11).sum() == 3 and np.isclose(edge, 2.0, atol=0.11).sum() == 3
+    # the winner: a parabola within a band, none across the gap between the two
+    vol = (planes - 1.04) ** 2
+    w = de.winner(vol, planes)
+    assert abs(w[0, 0] - 1.04) < 1e-6 and abs(w[0, 5] - 1.0) < 0.11
+    filled = de.fill_background(np.array([[np.nan, 2.0, np.nan, np.nan, 1.0, np.nan]]))
+    np.testing.assert_allclose(filled, [[2.0, 2.0, 1.0, 1.0, 1.0, 1.0]])
+
+
+def test_propagation_order_starts_at_the_centre_and_restarts_far_away():
+    cams = grid(3)
+    order = de.propagation_order(cams, range(9), 1.5)
+    assert order[0] == (4, []) and sorted(i for i, _ in order) == list(range(9))
+    done = set()
+    for i, src in order:
+        assert set(src) <= done and len(src) <= 2
+        done.add(i)
+    assert all(src for _, src in order[1:])
+    far = cams + [Camera(Pose((5.0, 0.0, 0.0)), cams[0].intrinsics, "far_a"),
+                  Camera(Pose((5.04, 0.0, 0.0)), cams[0].intrinsics, "far_b")]
+    o2 = dict(de.propagation_order(far, range(11), 1.5))
+    assert sum(1 for src in o2.values() if not src) == 2  # the centre and one of the far pair
+
+
+def test_estimate_depth_every_camera_recovers_two_planes(capsys):
+    """Every camera of the grid, the first by the full sweep, the others from their neighbours'
+    depth (a band of planes around it): the median within the full sweep's bound, the fraction
+    within 5 % a little below it (the card's edges, carried from camera to camera); a plain
+    progress line per stage when stderr is not a terminal."""
+    cams = grid()
+    imgs, zs = zip(*[two_planes(c) for c in cams])
+    out = de.estimate_depth(cams, imgs, 0.4, 3.0, progress=True)
+    assert sorted(out) == list(range(len(cams)))
+    inner = (slice(4, -4), slice(4, -4))
+    for i, z in out.items():
+        assert z.shape == (40, 40) and z.dtype == np.float32
+        rel = (np.abs(z - zs[i]) / zs[i])[inner]
+        assert np.median(rel) < 0.02 and np.mean(rel < 0.05) > 0.8, (i, np.median(rel), np.mean(rel < 0.05))
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 2 and all(ln.startswith("depth estimate: stage ") and ln.endswith(" s") for ln in lines)
+    assert "1/2 full sweep" in lines[0] and "2/2 band" in lines[1]
+
+
 def test_spread_neighbours_take_longer_baselines():
     cams = grid(5)
     near = de.neighbours(cams, 12, 8, 0.0)
