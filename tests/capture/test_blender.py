@@ -387,7 +387,7 @@ def test_resume_and_refuse_other_capture(blender, scene, planar_capture):
     assert len(files) == 22  # 11 views, PNG + EXR each
     gone = planar_capture / "frames" / "000001" / "cam_01_02.exr"
     gone.unlink()  # as if the render stopped while this view was being written
-    (gone.parent / "cam_01_02.tmp-999.exr").write_bytes(b"half")
+    (gone.parent / "cam_01_02.lfplay-tmp-999.exr").write_bytes(b"half")  # the script's temporary name
     before = {p: p.stat().st_mtime_ns for p in files if p.stem != gone.stem}  # that view's PNG is rewritten
     with pytest.raises(Error, match=r"capture incomplete, 1 of 22 files missing \(frames/000001/cam_01_02.exr\)"):
         pack_folder(planar_capture, out=scene.parent / "never")
@@ -395,7 +395,7 @@ def test_resume_and_refuse_other_capture(blender, scene, planar_capture):
     r = check_ok(capture(blender, scene, "--rig", d / "planar.json", "--out", planar_capture, "--samples", SAMPLES,
                          "--resolution", RES, "--references", 2))
     assert "10 already on disk, rendering 1" in r.stdout
-    assert gone.is_file() and not list(planar_capture.rglob("*.tmp-*"))
+    assert gone.is_file() and not list(planar_capture.rglob("*.lfplay-tmp-*"))
     assert all(p.stat().st_mtime_ns == t for p, t in before.items())  # nothing else rendered again
     # another capture into the same folder is refused, not mixed
     r = capture(blender, scene, "--rig", d / "planar.json", "--out", planar_capture, "--samples", 16,

@@ -422,11 +422,11 @@ def test_capture_blender_on_cluster(blender, dask_cluster, tmp_path, capsys):
     # one view lost (and a half-written file): the rerun renders that view only
     gone = cap / plan["cameras"][3]["frames"][1]["depth"]
     gone.unlink()
-    (gone.parent / f"{gone.stem}.tmp-999.exr").write_bytes(b"half")
+    (gone.parent / f"{gone.stem}.lfplay-tmp-999.exr").write_bytes(b"half")  # the script's temporary name
     assert main(args) == 0
     io = capsys.readouterr()
     assert "9 views, 8 already on disk, rendering 1 in 1 tasks" in io.err and "1 views rendered" in io.out
-    assert gone.is_file() and not list(cap.rglob("*.tmp-*"))
+    assert gone.is_file() and not list(cap.rglob("*.lfplay-tmp-*"))
     # another capture into the same folder is refused, one line, exit 2
     assert main([*args[:-len(opts)], "--samples", "8", "--references", "1", "--frames", "1:2"]) == 2
     assert "holds a different capture (samples differ)" in capsys.readouterr().err
