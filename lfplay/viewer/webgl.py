@@ -37,7 +37,19 @@ Endpoints (GET only):
 - ``/api/frame/N/depth``: (C, H, W) float32 little-endian z-depth, 'nothing there' as the
   kernels' FAR_DEPTH;
 - ``/render?...``: one frame from ``Player.render`` as raw RGBA bytes, top row first (the
-  server-rendered fallback; parameters in ``_render``).
+  server-rendered fallback; parameters in ``_render``);
+- ``POST /api/export`` (JSON: ``path``, the keyframe JSON ``lfplay play --path`` reads,
+  ``width``, ``height``, ``fov_y_deg``, ``focus``, optional ``fps``, ``aperture_radius``,
+  ``aperture_exponent``): renders the path as ``lfplay play`` does (``render_path``) on a worker
+  thread into a new MP4 in a folder this server made for its exports (removed on close; no
+  other file is ever written), answering ``{"id": N}``; ``/api/export/N``: JSON ``{state:
+  "running" | "done" | "failed", done, total, error}``; ``/api/export/N/file``: the finished
+  MP4 as a download.
+
+Animated assets: each frame's colour tiles come from the Player's own decode of the atlas
+video (``/api/frame/N/colour``), so the page's frame at time t is the frame ``Player.render``
+uses at t (frame floor(t * fps), looped), exactly; the page fetches the depth tiles alongside
+and a few frames ahead while playing.
 
 Cross-site protection: every request whose ``Host`` is not this server's own (``HOST:PORT``,
 or a loopback alias ``localhost``, ``127.0.0.1``, ``[::1]`` with this port, when bound to
@@ -54,7 +66,9 @@ import ipaddress
 import json
 import math
 import secrets
+import shutil
 import socket
+import tempfile
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -68,6 +82,8 @@ CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; c
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]")
 TOKEN_COOKIE = "lfplay_token"
 MAX_RENDER_SIDE = 4096  # /render's largest width or height
+MAX_POST_BYTES = 1 << 20  # the largest request body (an export's path JSON)
+MAX_EXPORTS = 16  # finished exports kept (the oldest file goes first)
 
 
 def is_loopback(host: str) -> bool:
@@ -139,7 +155,7 @@ class SceneData:
         self.player = player
         a = player.asset
         self.kind = a.surface.kind
-        self.lock = threading.Lock()
+        self.lock = threading.RLock()
         st = player.state(0, need_depth=a.has_depth)
         self.state0 = st
         self.spacing = float(st.spacing)
@@ -230,7 +246,7 @@ class WebGLServer:
     where one is required), ``host``, ``port``, ``token`` (None on loopback without one)."""
 
     def __init__(self, asset_path, host: str = "127.0.0.1", port: int = 0, token: str | None = None,
-                 device: str | None = None):
+                 device: str | None = None, no_token: bool = False):
         from lfplay.playback.player import open as open_player
 
         self.player = open_player(asset_path, device=device)
@@ -239,10 +255,12 @@ class WebGLServer:
         except BaseException:
             self.player.close()
             raise
+        self._render_lock = self.scene.lock  # one lock for every use of the player
+        self._exports: dict[int, dict] = {}
+        self._export_dir: Path | None = None
         self.loopback = is_loopback(host)
-        self.token = token if (token or self.loopback) else secrets.token_urlsafe(24)
+        self.token = token if (token or self.loopback or no_token) else secrets.token_urlsafe(24)
         self.host = host
-        self._render_lock = threading.Lock()
         self._constants = constants_js().encode()
         handler = type("Handler", (_Handler,), {"app": self})
         server_cls = ThreadingHTTPServer
@@ -264,11 +282,66 @@ class WebGLServer:
         return hosts
 
     def close(self) -> None:
-        """Stop serving and close the player."""
+        """Stop serving, wait for running exports, remove the exports' folder, close the player."""
         self.httpd.shutdown()
         self.httpd.server_close()
         self._thread.join(timeout=5)
+        for job in list(self._exports.values()):
+            job["cancel"] = True
+            job["thread"].join(timeout=60)
+        if self._export_dir is not None:
+            shutil.rmtree(self._export_dir, ignore_errors=True)
         self.player.close()
+
+    def start_export(self, req: dict) -> int:
+        """Check an export request (``POST /api/export``) and start it on a worker thread; its id."""
+        from lfplay.geometry.paths import path_from_json
+
+        if not isinstance(req, dict):
+            raise ValueError("expected a JSON object")
+        path = path_from_json(req.get("path"), "path", up=self.player.up)
+        w, h = (int(_num({"v": [req.get(k)]}, "v")) for k in ("width", "height"))
+        if not (1 <= w <= MAX_RENDER_SIDE and 1 <= h <= MAX_RENDER_SIDE):
+            raise ValueError(f"width, height: expected 1 to {MAX_RENDER_SIDE}")
+        fov = _num({"v": [req.get("fov_y_deg", 40.0)]}, "v")
+        fps = _num({"v": [req.get("fps") or self.player.fps]}, "v")
+        if not (0 < fov < 180 and fps > 0):
+            raise ValueError("fov_y_deg: expected 0 to 180, fps: expected a positive number")
+        focus = req.get("focus", "plane")
+        if focus not in ("plane", "depth"):
+            focus = _num({"v": [focus]}, "v")
+        if focus == "depth" and not self.player.asset.has_depth:
+            raise ValueError("focus 'depth': this asset has no depth")
+        kw = {k: _num({"v": [req[k]]}, "v") for k in ("aperture_radius", "aperture_exponent")
+              if req.get(k) is not None}
+        times = path.sample_times(fps)
+        with self._render_lock:
+            running = [j for j in self._exports.values() if j["state"] == "running"]
+            if running:
+                raise ValueError("an export is running: wait for it to finish")
+            if self._export_dir is None:
+                self._export_dir = Path(tempfile.mkdtemp(prefix="lfplay-view-exports-"))
+            done = sorted(k for k, j in self._exports.items() if j["state"] != "running")
+            while len(done) >= MAX_EXPORTS:
+                old = self._exports.pop(done.pop(0))
+                old["file"].unlink(missing_ok=True)
+            jid = max(self._exports, default=0) + 1
+            job = {"state": "running", "done": 0, "total": int(len(times)), "error": None, "cancel": False,
+                   "file": self._export_dir / f"export-{jid}.mp4"}
+            self._exports[jid] = job
+
+        def work():
+            try:
+                render_path(self.player, path, job["file"], width=w, height=h, fov_y_deg=fov, focus=focus, fps=fps,
+                            lock=self._render_lock, progress=job, **kw)
+                job["state"] = "done"
+            except Exception as e:  # the page shows it
+                job["state"], job["error"] = "failed", str(e) or type(e).__name__
+                job["file"].unlink(missing_ok=True)
+
+        job["thread"] = threading.Thread(target=work, name=f"lfplay-export-{jid}", daemon=True)
+        job["thread"].start()
+        return jid
 
     def __enter__(self):
         return self
@@ -278,12 +351,49 @@ class WebGLServer:
 
 
 def serve(asset_path, host: str = "127.0.0.1", port: int = 0, token: str | None = None,
-          device: str | None = None) -> WebGLServer:
+          device: str | None = None, no_token: bool = False) -> WebGLServer:
     """Serve the WebGL2 viewer of the asset at ``asset_path`` on ``host:port`` (0: any free port)
     and return the running server (``.url``, ``.close()``). Bound to anything but loopback, a
-    token is required (``token``, else a random one, in ``.url``). ``device``: where the
-    server-rendered fallback's kernels run (``lfplay.device.resolve``)."""
-    return WebGLServer(asset_path, host, port, token, device)
+    token is required (``token``, else a random one, in ``.url``) unless ``no_token`` (as
+    ``lfplay view --no-token``: anyone who reaches the address may use it); with a ``token`` on
+    loopback, it is required there too. ``device``: where the server-rendered fallback's and
+    the exports' kernels run (``lfplay.device.resolve``)."""
+    return WebGLServer(asset_path, host, port, token, device, no_token)
+
+
+def render_path(player, path, out, *, width: int, height: int, fov_y_deg: float, focus, fps: float,
+                aperture_radius=None, aperture_exponent=None, lock=None, progress: dict | None = None) -> Path:
+    """Render the camera path ``path`` (``lfplay.geometry.paths.CameraPath``) to the video
+    ``out`` as ``lfplay play --path`` does: its frame times (``sample_times(fps)``), the pose at
+    each, asset time ``t - path.start``, ``Player.render`` with the player's default depth
+    iterations and resampling, ``open_output`` (written beside and renamed when complete).
+    ``lock``: held around each frame's render; ``progress``: a dict whose ``done`` counts the
+    frames written (a true ``cancel`` there stops the export with an error)."""
+    from lfplay.errors import Error
+    from lfplay.playback.output import open_output
+    from lfplay.playback.player import DEFAULT_ITERATIONS
+
+    kw = dict(width=width, height=height, fov_y_deg=fov_y_deg, focus=focus, aperture_radius=aperture_radius,
+              aperture_exponent=aperture_exponent, iterations=DEFAULT_ITERATIONS, resample="auto")
+    times = path.sample_times(fps)
+    with open_output(out, fps=fps) as video:
+        for t in times:
+            if progress is not None and progress.get("cancel"):
+                raise Error("export cancelled: the server is closing")
+            with lock if lock is not None else _nolock():
+                f = player.render(path.pose_at(t), t=float(t - path.start), **kw)
+            video.write(f.rgb)
+            if progress is not None:
+                progress["done"] += 1
+    return Path(out)
+
+
+class _nolock:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -326,7 +436,35 @@ class _Handler(BaseHTTPRequestHandler):
         return True, ""
 
     def do_POST(self):  # noqa: N802 - http.server's name
-        self._send(405, b"GET only\n", headers={"Allow": "GET"})
+        """``/api/export`` only, with a JSON body (``application/json``: another site's form
+        cannot send one without the Origin check refusing it)."""
+        parts = urlsplit(self.path)
+        query = parse_qs(parts.query)
+        ok, why = self._allowed(query)
+        n = int(self.headers.get("Content-Length") or 0)
+        if not ok:
+            self._send(403, f"forbidden: {why}\n".encode())
+            self.close_connection = True
+            return
+        if parts.path != "/api/export":
+            self._send(405, b"POST only to /api/export\n", headers={"Allow": "GET"})
+            self.close_connection = True
+            return
+        if not (self.headers.get("Content-Type") or "").startswith("application/json") or not 0 < n <= MAX_POST_BYTES:
+            self._send(400, f"expected a JSON body of at most {MAX_POST_BYTES} bytes\n".encode())
+            self.close_connection = True
+            return
+        body = self.rfile.read(n)
+        from lfplay.errors import Error
+
+        try:
+            import lfplay.validate as V
+
+            jid = self.app.start_export(V.parse_json(body.decode("utf-8"), "export request"))
+        except (Error, ValueError, UnicodeDecodeError) as e:
+            self._send(400, f"{e}\n".encode())
+            return
+        self._send(200, json.dumps({"id": jid}).encode(), "application/json")
 
     def do_GET(self):  # noqa: N802 - http.server's name
         parts = urlsplit(self.path)
@@ -375,6 +513,19 @@ class _Handler(BaseHTTPRequestHandler):
             self._send(200, app.scene.frame_bytes(int(rest[0]), rest[1]), "application/octet-stream")
         elif path == "/render":
             self._render(query)
+        elif path.startswith("/api/export/"):
+            rest = path[len("/api/export/"):].split("/")
+            if not rest[0].isdigit() or int(rest[0]) not in app._exports or len(rest) > 2 or rest[1:] not in ([], ["file"]):
+                raise KeyError(path)
+            job = app._exports[int(rest[0])]
+            if len(rest) == 1:
+                self._send(200, json.dumps({k: job[k] for k in ("state", "done", "total", "error")}).encode(),
+                           "application/json")
+            elif job["state"] != "done":
+                raise KeyError("not finished")
+            else:
+                self._send(200, job["file"].read_bytes(), "video/mp4",
+                           {"Content-Disposition": f'attachment; filename="lfplay-path-{rest[0]}.mp4"'})
         else:
             raise KeyError(path)
 

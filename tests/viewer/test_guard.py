@@ -86,15 +86,15 @@ def test_view_binds_loopback_by_default_and_warns_elsewhere(monkeypatch, capsys,
     pytest.importorskip("viser")
     from lfplay.cli.app import main
 
-    assert main(["view", "x.lf", "--host", "0.0.0.0", "--record-dir", str(tmp_path)]) == 0
+    assert main(["view", "x.lf", "--render", "server", "--host", "0.0.0.0", "--record-dir", str(tmp_path)]) == 0
     out, err = capsys.readouterr()
     assert "warning" in err and "0.0.0.0" in err and started["token"] and started["token"] in out
-    assert main(["view", "x.lf", "--host", "0.0.0.0", "--no-token", "--record-dir", str(tmp_path)]) == 0
+    assert main(["view", "x.lf", "--render", "server", "--host", "0.0.0.0", "--no-token", "--record-dir", str(tmp_path)]) == 0
     assert started["token"] is None and "warning" in capsys.readouterr().err
-    assert main(["view", "x.lf", "--record-dir", str(tmp_path)]) == 0
+    assert main(["view", "x.lf", "--render", "server", "--record-dir", str(tmp_path)]) == 0
     out, err = capsys.readouterr()
     assert started == {"host": "127.0.0.1", "token": None} and "warning" not in err
-    assert main(["view", "x.lf", "--record-dir", str(tmp_path / "missing")]) == 2
+    assert main(["view", "x.lf", "--render", "server", "--record-dir", str(tmp_path / "missing")]) == 2
     assert "--record-dir" in capsys.readouterr().err
 
 

@@ -300,3 +300,55 @@ def test_constants_come_from_the_kernels():
     found = dict(re.findall(r"#define (\w+) (\S+)", block))
     assert set(found) == set(c)
     assert all(float(found[k]) == pytest.approx(v, rel=1e-8) for k, v in c.items())
+
+
+def test_view_serves_webgl_by_default_and_server_on_request(monkeypatch, capsys, tmp_path):
+    """``lfplay view``: the WebGL2 page unless ``--render server``; --host, --port and --no-token
+    reach it as they reach the viser viewer (a token off loopback unless --no-token)."""
+    import lfplay.viewer.app as app
+    import lfplay.viewer.command as command
+    import lfplay.viewer.webgl as webgl
+    from lfplay.cli.app import build_parser, main
+
+    assert build_parser().parse_args(["view", "x.lf"]).render == "webgl"
+    started = []
+
+    class FakeServer:
+        def __init__(self, asset, host, port, token=None, device=None, no_token=False):
+            started.append(dict(kind="webgl", host=host, port=port, token=token, no_token=no_token))
+            self.url = f"http://{host}:{port}/" + (f"?token={token}" if token else "")
+
+        def close(self):
+            pass
+
+    class FakeViewer:
+        def __init__(self, player, host, port, size, record_dir, token, **kw):
+            started.append(dict(kind="server", host=host, token=token))
+            self.url = f"http://{host}:{port}/"
+
+        def stop(self):
+            pass
+
+    class FakePlayer:
+        def close(self):
+            pass
+
+    import lfplay.playback.player as player_mod
+
+    monkeypatch.setattr(webgl, "serve", FakeServer)
+    monkeypatch.setattr(app, "Viewer", FakeViewer)
+    monkeypatch.setattr(app, "check_port", lambda h, p: None)
+    monkeypatch.setattr(player_mod, "open", lambda *a, **k: FakePlayer())
+    monkeypatch.setattr(command.time, "sleep", lambda s: (_ for _ in ()).throw(KeyboardInterrupt))
+    assert main(["view", "x.lf", "--port", "9000", "--size", "320x240"]) == 0
+    out = capsys.readouterr().out
+    assert started[-1] == dict(kind="webgl", host="127.0.0.1", port=9000, token=None, no_token=False)
+    assert "view=320x240" in out and "WebGL2" in out
+    assert main(["view", "x.lf", "--host", "0.0.0.0"]) == 0
+    out, err = capsys.readouterr()
+    assert started[-1]["token"] and started[-1]["token"] in out and "warning" in err
+    assert main(["view", "x.lf", "--host", "0.0.0.0", "--no-token"]) == 0
+    assert started[-1]["token"] is None and started[-1]["no_token"] is True
+    pytest.importorskip("viser")
+    assert main(["view", "x.lf", "--render", "server"]) == 0
+    assert started[-1] == dict(kind="server", host="127.0.0.1", token=None)

@@ -1,21 +1,121 @@
 // The WebGL2 light-field renderer: the kernels' algorithm (render.frag.glsl) in a fragment
-// shader, a thread per pixel, into two float targets (colour + coverage, depth).
+// shader, a thread per pixel, into two float targets (colour + coverage, depth), and the
+// display pass that puts a drawn view on screen without reading it back.
 //
 //   const r = new GLRenderer(gl, fragSource);       // throws where WebGL2 lacks what it needs
 //   r.setScene(scene); r.setLookup(lookup); r.setFrame(colourBytes, depthBytes);
-//   const out = r.draw(view, settings);             // {rgb, depth, cov} Float32Arrays, top row first
+//   r.drawView(view, settings);                     // into the float targets (the GPU only)
+//   r.present(framebuffer, [x, y, w, h], opts);     // onto the canvas or an XR eye's viewport
+//   const out = r.read(w, h);                       // {rgb, depth, cov} Float32Arrays, top row first
 //
 // A view is what one eye or one window needs: {origin: [x, y, z] relative to the rig origin
 // (float64 in, float32 to the shader), rot: world_from_camera (9 numbers, row by row), k: [fx,
-// fy, cx, cy], width, height}; a stereo or XR frame draws one view per eye.
-// Settings: {mode: "plane" | "depth", focus (the focus plane's distance, or the focus
-// sphere's radius), alpha, s, occlusion, search: {near, far, steps, bisect, cams, tol, cubic}}.
+// fy, cx, cy], width, height, pix0 (optional [column, row]: the frame pixel of the target's
+// first pixel, so a 1 x 1 view at pix0 is one pixel of the full view)}; a stereo or XR frame
+// draws one view per eye. Settings: {mode: "plane" | "depth", focus (the focus plane's
+// distance, or the focus sphere's radius), alpha, s, occlusion, search: {near, far, steps,
+// bisect, cams, tol, cubic}}.
+//
+// present() is for display only: it extends uncovered pixels on the GPU with the first round
+// of the fill's rule (the farthest of the nearest covered pixels left, right, above and below
+// within FILL_REACH x the nearest distance + FILL_SLACK, up to PRESENT_REACH pixels away; no
+// second round, no smoothing) and encodes linear assets to sRGB. Exact frames (the fill of
+// kernels/fill.py) are read() back and extended by fill.js.
 
 const LIST_W = 4096;
+
+const PRESENT_REACH = 128;
 
 const VERTEX = `#version 300 es
 in vec2 a_pos;
 void main() { gl_Position = vec4(a_pos, 0.0, 1.0); }`;
+
+const PRESENT = `#version 300 es
+precision highp float;
+precision highp int;
+uniform highp sampler2D u_rgbc;
+uniform highp sampler2D u_dep;
+uniform ivec2 u_size;     // the drawn view's size
+uniform ivec2 u_vp0;      // the viewport's lower-left pixel in the framebuffer
+uniform int u_fill;
+uniform int u_srgb;
+uniform float u_reach;
+uniform float u_slack;
+out vec4 o_col;
+vec3 enc(vec3 c) {
+  return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
+}
+void main() {
+  ivec2 q = ivec2(gl_FragCoord.xy) - u_vp0;
+  ivec2 p = ivec2(q.x, u_size.y - 1 - q.y);   // the view's row 0 is its top row
+  vec4 c = texelFetch(u_rgbc, p, 0);
+  vec3 rgb = c.rgb;
+  if (c.a <= 0.0 && u_fill == 1) {
+    ivec2 dirs[4] = ivec2[4](ivec2(-1, 0), ivec2(1, 0), ivec2(0, -1), ivec2(0, 1));
+    float dist[4];
+    vec3 col[4];
+    float z[4];
+    float dmin = 1.0e30;
+    for (int d = 0; d < 4; d++) {
+      dist[d] = 1.0e30;
+      for (int s = 1; s <= ${PRESENT_REACH}; s++) {
+        ivec2 r = p + dirs[d] * s;
+        if (r.x < 0 || r.y < 0 || r.x >= u_size.x || r.y >= u_size.y) break;
+        vec4 v = texelFetch(u_rgbc, r, 0);
+        if (v.a > 0.0) { dist[d] = float(s); col[d] = v.rgb; z[d] = texelFetch(u_dep, r, 0).r; break; }
+      }
+      dmin = min(dmin, dist[d]);
+    }
+    float lim = u_reach * dmin + u_slack;
+    float bz = -1.0, bd = 1.0e30;
+    for (int d = 0; d < 4; d++) {
+      if (dist[d] >= 1.0e30 || !(dist[d] <= lim)) continue;
+      if (z[d] > bz || (z[d] == bz && dist[d] < bd)) { bz = z[d]; bd = dist[d]; rgb = col[d]; }
+    }
+  }
+  rgb = clamp(rgb, 0.0, 1.0);
+  o_col = vec4(u_srgb == 1 ? enc(rgb) : rgb, 1.0);
+}`;
+
+const POINTS_V = `#version 300 es
+precision highp float;
+in vec3 a_cam;            // a camera's centre, relative to the rig origin
+uniform vec3 u_origin;
+uniform mat3 u_view_rot;  // world_from_camera
+uniform vec4 u_view_k;
+uniform ivec2 u_size;
+void main() {
+  vec3 q = transpose(u_view_rot) * (a_cam - u_origin);
+  float z = -q.z;
+  if (z <= 1.0e-6) { gl_Position = vec4(2.0, 2.0, 2.0, 1.0); gl_PointSize = 0.0; return; }
+  float u = u_view_k.x * q.x / z + u_view_k.z;
+  float v = -u_view_k.y * q.y / z + u_view_k.w;   // row from the top
+  gl_Position = vec4(2.0 * u / float(u_size.x) - 1.0, 1.0 - 2.0 * v / float(u_size.y), 0.0, 1.0);
+  gl_PointSize = 5.0;
+}`;
+
+const POINTS_F = `#version 300 es
+precision mediump float;
+out vec4 o_col;
+void main() { o_col = vec4(1.0, 0.75, 0.1, 1.0); }`;
+
+const REDUCE = `#version 300 es
+precision highp float;
+precision highp int;
+uniform highp sampler2D u_rgbc;
+uniform ivec2 u_size;
+uniform int u_cells;
+out vec4 o_col;
+void main() {
+  ivec2 c = ivec2(gl_FragCoord.xy);
+  ivec2 a = c * u_size / u_cells, b = (c + 1) * u_size / u_cells;
+  float none = 0.0, all = 0.0;
+  for (int y = a.y; y < b.y; y++) for (int x = a.x; x < b.x; x++) {
+    none += texelFetch(u_rgbc, ivec2(x, y), 0).a <= 0.0 ? 1.0 : 0.0;
+    all += 1.0;
+  }
+  o_col = vec4(none, all, 0.0, 1.0);
+}`;
 
 export class GLRenderer {
   constructor(gl, fragSource, glslConstants) {
@@ -25,20 +125,18 @@ export class GLRenderer {
     this.glslConstants = glslConstants;
     this.programs = new Map();
     this.textures = {};
-    this.fbo = null;
-    this.fboSize = [0, 0];
+    this.targets = new Map();   // "WxH" -> {fbo, tex: [rgbc, depth]}
+    this.current = null;        // the target of the last drawView
+    this.draws = 0;             // drawView calls
+    this.presents = 0;          // present calls
     const buf = gl.createBuffer();
     gl.bindBuffer(gl.ARRAY_BUFFER, buf);
     gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([-1, -1, 3, -1, -1, 3]), gl.STATIC_DRAW);
     this.quad = buf;
   }
 
-  program(kind, depthMode, occlusion) {
-    const key = `${kind}/${depthMode}/${occlusion}`;
-    if (this.programs.has(key)) return this.programs.get(key);
+  _link(vsrc, fsrc, attribs) {
     const gl = this.gl;
-    const defines = `#version 300 es\n${this.glslConstants}#define ${kind === "plane" ? "KIND_PLANE" : "KIND_SPHERE"} 1\n`
-      + `#define DEPTH_MODE ${depthMode ? 1 : 0}\n#define OCCLUSION ${occlusion ? 1 : 0}\n#define LIST_W ${LIST_W}\n`;
     const compile = (type, src) => {
       const sh = gl.createShader(type);
       gl.shaderSource(sh, src);
@@ -47,9 +145,9 @@ export class GLRenderer {
       return sh;
     };
     const p = gl.createProgram();
-    gl.attachShader(p, compile(gl.VERTEX_SHADER, VERTEX));
-    gl.attachShader(p, compile(gl.FRAGMENT_SHADER, defines + this.fragSource));
-    gl.bindAttribLocation(p, 0, "a_pos");
+    gl.attachShader(p, compile(gl.VERTEX_SHADER, vsrc));
+    gl.attachShader(p, compile(gl.FRAGMENT_SHADER, fsrc));
+    attribs.forEach((a, i) => gl.bindAttribLocation(p, i, a));
     gl.linkProgram(p);
     if (!gl.getProgramParameter(p, gl.LINK_STATUS)) throw new Error(`program: ${gl.getProgramInfoLog(p)}`);
     const loc = {};
@@ -58,6 +156,21 @@ export class GLRenderer {
       const name = gl.getActiveUniform(p, i).name;
       loc[name] = gl.getUniformLocation(p, name);
     }
+    return {p, loc};
+  }
+
+  _aux(name, vsrc, fsrc, attribs) {
+    if (!this.programs.has(name)) this.programs.set(name, this._link(vsrc, fsrc, attribs));
+    return this.programs.get(name);
+  }
+
+  program(kind, depthMode, occlusion) {
+    const key = `${kind}/${depthMode}/${occlusion}`;
+    if (this.programs.has(key)) return this.programs.get(key);
+    const gl = this.gl;
+    const defines = `#version 300 es\n${this.glslConstants}#define ${kind === "plane" ? "KIND_PLANE" : "KIND_SPHERE"} 1\n`
+      + `#define DEPTH_MODE ${depthMode ? 1 : 0}\n#define OCCLUSION ${occlusion ? 1 : 0}\n#define LIST_W ${LIST_W}\n`;
+    const {p, loc} = this._link(VERTEX, defines + this.fragSource, ["a_pos"]);
     const entry = {p, loc};
     this.programs.set(key, entry);
     return entry;
@@ -122,22 +235,34 @@ export class GLRenderer {
 
   _target(w, h) {
     const gl = this.gl;
-    if (this.fbo && this.fboSize[0] === w && this.fboSize[1] === h) return;
-    if (this.fbo) {
-      gl.deleteFramebuffer(this.fbo);
-      this.rbs.forEach((rb) => gl.deleteRenderbuffer(rb));
+    const key = `${w}x${h}`;
+    let t = this.targets.get(key);
+    if (!t) {
+      if (this.targets.size >= 6) {  // the oldest size goes (a window resized, an old export size)
+        const [k0, t0] = this.targets.entries().next().value;
+        gl.deleteFramebuffer(t0.fbo);
+        t0.tex.forEach((x) => gl.deleteTexture(x));
+        this.targets.delete(k0);
+      }
+      const fbo = gl.createFramebuffer();
+      gl.bindFramebuffer(gl.FRAMEBUFFER, fbo);
+      const tex = [0, 1].map((a) => {
+        const x = gl.createTexture();
+        gl.bindTexture(gl.TEXTURE_2D, x);
+        gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
+        gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
+        gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
+        gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+        gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, w, h);
+        gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0 + a, gl.TEXTURE_2D, x, 0);
+        return x;
+      });
+      if (gl.checkFramebufferStatus(gl.FRAMEBUFFER) !== gl.FRAMEBUFFER_COMPLETE) throw new Error("float render target incomplete");
+      t = {fbo, tex, w, h};
+      this.targets.set(key, t);
     }
-    this.fbo = gl.createFramebuffer();
-    gl.bindFramebuffer(gl.FRAMEBUFFER, this.fbo);
-    this.rbs = [0, 1].map((a) => {
-      const rb = gl.createRenderbuffer();
-      gl.bindRenderbuffer(gl.RENDERBUFFER, rb);
-      gl.renderbufferStorage(gl.RENDERBUFFER, gl.RGBA32F, w, h);
-      gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0 + a, gl.RENDERBUFFER, rb);
-      return rb;
-    });
-    if (gl.checkFramebufferStatus(gl.FRAMEBUFFER) !== gl.FRAMEBUFFER_COMPLETE) throw new Error("float render target incomplete");
-    this.fboSize = [w, h];
+    this.current = t;
+    return t;
   }
 
   /** Render one view (see the module comment) and read it back: {rgb, depth, cov, width,
@@ -154,8 +279,8 @@ export class GLRenderer {
     const depthMode = settings.mode === "depth";
     const {p, loc} = this.program(this.scene.kind, depthMode, depthMode && settings.occlusion);
     const w = view.width, h = view.height;
-    this._target(w, h);
-    gl.bindFramebuffer(gl.FRAMEBUFFER, this.fbo);
+    const tgt = this._target(w, h);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, tgt.fbo);
     gl.drawBuffers([gl.COLOR_ATTACHMENT0, gl.COLOR_ATTACHMENT1]);
     gl.viewport(0, 0, w, h);
     gl.useProgram(p);
@@ -178,7 +303,7 @@ export class GLRenderer {
     const R = view.rot;  // row by row; GLSL mat3 is column-major
     set("u_view_rot", "uniformMatrix3fv", false, new Float32Array([R[0], R[3], R[6], R[1], R[4], R[7], R[2], R[5], R[8]]));
     set("u_view_k", "uniform4f", view.k[0], view.k[1], view.k[2], view.k[3]);
-    set("u_pix0", "uniform2f", 0, 0);
+    set("u_pix0", "uniform2f", view.pix0 ? view.pix0[0] : 0, view.pix0 ? view.pix0[1] : 0);
     set("u_focus", "uniform1f", settings.focus);
     set("u_alpha", "uniform1f", settings.alpha);
     set("u_s", "uniform1f", settings.s);
@@ -217,12 +342,96 @@ export class GLRenderer {
     gl.enableVertexAttribArray(0);
     gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
     gl.drawArrays(gl.TRIANGLES, 0, 3);
+    this.draws += 1;
+  }
+
+  /** Put the last drawView's target on screen: into ``framebuffer`` (null: the canvas; an XR
+   *  layer's framebuffer for an eye) at ``viewport`` [x, y, w, h] (the view's size), with the
+   *  GPU fill of uncovered pixels (opts.fill, default on) and sRGB encoding (opts.srgb: a
+   *  linear asset); opts.cameras: {pos (the scene's camera centres), view} draws each camera's
+   *  centre as a point over it. No read-back. */
+  present(framebuffer, viewport, opts = {}) {
+    const gl = this.gl;
+    const t = this.current;
+    const C = window.LFPLAY_CONSTANTS;
+    const {p, loc} = this._aux("present", VERTEX, PRESENT, ["a_pos"]);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, framebuffer);
+    if (framebuffer === null) gl.drawBuffers([gl.BACK]);
+    gl.viewport(viewport[0], viewport[1], viewport[2], viewport[3]);
+    gl.useProgram(p);
+    gl.activeTexture(gl.TEXTURE0);
+    gl.bindTexture(gl.TEXTURE_2D, t.tex[0]);
+    gl.uniform1i(loc.u_rgbc, 0);
+    gl.activeTexture(gl.TEXTURE1);
+    gl.bindTexture(gl.TEXTURE_2D, t.tex[1]);
+    gl.uniform1i(loc.u_dep, 1);
+    gl.uniform2i(loc.u_size, t.w, t.h);
+    gl.uniform2i(loc.u_vp0, viewport[0], viewport[1]);
+    gl.uniform1i(loc.u_fill, opts.fill === false ? 0 : 1);
+    gl.uniform1i(loc.u_srgb, opts.srgb ? 1 : 0);
+    gl.uniform1f(loc.u_reach, C ? C.FILL_REACH : 2.0);
+    gl.uniform1f(loc.u_slack, C ? C.FILL_SLACK : 2.0);
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.quad);
+    gl.enableVertexAttribArray(0);
+    gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
+    if (opts.cameras) this._points(opts.cameras.pos, opts.cameras.view);
+    this.presents += 1;
+  }
+
+  _points(pos, view) {
+    const gl = this.gl;
+    const {p, loc} = this._aux("points", POINTS_V, POINTS_F, ["a_cam"]);
+    if (!this.camBuf) {
+      this.camBuf = gl.createBuffer();
+      gl.bindBuffer(gl.ARRAY_BUFFER, this.camBuf);
+      gl.bufferData(gl.ARRAY_BUFFER, new Float32Array(pos), gl.STATIC_DRAW);
+    }
+    gl.useProgram(p);
+    const R = view.rot;
+    gl.uniform3f(loc.u_origin, view.origin[0], view.origin[1], view.origin[2]);
+    gl.uniformMatrix3fv(loc.u_view_rot, false, new Float32Array([R[0], R[3], R[6], R[1], R[4], R[7], R[2], R[5], R[8]]));
+    gl.uniform4f(loc.u_view_k, view.k[0], view.k[1], view.k[2], view.k[3]);
+    gl.uniform2i(loc.u_size, view.width, view.height);
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.camBuf);
+    gl.enableVertexAttribArray(0);
+    gl.vertexAttribPointer(0, 3, gl.FLOAT, false, 0, 0);
+    gl.drawArrays(gl.POINTS, 0, pos.length / 3);
+  }
+
+  /** The share of the last drawn view's pixels with coverage 0 (nothing captured there), from a
+   *  cells x cells reduction on the GPU: a read-back of cells^2 pixels, not of the view. */
+  uncovered(cells = 8) {
+    const gl = this.gl;
+    const t = this.current;
+    const {p, loc} = this._aux("reduce", VERTEX, REDUCE, ["a_pos"]);
+    const small = this._target(cells, cells);
+    this.current = t;
+    gl.bindFramebuffer(gl.FRAMEBUFFER, small.fbo);
+    gl.drawBuffers([gl.COLOR_ATTACHMENT0, gl.NONE]);
+    gl.viewport(0, 0, cells, cells);
+    gl.useProgram(p);
+    gl.activeTexture(gl.TEXTURE0);
+    gl.bindTexture(gl.TEXTURE_2D, t.tex[0]);
+    gl.uniform1i(loc.u_rgbc, 0);
+    gl.uniform2i(loc.u_size, t.w, t.h);
+    gl.uniform1i(loc.u_cells, cells);
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.quad);
+    gl.enableVertexAttribArray(0);
+    gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
+    const a = new Float32Array(cells * cells * 4);
+    gl.readBuffer(gl.COLOR_ATTACHMENT0);
+    gl.readPixels(0, 0, cells, cells, gl.RGBA, gl.FLOAT, a);
+    let none = 0, all = 0;
+    for (let q = 0; q < cells * cells; q++) { none += a[4 * q]; all += a[4 * q + 1]; }
+    return all > 0 ? none / all : 0;
   }
 
   /** The last drawView's outputs as Float32Arrays, top row first. */
   read(w, h) {
     const gl = this.gl;
-    gl.bindFramebuffer(gl.FRAMEBUFFER, this.fbo);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.current.fbo);
     const a = new Float32Array(w * h * 4), b = new Float32Array(w * h * 4);
     gl.readBuffer(gl.COLOR_ATTACHMENT0);
     gl.readPixels(0, 0, w, h, gl.RGBA, gl.FLOAT, a);

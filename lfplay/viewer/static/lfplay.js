@@ -1,29 +1,61 @@
-// The page: window.lfplay (the API the tests and later steps drive), the view on screen and its
-// mouse controls. The light field is drawn by GLRenderer (gl.js: WebGL2, the kernels'
-// algorithm in a fragment shader) and extended where nothing covers it (fill.js); where the
-// browser lacks WebGL2 or float render targets, frames come from the server's Player.render
-// (/render) and the page says so.
+// The page: window.lfplay (the API the tests drive), the view on screen, its controls, the
+// animated asset's clock, camera paths, the MP4 export and WebXR. The light field is drawn by
+// GLRenderer (gl.js: WebGL2, the kernels' algorithm in a fragment shader) straight into the
+// page's canvas (present(): the GPU fill and sRGB, no read-back per displayed frame); where
+// the browser lacks WebGL2 or float render targets, frames come from the server's
+// Player.render (/render) and the page says so.
 //
 // window.lfplay:
 //   ready                     a promise, resolved once the first frame's data is loaded
 //   setPose({position, look_at, up, fov_y_deg})   or {position, rotation (world_from_camera,
 //                             9 numbers row by row or 3 rows)}; world coordinates
+//   pose()                    {position, rotation, fov_y_deg} of the view on screen
 //   setTime(t)                seconds (animated assets: frame floor(t * fps), looped)
+//   play(), pause(), playing()   the animated asset's clock (real time, looped over
+//                             frames / fps seconds)
 //   setFocus({focus, aperture_radius, aperture_exponent})   focus "plane", "depth" or a
 //                             distance from the rig, as Player.render takes it; null: its default
+//   focusAt(x, y)             the click-to-focus of canvas pixel (x, y), top-left origin: a
+//                             promise of {distance (from the rig; null where nothing was
+//                             captured), focus (the focus request now)}; depth mode stays depth
+//                             mode (the distance becomes the focus plane's for the plane mode)
 //   frame({width, height})    a promise of {width, height, data}: RGBA bytes, top row first, the
-//                             values lfplay's PNG output writes for the same render
-//   stats()                   {renderer: "webgl2" | "server" (what drew the last frame), frame_ms, frames}
+//                             values lfplay's PNG output writes for the same render (the exact
+//                             fill of kernels/fill.py; the asset frame of the current time,
+//                             waited for)
+//   addKeyframe({t})          a keyframe at the current view (t: default the last + 1 s, 0 first)
+//   clearPath(), savePath()   the path as the keyframe JSON `lfplay play --path` reads (an object)
+//   loadPath(json)            a path from that JSON (an object or its text)
+//   previewPath(t)            the view at path time t: the path's pose, asset time t - start (as
+//                             `lfplay play` renders it)
+//   exportMp4({width, height, fps, focus})   the path rendered on the server by `lfplay play`'s
+//                             loop: a promise of {id, url} once done (progress on the page)
+//   stats()                   {renderer: "webgl2" | "server" (what drew the last frame), frame_ms,
+//                             frames, draws, presents, eyes: {left, right} (XR eye draws), xr,
+//                             uncovered (share of the view with nothing captured), out_of_coverage}
+//   enterVR(), exitVR()       the immersive-vr session (the "Enter VR" button)
+//   xrEyes()                  a promise of the next XR frame's eyes, read back:
+//                             [{eye, width, height, data (RGBA bytes, top row first)}]
 //
-// Poses and projections are per view (GLRenderer.draw takes one view: origin, rotation,
-// intrinsics, size), so a stereo or XR frame is one draw per eye.
+// WebXR: each eye is drawn with its XR view's pose and projection matrix into the XR layer's
+// viewport. The XR reference space ("local-floor", else "local") maps into the asset's world
+// with 1 metre = XR_SCALE world units (default 1; ?xr_scale=S) and the world's up as XR's +y:
+// the point HEAD_HEIGHT (1.6 m) above the XR origin is the asset's default viewpoint, XR's -z
+// (forward) its view direction levelled to the horizontal, so a viewer standing at the origin
+// sees the default view at head height and the captured volume in front of them.
 
 import {GLRenderer} from "./gl.js";
 import {extend} from "./fill.js";
+import {CameraPath, matToQuat, quatToMat} from "./paths.js";
 
 const C = window.LFPLAY_CONSTANTS;
 const params = new URLSearchParams(location.search);
 const token = params.get("token");
+const HEAD_HEIGHT = 1.6;
+const XR_SCALE = Number(params.get("xr_scale")) > 0 ? Number(params.get("xr_scale")) : 1.0;
+const UNCOVERED_CUE = 0.25;  // share of coverage-0 pixels above which the page says the view left the capture
+const CACHE_FRAMES = 8;      // asset frames kept in the page
+const AHEAD = 3;             // frames fetched ahead while playing
 
 function url(path, q = {}) {
   const u = new URL(path, location.href);
@@ -38,6 +70,13 @@ async function get(path, q, kind = "json") {
   return kind === "json" ? r.json() : kind === "text" ? r.text() : r.arrayBuffer();
 }
 
+async function post(path, body) {
+  const r = await fetch(url(path), {method: "POST", credentials: "same-origin",
+                                    headers: {"Content-Type": "application/json"}, body: JSON.stringify(body)});
+  if (!r.ok) throw new Error(`${path}: HTTP ${r.status} ${(await r.text()).trim()}`);
+  return r.json();
+}
+
 // ------------------------------------------------------------------ pose helpers
 const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
 const add = (a, b) => [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
@@ -45,6 +84,14 @@ const mul = (a, s) => [a[0] * s, a[1] * s, a[2] * s];
 const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
 const norm = (a) => Math.hypot(a[0], a[1], a[2]);
+const unit = (a) => mul(a, 1 / norm(a));
+const matmul3 = (A, B) => {  // row by row
+  const out = new Array(9);
+  for (let r = 0; r < 3; r++) for (let c = 0; c < 3; c++) out[3 * r + c] = A[3 * r] * B[c] + A[3 * r + 1] * B[3 + c] + A[3 * r + 2] * B[6 + c];
+  return out;
+};
+const apply3 = (R, v) => [R[0] * v[0] + R[1] * v[1] + R[2] * v[2], R[3] * v[0] + R[4] * v[1] + R[5] * v[2],
+                          R[6] * v[0] + R[7] * v[1] + R[8] * v[2]];
 
 /** world_from_camera (row by row) of a camera at eye looking at target, as lfplay.Pose.look_at. */
 export function lookAt(eye, target, up) {
@@ -70,8 +117,13 @@ function fromFov(w, h, fovDeg) {
   return [f, f, w / 2, h / 2];
 }
 
-const srgb = (x) => (x <= 0.0031308 ? 12.92 * x : 1.055 * Math.pow(x, 1 / 2.4) - 0.055);
+/** Intrinsics [fx, fy, cx, cy] (rows from the top) of a GL projection matrix for a w x h viewport. */
+function fromProjection(P, w, h) {
+  return [P[0] * w / 2, P[5] * h / 2, (1 - P[8]) * w / 2, (1 + P[9]) * h / 2];
+}
+
 const toU8 = (x) => Math.floor(Math.fround(Math.fround(Math.min(Math.max(x, 0), 1) * 255) + 0.5));
+const $ = (id) => document.getElementById(id);
 
 // ------------------------------------------------------------------------ the app
 class App {
@@ -83,13 +135,23 @@ class App {
     this.t = 0;
     this.focus = {focus: "plane", aperture_radius: null, aperture_exponent: null};
     this.lookups = new Map();
-    this.loadedFrame = -1;
+    this.cache = new Map();      // asset frame -> promise of {colour, depth}
+    this.loaded = {frame: -1, depth: false};
     this.dirty = true;
-    this.status = document.getElementById("status");
-    this.canvas = document.getElementById("view");
+    this.playingSince = null;    // [performance.now(), t] while playing
+    this.path = new CameraPath();
+    this.eyes = {left: 0, right: 0, none: 0};
+    this.uncoveredShare = 0;
+    this.showCameras = true;
+    this.xr = null;
+    this.status = $("status");
+    this.canvas = $("view");
+    this.canvas2d = $("view2d");
     const size = (params.get("view") || "640x480").split("x").map(Number);
-    this.canvas.width = size[0] || 640;
-    this.canvas.height = size[1] || 480;
+    for (const c of [this.canvas, this.canvas2d]) {
+      c.width = size[0] || 640;
+      c.height = size[1] || 480;
+    }
   }
 
   async init() {
@@ -97,35 +159,45 @@ class App {
     const dp = this.scene.default_pose;
     this.pose = {position: dp.position.slice(), rot: dp.rotation.slice(), fov: 40};
     this.focus.focus = this.scene.settings.has_depth ? "depth" : "plane";
+    this.planeDistance = this.scene.settings.focus_distance;
     const why = await this._initGL();
     if (why) {
       this.renderer = "server";
       this.why = why;
     }
-    await this._prepare();
+    this._showCanvas(this.renderer === "webgl2");
+    await this._prepare(true);
     this._controls();
+    this._panel();
     this._loop();
+    this._offerXR();
   }
 
   async _initGL() {
     if (params.get("renderer") === "server") return "the server renderer was asked for";
-    const canvas = document.createElement("canvas");
-    const gl = canvas.getContext("webgl2", {antialias: false, depth: false, preserveDrawingBuffer: false});
+    const gl = this.canvas.getContext("webgl2", {antialias: false, depth: false, alpha: false,
+                                                  preserveDrawingBuffer: false});
     if (!gl) return "WebGL2 is not available";
     try {
-      const [frag] = await Promise.all([get("/static/render.frag.glsl", {}, "text")]);
+      const frag = await get("/static/render.frag.glsl", {}, "text");
       this.gl = new GLRenderer(gl, frag, window.LFPLAY_GLSL_CONSTANTS);
       this.gl.setScene(this.scene);
     } catch (e) {
+      this.gl = null;
       return `WebGL2 cannot run the renderer (${e.message})`;
     }
     return null;
   }
 
+  _showCanvas(gl) {
+    this.canvas.style.display = gl ? "block" : "none";
+    this.canvas2d.style.display = gl ? "none" : "block";
+  }
+
   /** Player.render's settings for the current focus request (the same defaults). */
-  settings() {
+  settings(focusReq = this.focus) {
     const S = this.scene.settings;
-    const f = this.focus;
+    const f = focusReq;
     let mode = "plane", dist = S.focus_distance;
     if (f.focus === "depth") {
       if (!S.has_depth) throw new Error("focus='depth': this asset has no depth; use focus='plane' or a distance");
@@ -149,6 +221,8 @@ class App {
     return {mode, focus, alpha, s, occlusion: true, search: mode === "depth" ? S.search || null : null};
   }
 
+  get duration() { return this.scene.frames / this.scene.fps; }
+
   frameIndex(t) {
     const n = this.scene.frames;
     if (n === 1) return 0;
@@ -156,45 +230,82 @@ class App {
     return ((i % n) + n) % n;
   }
 
-  /** Loads what the next draw needs: the lookup for its aperture, the tiles of its frame. */
   /** Whether the next frame comes from the server: no WebGL2 renderer, or depth mode on an
    *  asset whose depth search runs against depth proxies (not in the shader). */
   _onServer(st) {
     return this.renderer !== "webgl2" || (st.mode === "depth" && this.scene.settings.depth_from_proxies);
   }
 
-  async _prepare() {
+  /** Asset frame fi's tiles (colour, and depth where asked), fetched once and kept (the last
+   *  CACHE_FRAMES). */
+  _fetch(fi, needDepth) {
+    const key = `${fi}/${needDepth ? 1 : 0}`;
+    if (!this.cache.has(key)) {
+      const p = (async () => {
+        const [colour, depth] = await Promise.all([
+          get(`/api/frame/${fi}/colour`, {}, "bytes"),
+          needDepth ? get(`/api/frame/${fi}/depth`, {}, "bytes") : Promise.resolve(null)]);
+        return {colour: this.scene.colour_dtype === "float32" ? new Float32Array(colour) : new Uint8Array(colour),
+                depth: depth ? new Float32Array(depth) : null, ready: true};
+      })();
+      p.catch(() => this.cache.delete(key));
+      p.then((v) => { p.value = v; });
+      this.cache.set(key, p);
+      while (this.cache.size > CACHE_FRAMES) this.cache.delete(this.cache.keys().next().value);
+    }
+    return this.cache.get(key);
+  }
+
+  /** Loads what the next draw needs: the lookup for its aperture, the tiles of its frame.
+   *  exact: wait for the frame of the current time; else (display while playing) keep the
+   *  loaded frame until the wanted one has arrived, and fetch the next few ahead. */
+  async _prepare(exact) {
     const st = this.settings();
     if (this._onServer(st)) return;
     const key = this.scene.kind === "plane" ? 0 : st.alpha;
     if (!this.lookups.has(key)) this.lookups.set(key, await get("/api/lookup", {alpha: st.alpha}));
-    this.gl.setLookup(this.lookups.get(key));
+    if (this.gl.lookup !== this.lookups.get(key)) this.gl.setLookup(this.lookups.get(key));
     const fi = this.frameIndex(this.t);
     const needDepth = st.mode === "depth";
-    if (fi !== this.loadedFrame || (needDepth && !this.loadedDepth)) {
-      const colour = await get(`/api/frame/${fi}/colour`, {}, "bytes");
-      // depth only for depth mode (a focus-plane draw never reads it, as the Player never decodes it)
-      const depth = needDepth ? new Float32Array(await get(`/api/frame/${fi}/depth`, {}, "bytes")) : null;
-      this.gl.setFrame(this.scene.colour_dtype === "float32" ? new Float32Array(colour) : new Uint8Array(colour), depth);
-      this.loadedFrame = fi;
-      this.loadedDepth = depth !== null;
+    if (this.playingSince && this.scene.frames > 1) {
+      for (let a = 1; a <= AHEAD; a++) this._fetch((fi + a) % this.scene.frames, needDepth);
     }
+    if (fi === this.loaded.frame && (!needDepth || this.loaded.depth)) return;
+    const p = this._fetch(fi, needDepth);
+    if (!exact && !p.value && this.loaded.frame >= 0 && (!needDepth || this.loaded.depth)) {
+      p.then(() => { this.dirty = true; }, () => {});
+      return;  // shown with the last loaded frame until this one arrives
+    }
+    const data = await p;
+    this.gl.setFrame(data.colour, data.depth);
+    this.loaded = {frame: fi, depth: data.depth !== null};
   }
 
-  _view(w, h) {
-    const o = this.scene.origin, p = this.pose.position;
-    return {origin: [p[0] - o[0], p[1] - o[1], p[2] - o[2]], rot: this.pose.rot, k: fromFov(w, h, this.pose.fov),
+  _view(w, h, pose = this.pose) {
+    const o = this.scene.origin, p = pose.position;
+    return {origin: [p[0] - o[0], p[1] - o[1], p[2] - o[2]], rot: pose.rot, k: fromFov(w, h, pose.fov),
             width: w, height: h};
   }
 
-  /** One frame at w x h: {width, height, data} (RGBA bytes, top row first, the asset's values). */
+  _serverQuery(w, h) {
+    const f = this.focus;
+    const q = {px: this.pose.position[0], py: this.pose.position[1], pz: this.pose.position[2],
+               rot: this.pose.rot.join(","), w, h, fov: this.pose.fov, t: this.t,
+               focus: f.focus === "depth" || f.focus === "plane" ? f.focus : String(Number(f.focus))};
+    if (f.aperture_radius != null) q.aperture = f.aperture_radius;
+    if (f.aperture_exponent != null) q.exponent = f.aperture_exponent;
+    return q;
+  }
+
+  /** One exact frame at w x h: {width, height, data} (RGBA bytes, top row first, the asset's values). */
   async render(w, h) {
     const t0 = performance.now();
     let data;
     const onServer = this._onServer(this.settings());
     if (!onServer) {
-      await this._prepare();
-      const out = this.gl.draw(this._view(w, h), this.settings());
+      await this._prepare(true);
+      this.gl.drawView(this._view(w, h), this.settings());
+      const out = this.gl.read(w, h);
       extend(out.rgb, out.depth, out.cov, w, h, C);
       data = new Uint8ClampedArray(w * h * 4);
       for (let q = 0; q < w * h; q++) {
@@ -203,14 +314,9 @@ class App {
         data[4 * q + 2] = toU8(out.rgb[3 * q + 2]);
         data[4 * q + 3] = 255;
       }
+      this.dirty = true;  // the screen's target was drawn over: draw it again
     } else {
-      const f = this.focus;
-      const q = {px: this.pose.position[0], py: this.pose.position[1], pz: this.pose.position[2],
-                 rot: this.pose.rot.join(","), w, h, fov: this.pose.fov, t: this.t,
-                 focus: f.focus === "depth" || f.focus === "plane" ? f.focus : String(Number(f.focus))};
-      if (f.aperture_radius != null) q.aperture = f.aperture_radius;
-      if (f.aperture_exponent != null) q.exponent = f.aperture_exponent;
-      data = new Uint8ClampedArray(await get("/render", q, "bytes"));
+      data = new Uint8ClampedArray(await get("/render", this._serverQuery(w, h), "bytes"));
     }
     this.lastRenderer = onServer ? "server" : "webgl2";
     this.frameMs = performance.now() - t0;
@@ -226,44 +332,152 @@ class App {
 
   // ------------------------------------------------------------------ on screen
   _loop() {
-    const tick = () => {
-      if (this.dirty) {
+    const tick = (now) => {
+      if (this.playingSince) {
+        const [t0, start] = this.playingSince;
+        this._setClock(start + (now - t0) / 1000);
+      }
+      if (this.dirty && !this.xr && !this.busy) {
         this.dirty = false;
-        this.enqueue(() => this._show()).catch((e) => this._say(`error: ${e.message}`));
+        this.busy = true;
+        this.enqueue(() => this._show()).catch((e) => this._say(`error: ${e.message}`)).finally(() => { this.busy = false; });
       }
       requestAnimationFrame(tick);
     };
     requestAnimationFrame(tick);
   }
 
+  _setClock(t) {
+    const d = this.duration;
+    const tt = this.scene.frames > 1 ? ((t % d) + d) % d : 0;
+    if (this.frameIndex(tt) !== this.frameIndex(this.t)) this.dirty = true;
+    this.t = tt;
+    const slider = $("time");
+    if (slider && document.activeElement !== slider) slider.value = String(this.t);
+    const lab = $("time-label");
+    if (lab) lab.textContent = `${this.t.toFixed(3)} s (frame ${this.frameIndex(this.t) + 1}/${this.scene.frames})`;
+  }
+
   async _show() {
     const w = this.canvas.width, h = this.canvas.height;
-    const f = await this.render(w, h);
-    if (this.scene.color_space === "linear") {
-      for (let q = 0; q < w * h * 4; q++) if (q % 4 !== 3) f.data[q] = toU8(srgb(f.data[q] / 255));
+    const st = this.settings();
+    const t0 = performance.now();
+    if (this._onServer(st)) {
+      this._showCanvas(false);
+      const data = new Uint8ClampedArray(await get("/render", this._serverQuery(w, h), "bytes"));
+      if (this.scene.color_space === "linear") {
+        const enc = (x) => (x <= 0.0031308 ? 12.92 * x : 1.055 * Math.pow(x, 1 / 2.4) - 0.055);
+        for (let q = 0; q < w * h * 4; q++) if (q % 4 !== 3) data[q] = toU8(enc(data[q] / 255));
+      }
+      this.canvas2d.getContext("2d").putImageData(new ImageData(data, w, h), 0, 0);
+      this.lastRenderer = "server";
+      this.frameMs = performance.now() - t0;
+    } else {
+      this._showCanvas(true);
+      await this._prepare(false);
+      const view = this._view(w, h);
+      this.gl.drawView(view, st);
+      if (this.frames % 10 === 0 || !this.playingSince) this.uncoveredShare = this.gl.uncovered();
+      this.gl.present(null, [0, 0, w, h], {srgb: this.scene.color_space === "linear",
+                                            cameras: this.showCameras ? {pos: this.scene.cameras.pos, view} : null});
+      this.lastRenderer = "webgl2";
+      // the frame time: until the browser's next animation frame, by which the frame is on screen
+      await new Promise((r) => requestAnimationFrame(r));
+      this.frameMs = performance.now() - t0;
     }
-    this.canvas.getContext("2d").putImageData(new ImageData(f.data, w, h), 0, 0);
+    this.frames += 1;
     this._say();
   }
 
   _say(extra) {
+    const cur = this.lastRenderer || this.renderer;
     const why = this.renderer === "webgl2" ? "depth proxies are searched on the server" : this.why;
-    const r = (this.lastRenderer || this.renderer) === "webgl2" ? "WebGL2 (this browser's GPU)" : `server (Player.render: ${why})`;
-    this.status.textContent = `renderer: ${r} | frame ${this.frameMs.toFixed(1)} ms | ${this.frames} frames`
-      + (extra ? ` | ${extra}` : "");
-    this.status.dataset.renderer = this.lastRenderer || this.renderer;
+    const r = cur === "webgl2" ? "WebGL2 (this browser's GPU)" : `server (Player.render: ${why})`;
+    const cue = this.uncoveredShare > UNCOVERED_CUE
+      ? ` | outside the captured volume: ${(100 * this.uncoveredShare).toFixed(0)}% of the view has no camera data` : "";
+    this.status.textContent = `renderer: ${r} | frame ${this.frameMs.toFixed(1)} ms | ${this.frames} frames${cue}`
+      + (this.xr ? " | in VR" : "") + (extra ? ` | ${extra}` : "");
+    this.status.dataset.renderer = cur;
+    this.status.classList.toggle("warn", Boolean(cue));
   }
 
-  /** Drag: orbit about the focus point in front of the view; shift or right drag: pan; wheel: dolly. */
+  // ------------------------------------------------------------------ focus by click
+  /** The focus distance from the rig of world point p (relative to the rig origin). */
+  _distanceOf(pRel) {
+    if (this.scene.kind === "plane") {
+      const n = this.gl.lookup.n;
+      return -dot(n, pRel);
+    }
+    const r = norm(pRel), R = this.scene.radius;
+    return this.scene.facing === "in" ? R - r : r - R;
+  }
+
+  /** Canvas pixel (x, y) from the top left: the captured depth there (depth-mode search, one
+   *  pixel drawn) and the focus set at it; the focus mode stays (see window.lfplay.focusAt). */
+  async focusAt(x, y) {
+    const w = this.canvas.width, h = this.canvas.height;
+    const j = Math.min(Math.max(Math.floor(x), 0), w - 1), i = Math.min(Math.max(Math.floor(y), 0), h - 1);
+    let distance = null;
+    if (this.renderer === "webgl2" && this.scene.settings.has_depth && !this.scene.settings.depth_from_proxies) {
+      const keep = this.focus;
+      const st = this.settings({...keep, focus: "depth"});
+      await this._prepareDepth();
+      const view = {...this._view(w, h), width: 1, height: 1, pix0: [j, i]};
+      this.gl.drawView(view, st);
+      const out = this.gl.read(1, 1);
+      if (out.cov[0] > 0 && out.depth[0] > 0) {
+        const k = view.k;
+        const d = unit(apply3(view.rot, [(j + 0.5 - k[2]) / k[0], -(i + 0.5 - k[3]) / k[1], -1]));
+        const p = add(view.origin, mul(d, out.depth[0]));
+        distance = this._distanceOf(p);
+      }
+    }
+    if (distance !== null && distance > 0) {
+      this.planeDistance = distance;
+      if (this.focus.focus !== "depth") this.focus = {...this.focus, focus: distance};
+      this._syncPanel();
+      this._say(`focus at ${distance.toFixed(3)} from the rig` + (this.focus.focus === "depth"
+        ? " (depth mode keeps its per-pixel focus; the plane mode will use it)" : ""));
+    } else {
+      this._say(this.scene.settings.has_depth ? "nothing captured at that pixel" : "this asset has no depth to focus by");
+    }
+    this.dirty = true;
+    return {distance: distance !== null && distance > 0 ? distance : null, focus: this.focus.focus};
+  }
+
+  async _prepareDepth() {
+    const fi = this.frameIndex(this.t);
+    if (this.loaded.frame === fi && this.loaded.depth) return;
+    const data = await this._fetch(fi, true);
+    this.gl.setFrame(data.colour, data.depth);
+    this.loaded = {frame: fi, depth: true};
+  }
+
+  // ------------------------------------------------------------------ controls and panel
+  /** Drag: orbit about the focus point in front of the view; shift or right drag: pan; wheel:
+   *  dolly; a click (no drag): focus at the clicked depth. */
   _controls() {
-    const c = this.canvas;
-    let last = null;
+    const c = $("stage");
+    let last = null, moved = 0;
     c.addEventListener("contextmenu", (e) => e.preventDefault());
-    c.addEventListener("pointerdown", (e) => { last = [e.clientX, e.clientY, e.shiftKey || e.button === 2]; c.setPointerCapture(e.pointerId); });
-    c.addEventListener("pointerup", () => { last = null; });
+    c.addEventListener("pointerdown", (e) => {
+      last = [e.clientX, e.clientY, e.shiftKey || e.button === 2];
+      moved = 0;
+      c.setPointerCapture(e.pointerId);
+    });
+    c.addEventListener("pointerup", (e) => {
+      if (last && moved < 3 && e.button === 0) {
+        const r = this.canvas.style.display === "none" ? this.canvas2d.getBoundingClientRect() : this.canvas.getBoundingClientRect();
+        this.enqueue(() => this.focusAt((e.clientX - r.left) * this.canvas.width / r.width,
+                                        (e.clientY - r.top) * this.canvas.height / r.height))
+          .catch((err) => this._say(`error: ${err.message}`));
+      }
+      last = null;
+    });
     c.addEventListener("pointermove", (e) => {
       if (!last) return;
       const dx = e.clientX - last[0], dy = e.clientY - last[1];
+      moved += Math.abs(dx) + Math.abs(dy);
       last = [e.clientX, e.clientY, last[2]];
       const R = this.pose.rot;
       const right = [R[0], R[3], R[6]], up = [R[1], R[4], R[7]], back = [R[2], R[5], R[8]];
@@ -295,6 +509,239 @@ class App {
       this.dirty = true;
     }, {passive: false});
   }
+
+  _panel() {
+    const S = this.scene;
+    const mode = $("mode");
+    if (!S.settings.has_depth) mode.querySelector("option[value=depth]").disabled = true;
+    mode.addEventListener("change", () => {
+      const focus = mode.value === "depth" ? "depth" : mode.value === "plane" ? "plane" : this.planeDistance;
+      window.lfplay.setFocus({focus});
+    });
+    $("distance").addEventListener("change", (e) => {
+      const d = Number(e.target.value);
+      if (d > 0) {
+        this.planeDistance = d;
+        if (this.focus.focus !== "depth") window.lfplay.setFocus({focus: d});
+      }
+    });
+    $("cameras").addEventListener("change", (e) => { this.showCameras = e.target.checked; this.dirty = true; });
+    const time = $("time");
+    time.max = String(Math.max(this.duration - 1e-6, 0));
+    time.step = String(1 / S.fps / 4);
+    time.disabled = S.frames === 1;
+    $("play").disabled = S.frames === 1;
+    time.addEventListener("input", () => { this.pause(); this._setClock(Number(time.value)); this.dirty = true; });
+    $("play").addEventListener("click", () => (this.playingSince ? this.pause() : this.play()));
+    $("add-key").addEventListener("click", () => { try { this.addKeyframe({}); } catch (e) { this._say(e.message); } });
+    $("clear-path").addEventListener("click", () => this.clearPath());
+    $("path-time").addEventListener("input", (e) => this.previewPath(Number(e.target.value)));
+    $("save-path").addEventListener("click", () => {
+      const blob = new Blob([JSON.stringify(this.path.toJSON(), null, 1)], {type: "application/json"});
+      const a = document.createElement("a");
+      a.href = URL.createObjectURL(blob);
+      a.download = "path.json";
+      a.click();
+    });
+    $("load-path").addEventListener("change", async (e) => {
+      const f = e.target.files[0];
+      if (f) try { this.loadPath(await f.text()); } catch (err) { this._say(err.message); }
+    });
+    $("export").addEventListener("click", () => this.exportMp4({}).catch((e) => this._say(`export: ${e.message}`)));
+    this._syncPanel();
+    this._setClock(this.t);
+  }
+
+  _syncPanel() {
+    const f = this.focus.focus;
+    $("mode").value = f === "depth" ? "depth" : f === "plane" ? "plane" : "distance";
+    $("distance").value = (typeof f === "number" ? f : this.planeDistance).toFixed(3);
+    $("play").textContent = this.playingSince ? "Pause" : "Play";
+    const n = this.path.keys.length;
+    $("path-info").textContent = n ? `${n} keyframes, ${this.path.start.toFixed(2)} to ${this.path.end.toFixed(2)} s` : "no keyframes";
+    const pt = $("path-time");
+    pt.min = String(this.path.start);
+    pt.max = String(this.path.end);
+    pt.step = "0.01";
+    pt.disabled = n === 0;
+    $("export").disabled = n === 0;
+    $("save-path").disabled = n === 0;
+  }
+
+  play() {
+    if (this.scene.frames === 1) return;
+    this.playingSince = [performance.now(), this.t];
+    this._syncPanel();
+  }
+
+  pause() {
+    this.playingSince = null;
+    this._syncPanel();
+  }
+
+  // ------------------------------------------------------------------ camera paths
+  addKeyframe({t} = {}) {
+    const tt = t != null ? Number(t) : (this.path.keys.length ? this.path.end + 1 : 0);
+    this.path.add({t: tt, position: this.pose.position.slice(), rotation: this.pose.rot.slice()});
+    this._syncPanel();
+    return this.path.keys.length;
+  }
+
+  clearPath() {
+    this.path = new CameraPath();
+    this._syncPanel();
+  }
+
+  loadPath(json) {
+    const obj = typeof json === "string" ? JSON.parse(json) : json;
+    this.path = CameraPath.fromJSON(obj, this.scene.up, lookAt);
+    this._syncPanel();
+    this.previewPath(this.path.start);
+    return this.path.keys.length;
+  }
+
+  previewPath(t) {
+    const p = this.path.poseAt(Number(t));
+    this.pose = {position: p.position, rot: p.rotation, fov: this.pose.fov};
+    this.pause();
+    this._setClock(Number(t) - this.path.start);
+    this.t = this.scene.frames > 1 ? this.t : 0;
+    this.dirty = true;
+  }
+
+  async exportMp4({width, height, fps, focus} = {}) {
+    if (!this.path.keys.length) throw new Error("the path has no keyframes: add some first");
+    const f = focus != null ? focus : this.focus.focus;
+    const body = {path: this.path.toJSON(), width: width || this.canvas.width, height: height || this.canvas.height,
+                  fov_y_deg: this.pose.fov, focus: f, fps: fps || this.scene.fps,
+                  aperture_radius: this.focus.aperture_radius, aperture_exponent: this.focus.aperture_exponent};
+    const job = await post("/api/export", body);
+    const bar = $("export-progress"), link = $("export-link");
+    link.style.display = "none";
+    bar.style.display = "inline-block";
+    for (;;) {
+      const s = await get(`/api/export/${job.id}`);
+      bar.max = s.total || 1;
+      bar.value = s.done;
+      if (s.state === "failed") throw new Error(s.error);
+      if (s.state === "done") {
+        const href = url(`/api/export/${job.id}/file`);
+        link.href = href;
+        link.style.display = "inline";
+        return {id: job.id, url: href};
+      }
+      await new Promise((r) => setTimeout(r, 250));
+    }
+  }
+
+  // ------------------------------------------------------------------ WebXR
+  async _offerXR() {
+    const btn = $("enter-vr");
+    if (this.renderer !== "webgl2" || !navigator.xr) return;
+    let ok = false;
+    try { ok = await navigator.xr.isSessionSupported("immersive-vr"); } catch (e) { ok = false; }
+    if (!ok) return;
+    btn.style.display = "inline-block";
+    btn.addEventListener("click", () => (this.xr ? this.exitVR() : this.enterVR()).catch((e) => this._say(`VR: ${e.message}`)));
+  }
+
+  /** world_from_xr: (rotation B row by row, translation A) per the module comment. */
+  _xrBase() {
+    const dp = this.scene.default_pose;
+    const up = unit(this.scene.up);
+    const R = dp.rotation;
+    let fwd = [-R[2], -R[5], -R[8]];
+    fwd = sub(fwd, mul(up, dot(fwd, up)));
+    if (norm(fwd) < 1e-6) fwd = cross(up, [1, 0, 0]);
+    fwd = unit(fwd);
+    const right = unit(cross(fwd, up));
+    const back = mul(fwd, -1);
+    const B = [right[0], up[0], back[0], right[1], up[1], back[1], right[2], up[2], back[2]];
+    const A = sub(dp.position, mul(apply3(B, [0, HEAD_HEIGHT, 0]), XR_SCALE));
+    return {B, A};
+  }
+
+  async enterVR() {
+    if (this.xr) return;
+    const gl = this.gl.gl;
+    const session = await navigator.xr.requestSession("immersive-vr", {optionalFeatures: ["local-floor"]});
+    await gl.makeXRCompatible();
+    session.updateRenderState({baseLayer: new XRWebGLLayer(session, gl, {antialias: false, depth: false})});
+    let space;
+    try { space = await session.requestReferenceSpace("local-floor"); } catch (e) { space = await session.requestReferenceSpace("local"); }
+    this.xr = {session, space, base: this._xrBase(), frames: 0};
+    $("enter-vr").textContent = "Exit VR";
+    session.addEventListener("end", () => {
+      this.xr = null;
+      $("enter-vr").textContent = "Enter VR";
+      this.dirty = true;
+      this._say();
+    });
+    session.requestAnimationFrame((t, f) => this._xrFrame(t, f));
+    this._say();
+  }
+
+  async exitVR() { if (this.xr) await this.xr.session.end(); }
+
+  /** The next XR frame's eyes read back (for tests and screenshots). */
+  xrEyes() {
+    if (!this.xr) return Promise.reject(new Error("not in VR"));
+    return new Promise((resolve) => { this.xr.capture = resolve; });
+  }
+
+  _xrFrame(time, frame) {
+    const xr = this.xr;
+    if (!xr) return;
+    xr.session.requestAnimationFrame((t, f) => this._xrFrame(t, f));
+    const t0 = performance.now();
+    if (this.playingSince) this._setClock(this.playingSince[1] + (t0 - this.playingSince[0]) / 1000);
+    const viewer = frame.getViewerPose(xr.space);
+    const st = this.settings();
+    if (!viewer || this._onServer(st)) return;
+    const fi = this.frameIndex(this.t);
+    if (fi !== this.loaded.frame || (st.mode === "depth" && !this.loaded.depth)) {
+      if (!this.xrLoading) {
+        this.xrLoading = true;
+        this._prepare(true).finally(() => { this.xrLoading = false; });
+      }
+      if (this.loaded.frame < 0) return;
+    }
+    const layer = xr.session.renderState.baseLayer;
+    const {B, A} = xr.base;
+    const o = this.scene.origin;
+    const eyes = [];
+    for (const v of viewer.views) {
+      const vp = layer.getViewport(v);
+      const m = v.transform.matrix;  // column-major world(XR)_from_eye
+      const Rx = [m[0], m[4], m[8], m[1], m[5], m[9], m[2], m[6], m[10]];
+      const px = [m[12], m[13], m[14]];
+      const pos = add(A, mul(apply3(B, px), XR_SCALE));
+      const view = {origin: sub(pos, o), rot: matmul3(B, Rx), k: fromProjection(v.projectionMatrix, vp.width, vp.height),
+                    width: vp.width, height: vp.height};
+      this.gl.drawView(view, st);
+      if (xr.capture) {
+        const out = this.gl.read(vp.width, vp.height);
+        extend(out.rgb, out.depth, out.cov, vp.width, vp.height, C);
+        const data = new Uint8ClampedArray(vp.width * vp.height * 4);
+        for (let q = 0; q < vp.width * vp.height; q++) {
+          for (let c = 0; c < 3; c++) data[4 * q + c] = toU8(out.rgb[3 * q + c]);
+          data[4 * q + 3] = 255;
+        }
+        eyes.push({eye: v.eye, width: vp.width, height: vp.height, data, position: pos, rotation: view.rot});
+      }
+      this.gl.present(layer.framebuffer, [vp.x, vp.y, vp.width, vp.height], {srgb: this.scene.color_space === "linear"});
+      this.eyes[v.eye in this.eyes ? v.eye : "none"] += 1;
+    }
+    xr.frames += 1;
+    this.frames += 1;
+    this.lastRenderer = "webgl2";
+    this.frameMs = performance.now() - t0;
+    if (xr.capture) {
+      const done = xr.capture;
+      xr.capture = null;
+      done(eyes);
+    }
+  }
 }
 
 // --------------------------------------------------------------------- the API
@@ -316,17 +763,39 @@ window.lfplay = {
     app.pose = {position: pos, rot, fov: p.fov_y_deg != null ? Number(p.fov_y_deg) : app.pose.fov};
     app.dirty = true;
   },
-  setTime(t) { app.t = Number(t); app.dirty = true; },
+  pose() { return {position: app.pose.position.slice(), rotation: app.pose.rot.slice(), fov_y_deg: app.pose.fov}; },
+  setTime(t) { app._setClock(Number(t)); app.t = app.scene.frames > 1 ? app.t : Number(t); app.dirty = true; },
+  play() { app.play(); },
+  pause() { app.pause(); },
+  playing() { return Boolean(app.playingSince); },
   setFocus(f) {
     const next = {...app.focus};
     for (const k of ["focus", "aperture_radius", "aperture_exponent"]) if (k in f) next[k] = f[k];
     const prev = app.focus;
     app.focus = next;
     try { app.settings(); } catch (e) { app.focus = prev; throw e; }
+    if (typeof next.focus === "number") app.planeDistance = next.focus;
+    if (document.getElementById("mode")) app._syncPanel();
     app.dirty = true;
   },
+  focusAt(x, y) { return ready.then(() => app.enqueue(() => app.focusAt(x, y))); },
   frame({width, height}) {
     return ready.then(() => app.enqueue(() => app.render(width, height)));
   },
-  stats() { return {renderer: app.lastRenderer || app.renderer, frame_ms: app.frameMs, frames: app.frames}; },
+  addKeyframe(k = {}) { return app.addKeyframe(k); },
+  clearPath() { app.clearPath(); },
+  savePath() { return app.path.toJSON(); },
+  loadPath(json) { return app.loadPath(json); },
+  previewPath(t) { app.previewPath(t); },
+  exportMp4(opts = {}) { return app.exportMp4(opts); },
+  enterVR() { return app.enterVR(); },
+  exitVR() { return app.exitVR(); },
+  xrEyes() { return app.xrEyes(); },
+  stats() {
+    return {renderer: app.lastRenderer || app.renderer, frame_ms: app.frameMs, frames: app.frames,
+            draws: app.gl ? app.gl.draws : 0, presents: app.gl ? app.gl.presents : 0,
+            eyes: {left: app.eyes.left, right: app.eyes.right}, xr: Boolean(app.xr),
+            uncovered: app.uncoveredShare, out_of_coverage: app.uncoveredShare > UNCOVERED_CUE};
+  },
+  _internals: {matToQuat, quatToMat},
 };
