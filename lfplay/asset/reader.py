@@ -194,6 +194,7 @@ class Asset:
 
     @property
     def files(self) -> AssetDir:
+    groups: list | None = None  # camera groups (lfplay.asset.groups.Group), each its own streams; None: one stream
         """The asset folder, held open: every file is opened through it (contained, no links)."""
         if self._dir is None:
             self._dir = AssetDir(self.path)
@@ -208,8 +209,12 @@ class Asset:
         w, h = self.tile
         return w * self.columns, h * (-(-len(self.cameras) // self.columns))
 
-    def video_source(self, kind: str):
-        """What ``VideoReader`` opens for the "color" or "depth" stream: the pinned file, else its path."""
+    def video_source(self, kind: str, group: int | None = None):
+        """What ``VideoReader`` opens for the "color" or "depth" stream (of camera group
+        ``group`` in a grouped asset): the pinned file, else its path."""
+        if group is not None:
+            g = self.groups[group]
+            return self._pinned.get((kind, group), g.color_file if kind == "color" else g.depth_file)
         files = self.color_files if kind == "color" else self.depth_files
         return self._pinned.get(kind, files[0])
 
@@ -219,6 +224,23 @@ class Asset:
         return self.color_video is not None or self.depth_video is not None
 
     def video_reader(self, kind: str):
+    def group_reader(self, group: int, kind: str):
+        """The asset's own decoder of camera group ``group``'s "color" or "depth" video (lazily opened)."""
+        from lfplay.asset.video import VideoReader
+
+        key = (kind, group)
+        if key not in self._readers:
+            g = self.groups[group]
+            self._readers[key] = VideoReader(self.video_source(kind, group), g.color if kind == "color" else g.depth,
+                                             kind, threads=1)
+        return self._readers[key]
+
+    def load_group(self, group: int, frame: int, kind: str, kernels: bool = False) -> np.ndarray:
+        """Camera group ``group``'s tiles of ``frame``: "color" (n, H, W, 3) float32, or uint8
+        with ``kernels``; "depth" (n, H, W) float32 (+inf, or 1e30 with ``kernels``: no
+        surface)."""
+        return group_tiles(self, group, self.group_reader(group, kind).read(frame), kind, kernels)
+
         """The asset's own random-access decoder of its "color" or "depth" video (lazily opened)."""
         from lfplay.asset.video import VideoReader
 
@@ -292,6 +314,8 @@ class Asset:
         with self._open(f, f"frame {frame} colour") as fh:
             img = (read_exr(fh, "RGB", name=str(f), expect=self.atlas_size) if self.color_encoding == "exr"
                    else read_image(fh, name=str(f), expect=self.atlas_size))
+        if self.groups is not None:
+            return self._gather(frame, "color")
         if img.ndim != 3 or img.shape[2] != 3:
             raise Error(f"{f}: expected 3 colour channels, got shape {img.shape}")
         w, h = self.tile
@@ -308,6 +332,8 @@ class Asset:
         with self._open(f, f"frame {frame} depth") as fh:
             d = read_exr(fh, "Z", name=str(f), expect=self.atlas_size)
         if d.ndim != 2:
+        if self.groups is not None and self.depth_video is not None:
+            return self._gather(frame, "depth")
             raise Error(f"{f}: expected one depth channel, got shape {d.shape}")
         w, h = self.tile
         return clean_depth(unpack_atlas(d, len(self.cameras), self.columns, h, w, str(f)))
@@ -318,6 +344,14 @@ class Asset:
         maps = []
         k0 = self.proxies[0].intrinsics
         for i, (cam, f) in enumerate(zip(self.proxies, self.proxy_files)):
+    def _gather(self, frame: int, kind: str) -> np.ndarray:
+        """Every camera group's tiles of ``frame``, in camera order (a grouped asset decoded whole)."""
+        w, h = self.tile
+        out = np.empty((len(self.cameras), h, w, 3) if kind == "color" else (len(self.cameras), h, w), np.float32)
+        for g in self.groups:
+            out[g.cameras] = self.load_group(g.index, frame, kind)
+        return out
+
             k = cam.intrinsics
             if (k.width, k.height) != (k0.width, k0.height):
                 raise Error(f"{f}: depth proxy {i} is {k.width}x{k.height}, the first is {k0.width}x{k0.height}")
@@ -402,16 +436,32 @@ def _parse(d: AssetDir, m: dict, where: str) -> Asset:
         raise Error(f"{where}.color.space: expected 'srgb' or 'linear', got {space!r}")
     if enc not in COLOR_ENCODINGS:
         raise Error(f"{where}.color.encoding: expected one of {COLOR_ENCODINGS}, got {enc!r}")
-    color_video = depth_video = None
-    if enc == "video":
+    color_video = depth_video = groups = None
+    depth = m.get("depth")
+    if m.get("groups") is not None:  # camera groups, each its own streams (lfplay.asset.groups)
+        from lfplay.asset.groups import parse_groups
+
+        if enc != "video" or color.get("layout") != "groups":
+            raise Error(f"{where}.groups: camera groups need color.encoding 'video' and color.layout 'groups'")
+        grouped_depth = isinstance(depth, dict) and depth.get("layout") == "groups"
+        if isinstance(depth, dict) and grouped_depth != (depth.get("encoding") == "ffv1-gray16"):
+            raise Error(f"{where}.depth.layout: with camera groups, an 'ffv1-gray16' depth is grouped (layout "
+                        f"'groups') and only it, got encoding {depth.get('encoding')!r}, layout {depth.get('layout')!r}")
+        groups = parse_groups(d, m, where, cams_json, (tw, th), count, fps, grouped_depth, _video_stream)
+        color_video, color_files = groups[0].color, [g.color_file for g in groups]
+        if grouped_depth:
+            depth_video, depth_files = groups[0].depth, [g.depth_file for g in groups]
+    elif color.get("layout") is not None or (isinstance(depth, dict) and depth.get("layout") is not None):
+        raise Error(f"{where}.groups: missing, but color.layout or depth.layout names camera groups")
+    elif enc == "video":
         color_video = _video_stream(d, color, count, fps, _atlas_size(tw, th, columns, rows), "color", f"{where}.color")
         color_files = [color_video.pop("_path")]
     else:
         color_files = _frame_files(d, color, count, f"{where}.color")
-    depth_files = None
+    if groups is None or depth_video is None:
+        depth_files = None
     depth_range = None
-    depth = m.get("depth")
-    if depth is not None:
+    if depth is not None and (groups is None or depth_video is None):
         if not isinstance(depth, dict):
             raise Error(f"{where}.depth: expected an object or null")
         kind = V.typed(depth, "kind", str, f"{where}.depth")
@@ -462,14 +512,17 @@ def _parse(d: AssetDir, m: dict, where: str) -> Asset:
     scene = m.get("scene") if isinstance(m.get("scene"), dict) else {}
     pinned = {}
     for kind, info, files in (("color", color_video, color_files), ("depth", depth_video, depth_files)):
-        if info is not None:
+        if info is not None and groups is None:
             pinned[kind] = d.pin(files[0].relative_to(root).as_posix(), f"{where}.{kind}.file")
     asset = Asset(root, m, cameras, surface, (tw, th), columns, count, fps, enc, space, color_files, depth_files,
-                  depth_range, proxies, proxy_files, refs, rig_spec, scene, color_video, depth_video, _dir=d,
-                  _pinned=pinned)
+                  depth_range, proxies, proxy_files, refs, rig_spec, scene, color_video, depth_video, groups=groups,
+                  _dir=d, _pinned=pinned)
     if depth_range is not None and depth_range[1] >= SKY_DEPTH:
         # an asset written before the "no surface" rule, with Cycles' sky in its range: the
         # range of its real surfaces (first frame and proxies) replaces it
+        elif info is not None:
+            for g, f in enumerate(files):
+                pinned[(kind, g)] = d.pin(f.relative_to(root).as_posix(), f"{where}.groups.items[{g}].{kind}.file")
         maps = [z.ravel() for z in (asset.load_depth(0), asset.load_proxy_depth()) if z is not None]
         asset.depth_range = surface_range(np.concatenate(maps), 0.02) if maps else None
         if asset.depth_range is None:
@@ -482,6 +535,23 @@ def mean_up(cameras) -> np.ndarray:
     u = np.sum([c.pose.rotation[:, 1] for c in cameras], axis=0) if cameras else np.zeros(3)
     n = float(np.linalg.norm(u))
     return u / n if n > 1e-9 else np.array([0.0, 1.0, 0.0])
+
+def group_tiles(asset: Asset, group: int, raw: np.ndarray, kind: str, kernels: bool = False) -> np.ndarray:
+    """A decoded frame of camera group ``group``'s "color" or "depth" video -> its tiles (see
+    ``Asset.load_group``): the same values the single-stream layout gives those cameras."""
+    from lfplay.asset.video import depth_lut
+
+    g = asset.groups[group]
+    w, h = asset.tile
+    n, what = len(g.cameras), str(g.color_file if kind == "color" else g.depth_file)
+    if kind == "color":
+        if not kernels:
+            return atlas_to_float_tiles(raw, n, g.columns, h, w, what)
+        return unpack_atlas(raw, n, g.columns, h, w, what).copy()
+    q = g.depth["quantisation"]
+    return atlas_lookup_tiles(np.asarray(raw, np.uint16), depth_lut(q["near"], q["far"], q["bits"], kernels=kernels),
+                              n, g.columns, h, w, what)
+
 
 
 def _atlas_size(tw: int, th: int, columns: int, rows: int) -> tuple[int, int]:

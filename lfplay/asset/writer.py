@@ -14,6 +14,7 @@ import numpy as np
 from lfplay.asset.folders import commit_folder
 from lfplay.asset.depth import clean_depth, no_surface
 from lfplay.asset.outputs import guard_replace
+from lfplay.asset.groups import atlas_layout
 from lfplay.asset.images import pack_atlas, write_exr, write_png
 from lfplay.asset.reader import (
     COLOR_ENCODINGS,
@@ -48,12 +49,19 @@ class AssetWriter:
     def __init__(self, out, cameras: list[Camera], surface, *, rig_spec: dict | None = None, fps: float = 24.0,
                  color_encoding: str = "png", color_space: str = "srgb", scene: dict | None = None,
                  codec: str = "h264", crf: int | None = None, pix_fmt: str | None = None, gop: int = 12,
-                 preset: str | None = None, depth_encoding: str = "exr", depth_range=None):
+                 preset: str | None = None, depth_encoding: str = "exr", depth_range=None, level=None,
+                 group_side: int | None = None):
         """Video options (``color_encoding="video"``): codec "h264"/"h265"/"av1"/"ffv1", crf,
         pix_fmt "yuv420p"/"yuv444p", gop (keyframe interval), preset. ``depth_encoding``:
         "exr" (float EXR per frame) or "ffv1" / "ffv1-gray16" (16-bit inverse-depth video,
         quantised between ``depth_range`` (near, far), or the captured range when None: then
-        depth frames are buffered on disk until the writer closes)."""
+        depth frames are buffered on disk until the writer closes).
+
+        Camera groups (video only, ``lfplay.asset.groups``): a rig whose whole atlas does not
+        fit decoder ``level`` (a ``Level`` or a name in ``LEVELS``; default h264-5.1, "none":
+        never split) is written as groups of neighbouring cameras, each its own colour video
+        (and depth video with FFV1 depth); ``group_side`` forces blocks of that many cameras
+        a side. A rig that fits keeps the single stream."""
         if color_encoding not in COLOR_ENCODINGS:
             raise Error(f"color encoding: expected one of {COLOR_ENCODINGS}, got {color_encoding!r}")
         depth_encoding = "ffv1-gray16" if depth_encoding == "ffv1" else depth_encoding
@@ -81,6 +89,16 @@ class AssetWriter:
         k = self.cameras[0].intrinsics
         self.tile = (k.width, k.height)
         self.columns = max(1, math.ceil(math.sqrt(len(self.cameras))))
+        self.groups = None  # [(name, camera indices, columns)] when the video is split into camera groups
+        if color_encoding == "video":
+            from lfplay.asset.groups import level_of, split
+
+            self.level = level_of(level)
+            idx, self.split_method = split(self.cameras, surface, self.tile, self.level, group_side)
+            if len(idx) > 1:
+                self.groups = [(f"g{q:03d}", ix, atlas_layout(len(ix))[0]) for q, ix in enumerate(idx)]
+        self._gw: list = []  # the groups' (colour, depth) VideoWriters
+        self._ginfo: list = []  # the groups' (colour, depth) stream entries, once closed
         self.color_files: list[str] = []
         self.depth_files: list[str] = []
         self.has_depth: bool | None = None
@@ -107,8 +125,13 @@ class AssetWriter:
             raise Error(f"frame {len(self.color_files)}: colour shape {colour.shape}, expected {(c, h, w, 3)}")
         i = len(self.color_files)
         name = f"frames/color_{i:06d}.{self.enc}"
-        atlas = pack_atlas(np.asarray(colour, np.float32), self.columns)
-        if self.enc == "video":
+        if self.groups is not None:  # each camera group's atlas into its own video
+            self._write_groups(colour)
+            name = "frames/groups"
+        atlas = pack_atlas(np.asarray(colour, np.float32), self.columns) if self.groups is None else None
+        if self.groups is not None:
+            pass
+        elif self.enc == "video":
             if self._cw is None:
 
                 o = self.video_opts
@@ -135,18 +158,45 @@ class AssetWriter:
                     self.quant_range = tuple(float(v) for v in self.depth_range_override)
                 if self.quant_range is None:  # range unknown until the last frame: buffer on disk
                     (self.tmp / "depthbuf").mkdir(exist_ok=True)
-                    np.save(self.tmp / f"depthbuf/{i:06d}.npy", pack_atlas(depth, self.columns))
+                    np.save(self.tmp / f"depthbuf/{i:06d}.npy", depth)
                 else:
-                    self._write_depth_video(pack_atlas(depth, self.columns))
+                    self._write_depth_video(depth)
                 self.depth_files.append("frames/depth.mkv")
                 return
             dname = f"frames/depth_{i:06d}.exr"
             write_exr(self.tmp / dname, {"Z": pack_atlas(depth, self.columns)})
             self.depth_files.append(dname)
 
-    def _write_depth_video(self, atlas: np.ndarray) -> None:
+    def _group_writer(self, q: int, kind: str, shape) -> VideoWriter:
+        """Camera group ``q``'s colour or depth VideoWriter (opened on first use)."""
+        while len(self._gw) <= q:
+            self._gw.append({})
+        if kind not in self._gw[q]:
+            name = self.groups[q][0]
+            f = self.tmp / f"frames/{name}_{kind}.mkv"
+            if kind == "color":
+                o = self.video_opts
+                self._gw[q][kind] = VideoWriter(f, shape[1], shape[0], self.fps, o["codec"], o["pix_fmt"], o["crf"],
+                                                o["gop"], o["preset"])
+            else:
+                self._gw[q][kind] = VideoWriter(f, shape[1], shape[0], self.fps, "ffv1", kind="depth")
+        return self._gw[q][kind]
 
+    def _write_groups(self, colour: np.ndarray) -> None:
+        colour = np.asarray(colour, np.float32)
+        for q, (_, idx, cols) in enumerate(self.groups):
+            atlas = pack_atlas(colour[idx], cols)
+            self._group_writer(q, "color", atlas.shape).write(atlas)
+
+    def _write_depth_video(self, depth: np.ndarray) -> None:
+        """One frame's (C, H, W) depth tiles, quantised, into the depth video (or each group's)."""
         near, far = self.quant_range
+        if self.groups is not None:
+            for q, (_, idx, cols) in enumerate(self.groups):
+                atlas = pack_atlas(depth[idx], cols)
+                self._group_writer(q, "depth", atlas.shape).write(quantise_depth(atlas, near, far))
+            return
+        atlas = pack_atlas(depth, self.columns)
         if self._dw is None:
             self._dw = VideoWriter(self.tmp / "frames/depth.mkv", atlas.shape[1], atlas.shape[0], self.fps, "ffv1",
                                    kind="depth")
@@ -158,6 +208,9 @@ class AssetWriter:
         if self._cw is not None:
             self.color_video = self._cw.close()
             self._cw = None
+        for q, ws in enumerate(self._gw):
+            self._ginfo.append({"color": ws["color"].close()})
+            self._gw[q] = {k: v for k, v in ws.items() if k != "color"}
         if self.denc == "ffv1-gray16" and self.has_depth:
             if self.quant_range is None:
                 dr = self.manifest().get("depth_range")
@@ -169,11 +222,16 @@ class AssetWriter:
                     self._write_depth_video(np.load(f))
                     f.unlink()
                 shutil.rmtree(self.tmp / "depthbuf", ignore_errors=True)
+            near, far = self.quant_range
+            quant = {"kind": "inverse", "near": near, "far": far, "bits": 16, "zero": "no surface",
+                     "max_rel_error": depth_error_bound(near, far)}
+            if self.groups is not None:
+                for q, ws in enumerate(self._gw):
+                    self._ginfo[q]["depth"] = {**ws.pop("depth").close(), "quantisation": dict(quant)}
+                return
             info = self._dw.close()
             self._dw = None
-            near, far = self.quant_range
-            info["quantisation"] = {"kind": "inverse", "near": near, "far": far, "bits": 16, "zero": "no surface",
-                                    "max_rel_error": depth_error_bound(near, far)}
+            info["quantisation"] = quant
             self.depth_video = info
 
     def _note_range(self, depth: np.ndarray) -> None:
@@ -230,12 +288,28 @@ class AssetWriter:
         elif self.dmax > 0:
             # a small margin: the search brackets the scene's first and last surfaces
             m["depth_range"] = [self.dmin * 0.98, max(self.dmax * 1.02, self.dmin * 1.01)]
+        if self.groups is not None:
+            from lfplay.asset.groups import manifest_entry
+
+            m["color"] = {"space": self.space, "encoding": "video", "layout": "groups"}
+            if self.has_depth and self.denc == "ffv1-gray16":
+                m["depth"] = {"kind": "z", "units": "m", "encoding": "ffv1-gray16", "layout": "groups"}
+            items = []
+            for q, (name, idx, cols) in enumerate(self.groups):
+                it = {"name": name, "cameras": [int(c) for c in idx],
+                      "atlas": {"columns": cols, "rows": atlas_layout(len(idx))[1]}}
+                info = self._ginfo[q] if q < len(self._ginfo) else {}
+                it["color"] = {"file": f"frames/{name}_color.mkv", **info.get("color", {})}
+                if "depth" in info:
+                    it["depth"] = {"file": f"frames/{name}_depth.mkv", **info["depth"]}
+                items.append(it)
+            m["groups"] = manifest_entry(self.level, self.split_method, items)
         m.update(self.extra)
         return m
 
     def __exit__(self, exc_type, exc, tb):
         if exc_type is not None:
-            for wr in (self._cw, self._dw):
+            for wr in (self._cw, self._dw, *(w for ws in self._gw for w in ws.values())):
                 if wr is not None:
                     wr.abort()
             shutil.rmtree(self.tmp, ignore_errors=True)

@@ -8,6 +8,7 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -56,6 +57,10 @@ class Frame:
     frame: int = 0
     ms: float = 0.0
     stale: bool = False  # set by lfplay.playback.session: rendered from an older decoded frame than t asks for
+    # grouped assets (lfplay.asset.groups): the camera groups this frame was drawn from, and the
+    # groups its rays reach that were not decoded in time (drawn from the nearest decoded cameras)
+    groups: tuple = ()
+    missing_groups: tuple = ()
 
 
 # asset surface kind -> builder(asset, colour, depth) of its kernel state; a new
@@ -85,11 +90,19 @@ class Player:
     """
 
     def __init__(self, asset: Asset, cache_frames: int = 2, *, realtime: bool = False, queue_depth: int = 4,
-                 device: str | None = None):
+                 device: str | None = None, group_cache_mb: float | None = None, group_wait: float | None = None,
+                 prefetch_s: float = 0.3):
         """``realtime``: on a frame that fails to decode, warn and hold the last good frame
         (else raise ``lfplay.Error``). ``queue_depth``: frames a video asset decodes ahead.
         ``device``: where the kernels run: "cpu" (default), "cuda", "cuda:N" or "auto"
-        (a GPU where Warp finds one, see ``lfplay.device.resolve``)."""
+        (a GPU where Warp finds one, see ``lfplay.device.resolve``).
+
+        Grouped assets (``lfplay.asset.groups``) decode only the camera groups a view's rays
+        reach (``lfplay.playback.groups``): ``group_cache_mb`` bounds the decoded tiles held
+        (default ``lfplay.asset.stream.DEFAULT_GROUP_CACHE_MB``); ``group_wait`` is how long
+        a real-time render waits for a late group before drawing its pixels from the nearest
+        decoded cameras (default one frame period; offline renders wait for every group);
+        ``prefetch_s``: how far ahead, in seconds of the head's motion, groups are decoded."""
         self.device = resolve_device(device)
         self.asset = asset
         self.realtime = bool(realtime)
@@ -103,6 +116,8 @@ class Player:
         self.spacing = None
         self._noise_sigma = None  # estimate_sigma of the first frame loaded with depth
         self._depth_aperture = None  # crossval.choose of the first frame rendered in depth mode
+        self._grouped = None  # lfplay.playback.groups.GroupedFrames of a grouped asset, made on first use
+        self._group_opts = {"cache_mb": group_cache_mb, "wait": group_wait, "prefetch_s": prefetch_s}
 
     # ---------------------------------------------------------------------- properties
     @property
@@ -212,6 +227,9 @@ class Player:
             if self._stream is not None:
                 self._stream.close()
                 self._stream = None
+            if self._grouped is not None:
+                self._grouped.close()
+                self._grouped = None
             self._cache.clear()
 
     # ------------------------------------------------------------------------- render
@@ -282,7 +300,18 @@ class Player:
         if mode == "depth":
             near, far = self.asset.depth_range
             sp = search_for_iterations(near, far, rs.iterations, rs.search, occlusion=rs.occlusion)
-        st, frame = self._state(frame, need_depth=(mode == "depth"))
+        used = missing = ()
+        if self.asset.groups is not None:  # only the camera groups this view reaches
+            gf = self._groups()
+            if sp is not None:  # the capture's one-off choices: from a fixed state
+                self._set_resample(sp, gf.reference_state(True), rs.resample)
+            if mode == "depth" and alpha is None and s is None:
+                auto = self._aperture_of(gf.reference_state(True), sp)
+                alpha, s = auto["radius"] * gf.spacing, auto["exponent"]
+            alpha = DEFAULT_APERTURE * gf.spacing if alpha is None else alpha
+            st, frame, used, missing = gf.state(frame, mode == "depth", pose, k, alpha, t)
+        else:
+            st, frame = self._state(frame, need_depth=(mode == "depth"))
         if sp is not None:
             self._set_resample(sp, st, rs.resample)
         if mode == "depth" and alpha is None and s is None:  # the pair, chosen together
@@ -296,14 +325,24 @@ class Player:
             rgb, depth, cov = st.render(pose, k, focus="depth" if mode == "depth" else fdist, alpha=alpha, s=s, search=sp,
                                         threads=threads)
         ms = (time.perf_counter() - t0) * 1e3
-        return Frame(rgb, depth, cov, t, frame, ms)
+        return Frame(rgb, depth, cov, t, frame, ms, groups=tuple(used), missing_groups=tuple(missing))
+
+    def _groups(self):
+        """The grouped asset's frame builder (``lfplay.playback.groups.GroupedFrames``)."""
+        from lfplay.playback.groups import GroupedFrames
+
+        with self._lock:
+            if self._grouped is None:
+                o = self._group_opts
+                self._grouped = GroupedFrames(self, cache_mb=o["cache_mb"], wait=o["wait"], prefetch_s=o["prefetch_s"])
+            return self._grouped
 
     @property
     def noise_sigma(self) -> float:
         """Estimated noise deviation of the asset's colour (``lfplay.playback.noise``), from the
         first frame that playback loaded with depth (frame 0 when none was yet)."""
         if self._noise_sigma is None:
-            self._sigma_of(self._state(0, need_depth=True)[0])
+            self._sigma_of(self._first_state())
         return self._noise_sigma
 
     @property
@@ -317,10 +356,17 @@ class Player:
                 return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
             near, far = self.asset.depth_range
             sp = search_for_iterations(near, far, DEFAULT_ITERATIONS, "march")
-            st = self._state(0, need_depth=True)[0]
+            st = self._first_state()
             self._set_resample(sp, st, "auto")
             self._aperture_of(st, sp)
         return dict(self._depth_aperture)
+
+    def _first_state(self):
+        """The state the capture's one-off choices (noise, depth aperture) are made from: frame
+        0 with depth, or for a grouped asset its fixed reference groups (``GroupedFrames``)."""
+        if self.asset.groups is not None:
+            return self._groups().reference_state(True)
+        return self._state(0, need_depth=True)[0]
 
     def _once(self, attr: str, compute):
         """``self.<attr>``, computed by ``compute()`` on the first call (the first result kept
@@ -336,8 +382,10 @@ class Player:
         """``depth_aperture``, chosen once, from the kernel state ``st`` on the first call."""
         if not st.has_depth:  # depth from proxies only: no per-camera images to hold out against
             return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
+        rig = self.asset if self.asset.groups is None else SimpleNamespace(surface=self.asset.surface, cameras=st.cameras)
+        spacing = st.spacing if self.asset.groups is None else self._groups().spacing
         return self._once("_depth_aperture", lambda: crossval.choose(
-            self.asset, st.colour_tiles(), st.depth.numpy(), st.spacing, sp, self.device, STATES[self.asset.surface.kind]))
+            rig, st.colour_tiles(), st.depth.numpy(), spacing, sp, self.device, STATES[self.asset.surface.kind]))
 
     def _sigma_of(self, st) -> float:
         """``noise_sigma``, estimated once, from the kernel state ``st`` on the first call."""

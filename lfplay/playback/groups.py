@@ -1,0 +1,206 @@
+"""Playback of a grouped asset (``lfplay.asset.groups``): per frame, a kernel state of only
+the camera groups the view's rays reach.
+
+For each render, ``GroupedFrames.state``:
+
+1. works out the groups the pose's rays can reach (``Geometry.needed``: cameras within the
+   aperture radius plus the fallback reach of where the view's rays cross the rig surface,
+   and the camera nearest each crossing, the kernels' last fallback);
+2. asks the decoders (``lfplay.asset.stream.GroupStream``) for them, and for the groups
+   the head will reach over the next ``prefetch_s`` seconds, from its velocity and turn
+   rate between the last two renders; everything else wanted before is dropped;
+3. waits for the view's groups (offline: all of them; real time: ``wait`` seconds, then
+   whatever has arrived, at least one group), and builds the kernel state from exactly
+   those groups' cameras, in camera order. A group that is late is left out: its pixels come
+   from the nearest decoded cameras, through the kernels' own fallback, never from another
+   frame; the Frame names it (``Frame.missing_groups``).
+
+The state depends only on the pose, the settings and (real time) what arrived, never on
+what else happens to be cached, so seeking gives the same frames as sequential playback.
+With every group reached the state is the single-stream asset's, camera for camera.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from types import SimpleNamespace
+
+import numpy as np
+
+from lfplay.asset.depth import KernelDepth
+from lfplay.asset.groups import Geometry
+from lfplay.asset.images import ColourAtlas
+from lfplay.asset.stream import DEFAULT_GROUP_CACHE_MB, GroupStream
+from lfplay.errors import Error
+from lfplay.geometry.camera import Intrinsics
+from lfplay.geometry.pose import Pose, matrix_to_quat
+from lfplay.playback import crossval
+from lfplay.playback.sphere import FALLBACK_REACH
+
+MARGIN_SPACINGS = 1.0  # selection margin beyond the aperture: the planar lookup's window rounding
+PREFETCH_SHARE = 0.75  # of the decoded-tile cache that prefetch may ask for
+
+
+class GroupedFrames:
+    """A player's kernel states of a grouped asset (see the module docstring).
+
+    Attributes:
+        geometry: the cameras' and groups' places on the surface; spacing: the rig's camera
+            spacing (aperture radii are in its units); stream: the GroupStream (None until
+            the first render); missing_frames: renders that had a missing group.
+    """
+
+    def __init__(self, player, *, cache_mb=None, wait=None, prefetch_s: float = 0.3, workers: int = 2):
+        self.player = player
+        self.asset = a = player.asset
+        self.geometry = Geometry(a)
+        self.spacing = self.geometry.spacing
+        self.cache_mb = DEFAULT_GROUP_CACHE_MB if cache_mb is None else cache_mb
+        self.wait = 1.0 / a.fps if wait is None else float(wait)
+        if not (math.isfinite(self.wait) and self.wait >= 0):
+            raise Error(f"group_wait: expected a non-negative number of seconds, got {wait!r}")
+        if isinstance(prefetch_s, bool) or not isinstance(prefetch_s, (int, float)) or not 0 <= prefetch_s <= 10:
+            raise Error(f"prefetch_s: expected 0 to 10 seconds, got {prefetch_s!r}")
+        self.prefetch_s = float(prefetch_s)
+        self.workers = workers
+        self.stream: GroupStream | None = None
+        self._states: OrderedDict = OrderedDict()
+        self._ref: dict = {}
+        self._last = None  # (t, pose) of the last render: the head's velocity
+        self.missing_frames = 0
+
+    # ------------------------------------------------------------------------ streams
+    def _stream(self, depth: bool) -> GroupStream:
+        s = self.stream
+        if s is None or (depth and not s.want_depth and self.asset.depth_files is not None):
+            if s is not None:
+                s.close()
+            s = self.stream = GroupStream(self.asset, depth=depth or self.asset.depth_files is not None,
+                                          cache_mb=self.cache_mb, workers=self.workers)
+        return s
+
+    def close(self) -> None:
+        if self.stream is not None:
+            self.stream.close()
+            self.stream = None
+        self._states.clear()
+        self._ref.clear()
+
+    # ---------------------------------------------------------------------- selection
+    def reach(self, alpha: float) -> float:
+        """Selection radius on the surface for aperture radius ``alpha``: the aperture (a
+        sphere's fallback looks ``FALLBACK_REACH`` apertures out) plus a spacing of margin."""
+        r = alpha * (FALLBACK_REACH if self.asset.surface.kind == "sphere" else 1.0)
+        return r + MARGIN_SPACINGS * self.spacing
+
+    def needed(self, pose: Pose, k: Intrinsics, alpha: float) -> list[int]:
+        return self.geometry.needed(pose, k, self.reach(alpha))
+
+    def _predicted(self, pose: Pose, t: float):
+        """Poses at t + j / fps (j = 1, 2, ...) up to ``prefetch_s`` ahead, moving on at the
+        velocity and turn rate between the last render and this one (none: staying put)."""
+        fps = self.asset.fps
+        n = int(math.ceil(self.prefetch_s * fps))
+        v = np.zeros(3)
+        axis, rate = np.array([0.0, 0.0, 1.0]), 0.0
+        last = self._last
+        if last is not None and 0 < t - last[0] <= 0.5:
+            dt = t - last[0]
+            v = (pose.position - last[1].position) / dt
+            rel = pose.rotation @ last[1].rotation.T
+            ang = math.acos(max(-1.0, min(1.0, (np.trace(rel) - 1.0) / 2.0)))
+            w = np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]])
+            if ang > 1e-9 and np.linalg.norm(w) > 1e-12:
+                axis, rate = w / np.linalg.norm(w), ang / dt
+        for j in range(1, n + 1):
+            tau = j / fps
+            a = rate * tau
+            kx = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+            rot = np.eye(3) + math.sin(a) * kx + (1 - math.cos(a)) * (kx @ kx)
+            yield j, Pose(pose.position + v * tau, matrix_to_quat(rot @ pose.rotation))
+
+    # ---------------------------------------------------------------------------- state
+    def state(self, frame: int, depth: bool, pose: Pose, k: Intrinsics, alpha: float, t: float):
+        """(kernel state, frame, groups used, groups missing) for a render of ``pose``."""
+        a = self.asset
+        stream = self._stream(depth)
+        need = self.needed(pose, k, alpha)
+        reqs = {(g, frame): 0 for g in need}
+        budget = PREFETCH_SHARE * stream.limit
+        used_bytes = sum(stream.group_bytes[g] for g in need)
+        for j, p in self._predicted(pose, t):
+            f = (frame + j) % a.frames
+            if used_bytes >= budget:
+                break
+            for g in self.needed(p, k, alpha):
+                if (g, f) not in reqs and used_bytes < budget:
+                    reqs[(g, f)] = j
+                    used_bytes += stream.group_bytes[g]
+        self._last = (float(t), pose)
+        stream.want(reqs, frame, self.geometry.view_point(pose), self.geometry.centres)
+        realtime = self.player.realtime
+        got, bad = stream.get(frame, need, self.wait if realtime else None)
+        if bad and not realtime:
+            raise next(iter(bad.values()))
+        if not got:  # nothing in time: wait for the group nearest the view (never a black frame)
+            point = self.geometry.view_point(pose)
+            order = sorted((g for g in need if g not in bad),
+                           key=lambda g: float(np.linalg.norm(self.geometry.centres[g] - point)))
+            for g in order:
+                got, _ = stream.get(frame, [g], None)
+                if got:
+                    break
+            if not got:
+                raise Error(f"{a.path}: frame {frame}: no camera group of this view could be decoded "
+                            f"({'; '.join(str(e) for e in bad.values()) or 'decoder stopped'})")
+        used = sorted(got)
+        missing = sorted(set(need) - set(used))
+        if missing:
+            self.missing_frames += 1
+        return self._build(frame, depth, used, got), frame, used, missing
+
+    def _build(self, frame: int, depth: bool, used: list[int], got: dict):
+        key = (frame, depth, tuple(used))
+        st = self._states.get(key)
+        if st is not None:
+            self._states.move_to_end(key)
+            return st
+        st = self._make(used, got, depth)
+        self._states[key] = st
+        while len(self._states) > self.player._cache_size:
+            self._states.popitem(last=False)
+        return st
+
+    def _make(self, used: list[int], got: dict, depth: bool):
+        """A kernel state of the cameras of groups ``used`` (in camera order) from their tiles."""
+        from lfplay.playback.player import make_state
+
+        a = self.asset
+        idx = np.sort(np.concatenate([a.groups[g].cameras for g in used]))
+        w, h = a.tile
+        colour = np.empty((len(idx), h, w, 3), np.uint8)
+        dep = np.empty((len(idx), h, w), np.float32) if depth and a.depth_files is not None else None
+        for g in used:
+            pos = np.searchsorted(idx, a.groups[g].cameras)
+            colour[pos] = got[g].color
+            if dep is not None:
+                dep[pos] = got[g].depth
+        sub = SimpleNamespace(surface=a.surface, cameras=[a.cameras[i] for i in idx], proxies=a.proxies,
+                              load_proxy_depth=a.load_proxy_depth, path=a.path)
+        atlas = ColourAtlas(colour.reshape(len(idx) * h, w, 3), len(idx), 1, h, w, str(a.path))
+        return make_state(sub, atlas, None if dep is None else KernelDepth(dep), self.player.device)
+
+    def reference_state(self, depth: bool):
+        """The state the capture's one-off choices are made from (noise estimate, depth
+        aperture): frame 0 of the groups the default pose reaches with the widest aperture
+        candidate. Fixed, so those choices do not depend on where playback starts."""
+        depth = bool(depth and self.asset.depth_files is not None)
+        if depth not in self._ref:
+            widest = max(r for r, _ in crossval.CANDIDATES) * self.spacing
+            need = self.needed(self.player.default_pose, Intrinsics.from_fov(64, 64, 40.0), widest)
+            got, bad = self._stream(depth).get(0, need, None)
+            if bad:
+                raise next(iter(bad.values()))
+            self._ref[depth] = self._make(sorted(got), got, depth)
+        return self._ref[depth]

@@ -1,0 +1,218 @@
+"""Camera groups: the split, the manifest's groups field, decode of groups against one stream,
+seek against sequential playback, view-dependent decode, late groups, the cache bound."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+
+import numpy as np
+import pytest
+
+from lfplay.asset.groups import LEVELS, Level, atlas_layout, split
+from lfplay.asset.reader import read_asset
+from lfplay.asset.stream import GroupStream
+from lfplay.asset.writer import AssetWriter
+from lfplay.errors import Error
+from lfplay.geometry.pose import Pose
+from lfplay.geometry.rig import load_rig
+from lfplay.playback.player import Player
+
+from tests import synthetic
+
+W, H = 32, 24
+SMALL = Level("test", 64, 64, 64 * 64)  # 2x2 tiles of 32x24 per stream
+
+
+def rig(nx=6, ny=6):
+    return load_rig({"kind": "planar", "nx": nx, "ny": ny, "spacing": 0.05, "resolution": [W, H], "fov_y_deg": 40,
+                     "position": [0, 0, 3], "look_at": [0, 0, 0], "up": [0, 1, 0]})
+
+
+def make(path, frames=4, level=SMALL, codec="ffv1", r=None, **kw):
+    r = r or rig()
+    c, d = synthetic.capture(r)
+    with AssetWriter(path, r.cameras, r.surface, rig_spec=r.spec, fps=24, color_encoding="video", codec=codec,
+                     depth_encoding="ffv1", gop=2, level=level, **kw) as w:
+        for i in range(frames):  # a moving texture: every frame differs
+            w.add_frame(np.clip(c * (0.7 + 0.05 * i), 0, 1), d * (1 + 0.01 * i))
+    return read_asset(path)
+
+
+@pytest.fixture(scope="module")
+def assets(tmp_path_factory):
+    root = tmp_path_factory.mktemp("groups")
+    return make(root / "g"), make(root / "s", level="none"), root
+
+
+def test_split_covers_every_camera_within_the_level():
+    for nx, ny in ((6, 6), (5, 3), (7, 2)):
+        r = rig(nx, ny)
+        groups, how = split(r.cameras, r.surface, (W, H), SMALL)
+        assert how == "grid"
+        allc = np.sort(np.concatenate(groups))
+        assert np.array_equal(allc, np.arange(nx * ny))
+        for g in groups:
+            cols, rows = atlas_layout(len(g))
+            assert SMALL.fits(cols * W, rows * H)
+            pos = np.array([r.cameras[i].pose.position for i in g])
+            assert np.ptp(pos[:, 0]) <= 0.05 + 1e-9 and np.ptp(pos[:, 1]) <= 0.05 + 1e-9  # 2x2 neighbours
+    r = rig(4, 4)  # fits the default level whole: one group, as before
+    assert split(r.cameras, r.surface, (512, 512), LEVELS["h264-5.1"])[1] == "single"
+    big = rig(16, 16)
+    groups, how = split(big.cameras, big.surface, (512, 512), LEVELS["h264-5.1"])
+    assert how == "grid" and all(LEVELS["h264-5.1"].fits(atlas_layout(len(g))[0] * 512, atlas_layout(len(g))[1] * 512)
+                                 for g in groups)
+
+
+def test_sphere_split_by_kmeans():
+    r = load_rig({"kind": "sphere", "layout": "fibonacci", "count": 40, "radius": 1.0, "facing": "in",
+                  "resolution": [W, H], "fov_y_deg": 60})
+    groups, how = split(r.cameras, r.surface, (W, H), SMALL)
+    assert how == "kmeans"
+    assert np.array_equal(np.sort(np.concatenate(groups)), np.arange(40))
+    assert max(len(g) for g in groups) <= 4
+
+
+def test_full_decode_of_groups_equals_one_stream_bit_for_bit(assets):
+    g, s, _ = assets
+    assert len(g.groups) == 9 and s.groups is None
+    for i in range(g.frames):
+        assert np.array_equal(g.load_color(i), s.load_color(i))
+        assert np.array_equal(g.load_depth(i), s.load_depth(i))
+    pg, ps = Player(g), Player(s)
+    try:
+        for focus in ("plane", "depth"):
+            a = pg.render(pg.default_pose, 40, 40, focus=focus, aperture_radius=0.5, t=2 / 24)
+            b = ps.render(ps.default_pose, 40, 40, focus=focus, aperture_radius=0.5, t=2 / 24)
+            assert a.groups == tuple(range(9)) and not a.missing_groups
+            assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth)
+    finally:
+        pg.close(), ps.close()
+
+
+def test_corner_view_decodes_only_nearby_groups(assets):
+    g, _, _ = assets
+    p = Player(g)
+    try:
+        cam0 = g.cameras[0]
+        f = p.render(cam0.pose, 32, 32, focus="plane", aperture_radius=0.04, t=0.0)
+        owner = [q.index for q in g.groups if 0 in q.cameras][0]
+        assert owner in f.groups and len(f.groups) <= 4, f.groups
+        pts = np.array([c.pose.position for c in g.cameras])
+        for q in f.groups:  # every group drawn from is next to camera 0's
+            d = np.linalg.norm(pts[g.groups[q].cameras] - pts[0], axis=1).min()
+            assert d <= 0.05 * 1.5
+        assert p._grouped.stream.decoded_groups <= set(f.groups)  # nothing else decoded (a still head)
+    finally:
+        p.close()
+
+
+def test_seek_equals_sequential(assets):
+    g, _, _ = assets
+    poses = [Pose.look_at([0.02 * np.sin(i), 0.01 * i - 0.02, 3.0], [0, 0, 0], [0, 1, 0]) for i in range(g.frames)]
+    seq = Player(g)
+    ref = [seq.render(poses[i], 32, 32, focus="depth", t=i / 24).rgb for i in range(g.frames)]
+    seq.close()
+    rnd = Player(g)
+    try:
+        for i in np.random.default_rng(1).integers(0, g.frames, 8):
+            f = rnd.render(poses[i], 32, 32, focus="depth", t=i / 24)
+            assert f.frame == i and np.array_equal(f.rgb, ref[i])
+    finally:
+        rnd.close()
+
+
+def test_late_group_falls_back_to_nearest_decoded_cameras(assets, monkeypatch):
+    g, _, _ = assets
+    p = Player(g, realtime=True, group_wait=0.05)
+    owner = [q.index for q in g.groups if 0 in q.cameras][0]
+    slow = GroupStream._decode
+
+    def late(self, grp, frame):
+        if grp == owner:
+            time.sleep(1.0)
+        return slow(self, grp, frame)
+
+    monkeypatch.setattr(GroupStream, "_decode", late)
+    try:
+        f = p.render(g.cameras[0].pose, 32, 32, focus="plane", aperture_radius=0.06, t=0.0)
+        assert owner in f.missing_groups and owner not in f.groups and f.groups
+        assert np.all(f.coverage > 0) and f.rgb.max() > 0.05  # drawn from neighbours, not black
+        assert p._grouped.missing_frames == 1
+    finally:
+        p.close()
+
+
+def test_cache_stays_within_its_size(assets):
+    g, _, _ = assets
+    per = 4 * W * H * 7  # one group's colour + depth bytes
+    s = GroupStream(g, depth=True, cache_mb=2.5 * per / 2**20, workers=2)
+    try:
+        for f in range(g.frames):
+            reqs = {(q, f): 0 for q in range(2)}
+            reqs.update({(q, (f + 1) % g.frames): 1 for q in range(9)})
+            s.want(reqs, f)
+            got, bad = s.get(f, [0, 1], None)
+            assert set(got) == {0, 1} and not bad
+            time.sleep(0.05)
+            assert s.bytes <= s.limit
+        assert s.peak_bytes <= s.limit
+    finally:
+        s.close()
+
+
+def bad_manifest(root, src, edit):
+    dst = root / f"bad{np.random.randint(1 << 30)}"
+    shutil.copytree(src.path, dst)
+    m = json.loads((dst / "lightfield.json").read_text())
+    edit(m)
+    (dst / "lightfield.json").write_text(json.dumps(m))
+    return dst
+
+
+@pytest.mark.parametrize("edit,field", [
+    (lambda m: m["groups"].__setitem__("items", []), "groups.items"),
+    (lambda m: m["groups"]["items"][1].__setitem__("cameras", m["groups"]["items"][0]["cameras"]),
+     "groups.items[1].cameras"),
+    (lambda m: m["groups"]["items"][0]["cameras"].pop(), "groups.items"),
+    (lambda m: m["groups"]["items"][2].__setitem__("cameras", [99]), "groups.items[2].cameras"),
+    (lambda m: m["groups"]["items"][0]["atlas"].__setitem__("columns", 9), "groups.items[0].atlas"),
+    (lambda m: m["groups"]["items"][3]["color"].__setitem__("codec", "h264"), "groups.items[3]"),
+    (lambda m: m["groups"]["items"][4]["depth"].__setitem__("file", "frames/nope.mkv"), "groups.items[4].depth.file"),
+    (lambda m: m["groups"]["items"][1]["depth"]["quantisation"].__setitem__("far", 99.0), "groups.items[1]"),
+    (lambda m: m["groups"].__setitem__("level", "big"), "groups.level"),
+    (lambda m: m.__setitem__("groups", [1]), "groups"),
+    (lambda m: m["color"].pop("layout"), "groups"),
+])
+def test_bad_groups_field_is_refused_naming_it(assets, edit, field):
+    g, _, root = assets
+    path = bad_manifest(root, g, edit)
+    with pytest.raises(Error, match=f"lightfield.json.{field}".replace(".", r"\.").replace("[", r"\[").replace("]", r"\]")):
+        read_asset(path)
+
+
+def test_single_stream_assets_still_open(assets):
+    _, s, _ = assets
+    m = s.manifest
+    assert "groups" not in m and m["color"]["file"] == "frames/color.mkv"
+    p = Player(s)
+    try:
+        f = p.render(p.default_pose, 24, 24, t=0.0)
+        assert f.groups == () and f.missing_groups == ()
+    finally:
+        p.close()
+
+
+def test_lossy_groups_as_close_to_the_source_as_one_stream(tmp_path, assets):
+    """H.264 blocks never straddle a group's edge as they straddle tiles of one atlas, so lossy
+    group streams are not bit-identical to one stream: each is as close to the source."""
+    from lfplay.asset.video import psnr
+
+    exact = assets[1]  # FFV1: the source's 8-bit frames
+    g = make(tmp_path / "g", frames=2, codec="h264")
+    s = make(tmp_path / "s", frames=2, codec="h264", level="none")
+    src = exact.load_color(1)
+    pg, ps = psnr(g.load_color(1), src), psnr(s.load_color(1), src)
+    assert pg > 20.0 and ps > 20.0 and abs(pg - ps) < 1.0, (pg, ps)
