@@ -188,13 +188,13 @@ class Asset:
     scene: dict = field(default_factory=dict)
     color_video: dict | None = None  # the colour stream's manifest entry when color.encoding is "video"
     depth_video: dict | None = None  # the depth stream's entry when depth.encoding is "ffv1-gray16"
+    groups: list | None = None  # camera groups (lfplay.asset.groups.Group), each its own streams; None: one stream
     _readers: dict = field(default_factory=dict, repr=False, compare=False)
     _dir: AssetDir | None = field(default=None, repr=False, compare=False)  # the folder, held open
     _pinned: dict = field(default_factory=dict, repr=False, compare=False)  # "color"/"depth" -> PinnedFile
 
     @property
     def files(self) -> AssetDir:
-    groups: list | None = None  # camera groups (lfplay.asset.groups.Group), each its own streams; None: one stream
         """The asset folder, held open: every file is opened through it (contained, no links)."""
         if self._dir is None:
             self._dir = AssetDir(self.path)
@@ -218,12 +218,6 @@ class Asset:
         files = self.color_files if kind == "color" else self.depth_files
         return self._pinned.get(kind, files[0])
 
-    @property
-    def is_video(self) -> bool:
-        """True when a stream of this asset is a video file (decoding needs PyAV)."""
-        return self.color_video is not None or self.depth_video is not None
-
-    def video_reader(self, kind: str):
     def group_reader(self, group: int, kind: str):
         """The asset's own decoder of camera group ``group``'s "color" or "depth" video (lazily opened)."""
         from lfplay.asset.video import VideoReader
@@ -241,6 +235,12 @@ class Asset:
         surface)."""
         return group_tiles(self, group, self.group_reader(group, kind).read(frame), kind, kernels)
 
+    @property
+    def is_video(self) -> bool:
+        """True when a stream of this asset is a video file (decoding needs PyAV)."""
+        return self.color_video is not None or self.depth_video is not None
+
+    def video_reader(self, kind: str):
         """The asset's own random-access decoder of its "color" or "depth" video (lazily opened)."""
         from lfplay.asset.video import VideoReader
 
@@ -308,14 +308,14 @@ class Asset:
     # ------------------------------------------------------------------------ decode
     def load_color(self, frame: int) -> np.ndarray:
         """(C, H, W, 3) float32 tiles of ``frame``."""
+        if self.groups is not None:
+            return self._gather(frame, "color")
         if self.color_video is not None:
             return self.color_from_atlas(self.video_reader("color").read(frame))
         f = self.color_files[frame]
         with self._open(f, f"frame {frame} colour") as fh:
             img = (read_exr(fh, "RGB", name=str(f), expect=self.atlas_size) if self.color_encoding == "exr"
                    else read_image(fh, name=str(f), expect=self.atlas_size))
-        if self.groups is not None:
-            return self._gather(frame, "color")
         if img.ndim != 3 or img.shape[2] != 3:
             raise Error(f"{f}: expected 3 colour channels, got shape {img.shape}")
         w, h = self.tile
@@ -326,24 +326,18 @@ class Asset:
         """(C, H, W) float32 z-depth tiles of ``frame`` (None for assets without depth)."""
         if self.depth_files is None:
             return None
+        if self.groups is not None and self.depth_video is not None:
+            return self._gather(frame, "depth")
         if self.depth_video is not None:
             return self.depth_from_codes(self.video_reader("depth").read(frame))
         f = self.depth_files[frame]
         with self._open(f, f"frame {frame} depth") as fh:
             d = read_exr(fh, "Z", name=str(f), expect=self.atlas_size)
         if d.ndim != 2:
-        if self.groups is not None and self.depth_video is not None:
-            return self._gather(frame, "depth")
             raise Error(f"{f}: expected one depth channel, got shape {d.shape}")
         w, h = self.tile
         return clean_depth(unpack_atlas(d, len(self.cameras), self.columns, h, w, str(f)))
 
-    def load_proxy_depth(self) -> np.ndarray | None:
-        if not self.proxies:
-            return None
-        maps = []
-        k0 = self.proxies[0].intrinsics
-        for i, (cam, f) in enumerate(zip(self.proxies, self.proxy_files)):
     def _gather(self, frame: int, kind: str) -> np.ndarray:
         """Every camera group's tiles of ``frame``, in camera order (a grouped asset decoded whole)."""
         w, h = self.tile
@@ -352,6 +346,12 @@ class Asset:
             out[g.cameras] = self.load_group(g.index, frame, kind)
         return out
 
+    def load_proxy_depth(self) -> np.ndarray | None:
+        if not self.proxies:
+            return None
+        maps = []
+        k0 = self.proxies[0].intrinsics
+        for i, (cam, f) in enumerate(zip(self.proxies, self.proxy_files)):
             k = cam.intrinsics
             if (k.width, k.height) != (k0.width, k0.height):
                 raise Error(f"{f}: depth proxy {i} is {k.width}x{k.height}, the first is {k0.width}x{k0.height}")
@@ -514,27 +514,21 @@ def _parse(d: AssetDir, m: dict, where: str) -> Asset:
     for kind, info, files in (("color", color_video, color_files), ("depth", depth_video, depth_files)):
         if info is not None and groups is None:
             pinned[kind] = d.pin(files[0].relative_to(root).as_posix(), f"{where}.{kind}.file")
+        elif info is not None:
+            for g, f in enumerate(files):
+                pinned[(kind, g)] = d.pin(f.relative_to(root).as_posix(), f"{where}.groups.items[{g}].{kind}.file")
     asset = Asset(root, m, cameras, surface, (tw, th), columns, count, fps, enc, space, color_files, depth_files,
                   depth_range, proxies, proxy_files, refs, rig_spec, scene, color_video, depth_video, groups=groups,
                   _dir=d, _pinned=pinned)
     if depth_range is not None and depth_range[1] >= SKY_DEPTH:
         # an asset written before the "no surface" rule, with Cycles' sky in its range: the
         # range of its real surfaces (first frame and proxies) replaces it
-        elif info is not None:
-            for g, f in enumerate(files):
-                pinned[(kind, g)] = d.pin(f.relative_to(root).as_posix(), f"{where}.groups.items[{g}].{kind}.file")
         maps = [z.ravel() for z in (asset.load_depth(0), asset.load_proxy_depth()) if z is not None]
         asset.depth_range = surface_range(np.concatenate(maps), 0.02) if maps else None
         if asset.depth_range is None:
             raise Error(f"{where}.depth_range: {list(depth_range)} holds no real surface (sky >= {SKY_DEPTH:g} only)")
     return asset
 
-
-def mean_up(cameras) -> np.ndarray:
-    """Unit mean of the cameras' up (y) axes; +y when they cancel out."""
-    u = np.sum([c.pose.rotation[:, 1] for c in cameras], axis=0) if cameras else np.zeros(3)
-    n = float(np.linalg.norm(u))
-    return u / n if n > 1e-9 else np.array([0.0, 1.0, 0.0])
 
 def group_tiles(asset: Asset, group: int, raw: np.ndarray, kind: str, kernels: bool = False) -> np.ndarray:
     """A decoded frame of camera group ``group``'s "color" or "depth" video -> its tiles (see
@@ -552,6 +546,12 @@ def group_tiles(asset: Asset, group: int, raw: np.ndarray, kind: str, kernels: b
     return atlas_lookup_tiles(np.asarray(raw, np.uint16), depth_lut(q["near"], q["far"], q["bits"], kernels=kernels),
                               n, g.columns, h, w, what)
 
+
+def mean_up(cameras) -> np.ndarray:
+    """Unit mean of the cameras' up (y) axes; +y when they cancel out."""
+    u = np.sum([c.pose.rotation[:, 1] for c in cameras], axis=0) if cameras else np.zeros(3)
+    n = float(np.linalg.norm(u))
+    return u / n if n > 1e-9 else np.array([0.0, 1.0, 0.0])
 
 
 def _atlas_size(tw: int, th: int, columns: int, rows: int) -> tuple[int, int]:
