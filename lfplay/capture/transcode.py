@@ -18,13 +18,15 @@ _WRITER_KEYS = ("format", "version", "rig", "parameterisation", "cameras", "tile
 
 
 def pack_asset(src, out, codec: str = "h264", crf: int | None = None, pix_fmt: str | None = None, depth: str = "ffv1",
-               gop: int = 12, preset: str | None = None) -> dict:
+               gop: int = 12, preset: str | None = None, level=None) -> dict:
     """Convert a PNG/EXR asset into a video-packed one (colour video, depth FFV1 or EXR).
 
     Args:
         src: asset folder to read; out: asset folder to write (atomically).
         codec, crf, pix_fmt, gop, preset: colour stream settings (see ``VideoWriter``).
         depth: "ffv1" (16-bit inverse-depth video between the asset's depth range) or "exr".
+        level: the decoder level each stream must fit (``lfplay.asset.groups.LEVELS``; default
+            h264-5.1): a rig past it is written as camera groups, each its own streams.
 
     Returns:
         A report: raw and packed bytes, ``ratio`` (raw 8-bit RGB atlases / colour video
@@ -40,7 +42,7 @@ def pack_asset(src, out, codec: str = "h264", crf: int | None = None, pix_fmt: s
     denc = "ffv1-gray16" if depth == "ffv1" else "exr"
     with AssetWriter(out, a.cameras, a.surface, rig_spec=a.rig_spec, fps=a.fps, color_encoding="video",
                      color_space=a.color_space, scene=a.scene, codec=codec, crf=crf, pix_fmt=pix_fmt, gop=gop,
-                     preset=preset, depth_encoding=denc, depth_range=a.depth_range) as w:
+                     preset=preset, depth_encoding=denc, depth_range=a.depth_range, level=level) as w:
         w.depth_range_override = a.depth_range
         for i in range(a.frames):
             w.add_frame(a.load_color(i), a.load_depth(i))
@@ -62,12 +64,12 @@ def pack_asset(src, out, codec: str = "h264", crf: int | None = None, pix_fmt: s
                 derr = max(derr, float(np.max(np.abs(z1[fin] - z0[fin]) / z0[fin])))
     w_, h_ = b.tile
     raw = a.frames * len(a.cameras) * w_ * h_ * 3
-    cbytes = b.color_files[0].stat().st_size
+    cbytes = sum(f.stat().st_size for f in b.color_files)
     rep = {
         "codec": codec, "pix_fmt": b.color_video["pix_fmt"], "crf": b.color_video.get("crf"), "frames": a.frames,
         "raw_bytes": raw, "color_bytes": cbytes, "ratio": raw / cbytes,
         "psnr_db": float(np.mean([p for p in ps if math.isfinite(p)])) if any(math.isfinite(p) for p in ps) else math.inf,
-        "psnr_min_db": float(min(ps)),
+        "psnr_min_db": float(min(ps)), "groups": len(b.groups) if b.groups is not None else 1,
     }
     if b.depth_files is not None:
         rep["depth_bytes"] = sum(f.stat().st_size for f in set(b.depth_files))

@@ -24,8 +24,21 @@ def describe_asset(path) -> str:
                  else f"frames: 1 (static), {asset.fps:g} fps")
     col = m.get("color", {})
     vid = (f" ({col.get('codec')} {col.get('pix_fmt')}, crf {col.get('crf')}, {col.get('file')})"
-           if asset.color_encoding == "video" else "")
+           if asset.color_encoding == "video" and asset.groups is None else "")
     lines.append(f"colour: {asset.color_encoding}{vid}, {asset.color_space}")
+    if asset.groups is not None:  # camera groups, each its own streams (lfplay.asset.groups)
+        gm = m.get("groups", {})
+        lv = gm.get("level", {})
+        g0 = asset.groups[0]
+        lines.append(f"camera groups: {len(asset.groups)} ({gm.get('split')} split within {lv.get('name')}; "
+                     f"colour {g0.color.get('codec')} {g0.color.get('pix_fmt')}"
+                     + (f", depth {g0.depth.get('codec')} {g0.depth.get('pix_fmt')}" if g0.depth else "") + ")")
+        for g in asset.groups[:16]:
+            lines.append(f"  {g.name}: {len(g.cameras)} cameras, {g.color['width']}x{g.color['height']} px, "
+                         f"{g.color_file.stat().st_size / 1e6:.3g} MB colour"
+                         + (f", {g.depth_file.stat().st_size / 1e6:.3g} MB depth" if g.depth_file else ""))
+        if len(asset.groups) > 16:
+            lines.append(f"  ... {len(asset.groups) - 16} more")
     d = m.get("depth")
     q = (d or {}).get("quantisation")
     qs = (f", {q.get('bits')}-bit {q.get('kind')} depth, max relative error {q.get('max_rel_error', 0):.2g}"
