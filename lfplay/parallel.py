@@ -5,6 +5,12 @@ Warp CPU launches run on one thread and release the GIL, so Python threads that 
 parts of a frame use several cores. One process-wide pool, grown to the largest thread count
 asked for; a call made from a pool thread runs its tasks inline (waiting on the pool from
 inside it could deadlock). ``LFPLAY_THREADS`` overrides the default thread count.
+
+A caller may ask for its runs to be abandoned: inside ``with cancel_when(check):`` every
+``run_rows`` / ``run_bands`` call made on that thread calls ``check()`` before each band and,
+once it returns True, starts no further band and raises ``Cancelled`` (bands already running
+finish; their output is left half-written, for the caller to throw away). A session uses it
+to drop a refinement the moment a newer pose arrives.
 """
 
 from __future__ import annotations
@@ -12,6 +18,8 @@ from __future__ import annotations
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import wait as wait_futures
+from contextlib import contextmanager
 
 _POOL: ThreadPoolExecutor | None = None
 _POOL_SIZE = 0
@@ -28,6 +36,38 @@ def _after_fork_in_child() -> None:
 
 if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+class Cancelled(Exception):
+    """A run abandoned because its ``cancel_when`` check said so."""
+
+
+_CANCEL = threading.local()
+
+
+@contextmanager
+def cancel_when(check):
+    """On this thread, ``run_rows`` and ``run_bands`` call ``check()`` before each band and
+    raise ``Cancelled`` instead of starting one once it is true (nested scopes: the innermost)."""
+    prev = getattr(_CANCEL, "check", None)
+    _CANCEL.check = check
+    try:
+        yield
+    finally:
+        _CANCEL.check = prev
+
+
+def _guarded(fn, check):
+    """``fn`` that raises ``Cancelled`` instead of running once ``check()`` is true."""
+    if check is None:
+        return fn
+
+    def run(*args):
+        if check():
+            raise Cancelled("abandoned: a newer request came")
+        fn(*args)
+
+    return run
 
 
 def default_threads() -> int:
@@ -79,7 +119,9 @@ def run_bands(fn, height: int, threads: int | None = None, split: int = SPLIT) -
     """Call ``fn(row_start, row_stop)`` for each of ``threads * split`` bands, ``threads`` at a
     time; re-raises the first error."""
     threads = default_threads() if threads is None else max(1, int(threads))
-    if threads == 1:
+    check = getattr(_CANCEL, "check", None)
+    fn = _guarded(fn, check)
+    if threads == 1 and check is None:
         fn(0, height)
         return
     bs = bands(height, threads * max(1, int(split)))
@@ -113,7 +155,9 @@ def run_rows(fn, height: int, threads: int | None = None, split: int = SPLIT, bl
     the queue keeps a core that comes back late (a shared machine) from holding the frame up.
     (Single rows dealt out in turn would lose that texel reuse.)"""
     threads = default_threads() if threads is None else max(1, int(threads))
-    if threads == 1:
+    check = getattr(_CANCEL, "check", None)
+    fn = _guarded(fn, check)
+    if threads == 1 and check is None:  # with a cancel check, one thread still goes band by band
         fn(0, height, height, height)
         return
     bs = interleaved(height, threads * max(1, int(split)), block)
@@ -132,5 +176,9 @@ def run_tasks(fn, n: int, threads: int | None = None) -> None:
             fn(i)
         return
     futures = [_pool(min(threads or n, n)).submit(fn, i) for i in range(n)]
-    for f in futures:
-        f.result()
+    try:
+        for f in futures:
+            f.result()
+    except Cancelled:
+        wait_futures(futures)  # the rest stop at their own check: none is left writing after the caller moves on
+        raise

@@ -13,19 +13,29 @@ result ``frame.stale = True``, and a decoder thread decodes the wanted frame mea
 only the very first render waits for a decode, since there is nothing to show before it.
 
 For an interactive viewer (``lfplay view``) a session can also refine: with
-``preview_scale`` set, ``submit(pose, t, preview=True)`` renders at that fraction of the
-size (the camera is moving), and once no new request has come for ``refine_after`` seconds
-the worker renders the newest request again at full size; a frame rendered stale is
-rendered again once its decode is done. Refinements only ever re-render the newest
-request, so no stale pose is queued. ``submit`` can also change the render settings of one
-request (any field of ``lfplay.RenderSettings``: ``focus=``, ``aperture_radius=``, ``stereo=``, ``ipd=``, ``width=``, ...), and
-``hold_errors=True`` keeps the worker alive when a frame fails: the last good frame stays
-``latest()``, and ``errors`` / ``last_error`` say what failed.
+``preview_scale`` set, ``submit(pose, t, preview=True)`` renders a preview (the camera is
+moving): at ``preview_scale`` of the size, or, with ``preview_fps``, at the largest size whose
+measured cost (render plus ``on_frame``, per pixel, from the previews so far) fits that rate,
+up to ``preview_scale``. Once no new request has come for ``refine_after`` seconds the worker
+refines the newest request in passes, each shown as it is done and each closer to the full
+frame: where the depth fast path applies, a full-size frame from it (seeded by the last
+refined frame, so it costs a fraction of a full search), then the full search (the frame a
+still viewer keeps: ``Player.render`` of the request). A request submitted without
+``preview`` starts at the first of those passes. A refinement pass is abandoned between its
+row bands the moment a new request arrives (``lfplay.parallel.cancel_when``): it is never
+shown, counted in ``abandoned``, and the worker renders the new request at once. A frame
+rendered stale is rendered again once its decode is done. Refinements only ever re-render
+the newest request, so no stale pose is queued. ``submit`` can also change the render
+settings of one request (any field of ``lfplay.RenderSettings``: ``focus=``,
+``aperture_radius=``, ``stereo=``, ``ipd=``, ``width=``, ...), and ``hold_errors=True`` keeps
+the worker alive when a frame fails: the last good frame stays ``latest()``, and ``errors`` /
+``last_error`` say what failed.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 import time
 from collections import deque
@@ -36,6 +46,7 @@ import numpy as np
 import lfplay.validate as V
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose, StereoRig
+from lfplay.parallel import Cancelled, cancel_when
 from lfplay.playback.settings import FIELDS as SETTING_FIELDS
 from lfplay.playback.settings import RenderSettings
 from lfplay.playback.player import Frame, Player
@@ -55,6 +66,8 @@ class SessionStats:
         refined: extra renders of the newest request (full size after a preview, or the
             right frame after a stale one); not counted in ``rendered``.
         errors: requests whose render or decode failed (``hold_errors=True``).
+        abandoned: refinement passes dropped part-way for a newer request (never shown).
+        preview_scale: the size factor of the newest preview.
     """
 
     submitted: int = 0
@@ -66,6 +79,8 @@ class SessionStats:
     render_ms: float = float("nan")
     refined: int = 0
     errors: int = 0
+    abandoned: int = 0
+    preview_scale: float = float("nan")
 
 
 @dataclass
@@ -81,7 +96,39 @@ class _Request:
     settings: RenderSettings = field(default_factory=RenderSettings)
     need_depth: bool = True
     preview: bool = False
+    # what to render: "first" (as submitted), "fast" or "full" (refinement passes), "stale" (the
+    # pass ``redo_stage`` again once the frame it wants is decoded)
+    stage: str = "first"
+    scale: float = 1.0  # size factor the preview was rendered at
+    redo_stage: str = "full"
 
+
+# the smallest preview size factor preview_fps may choose, and the one it starts from before
+# any preview was measured
+MIN_PREVIEW_SCALE = 1.0 / 16.0
+FIRST_PREVIEW_SCALE = 0.25
+COST_SAMPLES = 16  # recent previews the cost model is fitted to
+
+
+def preview_factor(cost, pixels: int, fps: float, hi: float, lo: float = MIN_PREVIEW_SCALE) -> float:
+    """The size factor in [lo, hi] at which a frame of ``pixels`` full-size pixels costs
+    ``1 / fps`` seconds, from ``cost``: recent (pixels, ms) samples. The model is
+    ms = a + b * pixels, least squares where the samples' sizes differ enough to separate a
+    fixed cost from a per-pixel one, else b alone: a fixed cost (a launch, an encode, a message)
+    read as a per-pixel one would shrink the previews for nothing, round after round."""
+    if not cost:
+        return min(hi, FIRST_PREVIEW_SCALE)
+    px = np.array([c[0] for c in cost], np.float64)
+    ms = np.array([c[1] for c in cost], np.float64)
+    a, b = 0.0, float(np.sum(ms) / max(np.sum(px), 1.0))
+    if px.max() > 1.3 * px.min() and len(px) >= 4:
+        slope, icpt = np.polyfit(px, ms, 1)
+        if slope > 0 and icpt >= 0:
+            a, b = float(icpt), float(slope)
+    budget = 1e3 / fps - a
+    if budget <= 0 or b <= 0:
+        return lo if budget <= 0 else hi
+    return float(min(hi, max(lo, math.sqrt(budget / (b * max(1, pixels))))))
 
 
 class Session:
@@ -95,8 +142,12 @@ class Session:
         reuse_depth: seed each pixel's depth search from the previous frame's depth
             reprojected to the new pose (``lfplay.playback.temporal``; planar and sphere assets with
             depth); colour is never reused. False: every frame searches in full.
-        preview_scale: size factor (0, 1] of ``submit(..., preview=True)`` requests; None:
-            previews are rendered at full size and nothing is refined.
+        preview_scale: size factor (0, 1] of ``submit(..., preview=True)`` requests (with
+            ``preview_fps``: the largest); None: previews are rendered at full size and nothing
+            is refined.
+        preview_fps: previews a second to aim for: each preview's size is chosen from the
+            measured cost per pixel of the previews before it (render and ``on_frame``), so
+            that one costs ``1 / preview_fps`` seconds; None: always ``preview_scale``.
         refine_after: seconds without a new request before a preview is refined.
         hold_errors: a failed render or decode is counted and kept in ``last_error`` and the
             worker goes on (the last good frame stays ``latest()``); else the session fails.
@@ -108,7 +159,8 @@ class Session:
     """
 
     def __init__(self, player: Player, width: int, height: int, fov_y_deg: float = 90.0, *, stereo: bool = False,
-                 ipd: float = 0.063, loop: bool = True, preview_scale: float | None = None, refine_after: float = 0.15,
+                 ipd: float = 0.063, loop: bool = True, preview_scale: float | None = None,
+                 preview_fps: float | None = None, refine_after: float = 0.15,
                  hold_errors: bool = False, on_frame=None, on_error=None, reuse_depth: bool = True,
                  settings: RenderSettings | None = None, **render_kw):
         if not isinstance(player, Player):
@@ -128,6 +180,10 @@ class Session:
         self.preview_scale = None if preview_scale is None else V.number(preview_scale, "preview_scale", lo=0.0,
                                                                           hi=1.0, lo_open=True)
         self.refine_after = V.number(refine_after, "refine_after", lo=0.0)
+        self.preview_fps = None if preview_fps is None else V.number(preview_fps, "preview_fps", lo=0.0, lo_open=True)
+        self._cost: deque = deque(maxlen=COST_SAMPLES)  # (pixels, ms) of recent previews, render + on_frame
+        # the refinement's fast pass has its own depth history (full-size frames), apart from the previews'
+        self._refine_tm = [TemporalDepth(), TemporalDepth()] if reuse_depth else None
         self.hold_errors = bool(hold_errors)
         self.on_frame = on_frame
         self.on_error = on_error
@@ -207,14 +263,20 @@ class Session:
     def latest_request(self) -> dict | None:
         """What the newest finished frame was asked for (None before the first): its ``seq``,
         ``pose``, ``t``, ``preview`` (rendered at ``preview_scale``), ``width``, ``height``
-        (full size, per eye), ``fov_y_deg``, ``ipd`` (None: not stereo) and the render settings
-        (each field of ``settings``, and ``settings`` itself)."""
+        (full size, per eye), ``fov_y_deg``, ``ipd`` (None: not stereo), ``stage`` ("preview",
+        "fast": the refinement's depth fast pass, "full": the full search, or "first": a
+        request of a session that does not refine), ``final`` (no further pass of this request
+        will come: the frame a still viewer keeps), ``scale`` (the size factor it was rendered
+        at) and the render settings (each field of ``settings``, and ``settings`` itself)."""
         with self._cv:
             r = self._latest_req
             if r is None:
                 return None
-            return dict(dataclasses.asdict(r.settings), settings=r.settings, seq=r.seq, pose=r.pose, t=r.t, preview=r.preview, width=r.width, height=r.height,
-                        fov_y_deg=r.fov, ipd=None if r.stereo is None else r.stereo.ipd)
+            stage = "preview" if r.preview else r.stage
+            final = (stage == "full" or (stage == "first" and self.preview_scale is None)) and not self._latest.stale
+            return dict(dataclasses.asdict(r.settings), settings=r.settings, seq=r.seq, pose=r.pose, t=r.t,
+                        preview=r.preview, width=r.width, height=r.height, fov_y_deg=r.fov,
+                        ipd=None if r.stereo is None else r.stereo.ipd, stage=stage, final=final, scale=r.scale)
 
     def wait(self, seq: int | None = None, timeout: float = 60.0) -> Frame:
         """Block until the frame of request ``seq`` (default: the newest submitted) or a newer one is done."""
@@ -273,6 +335,21 @@ class Session:
                     self._want_decode = None
                 self._cv.notify_all()
 
+    def _fast_ok(self, req: _Request) -> bool:
+        """Whether the depth fast path would render ``req`` (depth focus, a rig kind and frame
+        it supports), judged on its frame where decoded, else the newest decoded one."""
+        if self._refine_tm is None or not req.need_depth or not self._refine_tm[0].has_history:
+            return False  # with no refined frame to seed it, the fast pass would cost a full search
+        p = self.player
+        for i in (p.frame_index(req.t, self.loop), self._decoded):
+            if i is not None and p.has_state(i, True):
+                return TemporalDepth.supports(p.state(i, True), True)
+        return False
+
+    def _first_pass(self, req: _Request) -> _Request:
+        """A refining session's first pass of a full-size request: the fast one where it applies."""
+        return dataclasses.replace(req, preview=False, stage="fast" if self._fast_ok(req) else "full")
+
     def _next(self) -> tuple[_Request | None, bool]:
         """(request, is a refinement) to render next, waiting for one; (None, _) when closed."""
         with self._cv:
@@ -281,22 +358,38 @@ class Session:
                     return None, False
                 if self._pending is not None:
                     req, self._pending = self._pending, None
+                    if not req.preview and self.preview_scale is not None:
+                        req = self._first_pass(req)
                     return req, False
                 timeout = None
                 r = self._redo
                 if r is not None:
-                    if r.preview:
+                    if r.preview:  # a preview, refined once the camera rests
                         left = self.refine_after - (time.perf_counter() - self._last_submit)
                         if left <= 0:
                             self._redo = None
-                            return _Request(**dict(vars(r), preview=False)), True
+                            return self._first_pass(r), True
                         timeout = left
-                    else:
+                    else:  # the next pass, or this one again once its frame is decoded
                         want = self.player.frame_index(r.t, self.loop)
-                        if self.player.has_state(want, r.need_depth) or want in self._failed:
+                        if r.stage != "stale" or self.player.has_state(want, r.need_depth) or want in self._failed:
                             self._redo = None
-                            return r, True
+                            return (dataclasses.replace(r, stage=r.redo_stage) if r.stage == "stale" else r), True
                 self._cv.wait(timeout)
+
+    def _after(self, req: _Request, frame: Frame) -> _Request | None:
+        """What to render of ``req`` after this frame of it, in a refining session (None: nothing)."""
+        if self.preview_scale is None:
+            return None
+        if req.preview:
+            return req
+        if frame.stale and self.player.frame_index(req.t, self.loop) not in self._failed:
+            r = dataclasses.replace(req, stage="stale")
+            r.redo_stage = req.stage
+            return r
+        if req.stage == "fast":
+            return dataclasses.replace(req, stage="full")
+        return None
 
     def _run(self) -> None:
         while True:
@@ -304,7 +397,15 @@ class Session:
             if req is None:
                 return
             try:
-                frame = self._render(req, refine)
+                if refine:  # dropped between row bands once a newer request waits
+                    with cancel_when(lambda: self._pending is not None or self._closed):
+                        frame = self._render(req)
+                else:
+                    frame = self._render(req)
+            except Cancelled:
+                with self._cv:
+                    self.stats.abandoned += 1
+                continue
             except BaseException as e:
                 with self._cv:
                     if not (self.hold_errors and isinstance(e, Exception)):
@@ -322,22 +423,27 @@ class Session:
                 else:
                     self.stats.rendered += 1
                 self.stats.stale += int(frame.stale)
-                if self.preview_scale is not None and self._pending is None and (req.preview or (
-                        frame.stale and self.player.frame_index(req.t, self.loop) not in self._failed)):
-                    self._redo = req
+                if self._pending is None:
+                    self._redo = self._after(req, frame)
                 self.stats.latency_ms = lat
                 self.stats.mean_latency_ms = float(np.mean(self._lat))
                 self.stats.render_ms = frame.ms
+                if req.preview:
+                    self.stats.preview_scale = req.scale
                 self._latest = frame
                 self._latest_seq = req.seq
                 self._latest_req = req
                 stats = SessionStats(**vars(self.stats))
                 self._cv.notify_all()
+            t_cb = time.perf_counter()
             if self.on_frame is not None:
                 try:
                     self.on_frame(frame, stats)
                 except Exception as e:  # a failing callback must not stop the session
                     self._held(f"on_frame: {e}")
+            if req.preview:  # the preview's whole cost: its render and what on_frame does with it
+                px = frame.rgb.shape[0] * frame.rgb.shape[1]
+                self._cost.append((px, frame.ms + (time.perf_counter() - t_cb) * 1e3))
 
     def _held(self, message: str) -> None:
         """Count and keep a failure that ``hold_errors`` lets the session live through."""
@@ -351,9 +457,11 @@ class Session:
             except Exception:  # noqa: S110 - the message is in last_error; the session goes on
                 pass
 
-    def _render(self, req: _Request, refine: bool = False) -> Frame:
-        """Render one request; a refinement (the pose at rest) searches in full: the frame a
-        still viewer keeps is the single-frame render, with no depth history in it."""
+    def _render(self, req: _Request) -> Frame:
+        """Render one pass of a request: a preview (scaled, the previews' depth history), the
+        fast pass (full size, the refinements' own depth history) or the full search (no depth
+        history: the frame a still viewer keeps is the single-frame render); a request of a
+        session that does not refine uses the session's depth history at full size."""
         p = self.player
         want = p.frame_index(req.t, self.loop)
         use = want
@@ -376,10 +484,24 @@ class Session:
         t_use = req.t if use == want else (use + 0.5) / p.fps
         w, h = req.width, req.height
         if req.preview:
-            w, h = (max(1, round(v * self.preview_scale)) for v in (w, h))
+            k = self.preview_scale
+            if self.preview_fps is not None:
+                k = preview_factor(list(self._cost), w * h * (2 if req.stereo is not None else 1), self.preview_fps,
+                                   self.preview_scale)
+            req.scale = k
+            w, h = (max(1, round(v * k)) for v in (w, h))
         kw = dict(settings=req.settings, width=w, height=h, fov_y_deg=req.fov, loop=self.loop)
         t0 = time.perf_counter()
-        tmp = [None, None] if refine or self.temporal is None else self.temporal
+        if self.temporal is None:
+            tmp = [None, None]
+        elif req.stage == "full":  # with no prior every pixel searches in full (Player.render's frame, to
+            for tm in self._refine_tm:  # the bit), and the frame seeds the next refinement's fast pass
+                tm.reset()
+            tmp = self._refine_tm
+        elif req.stage == "fast":
+            tmp = self._refine_tm
+        else:
+            tmp = self.temporal
         if req.stereo is not None:
             left, right = p.render_eyes(req.stereo.eyes(req.pose), t=t_use, temporal=tmp, **kw)
             f = Frame(np.concatenate([left.rgb, right.rgb], axis=1), np.concatenate([left.depth, right.depth], axis=1),

@@ -67,6 +67,11 @@ class TemporalDepth:
     def reset(self) -> None:
         self._prev = None
 
+    @property
+    def has_history(self) -> bool:
+        """Whether a last frame is kept to seed the next one."""
+        return self._prev is not None
+
     @staticmethod
     def supports(state, search: SearchSettings | None) -> bool:
         return (search is not None and state.surface.kind in ("plane", "sphere") and state.has_depth

@@ -8,6 +8,7 @@ frame is sent to that tab as the background image.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import socket
@@ -26,8 +27,11 @@ from lfplay.playback.session import Session
 from lfplay.viewer.convert import (PathRecorder, display_image, focus_distance_at, pose_from_viser, ray_depth_at, render_size,
                       viser_from_pose)
 
-PREVIEW_SCALE = 0.25  # size factor of the renders while the camera moves
-REFINE_AFTER = 0.12  # seconds of rest before the full-size render
+# previews while the camera moves: sized from their measured cost to come PREVIEW_FPS a second,
+# up to the full size (a fast device previews at full size)
+PREVIEW_FPS = 30.0
+PREVIEW_MAX_SCALE = 1.0
+REFINE_AFTER = 0.1  # seconds of rest before the full-size render
 MAX_FRUSTUMS = 400  # bigger rigs are drawn as points
 
 
@@ -72,7 +76,7 @@ class Viewer:
     """
 
     def __init__(self, player: Player, host: str = "127.0.0.1", port: int = 8080, size=(512, 512),
-                 record_dir=".", verbose: bool = False, token: str | None = None):
+                 record_dir=".", verbose: bool = False, token: str | None = None, stats=None):
         import viser
 
         from lfplay.viewer.guard import Guard
@@ -95,7 +99,9 @@ class Viewer:
         else:
             near, far = 0.5 * self.focus_default, 2.0 * self.focus_default
         self.focus_range = (max(1e-3, 0.5 * near), 2.0 * far if math.isfinite(far) else 4.0 * self.focus_default)
-        self._warm()
+        self.stats_log = StatsLog(stats) if stats is not None else None
+        self.ready = threading.Event()  # kernels compiled and the capture's one-off choices made
+        self.status = "starting"  # what the page says until ready
 
         self.guard = Guard(host, port, token)  # the websocket's Origin, and the token where there is one
         with self.guard.serving():
@@ -120,6 +126,8 @@ class Viewer:
         self.server.on_client_disconnect(self._disconnect)
         self._ticker = threading.Thread(target=self._tick, name="lfplay-viewer-play", daemon=True)
         self._ticker.start()
+        self._warmer = threading.Thread(target=self._warm, name="lfplay-viewer-warm", daemon=True)
+        self._warmer.start()
 
     @property
     def url(self) -> str:
@@ -134,9 +142,41 @@ class Viewer:
         return self.focus_default
 
     def _warm(self) -> None:
-        """Compile the kernels (once per machine) and decode frame 0 before the first browser comes."""
-        for focus in (["depth"] if self.need_depth else []) + [self.focus_default]:
-            self.player.render(self.default_pose, 16, 16, self.fov_deg, focus=focus)
+        """On its own thread while the page is served: compile the kernels that are not in
+        Warp's cache (``lfplay.warmup``; the page says how long it expects), then make the
+        capture's one-off choices (noise estimate, depth aperture) and decode frame 0, so the
+        first browser's first frame costs a frame and nothing more. Tabs that connect
+        meanwhile wait for ``ready``."""
+        from lfplay import kernel_cache
+        from lfplay.warmup import warmup
+
+        try:
+            todo = kernel_cache.pending(self.player.device)
+            if todo:
+                cores = max(1, os.cpu_count() or 1)
+                est = kernel_cache.SECONDS_PER_MODULE * len(todo) / cores
+                self._say(f"compiling {len(todo)} kernel modules (first run on this machine only), about {est:.0f} s")
+                kernel_cache.notice(self.player.device, "viewer")
+                warmup(self.player.device)
+            self._say("loading the light field")
+            for focus in (["depth"] if self.need_depth else []) + [self.focus_default]:
+                self.player.render(self.default_pose, 16, 16, self.fov_deg, focus=focus)
+        except Error as e:  # the tabs show it; rendering will say it again on each frame
+            self._say(f"cannot render: {e}")
+        with self._lock:
+            self.status = ""
+            self.ready.set()
+            views = list(self.clients.values())
+        for v in views:
+            v.begin()
+
+    def _say(self, text: str) -> None:
+        """The page's status line until the kernels are ready (every tab)."""
+        with self._lock:
+            self.status = text
+            views = list(self.clients.values())
+        for v in views:
+            v.show_status(text)
 
     def _connect(self, client) -> None:
         view = ClientView(self, client)
@@ -144,7 +184,12 @@ class Viewer:
             if self._closed:
                 return
             self.clients[client.client_id] = view
+            ready, status = self.ready.is_set(), self.status
         view.start()
+        if ready:
+            view.begin()
+        else:
+            view.show_status(status)
 
     def _disconnect(self, client) -> None:
         with self._lock:
@@ -170,6 +215,51 @@ class Viewer:
         for v in views:
             v.close()
         self.server.stop()
+        if self.stats_log is not None:
+            self.stats_log.close()
+
+
+def check_stats_path(path) -> Path:
+    """``--stats FILE``: a file that can be appended to (a new one in an existing folder, or
+    an existing regular file); raises ``lfplay.Error`` naming the option."""
+    p = Path(path).expanduser()
+    if p.is_dir():
+        raise Error(f"--stats {path}: is a folder (give a file name for the JSON lines)")
+    if p.exists() and not p.is_file():
+        raise Error(f"--stats {path}: not a regular file")
+    if not p.parent.is_dir():
+        raise Error(f"--stats {path}: folder {p.parent} does not exist")
+    return p
+
+
+class StatsLog:
+    """``--stats FILE``: one JSON line per image sent to a browser (``Viewer.stats_log``).
+
+    Fields: ``t_pose`` (when the server received the camera pose the image answers,
+    ``time.time()`` seconds), ``t_sent`` (when the image was handed to the browser's
+    connection, same clock), ``width``, ``height``, ``kind`` ("preview" while the camera
+    moves, "refine" at rest), ``final`` (the last refinement of that pose), ``render_ms``
+    and ``client`` (the tab's id). Lines are flushed as written, so a reader sees each
+    image as it goes."""
+
+    def __init__(self, path):
+        self.path = check_stats_path(path)
+        try:
+            self._f = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - closed by close()
+        except OSError as e:
+            raise Error(f"--stats {path}: cannot open for writing ({e.strerror or e})") from None
+        self._lock = threading.Lock()
+
+    def write(self, record: dict) -> None:
+        line = json.dumps(record, separators=(",", ":"))
+        with self._lock:
+            if not self._f.closed:
+                self._f.write(line + "\n")
+                self._f.flush()
+
+    def close(self) -> None:
+        with self._lock:
+            self._f.close()
 
 
 class ClientView:
@@ -193,11 +283,13 @@ class ClientView:
         self._quiet = False  # True while the server itself sets a control
         self._lock = threading.Lock()
         self._closed = False
+        self._begun = False  # the first frame was asked for (the viewer was ready)
         self._rig_nodes = []
         self._build_gui()
         focus = "depth" if viewer.need_depth else viewer.focus_default
-        self.session = Session(self.player, *viewer.size, viewer.fov_deg, preview_scale=PREVIEW_SCALE,
-                               refine_after=REFINE_AFTER, hold_errors=True, on_frame=self._on_frame,
+        self._t_pose: dict[int, float] = {}  # request seq -> time.time() the server got its pose
+        self.session = Session(self.player, *viewer.size, viewer.fov_deg, preview_scale=PREVIEW_MAX_SCALE,
+                               preview_fps=PREVIEW_FPS, refine_after=REFINE_AFTER, hold_errors=True, on_frame=self._on_frame,
                                on_error=lambda m: self._message(f"{m} (showing the last good frame)"), focus=focus)
 
     # ------------------------------------------------------------------------- GUI
@@ -246,7 +338,19 @@ class ClientView:
     def start(self) -> None:
         self.client.camera.on_update(self._on_camera)
         self.client.scene.on_click()(self._on_click)
-        self.submit(False)
+
+    def begin(self) -> None:
+        """Once the viewer is ready: the first frame, a preview first (it costs a fraction of
+        the full size, so the page shows an image sooner), refined as the camera rests."""
+        with self._lock:
+            if self._begun:
+                return
+            self._begun = True
+        self.stats_md.content = "rendering ..."
+        self.submit(True)
+
+    def show_status(self, text: str) -> None:
+        self.stats_md.content = f"⏳ {text}" if text else ""
 
     # -------------------------------------------------------------------- requests
     def pose(self) -> Pose:
@@ -269,42 +373,68 @@ class ClientView:
                     aperture_radius=float(self.aperture.value), aperture_exponent=float(self.exponent.value),
                     stereo=stereo, ipd=float(self.ipd.value))
 
-    def submit(self, preview: bool) -> None:
-        if self._closed:
+    def submit(self, preview: bool, t_pose: float | None = None) -> None:
+        """Submit this tab's current pose and settings; ``t_pose``: when the server got the
+        pose (``time.time()``; default now), for the stats. Before the viewer is ready,
+        nothing (``begin`` submits the first request)."""
+        if self._closed or not self._begun:
             return
+        t_pose = time.time() if t_pose is None else t_pose
         try:
-            self.session.submit(self.pose(), self.time(), preview=preview, **self.settings())
+            seq = self.session.submit(self.pose(), self.time(), preview=preview, **self.settings())
         except Error as e:
             self._message(f"cannot render: {e}")
+            return
+        with self._lock:
+            self._t_pose[seq] = t_pose
+            while len(self._t_pose) > 64:  # only the newest requests can still be shown
+                self._t_pose.pop(next(iter(self._t_pose)))
 
     def _on_camera(self, camera) -> None:
+        t_pose = time.time()
         if self.recorder is not None:
             self.recorder.add(time.perf_counter() - self._rec_start, self.pose())
-        self.submit(True)
+        self.submit(True, t_pose)
 
     # ---------------------------------------------------------------------- frames
     def _on_frame(self, frame, stats) -> None:
-        """On the session's worker: encode and send the newest frame to this tab."""
+        """On the session's worker: encode and send the newest frame to this tab, flushed at
+        once (viser otherwise holds messages for its send window), then log it (--stats)."""
         if self._closed:
             return
         cov = frame.coverage if self.show_cov.value else None
         img = display_image(frame.rgb, self.v.asset.color_space, cov)
         req = self.session.latest_request  # this frame's request: on_frame runs before the next render
         req["coverage"] = cov is not None
-        full = not req["preview"]
-        self.client.scene.set_background_image(img, format="jpeg", jpeg_quality=95 if full else 80)
+        preview = req["stage"] == "preview"
+        self.client.scene.set_background_image(img, format="jpeg", jpeg_quality=80 if preview else 95)
+        self.client.flush()
+        t_sent = time.time()
         now = time.perf_counter()
-        self._times.append(now)
+        if preview:
+            self._times.append(now)
         with self._lock:
             self.last_sent = (img, frame, req)
             self.frames_sent += 1
-        fps = (len(self._times) - 1) / (self._times[-1] - self._times[0]) if len(self._times) > 1 else float("nan")
+            t_pose = self._t_pose.get(req["seq"], float("nan"))
         h, w = img.shape[:2]
+        log = self.v.stats_log
+        if log is not None:
+            log.write({"t_pose": t_pose, "t_sent": t_sent, "width": w, "height": h,
+                       "kind": "preview" if preview else "refine", "final": bool(req["final"]),
+                       "render_ms": round(frame.ms, 2), "client": self.client.client_id})
+        self._show_stats(frame, stats, req, w, h, (t_sent - t_pose) * 1e3)
+
+    def _show_stats(self, frame, stats, req, w, h, latency_ms) -> None:
+        """The page's stats panel: the figures of the --stats line of the newest image."""
+        ts = self._times
+        fps = (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 1 and ts[-1] > ts[0] else float("nan")
         fr = f" · frame {frame.frame + 1}/{self.frames}" if self.frames > 1 else ""
-        note = " · preview" if not full else ""
+        kind = {"preview": "preview", "fast": "refine (fast pass)", "full": "refine"}.get(req["stage"], "")
         held = " · **held**" if frame.stale else ""
-        self.stats_md.content = (f"**{frame.ms:.1f} ms** per frame · {fps:.1f} fps · {w}x{h}{fr}{note}{held}  \n"
-                                 f"latency {stats.latency_ms:.0f} ms · dropped {stats.dropped}")
+        self.stats_md.content = (f"**{frame.ms:.1f} ms** render · {w}x{h} {kind}{fr}{held}  \n"
+                                 f"pose → sent {latency_ms:.0f} ms · previews {fps:.1f} /s · "
+                                 f"dropped {stats.dropped} · abandoned {stats.abandoned}")
 
     def _message(self, text: str) -> None:
         self.message_md.content = f"⚠ {text}"

@@ -183,22 +183,37 @@ def test_recorded_path_is_keyframe_json_that_play_reads(tmp_path):
         PathRecorder().save(tmp_path / "empty.json")
 
 
+def _wait_final(s, seq=None, timeout=30.0):
+    """(frame, request) of the session's final frame of request ``seq`` (default: the newest) or later."""
+    seq = s._seq - 1 if seq is None else seq
+    end = time.time() + timeout
+    while time.time() < end:
+        r = s.latest_request
+        if r is not None and r["final"] and r["seq"] >= seq:
+            return s.latest()[0], r
+        time.sleep(0.01)
+    raise AssertionError("no final frame")
+
+
 def test_session_previews_while_moving_then_refines(assets):
     player = lfplay.open(assets["anim"])
     frames = []
     with Session(player, 64, 48, 40.0, focus="depth", preview_scale=0.25, refine_after=0.05,
-                 on_frame=lambda f, s: frames.append(f.rgb.shape)) as s:
+                 on_frame=lambda f, st: frames.append((f.rgb.shape, s.latest_request["stage"]))) as s:
         s.wait(s.submit(Pose((0, 0, 3)), 0.0))
+        _wait_final(s)
         for i in range(5):
             s.submit(Pose((0.01 * i, 0, 3)), 0.0, preview=True)
         s.wait()
-        t_end = time.time() + 20
-        while s.latest()[1].refined == 0 and time.time() < t_end:
-            time.sleep(0.01)
-        frame, stats = s.latest()
-        assert stats.refined == 1 and frame.rgb.shape == (48, 64, 3)
-        assert (12, 16, 3) in frames  # previews at a quarter of the size
-        # the refinement is the newest pose, at full size
+        frame, req = _wait_final(s)
+        stats = s.latest()[1]
+        assert frame.rgb.shape == (48, 64, 3) and req["stage"] == "full"
+        assert ((12, 16, 3), "preview") in frames  # previews at a quarter of the size
+        # at rest: the fast pass (seeded by the last refined frame), then the full search
+        stages = [st for _, st in frames]
+        last = len(stages) - 1 - stages[::-1].index("preview")
+        assert stages[last + 1:] == ["fast", "full"] and stats.refined >= 2
+        # the final refinement is the newest pose, at full size: Player.render's frame
         np.testing.assert_array_equal(frame.rgb, player.render(Pose((0.04, 0, 3)), 64, 48, 40.0, focus="depth").rgb)
         assert stats.rendered + stats.dropped == stats.submitted
         # per-request settings
@@ -208,6 +223,80 @@ def test_session_previews_while_moving_then_refines(assets):
             s.submit(Pose(), 0.0, aperture_radius=-1.0)
         with pytest.raises(lfplay.Error, match="unknown setting"):
             s.submit(Pose(), 0.0, colour="red")
+        with pytest.raises(lfplay.Error, match="preview_fps"):
+            Session(player, 8, 8, preview_scale=0.5, preview_fps=0)
+
+
+def test_session_abandons_a_refinement_when_a_new_pose_arrives(assets):
+    """A refinement in progress stops between row bands once a newer request waits: the newer
+    pose's frame comes next, and nothing of the abandoned pass is ever shown."""
+    import threading
+
+    player = lfplay.open(assets["anim"])
+    a_pose, b_pose = Pose((0.02, 0, 3)), Pose((-0.03, 0.01, 3))
+    real = player.render
+    started = threading.Event()
+
+    def render(pose, *args, **kw):  # a full-size pass of pose A: tell the test, give it time to submit B
+        if kw.get("width") == 96 and np.allclose(pose.position, a_pose.position) and not started.is_set():
+            started.set()
+            time.sleep(0.2)
+        return real(pose, *args, **kw)
+
+    player.render = render
+    shown = []
+    with Session(player, 96, 72, 40.0, focus="depth", preview_scale=0.25, refine_after=0.02,
+                 on_frame=lambda f, st: shown.append((s.latest_request, f))) as s:
+        s.submit(a_pose, 0.0, preview=True)
+        assert started.wait(20)
+        s.submit(b_pose, 0.0, preview=True)
+        frame, req = _wait_final(s)
+        stats = s.latest()[1]
+    assert stats.abandoned >= 1
+    assert _same_pose(req["pose"], b_pose)
+    np.testing.assert_array_equal(frame.rgb, real(b_pose, 96, 72, 40.0, focus="depth").rgb)
+    # pose A was shown only as its preview: its refinement never reached on_frame
+    a_shown = [r["stage"] for r, _ in shown if _same_pose(r["pose"], a_pose)]
+    assert a_shown == ["preview"]
+
+
+def test_session_refinement_improves_toward_the_full_frame(assets):
+    """Each pass shown at rest is closer to the full frame than the one before: the preview
+    (scaled up), the fast pass, then the full frame itself."""
+    player = lfplay.open(assets["anim"])
+    shown = []
+    with Session(player, 96, 72, 40.0, focus="depth", preview_scale=0.25, refine_after=0.05,
+                 on_frame=lambda f, st: shown.append((s.latest_request["stage"], f.rgb))) as s:
+        s.wait(s.submit(Pose((0.05, 0.02, 3)), 0.0))
+        _wait_final(s)
+        shown.clear()
+        pose = Pose((-0.04, -0.01, 3.05))
+        s.submit(pose, 0.0, preview=True)
+        _wait_final(s)
+    full = player.render(pose, 96, 72, 40.0, focus="depth").rgb
+    assert [st for st, _ in shown] == ["preview", "fast", "full"]
+    up = [np.kron(rgb, np.ones((full.shape[0] // rgb.shape[0], full.shape[1] // rgb.shape[1], 1), np.float32))
+          if rgb.shape != full.shape else rgb for _, rgb in shown]
+    errs = [float(np.mean((u - full) ** 2)) for u in up]
+    print("refinement MSE against the full frame:", errs)
+    assert errs[0] > errs[1] > errs[2] == 0.0
+
+
+def test_preview_size_follows_the_measured_cost():
+    """preview_factor: a cost per pixel sets the size for the frame rate; a fixed cost is not
+    read as a per-pixel one."""
+    from lfplay.playback.session import FIRST_PREVIEW_SCALE, MIN_PREVIEW_SCALE, preview_factor
+
+    full = 512 * 512
+    assert preview_factor([], full, 30.0, 1.0) == FIRST_PREVIEW_SCALE
+    per_px = [(n, n * 1e-3) for n in (4000, 6000, 9000, 12000)]  # 1 ms per 1000 pixels
+    k = preview_factor(per_px, full, 30.0, 1.0)
+    assert k * k * full * 1e-3 == pytest.approx(1e3 / 30.0, rel=1e-6)
+    fixed = [(n, 10.0 + n * 1e-3) for n in (4000, 6000, 9000, 12000)]  # plus 10 ms whatever the size
+    k2 = preview_factor(fixed, full, 30.0, 1.0)
+    assert 10.0 + k2 * k2 * full * 1e-3 == pytest.approx(1e3 / 30.0, rel=1e-6)
+    assert preview_factor([(100, 1e3)], full, 30.0, 1.0) == MIN_PREVIEW_SCALE  # too slow: the smallest
+    assert preview_factor([(100, 1e-6)], full, 30.0, 0.5) == 0.5  # fast: capped
 
 
 def test_session_holds_the_last_good_frame_when_a_frame_fails(assets):
