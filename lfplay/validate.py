@@ -351,3 +351,44 @@ def probes_field(pr, w: str, frames: int) -> None:
         vector_field(sun, "irradiance", 3, f"{w}.sun")
     if pr.get("spp") is not None:
         int_field(pr, "spp", w, lo=1)
+
+
+FOCUS_METHODS = ("cross-validation",)
+FOCUS_CANDIDATES = 4096  # at most this many [distance, psnr_db] pairs in a manifest's focus record
+
+
+def focus_field(fr, w: str, focus_distance=None) -> None:
+    """The manifest's ``focus`` record (``lfplay.playback.focus``): ``distance`` a positive
+    finite number (equal to the top-level ``focus_distance`` where both are given), ``method``
+    one of FOCUS_METHODS, ``range`` the distances searched (:func:`distance_range`),
+    ``psnr_db`` a finite number in dB, ``cameras`` a list of names, ``candidates`` a list of
+    [distance > 0, psnr_db] pairs (optional)."""
+    obj(fr, w)
+    d = number_field(fr, "distance", w, positive=True)
+    choice(typed(fr, "method", str, w), f"{w}.method", FOCUS_METHODS)
+    distance_range(get(fr, "range", w), f"{w}.range")
+    number_field(fr, "psnr_db", w, lo=-1000.0, hi=1000.0)
+    for n in typed(fr, "cameras", list, w, default=[]):
+        if not isinstance(n, str):
+            raise Error(f"{w}.cameras: expected camera names, got {n!r}")
+    cand = typed(fr, "candidates", list, w, default=[])
+    if len(cand) > FOCUS_CANDIDATES:
+        raise Error(f"{w}.candidates: {len(cand)} entries, more than {FOCUS_CANDIDATES}")
+    for i, c in enumerate(cand):
+        if not isinstance(c, list) or len(c) != 2:
+            raise Error(f"{w}.candidates[{i}]: expected [distance, psnr_db], got {c!r}")
+        number(c[0], f"{w}.candidates[{i}][0]", positive=True)
+        number(c[1], f"{w}.candidates[{i}][1]", lo=-1000.0, hi=1000.0)
+    if focus_distance is not None and abs(float(focus_distance) - d) > 1e-9 * d:
+        raise Error(f"{w}.distance: {d!r} differs from focus_distance {focus_distance!r}")
+
+
+def distance_range(r, w: str) -> tuple[float, float]:
+    """[near, far]: two positive finite distances, near < far (a manifest's ``focus_range``)."""
+    if not isinstance(r, list) or len(r) != 2:
+        raise Error(f"{w}: expected [near, far], got {r!r}")
+    near = number(r[0], f"{w}[0]", positive=True)
+    far = number(r[1], f"{w}[1]", positive=True)
+    if not near < far:
+        raise Error(f"{w}: expected near < far, got {r!r}")
+    return near, far

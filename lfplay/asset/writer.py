@@ -336,15 +336,66 @@ class AssetWriter:
 
     def _validate(self) -> None:
         """Open the finished folder as a reader would (manifest, files, first frame) before the swap."""
-        from lfplay.asset.reader import read_asset
-
-        a = read_asset(self.tmp)
-        if not a.is_video:
-            a.load_color(0)
-            a.load_depth(0)
-        for r in a.references[:1]:
-            r.load()
-        a.load_proxy_depth()
-        a.files.close()
+        validate_folder(self.tmp)
 
 
+def validate_folder(folder: Path) -> None:
+    """Open an asset folder as a reader would (manifest, files, first frame, a reference, the
+    depth proxies); ``lfplay.Error`` where any of it is not valid."""
+    from lfplay.asset.reader import read_asset
+
+    a = read_asset(folder)
+    if not a.is_video:
+        a.load_color(0)
+        a.load_depth(0)
+    for r in a.references[:1]:
+        r.load()
+    a.load_proxy_depth()
+    a.files.close()
+
+
+def update_manifest(path, fields: dict) -> None:
+    """Set top-level ``fields`` of the asset's manifest, atomically: a copy of the asset
+    (its files hard-linked where the file system allows: an asset's files are never written
+    in place, only replaced with the whole folder) with the new manifest is checked as a
+    reader would (``validate_folder``) and swapped into place by ``commit_folder`` (what
+    ``guard_replace`` allows), so a reader or a kill at any moment sees the old asset or the
+    new one, and a bad value replaces nothing. Symbolic links inside the asset are refused."""
+    from lfplay.asset.outputs import real_target
+    from lfplay.asset.reader import read_asset
+    from lfplay.asset.temps import temp_name
+
+    out = real_target(Path(path))
+    a = read_asset(out)  # an asset, valid now
+    manifest = dict(a.manifest)
+    a.files.close()
+    guard_replace(out)
+    tmp = temp_name(out, "writing")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    try:
+        for root, dirs, files in os.walk(out):
+            rel = Path(root).relative_to(out)
+            (tmp / rel).mkdir(parents=True, exist_ok=True)
+            for n in dirs + files:
+                if (Path(root) / n).is_symlink():
+                    raise Error(f"{out}: {rel / n} is a symbolic link; an asset holds none")
+            for n in files:
+                if rel == Path(".") and n == MANIFEST:
+                    continue
+                src, dst = Path(root) / n, tmp / rel / n
+                try:
+                    os.link(src, dst)
+                except OSError:
+                    shutil.copy2(src, dst)
+        manifest.update(fields)
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1))
+        try:
+            validate_folder(tmp)
+        except Error as e:
+            raise Error(f"{out}: the updated manifest is not valid, nothing was replaced "
+                        f"({str(e).replace(str(tmp), 'new asset')})") from None
+        commit_folder(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -95,6 +95,7 @@ def cmd_pack(a) -> int:
              color_encoding=a.color_encoding, depth_encoding=a.depth_encoding, fps=a.fps,
              progress=sys.stderr.isatty(), depth=a.depth)
     print(f"packed {a.images} to {out}")
+    _tune_after_write(out)
     st = json.loads((out / "lightfield.json").read_text(encoding="utf-8")).get("depth_stats")
     if isinstance(st, dict):
         print(f"  depth texels: {st.get('sky')} of {st.get('texels')} sky, {st.get('invalid')} invalid: nothing there")
@@ -136,7 +137,44 @@ def cmd_import(a) -> int:
     with output(a, sources=[a.src, folder]) as out:
         rep = import_light_field(a.format, a.src, out, holdout or [], **{k: v for k, v in opts.items() if v is not None})
     print(rep.summary())
+    _tune_after_write(out)
     print(f"wrote {out}")
+    return 0
+
+
+def _tune_after_write(out, device: str = "cpu") -> None:
+    """The default focus plane of a new asset, chosen by cross-validation and stored in it
+    (``lfplay.playback.player.tune_focus``); one line says the choice."""
+    from lfplay.playback.player import tune_focus
+
+    t0 = time.perf_counter()
+    try:
+        rec = call(tune_focus, out, device=device)
+    except Error as e:  # the asset stands as written, with the importer's default focus
+        print(f"  default focus: the importer's ({e})")
+        return
+    print(f"  default focus: {rec['distance']:.4g} ({rec['method']} on {len(rec['cameras'])} held-out cameras, "
+          f"{rec['psnr_db']:.2f} dB, {len(rec['candidates'])} planes over {rec['range_from']}, "
+          f"{time.perf_counter() - t0:.1f} s)")
+
+
+def cmd_tune(a) -> int:
+    from lfplay.asset.reader import read_asset
+    from lfplay.playback.player import tune_focus
+
+    device = parse_device(a.device)
+    read_asset(a.asset).files.close()  # a bad asset is refused before any work
+    rows = []
+
+    def show(distance, db):
+        rows.append((distance, db))
+        print(f"  plane {distance:10.5g}  {db:7.3f} dB", flush=True)
+
+    print(f"focus candidates of {a.asset} (distance from the rig surface, PSNR of held-out cameras rebuilt "
+          "from their neighbours):")
+    rec = call(tune_focus, a.asset, device=device, progress=show)
+    print(f"chose {rec['distance']:.5g} ({rec['psnr_db']:.3f} dB, {len(rows)} planes over {rec['range_from']}; "
+          f"held out {', '.join(rec['cameras'])}); stored in {a.asset}")
     return 0
 
 

@@ -55,9 +55,10 @@ def describe_asset(path) -> str:
     else:
         lines.append(f"surface: sphere facing {s.facing}, centre {[round(v, 4) for v in s.center.tolist()]}, "
                      f"radius {s.radius:.4g}")
-    fd = m.get("focus_distance")
-    if isinstance(fd, (int, float)) and not isinstance(fd, bool):
-        lines.append(f"focus distance: {fd:.4g}")
+    from lfplay.playback.focus import default_focus  # the manifest only: no decode, no search
+
+    fd, src = default_focus(asset)
+    lines.append(f"focus distance: {fd:.4g} (from {src})")
     refs = asset.references
     lines.append(f"references: {len(refs)}" + (f" ({', '.join(r.name for r in refs[:8])}"
                                                + (", ..." if len(refs) > 8 else "") + ")" if refs else ""))

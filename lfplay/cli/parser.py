@@ -127,6 +127,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("info", "describe an asset: rig, cameras, frames, streams, sizes, focus modes", cmd_info)
     sp.add_argument("asset", help="asset folder")
 
+    sp = add("tune", "choose the asset's default focus plane again by cross-validation on its own cameras "
+             "(print each candidate's score, store the choice in the asset)", c.cmd_tune)
+    sp.add_argument("asset", help="asset folder")
+    sp.add_argument("--device", default="cpu", help=DEVICE_HELP)
+
     sp = add("play", "render a camera path or head trace through an asset to a video or PNG frames", c.cmd_play)
     sp.add_argument("asset", help="asset folder")
     sp.add_argument("--path", required=True, help="keyframe JSON or head-trace CSV (t,x,y,z,qw,qx,qy,qz)")

@@ -28,6 +28,12 @@ _GRID_NAME = re.compile(r"(.*?)(\d+)_(\d+)\.(png|jpe?g|tiff?)$", re.IGNORECASE)
 
 GRID_SPACING_M = 0.01  # assumed distance between neighbouring views (the files record none)
 GRID_FOV_Y_DEG = 40.0  # assumed vertical field of view
+# The views are taken as rectified to a plane (shifted sensors, as a plenoptic camera's
+# sub-aperture views are at its main lens's focus): zero disparity lies where a point at
+# infinity has a disparity of minus this fraction of the image width between neighbours, so
+# that every focus plane of such a capture, nearer or farther than the zero-disparity one, is
+# a plane in front of the rig.
+GRID_INFINITY_DISPARITY = 1.0 / 16
 
 
 def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg: float | None = None,
@@ -39,7 +45,11 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
     ``spacing`` metres apart (default 0.01), row 0 at the top, column 0 at the left, a
     vertical field of view of ``fov_y_deg`` (default 40 degrees). The folder has no depth:
     ``depth`` "auto" and "none" give focus-plane playback, "estimate" estimates per-camera
-    depth from the views. The default focus distance is photo-consistent (as for every importer).
+    depth from the views. The views are taken as rectified, with zero disparity at the distance
+    where a point at infinity has a disparity of ``GRID_INFINITY_DISPARITY`` of the image width
+    (shifted sensors; disparity d = f b (1/z - 1/z0) in pixels per view step), so that views
+    whose background has negative disparity, as a plenoptic camera's do, play through planes in
+    front of the rig. The default focus distance is photo-consistent (as for every importer).
     """
     src = Path(src)
     if not src.is_dir():
@@ -80,7 +90,12 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
     h, w = images[0].shape[:2]
     k = Intrinsics.from_fov(w, h, fov)
     r0, c0 = (rows[0] + rows[-1]) / 2, (cols[0] + cols[-1]) / 2
-    cams = [Camera(Pose(((c - c0) * sp, -(r - r0) * sp, 0.0)), k, f"cam_{r:02d}_{c:02d}") for r, c in order]
+    z0 = k.fx * sp / (GRID_INFINITY_DISPARITY * w)  # the zero-disparity distance
+    cams = []
+    for r, c in order:
+        x, y = (c - c0) * sp, -(r - r0) * sp
+        kc = Intrinsics(w, h, k.fx, k.fy, k.cx + k.fx * x / z0, k.cy - k.fy * y / z0)
+        cams.append(Camera(Pose((x, y, 0.0)), kc, f"cam_{r:02d}_{c:02d}"))
     grid = {rc: i for i, rc in enumerate(order)}
     hold = parse_holdout(holdout, [c.name for c in cams], grid)
     keep = [i for i in range(len(cams)) if i not in hold]
@@ -89,6 +104,8 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
     report.notes += [
         f"{len(rows)}x{len(cols)} views; assumed parallel cameras {sp:g} m apart (--spacing), row 0 at the top",
         f"assumed vertical field of view {fov:g} degrees (--fov); the folder records none",
+        f"views taken as rectified to a plane {z0:.4g} m in front of the rig (shifted sensors: zero disparity "
+        f"there, {GRID_INFINITY_DISPARITY * w:.3g} px at infinity)",
     ]
     depths = None
     if depth_mode(depth) == "estimate":
@@ -99,4 +116,5 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
     focus = focus_on_surface(report, cams, surface)
     spec = {"kind": "imported", "format": "grid", "nx": len(cols), "ny": len(rows), "spacing": [sp, sp],
             "resolution": [w, h]}
-    return _write(out, report, cams, surface, images, depths, hold, spec, focus=focus)
+    return _write(out, report, cams, surface, images, depths, hold, spec, focus=focus,
+                  extra={"grid": {"zero_disparity_m": float(z0)}})

@@ -266,6 +266,7 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True, depth: 
     extra = {"focus_distance": sc.focus_distance, "hci": {"focal_px": sc.focal_px, "baseline_m": sc.baseline,
                                                           "focus_distance_m": sc.focus_distance, "grid": [sc.ny, sc.nx]}}
     bracket = hci_bracket(sc)
+    extra["focus_range"] = [float(v) for v in bracket]  # the scene's disparity range: the focus search's
     if dfile is not None and mode == "auto":
         disp = read_pfm(dfile)
         if disp.ndim != 2:

@@ -20,6 +20,7 @@ from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
 from lfplay.playback import crossval
+from lfplay.playback import focus as focus_search
 from lfplay.playback.noise import cubic_weight, estimate_sigma
 from lfplay.parallel import default_threads, reserve
 from lfplay.playback.planar import PlanarState
@@ -154,14 +155,29 @@ class Player:
 
     @property
     def focus_distance(self) -> float:
-        """Default focus-plane distance from the rig: the manifest's, else the harmonic mean of near and far."""
-        f = self.asset.manifest.get("focus_distance")
-        if isinstance(f, (int, float)) and not isinstance(f, bool) and math.isfinite(f) and f > 0:
-            return float(f)
-        if self.asset.depth_range:
-            n, fa = self.asset.depth_range
-            return 2 * n * fa / (n + fa)
-        return 1.0
+        """Default focus-plane distance from the rig surface (world units), read, never searched
+        for: the plane chosen by cross-validation at import, pack or ``lfplay tune`` (the
+        manifest's ``focus``, ``lfplay.playback.focus``), else the manifest's ``focus_distance``
+        (an older asset: the importer's own choice), else the harmonic mean of near and far."""
+        return self._focus_default()[0]
+
+    @property
+    def focus_source(self) -> str:
+        """Where ``focus_distance`` comes from, in words (``lfplay info`` prints it)."""
+        return self._focus_default()[1]
+
+    def _focus_default(self) -> tuple[float, str]:
+        return focus_search.default_focus(self.asset)
+
+    def choose_focus(self, progress=None) -> dict:
+        """The default focus plane of frame 0 chosen by cross-validation on the capture's own
+        cameras (``lfplay.playback.focus.choose``, the focus-plane default aperture): the
+        manifest's ``focus`` record. ``progress(distance, psnr_db)`` is called per candidate.
+        Does not change this player's ``focus_distance`` (``tune_focus`` stores the choice)."""
+        st = self._state(0, need_depth=False)[0]
+        colour = st.colour_tiles()
+        return focus_search.choose(self.asset, colour, st.spacing, self.device, STATES[self.asset.surface.kind],
+                                   DEFAULT_APERTURE * st.spacing, DEFAULT_EXPONENT, progress)
 
     def frame_index(self, t: float, loop: bool = True) -> int:
         """Frame shown at time t: floor(t * fps), looped or clamped to the sequence."""
@@ -514,6 +530,23 @@ def _eye_pool():
 
             _EYES = ThreadPoolExecutor(max_workers=2, thread_name_prefix="lfplay-eye")
         return _EYES
+
+
+def tune_focus(path, *, device: str | None = None, progress=None) -> dict:
+    """Choose the default focus plane of the asset at ``path`` by cross-validation
+    (``Player.choose_focus``) and store it in its manifest (``focus`` and ``focus_distance``)
+    through ``lfplay.asset.writer.update_manifest``: atomically, the old asset kept whole on
+    any error. Returns the stored ``focus`` record."""
+    from lfplay.asset.writer import update_manifest
+
+    player = open(path, device=device)
+    try:
+        rec = player.choose_focus(progress)
+    finally:
+        player.close()
+        player.asset.files.close()
+    update_manifest(player.asset.path, {"focus": rec, "focus_distance": rec["distance"]})
+    return rec
 
 
 def open(path, *, realtime: bool = False, device: str | None = None) -> Player:  # noqa: A001 - the public name is lfplay.open

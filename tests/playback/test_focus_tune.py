@@ -1,0 +1,214 @@
+"""The default focus plane chosen by cross-validation (lfplay.playback.focus), stored in the
+manifest, validated when read, recomputed by ``lfplay tune``; a Player that opens a tuned
+asset searches nothing."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from conftest import shared_data
+
+import lfplay
+from lfplay.asset.reader import MANIFEST, read_asset
+from lfplay.errors import Error
+from lfplay.playback import focus as focus_mod
+from lfplay.playback.player import tune_focus
+
+from lfplay import Camera, Intrinsics, Pose
+from lfplay.asset.images import write_png
+
+
+def texture(x, y):
+    return np.clip(np.stack([0.5 + 0.3 * np.sin(13 * x + 1) * np.cos(7 * y), 0.5 + 0.3 * np.sin(11 * y - 5 * x),
+                             0.5 + 0.25 * np.cos(9 * x + 12 * y)], -1), 0, 1)
+
+
+def plane_rgb(cam, z_plane, rays=None):
+    o, d = cam.rays() if rays is None else rays
+    t = (z_plane - o[..., 2]) / d[..., 2]
+    p = o + d * t[..., None]
+    return texture(p[..., 0], p[..., 1]).astype(np.float32)
+
+
+def write_transforms(root, cams, images):
+    (root / "images").mkdir(parents=True)
+    k = cams[0].intrinsics
+    data = {"fl_x": k.fx, "fl_y": k.fy, "cx": k.cx, "cy": k.cy, "w": k.width, "h": k.height, "frames": []}
+    for i, (cam, img) in enumerate(zip(cams, images)):
+        write_png(root / "images" / f"f{i:02d}.png", img)
+        data["frames"].append({"file_path": f"images/f{i:02d}.png", "transform_matrix": cam.pose.matrix().tolist()})
+    (root / "transforms.json").write_text(json.dumps(data))
+    return root / "transforms.json"
+
+
+def grid(n=3, spacing=0.1, res=40, f=40.0):
+    k = Intrinsics(res, res, f, f, res / 2, res / 2)
+    return [Camera(Pose(((c - (n - 1) / 2) * spacing, ((n - 1) / 2 - r) * spacing, 0.0)), k, f"f{r * n + c:02d}")
+            for r in range(n) for c in range(n)]
+
+
+def psnr(a, b, border):
+    e = (np.asarray(a, np.float64) - b)[border:-border, border:-border]
+    return float(10 * np.log10(1 / np.mean(e ** 2)))
+
+
+def best_plane(player, ref, gt, near, far, border, n=40):
+    """The best single plane for the reference (an oracle: it looks at the reference), dense then refined."""
+    k = ref.camera.intrinsics
+    score = lambda f: psnr(player.render(ref.camera.pose, intrinsics=k, focus=float(f)).rgb, gt, border)  # noqa: E731
+    inv = np.linspace(1 / far, 1 / near, n)
+    sc = [score(1 / x) for x in inv]
+    i = int(np.argmax(sc))
+    fine = np.linspace(inv[max(i - 1, 0)], inv[min(i + 1, n - 1)], 9)
+    return max(max(sc), max(score(1 / x) for x in fine))
+
+
+def two_planes(cam, rays=None):
+    """A textured plane at z = -2 with a nearer textured band at z = -1.4 across its middle."""
+    o, d = cam.rays() if rays is None else rays
+    far = plane_rgb(cam, -2.0)
+    t = (-1.4 - o[..., 2]) / d[..., 2]
+    p = o + d * t[..., None]
+    near = np.abs(p[..., 1]) < 0.15
+    return np.where(near[..., None], texture(3 * p[..., 0] + 1, 3 * p[..., 1]), far).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    root = tmp_path_factory.mktemp("focus")
+    cams = grid(n=7, spacing=0.05, res=48, f=48.0)
+    js = write_transforms(root / "src", cams, [two_planes(c) for c in cams])
+    from lfplay.importers import import_transforms
+
+    import_transforms(js, root / "a", holdout=["f24"], surface="plane", depth="none")
+    return root / "a"
+
+
+def test_tuned_focus_within_0_3_db_of_the_best_plane_on_a_synthetic_asset(synthetic, tmp_path):
+    a = tmp_path / "a"
+    shutil.copytree(synthetic, a)
+    seen = []
+    rec = tune_focus(a, progress=lambda d, p: seen.append((d, p)))
+    assert rec["method"] == "cross-validation" and len(seen) == len(rec["candidates"]) >= focus_mod.COARSE
+    player = lfplay.open(a)
+    assert player.focus_distance == rec["distance"] and player.focus_source.startswith("cross-validation")
+    ref = read_asset(a).references[0]
+    gt = ref.load()
+    p_def = psnr(player.render(ref.camera.pose, intrinsics=ref.camera.intrinsics, focus="plane").rgb, gt, 4)
+    p_best = best_plane(player, ref, gt, 1.0, 3.0, 4)
+    assert p_def >= p_best - 0.3, (rec["distance"], p_def, p_best)
+
+
+def test_tuned_focus_within_0_3_db_of_the_best_plane_on_a_small_hci_crop(tmp_path):
+    from hci_small import downscale_hci
+
+    from lfplay.importers import import_hci
+    from lfplay.importers.hci import hci_bracket, read_hci_config
+
+    small = downscale_hci(shared_data("hci/antinous"), tmp_path / "s", 4)
+    import_hci(small, tmp_path / "a", depth="none")
+    rec = tune_focus(tmp_path / "a")
+    assert rec["range_from"] == "the data's disparity range"
+    player = lfplay.open(tmp_path / "a")
+    ref = read_asset(tmp_path / "a").references[0]
+    gt = ref.load()
+    p_def = psnr(player.render(ref.camera.pose, intrinsics=ref.camera.intrinsics, focus="plane").rgb, gt, 8)
+    near, far = hci_bracket(read_hci_config(small))
+    p_best = best_plane(player, ref, gt, near, far, 8)
+    assert p_def >= p_best - 0.3, (rec["distance"], p_def, p_best)
+
+
+def test_a_player_opening_a_tuned_asset_searches_nothing(synthetic, tmp_path, monkeypatch):
+    a = tmp_path / "a"
+    shutil.copytree(synthetic, a)
+    rec = tune_focus(a)
+
+    def no_search(*_a, **_k):
+        raise AssertionError("a Player searched for the focus plane")
+
+    monkeypatch.setattr(focus_mod, "choose", no_search)
+    monkeypatch.setattr(focus_mod._Scorer, "mse", no_search)
+    player = lfplay.open(a)
+    assert player.focus_distance == rec["distance"]
+    ref = player.asset.references[0]
+    f = player.render(ref.camera.pose, intrinsics=ref.camera.intrinsics, focus="plane")
+    assert f.coverage.mean() > 0.5
+    # an older asset (no focus record) falls back to its focus_distance, without a search either
+    m = json.loads((a / MANIFEST).read_text())
+    del m["focus"]
+    m["focus_distance"] = 1.7
+    (a / MANIFEST).write_text(json.dumps(m))
+    player = lfplay.open(a)
+    assert player.focus_distance == 1.7 and "focus_distance" in player.focus_source
+
+
+@pytest.mark.parametrize("field,value,message", [
+    ("distance", float("nan"), "focus.distance"), ("distance", -1.0, "focus.distance"),
+    ("distance", "2", "focus.distance"), ("method", "guess", "focus.method"),
+    ("range", [2.0, 1.0], "focus.range"), ("range", [0.0, 1.0], r"focus.range\[0\]"),
+    ("range", [1.0, float("inf")], r"focus.range\[1\]"), ("psnr_db", None, "focus.psnr_db"),
+    ("candidates", [[1.0]], r"focus.candidates\[0\]"), ("candidates", [[-1.0, 30.0]], r"focus.candidates\[0\]\[0\]"),
+    ("cameras", [3], "focus.cameras"),
+])
+def test_the_focus_record_is_validated_when_read(synthetic, tmp_path, field, value, message):
+    a = tmp_path / "a"
+    shutil.copytree(synthetic, a)
+    tune_focus(a)
+    m = json.loads((a / MANIFEST).read_text())
+    m["focus"][field] = value
+    (a / MANIFEST).write_text(json.dumps(m))
+    with pytest.raises(Error, match=message):
+        read_asset(a)
+
+
+def test_focus_distance_and_record_must_agree_and_focus_range_is_checked(synthetic, tmp_path):
+    a = tmp_path / "a"
+    shutil.copytree(synthetic, a)
+    tune_focus(a)
+    m = json.loads((a / MANIFEST).read_text())
+    (a / MANIFEST).write_text(json.dumps({**m, "focus_distance": m["focus"]["distance"] * 2}))
+    with pytest.raises(Error, match="focus.distance.*differs from focus_distance"):
+        read_asset(a)
+    (a / MANIFEST).write_text(json.dumps({**m, "focus_range": [3.0, -1.0]}))
+    with pytest.raises(Error, match=r"focus_range\[1\]"):
+        read_asset(a)
+
+
+def test_lfplay_tune_prints_the_candidates_and_updates_the_asset_atomically(synthetic, tmp_path, capsys, monkeypatch):
+    from lfplay.cli.app import main
+
+    a = tmp_path / "a"
+    shutil.copytree(synthetic, a)
+    before = (a / MANIFEST).read_text()
+    assert "focus" not in json.loads(before)
+    assert main(["tune", str(a)]) == 0
+    out = capsys.readouterr().out
+    planes = [ln for ln in out.splitlines() if ln.strip().startswith("plane ")]
+    m = json.loads((a / MANIFEST).read_text())
+    assert len(planes) == len(m["focus"]["candidates"]) and "chose" in out
+    assert m["focus_distance"] == m["focus"]["distance"]
+    assert main(["info", str(a)]) == 0
+    assert "from cross-validation on" in capsys.readouterr().out
+    # a write that fails its check replaces nothing and leaves nothing beside the asset
+    now = (a / MANIFEST).read_text()
+    import lfplay.asset.writer as W
+
+    def broken(folder):
+        raise Error(f"{folder}: broken on purpose")
+
+    monkeypatch.setattr(W, "validate_folder", broken)
+    assert main(["tune", str(a)]) == 2
+    err = capsys.readouterr().err
+    assert "nothing was replaced" in err and "Traceback" not in err
+    assert (a / MANIFEST).read_text() == now and sorted(p.name for p in tmp_path.iterdir()) == ["a"]
+    monkeypatch.undo()
+    # bad input: exit 2, one line, no traceback
+    assert main(["tune", str(tmp_path / "missing")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "missing" in err
+    m["focus"]["distance"] = -1
+    (a / MANIFEST).write_text(json.dumps(m))
+    assert main(["tune", str(a)]) == 2
+    err = capsys.readouterr().err
+    assert "focus.distance" in err and "Traceback" not in err
