@@ -25,12 +25,13 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
 from benchmarks import common as C  # noqa: E402
 from benchmarks import corpus_bench as CB  # noqa: E402
 from benchmarks import realtime as RT  # noqa: E402
+from benchmarks import large_rig as LR  # noqa: E402
 from benchmarks import report as R  # noqa: E402
 from benchmarks import objects as O  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
 
 SECTIONS = ["assets", "realtime", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time",
-            "hci", "codecs", "objects", "corpus", "cluster"]
+            "hci", "codecs", "objects", "corpus", "cluster", "large_rig"]
 # the Blender corpus (benchmarks/corpus_bench.py) renders for about an hour on a fresh cache: asked for by name
 OPT_IN = {"corpus"}
 GOALS = {
@@ -49,6 +50,11 @@ GOALS = {
     "thread_speedup_min": (">=", 1.8),
     "decode_large_atlas_realtime_factor_30fps_with_conversion": (">=", 2.0),
     "speedup_vs_seed_numpy_baseline": (">=", 50.0),
+    # large rigs (large_rig.py): camera groups against a 4x4 rig on the same path
+    "large_rig_cost_ratio": ("<=", 1.5),
+    "large_rig_decode_realtime_factor": (">=", 2.0),
+    "large_rig_peak_mb": ("<=", 1024.0),
+    "large_rig_missing_group_frames": ("<=", 0.0),
 }
 
 
@@ -91,7 +97,7 @@ def main(argv=None) -> int:
     funcs = {"assets": S.prepare_assets, "realtime": RT.section, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
              "hci": S.hci_rows, "codecs": S.codecs, "objects": O.objects, "corpus": CB.section,
-             "cluster": _cluster}
+             "cluster": _cluster, "large_rig": LR.section}
     import lfplay.playback.state
 
     lfplay.playback.state.warp()  # initialise Warp quietly before anything is timed
@@ -171,6 +177,10 @@ def headline(summary: dict) -> None:
     clu = sec.get("cluster") or {}
     summary["cluster_throughput_2_vs_1_workers"] = clu.get("throughput_2_vs_1_workers")
     summary["cluster_overhead_per_task_ms"] = clu.get("overhead_per_task_ms")
+    lr = sec.get("large_rig") or {}
+    for key in ("large_rig_cost_ratio", "large_rig_decode_realtime_factor", "large_rig_peak_mb",
+                "large_rig_missing_group_frames"):
+        summary[key] = lr.get(key)
     summary["goals"] = {}
     for key, (op, goal) in GOALS.items():
         v = summary.get(key)
