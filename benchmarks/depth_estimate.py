@@ -107,7 +107,9 @@ def playback(src: Path, out: Path, settings=None) -> dict:
 
 def speed(src: Path, rounds: int = 2, sample: int = 4) -> dict:
     from lfplay.asset.images import read_image
-    from lfplay.depth.estimate import EstimateSettings, estimate_camera, estimate_depth, estimate_from_neighbours
+    from lfplay.depth.estimate import estimate_camera, estimate_depth
+    from lfplay.depth.propagate import estimate_from_neighbours
+    from lfplay.depth.settings import EstimateSettings
     from lfplay.eval.depth_metrics import hci_metrics
     from lfplay.importers.common import read_pfm
     from lfplay.importers.hci import hci_bracket, read_hci_config

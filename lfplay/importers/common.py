@@ -15,15 +15,10 @@ from lfplay import limits
 from lfplay.asset.depth import check_depth, clean_depth, no_surface, surface_range
 from lfplay.asset.reader import mean_up
 from lfplay.asset.writer import AssetWriter
-from lfplay.depth.estimate import (
-    EstimateSettings,
-    StageProgress,
-    auto_bracket,
-    central_camera,
-    default_bracket,
-    estimate_depth,
-    photo_consistent_focus,
-)
+from lfplay.depth.estimate import StageProgress, auto_bracket, default_bracket, estimate_depth
+from lfplay.depth.focus import photo_consistent_focus
+from lfplay.depth.settings import EstimateSettings
+from lfplay.depth.views import central_camera
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 from lfplay.geometry.rig import SphereSurface, plane_from_cameras, typical_spacing

@@ -13,7 +13,8 @@ import lfplay
 from lfplay import Camera, Intrinsics, Pose
 from lfplay.asset.images import write_png
 from lfplay.asset.reader import read_asset
-from lfplay.depth import estimate as de
+from lfplay.depth import estimate, match, propagate, settings, sweep, views
+from lfplay.depth import filter as dfilter
 from lfplay.eval.depth_metrics import hci_metrics
 from lfplay.importers import import_transforms
 
@@ -51,16 +52,16 @@ def grid(n=5, spacing=0.04, res=40, f=40.0):
 def test_warp_sweep_matches_numpy_reference():
     cams = grid(3, res=20)
     imgs = [two_planes(c)[0] for c in cams]
-    s = de.EstimateSettings(neighbours=8)
-    nbs = de.neighbours(cams, 4, 8, 0.0)
+    s = settings.EstimateSettings(neighbours=8)
+    nbs = views.neighbours(cams, 4, 8, 0.0)
     assert sorted(nbs) == [0, 1, 2, 3, 5, 6, 7, 8]
-    iz = de.inverse_planes(0.5, 2.0, 7)
-    a = de.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], iz, s)
-    b = de.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], iz, s, impl="numpy")
+    iz = views.inverse_planes(0.5, 2.0, 7)
+    a = sweep.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], iz, s)
+    b = sweep.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], iz, s, impl="numpy")
     assert a.shape == (7, 20, 20) and np.isfinite(a).all()
     np.testing.assert_allclose(a, b, atol=1e-5)
     g = imgs[4].mean(-1)
-    np.testing.assert_allclose(de.guided_filter(g, a, 3, 1e-3), de.guided_filter(g, a, 3, 1e-3, impl="numpy"), atol=2e-5)
+    np.testing.assert_allclose(dfilter.guided_filter(g, a, 3, 1e-3), dfilter.guided_filter(g, a, 3, 1e-3, impl="numpy"), atol=2e-5)
 
 
 def test_warp_band_and_splat_match_numpy_reference():
@@ -68,17 +69,17 @@ def test_warp_band_and_splat_match_numpy_reference():
     (``splat_inverse_depth``) against their NumPy references."""
     cams = grid(3, res=20)
     imgs, zs = zip(*[two_planes(c) for c in cams])
-    s = de.EstimateSettings(neighbours=8)
-    nbs = de.neighbours(cams, 4, 8, 0.0)
+    s = settings.EstimateSettings(neighbours=8)
+    nbs = views.neighbours(cams, 4, 8, 0.0)
     coarse = 1.0 / zs[4][::2, ::2]
-    planes = de.band_planes(coarse, (20, 20), 0.05, 5, 1 / 2.0, 1 / 0.5)
+    planes = match.band_planes(coarse, (20, 20), 0.05, 5, 1 / 2.0, 1 / 0.5)
     assert planes.shape == (5, 20, 20) and (np.diff(planes, axis=0) >= 0).all()
-    a = de.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], planes, s)
-    b = de.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], planes, s, impl="numpy")
+    a = sweep.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], planes, s)
+    b = sweep.cost_volume(imgs[4], cams[4], [imgs[j] for j in nbs], [cams[j] for j in nbs], planes, s, impl="numpy")
     assert a.shape == (5, 20, 20) and np.isfinite(a).all()
     np.testing.assert_allclose(a, b, atol=1e-5)
-    wa = de.warp_inverse_depth(cams[4], 1.0 / zs[4], cams[5])
-    wb = de.warp_inverse_depth(cams[4], 1.0 / zs[4], cams[5], impl="numpy")
+    wa = propagate.warp_inverse_depth(cams[4], 1.0 / zs[4], cams[5])
+    wb = propagate.warp_inverse_depth(cams[4], 1.0 / zs[4], cams[5], impl="numpy")
     assert (np.isnan(wa) == np.isnan(wb)).mean() > 0.99 and np.isnan(wb).mean() < 0.3
     both = np.isfinite(wa) & np.isfinite(wb)
     np.testing.assert_allclose(wa[both], wb[both], rtol=1e-5)
@@ -87,22 +88,22 @@ def test_warp_band_and_splat_match_numpy_reference():
 def test_band_planes_split_at_edges_and_winner_per_pixel():
     coarse = np.full((6, 6), 1.0)
     coarse[:, 3:] = 2.0  # an edge between columns 2 and 3
-    planes = de.band_planes(coarse, (12, 12), 0.1, 7, 0.5, 3.0)
+    planes = match.band_planes(coarse, (12, 12), 0.1, 7, 0.5, 3.0)
     assert planes.shape == (7, 12, 12)
     np.testing.assert_allclose(planes[:, 0, 0], 1.0 + 0.1 * np.arange(-3, 4))  # flat: a band around it
     edge = planes[:, 0, 5]  # next to the edge: both sides
     assert np.isclose(edge, 1.0, atol=0.11).sum() == 3 and np.isclose(edge, 2.0, atol=0.11).sum() == 3
     # the winner: a parabola within a band, none across the gap between the two
     vol = (planes - 1.04) ** 2
-    w = de.winner(vol, planes)
+    w = dfilter.winner(vol, planes)
     assert abs(w[0, 0] - 1.04) < 1e-6 and abs(w[0, 5] - 1.0) < 0.11
-    filled = de.fill_background(np.array([[np.nan, 2.0, np.nan, np.nan, 1.0, np.nan]]))
+    filled = propagate.fill_background(np.array([[np.nan, 2.0, np.nan, np.nan, 1.0, np.nan]]))
     np.testing.assert_allclose(filled, [[2.0, 2.0, 1.0, 1.0, 1.0, 1.0]])
 
 
 def test_propagation_order_starts_at_the_centre_and_restarts_far_away():
     cams = grid(3)
-    order = de.propagation_order(cams, range(9), 1.5)
+    order = propagate.propagation_order(cams, range(9), 1.5)
     assert order[0] == (4, []) and sorted(i for i, _ in order) == list(range(9))
     done = set()
     for i, src in order:
@@ -111,7 +112,7 @@ def test_propagation_order_starts_at_the_centre_and_restarts_far_away():
     assert all(src for _, src in order[1:])
     far = cams + [Camera(Pose((5.0, 0.0, 0.0)), cams[0].intrinsics, "far_a"),
                   Camera(Pose((5.04, 0.0, 0.0)), cams[0].intrinsics, "far_b")]
-    o2 = dict(de.propagation_order(far, range(11), 1.5))
+    o2 = dict(propagate.propagation_order(far, range(11), 1.5))
     assert sum(1 for src in o2.values() if not src) == 2  # the centre and one of the far pair
 
 
@@ -122,7 +123,7 @@ def test_estimate_depth_every_camera_recovers_two_planes(capsys):
     progress line per stage when stderr is not a terminal."""
     cams = grid()
     imgs, zs = zip(*[two_planes(c) for c in cams])
-    out = de.estimate_depth(cams, imgs, 0.4, 3.0, progress=True)
+    out = estimate.estimate_depth(cams, imgs, 0.4, 3.0, progress=True)
     assert sorted(out) == list(range(len(cams)))
     inner = (slice(4, -4), slice(4, -4))
     for i, z in out.items():
@@ -136,8 +137,8 @@ def test_estimate_depth_every_camera_recovers_two_planes(capsys):
 
 def test_spread_neighbours_take_longer_baselines():
     cams = grid(5)
-    near = de.neighbours(cams, 12, 8, 0.0)
-    far = de.neighbours(cams, 12, 8, 2.9)
+    near = views.neighbours(cams, 12, 8, 0.0)
+    far = views.neighbours(cams, 12, 8, 2.9)
     assert len(far) == 8 and len(set(far)) == 8 and 12 not in far
     p = np.array([c.pose.position for c in cams])
     dist = lambda ids: np.linalg.norm(p[ids] - p[12], axis=1)  # noqa: E731
@@ -149,13 +150,13 @@ def test_spread_neighbours_take_longer_baselines():
 def test_estimate_recovers_two_planes():
     cams = grid()
     imgs, zs = zip(*[two_planes(c) for c in cams])
-    z = de.estimate_camera(12, cams, imgs, 0.4, 3.0)
+    z = estimate.estimate_camera(12, cams, imgs, 0.4, 3.0)
     truth = zs[12]
     rel = np.abs(z - truth) / truth
     inner = (slice(4, -4), slice(4, -4))
     assert np.median(rel[inner]) < 0.02
     assert np.mean(rel[inner] < 0.05) > 0.85  # edges of the card may blur by a pixel or two
-    near, far = de.auto_bracket(cams, imgs)
+    near, far = estimate.auto_bracket(cams, imgs)
     assert near < 0.6 * 0.98 and far > 1.5 * 1.02 and far < 10 and near > 0.1
 
 
