@@ -51,8 +51,10 @@ class GroupedFrames:
             the first render); missing_frames: renders that had a missing group.
     """
 
-    def __init__(self, player, *, cache_mb=None, wait=None, prefetch_s: float = 0.3, workers: int = 2):
+    def __init__(self, player, build, *, cache_mb=None, wait=None, prefetch_s: float = 0.3, workers: int = 2):
+        """``build(asset_like, colour, depth, device)``: the player's ``make_state``."""
         self.player = player
+        self.build = build
         self.asset = a = player.asset
         self.geometry = Geometry(a)
         self.spacing = self.geometry.spacing
@@ -174,8 +176,6 @@ class GroupedFrames:
 
     def _make(self, used: list[int], got: dict, depth: bool):
         """A kernel state of the cameras of groups ``used`` (in camera order) from their tiles."""
-        from lfplay.playback.player import make_state
-
         a = self.asset
         idx = np.sort(np.concatenate([a.groups[g].cameras for g in used]))
         w, h = a.tile
@@ -189,7 +189,7 @@ class GroupedFrames:
         sub = SimpleNamespace(surface=a.surface, cameras=[a.cameras[i] for i in idx], proxies=a.proxies,
                               load_proxy_depth=a.load_proxy_depth, path=a.path)
         atlas = ColourAtlas(colour.reshape(len(idx) * h, w, 3), len(idx), 1, h, w, str(a.path))
-        return make_state(sub, atlas, None if dep is None else KernelDepth(dep), self.player.device)
+        return self.build(sub, atlas, None if dep is None else KernelDepth(dep), self.player.device)
 
     def reference_state(self, depth: bool):
         """The state the capture's one-off choices are made from (noise estimate, depth

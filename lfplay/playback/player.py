@@ -350,7 +350,7 @@ class Player:
         with self._lock:
             if self._grouped is None:
                 o = self._group_opts
-                self._grouped = GroupedFrames(self, cache_mb=o["cache_mb"], wait=o["wait"], prefetch_s=o["prefetch_s"])
+                self._grouped = GroupedFrames(self, make_state, cache_mb=o["cache_mb"], wait=o["wait"], prefetch_s=o["prefetch_s"])
             return self._grouped
 
     @property
