@@ -53,7 +53,7 @@ const params = new URLSearchParams(location.search);
 const token = params.get("token");
 const HEAD_HEIGHT = 1.6;
 const XR_SCALE = Number(params.get("xr_scale")) > 0 ? Number(params.get("xr_scale")) : 1.0;
-const UNCOVERED_CUE = 0.25;  // share of coverage-0 pixels above which the page says the view left the capture
+const UNCOVERED_CUE = 0.5;   // share of coverage-0 pixels above which the page says the view left the capture
 const CACHE_FRAMES = 8;      // asset frames kept in the page
 const AHEAD = 3;             // frames fetched ahead while playing
 
@@ -734,6 +734,7 @@ class App {
     }
     xr.frames += 1;
     this.frames += 1;
+    if (xr.frames % 30 === 1) this._say();
     this.lastRenderer = "webgl2";
     this.frameMs = performance.now() - t0;
     if (xr.capture) {

@@ -1,0 +1,271 @@
+"""The WebGL2 page's animated assets, WebXR, camera paths and click-to-focus, in headless Chromium.
+
+- An H.264-packed animated capture plays in the page, and after a seek the page's frame at t is
+  ``Player.render`` at t.
+- With Meta's WebXR emulation runtime (the ``iwer`` npm package, installed by ``.ci/run`` into
+  ``$LFPLAY_NPM_DIR``, default ``~/.cache/lfplay-npm``) as a Quest 3: "Enter VR" starts an
+  immersive session, both eyes are drawn every frame, the eyes differ by the parallax of the
+  IPD, and moving the emulated head changes the image.
+- A path made through ``window.lfplay`` and saved gives, through ``lfplay play --path``, the
+  frames the page shows at the same times; the page's Export MP4 gives ``lfplay play``'s video.
+- A click focuses at the clicked depth and keeps the chosen mode.
+
+Skips as ``test_webgl.py`` does (``LFPLAY_REQUIRE_BROWSER=1`` makes a missing piece a failure).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sys
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_webgl import CHROMIUM, ARGS, FLOOR, _need, _planar, psnr, u8
+from lfplay import Pose
+from lfplay.viewer.webgl import serve
+
+NPM_DIR = Path(os.environ.get("LFPLAY_NPM_DIR", Path.home() / ".cache" / "lfplay-npm"))
+IWER = NPM_DIR / "node_modules" / "iwer" / "build" / "iwer.min.js"
+XR_DEVICE = """(() => {
+  const d = new IWER.XRDevice(IWER.metaQuest3);
+  d.stereoEnabled = true;
+  d.installRuntime({forceInstall: true});
+  d.position.set(0, 1.6, 0);
+  window.__xrDevice = d;
+})();"""
+ANIM_RIG = {"kind": "planar", "nx": 3, "ny": 3, "spacing": [0.15, 0.15], "resolution": [32, 32], "fov_y_deg": 40.0,
+            "position": [0, 0, 3], "look_at": [0, 0, 0], "up": [0, 1, 0]}
+
+
+@pytest.fixture(scope="module")
+def assets(tmp_path_factory):
+    from lfplay.capture.rig_capture import capture
+
+    root = tmp_path_factory.mktemp("webgl_features")
+    anim = root / "animated.lf"
+    capture("animated", ANIM_RIG, anim, spp=2, frames=4, references=False, progress=False, codec="h264", crf=18,
+            pix_fmt="yuv444p")
+    return {"anim": anim, "planar": _planar(root)}
+
+
+@pytest.fixture(scope="module")
+def servers(assets):
+    out = {k: serve(v) for k, v in assets.items()}
+    yield out
+    for s in out.values():
+        s.close()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    import importlib.util
+
+    _need("Playwright", importlib.util.find_spec("playwright") is not None)
+    _need("chromium", os.path.exists(CHROMIUM))
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield b
+        b.close()
+
+
+def _open(browser, server, view="32x32", scripts=(), window=None):
+    page = browser.new_page(**({"viewport": window} if window else {}))
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    for s in scripts:
+        page.add_init_script(**s)
+    page.goto(server.url + ("&" if "?" in server.url else "?") + f"view={view}")
+    page.evaluate("() => window.lfplay.ready")
+    assert not errors, errors
+    return page
+
+
+def _pixels(page, expr: str, arg=None):
+    """[w, h, RGBA uint8 (h, w, 4)] of an expression giving {width, height, data}."""
+    w, h, b64 = page.evaluate(
+        f"""async (arg) => {{
+             const f = await ({expr});
+             let s = "";
+             for (let i = 0; i < f.data.length; i += 8192) s += String.fromCharCode.apply(null, f.data.subarray(i, i + 8192));
+             return [f.width, f.height, btoa(s)];
+           }}""", arg)
+    return np.frombuffer(base64.b64decode(b64), np.uint8).reshape(h, w, 4)
+
+
+def _set(page, pose: Pose, fov: float, focus):
+    page.evaluate("([pos, rot, fov, focus]) => { lfplay.setPose({position: pos, rotation: rot, fov_y_deg: fov}); "
+                  "lfplay.setFocus({focus}); }", [pose.position.tolist(), pose.rotation.reshape(-1).tolist(), fov, focus])
+
+
+# ------------------------------------------------------------------------------ video
+def test_animated_video_asset_plays_and_seeks_frame_exactly(servers, browser):
+    server = servers["anim"]
+    player = server.player
+    assert player.frames == 4
+    page = _open(browser, server)
+    pose = player.default_pose
+    _set(page, pose, 40.0, "plane")
+    page.evaluate("() => lfplay.play()")
+    start = page.evaluate("() => lfplay.stats().frames")
+    page.wait_for_function(f"() => lfplay.stats().frames > {start} + 2 && lfplay.playing()")
+    page.evaluate("() => lfplay.pause()")
+    assert not page.evaluate("() => lfplay.playing()")
+    shots = []
+    for t in (2.5 / player.fps, 0.5 / player.fps, 1.0 / player.fps + player.frames / player.fps):  # the last loops
+        page.evaluate("(t) => lfplay.setTime(t)", t)
+        got = _pixels(page, "lfplay.frame({width: 48, height: 48})")
+        ref = player.render(pose, 48, 48, 40.0, focus="plane", t=t)
+        score = psnr(got[..., :3], u8(ref.rgb))
+        assert score >= FLOOR["depth"], f"t={t}: {score:.1f} dB"
+        shots.append(got)
+    assert np.abs(shots[0].astype(int) - shots[1]).mean() > 0.5  # frames 2 and 0 differ
+    # the scrub bar seeks: its input event sets the time
+    page.evaluate("() => { const s = document.getElementById('time'); s.value = String(1.5 / %r); "
+                  "s.dispatchEvent(new Event('input')); }" % float(player.fps))
+    assert "frame 2/4" in page.inner_text("#time-label")
+    page.close()
+
+
+# ------------------------------------------------------------------------------ WebXR
+def test_enter_vr_draws_both_eyes_with_parallax_and_follows_the_head(servers, browser):
+    _need(f"iwer (npm install --prefix {NPM_DIR} iwer)", IWER.is_file())
+    server = servers["planar"]
+    page = _open(browser, server, view="64x32", scripts=[{"path": str(IWER)}, {"script": XR_DEVICE}],
+                 window={"width": 96, "height": 48})  # the emulator sizes the canvas to the window: 48 x 48 eyes
+    page.evaluate("() => lfplay.setFocus({focus: 'plane'})")
+    page.wait_for_selector("#enter-vr", state="visible", timeout=20000)
+    page.locator("#enter-vr").dispatch_event("click")
+    page.wait_for_function("() => lfplay.stats().xr && lfplay.stats().eyes.left >= 2 && lfplay.stats().eyes.right >= 2",
+                           timeout=60000)
+    st = page.evaluate("() => lfplay.stats()")
+    assert abs(st["eyes"]["left"] - st["eyes"]["right"]) <= 1  # each frame draws both
+
+    def eyes():
+        out = page.evaluate("""async () => (await lfplay.xrEyes()).map((e) => {
+            let s = ""; for (let i = 0; i < e.data.length; i += 8192) s += String.fromCharCode.apply(null, e.data.subarray(i, i + 8192));
+            return [e.eye, e.width, e.height, btoa(s), e.position]; })""")
+        return {e: (np.frombuffer(base64.b64decode(b), np.uint8).reshape(h, w, 4), pos) for e, w, h, b, pos in out}
+
+    a = eyes()
+    assert set(a) == {"left", "right"}
+    (left, pl), (right, pr) = a["left"], a["right"]
+    ipd = float(np.linalg.norm(np.subtract(pl, pr)))
+    assert 0.04 < ipd < 0.09  # the headset's IPD in metres, one world unit a metre
+    assert np.abs(left.astype(int) - right).mean() > 0.5  # parallax
+    # the default viewpoint at head height: the eyes straddle the asset's default pose
+    mid = (np.add(pl, pr)) / 2
+    assert np.allclose(mid, server.player.default_pose.position, atol=0.02), (mid, server.player.default_pose.position)
+    page.evaluate("() => { window.__xrDevice.position.set(0.15, 1.65, -0.3); "
+                  "window.__xrDevice.quaternion.set(0, 0.0998, 0, 0.995); }")
+    time.sleep(0.3)
+    b = eyes()
+    assert np.abs(b["left"][0].astype(int) - left).mean() > 0.5
+    assert not np.allclose(b["left"][1], pl)
+    page.evaluate("() => lfplay.exitVR()")
+    page.wait_for_function("() => !lfplay.stats().xr")
+    page.close()
+
+
+# ------------------------------------------------------------------------------ paths
+def test_a_path_made_in_the_page_plays_the_same_with_lfplay_play(servers, browser, tmp_path):
+    import imageio.v3 as iio
+    from lfplay.cli.app import main
+    from lfplay.playback.output import read_video
+
+    server = servers["anim"]
+    player = server.player
+    page = _open(browser, server)
+    dp = player.default_pose
+    keys = [(0.0, dp), (0.25, Pose.look_at(dp.position + [0.08, 0.03, -0.1], (0, 0, 0), (0, 1, 0))),
+            (0.5, Pose.look_at(dp.position + [-0.05, -0.04, 0.1], (0.05, 0, 0), (0, 1, 0)))]
+    for t, pose in keys:
+        _set(page, pose, 40.0, "plane")
+        page.evaluate("(t) => lfplay.addKeyframe({t})", t)
+    saved = page.evaluate("() => lfplay.savePath()")
+    assert [k["t"] for k in saved["keyframes"]] == [0.0, 0.25, 0.5]
+    path_file = tmp_path / "path.json"
+    path_file.write_text(json.dumps(saved))
+    fps = 8.0
+    out = tmp_path / "frames"
+    assert main(["play", str(server.player.asset.path), "--path", str(path_file), "--out", str(out), "--size",
+                 "40x40", "--fov", "40", "--focus", "plane", "--fps", str(fps)]) == 0
+    pngs = sorted(out.glob("*.png"))
+    assert len(pngs) == 5
+    for q, png in enumerate(pngs):
+        page.evaluate("(t) => lfplay.previewPath(t)", q / fps)
+        got = _pixels(page, "lfplay.frame({width: 40, height: 40})")
+        ref = iio.imread(png)
+        score = psnr(got[..., :3], ref[..., :3])
+        assert score >= FLOOR["plane"], f"frame {q}: {score:.1f} dB"
+    # a saved path loads back to the same poses
+    assert page.evaluate("(p) => lfplay.loadPath(JSON.stringify(p))", saved) == 3
+    assert page.evaluate("() => lfplay.savePath()") == saved
+    # Export MP4: lfplay play's frames, from the server, into its own folder
+    res = page.evaluate("() => lfplay.exportMp4({width: 40, height: 40, fps: 8, focus: 'plane'})")
+    job = server._exports[res["id"]]
+    assert job["state"] == "done" and job["done"] == 5 and job["file"].parent.name.startswith("lfplay-view-exports-")
+    assert page.evaluate("() => document.getElementById('export-link').style.display") == "inline"
+    assert main(["play", str(server.player.asset.path), "--path", str(path_file), "--out", str(tmp_path / "o.mp4"),
+                 "--size", "40x40", "--fov", "40", "--focus", "plane", "--fps", "8"]) == 0
+    mine, theirs = read_video(job["file"]), read_video(tmp_path / "o.mp4")
+    assert len(mine) == len(theirs) == 5 and all(np.array_equal(a, b) for a, b in zip(mine, theirs))
+    page.close()
+
+
+def test_export_refuses_bad_requests(servers):
+    import http.client
+
+    s = servers["planar"]
+
+    def post(body: bytes, ctype="application/json", origin=None):
+        c = http.client.HTTPConnection("127.0.0.1", s.port, timeout=30)
+        h = {"Content-Type": ctype, "Host": f"127.0.0.1:{s.port}"}
+        if origin:
+            h["Origin"] = origin
+        c.request("POST", "/api/export", body, h)
+        r = c.getresponse()
+        r.read()
+        c.close()
+        return r.status
+
+    good = json.dumps({"path": {"keyframes": [{"t": 0, "position": [0, 0, 2.5], "look_at": [0, 0, 0]}]},
+                       "width": 8, "height": 8, "focus": "plane"}).encode()
+    assert post(good, origin="http://evil.example") == 403
+    assert post(good, ctype="text/plain") == 400
+    assert post(b'{"path": {"keyframes": []}, "width": 8, "height": 8}') == 400
+    assert post(b"not json") == 400
+
+
+# ------------------------------------------------------------------------------ mends
+def test_click_focus_keeps_the_mode_and_the_view_is_beside_the_panel(servers, browser):
+    server = servers["planar"]
+    page = _open(browser, server, view="96x96")
+    page.evaluate("() => lfplay.setFocus({focus: 'depth'})")
+    r = page.evaluate("() => lfplay.focusAt(48, 48)")
+    assert r["focus"] == "depth" and r["distance"] is not None and r["distance"] > 0  # still depth mode
+    page.evaluate("() => lfplay.setFocus({focus: 'plane'})")
+    r2 = page.evaluate("() => lfplay.focusAt(48, 48)")
+    assert r2["focus"] == pytest.approx(r["distance"], rel=1e-6)  # a focus plane at the clicked depth
+    view, panel = page.locator("#view").bounding_box(), page.locator("#panel").bounding_box()
+    overlap_x = min(view["x"] + view["width"], panel["x"] + panel["width"]) - max(view["x"], panel["x"])
+    overlap_y = min(view["y"] + view["height"], panel["y"] + panel["height"]) - max(view["y"], panel["y"])
+    assert overlap_x <= 0 or overlap_y <= 0  # the view is never under the controls
+    # looking away from the captured volume: the page says so
+    page.evaluate("() => lfplay.setPose({position: [0, 0, 2.5], look_at: [0, 0, 5]})")
+    page.wait_for_function("() => lfplay.stats().out_of_coverage && "
+                           "/outside the captured volume/.test(document.getElementById('status').textContent)",
+                           timeout=30000)
+    page.evaluate("() => lfplay.setPose({position: [0, 0, 2.5], look_at: [0, 0, 0]})")
+    page.wait_for_function("() => !lfplay.stats().out_of_coverage", timeout=30000)
+    st = page.evaluate("() => lfplay.stats()")
+    assert st["presents"] >= 1 and st["draws"] >= st["presents"]
+    page.close()
