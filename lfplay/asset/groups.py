@@ -73,13 +73,21 @@ GROUP_PIXELS = 1 << 20
 
 
 def level_of(level) -> Level:
-    """A ``Level``, or its name in ``LEVELS``."""
+    """A ``Level``: itself, its name in ``LEVELS`` (None: ``DEFAULT_LEVEL``), or a positive
+    number of pixels per stream (an int, or a string of digits as a command line gives it):
+    a level of that many pixels a frame and no bound on either side."""
     if isinstance(level, Level):
         return level
     if level is None:
         return LEVELS[DEFAULT_LEVEL]
+    if isinstance(level, str) and level.strip().isdigit():
+        level = int(level.strip())
+    if isinstance(level, (int, np.integer)) and not isinstance(level, bool):
+        if level < 1:
+            raise Error(f"level: expected a positive number of pixels per stream, got {level}")
+        return Level(f"pixels-{int(level)}", int(level), int(level), int(level))
     if level not in LEVELS:
-        raise Error(f"level: expected one of {list(LEVELS)}, got {level!r}")
+        raise Error(f"level: expected one of {list(LEVELS)} or a number of pixels per stream, got {level!r}")
     return LEVELS[level]
 
 

@@ -295,7 +295,8 @@ def read_plain(folder, rig) -> CaptureFolder:
 # ------------------------------------------------------------------------------ packing
 def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf: int | None = None,
                 pix_fmt: str | None = None, color_encoding: str | None = None, depth_encoding: str = "exr",
-                fps: float | None = None, progress: bool = False, depth: str = "auto") -> Path:
+                fps: float | None = None, progress: bool = False, depth: str = "auto", level=None,
+                group_side: int | None = None) -> Path:
     """Turn a capture folder (or a plain image folder plus ``rig``) into an asset at ``out``.
 
     Args:
@@ -307,6 +308,13 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
         color_encoding: "png" (default) or "exr" atlases when ``codec`` is None.
         depth_encoding: "exr" (float, exact) or "ffv1" (16-bit inverse-depth video).
         fps: frame rate override (default: the capture's, 24 for plain folders).
+        level: with ``codec``, the decoder level every stream must fit: a name in
+            ``lfplay.asset.groups.LEVELS`` (default h264-5.1; "none": one stream whatever the
+            size) or a number of pixels per stream. A rig whose whole atlas does not fit is
+            written as camera groups, each its own colour (and FFV1 depth) video.
+        group_side: with ``codec``, camera groups of this many cameras a side (a planar
+            grid's square blocks; a capture that is not a grid: at most side * side cameras),
+            whether or not the whole atlas fits the level.
         depth: "auto" (the folder's depth files where it has them), "none" (colour only) or
             "estimate" (per-camera depth estimated from the colour, ``lfplay.depth.estimate``).
             Depth files go through the one "no surface" rule (``lfplay.asset.depth``): sky
@@ -344,7 +352,12 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
     k = cap.cameras[0].intrinsics
     n = len(cap.cameras)
     bar = _progress(len(cap.frames) * n + len(cap.references), progress)
-    kw = {"codec": codec, "crf": crf, "pix_fmt": pix_fmt} if codec is not None else {}
+    if codec is None and (level is not None or group_side is not None):
+        raise Error("pack: --level and --group-side split video streams; give --codec too")
+    if group_side is not None and (isinstance(group_side, bool) or not isinstance(group_side, int) or group_side < 1):
+        raise Error(f"group side: expected a positive number of cameras, got {group_side!r}")
+    kw = {"codec": codec, "crf": crf, "pix_fmt": pix_fmt, "level": level, "group_side": group_side} \
+        if codec is not None else {}
     try:
         with AssetWriter(out, cap.cameras, cap.surface, rig_spec=cap.rig_spec, fps=fps or cap.fps, color_encoding=enc,
                          scene=cap.scene, depth_encoding=depth_encoding, **kw) as w:

@@ -93,7 +93,7 @@ def cmd_pack(a) -> int:
     with output(a, sources=[a.images, a.rig if a.rig and Path(a.rig).exists() else None]) as out:
         call(pack, a.images, a.rig, out, codec=a.codec, crf=a.crf, pix_fmt=a.pix_fmt,
              color_encoding=a.color_encoding, depth_encoding=a.depth_encoding, fps=a.fps,
-             progress=sys.stderr.isatty(), depth=a.depth)
+             progress=sys.stderr.isatty(), depth=a.depth, level=a.level, group_side=a.group_side)
     print(f"packed {a.images} to {out}")
     _tune_after_write(out)
     st = json.loads((out / "lightfield.json").read_text(encoding="utf-8")).get("depth_stats")

@@ -94,6 +94,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--color-encoding", choices=("png", "exr"), default=None, help="atlas files without --codec")
     sp.add_argument("--depth-encoding", choices=("exr", "ffv1"), default="exr",
                     help="float EXR or 16-bit FFV1 video")
+    sp.add_argument("--level", default=None, metavar="LEVEL",
+                    help="with --codec: the decoder level every stream must fit, h264-4.1, h264-5.1 (default), "
+                         "h264-6.2 or none, or a number of pixels per stream; a rig whose atlas does not fit is "
+                         "written as camera groups (docs/large-rigs.md)")
+    sp.add_argument("--group-side", type=int, default=None, metavar="N",
+                    help="with --codec: camera groups of N x N cameras (planar grids; at most N*N cameras "
+                         "otherwise), whatever the level")
     sp.add_argument("--fps", type=float, default=None, help="frame rate (default: the capture's, 24 for plain folders)")
     sp.add_argument("--depth", choices=DEPTH_CHOICES, default="auto", help=DEPTH_HELP)
     sp.add_argument("--force", action="store_true",

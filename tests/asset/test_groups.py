@@ -216,3 +216,51 @@ def test_lossy_groups_as_close_to_the_source_as_one_stream(tmp_path, assets):
     src = exact.load_color(1)
     pg, ps = psnr(g.load_color(1), src), psnr(s.load_color(1), src)
     assert pg > 20.0 and ps > 20.0 and abs(pg - ps) < 1.0, (pg, ps)
+
+
+def _image_folder(root, r):
+    from lfplay.asset.images import write_exr, write_png
+
+    c, d = synthetic.capture(r)
+    root.mkdir()
+    for cam, rgb, z in zip(r.cameras, c, d):
+        write_png(root / f"{cam.name}.png", rgb)
+        write_exr(root / f"{cam.name}_depth.exr", {"Z": z})
+    return root
+
+
+def test_pack_splits_by_level_and_group_side(tmp_path):
+    """``pack_folder`` and ``lfplay pack`` take a level (a name or pixels per stream) and a
+    group side, as the writer does; the groups decode to the one stream's tiles."""
+    import subprocess
+    import sys
+
+    from lfplay.capture.pack import pack_folder
+
+    r = rig(4, 4)
+    imgs = _image_folder(tmp_path / "imgs", r)
+    opts = dict(codec="ffv1", depth_encoding="ffv1")
+    by_pixels = read_asset(pack_folder(imgs, r.spec, tmp_path / "px", level=64 * 64, **opts))
+    by_side = read_asset(pack_folder(imgs, r.spec, tmp_path / "side", group_side=2, **opts))
+    whole = read_asset(pack_folder(imgs, r.spec, tmp_path / "one", level="none", **opts))
+    assert whole.groups is None
+    for a in (by_pixels, by_side):
+        blocks = sorted(sorted(int(c) for c in g.cameras) for g in a.groups)
+        assert blocks == [[0, 1, 4, 5], [2, 3, 6, 7], [8, 9, 12, 13], [10, 11, 14, 15]]
+        assert np.array_equal(a.load_color(0), whole.load_color(0))
+        assert np.array_equal(a.load_depth(0), whole.load_depth(0))
+    assert by_pixels.manifest["groups"]["level"]["max_pixels"] == 64 * 64
+    with pytest.raises(Error, match="codec"):
+        pack_folder(imgs, r.spec, tmp_path / "png", group_side=2)
+    with pytest.raises(Error, match="level"):
+        pack_folder(imgs, r.spec, tmp_path / "bad", level="h264-9", **opts)
+    (tmp_path / "rig.json").write_text(json.dumps(r.spec))
+    cli = [sys.executable, "-m", "lfplay.cli", "pack", str(imgs), "--rig", str(tmp_path / "rig.json"),
+           "--codec", "ffv1", "--depth-encoding", "ffv1"]
+    p = subprocess.run(cli + ["--out", str(tmp_path / "cli"), "--level", "4096"], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert len(read_asset(tmp_path / "cli").groups) == 4
+    p = subprocess.run(cli + ["--out", str(tmp_path / "cli2"), "--level", "0"], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 2 and "level" in p.stderr and "Traceback" not in p.stderr, p.stderr
