@@ -23,7 +23,7 @@ sanitised float32 depth tiles of each frame, the focus and search settings the P
 aperture and resampling weight), and the kernels' constants (``/constants.js``, generated from
 the Python modules on every start: never copied numbers).
 
-Endpoints (GET only):
+Endpoints (GET, but the export's POST):
 
 - ``/`` and ``/static/NAME``: the page and its scripts and shaders (``static/``);
 - ``/constants.js``: ``window.LFPLAY_CONSTANTS`` (numbers) and ``window.LFPLAY_GLSL_CONSTANTS``
