@@ -341,25 +341,34 @@ def make_focus_fast(rig_type, window, surface, focus_t, in_view, listing_reach, 
         mask = CamMask()
         mask_built = int(0)
         hint = int(-1)  # the last such pixel's fallback camera
+        # the run's forms as locals: the pixel loop reads them at every pixel
+        da = rays.da
+        db = rays.db
+        nda = rays.nda
+        ndb = rays.ndb
+        xa = rays.xa
+        xb = rays.xb
+        ff = rays.ff
+        n_blend = lst.n_blend  # the fallback's listing leaves it as it is
         for j in range(j0, js[1]):
             fj = float(j - j0)
-            dn = rays.nda + rays.ndb * fj
-            d = rays.da + rays.db * fj
+            dn = nda + ndb * fj
+            d = da + db * fj
             dl = wp.length(d)
-            general = lst.n_blend < 0 or wp.abs(dn) < GRAZING_EPS * dl  # a ray parallel to the plane as it tells one
+            general = n_blend < 0 or wp.abs(dn) < GRAZING_EPS * dl  # a ray parallel to the plane as it tells one
             if not general:
                 inv = 1.0 / dn
-                t_f = rays.ff * inv
+                t_f = ff * inv
                 if t_f <= 0.0 or t_f * dl >= FAR_DEPTH or (all_in == 0 and not in_view(rig, o + d * t_f)):
                     put(out_rgb, out_depth, out_cov, i, j, wp.vec4(0.0), 0.0)
                     continue
-                xu = (rays.xa[0] + rays.xb[0] * fj) * inv
-                xv = (rays.xa[1] + rays.xb[1] * fj) * inv
+                xu = (xa[0] + xb[0] * fj) * inv
+                xv = (xa[1] + xb[1] * fj) * inv
                 # the listed blend: the cameras within the aperture (the squared test first, so
                 # that most cost no square root) whose weight can reach MIN_WEIGHT of the nearest's
                 # (r_min) and that have the focus point in view, weighed as the general blend does
                 dmin2 = alpha2
-                for q in range(lst.n_blend):
+                for q in range(n_blend):
                     ex = xu - tab[q, CU]
                     ey = xv - tab[q, CV]
                     dmin2 = wp.min(dmin2, ex * ex + ey * ey)
@@ -371,7 +380,7 @@ def make_focus_fast(rig_type, window, surface, focus_t, in_view, listing_reach, 
                         dthr = alpha - r_min * (alpha - dmin)
                         dthr2 = dthr * dthr * (1.0 + APERTURE2_SLACK)
                         inv_den = 1.0 / wp.max(alpha - dmin, 1.0e-30)
-                        for q in range(lst.n_blend):
+                        for q in range(n_blend):
                             ex = xu - tab[q, CU]
                             ey = xv - tab[q, CV]
                             dd2 = ex * ex + ey * ey
@@ -395,9 +404,13 @@ def make_focus_fast(rig_type, window, surface, focus_t, in_view, listing_reach, 
                 # where nothing unlisted can be nearer and no other is as near (a tie breaks by index
                 # in the general kernel); the first such pixel of the run lists the fallback's cameras
                 if lst.fb_built == 0:
-                    lst, cam = list_fallback(rig, lst, cam)
-                    for q in range(lst.n_blend, lst.n_all):
+                    grown, cam_fb = list_fallback(rig, lst, cam)
+                    # the new cameras copied in place: the list itself is never reassigned in the
+                    # pixel loop (a reassigned vector would be copied at every pixel that goes on)
+                    for q in range(n_blend, grown.n_all):
+                        cam[q] = cam_fb[q]
                         tab[q] = fast_row(cams, cam[q], rays.o, rays.da, rays.db, rays.nda, rays.ndb, rays.ff, rays.sgn)
+                    lst = grown
                 best = int(-1)
                 best2 = float(3.0e38)
                 next2 = float(3.0e38)
