@@ -9,12 +9,16 @@
   loads stay live), nothing else. The render's time over this kernel's time is how much
   arithmetic and bookkeeping the render spends beyond its memory gathers.
 * ``texture_control``: the seed's control (section 8.2): one textured plane, i.e. one
-  bilinear fetch per pixel from one camera's image, at the focus plane.
+  bilinear fetch per pixel from one camera's image, at the focus plane; a kernel per texel
+  type, a thread per row, in a Warp module of its own compiled as its C twin
+  (``benchmarks/c_twin/texture_control.c``) is, so that the two can be timed against each other.
 
 These run in row bands on the same thread pool as the render (``lfplay.parallel``).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import warp as wp
@@ -24,7 +28,7 @@ from lfplay.kernels.intersect import ray_plane
 from lfplay.kernels.lookup import distance, run_of
 from lfplay.kernels.planar import PlanarRig, nearest, window
 from lfplay.kernels.rays import View, band_row, block_row, in_image, pixel_ray, project
-from lfplay.kernels.sampling import Tiles, fetch_bilinear
+from lfplay.kernels.sampling import INV_255, Tiles
 
 from lfplay.playback.aperture import aperture_weights
 from lfplay.parallel import run_bands, run_rows
@@ -122,25 +126,98 @@ def gather_floor(
     out[i, j] = acc
 
 
-@wp.kernel
-def texture_control(
-    view: View,
-    rig: PlanarRig,
-    colour: Tiles,  # the render's tiles (the same fetch as the kernels)
-    cam: int,
-    focus: float,
-    # outputs
-    out: wp.array2d(dtype=wp.vec3),
-):
-    """Seed 8.2 control: the focus plane textured with one camera's image (one bilinear fetch)."""
-    bi, j = wp.tid()
-    i = band_row(view, bi)
-    d = pixel_ray(i, j, view.rot, view.k)
+@wp.func
+def texel_at(tile: wp.array2d(dtype=wp.vec3), y: int, x: int) -> wp.vec3:
+    """Texel (y, x) of a float32 tile."""
+    return tile[y, x]
+
+
+@wp.func
+def texel_at(tile: wp.array2d(dtype=wp.vec3ub), y: int, x: int) -> wp.vec3:
+    """Texel (y, x) of an 8-bit atlas, in [0, 1] (``texel``'s)."""
+    q = tile[y, x]
+    return wp.vec3(float(q[0]), float(q[1]), float(q[2])) * INV_255
+
+
+@wp.func
+def bilinear_at(tile: Any, y0t: int, x0t: int, h: int, w: int, u: float, v: float) -> wp.vec3:
+    """``fetch_bilinear``'s footprint and weights at (u, v) of the h x w tile whose texel (0, 0)
+    is ``tile``'s (y0t, x0t) (a float32 tile, or an 8-bit atlas: ``texel_at``)."""
+    x = u - 0.5
+    y = v - 0.5
+    x0f = wp.floor(x)
+    y0f = wp.floor(y)
+    fx = x - x0f
+    fy = y - y0f
+    x0 = wp.clamp(int(x0f), 0, w - 1) + x0t
+    y0 = wp.clamp(int(y0f), 0, h - 1) + y0t
+    x1 = wp.clamp(int(x0f) + 1, 0, w - 1) + x0t
+    y1 = wp.clamp(int(y0f) + 1, 0, h - 1) + y0t
+    a = texel_at(tile, y0, x0) * (1.0 - fx) + texel_at(tile, y0, x1) * fx
+    b = texel_at(tile, y1, x0) * (1.0 - fx) + texel_at(tile, y1, x1) * fx
+    return a * (1.0 - fy) + b * fy
+
+
+@wp.func
+def control_row(view: View, rig: PlanarRig, tile: Any, y0t: int, x0t: int, h: int, w: int, cam: int, focus: float,
+                i: int, out: wp.array2d(dtype=wp.vec3)):
+    """Row i of the control: each pixel's ray (``pixel_ray``'s) to the focus plane, projected
+    into camera cam, a bilinear fetch of its tile (``bilinear_at``); the camera, the plane and
+    the ray's row term found once a row."""
     o = view.origin
-    t_f = ray_plane(o, d, -rig.n * focus, rig.n)
-    p = o + d * t_f
-    uvz = project(p, rig.cams.pos[cam], rig.cams.rot[cam], rig.cams.k[cam])
-    out[i, j] = fetch_bilinear(colour, cam, uvz[0], uvz[1])
+    p0 = -rig.n * focus
+    cpos = rig.cams.pos[cam]
+    crot = rig.cams.rot[cam]
+    ck = rig.cams.k[cam]
+    rot = view.rot
+    k = view.k
+    vy = -(float(i) + 0.5 - k[3]) / k[1]  # ``pixel_ray``'s, once a row
+    for j in range(out.shape[1]):
+        d = wp.normalize(rot * wp.vec3((float(j) + 0.5 - k[2]) / k[0], vy, -1.0))
+        t_f = ray_plane(o, d, p0, rig.n)
+        p = o + d * t_f
+        uvz = project(p, cpos, crot, ck)
+        out[i, j] = bilinear_at(tile, y0t, x0t, h, w, uvz[0], uvz[1])
+
+
+# The control's own Warp module, compiled as its C twin is (benchmarks/c_twin): multiply-adds
+# fused across statements (-ffp-contract=fast; Warp's default contracts none, each operation
+# being a statement of its own), so the two do the same arithmetic; the other kernels here keep
+# the render's rounding (``record_texels`` must pick the render's texels).
+CONTROL_MODULE = __name__ + "_control"
+wp.set_module_options({"cpu_compiler_flags": "-march=native -ffp-contract=fast"}, module=CONTROL_MODULE)
+
+
+def _make_texture_control(is8: bool):
+    @wp.kernel(enable_backward=False, module=CONTROL_MODULE)
+    def texture_control(
+        view: View,
+        rig: PlanarRig,
+        colour: Tiles,  # the render's tiles (the same fetch as the kernels)
+        cam: int,
+        focus: float,
+        # outputs
+        out: wp.array2d(dtype=wp.vec3),
+    ):
+        """Seed 8.2 control: the focus plane textured with one camera's image (one bilinear
+        fetch a pixel, as ``fetch_bilinear``). A thread per row, its pixels in a loop: a 1-D
+        launch splits no thread index into row and column (two 64-bit divisions a pixel on the
+        CPU), and the camera, the plane and the tile (a 2-D view, or its place in an atlas) are
+        found once a row; one kernel per texel type, so the fetch has no branch on it."""
+        bi = wp.tid()
+        i = band_row(view, bi)
+        if wp.static(is8):
+            r = cam / colour.cols
+            control_row(view, rig, colour.b, r * colour.h, (cam - r * colour.cols) * colour.w, colour.h, colour.w, cam,
+                        focus, i, out)
+        else:
+            control_row(view, rig, colour.f[cam], 0, 0, colour.h, colour.w, cam, focus, i, out)
+
+    return texture_control
+
+
+# [is8]: the control of float32 tiles and of an 8-bit atlas
+texture_control = {is8: _make_texture_control(is8) for is8 in (False, True)}
 
 
 class Floor:
@@ -201,9 +278,11 @@ def run_texture_control(state, pose, k, *, focus: float, cam: int, out=None, thr
     h, w = k.height, k.width
     out = wp.empty((h, w), dtype=wp.vec3) if out is None else out
 
-    def band(r0, step, block, n):  # the rows as the kernels' launches take them (``run_rows``)
-        wp.launch(texture_control, dim=(n, w), inputs=[state._view(pose, k, r0, step, block), state.rig, state.colour,
-                                                       int(cam), float(focus)], outputs=[out], device="cpu")
+    kernel = texture_control[bool(state.colour.is8)]
+
+    def band(r0, step, block, n):  # the rows as the kernels' launches take them (``run_rows``): a thread a row
+        wp.launch(kernel, dim=n, inputs=[state._view(pose, k, r0, step, block), state.rig, state.colour,
+                                         int(cam), float(focus)], outputs=[out], device="cpu")
 
     run_rows(band, h, threads, split=EVEN_SPLIT)
     return out

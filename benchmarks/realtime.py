@@ -174,6 +174,7 @@ def section(ctx) -> dict:
         db_stereo.append(C.psnr(f.rgb, np.concatenate([full(left), full(right)], axis=1)))
     plane_db = C.psnr(player.render(start, focus="plane", **kw).rgb, full(start))
     cost = _db_cost_at_references(player, sp, alpha)
+    c_twin = _against_c(ctx, st, start, k, fdist, centre, alpha, rounds)
     seed = _seed_baseline(player, start, k, near, far, ms["depth"], ctx)
     turned = _turned(player, start, kw, ms)
 
@@ -214,8 +215,63 @@ def section(ctx) -> dict:
         # a video asset's frame (8-bit atlas read in place) against float32 tiles, same kernels and views
         "cost_of_8bit_atlas": {m: C.ratio(rt[f"{m}_8bit"], rt[f"{m}_float_tiles"]) for m in ("plane", "depth")},
         "turned_past_capture": turned,
+        # the control and the focus-plane run kernel against their C twins (benchmarks/c_twin):
+        # Warp time / C time, one thread each, CPU time, median of interleaved rounds; None
+        # where the twins could not be built (c_twin["skipped"] says why)
+        "texture_control_vs_c": c_twin.get("texture_control", {}).get("ratio"),
+        "plane_vs_c": c_twin.get("plane", {}).get("ratio"),
+        "c_twin": c_twin,
         **seed,
     }
+
+
+def _against_c(ctx, st, pose, k, focus: float, cam: int, alpha: float, rounds: int) -> dict:
+    """The texture control and the focus-plane run kernel (``render_focus_fast``, no output
+    copy or fill) against their C twins on this view, one thread each: the arms alternate
+    within a round and are timed by the calling thread's CPU time (the load of other work on
+    a shared machine does not inflate it); ratios are medians of the rounds' Warp / C. With
+    each twin's largest difference from the Warp output (rounding) and the pixels the plane's
+    twin leaves to the general kernel (not in it)."""
+    from lfplay.playback.planar import FOCUS_SPAN
+    from lfplay.playback.state import EVEN_SPLIT
+
+    from .c_twin import FLAGS
+    from .c_twin.twins import focus_plane_twin, interleaved_ratio, texture_control_twin
+    from .floor import run_texture_control
+
+    ctrl = texture_control_twin(st, pose, k, focus=focus, cam=cam, threads=1)
+    if isinstance(ctrl, str):
+        ctx.log(f"  C twins skipped: {ctrl}")
+        return {"skipped": ctrl}
+    out = {"threads": 1, "clock": "thread CPU time", "compiler": "cc " + " ".join(FLAGS)}
+    c_call, c_out = ctrl
+    w_out = run_texture_control(st, pose, k, focus=focus, cam=cam, threads=1)
+    c_call()
+    r = interleaved_ratio(lambda: run_texture_control(st, pose, k, focus=focus, cam=cam, out=w_out, threads=1), c_call,
+                          rounds=rounds, clock=time.thread_time)
+    out["texture_control"] = {"ratio": r["ratio"], "warp_ms": r["a_ms"], "c_ms": r["b_ms"],
+                              "max_abs_diff": float(np.abs(w_out.numpy() - c_out).max())}
+    plane = focus_plane_twin(st, pose, k, focus=focus, alpha=alpha, s=4.0, span=FOCUS_SPAN, threads=1)
+    if isinstance(plane, str):
+        out["plane"] = {"skipped": plane}
+        return out
+    p_call, p_out = plane
+    bufs = st._outputs(k)
+    args = [st.rig, st.colour, st.depth, float(focus), float(alpha), 4.0]
+
+    def warp_plane():
+        st._launch(st.kernels.render_focus_fast, pose, k, args, 1, out=bufs, span=FOCUS_SPAN, split=EVEN_SPLIT,
+                   finish=False)
+
+    warp_plane()
+    missed = int(p_call())
+    r = interleaved_ratio(warp_plane, p_call, rounds=rounds, clock=time.thread_time)
+    done = np.abs(p_out).sum(axis=-1) > 0
+    out["plane"] = {"ratio": r["ratio"], "warp_ms": r["a_ms"], "c_ms": r["b_ms"], "pixels_left_to_general": missed,
+                    "max_abs_diff": float(np.abs(bufs[0].numpy() - p_out)[done].max()) if done.any() else None}
+    ctx.log(f"  against C (1 thread): texture control {out['texture_control']['ratio']:.2f}x, "
+            f"focus plane {r['ratio']:.2f}x")
+    return out
 
 
 # the head path walked on to this frame: the head turned TURN * TURNED / HZ degrees, most of the

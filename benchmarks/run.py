@@ -29,8 +29,9 @@ from benchmarks import large_rig as LR  # noqa: E402
 from benchmarks import report as R  # noqa: E402
 from benchmarks import objects as O  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
+from benchmarks import viewer_bench as VB  # noqa: E402
 
-SECTIONS = ["assets", "realtime", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time",
+SECTIONS = ["assets", "realtime", "viewer", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time",
             "hci", "codecs", "objects", "corpus", "cluster", "large_rig"]
 # the Blender corpus (benchmarks/corpus_bench.py) renders for about an hour on a fresh cache: asked for by name
 OPT_IN = {"corpus"}
@@ -94,7 +95,7 @@ def main(argv=None) -> int:
     summary = {"suite": "lfplay benchmarks", "quick": args.quick, "machine": C.machine_info(), "sections": {},
                "section_seconds": {}, "errors": {}}
     wanted = set(args.only or [x for x in SECTIONS if x not in OPT_IN]) | {"assets"}
-    funcs = {"assets": S.prepare_assets, "realtime": RT.section, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
+    funcs = {"assets": S.prepare_assets, "realtime": RT.section, "viewer": VB.section, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
              "hci": S.hci_rows, "codecs": S.codecs, "objects": O.objects, "corpus": CB.section,
              "cluster": _cluster, "large_rig": LR.section}
@@ -156,7 +157,7 @@ def headline(summary: dict) -> None:
     summary["decode_large_atlas_realtime_factor_30fps"] = (cod.get("decode") or {}).get("realtime_factor_30fps")
     rt = sec.get("realtime") or {}
     for key in ("overhead_vs_texture_control_plane", "overhead_vs_texture_control_depth",
-                "overhead_vs_texture_control_session_depth", "thread_speedup_min"):
+                "overhead_vs_texture_control_session_depth", "thread_speedup_min", "texture_control_vs_c", "plane_vs_c"):
         summary[key] = rt.get(key)
     fps = rt.get("fps") or {}
     for view, modes in fps.items():
@@ -173,6 +174,10 @@ def headline(summary: dict) -> None:
     summary["speedup_vs_seed_numpy_baseline"] = rt.get("speedup_vs_seed_numpy_baseline")
     if summary["speedup_vs_seed_numpy_baseline"] is None:
         summary["speedup_vs_seed_numpy_baseline_status"] = rt.get("seed_baseline_status", "realtime section not run")
+    vw = sec.get("viewer") or {}
+    for key in ("viewer_preview_fps", "viewer_latency_ms_median", "viewer_refine_after_stop_s",
+                "viewer_refine_first_after_stop_s", "viewer_first_image_s", "play_fps_512", "play_db_vs_full"):
+        summary[key] = vw.get(key)
     summary["objects_ms_per_10k"] = (sec.get("objects") or {}).get("ms_per_10k")
     clu = sec.get("cluster") or {}
     summary["cluster_throughput_2_vs_1_workers"] = clu.get("throughput_2_vs_1_workers")

@@ -89,3 +89,37 @@ def test_gather_floor_reads_the_render_texels():
 def test_machine_info_names_the_machine():
     m = C.machine_info()
     assert m["cpu"] and m["nproc"] >= 1
+
+
+@pytest.mark.parametrize("twin", ["texture_control", "focus_plane"])
+def test_c_twins_render_the_warp_kernels_frames(twin):
+    """The C twins (benchmarks/c_twin) do the Warp kernels' work: the same pixels to rounding
+    (skipped where the machine has no C compiler)."""
+    from benchmarks.c_twin import load
+    from benchmarks.c_twin.twins import focus_plane_twin, texture_control_twin
+    from benchmarks.floor import run_texture_control
+    from benchmarks.suite import synthetic_state
+    from lfplay.geometry.camera import Intrinsics
+    from lfplay.geometry.pose import Pose
+    from lfplay.playback.planar import FOCUS_SPAN
+
+    lib = load(twin)
+    if isinstance(lib, str):
+        pytest.skip(lib)
+    st, rig = synthetic_state(5, 4, spacing=0.05, tile=16)
+    srf = rig.surface
+    pose = Pose(srf.origin + 0.2 * srf.normal + 0.013 * srf.u_axis, Pose.look_at((0, 0, 3), (0, 0, 0)).orientation)
+    k = Intrinsics.from_fov(FOCUS_SPAN + 13, 21, 25.0)
+    if twin == "texture_control":
+        call, out = texture_control_twin(st, pose, k, focus=3.0, cam=7, threads=2)
+        call()
+        want = run_texture_control(st, pose, k, focus=3.0, cam=7).numpy()
+        np.testing.assert_allclose(out, want, atol=1e-5)
+        return
+    alpha = 1.3 * st.spacing
+    call, out = focus_plane_twin(st, pose, k, focus=3.0, alpha=alpha, s=4.0, span=FOCUS_SPAN, threads=2)
+    missed = call()
+    st.extend = False
+    rgb, _, cov = st.render(pose, k, focus=3.0, alpha=alpha, s=4.0)
+    assert missed == 0 and (cov > 0).mean() > 0.3
+    np.testing.assert_allclose(out, rgb, atol=1e-4)
