@@ -210,33 +210,89 @@ def cmd_play(a) -> int:
     times = path.sample_times(fps)
     from tqdm import tqdm
 
-    # --temporal: each eye's depth search seeded by its last frame (a Session's fast path)
+    from lfplay.playback.output import QueuedWriter
+
+    # by default each eye's depth search is seeded by its last frame (a Session's fast path);
+    # --full-search searches every pixel of every frame
     tms = None
-    if a.temporal and focus == "depth":
+    if focus == "depth" and not getattr(a, "full_search", False):
         from lfplay.playback.temporal import TemporalDepth
 
         tms = [TemporalDepth(), TemporalDepth()]
     ms = []
     t_all = time.perf_counter()
-    with output(a, sources=[a.asset, a.path]) as dest, open_output(dest, fps=fps) as out:
-        for t in tqdm(times, desc="play", unit="frame", file=sys.stderr, disable=None):
+    rel = [float(t - path.start) for t in times]
+    with output(a, sources=[a.asset, a.path]) as dest, open_output(dest, fps=fps) as sink, \
+            QueuedWriter(sink) as out, _Prefetch(player, need_depth=(focus == "depth")) as pre:
+        for n, t in enumerate(tqdm(times, desc="play", unit="frame", file=sys.stderr, disable=None)):
             pose = path.pose_at(t)
-            t_rel = float(t - path.start)
+            pre.ready(rel[n])  # this frame's decode (started while the last one rendered)
+            if n + 1 < len(rel):
+                pre.start(rel[n + 1])  # the next one's, while this one renders
             if a.stereo:
-                left, right = player.render_eyes(StereoRig(a.ipd).eyes(pose), t_rel, temporal=tms or (None, None), **kw)
+                left, right = player.render_eyes(StereoRig(a.ipd).eyes(pose), rel[n], temporal=tms or (None, None),
+                                                 **kw)
                 rgb = np.concatenate([left.rgb, right.rgb], axis=1)
                 ms.append(left.ms + right.ms)
             else:
-                f = player.render(pose, t=t_rel, temporal=tms[0] if tms else None, **kw)
+                f = player.render(pose, t=rel[n], temporal=tms[0] if tms else None, **kw)
                 rgb = f.rgb
                 ms.append(f.ms)
-            out.write(rgb)
+            out.write(rgb)  # encoded and written on the writer's thread
     total = time.perf_counter() - t_all
     ms_arr = np.array(ms)
     eyes = " (both eyes)" if a.stereo else ""
-    print(f"{len(ms)} frames {w * (2 if a.stereo else 1)}x{h} to {dest} in {total:.2f} s; render "
-          f"{ms_arr.mean():.1f} ms per frame{eyes} (median {np.median(ms_arr):.1f}, max {ms_arr.max():.1f})")
+    print(f"{len(ms)} frames {w * (2 if a.stereo else 1)}x{h} to {dest} in {total:.2f} s ({len(ms) / total:.1f} fps "
+          f"with decode and write); render {ms_arr.mean():.1f} ms per frame{eyes} (median {np.median(ms_arr):.1f}, "
+          f"max {ms_arr.max():.1f}){'' if tms else ', full search' if focus == 'depth' else ''}")
     return 0
+
+
+class _Prefetch:
+    """``lfplay play``'s decode ahead: on one thread of its own, the asset frames the next
+    output frame needs (its frame, and frame 0 where the loop fades into it) are decoded and
+    uploaded while this one renders. ``ready(t)`` waits for t's before it renders: every
+    decode runs on that one thread, so a frame is never decoded twice nor a video stream read
+    by two threads at once; a decode failure is raised there, as the render would.
+    Assets of camera groups decode per view (``lfplay.playback.groups``): nothing is fetched."""
+
+    def __init__(self, player, need_depth: bool):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.player = player
+        self.need_depth = need_depth
+        self.on = getattr(player.asset, "groups", None) is None and player.frames > 1
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="lfplay-prefetch") if self.on else None
+        self._jobs: dict = {}
+
+    def _frames(self, t):
+        p = self.player
+        i = p.frame_index(t)
+        return [i] + ([0] if p.loop_weight(t) > 0 and i != 0 else [])
+
+    def start(self, t) -> None:
+        if not self.on:
+            return
+        for i in self._frames(t):
+            if i not in self._jobs and not self.player.has_state(i, self.need_depth):
+                self._jobs[i] = self._pool.submit(self.player.state, i, self.need_depth)
+
+    def ready(self, t) -> None:
+        if not self.on:
+            return
+        self.start(t)  # every decode goes through the one thread (a video stream is read by one at a time)
+        for i in self._frames(t):
+            job = self._jobs.pop(i, None)
+            if job is not None:
+                job.result()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+        return False
 
 
 def cmd_eval(a) -> int:

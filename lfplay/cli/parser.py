@@ -162,9 +162,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--stereo", action="store_true", help="render both eyes side by side")
     sp.add_argument("--ipd", type=float, default=0.063, help="interpupillary distance for --stereo")
     sp.add_argument("--temporal", action="store_true",
-                    help="depth focus: seed each frame's depth search with the last frame's depth (a Session's "
-                         "fast path: every frame fully rendered, no colour reused; about 2x faster where poses are "
-                         "close, the frames differing from the full render's mostly at depth edges)")
+                    help="depth focus: seed each frame's depth search with the last frame's depth: the default, so "
+                         "this flag changes nothing (accepted so that older command lines run)")
+    sp.add_argument("--full-search", action="store_true",
+                    help="depth focus: search every pixel's depth in full on every frame instead of seeding it "
+                         "with the last frame's depth (the default, a Session's fast path: every frame fully "
+                         "rendered, no colour reused, the frames differing from the full search's mostly at "
+                         "depth edges, well under a decibel)")
     sp.add_argument("--force", action="store_true",
                     help="replace --out even when it is not lfplay's own video or frames folder (never the source)")
     sp.add_argument("--max-pixels", type=int, default=None, help=MAX_PIXELS_HELP)

@@ -6,13 +6,22 @@
 Nothing appears at the target until the ``with`` block ends without an error: a video is
 written to a temporary file beside it and renamed; a PNG folder is built beside it and
 renamed into place (replacing an earlier one).
+
+``QueuedWriter`` moves a writer's work (the 8-bit conversion, the encode, the file writes) to
+its own thread, behind a bounded queue, so that a render loop goes on with the next frame
+while this one is written:
+
+    with open_output("out.mp4", fps=24) as out, QueuedWriter(out) as q:
+        q.write(frame.rgb)
 """
 
 from __future__ import annotations
 
 import math
 import os
+import queue
 import shutil
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -145,6 +154,66 @@ class PngFolderWriter:
         from lfplay.asset.folders import commit_folder
 
         commit_folder(self.tmp, self.path)
+        return False
+
+
+class QueuedWriter:
+    """Writes frames to ``writer`` (an entered ``VideoWriter`` or ``PngFolderWriter``) on one
+    thread of its own, in the order given: ``write`` only queues the frame (and blocks while
+    ``depth`` frames wait, so memory stays bounded when the writer is the slower stage).
+
+    One queue and one thread: frames can neither be lost nor reordered. A failure on the
+    writer's thread is raised by the next ``write`` or at the end of the ``with`` block; the
+    block's end waits until every queued frame is written (so the enclosing writer, closed
+    next, holds them all). A frame is not copied: the caller must not change an array after
+    queueing it (each render returns new arrays)."""
+
+    _END = object()
+
+    def __init__(self, writer, depth: int = 4):
+        self.writer = writer
+        self._q: queue.Queue = queue.Queue(maxsize=max(1, int(depth)))
+        self._error: BaseException | None = None
+        self._failed = False  # once a write failed, the rest are dropped
+        self._thread = threading.Thread(target=self._run, name="lfplay-writer", daemon=True)
+        self.queued = 0
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while True:
+            item = self._q.get()
+            if item is self._END:
+                return
+            if self._failed:
+                continue  # drain: the failure is reported once, by the caller's thread
+            try:
+                self.writer.write(item)
+            except BaseException as e:  # re-raised on the caller's thread
+                self._error, self._failed = e, True
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            e, self._error = self._error, None
+            raise e
+
+    def write(self, rgb) -> None:
+        self._raise()
+        self._q.put(rgb)
+        self.queued += 1
+
+    @property
+    def count(self) -> int:
+        """Frames the writer has written so far."""
+        return self.writer.count
+
+    def __exit__(self, exc_type, exc, tb):
+        self._q.put(self._END)
+        self._thread.join()
+        if exc_type is None:
+            self._raise()
         return False
 
 

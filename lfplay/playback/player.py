@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import threading
@@ -29,6 +30,30 @@ from lfplay.playback.sphere import default_pose as sphere_default_pose
 from lfplay.playback.settings import DEFAULT, DEFAULT_ITERATIONS, FOCUS_MODES, RenderSettings
 from lfplay.playback.settings import FIELDS as SETTING_FIELDS
 from lfplay.playback.state import search_for_iterations
+
+# frames of an animated asset that cross-fade into frame 0 before the loop wraps, as a fraction
+# of its frame count, where its manifest gives no ``frames.loop_blend``; shorter sequences
+# (below LOOP_BLEND_MIN_FRAMES) are left alone: a fade would take a large share of them
+LOOP_BLEND_FRACTION = 1.0 / 8.0
+LOOP_BLEND_MIN_FRAMES = 8
+
+
+def loop_blend_frames(asset) -> int:
+    """Frames over which ``asset`` cross-fades into frame 0 at its loop's wrap point: the
+    manifest's ``frames.loop_blend`` (0 to frames - 1; 0: none), else a default from the
+    frame count (``LOOP_BLEND_FRACTION``; none for a single frame or a short sequence)."""
+    fr = asset.manifest.get("frames") if isinstance(asset.manifest, dict) else None
+    n = int(asset.frames)
+    if isinstance(fr, dict) and "loop_blend" in fr:
+        v = fr["loop_blend"]
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= max(0, n - 1):
+            raise Error(f"{asset.path}: lightfield.json frames.loop_blend: expected an integer from 0 to "
+                        f"{max(0, n - 1)} (frames that cross-fade into frame 0 at the loop), got {v!r}")
+        return int(v)
+    if n < LOOP_BLEND_MIN_FRAMES:
+        return 0
+    return max(1, int(round(n * LOOP_BLEND_FRACTION)))
+
 
 # default aperture radius in camera spacings, and exponent (the weight (alpha - |x - c|)^s of
 # Cordingley 2017, section 7.4)
@@ -117,6 +142,9 @@ class Player:
         self.spacing = None
         self._noise_sigma = None  # estimate_sigma of the first frame loaded with depth
         self._depth_aperture = None  # crossval.choose of the first frame rendered in depth mode
+        self.loop_blend = loop_blend_frames(asset)
+        if self.loop_blend:
+            self._cache_size = max(self._cache_size, 3)  # the blend's two frames and the next one
         self._grouped = None  # lfplay.playback.groups.GroupedFrames of a grouped asset, made on first use
         self._group_opts = {"cache_mb": group_cache_mb, "wait": group_wait, "prefetch_s": prefetch_s}
 
@@ -180,7 +208,11 @@ class Player:
                                    DEFAULT_APERTURE * st.spacing, DEFAULT_EXPONENT, progress)
 
     def frame_index(self, t: float, loop: bool = True) -> int:
-        """Frame shown at time t: floor(t * fps), looped or clamped to the sequence."""
+        """Frame shown at time t: floor(t * fps), looped or clamped to the sequence.
+
+        Where the asset loops (``loop``, more than one frame, ``loop_blend`` > 0), the last
+        ``loop_blend`` frames also show frame 0, cross-faded in (``loop_weight``); the index
+        stays this captured frame (``render`` decodes frame 0 besides it)."""
         t = V.number(t, "t")
         if self.frames == 1:
             return 0
@@ -189,6 +221,23 @@ class Player:
             raise Error(f"t: {t!r} s at {self.fps:g} fps is beyond any frame index")
         i = math.floor(x)
         return i % self.frames if loop else min(max(i, 0), self.frames - 1)
+
+    def loop_weight(self, t: float, loop: bool = True) -> float:
+        """Weight of frame 0 in the view at time ``t`` (0: none). The loop's wrap point would
+        jump from the last frame to the first; instead the last ``loop_blend`` frames fade
+        into frame 0, its weight growing linearly with time from 0 where the fade begins
+        (``frames - loop_blend`` frames in) to 1 at the wrap, where frame 0 then shows alone:
+        the sequence runs on continuous across the wrap, frame 0 is shown at t = 0 as it was
+        captured, and the period stays ``frames / fps``. Fading into the first frames as they
+        play (rather than into frame 0 held) would need frames before frame 0 to start from.
+        A static asset, a non-looping render and ``loop_blend`` 0 have no fade."""
+        if not loop or self.frames == 1 or not self.loop_blend:
+            return 0.0
+        x = (V.number(t, "t") * self.fps) % self.frames
+        start = self.frames - self.loop_blend
+        if x < start:
+            return 0.0
+        return float(min(1.0, (x - start) / self.loop_blend))
 
     def has_state(self, frame: int, need_depth: bool = True) -> bool:
         """True when ``state(frame, need_depth)`` is cached (returns without decoding)."""
@@ -289,7 +338,11 @@ class Player:
                 depth focusing seeded by the previous frame's depth where it applies.
 
         Returns:
-            Frame with rgb (H, W, 3), depth (H, W), coverage (H, W).
+            Frame with rgb (H, W, 3), depth (H, W), coverage (H, W). Where an animated asset
+            loops, its last ``loop_blend`` frames cross-fade into frame 0 (``loop_weight``):
+            rgb is the weighted mix of the two frames' renders, depth and coverage are the
+            dominant one's (``frame``), the two rendered with the same settings, ``temporal``
+            included (the same pose: one frame's depth is the other's best prior).
         """
         rs = RenderSettings.of(settings, focus=focus, aperture_radius=aperture_radius,
                                aperture_exponent=aperture_exponent, iterations=iterations, search=search,
@@ -340,8 +393,16 @@ class Player:
         else:
             rgb, depth, cov = st.render(pose, k, focus="depth" if mode == "depth" else fdist, alpha=alpha, s=s, search=sp,
                                         threads=threads)
-        ms = (time.perf_counter() - t0) * 1e3
-        return Frame(rgb, depth, cov, t, frame, ms, groups=tuple(used), missing_groups=tuple(missing))
+        out = Frame(rgb, depth, cov, t, frame, 0.0, groups=tuple(used), missing_groups=tuple(missing))
+        w0 = self.loop_weight(t, loop)
+        if w0 > 0.0 and frame != 0:  # the loop's fade into frame 0: the same view of frame 0 at this wrap
+            wrap = math.floor(t * self.fps / self.frames) * self.frames / self.fps
+            f0 = self.render(pose, settings=rs, intrinsics=k, t=wrap, loop=loop, threads=threads, temporal=temporal)
+            rgb = (1.0 - w0) * rgb + w0 * f0.rgb
+            out = f0 if w0 >= 0.5 else out
+            out = dataclasses.replace(out, rgb=rgb.astype(np.float32, copy=False), t=t)
+        out.ms = (time.perf_counter() - t0) * 1e3
+        return out
 
     def _groups(self):
         """The grouped asset's frame builder (``lfplay.playback.groups.GroupedFrames``)."""
