@@ -229,3 +229,66 @@ def splat_inverse_depth(
         v = wp.floor(dst_k[3] - dst_k[1] * q[1] / zq)
         if u >= 0.0 and v >= 0.0 and u < float(out.shape[1]) and v < float(out.shape[0]):
             wp.atomic_max(out, int(v), int(u), 1.0 / zq)
+
+
+# ------------------------------------------------------------------ picking: winner, median
+vec9 = wp.types.vector(length=9, dtype=wp.float32)
+
+
+@wp.kernel
+def winner_band(
+    cost: wp.array3d(dtype=float),  # (P, H, W) filtered cost
+    inv_z: wp.array3d(dtype=float),  # (P, H, W) each pixel's planes, ascending
+    out: wp.array2d(dtype=float),  # (H, W) inverse depth
+):
+    """Per pixel the plane of least cost (the first on a tie), moved by a parabola through its
+    two neighbours' costs (at most half a plane) where those planes are evenly spaced about it
+    (within a band; not across the gap between an edge pixel's two bands)."""
+    i, j = wp.tid()
+    n = cost.shape[0]
+    d = int(0)
+    best = cost[0, i, j]
+    for k in range(1, n):
+        if cost[k, i, j] < best:
+            best = cost[k, i, j]
+            d = k
+    z0 = inv_z[d, i, j]
+    if n < 3 or d == 0 or d == n - 1:
+        out[i, j] = z0
+        return
+    cm = cost[d - 1, i, j]
+    cp = cost[d + 1, i, j]
+    den = cm - 2.0 * best + cp
+    off = float(0.0)
+    if den > 1.0e-12:
+        off = wp.clamp(0.5 * (cm - cp) / den, -0.5, 0.5)
+    sm = z0 - inv_z[d - 1, i, j]
+    sp = inv_z[d + 1, i, j] - z0
+    if sp > 0.0 and wp.abs(sp - sm) <= 1.0e-3 * sp:
+        out[i, j] = z0 + off * sp
+    else:
+        out[i, j] = z0
+
+
+@wp.kernel
+def median3x3(src: wp.array2d(dtype=float), lo: float, hi: float, out: wp.array2d(dtype=float)):
+    """The median of each pixel's 3x3 neighbourhood (edge pixels repeated at the borders),
+    clipped to [lo, hi]."""
+    i, j = wp.tid()
+    h = src.shape[0]
+    w = src.shape[1]
+    v = vec9()
+    n = int(0)
+    for di in range(-1, 2):
+        for dj in range(-1, 2):
+            v[n] = src[wp.clamp(i + di, 0, h - 1), wp.clamp(j + dj, 0, w - 1)]
+            n += 1
+    for r in range(5):  # selection up to the 5th smallest
+        m = r
+        for k in range(r + 1, 9):
+            if v[k] < v[m]:
+                m = k
+        t = v[r]
+        v[r] = v[m]
+        v[m] = t
+    out[i, j] = wp.clamp(v[4], lo, hi)

@@ -315,6 +315,8 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
         group_side: with ``codec``, camera groups of this many cameras a side (a planar
             grid's square blocks; a capture that is not a grid: at most side * side cameras),
             whether or not the whole atlas fits the level.
+        progress: a bar over the views on a terminal (tqdm), and with ``depth="estimate"`` a
+            line per stage of the estimate on stderr (plain lines off a terminal: a log shows them).
         depth: "auto" (the folder's depth files where it has them), "none" (colour only) or
             "estimate" (per-camera depth estimated from the colour, ``lfplay.depth.estimate``).
             Depth files go through the one "no surface" rule (``lfplay.asset.depth``): sky
@@ -377,7 +379,7 @@ def pack_folder(images_dir, rig=None, out=None, *, codec: str | None = None, crf
                 if mode == "estimate":
                     if bracket is None:
                         bracket = auto_bracket(cap.cameras, list(colour))
-                    est = estimate_depth(cap.cameras, list(colour), *bracket)
+                    est = estimate_depth(cap.cameras, list(colour), *bracket, progress=progress)
                     depth = np.stack([est[i] for i in range(n)])
                 w.add_frame(colour, depth)
             if has_depth:  # depth with no surface anywhere is refused, naming a file
@@ -431,7 +433,10 @@ class _NoBar:
 
 
 def _progress(total: int, enabled: bool):
-    if not enabled:
+    """tqdm's bar on a terminal only (off one, its redraws would fill a log)."""
+    import sys
+
+    if not enabled or not sys.stderr.isatty():
         return _NoBar()
     try:
         from tqdm import tqdm

@@ -32,15 +32,17 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from lfplay.depth.match import camera_level, level_neighbours, pyramid_factors
-from lfplay.depth.propagate import from_sources, propagation_order
+from lfplay.depth.propagate import from_sources, propagation_order, waves
 from lfplay.depth.settings import EstimateSettings
 from lfplay.depth.views import Pyramid, central_camera, downscale, neighbours, scaled_cameras, upsample_inv
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
+
 
 class StageProgress:
     """A progress line per stage of the estimate on stderr: on a terminal one line that counts
@@ -62,7 +64,14 @@ class StageProgress:
         self._name, self._t0 = "", 0.0
 
     def plan(self, n: int) -> None:
+        """``n`` more stages (a caller's own, such as the bracket)."""
         self.total += int(n)
+
+    def plan_rest(self, n: int) -> None:
+        """At least ``n`` stages after those done: what :func:`estimate_depth` plans, so that a
+        caller that planned them ahead (:func:`estimate_stages`, for a first line that counts
+        every stage) does not count them twice."""
+        self.total = max(self.total, self.done + int(n))
 
     def start(self, name: str) -> None:
         self._name, self._t0 = name, time.perf_counter()
@@ -95,10 +104,10 @@ def _propagate(cameras, pyr: Pyramid, factors, which, nbs, near, far, s: Estimat
     neighbours. A camera whose neighbours have been estimated already knows its depth within a
     pixel or two nearly everywhere, so a narrow band finds it; only the first cameras pay for
     the whole sweep."""
-    order = propagation_order(cameras, which, s.reach)
+    order = propagation_order(cameras, which, s.reach, s.lanes)
     fresh = [i for i, src in order if not src]
     if prog is not None:
-        prog.plan(2)
+        prog.plan_rest(2)
         prog.start(f"full sweep ({len(fresh)} camera{'s' if len(fresh) != 1 else ''})")
     inv: dict = {}
     for n, i in enumerate(fresh):
@@ -114,13 +123,20 @@ def _propagate(cameras, pyr: Pyramid, factors, which, nbs, near, far, s: Estimat
         prog.finish()
         prog.start(f"band around the neighbours' depth ({len(order) - len(fresh)} cameras)")
     n = 0
-    for i, src in order:
-        if not src:
-            continue
-        inv[i] = from_sources(pyr, i, {j: inv[j] for j in src}, nbs[i][1], near, far, s, impl, threads)
-        n += 1
-        if prog is not None:
-            prog.tick(n, len(order) - len(fresh))
+
+    def one(entry):
+        i, src = entry
+        return i, from_sources(pyr, i, {j: inv[j] for j in src}, nbs[i][1], near, far, s, impl, threads)
+
+    # a wave's cameras on threads of their own: their launches share the row-band pool, so one
+    # camera's host steps (seed, planes, picking) run while another's kernels do
+    with ThreadPoolExecutor(max(1, int(s.lanes)), thread_name_prefix="lfplay-depth") as ex:
+        for wave in waves(order, s.lanes):
+            for i, d in (ex.map(one, wave) if len(wave) > 1 else map(one, wave)):
+                inv[i] = d
+            n += len(wave)
+            if prog is not None:
+                prog.tick(n, len(order) - len(fresh))
     if prog is not None:
         prog.finish()
     return inv
@@ -140,7 +156,7 @@ def _estimate(cameras: list[Camera], images, which, near: float, far: float, s: 
     if s.propagate and len(which) > 1:
         return _propagate(cameras, pyr, factors, which, nbs, near, far, s, impl, threads, prog)
     if prog is not None:
-        prog.plan(len(factors))
+        prog.plan_rest(len(factors))
     inv: dict = {}
     for L, f in enumerate(factors):
         if prog is not None:
@@ -186,6 +202,18 @@ def estimate_depth(cameras: list[Camera], images, near: float, far: float, s: Es
         z = (1.0 / inv[i]).astype(np.float32)
         out[i] = z if f == 1 else _upsample_depth(z, full)
     return out
+
+
+def estimate_stages(cameras: list[Camera], s: EstimateSettings | None = None, which=None) -> int:
+    """The stages :func:`estimate_depth` reports for these arguments: the full sweep and the
+    band (``propagate``, more than one camera), else one per pyramid level."""
+    s = s or EstimateSettings()
+    n = len(cameras) if which is None else len(list(which))
+    if s.propagate and n > 1:
+        return 2
+    k = cameras[0].intrinsics
+    f = max(1, min(k.width, k.height) // max(int(s.max_size), 1))
+    return len(pyramid_factors(k.height // f, k.width // f, s.coarse_size))
 
 
 def _upsample_depth(z: np.ndarray, shape) -> np.ndarray:

@@ -12,7 +12,9 @@ import numpy as np
 
 from lfplay import warp_init
 from lfplay.device import DEFAULT_DEVICE
+from lfplay.errors import Error
 from lfplay.parallel import default_threads, run_bands
+
 
 def box_mean(a: np.ndarray, r: int) -> np.ndarray:
     """Mean over a (2r+1)^2 window of the last two axes (windows clipped at the borders)."""
@@ -117,3 +119,33 @@ def winner(vol: np.ndarray, inv_z: np.ndarray) -> np.ndarray:
     sm, sp = np.take_along_axis(inv_z, dc[None], 0)[0] - zm, zp - np.take_along_axis(inv_z, dc[None], 0)[0]
     even = (sp > 0) & (np.abs(sp - sm) <= 1e-3 * sp)
     return z0 + np.where(even, off, 0.0) * sp
+
+
+def pick(vol: np.ndarray, inv_z: np.ndarray, lo: float, hi: float, *, impl: str = "warp") -> np.ndarray:
+    """(H, W) inverse depth from the filtered cost ``vol`` (D, H, W) at planes ``inv_z``:
+    :func:`winner`, then :func:`median3`, clipped to [lo, hi].
+
+    Warp kernels ``winner_band`` (each pixel's own planes, (D, H, W)) and ``median3x3``;
+    ``impl="numpy"``: their NumPy reference. Planes shared by every pixel ((D,), the full
+    sweep) take the NumPy winner and the Warp median: the kernel reads each pixel's planes,
+    and broadcasting the full sweep's would allocate another volume for one camera."""
+    if impl == "numpy":
+        return np.clip(median3(winner(vol, inv_z)), lo, hi)
+    if impl != "warp":
+        raise Error(f"depth estimate impl: expected 'warp' or 'numpy', got {impl!r}")
+    wp = warp_init.init()
+    from lfplay.kernels import depth_estimate as kd
+
+    dev = DEFAULT_DEVICE
+    h, w = vol.shape[1:]
+    if np.ndim(inv_z) == 1:
+        win = wp.array(np.ascontiguousarray(winner(vol, inv_z), np.float32), dtype=float, device=dev)
+    else:
+        win = wp.empty((h, w), dtype=float, device=dev)
+        wp.launch(kd.winner_band, dim=(h, w), device=dev,
+                  inputs=[wp.array(np.ascontiguousarray(vol, np.float32), dtype=float, device=dev),
+                          wp.array(np.ascontiguousarray(inv_z, np.float32), dtype=float, device=dev), win])
+    out = wp.empty((h, w), dtype=float, device=dev)
+    wp.launch(kd.median3x3, dim=(h, w), device=dev, inputs=[win, float(lo), float(hi), out])
+    wp.synchronize_device(dev)
+    return out.numpy().astype(np.float64)

@@ -10,6 +10,7 @@ from lfplay.depth.views import bilinear, central_camera, downscale, inverse_plan
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 
+
 def _predict_errors(cams, imgs, c: int, nbs, inv_z, border: int) -> np.ndarray:
     """Mean squared error, per plane, of camera c's image predicted as the mean of its
     neighbours warped through that plane (what focus-plane playback of c would show)."""

@@ -13,11 +13,12 @@ import math
 
 import numpy as np
 
-from lfplay.depth.filter import box_mean, guided_filter, median3, stack3, winner
+from lfplay.depth.filter import box_mean, guided_filter, pick, stack3
 from lfplay.depth.settings import MAX_NEIGHBOURS, EstimateSettings
 from lfplay.depth.sweep import WarpSweep, cost_volume_numpy
 from lfplay.depth.views import Pyramid, grey, inverse_planes, neighbours, plane_count, relative, upsample_inv
 from lfplay.errors import Error
+
 
 def pyramid_factors(height: int, width: int, coarse_size: int) -> list[int]:
     """Downscale factors of the levels, coarsest first: halvings while the shorter side stays
@@ -111,4 +112,4 @@ def camera_level(pyr: Pyramid, f: int, i: int, nbs: list[int], prev, near: float
     k0 = pyr.cams(1)[i].intrinsics
     vol = guided_filter(grey(img), vol, filter_radius(s, k0.height, k0.width, f), s.eps,
                         impl="warp" if impl == "warp" else "numpy")
-    return np.clip(median3(winner(vol, planes)), lo, hi)
+    return pick(vol, planes, lo, hi, impl="warp" if impl == "warp" else "numpy")

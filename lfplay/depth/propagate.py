@@ -23,31 +23,66 @@ from lfplay.device import DEFAULT_DEVICE
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 
-def propagation_order(cameras: list[Camera], which, reach: float) -> list[tuple[int, list[int]]]:
+
+def propagation_order(cameras: list[Camera], which, reach: float, lanes: int = 1) -> list[tuple[int, list[int]]]:
     """[(camera, sources), ...]: the order in which :func:`estimate_depth` takes the cameras and,
     for each, the cameras already estimated whose depth it starts from (empty: a full sweep).
 
     The first is the camera of ``which`` nearest their centroid; then always the camera nearest
-    one already estimated, with its two nearest estimated cameras as sources (their views of
+    one already taken, with its two nearest estimated cameras as sources (their views of
     the scene overlap most), unless the nearest of them is farther than ``reach`` times the
-    camera's distance to its own nearest neighbour in ``which``: then it starts afresh."""
+    camera's distance to its own nearest neighbour in ``which``: then it starts afresh.
+
+    ``lanes`` > 1: the cameras with sources come in waves of up to ``lanes`` consecutive ones
+    (:func:`waves`) that may be matched at once, so a camera's sources are never in its own
+    wave (the wave in progress is not yet estimated). Fresh cameras are estimated before every
+    wave, so they are always sources."""
     which = list(which)
+    lanes = max(1, int(lanes))
     p = np.array([cameras[i].pose.position for i in which], np.float64)
     dd = np.linalg.norm(p[:, None] - p[None], axis=-1)
     np.fill_diagonal(dd, np.inf)
     own = dd.min(axis=1)
-    done = [int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))]
+    done = [int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))]  # estimated: may be sources
+    wave: list[int] = []  # taken, in the current wave: not yet
     out = [(which[done[0]], [])]
     left = set(range(len(which))) - set(done)
     best = dd[done[0]].copy()
+
+    def sources(j):
+        near_done = sorted(done, key=lambda n: (dd[j, n], n))[:2]
+        return near_done, math.isfinite(own[j]) and dd[j, near_done[0]] <= reach * own[j] * (1 + 1e-9)
+
     while left:
         j = min(left, key=lambda n: (best[n], n))
-        near_done = sorted(done, key=lambda n: (dd[j, n], n))[:2]
-        ok = math.isfinite(own[j]) and dd[j, near_done[0]] <= reach * own[j] * (1 + 1e-9)
+        if len(wave) >= lanes:
+            done, wave = done + wave, []
+        near_done, ok = sources(j)
+        if not ok and wave:  # too far from the estimated cameras: end the wave, then look again
+            done, wave = done + wave, []
+            near_done, ok = sources(j)
         out.append((which[j], [which[n] for n in near_done] if ok else []))
-        done.append(j)
+        (wave if ok else done).append(j)
         left.discard(j)
         best = np.minimum(best, dd[j])
+    return out
+
+
+def waves(order: list[tuple[int, list[int]]], lanes: int) -> list[list[tuple[int, list[int]]]]:
+    """The cameras with sources of :func:`propagation_order`'s ``order`` in waves: runs of up to
+    ``lanes`` consecutive ones, none a source of another in its run (a fresh camera between
+    two ends a run)."""
+    out: list = []
+    cur: list = []
+    for i, src in order:
+        if not src or len(cur) >= max(1, int(lanes)) or any(j in src for j, _ in cur):
+            if cur:
+                out.append(cur)
+            cur = []
+        if src:
+            cur.append((i, src))
+    if cur:
+        out.append(cur)
     return out
 
 

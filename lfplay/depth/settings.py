@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+
 MAX_NEIGHBOURS = 16  # the kernel's limit (lfplay.kernels.depth_estimate.MAX_NEIGHBOURS)
 
 
@@ -39,6 +40,10 @@ class EstimateSettings:
             camera.
         reach: a camera whose nearest estimated camera is farther than ``reach`` times its own
             nearest-neighbour distance gets the full sweep instead.
+        lanes: cameras matched at once, each on a thread of its own (``propagate``): a
+            camera's sources come from earlier waves of ``lanes`` cameras
+            (``lfplay.depth.propagate.waves``), so the result depends on this setting, never on
+            the machine's core count. 1: one camera after another.
     """
 
     neighbours: int = 8
@@ -52,8 +57,9 @@ class EstimateSettings:
     eps: float = 1e-4
     max_size: int = 1024
     coarse_size: int = 0
-    band: int = 7
+    band: int = 5
     band_step: float = 0.5
-    refine_neighbours: int = 0
+    refine_neighbours: int = 4
     propagate: bool = True
     reach: float = 1.5
+    lanes: int = 2

@@ -24,6 +24,7 @@ from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 from lfplay.parallel import run_bands
 
+
 def cost_volume_numpy(ref_img, ref_cam: Camera, nb_imgs, nb_cams, inv_z, s: EstimateSettings) -> np.ndarray:
     """NumPy reference of ``sweep_cost`` (``inv_z`` (D,): every pixel on the same planes) and
     of ``band_cost`` (``inv_z`` (D, H, W): each pixel's own planes): (D, H, W) float32 cost volume."""

@@ -14,6 +14,7 @@ import numpy as np
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 
+
 def grey(img: np.ndarray) -> np.ndarray:
     a = np.asarray(img, np.float32)
     return (a[..., 0] + a[..., 1] + a[..., 2]) * np.float32(1.0 / 3.0)

@@ -15,7 +15,7 @@ from lfplay import limits
 from lfplay.asset.depth import check_depth, clean_depth, no_surface, surface_range
 from lfplay.asset.reader import mean_up
 from lfplay.asset.writer import AssetWriter
-from lfplay.depth.estimate import StageProgress, auto_bracket, default_bracket, estimate_depth
+from lfplay.depth.estimate import StageProgress, auto_bracket, default_bracket, estimate_depth, estimate_stages
 from lfplay.depth.focus import photo_consistent_focus
 from lfplay.depth.settings import EstimateSettings
 from lfplay.depth.views import central_camera
@@ -370,7 +370,7 @@ def estimate_for_import(cameras: list[Camera], images, hold, report: ImportRepor
     src = "the format's disparity range"
     prog = StageProgress(progress)  # a line per stage, the bracket's and the estimate's
     if bracket is None:
-        prog.plan(1)
+        prog.plan(1 + estimate_stages(kc, settings))  # the bracket and the estimate's: counted from the first line
         prog.start("bracket")
         bracket = auto_bracket(kc, ki)
         prog.finish()

@@ -85,6 +85,26 @@ def test_warp_band_and_splat_match_numpy_reference():
     np.testing.assert_allclose(wa[both], wb[both], rtol=1e-5)
 
 
+def test_warp_pick_matches_numpy_reference():
+    """The winner and the 3x3 median (``winner_band``, ``median3x3``) against their NumPy
+    references: each pixel's own planes (a band, split at an edge) and planes shared by all."""
+    rng = np.random.default_rng(3)
+    coarse = np.full((8, 10), 1.0)
+    coarse[:, 5:] = 2.0
+    planes = match.band_planes(coarse, (16, 20), 0.1, 7, 0.5, 3.0)
+    vol = rng.random((7, 16, 20)).astype(np.float32)
+    vol[:, :, :4] = ((planes[:, :, :4] - 1.04) ** 2).astype(np.float32)  # a clear minimum between planes
+    a = dfilter.pick(vol, planes, 0.6, 2.5)
+    b = dfilter.pick(vol, planes, 0.6, 2.5, impl="numpy")
+    assert a.shape == (16, 20) and np.isfinite(a).all() and a.min() >= 0.6 and a.max() <= 2.5
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    np.testing.assert_allclose(a[2:-2, 1:3], 1.04, atol=1e-4)
+    uni = views.inverse_planes(0.5, 2.0, 9)
+    vol9 = rng.random((9, 16, 20)).astype(np.float32)
+    np.testing.assert_allclose(dfilter.pick(vol9, uni, 0.6, 1.8), dfilter.pick(vol9, uni, 0.6, 1.8, impl="numpy"),
+                               atol=1e-5)
+
+
 def test_band_planes_split_at_edges_and_winner_per_pixel():
     coarse = np.full((6, 6), 1.0)
     coarse[:, 3:] = 2.0  # an edge between columns 2 and 3
@@ -114,6 +134,17 @@ def test_propagation_order_starts_at_the_centre_and_restarts_far_away():
                   Camera(Pose((5.04, 0.0, 0.0)), cams[0].intrinsics, "far_b")]
     o2 = dict(propagate.propagation_order(far, range(11), 1.5))
     assert sum(1 for src in o2.values() if not src) == 2  # the centre and one of the far pair
+    # in waves of two: every camera's sources estimated before its wave began
+    for cs in (cams, far):
+        o = propagate.propagation_order(cs, range(len(cs)), 1.5, lanes=2)
+        assert sorted(i for i, _ in o) == list(range(len(cs))) and o[0][1] == []
+        ws = propagate.waves(o, 2)
+        assert all(1 <= len(w) <= 2 for w in ws) and sum(len(w) for w in ws) == sum(1 for _, src in o if src)
+        done = {i for i, src in o if not src}
+        for w in ws:
+            assert all(set(src) <= done and 1 <= len(src) <= 2 for _, src in w)
+            done |= {i for i, _ in w}
+        assert sum(len(w) == 2 for w in ws) >= len(ws) - 2  # nearly all cameras two at a time
 
 
 def test_estimate_depth_every_camera_recovers_two_planes(capsys):
@@ -196,6 +227,23 @@ def test_estimated_depth_playback_beats_every_focus_plane(tmp_path):
     assert read_asset(tmp_path / "b").depth_files is None
 
 
+def test_cli_import_prints_stage_lines_when_piped(tmp_path):
+    """``lfplay import ... --depth estimate`` with stderr captured (not a terminal): a plain line
+    per stage of the estimate (the bracket, the full sweep, the band), none of a terminal's
+    carriage returns."""
+    import subprocess
+
+    js = write_scene(tmp_path / "src", grid(3, res=24))
+    p = subprocess.run([sys.executable, "-m", "lfplay.cli", "import", "transforms", str(js), "--out",
+                        str(tmp_path / "a"), "--depth", "estimate"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.startswith("depth estimate: stage ")]
+    assert [ln.split(" ... ")[0] for ln in lines] == [
+        "depth estimate: stage 1/3 bracket", "depth estimate: stage 2/3 full sweep (1 camera)",
+        "depth estimate: stage 3/3 band around the neighbours' depth (8 cameras)"], p.stderr
+    assert all(ln.endswith(" s") for ln in lines) and "\r" not in p.stderr
+
+
 # ------------------------------------------------------------------ HCI (downscaled x4)
 @pytest.mark.parametrize("scene,bounds", [("antinous", (3.0, 45.0)),
                                           pytest.param("backgammon", (3.0, 40.0), marks=pytest.mark.slow)])
@@ -250,6 +298,7 @@ def test_pack_depth_estimate_and_cli(tmp_path):
     p = subprocess.run(cmd + ["--out", str(tmp_path / "a"), "--depth", "estimate"], capture_output=True, text=True,
                        timeout=600)
     assert p.returncode == 0, p.stderr
+    assert "depth estimate: stage 2/2 band around the neighbours' depth (8 cameras) ... " in p.stderr  # piped: plain lines
     a = read_asset(tmp_path / "a")
     assert a.depth_files is not None and a.manifest["depth_estimate"]["near"] < 0.6
     d = a.load_depth(0)
