@@ -93,7 +93,7 @@ def cmd_pack(a) -> int:
     with output(a, sources=[a.images, a.rig if a.rig and Path(a.rig).exists() else None]) as out:
         call(pack, a.images, a.rig, out, codec=a.codec, crf=a.crf, pix_fmt=a.pix_fmt,
              color_encoding=a.color_encoding, depth_encoding=a.depth_encoding, fps=a.fps,
-             progress=sys.stderr.isatty(), depth=a.depth, level=a.level, group_side=a.group_side)
+             progress=True, depth=a.depth, level=a.level, group_side=a.group_side)
     print(f"packed {a.images} to {out}")
     _tune_after_write(out)
     st = json.loads((out / "lightfield.json").read_text(encoding="utf-8")).get("depth_stats")
@@ -131,7 +131,7 @@ def cmd_import(a) -> int:
     if a.spacing is not None and a.format != "grid":
         raise Error(f"--spacing: only for the grid format, not {a.format}")
     opts = dict(surface=a.surface, fov_y_deg=positive("--fov", a.fov), spacing=positive("--spacing", a.spacing),
-                skip_missing=a.skip_missing or None, depth=a.depth, progress=sys.stderr.isatty())
+                skip_missing=a.skip_missing or None, depth=a.depth, progress=True)
     src = Path(a.src)
     folder = src.parent if src.is_file() else src  # a transforms.json's images lie in its folder
     with output(a, sources=[a.src, folder]) as out:
