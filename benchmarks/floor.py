@@ -28,7 +28,7 @@ from lfplay.kernels.intersect import ray_plane
 from lfplay.kernels.lookup import distance, run_of
 from lfplay.kernels.planar import PlanarRig, nearest, window
 from lfplay.kernels.rays import View, band_row, block_row, in_image, pixel_ray, project
-from lfplay.kernels.sampling import INV_255, Tiles
+from lfplay.kernels.sampling import INV_255, Tiles, bilinear_footprint
 
 from lfplay.playback.aperture import aperture_weights
 from lfplay.parallel import run_bands, run_rows
@@ -143,19 +143,14 @@ def texel_at(tile: wp.array2d(dtype=wp.vec3ub), y: int, x: int) -> wp.vec3:
 def bilinear_at(tile: Any, y0t: int, x0t: int, h: int, w: int, u: float, v: float) -> wp.vec3:
     """``fetch_bilinear``'s footprint and weights at (u, v) of the h x w tile whose texel (0, 0)
     is ``tile``'s (y0t, x0t) (a float32 tile, or an 8-bit atlas: ``texel_at``)."""
-    x = u - 0.5
-    y = v - 0.5
-    x0f = wp.floor(x)
-    y0f = wp.floor(y)
-    fx = x - x0f
-    fy = y - y0f
-    x0 = wp.clamp(int(x0f), 0, w - 1) + x0t
-    y0 = wp.clamp(int(y0f), 0, h - 1) + y0t
-    x1 = wp.clamp(int(x0f) + 1, 0, w - 1) + x0t
-    y1 = wp.clamp(int(y0f) + 1, 0, h - 1) + y0t
-    a = texel_at(tile, y0, x0) * (1.0 - fx) + texel_at(tile, y0, x1) * fx
-    b = texel_at(tile, y1, x0) * (1.0 - fx) + texel_at(tile, y1, x1) * fx
-    return a * (1.0 - fy) + b * fy
+    q, f = bilinear_footprint(u, v, h, w)
+    x0 = q[0] + x0t
+    x1 = q[1] + x0t
+    y0 = q[2] + y0t
+    y1 = q[3] + y0t
+    a = texel_at(tile, y0, x0) * (1.0 - f[0]) + texel_at(tile, y0, x1) * f[0]
+    b = texel_at(tile, y1, x0) * (1.0 - f[0]) + texel_at(tile, y1, x1) * f[0]
+    return a * (1.0 - f[1]) + b * f[1]
 
 
 @wp.func

@@ -40,10 +40,9 @@ def texel(img: Tiles, c: int, y: int, x: int) -> wp.vec3:
 
 
 @wp.func
-def fetch_bilinear(img: Tiles, c: int, u: float, v: float) -> wp.vec3:
-    """Bilinear colour at pixel coordinates (u, v) of tile c, clamped at the borders."""
-    h = img.h
-    w = img.w
+def bilinear_footprint(u: float, v: float, h: int, w: int) -> tuple[wp.vec4i, wp.vec2]:
+    """The 2x2 footprint of a bilinear fetch at pixel coordinates (u, v) of an h x w tile:
+    ((x0, x1, y0, y1) clamped at the borders, (fx, fy) the weights of x1 and y1)."""
     x = u - 0.5
     y = v - 0.5
     x0f = wp.floor(x)
@@ -54,9 +53,16 @@ def fetch_bilinear(img: Tiles, c: int, u: float, v: float) -> wp.vec3:
     y0 = wp.clamp(int(y0f), 0, h - 1)
     x1 = wp.clamp(int(x0f) + 1, 0, w - 1)
     y1 = wp.clamp(int(y0f) + 1, 0, h - 1)
-    a = texel(img, c, y0, x0) * (1.0 - fx) + texel(img, c, y0, x1) * fx
-    b = texel(img, c, y1, x0) * (1.0 - fx) + texel(img, c, y1, x1) * fx
-    return a * (1.0 - fy) + b * fy
+    return wp.vec4i(x0, x1, y0, y1), wp.vec2(fx, fy)
+
+
+@wp.func
+def fetch_bilinear(img: Tiles, c: int, u: float, v: float) -> wp.vec3:
+    """Bilinear colour at pixel coordinates (u, v) of tile c, clamped at the borders."""
+    q, f = bilinear_footprint(u, v, img.h, img.w)
+    a = texel(img, c, q[2], q[0]) * (1.0 - f[0]) + texel(img, c, q[2], q[1]) * f[0]
+    b = texel(img, c, q[3], q[0]) * (1.0 - f[0]) + texel(img, c, q[3], q[1]) * f[0]
+    return a * (1.0 - f[1]) + b * f[1]
 
 
 @wp.func

@@ -6,36 +6,17 @@ import types
 
 import numpy as np
 import pytest
-import warp as wp
+from launch_recorder import record_launches
 
 from lfplay import probe_format
 from lfplay.capture import probes as cprobes
 from lfplay.capture import scenes
 
 
-class Mark(str):
-    """The CPU's name, as an object of its own: a launch given the resolved device carries this
-    very object; one given a literal "cpu" does not."""
-
-
 @pytest.fixture
 def launches(monkeypatch):
     """The device of every wp.launch, with ``resolve_device`` answering MARK for what it was asked."""
-    mark = Mark("cpu")
-    asked, seen = [], []
-    launch = wp.launch
-
-    def recording_launch(*args, **kw):
-        seen.append(kw.get("device"))
-        return launch(*args, **kw)
-
-    def resolve(device=None, what="device"):
-        asked.append(device)
-        return mark
-
-    monkeypatch.setattr(wp, "launch", recording_launch)
-    monkeypatch.setattr(cprobes, "resolve_device", resolve)
-    return types.SimpleNamespace(mark=mark, asked=asked, seen=seen)
+    return record_launches(monkeypatch, cprobes)
 
 
 def _only_mark(rec):
