@@ -175,7 +175,9 @@ def run_tasks(fn, n: int, threads: int | None = None) -> None:
         for i in range(n):
             fn(i)
         return
-    futures = [_pool(min(threads or n, n)).submit(fn, i) for i in range(n)]
+    with _POOL_LOCK:  # a pool another caller replaces (to grow it) stops taking tasks: submit to the current one
+        pool = _pool_locked(min(threads or n, n))
+        futures = [pool.submit(fn, i) for i in range(n)]
     try:
         for f in futures:
             f.result()

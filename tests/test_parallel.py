@@ -4,6 +4,7 @@ on the pool (that would deadlock a pool whose threads all wait)."""
 from __future__ import annotations
 
 import threading
+import time
 
 import pytest
 
@@ -84,3 +85,36 @@ def test_nested_calls_from_pool_threads_finish():
     assert done.wait(20.0), "nested run_tasks deadlocked"
     for rows in out:
         assert sorted(rows) == bands(40, 8)  # 2 threads x 4 bands each, all rows once
+
+
+def test_cancel_when_stops_a_run_between_bands():
+    """Inside ``cancel_when``, no band starts once the check is true and the run raises
+    ``Cancelled``; outside it, and with a check that stays false, every band runs."""
+    import threading
+
+    from lfplay.parallel import Cancelled, cancel_when, run_bands, run_rows
+
+    for threads in (1, 2):
+        done, lock = [], threading.Lock()
+        stop = threading.Event()
+
+        def band(r0, *rest):
+            with lock:
+                done.append(r0)
+                if len(done) == 3:
+                    stop.set()  # a new request arrives while the third band runs
+
+        with cancel_when(stop.is_set):
+            with pytest.raises(Cancelled):
+                run_rows(band, 256, threads, split=8, block=4)
+        n = len(done)
+        assert 3 <= n <= 3 + threads - 1  # bands already running finish, none starts after
+        time.sleep(0.05)
+        assert len(done) == n  # nothing is left running once the call has raised
+        full = []
+        with cancel_when(lambda: False):
+            run_bands(lambda a, b: full.append((a, b)), 100, threads)
+        assert sum(b - a for a, b in full) == 100
+        rows = []
+        run_rows(lambda r0, step, block, k: rows.append(k), 64, threads)  # no scope: as before
+        assert sum(rows) == 64

@@ -101,6 +101,7 @@ class _Request:
     stage: str = "first"
     scale: float = 1.0  # size factor the preview was rendered at
     redo_stage: str = "full"
+    final: bool = False  # set once rendered: no further pass of it will come
 
 
 # the smallest preview size factor preview_fps may choose, and the one it starts from before
@@ -108,6 +109,11 @@ class _Request:
 MIN_PREVIEW_SCALE = 1.0 / 16.0
 FIRST_PREVIEW_SCALE = 0.25
 COST_SAMPLES = 16  # recent previews the cost model is fitted to
+# previews of at most this many pixels (per eye) render on the calling thread alone: a frame's
+# launches hand off to the band pool several times (splat, merge, passes, fill), each a wait
+# for a pool thread to be scheduled, which on a busy machine costs more than a small frame's
+# pixels do on one core
+ONE_THREAD_PIXELS = 160 * 160
 
 
 def preview_factor(cost, pixels: int, fps: float, hi: float, lo: float = MIN_PREVIEW_SCALE) -> float:
@@ -266,14 +272,15 @@ class Session:
         (full size, per eye), ``fov_y_deg``, ``ipd`` (None: not stereo), ``stage`` ("preview",
         "fast": the refinement's depth fast pass, "full": the full search, or "first": a
         request of a session that does not refine), ``final`` (no further pass of this request
-        will come: the frame a still viewer keeps), ``scale`` (the size factor it was rendered
+        will come: the frame a still viewer keeps, or the held frame where the one asked for
+        failed to decode), ``scale`` (the size factor it was rendered
         at) and the render settings (each field of ``settings``, and ``settings`` itself)."""
         with self._cv:
             r = self._latest_req
             if r is None:
                 return None
             stage = "preview" if r.preview else r.stage
-            final = (stage == "full" or (stage == "first" and self.preview_scale is None)) and not self._latest.stale
+            final = r.final
             return dict(dataclasses.asdict(r.settings), settings=r.settings, seq=r.seq, pose=r.pose, t=r.t,
                         preview=r.preview, width=r.width, height=r.height, fov_y_deg=r.fov,
                         ipd=None if r.stereo is None else r.stereo.ipd, stage=stage, final=final, scale=r.scale)
@@ -423,8 +430,10 @@ class Session:
                 else:
                     self.stats.rendered += 1
                 self.stats.stale += int(frame.stale)
+                nxt = self._after(req, frame)
+                req.final = nxt is None  # no further pass of this request will come
                 if self._pending is None:
-                    self._redo = self._after(req, frame)
+                    self._redo = nxt
                 self.stats.latency_ms = lat
                 self.stats.mean_latency_ms = float(np.mean(self._lat))
                 self.stats.render_ms = frame.ms
@@ -491,6 +500,8 @@ class Session:
             req.scale = k
             w, h = (max(1, round(v * k)) for v in (w, h))
         kw = dict(settings=req.settings, width=w, height=h, fov_y_deg=req.fov, loop=self.loop)
+        if req.preview and w * h <= ONE_THREAD_PIXELS:
+            kw["threads"] = 1
         t0 = time.perf_counter()
         if self.temporal is None:
             tmp = [None, None]

@@ -148,9 +148,10 @@ class Viewer:
         first browser's first frame costs a frame and nothing more. Tabs that connect
         meanwhile wait for ``ready``."""
         from lfplay import kernel_cache
-        from lfplay.warmup import warmup
+        from lfplay.warmup import modules, warmup
 
         try:
+            modules()  # every kernel module imported: warmup compiles all of them, the estimate counts them all
             todo = kernel_cache.pending(self.player.device)
             if todo:
                 cores = max(1, os.cpu_count() or 1)

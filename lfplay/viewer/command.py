@@ -45,6 +45,10 @@ def add_view_command(add, parse_size, unavailable: type[Exception]) -> None:
     sp.add_argument("--record-dir", default=".", help="existing folder for the camera paths that 'Record path' "
                     "saves (new files only, named by the viewer)")
     sp.add_argument("--max-pixels", type=int, default=None, help=MAX_PIXELS_HELP)
+    sp.add_argument("--stats", default=None, metavar="FILE",
+                    help="append one JSON line per image sent to a browser (--render server): t_pose, t_sent "
+                         "(time.time() seconds: the camera pose received, the image sent), width, height, kind "
+                         "(preview or refine), final, render_ms, client")
 
 
 def run(a, parse_size, unavailable: type[Exception]) -> int:
@@ -66,6 +70,14 @@ def run(a, parse_size, unavailable: type[Exception]) -> int:
         token = None if a.no_token else new_token()
     device = resolve_device(a.device, "--device")  # an unknown or missing device: exit 2 before anything starts
     check_port(a.host, a.port)  # before the asset loads: a port in use is the quicker message
+    stats = getattr(a, "stats", None)
+    if stats is not None:
+        from lfplay.errors import Error
+        from lfplay.viewer.app import check_stats_path
+
+        if getattr(a, "render", "server") != "server":
+            raise Error(f"--stats {stats}: records the images this process renders; it needs --render server")
+        check_stats_path(stats)
     if getattr(a, "render", "webgl") == "webgl":
         return _run_webgl(a, size, token, device)
     player = open_player(a.asset, device=device)  # a frame that fails while viewing: a message in the page, the last good frame held
@@ -77,7 +89,7 @@ def run(a, parse_size, unavailable: type[Exception]) -> int:
             raise  # a package viser needs is broken: the bug it is
         raise unavailable("command 'view' needs the optional package 'viser', which is not installed; install it "
                           "with: pip install 'lfplay[viewer]'") from None
-    viewer = Viewer(player, a.host, a.port, size, record_dir=a.record_dir, token=token)
+    viewer = Viewer(player, a.host, a.port, size, record_dir=a.record_dir, token=token, stats=stats)
     print(f"lfplay view: {a.asset} at {viewer.url} (Ctrl-C to stop)", flush=True)
     try:
         while True:

@@ -333,6 +333,12 @@ def test_view_bad_input_exits_2_with_one_line(assets, capsys, tmp_path):
     assert "--device" in capsys.readouterr().err
     assert main(["view", str(assets["anim"]), "--size", "big"]) == 2
     assert "--size" in capsys.readouterr().err
+    assert main(["view", str(assets["anim"]), "--render", "server", "--port", "0", "--stats", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--stats" in err and "folder" in err
+    assert main(["view", str(assets["anim"]), "--render", "server", "--port", "0", "--stats",
+                 str(tmp_path / "no" / "such" / "stats.jsonl")]) == 2
+    assert "--stats" in capsys.readouterr().err
 
 
 def test_view_corrupt_first_frame_exits_2(assets, tmp_path):
@@ -366,6 +372,8 @@ class Tab:
     def __init__(self, viewer, browser, w=W, h=H):
         self.viewer = viewer
         known = set(viewer.clients)
+        # kernels not in Warp's cache compile first (the page says so meanwhile): not a tab's time
+        assert viewer.ready.wait(600), "the viewer's kernels did not load"
         t_start = time.perf_counter()
         self.page = browser.new_page(viewport={"width": w, "height": h})
         self.page.goto(viewer.url)
@@ -381,13 +389,14 @@ class Tab:
             b.click()
 
     def frame(self, pred=lambda img, f, req: True, timeout=30.0):
-        """Wait for a full-size frame that satisfies ``pred`` and after which the tab is quiet."""
+        """Wait for a final full-size frame (the full search: the last refinement pass) that
+        satisfies ``pred`` and after which the tab is quiet."""
         end = time.time() + timeout
         while time.time() < end:
             v = self.view
             n = v.frames_sent
             sent = v.last_sent
-            if sent is not None and not sent[2]["preview"] and pred(*sent):
+            if sent is not None and sent[2]["final"] and pred(*sent):
                 time.sleep(0.25)  # quiet: no newer frame on its way to the browser
                 if v.frames_sent == n:
                     time.sleep(0.15)  # drawn
@@ -590,3 +599,51 @@ def test_viewer_sphere_assets_start_at_the_default_pose(assets, browser, kind):
     finally:
         viewer.stop()
         player.close()
+
+
+@pytest.mark.slow
+def test_viewer_stats_file_from_a_browser_drag(assets, browser, tmp_path):
+    """``--stats``: a JSON line per image sent, previews while the mouse drags, then the
+    refinement passes; the page's stats panel shows the newest line's figures."""
+    from lfplay.viewer import Viewer
+
+    stats = tmp_path / "stats.jsonl"
+    player = lfplay.open(assets["anim"])
+    viewer = Viewer(player, port=0, size=(W, H), stats=stats)
+    try:
+        t_open = time.time()
+        tab = Tab(viewer, browser)
+        n0 = tab.view.frames_sent
+        tab.page.mouse.move(110, 170)
+        tab.page.mouse.down()
+        t_down = time.time()
+        for i in range(12):
+            tab.page.mouse.move(110 + 5 * i, 170 + 2 * i, steps=2)
+            time.sleep(0.03)
+        tab.page.mouse.up()
+        img, frame, req = tab.frame(lambda i, f, r: _same_pose(r["pose"], tab.view.pose()))
+        assert tab.view.frames_sent > n0
+        panel = tab.view.stats_md.content
+    finally:
+        viewer.stop()
+        player.close()
+    rows = [json.loads(x) for x in stats.read_text().splitlines()]
+    assert len(rows) == tab.view.frames_sent
+    keys = {"t_pose", "t_sent", "width", "height", "kind", "client", "final", "render_ms"}
+    for r in rows:
+        assert keys <= set(r), r
+        assert r["kind"] in ("preview", "refine") and r["client"] == tab.view.client.client_id
+        assert t_open <= r["t_pose"] <= r["t_sent"] <= time.time()
+        assert 1 <= r["width"] <= W and 1 <= r["height"] <= H
+        assert not r["final"] or r["kind"] == "refine"
+    during = [r for r in rows if r["t_pose"] >= t_down]
+    assert any(r["kind"] == "preview" for r in during)
+    assert any(r["kind"] == "preview" and r["width"] < W for r in rows)  # previews are smaller
+    last = rows[-1]
+    full = img.shape[1], img.shape[0]  # the canvas' aspect inside --size
+    assert last["kind"] == "refine" and last["final"] and (last["width"], last["height"]) == full
+    # the page's panel: this image's size, kind and pose -> sent latency
+    assert f"{full[0]}x{full[1]} refine" in panel and "pose → sent" in panel
+    ms = 1e3 * (last["t_sent"] - last["t_pose"])
+    shown = float(panel.split("pose → sent ")[1].split(" ms")[0])
+    assert shown == pytest.approx(ms, abs=1.0)
