@@ -162,16 +162,18 @@ class Session:
         settings: the session's ``lfplay.RenderSettings`` (focus, aperture, depth search,
             resampling); each of those fields given as a keyword (``focus=``,
             ``aperture_radius=``, ...) replaces that field of it.
+        threads: CPU threads for each frame's bands (default: all cores, ``Player.render``'s).
     """
 
     def __init__(self, player: Player, width: int, height: int, fov_y_deg: float = 90.0, *, stereo: bool = False,
                  ipd: float = 0.063, loop: bool = True, preview_scale: float | None = None,
                  preview_fps: float | None = None, refine_after: float = 0.15,
                  hold_errors: bool = False, on_frame=None, on_error=None, reuse_depth: bool = True,
-                 settings: RenderSettings | None = None, **render_kw):
+                 settings: RenderSettings | None = None, threads: int | None = None, **render_kw):
         if not isinstance(player, Player):
             raise Error(f"player: expected lfplay.Player, got {type(player).__name__}")
         self.player = player
+        self.threads = None if threads is None else V.integer(threads, "threads", lo=1, hi=1024)
         self.width, self.height, self.fov = width, height, fov_y_deg
         self.stereo = StereoRig(ipd) if stereo else None
         self.loop = loop
@@ -499,7 +501,7 @@ class Session:
                                    self.preview_scale)
             req.scale = k
             w, h = (max(1, round(v * k)) for v in (w, h))
-        kw = dict(settings=req.settings, width=w, height=h, fov_y_deg=req.fov, loop=self.loop)
+        kw = dict(settings=req.settings, width=w, height=h, fov_y_deg=req.fov, loop=self.loop, threads=self.threads)
         if req.preview and w * h <= ONE_THREAD_PIXELS:
             kw["threads"] = 1
         t0 = time.perf_counter()
