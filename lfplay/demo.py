@@ -149,5 +149,6 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
     if composite:
         from lfplay.demo_objects import run as throw_ball
 
-        result["composite"] = throw_ball(out, static, size=size, poses=demo_path(player, 72), echo=echo)["video"]
+        result["composite"] = throw_ball(out, static, size=size, poses=demo_path(player, 72), echo=echo,
+                                         device=device)["video"]
     return result
