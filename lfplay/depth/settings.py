@@ -31,10 +31,14 @@ class EstimateSettings:
             least this (a pyramid of box-filtered halvings); each finer level then matches only
             ``band`` planes per pixel around the coarser estimate. 0: one full sweep at full
             resolution (no pyramid).
-        band: planes per pixel at each finer level (odd, at least 3).
+        band: planes per pixel of a band (odd, at least 3): a camera seeded by its estimated
+            neighbours' depth, and each finer pyramid level. The seed is within a plane or two
+            almost everywhere; a wider band only adds wrong minima to choose from.
         band_step: their spacing, in pixels of that level at the farthest neighbour.
         refine_neighbours: neighbours in the band (0: ``neighbours``): the nearest of the full
-            sweep's.
+            sweep's. Around a seed the cost needs to tell apart only a few nearby planes, not
+            the whole range, so the nearest few neighbours do (the band's cost is per
+            neighbour).
         propagate: :func:`estimate_depth` seeds each camera with its estimated neighbours'
             depth and matches only the band (``lfplay.depth.propagate``); False: the full sweep for every
             camera.
