@@ -312,16 +312,29 @@ class Geometry:
             self.group_of[g.cameras] = g.index
         self.centres = np.array([self.points[g.cameras].mean(axis=0) for g in asset.groups])
         self.groups = len(asset.groups)
+        cams = asset.cameras
+        self._pos = np.array([c.pose.position for c in cams], np.float64)
+        self._rot = np.array([c.pose.rotation for c in cams], np.float64)  # world_from_camera
+        self._k = np.array([[c.intrinsics.fx, c.intrinsics.fy, c.intrinsics.cx, c.intrinsics.cy,
+                             c.intrinsics.width, c.intrinsics.height] for c in cams], np.float64)
+        self._pos_cam = np.einsum("ci,cij->cj", self._pos, self._rot)  # the centres in camera axes
+        self._one_rot = bool(np.abs(self._rot - self._rot[:1]).max() < 1e-12)
+        self._parallel = self._one_rot and bool(np.abs(self._k - self._k[:1]).max() == 0.0) and bool(
+            np.ptp(self._pos_cam[:, 2]) <= 1e-12 * max(1.0, float(np.abs(self._pos_cam).max())))
+
+    @staticmethod
+    def _pixels(k, n: int):
+        """An n x n grid of pixel positions from the first pixel's centre to the last one's (the
+        rays the kernels trace lie within it)."""
+        return np.meshgrid(np.linspace(0.5, k.width - 0.5, n), np.linspace(0.5, k.height - 0.5, n))
 
     def crossings(self, pose, k, n: int = 17) -> np.ndarray:
-        """(n*n, 3) where an n x n grid of the view's rays (edges and corners included) crosses
+        """(n*n, 3) where an n x n grid of the view's rays (the corner pixels' included) crosses
         the rig surface, as the kernels' ``surface`` functions place it (kernels/planar.py,
         kernels/sphere.py): the plane crossing (either side of the eye; the surface origin for a
         ray along the plane), the sphere's entry (inward rig) or exit (outward) point, or the
         line's closest approach to the centre where it misses."""
-        xs = np.linspace(0.0, k.width, n)
-        ys = np.linspace(0.0, k.height, n)
-        px, py = np.meshgrid(xs, ys)
+        px, py = self._pixels(k, n)
         d_cam = np.stack([(px - k.cx) / k.fx, -(py - k.cy) / k.fy, -np.ones_like(px)], -1).reshape(-1, 3)
         d = d_cam @ pose.rotation.T
         return self._cross(np.asarray(pose.position, np.float64), d / np.linalg.norm(d, axis=1, keepdims=True))
@@ -346,11 +359,109 @@ class Geometry:
         x = x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300) * s.radius
         return s.center + x
 
-    def needed(self, pose, k, radius: float, n: int = 17) -> list[int]:
-        """Groups whose cameras a view's rays can reach: cameras within ``radius`` (world
-        units on the surface: the aperture plus the fallback reach) of where a ray crosses
-        the surface, padded by half the gap between neighbouring sampled rays, and the
-        camera nearest each crossing (the kernels' last fallback). Sorted group indices."""
+    def focus_points(self, pose, k, depths, n: int = 17) -> np.ndarray:
+        """(n*n, D, 3) the points of the same rays as ``crossings`` at plane depths ``depths``
+        behind a planar rig's plane (the kernels' ``focus_t``: the ray's crossing of the plane
+        ``depth`` behind the rig, either side of the eye)."""
+        s = self.surface
+        px, py = self._pixels(k, n)
+        d = np.stack([(px - k.cx) / k.fx, -(py - k.cy) / k.fy, -np.ones_like(px)], -1).reshape(-1, 3) @ pose.rotation.T
+        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        o = np.asarray(pose.position, np.float64)
+        den = d @ s.normal
+        ok = np.abs(den) > 1e-9
+        out = np.empty((len(d), len(depths), 3))
+        for j, z in enumerate(depths):
+            t = np.where(ok, -((o - (s.origin - s.normal * float(z))) @ s.normal) / np.where(ok, den, 1.0), 0.0)
+            out[:, j] = o + d * t[:, None]
+        return out
+
+    def in_image(self, p: np.ndarray) -> np.ndarray:
+        """(P, C) whether each point of ``p`` (P, 3) lies in each camera's image (the kernels'
+        ``in_image``: in front, within the image edges)."""
+        if self._parallel:  # one orientation, one lens, centres at one depth: a box of centres
+            fx, fy, cx, cy, w, h = self._k[0]
+            pc = p @ self._rot[0]
+            z = self._pos_cam[0, 2] - pc[:, 2]
+            zz = np.where(z > 1e-20, z, np.nan)[:, None]
+            a, b = self._pos_cam[None, :, 0], self._pos_cam[None, :, 1]
+            x, y = pc[:, 0:1], pc[:, 1:2]
+            # u = fx (x - a) / z + cx in [0, w], v = cy - fy (y - b) / z in [0, h]
+            return ((a >= x - (w - cx) * zz / fx) & (a <= x + cx * zz / fx)
+                    & (b >= y - cy * zz / fy) & (b <= y + (h - cy) * zz / fy))
+        if self._one_rot:  # one orientation: a single rotation of the points
+            q = (p @ self._rot[0])[:, None, :] - self._pos_cam[None]
+        else:
+            q = np.matmul(p[None], self._rot).transpose(1, 0, 2) - self._pos_cam[None]
+        z = -q[..., 2]
+        fx, fy, cx, cy, w, h = self._k.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(z > 1e-20, 1.0 / z, np.nan)
+            u = fx * q[..., 0] * inv + cx
+            ok = (u >= 0) & (u <= w)
+            v = cy - fy * q[..., 1] * inv
+            ok &= (v >= 0) & (v <= h)
+        return ok
+
+    def _sees(self, p: np.ndarray, cams: np.ndarray) -> np.ndarray:
+        """(P,) whether point ``p[i]`` lies in camera ``cams[i]``'s image (``in_image``'s test)."""
+        q = np.einsum("pi,pij->pj", p, self._rot[cams]) - self._pos_cam[cams]
+        z = -q[:, 2]
+        fx, fy, cx, cy, w, h = self._k[cams].T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(z > 1e-20, 1.0 / z, np.nan)
+            u = fx * q[:, 0] * inv + cx
+            v = cy - fy * q[:, 1] * inv
+        return (u >= 0) & (u <= w) & (v >= 0) & (v <= h)
+
+    def _search_cameras(self, pose, p: np.ndarray, pad: np.ndarray, margin: float, take: np.ndarray) -> None:
+        """Mark in ``take`` the depth search's extra cameras of rays (``needed``): ``p``
+        (rays, D, 3) their bracket's samples, near to far; ``pad`` (rays,)."""
+        o = np.asarray(pose.position, np.float64)
+        t_lo = np.linalg.norm(p[:, 0] - o, axis=1)
+        t_hi = np.linalg.norm(p[:, -1] - o, axis=1)
+        ok = (t_lo > 0) & (t_hi > 0)
+        tm = np.where(ok, 2.0 / (1.0 / np.maximum(t_lo, 1e-300) + 1.0 / np.maximum(t_hi, 1e-300)), 0.0)
+        frac = np.where(ok, tm / np.maximum(t_hi, 1e-300), 0.5)
+        pm = o + (p[:, -1] - o) * frac[:, None]
+        s = self.surface
+        xm = pm - np.outer((pm - s.origin) @ s.normal, s.normal)  # the foot on the rig plane
+        dm = np.linalg.norm(self.points[None, :, :] - xm[:, None, :], axis=2)  # (rays, C)
+        nm = np.argmin(dm, axis=1)
+        nd = len(p[0])
+        own = self._sees(p.reshape(-1, 3), np.repeat(nm, nd)).reshape(len(p), nd).any(axis=1)
+        first = dm[np.arange(len(p)), nm]
+        take |= (own[:, None] & (dm <= (first + margin + pad)[:, None])).any(axis=0)
+        r = np.flatnonzero(~own)  # rays whose camera nearest the foot sees none of the bracket
+        if len(r):
+            seen = self.in_image(p[r].reshape(-1, 3)).reshape(len(r), nd, -1).any(axis=1)
+            d = np.where(seen, dm[r], np.inf)
+            first = d.min(axis=1, keepdims=True)
+            take |= (seen & (d <= first + margin + pad[r, None])).any(axis=0)
+
+    def needed(self, pose, k, radius: float, n: int = 17, depths=None, margin: float = 0.0,
+               search: bool = False) -> list[int]:
+        """Groups whose cameras a view's rays can reach. Sorted group indices of:
+
+        - the cameras within ``radius`` (world units on the surface: the aperture plus the
+          fallback reach) of where a ray crosses the surface, padded by half the gap between
+          neighbouring sampled rays, and the camera nearest each crossing;
+        - with ``depths`` (planar rigs: plane depths behind the rig where the rays' focus
+          points can lie: the focus plane, or samples of the depth search's bracket), the
+          blend's fallback: for each ray and depth, the camera nearest the crossing that has
+          the focus point in its image (where no aperture camera has, the kernels draw from
+          it, however far), and the cameras with it in their image up to ``margin`` farther
+          (the next ones, should the nearest be occluded), padded as above;
+        - with ``search`` (``depths`` samples of the depth search's bracket, near to far), for
+          the rays whose bracket leaves the view of the camera nearest their crossing (where
+          the depth search looks further, kernels/search.py ``focus_depth``), the search's
+          extra cameras: those nearest the foot on the rig plane of the bracket's middle that
+          have part of the bracket in their image, the nearest and those up to ``margin``
+          farther; and the same for the rays that cross the surface more than a spacing off
+          the rig (their search has few cameras and looks further behind a depth edge).
+          (Inside the rig the search also looks further behind a depth edge its nearest
+          cameras see: that depends on the depth, not the view, and is not selected for; such
+          a pixel's search reads the decoded cameras nearest there.)"""
         x = self.crossings(pose, k, n)
         grid = x.reshape(n, n, 3)
         gap = np.zeros((n, n))
@@ -360,12 +471,32 @@ class Geometry:
         gap[:, 1:] = np.maximum(gap[:, 1:], gx)
         gap[:-1, :] = np.maximum(gap[:-1, :], gy)
         gap[1:, :] = np.maximum(gap[1:, :], gy)
-        reach = radius + 0.5 * gap.reshape(-1)
+        pad = 0.5 * gap.reshape(-1)
+        reach = radius + pad
         take = np.zeros(len(self.points), bool)
-        for i in range(0, len(x), 64):
-            dist = np.linalg.norm(self.points[None, :, :] - x[i:i + 64, None, :], axis=2)
-            take |= (dist <= reach[i:i + 64, None]).any(axis=0)
-            take[np.argmin(dist, axis=1)] = True
+        dist = np.linalg.norm(self.points[None, :, :] - x[:, None, :], axis=2)  # (rays, C)
+        take |= (dist <= reach[:, None]).any(axis=0)
+        near = np.argmin(dist, axis=1)
+        take[near] = True
+        if depths is not None and len(depths) and self.surface.kind == "plane":
+            p = self.focus_points(pose, k, depths, n)  # (rays, D, 3)
+            rays = np.repeat(np.arange(len(x)), len(depths))
+            # where the camera nearest the crossing has the point in its image, it is the blend's
+            # fallback (or the aperture's cameras are there): those points are covered already
+            own = self._sees(p.reshape(-1, 3), near[rays]).reshape(len(x), len(depths))
+            r_f, d_f = np.nonzero(~own)
+            if len(r_f):
+                seen = self.in_image(p[r_f, d_f])  # (F, C)
+                d = np.where(seen, dist[r_f], np.inf)
+                first = d.min(axis=1, keepdims=True)
+                take |= (seen & (d <= first + margin + pad[r_f, None])).any(axis=0)
+            if search and len(depths) > 1:
+                # rays that leave the nearest camera's view in the bracket, and rays crossing off
+                # the rig, where the search has few cameras and looks further at a depth edge
+                off = dist[np.arange(len(x)), near] > self.spacing
+                r = np.flatnonzero(~(own[:, 0] & own[:, -1]) | off)
+                if len(r):
+                    self._search_cameras(pose, p[r], pad[r], margin, take)
         return sorted({int(q) for q in self.group_of[take]})
 
     def view_point(self, pose) -> np.ndarray:

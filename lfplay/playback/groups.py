@@ -5,7 +5,9 @@ For each render, ``GroupedFrames.state``:
 
 1. works out the groups the pose's rays can reach (``Geometry.needed``: cameras within the
    aperture radius plus the fallback reach of where the view's rays cross the rig surface,
-   and the camera nearest each crossing, the kernels' last fallback);
+   the camera nearest each crossing, and on a planar rig the blend's fallback: the camera
+   nearest each crossing that has the ray's focus point in its image, at the focus plane or
+   across the depth search's bracket, however far from the view);
 2. asks the decoders (``lfplay.asset.stream.GroupStream``) for them, and for the groups
    the head will reach over the next ``prefetch_s`` seconds, from its velocity and turn
    rate between the last two renders; everything else wanted before is dropped;
@@ -40,6 +42,8 @@ from lfplay.playback.sphere import FALLBACK_REACH
 
 MARGIN_SPACINGS = 1.0  # selection margin beyond the aperture: the planar lookup's window rounding
 PREFETCH_SHARE = 0.75  # of the decoded-tile cache that prefetch may ask for
+PREFETCH_RAYS = 9  # rays a side of the predicted views' selection (a hint: the frame's own uses 17)
+BRACKET_SAMPLES = 6  # depths of the depth search's bracket the fallback cameras are found for
 
 
 class GroupedFrames:
@@ -96,8 +100,22 @@ class GroupedFrames:
         r = alpha * (FALLBACK_REACH if self.asset.surface.kind == "sphere" else 1.0)
         return r + MARGIN_SPACINGS * self.spacing
 
-    def needed(self, pose: Pose, k: Intrinsics, alpha: float) -> list[int]:
-        return self.geometry.needed(pose, k, self.reach(alpha))
+    def depths(self, depth: bool, focus=None) -> list[float]:
+        """Plane depths behind the rig where a render's focus points lie, for the selection's
+        fallback cameras (``Geometry.needed``): the focus plane's (``focus``), or with
+        ``depth`` the depth search's bracket (the asset's depth range) at ``BRACKET_SAMPLES``
+        depths even in inverse depth."""
+        if not depth:
+            return [] if focus is None else [float(focus)]
+        near, far = self.asset.depth_range
+        return [1.0 / v for v in np.linspace(1.0 / near, 1.0 / far, BRACKET_SAMPLES)]
+
+    def needed(self, pose: Pose, k: Intrinsics, alpha: float, depths=None, rays: int = 17) -> list[int]:
+        """Groups a render of ``pose`` reads (``Geometry.needed`` on ``rays`` x ``rays`` of its
+        rays, with the ``reach`` of ``alpha`` and the fallback cameras of the focus points at
+        ``depths``)."""
+        return self.geometry.needed(pose, k, self.reach(alpha), n=rays, depths=depths,
+                                    margin=MARGIN_SPACINGS * self.spacing, search=bool(depths) and len(depths) > 1)
 
     def _predicted(self, pose: Pose, t: float):
         """Poses at t + j / fps (j = 1, 2, ...) up to ``prefetch_s`` ahead, moving on at the
@@ -123,11 +141,14 @@ class GroupedFrames:
             yield j, Pose(pose.position + v * tau, matrix_to_quat(rot @ pose.rotation))
 
     # ---------------------------------------------------------------------------- state
-    def state(self, frame: int, depth: bool, pose: Pose, k: Intrinsics, alpha: float, t: float):
-        """(kernel state, frame, groups used, groups missing) for a render of ``pose``."""
+    def state(self, frame: int, depth: bool, pose: Pose, k: Intrinsics, alpha: float, t: float, focus=None):
+        """(kernel state, frame, groups used, groups missing) for a render of ``pose``;
+        ``focus``: the focus plane's distance of a focus-plane render (None: the aperture's
+        reach alone)."""
         a = self.asset
         stream = self._stream(depth)
-        need = self.needed(pose, k, alpha)
+        zs = self.depths(depth, focus)
+        need = self.needed(pose, k, alpha, zs)
         reqs = {(g, frame): 0 for g in need}
         budget = PREFETCH_SHARE * stream.limit
         used_bytes = sum(stream.group_bytes[g] for g in need)
@@ -135,7 +156,7 @@ class GroupedFrames:
             f = (frame + j) % a.frames
             if used_bytes >= budget:
                 break
-            for g in self.needed(p, k, alpha):
+            for g in self.needed(p, k, alpha, zs, rays=PREFETCH_RAYS):
                 if (g, f) not in reqs and used_bytes < budget:
                     reqs[(g, f)] = j
                     used_bytes += stream.group_bytes[g]
@@ -198,7 +219,8 @@ class GroupedFrames:
         depth = bool(depth and self.asset.depth_files is not None)
         if depth not in self._ref:
             widest = max(r for r, _ in crossval.CANDIDATES) * self.spacing
-            need = self.needed(self.player.default_pose, Intrinsics.from_fov(64, 64, 40.0), widest)
+            need = self.needed(self.player.default_pose, Intrinsics.from_fov(64, 64, 40.0), widest,
+                               self.depths(depth))
             got, bad = self._stream(depth).get(0, need, None)
             if bad:
                 raise next(iter(bad.values()))

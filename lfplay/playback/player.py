@@ -378,7 +378,7 @@ class Player:
                 auto = self._aperture_of(gf.reference_state(True), sp)
                 alpha, s = auto["radius"] * gf.spacing, auto["exponent"]
             alpha = DEFAULT_APERTURE * gf.spacing if alpha is None else alpha
-            st, frame, used, missing = gf.state(frame, mode == "depth", pose, k, alpha, t)
+            st, frame, used, missing = gf.state(frame, mode == "depth", pose, k, alpha, t, focus=fdist)
         else:
             st, frame = self._state(frame, need_depth=(mode == "depth"))
         if sp is not None:

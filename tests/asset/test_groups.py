@@ -264,3 +264,43 @@ def test_pack_splits_by_level_and_group_side(tmp_path):
     p = subprocess.run(cli + ["--out", str(tmp_path / "cli2"), "--level", "0"], capture_output=True, text=True,
                        timeout=300)
     assert p.returncode == 2 and "level" in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
+def _look(eye, yaw_deg):
+    a = np.radians(yaw_deg)
+    return Pose.look_at(eye, np.asarray(eye) + [np.sin(a), 0.0, -np.cos(a)], [0, 1, 0])
+
+
+@pytest.fixture(scope="module")
+def wide(tmp_path_factory):
+    return make(tmp_path_factory.mktemp("wide") / "w", frames=1, r=rig(10, 10))  # 25 groups
+
+
+@pytest.mark.parametrize("view,focus,radius", [
+    ("edge", "depth", 0.075), ("past_edge", "plane", 0.075), ("edge_turned_in", "plane", 0.075),
+    ("turned", "depth", 0.03)])
+def test_selected_groups_render_as_every_group(wide, monkeypatch, view, focus, radius):
+    """A view at the rig's edge, past it, or turned past the capture: the groups selected hold
+    every camera the kernels read (the aperture's, the blend's fallback, the depth search's),
+    so the render equals the render with every group decoded."""
+    from lfplay.playback.groups import GroupedFrames
+
+    g = wide
+    pts = np.array([c.pose.position for c in g.cameras])
+    right = pts[:, 0].max()
+    pose = {"edge": _look([right + 0.01, 0.0, 2.95], 0), "past_edge": _look([right + 0.06, 0.03, 2.9], 0),
+            "edge_turned_in": _look([right + 0.05, 0.0, 2.95], -40), "turned": _look([0.0, 0.0, 2.95], 30)}[view]
+    kw = dict(focus=focus, aperture_radius=radius, aperture_exponent=4.0, resample="bilinear", t=0.0)
+
+    def render():
+        p = Player(g)
+        try:
+            return p.render(pose, 48, 48, **kw)
+        finally:
+            p.close()
+
+    chosen = render()
+    assert len(chosen.groups) < len(g.groups)  # the view reaches part of the rig
+    monkeypatch.setattr(GroupedFrames, "needed", lambda self, *a, **k: list(range(len(g.groups))))
+    every = render()
+    assert np.array_equal(chosen.rgb, every.rgb) and np.array_equal(chosen.coverage, every.coverage)
