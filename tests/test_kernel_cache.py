@@ -50,3 +50,14 @@ def test_warmup_sees_every_kernel_module():
     names = {m.name for m in warmup.modules()}
     for stage in ("planar", "sphere", "fill", "temporal", "raycast", "pathtrace", "probes", "depth_estimate"):
         assert any(stage in n for n in names), (stage, sorted(names))
+
+
+def test_warmup_command_leaves_nothing_to_compile():
+    """``lfplay warmup`` exits 0 and leaves every kernel module in the cache it names."""
+    from lfplay import kernel_cache, warmup
+    from lfplay.cli.app import main
+
+    assert main(["warmup"]) == 0
+    warmup.modules()
+    assert kernel_cache.pending("cpu") == []
+    assert main(["warmup", "--device", "tpu"]) == 2

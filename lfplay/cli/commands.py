@@ -26,9 +26,24 @@ def cmd_demo(a) -> int:
 
         scenes.get(a.scene)
     device = parse_device(a.device)
+    _warm(device)
     res = call(run, a.out, scene=a.scene, frames=a.frames, spp=a.spp, size=a.size, composite=a.composite or None,
                device=device)
     print(f"demo written to {Path(res['video']).parent if isinstance(res, dict) and res.get('video') else a.out}")
+    return 0
+
+
+def _warm(device: str) -> dict:
+    """Compile what is not yet in the kernel cache, saying so on stderr."""
+    from lfplay.warmup import warmup
+
+    return warmup(device, progress=lambda line: print(f"lfplay warmup: {line}", file=sys.stderr, flush=True))
+
+
+def cmd_warmup(a) -> int:
+    res = _warm(parse_device(a.device))
+    done = f"compiled {len(res['compiled'])} in {res['seconds']:.1f} s" if res["compiled"] else "nothing to compile"
+    print(f"kernels ready: {done}, {res['cached']} already cached ({res['cache']})")
     return 0
 
 

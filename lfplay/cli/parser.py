@@ -54,6 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also throw a ball into the scene: collisions, probe lighting, depth compositing (composite.mp4)")
     sp.add_argument("--device", default="cpu", help=DEVICE_HELP)
 
+    sp = add("warmup", "compile every Warp kernel ahead (first run only; kept in Warp's kernel cache, "
+             "WARP_CACHE_PATH where set), so that no later command stalls on a compile", c.cmd_warmup)
+    sp.add_argument("--device", default="cpu", help=DEVICE_HELP)
+
     sp = add("capture", "path-trace a built-in scene through a rig into an asset", c.cmd_capture)
     sp.add_argument("scene", help="a built-in scene (see 'lfplay scenes')")
     sp.add_argument("--rig", default=None, help="rig preset name or rig JSON file (default: the scene's suggested rig)")
