@@ -16,9 +16,11 @@ under ``nice -n 10`` (the machine is shared). A capture interrupted half way res
 The six tuning scenes and the held-out ones (``HELD_OUT``), reported apart: held-out scenes
 are not to be looked at while a method is being tuned. ``HELD_OUT_2`` (rail_yard, tea_table;
 ``scenes2_bpy.py``, ``--scenes held-out-2``) and ``HELD_OUT_3`` (night_market, a night scene
-unlike the daylit others; ``scenes3_bpy.py``, ``--scenes held-out-3``) are groups evaluated
-apart from the first pair (harbour, atrium). ``--scenes held-out`` is every held-out scene,
-``all`` every scene.
+unlike the daylit others; ``scenes3_bpy.py``, ``--scenes held-out-3``) and ``HELD_OUT_4``
+(sodium_tunnel, small bright lights in a road tunnel, ``scenes4_bpy.py``, ``--scenes
+held-out-4``) are groups evaluated apart from the first pair (harbour, atrium); ``NIGHT`` (the
+last two, ``--scenes night``) are the night scenes, reported as their own rows. ``--scenes
+held-out`` is every held-out scene, ``all`` every scene.
 """
 
 from __future__ import annotations
@@ -44,6 +46,8 @@ SCENE_SCRIPT = HERE / "scenes_bpy.py"
 SCENE_SCRIPT_2 = HERE / "scenes2_bpy.py"
 # the held-out-3 scene: night, lit by its own lamps, glass that refracts
 SCENE_SCRIPT_3 = HERE / "scenes3_bpy.py"
+# the held-out-4 scene: small bright lights in the dark again, to check what night_market taught
+SCENE_SCRIPT_4 = HERE / "scenes4_bpy.py"
 CAPTURE_SCRIPT = Path(bc.__file__).resolve()
 KINDS = ("inside", "between", "front", "behind", "edge")
 
@@ -102,11 +106,20 @@ SCENES = {s.name: s for s in [
                 about="night street market lit by its own lamps: bulb strings and neon text far above 1.0, "
                       "glass bottles and lantern (refraction), wet glossy street, thin poles and cables, "
                       "lit windows 30-60 m; dark sky"),
+    # the fourth: small bright lights again, in a layout unlike night_market's, not tuned on
+    CorpusScene("sodium_tunnel", _planar([-1.0, 1.4, 0], [-0.6, 1.3, -10], 0.08), held_out=True,
+                group="held-out-4", scripts=(SCENE_SCRIPT, SCENE_SCRIPT_4),
+                about="road tunnel: rows of small sodium lamps far above 1.0, cars with tail-lights and glass, "
+                      "wet glossy road, lane studs, cable tray, emissive exit sign; dusk sky and lit skyline "
+                      "90-140 m through the mouth"),
 ]}
 TUNING = [n for n, s in SCENES.items() if not s.held_out]
 HELD_OUT = [n for n, s in SCENES.items() if s.held_out]
 HELD_OUT_2 = [n for n, s in SCENES.items() if s.group == "held-out-2"]
 HELD_OUT_3 = [n for n, s in SCENES.items() if s.group == "held-out-3"]
+HELD_OUT_4 = [n for n, s in SCENES.items() if s.group == "held-out-4"]
+# the night scenes: small lights far brighter than the capture's 8-bit range; reported as their own rows
+NIGHT = HELD_OUT_3 + HELD_OUT_4
 
 
 # ------------------------------------------------------------------------------ reference poses
@@ -324,6 +337,10 @@ def select(text: str) -> list[str]:
         return list(HELD_OUT_2)
     if text == "held-out-3":
         return list(HELD_OUT_3)
+    if text == "held-out-4":
+        return list(HELD_OUT_4)
+    if text == "night":
+        return list(NIGHT)
     names = [t for t in text.split(",") if t]
     bad = [n for n in names if n not in SCENES]
     if bad:
@@ -334,8 +351,9 @@ def select(text: str) -> list[str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.corpus.corpus", description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenes", default="all",
-                    help="all, tuning, held-out (all five), held-out-2 (the second pair), held-out-3 (the third, "
-                         "night_market) or NAME,NAME (default all)")
+                    help="all, tuning, held-out (every held-out scene), held-out-2 (the second pair), held-out-3 "
+                         "(night_market), held-out-4 (sodium_tunnel), night (both night scenes) or NAME,NAME "
+                         "(default all)")
     ap.add_argument("--cache", type=Path, default=None, help="cache folder (default ~/.cache/lfplay-corpus)")
     ap.add_argument("--samples", type=int, default=32)
     ap.add_argument("--reference-samples", type=int, default=128)
