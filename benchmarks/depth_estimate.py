@@ -13,7 +13,7 @@ Per scene (ground truth ignored by the estimate):
 
 3. speed (``--speed``): ``estimate_depth`` over the 80 kept cameras (each camera after the
    first seeded by its estimated neighbours, a band of planes around the seed) against the
-   full sweep per camera (``EstimateSettings(propagate=False)``, the path before the seeded
+   full sweep per camera (``EstimateSettings(propagate=False)``: no priors, no
    band), timed on ``--sample`` cameras and scaled to 80 (its cost is the same for every
    camera), alternating the two in ``--rounds`` rounds in one process (a shared machine's
    noise falls on both alike); printed as seconds and the ratio. Accuracy of the seeded band
