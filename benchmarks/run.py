@@ -56,6 +56,13 @@ GOALS = {
     "large_rig_decode_realtime_factor": (">=", 2.0),
     "large_rig_peak_mb": ("<=", 1024.0),
     "large_rig_missing_group_frames": ("<=", 0.0),
+    # the viewer and play at video rate (viewer_bench.py)
+    "viewer_preview_fps": (">=", 20.0),
+    "viewer_latency_ms_median": ("<=", 100.0),
+    "viewer_refine_after_stop_s": ("<=", 0.6),
+    "viewer_first_image_s": ("<=", 3.0),
+    "play_fps_512": (">=", 10.0),
+    "play_db_vs_full": ("<=", 0.5),
 }
 
 

@@ -49,6 +49,14 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _warm_cache() -> dict:
+    """Every kernel module in Warp's cache first (``lfplay.warmup``): the figures are a warm
+    cache's, as a user's second run sees them."""
+    from lfplay.warmup import warmup
+
+    return warmup("cpu")
+
+
 def _lines(path: Path) -> list[dict]:
     if not path.exists():
         return []
@@ -64,6 +72,7 @@ def viewer(asset: Path, work: Path, log=print) -> dict:
     if not Path(CHROMIUM).exists():
         return {"status": f"skipped: {CHROMIUM} is missing"}
     work.mkdir(parents=True, exist_ok=True)
+    _warm_cache()
     stats = work / "viewer-stats.jsonl"
     stats.unlink(missing_ok=True)
     port = _free_port()
@@ -184,6 +193,7 @@ def play(asset: Path, work: Path, frames: int = 48, log=print) -> dict:
     from lfplay.demo import demo_path
 
     work.mkdir(parents=True, exist_ok=True)
+    _warm_cache()
     p = lfplay.open(asset)
     poses = demo_path(p, frames)
     keys = [{"t": i / p.fps, "position": [float(v) for v in q.position], "orientation": [float(v) for v in q.orientation]}

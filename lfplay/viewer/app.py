@@ -1,9 +1,14 @@
 """The web viewer: a viser server whose browser cameras drive ``lfplay.Session`` renders.
 
-Each browser tab is a client with its own camera, controls and Session: a camera change
-submits a preview-size request (the session drops any request still waiting, so no stale
-pose queues) and the session refines it to full size once the camera rests. Every finished
-frame is sent to that tab as the background image.
+Each browser tab is a client with its own camera, controls and Session. A camera change
+submits a preview request (the session drops any request still waiting, so no stale pose
+queues); the session sizes previews from their measured cost for ``PREVIEW_FPS`` a second,
+and once the camera rests it refines the newest pose in passes, each sent as it finishes,
+a pass in progress abandoned the moment the camera moves again (``lfplay.playback.session``).
+Every finished frame is sent to that tab as the background image at once (the message is
+flushed rather than left for viser's send window) and, with ``stats``, logged as one JSON
+line (``StatsLog``). The kernels compile and the capture's one-off choices are made on a
+thread while the page is served; until then each tab's panel says what is happening.
 """
 
 from __future__ import annotations
