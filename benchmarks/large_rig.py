@@ -7,9 +7,13 @@ camera groups, and the central 4 x 4 of it, one stream. Plays one head path (1 m
 
 - ``large_rig_cost_ratio``: wall time per frame (decode + render) of the large rig over the
   small one, offline (every group the view reaches decoded);
-- ``large_rig_decode_realtime_factor``: frames per second the decoders deliver for the
-  groups the path needs, over 30 fps;
-- ``large_rig_peak_mb``: peak resident memory of the process after playback;
+- ``large_rig_decode_realtime_factor``: frames per second the decoders (two worker threads)
+  deliver for the groups each frame's render reads, the next frames' asked for behind them
+  as the player's prefetch does, over 30 fps (stream opening not counted);
+- ``large_rig_peak_mb``: peak resident memory of playback alone above its baseline: a child
+  process that only opens the built asset and plays the path (the baseline: its resident set
+  with the imports loaded, before the asset is opened); bounded by the decoded-tile cache
+  (``group_cache_mb``) plus the kernel states and decoders;
 - ``large_rig_missing_group_frames``: frames past the first second with a missing group when
   the path is played in real time at 30 fps (renders at a small size, the same field of view:
   what groups a view needs depends on its rays, not its pixel count);
@@ -106,22 +110,7 @@ def run(n: int, res: int, frames: int, view: int, cache: Path, log=print) -> dic
     poses = head_path(frames)
     fb, tb, sb = _play(big, poses, view)
     fs, ts, _ = _play(small, poses, view)
-    # decode alone: the groups the path needs, frame after frame
-    from lfplay.asset.stream import GroupStream
-
-    p = Player(big)
-    gf = p._groups()
-    alpha = p.depth_aperture["radius"] * gf.spacing
-    k = __import__("lfplay.geometry.camera", fromlist=["Intrinsics"]).Intrinsics.from_fov(view, view, 40.0)
-    need = [gf.needed(q, k, alpha) for q in poses]
-    p.close()
-    s = GroupStream(big, depth=True, workers=2)
-    t0 = time.perf_counter()
-    for i, g in enumerate(need):
-        s.want({(q, i): 0 for q in g} | {(q, min(i + 1, frames - 1)): 1 for q in g}, i)
-        s.get(i, g, None)
-    dec_fps = frames / (time.perf_counter() - t0)
-    s.close()
+    dec_fps, need = _decode_rate(big, poses, view)
     # real time: paced at 30 fps, small renders of the same rays
     p = Player(big, realtime=True)
     p.render(poses[0], 64, 64, focus="depth", t=0.0)
@@ -140,13 +129,80 @@ def run(n: int, res: int, frames: int, view: int, cache: Path, log=print) -> dic
     same = all(np.array_equal(p.render(poses[i], view, view, focus="depth", t=i / FPS).rgb, fb[i].rgb)
                for i in rng.integers(0, frames, 20))
     p.close()
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak = _playback_peak(big.path, frames, view)
     return {"rig": f"{n}x{n}", "camera_px": res, "frames": frames, "view_px": view, "groups": len(big.groups or [1]),
             "ms_per_frame_large": round(tb * 1e3, 1), "ms_per_frame_4x4": round(ts * 1e3, 1),
             "large_rig_cost_ratio": round(tb / ts, 3), "large_rig_decode_realtime_factor": round(dec_fps / FPS, 2),
-            "large_rig_peak_mb": round(peak, 1), "large_rig_missing_group_frames": missing,
-            "large_rig_seek_identical": bool(same),
-            "mean_groups_per_frame": round(float(np.mean([len(f.groups) for f in fb])), 2)}
+            "large_rig_peak_mb": round(peak["above_baseline_mb"], 1), "playback_peak_rss_mb": round(peak["peak_mb"], 1),
+            "group_cache_mb": peak["cache_mb"], "tile_cache_peak_mb": round(peak["tile_cache_peak_mb"], 1),
+            "large_rig_missing_group_frames": missing, "large_rig_seek_identical": bool(same),
+            "mean_groups_per_frame": round(float(np.mean([len(f.groups) for f in fb])), 2),
+            "mean_groups_decoded_per_frame": round(float(np.mean([len(g) for g in need])), 2)}
+
+
+def _decode_rate(big, poses, view, workers: int = 2):
+    """(frames per second the decoders deliver, the groups of each frame): per frame, the
+    groups the render of that pose reads (``GroupedFrames.needed``, depth mode, the
+    default aperture) asked for at once, and the next frames' groups behind them as the
+    player's prefetch asks (``prefetch_s`` ahead); the clock runs from frame 1 (frame 0
+    opens the streams) until the last frame's groups are all decoded."""
+    from lfplay.asset.stream import GroupStream
+    from lfplay.geometry.camera import Intrinsics
+
+    p = Player(big)
+    gf = p._groups()
+    alpha = p.depth_aperture["radius"] * gf.spacing
+    k = Intrinsics.from_fov(view, view, 40.0)
+    zs = gf.depths(True)
+    need = [gf.needed(q, k, alpha, zs) for q in poses]
+    ahead = int(math.ceil(gf.prefetch_s * FPS))
+    p.close()
+    s = GroupStream(big, depth=True, workers=workers)
+    try:
+        t0 = None
+        for i, g in enumerate(need):
+            req = {(q, i): 0 for q in g}
+            for j in range(1, ahead + 1):
+                if i + j < len(need):
+                    req.update({(q, i + j): j for q in need[i + j] if (q, i + j) not in req})
+            s.want(req, i)
+            s.get(i, g, None)
+            if t0 is None:
+                t0 = time.perf_counter()
+        return (len(need) - 1) / (time.perf_counter() - t0), need
+    finally:
+        s.close()
+
+
+def _playback_peak(asset_path, frames: int, view: int) -> dict:
+    """Peak memory of playback alone: a child process that only reads the built asset and
+    plays the path offline (``--play-peak``); its resident set before the asset is opened
+    (imports loaded) is the baseline."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--play-peak", str(asset_path),
+                          "--frames", str(frames), "--view", str(view)], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * resource.getpagesize() / 2**20
+
+
+def play_peak(asset_path, frames: int, view: int) -> dict:
+    """The child's side of ``_playback_peak``: {"baseline_mb", "peak_mb", "above_baseline_mb",
+    "cache_mb", "tile_cache_peak_mb"}."""
+    from lfplay.asset.stream import DEFAULT_GROUP_CACHE_MB
+
+    import lfplay.playback.groups  # noqa: F401 - the imports playback needs, before the baseline
+
+    base = _rss_mb()
+    a = read_asset(asset_path)
+    _, _, stream = _play(a, head_path(frames), view)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return {"baseline_mb": base, "peak_mb": peak, "above_baseline_mb": peak - base, "cache_mb": DEFAULT_GROUP_CACHE_MB,
+            "tile_cache_peak_mb": (stream.peak_bytes if stream is not None else 0) / 2**20}
 
 
 def section(ctx) -> dict:
@@ -165,7 +221,11 @@ def main(argv=None) -> int:
     ap.add_argument("--view", type=int, default=128)
     ap.add_argument("--cache", default=str(Path.home() / ".cache" / "lfplay-bench"))
     ap.add_argument("--out", default=None)
+    ap.add_argument("--play-peak", default=None, help=argparse.SUPPRESS)  # the child of _playback_peak
     a = ap.parse_args(argv)
+    if a.play_peak:
+        print(json.dumps(play_peak(a.play_peak, a.frames, a.view)))
+        return 0
     cache = Path(a.cache)
     cache.mkdir(parents=True, exist_ok=True)
     r = run(16, 512, 60, 512, cache) if a.full else run(a.rig, a.res, a.frames, a.view, cache)
