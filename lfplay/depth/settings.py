@@ -47,7 +47,9 @@ class EstimateSettings:
         lanes: cameras matched at once, each on a thread of its own (``propagate``): a
             camera's sources come from earlier waves of ``lanes`` cameras
             (``lfplay.depth.propagate.waves``), so the result depends on this setting, never on
-            the machine's core count. 1: one camera after another.
+            the machine's core count. 1 (the default): one camera after another, each seeded
+            by its two nearest estimated cameras; in a wave a camera's partner, often its
+            nearest, cannot be its source, and the farther sources cost accuracy at occlusions.
     """
 
     neighbours: int = 8
@@ -66,4 +68,4 @@ class EstimateSettings:
     refine_neighbours: int = 4
     propagate: bool = True
     reach: float = 1.5
-    lanes: int = 2
+    lanes: int = 1

@@ -164,6 +164,11 @@ def test_estimate_depth_every_camera_recovers_two_planes(capsys):
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 2 and all(ln.startswith("depth estimate: stage ") and ln.endswith(" s") for ln in lines)
     assert "1/2 full sweep" in lines[0] and "2/2 band" in lines[1]
+    # two cameras at a time (waves): every camera within the same bounds
+    out2 = estimate.estimate_depth(cams, imgs, 0.4, 3.0, settings.EstimateSettings(lanes=2))
+    for i, z in out2.items():
+        rel = (np.abs(z - zs[i]) / zs[i])[inner]
+        assert np.median(rel) < 0.02 and np.mean(rel < 0.05) > 0.8, (i, np.median(rel), np.mean(rel < 0.05))
 
 
 def test_spread_neighbours_take_longer_baselines():
