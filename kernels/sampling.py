@@ -201,17 +201,19 @@ def blend_sample(img: Tiles, dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3,
     weight), the weight in [OCCLUDER_FLOOR, 1] multiplying its aperture weight. Its 2x2
     footprint weighted by each texel's ``consistency``; where no texel there is an occluder
     (weights summing to CUBIC_MIN or more) and cubic > 0, bilinear + cubic x (Catmull-Rom -
-    bilinear) with weight 1 (cubic: ``Search.cubic``, 1 = Catmull-Rom, 0 = bilinear)."""
+    bilinear) with weight 1 (cubic: ``Search.cubic``, 1 = Catmull-Rom, 0 = bilinear); the
+    Catmull-Rom sample de-ringed (``deringing.fetch_bicubic_dering``: no ring round small
+    bright lights)."""
     if cubic >= 1.0:
         # Catmull-Rom in full: a clean footprint needs only its depth texels' weights (the
         # common case: the bilinear colour would go unread)
         if consistent_weight(dep, c, uvz[0], uvz[1], uvz[2], tol, img.h, img.w) >= _CUBIC_MIN:
-            col = fetch_bicubic(img, c, uvz[0], uvz[1])
+            col = deringing.fetch_bicubic_dering(img, c, uvz[0], uvz[1])
             return wp.vec4(col[0], col[1], col[2], 1.0)
         return fetch_consistent(img, dep, c, uvz[0], uvz[1], uvz[2], tol)
     cw = fetch_consistent(img, dep, c, uvz[0], uvz[1], uvz[2], tol)
     if cw[3] >= _CUBIC_MIN and cubic > 0.0:
-        col = fetch_bicubic(img, c, uvz[0], uvz[1])
+        col = deringing.fetch_bicubic_dering(img, c, uvz[0], uvz[1])
         if cubic < 1.0:
             lin = wp.vec3(cw[0], cw[1], cw[2]) / cw[3]
             col = lin + (col - lin) * cubic
@@ -223,3 +225,8 @@ def blend_sample(img: Tiles, dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3,
 def visible(dep: wp.array3d(dtype=float), c: int, uvz: wp.vec3, tol: float) -> bool:
     """True unless camera c's own depth shows an occluder in front of the point at uvz."""
     return fetch_depth(dep, c, uvz[0], uvz[1]) >= uvz[2] * (1.0 - tol)
+
+
+# Imported last: kernels/deringing.py builds on this module's texel access (Tiles, texel,
+# cr_weights); Warp resolves blend_sample's names when its kernels are built.
+from . import deringing  # noqa: E402

@@ -15,6 +15,7 @@ from lfplay.asset.depth import SKY_DEPTH
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.kernels.blend import MIN_WEIGHT_FRACTION
+from lfplay.kernels.deringing import CLIP_CONTRAST, CLIPPED
 from lfplay.kernels.common import FALLBACK_COVERAGE
 from lfplay.kernels.sampling import CUBIC_MIN, OCCLUDER_FLOOR, OCCLUDER_SLACK
 from lfplay.kernels.search import CLEAR_SHARE, EXTRA_CLEAR, EXTRA_SEARCH, SEGMENT_MARGIN
@@ -132,11 +133,32 @@ def bicubic(img, u, v):
     return out
 
 
+def bicubic_dering(img, u, v):
+    """Twin of kernels.deringing.fetch_bicubic_dering: ``bicubic`` clamped per channel to the
+    min and max of the 4x4 texels it weighs (no ring past the texels round a small light), then,
+    where those texels hold a clipped one (a channel at CLIPPED or more) and a range over
+    CLIP_CONTRAST, each channel's place t in its range steepened to t^2 (3 - 2 t)."""
+    ix, iy, _, _, w, h = _footprint(img.shape[:2], u, v)
+    lo = np.full((len(u), 3), np.inf)
+    hi = np.full((len(u), 3), -np.inf)
+    for b in range(4):
+        yy = np.clip(iy - 1 + b, 0, h - 1)
+        for a in range(4):
+            t = img[yy, np.clip(ix - 1 + a, 0, w - 1)]
+            lo, hi = np.minimum(lo, t), np.maximum(hi, t)
+    col = np.clip(bicubic(img, u, v), lo, hi)
+    d = hi - lo
+    light = (hi.max(axis=1) >= CLIPPED) & (d.max(axis=1) > CLIP_CONTRAST)
+    m = light[:, None] & (d > 0)
+    t = np.where(m, (col - lo) / np.where(m, d, 1.0), 0.0)
+    return np.where(m, lo + d * (t * t * (3.0 - 2.0 * t)), col)
+
+
 def blend_sample(img, dep, u, v, z, tol, cubic=1.0):
     """Twin of kernels.common.blend_sample: (weighted colour (N, 3), weight (N,)) of a camera
     that sees the points: its 2x2 footprint weighted by each texel's consistency, or, where no
-    texel there is an occluder and cubic > 0, bilinear + cubic x (Catmull-Rom - bilinear) with
-    weight 1."""
+    texel there is an occluder and cubic > 0, bilinear + cubic x (de-ringed Catmull-Rom -
+    bilinear, ``bicubic_dering``) with weight 1."""
     ix, iy, fx, fy, w, h = _footprint(img.shape[:2], u, v)
     x0, x1 = np.clip(ix, 0, w - 1), np.clip(ix + 1, 0, w - 1)
     y0, y1 = np.clip(iy, 0, h - 1), np.clip(iy + 1, 0, h - 1)
@@ -149,7 +171,7 @@ def blend_sample(img, dep, u, v, z, tol, cubic=1.0):
         wsum += wt
     clean = (wsum >= CUBIC_MIN) & (cubic > 0)
     lin = col[clean] / wsum[clean, None]
-    col[clean] = lin + (bicubic(img, u[clean], v[clean]) - lin) * cubic
+    col[clean] = lin + (bicubic_dering(img, u[clean], v[clean]) - lin) * cubic
     wsum[clean] = 1.0
     return col, wsum
 
