@@ -12,6 +12,7 @@ import warp as wp
 from .common import FALLBACK_COV
 from .lookup import APERTURE2_SLACK, RigCameras, distance, distance2, look, run_of
 from .rays import project
+from .reliability import Spread, spread_add, spread_out
 from .sampling import Tiles, blend_sample, fetch_bilinear, visible
 
 # A camera whose aperture weight is below this fraction of the nearest aperture camera's
@@ -126,9 +127,11 @@ def put(out_rgb: wp.array2d(dtype=wp.vec3), out_depth: wp.array2d(dtype=float), 
     out_cov[i, j] = r[3]
 
 
-def make_blend(window, in_view, nearest_pair, occlusion: bool):
+def make_blend(window, in_view, nearest_pair, occlusion: bool, reliability: bool = False):
     """The blend of a rig kind (``window``, ``in_view`` and its lookup's ``nearest_pair``: see
-    ``family.Family``); ``occlusion``: the depth-mode variant (occluded cameras do not see)."""
+    ``family.Family``); ``occlusion``: the depth-mode variant (occluded cameras do not see);
+    ``reliability``: the focus-plane variant, whose aperture colour goes through
+    ``reliability.reliable`` (towards the nearest cameras' sample where the cameras disagree)."""
     mode = 2 if occlusion else 1
 
     @wp.func
@@ -174,12 +177,18 @@ def make_blend(window, in_view, nearest_pair, occlusion: bool):
         # (colour, weight) of the cameras that see p, and of those that have it in their image
         # but behind their own depth (used only when nobody sees p): ``gather``
         sums = _Sums()
+        spr = Spread()  # (reliability) the rule's sums over the cameras that see p
+        inv_den = 1.0 / wp.max(alpha - dmin, 1.0e-30)
         occ = wp.static(1 if occlusion else 0)
         if n_in <= LISTED:
             for q in range(n_in):
                 wt = aperture_weight(listed_d[q], dmin, alpha, s)
                 if wt > 0.0:
-                    sums = gather(sums, sample(cams, colour, dep, listed[q], p, w, h, tol, occ, cubic), wt)
+                    sm = sample(cams, colour, dep, listed[q], p, w, h, tol, occ, cubic)
+                    sums = gather(sums, sm, wt)
+                    if wp.static(reliability):
+                        if sm[3] > 0.0:
+                            spr = spread_add(spr, wp.vec3(sm[0], sm[1], sm[2]), wt, (alpha - listed_d[q]) * inv_den, listed_d[q])
         else:
             for r in range(win[3]):
                 run = run_of(cams, win, r)
@@ -191,10 +200,16 @@ def make_blend(window, in_view, nearest_pair, occlusion: bool):
                     if dd < alpha:
                         wt = aperture_weight(dd, dmin, alpha, s)
                         if wt > 0.0:
-                            sums = gather(sums, sample(cams, colour, dep, c, p, w, h, tol, occ, cubic), wt)
+                            sm = sample(cams, colour, dep, c, p, w, h, tol, occ, cubic)
+                            sums = gather(sums, sm, wt)
+                            if wp.static(reliability):
+                                if sm[3] > 0.0:
+                                    spr = spread_add(spr, wp.vec3(sm[0], sm[1], sm[2]), wt, (alpha - dd) * inv_den, dd)
         wsum = sums[3]
         if wsum > 0.0:
             rgb = wp.vec3(sums[0], sums[1], sums[2]) / wsum
+            if wp.static(reliability):
+                rgb = spread_out(rgb, wsum, spr)
             return wp.vec4(rgb[0], rgb[1], rgb[2], 1.0)
         acc_o = wp.vec3(sums[4], sums[5], sums[6])
         wsum_o = sums[7]

@@ -79,21 +79,22 @@ def Family(rig_type, window, surface, bracket, focus_t, foot, module: str, proxi
     nearest = lookup.nearest
     k_nearest = lookup.k_nearest
     blend = {occ: make_blend(window, in_view, lookup.nearest_pair, occ) for occ in (False, True)}
+    # the focus-plane blend: the plain one with the reliability rule (``reliability``)
+    blend_plane = make_blend(window, in_view, lookup.nearest_pair, False, reliability=True)
     focus_depth = {proxy: make_focus_depth(proxy, window, foot, foot_view, segment_view, lookup, extra_window is not None)
                    for proxy in (False, True)}
-    blend_plain = blend[False]
 
     @wp.func
     def focus_pixel(rig: Any, colour: Tiles, dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3,
                     focus: float, alpha: float, s: float) -> tuple[wp.vec4, float]:
         """((r, g, b, coverage), t) of the focus-plane render along the unit ray o + t d (Cordingley 2017, section 7.4):
-        cross the rig surface and the focus surface, blend at the focus point; nothing where
-        the ray misses either."""
+        cross the rig surface and the focus surface, blend at the focus point (the blend's
+        reliability variant); nothing where the ray misses either."""
         sx = surface(rig, o, d)
         t_f = focus_t(rig, o, d, focus)
         if sx[3] >= FAR_DEPTH or t_f <= 0.0 or t_f >= FAR_DEPTH:
             return wp.vec4(0.0), 0.0
-        return blend_plain(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + d * t_f, alpha, s, 0.0, 0.0), t_f
+        return blend_plane(rig, colour, dep, wp.vec3(sx[0], sx[1], sx[2]), o + d * t_f, alpha, s, 0.0, 0.0), t_f
 
     @wp.kernel(enable_backward=False, module=module)
     def render_focus(

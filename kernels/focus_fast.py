@@ -33,6 +33,7 @@ from .common import FALLBACK_COV, FAR_DEPTH, GRAZING_EPS
 from .intersect import clip_edge
 from .lookup import APERTURE2_SLACK, MASK_CAMS, CamMask, RigCameras, run_of
 from .rays import View, band_row, pixel_dir, project, run_span
+from .reliability import Spread, spread_add, spread_out
 from .sampling import Tiles, fetch_bilinear, fetch_inside
 
 FAST_LIST = 48
@@ -374,6 +375,7 @@ def make_focus_fast(rig_type, window, surface, focus_t, in_view, listing_reach, 
                     dmin2 = wp.min(dmin2, ex * ex + ey * ey)
                 col = wp.vec3(0.0)
                 wsum = float(0.0)
+                spr = Spread()  # the reliability rule's sums (``reliability.reliable``)
                 if dmin2 < alpha2:
                     dmin = wp.sqrt(dmin2)
                     if dmin < alpha:
@@ -394,11 +396,14 @@ def make_focus_fast(rig_type, window, surface, focus_t, in_view, listing_reach, 
                                         u = (tab[q, UA] + tab[q, UB] * fj) * iz
                                         v = (tab[q, VA] + tab[q, VB] * fj) * iz
                                         if u >= 0.0 and v >= 0.0 and u <= fw and v <= fh:
-                                            col += fetch_inside(colour, cam[q], u, v) * wt
+                                            smp = fetch_inside(colour, cam[q], u, v)
+                                            col += smp * wt
                                             wsum += wt
+                                            spr = spread_add(spr, smp, wt, (alpha - dd) * inv_den, dd)
                 if wsum > 0.0:
                     iw = 1.0 / wsum
-                    put(out_rgb, out_depth, out_cov, i, j, wp.vec4(col[0] * iw, col[1] * iw, col[2] * iw, 1.0), t_f * dl)
+                    rgb = spread_out(wp.vec3(col[0] * iw, col[1] * iw, col[2] * iw), wsum, spr)
+                    put(out_rgb, out_depth, out_cov, i, j, wp.vec4(rgb[0], rgb[1], rgb[2], 1.0), t_f * dl)
                     continue
                 # nobody in the aperture has the point in view: the nearest listed camera that has,
                 # where nothing unlisted can be nearer and no other is as near (a tie breaks by index

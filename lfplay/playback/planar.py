@@ -14,6 +14,7 @@ from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.surfaces import PlaneSurface, typical_spacing
+from lfplay.kernels.reliability import NEAR_POWER
 from lfplay.playback.aperture import aperture_weights
 from lfplay.parallel import run_rows
 from lfplay.playback.search_settings import SearchSettings
@@ -128,7 +129,9 @@ class PlanarState(KernelState):
 
     # ------------------------------------------------------------------ refocus path
     def _refocus_shifts(self, pose: Pose, k: Intrinsics, focus: float, alpha: float, s: float):
-        """Per-camera (index, du, dv, weight) when the refocus fast path applies, else None.
+        """Per-camera (order, du, dv, weight, near weight, aperture distance) when the
+        refocus fast path applies, else None (the near weight and the distance: the reliability
+        rule's, ``kernels/reliability.py``).
 
         It applies when the rig's cameras are parallel (one orientation, looking along
         -normal, centres on the plane, one focal length and size; shifted sensors allowed)
@@ -153,21 +156,26 @@ class PlanarState(KernelState):
         order = np.lexsort((np.arange(len(dd)), dd))  # nearest first, ties by index (as the kernels)
         du = centres[:, 0] - k.cx - k.fx * (self.cam_uv[:, 0] - ab[0]) / focus
         dv = centres[:, 1] - k.cy + k.fy * (self.cam_uv[:, 1] - ab[1]) / focus
-        w = aperture_weights(dd, alpha, s)[1].astype(np.float32)
-        return order, du, dv, w
+        inside, w = aperture_weights(dd, alpha, s)
+        dmin = float(np.where(inside, dd, alpha).min())
+        ratio = np.clip((alpha - dd) / max(alpha - dmin, 1e-30), 0.0, 1.0)
+        near = np.where(w > 0, ratio ** NEAR_POWER, 0.0).astype(np.float32)
+        return order, du, dv, w.astype(np.float32), near, dd
 
     def _refocus(self, pose, k, focus, shifts, out_rgb, out_depth, out_cov, threads):
         wp = warp()
-        order, du, dv, w = shifts
+        order, du, dv, w, near, dist = shifts
         h, wd = k.height, k.width
         active = order[w[order] > 0]
         dev = self.device
         args = [self.colour, wp.array(active.astype(np.int32), dtype=int, device=dev),
                 wp.array(np.stack([du[active], dv[active], w[active]], 1).astype(np.float32), dtype=wp.vec3, device=dev),
+                wp.array(np.stack([near[active], dist[active]], 1).astype(np.float32), dtype=wp.vec2, device=dev),
                 wp.array(order.astype(np.int32), dtype=int, device=dev),
                 wp.array(np.stack([du[order], dv[order]], 1).astype(np.float32), dtype=wp.vec2, device=dev),
                 wp.vec3(*self.surface.normal.astype(np.float32)), float(focus),
-                wp.empty((h, wd), dtype=wp.vec4, device=dev)]  # each row's accumulators (a thread zeroes its own)
+                wp.empty((h, wd), dtype=wp.vec4, device=dev),  # each row's accumulators (a thread zeroes its own)
+                wp.empty((h, wd), dtype=float, device=dev)]
         run_rows(lambda r0, step, block, n: wp.launch(self.kernels.refocus_rows, dim=(n, 1),
                                                       inputs=[self._view(pose, k, r0, step, block), *args],
                                                       outputs=[out_rgb, out_depth, out_cov], device=dev),

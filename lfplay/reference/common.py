@@ -21,6 +21,7 @@ from lfplay.kernels.sampling import CUBIC_MIN, OCCLUDER_FLOOR, OCCLUDER_SLACK
 from lfplay.kernels.search import CLEAR_SHARE, EXTRA_CLEAR, EXTRA_SEARCH, SEGMENT_MARGIN
 from lfplay.playback.search_settings import SearchSettings
 from lfplay.reference.fill import extend
+from lfplay.reference.reliability import near_weight, reliable
 
 FAR = 1.0e30  # "nothing there" in a depth tile, as the kernels read it
 
@@ -353,16 +354,22 @@ def focus_depth(o, d, x, cam_x, t_lo, t_hi, sp: SearchSettings, cams, dep, proxi
     return best
 
 
-def blend(cams, colour, dep, p, x, cam_x, alpha, s, occlusion, tol, valid, cubic=1.0):
+def blend(cams, colour, dep, p, x, cam_x, alpha, s, occlusion, tol, valid, cubic=1.0, reliability=False):
     """Twin of the kernels' blend, in the one fallback order: the aperture's cameras that see
     p (coverage 1), else the nearest camera that sees p (FALLBACK_COVERAGE), with occlusion
     then the aperture's cameras that have p in view, else the nearest such camera
     (FALLBACK_COVERAGE), else nothing (0); with occlusion the cameras that see p give
-    ``blend_sample`` (Catmull-Rom by weight cubic). Returns rgb (N, 3), coverage (N,)."""
+    ``blend_sample`` (Catmull-Rom by weight cubic). ``reliability`` (the focus-plane blend):
+    the aperture's colour goes through ``reliability.reliable`` (towards the nearest cameras'
+    sample where the cameras disagree). Returns rgb (N, 3), coverage (N,)."""
     n = len(p)
     h, w = colour.shape[1:3]
     dist = np.linalg.norm(x[:, None, :] - cam_x[None, :, :], axis=-1)  # (N, C)
     inside, wgt = aperture_weights(dist, alpha, s)
+    if reliability:  # each camera's sample, weight and near weight (r^NEAR_POWER of the aperture ratio)
+        dmin = np.min(np.where(inside, dist, alpha), axis=-1, keepdims=True)
+        ratio = np.clip((alpha - dist) / np.maximum(alpha - dmin, 1e-30), 0.0, 1.0)
+        r_smp, r_w = np.zeros((n, len(cams), 3)), np.zeros((n, len(cams)))
     acc, wsum = np.zeros((n, 3)), np.zeros(n)
     acc_o, wsum_o = np.zeros((n, 3)), np.zeros(n)  # in view, behind the camera's own depth
     dsee = np.full(dist.shape, np.inf)  # distances of the cameras that see p
@@ -385,6 +392,9 @@ def blend(cams, colour, dep, p, x, cam_x, alpha, s, occlusion, tol, valid, cubic
             else:
                 acc[m] += col[m]
                 wsum[m] += wgt[m, c]
+                if reliability:
+                    r_smp[m, c] = col[m] / wgt[m, c][:, None]
+                    r_w[m, c] = wgt[m, c]
             m = ok & ~seen
             acc_o[m] += col[m]
             wsum_o[m] += wgt[m, c]
@@ -392,6 +402,8 @@ def blend(cams, colour, dep, p, x, cam_x, alpha, s, occlusion, tol, valid, cubic
     cov = np.zeros(n)
     done = wsum > 0
     rgb[done] = acc[done] / wsum[done, None]
+    if reliability:
+        rgb[done] = reliable(r_smp[done], r_w[done], near_weight(ratio[done]), dist[done])[0]
     cov[done] = 1.0
 
     def nearest(sel, d):

@@ -55,5 +55,6 @@ def render(surface: PlaneSurface, cameras: list[Camera], colour: np.ndarray, dep
     else:
         occlusion, tol, cubic = False, 0.0, 0.0
     t_f = np.where(valid, t_f, 0.0)
-    rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, cam_x, alpha, s, occlusion, tol, valid, cubic)
+    rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, cam_x, alpha, s, occlusion, tol, valid, cubic,
+                     reliability=focus != "depth")
     return finish(rgb, cov, t_f, valid, k)

@@ -73,7 +73,7 @@ def render(surface: SphereSurface, cameras: list[Camera], colour: np.ndarray, de
         occlusion, tol, cubic = False, 0.0, 0.0
     t_f = np.where(valid, t_f, 0.0)
     rgb, cov = blend(cams, colour, dep, o + d * t_f[:, None], x, radius * cam_dir, alpha, s, occlusion, tol, valid,
-                     cubic)
+                     cubic, reliability=focus != "depth")
     return finish(rgb, cov, t_f, valid, k)
 
 
