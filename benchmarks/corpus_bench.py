@@ -2,7 +2,8 @@
 
     python -m benchmarks.corpus_bench --out DIR [--scenes all|tuning|held-out|NAME,...] [--maps N]
 
-Per corpus scene (``benchmarks/corpus``) and per reference-view kind (inside, between, front,
+Per corpus scene (``benchmarks/corpus``; the tuning, held-out and night scenes, ``corpus.NIGHT``,
+in tables of their own) and per reference-view kind (inside, between, front,
 behind, edge), four rows: lfplay depth-based playback (the Player's defaults), lfplay's best
 single focus plane (the best of a sweep of focus distances, chosen per view against the
 reference: an oracle for that mode), the seed's algorithm (``benchmarks/seed_baseline.py``,
@@ -282,7 +283,7 @@ def goals(res) -> dict:
         fl = _mean([v.get("floor_capture_spp") for v in ins])
         e = bk.get("edge", {})
         out[sc["scene"]] = {
-            "held_out": sc["held_out"],
+            "held_out": sc["held_out"], "night": sc["scene"] in CORPUS.NIGHT,
             "inside_lfplay": lf, "inside_seed": sd, "inside_floor": fl,
             "inside_met": None if lf is None else bool(lf >= sd + 1.5 or (fl is not None and lf >= fl - 0.5)),
             "edge_lfplay": e.get("lfplay_depth", {}).get("psnr"), "edge_seed": e.get("seed", {}).get("psnr"),
@@ -301,11 +302,15 @@ def markdown(res) -> str:
              "ms per frame, median (lfplay: Warp CPU; seed and nearest: NumPy). `floor` = PSNR of a second "
              "render of the same views at capture samples (32 spp, another seed): what a perfect reconstruction "
              "from the captures would score.", ""]
-    for held in (False, True):
-        scs = [s for s in res["scenes"] if s["held_out"] == held]
+    night = set(CORPUS.NIGHT)
+    for title, pick in (("### Tuning scenes", lambda s: not s["held_out"]),
+                        ("### Held-out scenes (not tuned on)", lambda s: s["held_out"] and s["scene"] not in night),
+                        ("### Night scenes (held out: small lights far brighter than the capture's 8-bit range)",
+                         lambda s: s["scene"] in night)):
+        scs = [s for s in res["scenes"] if pick(s)]
         if not scs:
             continue
-        lines.append("### Held-out scenes (not tuned on)" if held else "### Tuning scenes")
+        lines.append(title)
         lines.append("")
         lines.append("| scene | rig | kind | views | lfplay depth | lfplay best plane | seed | nearest | floor |")
         lines.append("|---|---|---|---|---|---|---|---|---|")
@@ -346,7 +351,8 @@ def markdown(res) -> str:
     lines += ["", "### Goals (inside = inside + between views)", "",
               "| scene | inside: lfplay / seed / floor | met | edge: lfplay / seed | met |", "|---|---|---|---|---|"]
     for name, g in res["goals"].items():
-        lines.append(f"| {name}{' (held out)' if g.get('held_out') else ''} | {_f(g['inside_lfplay'])} / {_f(g['inside_seed'])} / {_f(g['inside_floor'])} | "
+        tag = " (night, held out)" if g.get("night") else " (held out)" if g.get("held_out") else ""
+        lines.append(f"| {name}{tag} | {_f(g['inside_lfplay'])} / {_f(g['inside_seed'])} / {_f(g['inside_floor'])} | "
                      f"{g['inside_met']} | {_f(g['edge_lfplay'])} / {_f(g['edge_seed'])} | {g['edge_met']} |")
     lines.append("")
     return "\n".join(lines)
