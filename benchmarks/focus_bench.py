@@ -1,13 +1,18 @@
 """Benchmark: the default focus plane and the default render of depthless captures.
 
-    python -m benchmarks.focus_bench --out DIR [--sets hci,stanford,grid,photos] [--work DIR]
+    python -m benchmarks.focus_bench --out DIR [--sets hci,stanford,grid,photos,photos_wide] [--work DIR]
 
 Per data set (each imported without depth, one camera held out as the reference view):
 the PSNR of the held-out view played with the asset's defaults (``focus="plane"``), the best
 single focus plane (a sweep of planes over the scene's disparity range, refined around the
 best: an oracle that looks at the reference), the nearest capture camera's image reprojected
-through the default plane, and the nearest photo shown as it is. PSNR in dB over the view
-without a border of 1/32 of its size. Writes ``DIR/focus.json`` and prints a table.
+through the default focus surface, and the nearest photo shown as it is. PSNR in dB over the
+view without a border of 1/32 of its size. Writes ``DIR/focus.json`` and prints a table.
+
+The photo sets are the path tracer's pictures of one object from scattered cameras, written as
+a transforms.json with images and imported as photos are (no depth): ``photos`` a cap of
+cameras in front of it, ``photos_wide`` fewer cameras spread around it (a phone walked around
+an object: a wide baseline, where the aperture blend ghosts).
 """
 
 from __future__ import annotations
@@ -26,6 +31,9 @@ if __package__ in (None, ""):
     __package__ = "benchmarks"
 
 REPO = Path(__file__).resolve().parents[1]
+# the wide-baseline photo set: the ``object`` scene from this many cameras within +- these
+# azimuths and elevations (radians) at this distance, this many pixels square
+WIDE_CAMERAS, WIDE_AZIMUTH, WIDE_ELEVATION, WIDE_DISTANCE, WIDE_RES = 48, 1.4, 0.4, 2.0, 128
 DATA = REPO.parent / "shared" / "data"
 
 
@@ -49,8 +57,13 @@ def nearest_reprojected(asset, ref, focus: float):
         n = s.normal
         plane_o = s.origin - n * focus
         t = ((plane_o - o) @ n) / (d @ n)
-    else:
-        t = np.full(o.shape[:2], focus)
+    else:  # the concentric focus sphere as the sphere kernels meet it (the point at that distance on a miss)
+        from lfplay.reference.sphere import ray_sphere
+
+        inward = s.facing == "in"
+        fr = max(s.radius - focus, 0.01 * s.radius) if inward else s.radius + focus
+        t0, t1, hit = ray_sphere(o, d, s.center, fr)
+        t = np.where(hit, t0 if inward else t1, focus)
     p = o + d * t[..., None]
     uv, z = asset.cameras[j].project(p)
     h, w = img.shape[:2]
@@ -121,10 +134,15 @@ def grid_from_hci(src: Path, dst: Path) -> Path:
     return dst
 
 
-def photo_set(dst: Path, n: int = 24, res: int = 96, spp: int = 16, seed: int = 3) -> Path:
+def photo_set(dst: Path, n: int = 24, res: int = 96, spp: int = 16, seed: int = 3, azimuth: float = 0.45,
+              elevation: float = 0.25, central_first: bool = False, scene: str = "occlusion",
+              distance: float = 3.0) -> Path:
     """A small transforms.json photo set from the path tracer: ``n`` cameras scattered over a
-    cap in front of the ``occlusion`` scene, looking at its centre, plus the frames written as
-    PNG (no depth)."""
+    cap in front of built-in ``scene`` (azimuths and elevations uniform within +-``azimuth``,
+    +-``elevation`` radians; distances within 10 % of ``distance``), looking at its centre,
+    plus the frames written as PNG (no depth). ``central_first``: the camera nearest the cap's
+    centre is named p00 (the one the benchmark holds out: a view inside the set, as a
+    validation photo is, rather than at its edge)."""
     from lfplay.asset.images import write_png
     from lfplay.capture import scenes
     from lfplay.geometry.camera import Camera, Intrinsics
@@ -137,11 +155,14 @@ def photo_set(dst: Path, n: int = 24, res: int = 96, spp: int = 16, seed: int = 
     k = Intrinsics.from_fov(res, res, 40.0)
     cams = []
     for i in range(n):
-        az, el = rng.uniform(-0.45, 0.45), rng.uniform(-0.25, 0.25)
-        r = 3.0 + rng.uniform(-0.3, 0.3)
+        az, el = rng.uniform(-azimuth, azimuth), rng.uniform(-elevation, elevation)
+        r = distance * (1.0 + rng.uniform(-0.1, 0.1))
         p = r * np.array([math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)])
-        cams.append(Camera(Pose.look_at(p, (0, 0, 0), (0, 1, 0)), k, f"p{i:02d}"))
-    sc = scenes.get("occlusion")
+        cams.append((abs(az) / azimuth + abs(el) / elevation, p))
+    if central_first:
+        cams.sort(key=lambda c: c[0])
+    cams = [Camera(Pose.look_at(p, (0, 0, 0), (0, 1, 0)), k, f"p{i:02d}") for i, (_, p) in enumerate(cams)]
+    sc = scenes.get(scene)
     (dst / "images").mkdir(parents=True, exist_ok=True)
     frames = []
     for cam in cams:
@@ -158,7 +179,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", required=True)
     ap.add_argument("--work", default=None, help="folder for the imported assets (default: OUT/assets)")
-    ap.add_argument("--sets", default="hci,stanford,grid,photos")
+    ap.add_argument("--sets", default="hci,stanford,grid,photos,photos_wide")
     ap.add_argument("--reimport", action="store_true")
     ap.add_argument("--no-tune", action="store_true", help="keep the importers' own default focus")
     a = ap.parse_args(argv)
@@ -213,6 +234,11 @@ def main(argv=None) -> int:
         js = photo_set(work / "photos_src")
         p = imported("photos", "transforms", js, ("p00",))
         rows.append(measure("photos/occlusion (synthetic)", p, (0.5, 30.0), log))
+    if "photos_wide" in sets:
+        js = photo_set(work / "photos_wide_src", n=WIDE_CAMERAS, res=WIDE_RES, azimuth=WIDE_AZIMUTH,
+                       elevation=WIDE_ELEVATION, central_first=True, scene="object", distance=WIDE_DISTANCE)
+        p = imported("photos_wide", "transforms", js, ("p00",))
+        rows.append(measure("photos/object wide (synthetic)", p, (0.3, 10.0), log))
     (out / "focus.json").write_text(json.dumps(rows, indent=1))
     return 0
 
