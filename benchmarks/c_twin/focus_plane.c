@@ -23,6 +23,8 @@
 #define FAR_DEPTH 1.0e30f
 #define MIN_WEIGHT 0.05f
 #define APERTURE2_SLACK 1.0e-4f
+#define SPREAD_LO 0.03f  /* kernels/reliability.py SPREAD_LO */
+#define SPREAD_HI 0.09f  /* kernels/reliability.py SPREAD_HI */
 
 typedef struct { float x, y, z; } v3;
 static inline v3 V(float x, float y, float z) { v3 r = {x, y, z}; return r; }
@@ -102,6 +104,33 @@ static void fetch_bilinear(const Rig *R, int c, float u, float v, float *out) {
     texel_add(t, R->w, y0, x1, fx * (1.0f - fy), out);
     texel_add(t, R->w, y1, x0, (1.0f - fx) * fy, out);
     texel_add(t, R->w, y1, x1, fx * fy, out);
+}
+
+/* kernels/reliability.py: the focus-plane blend's reliability rule */
+static inline float near_weight(float r) {
+    float r2 = r < 0.0f ? 0.0f : (r > 1.0f ? 1.0f : r);
+    r2 = r2 * r2; float r4 = r2 * r2, r8 = r4 * r4, r16 = r8 * r8;
+    return r16 * r16;
+}
+
+/* spr: sum w|c|^2, sum v c (3), sum v, sum w d, sum v d */
+static inline void spread_add(float *spr, const float *c, float wt, float r, float d) {
+    float v = near_weight(r);
+    spr[0] += (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) * wt;
+    spr[1] += c[0] * v; spr[2] += c[1] * v; spr[3] += c[2] * v; spr[4] += v;
+    spr[5] += wt * d; spr[6] += v * d;
+}
+
+static inline void spread_out(float *m, float wsum, const float *spr) {
+    float sq = spr[0] / wsum, var3 = sq - (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]);
+    float dm = spr[5] / wsum, dn = spr[6] / maxf(spr[4], 1.0e-30f), em = dm * dm, en = dn * dn;
+    if (!(var3 > 3.0f * SPREAD_LO * SPREAD_LO) || spr[4] <= 0.0f || em <= 0.0f) return;
+    float x = (sqrtf(var3 / 3.0f) - SPREAD_LO) / (SPREAD_HI - SPREAD_LO);
+    x = x < 0.0f ? 0.0f : (x > 1.0f ? 1.0f : x);
+    float g = 1.0f - en / em;
+    g = g < 0.0f ? 0.0f : (g > 1.0f ? 1.0f : g);
+    float t = x * x * (3.0f - 2.0f * x) * g;
+    for (int q = 0; q < 3; ++q) m[q] = m[q] + (spr[1 + q] / spr[4] - m[q]) * t;
 }
 
 /* fetch_inside: the footprint without clamping where it is inside, weighted by wt into acc */
@@ -260,7 +289,7 @@ long focus_plane(const float *rig, const int *gi, const int *cell_start, const i
                     float ex = xu - tab[q][0], ey = xv - tab[q][1];
                     dmin2 = minf(dmin2, ex * ex + ey * ey);
                 }
-                float col[3] = {0.0f, 0.0f, 0.0f}, wsum = 0.0f;
+                float col[3] = {0.0f, 0.0f, 0.0f}, wsum = 0.0f, spr[7] = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
                 if (dmin2 < alpha2) {
                     float dmin = sqrtf(dmin2);
                     if (dmin < alpha) {
@@ -278,8 +307,11 @@ long focus_plane(const float *rig, const int *gi, const int *cell_start, const i
                                         float iz = 1.0f / z;
                                         float u = (tab[q][2] + tab[q][5] * fj) * iz, v = (tab[q][3] + tab[q][6] * fj) * iz;
                                         if (u >= 0.0f && v >= 0.0f && u <= fw && v <= fh) {
-                                            fetch_inside_add(&R, cam[q], u, v, wt, col);
+                                            float smp[3] = {0.0f, 0.0f, 0.0f};
+                                            fetch_inside_add(&R, cam[q], u, v, 1.0f, smp);
+                                            col[0] += smp[0] * wt; col[1] += smp[1] * wt; col[2] += smp[2] * wt;
                                             wsum += wt;
+                                            spread_add(spr, smp, wt, (alpha - dd) * inv_den, dd);
                                         }
                                     }
                                 }
@@ -288,8 +320,9 @@ long focus_plane(const float *rig, const int *gi, const int *cell_start, const i
                     }
                 }
                 if (wsum > 0.0f) {
-                    float iw = 1.0f / wsum;
-                    put(out, W, i, j, col[0] * iw, col[1] * iw, col[2] * iw);
+                    float iw = 1.0f / wsum, m[3] = {col[0] * iw, col[1] * iw, col[2] * iw};
+                    spread_out(m, wsum, spr);
+                    put(out, W, i, j, m[0], m[1], m[2]);
                     continue;
                 }
                 if (!fb_built) {
