@@ -167,7 +167,7 @@ def test_occluder_texels_do_not_bleed_into_the_sample(rng):
     # clear of the edge: Catmull-Rom, weight 1
     uc = rng.uniform(10.5, 13.5, n)
     cc, wc = ref_common.blend_sample(img, dep, uc, v, z, tol)
-    assert (wc == 1.0).all() and np.allclose(cc, ref_common.bicubic(img, uc, v))
+    assert (wc == 1.0).all() and np.allclose(cc, ref_common.bicubic_dering(img, uc, v))
     # Warp against NumPy, both cases
     uu, vv, zz = np.concatenate([u, uc]), np.concatenate([v, v]), np.concatenate([z, z])
     out = wp.zeros(2 * n, dtype=wp.vec4, device="cpu")
@@ -219,14 +219,14 @@ def _sample_w(img: Tiles, dep: wp.array3d(dtype=float), uvz: wp.array(dtype=wp.v
 
 @pytest.mark.parametrize("cubic", [0.0, 0.3, 1.0])
 def test_blend_sample_weight_matches_numpy(rng, cubic):
-    """Clean footprints: bilinear + cubic x (Catmull-Rom - bilinear), Warp as its NumPy twin."""
+    """Clean footprints: bilinear + cubic x (de-ringed Catmull-Rom - bilinear), Warp as its NumPy twin."""
     h, w = 16, 16
     img = rng.uniform(0.0, 1.0, (h, w, 3))
     dep = np.full((h, w), 4.0)
     n = 300
     u, v, z = rng.uniform(2.0, 14.0, n), rng.uniform(2.0, 14.0, n), np.full(n, 4.0)
     col, wt = ref_common.blend_sample(img, dep, u, v, z, 0.03, cubic)
-    lin, cr = ref_common.bilinear(img, u, v), ref_common.bicubic(img, u, v)
+    lin, cr = ref_common.bilinear(img, u, v), ref_common.bicubic_dering(img, u, v)
     assert np.allclose(col / wt[:, None], lin + cubic * (cr - lin), atol=1e-9)
     out = wp.zeros(n, dtype=wp.vec4, device="cpu")
     wp.launch(_sample_w, dim=n, inputs=[upload_colour(img[None], "cpu"),
