@@ -107,6 +107,14 @@ class Viewer:
         self.stats_log = StatsLog(stats) if stats is not None else None
         self.ready = threading.Event()  # kernels compiled and the capture's one-off choices made
         self.status = "starting"  # what the page says until ready
+        from lfplay import kernel_cache
+        from lfplay.warmup import modules
+
+        modules()  # every kernel module imported: warmup compiles all of them, the estimate counts them all
+        self._todo = kernel_cache.pending(player.device)
+        if not self._todo:  # nothing to compile: load before serving, so the page loads on a quiet machine
+            self._load()
+            self.ready.set()
 
         self.guard = Guard(host, port, token)  # the websocket's Origin, and the token where there is one
         with self.guard.serving():
@@ -131,8 +139,9 @@ class Viewer:
         self.server.on_client_disconnect(self._disconnect)
         self._ticker = threading.Thread(target=self._tick, name="lfplay-viewer-play", daemon=True)
         self._ticker.start()
-        self._warmer = threading.Thread(target=self._warm, name="lfplay-viewer-warm", daemon=True)
-        self._warmer.start()
+        if not self.ready.is_set():
+            self._warmer = threading.Thread(target=self._warm, name="lfplay-viewer-warm", daemon=True)
+            self._warmer.start()
 
     @property
     def url(self) -> str:
@@ -146,27 +155,29 @@ class Viewer:
             return float(np.linalg.norm(self.default_pose.position - s.center))
         return self.focus_default
 
+    def _load(self) -> None:
+        """The capture's one-off choices (noise estimate, depth aperture) and frame 0 decoded,
+        each kernel the first frame needs loaded, so the first browser's first frame costs a
+        frame and nothing more."""
+        for focus in (["depth"] if self.need_depth else []) + [self.focus_default]:
+            self.player.render(self.default_pose, 16, 16, self.fov_deg, focus=focus)
+
     def _warm(self) -> None:
-        """On its own thread while the page is served: compile the kernels that are not in
-        Warp's cache (``lfplay.warmup``; the page says how long it expects), then make the
-        capture's one-off choices (noise estimate, depth aperture) and decode frame 0, so the
-        first browser's first frame costs a frame and nothing more. Tabs that connect
-        meanwhile wait for ``ready``."""
+        """Where kernels are not in Warp's cache, on its own thread while the page is served:
+        compile them (``lfplay.warmup``; the page says how long it expects), then ``_load``.
+        Tabs that connect meanwhile wait for ``ready``. (With a warm cache ``__init__`` loads
+        before serving instead: the page's own load then has the machine to itself.)"""
         from lfplay import kernel_cache
-        from lfplay.warmup import modules, warmup
+        from lfplay.warmup import warmup
 
         try:
-            modules()  # every kernel module imported: warmup compiles all of them, the estimate counts them all
-            todo = kernel_cache.pending(self.player.device)
-            if todo:
-                cores = max(1, os.cpu_count() or 1)
-                est = kernel_cache.SECONDS_PER_MODULE * len(todo) / cores
-                self._say(f"compiling {len(todo)} kernel modules (first run on this machine only), about {est:.0f} s")
-                kernel_cache.notice(self.player.device, "viewer")
-                warmup(self.player.device)
+            cores = max(1, os.cpu_count() or 1)
+            est = kernel_cache.SECONDS_PER_MODULE * len(self._todo) / cores
+            self._say(f"compiling {len(self._todo)} kernel modules (first run on this machine only), about {est:.0f} s")
+            kernel_cache.notice(self.player.device, "viewer")
+            warmup(self.player.device)
             self._say("loading the light field")
-            for focus in (["depth"] if self.need_depth else []) + [self.focus_default]:
-                self.player.render(self.default_pose, 16, 16, self.fov_deg, focus=focus)
+            self._load()
         except Error as e:  # the tabs show it; rendering will say it again on each frame
             self._say(f"cannot render: {e}")
         with self._lock:
