@@ -57,6 +57,12 @@ def cancel_when(check):
         _CANCEL.check = prev
 
 
+def current_cancel():
+    """This thread's ``cancel_when`` check (None outside one), for work handed to other
+    threads that should stop with it (``cancel_when(current_cancel())`` there)."""
+    return getattr(_CANCEL, "check", None)
+
+
 def _guarded(fn, check):
     """``fn`` that raises ``Cancelled`` instead of running once ``check()`` is true."""
     if check is None:

@@ -23,7 +23,7 @@ from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
 from lfplay.playback import crossval
 from lfplay.playback import focus as focus_search
 from lfplay.playback.noise import cubic_weight, estimate_sigma
-from lfplay.parallel import default_threads, reserve
+from lfplay.parallel import cancel_when, current_cancel, default_threads, reserve
 from lfplay.playback.planar import PlanarState
 from lfplay.playback.sphere import SphereState
 from lfplay.playback.sphere import default_pose as sphere_default_pose
@@ -544,7 +544,13 @@ class Player:
         if n >= 2 and is_cpu(self.device) and self._settled(t, kw):
             reserve(n)  # both eyes' launches share the band pool
             kw1 = dict(kw, threads=max(1, n // 2))
-            return tuple(_eye_pool().map(lambda q: self.render(eyes[q], t=t, temporal=temporal[q], **kw1), (0, 1)))
+            check = current_cancel()  # a caller's cancel scope holds on the eyes' threads too
+
+            def eye(q):
+                with cancel_when(check):
+                    return self.render(eyes[q], t=t, temporal=temporal[q], **kw1)
+
+            return tuple(_eye_pool().map(eye, (0, 1)))
         return tuple(self.render(e, t=t, temporal=tm, threads=threads, **kw) for e, tm in zip(eyes, temporal))
 
     def _settled(self, t, kw) -> bool:

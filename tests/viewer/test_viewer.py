@@ -227,26 +227,33 @@ def test_session_previews_while_moving_then_refines(assets):
             Session(player, 8, 8, preview_scale=0.5, preview_fps=0)
 
 
-def test_session_abandons_a_refinement_when_a_new_pose_arrives(assets):
+@pytest.mark.parametrize("stereo", [False, True])
+def test_session_abandons_a_refinement_when_a_new_pose_arrives(assets, stereo):
     """A refinement in progress stops between row bands once a newer request waits: the newer
-    pose's frame comes next, and nothing of the abandoned pass is ever shown."""
+    pose's frame comes next, and nothing of the abandoned pass is ever shown (a stereo pair's
+    eyes render on their own threads and stop with it)."""
     import threading
 
     player = lfplay.open(assets["anim"])
     a_pose, b_pose = Pose((0.02, 0, 3)), Pose((-0.03, 0.01, 3))
     real = player.render
-    started = threading.Event()
+    armed, started = threading.Event(), threading.Event()
 
-    def render(pose, *args, **kw):  # a full-size pass of pose A: tell the test, give it time to submit B
-        if kw.get("width") == 96 and np.allclose(pose.position, a_pose.position) and not started.is_set():
+    def render(pose, *args, **kw):  # pose A's first full-size pass: tell the test, give it time to submit B
+        if kw.get("width") == 96 and armed.is_set():
+            armed.clear()
             started.set()
             time.sleep(0.2)
         return real(pose, *args, **kw)
 
     player.render = render
     shown = []
-    with Session(player, 96, 72, 40.0, focus="depth", preview_scale=0.25, refine_after=0.02,
+    with Session(player, 96, 72, 40.0, focus="depth", preview_scale=0.25, refine_after=0.02, stereo=stereo,
                  on_frame=lambda f, st: shown.append((s.latest_request, f))) as s:
+        s.wait(s.submit(Pose((0.0, 0.0, 3.0)), 0.0, preview=True))  # every one-off choice made
+        _wait_final(s)
+        shown.clear()
+        armed.set()
         s.submit(a_pose, 0.0, preview=True)
         assert started.wait(20)
         s.submit(b_pose, 0.0, preview=True)
@@ -254,7 +261,11 @@ def test_session_abandons_a_refinement_when_a_new_pose_arrives(assets):
         stats = s.latest()[1]
     assert stats.abandoned >= 1
     assert _same_pose(req["pose"], b_pose)
-    np.testing.assert_array_equal(frame.rgb, real(b_pose, 96, 72, 40.0, focus="depth").rgb)
+    if stereo:
+        want = np.concatenate([real(e, 96, 72, 40.0, focus="depth").rgb for e in lfplay.StereoRig(0.063).eyes(b_pose)], 1)
+    else:
+        want = real(b_pose, 96, 72, 40.0, focus="depth").rgb
+    np.testing.assert_array_equal(frame.rgb, want)
     # pose A was shown only as its preview: its refinement never reached on_frame
     a_shown = [r["stage"] for r, _ in shown if _same_pose(r["pose"], a_pose)]
     assert a_shown == ["preview"]
