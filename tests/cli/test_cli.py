@@ -136,7 +136,8 @@ def test_play_video_png_stereo_and_trace(asset, path_json, tmp_path):
 
 
 def test_play_temporal_matches_the_full_render(asset, path_json, tmp_path):
-    """--temporal (each eye's depth search seeded by its last frame): the first frame is the
+    """The default, --temporal (each eye's depth search seeded by its last frame), against
+    --full-search: the first frame is the
     full render's to the bit (no last frame), the rest close to it (a textured plane: no depth
     edges to differ at); stereo frames too; and it changes nothing in focus-plane mode."""
     import imageio.v3 as iio
@@ -149,7 +150,7 @@ def test_play_temporal_matches_the_full_render(asset, path_json, tmp_path):
         for mode in ("full", "temporal"):
             folder = tmp_path / f"{mode}{len(extra)}"
             rc, out, err = run("play", asset, "--path", path_json, "--out", folder, "--size", "40x32", "--fps", "20",
-                               *extra, *(["--temporal"] if mode == "temporal" else []))
+                               *extra, *(["--temporal"] if mode == "temporal" else ["--full-search"]))
             assert rc == 0, err
             outs[mode] = frames(folder)
         full, fast = outs["full"], outs["temporal"]
