@@ -15,7 +15,7 @@ from lfplay.asset.depth import SKY_DEPTH
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.kernels.blend import MIN_WEIGHT_FRACTION
-from lfplay.kernels.deringing import CLIP_CONTRAST, CLIPPED
+from lfplay.kernels.sampling import CLIP_CONTRAST, CLIPPED
 from lfplay.kernels.common import FALLBACK_COVERAGE
 from lfplay.kernels.sampling import CUBIC_MIN, OCCLUDER_FLOOR, OCCLUDER_SLACK
 from lfplay.kernels.search import CLEAR_SHARE, EXTRA_CLEAR, EXTRA_SEARCH, SEGMENT_MARGIN
@@ -135,7 +135,7 @@ def bicubic(img, u, v):
 
 
 def bicubic_dering(img, u, v):
-    """Twin of kernels.deringing.fetch_bicubic_dering: ``bicubic`` clamped per channel to the
+    """Twin of kernels.sampling.fetch_bicubic_dering: ``bicubic`` clamped per channel to the
     min and max of the 4x4 texels it weighs (no ring past the texels round a small light), then,
     where those texels hold a clipped one (a channel at CLIPPED or more) and a range over
     CLIP_CONTRAST, each channel's place t in its range steepened to t^2 (3 - 2 t)."""

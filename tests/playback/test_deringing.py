@@ -1,4 +1,4 @@
-"""De-ringing of the depth-mode Catmull-Rom sample (kernels/deringing.py): no dark ring round
+"""De-ringing of the depth-mode Catmull-Rom sample (kernels/sampling.py): no dark ring round
 a sub-pixel light far brighter than 1.0, no bright halo round a dark dot, the Warp fetch as its
 NumPy twin, and the plain Catmull-Rom sample to the bit where the clamp does not trigger."""
 
@@ -12,7 +12,7 @@ import lfplay.reference.planar as reference
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import load_rig
-from lfplay.kernels.deringing import CLIPPED, fetch_bicubic_dering
+from lfplay.kernels.sampling import CLIPPED, fetch_bicubic_dering
 from lfplay.kernels.sampling import Tiles, fetch_bicubic
 from lfplay.playback.planar import PlanarState
 from lfplay.playback.state import search_for_iterations, upload_colour, warp
