@@ -116,7 +116,11 @@ def test_second_held_out_pair_is_selected_and_keyed_apart():
     three = C.select("held-out-3")
     assert three and all(C.SCENES[n].held_out and C.SCENES[n].scripts[-1] == C.SCENE_SCRIPT_3 for n in three)
     assert set(three) <= set(C.select("held-out")) and not set(three) & set(two)
-    assert all(C.SCENES[n].scripts == (C.SCENE_SCRIPT,) for n in C.SCENES if n not in two + three)
+    four = C.select("held-out-4")
+    assert four and all(C.SCENES[n].held_out and C.SCENES[n].scripts[-1] == C.SCENE_SCRIPT_4 for n in four)
+    assert set(four) <= set(C.select("held-out")) and not set(four) & set(two + three)
+    assert set(C.select("night")) == set(three + four)
+    assert all(C.SCENES[n].scripts == (C.SCENE_SCRIPT,) for n in C.SCENES if n not in two + three + four)
 
 
 SCENE = textwrap.dedent('''
