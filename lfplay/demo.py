@@ -98,6 +98,10 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
 
     device = resolve_device(device)
     out = own_folder(out)
+    # every kernel compiled ahead, on all cores, so that no step below stalls on a compile
+    from lfplay.warmup import warmup
+
+    warmup(device, progress=lambda line: echo(f"warmup: {line}"))
 
     # 1. static scene: quality against direct renders
     sc = scenes.get(scene)

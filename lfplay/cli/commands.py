@@ -26,7 +26,6 @@ def cmd_demo(a) -> int:
 
         scenes.get(a.scene)
     device = parse_device(a.device)
-    _warm(device)
     res = call(run, a.out, scene=a.scene, frames=a.frames, spp=a.spp, size=a.size, composite=a.composite or None,
                device=device)
     print(f"demo written to {Path(res['video']).parent if isinstance(res, dict) and res.get('video') else a.out}")
