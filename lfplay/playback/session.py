@@ -18,8 +18,9 @@ moving): at ``preview_scale`` of the size, or, with ``preview_fps``, at the larg
 measured cost (render plus ``on_frame``, per pixel, from the previews so far) fits that rate,
 up to ``preview_scale``. Once no new request has come for ``refine_after`` seconds the worker
 refines the newest request in passes, each shown as it is done and each closer to the full
-frame: where the depth fast path applies, a full-size frame from it (seeded by the last
-refined frame, so it costs a fraction of a full search), then the full search (the frame a
+frame: where the depth fast path applies and the last refined frame was seen from close
+by (``FAST_MAX_PARALLAX``, ``FAST_MAX_TURN_DEG``), a full-size frame from it (seeded by that
+frame, so it costs a fraction of a full search), then the full search (the frame a
 still viewer keeps: ``Player.render`` of the request). A request submitted without
 ``preview`` starts at the first of those passes. A refinement pass is abandoned between its
 row bands the moment a new request arrives (``lfplay.parallel.cancel_when``): it is never
@@ -109,6 +110,12 @@ class _Request:
 MIN_PREVIEW_SCALE = 1.0 / 16.0
 FIRST_PREVIEW_SCALE = 0.25
 COST_SAMPLES = 16  # recent previews the cost model is fitted to
+# the refinement's fast pass runs only where the last refined frame was seen from close by:
+# moved by at most this fraction of the nearest depth (parallax: disocclusions and moved
+# edges) and turned by at most this many degrees (pixels new at the border). Farther, most
+# pixels run the full search anyway, and the fast pass would only delay the full one.
+FAST_MAX_PARALLAX = 0.02
+FAST_MAX_TURN_DEG = 8.0
 # previews of at most this many pixels (per eye) render on the calling thread alone: a frame's
 # launches hand off to the band pool several times (splat, merge, passes, fill), each a wait
 # for a pool thread to be scheduled, which on a busy machine costs more than a small frame's
@@ -350,6 +357,13 @@ class Session:
         if self._refine_tm is None or not req.need_depth or not self._refine_tm[0].has_history:
             return False  # with no refined frame to seed it, the fast pass would cost a full search
         p = self.player
+        last = self._refine_tm[0].last_pose
+        pose = req.pose if req.stereo is None else req.stereo.eyes(req.pose)[0]
+        near = p.asset.depth_range[0] if p.asset.depth_range else 1.0
+        turn = math.degrees(2.0 * math.acos(min(1.0, abs(float(np.dot(last.orientation, pose.orientation))))))
+        if (np.linalg.norm(pose.position - last.position) > FAST_MAX_PARALLAX * max(near, 1e-6)
+                or turn > FAST_MAX_TURN_DEG):
+            return False  # seeded from too far away, most pixels would search in full: straight to the full search
         for i in (p.frame_index(req.t, self.loop), self._decoded):
             if i is not None and p.has_state(i, True):
                 return TemporalDepth.supports(p.state(i, True), True)

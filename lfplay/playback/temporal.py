@@ -72,6 +72,11 @@ class TemporalDepth:
         """Whether a last frame is kept to seed the next one."""
         return self._prev is not None
 
+    @property
+    def last_pose(self) -> Pose | None:
+        """The pose of the last frame it rendered (None: none kept)."""
+        return None if self._prev is None else self._prev[1]
+
     @staticmethod
     def supports(state, search: SearchSettings | None) -> bool:
         return (search is not None and state.surface.kind in ("plane", "sphere") and state.has_depth

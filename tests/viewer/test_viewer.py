@@ -203,7 +203,7 @@ def test_session_previews_while_moving_then_refines(assets):
         s.wait(s.submit(Pose((0, 0, 3)), 0.0))
         _wait_final(s)
         for i in range(5):
-            s.submit(Pose((0.01 * i, 0, 3)), 0.0, preview=True)
+            s.submit(Pose((0.005 * i, 0, 3)), 0.0, preview=True)
         s.wait()
         frame, req = _wait_final(s)
         stats = s.latest()[1]
@@ -214,7 +214,7 @@ def test_session_previews_while_moving_then_refines(assets):
         last = len(stages) - 1 - stages[::-1].index("preview")
         assert stages[last + 1:] == ["fast", "full"] and stats.refined >= 2
         # the final refinement is the newest pose, at full size: Player.render's frame
-        np.testing.assert_array_equal(frame.rgb, player.render(Pose((0.04, 0, 3)), 64, 48, 40.0, focus="depth").rgb)
+        np.testing.assert_array_equal(frame.rgb, player.render(Pose((0.02, 0, 3)), 64, 48, 40.0, focus="depth").rgb)
         assert stats.rendered + stats.dropped == stats.submitted
         # per-request settings
         f = s.wait(s.submit(Pose((0, 0, 3)), 0.0, width=20, height=10, focus=2.0, stereo=True, ipd=0.05))
@@ -273,21 +273,29 @@ def test_session_abandons_a_refinement_when_a_new_pose_arrives(assets, stereo):
 
 def test_session_refinement_improves_toward_the_full_frame(assets):
     """Each pass shown at rest is closer to the full frame than the one before: the preview
-    (scaled up), the fast pass, then the full frame itself."""
+    (scaled up), the fast pass (seeded by the last refined frame, seen from close by), then the
+    full frame itself; after a long move, the preview and then the full frame."""
     player = lfplay.open(assets["anim"])
     shown = []
     with Session(player, 96, 72, 40.0, focus="depth", preview_scale=0.25, refine_after=0.05,
                  on_frame=lambda f, st: shown.append((s.latest_request["stage"], f.rgb))) as s:
-        s.wait(s.submit(Pose((0.05, 0.02, 3)), 0.0))
+        s.wait(s.submit(Pose((0.02, 0.01, 3)), 0.0))
         _wait_final(s)
         shown.clear()
-        pose = Pose((-0.04, -0.01, 3.05))
+        pose = Pose((-0.01, -0.005, 3.01))
         s.submit(pose, 0.0, preview=True)
         _wait_final(s)
+        near_shown = list(shown)
+        # seeded from far away the fast pass would search most pixels anyway: straight to the full search
+        far = Pose((0.3, 0.1, 2.9))
+        shown.clear()
+        s.submit(far, 0.0, preview=True)
+        _wait_final(s)
+        assert [st for st, _ in shown] == ["preview", "full"]
     full = player.render(pose, 96, 72, 40.0, focus="depth").rgb
-    assert [st for st, _ in shown] == ["preview", "fast", "full"]
+    assert [st for st, _ in near_shown] == ["preview", "fast", "full"]
     up = [np.kron(rgb, np.ones((full.shape[0] // rgb.shape[0], full.shape[1] // rgb.shape[1], 1), np.float32))
-          if rgb.shape != full.shape else rgb for _, rgb in shown]
+          if rgb.shape != full.shape else rgb for _, rgb in near_shown]
     errs = [float(np.mean((u - full) ** 2)) for u in up]
     print("refinement MSE against the full frame:", errs)
     assert errs[0] > errs[1] > errs[2] == 0.0
