@@ -101,7 +101,7 @@ def is_loopback(host: str) -> bool:
 def kernel_constants() -> dict:
     """The numbers the page's shader and fill share with the kernels, read from the Python
     modules that define them (name -> value)."""
-    from lfplay.kernels import blend, common, fill, lookup, planar, sampling, search, sphere
+    from lfplay.kernels import blend, common, fill, lookup, planar, reliability, sampling, search, sphere
     from lfplay.playback import player
 
     return {
@@ -109,6 +109,10 @@ def kernel_constants() -> dict:
         "FALLBACK_COVERAGE": float(common.FALLBACK_COVERAGE), "MIN_WEIGHT_FRACTION": float(blend.MIN_WEIGHT_FRACTION),
         "APERTURE2_SLACK": float(lookup.APERTURE2_SLACK), "OCCLUDER_SLACK": float(sampling.OCCLUDER_SLACK),
         "OCCLUDER_FLOOR": float(sampling.OCCLUDER_FLOOR), "CUBIC_MIN": float(sampling.CUBIC_MIN),
+        "CLIPPED": float(sampling.CLIPPED), "CLIP_CONTRAST": float(sampling.CLIP_CONTRAST),
+        "SPREAD_LO": float(reliability.SPREAD_LO), "SPREAD_HI": float(reliability.SPREAD_HI),
+        # the squared spread threshold as the kernel holds it (3 SPREAD_LO^2, rounded once)
+        "SPREAD_LO2": float(reliability._LO2), "NEAR_POWER": int(reliability.NEAR_POWER),
         "EXTRA_SEARCH": int(search.EXTRA_SEARCH), "EXTRA_CLEAR": int(search.EXTRA_CLEAR),
         "CLEAR_SHARE": float(search.CLEAR_SHARE), "SEGMENT_MARGIN": float(search.SEGMENT_MARGIN),
         "SEGMENT_SLACK_REL": float(planar.SEGMENT_SLACK_REL), "SEGMENT_SLACK_ABS": float(planar.SEGMENT_SLACK_ABS),

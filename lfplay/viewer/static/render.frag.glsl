@@ -202,29 +202,52 @@ vec4 cr_weights(float f) {
                 0.5 * (f3 - f2));
 }
 
-vec3 fetch_bicubic(int c, float u, float v) {
+float steepen(float x, float lo, float hi) {
+    float d = hi - lo;
+    float t = (x - lo) / d;
+    return lo + d * (t * t * (3.0 - 2.0 * t));
+}
+
+// fetch_bicubic's sums, then clamped per channel to the 4x4 texels' [lo, hi] and, where they
+// hold a clipped texel (>= CLIPPED) and a contrast above CLIP_CONTRAST, steepened in that range
+vec3 fetch_bicubic_dering(int c, float u, float v) {
     float x0f = floor(u - 0.5), y0f = floor(v - 0.5);
     vec4 wx = cr_weights(u - 0.5 - x0f);
     vec4 wy = cr_weights(v - 0.5 - y0f);
     int w = u_tile.x, h = u_tile.y;
     vec3 col = vec3(0.0);
+    vec3 lo = vec3(3.0e38);
+    vec3 hi = vec3(-3.0e38);
     for (int b = 0; b < 4; b++) {
         int yy = iclamp(y0f - 1.0 + float(b), h - 1);
         vec3 row = vec3(0.0);
-        for (int a = 0; a < 4; a++) row += texel(c, yy, iclamp(x0f - 1.0 + float(a), w - 1)) * wx[a];
+        for (int a = 0; a < 4; a++) {
+            vec3 t = texel(c, yy, iclamp(x0f - 1.0 + float(a), w - 1));
+            row += t * wx[a];
+            lo = min(lo, t);
+            hi = max(hi, t);
+        }
         col += row * wy[b];
+    }
+    col = min(max(col, lo), hi);
+    vec3 d = hi - lo;
+    if (max(max(hi.r, hi.g), hi.b) >= CLIPPED && max(max(d.r, d.g), d.b) > CLIP_CONTRAST) {
+        vec3 o = col;
+        for (int k = 0; k < 3; k++)
+            if (d[k] > 0.0) o[k] = steepen(col[k], lo[k], hi[k]);
+        col = o;
     }
     return col;
 }
 
 vec4 blend_sample(int c, vec3 uvz, float tol, float cubic) {
     if (cubic >= 1.0) {
-        if (consistent_weight(c, uvz.x, uvz.y, uvz.z, tol) >= CUBIC_MIN) return vec4(fetch_bicubic(c, uvz.x, uvz.y), 1.0);
+        if (consistent_weight(c, uvz.x, uvz.y, uvz.z, tol) >= CUBIC_MIN) return vec4(fetch_bicubic_dering(c, uvz.x, uvz.y), 1.0);
         return fetch_consistent(c, uvz.x, uvz.y, uvz.z, tol);
     }
     vec4 cw = fetch_consistent(c, uvz.x, uvz.y, uvz.z, tol);
     if (cw.w >= CUBIC_MIN && cubic > 0.0) {
-        vec3 col = fetch_bicubic(c, uvz.x, uvz.y);
+        vec3 col = fetch_bicubic_dering(c, uvz.x, uvz.y);
         if (cubic < 1.0) {
             vec3 lin = cw.rgb / cw.w;
             col = lin + (col - lin) * cubic;
@@ -467,6 +490,48 @@ float aperture_weight(float dist, float dmin, float alpha, float s) {
     return ratio_weight((alpha - dist) / max(alpha - dmin, 1.0e-30), s);
 }
 
+// ------------------------------------------------------------------ reliability.py
+#if NEAR_POWER != 32
+#error "near_weight squares r five times: r^32"
+#endif
+float near_weight(float r) {
+    float r2 = clamp(r, 0.0, 1.0);
+    r2 = r2 * r2;
+    float r4 = r2 * r2;
+    float r8 = r4 * r4;
+    float r16 = r8 * r8;
+    return r16 * r16;
+}
+
+bool spread_exceeds(vec3 mean, float sq) { return sq - dot(mean, mean) > SPREAD_LO2; }
+
+vec3 reliable(vec3 mean, float sq, vec3 near_acc, float near_sum, float err_mean, float err_near) {
+    if (!spread_exceeds(mean, sq) || near_sum <= 0.0 || err_mean <= 0.0) return mean;
+    float var3 = sq - dot(mean, mean);
+    float x = clamp((sqrt(var3 / 3.0) - SPREAD_LO) / (SPREAD_HI - SPREAD_LO), 0.0, 1.0);
+    float t = x * x * (3.0 - 2.0 * x) * clamp(1.0 - err_near / err_mean, 0.0, 1.0);
+    return mean + (near_acc / near_sum - mean) * t;
+}
+
+// the Spread sums in two vectors: s0 = (sum w |c|^2, sum v c), s1 = (sum v, sum w d, sum v d)
+void spread_add(inout vec4 s0, inout vec3 s1, vec3 c, float wt, float r, float d) {
+    float v = near_weight(r);
+    s0.x = s0.x + dot(c, c) * wt;
+    s0.y = s0.y + c.r * v;
+    s0.z = s0.z + c.g * v;
+    s0.w = s0.w + c.b * v;
+    s1.x = s1.x + v;
+    s1.y = s1.y + wt * d;
+    s1.z = s1.z + v * d;
+}
+
+vec3 spread_out(vec3 mean, float wsum, vec4 s0, vec3 s1) {
+    float dm = s1.y / wsum;
+    float dn = s1.z / max(s1.x, 1.0e-30);
+    return reliable(mean, s0.x / wsum, s0.yzw, s1.x, dm * dm, dn * dn);
+}
+
+// ------------------------------------------------------------------------ blend.py
 // (r, g, b, state): state > 0 c sees p (rgb times it), 0 in its image behind its own depth, -1 not in its image
 vec4 sample_cam(int c, vec3 p, float tol, int occlusion, float cubic) {
     vec3 uvz = look(c, p, tol, 1);
@@ -478,7 +543,9 @@ vec4 sample_cam(int c, vec3 p, float tol, int occlusion, float cubic) {
     return vec4(fetch_bilinear(c, uvz.x, uvz.y), 1.0);
 }
 
-vec4 blend(vec3 x, vec3 p, float alpha, float s, float tol, float cubic, int occlusion) {
+// reliability != 0: the focus-plane variant (make_blend(reliability=True)): the aperture's
+// colour through ``reliable``
+vec4 blend(vec3 x, vec3 p, float alpha, float s, float tol, float cubic, int occlusion, int reliability) {
     if (!in_view(p)) return vec4(0.0);
     ivec4 win = window_of(x, alpha);
     float alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK);
@@ -495,6 +562,9 @@ vec4 blend(vec3 x, vec3 p, float alpha, float s, float tol, float cubic, int occ
     }
     vec4 seen = vec4(0.0);    // the cameras that see p: weighted colour, weight
     vec4 behind = vec4(0.0);  // those that have it in their image behind their own depth
+    vec4 sp0 = vec4(0.0);     // (reliability) the rule's sums over the cameras that see p
+    vec3 sp1 = vec3(0.0);
+    float inv_den = 1.0 / max(alpha - dmin, 1.0e-30);
     for (int r = 0; r < win.w; r++) {
         ivec2 run = run_of(win, r);
         for (int e = run.x; e < run.y; e++) {
@@ -505,14 +575,20 @@ vec4 blend(vec3 x, vec3 p, float alpha, float s, float tol, float cubic, int occ
                     float wt = aperture_weight(dd, dmin, alpha, s);
                     if (wt > 0.0) {
                         vec4 sm = sample_cam(c, p, tol, occlusion, cubic);
-                        if (sm.w > 0.0) seen += vec4(sm.rgb * wt, sm.w * wt);
-                        else if (sm.w == 0.0) behind += vec4(sm.rgb * wt, wt);
+                        if (sm.w > 0.0) {
+                            seen += vec4(sm.rgb * wt, sm.w * wt);
+                            if (reliability != 0) spread_add(sp0, sp1, sm.rgb, wt, (alpha - dd) * inv_den, dd);
+                        } else if (sm.w == 0.0) behind += vec4(sm.rgb * wt, wt);
                     }
                 }
             }
         }
     }
-    if (seen.w > 0.0) return vec4(seen.rgb / seen.w, 1.0);
+    if (seen.w > 0.0) {
+        vec3 rgb = seen.rgb / seen.w;
+        if (reliability != 0) rgb = spread_out(rgb, seen.w, sp0, sp1);
+        return vec4(rgb, 1.0);
+    }
     ivec2 pair = nearest_pair(x, p, occlusion != 0 ? 2 : 1, tol);
     int c = pair.x;
     if (occlusion != 0 && c < 0) {
@@ -702,14 +778,14 @@ void main() {
         vec2 br = bracket(o, d, sx.w);
         if (br.y > br.x && br.y > 0.0) {
             t = focus_depth(o, d, x, br.x, br.y);
-            r = blend(x, o + d * t, u_alpha, u_s, u_tol, u_cubic, OCCLUSION);
+            r = blend(x, o + d * t, u_alpha, u_s, u_tol, u_cubic, OCCLUSION, 0);
         }
     }
 #else
     float t_f = focus_t(o, d, u_focus);
     if (!(sx.w >= FAR_DEPTH || t_f <= 0.0 || t_f >= FAR_DEPTH)) {
         t = t_f;
-        r = blend(x, o + d * t_f, u_alpha, u_s, 0.0, 0.0, 0);
+        r = blend(x, o + d * t_f, u_alpha, u_s, 0.0, 0.0, 0, 1);
     }
 #endif
     vec3 rgb = r.rgb;
