@@ -172,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="depth focus: search every pixel's depth in full on every frame instead of seeding it "
                          "with the last frame's depth (the default, a Session's fast path: every frame fully "
                          "rendered, no colour reused, the frames differing from the full search's mostly at "
-                         "depth edges, well under a decibel)")
+                         "depth edges)")
     sp.add_argument("--force", action="store_true",
                     help="replace --out even when it is not lfplay's own video or frames folder (never the source)")
     sp.add_argument("--max-pixels", type=int, default=None, help=MAX_PIXELS_HELP)
