@@ -435,6 +435,8 @@ def _parse(d: AssetDir, m: dict, where: str) -> Asset:
     fps = V.number_field(fr, "fps", f"{where}.frames")
     if fps <= 0:
         raise Error(f"{where}.frames.fps: expected a positive frame rate, got {fps}")
+    if "loop_blend" in fr:  # frames that cross-fade into frame 0 before the loop wraps
+        V.int_field(fr, "loop_blend", f"{where}.frames", lo=0, hi=count - 1)
     color = V.typed(m, "color", dict, where)
     enc = V.typed(color, "encoding", str, f"{where}.color")
     space = V.typed(color, "space", str, f"{where}.color")

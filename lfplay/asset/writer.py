@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+import lfplay.validate as V
 from lfplay.asset.folders import commit_folder
 from lfplay.asset.depth import clean_depth, no_surface
 from lfplay.asset.outputs import guard_replace
@@ -50,7 +51,7 @@ class AssetWriter:
                  color_encoding: str = "png", color_space: str = "srgb", scene: dict | None = None,
                  codec: str = "h264", crf: int | None = None, pix_fmt: str | None = None, gop: int = 12,
                  preset: str | None = None, depth_encoding: str = "exr", depth_range=None, level=None,
-                 group_side: int | None = None):
+                 group_side: int | None = None, loop_blend: int | None = None):
         """Video options (``color_encoding="video"``): codec "h264"/"h265"/"av1"/"ffv1", crf,
         pix_fmt "yuv420p"/"yuv444p", gop (keyframe interval), preset. ``depth_encoding``:
         "exr" (float EXR per frame) or "ffv1" / "ffv1-gray16" (16-bit inverse-depth video,
@@ -61,7 +62,11 @@ class AssetWriter:
         fit decoder ``level`` (a ``Level`` or a name in ``LEVELS``; default h264-5.1, "none":
         never split) is written as groups of neighbouring cameras, each its own colour video
         (and depth video with FFV1 depth); ``group_side`` forces blocks of that many cameras
-        a side. A rig that fits keeps the single stream."""
+        a side. A rig that fits keeps the single stream.
+
+        ``loop_blend``: frames of a looping sequence that cross-fade into frame 0 before the
+        loop wraps (manifest ``frames.loop_blend``; ``lfplay.playback.player.Player.loop_weight``);
+        None: no fade."""
         if color_encoding not in COLOR_ENCODINGS:
             raise Error(f"color encoding: expected one of {COLOR_ENCODINGS}, got {color_encoding!r}")
         depth_encoding = "ffv1-gray16" if depth_encoding == "ffv1" else depth_encoding
@@ -83,6 +88,7 @@ class AssetWriter:
         self.surface = surface
         self.rig_spec = dict(rig_spec or {})
         self.fps = float(fps)
+        self.loop_blend = None if loop_blend is None else V.integer(loop_blend, "loop_blend", lo=0)
         self.enc = color_encoding
         self.space = color_space
         self.scene = dict(scene or {})
@@ -278,7 +284,8 @@ class AssetWriter:
                  if self.denc == "ffv1-gray16" else
                  {"kind": "z", "units": "m", "encoding": "exr", "files": self.depth_files}) if self.has_depth else None
             ),
-            "frames": {"count": len(self.color_files), "fps": self.fps},
+            "frames": {"count": len(self.color_files), "fps": self.fps,
+                       **({} if self.loop_blend is None else {"loop_blend": self.loop_blend})},
             "scene": self.scene,
             "references": self.refs,
             "depth_proxies": self.proxies,

@@ -154,8 +154,9 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
 
             source = cluster_views(sc, jobs, out, workers=workers, scheduler=scheduler, batch=batch, bar=bar,
                                    log=_stderr if progress else None)
+        loop_blend = None if sc.loop_blend is None or n < 2 else min(sc.loop_blend, n - 1)
         with source as views, AssetWriter(out, r.cameras, r.surface, rig_spec=r.spec, fps=sc.fps, scene=scene_info,
-                                          **video) as w:
+                                          loop_blend=loop_blend, **video) as w:
             for f in range(n):
                 colour = np.empty((len(r.cameras), k0.height, k0.width, 3), np.float32)
                 depth = np.empty((len(r.cameras), k0.height, k0.width), np.float32)

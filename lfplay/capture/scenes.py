@@ -89,6 +89,9 @@ class Scene:
         default_view: a ``world_from_camera`` pose that frames the scene nicely.
         lighting: the :class:`Lighting`.
         plane_distance: for the ``plane`` scene, the plane's z-depth from the rig (else None).
+        loop_blend: for an animated scene whose motion does not return to its start, the frames
+            that cross-fade into frame 0 before its loop wraps (the asset's
+            ``frames.loop_blend``); None: none.
     """
 
     name: str
@@ -101,6 +104,7 @@ class Scene:
     lighting: Lighting
     build: Callable[[int], MeshBuilder] = field(repr=False)
     plane_distance: float | None = None
+    loop_blend: int | None = None
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
@@ -322,6 +326,7 @@ def _make_scenes() -> dict[str, Scene]:
         default_view=Pose.look_at((0.0, 0.0, 3.0), (0.0, 0.0, 0.0)),
         lighting=Lighting(),
         build=_build_animated,
+        loop_blend=_ANIM_FRAMES // 8,  # the box slides one way: its last eighth fades into frame 0
     )
     s["object"] = Scene(
         name="object",

@@ -31,28 +31,14 @@ from lfplay.playback.settings import DEFAULT, DEFAULT_ITERATIONS, FOCUS_MODES, R
 from lfplay.playback.settings import FIELDS as SETTING_FIELDS
 from lfplay.playback.state import search_for_iterations
 
-# frames of an animated asset that cross-fade into frame 0 before the loop wraps, as a fraction
-# of its frame count, where its manifest gives no ``frames.loop_blend``; shorter sequences
-# (below LOOP_BLEND_MIN_FRAMES) are left alone: a fade would take a large share of them
-LOOP_BLEND_FRACTION = 1.0 / 8.0
-LOOP_BLEND_MIN_FRAMES = 8
-
-
 def loop_blend_frames(asset) -> int:
     """Frames over which ``asset`` cross-fades into frame 0 at its loop's wrap point: the
-    manifest's ``frames.loop_blend`` (0 to frames - 1; 0: none), else a default from the
-    frame count (``LOOP_BLEND_FRACTION``; none for a single frame or a short sequence)."""
+    manifest's ``frames.loop_blend`` (0 to frames - 1, checked by the reader), 0 (no fade)
+    where the manifest gives none: a sequence captured to loop seamlessly stays as captured."""
     fr = asset.manifest.get("frames") if isinstance(asset.manifest, dict) else None
-    n = int(asset.frames)
     if isinstance(fr, dict) and "loop_blend" in fr:
-        v = fr["loop_blend"]
-        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= max(0, n - 1):
-            raise Error(f"{asset.path}: lightfield.json frames.loop_blend: expected an integer from 0 to "
-                        f"{max(0, n - 1)} (frames that cross-fade into frame 0 at the loop), got {v!r}")
-        return int(v)
-    if n < LOOP_BLEND_MIN_FRAMES:
-        return 0
-    return max(1, int(round(n * LOOP_BLEND_FRACTION)))
+        return int(fr["loop_blend"])
+    return 0
 
 
 # default aperture radius in camera spacings, and exponent (the weight (alpha - |x - c|)^s of

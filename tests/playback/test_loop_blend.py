@@ -1,6 +1,7 @@
 """The loop's fade at the wrap point (``Player.loop_weight``, ``Player.render``): the last
 ``loop_blend`` frames of a looping animated asset cross-fade into frame 0; static assets,
-non-looping renders and ``frames.loop_blend`` 0 are unchanged."""
+non-looping renders, assets whose manifest asks for no fade and ``frames.loop_blend`` 0 are
+unchanged."""
 
 from __future__ import annotations
 
@@ -23,9 +24,9 @@ POSE = Pose((0.02, 0.01, 3.0))
 KW = dict(width=40, height=30, fov_y_deg=40.0, focus="depth")
 
 
-def _sliding(out, frames=FRAMES):
+def _sliding(out, frames=FRAMES, loop_blend=None):
     rig = load_rig(RIG)
-    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec, fps=FPS) as w:
+    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec, fps=FPS, loop_blend=loop_blend) as w:
         for f in range(frames):
             m = np.eye(4)
             m[0, 3] = 0.04 * f
@@ -36,7 +37,7 @@ def _sliding(out, frames=FRAMES):
 
 @pytest.fixture(scope="module")
 def anim(tmp_path_factory):
-    return _sliding(tmp_path_factory.mktemp("loop") / "anim.lf")
+    return _sliding(tmp_path_factory.mktemp("loop") / "anim.lf", loop_blend=1)
 
 
 def _with_blend(src, dst, value):
@@ -51,7 +52,7 @@ def _with_blend(src, dst, value):
 
 def test_the_last_frame_fades_into_frame_0_at_the_wrap(anim):
     p = lfplay.open(anim)
-    assert p.loop_blend == 1  # an eighth of 8 frames
+    assert p.loop_blend == 1  # as the manifest asks
     plain = {i: p.render(POSE, t=(i + 0.25) / FPS, loop=False, **KW).rgb for i in range(FRAMES)}
     # before the fade, and at t = 0, frames are as captured
     for i in (0, 5, 6):
@@ -78,8 +79,9 @@ def test_no_fade_where_the_asset_does_not_loop(anim, tmp_path):
     off = lfplay.open(_with_blend(anim, tmp_path / "off.lf", 0))
     assert off.loop_blend == 0 and off.loop_weight(7.9 / FPS) == 0.0
     np.testing.assert_array_equal(off.render(POSE, t=7.5 / FPS, **KW).rgb, last.rgb)
-    short = lfplay.open(_sliding(tmp_path / "short.lf", frames=3))  # too short to fade by default
-    assert short.loop_blend == 0
+    plain = lfplay.open(_sliding(tmp_path / "plain.lf"))  # a manifest that asks for no fade
+    assert plain.loop_blend == 0 and plain.loop_weight(7.9 / FPS) == 0.0
+    np.testing.assert_array_equal(plain.render(POSE, t=7.5 / FPS, **KW).rgb, last.rgb)
     still = lfplay.open(_sliding(tmp_path / "still.lf", frames=1))
     assert still.loop_blend == 0 and still.loop_weight(0.99) == 0.0
 
