@@ -65,7 +65,7 @@ def test_view_binds_loopback_by_default_and_warns_elsewhere(monkeypatch, capsys,
     started = {}
 
     class FakeViewer:
-        def __init__(self, player, host, port, size, record_dir, token):
+        def __init__(self, player, host, port, size, record_dir, token, stats=None):
             started.update(host=host, token=token)
             self.url = f"http://{host}:{port}/?token={token}"
 
