@@ -7,9 +7,11 @@
 The page (``lfplay/viewer/static/``: no build step, nothing loaded from the internet) runs the
 kernels' algorithm in a WebGL2 fragment shader, a thread per pixel: the planar or spherical
 surface, the focus surface with the aperture weights (alpha - |x - c|)^s normalised by the
-nearest camera, depth-based focusing (the disparity march, bisection and extra search against
-the cameras' depth), the one fallback order with its coverage, and the extension of uncovered
-pixels. Where the browser has no WebGL2 (or no ``EXT_color_buffer_float``), the page shows
+nearest camera and the focus-plane blend's reliability rule (towards the nearest cameras'
+sample where the aperture's cameras disagree), depth-based focusing (the disparity march,
+bisection and extra search against the cameras' depth; the depth-consistent sample, its
+Catmull-Rom de-ringed), the one fallback order with its coverage, and the extension of
+uncovered pixels. Where the browser has no WebGL2 (or no ``EXT_color_buffer_float``), the page shows
 frames this server renders with ``Player.render`` (``/render``) and says so; so it does for
 depth mode on planar assets whose depth search runs against depth proxies (the shader
 searches the cameras' own depth).

@@ -4,9 +4,12 @@ Debian's ``chromium`` (SwiftShader: WebGL2 on the CPU) driven by Playwright open
 on tiny assets built here (the synthetic planar card scene; sphere rigs facing in and out on
 ``lfplay.reference.sphere``'s object and room scenes) and reads ``window.lfplay.frame`` at
 SIZE x SIZE from three poses each, with the focus plane and with depth-based focusing; each
-frame is compared with ``Player.render`` of the same pose and settings. Then: with WebGL2
-taken away the page shows server-rendered frames and says so; the server refuses foreign
-origins and hosts and, off loopback, requests without the token.
+frame is compared with ``Player.render`` of the same pose and settings. So are frames where
+the kernels' corrective rules change most pixels: the focus-plane blend's reliability rule
+(cameras that disagree) and the de-ringed Catmull-Rom sample of depth mode (sub-pixel lights
+far brighter than the capture's range). Then: with WebGL2 taken away the page shows
+server-rendered frames and says so; the server refuses foreign origins and hosts and, off
+loopback, requests without the token.
 
 The browser tests skip where Playwright or chromium is missing, unless
 ``LFPLAY_REQUIRE_BROWSER=1`` (CI sets it): then a missing piece is a failure.
@@ -35,6 +38,10 @@ ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader", "
         "--disable-background-networking", "--disable-component-update", "--no-first-run"]
 SIZE = 256
 FLOOR = {"plane": 38.0, "depth": 34.0}  # PSNR (dB) against Player.render
+# the page does the kernels' arithmetic in float32: its frames are Player.render's but for
+# rounding (a few pixels one 8-bit step off, where a value lies on a rounding boundary); a
+# frame below this has drifted from the kernels
+DRIFT = 60.0
 NO_WEBGL2 = """(() => {
   const get = HTMLCanvasElement.prototype.getContext;
   HTMLCanvasElement.prototype.getContext = function (type, ...rest) {
@@ -123,11 +130,66 @@ def _animated(root: Path) -> Path:
     return out
 
 
+# sub-pixel lights on a dark plane (as tests/playback/test_deringing.py builds them): light centres
+# on the plane z = 0, each a disc of radius LIGHT_R (a fraction of a texel) of radiance LIGHT,
+# on a background of BG plus a faint texture
+LIGHTS = np.array([[-0.15, 0.1], [0.05, -0.02], [0.2, 0.18], [-0.05, -0.2]])
+LIGHT_R = 0.006
+LIGHT = 50.0
+BG = 0.05
+LIGHTS_RIG = {"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.08, 0.08], "resolution": [48, 48],
+              "fov_y_deg": 40.0, "position": [0.0, 0.0, 2.0], "look_at": [0.0, 0.0, 0.0]}
+LIGHTS_POSE = Pose.look_at((0.04, -0.03, 2.0), (0.04, -0.03, 0.0))  # between cameras: several blend
+
+
+def _light_plane(cam):
+    """rgb, z-depth of the lights' plane seen by ``cam``, 4x4 supersampled (a light covers part
+    of a texel: in 8-bit tiles, a clipped one)."""
+    from lfplay.geometry.camera import Camera
+
+    k, ss = cam.intrinsics, 4
+    o, d = Camera(cam.pose, k.scaled(k.width * ss, k.height * ss)).rays()
+    p = o + d * (-o[..., 2] / d[..., 2])[..., None]
+    col = BG + 0.01 * np.sin(40.0 * p[..., :1]) * np.ones(3)
+    lit = np.zeros(p.shape[:-1], bool)
+    for c in LIGHTS:
+        lit |= np.hypot(p[..., 0] - c[0], p[..., 1] - c[1]) < LIGHT_R
+    col = np.where(lit[..., None], LIGHT, col).reshape(k.height, ss, k.width, ss, 3).mean(axis=(1, 3))
+    o, d = cam.rays()
+    z = (-o[..., 2] / d[..., 2]) * (d @ cam.pose.forward)
+    return col.astype(np.float32), z.astype(np.float32)
+
+
+def _lights(root: Path, encoding: str) -> Path:
+    """The lights' plane from LIGHTS_RIG: 8-bit PNG tiles (the lights clipped to 1.0) or float
+    EXR ones (their radiance kept)."""
+    rig = load_rig(LIGHTS_RIG)
+    colour, depth = (np.stack(a) for a in zip(*[_light_plane(c) for c in rig.cameras]))
+    out = root / f"lights_{encoding}.lf"
+    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec, color_encoding=encoding) as w:
+        w.add_frame(colour, depth)
+    return out
+
+
+def _near_lights(pose: Pose, size: int, fov: float, texels: float) -> np.ndarray:
+    """Pixels of a size x size view at ``pose`` whose point on the lights' plane lies within
+    ``texels`` capture texels (at the rig's distance) of a light's centre."""
+    from lfplay.geometry.camera import Camera, Intrinsics
+
+    o, d = Camera(pose, Intrinsics.from_fov(size, size, fov)).rays()
+    p = o + d * (-o[..., 2] / d[..., 2])[..., None]
+    half = math.tan(math.radians(LIGHTS_RIG["fov_y_deg"] / 2.0))
+    texel = 2.0 * LIGHTS_RIG["position"][2] * half / LIGHTS_RIG["resolution"][1]
+    dist = np.min([np.hypot(p[..., 0] - c[0], p[..., 1] - c[1]) for c in LIGHTS], axis=0)
+    return dist < texels * texel
+
+
 @pytest.fixture(scope="module")
 def servers(tmp_path_factory):
     root = tmp_path_factory.mktemp("webgl")
     out = {"planar": serve(_planar(root)), "sphere_in": serve(_sphere(root, "in")),
-           "sphere_out": serve(_sphere(root, "out")), "anim": serve(_animated(root))}
+           "sphere_out": serve(_sphere(root, "out")), "anim": serve(_animated(root)),
+           "lights_png": serve(_lights(root, "png")), "lights_exr": serve(_lights(root, "exr"))}
     yield out
     for s in out.values():
         s.close()
@@ -159,16 +221,17 @@ def _open(browser, server, init_script: str | None = None, view: str = "16x16"):
     return page
 
 
-def _frame(page, pose: Pose, fov: float, focus, size: int = SIZE) -> np.ndarray:
+def _frame(page, pose: Pose, fov: float, focus, size: int = SIZE, aperture: float | None = None) -> np.ndarray:
+    """The page's frame (RGBA) at ``pose``; ``aperture``: the aperture radius (None: the default)."""
     data = page.evaluate(
-        """async ([pos, rot, fov, focus, size]) => {
+        """async ([pos, rot, fov, focus, size, aperture]) => {
              lfplay.setPose({position: pos, rotation: rot, fov_y_deg: fov});
-             lfplay.setFocus({focus: focus});
+             lfplay.setFocus({focus: focus, aperture_radius: aperture});
              const f = await lfplay.frame({width: size, height: size});
              let s = "";
              for (let i = 0; i < f.data.length; i += 8192) s += String.fromCharCode.apply(null, f.data.subarray(i, i + 8192));
              return [f.width, f.height, btoa(s)];
-           }""", [pose.position.tolist(), pose.rotation.reshape(-1).tolist(), fov, focus, size])
+           }""", [pose.position.tolist(), pose.rotation.reshape(-1).tolist(), fov, focus, size, aperture])
     import base64
 
     w, h, b64 = data
@@ -176,10 +239,28 @@ def _frame(page, pose: Pose, fov: float, focus, size: int = SIZE) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- browser
+def _check(got, ref, what: str, floor: float, tmp_path) -> float:
+    """PSNR of the page's frame ``got`` against Player.render's ``ref``, printed; below
+    max(floor, DRIFT) both images go to tmp_path and the test fails."""
+    assert got.shape == ref.rgb.shape[:2] + (4,) and (got[..., 3] == 255).all()
+    score = psnr(got[..., :3], u8(ref.rgb))
+    print(f"{what}: {score:.1f} dB (coverage 0.5: {np.mean(ref.coverage == 0.5):.3f}, "
+          f"0: {np.mean(ref.coverage == 0):.3f})")
+    need = max(floor, DRIFT)
+    if score < need:
+        import imageio.v3 as iio
+
+        name = re.sub(r"\W+", "_", what)
+        iio.imwrite(tmp_path / f"{name}.png", np.concatenate([got[..., :3], u8(ref.rgb)], 1))
+    assert score >= need, f"{what}: {score:.1f} dB < {need} dB (images in {tmp_path})"
+    return score
+
+
 @pytest.mark.parametrize("focus", ["plane", "depth"])
 @pytest.mark.parametrize("kind", ["planar", "sphere_in", "sphere_out"])
 def test_webgl_frames_match_player_render(kind, focus, servers, browser, tmp_path):
-    """Three poses, SIZE x SIZE: the page's WebGL2 frame against Player.render (PSNR floor per focus mode)."""
+    """Three poses, SIZE x SIZE: the page's WebGL2 frame against Player.render (PSNR floor per
+    focus mode, and DRIFT)."""
     server = servers[kind]
     page = _open(browser, server)
     assert page.evaluate("() => lfplay.stats().renderer") == "webgl2"
@@ -187,18 +268,69 @@ def test_webgl_frames_match_player_render(kind, focus, servers, browser, tmp_pat
     fov, poses = _poses(kind, player)
     for q, pose in enumerate(poses):
         got = _frame(page, pose, fov, focus)
-        assert got.shape == (SIZE, SIZE, 4) and (got[..., 3] == 255).all()
         ref = player.render(pose, SIZE, SIZE, fov, focus=focus)
-        score = psnr(got[..., :3], u8(ref.rgb))
-        print(f"{kind} {focus} pose {q}: {score:.1f} dB (coverage 0.5: {np.mean(ref.coverage == 0.5):.3f}, "
-              f"0: {np.mean(ref.coverage == 0):.3f})")
-        if score < FLOOR[focus]:
-            import imageio.v3 as iio
-
-            iio.imwrite(tmp_path / f"{kind}_{focus}_{q}.png", np.concatenate([got[..., :3], u8(ref.rgb)], 1))
-        assert score >= FLOOR[focus], f"{kind} {focus} pose {q}: {score:.1f} dB < {FLOOR[focus]} dB (images in {tmp_path})"
+        _check(got, ref, f"{kind} {focus} pose {q}", FLOOR[focus], tmp_path)
     st = page.evaluate("() => lfplay.stats()")
     assert st["renderer"] == "webgl2" and st["frames"] >= 3 and st["frame_ms"] > 0
+    page.close()
+
+
+@pytest.mark.parametrize("focus", [0.8, 0.5])
+def test_webgl_matches_where_the_reliability_rule_moves_the_blend(focus, servers, browser, tmp_path, monkeypatch):
+    """The planar card scene (its plane 2.5 from the rig, the card 1.5) with the focus plane
+    far in front of both and an aperture of three camera spacings: the aperture's cameras see
+    different surface points, and the reliability rule moves most pixels most of the way
+    towards the nearest cameras' sample (its NumPy twin's t, recorded: above 1/2 at most
+    pixels). The page's frame against Player.render, at the default pose and one off it."""
+    import lfplay.reference.common as ref_common
+    import lfplay.reference.planar as reference
+    from lfplay.geometry.camera import Intrinsics
+
+    server = servers["planar"]
+    player = server.player
+    alpha = 3.0 * server.scene.spacing
+    fov, poses = _poses("planar", player)
+    moved = []
+    rule = ref_common.reliable
+
+    def recorded(*args):
+        rgb, t = rule(*args)
+        moved.append(t)
+        return rgb, t
+
+    monkeypatch.setattr(ref_common, "reliable", recorded)
+    page = _open(browser, server)
+    for q, pose in enumerate(poses[:2]):
+        moved.clear()
+        ref = player.render(pose, SIZE, SIZE, fov, focus=focus, aperture_radius=alpha)
+        twin = reference.render(player.asset.surface, player.asset.cameras, server.scene.state0.colour_tiles(), None,
+                                pose, Intrinsics.from_fov(SIZE, SIZE, fov), focus=focus, alpha=alpha,
+                                s=float(server.scene.settings["aperture_exponent"]))[0]
+        assert psnr(u8(twin), u8(ref.rgb)) >= 50.0  # the twin renders this frame
+        t = np.concatenate(moved)
+        assert t.size == SIZE * SIZE and np.mean(t > 0.5) > 0.5, np.mean(t > 0.5)  # the rule moves most pixels
+        got = _frame(page, pose, fov, focus, aperture=alpha)
+        _check(got, ref, f"reliability focus {focus} pose {q} (t > 1/2: {np.mean(t > 0.5):.2f})", FLOOR["plane"],
+               tmp_path)
+    page.close()
+
+
+@pytest.mark.parametrize("encoding", ["png", "exr"])
+def test_webgl_matches_where_de_ringing_clamps(encoding, servers, browser, tmp_path):
+    """Depth mode on sub-pixel lights of radiance LIGHT on a dark plane (8-bit tiles: clipped
+    to 1.0; float tiles: kept), where Catmull-Rom's lobes would ring dark round every light:
+    de-ringed, no pixel round them falls below the background's texture, and the lights stay
+    lit. The page's frame against Player.render, at
+    two zooms (the view upsamples the captures)."""
+    server = servers[f"lights_{encoding}"]
+    page = _open(browser, server)
+    for fov in (30.0, 20.0):
+        got = _frame(page, LIGHTS_POSE, fov, "depth")
+        ref = server.player.render(LIGHTS_POSE, SIZE, SIZE, fov, focus="depth")
+        ring = _near_lights(LIGHTS_POSE, SIZE, fov, 5.0) & ~_near_lights(LIGHTS_POSE, SIZE, fov, 0.5)
+        assert ring.any() and got[ring][:, :3].min() / 255.0 >= BG - 0.015, got[ring][:, :3].min() / 255.0
+        assert got[_near_lights(LIGHTS_POSE, SIZE, fov, 0.5)][:, :3].max() >= 254
+        _check(got, ref, f"de-ringing {encoding} fov {fov:g}", FLOOR["depth"], tmp_path)
     page.close()
 
 
@@ -211,7 +343,7 @@ def test_set_time_draws_that_frame_of_an_animated_asset(servers, browser):
         page.evaluate("(t) => lfplay.setTime(t)", t)
         got = _frame(page, pose, 40.0, "depth", 64)
         ref = server.player.render(pose, 64, 64, 40.0, focus="depth", t=t)
-        assert psnr(got[..., :3], u8(ref.rgb)) >= FLOOR["depth"]
+        assert psnr(got[..., :3], u8(ref.rgb)) >= max(FLOOR["depth"], DRIFT)
         shots.append(got)
     assert np.abs(shots[0].astype(int) - shots[1]).mean() > 1.0  # the card moved
     page.close()
@@ -291,11 +423,14 @@ def test_off_loopback_a_token_is_required(servers):
 
 
 def test_constants_come_from_the_kernels():
-    from lfplay.kernels import blend, common, search
+    from lfplay.kernels import blend, common, reliability, sampling, search
 
     c = kernel_constants()
     assert c["FAR_DEPTH"] == common.FAR_DEPTH and c["FALLBACK_COVERAGE"] == common.FALLBACK_COVERAGE
     assert c["MIN_WEIGHT_FRACTION"] == blend.MIN_WEIGHT_FRACTION and c["EXTRA_SEARCH"] == search.EXTRA_SEARCH
+    assert c["SPREAD_LO"] == reliability.SPREAD_LO and c["SPREAD_HI"] == reliability.SPREAD_HI
+    assert c["NEAR_POWER"] == reliability.NEAR_POWER and c["SPREAD_LO2"] == reliability._LO2
+    assert c["CLIPPED"] == sampling.CLIPPED and c["CLIP_CONTRAST"] == sampling.CLIP_CONTRAST
     block = glsl_constants(c)
     found = dict(re.findall(r"#define (\w+) (\S+)", block))
     assert set(found) == set(c)

@@ -242,7 +242,8 @@ vec3 fetch_bicubic_dering(int c, float u, float v) {
 
 vec4 blend_sample(int c, vec3 uvz, float tol, float cubic) {
     if (cubic >= 1.0) {
-        if (consistent_weight(c, uvz.x, uvz.y, uvz.z, tol) >= CUBIC_MIN) return vec4(fetch_bicubic_dering(c, uvz.x, uvz.y), 1.0);
+        if (consistent_weight(c, uvz.x, uvz.y, uvz.z, tol) >= CUBIC_MIN)
+            return vec4(fetch_bicubic_dering(c, uvz.x, uvz.y), 1.0);
         return fetch_consistent(c, uvz.x, uvz.y, uvz.z, tol);
     }
     vec4 cw = fetch_consistent(c, uvz.x, uvz.y, uvz.z, tol);
