@@ -154,7 +154,8 @@ def capture(scene, rig=None, out=None, *, spp: int = 64, frames: int | None = No
 
             source = cluster_views(sc, jobs, out, workers=workers, scheduler=scheduler, batch=batch, bar=bar,
                                    log=_stderr if progress else None)
-        loop_blend = None if sc.loop_blend is None or n < 2 else min(sc.loop_blend, n - 1)
+        # the scene's fade, in proportion to the frames captured (none for a short excerpt)
+        loop_blend = None if sc.loop_blend is None or n < 2 else min(round(sc.loop_blend * n / sc.frames), n - 1)
         with source as views, AssetWriter(out, r.cameras, r.surface, rig_spec=r.spec, fps=sc.fps, scene=scene_info,
                                           loop_blend=loop_blend, **video) as w:
             for f in range(n):
