@@ -146,7 +146,7 @@ def _decode_rate(big, poses, view, workers: int = 2):
     default aperture) asked for at once, and the next frames' groups behind them as the
     player's prefetch asks (``prefetch_s`` ahead); the clock runs from frame 1 (frame 0
     opens the streams) until the last frame's groups are all decoded."""
-    from lfplay.asset.stream import GroupStream
+    from lfplay.asset.group_stream import GroupStream
     from lfplay.geometry.camera import Intrinsics
 
     p = Player(big)
@@ -193,7 +193,7 @@ def _rss_mb() -> float:
 def play_peak(asset_path, frames: int, view: int) -> dict:
     """The child's side of ``_playback_peak``: {"baseline_mb", "peak_mb", "above_baseline_mb",
     "cache_mb", "tile_cache_peak_mb"}."""
-    from lfplay.asset.stream import DEFAULT_GROUP_CACHE_MB
+    from lfplay.asset.group_stream import DEFAULT_GROUP_CACHE_MB
 
     import lfplay.playback.groups  # noqa: F401 - the imports playback needs, before the baseline
 

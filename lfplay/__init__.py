@@ -20,7 +20,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "Camera": "lfplay.geometry.camera", "Intrinsics": "lfplay.geometry.camera",
     "Pose": "lfplay.geometry.pose", "StereoRig": "lfplay.geometry.pose",
-    "FOCUS_MODES": "lfplay.playback.player", "Frame": "lfplay.playback.player", "Player": "lfplay.playback.player",
+    "FOCUS_MODES": "lfplay.playback.settings", "Frame": "lfplay.playback.player", "Player": "lfplay.playback.player",
     "open": "lfplay.playback.player",
     "CameraPath": "lfplay.geometry.paths", "load_path": "lfplay.geometry.paths",
     "RenderSettings": "lfplay.playback.settings",

@@ -25,13 +25,16 @@ _POOL: ThreadPoolExecutor | None = None
 _POOL_SIZE = 0
 _POOL_LOCK = threading.Lock()  # two callers at once (a stereo pair's eyes) may ask for it
 _PREFIX = "lfplay-band"
+_EYES: ThreadPoolExecutor | None = None  # a stereo pair's two eye threads (eye_pool)
+_EYES_LOCK = threading.Lock()
 
 
 def _after_fork_in_child() -> None:
     """A forked child has none of the parent's pool threads (and maybe a lock held by one of
-    them): it starts with no pool and a new lock, and makes its own pool on first use."""
-    global _POOL, _POOL_SIZE, _POOL_LOCK
+    them): it starts with no pools and new locks, and makes its own pools on first use."""
+    global _POOL, _POOL_SIZE, _POOL_LOCK, _EYES, _EYES_LOCK
     _POOL, _POOL_SIZE, _POOL_LOCK = None, 0, threading.Lock()
+    _EYES, _EYES_LOCK = None, threading.Lock()
 
 
 if hasattr(os, "register_at_fork"):
@@ -190,3 +193,13 @@ def run_tasks(fn, n: int, threads: int | None = None) -> None:
     except Cancelled:
         wait_futures(futures)  # the rest stop at their own check: none is left writing after the caller moves on
         raise
+
+
+def eye_pool() -> ThreadPoolExecutor:
+    """Two threads that render a stereo pair's eyes at once (``Player.render_eyes``); each
+    eye's launches go to the band pool as usual."""
+    global _EYES
+    with _EYES_LOCK:
+        if _EYES is None:
+            _EYES = ThreadPoolExecutor(max_workers=2, thread_name_prefix="lfplay-eye")
+        return _EYES

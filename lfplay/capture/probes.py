@@ -247,7 +247,7 @@ def pack_blender_probes(writer, src: Path, capture_file: str) -> None:
     asset being written (harmonics from the panoramas; no sun split: Cycles' lights are
     whatever the scene holds)."""
     from lfplay.asset.images import read_exr
-    from lfplay.asset.reader import _safe_path
+    from lfplay.asset.manifest import safe_path
 
     plan = json.loads((Path(src) / capture_file).read_text(encoding="utf-8"))
     d = plan.get("probes")
@@ -277,7 +277,7 @@ def pack_blender_probes(writer, src: Path, capture_file: str) -> None:
             raise Error(f"{where}.files[{f}]: expected {len(lay.positions)} files")
         imgs = []
         for i, name in enumerate(names):
-            path = _safe_path(Path(src), name, f"{where}.files[{f}][{i}]")
+            path = safe_path(Path(src), name, f"{where}.files[{f}][{i}]")
             img = read_exr(path, "RGB")
             if img.shape != (h, w, 3):
                 raise Error(f"{path}: expected a {w}x{h} RGB panorama, got shape {img.shape}")

@@ -8,7 +8,7 @@ For each render, ``GroupedFrames.state``:
    the camera nearest each crossing, and on a planar rig the blend's fallback: the camera
    nearest each crossing that has the ray's focus point in its image, at the focus plane or
    across the depth search's bracket, however far from the view);
-2. asks the decoders (``lfplay.asset.stream.GroupStream``) for them, and for the groups
+2. asks the decoders (``lfplay.asset.group_stream.GroupStream``) for them, and for the groups
    the head will reach over the next ``prefetch_s`` seconds, from its velocity and turn
    rate between the last two renders; everything else wanted before is dropped;
 3. waits for the view's groups (offline: all of them; real time: ``wait`` seconds, then
@@ -33,7 +33,7 @@ import numpy as np
 from lfplay.asset.depth import KernelDepth
 from lfplay.asset.groups import Geometry
 from lfplay.asset.images import ColourAtlas
-from lfplay.asset.stream import DEFAULT_GROUP_CACHE_MB, GroupStream
+from lfplay.asset.group_stream import DEFAULT_GROUP_CACHE_MB, GroupStream
 from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose, matrix_to_quat

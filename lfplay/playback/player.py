@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import threading
 import time
 from collections import OrderedDict
@@ -23,11 +22,11 @@ from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
 from lfplay.playback import crossval
 from lfplay.playback import focus as focus_search
 from lfplay.playback.noise import cubic_weight, estimate_sigma
-from lfplay.parallel import cancel_when, current_cancel, default_threads, reserve
+from lfplay.parallel import cancel_when, current_cancel, default_threads, eye_pool, reserve
 from lfplay.playback.planar import PlanarState
 from lfplay.playback.sphere import SphereState
 from lfplay.playback.sphere import default_pose as sphere_default_pose
-from lfplay.playback.settings import DEFAULT, DEFAULT_ITERATIONS, FOCUS_MODES, RenderSettings
+from lfplay.playback.settings import DEFAULT, DEFAULT_ITERATIONS, RenderSettings
 from lfplay.playback.settings import FIELDS as SETTING_FIELDS
 from lfplay.playback.state import search_for_iterations
 
@@ -111,7 +110,7 @@ class Player:
 
         Grouped assets (``lfplay.asset.groups``) decode only the camera groups a view's rays
         reach (``lfplay.playback.groups``): ``group_cache_mb`` bounds the decoded tiles held
-        (default ``lfplay.asset.stream.DEFAULT_GROUP_CACHE_MB``); ``group_wait`` is how long
+        (default ``lfplay.asset.group_stream.DEFAULT_GROUP_CACHE_MB``); ``group_wait`` is how long
         a real-time render waits for a late group before drawing its pixels from the nearest
         decoded cameras (default one frame period; offline renders wait for every group);
         ``prefetch_s``: how far ahead, in seconds of the head's motion, groups are decoded."""
@@ -536,7 +535,7 @@ class Player:
                 with cancel_when(check):
                     return self.render(eyes[q], t=t, temporal=temporal[q], **kw1)
 
-            return tuple(_eye_pool().map(eye, (0, 1)))
+            return tuple(eye_pool().map(eye, (0, 1)))
         return tuple(self.render(e, t=t, temporal=tm, threads=threads, **kw) for e, tm in zip(eyes, temporal))
 
     def _settled(self, t, kw) -> bool:
@@ -557,32 +556,6 @@ class Player:
         if depth and rs.aperture_radius is None and rs.aperture_exponent is None:
             return self._depth_aperture is not None
         return True
-
-
-_EYES = None
-_EYES_LOCK = threading.Lock()
-
-
-def _forget_eye_pool() -> None:
-    """In a forked child: the parent's eye threads were not copied; a new pool on first use."""
-    global _EYES, _EYES_LOCK
-    _EYES, _EYES_LOCK = None, threading.Lock()
-
-
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_forget_eye_pool)
-
-
-def _eye_pool():
-    """Two threads that render a stereo pair's eyes at once (``Player.render_eyes``); each
-    eye's launches go to the band pool as usual."""
-    global _EYES
-    with _EYES_LOCK:
-        if _EYES is None:
-            from concurrent.futures import ThreadPoolExecutor
-
-            _EYES = ThreadPoolExecutor(max_workers=2, thread_name_prefix="lfplay-eye")
-        return _EYES
 
 
 def tune_focus(path, *, device: str | None = None, progress=None) -> dict:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import lfplay.validate as V
-from lfplay.asset.reader import _safe_path
+from lfplay.asset.manifest import safe_path
 from lfplay.errors import Error
 from lfplay.probe_format import FORMAT, points_layout, sh_basis, sh_irradiance, sh_irradiance_signed
 
@@ -59,14 +59,14 @@ class ProbeField:
             self.hi = V.vector_field(gr, "max", 3, f"{where}.grid")
         self.frames = V.int_field(d, "frames", where, lo=1)
         shd = V.typed(d, "sh", dict, where)
-        self.sh_path = _safe_path(self.root, shd.get("file"), f"{where}.sh.file")
+        self.sh_path = safe_path(self.root, shd.get("file"), f"{where}.sh.file")
         vd = d.get("valid")
-        self.valid_path = _safe_path(self.root, vd.get("file"), f"{where}.valid.file") if isinstance(vd, dict) else None
+        self.valid_path = safe_path(self.root, vd.get("file"), f"{where}.valid.file") if isinstance(vd, dict) else None
         self.sun = None
         sd = d.get("sun")
         if isinstance(sd, dict):
             self.sun = (np.asarray(sd["direction"], np.float64), np.asarray(sd["irradiance"], np.float64),
-                        _safe_path(self.root, sd.get("visibility_file"), f"{where}.sun.visibility_file"))
+                        safe_path(self.root, sd.get("visibility_file"), f"{where}.sun.visibility_file"))
         self.equirect = d.get("equirect")
         self._sh = self._valid = self._vis = None
         self._tets: dict = {}
@@ -126,7 +126,7 @@ class ProbeField:
             raise Error(f"{self.where}: no equirect images")
         files = eq.get("files") or []
         f = self.frame_of(frame)
-        path = _safe_path(self.root, files[f] if f < len(files) else None, f"{self.where}.equirect.files[{f}]")
+        path = safe_path(self.root, files[f] if f < len(files) else None, f"{self.where}.equirect.files[{f}]")
         return unpack_atlas(read_exr(path, "RGB"), len(self.positions), int(eq["columns"]), int(eq["height"]), int(eq["width"]), str(path))
 
 

@@ -1,4 +1,4 @@
-"""``lfplay view``: fly through a light field in the browser (issue 15).
+"""``lfplay view``: fly through a light field in the browser.
 
     from lfplay.viewer import Viewer
     viewer = Viewer(lfplay.open("scene.lf"), port=8080, size=(512, 512))

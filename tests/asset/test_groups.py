@@ -12,7 +12,7 @@ import pytest
 
 from lfplay.asset.groups import LEVELS, Level, atlas_layout, split
 from lfplay.asset.reader import read_asset
-from lfplay.asset.stream import GroupStream
+from lfplay.asset.group_stream import GroupStream
 from lfplay.asset.writer import AssetWriter
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose
