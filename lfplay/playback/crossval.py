@@ -37,6 +37,21 @@ MIN_PIXELS = 256  # fewer scored pixels in all: keep the first candidate
 WINDOW = 128  # pixels: each held-out view is scored on its centred window of at most this size
 
 
+def neighbour_state(asset, pos: np.ndarray, j: int, spacing: float, colour, depth, device: str, build):
+    """The kernel state of the cameras within ``NEIGHBOURHOOD`` spacings of camera ``j``
+    (``pos``: every camera's centre), ``j`` left out, built by ``build(asset-like, colour,
+    depth, device)`` (``Player``'s ``STATES`` entry); None where fewer than two are near."""
+    cams = asset.cameras
+    near = np.linalg.norm(pos - pos[j], axis=1) < NEIGHBOURHOOD * spacing
+    near[j] = False
+    idx = np.flatnonzero(near)
+    if len(idx) < 2:
+        return None
+    sub = SimpleNamespace(surface=asset.surface, cameras=[cams[i] for i in idx], proxies=(),
+                          load_proxy_depth=lambda: None)
+    return build(sub, colour[idx], None if depth is None else depth[idx], device)
+
+
 def held_out(positions: np.ndarray, n: int = HELD_OUT) -> list[int]:
     """Indices of ``n`` cameras to hold out: the one nearest the rig's centroid, then each next
     the farthest from those already picked among the inner half (nearest the centroid), so
@@ -73,14 +88,9 @@ def choose(asset, colour: np.ndarray, depth: np.ndarray, spacing: float, search,
     sse = np.zeros(len(CANDIDATES))
     npx = 0
     for j in picks:
-        near = np.linalg.norm(pos - pos[j], axis=1) < NEIGHBOURHOOD * spacing
-        near[j] = False
-        idx = np.flatnonzero(near)
-        if len(idx) < 2:
+        st = neighbour_state(asset, pos, j, spacing, colour, depth, device, build)
+        if st is None:
             continue
-        sub = SimpleNamespace(surface=asset.surface, cameras=[cams[i] for i in idx], proxies=(),
-                              load_proxy_depth=lambda: None)
-        st = build(sub, colour[idx], depth[idx], device)
         cam = cams[j]
         k, (y0, x0) = window(cam.intrinsics)
         truth = np.asarray(colour[j, y0:y0 + k.height, x0:x0 + k.width], np.float64)

@@ -26,13 +26,12 @@ opening a Player does no search (``lfplay tune ASSET`` repeats it on request).
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
 
 import numpy as np
 
 from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
-from lfplay.playback.crossval import NEIGHBOURHOOD
+from lfplay.playback.crossval import neighbour_state
 
 METHOD = "cross-validation"
 HELD_OUT = 6  # cameras held out (``balanced``)
@@ -130,14 +129,9 @@ class _Scorer:
         self.alpha, self.s = float(alpha), float(s)
         self.views = []
         for j in balanced(pos, spacing):
-            near = np.linalg.norm(pos - pos[j], axis=1) < NEIGHBOURHOOD * spacing
-            near[j] = False
-            idx = np.flatnonzero(near)
-            if len(idx) < 2:
+            st = neighbour_state(asset, pos, j, spacing, colour, None, device, build)
+            if st is None:
                 continue
-            sub = SimpleNamespace(surface=asset.surface, cameras=[cams[i] for i in idx], proxies=(),
-                                  load_proxy_depth=lambda: None)
-            st = build(sub, colour[idx], None, device)
             wins = []
             for k, (y0, x0) in windows(cams[j].intrinsics):
                 wins.append((k, np.asarray(colour[j, y0:y0 + k.height, x0:x0 + k.width], np.float64)))

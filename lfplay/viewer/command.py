@@ -91,15 +91,7 @@ def run(a, parse_size, unavailable: type[Exception]) -> int:
                           "with: pip install 'lfplay[viewer]'") from None
     viewer = Viewer(player, a.host, a.port, size, record_dir=a.record_dir, token=token, stats=stats)
     print(f"lfplay view: {a.asset} at {viewer.url} (Ctrl-C to stop)", flush=True)
-    try:
-        while True:
-            time.sleep(0.5)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        viewer.stop()
-        player.close()
-    return 0
+    return _until_interrupted(viewer.stop, player.close)
 
 
 def _run_webgl(a, size, token, device) -> int:
@@ -109,11 +101,17 @@ def _run_webgl(a, size, token, device) -> int:
     server = serve(a.asset, a.host, a.port, token=token, device=device, no_token=bool(a.no_token))
     url = server.url + ("&" if "?" in server.url else "?") + f"view={size[0]}x{size[1]}"
     print(f"lfplay view: {a.asset} at {url} (WebGL2 in the browser; Ctrl-C to stop)", flush=True)
+    return _until_interrupted(server.close)
+
+
+def _until_interrupted(*close) -> int:
+    """Serve until Ctrl-C, then call each of ``close`` in turn; exit code 0."""
     try:
         while True:
             time.sleep(0.5)
     except KeyboardInterrupt:
         pass
     finally:
-        server.close()
+        for fn in close:
+            fn()
     return 0

@@ -64,7 +64,6 @@ same-site cookie; a request without it gets HTTP 403.
 from __future__ import annotations
 
 import hmac
-import ipaddress
 import json
 import math
 import secrets
@@ -78,25 +77,15 @@ from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
+from lfplay.viewer.guard import LOOPBACK_NAMES, is_loopback
+
 STATIC = Path(__file__).resolve().parent / "static"
 CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
                  ".glsl": "text/plain; charset=utf-8", ".css": "text/css; charset=utf-8"}
-LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]")
 TOKEN_COOKIE = "lfplay_token"
 MAX_RENDER_SIDE = 4096  # /render's largest width or height
 MAX_POST_BYTES = 1 << 20  # the largest request body (an export's path JSON)
 MAX_EXPORTS = 16  # finished exports kept (the oldest file goes first)
-
-
-def is_loopback(host: str) -> bool:
-    """True for a loopback address or ``localhost``."""
-    h = host.strip("[]")
-    if h == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(h).is_loopback
-    except ValueError:
-        return False
 
 
 # --------------------------------------------------------------------------- constants
