@@ -36,6 +36,8 @@ Endpoints (GET, but the export's POST):
 - ``/api/frame/N/colour``: the colour tiles of frame N, (C, H, W, 3) row-major, uint8 for 8-bit
   assets (PNG or video atlases: the stored values, decoded here so that no browser colour
   management touches them), float32 little-endian for float (EXR) assets;
+- ``/api/gop/K``: the stored packets of the colour video's GOP of keyframe K, in decode order,
+  each tagged with its frame index (``BrowserVideo.gop_bytes``; only where ``scene.video``);
 - ``/api/frame/N/depth``: (C, H, W) float32 little-endian z-depth, 'nothing there' as the
   kernels' FAR_DEPTH;
 - ``/render?...``: one frame from ``Player.render`` as raw RGBA bytes, top row first (the
@@ -48,10 +50,17 @@ Endpoints (GET, but the export's POST):
   "running" | "done" | "failed", done, total, error}``; ``/api/export/N/file``: the finished
   MP4 as a download.
 
-Animated assets: each frame's colour tiles come from the Player's own decode of the atlas
-video (``/api/frame/N/colour``), so the page's frame at time t is the frame ``Player.render``
-uses at t (frame floor(t * fps), looped), exactly; the page fetches the depth tiles alongside
-and a few frames ahead while playing.
+Animated assets: the page's frame at time t is the frame ``Player.render`` uses at t (frame
+floor(t * fps), looped), and where the manifest has ``frames.loop_blend`` its last frames
+cross-fade into frame 0 with ``Player.loop_weight``'s weight (``scene.loop_blend``), mixed
+after each view's fill as ``Player.render`` mixes them. Where the colour is one H.264 stream
+(``BrowserVideo``: ``scene.video`` gives the codec string, the ``avcC`` description and the
+keyframes) and the browser's WebCodecs decodes it, the page decodes the atlas video itself from
+the stored packets (``/api/gop/K``; a seek decodes from the keyframe at or before the frame)
+and converts Y'CbCr to RGB as the Player does; else (FFV1, H.265, AV1, grouped streams, no
+WebCodecs) each frame's colour tiles come from the Player's own decode
+(``/api/frame/N/colour``). The page says which one runs, fetches the depth tiles alongside and
+a few frames ahead while playing.
 
 Cross-site protection: every request whose ``Host`` is not this server's own (``HOST:PORT``,
 or a loopback alias ``localhost``, ``127.0.0.1``, ``[::1]`` with this port, when bound to
@@ -71,6 +80,7 @@ import shutil
 import socket
 import tempfile
 import threading
+import zlib
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from urllib.parse import parse_qs, urlsplit
@@ -168,6 +178,7 @@ class SceneData:
                              "cams": int(sp.cams), "tol": float(sp.tol), "cubic": cubic_weight(player.noise_sigma)})
         self.settings = s
         self._lookups: dict[float, dict] = {}
+        self.video = BrowserVideo.of(a)
 
     def cameras(self) -> dict:
         st = self.state0
@@ -204,7 +215,9 @@ class SceneData:
 
     def scene_json(self) -> dict:
         """The page's scene: the rig kind, the origin (float64), cameras, tile size, frames,
-        colour space and the settings ``Player.render`` would use."""
+        colour space, the loop's fade (``loop_blend`` frames), the browser-decodable colour
+        video (``video``: ``BrowserVideo.info``, or null) and the settings ``Player.render``
+        would use."""
         a = self.player.asset
         w, h = a.tile
         out = {"kind": self.kind, "origin": [float(v) for v in self.origin], "count": len(a.cameras),
@@ -214,6 +227,8 @@ class SceneData:
         if self.kind == "sphere":
             out["facing"] = a.surface.facing
             out["radius"] = float(a.surface.radius)
+        out["loop_blend"] = int(self.player.loop_blend)
+        out["video"] = self.video.info() if self.video is not None else None
         dp = self.player.default_pose
         out["default_pose"] = {"position": [float(v) for v in dp.position],
                                "rotation": [float(v) for v in np.asarray(dp.rotation).reshape(-1)]}
@@ -233,6 +248,120 @@ class SceneData:
         if a.color_encoding == "exr":
             return np.ascontiguousarray(tiles, "<f4").tobytes()
         return np.clip(np.rint(np.asarray(tiles, np.float32) * 255.0), 0, 255).astype(np.uint8).tobytes()
+
+
+class BrowserVideo:
+    """The colour atlas video as the page's WebCodecs decoder takes it: one H.264 stream (the
+    asset's ``frames/color.mkv``, not a grouped asset's per-group streams), its ``avcC``
+    extradata as the decoder's description, and each GOP's packets as stored, in decode order.
+
+    Frame i is the packet whose timestamp maps to display index i (``VideoReader``'s rule, the
+    Player's frame numbering), so a packet carries its frame index and the page identifies
+    each decoded frame by it. Every GOP is closed (the encoder's settings in
+    ``lfplay.asset.video``): the frames of the GOP of keyframe k are k up to the next keyframe,
+    decoded from k's packets alone, so a seek to frame i decodes from the keyframe at or before
+    i. A packet whose CRC-32 differs from the manifest's is refused (HTTP 500), as the Player
+    refuses to show such a frame."""
+
+    CODECS = ("h264",)
+
+    def __init__(self, asset):
+        from lfplay.asset.video import VideoReader, av
+
+        self.asset = asset
+        self.info_ = asset.color_video
+        self.reader = VideoReader(asset.video_source("color"), self.info_, "color", threads=1)  # its index only
+        self.lock = threading.Lock()
+        c, s = self.reader._open()  # the same opening as the Player's decoder (pinned files included)
+        try:
+            extra = bytes(s.codec_context.extradata or b"")
+        finally:
+            c.close()
+        if len(extra) < 4 or extra[0] != 1:
+            raise ValueError("no avcC extradata")
+        self.description = extra
+        self.codec = "avc1.%02X%02X%02X" % (extra[1], extra[2], extra[3])
+        self._av = av
+
+    @classmethod
+    def of(cls, asset) -> "BrowserVideo | None":
+        """The asset's browser-decodable colour stream, or None (a static, PNG/EXR, grouped,
+        non-H.264 or unreadable asset: the page fetches decoded colour instead)."""
+        v = asset.color_video
+        if v is None or asset.groups is not None or v.get("codec") not in cls.CODECS:
+            return None
+        try:
+            return cls(asset)
+        except Exception:  # no PyAV, an odd file: the server-decoded path serves it
+            return None
+
+    def info(self) -> dict:
+        """The page's ``scene.video``: codec string and base64 ``avcC``, the coded size, the
+        pixel format and Y'CbCr matrix/range, the frames readable and the keyframes (display
+        indices, ascending), the atlas columns."""
+        import base64
+
+        r, v = self.reader, self.info_
+        return {"codec": self.codec, "description": base64.b64encode(self.description).decode("ascii"),
+                "width": int(v["width"]), "height": int(v["height"]), "pix_fmt": v["pix_fmt"],
+                "color_matrix": v.get("color_matrix", "bt709"), "color_range": v.get("color_range", "full"),
+                "frames": int(r.readable), "keys": [int(k) for k in r.keys], "columns": int(self.asset.columns)}
+
+    def gop_bytes(self, key: int) -> bytes:
+        """``/api/gop/K``: uint32 LE n, n bytes of JSON ``[[frame, key (0/1), size], ...]`` (decode
+        order), then the packets' bytes one after another."""
+        from lfplay.errors import Error
+
+        r = self.reader
+        if key not in r.keys:
+            raise KeyError(f"frame {key} is not a keyframe")
+        nxt = min([k for k in r.keys if k > key], default=r.readable)
+        if any(i in r.bad for i in range(key, nxt)):
+            raise Error(f"{r.path}: frames {key} to {nxt - 1} are damaged")
+        with self.lock:
+            packets = self._demux(key, nxt)
+        got = sorted(i for i, _, _ in packets)
+        if got != list(range(key, nxt)):
+            raise Error(f"{r.path}: GOP {key}: packets of frames {got}, expected {key} to {nxt - 1}")
+        for i, _, data in packets:
+            if r.crc and zlib.crc32(data) != r.crc[i] or i in r.bad:
+                raise Error(f"{r.path}: frame {i}: the packet's checksum differs from the manifest's")
+        head = json.dumps([[i, int(k), len(d)] for i, k, d in packets]).encode()
+        return b"".join([len(head).to_bytes(4, "little"), head] + [d for _, _, d in packets])
+
+    def _demux(self, key: int, nxt: int) -> list:
+        a = self._av()
+        r = self.reader
+        for seek in (key > 0, False):
+            c, s = r._open()
+            try:
+                if seek:
+                    try:
+                        c.seek(r.pts[key], stream=s, backward=True, any_frame=False)
+                    except (a.FFmpegError, OSError, ValueError):
+                        continue
+                out, started = [], False
+                for p in c.demux(s):
+                    if p.pts is None or p.size == 0:
+                        continue
+                    i = r._frame_of(p.pts)
+                    if not started:
+                        if i != key:
+                            if i > key:
+                                break  # the seek went past: demux from the start
+                            continue
+                        started = True
+                    elif p.is_keyframe and i >= nxt or len(out) > nxt - key:
+                        break
+                    if key <= i < nxt:
+                        out.append((i, bool(p.is_keyframe), bytes(p)))
+                if started:
+                    return out
+            except a.FFmpegError:
+                pass
+            finally:
+                c.close()
+        return []
 
 
 # ----------------------------------------------------------------------------- server
@@ -506,6 +635,11 @@ class _Handler(BaseHTTPRequestHandler):
             if len(rest) != 2 or not rest[0].isdigit() or rest[1] not in ("colour", "depth"):
                 raise KeyError(path)
             self._send(200, app.scene.frame_bytes(int(rest[0]), rest[1]), "application/octet-stream")
+        elif path.startswith("/api/gop/"):
+            rest = path[len("/api/gop/"):]
+            if not rest.isdigit() or app.scene.video is None:
+                raise KeyError(path)
+            self._send(200, app.scene.video.gop_bytes(int(rest)), "application/octet-stream")
         elif path == "/render":
             self._render(query)
         elif path.startswith("/api/export/"):

@@ -5,6 +5,7 @@
 //   const r = new GLRenderer(gl, fragSource);       // throws where WebGL2 lacks what it needs
 //   r.setScene(scene); r.setLookup(lookup); r.setFrame(colourBytes, depthBytes);
 //   r.drawView(view, settings);                     // into the float targets (the GPU only)
+//   r.setFrame(c0, d0, 1); r.drawLoopFade(view, settings, w0);  // the loop's fade (below)
 //   r.present(framebuffer, [x, y, w, h], opts);     // onto the canvas or an XR eye's viewport
 //   const out = r.read(w, h);                       // {rgb, depth, cov} Float32Arrays, top row first
 //
@@ -21,6 +22,12 @@
 // within FILL_REACH x the nearest distance + FILL_SLACK, up to PRESENT_REACH pixels away; no
 // second round, no smoothing) and encodes linear assets to sRGB. Exact frames (the fill of
 // kernels/fill.py) are read() back and extended by fill.js.
+//
+// Two frames can be held at once (setFrame's slot 0 and 1): the loop's fade into frame 0
+// (Player.render: (1 - w0) x the frame's view + w0 x frame 0's view) draws both and mixes
+// them on the GPU for display (drawLoopFade; a pixel is covered where both views cover it, the
+// depth and coverage are those of the frame with the larger weight); exact frames read both
+// views back and mix them after the fill, as Player.render does.
 
 const LIST_W = 4096;
 
@@ -75,6 +82,24 @@ void main() {
   }
   rgb = clamp(rgb, 0.0, 1.0);
   o_col = vec4(u_srgb == 1 ? enc(rgb) : rgb, 1.0);
+}`;
+
+const MIX = `#version 300 es
+precision highp float;
+uniform highp sampler2D u_a_rgbc;
+uniform highp sampler2D u_a_dep;
+uniform highp sampler2D u_b_rgbc;
+uniform highp sampler2D u_b_dep;
+uniform float u_w;        // the weight of b
+layout(location = 0) out vec4 o_rgbc;
+layout(location = 1) out vec4 o_dep;
+void main() {
+  ivec2 p = ivec2(gl_FragCoord.xy);
+  vec4 a = texelFetch(u_a_rgbc, p, 0), b = texelFetch(u_b_rgbc, p, 0);
+  bool toB = u_w >= 0.5;
+  float cov = (a.a > 0.0 && b.a > 0.0) ? (toB ? b.a : a.a) : 0.0;
+  o_rgbc = vec4((1.0 - u_w) * a.rgb + u_w * b.rgb, cov);
+  o_dep = toB ? texelFetch(u_b_dep, p, 0) : texelFetch(u_a_dep, p, 0);
 }`;
 
 const POINTS_V = `#version 300 es
@@ -220,25 +245,30 @@ export class GLRenderer {
     this.lookup = lookup;
   }
 
-  /** One frame's tiles: colour (C, H, W, 3) uint8 or float32, depth (C, H, W) float32 or null. */
-  setFrame(colour, depth) {
+  /** One frame's tiles: colour (C, H, W, 3) uint8 or float32, depth (C, H, W) float32 or null,
+   *  into frame slot 0 (what drawView draws by default) or 1 (the loop fade's frame 0). */
+  setFrame(colour, depth, slot = 0) {
     const gl = this.gl;
     const [w, h] = this.scene.tile, n = this.scene.count;
+    const sfx = slot ? String(slot) : "";
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
-    this._texture("colour", gl.TEXTURE_2D_ARRAY);
+    this._texture("colour" + sfx, gl.TEXTURE_2D_ARRAY);
     if (colour instanceof Float32Array) gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, gl.RGB32F, w, h, n, 0, gl.RGB, gl.FLOAT, colour);
     else gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, gl.RGB8, w, h, n, 0, gl.RGB, gl.UNSIGNED_BYTE, colour);
-    this._texture("depth", gl.TEXTURE_2D_ARRAY);
+    this._texture("depth" + sfx, gl.TEXTURE_2D_ARRAY);
     if (depth) gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, gl.R32F, w, h, n, 0, gl.RED, gl.FLOAT, depth);
     else gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, gl.R32F, 1, 1, 1, 0, gl.RED, gl.FLOAT, new Float32Array([1e30]));
   }
 
-  _target(w, h) {
+  _target(w, h, tag = "") {
     const gl = this.gl;
-    const key = `${w}x${h}`;
+    const key = `${w}x${h}${tag}`;
     let t = this.targets.get(key);
-    if (!t) {
-      if (this.targets.size >= 6) {  // the oldest size goes (a window resized, an old export size)
+    if (t) {  // the most recently used last: the oldest goes first
+      this.targets.delete(key);
+      this.targets.set(key, t);
+    } else {
+      if (this.targets.size >= 9) {  // the oldest size goes (a window resized, an old export size)
         const [k0, t0] = this.targets.entries().next().value;
         gl.deleteFramebuffer(t0.fbo);
         t0.tex.forEach((x) => gl.deleteTexture(x));
@@ -274,12 +304,13 @@ export class GLRenderer {
 
   /** Render one view into the float targets (no read-back: a later pass, or an XR eye's
    *  compositing, can take them from there). */
-  drawView(view, settings) {
+  drawView(view, settings, slot = 0, tag = "") {
     const gl = this.gl;
     const depthMode = settings.mode === "depth";
     const {p, loc} = this.program(this.scene.kind, depthMode, depthMode && settings.occlusion);
     const w = view.width, h = view.height;
-    const tgt = this._target(w, h);
+    const tgt = this._target(w, h, tag);
+    const sfx = slot ? String(slot) : "";
     gl.bindFramebuffer(gl.FRAMEBUFFER, tgt.fbo);
     gl.drawBuffers([gl.COLOR_ATTACHMENT0, gl.COLOR_ATTACHMENT1]);
     gl.viewport(0, 0, w, h);
@@ -291,8 +322,8 @@ export class GLRenderer {
     };
     bind(0, "cams", gl.TEXTURE_2D, "u_cams");
     bind(1, "lists", gl.TEXTURE_2D, "u_lists");
-    bind(2, "colour", gl.TEXTURE_2D_ARRAY, "u_colour");
-    bind(3, "depth", gl.TEXTURE_2D_ARRAY, "u_depth");
+    bind(2, "colour" + sfx, gl.TEXTURE_2D_ARRAY, "u_colour");
+    bind(3, "depth" + sfx, gl.TEXTURE_2D_ARRAY, "u_depth");
     const L = this.lookup, S = this.scene;
     const set = (name, fn, ...v) => { if (loc[name]) gl[fn](loc[name], ...v); };
     set("u_ncams", "uniform1i", S.count);
@@ -343,6 +374,31 @@ export class GLRenderer {
     gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
     gl.drawArrays(gl.TRIANGLES, 0, 3);
     this.draws += 1;
+  }
+
+  /** The loop's fade for display: the view of slot 0's frame and of slot 1's (frame 0) mixed
+   *  with weight w0 of frame 0 (the module comment), left as the target present() shows. */
+  drawLoopFade(view, settings, w0) {
+    const gl = this.gl;
+    const a = (this.drawView(view, settings, 0, "/a"), this.current);
+    const b = (this.drawView(view, settings, 1, "/b"), this.current);
+    const out = this._target(view.width, view.height, "/mix");
+    const {p, loc} = this._aux("mix", VERTEX, MIX, ["a_pos"]);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, out.fbo);
+    gl.drawBuffers([gl.COLOR_ATTACHMENT0, gl.COLOR_ATTACHMENT1]);
+    gl.viewport(0, 0, view.width, view.height);
+    gl.useProgram(p);
+    [[a.tex[0], "u_a_rgbc"], [a.tex[1], "u_a_dep"], [b.tex[0], "u_b_rgbc"], [b.tex[1], "u_b_dep"]].forEach(([t, u], i) => {
+      gl.activeTexture(gl.TEXTURE0 + i);
+      gl.bindTexture(gl.TEXTURE_2D, t);
+      gl.uniform1i(loc[u], i);
+    });
+    gl.uniform1f(loc.u_w, w0);
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.quad);
+    gl.enableVertexAttribArray(0);
+    gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
+    this.current = out;
   }
 
   /** Put the last drawView's target on screen: into ``framebuffer`` (null: the canvas; an XR

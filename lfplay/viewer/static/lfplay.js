@@ -10,7 +10,9 @@
 //   setPose({position, look_at, up, fov_y_deg})   or {position, rotation (world_from_camera,
 //                             9 numbers row by row or 3 rows)}; world coordinates
 //   pose()                    {position, rotation, fov_y_deg} of the view on screen
-//   setTime(t)                seconds (animated assets: frame floor(t * fps), looped)
+//   setTime(t)                seconds (animated assets: frame floor(t * fps), looped; where the
+//                             manifest has frames.loop_blend, the last loop_blend frames
+//                             cross-fade into frame 0 as Player.render's do: loopWeight)
 //   play(), pause(), playing()   the animated asset's clock (real time, looped over
 //                             frames / fps seconds)
 //   setFocus({focus, aperture_radius, aperture_exponent})   focus "plane", "depth" or a
@@ -30,12 +32,23 @@
 //                             `lfplay play` renders it)
 //   exportMp4({width, height, fps, focus})   the path rendered on the server by `lfplay play`'s
 //                             loop: a promise of {id, url} once done (progress on the page)
-//   stats()                   {renderer: "webgl2" | "server" (what drew the last frame), frame_ms,
+//   stats()                   {renderer: "webgl2" | "server" (what drew the last frame),
+//                             decode: "browser" | "server" | null (who decodes the colour video;
+//                             null: not a video asset, or the frames are drawn on the server),
+//                             gops (GOPs the browser decoded), loop_weight (frame 0's now), frame_ms,
 //                             frames, draws, presents, eyes: {left, right} (XR eye draws), xr,
 //                             uncovered (share of the view with nothing captured), out_of_coverage}
 //   enterVR(), exitVR()       the immersive-vr session (the "Enter VR" button)
 //   xrEyes()                  a promise of the next XR frame's eyes, read back:
 //                             [{eye, width, height, data (RGBA bytes, top row first)}]
+//
+// Animated video assets: where the colour is one H.264 stream and this browser's WebCodecs
+// decodes it (video.js, PageVideo.unsupported), the page decodes the atlas video itself from
+// the stored packets (/api/gop/K: a seek decodes from the keyframe at or before the frame) and
+// fetches only the depth tiles; else (FFV1, H.265, AV1, grouped streams, no WebCodecs, a decode
+// failure, or ?decode=server) each frame's colour comes decoded from the server
+// (/api/frame/N/colour). Both give frame floor(t * fps), looped, as Player.render; the status
+// line says which one runs.
 //
 // WebXR: each eye is drawn with its XR view's pose and projection matrix into the XR layer's
 // viewport. The XR reference space ("local-floor", else "local") maps into the asset's world
@@ -47,6 +60,7 @@
 import {GLRenderer} from "./gl.js";
 import {extend} from "./fill.js";
 import {CameraPath, matToQuat, quatToMat} from "./paths.js";
+import {PageVideo} from "./video.js";
 
 const C = window.LFPLAY_CONSTANTS;
 const params = new URLSearchParams(location.search);
@@ -166,6 +180,7 @@ class App {
       this.why = why;
     }
     this._showCanvas(this.renderer === "webgl2");
+    await this._initVideo();
     await this._prepare(true);
     this._controls();
     this._panel();
@@ -187,6 +202,24 @@ class App {
       return `WebGL2 cannot run the renderer (${e.message})`;
     }
     return null;
+  }
+
+  /** Who decodes the colour video (the module comment): this.video (a PageVideo) or null, and
+   *  this.decodeWhy, why the server does. */
+  async _initVideo() {
+    this.video = null;
+    this.decodeWhy = null;
+    if (!this.scene.video && this.scene.frames === 1) return;
+    if (this.renderer !== "webgl2") return;
+    const why = params.get("decode") === "server" ? "the server decode was asked for" : await PageVideo.unsupported(this.scene.video);
+    if (why) {
+      this.decodeWhy = why;
+      return;
+    }
+    const keys = this.scene.video.keys;
+    let gop = 1;
+    for (let q = 0; q < keys.length; q++) gop = Math.max(gop, (keys[q + 1] ?? this.scene.video.frames) - keys[q]);
+    this.video = new PageVideo(this.scene, (k) => get(`/api/gop/${k}`, {}, "bytes"), Math.max(CACHE_FRAMES, gop + 1));
   }
 
   _showCanvas(gl) {
@@ -230,6 +263,22 @@ class App {
     return ((i % n) + n) % n;
   }
 
+  /** Player.loop_weight: frame 0's weight in the view at t (0: none), rising linearly from the
+   *  start of the last loop_blend frames to 1 at the wrap. */
+  loopWeight(t) {
+    const n = this.scene.frames, lb = this.scene.loop_blend || 0;
+    if (n === 1 || !lb) return 0;
+    const x = (((t * this.scene.fps) % n) + n) % n;
+    const start = n - lb;
+    return x < start ? 0 : Math.min(1, (x - start) / lb);
+  }
+
+  /** frame 0's weight where the view at t is the loop's fade (0: the frame alone). */
+  _fade(t = this.t) {
+    const w0 = this.loopWeight(t);
+    return w0 > 0 && this.frameIndex(t) !== 0 ? w0 : 0;
+  }
+
   /** Whether the next frame comes from the server: no WebGL2 renderer, or depth mode on an
    *  asset whose depth search runs against depth proxies (not in the shader). */
   _onServer(st) {
@@ -243,9 +292,10 @@ class App {
     if (!this.cache.has(key)) {
       const p = (async () => {
         const [colour, depth] = await Promise.all([
-          get(`/api/frame/${fi}/colour`, {}, "bytes"),
+          this._colour(fi),
           needDepth ? get(`/api/frame/${fi}/depth`, {}, "bytes") : Promise.resolve(null)]);
-        return {colour: this.scene.colour_dtype === "float32" ? new Float32Array(colour) : new Uint8Array(colour),
+        return {colour: colour instanceof ArrayBuffer
+          ? (this.scene.colour_dtype === "float32" ? new Float32Array(colour) : new Uint8Array(colour)) : colour,
                 depth: depth ? new Float32Array(depth) : null, ready: true};
       })();
       p.catch(() => this.cache.delete(key));
@@ -254,6 +304,21 @@ class App {
       while (this.cache.size > CACHE_FRAMES) this.cache.delete(this.cache.keys().next().value);
     }
     return this.cache.get(key);
+  }
+
+  /** Frame fi's colour tiles: decoded here (this.video), else the server's bytes. A decode that
+   *  fails here hands every later frame to the server's decode, and the page says why. */
+  async _colour(fi) {
+    if (this.video) {
+      try {
+        return await this.video.tiles(fi);
+      } catch (e) {
+        this.video = null;
+        this.decodeWhy = `this browser's decode failed: ${e.message}`;
+        this._say();
+      }
+    }
+    return get(`/api/frame/${fi}/colour`, {}, "bytes");
   }
 
   /** Loads what the next draw needs: the lookup for its aperture, the tiles of its frame.
@@ -270,6 +335,11 @@ class App {
     if (this.playingSince && this.scene.frames > 1) {
       for (let a = 1; a <= AHEAD; a++) this._fetch((fi + a) % this.scene.frames, needDepth);
     }
+    if (this._fade() > 0 && !(this.loadedFade && (!needDepth || this.loadedFade.depth))) {
+      const d0 = await this._fetch(0, needDepth);  // the loop fade's frame 0, in slot 1
+      this.gl.setFrame(d0.colour, d0.depth, 1);
+      this.loadedFade = {depth: d0.depth !== null};
+    }
     if (fi === this.loaded.frame && (!needDepth || this.loaded.depth)) return;
     const p = this._fetch(fi, needDepth);
     if (!exact && !p.value && this.loaded.frame >= 0 && (!needDepth || this.loaded.depth)) {
@@ -279,6 +349,27 @@ class App {
     const data = await p;
     this.gl.setFrame(data.colour, data.depth);
     this.loaded = {frame: fi, depth: data.depth !== null};
+  }
+
+  /** The exact view (the fill of kernels/fill.py) of the loaded frame at w x h: {rgb, depth,
+   *  cov}; in the loop's fade, Player.render's mix of it and frame 0's after each one's fill. */
+  _exact(view, st) {
+    const one = (slot) => {
+      this.gl.drawView(view, st, slot);
+      const out = this.gl.read(view.width, view.height);
+      extend(out.rgb, out.depth, out.cov, view.width, view.height, C);
+      return out;
+    };
+    const a = one(0);
+    const w0 = this._fade();
+    if (!(w0 > 0) || this.loaded.frame === 0) return a;
+    const b = one(1);
+    const rgb = new Float32Array(a.rgb.length);
+    // float32 arithmetic, as the kernels' (1 - w0) * rgb + w0 * rgb0
+    const wa = Math.fround(1 - w0), wb = Math.fround(w0);
+    for (let q = 0; q < rgb.length; q++) rgb[q] = Math.fround(Math.fround(wa * a.rgb[q]) + Math.fround(wb * b.rgb[q]));
+    const keep = w0 >= 0.5 ? b : a;
+    return {rgb, depth: keep.depth, cov: keep.cov};
   }
 
   _view(w, h, pose = this.pose) {
@@ -304,9 +395,7 @@ class App {
     const onServer = this._onServer(this.settings());
     if (!onServer) {
       await this._prepare(true);
-      this.gl.drawView(this._view(w, h), this.settings());
-      const out = this.gl.read(w, h);
-      extend(out.rgb, out.depth, out.cov, w, h, C);
+      const out = this._exact(this._view(w, h), this.settings());
       data = new Uint8ClampedArray(w * h * 4);
       for (let q = 0; q < w * h; q++) {
         data[4 * q] = toU8(out.rgb[3 * q]);
@@ -376,7 +465,9 @@ class App {
       this._showCanvas(true);
       await this._prepare(false);
       const view = this._view(w, h);
-      this.gl.drawView(view, st);
+      const w0 = this._fade();
+      if (w0 > 0 && this.loaded.frame !== 0 && this.loadedFade) this.gl.drawLoopFade(view, st, w0);
+      else this.gl.drawView(view, st);
       if (this.frames % 10 === 0 || !this.playingSince) this.uncoveredShare = this.gl.uncovered();
       this.gl.present(null, [0, 0, w, h], {srgb: this.scene.color_space === "linear",
                                             cameras: this.showCameras ? {pos: this.scene.cameras.pos, view} : null});
@@ -395,10 +486,21 @@ class App {
     const r = cur === "webgl2" ? "WebGL2 (this browser's GPU)" : `server (Player.render: ${why})`;
     const cue = this.uncoveredShare > UNCOVERED_CUE
       ? ` | outside the captured volume: ${(100 * this.uncoveredShare).toFixed(0)}% of the view has no camera data` : "";
-    this.status.textContent = `renderer: ${r} | frame ${this.frameMs.toFixed(1)} ms | ${this.frames} frames${cue}`
+    const dec = this.decodeState();
+    const video = dec === "browser" ? ` | video: decoded in this browser (WebCodecs ${this.scene.video.codec})`
+      : dec === "server" ? ` | video: decoded on the server (${this.decodeWhy})` : "";
+    this.status.dataset.decode = dec || "";
+    this.status.textContent = `renderer: ${r} | frame ${this.frameMs.toFixed(1)} ms | ${this.frames} frames${video}${cue}`
       + (this.xr ? " | in VR" : "") + (extra ? ` | ${extra}` : "");
     this.status.dataset.renderer = cur;
     this.status.classList.toggle("warn", Boolean(cue));
+  }
+
+  /** "browser" | "server" | null: who decodes the animated asset's colour (null: a static
+   *  asset, or every frame drawn on the server). */
+  decodeState() {
+    if (this.renderer !== "webgl2" || (this.scene.frames === 1 && !this.scene.video)) return null;
+    return this.video ? "browser" : "server";
   }
 
   // ------------------------------------------------------------------ focus by click
@@ -718,7 +820,9 @@ class App {
       const pos = add(A, mul(apply3(B, px), XR_SCALE));
       const view = {origin: sub(pos, o), rot: matmul3(B, Rx), k: fromProjection(v.projectionMatrix, vp.width, vp.height),
                     width: vp.width, height: vp.height};
-      this.gl.drawView(view, st);
+      const w0 = this._fade();
+      if (w0 > 0 && this.loaded.frame !== 0 && this.loadedFade) this.gl.drawLoopFade(view, st, w0);
+      else this.gl.drawView(view, st);
       if (xr.capture) {
         const out = this.gl.read(vp.width, vp.height);
         extend(out.rgb, out.depth, out.cov, vp.width, vp.height, C);
@@ -793,7 +897,8 @@ window.lfplay = {
   exitVR() { return app.exitVR(); },
   xrEyes() { return app.xrEyes(); },
   stats() {
-    return {renderer: app.lastRenderer || app.renderer, frame_ms: app.frameMs, frames: app.frames,
+    return {renderer: app.lastRenderer || app.renderer, decode: app.decodeState(), gops: app.video ? app.video.decodedGops : 0,
+            decode_why: app.decodeWhy, loop_weight: app.loopWeight(app.t), frame_ms: app.frameMs, frames: app.frames,
             draws: app.gl ? app.gl.draws : 0, presents: app.gl ? app.gl.presents : 0,
             eyes: {left: app.eyes.left, right: app.eyes.right}, xr: Boolean(app.xr),
             uncovered: app.uncoveredShare, out_of_coverage: app.uncoveredShare > UNCOVERED_CUE};
