@@ -133,6 +133,7 @@ def section(ctx) -> dict:
         "texture_control": lambda: run_texture_control(st, start, k, focus=fdist, cam=centre, out=ctrl_out),
         "plane": along(lambda q: player.render(q, focus="plane", **kw)),
         "depth": along(lambda q: player.render(q, focus="depth", **kw)),
+        "depth_full_search": along(lambda q: player.render(q, focus="depth", coarse=False, **kw)),
         "session_depth": mono,
         "stereo_plane": along(lambda q: stereo_pair(q, focus="plane")),
         "stereo_depth": along(lambda q: stereo_pair(q, focus="depth")),
@@ -220,6 +221,13 @@ def section(ctx) -> dict:
         # where the twins could not be built (c_twin["skipped"] says why)
         "texture_control_vs_c": c_twin.get("texture_control", {}).get("ratio"),
         "plane_vs_c": c_twin.get("plane", {}).get("ratio"),
+        # a single depth frame (no session: coarse to fine) over the focus plane's frame, the same
+        # poses in the same interleaved rounds; and the full search of every pixel, likewise
+        "depth_single_vs_plane": C.ratio(rt["depth"], rt["plane"]),
+        "depth_full_search_vs_plane": C.ratio(rt["depth_full_search"], rt["plane"]),
+        # a session's depth frame on one thread over the C texture control (one thread, CPU time)
+        "session_depth_vs_c_control": (C.ratio(pt["cpu_ms"]["session_depth_1t"], c_twin["texture_control"]["c_ms"])
+                                       if "texture_control" in c_twin and "c_ms" in c_twin["texture_control"] else None),
         "c_twin": c_twin,
         **seed,
     }

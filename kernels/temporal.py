@@ -35,6 +35,8 @@ One kernel per rig kind (planar, sphere) from the kind's surface and lookup, and
   pixels, the cameras listed once a run; the same frames).
 """
 
+import os
+
 from typing import Any
 
 import warp as wp
@@ -47,6 +49,10 @@ from .sampling import Tiles
 from .search import Search, bisect_crossing, depth_sign, march_t, search_camera
 
 wp.set_module_options({"enable_backward": False})
+
+# phase 3: how many of a grid-seeded pixel's nearest cameras march from the bracket's start up to
+# its seed bracket (``seeded_depth``'s ``front``). LFPLAY_FRONT_MARCH sets it (profiling)
+FRONT_MARCH = wp.constant(int(os.environ.get("LFPLAY_FRONT_MARCH", "1")))
 
 
 @wp.struct
@@ -154,7 +160,7 @@ def behind(o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3
 @wp.func
 def in_pass(phase: int, i: int, j: int) -> bool:
     """Whether pixel (i, j) is rendered in ``phase``: 0 every pixel; 1 the coarse grid's (even
-    rows and columns); 2 the others."""
+    rows and columns); 2 and 3 the others."""
     return phase == 0 or ((i % 2 == 0 and j % 2 == 0) == (phase == 1))
 
 
@@ -201,6 +207,42 @@ def from_coarse(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float
     return wp.vec2(tm, 4.0)
 
 
+@wp.func
+def from_grid(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float), i: int, j: int,
+              width: float) -> wp.vec2:
+    """(t0, sky) seed of a pixel off the coarse grid in a frame with no last frame to seed it
+    (phase 3), from its two or four grid neighbours as the first pass's full search left them:
+    where every one found a surface (status 1) and their depths agree to ``width`` (no edge
+    between them), their mean t0 and sky 0 (the pixel refines it in the narrow bracket); where
+    every one found none (status 3), FAR_DEPTH and sky 1 (its nearest cameras confirm none);
+    else FAR_DEPTH and sky 0: the pixel runs the full search."""
+    h = status.shape[0]
+    w = status.shape[1]
+    i0 = i - i % 2
+    j0 = j - j % 2
+    i1 = i0 + 2 * (i % 2)
+    j1 = j0 + 2 * (j % 2)
+    if i1 >= h or j1 >= w:
+        return wp.vec2(FAR_DEPTH, 0.0)
+    s00 = int(status[i0, j0])
+    s01 = int(status[i0, j1])
+    s10 = int(status[i1, j0])
+    s11 = int(status[i1, j1])
+    if s00 == 3 and s01 == 3 and s10 == 3 and s11 == 3:
+        return wp.vec2(FAR_DEPTH, 1.0)
+    if s00 != 1 or s01 != 1 or s10 != 1 or s11 != 1:
+        return wp.vec2(FAR_DEPTH, 0.0)
+    a = out_t[i0, j0]
+    b = out_t[i0, j1]
+    c = out_t[i1, j0]
+    e = out_t[i1, j1]
+    lo = wp.min(wp.min(a, b), wp.min(c, e))
+    hi = wp.max(wp.max(a, b), wp.max(c, e))
+    if not (lo > 0.0) or hi > lo * (1.0 + width):
+        return wp.vec2(FAR_DEPTH, 0.0)
+    return wp.vec2(0.25 * ((a + b) + (c + e)), 0.0)
+
+
 def _make_search(fam):
     """The seeded depth search of one pixel (module docstring), for both forms of the kind's
     kernel: (t, status) for a ray o + t d crossing the rig at x, with bracket [t_lo, t_hi], its
@@ -214,7 +256,7 @@ def _make_search(fam):
     @wp.func
     def seeded_depth(rig: Any, dep: wp.array3d(dtype=float), o: wp.vec3, d: wp.vec3, x: wp.vec3, t_lo: float,
                      t_hi: float, sp: Search, kc: wp.vec4i, kmax: int, t0: float, sky_prev: int, width: float,
-                     steps: int) -> wp.vec2:
+                     steps: int, front: int) -> wp.vec2:
         t = float(t_hi)
         done = int(0)
         st_ = int(0)
@@ -251,9 +293,12 @@ def _make_search(fam):
                 # ray is already behind another camera's surface in front of the bracket, that
                 # camera's own march up to the bracket (as the full search runs it) says whether its
                 # first crossing there is a surface (nearer: taken) or a depth edge (ignored)
+                # ``front``: the first so many cameras march up to the bracket in any case (a seed
+                # from the grid neighbours has not seen what lies in front of this pixel's own ray:
+                # a thin surface between them)
                 t_chk = wp.max(t0 * (1.0 - width), t_lo)
                 for q in range(kmax):
-                    if kc[q] >= 0 and behind(o, d, t_chk, kc[q], cp, cr, ck, dep):
+                    if kc[q] >= 0 and (q < front or behind(o, d, t_chk, kc[q], cp, cr, ck, dep)):
                         rq = search_camera(o, d, t_lo, t_hi, t_chk, kc[q], sp, cp, cr, ck, dep)
                         if rq[1] > 0.0 and rq[2] == 0.0 and rq[0] < t:
                             t = rq[0]
@@ -308,12 +353,20 @@ def _make_pixel(fam, surface, k_hook, blend_hook):
         t_hi = br[1]
         x = wp.vec3(sx[0], sx[1], sx[2])
         sd = wp.vec2(0.0, -1.0)
+        t0 = prior[i, j]
+        sky_prev = int(sky[i, j])
+        front = int(0)
         if phase == 2:
-            sd = from_coarse(status, out_t, i, j, prior[i, j], int(sky[i, j]), width, t_lo, t_hi)
+            sd = from_coarse(status, out_t, i, j, t0, sky_prev, width, t_lo, t_hi)
+        elif phase == 3:
+            g = from_grid(status, out_t, i, j, width)
+            t0 = g[0]
+            sky_prev = int(g[1])
+            front = FRONT_MARCH
         if sd[1] < 0.0:
             kmax = wp.clamp(sp.cams, 1, 4)
             kc = k_hook(rig, lists, x, kmax, dep)
-            sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, prior[i, j], int(sky[i, j]), width, steps)
+            sd = seeded_depth(rig, dep, o, d, x, t_lo, t_hi, sp, kc, kmax, t0, sky_prev, width, steps, front)
         t = sd[0]
         status[i, j] = wp.int8(int(sd[1]))
         out_t[i, j] = t

@@ -29,6 +29,7 @@ from lfplay.playback.sphere import default_pose as sphere_default_pose
 from lfplay.playback.settings import DEFAULT, DEFAULT_ITERATIONS, RenderSettings
 from lfplay.playback.settings import FIELDS as SETTING_FIELDS
 from lfplay.playback.state import search_for_iterations
+from lfplay.playback.temporal import TemporalDepth, render_single
 
 def loop_blend_frames(asset) -> int:
     """Frames over which ``asset`` cross-fades into frame 0 at its loop's wrap point: the
@@ -375,6 +376,9 @@ class Player:
         s = DEFAULT_EXPONENT if s is None else s
         if mode == "depth" and temporal is not None and temporal.supports(st, sp):
             rgb, depth, cov = temporal.render(st, pose, k, alpha=alpha, s=s, search=sp, threads=threads)
+        elif mode == "depth" and rs.coarse and st.surface.kind == "plane" and TemporalDepth.supports(st, sp):
+            # planar rigs (a sphere rig's frames keep the full search of every pixel)
+            rgb, depth, cov = render_single(st, pose, k, alpha=alpha, s=s, search=sp, threads=threads)
         else:
             rgb, depth, cov = st.render(pose, k, focus="depth" if mode == "depth" else fdist, alpha=alpha, s=s, search=sp,
                                         threads=threads)

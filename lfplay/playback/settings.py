@@ -57,6 +57,9 @@ class RenderSettings:
         occlusion: leave out cameras whose own depth shows an occluder.
         resample: the depth-mode filter where a camera's footprint is clean: "bicubic"
             (Catmull-Rom), "bilinear", or "auto" (a weight between them from the capture's noise).
+        coarse: on planar rigs, a depth-focused frame with no last frame to seed it searches in
+            full only a quarter of its pixels and seeds the rest from them where they agree
+            (``lfplay.playback.temporal.render_single``); False: every pixel in full.
     """
 
     focus: str | float = "depth"
@@ -66,6 +69,7 @@ class RenderSettings:
     search: str = "march"
     occlusion: bool = True
     resample: str = "auto"
+    coarse: bool = True
 
     def __post_init__(self):
         f = self.focus
@@ -90,6 +94,9 @@ class RenderSettings:
             raise Error(f"occlusion: expected true or false, got {self.occlusion!r}")
         set_("occlusion", bool(self.occlusion))
         set_("resample", V.choice(self.resample, "resample", RESAMPLE))
+        if not isinstance(self.coarse, (bool, np.bool_)):
+            raise Error(f"coarse: expected true or false, got {self.coarse!r}")
+        set_("coarse", bool(self.coarse))
 
     @property
     def depth(self) -> bool:

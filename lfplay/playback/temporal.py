@@ -162,3 +162,37 @@ class TemporalDepth:
         self.stats.coarse_fraction = float(np.count_nonzero(self.status & 4)) / n
         return rgb, depth, cov
 
+
+
+def render_single(state, pose: Pose, k: Intrinsics, *, alpha: float, s: float, search: SearchSettings,
+                  threads=None, bracket: float = BRACKET, steps: int = REFINE_STEPS):
+    """(rgb, depth, coverage) of one depth-focused frame with no last frame to seed it, coarse to
+    fine: the pixels of even rows and columns (a quarter) run the full search, then each other
+    pixel whose two or four grid neighbours found a surface at depths that agree to ``bracket``
+    refines their mean in that narrow bracket (its nearest camera marching up to the bracket
+    first, so that a thin surface in front of it is not lost), one whose neighbours all found
+    none has that confirmed by its nearest cameras, and the rest (edges between the
+    neighbours) run the full search (``kernels/temporal.py``, phase 3). The blend is the full
+    one. Where ``TemporalDepth.supports`` says no, ``state.render(..., focus="depth")``."""
+    if not TemporalDepth.supports(state, search):
+        return state.render(pose, k, focus="depth", alpha=alpha, s=s, search=search, threads=threads)
+    wp = warp()
+    from lfplay.kernels import temporal as kt
+
+    dev = state.device
+    h, w = k.height, k.width
+    prior = wp.full((h, w), 1.0e30, dtype=float, device=dev)
+    sky = wp.zeros((h, w), dtype=wp.int8, device=dev)
+    status = wp.empty((h, w), dtype=wp.int8, device=dev)
+    search_t = wp.empty((h, w), dtype=float, device=dev)
+    out = state._outputs(k)
+    occ = bool(search.occlusion and state.has_depth)
+    kind = state.surface.kind
+    rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
+    run = kind == "plane" and state.run_form
+    kern = kt.render_depth_prior_runs[occ] if run else kt.render_depth_prior[(kind, occ)]
+    kw = dict(span=RUN_SPAN) if run else {}
+    head = [rig, state.colour, state.depth, state._search(search), float(alpha), float(s), prior, sky, float(bracket),
+            int(steps)]
+    state._launch(kern, pose, k, head + [1, status, search_t], threads, out=out, finish=False, **kw)
+    return state._launch(kern, pose, k, head + [3, status, search_t], threads, out=out, **kw)

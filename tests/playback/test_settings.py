@@ -35,7 +35,11 @@ def test_defaults_and_replace():
     assert RenderSettings.of(t, aperture_radius=None).aperture_radius is None
     with pytest.raises(Error, match="resample"):
         RenderSettings.of(t, resample=None)
-    assert set(FIELDS) == {"focus", "aperture_radius", "aperture_exponent", "iterations", "search", "occlusion", "resample"}
+    assert set(FIELDS) == {"focus", "aperture_radius", "aperture_exponent", "iterations", "search", "occlusion", "resample",
+                           "coarse"}
+    assert s.coarse and not s.replace(coarse=False).coarse
+    with pytest.raises(Error, match="coarse"):
+        s.replace(coarse="yes")
 
 
 @pytest.fixture(scope="module")

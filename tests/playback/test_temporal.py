@@ -352,3 +352,34 @@ def test_render_refuses_what_it_cannot_seed(lf):
     flat = PlanarState(rig.surface, rig.cameras, colour, None)
     with pytest.raises(lfplay.Error, match="no per-camera depth"):
         TemporalDepth().render(flat, head_path(1)[0], K, alpha=0.05, s=4.0, search=sp)
+
+
+def test_single_frame_coarse_to_fine_keeps_thin_bars_and_the_full_search_quality(lf):
+    """``render_single`` (no last frame: a quarter of the pixels search in full, the rest refine
+    their grid neighbours' depth where it agrees, after their nearest camera's march up to it):
+    bars about a pixel wide in front of a far background, whose grid neighbours see the
+    background, are found at the bars' depth as often as by the full search; on the bars and on
+    the smooth synthetic scene its frames stay within 40 dB of the full search's and score
+    within 0.1 dB of it against ground truth."""
+    from lfplay.playback.temporal import render_single
+
+    rig = load_rig(RIG)
+    shots = [_bars(c) for c in rig.cameras]
+    colour = np.stack([a for a, _, _ in shots])
+    zdepth = np.stack([t * (c.rays()[1] @ c.pose.forward) for (_, t, _), c in zip(shots, rig.cameras)])
+    bars = PlanarState(rig.surface, rig.cameras, colour, zdepth.astype(np.float32))
+    cases = [(bars, search_for_iterations(0.5, 2.1, 16), _bars), (lf[1], lf[2], None)]
+    for st, sp, truth in cases:
+        kw = dict(alpha=1.5 * st.spacing, s=4.0, search=sp)
+        for f, pose in enumerate(head_path(6)[::2]):
+            a = render_single(st, pose, K, **kw)
+            b = st.render(pose, K, focus="depth", **kw)
+            if truth is not None:
+                gt, dist, bar = truth(Camera(pose, K))
+                on = lambda r: (np.abs(r[1] - dist) < 0.05 * dist)[bar].mean()  # noqa: E731
+                assert on(a) >= on(b) - 0.02, (f, on(a), on(b))
+            else:
+                gt = synthetic.shoot(Camera(pose, K))[0]
+            assert psnr(a[0], b[0]) >= MIN_DB_VS_FULL, f"frame {f}"
+            assert psnr(a[0], gt) >= psnr(b[0], gt) - 0.1, f"frame {f}"
+
