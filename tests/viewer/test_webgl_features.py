@@ -112,6 +112,10 @@ def test_animated_video_asset_plays_and_seeks_frame_exactly(servers, browser):
     player = server.player
     assert player.frames == 4
     page = _open(browser, server)
+    decode = page.evaluate("() => lfplay.stats().decode")
+    assert decode in ("browser", "server")  # who decodes the video, said on the page
+    assert ("decoded in this browser" if decode == "browser" else "decoded on the server") in page.inner_text("#status")
+    print(f"colour video decoded by the {decode}: {page.evaluate('() => lfplay.stats().decode_why')}")
     pose = player.default_pose
     _set(page, pose, 40.0, "plane")
     page.evaluate("() => lfplay.play()")
@@ -268,4 +272,104 @@ def test_click_focus_keeps_the_mode_and_the_view_is_beside_the_panel(servers, br
     page.wait_for_function("() => !lfplay.stats().out_of_coverage", timeout=30000)
     st = page.evaluate("() => lfplay.stats()")
     assert st["presents"] >= 1 and st["draws"] >= st["presents"]
+    page.close()
+
+
+# ------------------------------------------------------------------ browser decode, loop fade
+FADE_RIG = {"kind": "planar", "nx": 3, "ny": 3, "spacing": [0.1, 0.1], "resolution": [32, 32], "fov_y_deg": 40.0,
+            "position": [0, 0, 3], "look_at": [0, 0, 0]}
+FADE_FRAMES, FADE_FPS = 6, 8.0
+NO_WEBCODECS = "delete window.VideoDecoder; delete window.EncodedVideoChunk;"
+
+
+@pytest.fixture(scope="module")
+def fade(tmp_path_factory):
+    """The sliding card scene (tests/playback/test_loop_blend.py's) as an H.264 4:2:0 video,
+    two GOPs of three frames, its last frame cross-fading into frame 0 (loop_blend=1)."""
+    import synthetic
+    from lfplay.asset.writer import AssetWriter
+    from lfplay.geometry.rig import load_rig
+
+    rig = load_rig(FADE_RIG)
+    out = tmp_path_factory.mktemp("webgl_fade") / "fade.lf"
+    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec, fps=FADE_FPS, loop_blend=1,
+                     color_encoding="video", codec="h264", pix_fmt="yuv420p", gop=3, crf=12) as w:
+        for f in range(FADE_FRAMES):
+            m = np.eye(4)
+            m[0, 3] = 0.04 * f
+            views = [synthetic.shoot(c, m) for c in rig.cameras]
+            w.add_frame(np.stack([v[0] for v in views]), np.stack([v[1] for v in views]))
+    server = serve(out)
+    yield server
+    server.close()
+
+
+def _tiles(page, i: int) -> np.ndarray:
+    b64 = page.evaluate("""async (i) => { const t = await lfplay._internals.colour(i); let s = "";
+        for (let q = 0; q < t.length; q += 8192) s += String.fromCharCode.apply(null, t.subarray(q, q + 8192));
+        return btoa(s); }""", i)
+    return np.frombuffer(base64.b64decode(b64), np.uint8)
+
+
+def _server_tiles(server, i: int) -> np.ndarray:
+    return np.frombuffer(server.scene.frame_bytes(i, "colour"), np.uint8)
+
+
+def test_server_offers_the_h264_stream_and_its_gops(fade, servers):
+    v = fade.scene.scene_json()["video"]
+    assert v["codec"].startswith("avc1.") and v["keys"] == [0, 3] and v["frames"] == FADE_FRAMES
+    assert fade.scene.scene_json()["loop_blend"] == 1
+    body = fade.scene.video.gop_bytes(3)
+    n = int.from_bytes(body[:4], "little")
+    head = json.loads(body[4:4 + n])
+    assert sorted(f for f, _, _ in head) == [3, 4, 5] and head[0][:2] == [3, 1]  # decode order, the keyframe first
+    assert len(body) == 4 + n + sum(size for _, _, size in head)
+    with pytest.raises(KeyError):
+        fade.scene.video.gop_bytes(4)  # not a keyframe
+    assert servers["planar"].scene.scene_json()["video"] is None  # PNG tiles: nothing to decode
+
+
+def test_browser_decodes_the_video_frame_exactly_after_seeks(fade, browser):
+    page = _open(browser, fade)
+    stats = page.evaluate("() => lfplay.stats()")
+    if stats["decode"] != "browser":
+        assert "decoded on the server" in page.inner_text("#status")
+        pytest.skip(f"this Chromium cannot decode H.264 with WebCodecs: {stats['decode_why']}")
+    assert "decoded in this browser" in page.inner_text("#status")
+    for i in (4, 1, 5, 0, 3):  # across GOPs, backwards and forwards: each from its keyframe
+        got, ref = _tiles(page, i), _server_tiles(fade, i)
+        assert got.shape == ref.shape
+        err = np.abs(got.astype(int) - ref)
+        # the same Y'CbCr planes (H.264 decodes bit-exactly), converted to RGB here and by swscale
+        assert psnr(got, ref) >= 40.0 and err.max() <= 16, (i, psnr(got, ref), err.max())
+    assert page.evaluate("() => lfplay.stats().gops") >= 2
+    page.close()
+
+
+@pytest.mark.parametrize("decode", ["browser", "server"])
+def test_page_mirrors_the_loop_fade_into_frame_0(fade, browser, decode):
+    page = _open(browser, fade, scripts=[{"script": NO_WEBCODECS}] if decode == "server" else ())
+    stats = page.evaluate("() => lfplay.stats()")
+    if decode == "server":
+        assert stats["decode"] == "server" and "decoded on the server" in page.inner_text("#status")
+    elif stats["decode"] != "browser":
+        pytest.skip(f"this Chromium cannot decode H.264 with WebCodecs: {stats['decode_why']}")
+    player = fade.player
+    pose = Pose((0.02, 0.01, 3.0))
+    last = (FADE_FRAMES - 1) / FADE_FPS
+    times = (last + 0.25 / FADE_FPS, last + 0.75 / FADE_FPS) if decode == "browser" else (last + 0.6 / FADE_FPS,)
+    for t in times:
+        w0 = player.loop_weight(t)
+        assert 0 < w0 < 1
+        for focus in ("depth", "plane"):
+            _set(page, pose, 40.0, focus)
+            page.evaluate("(t) => lfplay.setTime(t)", t)
+            assert page.evaluate("() => lfplay.stats().loop_weight") == pytest.approx(w0, abs=1e-9)
+            got = _pixels(page, "lfplay.frame({width: 40, height: 30})")
+            ref = player.render(pose, 40, 30, 40.0, focus=focus, t=t)
+            score = psnr(got[..., :3], u8(ref.rgb))
+            assert score >= FLOOR[focus], f"{decode} t={t} {focus}: {score:.1f} dB"
+            if focus == "depth":  # the fade is there: neither the last frame nor frame 0 alone
+                alone = player.render(pose, 40, 30, 40.0, focus=focus, t=t, loop=False)
+                assert psnr(got[..., :3], u8(alone.rgb)) < score
     page.close()

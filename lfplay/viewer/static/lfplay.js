@@ -903,5 +903,6 @@ window.lfplay = {
             eyes: {left: app.eyes.left, right: app.eyes.right}, xr: Boolean(app.xr),
             uncovered: app.uncoveredShare, out_of_coverage: app.uncoveredShare > UNCOVERED_CUE};
   },
-  _internals: {matToQuat, quatToMat},
+  // colour(i): a promise of frame i's colour tiles as the page draws them (decoded here or fetched)
+  _internals: {matToQuat, quatToMat, colour: (i) => ready.then(() => app._colour(Number(i)))},
 };
