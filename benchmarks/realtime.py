@@ -133,7 +133,7 @@ def section(ctx) -> dict:
         "texture_control": lambda: run_texture_control(st, start, k, focus=fdist, cam=centre, out=ctrl_out),
         "plane": along(lambda q: player.render(q, focus="plane", **kw)),
         "depth": along(lambda q: player.render(q, focus="depth", **kw)),
-        "depth_full_search": along(lambda q: player.render(q, focus="depth", coarse=False, **kw)),
+        "depth_full_search": along(lambda q: player.render(q, focus="depth", settings=lfplay.RenderSettings(coarse=False), **kw)),
         "session_depth": mono,
         "stereo_plane": along(lambda q: stereo_pair(q, focus="plane")),
         "stereo_depth": along(lambda q: stereo_pair(q, focus="depth")),
