@@ -15,6 +15,8 @@ from lfplay.asset.stream import track
 from lfplay.errors import Error
 
 DEFAULT_GROUP_CACHE_MB = 256
+DECODER_FRAMES = 8  # frames an open decoder is counted as holding (references, the one decoding, the converted picture)
+IDLE_SECONDS = 1.0  # a group nobody has wanted for this long (in want() calls at the asset's rate) has its decoders closed
 
 
 @dataclass
@@ -39,10 +41,20 @@ class GroupStream:
     decoders owned by one worker at a time (PyAV is not thread-safe), so every group
     reads its frames in order and a seek costs at most a GOP per group.
 
-    The cache holds at most ``cache_mb`` MiB of decoded tiles. Past it, entries go in this
-    order: frames already shown, then entries nobody wants, farthest from the view point
-    first, then wanted ones, least urgent first; the current frame's wanted groups stay (a
-    cache smaller than one view's groups holds that view and no more).
+    ``cache_mb`` MiB bound what the stream holds: the decoded tiles (``bytes``) plus the open
+    decoders (``decoder_bytes``: ``DECODER_FRAMES`` frames of each open video). Prefetch opens
+    no decoder past half of it. Past it, decoders close first: of groups nobody wants, then
+    of groups wanted only for frames ahead (least urgent first), then tile
+    entries go in this order: frames already shown, then entries nobody wants, farthest from
+    the view point first, then wanted ones, least urgent first. What the current frame's
+    wanted groups need stays, their tiles and decoders (a cache smaller than one view's
+    groups holds that view and no more). A group nobody has wanted for ``IDLE_SECONDS`` of
+    ``want`` calls (at the asset's frame rate) has its decoders closed, and at most
+    ``max_open`` groups have decoders open.
+
+    Decoding is single-threaded per video (``thread_count`` 1): the workers are the
+    parallelism, one group each, and a small group's frame gains nothing from FFmpeg's
+    threads. The depth code lookup runs once per decoded group frame, in the worker.
 
     Args:
         asset: a grouped ``Asset``; depth: decode the depth videos too.
@@ -63,7 +75,8 @@ class GroupStream:
         self.cv = threading.Condition()
         self.cache: dict = {}  # (group, frame) -> GroupTiles
         self.bytes = 0
-        self.peak_bytes = 0
+        self.peak_bytes = 0  # the most tile bytes held
+        self.peak_held = 0  # the most tile and decoder bytes held together
         self.requested: dict = {}  # (group, frame) -> priority, as the last want() asked
         self.wanted: dict = {}  # what of it is not decoded yet
         self.current = 0
@@ -75,10 +88,19 @@ class GroupStream:
         self.max_open = max_open
         self._readers: dict = {}  # group -> {kind: VideoReader}, least recently used first
         self._use: dict = {}
+        self.decoder_bytes = 0  # DECODER_FRAMES frames of every open video
+        self.wants = 0  # want() calls so far
+        self._last_want: dict = {}  # group -> self.wants when it was last requested
+        self.idle_wants = max(1, int(round(IDLE_SECONDS * asset.fps)))
         self.stop = False
         w, h = asset.tile
         per = w * h * (3 + (4 if self.want_depth else 0))
         self.group_bytes = [len(g.cameras) * per for g in asset.groups]
+        self._video_bytes = {}  # (group, kind) -> what an open decoder of it is counted as
+        for g in asset.groups:
+            self._video_bytes[(g.index, "color")] = DECODER_FRAMES * int(g.color["width"]) * int(g.color["height"]) * 3 // 2
+            if g.depth is not None:
+                self._video_bytes[(g.index, "depth")] = DECODER_FRAMES * int(g.depth["width"]) * int(g.depth["height"]) * 2
         self._centres = None
         self._threads = [threading.Thread(target=self._run, name=f"lfplay-groups-{q}", daemon=True)
                          for q in range(workers)]
@@ -96,10 +118,15 @@ class GroupStream:
             self.requested = {**requests, **keep}
             self.wanted = {k: p for k, p in self.requested.items() if k not in self.cache}
             self.current = current
+            self.wants += 1
+            for g, _ in self.requested:
+                self._last_want[g] = self.wants
+            self._close_idle()
             if point is not None:
                 self.point = np.asarray(point, np.float64)
             if centres is not None:
                 self._centres = np.asarray(centres, np.float64)
+            self._evict()
             for k in list(self.failed):
                 if k[1] != current:
                     del self.failed[k]
@@ -159,6 +186,8 @@ class GroupStream:
         for k, p in self.wanted.items():
             if k[0] in self.busy or k in self.cache or k in self.failed:
                 continue
+            if p > 0 and k[0] not in self._readers and 2 * (self.decoder_bytes + self._decoders_of(k[0])) > self.limit:
+                continue  # prefetch opens no decoder past half the cache
             key = (p, self._ahead(k[1]), k[0])
             if best is None or key < best[0]:
                 best = (key, k)
@@ -191,19 +220,18 @@ class GroupStream:
                         self.decoded_groups.add(g)
                         self._evict()
                         self.peak_bytes = max(self.peak_bytes, self.bytes)
+                        self.peak_held = max(self.peak_held, self.bytes + self.decoder_bytes)
                     else:
                         self.failed[(g, f)] = err
                     self.cv.notify_all()
         finally:
             with self.cv:
-                for rs in self._readers.values():
-                    for r in rs.values():
-                        r.close()
-                self._readers.clear()
+                for g in list(self._readers):
+                    if g not in self.busy:
+                        self._close(g)
 
     def _decode(self, g: int, f: int) -> GroupTiles:
         from lfplay.asset.reader import group_tiles
-        from lfplay.asset.video import VideoReader
 
         a = self.asset
         gr = a.groups[g]
@@ -211,15 +239,11 @@ class GroupStream:
             rs = self._readers.pop(g, None) or {}
             self._readers[g] = rs  # most recently used last
             self._close_idle()
-        if "color" not in rs:
-            rs["color"] = VideoReader(a.video_source("color", g), gr.color, "color", threads=1)
-        colour = group_tiles(a, g, rs["color"].read(f), "color", kernels=True)
+        colour = group_tiles(a, g, self._reader(rs, g, "color").read(f), "color", kernels=True, threads=1)
         depth = None
         if self.want_depth:
             if gr.depth is not None:
-                if "depth" not in rs:
-                    rs["depth"] = VideoReader(a.video_source("depth", g), gr.depth, "depth", threads=1)
-                depth = group_tiles(a, g, rs["depth"].read(f), "depth", kernels=True)
+                depth = group_tiles(a, g, self._reader(rs, g, "depth").read(f), "depth", kernels=True, threads=1)
             else:  # per-frame EXR depth of the whole rig beside grouped colour: its cameras of it
                 from lfplay.asset.depth import KernelDepth, no_surface
 
@@ -227,19 +251,53 @@ class GroupStream:
                 depth = np.where(no_surface(d), KernelDepth.FAR, d).astype(np.float32)
         return GroupTiles(g, f, colour, depth, colour.nbytes + (0 if depth is None else depth.nbytes))
 
+    def _reader(self, rs: dict, g: int, kind: str):
+        """Group ``g``'s open decoder of ``kind`` (opened here on first use; the caller owns ``g``)."""
+        if kind not in rs:
+            from lfplay.asset.video import VideoReader
+
+            info = self.asset.groups[g].color if kind == "color" else self.asset.groups[g].depth
+            r = VideoReader(self.asset.video_source(kind, g), info, kind, threads=1)
+            with self.cv:
+                rs[kind] = r
+                self.decoder_bytes += self._video_bytes[(g, kind)]
+        return rs[kind]
+
+    def _decoders_of(self, g: int) -> int:
+        """What group ``g``'s decoders count as, open."""
+        return sum(v for k, v in self._video_bytes.items() if k[0] == g and (k[1] == "color" or self.want_depth))
+
+    def _close(self, g: int) -> None:
+        """Close group ``g``'s decoders (under ``cv``; ``g`` not busy)."""
+        for kind, r in self._readers.pop(g, {}).items():
+            r.close()
+            self.decoder_bytes -= self._video_bytes[(g, kind)]
+
     def _close_idle(self) -> None:
-        """Close the decoders of the least recently used groups past ``max_open`` (not busy)."""
+        """Close the decoders (not busy) of groups nobody has wanted for ``idle_wants`` want()
+        calls, then of the least recently used groups past ``max_open`` (under ``cv``)."""
+        for g in [q for q in self._readers if q not in self.busy
+                  and self.wants - self._last_want.get(q, 0) > self.idle_wants]:
+            self._close(g)
         while len(self._readers) > self.max_open:
             g = next((q for q in self._readers if q not in self.busy), None)
             if g is None:
                 return
-            for r in self._readers.pop(g).values():
-                r.close()
+            self._close(g)
 
     def _evict(self) -> None:
-        """Drop entries until the cache is within its size (the order in the class docstring)."""
-        if self.bytes <= self.limit:
+        """Close decoders and drop entries until the cache is within its size (the order in the
+        class docstring)."""
+        if self.bytes + self.decoder_bytes <= self.limit:
             return
+        urgency: dict = {}  # group -> its most urgent request
+        for (q, _), p in self.requested.items():
+            urgency[q] = min(p, urgency.get(q, p))
+        for g in sorted((q for q in self._readers if q not in self.busy and urgency.get(q) != 0),
+                        key=lambda q: -urgency.get(q, float("inf"))):
+            if self.bytes + self.decoder_bytes <= self.limit:
+                return
+            self._close(g)
         half = self.asset.frames // 2
 
         def order(k):
@@ -255,6 +313,6 @@ class GroupStream:
 
         for k in sorted((k for k in self.cache if not (k[1] == self.current and self.requested.get(k) == 0)),
                         key=order):
-            if self.bytes <= self.limit:
+            if self.bytes + self.decoder_bytes <= self.limit:
                 break
             self.bytes -= self.cache.pop(k).nbytes

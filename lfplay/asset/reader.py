@@ -471,9 +471,11 @@ def _parse(d: AssetDir, m: dict, where: str) -> Asset:
     return asset
 
 
-def group_tiles(asset: Asset, group: int, raw: np.ndarray, kind: str, kernels: bool = False) -> np.ndarray:
+def group_tiles(asset: Asset, group: int, raw: np.ndarray, kind: str, kernels: bool = False,
+                threads: int = 2) -> np.ndarray:
     """A decoded frame of camera group ``group``'s "color" or "depth" video -> its tiles (see
-    ``Asset.load_group``): the same values the single-stream layout gives those cameras."""
+    ``Asset.load_group``): the same values the single-stream layout gives those cameras, in
+    an array of their own (never a view of ``raw``). ``threads``: the depth lookup's."""
     from lfplay.asset.video import depth_lut
 
     g = asset.groups[group]
@@ -482,10 +484,11 @@ def group_tiles(asset: Asset, group: int, raw: np.ndarray, kind: str, kernels: b
     if kind == "color":
         if not kernels:
             return atlas_to_float_tiles(raw, n, g.columns, h, w, what)
-        return unpack_atlas(raw, n, g.columns, h, w, what).copy()
+        t = unpack_atlas(raw, n, g.columns, h, w, what)
+        return t.copy() if np.may_share_memory(t, raw) else t
     q = g.depth["quantisation"]
     return atlas_lookup_tiles(np.asarray(raw, np.uint16), depth_lut(q["near"], q["far"], q["bits"], kernels=kernels),
-                              n, g.columns, h, w, what)
+                              n, g.columns, h, w, what, threads=threads)
 
 
 def mean_up(cameras) -> np.ndarray:

@@ -8,7 +8,8 @@ For each render, ``GroupedFrames.state``:
    the camera nearest each crossing, and on a planar rig the blend's fallback: the camera
    nearest each crossing that has the ray's focus point in its image, at the focus plane or
    across the depth search's bracket, however far from the view);
-2. asks the decoders (``lfplay.asset.group_stream.GroupStream``) for them, and for the groups
+2. asks the decoders (``lfplay.asset.group_stream.GroupStream``) for them; then for the next
+   frame's copy of the same groups (decoded while this frame renders); then for the groups
    the head will reach over the next ``prefetch_s`` seconds, from its velocity and turn
    rate between the last two renders; everything else wanted before is dropped;
 3. waits for the view's groups (offline: all of them; real time: ``wait`` seconds, then
@@ -16,6 +17,9 @@ For each render, ``GroupedFrames.state``:
    those groups' cameras, in camera order. A group that is late is left out: its pixels come
    from the nearest decoded cameras, through the kernels' own fallback, never from another
    frame; the Frame names it (``Frame.missing_groups``).
+
+At most ``MAX_STATES`` kernel states are kept, so what playback holds beyond the stream's
+cache (``GroupStream``: tiles and decoders within ``cache_mb``) is that many views' tiles.
 
 The state depends only on the pose, the settings and (real time) what arrived, never on
 what else happens to be cached, so seeking gives the same frames as sequential playback.
@@ -44,6 +48,7 @@ MARGIN_SPACINGS = 1.0  # selection margin beyond the aperture: the planar lookup
 PREFETCH_SHARE = 0.75  # of the decoded-tile cache that prefetch may ask for
 PREFETCH_RAYS = 9  # rays a side of the predicted views' selection (a hint: the frame's own uses 17)
 BRACKET_SAMPLES = 6  # depths of the depth search's bracket the fallback cameras are found for
+MAX_STATES = 2  # kernel states kept (a second eye's, the loop fade's frame 0): each holds a copy of its groups' tiles
 
 
 class GroupedFrames:
@@ -152,6 +157,11 @@ class GroupedFrames:
         reqs = {(g, frame): 0 for g in need}
         budget = PREFETCH_SHARE * stream.limit
         used_bytes = sum(stream.group_bytes[g] for g in need)
+        if self.prefetch_s > 0 and a.frames > 1:  # the next frame of this view's groups: the likeliest next need
+            for g in need:
+                if used_bytes < budget:
+                    reqs.setdefault((g, (frame + 1) % a.frames), 1)
+                    used_bytes += stream.group_bytes[g]
         for j, p in self._predicted(pose, t):
             f = (frame + j) % a.frames
             if used_bytes >= budget:
@@ -191,7 +201,7 @@ class GroupedFrames:
             return st
         st = self._make(used, got, depth)
         self._states[key] = st
-        while len(self._states) > self.player._cache_size:
+        while len(self._states) > MAX_STATES:
             self._states.popitem(last=False)
         return st
 

@@ -304,3 +304,49 @@ def test_selected_groups_render_as_every_group(wide, monkeypatch, view, focus, r
     monkeypatch.setattr(GroupedFrames, "needed", lambda self, *a, **k: list(range(len(g.groups))))
     every = render()
     assert np.array_equal(chosen.rgb, every.rgb) and np.array_equal(chosen.coverage, every.coverage)
+
+
+def test_playback_holds_tiles_and_decoders_within_the_cache(assets):
+    """What a grouped player holds: the stream's tiles plus its open decoders within the
+    cache (beyond it only what the current frame's wanted groups need), at most MAX_STATES
+    kernel states."""
+    from lfplay.playback.groups import MAX_STATES
+
+    g, _, _ = assets
+    s0 = GroupStream(g, depth=True, workers=1)
+    per = s0.group_bytes[0] + sum(v for (q, _), v in s0._video_bytes.items() if q == 0)  # tiles + decoders
+    s0.close()
+    p = Player(g, group_cache_mb=4 * per / 2**20)
+    pts = np.array([c.pose.position for c in g.cameras])
+    try:
+        for i in range(3 * g.frames):
+            x = pts[:, 0].min() + (pts[:, 0].max() - pts[:, 0].min()) * i / (3 * g.frames - 1)
+            f = p.render(Pose.look_at([x, 0.0, 2.95], [x, 0.0, 0.0], [0, 1, 0]), 24, 24, focus="depth",
+                         aperture_radius=0.04, t=i / 24)
+            s = p._grouped.stream
+            time.sleep(0.05)  # the workers' prefetch lands
+            with s.cv:
+                view = per * len({q for (q, fr), pr in s.requested.items() if fr == s.current and pr == 0})
+                assert s.bytes + s.decoder_bytes <= s.limit + view
+                assert s.decoder_bytes == sum(s._video_bytes[(q, k)] for q, rs in s._readers.items() for k in rs)
+            assert len(p._grouped._states) <= MAX_STATES
+    finally:
+        p.close()
+
+
+def test_decoders_of_groups_nobody_wants_close(assets):
+    g, _, _ = assets
+    s = GroupStream(g, depth=True, workers=1)
+    try:
+        s.want({(0, 0): 0}, 0)
+        s.get(0, [0], None)
+        assert set(s._readers) == {0}
+        for i in range(s.idle_wants + 1):
+            f = 1 + i % (g.frames - 1)  # never frame 0 again, where group 0 was wanted
+            s.want({(1, f): 0}, f)
+            s.get(f, [1], None)
+        with s.cv:
+            assert set(s._readers) == {1}
+            assert s.decoder_bytes == s._video_bytes[(1, "color")] + s._video_bytes[(1, "depth")]
+    finally:
+        s.close()
