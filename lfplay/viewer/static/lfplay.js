@@ -487,8 +487,8 @@ class App {
     const cue = this.uncoveredShare > UNCOVERED_CUE
       ? ` | outside the captured volume: ${(100 * this.uncoveredShare).toFixed(0)}% of the view has no camera data` : "";
     const dec = this.decodeState();
-    const video = dec === "browser" ? ` | video: decoded in this browser (WebCodecs ${this.scene.video.codec})`
-      : dec === "server" ? ` | video: decoded on the server (${this.decodeWhy})` : "";
+    const video = dec === "browser" ? ` | colour: video decoded in this browser (WebCodecs ${this.scene.video.codec})`
+      : dec === "server" ? ` | colour: decoded on the server (${this.decodeWhy})` : "";
     this.status.dataset.decode = dec || "";
     this.status.textContent = `renderer: ${r} | frame ${this.frameMs.toFixed(1)} ms | ${this.frames} frames${video}${cue}`
       + (this.xr ? " | in VR" : "") + (extra ? ` | ${extra}` : "");

@@ -35,7 +35,7 @@ function config(info) {
 export class PageVideo {
   /** null where this browser can decode the stream `info` (scene.video), else why not. */
   static async unsupported(info) {
-    if (!info) return "the colour is not an H.264 video this page can decode";
+    if (!info) return "the colour is not one H.264 stream (PNG, EXR, FFV1, H.265, AV1 or camera groups)";
     if (typeof VideoDecoder !== "function") return "this browser has no WebCodecs VideoDecoder";
     if (!MATRICES[info.color_matrix]) return `Y'CbCr matrix ${info.color_matrix} is not handled here`;
     try {
