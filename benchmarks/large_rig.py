@@ -12,8 +12,10 @@ camera groups, and the central 4 x 4 of it, one stream. Plays one head path (1 m
   as the player's prefetch does, over 30 fps (stream opening not counted);
 - ``large_rig_peak_mb``: peak resident memory of playback alone above its baseline: a child
   process that only opens the built asset and plays the path (the baseline: its resident set
-  with the imports loaded, before the asset is opened); bounded by the decoded-tile cache
-  (``group_cache_mb``) plus the kernel states and decoders;
+  with the imports loaded, before the asset is opened): the stream's cache (``group_cache_mb``:
+  decoded tiles and open decoders) plus two kernel states and the kernels' runtime;
+  ``large_rig_peak_mb_quarter_cache`` the same with a quarter of the cache, and
+  ``stream_held_peak_mb`` the most the stream counted itself as holding;
 - ``large_rig_missing_group_frames``: frames past the first second with a missing group when
   the path is played in real time at 30 fps (renders at a small size, the same field of view:
   what groups a view needs depends on its rays, not its pixel count);
@@ -89,12 +91,15 @@ def head_path(frames: int, speed: float = 1.0, turn_deg: float = 90.0):
     return poses
 
 
-def _play(asset, poses, size, **kw):
+def _play(asset, poses, size, keep=True, **kw):
+    """(the frames (``keep``; else None), seconds per frame, the player's GroupStream or None)."""
     p = Player(asset, **kw)
     try:
         p.render(poses[0], size, size, focus="depth", t=0.0)  # warm: kernels, one-off choices
         t0 = time.perf_counter()
         frames = [p.render(q, size, size, focus="depth", t=i / FPS) for i, q in enumerate(poses)]
+        if not keep:
+            frames = None
         dt = (time.perf_counter() - t0) / len(poses)
         stats = p._grouped.stream if p._grouped is not None else None
         return frames, dt, stats
@@ -130,11 +135,15 @@ def run(n: int, res: int, frames: int, view: int, cache: Path, log=print) -> dic
                for i in rng.integers(0, frames, 20))
     p.close()
     peak = _playback_peak(big.path, frames, view)
+    quarter = _playback_peak(big.path, frames, view, peak["cache_mb"] / 4)
     return {"rig": f"{n}x{n}", "camera_px": res, "frames": frames, "view_px": view, "groups": len(big.groups or [1]),
             "ms_per_frame_large": round(tb * 1e3, 1), "ms_per_frame_4x4": round(ts * 1e3, 1),
             "large_rig_cost_ratio": round(tb / ts, 3), "large_rig_decode_realtime_factor": round(dec_fps / FPS, 2),
             "large_rig_peak_mb": round(peak["above_baseline_mb"], 1), "playback_peak_rss_mb": round(peak["peak_mb"], 1),
             "group_cache_mb": peak["cache_mb"], "tile_cache_peak_mb": round(peak["tile_cache_peak_mb"], 1),
+            "stream_held_peak_mb": round(peak["held_peak_mb"], 1),
+            "large_rig_peak_mb_quarter_cache": round(quarter["above_baseline_mb"], 1),
+            "stream_held_peak_mb_quarter_cache": round(quarter["held_peak_mb"], 1),
             "large_rig_missing_group_frames": missing, "large_rig_seek_identical": bool(same),
             "mean_groups_per_frame": round(float(np.mean([len(f.groups) for f in fb])), 2),
             "mean_groups_decoded_per_frame": round(float(np.mean([len(g) for g in need])), 2)}
@@ -174,14 +183,15 @@ def _decode_rate(big, poses, view, workers: int = 2):
         s.close()
 
 
-def _playback_peak(asset_path, frames: int, view: int) -> dict:
+def _playback_peak(asset_path, frames: int, view: int, cache_mb: float | None = None) -> dict:
     """Peak memory of playback alone: a child process that only reads the built asset and
-    plays the path offline (``--play-peak``); its resident set before the asset is opened
-    (imports loaded) is the baseline."""
+    plays the path offline (``--play-peak``) with a ``cache_mb`` group cache (None: the
+    default); its resident set before the asset is opened (imports loaded) is the baseline."""
     import subprocess
 
-    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--play-peak", str(asset_path),
-                          "--frames", str(frames), "--view", str(view)], capture_output=True, text=True, check=True)
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--play-peak", str(asset_path), "--frames", str(frames),
+           "--view", str(view)] + ([] if cache_mb is None else ["--group-cache-mb", str(cache_mb)])
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -190,19 +200,21 @@ def _rss_mb() -> float:
         return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
-def play_peak(asset_path, frames: int, view: int) -> dict:
+def play_peak(asset_path, frames: int, view: int, cache_mb: float | None = None) -> dict:
     """The child's side of ``_playback_peak``: {"baseline_mb", "peak_mb", "above_baseline_mb",
-    "cache_mb", "tile_cache_peak_mb"}."""
+    "cache_mb", "tile_cache_peak_mb", "held_peak_mb"} (the frames rendered are not kept)."""
     from lfplay.asset.group_stream import DEFAULT_GROUP_CACHE_MB
 
     import lfplay.playback.groups  # noqa: F401 - the imports playback needs, before the baseline
 
     base = _rss_mb()
     a = read_asset(asset_path)
-    _, _, stream = _play(a, head_path(frames), view)
+    cache_mb = DEFAULT_GROUP_CACHE_MB if cache_mb is None else cache_mb
+    _, _, stream = _play(a, head_path(frames), view, keep=False, group_cache_mb=cache_mb)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return {"baseline_mb": base, "peak_mb": peak, "above_baseline_mb": peak - base, "cache_mb": DEFAULT_GROUP_CACHE_MB,
-            "tile_cache_peak_mb": (stream.peak_bytes if stream is not None else 0) / 2**20}
+    return {"baseline_mb": base, "peak_mb": peak, "above_baseline_mb": peak - base, "cache_mb": cache_mb,
+            "tile_cache_peak_mb": (stream.peak_bytes if stream is not None else 0) / 2**20,
+            "held_peak_mb": (stream.peak_held if stream is not None else 0) / 2**20}
 
 
 def section(ctx) -> dict:
@@ -222,9 +234,10 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", default=str(Path.home() / ".cache" / "lfplay-bench"))
     ap.add_argument("--out", default=None)
     ap.add_argument("--play-peak", default=None, help=argparse.SUPPRESS)  # the child of _playback_peak
+    ap.add_argument("--group-cache-mb", type=float, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.play_peak:
-        print(json.dumps(play_peak(a.play_peak, a.frames, a.view)))
+        print(json.dumps(play_peak(a.play_peak, a.frames, a.view, a.group_cache_mb)))
         return 0
     cache = Path(a.cache)
     cache.mkdir(parents=True, exist_ok=True)
