@@ -200,6 +200,13 @@ def _rss_mb() -> float:
         return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
+def _hwm_mb() -> float:
+    """This process's peak resident set (VmHWM: its own address space's, from exec on;
+    ru_maxrss would also count the parent's resident set at the fork)."""
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmHWM:")) / 1024.0
+
+
 def play_peak(asset_path, frames: int, view: int, cache_mb: float | None = None) -> dict:
     """The child's side of ``_playback_peak``: {"baseline_mb", "peak_mb", "above_baseline_mb",
     "cache_mb", "tile_cache_peak_mb", "held_peak_mb"} (the frames rendered are not kept)."""
@@ -211,7 +218,7 @@ def play_peak(asset_path, frames: int, view: int, cache_mb: float | None = None)
     a = read_asset(asset_path)
     cache_mb = DEFAULT_GROUP_CACHE_MB if cache_mb is None else cache_mb
     _, _, stream = _play(a, head_path(frames), view, keep=False, group_cache_mb=cache_mb)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak = _hwm_mb()
     return {"baseline_mb": base, "peak_mb": peak, "above_baseline_mb": peak - base, "cache_mb": cache_mb,
             "tile_cache_peak_mb": (stream.peak_bytes if stream is not None else 0) / 2**20,
             "held_peak_mb": (stream.peak_held if stream is not None else 0) / 2**20}
