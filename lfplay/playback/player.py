@@ -287,7 +287,7 @@ class Player:
     def render(self, pose: Pose, width: int = 512, height: int = 512, fov_y_deg: float = 40.0, focus=DEFAULT,
                t: float = 0.0, *, settings: RenderSettings | None = None, aperture_radius=DEFAULT,
                aperture_exponent=DEFAULT, iterations=DEFAULT, search=DEFAULT, occlusion=DEFAULT, resample=DEFAULT,
-               intrinsics: Intrinsics | None = None,
+               coarse=DEFAULT, intrinsics: Intrinsics | None = None,
                loop: bool = True, threads: int | None = None, temporal=None) -> Frame:
         """Render the view from ``pose``.
 
@@ -297,8 +297,8 @@ class Player:
             t: time in seconds (animated assets), looped unless ``loop`` is False.
             settings: a ``lfplay.RenderSettings`` (focus, aperture, depth search, resampling);
                 default ``RenderSettings()``. Each of ``focus``, ``aperture_radius``,
-                ``aperture_exponent``, ``iterations``, ``search``, ``occlusion`` and
-                ``resample`` given here replaces that field of ``settings`` (``DEFAULT``: not given):
+                ``aperture_exponent``, ``iterations``, ``search``, ``occlusion``, ``resample`` and
+                ``coarse`` given here replaces that field of ``settings`` (``DEFAULT``: not given):
             focus: "depth" (depth-based focusing, Cordingley 2017, section 7.6.1; the default),
                 "plane" (the default focus distance), or a focus-plane distance in world units
                 from the rig plane.
@@ -318,6 +318,9 @@ class Player:
                 "bicubic" (Catmull-Rom: sharper), "bilinear" (passes less capture noise) or
                 "auto" (default: a weight between the two from the capture's noise,
                 ``noise_sigma`` and ``lfplay.playback.noise.cubic_weight``).
+            coarse: a depth-focused frame with no last frame to seed it (planar rigs) searches
+                a grid of pixels in full and seeds the rest from it (default True;
+                ``RenderSettings.coarse``); False: every pixel searches in full.
             intrinsics: full pinhole intrinsics instead of width/height/fov.
             threads: CPU threads for this frame's bands (default: all cores).
             temporal: a ``lfplay.playback.temporal.TemporalDepth`` (what a Session passes):
@@ -332,7 +335,7 @@ class Player:
         """
         rs = RenderSettings.of(settings, focus=focus, aperture_radius=aperture_radius,
                                aperture_exponent=aperture_exponent, iterations=iterations, search=search,
-                               occlusion=occlusion, resample=resample)
+                               occlusion=occlusion, resample=resample, coarse=coarse)
         if not isinstance(pose, Pose):
             raise Error(f"pose: expected lfplay.Pose, got {type(pose).__name__}")
         if intrinsics is None:

@@ -521,8 +521,8 @@ class Session:
         t0 = time.perf_counter()
         if self.temporal is None:
             tmp = [None, None]
-        elif req.stage == "full":  # with no prior every pixel searches in full (Player.render's frame, to
-            for tm in self._refine_tm:  # the bit), and the frame seeds the next refinement's fast pass
+        elif req.stage == "full":  # with no prior every pixel searches in full (Player.render's full
+            for tm in self._refine_tm:  # search, coarse=False, to the bit); it seeds the next fast pass
                 tm.reset()
             tmp = self._refine_tm
         elif req.stage == "fast":

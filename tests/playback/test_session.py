@@ -165,7 +165,8 @@ def test_session_uses_last_decoded_frame_and_flags_it(animated):
                 break
             time.sleep(0.01)
         assert not f.stale and f.frame == 2
-        np.testing.assert_array_equal(f.rgb, player.render(pose, 32, 32, 40.0, focus="depth", t=t2).rgb)
+        # a new asset frame has no prior: the session's frame is the full search's
+        np.testing.assert_array_equal(f.rgb, player.render(pose, 32, 32, 40.0, focus="depth", t=t2, coarse=False).rgb)
         _, stats = s.latest()
         assert stats.stale >= 1
 

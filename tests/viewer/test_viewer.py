@@ -213,8 +213,9 @@ def test_session_previews_while_moving_then_refines(assets):
         stages = [st for _, st in frames]
         last = len(stages) - 1 - stages[::-1].index("preview")
         assert stages[last + 1:] == ["fast", "full"] and stats.refined >= 2
-        # the final refinement is the newest pose, at full size: Player.render's frame
-        np.testing.assert_array_equal(frame.rgb, player.render(Pose((0.02, 0, 3)), 64, 48, 40.0, focus="depth").rgb)
+        # the final refinement is the newest pose, at full size: Player.render's full search
+        np.testing.assert_array_equal(frame.rgb, player.render(Pose((0.02, 0, 3)), 64, 48, 40.0, focus="depth",
+                                                               coarse=False).rgb)
         assert stats.rendered + stats.dropped == stats.submitted
         # per-request settings
         f = s.wait(s.submit(Pose((0, 0, 3)), 0.0, width=20, height=10, focus=2.0, stereo=True, ipd=0.05))
@@ -262,9 +263,10 @@ def test_session_abandons_a_refinement_when_a_new_pose_arrives(assets, stereo):
     assert stats.abandoned >= 1
     assert _same_pose(req["pose"], b_pose)
     if stereo:
-        want = np.concatenate([real(e, 96, 72, 40.0, focus="depth").rgb for e in lfplay.StereoRig(0.063).eyes(b_pose)], 1)
+        want = np.concatenate([real(e, 96, 72, 40.0, focus="depth", coarse=False).rgb
+                               for e in lfplay.StereoRig(0.063).eyes(b_pose)], 1)
     else:
-        want = real(b_pose, 96, 72, 40.0, focus="depth").rgb
+        want = real(b_pose, 96, 72, 40.0, focus="depth", coarse=False).rgb
     np.testing.assert_array_equal(frame.rgb, want)
     # pose A was shown only as its preview: its refinement never reached on_frame
     a_shown = [r["stage"] for r, _ in shown if _same_pose(r["pose"], a_pose)]
@@ -292,7 +294,7 @@ def test_session_refinement_improves_toward_the_full_frame(assets):
         s.submit(far, 0.0, preview=True)
         _wait_final(s)
         assert [st for st, _ in shown] == ["preview", "full"]
-    full = player.render(pose, 96, 72, 40.0, focus="depth").rgb
+    full = player.render(pose, 96, 72, 40.0, focus="depth", coarse=False).rgb
     assert [st for st, _ in near_shown] == ["preview", "fast", "full"]
     up = [np.kron(rgb, np.ones((full.shape[0] // rgb.shape[0], full.shape[1] // rgb.shape[1], 1), np.float32))
           if rgb.shape != full.shape else rgb for _, rgb in near_shown]
