@@ -229,7 +229,9 @@ def cmd_play(a) -> int:
     # by default each eye's depth search is seeded by its last frame (a Session's fast path);
     # --full-search searches every pixel of every frame
     tms = None
-    if focus == "depth" and not getattr(a, "full_search", False):
+    if getattr(a, "full_search", False):
+        kw["coarse"] = False  # no frame seeded, by its last frame or by a grid of its own pixels
+    elif focus == "depth":
         from lfplay.playback.temporal import TemporalDepth
 
         tms = [TemporalDepth(), TemporalDepth()]

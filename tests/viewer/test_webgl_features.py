@@ -221,7 +221,10 @@ def test_a_path_made_in_the_page_plays_the_same_with_lfplay_play(servers, browse
     assert main(["play", str(server.player.asset.path), "--path", str(path_file), "--out", str(tmp_path / "o.mp4"),
                  "--size", "40x40", "--fov", "40", "--focus", "plane", "--fps", "8"]) == 0
     mine, theirs = read_video(job["file"]), read_video(tmp_path / "o.mp4")
-    assert len(mine) == len(theirs) == 5 and all(np.array_equal(a, b) for a, b in zip(mine, theirs))
+    # the same frames through two H.264 encodes: equal but for the encoder's own rounding
+    assert len(mine) == len(theirs) == 5
+    assert all(np.array_equal(a, b) or psnr(a, b) >= 45.0 for a, b in zip(mine, theirs)), \
+        [psnr(a, b) for a, b in zip(mine, theirs)]
     page.close()
 
 
