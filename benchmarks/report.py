@@ -406,6 +406,12 @@ TABLE_KEYS = [
     ("decode_large_atlas_realtime_factor_30fps_with_conversion", "x"),
     ("decode_large_atlas_realtime_factor_30fps_float_tiles", "x"), ("compression_ratio_at_38db", ":1"),
     ("cluster_throughput_2_vs_1_workers", "x"), ("cluster_overhead_per_task_ms", "ms"),
+    ("texture_control_vs_c", "x"), ("plane_vs_c", "x"), ("session_depth_vs_c_control", "x"),
+    ("depth_single_vs_plane", "x"), ("depth_full_search_vs_plane", "x"),
+    ("viewer_preview_fps", "fps"), ("viewer_latency_ms_median", "ms"), ("viewer_refine_after_stop_s", "s"),
+    ("viewer_first_image_s", "s"), ("play_fps_512", "fps"), ("play_db_vs_full", "dB"),
+    ("large_rig_cost_ratio", "x"), ("large_rig_decode_realtime_factor", "x"), ("large_rig_peak_mb", "MB"),
+    ("large_rig_missing_group_frames", "frames"),
 ]
 
 

@@ -51,6 +51,11 @@ GOALS = {
     "thread_speedup_min": (">=", 1.8),
     "decode_large_atlas_realtime_factor_30fps_with_conversion": (">=", 2.0),
     "speedup_vs_seed_numpy_baseline": (">=", 50.0),
+    # against compiled C (c_twin/) and the focus plane (realtime.py)
+    "texture_control_vs_c": ("<=", 1.2),
+    "plane_vs_c": ("<=", 1.0),
+    "session_depth_vs_c_control": ("<=", 10.0),
+    "depth_single_vs_plane": ("<=", 8.0),
     # large rigs (large_rig.py): camera groups against a 4x4 rig on the same path
     "large_rig_cost_ratio": ("<=", 1.5),
     "large_rig_decode_realtime_factor": (">=", 2.0),
@@ -164,7 +169,8 @@ def headline(summary: dict) -> None:
     summary["decode_large_atlas_realtime_factor_30fps"] = (cod.get("decode") or {}).get("realtime_factor_30fps")
     rt = sec.get("realtime") or {}
     for key in ("overhead_vs_texture_control_plane", "overhead_vs_texture_control_depth",
-                "overhead_vs_texture_control_session_depth", "thread_speedup_min", "texture_control_vs_c", "plane_vs_c"):
+                "overhead_vs_texture_control_session_depth", "thread_speedup_min", "texture_control_vs_c", "plane_vs_c",
+                "session_depth_vs_c_control", "depth_single_vs_plane", "depth_full_search_vs_plane"):
         summary[key] = rt.get(key)
     fps = rt.get("fps") or {}
     for view, modes in fps.items():
