@@ -165,6 +165,42 @@ def in_pass(phase: int, i: int, j: int) -> bool:
 
 
 @wp.func
+def grid_status(status: wp.array2d(dtype=wp.int8), i: int, j: int) -> int:
+    """The status that the two or four coarse-grid pixels around pixel (i, j) (off the grid)
+    all share, as the first pass left them; -1 where they differ or a grid pixel lies past the
+    frame (``grid_mean``'s neighbours)."""
+    i0 = i - i % 2
+    j0 = j - j % 2
+    i1 = i0 + 2 * (i % 2)
+    j1 = j0 + 2 * (j % 2)
+    if i1 >= status.shape[0] or j1 >= status.shape[1]:
+        return -1
+    s00 = int(status[i0, j0])
+    if s00 != int(status[i0, j1]) or s00 != int(status[i1, j0]) or s00 != int(status[i1, j1]):
+        return -1
+    return s00
+
+
+@wp.func
+def grid_mean(out_t: wp.array2d(dtype=float), i: int, j: int, width: float) -> float:
+    """The mean t of the coarse-grid pixels around pixel (i, j) (``grid_status``'s, inside the
+    frame) where their depths agree to ``width`` (no edge between them); -1 where they do not."""
+    i0 = i - i % 2
+    j0 = j - j % 2
+    i1 = i0 + 2 * (i % 2)
+    j1 = j0 + 2 * (j % 2)
+    a = out_t[i0, j0]
+    b = out_t[i0, j1]
+    c = out_t[i1, j0]
+    e = out_t[i1, j1]
+    lo = wp.min(wp.min(a, b), wp.min(c, e))
+    hi = wp.max(wp.max(a, b), wp.max(c, e))
+    if not (lo > 0.0) or hi > lo * (1.0 + width):
+        return -1.0
+    return 0.25 * ((a + b) + (c + e))
+
+
+@wp.func
 def from_coarse(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float), i: int, j: int, t0: float,
                 sky_prev: int, width: float, t_lo: float, t_hi: float) -> wp.vec2:
     """(t, status) of a pixel off the coarse grid from its coarse neighbours (the two or four
@@ -175,33 +211,16 @@ def from_coarse(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float
     where all found no surface and the last frame found none here either (no surface
     splatted, a direction splatted: sky_prev), none: (t_hi, 6); else status -1, the pixel
     searches itself."""
-    h = status.shape[0]
-    w = status.shape[1]
-    i0 = i - i % 2
-    j0 = j - j % 2
-    i1 = i0 + 2 * (i % 2)
-    j1 = j0 + 2 * (j % 2)
-    if i1 >= h or j1 >= w:
-        return wp.vec2(0.0, -1.0)
-    s00 = int(status[i0, j0])
-    s01 = int(status[i0, j1])
-    s10 = int(status[i1, j0])
-    s11 = int(status[i1, j1])
-    if s00 == 2 and s01 == 2 and s10 == 2 and s11 == 2:
+    sg = grid_status(status, i, j)
+    if sg == 2:
         if sky_prev == 1 and t0 >= FAR_DEPTH:
             return wp.vec2(t_hi, 6.0)
         return wp.vec2(0.0, -1.0)
-    if s00 != 0 or s01 != 0 or s10 != 0 or s11 != 0 or t0 >= FAR_DEPTH:
+    if sg != 0 or t0 >= FAR_DEPTH:
         return wp.vec2(0.0, -1.0)
-    a = out_t[i0, j0]
-    b = out_t[i0, j1]
-    c = out_t[i1, j0]
-    e = out_t[i1, j1]
-    lo = wp.min(wp.min(a, b), wp.min(c, e))
-    hi = wp.max(wp.max(a, b), wp.max(c, e))
-    if not (lo > 0.0) or hi > lo * (1.0 + width):
+    tm = grid_mean(out_t, i, j, width)
+    if tm < 0.0:
         return wp.vec2(0.0, -1.0)
-    tm = 0.25 * ((a + b) + (c + e))
     if wp.abs(tm - t0) > width * t0 or tm < t_lo or tm > t_hi:
         return wp.vec2(0.0, -1.0)
     return wp.vec2(tm, 4.0)
@@ -216,31 +235,15 @@ def from_grid(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float),
     between them), their mean t0 and sky 0 (the pixel refines it in the narrow bracket); where
     every one found none (status 3), FAR_DEPTH and sky 1 (its nearest cameras confirm none);
     else FAR_DEPTH and sky 0: the pixel runs the full search."""
-    h = status.shape[0]
-    w = status.shape[1]
-    i0 = i - i % 2
-    j0 = j - j % 2
-    i1 = i0 + 2 * (i % 2)
-    j1 = j0 + 2 * (j % 2)
-    if i1 >= h or j1 >= w:
-        return wp.vec2(FAR_DEPTH, 0.0)
-    s00 = int(status[i0, j0])
-    s01 = int(status[i0, j1])
-    s10 = int(status[i1, j0])
-    s11 = int(status[i1, j1])
-    if s00 == 3 and s01 == 3 and s10 == 3 and s11 == 3:
+    sg = grid_status(status, i, j)
+    if sg == 3:
         return wp.vec2(FAR_DEPTH, 1.0)
-    if s00 != 1 or s01 != 1 or s10 != 1 or s11 != 1:
+    if sg != 1:
         return wp.vec2(FAR_DEPTH, 0.0)
-    a = out_t[i0, j0]
-    b = out_t[i0, j1]
-    c = out_t[i1, j0]
-    e = out_t[i1, j1]
-    lo = wp.min(wp.min(a, b), wp.min(c, e))
-    hi = wp.max(wp.max(a, b), wp.max(c, e))
-    if not (lo > 0.0) or hi > lo * (1.0 + width):
+    tm = grid_mean(out_t, i, j, width)
+    if tm < 0.0:
         return wp.vec2(FAR_DEPTH, 0.0)
-    return wp.vec2(0.25 * ((a + b) + (c + e)), 0.0)
+    return wp.vec2(tm, 0.0)
 
 
 def _make_search(fam):
