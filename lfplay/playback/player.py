@@ -361,22 +361,13 @@ class Player:
         used = missing = ()
         if self.asset.groups is not None:  # only the camera groups this view reaches
             gf = self._groups()
-            if sp is not None:  # the capture's one-off choices: from a fixed state
-                self._set_resample(sp, gf.reference_state(True), rs.resample)
-            if mode == "depth" and alpha is None and s is None:
-                auto = self._aperture_of(gf.reference_state(True), sp)
-                alpha, s = auto["radius"] * gf.spacing, auto["exponent"]
-            alpha = DEFAULT_APERTURE * gf.spacing if alpha is None else alpha
+            # the capture's one-off choices: from a fixed state (sp: depth mode only)
+            alpha, s = self._aperture(sp, rs.resample, alpha, s, gf.reference_state(True) if sp is not None else None,
+                                      gf.spacing)
             st, frame, used, missing = gf.state(frame, mode == "depth", pose, k, alpha, t, focus=fdist)
         else:
             st, frame = self._state(frame, need_depth=(mode == "depth"))
-        if sp is not None:
-            self._set_resample(sp, st, rs.resample)
-        if mode == "depth" and alpha is None and s is None:  # the pair, chosen together
-            auto = self._aperture_of(st, sp)
-            alpha, s = auto["radius"] * st.spacing, auto["exponent"]
-        alpha = DEFAULT_APERTURE * st.spacing if alpha is None else alpha
-        s = DEFAULT_EXPONENT if s is None else s
+            alpha, s = self._aperture(sp, rs.resample, alpha, s, st, st.spacing)
         if mode == "depth" and temporal is not None and temporal.supports(st, sp):
             rgb, depth, cov = temporal.render(st, pose, k, alpha=alpha, s=s, search=sp, threads=threads)
         elif mode == "depth" and rs.coarse and st.surface.kind == "plane" and TemporalDepth.supports(st, sp):
@@ -461,6 +452,18 @@ class Player:
         return self._once("_noise_sigma", lambda: estimate_sigma(st.colour_tiles(),
                                                                  st.depth.numpy() if st.has_depth else None))
 
+    def _aperture(self, sp, resample: str, alpha, s, st, spacing: float) -> tuple[float, float]:
+        """(alpha, s) of a render: those given, else the defaults (in depth mode, ``sp`` not None,
+        ``depth_aperture``'s pair, chosen together); in depth mode also sets ``sp.cubic``. ``st``:
+        the state the capture's one-off choices are made from; ``spacing``: the rig's."""
+        if sp is not None:
+            self._set_resample(sp, st, resample)
+            if alpha is None and s is None:
+                auto = self._aperture_of(st, sp)
+                alpha, s = auto["radius"] * spacing, auto["exponent"]
+        alpha = DEFAULT_APERTURE * spacing if alpha is None else alpha
+        return alpha, DEFAULT_EXPONENT if s is None else s
+
     def _set_resample(self, sp, st, resample: str) -> None:
         """The depth-mode blend's Catmull-Rom weight ``sp.cubic`` for ``resample`` (RESAMPLE)."""
         sp.cubic = {"bilinear": 0.0, "bicubic": 1.0}.get(resample)
@@ -468,16 +471,15 @@ class Player:
             sp.cubic = cubic_weight(self._sigma_of(st))
 
     def _focus(self, focus):
-        if isinstance(focus, str):
-            if focus == "depth":
-                if not self.asset.has_depth:
-                    raise Error(f"focus='depth': asset {self.asset.path} has no depth; use focus='plane' or a distance")
-                return "depth", None
-            if focus == "plane":
-                return "plane", self.focus_distance
-            raise Error(f"focus: expected 'depth', 'plane' or a distance, got {focus!r}")
-        f = V.number(focus, "focus", lo=0.0, hi=1e12, lo_open=True)
-        return "plane", f
+        """(mode, focus-plane distance) of a ``RenderSettings.focus`` (checked there): "depth"
+        needs an asset with depth."""
+        if focus == "depth":
+            if not self.asset.has_depth:
+                raise Error(f"focus='depth': asset {self.asset.path} has no depth; use focus='plane' or a distance")
+            return "depth", None
+        if focus == "plane":
+            return "plane", self.focus_distance
+        return "plane", float(focus)
 
     # ---------------------------------------- real-time objects in the light field
     @property

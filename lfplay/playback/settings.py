@@ -32,6 +32,20 @@ DEFAULT_ITERATIONS = 32
 MAX_ITERATIONS = 64
 
 
+def check_iterations(it) -> int:
+    """A depth-search iteration budget: an integer from 1 to ``MAX_ITERATIONS``."""
+    if isinstance(it, (bool, np.bool_)) or not isinstance(it, (int, np.integer)) or not 1 <= it <= MAX_ITERATIONS:
+        raise Error(f"iterations: expected an integer from 1 to {MAX_ITERATIONS}, got {it!r}")
+    return int(it)
+
+
+def check_search(method) -> str:
+    """A depth-search method: one of ``SEARCHES``."""
+    if method not in SEARCHES:
+        raise Error(f"search: expected 'march' or 'bisect', got {method!r}")
+    return method
+
+
 class _Default:
     """The value of a keyword that was not given (``RenderSettings.of`` keeps that field)."""
 
@@ -84,12 +98,8 @@ class RenderSettings:
             set_("aperture_radius", V.number(self.aperture_radius, "aperture_radius", lo=0.0, lo_open=True))
         if self.aperture_exponent is not None:
             set_("aperture_exponent", V.number(self.aperture_exponent, "aperture_exponent", lo=0.0, hi=1.0e4))
-        it = self.iterations
-        if isinstance(it, (bool, np.bool_)) or not isinstance(it, (int, np.integer)) or not 1 <= it <= MAX_ITERATIONS:
-            raise Error(f"iterations: expected an integer from 1 to {MAX_ITERATIONS}, got {it!r}")
-        set_("iterations", int(it))
-        if self.search not in SEARCHES:
-            raise Error(f"search: expected 'march' or 'bisect', got {self.search!r}")
+        set_("iterations", check_iterations(self.iterations))
+        check_search(self.search)
         if not isinstance(self.occlusion, (bool, np.bool_, int, np.integer)):
             raise Error(f"occlusion: expected true or false, got {self.occlusion!r}")
         set_("occlusion", bool(self.occlusion))

@@ -19,18 +19,15 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.parallel import SPLIT, bands, default_threads, run_rows, run_tasks
 from lfplay.playback.search_settings import SearchSettings
+from lfplay.playback.settings import check_iterations, check_search
 
 
 def search_for_iterations(near: float, far: float, iterations: int, method: str = "march", **kw) -> SearchSettings:
     """Split an iteration budget: ``bisect`` spends all of it on bisection (the seed);
     ``march`` spends half on a disparity march that finds the first surface, half refining."""
-    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or not 1 <= iterations <= 64:
-        raise Error(f"iterations: expected an integer from 1 to 64, got {iterations!r}")
-    iterations = int(iterations)
-    if method == "bisect":
+    iterations = check_iterations(iterations)  # the checks of RenderSettings' fields
+    if check_search(method) == "bisect":
         return SearchSettings(near, far, steps=0, bisect=iterations, cams=1, **kw)
-    if method != "march":
-        raise Error(f"search: expected 'march' or 'bisect', got {method!r}")
     steps = max(1, (iterations + 1) // 2)
     return SearchSettings(near, far, steps=steps, bisect=iterations - steps, **kw)
 
@@ -42,7 +39,6 @@ def search_for_iterations(near: float, far: float, iterations: int, method: str 
 EVEN_SPLIT = 1
 # kernel modules of capture stages, left out of playback's compile notice
 CAPTURE_MODULES = ("pathtrace", "probes", "depth_estimate")
-_NOTICED: list = []  # playback's compile notice, given once per process (lfplay.kernel_cache)
 
 
 class KernelState:
@@ -55,8 +51,8 @@ class KernelState:
         ``colour``: (C, H, W, 3) float tiles, or a ``lfplay.asset.images.ColourAtlas`` (8-bit,
         read in place by the kernels on the CPU: a video frame needs no float32 conversion)."""
         wp = warp()
-        if not _NOTICED:  # before the first launch: say so if the kernels must compile
-            _NOTICED.append(kernel_cache.notice(self.device, "playback", exclude=CAPTURE_MODULES))
+        # before the first launch: say so if the kernels must compile (once per process: kernel_cache)
+        kernel_cache.notice(self.device, "playback", exclude=CAPTURE_MODULES)
         from lfplay.asset.images import ColourAtlas
         c = len(cameras)
         eight = isinstance(colour, ColourAtlas)
