@@ -35,10 +35,9 @@ def commit_folder(tmp: Path, out: Path) -> None:
     Only what is lfplay's own is replaced (``lfplay.asset.outputs.guard_replace``): anything
     else at ``out`` is an Error unless permitted (``--force``).
     """
-    from lfplay.asset.outputs import guard_replace, real_target
+    from lfplay.asset.outputs import guard_replace
 
-    guard_replace(out)
-    out = real_target(out)  # the path judged is the path replaced
+    out = guard_replace(out)  # the real target: the path judged is the path replaced
     if out.exists() and _exchange(tmp, out):
         _discard(tmp, out)
         return

@@ -158,19 +158,15 @@ class GroupStream:
             return sorted(g for g, f in self.cache if f == frame)
 
     def close(self) -> None:
-        GroupStream._shutdown(self.cv, self)
+        self.shutdown()
         for t in self._threads:
             if t is not threading.current_thread():
                 t.join(timeout=10)
 
     def shutdown(self) -> None:  # what _stop_all calls at exit
-        GroupStream._shutdown(self.cv, self)
-
-    @staticmethod
-    def _shutdown(cv, self) -> None:
-        with cv:
+        with self.cv:
             self.stop = True
-            cv.notify_all()
+            self.cv.notify_all()
 
     def __enter__(self):
         return self
@@ -254,10 +250,7 @@ class GroupStream:
     def _reader(self, rs: dict, g: int, kind: str):
         """Group ``g``'s open decoder of ``kind`` (opened here on first use; the caller owns ``g``)."""
         if kind not in rs:
-            from lfplay.asset.video import VideoReader
-
-            info = self.asset.groups[g].color if kind == "color" else self.asset.groups[g].depth
-            r = VideoReader(self.asset.video_source(kind, g), info, kind, threads=1)
+            r = self.asset.open_group_video(g, kind)
             with self.cv:
                 rs[kind] = r
                 self.decoder_bytes += self._video_bytes[(g, kind)]

@@ -54,7 +54,6 @@ def real_target(p) -> Path:
     return Path(os.path.realpath(head)) / name
 
 
-
 def what_is_there(path) -> str:
     """'absent', 'empty', 'asset', 'marked', 'video', 'folder' (anything else), 'file' or 'link'."""
     p = Path(path)
@@ -195,11 +194,12 @@ def _refuse_inside_asset(p: Path, there: str, option: str, shown) -> None:
                     "replace a part of an asset, even with --force (choose a path outside it)")
 
 
-def guard_replace(out) -> None:
+def guard_replace(out) -> Path:
     """At the swap: refuse to replace what is not lfplay's unless :func:`permit` allows it.
 
     Judges the real target (:func:`real_target`), and removes the leftovers of earlier writers
-    of the same output that were killed before they finished (:func:`remove_stale`)."""
+    of the same output that were killed before they finished (:func:`remove_stale`).
+    Returns the real target: the path judged, the one to replace."""
     p = real_target(out)
     _refuse_always(p, (), "output")
     there = what_is_there(p)
@@ -213,6 +213,7 @@ def guard_replace(out) -> None:
     from lfplay.asset.temps import remove_stale
 
     remove_stale(p)
+    return p
 
 
 @contextlib.contextmanager

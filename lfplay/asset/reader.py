@@ -157,15 +157,19 @@ class Asset:
         files = self.color_files if kind == "color" else self.depth_files
         return self._pinned.get(kind, files[0])
 
-    def group_reader(self, group: int, kind: str):
-        """The asset's own decoder of camera group ``group``'s "color" or "depth" video (lazily opened)."""
+    def open_group_video(self, group: int, kind: str):
+        """A new single-threaded decoder of camera group ``group``'s "color" or "depth" video
+        (the pinned file); the caller owns and closes it."""
         from lfplay.asset.video import VideoReader
 
+        g = self.groups[group]
+        return VideoReader(self.video_source(kind, group), g.color if kind == "color" else g.depth, kind, threads=1)
+
+    def group_reader(self, group: int, kind: str):
+        """The asset's own decoder of camera group ``group``'s "color" or "depth" video (lazily opened)."""
         key = (kind, group)
         if key not in self._readers:
-            g = self.groups[group]
-            self._readers[key] = VideoReader(self.video_source(kind, group), g.color if kind == "color" else g.depth,
-                                             kind, threads=1)
+            self._readers[key] = self.open_group_video(group, kind)
         return self._readers[key]
 
     def load_group(self, group: int, frame: int, kind: str, kernels: bool = False) -> np.ndarray:
@@ -377,7 +381,7 @@ def _parse(d: AssetDir, m: dict, where: str) -> Asset:
         raise Error(f"{where}.color.space: expected 'srgb' or 'linear', got {space!r}")
     if enc not in COLOR_ENCODINGS:
         raise Error(f"{where}.color.encoding: expected one of {COLOR_ENCODINGS}, got {enc!r}")
-    color_video = depth_video = groups = None
+    color_video = depth_video = groups = depth_files = None
     depth = m.get("depth")
     if m.get("groups") is not None:  # camera groups, each its own streams (lfplay.asset.groups)
         from lfplay.asset.groups import parse_groups
@@ -399,10 +403,8 @@ def _parse(d: AssetDir, m: dict, where: str) -> Asset:
         color_files = [color_video.pop("_path")]
     else:
         color_files = frame_files(d, color, count, f"{where}.color")
-    if groups is None or depth_video is None:
-        depth_files = None
     depth_range = None
-    if depth is not None and (groups is None or depth_video is None):
+    if depth is not None and depth_video is None:  # not grouped depth (read with the groups)
         if not isinstance(depth, dict):
             raise Error(f"{where}.depth: expected an object or null")
         kind = V.typed(depth, "kind", str, f"{where}.depth")

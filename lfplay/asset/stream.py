@@ -358,16 +358,13 @@ class _Worker:
         """Every camera group's tiles of frame ``i`` in camera order (a grouped asset decoded
         whole), in this reader's layout."""
         from lfplay.asset.reader import group_tiles
-        from lfplay.asset.video import VideoReader
 
         a = self.asset
-        w, h = a.tile
         out = None
         for g in a.groups:
             key = (kind, g.index)
             if key not in readers:
-                readers[key] = VideoReader(a.video_source(kind, g.index), g.color if kind == "color" else g.depth,
-                                           kind, threads=1)
+                readers[key] = a.open_group_video(g.index, kind)
             t = group_tiles(a, g.index, readers[key].read(i), kind, kernels=self.kernels)
             if out is None:
                 out = np.empty((len(a.cameras),) + t.shape[1:], t.dtype)

@@ -15,6 +15,7 @@ import lfplay.validate as V
 from lfplay.asset.folders import commit_folder
 from lfplay.asset.depth import clean_depth, no_surface
 from lfplay.asset.outputs import guard_replace
+from lfplay.asset.temps import temp_name
 from lfplay.asset.groups import atlas_layout
 from lfplay.asset.images import pack_atlas, write_exr, write_png
 from lfplay.asset.reader import (
@@ -117,7 +118,7 @@ class AssetWriter:
     def __enter__(self):
         guard_replace(self.out)  # refuse early, before any work, what commit_folder would refuse
         self.out.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = self.out.with_name(f".{self.out.name}.writing-{os.getpid()}")
+        self.tmp = temp_name(self.out, "writing")
         if self.tmp.exists():
             shutil.rmtree(self.tmp)
         (self.tmp / "frames").mkdir(parents=True)
@@ -134,21 +135,19 @@ class AssetWriter:
         if self.groups is not None:  # each camera group's atlas into its own video
             self._write_groups(colour)
             name = "frames/groups"
-        atlas = pack_atlas(np.asarray(colour, np.float32), self.columns) if self.groups is None else None
-        if self.groups is not None:
-            pass
-        elif self.enc == "video":
-            if self._cw is None:
-
-                o = self.video_opts
-                self._cw = VideoWriter(self.tmp / "frames/color.mkv", atlas.shape[1], atlas.shape[0], self.fps,
-                                       o["codec"], o["pix_fmt"], o["crf"], o["gop"], o["preset"])
-            self._cw.write(atlas)
-            name = "frames/color.mkv"
-        elif self.enc == "png":
-            write_png(self.tmp / name, atlas)
         else:
-            write_exr(self.tmp / name, {"RGB": atlas})
+            atlas = pack_atlas(np.asarray(colour, np.float32), self.columns)
+            if self.enc == "video":
+                if self._cw is None:
+                    o = self.video_opts
+                    self._cw = VideoWriter(self.tmp / "frames/color.mkv", atlas.shape[1], atlas.shape[0], self.fps,
+                                           o["codec"], o["pix_fmt"], o["crf"], o["gop"], o["preset"])
+                self._cw.write(atlas)
+                name = "frames/color.mkv"
+            elif self.enc == "png":
+                write_png(self.tmp / name, atlas)
+            else:
+                write_exr(self.tmp / name, {"RGB": atlas})
         self.color_files.append(name)
         if self.has_depth is None:
             self.has_depth = depth is not None
@@ -370,7 +369,6 @@ def update_manifest(path, fields: dict) -> None:
     new one, and a bad value replaces nothing. Symbolic links inside the asset are refused."""
     from lfplay.asset.outputs import real_target
     from lfplay.asset.reader import read_asset
-    from lfplay.asset.temps import temp_name
 
     out = real_target(Path(path))
     a = read_asset(out)  # an asset, valid now

@@ -85,12 +85,13 @@ def leftovers_note(path) -> str | None:
     from lfplay.asset.temps import leftovers
     from lfplay.asset.outputs import real_target
 
-    left = leftovers(real_target(path))
+    target = real_target(path)
+    left = leftovers(target)
     if not left:
         return None
     return (f"leftovers: {len(left)} unfinished write(s) of killed processes beside it ("
             + ", ".join(p.name for p in left[:4]) + (", ..." if len(left) > 4 else "")
-            + f"); the next write to {real_target(path).name} removes them")
+            + f"); the next write to {target.name} removes them")
 
 
 def cmd_info(a) -> int:
