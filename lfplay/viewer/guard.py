@@ -44,6 +44,18 @@ def new_token() -> str:
     return secrets.token_urlsafe(24)
 
 
+def token_ok(token: str, query: dict, cookie_header: str | None, cookie: str) -> bool:
+    """Whether a request presents ``token``: its ``token`` query parameter (``query``, as
+    ``parse_qs`` gives it), else the cookie named ``cookie`` in its ``Cookie`` header."""
+    given = (query.get("token") or [None])[0]
+    if given is None:
+        for part in (cookie_header or "").split(";"):
+            k, _, v = part.strip().partition("=")
+            if k == cookie:
+                given = v
+    return given is not None and hmac.compare_digest(given.encode(), token.encode())
+
+
 class Guard:
     """The viewer's checks for ``host``/``port`` (the port set once bound) and ``token`` (None: none)."""
 
@@ -62,15 +74,8 @@ class Guard:
         return out
 
     def _token_ok(self, request) -> bool:
-        if self.token is None:
-            return True
-        given = parse_qs(urlsplit(request.path).query).get("token", [None])[0]
-        if given is None:
-            for part in (request.headers.get("Cookie") or "").split(";"):
-                k, _, v = part.strip().partition("=")
-                if k == COOKIE:
-                    given = v
-        return given is not None and hmac.compare_digest(given.encode(), self.token.encode())
+        return self.token is None or token_ok(self.token, parse_qs(urlsplit(request.path).query),
+                                              request.headers.get("Cookie"), COOKIE)
 
     def check(self, request):
         """None to go on, or the reason (a string) to refuse ``request`` with 403."""

@@ -72,10 +72,8 @@ same-site cookie; a request without it gets HTTP 403.
 
 from __future__ import annotations
 
-import hmac
 import json
 import math
-import secrets
 import shutil
 import socket
 import tempfile
@@ -86,7 +84,7 @@ from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
-from lfplay.viewer.guard import LOOPBACK_NAMES, is_loopback
+from lfplay.viewer.guard import LOOPBACK_NAMES, is_loopback, new_token, token_ok
 from lfplay.viewer.webgl_scene import SceneData
 
 STATIC = Path(__file__).resolve().parent / "static"
@@ -158,7 +156,7 @@ class WebGLServer:
         self._exports: dict[int, dict] = {}
         self._export_dir: Path | None = None
         self.loopback = is_loopback(host)
-        self.token = token if (token or self.loopback or no_token) else secrets.token_urlsafe(24)
+        self.token = token if (token or self.loopback or no_token) else new_token()
         self.host = host
         self._constants = constants_js().encode()
         handler = type("Handler", (_Handler,), {"app": self})
@@ -323,15 +321,8 @@ class _Handler(BaseHTTPRequestHandler):
         origin = self.headers.get("Origin")
         if origin is not None and origin != f"http://{host}":
             return False, "foreign Origin"
-        if app.token:
-            given = (query.get("token") or [""])[0]
-            if not given:
-                for part in self.headers.get("Cookie", "").split(";"):
-                    k, _, v = part.strip().partition("=")
-                    if k == TOKEN_COOKIE:
-                        given = v
-            if not hmac.compare_digest(given.encode(), app.token.encode()):
-                return False, "missing or wrong token"
+        if app.token and not token_ok(app.token, query, self.headers.get("Cookie"), TOKEN_COOKIE):
+            return False, "missing or wrong token"
         return True, ""
 
     def do_POST(self):  # noqa: N802 - http.server's name

@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))  # tests/: synthetic.py, when run as a script
+sys.path.insert(0, str(HERE.parent))  # tests/: analytic_assets.py, when run as a script
 GOLDEN = HERE.parent / "golden"
 SIZE = 64
 MEAN_TOL = 5.0e-4
@@ -37,42 +37,6 @@ MAX_FRACTION = 0.005
 
 CASES = ("planar_plane", "planar_depth", "sphere_in_depth", "sphere_out_depth", "stereo_left", "stereo_right",
          "temporal_depth")
-
-
-def _planar_asset(folder: Path) -> Path:
-    import synthetic
-
-    from lfplay.asset.writer import AssetWriter
-    from lfplay.geometry.rig import load_rig
-
-    rig = load_rig({"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [48, 48],
-                    "fov_y_deg": 40.0, "position": [0.0, 0.0, 2.5], "look_at": [0.0, 0.0, 0.0]})
-    colour, depth = synthetic.capture(rig)
-    out = folder / "planar.lf"
-    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec) as w:
-        w.add_frame(colour, depth)
-    return out
-
-
-def _sphere_asset(folder: Path, facing: str) -> Path:
-    from lfplay.asset.writer import AssetWriter
-    from lfplay.geometry.rig import load_rig
-    from lfplay.reference import sphere as R
-
-    if facing == "in":
-        spec = {"kind": "sphere", "facing": "in", "count": 120, "radius": 2.0, "center": [0.0, 0.0, 0.0],
-                "resolution": [40, 40], "fov_y_deg": 50.0, "layout": "fibonacci"}
-        scene = R.object_scene()
-    else:
-        spec = {"kind": "sphere", "facing": "out", "count": 120, "radius": 0.3, "center": [0.0, 0.0, 0.0],
-                "resolution": [40, 40], "fov_y_deg": 90.0, "layout": "fibonacci"}
-        scene = R.room_scene()
-    rig = load_rig(spec)
-    colour, depth = scene.capture(rig.cameras)
-    out = folder / f"sphere_{facing}.lf"
-    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec) as w:
-        w.add_frame(colour, depth)
-    return out
 
 
 def _offset(player, dx: float, dy: float, back: float):
@@ -86,11 +50,13 @@ def _offset(player, dx: float, dy: float, back: float):
 
 def render_all(folder: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """{case: (rgb (64, 64, 3), coverage (64, 64))} rendered from assets written under ``folder``."""
+    import analytic_assets
+
     import lfplay
     from lfplay.playback.temporal import TemporalDepth
 
     out = {}
-    planar = lfplay.open(_planar_asset(folder))
+    planar = lfplay.open(analytic_assets.planar_card(folder))
     pose = _offset(planar, 0.03, -0.02, 0.2)
     for focus in ("plane", "depth"):
         f = planar.render(pose, SIZE, SIZE, 40.0, focus=focus)
@@ -103,7 +69,7 @@ def render_all(folder: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     f = planar.render(_offset(planar, 0.02, 0.01, 0.18), SIZE, SIZE, 40.0, focus="depth", temporal=td)
     out["temporal_depth"] = (f.rgb, f.coverage)
     for facing, fov in (("in", 30.0), ("out", 60.0)):
-        player = lfplay.open(_sphere_asset(folder, facing))
+        player = lfplay.open(analytic_assets.sphere(folder, facing, count=120, resolution=40))
         p = player.default_pose
         f = player.render(p, SIZE, SIZE, fov, focus="depth")
         out[f"sphere_{facing}_depth"] = (f.rgb, f.coverage)

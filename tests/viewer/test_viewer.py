@@ -33,8 +33,9 @@ from lfplay.viewer.convert import (PathRecorder, focus_distance_at, pose_from_vi
                                    viser_from_pose)
 
 import synthetic
+from headless import CHROMIUM, chromium, need, psnr, u8
+from headless import have as _have
 
-CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
 W, H = 480, 300  # browser viewport = render size, so the canvas shows the render 1:1
 # canvas pixels compared with renders: left of the floating control panel, above the axes gizmo
@@ -43,23 +44,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _need(what: str, ok: bool):
-    if ok:
-        return
-    msg = f"{what} is not installed (pip install -e '.[viewer]' playwright; apt-get install -y chromium)"
-    if os.environ.get("LFPLAY_REQUIRE_BROWSER") == "1":
-        pytest.fail(f"LFPLAY_REQUIRE_BROWSER=1 but {msg}")
-    pytest.skip(msg)
-
-
-def _have(mod: str) -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec(mod) is not None
-
-
-def psnr(a: np.ndarray, b: np.ndarray) -> float:
-    d = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
-    return float("inf") if d == 0 else 10 * math.log10(255.0 ** 2 / d)
+    need(what, ok, "pip install -e '.[viewer]' playwright; apt-get install -y chromium")
 
 
 def matches(name: str, shot: np.ndarray, rgb: np.ndarray, floor: float = 30.0) -> float:
@@ -68,10 +53,6 @@ def matches(name: str, shot: np.ndarray, rgb: np.ndarray, floor: float = 30.0) -
     print(f"{name}: browser vs player.render {got:.1f} dB")
     assert got >= floor, f"{name}: browser vs player.render {got:.1f} dB < {floor} dB"
     return got
-
-
-def u8(rgb):
-    return (np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8)
 
 
 # ------------------------------------------------------------------------------ assets
@@ -379,12 +360,7 @@ def browser():
     _need("viser", _have("viser"))
     _need("playwright", _have("playwright"))
     _need("chromium", Path(CHROMIUM).exists())
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
+    yield from chromium(ARGS)
 
 
 class Tab:

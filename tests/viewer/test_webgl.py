@@ -32,8 +32,9 @@ from lfplay.geometry.rig import load_rig
 from lfplay.viewer.webgl import glsl_constants, kernel_constants, serve
 
 import synthetic
+from analytic_assets import planar_card, sphere
+from headless import CHROMIUM, chromium, have, need, psnr, u8
 
-CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader", "--headless=new",
         "--disable-background-networking", "--disable-component-update", "--no-first-run"]
 SIZE = 256
@@ -50,54 +51,7 @@ NO_WEBGL2 = """(() => {
 })();"""
 
 
-def _need(what: str, ok: bool):
-    if ok:
-        return
-    msg = f"{what} is not installed (pip install playwright; apt-get install -y chromium)"
-    if os.environ.get("LFPLAY_REQUIRE_BROWSER") == "1":
-        pytest.fail(f"LFPLAY_REQUIRE_BROWSER=1 but {msg}")
-    pytest.skip(msg)
-
-
-def psnr(a: np.ndarray, b: np.ndarray) -> float:
-    d = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
-    return float("inf") if d == 0 else 10 * math.log10(255.0 ** 2 / d)
-
-
-def u8(rgb):
-    return (np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8)
-
-
 # ------------------------------------------------------------------------------ assets
-def _planar(root: Path) -> Path:
-    rig = load_rig({"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.1, 0.1], "resolution": [48, 48],
-                    "fov_y_deg": 40.0, "position": [0.0, 0.0, 2.5], "look_at": [0.0, 0.0, 0.0]})
-    colour, depth = synthetic.capture(rig)
-    out = root / "planar.lf"
-    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec) as w:
-        w.add_frame(colour, depth)
-    return out
-
-
-def _sphere(root: Path, facing: str) -> Path:
-    from lfplay.reference import sphere as R
-
-    spec = {"kind": "sphere", "facing": facing, "count": 60, "center": [0.0, 0.0, 0.0], "resolution": [32, 32],
-            "layout": "fibonacci"}
-    if facing == "in":
-        spec.update(radius=2.0, fov_y_deg=50.0)
-        scene = R.object_scene()
-    else:
-        spec.update(radius=0.3, fov_y_deg=90.0)
-        scene = R.room_scene()
-    rig = load_rig(spec)
-    colour, depth = scene.capture(rig.cameras)
-    out = root / f"sphere_{facing}.lf"
-    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec) as w:
-        w.add_frame(colour, depth)
-    return out
-
-
 def _moved(pose: Pose, dx: float, dy: float, back: float) -> Pose:
     r = pose.rotation
     return Pose(pose.position + dx * r[:, 0] + dy * r[:, 1] + back * r[:, 2], pose.orientation)
@@ -187,8 +141,8 @@ def _near_lights(pose: Pose, size: int, fov: float, texels: float) -> np.ndarray
 @pytest.fixture(scope="module")
 def servers(tmp_path_factory):
     root = tmp_path_factory.mktemp("webgl")
-    out = {"planar": serve(_planar(root)), "sphere_in": serve(_sphere(root, "in")),
-           "sphere_out": serve(_sphere(root, "out")), "anim": serve(_animated(root)),
+    out = {"planar": serve(planar_card(root)), "sphere_in": serve(sphere(root, "in", count=60, resolution=32)),
+           "sphere_out": serve(sphere(root, "out", count=60, resolution=32)), "anim": serve(_animated(root)),
            "lights_png": serve(_lights(root, "png")), "lights_exr": serve(_lights(root, "exr"))}
     yield out
     for s in out.values():
@@ -197,16 +151,9 @@ def servers(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def browser():
-    import importlib.util
-
-    _need("Playwright", importlib.util.find_spec("playwright") is not None)
-    _need("chromium", os.path.exists(CHROMIUM))
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
+    need("Playwright", have("playwright"))
+    need("chromium", os.path.exists(CHROMIUM))
+    yield from chromium(ARGS)
 
 
 def _open(browser, server, init_script: str | None = None, view: str = "16x16"):

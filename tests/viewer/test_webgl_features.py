@@ -26,8 +26,11 @@ import pytest
 
 import sys
 
+from analytic_assets import planar_card
+from headless import CHROMIUM, chromium, have, need, psnr, u8
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_webgl import CHROMIUM, ARGS, FLOOR, _need, _planar, psnr, u8
+from test_webgl import ARGS, FLOOR  # noqa: E402
 from lfplay import Pose
 from lfplay.viewer.webgl import serve
 
@@ -52,7 +55,7 @@ def assets(tmp_path_factory):
     anim = root / "animated.lf"
     capture("animated", ANIM_RIG, anim, spp=2, frames=4, references=False, progress=False, codec="h264", crf=18,
             pix_fmt="yuv444p")
-    return {"anim": anim, "planar": _planar(root)}
+    return {"anim": anim, "planar": planar_card(root)}
 
 
 @pytest.fixture(scope="module")
@@ -65,16 +68,9 @@ def servers(assets):
 
 @pytest.fixture(scope="module")
 def browser():
-    import importlib.util
-
-    _need("Playwright", importlib.util.find_spec("playwright") is not None)
-    _need("chromium", os.path.exists(CHROMIUM))
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
+    need("Playwright", have("playwright"))
+    need("chromium", os.path.exists(CHROMIUM))
+    yield from chromium(ARGS)
 
 
 def _open(browser, server, view="32x32", scripts=(), window=None):
@@ -141,7 +137,7 @@ def test_animated_video_asset_plays_and_seeks_frame_exactly(servers, browser):
 
 # ------------------------------------------------------------------------------ WebXR
 def test_enter_vr_draws_both_eyes_with_parallax_and_follows_the_head(servers, browser):
-    _need(f"iwer (npm install --prefix {NPM_DIR} iwer)", IWER.is_file())
+    need(f"iwer (npm install --prefix {NPM_DIR} iwer)", IWER.is_file())
     server = servers["planar"]
     page = _open(browser, server, view="64x32", scripts=[{"path": str(IWER)}, {"script": XR_DEVICE}],
                  window={"width": 96, "height": 48})  # the emulator sizes the canvas to the window: 48 x 48 eyes
