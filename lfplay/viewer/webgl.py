@@ -263,7 +263,8 @@ def render_path(player, path, out, *, width: int, height: int, fov_y_deg: float,
     """Render the camera path ``path`` (``lfplay.geometry.paths.CameraPath``) to the video
     ``out`` as ``lfplay play --path`` does: its frame times (``sample_times(fps)``), the pose at
     each, asset time ``t - path.start``, ``Player.render`` with the player's default depth
-    iterations and resampling, ``open_output`` (written beside and renamed when complete).
+    iterations and resampling (in depth focus each frame's search seeded by the last frame's,
+    play's default), ``open_output`` (written beside and renamed when complete).
     ``lock``: held around each frame's render; ``progress``: a dict whose ``done`` counts the
     frames written (a true ``cancel`` there stops the export with an error)."""
     from lfplay.errors import Error
@@ -273,6 +274,10 @@ def render_path(player, path, out, *, width: int, height: int, fov_y_deg: float,
     kw = dict(width=width, height=height, fov_y_deg=fov_y_deg, focus=focus, aperture_radius=aperture_radius,
               aperture_exponent=aperture_exponent, iterations=DEFAULT_ITERATIONS, resample="auto")
     times = path.sample_times(fps)
+    if focus == "depth":
+        from lfplay.playback.temporal import TemporalDepth
+
+        kw["temporal"] = TemporalDepth()
     with open_output(out, fps=fps) as video:
         for t in times:
             if progress is not None and progress.get("cancel"):

@@ -69,3 +69,20 @@ def test_every_frame_reaches_the_mp4(scene, tmp_path):
     out = tmp_path / "play.mp4"
     assert main(["play", str(asset), "--path", str(path), "--size", f"{W}x{H}", "--fps", "12", "--out", str(out)]) == 0
     assert len(read_video(out)) == len(load_path(path).sample_times(12))
+
+
+def test_the_viewer_export_renders_the_path_as_play_does(scene, tmp_path):
+    """The WebGL page's Export MP4 (``lfplay.viewer.webgl.render_path``) in depth focus: the
+    frames of ``lfplay play``'s default (each depth search seeded by the last frame)."""
+    import lfplay
+    from lfplay.viewer.webgl import render_path
+
+    asset, path = scene
+    assert main(["play", str(asset), "--path", str(path), "--size", f"{W}x{H}", "--fov", str(FOV), "--fps", str(FPS),
+                 "--focus", "depth", "--out", str(tmp_path / "play.mp4")]) == 0
+    player = lfplay.open(asset)
+    render_path(player, load_path(path), tmp_path / "export.mp4", width=W, height=H, fov_y_deg=FOV, focus="depth",
+                fps=FPS)
+    mine, theirs = read_video(tmp_path / "export.mp4"), read_video(tmp_path / "play.mp4")
+    assert len(mine) == len(theirs) == len(load_path(path).sample_times(FPS))
+    assert all(np.array_equal(a, b) for a, b in zip(mine, theirs))
