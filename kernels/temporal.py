@@ -20,13 +20,14 @@ starts from the previous frame's depth reprojected to the new pose.
   frame; a failed check: a moved edge, a new asset frame) the pixel runs the full search
   of the kind's ``render_depth`` (``common.Family``). The blend is the full one: no colour
   is reused.
-* Two passes (``phase`` 1, 2) where the last frame showed the same asset frame: the first
+* Two passes (``phase`` 1, 2) where a last frame seeds this one (the same asset frame or a
+  new one, whose grid pixels confirm their priors against its own depth): the first
   searches the pixels of even rows and columns (a quarter), the second the rest, each of
   which takes the mean depth of its two or four grid neighbours where they were refined
   from their prior, agree to the bracket's width and the mean lies in the pixel's own prior
   bracket (``from_coarse``; or all found no surface, and so did the last frame here) and
   else searches itself as above. Its blend is the full one too. Phase 0: one pass, every
-  pixel searched (a new asset frame: its depth maps must confirm every prior).
+  pixel searched.
   The grid rule keeps the frame's quality (the tests hold it to the single pass) while a
   quarter of the pixels search.
 

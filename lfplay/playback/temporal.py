@@ -4,11 +4,11 @@ A :class:`TemporalDepth` keeps the depth of the last frame it rendered. For the 
 splats that depth into the new view (``kernels/temporal.py``) and launches the depth kernel
 with the prior: a pixel whose prior brackets a surface of the nearest camera's depth
 refines it with a short bisection; every other pixel (disocclusions, the first frame,
-moved edges, a new frame of an animated asset) runs the full search. Where the last frame
-showed the same asset frame, a quarter of the pixels (even rows and columns) search first
-and the rest take their neighbours' mean depth where it is smooth and agrees with their
-own prior (``coarse``; else they search too). Colour is never reused: every pose is
-blended in full.
+moved edges, a surface that moved in a new frame of an animated asset) runs the full
+search. A quarter of the pixels (even rows and columns) search first, checking their priors
+against the frame's own depth maps, and the rest take their neighbours' mean depth where it
+is smooth and agrees with their own prior (``coarse``; else they search too). Colour is
+never reused: every pose is blended in full.
 
 Its frames differ from the full single-frame render's; ``tests/playback/test_temporal.py``
 bounds the difference and ``benchmarks/realtime.py`` reports it.
@@ -53,8 +53,8 @@ class TemporalDepth:
     One per eye (a stereo session keeps two). ``supports(state, search)`` says where it applies
     (planar and sphere assets with per-camera depth, not depth proxies); elsewhere callers
     render as usual. ``bracket``: the prior's relative half-width; ``steps``: its bisection
-    steps; ``coarse``: the two-pass frame (module docstring) where the asset frame is the
-    last one's.
+    steps; ``coarse``: the two-pass frame (module docstring) wherever a last frame seeds
+    this one.
     """
 
     def __init__(self, bracket: float = BRACKET, steps: int = REFINE_STEPS, coarse: bool = True):
@@ -101,7 +101,8 @@ class TemporalDepth:
         prior = wp.full((h, w), 1.0e30, dtype=float, device=dev)
         sky = wp.zeros((h, w), dtype=wp.int8, device=dev)
         prev = self._prev
-        if prev is not None and prev[0].device == dev and np.allclose(prev[0].origin, state.origin):
+        seeded = prev is not None and prev[0].device == dev and np.allclose(prev[0].origin, state.origin)
+        if seeded:
             _, ppose, pk, pdepth, pstatus = prev
             pr = kt.Prior()
             pr.origin = wp.vec3(*(ppose.position - state.origin).astype(np.float32))
@@ -137,9 +138,10 @@ class TemporalDepth:
         occ = bool(search.occlusion and state.has_depth)
         kind = state.surface.kind
         rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
-        # two passes where the last frame is of this asset frame (the grid's pixels, then the rest
-        # from them); a new asset frame searches every pixel against its own depth
-        two = self.coarse and prev is not None and prev[0] is state
+        # two passes wherever a last frame seeds this one (the grid's pixels, then the rest from
+        # them): on a new asset frame too, whose grid pixels confirm their priors against its own
+        # depth before the rest take their mean
+        two = self.coarse and seeded
         run = kind == "plane" and state.run_form  # the state's choice (the CPU's): a thread per run
         # of pixels, the cameras listed once a run (the same frames)
         kern = kt.render_depth_prior_runs[occ] if run else kt.render_depth_prior[(kind, occ)]

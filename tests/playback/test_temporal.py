@@ -64,16 +64,16 @@ def test_seeded_frames_match_the_full_render_along_a_head_path(lf):
         assert psnr(fast[0], gt) >= psnr(full[0], gt) - 0.5
 
 
-def _bars(cam):
+def _bars(cam, shift=0.0):
     """(rgb, distance along the ray, bar mask) of a textured plane z=0 behind thin vertical
     bars at z=0.6, each 0.02 wide: about 1.3 pixels in the captures and 1.4 in K's view (so
-    that every bar is in every row of it: no aliasing)."""
+    that every bar is in every row of it: no aliasing); ``shift``: the bars moved along x."""
     o, d = cam.rays()
     t = -o[..., 2] / d[..., 2]
     p = o + d * t[..., None]
     tb = (0.6 - o[..., 2]) / d[..., 2]
     pb = o + d * tb[..., None]
-    xs = np.arange(-0.26, 0.27, 0.13)
+    xs = np.arange(-0.26, 0.27, 0.13) + shift
     bar = (np.abs(pb[..., 0:1] - xs).min(-1) < 0.01) & (np.abs(pb[..., 1]) < 0.3) & (tb > 0)
     col = np.where(bar[..., None], np.array([0.95, 0.9, 0.2], np.float32), synthetic.texture(p))
     dist = np.where(bar, tb, t)
@@ -105,6 +105,31 @@ def test_coarse_grid_keeps_thin_surfaces_and_the_single_pass_quality():
             continue
         assert two.stats.coarse_fraction > 0.2, f"frame {f}"
         on = lambda r: (np.abs(r[1] - dist) < 0.05 * dist)[bar].mean()  # bar pixels found at the bar's depth
+        assert on(a) >= on(b) - 0.02 and on(a) > 0.6, (f, on(a), on(b))
+        assert psnr(a[0], b[0]) >= MIN_DB_VS_FULL, f"frame {f}"
+        assert psnr(a[0], gt) >= psnr(b[0], gt) - 0.1, f"frame {f}"
+
+
+def test_coarse_grid_follows_thin_surfaces_moving_across_asset_frames():
+    """Each pose a new asset frame in which the thin bars have moved (a little over a pixel
+    a frame): the two-pass frame still runs (its grid pixels confirm their priors against the
+    new frame's depth), finds the moved bars as the single pass does and scores as well
+    against ground truth."""
+    rig = load_rig(RIG)
+    sp = search_for_iterations(0.5, 2.1, 16)
+    two, one = TemporalDepth(), TemporalDepth(coarse=False)
+    for f, pose in enumerate(head_path(6)):
+        shots = [_bars(c, 0.004 * f) for c in rig.cameras]
+        zdepth = np.stack([t * (c.rays()[1] @ c.pose.forward) for (_, t, _), c in zip(shots, rig.cameras)])
+        st = PlanarState(rig.surface, rig.cameras, np.stack([a for a, _, _ in shots]), zdepth.astype(np.float32))
+        kw = dict(alpha=1.5 * st.spacing, s=4.0, search=sp)
+        a = two.render(st, pose, K, **kw)
+        b = one.render(st, pose, K, **kw)
+        gt, dist, bar = _bars(Camera(pose, K), 0.004 * f)
+        if f == 0:
+            continue
+        assert two.stats.coarse_fraction > 0.2, f"frame {f}: the coarse grid was not used"
+        on = lambda r: (np.abs(r[1] - dist) < 0.05 * dist)[bar].mean()  # noqa: E731
         assert on(a) >= on(b) - 0.02 and on(a) > 0.6, (f, on(a), on(b))
         assert psnr(a[0], b[0]) >= MIN_DB_VS_FULL, f"frame {f}"
         assert psnr(a[0], gt) >= psnr(b[0], gt) - 0.1, f"frame {f}"
