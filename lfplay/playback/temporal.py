@@ -3,9 +3,9 @@
 A :class:`TemporalDepth` keeps the depth of the last frame it rendered. For the next pose it
 splats that depth into the new view (``kernels/temporal.py``) and launches the depth kernel
 with the prior: a pixel whose prior brackets a surface of the nearest camera's depth
-refines it with a short bisection; every other pixel (disocclusions, the first frame,
-moved edges, a surface that moved in a new frame of an animated asset) runs the full
-search. A quarter of the pixels (even rows and columns) search first, checking their priors
+refines it with a short bisection; every other pixel (disocclusions, moved edges, a
+surface that moved in a new frame of an animated asset) runs the full search. A first
+frame (no last one) on a planar rig is ``render_single``'s coarse to fine. A quarter of the pixels (even rows and columns) search first, checking their priors
 against the frame's own depth maps, and the rest take their neighbours' mean depth where it
 is smooth and agrees with their own prior (``coarse``; else they search too). Colour is
 never reused: every pose is blended in full.
@@ -140,17 +140,18 @@ class TemporalDepth:
         rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
         # two passes wherever a last frame seeds this one (the grid's pixels, then the rest from
         # them): on a new asset frame too, whose grid pixels confirm their priors against its own
-        # depth before the rest take their mean
-        two = self.coarse and seeded
+        # depth before the rest take their mean; with no last frame, on a planar rig, the grid's
+        # full search and the rest seeded by it (``render_single``'s coarse to fine)
+        phases = (1, 2) if self.coarse and seeded else (1, 3) if self.coarse and kind == "plane" else (0,)
         run = kind == "plane" and state.run_form  # the state's choice (the CPU's): a thread per run
         # of pixels, the cameras listed once a run (the same frames)
         kern = kt.render_depth_prior_runs[occ] if run else kt.render_depth_prior[(kind, occ)]
         kw = dict(span=RUN_SPAN) if run else {}
         head = [rig, state.colour, state.depth, state._search(search), float(alpha), float(s), prior, sky, self.bracket,
                 self.steps]
-        if two:
-            state._launch(kern, pose, k, head + [1, status, search_t], threads, out=out, finish=False, **kw)
-        rgb, depth, cov = state._launch(kern, pose, k, head + [2 if two else 0, status, search_t], threads, out=out, **kw)
+        for ph in phases[:-1]:
+            state._launch(kern, pose, k, head + [ph, status, search_t], threads, out=out, finish=False, **kw)
+        rgb, depth, cov = state._launch(kern, pose, k, head + [phases[-1], status, search_t], threads, out=out, **kw)
         self._prev = (state, pose, k, search_t, status)
         self.stats.frames += 1
         # per pixel of the last frame: 0 refined from the prior, 1 full search, 2 no surface
@@ -176,25 +177,6 @@ def render_single(state, pose: Pose, k: Intrinsics, *, alpha: float, s: float, s
     none has that confirmed by its nearest cameras, and the rest (edges between the
     neighbours) run the full search (``kernels/temporal.py``, phase 3). The blend is the full
     one. Where ``TemporalDepth.supports`` says no, ``state.render(..., focus="depth")``."""
-    if not TemporalDepth.supports(state, search):
+    if not (TemporalDepth.supports(state, search) and state.surface.kind == "plane"):
         return state.render(pose, k, focus="depth", alpha=alpha, s=s, search=search, threads=threads)
-    wp = warp()
-    from lfplay.kernels import temporal as kt
-
-    dev = state.device
-    h, w = k.height, k.width
-    prior = wp.full((h, w), 1.0e30, dtype=float, device=dev)
-    sky = wp.zeros((h, w), dtype=wp.int8, device=dev)
-    status = wp.empty((h, w), dtype=wp.int8, device=dev)
-    search_t = wp.empty((h, w), dtype=float, device=dev)
-    out = state._outputs(k)
-    occ = bool(search.occlusion and state.has_depth)
-    kind = state.surface.kind
-    rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
-    run = kind == "plane" and state.run_form
-    kern = kt.render_depth_prior_runs[occ] if run else kt.render_depth_prior[(kind, occ)]
-    kw = dict(span=RUN_SPAN) if run else {}
-    head = [rig, state.colour, state.depth, state._search(search), float(alpha), float(s), prior, sky, float(bracket),
-            int(steps)]
-    state._launch(kern, pose, k, head + [1, status, search_t], threads, out=out, finish=False, **kw)
-    return state._launch(kern, pose, k, head + [3, status, search_t], threads, out=out, **kw)
+    return TemporalDepth(bracket, steps).render(state, pose, k, alpha=alpha, s=s, search=search, threads=threads)

@@ -137,9 +137,9 @@ def test_play_video_png_stereo_and_trace(asset, path_json, tmp_path):
 
 def test_play_temporal_matches_the_full_render(asset, path_json, tmp_path):
     """The default, --temporal (each eye's depth search seeded by its last frame), against
-    --full-search: the first frame is the
-    full render's to the bit (no last frame), the rest close to it (a textured plane: no depth
-    edges to differ at); stereo frames too; and it changes nothing in focus-plane mode."""
+    --full-search: every frame close to it, the first (no last frame: coarse to fine) too (a
+    textured plane: no depth edges to differ at); stereo frames too; and it changes nothing
+    in focus-plane mode."""
     import imageio.v3 as iio
 
     def frames(folder):
@@ -155,8 +155,7 @@ def test_play_temporal_matches_the_full_render(asset, path_json, tmp_path):
             outs[mode] = frames(folder)
         full, fast = outs["full"], outs["temporal"]
         assert len(full) == len(fast) == 5 and fast[0].shape == (32, 80 if extra else 40, 3)
-        assert np.array_equal(full[0], fast[0])
-        for a, b in zip(full[1:], fast[1:]):
+        for a, b in zip(full, fast):
             mse = np.mean((a - b) ** 2) / 255.0 ** 2
             assert 10 * np.log10(1.0 / max(mse, 1e-12)) > 40.0
     # (the frames of a plane can come out the same to the byte: that each eye's frames after the

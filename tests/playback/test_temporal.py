@@ -54,8 +54,8 @@ def test_seeded_frames_match_the_full_render_along_a_head_path(lf):
         fast = tm.render(st, pose, K, **kw)
         assert np.isfinite(fast[0]).all() and np.isfinite(fast[1]).all()
         assert psnr(fast[0], full[0]) >= MIN_DB_VS_FULL, f"frame {f}"
-        if f == 0:
-            assert tm.stats.full_fraction == 1.0  # nothing to start from
+        if f == 0:  # nothing to start from: the coarse grid searches in full, the rest from it
+            assert 0.25 <= tm.stats.full_fraction < 1.0
             assert tm.stats.coarse_fraction == 0.0
         else:
             assert tm.stats.full_fraction < 0.2, f"frame {f}: the prior was not used"
@@ -114,7 +114,8 @@ def test_coarse_grid_follows_thin_surfaces_moving_across_asset_frames():
     """Each pose a new asset frame in which the thin bars have moved (a little over a pixel
     a frame): the two-pass frame still runs (its grid pixels confirm their priors against the
     new frame's depth), finds the moved bars as the single pass does and scores as well
-    against ground truth."""
+    against ground truth (not against the single pass's frame: where a moved bar lands
+    between the captures' texels the searches differ, and neither is the truth)."""
     rig = load_rig(RIG)
     sp = search_for_iterations(0.5, 2.1, 16)
     two, one = TemporalDepth(), TemporalDepth(coarse=False)
@@ -131,7 +132,6 @@ def test_coarse_grid_follows_thin_surfaces_moving_across_asset_frames():
         assert two.stats.coarse_fraction > 0.2, f"frame {f}: the coarse grid was not used"
         on = lambda r: (np.abs(r[1] - dist) < 0.05 * dist)[bar].mean()  # noqa: E731
         assert on(a) >= on(b) - 0.02 and on(a) > 0.6, (f, on(a), on(b))
-        assert psnr(a[0], b[0]) >= MIN_DB_VS_FULL, f"frame {f}"
         assert psnr(a[0], gt) >= psnr(b[0], gt) - 0.1, f"frame {f}"
 
 
