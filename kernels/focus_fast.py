@@ -386,20 +386,26 @@ def make_focus_fast(rig_type, window, surface, focus_t, in_view, listing_reach, 
                             ex = xu - tab[q, CU]
                             ey = xv - tab[q, CV]
                             dd2 = ex * ex + ey * ey
-                            if dd2 <= dthr2 and dd2 < alpha2:
-                                dd = wp.sqrt(dd2)
-                                if dd < alpha:
-                                    wt = ratio_weight((alpha - dd) * inv_den, s)
-                                    z = tab[q, ZA] + tab[q, ZB] * fj
-                                    if wt > 0.0 and z > 1.0e-20 * wp.abs(dn):
-                                        iz = 1.0 / z
-                                        u = (tab[q, UA] + tab[q, UB] * fj) * iz
-                                        v = (tab[q, VA] + tab[q, VB] * fj) * iz
-                                        if u >= 0.0 and v >= 0.0 and u <= fw and v <= fh:
-                                            smp = fetch_inside(colour, cam[q], u, v)
-                                            col += smp * wt
-                                            wsum += wt
-                                            spr = spread_add(spr, smp, wt, (alpha - dd) * inv_den, dd)
+                            # the tests as continues: the sums change only at the body's end, so
+                            # no branch of a nested test carries a copy of them
+                            if not (dd2 <= dthr2 and dd2 < alpha2):
+                                continue
+                            dd = wp.sqrt(dd2)
+                            if not (dd < alpha):
+                                continue
+                            wt = ratio_weight((alpha - dd) * inv_den, s)
+                            z = tab[q, ZA] + tab[q, ZB] * fj
+                            if not (wt > 0.0 and z > 1.0e-20 * wp.abs(dn)):
+                                continue
+                            iz = 1.0 / z
+                            u = (tab[q, UA] + tab[q, UB] * fj) * iz
+                            v = (tab[q, VA] + tab[q, VB] * fj) * iz
+                            if not (u >= 0.0 and v >= 0.0 and u <= fw and v <= fh):
+                                continue
+                            smp = fetch_inside(colour, cam[q], u, v)
+                            col += smp * wt
+                            wsum += wt
+                            spr = spread_add(spr, smp, wt, (alpha - dd) * inv_den, dd)
                 if wsum > 0.0:
                     iw = 1.0 / wsum
                     rgb = spread_out(wp.vec3(col[0] * iw, col[1] * iw, col[2] * iw), wsum, spr)

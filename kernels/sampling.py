@@ -84,10 +84,30 @@ def fetch_inside(img: Tiles, c: int, u: float, v: float) -> wp.vec3:
         y0 = int(y)
         fx = x - float(x0)
         fy = y - float(y0)
-        a0 = texel(img, c, y0, x0)
-        b0 = texel(img, c, y0 + 1, x0)
-        a = a0 + (texel(img, c, y0, x0 + 1) - a0) * fx
-        b = b0 + (texel(img, c, y0 + 1, x0 + 1) - b0) * fx
+        # the texel type tested once for the footprint (``texel``'s values, its test hoisted)
+        a0 = wp.vec3()
+        a1 = wp.vec3()
+        b0 = wp.vec3()
+        b1 = wp.vec3()
+        if img.is8 != 0:
+            r = c / img.cols
+            ty = r * img.h + y0
+            tx = (c - r * img.cols) * img.w + x0
+            qa0 = img.b[ty, tx]
+            qa1 = img.b[ty, tx + 1]
+            qb0 = img.b[ty + 1, tx]
+            qb1 = img.b[ty + 1, tx + 1]
+            a0 = wp.vec3(float(qa0[0]), float(qa0[1]), float(qa0[2])) * INV_255
+            a1 = wp.vec3(float(qa1[0]), float(qa1[1]), float(qa1[2])) * INV_255
+            b0 = wp.vec3(float(qb0[0]), float(qb0[1]), float(qb0[2])) * INV_255
+            b1 = wp.vec3(float(qb1[0]), float(qb1[1]), float(qb1[2])) * INV_255
+        else:
+            a0 = img.f[c, y0, x0]
+            a1 = img.f[c, y0, x0 + 1]
+            b0 = img.f[c, y0 + 1, x0]
+            b1 = img.f[c, y0 + 1, x0 + 1]
+        a = a0 + (a1 - a0) * fx
+        b = b0 + (b1 - b0) * fx
         return a + (b - a) * fy
     return fetch_bilinear(img, c, u, v)
 
