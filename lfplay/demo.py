@@ -93,6 +93,7 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
     from lfplay.capture.rig_capture import capture
     from lfplay.eval.evaluate import evaluate, format_table
     from lfplay.playback.output import open_output
+    from lfplay.playback.player import tune_focus
 
     from lfplay.device import resolve as resolve_device
 
@@ -111,6 +112,7 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
     def build_static():
         echo(f"capturing {scene!r} through a {rig.get('nx', '?')}x{rig.get('ny', '?')} rig at {spp} spp ...")
         capture(scene, rig, static, spp=spp, progress=progress, probes=PROBES, device=device)
+        tune_focus(static, device=device, focus=False)  # the depth-mode aperture, stored: playback searches none
 
     _ensure(static, {"scene": scene, "spp": spp, "rig": rig, "probes": PROBES}, build_static, echo)
     player = open_asset(static, device=device)
@@ -127,6 +129,7 @@ def run(out="lfplay-demo", scene: str = DEFAULT_SCENE, spp: int = 64, frames: in
         echo(f"capturing {anim_frames} frames of {ANIMATED_SCENE!r} through a 3x3 rig at {aspp} spp, packed as H.264 ...")
         capture(ANIMATED_SCENE, arig, anim, spp=aspp, frames=anim_frames, references=False, progress=progress,
                 codec="h264", crf=18, pix_fmt="yuv444p", device=device)
+        tune_focus(anim, device=device, focus=False)
 
     _ensure(anim, {"scene": ANIMATED_SCENE, "spp": aspp, "rig": arig, "frames": anim_frames, "codec": "h264"},
             build_anim, echo)

@@ -383,6 +383,25 @@ def focus_field(fr, w: str, focus_distance=None) -> None:
         raise Error(f"{w}.distance: {d!r} differs from focus_distance {focus_distance!r}")
 
 
+def depth_aperture_field(rec, w: str) -> None:
+    """The manifest's ``depth_aperture`` record (``lfplay.playback.crossval``): ``radius`` (in
+    camera spacings) a positive finite number, ``exponent`` a finite number >= 0, ``method``
+    one of FOCUS_METHODS, ``cameras`` a list of names (optional), ``pixels`` a count >= 0
+    (optional), ``scores`` a list of finite numbers >= 0 (optional)."""
+    obj(rec, w)
+    number_field(rec, "radius", w, positive=True)
+    number_field(rec, "exponent", w, lo=0.0, hi=1.0e6)
+    choice(typed(rec, "method", str, w), f"{w}.method", FOCUS_METHODS)
+    for n in typed(rec, "cameras", list, w, default=[]):
+        if not isinstance(n, str):
+            raise Error(f"{w}.cameras: expected camera names, got {n!r}")
+    px = rec.get("pixels", 0)
+    if isinstance(px, bool) or not isinstance(px, int) or px < 0:
+        raise Error(f"{w}.pixels: expected a count of pixels (an integer >= 0), got {px!r}")
+    for i, v in enumerate(typed(rec, "scores", list, w, default=[])):
+        number(v, f"{w}.scores[{i}]", lo=0.0)
+
+
 def distance_range(r, w: str) -> tuple[float, float]:
     """[near, far]: two positive finite distances, near < far (a manifest's ``focus_range``)."""
     if not isinstance(r, list) or len(r) != 2:

@@ -52,13 +52,16 @@ def check_optional(m: dict, where: str, frames: int) -> None:
     """The optional top-level fields, checked when the asset is read (not when first used):
     ``focus_distance`` a positive finite number, ``focus`` (the chosen focus plane,
     ``lfplay.validate.focus_field``), ``focus_range`` (the distances it is searched over,
-    ``lfplay.validate.distance_range``), ``probes`` (``lfplay.validate.probes_field``)."""
+    ``lfplay.validate.distance_range``), ``depth_aperture`` (the chosen depth-mode aperture,
+    ``lfplay.validate.depth_aperture_field``), ``probes`` (``lfplay.validate.probes_field``)."""
     if m.get("focus_distance") is not None:
         V.number_field(m, "focus_distance", where, positive=True)
     if m.get("focus") is not None:
         V.focus_field(m["focus"], f"{where}.focus", m.get("focus_distance"))
     if m.get("focus_range") is not None:
         V.distance_range(m["focus_range"], f"{where}.focus_range")
+    if m.get("depth_aperture") is not None:
+        V.depth_aperture_field(m["depth_aperture"], f"{where}.depth_aperture")
     if m.get("probes") is not None:
         V.probes_field(m["probes"], f"{where}.probes", frames)
 

@@ -78,6 +78,7 @@ def cmd_capture(a) -> int:
         call(capture, a.scene, rig, out, spp=a.spp, frames=a.frames, codec=a.codec, crf=a.crf, probes=a.probes,
              probe_spp=a.probe_spp, device=device, **cluster)
     print(f"captured {a.scene} to {out} in {time.perf_counter() - t0:.1f} s")
+    _tune_after_write(out, device, focus=False)  # the depth-mode aperture, so that playback searches none
     return 0
 
 
@@ -156,20 +157,30 @@ def cmd_import(a) -> int:
     return 0
 
 
-def _tune_after_write(out, device: str = "cpu") -> None:
-    """The default focus plane of a new asset, chosen by cross-validation and stored in it
-    (``lfplay.playback.player.tune_focus``); one line says the choice."""
+def _aperture_line(ap) -> str:
+    return (f"{ap['radius']:g} camera spacings, exponent {ap['exponent']:g} ({ap['method']} on "
+            f"{len(ap['cameras'])} held-out cameras)")
+
+
+def _tune_after_write(out, device: str = "cpu", focus: bool = True) -> None:
+    """The default focus plane of a new asset (``focus``) and, where it has depth, its
+    depth-mode aperture, chosen by cross-validation and stored in it
+    (``lfplay.playback.player.tune_focus``); a line says each choice."""
     from lfplay.playback.player import tune_focus
 
     t0 = time.perf_counter()
     try:
-        rec = call(tune_focus, out, device=device)
+        recs = call(tune_focus, out, device=device, focus=focus)
     except Error as e:  # the asset stands as written, with the importer's default focus
-        print(f"  default focus: the importer's ({e})")
+        print(f"  default focus: the importer's ({e})" if focus else f"  depth aperture: chosen at playback ({e})")
         return
-    print(f"  default focus: {rec['distance']:.4g} ({rec['method']} on {len(rec['cameras'])} held-out cameras, "
-          f"{rec['psnr_db']:.2f} dB, {len(rec['candidates'])} planes over {rec['range_from']}, "
-          f"{time.perf_counter() - t0:.1f} s)")
+    rec, ap = recs["focus"], recs["depth_aperture"]
+    dt = f"{time.perf_counter() - t0:.1f} s"
+    if rec is not None:
+        print(f"  default focus: {rec['distance']:.4g} ({rec['method']} on {len(rec['cameras'])} held-out cameras, "
+              f"{rec['psnr_db']:.2f} dB, {len(rec['candidates'])} planes over {rec['range_from']}, {dt})")
+    if ap is not None:
+        print(f"  depth aperture: {_aperture_line(ap)}" + ("" if rec is not None else f", {dt}"))
 
 
 def cmd_tune(a) -> int:
@@ -186,9 +197,12 @@ def cmd_tune(a) -> int:
 
     print(f"focus candidates of {a.asset} (distance from the rig surface, PSNR of held-out cameras rebuilt "
           "from their neighbours):")
-    rec = call(tune_focus, a.asset, device=device, progress=show)
+    recs = call(tune_focus, a.asset, device=device, progress=show)
+    rec, ap = recs["focus"], recs["depth_aperture"]
     print(f"chose {rec['distance']:.5g} ({rec['psnr_db']:.3f} dB, {len(rows)} planes over {rec['range_from']}; "
           f"held out {', '.join(rec['cameras'])}); stored in {a.asset}")
+    if ap is not None:
+        print(f"depth-mode aperture: {_aperture_line(ap)}; stored in {a.asset}")
     return 0
 
 

@@ -13,10 +13,11 @@ error against the held-out image. The held-out image's own noise is independent 
 neighbours', so it adds the same constant to every candidate's expected error and the
 comparison is unbiased. Pixels with no surface (sky) or outside the aperture's coverage are
 left out. A wider candidate must win by ``MARGIN`` to be taken (the narrower is the safer
-guess on a close call). The choice is made once per player, on the first frame that depth
-playback loads, and only where the caller leaves ``aperture_radius`` / ``aperture_exponent``
-at their default (``None``); focus-plane modes keep the seed's 1.5 / 4, where the aperture is a
-depth-of-field choice, not a filter.
+guess on a close call). The choice is stored in the manifest (``depth_aperture``) at import,
+pack and capture time and by ``lfplay tune``; an asset without one has it made once per
+player, on the first frame that depth playback loads. It applies only where the caller
+leaves ``aperture_radius`` / ``aperture_exponent`` at their default (``None``); focus-plane
+modes keep the seed's 1.5 / 4, where the aperture is a depth-of-field choice, not a filter.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import numpy as np
 from lfplay.asset.depth import no_surface
 from lfplay.geometry.camera import Intrinsics
 
+METHOD = "cross-validation"  # the manifest record's ``method``
 # (radius in camera spacings, exponent); the first is the seed's default and the fallback
 CANDIDATES = ((1.5, 4.0), (2.0, 3.0), (2.5, 2.0), (3.0, 2.0))
 HELD_OUT = 4  # cameras held out

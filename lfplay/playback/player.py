@@ -127,7 +127,9 @@ class Player:
         self._lock = threading.Lock()
         self.spacing = None
         self._noise_sigma = None  # estimate_sigma of the first frame loaded with depth
-        self._depth_aperture = None  # crossval.choose of the first frame rendered in depth mode
+        # the manifest's stored choice (``tune_focus``), else crossval.choose of the first frame
+        # rendered in depth mode
+        self._depth_aperture = stored_aperture(asset)
         self.loop_blend = loop_blend_frames(asset)
         if self.loop_blend:
             self._cache_size = max(self._cache_size, 3)  # the blend's two frames and the next one
@@ -409,17 +411,28 @@ class Player:
     def depth_aperture(self) -> dict:
         """The depth-mode default aperture of this capture, chosen by cross-validation on its own
         cameras (``lfplay.playback.crossval.choose``: {"radius" (camera spacings), "exponent",
-        "scores", "cameras", "pixels"}), from the first frame depth playback loaded (frame 0 when
-        none was yet); {"radius": 1.5, "exponent": 4.0} for an asset without depth."""
+        "scores", "cameras", "pixels"}): the manifest's ``depth_aperture`` where ``tune_focus``
+        stored one (no search), else chosen from the first frame depth playback loaded (frame 0
+        when none was yet); {"radius": 1.5, "exponent": 4.0} for an asset without depth."""
         if self._depth_aperture is None:
             if not self.asset.has_depth:
                 return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
-            near, far = self.asset.depth_range
-            sp = search_for_iterations(near, far, DEFAULT_ITERATIONS, "march")
-            st = self._first_state()
-            self._set_resample(sp, st, "auto")
-            self._aperture_of(st, sp)
+            self._once("_depth_aperture", self.choose_depth_aperture)
         return dict(self._depth_aperture)
+
+    def choose_depth_aperture(self) -> dict:
+        """The depth-mode aperture of the first frame depth playback loaded (frame 0 when none
+        was yet), chosen now by cross-validation with the default search (``crossval.choose``)
+        whatever is stored: the manifest's ``depth_aperture`` record, camera names for
+        ``cameras``. Does not change this player's ``depth_aperture`` (``tune_focus`` stores it)."""
+        if not self.asset.has_depth:
+            raise Error(f"{self.asset.path}: no per-camera depth: the depth-mode aperture is the default "
+                        f"{DEFAULT_APERTURE} spacings, exponent {DEFAULT_EXPONENT:g}")
+        near, far = self.asset.depth_range
+        sp = search_for_iterations(near, far, DEFAULT_ITERATIONS, "march")
+        st = self._first_state()
+        self._set_resample(sp, st, "auto")
+        return self._choose_aperture(st, sp)
 
     def _first_state(self):
         """The state the capture's one-off choices (noise, depth aperture) are made from: frame
@@ -439,13 +452,21 @@ class Player:
         return getattr(self, attr)
 
     def _aperture_of(self, st, sp) -> dict:
-        """``depth_aperture``, chosen once, from the kernel state ``st`` on the first call."""
+        """``depth_aperture``: the stored one, else chosen once, from the kernel state ``st`` on
+        the first call."""
         if not st.has_depth:  # depth from proxies only: no per-camera images to hold out against
             return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
+        return self._once("_depth_aperture", lambda: self._choose_aperture(st, sp))
+
+    def _choose_aperture(self, st, sp) -> dict:
+        """``crossval.choose`` on the kernel state ``st`` (its cameras: a grouped asset's
+        reference groups) with search settings ``sp``: the manifest's ``depth_aperture`` record
+        (held-out cameras by name)."""
         rig = self.asset if self.asset.groups is None else SimpleNamespace(surface=self.asset.surface, cameras=st.cameras)
         spacing = st.spacing if self.asset.groups is None else self._groups().spacing
-        return self._once("_depth_aperture", lambda: crossval.choose(
-            rig, st.colour_tiles(), st.depth.numpy(), spacing, sp, self.device, STATES[self.asset.surface.kind]))
+        rec = crossval.choose(rig, st.colour_tiles(), st.depth.numpy(), spacing, sp, self.device,
+                              STATES[self.asset.surface.kind])
+        return dict(rec, method=crossval.METHOD, cameras=[rig.cameras[i].name for i in rec["cameras"]])
 
     def _sigma_of(self, st) -> float:
         """``noise_sigma``, estimated once, from the kernel state ``st`` on the first call."""
@@ -567,21 +588,36 @@ class Player:
         return True
 
 
-def tune_focus(path, *, device: str | None = None, progress=None) -> dict:
+def stored_aperture(asset) -> dict | None:
+    """The manifest's ``depth_aperture`` record (checked when the asset was read) of an asset
+    with per-camera depth, else None."""
+    rec = asset.manifest.get("depth_aperture")
+    return dict(rec) if isinstance(rec, dict) and asset.has_depth else None
+
+
+def tune_focus(path, *, device: str | None = None, progress=None, focus: bool = True) -> dict:
     """Choose the default focus plane of the asset at ``path`` by cross-validation
-    (``Player.choose_focus``) and store it in its manifest (``focus`` and ``focus_distance``)
-    through ``lfplay.asset.writer.update_manifest``: atomically, the old asset kept whole on
-    any error. Returns the stored ``focus`` record."""
+    (``Player.choose_focus``) and, where it has per-camera depth, the depth-mode aperture
+    (``Player.choose_depth_aperture``), and store them in its manifest (``focus`` and
+    ``focus_distance``, ``depth_aperture``) through ``lfplay.asset.writer.update_manifest``:
+    atomically, the old asset kept whole on any error. ``focus=False``: the aperture alone (a
+    capture, whose default focus comes from its depth). Returns the stored records:
+    {"focus": ... or None, "depth_aperture": ... or None}."""
     from lfplay.asset.writer import update_manifest
 
     player = open(path, device=device)
     try:
-        rec = player.choose_focus(progress)
+        rec = player.choose_focus(progress) if focus else None
+        ap = player.choose_depth_aperture() if player.asset.has_depth else None
     finally:
         player.close()
         player.asset.files.close()
-    update_manifest(player.asset.path, {"focus": rec, "focus_distance": rec["distance"]})
-    return rec
+    fields = {} if rec is None else {"focus": rec, "focus_distance": rec["distance"]}
+    if ap is not None:
+        fields["depth_aperture"] = ap
+    if fields:
+        update_manifest(player.asset.path, fields)
+    return {"focus": rec, "depth_aperture": ap}
 
 
 def open(path, *, realtime: bool = False, device: str | None = None) -> Player:  # noqa: A001 - the public name is lfplay.open

@@ -59,7 +59,7 @@ def test_tuned_focus_within_0_3_db_of_the_best_plane_on_a_synthetic_asset(synthe
     a = tmp_path / "a"
     shutil.copytree(synthetic, a)
     seen = []
-    rec = tune_focus(a, progress=lambda d, p: seen.append((d, p)))
+    rec = tune_focus(a, progress=lambda d, p: seen.append((d, p)))["focus"]
     assert rec["method"] == "cross-validation" and len(seen) == len(rec["candidates"]) >= focus_mod.COARSE
     player = lfplay.open(a)
     assert player.focus_distance == rec["distance"] and player.focus_source.startswith("cross-validation")
@@ -78,7 +78,7 @@ def test_tuned_focus_within_0_3_db_of_the_best_plane_on_a_small_hci_crop(tmp_pat
 
     small = downscale_hci(shared_data("hci/antinous"), tmp_path / "s", 4)
     import_hci(small, tmp_path / "a", depth="none")
-    rec = tune_focus(tmp_path / "a")
+    rec = tune_focus(tmp_path / "a")["focus"]
     assert rec["range_from"] == "the data's disparity range"
     player = lfplay.open(tmp_path / "a")
     ref = read_asset(tmp_path / "a").references[0]
@@ -92,7 +92,9 @@ def test_tuned_focus_within_0_3_db_of_the_best_plane_on_a_small_hci_crop(tmp_pat
 def test_a_player_opening_a_tuned_asset_searches_nothing(synthetic, tmp_path, monkeypatch):
     a = tmp_path / "a"
     shutil.copytree(synthetic, a)
-    rec = tune_focus(a)
+    recs = tune_focus(a)
+    rec = recs["focus"]
+    assert recs["depth_aperture"] is None and "depth_aperture" not in json.loads((a / MANIFEST).read_text())  # no depth
 
     def no_search(*_a, **_k):
         raise AssertionError("a Player searched for the focus plane")
@@ -111,6 +113,72 @@ def test_a_player_opening_a_tuned_asset_searches_nothing(synthetic, tmp_path, mo
     (a / MANIFEST).write_text(json.dumps(m))
     player = lfplay.open(a)
     assert player.focus_distance == 1.7 and "focus_distance" in player.focus_source
+
+
+@pytest.fixture(scope="module")
+def with_depth(tmp_path_factory):
+    """A 5x5 rig of a textured plane with per-camera depth (a capture's kind of asset)."""
+    from lfplay.asset.writer import AssetWriter
+    from lfplay.geometry.rig import load_rig
+
+    rig = load_rig({"kind": "planar", "nx": 5, "ny": 5, "spacing": [0.05, 0.05], "resolution": [48, 48],
+                    "fov_y_deg": 40.0, "position": [0, 0, 0], "look_at": [0, 0, -1]})
+    out = tmp_path_factory.mktemp("depth") / "a"
+    rgb, z = [], []
+    for c in rig.cameras:
+        o, d = c.rays()
+        t = (-1.5 - o[..., 2]) / d[..., 2]
+        rgb.append(texture(*(o + d * t[..., None])[..., :2].transpose(2, 0, 1)).astype(np.float32))
+        z.append(c.project(o + d * t[..., None])[1].astype(np.float32))
+    with AssetWriter(out, rig.cameras, rig.surface, rig_spec=rig.spec) as w:
+        w.add_frame(np.stack(rgb), np.stack(z))
+    return out
+
+
+def test_the_depth_aperture_is_stored_and_a_player_searches_none(with_depth, tmp_path, monkeypatch):
+    """``tune_focus(..., focus=False)`` (what capture runs) stores the depth-mode aperture that
+    an untuned Player would choose on its first depth render; a Player of the tuned asset
+    renders depth mode without any cross-validation, with that aperture."""
+    from lfplay.playback import crossval
+
+    a = tmp_path / "a"
+    shutil.copytree(with_depth, a)
+    untuned = lfplay.open(a)
+    chosen = untuned.depth_aperture
+    recs = tune_focus(a, focus=False)
+    ap = recs["depth_aperture"]
+    assert recs["focus"] is None and "focus" not in json.loads((a / MANIFEST).read_text())
+    assert (ap["radius"], ap["exponent"], ap["scores"]) == (chosen["radius"], chosen["exponent"], chosen["scores"])
+    assert ap["method"] == "cross-validation" and ap["cameras"] and all(isinstance(n, str) for n in ap["cameras"])
+    assert json.loads((a / MANIFEST).read_text())["depth_aperture"] == ap
+
+    def no_search(*_a, **_k):
+        raise AssertionError("a Player cross-validated the depth aperture")
+
+    monkeypatch.setattr(crossval, "choose", no_search)
+    player = lfplay.open(a)
+    pose = player.default_pose
+    f = player.render(pose, 32, 32, focus="depth")
+    assert player.depth_aperture["radius"] == ap["radius"] and f.coverage.mean() > 0.5
+    kw = dict(aperture_radius=ap["radius"] * untuned.state(0, need_depth=True).spacing, aperture_exponent=ap["exponent"])
+    assert np.array_equal(f.rgb, untuned.render(pose, 32, 32, focus="depth", **kw).rgb)
+
+
+@pytest.mark.parametrize("field,value,message", [
+    ("radius", 0.0, "depth_aperture.radius"), ("radius", "2", "depth_aperture.radius"),
+    ("exponent", -1.0, "depth_aperture.exponent"), ("method", "guess", "depth_aperture.method"),
+    ("pixels", -3, "depth_aperture.pixels"), ("scores", [float("nan")], r"depth_aperture.scores\[0\]"),
+    ("cameras", [3], "depth_aperture.cameras"),
+])
+def test_the_depth_aperture_record_is_validated_when_read(with_depth, tmp_path, field, value, message):
+    a = tmp_path / "a"
+    shutil.copytree(with_depth, a)
+    tune_focus(a, focus=False)
+    m = json.loads((a / MANIFEST).read_text())
+    m["depth_aperture"][field] = value
+    (a / MANIFEST).write_text(json.dumps(m))
+    with pytest.raises(Error, match=message):
+        read_asset(a)
 
 
 @pytest.mark.parametrize("field,value,message", [
