@@ -137,6 +137,16 @@ def cache_key(**kw) -> str:
     return hashlib.sha1(s.encode()).hexdigest()[:10]
 
 
+def store_aperture(path) -> None:
+    """Store the depth-mode aperture in a cached capture that has none (what ``lfplay capture``
+    does after capturing: ``tune_focus(..., focus=False)``), so that playback timings include no
+    cross-validation."""
+    from lfplay.playback.player import tune_focus
+
+    if "depth_aperture" not in json.loads((Path(path) / "lightfield.json").read_text(encoding="utf-8")):
+        tune_focus(path, focus=False)
+
+
 def captured_asset(cache: Path, scene: str, res: int, spp: int, ref_spp: int, frames: int = 1, log=print) -> tuple[Path, dict]:
     """A planar capture of a built-in scene (its suggested rig at ``res`` x ``res`` tiles) with
     reference views, from the cache folder or captured now. Returns (path, info)."""

@@ -267,6 +267,8 @@ def animated_asset(cache: Path, log=print) -> Path:
     from lfplay.capture import scenes
     from lfplay.capture.rig_capture import capture
 
+    from . import common as C
+
     out = cache / "demo_animated_3x3_96px_24f"
     if not out.is_dir():
         rig = dict(scenes.get("animated").suggested_rig, nx=3, ny=3, spacing=[0.15, 0.15], resolution=[96, 96])
@@ -274,6 +276,7 @@ def animated_asset(cache: Path, log=print) -> Path:
         capture("animated", rig, out, spp=21, frames=24, references=False, progress=False, codec="h264", crf=18,
                 pix_fmt="yuv444p")
         log(f"  captured {out.name} in {time.perf_counter() - t0:.0f} s")
+    C.store_aperture(out)  # as lfplay capture does: playback cross-validates nothing
     return out
 
 
