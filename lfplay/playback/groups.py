@@ -11,7 +11,8 @@ For each render, ``GroupedFrames.state``:
 2. asks the decoders (``lfplay.asset.group_stream.GroupStream``) for them; then for the next
    frame's copy of the same groups (decoded while this frame renders); then for the groups
    the head will reach over the next ``prefetch_s`` seconds, from its velocity and turn
-   rate between the last two renders; everything else wanted before is dropped;
+   rate between the last two renders (worked out at a few of those poses); everything else
+   wanted before is dropped;
 3. waits for the view's groups (offline: all of them; real time: ``wait`` seconds, then
    whatever has arrived, at least one group), and builds the kernel state from exactly
    those groups' cameras, in camera order. A group that is late is left out: its pixels come
@@ -47,6 +48,7 @@ from lfplay.playback.sphere import FALLBACK_REACH
 MARGIN_SPACINGS = 1.0  # selection margin beyond the aperture: the planar lookup's window rounding
 PREFETCH_SHARE = 0.75  # of the decoded-tile cache that prefetch may ask for
 PREFETCH_RAYS = 9  # rays a side of the predicted views' selection (a hint: the frame's own uses 17)
+PREFETCH_SAMPLES = 3  # predicted poses whose groups are worked out (``_predicted_needs``)
 BRACKET_SAMPLES = 6  # depths of the depth search's bracket the fallback cameras are found for
 MAX_STATES = 2  # kernel states kept (a second eye's, the loop fade's frame 0): each holds a copy of its groups' tiles
 
@@ -145,6 +147,28 @@ class GroupedFrames:
             rot = np.eye(3) + math.sin(a) * kx + (1 - math.cos(a)) * (kx @ kx)
             yield j, Pose(pose.position + v * tau, matrix_to_quat(rot @ pose.rotation))
 
+    def _predicted_needs(self, pose: Pose, t: float, k: Intrinsics, alpha: float, zs, need):
+        """(j, groups) for the predicted poses j frames ahead (``_predicted``): the groups are
+        worked out (``needed``, ``PREFETCH_RAYS`` a side) at ``PREFETCH_SAMPLES`` of those poses
+        spread evenly to the last one, and a frame between two samples asks for both samples'
+        groups (before the first sample: this frame's ``need`` and the first's). The head's
+        reach between samples overlaps (the selection's radius spans several spacings), and
+        each frame's own render still works out and waits for exactly its own groups."""
+        preds = list(self._predicted(pose, t))
+        if not preds:
+            return
+        step = max(1, math.ceil(len(preds) / PREFETCH_SAMPLES))
+        marks = list(range(step - 1, len(preds), step))
+        if marks[-1] != len(preds) - 1:
+            marks.append(len(preds) - 1)
+        last, q0 = set(need), 0
+        for m in marks:
+            here = self.needed(preds[m][1], k, alpha, zs, rays=PREFETCH_RAYS)
+            both = sorted(last.union(here))
+            for q in range(q0, m + 1):
+                yield preds[q][0], (here if q == m else both)
+            last, q0 = set(here), m + 1
+
     # ---------------------------------------------------------------------------- state
     def state(self, frame: int, depth: bool, pose: Pose, k: Intrinsics, alpha: float, t: float, focus=None):
         """(kernel state, frame, groups used, groups missing) for a render of ``pose``;
@@ -162,11 +186,11 @@ class GroupedFrames:
                 if used_bytes < budget:
                     reqs.setdefault((g, (frame + 1) % a.frames), 1)
                     used_bytes += stream.group_bytes[g]
-        for j, p in self._predicted(pose, t):
+        for j, groups in self._predicted_needs(pose, t, k, alpha, zs, need):
             f = (frame + j) % a.frames
             if used_bytes >= budget:
                 break
-            for g in self.needed(p, k, alpha, zs, rays=PREFETCH_RAYS):
+            for g in groups:
                 if (g, f) not in reqs and used_bytes < budget:
                     reqs[(g, f)] = j
                     used_bytes += stream.group_bytes[g]

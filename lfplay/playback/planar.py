@@ -198,15 +198,14 @@ def _parallel_rig(surface: PlaneSurface, cameras: list[Camera], rel: np.ndarray)
     if not np.allclose(rot0[:, 2], surface.normal, atol=PARALLEL_TOL, rtol=0):
         return None
     scale = max(float(np.abs(rel).max()), 1e-300)
-    for cam, p in zip(cameras, rel):
-        k = cam.intrinsics
-        if not np.allclose(cam.pose.rotation, rot0, atol=PARALLEL_TOL, rtol=0):
-            return None
-        if (k.width, k.height) != (k0.width, k0.height) or not np.allclose((k.fx, k.fy), (k0.fx, k0.fy),
-                                                                            rtol=PARALLEL_TOL, atol=0):
-            return None
-        if abs(float(p @ surface.normal)) > PARALLEL_TOL * scale:
-            return None
+    # every camera at once (np.allclose's tests, a NaN failing them)
+    rots = np.array([cam.pose.rotation for cam in cameras])
+    ks = np.array([(c.intrinsics.width, c.intrinsics.height, c.intrinsics.fx, c.intrinsics.fy) for c in cameras],
+                  np.float64)
+    if not (np.all(np.abs(rots - rot0) <= PARALLEL_TOL) and np.all(ks[:, :2] == (k0.width, k0.height))
+            and np.all(np.abs(ks[:, 2:] - (k0.fx, k0.fy)) <= PARALLEL_TOL * np.abs((k0.fx, k0.fy)))
+            and np.all(np.abs(np.asarray(rel, np.float64) @ surface.normal) <= PARALLEL_TOL * scale)):
+        return None
     return rot0, k0, np.array([[c.intrinsics.cx, c.intrinsics.cy] for c in cameras])
 
 

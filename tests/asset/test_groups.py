@@ -306,6 +306,37 @@ def test_selected_groups_render_as_every_group(wide, monkeypatch, view, focus, r
     assert np.array_equal(chosen.rgb, every.rgb) and np.array_equal(chosen.coverage, every.coverage)
 
 
+@pytest.mark.parametrize("speed,turn", [(1.0, 0.0), (1.0, 90.0), (0.0, 90.0), (2.0, 0.0)])
+def test_prefetch_asks_for_every_predicted_frames_groups(wide, speed, turn):
+    """The prefetch works the groups out at a few of the predicted poses only
+    (``PREFETCH_SAMPLES``), yet every predicted frame asks for at least the groups its own
+    pose's selection gives: a head moving at ``speed`` m/s and turning at ``turn`` deg/s across
+    a 25-group rig."""
+    from lfplay.geometry.camera import Intrinsics
+    from lfplay.playback import groups as G
+
+    p = Player(wide)
+    try:
+        gf = p._groups()
+        k = Intrinsics.from_fov(48, 48, 40.0)
+        alpha, zs = 1.5 * gf.spacing, gf.depths(True)
+        t0, pose0 = 0.0, _look([-0.1, 0.0, 2.95], -20)
+        t1 = 1.0 / wide.fps
+        a = np.radians(turn * t1)
+        pose1 = _look([-0.1 + speed * t1, 0.0, 2.95], -20 + np.degrees(a))
+        gf._last = (t0, pose0)
+        need = gf.needed(pose1, k, alpha, zs)
+        got = list(gf._predicted_needs(pose1, t1, k, alpha, zs, need))
+        gf._last = (t0, pose0)
+        preds = list(gf._predicted(pose1, t1))
+        assert [j for j, _ in got] == [j for j, _ in preds] and len(preds) > G.PREFETCH_SAMPLES
+        for (j, groups), (_, q) in zip(got, preds):
+            own = set(gf.needed(q, k, alpha, zs, rays=G.PREFETCH_RAYS))
+            assert own <= set(groups), (j, sorted(own - set(groups)))
+    finally:
+        p.close()
+
+
 def test_playback_holds_tiles_and_decoders_within_the_cache(assets):
     """What a grouped player holds: the stream's tiles plus its open decoders within the
     cache (beyond it only what the current frame's wanted groups need), at most MAX_STATES
