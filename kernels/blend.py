@@ -88,6 +88,22 @@ def sample(cams: RigCameras, colour: Tiles, dep: wp.array3d(dtype=float), c: int
     return wp.vec4(col[0], col[1], col[2], 1.0)
 
 
+@wp.func
+def sample_seen(cams: RigCameras, colour: Tiles, dep: wp.array3d(dtype=float), c: int, p: wp.vec3,
+                w: int, h: int, tol: float, occlusion: int, cubic: float) -> wp.vec4:
+    """``sample`` where its state is above 0 (camera c sees p); elsewhere (0, 0, 0, state):
+    no colour read for a camera that does not see p."""
+    uvz = look(cams, c, p, w, h, dep, tol, 1)
+    if uvz[2] <= 0.0:
+        return wp.vec4(0.0, 0.0, 0.0, -1.0)
+    if occlusion != 0:
+        if not visible(dep, c, uvz, tol):
+            return wp.vec4(0.0)
+        return blend_sample(colour, dep, c, uvz, tol, cubic)
+    col = fetch_bilinear(colour, c, uvz[0], uvz[1])
+    return wp.vec4(col[0], col[1], col[2], 1.0)
+
+
 _Sums = wp.types.vector(length=8, dtype=wp.float32)
 
 
@@ -175,20 +191,25 @@ def make_blend(window, in_view, nearest_pair, occlusion: bool, reliability: bool
                             listed_d[n_in] = dd
                         n_in += 1
         # (colour, weight) of the cameras that see p, and of those that have it in their image
-        # but behind their own depth (used only when nobody sees p): ``gather``
-        sums = _Sums()
+        # but behind their own depth (used only when nobody sees p): ``gather``'s
+        see = wp.vec4(0.0)
+        occ_s = wp.vec4(0.0)
         spr = Spread()  # (reliability) the rule's sums over the cameras that see p
         inv_den = 1.0 / wp.max(alpha - dmin, 1.0e-30)
         occ = wp.static(1 if occlusion else 0)
+        # the tests as continues and the sums selected (``gather``'s sums, 0-3 in ``see``, 4-7 in
+        # ``occ_s``): no branch of a nested test carries a copy of them
         if n_in <= LISTED:
             for q in range(n_in):
                 wt = aperture_weight(listed_d[q], dmin, alpha, s)
-                if wt > 0.0:
-                    sm = sample(cams, colour, dep, listed[q], p, w, h, tol, occ, cubic)
-                    sums = gather(sums, sm, wt)
-                    if wp.static(reliability):
-                        if sm[3] > 0.0:
-                            spr = spread_add(spr, wp.vec3(sm[0], sm[1], sm[2]), wt, (alpha - listed_d[q]) * inv_den, listed_d[q])
+                if not (wt > 0.0):
+                    continue
+                sm = sample(cams, colour, dep, listed[q], p, w, h, tol, occ, cubic)
+                see = wp.where(sm[3] > 0.0, see + sm * wt, see)
+                occ_s = wp.where(sm[3] == 0.0, occ_s + wp.vec4(sm[0] * wt, sm[1] * wt, sm[2] * wt, wt), occ_s)
+                if wp.static(reliability):
+                    if sm[3] > 0.0:
+                        spr = spread_add(spr, wp.vec3(sm[0], sm[1], sm[2]), wt, (alpha - listed_d[q]) * inv_den, listed_d[q])
         else:
             for r in range(win[3]):
                 run = run_of(cams, win, r)
@@ -197,22 +218,25 @@ def make_blend(window, in_view, nearest_pair, occlusion: bool, reliability: bool
                     dd = float(alpha)
                     if distance2(cams, c, x) < alpha2:
                         dd = distance(cams, c, x)
-                    if dd < alpha:
-                        wt = aperture_weight(dd, dmin, alpha, s)
-                        if wt > 0.0:
-                            sm = sample(cams, colour, dep, c, p, w, h, tol, occ, cubic)
-                            sums = gather(sums, sm, wt)
-                            if wp.static(reliability):
-                                if sm[3] > 0.0:
-                                    spr = spread_add(spr, wp.vec3(sm[0], sm[1], sm[2]), wt, (alpha - dd) * inv_den, dd)
-        wsum = sums[3]
+                    if not (dd < alpha):
+                        continue
+                    wt = aperture_weight(dd, dmin, alpha, s)
+                    if not (wt > 0.0):
+                        continue
+                    sm = sample(cams, colour, dep, c, p, w, h, tol, occ, cubic)
+                    see = wp.where(sm[3] > 0.0, see + sm * wt, see)
+                    occ_s = wp.where(sm[3] == 0.0, occ_s + wp.vec4(sm[0] * wt, sm[1] * wt, sm[2] * wt, wt), occ_s)
+                    if wp.static(reliability):
+                        if sm[3] > 0.0:
+                            spr = spread_add(spr, wp.vec3(sm[0], sm[1], sm[2]), wt, (alpha - dd) * inv_den, dd)
+        wsum = see[3]
         if wsum > 0.0:
-            rgb = wp.vec3(sums[0], sums[1], sums[2]) / wsum
+            rgb = wp.vec3(see[0], see[1], see[2]) / wsum
             if wp.static(reliability):
                 rgb = spread_out(rgb, wsum, spr)
             return wp.vec4(rgb[0], rgb[1], rgb[2], 1.0)
-        acc_o = wp.vec3(sums[4], sums[5], sums[6])
-        wsum_o = sums[7]
+        acc_o = wp.vec3(occ_s[0], occ_s[1], occ_s[2])
+        wsum_o = occ_s[3]
         # the nearest camera that sees p, and (occlusion) the nearest that has p in view
         pair = nearest_pair(rig, x, p, alpha, wp.static(mode), w, h, dep, tol, -1.0, -1)
         c = pair[0]

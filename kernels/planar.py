@@ -15,7 +15,7 @@ module's Warp module, so the planar kernels compile together.
 
 import warp as wp
 
-from .blend import _Sums, aperture_weight, gather, put, reach_ratio, sample
+from .blend import aperture_weight, put, reach_ratio, sample_seen
 from .common import FAR_DEPTH
 from .family import Family
 from .focus_fast import make_focus_fast
@@ -347,18 +347,27 @@ def listed_blend(rig: PlanarRig, colour: Tiles, dep: wp.array3d(dtype=float), bl
         c = bl.c[q]
         if distance2(cams, c, x) < alpha2:
             dmin = wp.min(dmin, distance(cams, c, x))
-    sums = _Sums()
+    # (weighted colour, weight) of the cameras that see p (``gather``'s first sums; those behind
+    # their own depth do not count here: no colour is read for them)
+    acc = wp.vec4(0.0)
     for q in range(bl.n):
         c = bl.c[q]
-        if distance2(cams, c, x) < alpha2:
-            dd = distance(cams, c, x)
-            if dd < alpha:
-                wt = aperture_weight(dd, dmin, alpha, s)
-                if wt > 0.0:
-                    sums = gather(sums, sample(cams, colour, dep, c, p, colour.w, colour.h, tol, occlusion,
-                                               cubic), wt)
-    if sums[3] > 0.0:
-        return wp.vec4(sums[0] / sums[3], sums[1] / sums[3], sums[2] / sums[3], 1.0)
+        # the tests as continues: the sums change only at the body's end, so no branch of a
+        # nested test carries a copy of them
+        if not (distance2(cams, c, x) < alpha2):
+            continue
+        dd = distance(cams, c, x)
+        if not (dd < alpha):
+            continue
+        wt = aperture_weight(dd, dmin, alpha, s)
+        if not (wt > 0.0):
+            continue
+        sm = sample_seen(cams, colour, dep, c, p, colour.w, colour.h, tol, occlusion, cubic)
+        if not (sm[3] > 0.0):
+            continue
+        acc += sm * wt
+    if acc[3] > 0.0:
+        return wp.vec4(acc[0] / acc[3], acc[1] / acc[3], acc[2] / acc[3], 1.0)
     return wp.vec4(0.0, 0.0, 0.0, -1.0)
 
 
