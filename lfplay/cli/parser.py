@@ -12,8 +12,9 @@ from lfplay.cli.common import DEVICE_HELP, MAX_PIXELS_HELP, PROG, Formatter, Par
 from lfplay.cli.info import cmd_info
 
 DEPTH_CHOICES = ("auto", "estimate", "none")
-DEPTH_HELP = ("auto: the data's own depth (none where it has none); none: drop it; estimate: per-camera depth "
-              "estimated from the views (plane sweep over each camera's neighbours)")
+DEPTH_HELP = ("auto: the data's own depth; on import, where it has none, estimated when that is predicted quick "
+              "here and the views overlap (else the report says what 'estimate' would take); none: drop it; "
+              "estimate: per-camera depth estimated from the views (plane sweep over each camera's neighbours)")
 
 
 def _cluster_arguments(sp, batch_default=1) -> None:

@@ -7,7 +7,8 @@ Formats, one module each (a new format is a module and one entry in ``IMPORTERS`
 - ``stanford``: a folder of the Stanford (New) Light Field Archive (``out_RR_CC_Y_X.png|jpg``).
 - ``grid``: a plain folder of ``RR_CC.png`` sub-aperture images (no calibration: assumed spacing, fov).
 
-Every importer takes ``depth`` ("auto": the data's own depth, none where it has none;
+Every importer takes ``depth`` ("auto": the data's own depth; where it has none, the estimate
+when it is predicted quick here and the views overlap, ``common.auto_depth``, else none;
 "none": colour only; "estimate": per-camera depth estimated from the views) and applies the
 one "no surface" rule of ``lfplay.asset.depth`` to whatever depth it reads.
 

@@ -56,6 +56,7 @@ class ImportReport:
     surface_reason: str = ""  # why this surface (coverage of the cameras' views, or the user's choice)
     focus: dict | None = None  # the default focus distance and how it was chosen
     estimate: dict | None = None  # --depth estimate: bracket, settings, time
+    depth_auto: dict | None = None  # --depth auto on data with no depth: the prediction and the decision
 
     def to_json(self) -> dict:
         return {
@@ -63,6 +64,7 @@ class ImportReport:
             "surface": self.surface, "fit": self.fit, "residual": float(self.residual), "depth": self.depth,
             "depth_range": self.depth_range, "notes": list(self.notes), "depth_stats": self.depth_stats,
             "surface_reason": self.surface_reason, "focus": self.focus, "estimate": self.estimate,
+            "depth_auto": self.depth_auto,
         }
 
     def summary(self) -> str:
@@ -93,8 +95,12 @@ class ImportReport:
 
 # ------------------------------------------------------------------------------ helpers
 
-# what an import without depth adds to its note: how to get depth-based playback anyway
-ESTIMATE_HINT = "(--depth estimate: per-camera depth from the views, for depth-based playback)"
+# ``--depth auto`` on data that holds no depth (``auto_depth``) estimates it where the estimate is
+# predicted to take at most AUTO_ESTIMATE_S seconds here and the views overlap enough to match
+# (MIN_OVERLAP of the central camera's view seen by two neighbours); else it says what the
+# estimate would take
+AUTO_ESTIMATE_S = 60.0
+MIN_OVERLAP = 0.5
 
 def read_pfm(path) -> np.ndarray:
     """Read a PFM image as float32 (H, W) or (H, W, 3), top row first.
@@ -387,6 +393,42 @@ def estimate_for_import(cameras: list[Camera], images, hold, report: ImportRepor
     report.notes.append(f"depth estimated from the views (bracket {near:.4g} .. {far:.4g} from {src}, "
                         f"{s.neighbours} neighbours per camera, {time.perf_counter() - t0:.1f} s)")
     return out
+
+
+def auto_depth(cameras: list[Camera], images, hold, report: ImportReport, bracket=None,
+               progress: bool = False, settings: EstimateSettings | None = None) -> list | None:
+    """``--depth auto`` where the data holds no depth: the estimate (``estimate_for_import``)
+    where it is predicted to take at most ``AUTO_ESTIMATE_S`` here
+    (``lfplay.depth.cost.predict_seconds``, a timed estimate of a small sample) and the views
+    overlap enough to match (``lfplay.depth.cost.view_overlap`` at least ``MIN_OVERLAP``, at the
+    middle of ``bracket`` where the data states one, else the rig's ``typical_depth``); else
+    None, and a note says what ``--depth estimate`` would take. ``report.depth_auto`` keeps
+    the prediction, the overlap and the decision."""
+    from lfplay.depth.cost import predict_seconds, view_overlap
+
+    keep = [i for i in range(len(cameras)) if i not in hold]
+    kc, ki = [cameras[i] for i in keep], [images[i] for i in keep]
+    if len(kc) < 3:
+        report.notes.append("no depth: focus-plane playback only (fewer than three cameras to estimate depth from)")
+        report.depth_auto = {"estimated": False, "reason": "fewer than three cameras"}
+        return None
+    z = 2.0 * bracket[0] * bracket[1] / (bracket[0] + bracket[1]) if bracket is not None else typical_depth(kc)
+    overlap = view_overlap(kc, z)
+    secs = predict_seconds(kc, ki, settings, bracket=bracket)
+    go = secs <= AUTO_ESTIMATE_S and overlap >= MIN_OVERLAP
+    report.depth_auto = {"estimated": go, "predicted_s": round(secs, 2), "overlap": round(overlap, 3),
+                         "max_s": AUTO_ESTIMATE_S, "min_overlap": MIN_OVERLAP}
+    if go:
+        report.notes.append(f"no depth in the data: estimated from the views (--depth auto: predicted about "
+                            f"{secs:.0f} s here, {100 * overlap:.0f} % of the central view seen by two neighbours; "
+                            "--depth none skips it)")
+        return estimate_for_import(cameras, images, hold, report, bracket=bracket, settings=settings,
+                                   progress=progress)
+    why = (f"only {100 * overlap:.0f} % of the central view is seen by two neighbours" if overlap < MIN_OVERLAP
+           else f"more than --depth auto's {AUTO_ESTIMATE_S:.0f} s")
+    report.notes.append(f"this capture has no depth: focus-plane playback only; --depth estimate takes about {secs:.0f} s "
+                        f"here ({why}) and usually gains most on photo sets")
+    return None
 
 
 def focus_depth(cameras: list[Camera], images, depths, hold, report: ImportReport, bracket=None) -> float:

@@ -13,9 +13,9 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose
 from lfplay.asset.depth import depth_mode
 from lfplay.importers.common import (
-    ESTIMATE_HINT,
     ImportReport,
     _write,
+    auto_depth,
     estimate_for_import,
     fit_surface,
     focus_depth,
@@ -44,8 +44,9 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
     notes in the manifest under ``"import"``) parallel pinhole cameras on a regular grid:
     ``spacing`` metres apart (default 0.01), row 0 at the top, column 0 at the left, a
     vertical field of view of ``fov_y_deg`` (default 40 degrees). The folder has no depth:
-    ``depth`` "auto" and "none" give focus-plane playback, "estimate" estimates per-camera
-    depth from the views. The views are taken as rectified, with zero disparity at the distance
+    ``depth`` "none" gives focus-plane playback, "estimate" estimates per-camera depth from
+    the views, "auto" estimates it where ``common.auto_depth`` finds that quick and the views
+    overlapping. The views are taken as rectified, with zero disparity at the distance
     where a point at infinity has a disparity of ``GRID_INFINITY_DISPARITY`` of the image width
     (shifted sensors; disparity d = f b (1/z - 1/z0) in pixels per view step), so that views
     whose background has negative disparity, as a plenoptic camera's do, play through planes in
@@ -108,10 +109,13 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
         f"there, {GRID_INFINITY_DISPARITY * w:.3g} px at infinity)",
     ]
     depths = None
-    if depth_mode(depth) == "estimate":
+    mode = depth_mode(depth)
+    if mode == "estimate":
         depths = estimate_for_import(cams, images, hold, report, progress=progress)
+    elif mode == "auto":
+        depths = auto_depth(cams, images, hold, report, progress=progress)
     else:
-        report.notes.append("no depth: focus-plane playback only " + ESTIMATE_HINT)
+        report.notes.append("--depth none: focus-plane playback only")
     focus_depth(cams, images, depths, hold, report)
     focus = focus_on_surface(report, cams, surface)
     spec = {"kind": "imported", "format": "grid", "nx": len(cols), "ny": len(rows), "spacing": [sp, sp],

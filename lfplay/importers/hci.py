@@ -18,9 +18,9 @@ from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose, matrix_to_quat
 from lfplay.asset.depth import depth_mode, surface_range
 from lfplay.importers.common import (
-    ESTIMATE_HINT,
     ImportReport,
     _write,
+    auto_depth,
     estimate_for_import,
     fit_surface,
     focus_depth,
@@ -229,8 +229,8 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True, depth: 
         holdout: cameras to keep as reference views (default the centre, ``"4,4"``).
         camera_depth: also store per-camera depth warped from the proxy (for occlusion-aware
             blending); the proxy itself is always stored.
-        depth: "auto" (the ground-truth disparity as a depth proxy where the folder has one),
-            "none" (colour only) or "estimate" (per-camera depth estimated from the views over
+        depth: "auto" (the ground-truth disparity as a depth proxy where the folder has one,
+            else ``common.auto_depth``'s estimate where it is quick), "none" (colour only) or "estimate" (per-camera depth estimated from the views over
             the scene's disparity range; the ground truth is ignored).
 
     The default focus distance is photo-consistent: the median of the per-pixel most
@@ -295,8 +295,10 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True, depth: 
             report.notes.append(f"{dfile.name} ignored (--depth estimate)")
     elif dfile is not None:
         report.notes.append(f"--depth none: {dfile.name} not used; focus-plane playback only")
+    elif mode == "auto":
+        depths = auto_depth(cams, images, hold, report, bracket=bracket, progress=progress)
     else:
-        report.notes.append("no gt_disp*.pfm: focus-plane playback only " + ESTIMATE_HINT)
+        report.notes.append("--depth none: focus-plane playback only")
     # default focus plane: photo-consistent, from the inputs only (never a held-out view)
     focus_depth(cams, images, None, hold, report, bracket)
     focus = focus_on_surface(report, cams, surface)

@@ -16,9 +16,9 @@ from lfplay.geometry.pose import Pose
 from lfplay.geometry.rig import typical_spacing
 from lfplay.asset.depth import depth_mode
 from lfplay.importers.common import (
-    ESTIMATE_HINT,
     ImportReport,
     _write,
+    auto_depth,
     estimate_for_import,
     fit_surface,
     focus_depth,
@@ -51,8 +51,9 @@ def import_stanford(src, out, holdout=(), *, fov_y_deg: float | None = None, uni
     - the rectification plane lies ``plane_m`` in front of the rig: cameras are parallel with
       shifted sensors (as in the HCI benchmark), so disparity 0 lies there.
 
-    The archive has no depth: ``depth`` "auto" and "none" give focus-plane playback,
-    "estimate" estimates per-camera depth from the views (``lfplay.depth.estimate``).
+    The archive has no depth: ``depth`` "none" gives focus-plane playback, "estimate"
+    estimates per-camera depth from the views (``lfplay.depth.estimate``), "auto" estimates it
+    where ``common.auto_depth`` finds that quick and the views overlapping.
     The default focus distance is photo-consistent (the median of the central kept camera's
     per-pixel most photo-consistent depths), not the rectification plane.
     """
@@ -109,8 +110,10 @@ def import_stanford(src, out, holdout=(), *, fov_y_deg: float | None = None, uni
     depths = None
     if mode == "estimate":
         depths = estimate_for_import(cams, images, hold, report, progress=progress)
+    elif mode == "auto":
+        depths = auto_depth(cams, images, hold, report, progress=progress)
     else:
-        report.notes.append("no depth: focus-plane playback only " + ESTIMATE_HINT)
+        report.notes.append("--depth none: focus-plane playback only")
     focus_depth(cams, images, depths, hold, report)
     focus = focus_on_surface(report, cams, surface)
     spec = {"kind": "imported", "format": "stanford", "nx": len(cols), "ny": len(rows),

@@ -17,6 +17,7 @@ from lfplay.geometry.pose import Pose
 from lfplay.importers.common import (
     ImportReport,
     _write,
+    auto_depth,
     estimate_for_import,
     fit_surface,
     focus_depth,
@@ -108,8 +109,8 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto", skip_missi
     p1 p2 [k3]``, OPENCV_FISHEYE with ``k1..k4``, top level or per frame) are undistorted at
     import (``lfplay.importers.lens``), depth maps too.
 
-    ``depth``: "auto" (the frames' depth files where given, else none), "none" (colour
-    only) or "estimate" (per-camera depth from the views, ``lfplay.depth.estimate``).
+    ``depth``: "auto" (the frames' depth files where given, else ``common.auto_depth``'s
+    estimate where it is quick and the views overlap), "none" (colour only) or "estimate" (per-camera depth from the views, ``lfplay.depth.estimate``).
     Depth goes through the one "no surface" rule (``lfplay.asset.depth``): Cycles' 1e10 sky,
     0, negative, NaN and Inf are nothing there, counted in the report; depth with no
     surface anywhere is refused.
@@ -219,6 +220,8 @@ def import_transforms(src, out, holdout=(), *, surface: str = "auto", skip_missi
         report.depth = "per-camera"
     elif mode == "estimate":
         dlist = estimate_for_import(cams, images, hold, report, progress=progress)
+    elif mode == "auto":
+        dlist = auto_depth(cams, images, hold, report, progress=progress)
     elif any_depth is not None and mode == "none" and any(fr.get("depth_file_path") for fr in data["frames"]):
         notes.append("--depth none: the frames' depth files are not used")
     z = focus_depth(cams, images, dlist, hold, report)

@@ -25,10 +25,11 @@ def psnr(a, b, border=4):
 # -------------------------------------------------------------------------------- focus
 @pytest.mark.parametrize("z_plane", [-4.0, -0.5])
 def test_depthless_import_focuses_on_the_scene_whatever_its_scale(tmp_path, z_plane):
-    """A depthless transforms import focuses on the scene, not at a fixed 1.0, whatever its scale."""
+    """A depthless transforms import (--depth none) focuses on the scene, not at a fixed 1.0,
+    whatever its scale."""
     cams = grid(spacing=0.1 * abs(z_plane))
     js = write_transforms(tmp_path / "src", cams, [plane_rgb(c, z_plane) for c in cams])
-    rep = import_transforms(js, tmp_path / "a", holdout=["f04"])
+    rep = import_transforms(js, tmp_path / "a", holdout=["f04"], depth="none")
     assert rep.focus["distance"] == pytest.approx(abs(z_plane), rel=0.03)
     assert "leave-one-out" in rep.focus["criterion"] and "default focus" in rep.summary()
     player = lfplay.open(tmp_path / "a")
@@ -176,3 +177,70 @@ def test_hci_default_focus_at_least_the_median_disparity_plane(tmp_path, scene, 
               f"median-disparity plane {med:.4g} m {p_med:.2f} dB")
     assert p_def >= p_med - 0.1
     assert read_image(src / "input_Cam040.png").shape == gt.shape
+
+
+# ------------------------------------------------------------------------ --depth auto
+def _two_planes(cam):
+    """A textured plane at z = -2 with a nearer textured band at z = -1.4 (depth to find)."""
+    from transforms_scene import texture
+
+    o, d = cam.rays()
+    far = plane_rgb(cam, -2.0)
+    t = (-1.4 - o[..., 2]) / d[..., 2]
+    p = o + d * t[..., None]
+    near = np.abs(p[..., 1]) < 0.15
+    return np.where(near[..., None], texture(3 * p[..., 0] + 1, 3 * p[..., 1]), far).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def depthless(tmp_path_factory):
+    cams = grid(n=5, spacing=0.05, res=48, f=48.0)
+    return write_transforms(tmp_path_factory.mktemp("auto") / "src", cams, [_two_planes(c) for c in cams])
+
+
+def test_depth_auto_estimates_a_quick_overlapping_capture_and_it_helps(depthless, tmp_path):
+    """The default (--depth auto) on photos with no depth: predicted fast here and the views
+    overlap, so depth is estimated, and the held-out view scores better in depth mode than
+    the same import's focus plane."""
+    rep = import_transforms(depthless, tmp_path / "a", holdout=["f12"])
+    da = rep.depth_auto
+    assert da["estimated"] and da["overlap"] >= 0.9 and 0 < da["predicted_s"] <= da["max_s"], da
+    assert rep.depth.startswith("per-camera (estimated") and any("--depth auto" in n for n in rep.notes)
+    a = read_asset(tmp_path / "a")
+    assert a.has_depth and a.manifest["import"]["depth_auto"] == da
+    ref = a.references[0]
+    gt = ref.load()
+    p = lfplay.open(tmp_path / "a")
+    k = ref.camera.intrinsics
+    db_depth = psnr(p.render(ref.camera.pose, intrinsics=k, focus="depth").rgb, gt)
+    db_plane = psnr(p.render(ref.camera.pose, intrinsics=k, focus="plane").rgb, gt)
+    assert db_depth > db_plane + 1.0, (db_depth, db_plane)
+
+
+def test_depth_auto_says_what_an_estimate_would_take_where_it_does_not_run(depthless, tmp_path, monkeypatch):
+    """Predicted slower than AUTO_ESTIMATE_S (here: a limit of 0 s): no estimate, and a note
+    names --depth estimate and its predicted time; --depth none neither estimates nor predicts."""
+    from lfplay.importers import common
+
+    monkeypatch.setattr(common, "AUTO_ESTIMATE_S", 0.0)
+    rep = import_transforms(depthless, tmp_path / "a")
+    assert rep.depth == "none" and not rep.depth_auto["estimated"] and rep.depth_auto["predicted_s"] > 0
+    note = next(n for n in rep.notes if "--depth estimate takes about" in n)
+    assert f"about {rep.depth_auto['predicted_s']:.0f} s here" in note and "photo sets" in note
+    assert not read_asset(tmp_path / "a").has_depth
+    rep = import_transforms(depthless, tmp_path / "b", depth="none")
+    assert rep.depth_auto is None and rep.depth == "none"
+
+
+def test_view_overlap_tells_a_grid_from_cameras_looking_apart():
+    from lfplay.depth.cost import view_overlap
+
+    assert view_overlap(grid(n=5, spacing=0.05, res=48, f=48.0), 2.0) == 1.0
+    # eight cameras on a ring, each looking straight out (45 degrees apart, 40 degree field of view)
+    k = Intrinsics(48, 48, 48 / (2 * math.tan(math.radians(20))), 48 / (2 * math.tan(math.radians(20))), 24, 24)
+    ring = []
+    for i in range(8):
+        a = 2 * math.pi * i / 8
+        eye = np.array([0.1 * math.sin(a), 0.0, -0.1 * math.cos(a)])
+        ring.append(Camera(Pose.look_at(eye, 2 * eye, [0, 1, 0]), k, f"r{i}"))
+    assert view_overlap(ring, 2.0) < 0.2

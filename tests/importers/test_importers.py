@@ -89,7 +89,7 @@ def test_transforms_planar_grid(tmp_path, depth):
     cams = grid_cameras()
     js = write_transforms(tmp_path / "src", cams, depth=depth, per_frame_intrinsics=(depth == "png"),
                           extension=(depth is None))
-    rep = import_transforms(js, tmp_path / "asset", holdout=["frame_004"])
+    rep = import_transforms(js, tmp_path / "asset", holdout=["frame_004"], depth="none" if depth is None else "auto")
     assert rep.surface == "plane" and rep.residual < 1e-9 and rep.cameras == 8 and rep.holdout == ["frame_004"]
     a = read_asset(tmp_path / "asset")
     assert len(a.cameras) == 8 and len(a.references) == 1
@@ -321,10 +321,13 @@ def test_hci_held_out_centre_view(hci_assets, scene, capsys):
 def test_stanford_lego_knights(tmp_path, capsys):
     if not STANFORD.is_dir() or not any(STANFORD.glob("out_*")):
         pytest.skip(f"Stanford Lego Knights not found under {STANFORD} (../shared/data is not present)")
+    # the default (--depth auto): the archive holds no depth, the estimate is quick here and the
+    # gantry's views overlap, so depth is estimated
     rep = import_stanford(STANFORD, tmp_path / "lego", holdout=["8,8"])
-    assert rep.cameras == 288 and rep.holdout == ["cam_08_08"] and rep.surface == "plane" and rep.depth == "none"
+    assert rep.cameras == 288 and rep.holdout == ["cam_08_08"] and rep.surface == "plane"
+    assert rep.depth.startswith("per-camera (estimated") and rep.depth_auto["estimated"], rep.depth_auto
     a = read_asset(tmp_path / "lego")
-    assert a.focus_modes == ["plane"] and a.tile == (256, 256) and a.depth_range is None
+    assert "depth" in a.focus_modes and a.tile == (256, 256)
     ref = a.references[0]
     pos = {c.name: c.pose.position for c in a.cameras}
     # ~8.6 gantry units (mm) between neighbours; columns to +x, rows to -y
@@ -341,5 +344,10 @@ def test_stanford_lego_knights(tmp_path, capsys):
     with capsys.disabled():
         print(f"\nlego knights centre view: focus plane {p_lf:.2f} dB, nearest view copy {p_copy:.2f} dB")
     assert p_lf > p_copy
+    fd = player.render(ref.camera.pose, intrinsics=ref.camera.intrinsics, focus="depth")
+    p_depth = psnr(fd.rgb, gt, 8)
+    with capsys.disabled():
+        print(f"lego knights centre view: estimated depth (the default import) {p_depth:.2f} dB")
+    assert p_depth > p_lf + 3.0
     with pytest.raises(Error, match="no Stanford archive images"):
         import_stanford(tmp_path, tmp_path / "x")
