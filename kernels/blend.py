@@ -104,27 +104,6 @@ def sample_seen(cams: RigCameras, colour: Tiles, dep: wp.array3d(dtype=float), c
     return wp.vec4(col[0], col[1], col[2], 1.0)
 
 
-_Sums = wp.types.vector(length=8, dtype=wp.float32)
-
-
-@wp.func
-def gather(sums: _Sums, sm: wp.vec4, wt: float) -> _Sums:
-    """Adds camera sample ``sm`` (``sample``) with aperture weight wt to the blend's sums:
-    0-3 the cameras that see p (weighted colour, weight), 4-7 those that have p in their
-    image but behind their own depth."""
-    out = sums
-    if sm[3] > 0.0:
-        out[0] = out[0] + sm[0] * wt
-        out[1] = out[1] + sm[1] * wt
-        out[2] = out[2] + sm[2] * wt
-        out[3] = out[3] + sm[3] * wt
-    elif sm[3] == 0.0:
-        out[4] = out[4] + sm[0] * wt
-        out[5] = out[5] + sm[1] * wt
-        out[6] = out[6] + sm[2] * wt
-        out[7] = out[7] + wt
-    return out
-
 @wp.func
 def unit_rgb(c: wp.vec3) -> wp.vec3:
     """c clamped to [0, 1] per channel (a NaN becomes 0)."""
@@ -190,15 +169,15 @@ def make_blend(window, in_view, nearest_pair, occlusion: bool, reliability: bool
                             listed[n_in] = c
                             listed_d[n_in] = dd
                         n_in += 1
-        # (colour, weight) of the cameras that see p, and of those that have it in their image
-        # but behind their own depth (used only when nobody sees p): ``gather``'s
+        # (weighted colour, weight) of the cameras that see p (``see``), and of those that have it
+        # in their image but behind their own depth (``occ_s``: used only when nobody sees p)
         see = wp.vec4(0.0)
         occ_s = wp.vec4(0.0)
         spr = Spread()  # (reliability) the rule's sums over the cameras that see p
         inv_den = 1.0 / wp.max(alpha - dmin, 1.0e-30)
         occ = wp.static(1 if occlusion else 0)
-        # the tests as continues and the sums selected (``gather``'s sums, 0-3 in ``see``, 4-7 in
-        # ``occ_s``): no branch of a nested test carries a copy of them
+        # the tests as continues and the sums selected: no branch of a nested test carries a copy
+        # of them
         if n_in <= LISTED:
             for q in range(n_in):
                 wt = aperture_weight(listed_d[q], dmin, alpha, s)

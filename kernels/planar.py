@@ -347,8 +347,8 @@ def listed_blend(rig: PlanarRig, colour: Tiles, dep: wp.array3d(dtype=float), bl
         c = bl.c[q]
         if distance2(cams, c, x) < alpha2:
             dmin = wp.min(dmin, distance(cams, c, x))
-    # (weighted colour, weight) of the cameras that see p (``gather``'s first sums; those behind
-    # their own depth do not count here: no colour is read for them)
+    # (weighted colour, weight) of the cameras that see p (those behind their own depth do not
+    # count here: no colour is read for them)
     acc = wp.vec4(0.0)
     for q in range(bl.n):
         c = bl.c[q]

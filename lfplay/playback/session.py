@@ -198,7 +198,8 @@ class Session:
         self.preview_fps = None if preview_fps is None else V.number(preview_fps, "preview_fps", lo=0.0, lo_open=True)
         self._cost: deque = deque(maxlen=COST_SAMPLES)  # (pixels, ms) of recent previews, render + on_frame
         # the refinement's fast pass has its own depth history (full-size frames), apart from the previews'
-        self._refine_tm = [TemporalDepth(), TemporalDepth()] if reuse_depth else None
+        # (its full pass, with no prior, searches every pixel in full: Player.render's coarse=False)
+        self._refine_tm = [TemporalDepth(first_coarse=False), TemporalDepth(first_coarse=False)] if reuse_depth else None
         self.hold_errors = bool(hold_errors)
         self.on_frame = on_frame
         self.on_error = on_error

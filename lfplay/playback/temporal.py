@@ -54,13 +54,16 @@ class TemporalDepth:
     (planar and sphere assets with per-camera depth, not depth proxies); elsewhere callers
     render as usual. ``bracket``: the prior's relative half-width; ``steps``: its bisection
     steps; ``coarse``: the two-pass frame (module docstring) wherever a last frame seeds
-    this one.
+    this one; ``first_coarse``: a frame with no last one coarse to fine (``render_single``'s)
+    rather than every pixel's full search (a Session's full refinement pass wants the latter).
     """
 
-    def __init__(self, bracket: float = BRACKET, steps: int = REFINE_STEPS, coarse: bool = True):
+    def __init__(self, bracket: float = BRACKET, steps: int = REFINE_STEPS, coarse: bool = True,
+                 first_coarse: bool = True):
         self.bracket = float(bracket)
         self.steps = int(steps)
         self.coarse = bool(coarse)
+        self.first_coarse = bool(first_coarse)
         self._prev = None  # (state, pose, k, the search's t along the ray (wp array), status)
         self.stats = TemporalStats()
 
@@ -142,7 +145,8 @@ class TemporalDepth:
         # them): on a new asset frame too, whose grid pixels confirm their priors against its own
         # depth before the rest take their mean; with no last frame, on a planar rig, the grid's
         # full search and the rest seeded by it (``render_single``'s coarse to fine)
-        phases = (1, 2) if self.coarse and seeded else (1, 3) if self.coarse and kind == "plane" else (0,)
+        phases = ((1, 2) if self.coarse and seeded else (1, 3) if self.coarse and self.first_coarse and kind == "plane"
+                  else (0,))
         run = kind == "plane" and state.run_form  # the state's choice (the CPU's): a thread per run
         # of pixels, the cameras listed once a run (the same frames)
         kern = kt.render_depth_prior_runs[occ] if run else kt.render_depth_prior[(kind, occ)]

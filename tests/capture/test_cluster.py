@@ -199,7 +199,16 @@ def test_killed_client_rerun_renders_only_missing(dask_cluster, reference, tmp_p
     ran = {e[0] for e in list(cluster.scheduler.transition_log)[n_log:] if e[2] == "memory"}
     starts = {int(k.split("-")[-2]) for k in ran}  # lfplay-view-DIGEST-RUN-FIRST-LAST
     assert len(ran) == VIEWS - len(kept) and not starts & {int(v.stem) for v in kept}
-    assert_same_asset(reference, out)
+    # lfplay capture also stores the depth-mode aperture (tune_focus(..., focus=False)): so does
+    # a copy of the in-process capture, then the two are the same bytes
+    import shutil
+
+    from lfplay.playback.player import tune_focus
+
+    tuned = tmp_path / "ref-tuned.lf"
+    shutil.copytree(reference, tuned)
+    tune_focus(tuned, focus=False)
+    assert_same_asset(tuned, out)
     assert _leftovers(out) == []  # staging and the dead client's temporary asset folder are gone
 
 
