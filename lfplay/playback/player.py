@@ -125,7 +125,6 @@ class Player:
         self._cache: OrderedDict[int, object] = OrderedDict()
         self._cache_size = max(1, int(cache_frames))
         self._lock = threading.Lock()
-        self.spacing = None
         self._noise_sigma = None  # estimate_sigma of the first frame loaded with depth
         # the manifest's stored choice (``tune_focus``), else crossval.choose of the first frame
         # rendered in depth mode
