@@ -40,3 +40,14 @@ def grid(n=3, spacing=0.1, res=40, f=40.0, z=0.0):
     k = Intrinsics(res, res, f, f, res / 2, res / 2)
     return [Camera(Pose(((c - (n - 1) / 2) * spacing, ((n - 1) / 2 - r) * spacing, z)), k, f"f{r * n + c:02d}")
             for r in range(n) for c in range(n)]
+
+
+def two_planes(cam, rays=None):
+    """A textured plane at z = -2 with a nearer textured band at z = -1.4 across its middle
+    (depth for an estimate to find)."""
+    o, d = cam.rays() if rays is None else rays
+    far = plane_rgb(cam, -2.0)
+    t = (-1.4 - o[..., 2]) / d[..., 2]
+    p = o + d * t[..., None]
+    near = np.abs(p[..., 1]) < 0.15
+    return np.where(near[..., None], texture(3 * p[..., 0] + 1, 3 * p[..., 1]), far).astype(np.float32)

@@ -14,7 +14,7 @@ from lfplay.asset.reader import read_asset
 from lfplay.geometry.paths import path_from_json
 from lfplay.importers import fit_surface, import_hci, import_transforms
 from lfplay.importers.lens import distort, undistort_image
-from transforms_scene import grid, plane_rgb, write_transforms
+from transforms_scene import grid, plane_rgb, two_planes, write_transforms
 
 
 def psnr(a, b, border=4):
@@ -180,22 +180,10 @@ def test_hci_default_focus_at_least_the_median_disparity_plane(tmp_path, scene, 
 
 
 # ------------------------------------------------------------------------ --depth auto
-def _two_planes(cam):
-    """A textured plane at z = -2 with a nearer textured band at z = -1.4 (depth to find)."""
-    from transforms_scene import texture
-
-    o, d = cam.rays()
-    far = plane_rgb(cam, -2.0)
-    t = (-1.4 - o[..., 2]) / d[..., 2]
-    p = o + d * t[..., None]
-    near = np.abs(p[..., 1]) < 0.15
-    return np.where(near[..., None], texture(3 * p[..., 0] + 1, 3 * p[..., 1]), far).astype(np.float32)
-
-
 @pytest.fixture(scope="module")
 def depthless(tmp_path_factory):
     cams = grid(n=5, spacing=0.05, res=48, f=48.0)
-    return write_transforms(tmp_path_factory.mktemp("auto") / "src", cams, [_two_planes(c) for c in cams])
+    return write_transforms(tmp_path_factory.mktemp("auto") / "src", cams, [two_planes(c) for c in cams])
 
 
 def test_depth_auto_estimates_a_quick_overlapping_capture_and_it_helps(depthless, tmp_path):

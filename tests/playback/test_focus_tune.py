@@ -15,7 +15,7 @@ from lfplay.errors import Error
 from lfplay.playback import focus as focus_mod
 from lfplay.playback.player import tune_focus
 
-from transforms_scene import grid, plane_rgb, texture, write_transforms
+from transforms_scene import grid, plane_rgb, texture, two_planes, write_transforms
 
 
 def psnr(a, b, border):
@@ -32,16 +32,6 @@ def best_plane(player, ref, gt, near, far, border, n=40):
     i = int(np.argmax(sc))
     fine = np.linspace(inv[max(i - 1, 0)], inv[min(i + 1, n - 1)], 9)
     return max(max(sc), max(score(1 / x) for x in fine))
-
-
-def two_planes(cam, rays=None):
-    """A textured plane at z = -2 with a nearer textured band at z = -1.4 across its middle."""
-    o, d = cam.rays() if rays is None else rays
-    far = plane_rgb(cam, -2.0)
-    t = (-1.4 - o[..., 2]) / d[..., 2]
-    p = o + d * t[..., None]
-    near = np.abs(p[..., 1]) < 0.15
-    return np.where(near[..., None], texture(3 * p[..., 0] + 1, 3 * p[..., 1]), far).astype(np.float32)
 
 
 @pytest.fixture(scope="module")
