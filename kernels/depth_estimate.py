@@ -148,63 +148,153 @@ def band_cost(
 
 
 # ---------------------------------------------------------------- guided filter (He et al.)
+# The guided filter in four passes, two running means each (clipped windows, one thread per
+# row or column); the per-pixel steps (p g; a and b; a g + b) where a pass reads or writes.
 @wp.kernel
-def box_rows(src: wp.array3d(dtype=float), r: int, dst: wp.array3d(dtype=float)):
-    """Mean over [j - r, j + r] along each row (clipped at the borders), one thread per row."""
+def box_rows_pg(p: wp.array3d(dtype=float), g: wp.array2d(dtype=float), r: int, mp: wp.array3d(dtype=float),
+                mpg: wp.array3d(dtype=float)):
+    """Row means over [j - r, j + r] of p and of p * g (the guide), one thread per row."""
     d, i = wp.tid()
-    w = src.shape[2]
+    w = p.shape[2]
     acc = float(0.0)
+    acg = float(0.0)
     for j in range(wp.min(r, w - 1) + 1):
-        acc += src[d, i, j]
+        x = p[d, i, j]
+        xg = x * g[i, j]
+        acc += x
+        acg += xg
     for j in range(w):
         lo = wp.max(j - r, 0)
         hi = wp.min(j + r, w - 1)
-        dst[d, i, j] = acc / float(hi - lo + 1)
-        if j + r + 1 < w:
-            acc += src[d, i, j + r + 1]
-        if j - r >= 0:
-            acc -= src[d, i, j - r]
+        cnt = float(hi - lo + 1)
+        mp[d, i, j] = acc / cnt
+        mpg[d, i, j] = acg / cnt
+        jn = j + r + 1
+        jo = j - r
+        xn = float(0.0)
+        xgn = float(0.0)
+        if jn < w:
+            xn = p[d, i, jn]
+            xgn = xn * g[i, jn]
+        xo = float(0.0)
+        xgo = float(0.0)
+        if jo >= 0:
+            xo = p[d, i, jo]
+            xgo = xo * g[i, jo]
+        acc = wp.where(jn < w, acc + xn, acc)
+        acg = wp.where(jn < w, acg + xgn, acg)
+        acc = wp.where(jo >= 0, acc - xo, acc)
+        acg = wp.where(jo >= 0, acg - xgo, acg)
 
 
 @wp.kernel
-def box_cols(src: wp.array3d(dtype=float), r: int, dst: wp.array3d(dtype=float)):
-    """Mean over [i - r, i + r] along each column, one thread per column."""
+def box_cols_ab(tp: wp.array3d(dtype=float), tpg: wp.array3d(dtype=float), mg: wp.array2d(dtype=float),
+                vg: wp.array2d(dtype=float), eps: float, r: int, a: wp.array3d(dtype=float),
+                b: wp.array3d(dtype=float)):
+    """Column means of the row means ``tp`` / ``tpg`` (mean p, mean p g), then the guided
+    filter's a = cov / (var + eps) and b = mean p - a mean g per pixel; one thread per column."""
     d, j = wp.tid()
-    h = src.shape[1]
+    h = tp.shape[1]
     acc = float(0.0)
+    acg = float(0.0)
     for i in range(wp.min(r, h - 1) + 1):
-        acc += src[d, i, j]
+        acc += tp[d, i, j]
+        acg += tpg[d, i, j]
     for i in range(h):
         lo = wp.max(i - r, 0)
         hi = wp.min(i + r, h - 1)
-        dst[d, i, j] = acc / float(hi - lo + 1)
-        if i + r + 1 < h:
-            acc += src[d, i + r + 1, j]
-        if i - r >= 0:
-            acc -= src[d, i - r, j]
+        cnt = float(hi - lo + 1)
+        m = acc / cnt
+        mpg = acg / cnt
+        cov = mpg - mg[i, j] * m
+        aa = cov / (vg[i, j] + eps)
+        a[d, i, j] = aa
+        b[d, i, j] = m - aa * mg[i, j]
+        inb = i + r + 1 < h
+        outb = i - r >= 0
+        xn = float(0.0)
+        xgn = float(0.0)
+        if inb:
+            xn = tp[d, i + r + 1, j]
+            xgn = tpg[d, i + r + 1, j]
+        xo = float(0.0)
+        xgo = float(0.0)
+        if outb:
+            xo = tp[d, i - r, j]
+            xgo = tpg[d, i - r, j]
+        acc = wp.where(inb, acc + xn, acc)
+        acg = wp.where(inb, acg + xgn, acg)
+        acc = wp.where(outb, acc - xo, acc)
+        acg = wp.where(outb, acg - xgo, acg)
 
 
 @wp.kernel
-def times_guide(p: wp.array3d(dtype=float), g: wp.array2d(dtype=float), out: wp.array3d(dtype=float)):
-    d, i, j = wp.tid()
-    out[d, i, j] = p[d, i, j] * g[i, j]
+def box_rows_2(a: wp.array3d(dtype=float), b: wp.array3d(dtype=float), r: int, ma: wp.array3d(dtype=float),
+               mb: wp.array3d(dtype=float)):
+    """Row means over [j - r, j + r] of a and b, one thread per row."""
+    d, i = wp.tid()
+    w = a.shape[2]
+    acc = float(0.0)
+    acb = float(0.0)
+    for j in range(wp.min(r, w - 1) + 1):
+        acc += a[d, i, j]
+        acb += b[d, i, j]
+    for j in range(w):
+        lo = wp.max(j - r, 0)
+        hi = wp.min(j + r, w - 1)
+        cnt = float(hi - lo + 1)
+        ma[d, i, j] = acc / cnt
+        mb[d, i, j] = acb / cnt
+        jn = j + r + 1
+        jo = j - r
+        xn = float(0.0)
+        xbn = float(0.0)
+        if jn < w:
+            xn = a[d, i, jn]
+            xbn = b[d, i, jn]
+        xo = float(0.0)
+        xbo = float(0.0)
+        if jo >= 0:
+            xo = a[d, i, jo]
+            xbo = b[d, i, jo]
+        acc = wp.where(jn < w, acc + xn, acc)
+        acb = wp.where(jn < w, acb + xbn, acb)
+        acc = wp.where(jo >= 0, acc - xo, acc)
+        acb = wp.where(jo >= 0, acb - xbo, acb)
 
 
 @wp.kernel
-def guided_ab(mp: wp.array3d(dtype=float), mpg: wp.array3d(dtype=float), mg: wp.array2d(dtype=float),
-              vg: wp.array2d(dtype=float), eps: float, a: wp.array3d(dtype=float), b: wp.array3d(dtype=float)):
-    d, i, j = wp.tid()
-    cov = mpg[d, i, j] - mg[i, j] * mp[d, i, j]
-    aa = cov / (vg[i, j] + eps)
-    a[d, i, j] = aa
-    b[d, i, j] = mp[d, i, j] - aa * mg[i, j]
-
-
-@wp.kernel
-def guided_out(ma: wp.array3d(dtype=float), mb: wp.array3d(dtype=float), g: wp.array2d(dtype=float),
-               out: wp.array3d(dtype=float)):
-    d, i, j = wp.tid()
-    out[d, i, j] = ma[d, i, j] * g[i, j] + mb[d, i, j]
+def box_cols_out(ta: wp.array3d(dtype=float), tb: wp.array3d(dtype=float), g: wp.array2d(dtype=float), r: int,
+                 out: wp.array3d(dtype=float)):
+    """Column means of the row means ``ta`` / ``tb``, then the filtered output mean a * g + mean b."""
+    d, j = wp.tid()
+    h = ta.shape[1]
+    acc = float(0.0)
+    acb = float(0.0)
+    for i in range(wp.min(r, h - 1) + 1):
+        acc += ta[d, i, j]
+        acb += tb[d, i, j]
+    for i in range(h):
+        lo = wp.max(i - r, 0)
+        hi = wp.min(i + r, h - 1)
+        cnt = float(hi - lo + 1)
+        out[d, i, j] = (acc / cnt) * g[i, j] + acb / cnt
+        inb = i + r + 1 < h
+        outb = i - r >= 0
+        xn = float(0.0)
+        xbn = float(0.0)
+        if inb:
+            xn = ta[d, i + r + 1, j]
+            xbn = tb[d, i + r + 1, j]
+        xo = float(0.0)
+        xbo = float(0.0)
+        if outb:
+            xo = ta[d, i - r, j]
+            xbo = tb[d, i - r, j]
+        acc = wp.where(inb, acc + xn, acc)
+        acb = wp.where(inb, acb + xbn, acb)
+        acc = wp.where(outb, acc - xo, acc)
+        acb = wp.where(outb, acb - xbo, acb)
 
 
 # ------------------------------------------------------------- depth carried to another camera
@@ -232,7 +322,6 @@ def splat_inverse_depth(
 
 
 # ------------------------------------------------------------------ picking: winner, median
-vec9 = wp.types.vector(length=9, dtype=wp.float32)
 
 
 @wp.kernel
@@ -277,18 +366,60 @@ def median3x3(src: wp.array2d(dtype=float), lo: float, hi: float, out: wp.array2
     i, j = wp.tid()
     h = src.shape[0]
     w = src.shape[1]
-    v = vec9()
-    n = int(0)
-    for di in range(-1, 2):
-        for dj in range(-1, 2):
-            v[n] = src[wp.clamp(i + di, 0, h - 1), wp.clamp(j + dj, 0, w - 1)]
-            n += 1
-    for r in range(5):  # selection up to the 5th smallest
-        m = r
-        for k in range(r + 1, 9):
-            if v[k] < v[m]:
-                m = k
-        t = v[r]
-        v[r] = v[m]
-        v[m] = t
-    out[i, j] = wp.clamp(v[4], lo, hi)
+    im = wp.max(i - 1, 0)
+    ip = wp.min(i + 1, h - 1)
+    jm = wp.max(j - 1, 0)
+    jp = wp.min(j + 1, w - 1)
+    v0 = src[im, jm]
+    v1 = src[im, j]
+    v2 = src[im, jp]
+    v3 = src[i, jm]
+    v4 = src[i, j]
+    v5 = src[i, jp]
+    v6 = src[ip, jm]
+    v7 = src[ip, j]
+    v8 = src[ip, jp]
+    # the median of nine by a fixed network of min / max pairs (Paeth): no data-dependent
+    # branches or indexing; each pair (a, b) becomes (min, max)
+    t = wp.min(v1, v2)
+    v2 = wp.max(v1, v2)
+    v1 = t
+    t = wp.min(v4, v5)
+    v5 = wp.max(v4, v5)
+    v4 = t
+    t = wp.min(v7, v8)
+    v8 = wp.max(v7, v8)
+    v7 = t
+    t = wp.min(v0, v1)
+    v1 = wp.max(v0, v1)
+    v0 = t
+    t = wp.min(v3, v4)
+    v4 = wp.max(v3, v4)
+    v3 = t
+    t = wp.min(v6, v7)
+    v7 = wp.max(v6, v7)
+    v6 = t
+    t = wp.min(v1, v2)
+    v2 = wp.max(v1, v2)
+    v1 = t
+    t = wp.min(v4, v5)
+    v5 = wp.max(v4, v5)
+    v4 = t
+    t = wp.min(v7, v8)
+    v8 = wp.max(v7, v8)
+    v7 = t
+    v3 = wp.max(v0, v3)  # (v0, v3): only the larger is needed below
+    v5 = wp.min(v5, v8)  # (v5, v8): only the smaller
+    t = wp.min(v4, v7)
+    v7 = wp.max(v4, v7)
+    v4 = t
+    v6 = wp.max(v3, v6)  # (v3, v6): the larger
+    v4 = wp.max(v1, v4)  # (v1, v4): the larger
+    v2 = wp.min(v2, v5)  # (v2, v5): the smaller
+    v4 = wp.min(v4, v7)  # (v4, v7): the smaller
+    t = wp.min(v4, v2)
+    v2 = wp.max(v4, v2)
+    v4 = t
+    v4 = wp.max(v6, v4)  # (v6, v4): the larger
+    v4 = wp.min(v4, v2)  # (v4, v2): the smaller, the median
+    out[i, j] = wp.clamp(v4, lo, hi)

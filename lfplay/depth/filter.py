@@ -63,20 +63,12 @@ def _guided_warp(g: np.ndarray, mg: np.ndarray, vg: np.ndarray, vol: np.ndarray,
     dn, h, w = vol.shape
     gw, mgw, vgw = (wp.array(x, dtype=float, device=dev) for x in (g, mg, vg))
     p = wp.array(np.ascontiguousarray(vol, np.float32), dtype=float, device=dev)
-    tmp = wp.empty((dn, h, w), dtype=float, device=dev)
-
-    def box(src, dst):
-        wp.launch(kd.box_rows, dim=(dn, h), inputs=[src, int(r), tmp], device=dev)
-        wp.launch(kd.box_cols, dim=(dn, w), inputs=[tmp, int(r), dst], device=dev)
-
-    mp, mpg, a, b = (wp.empty((dn, h, w), dtype=float, device=dev) for _ in range(4))
-    box(p, mp)
-    wp.launch(kd.times_guide, dim=(dn, h, w), inputs=[p, gw, a], device=dev)
-    box(a, mpg)
-    wp.launch(kd.guided_ab, dim=(dn, h, w), inputs=[mp, mpg, mgw, vgw, float(eps), a, b], device=dev)
-    box(a, mp)
-    box(b, mpg)
-    wp.launch(kd.guided_out, dim=(dn, h, w), inputs=[mp, mpg, gw, p], device=dev)
+    t1, t2, a, b = (wp.empty((dn, h, w), dtype=float, device=dev) for _ in range(4))
+    # box(p), box(p g), a and b; box(a), box(b), the output: two running means per pass
+    wp.launch(kd.box_rows_pg, dim=(dn, h), inputs=[p, gw, int(r), t1, t2], device=dev)
+    wp.launch(kd.box_cols_ab, dim=(dn, w), inputs=[t1, t2, mgw, vgw, float(eps), int(r), a, b], device=dev)
+    wp.launch(kd.box_rows_2, dim=(dn, h), inputs=[a, b, int(r), t1, t2], device=dev)
+    wp.launch(kd.box_cols_out, dim=(dn, w), inputs=[t1, t2, gw, int(r), p], device=dev)
     wp.synchronize_device(dev)
     return p.numpy()
 
