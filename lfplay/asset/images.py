@@ -37,8 +37,16 @@ def write_png(path, img: np.ndarray) -> None:
 
 
 def to_uint8(img: np.ndarray) -> np.ndarray:
-    a = np.nan_to_num(np.asarray(img, np.float32), nan=0.0, posinf=1.0, neginf=0.0)
-    return (np.clip(a, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    """float colour in [0, 1] as 8-bit, rounded to nearest: clip(x, 0, 1) * 255 + 0.5, truncated
+    (NaN as 0, infinities as the ends), computed in one float32 scratch array (the same bytes
+    as clipping first: for x in [0, 1] the arithmetic is the same, and outside it clipping the
+    scaled value to [0.5, 255.5] gives the ends)."""
+    with np.errstate(over="ignore", invalid="ignore"):  # huge values scale to inf: clipped below
+        t = np.asarray(img, np.float32) * 255.0
+    t += 0.5
+    np.nan_to_num(t, copy=False, nan=0.0, posinf=255.5, neginf=0.0)
+    np.clip(t, 0.5, 255.5, out=t)
+    return t.astype(np.uint8)
 
 
 # errors image decoders raise for corrupt or foreign files (not bugs of lfplay)
@@ -93,6 +101,19 @@ def _check_size(size, expect, name: str) -> None:
     if expect is not None and tuple(size) != tuple(expect):
         raise Error(f"{name}: image is {size[0]}x{size[1]} px, expected {expect[0]}x{expect[1]}")
     limits.check_pixels(size[0], size[1], name)
+
+
+def read_images(paths, *, expect: tuple | None = None) -> list[np.ndarray]:
+    """``read_image`` of each path, in order, decoded on as many threads as the machine has
+    cores (the decoders release the GIL); the first path's error (in order) is raised."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    paths = list(paths)
+    if len(paths) <= 1:
+        return [read_image(p, expect=expect) for p in paths]
+    with ThreadPoolExecutor(max(1, min(os.cpu_count() or 1, len(paths))), thread_name_prefix="lfplay-read") as ex:
+        jobs = [ex.submit(read_image, p, expect=expect) for p in paths]
+        return [j.result() for j in jobs]
 
 
 def read_image(path, channels: int = 3, *, name: str | None = None, expect: tuple | None = None) -> np.ndarray:

@@ -35,6 +35,20 @@ from lfplay.errors import Error
 from lfplay.geometry.camera import Camera
 
 
+_ENCODER = None
+
+
+def _encoder():
+    """One thread that encodes a frame's colour image while the caller writes its depth (zlib and
+    OpenEXR release the GIL while they compress)."""
+    global _ENCODER
+    if _ENCODER is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _ENCODER = ThreadPoolExecutor(1, thread_name_prefix="lfplay-encode")
+    return _ENCODER
+
+
 class AssetWriter:
     """Write an asset atomically.
 
@@ -125,13 +139,23 @@ class AssetWriter:
         return self
 
     def add_frame(self, colour: np.ndarray, depth: np.ndarray | None) -> None:
+        """Append one frame: (C, H, W, 3) colour in [0, 1] and (C, H, W) z-depth (None: colour
+        only, for every frame). Both are checked before anything is written; an image file's
+        colour is encoded on a thread of its own while the depth is written."""
         c = len(self.cameras)
         w, h = self.tile
         colour = np.asarray(colour)
-        if colour.shape != (c, h, w, 3):
-            raise Error(f"frame {len(self.color_files)}: colour shape {colour.shape}, expected {(c, h, w, 3)}")
         i = len(self.color_files)
+        if colour.shape != (c, h, w, 3):
+            raise Error(f"frame {i}: colour shape {colour.shape}, expected {(c, h, w, 3)}")
+        if self.has_depth is not None and (depth is not None) != self.has_depth:
+            raise Error(f"frame {i}: every frame needs depth, or none")
+        if depth is not None:
+            depth = clean_depth(depth)
+            if depth.shape != (c, h, w):
+                raise Error(f"frame {i}: depth shape {depth.shape}, expected {(c, h, w)}")
         name = f"frames/color_{i:06d}.{self.enc}"
+        pending = None
         if self.groups is not None:  # each camera group's atlas into its own video
             self._write_groups(colour)
             name = "frames/groups"
@@ -144,33 +168,39 @@ class AssetWriter:
                                            o["codec"], o["pix_fmt"], o["crf"], o["gop"], o["preset"])
                 self._cw.write(atlas)
                 name = "frames/color.mkv"
-            elif self.enc == "png":
-                write_png(self.tmp / name, atlas)
             else:
-                write_exr(self.tmp / name, {"RGB": atlas})
+                write = write_png if self.enc == "png" else (lambda p, a: write_exr(p, {"RGB": a}))
+                pending = _encoder().submit(write, self.tmp / name, atlas)
+        failed = None
+        try:
+            dname = None if depth is None else self._write_depth(i, depth)
+        finally:
+            if pending is not None:
+                failed = pending.exception()  # waits for the colour file; a depth error goes first
+        if failed is not None:
+            raise failed
         self.color_files.append(name)
         if self.has_depth is None:
             self.has_depth = depth is not None
-        if (depth is not None) != self.has_depth:
-            raise Error(f"frame {i}: every frame needs depth, or none")
-        if depth is not None:
-            depth = clean_depth(depth)
-            if depth.shape != (c, h, w):
-                raise Error(f"frame {i}: depth shape {depth.shape}, expected {(c, h, w)}")
-            self._note_range(depth)
-            if self.denc == "ffv1-gray16":
-                if self.quant_range is None and self.depth_range_override is not None:
-                    self.quant_range = tuple(float(v) for v in self.depth_range_override)
-                if self.quant_range is None:  # range unknown until the last frame: buffer on disk
-                    (self.tmp / "depthbuf").mkdir(exist_ok=True)
-                    np.save(self.tmp / f"depthbuf/{i:06d}.npy", depth)
-                else:
-                    self._write_depth_video(depth)
-                self.depth_files.append("frames/depth.mkv")
-                return
-            dname = f"frames/depth_{i:06d}.exr"
-            write_exr(self.tmp / dname, {"Z": pack_atlas(depth, self.columns)})
+        if dname is not None:
             self.depth_files.append(dname)
+
+    def _write_depth(self, i: int, depth: np.ndarray) -> str:
+        """Frame ``i``'s cleaned (C, H, W) depth written (or buffered until the depth video's range
+        is known); returns its file's name in the asset."""
+        self._note_range(depth)
+        if self.denc == "ffv1-gray16":
+            if self.quant_range is None and self.depth_range_override is not None:
+                self.quant_range = tuple(float(v) for v in self.depth_range_override)
+            if self.quant_range is None:  # range unknown until the last frame: buffer on disk
+                (self.tmp / "depthbuf").mkdir(exist_ok=True)
+                np.save(self.tmp / f"depthbuf/{i:06d}.npy", depth)
+            else:
+                self._write_depth_video(depth)
+            return "frames/depth.mkv"
+        dname = f"frames/depth_{i:06d}.exr"
+        write_exr(self.tmp / dname, {"Z": pack_atlas(depth, self.columns)})
+        return dname
 
     def _group_writer(self, q: int, kind: str, shape) -> VideoWriter:
         """Camera group ``q``'s colour or depth VideoWriter (opened on first use)."""

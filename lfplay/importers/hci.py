@@ -12,7 +12,7 @@ import numpy as np
 
 import lfplay.validate as V
 from lfplay import limits
-from lfplay.asset.images import read_image
+from lfplay.asset.images import read_images
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
 from lfplay.geometry.pose import Pose, matrix_to_quat
@@ -247,13 +247,11 @@ def import_hci(src, out, holdout=("4,4",), *, camera_depth: bool = True, depth: 
         raise Error(f"{src}: the HCI importer needs all {len(cams)} views input_Cam000.png .. "
                     f"input_Cam{len(cams) - 1:03d}.png ({sc.ny}x{sc.nx} in parameters.cfg); {len(missing)} missing: "
                     f"{', '.join(missing[:4])}{', ...' if len(missing) > 4 else ''}")
-    images = []
-    for i, cam in enumerate(cams):
-        f = src / f"input_Cam{i:03d}.png"
-        img = read_image(f, expect=(sc.width, sc.height))
+    files = [src / f"input_Cam{i:03d}.png" for i in range(len(cams))]
+    images = read_images(files, expect=(sc.width, sc.height))
+    for f, img in zip(files, images):
         if img.shape[:2] != (sc.height, sc.width):
             raise Error(f"{f}: expected {sc.width}x{sc.height} (parameters.cfg), got {img.shape[1]}x{img.shape[0]}")
-        images.append(img)
     report = ImportReport("hci", str(src))
     keep = [i for i in range(len(cams)) if i not in hold]
     surface, _, resid, fit = fit_surface([cams[i] for i in keep], "plane")

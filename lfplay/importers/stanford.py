@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfplay.asset.images import read_image
+from lfplay.asset.images import read_images
 from lfplay import limits
 from lfplay.errors import Error
 from lfplay.geometry.camera import Camera, Intrinsics
@@ -78,13 +78,11 @@ def import_stanford(src, out, holdout=(), *, fov_y_deg: float | None = None, uni
         raise Error(f"{src}: incomplete grid, no image for row {missing[0][0]}, column {missing[0][1]}")
     entries.sort(key=lambda e: (e[0], e[1]))
     limits.check("cameras", len(entries), f"{src}: image count")
-    images = []
-    for e in entries:
-        img = read_image(e[4])
-        if images and img.shape != images[0].shape:
+    images = read_images([e[4] for e in entries])
+    for e, img in zip(entries, images):
+        if img.shape != images[0].shape:
             raise Error(f"{e[4]}: size {img.shape[1]}x{img.shape[0]} differs from {entries[0][4].name}'s "
                         f"{images[0].shape[1]}x{images[0].shape[0]}; all images must share one size")
-        images.append(img)
     h, w = images[0].shape[:2]
     fov = STANFORD_FOV_Y_DEG if fov_y_deg is None else fov_y_deg
     k0 = Intrinsics.from_fov(w, h, fov)

@@ -189,7 +189,10 @@ class Player:
         cameras (``lfplay.playback.focus.choose``, the focus-plane default aperture): the
         manifest's ``focus`` record. ``progress(distance, psnr_db)`` is called per candidate.
         Does not change this player's ``focus_distance`` (``tune_focus`` stores the choice)."""
-        st = self._state(0, need_depth=False)[0]
+        # frame 0's colour (the state depth playback loads, where it is the whole rig: tune_focus
+        # chooses the depth aperture from it too, and loads the frame once)
+        whole = self.asset.has_depth and self.asset.groups is None
+        st = self._first_state() if whole else self._state(0, need_depth=False)[0]
         colour = st.colour_tiles()
         return focus_search.choose(self.asset, colour, st.spacing, self.device, STATES[self.asset.surface.kind],
                                    DEFAULT_APERTURE * st.spacing, DEFAULT_EXPONENT, progress)
