@@ -322,6 +322,25 @@ def test_writer_error_leaves_previous_asset(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["a.lf"]
 
 
+@pytest.mark.parametrize("enc", ["png", "exr"])
+def test_a_frame_with_bad_depth_writes_nothing_of_that_frame(tmp_path, enc):
+    """add_frame checks colour and depth before it writes either (the colour file is encoded on
+    a thread beside the depth): a bad depth leaves no colour file of that frame, and the writer
+    still takes a good frame after it."""
+    rig = load_rig(RIG)
+    colour, depth = synthetic.capture(rig)
+    with AssetWriter(tmp_path / "a.lf", rig.cameras, rig.surface, fps=10.0, color_encoding=enc) as wr:
+        wr.add_frame(colour, depth)
+        with pytest.raises(Error, match="frame 1: depth shape"):
+            wr.add_frame(colour, depth[:, :4])
+        with pytest.raises(Error, match="frame 1: every frame needs depth"):
+            wr.add_frame(colour, None)
+        assert sorted(p.name for p in (wr.tmp / "frames").iterdir()) == [f"color_000000.{enc}", "depth_000000.exr"]
+        wr.add_frame(colour, depth)
+    a = read_asset(tmp_path / "a.lf")
+    assert a.frames == 2 and np.allclose(a.load_color(1), a.load_color(0))
+
+
 def test_cli_exits_2_on_corrupt_asset(asset):
     (asset / "lightfield.json").write_text("{")
     for cmd in (["info", str(asset)],):
