@@ -414,19 +414,31 @@ def auto_depth(cameras: list[Camera], images, hold, report: ImportReport, bracke
         return None
     z = 2.0 * bracket[0] * bracket[1] / (bracket[0] + bracket[1]) if bracket is not None else typical_depth(kc)
     overlap = view_overlap(kc, z)
-    secs = predict_seconds(kc, ki, settings, bracket=bracket)
+    try:
+        secs = predict_seconds(kc, ki, settings, bracket=bracket)
+    except Error as e:  # the views cannot be matched (no neighbour looking the same way, ...)
+        report.notes.append(f"no depth: focus-plane playback only (--depth auto: no estimate: {e})")
+        report.depth_auto = {"estimated": False, "reason": str(e), "overlap": round(overlap, 3)}
+        return None
     go = secs <= AUTO_ESTIMATE_S and overlap >= MIN_OVERLAP
+    took = f"{secs:.1f}" if secs < 10 else f"{secs:.0f}"
     report.depth_auto = {"estimated": go, "predicted_s": round(secs, 2), "overlap": round(overlap, 3),
                          "max_s": AUTO_ESTIMATE_S, "min_overlap": MIN_OVERLAP}
     if go:
         report.notes.append(f"no depth in the data: estimated from the views (--depth auto: predicted about "
-                            f"{secs:.0f} s here, {100 * overlap:.0f} % of the central view seen by two neighbours; "
+                            f"{took} s here, {100 * overlap:.0f} % of the central view seen by two neighbours; "
                             "--depth none skips it)")
-        return estimate_for_import(cameras, images, hold, report, bracket=bracket, settings=settings,
-                                   progress=progress)
+        try:
+            return estimate_for_import(cameras, images, hold, report, bracket=bracket, settings=settings,
+                                       progress=progress)
+        except Error as e:  # auto never fails an import the data itself allows: colour only, said so
+            report.notes.append(f"no depth: focus-plane playback only (--depth auto: the estimate failed: {e})")
+            report.depth_auto.update(estimated=False, reason=str(e))
+            report.depth, report.estimate = "none", None
+            return None
     why = (f"only {100 * overlap:.0f} % of the central view is seen by two neighbours" if overlap < MIN_OVERLAP
            else f"more than --depth auto's {AUTO_ESTIMATE_S:.0f} s")
-    report.notes.append(f"this capture has no depth: focus-plane playback only; --depth estimate takes about {secs:.0f} s "
+    report.notes.append(f"this capture has no depth: focus-plane playback only; --depth estimate takes about {took} s "
                         f"here ({why}) and usually gains most on photo sets")
     return None
 

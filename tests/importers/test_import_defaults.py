@@ -2,6 +2,7 @@
 the capture's up, lens models undistorted at import."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -214,7 +215,8 @@ def test_depth_auto_says_what_an_estimate_would_take_where_it_does_not_run(depth
     rep = import_transforms(depthless, tmp_path / "a")
     assert rep.depth == "none" and not rep.depth_auto["estimated"] and rep.depth_auto["predicted_s"] > 0
     note = next(n for n in rep.notes if "--depth estimate takes about" in n)
-    assert f"about {rep.depth_auto['predicted_s']:.0f} s here" in note and "photo sets" in note
+    said = float(re.search(r"takes about ([0-9.]+) s here", note)[1])
+    assert abs(said - rep.depth_auto["predicted_s"]) <= 0.51 and "photo sets" in note
     assert not read_asset(tmp_path / "a").has_depth
     rep = import_transforms(depthless, tmp_path / "b", depth="none")
     assert rep.depth_auto is None and rep.depth == "none"
@@ -232,3 +234,20 @@ def test_view_overlap_tells_a_grid_from_cameras_looking_apart():
         eye = np.array([0.1 * math.sin(a), 0.0, -0.1 * math.cos(a)])
         ring.append(Camera(Pose.look_at(eye, 2 * eye, [0, 1, 0]), k, f"r{i}"))
     assert view_overlap(ring, 2.0) < 0.2
+
+
+def test_depth_auto_never_fails_an_import_of_views_that_cannot_be_matched(tmp_path):
+    """Eight photos on a ring, each looking straight out (no two see the same scene): the
+    default import succeeds colour-only and says why no depth was estimated."""
+    k = Intrinsics(48, 48, 48 / (2 * math.tan(math.radians(20))), 48 / (2 * math.tan(math.radians(20))), 24, 24)
+    ring = []
+    for i in range(8):
+        a = 2 * math.pi * i / 8
+        eye = np.array([0.1 * math.sin(a), 0.0, -0.1 * math.cos(a)])
+        ring.append(Camera(Pose.look_at(eye, 2 * eye, [0, 1, 0]), k, f"r{i}"))
+    rng = np.random.default_rng(1)
+    js = write_transforms(tmp_path / "src", ring, [rng.random((48, 48, 3)).astype(np.float32) for _ in ring])
+    rep = import_transforms(js, tmp_path / "a")
+    assert rep.depth == "none" and rep.depth_auto["estimated"] is False
+    assert any("--depth estimate" in n or "no estimate" in n for n in rep.notes), rep.notes
+    assert not read_asset(tmp_path / "a").has_depth
