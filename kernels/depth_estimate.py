@@ -359,6 +359,12 @@ def winner_band(
         out[i, j] = z0
 
 
+@wp.func
+def _order(a: float, b: float) -> tuple[float, float]:
+    """(min, max) of a and b: one pair of the median's network."""
+    return wp.min(a, b), wp.max(a, b)
+
+
 @wp.kernel
 def median3x3(src: wp.array2d(dtype=float), lo: float, hi: float, out: wp.array2d(dtype=float)):
     """The median of each pixel's 3x3 neighbourhood (edge pixels repeated at the borders),
@@ -381,45 +387,23 @@ def median3x3(src: wp.array2d(dtype=float), lo: float, hi: float, out: wp.array2
     v8 = src[ip, jp]
     # the median of nine by a fixed network of min / max pairs (Paeth): no data-dependent
     # branches or indexing; each pair (a, b) becomes (min, max)
-    t = wp.min(v1, v2)
-    v2 = wp.max(v1, v2)
-    v1 = t
-    t = wp.min(v4, v5)
-    v5 = wp.max(v4, v5)
-    v4 = t
-    t = wp.min(v7, v8)
-    v8 = wp.max(v7, v8)
-    v7 = t
-    t = wp.min(v0, v1)
-    v1 = wp.max(v0, v1)
-    v0 = t
-    t = wp.min(v3, v4)
-    v4 = wp.max(v3, v4)
-    v3 = t
-    t = wp.min(v6, v7)
-    v7 = wp.max(v6, v7)
-    v6 = t
-    t = wp.min(v1, v2)
-    v2 = wp.max(v1, v2)
-    v1 = t
-    t = wp.min(v4, v5)
-    v5 = wp.max(v4, v5)
-    v4 = t
-    t = wp.min(v7, v8)
-    v8 = wp.max(v7, v8)
-    v7 = t
+    v1, v2 = _order(v1, v2)
+    v4, v5 = _order(v4, v5)
+    v7, v8 = _order(v7, v8)
+    v0, v1 = _order(v0, v1)
+    v3, v4 = _order(v3, v4)
+    v6, v7 = _order(v6, v7)
+    v1, v2 = _order(v1, v2)
+    v4, v5 = _order(v4, v5)
+    v7, v8 = _order(v7, v8)
     v3 = wp.max(v0, v3)  # (v0, v3): only the larger is needed below
     v5 = wp.min(v5, v8)  # (v5, v8): only the smaller
-    t = wp.min(v4, v7)
-    v7 = wp.max(v4, v7)
-    v4 = t
+    v4, v7 = _order(v4, v7)
     v6 = wp.max(v3, v6)  # (v3, v6): the larger
     v4 = wp.max(v1, v4)  # (v1, v4): the larger
     v2 = wp.min(v2, v5)  # (v2, v5): the smaller
     v4 = wp.min(v4, v7)  # (v4, v7): the smaller
-    t = wp.min(v4, v2)
-    v2 = wp.max(v4, v2)
-    v4 = t
+    v4, v2 = _order(v4, v2)
     v4 = wp.max(v6, v4)  # (v6, v4): the larger
     v4 = wp.min(v4, v2)  # (v4, v2): the smaller, the median
     out[i, j] = wp.clamp(v4, lo, hi)

@@ -222,29 +222,29 @@ def test_depth_auto_says_what_an_estimate_would_take_where_it_does_not_run(depth
     assert rep.depth_auto is None and rep.depth == "none"
 
 
-def test_view_overlap_tells_a_grid_from_cameras_looking_apart():
-    from lfplay.depth.cost import view_overlap
-
-    assert view_overlap(grid(n=5, spacing=0.05, res=48, f=48.0), 2.0) == 1.0
-    # eight cameras on a ring, each looking straight out (45 degrees apart, 40 degree field of view)
+def _ring():
+    """Eight cameras on a ring, each looking straight out (45 degrees apart, 40 degree field of view)."""
     k = Intrinsics(48, 48, 48 / (2 * math.tan(math.radians(20))), 48 / (2 * math.tan(math.radians(20))), 24, 24)
     ring = []
     for i in range(8):
         a = 2 * math.pi * i / 8
         eye = np.array([0.1 * math.sin(a), 0.0, -0.1 * math.cos(a)])
         ring.append(Camera(Pose.look_at(eye, 2 * eye, [0, 1, 0]), k, f"r{i}"))
+    return ring
+
+
+def test_view_overlap_tells_a_grid_from_cameras_looking_apart():
+    from lfplay.depth.cost import view_overlap
+
+    assert view_overlap(grid(n=5, spacing=0.05, res=48, f=48.0), 2.0) == 1.0
+    ring = _ring()
     assert view_overlap(ring, 2.0) < 0.2
 
 
 def test_depth_auto_never_fails_an_import_of_views_that_cannot_be_matched(tmp_path):
     """Eight photos on a ring, each looking straight out (no two see the same scene): the
     default import succeeds colour-only and says why no depth was estimated."""
-    k = Intrinsics(48, 48, 48 / (2 * math.tan(math.radians(20))), 48 / (2 * math.tan(math.radians(20))), 24, 24)
-    ring = []
-    for i in range(8):
-        a = 2 * math.pi * i / 8
-        eye = np.array([0.1 * math.sin(a), 0.0, -0.1 * math.cos(a)])
-        ring.append(Camera(Pose.look_at(eye, 2 * eye, [0, 1, 0]), k, f"r{i}"))
+    ring = _ring()
     rng = np.random.default_rng(1)
     js = write_transforms(tmp_path / "src", ring, [rng.random((48, 48, 3)).astype(np.float32) for _ in ring])
     rep = import_transforms(js, tmp_path / "a")
