@@ -4,11 +4,12 @@ A :class:`TemporalDepth` keeps the depth of the last frame it rendered. For the 
 splats that depth into the new view (``kernels/temporal.py``) and launches the depth kernel
 with the prior: a pixel whose prior brackets a surface of the nearest camera's depth
 refines it with a short bisection; every other pixel (disocclusions, moved edges, a
-surface that moved in a new frame of an animated asset) runs the full search. A first
-frame (no last one) on a planar rig is ``render_single``'s coarse to fine. A quarter of the pixels (even rows and columns) search first, checking their priors
-against the frame's own depth maps, and the rest take their neighbours' mean depth where it
-is smooth and agrees with their own prior (``coarse``; else they search too). Colour is
-never reused: every pose is blended in full.
+surface that moved in a new frame of an animated asset) runs the full search. A quarter of
+the pixels (even rows and columns) search first, checking their priors against the frame's
+own depth maps, and the rest take their neighbours' mean depth where it is smooth and
+agrees with their own prior (``coarse``; else they search too). A first frame (no last one)
+on a planar rig is ``render_single``'s coarse to fine. Colour is never reused: every pose
+is blended in full.
 
 Its frames differ from the full single-frame render's; ``tests/playback/test_temporal.py``
 bounds the difference and ``benchmarks/realtime.py`` reports it.
