@@ -63,6 +63,11 @@ def describe_asset(path) -> str:
     lines.append(f"references: {len(refs)}" + (f" ({', '.join(r.name for r in refs[:8])}"
                                                + (", ..." if len(refs) > 8 else "") + ")" if refs else ""))
     lines.append(f"focus modes: {', '.join(asset.focus_modes)}, or a distance")
+    if asset.has_depth:
+        ap = m.get("depth_aperture")
+        lines.append(f"depth-mode aperture: {ap['radius']:g} camera spacings, exponent {ap['exponent']:g} "
+                     f"({ap['method']} on {len(ap.get('cameras', []))} held-out cameras)" if isinstance(ap, dict)
+                     else "depth-mode aperture: none stored (chosen on the first depth render; lfplay tune stores it)")
     pr = m.get("probes")
     if isinstance(pr, dict):  # light probes
         grid = pr.get("grid").get("shape") if isinstance(pr.get("grid"), dict) else None

@@ -97,12 +97,23 @@ def test_no_command_and_unknown_command():
 
 
 # ---------------------------------------------------------------------------- commands
-def test_info(asset):
+def test_info(asset, tmp_path):
     rc, out, err = run("info", asset)
     assert rc == 0, err
     for s in ("rig: planar", "cameras: 9", "tile: 24x24", "frames: 2 at 24 fps", "colour: png", "depth: z-depth, exr",
-              "depth range:", "references: 1 (between)", "focus modes: plane, depth"):
+              "depth range:", "references: 1 (between)", "focus modes: plane, depth",
+              "depth-mode aperture: none stored"):
         assert s in out, s
+    # once tuned, info shows the stored choice
+    import shutil
+
+    from lfplay.playback.player import tune_focus
+
+    tuned = tmp_path / "tuned.lf"
+    shutil.copytree(asset, tuned)
+    ap = tune_focus(tuned, focus=False)["depth_aperture"]
+    rc, out, err = run("info", tuned)
+    assert rc == 0 and f"depth-mode aperture: {ap['radius']:g} camera spacings, exponent {ap['exponent']:g}" in out
 
 
 def test_scenes():
