@@ -217,7 +217,7 @@ def cmd_play(a) -> int:
     from lfplay.playback.player import open as open_player
 
     w, h = parse_size(a.size, max_pixels(a))
-    focus = parse_focus(a.focus)
+    focus = parse_focus(a.focus) if a.focus is not None else None
     positive("--fps", a.fps)
     positive("--fov", a.fov)
     positive("--aperture", a.aperture)
@@ -226,6 +226,11 @@ def cmd_play(a) -> int:
     device = parse_device(a.device)
     player = open_player(a.asset, device=device)
     path = load_path(a.path, up=player.up)  # keyframes without "up" use the asset's
+    if focus is None:  # the default: depth where there is some, else the focus plane, said once
+        focus = "depth" if player.asset.has_depth else "plane"
+        if focus == "plane":
+            print(f"lfplay: {a.asset} has no depth: playing with the focus plane (an import with --depth estimate "
+                  "gives photos per-camera depth, for depth-based playback)", file=sys.stderr)
     if focus == "depth" and not player.asset.has_depth:
         raise Error(f"--focus depth: asset {a.asset} has no depth; use --focus plane or a distance")
     fps = a.fps or player.fps

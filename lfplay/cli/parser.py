@@ -151,7 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--size", default="512x512", help="output size WxH (per eye with --stereo)")
     sp.add_argument("--fps", type=float, default=None, help="output frame rate (default: the asset's)")
     sp.add_argument("--fov", type=float, default=None, help="vertical field of view in degrees (default: the rig's)")
-    sp.add_argument("--focus", default="depth", help="'depth', 'plane' or a focus distance from the rig")
+    sp.add_argument("--focus", default=None, help="'depth', 'plane' or a focus distance from the rig (default: depth "
+                    "where the asset has depth, else the focus plane, said on stderr)")
     sp.add_argument("--aperture", type=float, default=None,
                     help="aperture radius in world units (default: 1.5 x the rig's camera spacing; depth focus "
                          "with no --exponent either: the radius and exponent chosen for this capture by "

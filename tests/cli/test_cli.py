@@ -207,6 +207,21 @@ def test_eval(asset, tmp_path):
     assert rc == 0 and "depth" not in out.split("\n", 2)[-1].replace("depth range", "")
 
 
+def test_play_of_an_asset_without_depth_defaults_to_the_focus_plane(tmp_path, path_json):
+    """No --focus on an asset without depth: the focus plane, said once on stderr (with how to
+    give it depth); an explicit --focus depth is refused, naming the asset."""
+    rig = load_rig(RIG)
+    with AssetWriter(tmp_path / "nd.lf", rig.cameras, rig.surface, rig_spec=rig.spec) as w:
+        w.add_frame(np.stack([plane_view(c, -1.0)[0] for c in rig.cameras]), None)
+    rc, out, err = run("play", tmp_path / "nd.lf", "--path", path_json, "--out", tmp_path / "o", "--size", "24x24",
+                       "--fps", "20")
+    assert rc == 0, err
+    assert err.count("has no depth: playing with the focus plane") == 1 and "--depth estimate" in err
+    assert len(list((tmp_path / "o").glob("frame_*.png"))) == 5
+    assert_usage_error(*run("play", tmp_path / "nd.lf", "--path", path_json, "--out", tmp_path / "o2", "--focus",
+                            "depth"), "has no depth")
+
+
 def test_import_transforms(tmp_path):
     rig = load_rig(RIG)
     (tmp_path / "src").mkdir()
@@ -314,9 +329,11 @@ def test_bad_input_exits_2_with_one_line(asset, path_json, tmp_path):
     assert_usage_error(*run("play", asset, "--path", path_json, "--out", out, "--stereo", "--ipd", "0"), "ipd")
     assert_usage_error(*run("play", asset, "--path", path_json, "--out", out, "--iterations", "x"), "--iterations")
     assert not out.exists()
-    # depth focus on an asset without depth
+    # depth focus asked for on an asset without depth (the default falls back to the plane:
+    # test_play_of_an_asset_without_depth_defaults_to_the_focus_plane)
     nodepth = tmp_path / "nodepth"
     rig = load_rig(RIG)
     with AssetWriter(nodepth, rig.cameras, rig.surface, rig_spec=rig.spec) as w:
         w.add_frame(np.stack([plane_view(c, -1.0)[0] for c in rig.cameras]), None)
-    assert_usage_error(*run("play", nodepth, "--path", path_json, "--out", out), "no depth")
+    assert_usage_error(*run("play", nodepth, "--path", path_json, "--out", out, "--focus", "depth"), "no depth")
+    assert not out.exists()
