@@ -119,7 +119,7 @@ def main(argv=None) -> int:
     res["checks"]["refocus"] = _cmp(a[0], b[0])
     # a video frame as playback hands it over: the 8-bit atlas, copied to the GPU as it is
     from lfplay.asset.images import ColourAtlas, pack_atlas
-    from lfplay.playback.player import make_state
+    from lfplay.playback.states import make_state
 
     tiles = st_c.colour_tiles()
     q = np.round(np.clip(tiles, 0, 1) * 255).astype(np.uint8)

@@ -63,7 +63,7 @@ def section(ctx) -> dict:
     import lfplay
     from lfplay.geometry.camera import Intrinsics
     from lfplay.geometry.pose import Pose
-    from lfplay.playback.player import DEFAULT_APERTURE
+    from lfplay.playback.settings import DEFAULT_APERTURE
     from lfplay.playback.session import Session
     from lfplay.playback.state import search_for_iterations
 
@@ -126,7 +126,7 @@ def section(ctx) -> dict:
     sph = _sphere_state()
     # the same frame as a video asset hands it to the kernels: the 8-bit atlas read in place
     from lfplay.asset.images import ColourAtlas, pack_atlas
-    from lfplay.playback.player import make_state
+    from lfplay.playback.states import make_state
 
     q = np.round(np.clip(st.colour_tiles(), 0, 1) * 255).astype(np.uint8)
     st8 = make_state(a, ColourAtlas(pack_atlas(q, a.columns), len(q), a.columns, q.shape[1], q.shape[2]), a.load_depth(0))

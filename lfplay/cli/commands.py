@@ -213,7 +213,7 @@ def cmd_play(a) -> int:
     from lfplay.geometry.paths import load_path
     from lfplay.geometry.pose import StereoRig
     from lfplay.playback.output import open_output
-    from lfplay.playback.player import DEFAULT_ITERATIONS
+    from lfplay.playback.settings import DEFAULT_ITERATIONS
     from lfplay.playback.player import open as open_player
 
     w, h = parse_size(a.size, max_pixels(a))

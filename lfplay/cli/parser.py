@@ -161,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="aperture weight exponent s of (alpha - |x - c|)^s (default 4, or the chosen one, see --aperture)")
     sp.add_argument("--iterations", type=int, default=None,
                     help="depth-search iterations, half a disparity march, half bisection (default: the player's "
-                         "own, lfplay.playback.player.DEFAULT_ITERATIONS)")
+                         "own, lfplay.playback.settings.DEFAULT_ITERATIONS)")
     sp.add_argument("--resample", choices=RESAMPLE, default="auto",
                     help="depth mode: how a camera's clean footprint is sampled: 'bicubic' (sharper), 'bilinear' "
                          "(passes less capture noise) or 'auto' (from the capture's estimated noise)")

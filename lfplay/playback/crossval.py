@@ -42,7 +42,7 @@ WINDOW = 128  # pixels: each held-out view is scored on its centred window of at
 def neighbour_state(asset, pos: np.ndarray, j: int, spacing: float, colour, depth, device: str, build):
     """The kernel state of the cameras within ``NEIGHBOURHOOD`` spacings of camera ``j``
     (``pos``: every camera's centre), ``j`` left out, built by ``build(asset-like, colour,
-    depth, device)`` (``Player``'s ``STATES`` entry); None where fewer than two are near."""
+    depth, device)`` (``lfplay.playback.states.STATES`` entry); None where fewer than two are near."""
     cams = asset.cameras
     near = np.linalg.norm(pos - pos[j], axis=1) < NEIGHBOURHOOD * spacing
     near[j] = False
@@ -81,7 +81,7 @@ def window(k: Intrinsics, size: int = WINDOW) -> tuple[Intrinsics, tuple[int, in
 
 def choose(asset, colour: np.ndarray, depth: np.ndarray, spacing: float, search, device: str, build) -> dict:
     """The cross-validated depth-mode aperture of one frame. ``build(asset_like, colour, depth,
-    device)`` makes a kernel state (``lfplay.playback.player.STATES`` entry), ``search`` is the
+    device)`` makes a kernel state (``lfplay.playback.states.STATES`` entry), ``search`` is the
     SearchSettings depth playback uses. Returns {"radius", "exponent" (the choice), "scores"
     (mean squared error per candidate), "cameras" (held out), "pixels" (scored)}."""
     cams = asset.cameras

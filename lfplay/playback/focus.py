@@ -184,7 +184,7 @@ def choose(asset, colour: np.ndarray, spacing: float, device: str, build, alpha:
 
     ``colour`` (C, H, W, 3) the frame's images, ``spacing`` the rig's camera spacing (world
     units), ``build(asset_like, colour, depth, device)`` a kernel state
-    (``lfplay.playback.player.STATES`` entry), ``alpha`` / ``s`` the focus-plane aperture radius
+    (``lfplay.playback.states.STATES`` entry), ``alpha`` / ``s`` the focus-plane aperture radius
     (world units) and exponent to render with, ``progress(distance, psnr_db)`` called for each
     candidate. Returns the manifest's ``focus`` record: {"distance" (from the rig surface),
     "method", "range" ([near, far] distances spanned), "range_from", "cameras" (held out),

@@ -8,27 +8,23 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
-from types import SimpleNamespace
 
 import numpy as np
 
 import lfplay.validate as V
 from lfplay.asset.reader import Asset, read_asset
-from lfplay.device import DEFAULT_DEVICE, is_cpu
+from lfplay.device import is_cpu
 from lfplay.device import resolve as resolve_device
 from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
-from lfplay.playback import crossval
-from lfplay.playback import focus as focus_search
-from lfplay.playback.noise import cubic_weight, estimate_sigma
 from lfplay.parallel import cancel_when, current_cancel, default_threads, eye_pool, reserve
-from lfplay.playback.planar import PlanarState
-from lfplay.playback.sphere import SphereState
+from lfplay.playback.choices import CaptureChoices, stored_aperture
 from lfplay.playback.sphere import default_pose as sphere_default_pose
-from lfplay.playback.settings import DEFAULT, DEFAULT_ITERATIONS, RenderSettings
+from lfplay.playback.settings import DEFAULT, RenderSettings
 from lfplay.playback.settings import FIELDS as SETTING_FIELDS
 from lfplay.playback.state import search_for_iterations
+from lfplay.playback.states import make_state
 from lfplay.playback.temporal import TemporalDepth, render_single
 
 def loop_blend_frames(asset) -> int:
@@ -39,12 +35,6 @@ def loop_blend_frames(asset) -> int:
     if isinstance(fr, dict) and "loop_blend" in fr:
         return int(fr["loop_blend"])
     return 0
-
-
-# default aperture radius in camera spacings, and exponent (the weight (alpha - |x - c|)^s of
-# Cordingley 2017, section 7.4)
-DEFAULT_APERTURE = 1.5  # camera spacings: focus-plane modes, and depth mode's first candidate
-DEFAULT_EXPONENT = 4.0
 
 
 @dataclass
@@ -75,24 +65,7 @@ class Frame:
     missing_groups: tuple = ()
 
 
-# asset surface kind -> builder(asset, colour, depth) of its kernel state; a new
-# parameterisation is one entry here (and its state class)
-STATES = {
-    "plane": lambda a, colour, depth, device: PlanarState(a.surface, a.cameras, colour, depth, a.proxies,
-                                                             a.load_proxy_depth(), device=device),
-    "sphere": lambda a, colour, depth, device: SphereState(a.surface, a.cameras, colour, depth, device=device),
-}
-
-
-def make_state(asset, colour: np.ndarray, depth, device: str = DEFAULT_DEVICE):
-    """Upload one frame of ``asset`` to ``device`` for the kernels of its parameterisation (see ``STATES``)."""
-    kind = asset.surface.kind
-    if kind not in STATES:
-        raise Error(f"{asset.path}: parameterisation {kind!r} is not supported")
-    return STATES[kind](asset, colour, depth, device)
-
-
-class Player:
+class Player(CaptureChoices):
     """Plays an asset back from any pose.
 
     Attributes:
@@ -167,35 +140,6 @@ class Player:
     def look_at(self, eye, target, up=None) -> Pose:
         """``Pose.look_at`` with this asset's up unless ``up`` is given."""
         return Pose.look_at(eye, target, self.up if up is None else up)
-
-    @property
-    def focus_distance(self) -> float:
-        """Default focus-plane distance from the rig surface (world units), read, never searched
-        for: the plane chosen by cross-validation at import, pack or ``lfplay tune`` (the
-        manifest's ``focus``, ``lfplay.playback.focus``), else the manifest's ``focus_distance``
-        (an older asset: the importer's own choice), else the harmonic mean of near and far."""
-        return self._focus_default()[0]
-
-    @property
-    def focus_source(self) -> str:
-        """Where ``focus_distance`` comes from, in words (``lfplay info`` prints it)."""
-        return self._focus_default()[1]
-
-    def _focus_default(self) -> tuple[float, str]:
-        return focus_search.default_focus(self.asset)
-
-    def choose_focus(self, progress=None) -> dict:
-        """The default focus plane of frame 0 chosen by cross-validation on the capture's own
-        cameras (``lfplay.playback.focus.choose``, the focus-plane default aperture): the
-        manifest's ``focus`` record. ``progress(distance, psnr_db)`` is called per candidate.
-        Does not change this player's ``focus_distance`` (``tune_focus`` stores the choice)."""
-        # frame 0's colour (the state depth playback loads, where it is the whole rig: tune_focus
-        # chooses the depth aperture from it too, and loads the frame once)
-        whole = self.asset.has_depth and self.asset.groups is None
-        st = self._first_state() if whole else self._state(0, need_depth=False)[0]
-        colour = st.colour_tiles()
-        return focus_search.choose(self.asset, colour, st.spacing, self.device, STATES[self.asset.surface.kind],
-                                   DEFAULT_APERTURE * st.spacing, DEFAULT_EXPONENT, progress)
 
     def frame_index(self, t: float, loop: bool = True) -> int:
         """Frame shown at time t: floor(t * fps), looped or clamped to the sequence.
@@ -401,98 +345,6 @@ class Player:
                 self._grouped = GroupedFrames(self, make_state, cache_mb=o["cache_mb"], wait=o["wait"], prefetch_s=o["prefetch_s"])
             return self._grouped
 
-    @property
-    def noise_sigma(self) -> float:
-        """Estimated noise deviation of the asset's colour (``lfplay.playback.noise``), from the
-        first frame that playback loaded with depth (frame 0 when none was yet)."""
-        if self._noise_sigma is None:
-            self._sigma_of(self._first_state())
-        return self._noise_sigma
-
-    @property
-    def depth_aperture(self) -> dict:
-        """The depth-mode default aperture of this capture, chosen by cross-validation on its own
-        cameras (``lfplay.playback.crossval.choose``: {"radius" (camera spacings), "exponent",
-        "scores", "cameras", "pixels"}): the manifest's ``depth_aperture`` where ``tune_focus``
-        stored one (no search), else chosen from the first frame depth playback loaded (frame 0
-        when none was yet); {"radius": 1.5, "exponent": 4.0} for an asset without depth."""
-        if self._depth_aperture is None:
-            if not self.asset.has_depth:
-                return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
-            self._once("_depth_aperture", self.choose_depth_aperture)
-        return dict(self._depth_aperture)
-
-    def choose_depth_aperture(self) -> dict:
-        """The depth-mode aperture of the first frame depth playback loaded (frame 0 when none
-        was yet), chosen now by cross-validation with the default search (``crossval.choose``)
-        whatever is stored: the manifest's ``depth_aperture`` record, camera names for
-        ``cameras``. Does not change this player's ``depth_aperture`` (``tune_focus`` stores it)."""
-        if not self.asset.has_depth:
-            raise Error(f"{self.asset.path}: no per-camera depth: the depth-mode aperture is the default "
-                        f"{DEFAULT_APERTURE} spacings, exponent {DEFAULT_EXPONENT:g}")
-        near, far = self.asset.depth_range
-        sp = search_for_iterations(near, far, DEFAULT_ITERATIONS, "march")
-        st = self._first_state()
-        self._set_resample(sp, st, "auto")
-        return self._choose_aperture(st, sp)
-
-    def _first_state(self):
-        """The state the capture's one-off choices (noise, depth aperture) are made from: frame
-        0 with depth, or for a grouped asset its fixed reference groups (``GroupedFrames``)."""
-        if self.asset.groups is not None:
-            return self._groups().reference_state(True)
-        return self._state(0, need_depth=True)[0]
-
-    def _once(self, attr: str, compute):
-        """``self.<attr>``, computed by ``compute()`` on the first call (the first result kept
-        when two threads race)."""
-        if getattr(self, attr) is None:
-            value = compute()
-            with self._lock:
-                if getattr(self, attr) is None:
-                    setattr(self, attr, value)
-        return getattr(self, attr)
-
-    def _aperture_of(self, st, sp) -> dict:
-        """``depth_aperture``: the stored one, else chosen once, from the kernel state ``st`` on
-        the first call."""
-        if not st.has_depth:  # depth from proxies only: no per-camera images to hold out against
-            return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
-        return self._once("_depth_aperture", lambda: self._choose_aperture(st, sp))
-
-    def _choose_aperture(self, st, sp) -> dict:
-        """``crossval.choose`` on the kernel state ``st`` (its cameras: a grouped asset's
-        reference groups) with search settings ``sp``: the manifest's ``depth_aperture`` record
-        (held-out cameras by name)."""
-        rig = self.asset if self.asset.groups is None else SimpleNamespace(surface=self.asset.surface, cameras=st.cameras)
-        spacing = st.spacing if self.asset.groups is None else self._groups().spacing
-        rec = crossval.choose(rig, st.colour_tiles(), st.depth.numpy(), spacing, sp, self.device,
-                              STATES[self.asset.surface.kind])
-        return dict(rec, method=crossval.METHOD, cameras=[rig.cameras[i].name for i in rec["cameras"]])
-
-    def _sigma_of(self, st) -> float:
-        """``noise_sigma``, estimated once, from the kernel state ``st`` on the first call."""
-        return self._once("_noise_sigma", lambda: estimate_sigma(st.colour_tiles(),
-                                                                 st.depth.numpy() if st.has_depth else None))
-
-    def _aperture(self, sp, resample: str, alpha, s, st, spacing: float) -> tuple[float, float]:
-        """(alpha, s) of a render: those given, else the defaults (in depth mode, ``sp`` not None,
-        ``depth_aperture``'s pair, chosen together); in depth mode also sets ``sp.cubic``. ``st``:
-        the state the capture's one-off choices are made from; ``spacing``: the rig's."""
-        if sp is not None:
-            self._set_resample(sp, st, resample)
-            if alpha is None and s is None:
-                auto = self._aperture_of(st, sp)
-                alpha, s = auto["radius"] * spacing, auto["exponent"]
-        alpha = DEFAULT_APERTURE * spacing if alpha is None else alpha
-        return alpha, DEFAULT_EXPONENT if s is None else s
-
-    def _set_resample(self, sp, st, resample: str) -> None:
-        """The depth-mode blend's Catmull-Rom weight ``sp.cubic`` for ``resample`` (RESAMPLE)."""
-        sp.cubic = {"bilinear": 0.0, "bicubic": 1.0}.get(resample)
-        if sp.cubic is None:
-            sp.cubic = cubic_weight(self._sigma_of(st))
-
     def _focus(self, focus):
         """(mode, focus-plane distance) of a ``RenderSettings.focus`` (checked there): "depth"
         needs an asset with depth."""
@@ -588,13 +440,6 @@ class Player:
         if depth and rs.aperture_radius is None and rs.aperture_exponent is None:
             return self._depth_aperture is not None
         return True
-
-
-def stored_aperture(asset) -> dict | None:
-    """The manifest's ``depth_aperture`` record (checked when the asset was read) of an asset
-    with per-camera depth, else None."""
-    rec = asset.manifest.get("depth_aperture")
-    return dict(rec) if isinstance(rec, dict) and asset.has_depth else None
 
 
 def tune_focus(path, *, device: str | None = None, progress=None, focus: bool = True) -> dict:

@@ -22,6 +22,11 @@ import numpy as np
 import lfplay.validate as V
 from lfplay.errors import Error
 
+# default aperture radius in camera spacings, and exponent (the weight (alpha - |x - c|)^s of
+# Cordingley 2017, section 7.4)
+DEFAULT_APERTURE = 1.5  # camera spacings: focus-plane modes, and depth mode's first candidate
+DEFAULT_EXPONENT = 4.0
+
 FOCUS_MODES = ("depth", "plane")
 SEARCHES = ("march", "bisect")
 RESAMPLE = ("auto", "bilinear", "bicubic")

@@ -27,7 +27,8 @@ import numpy as np
 from lfplay.errors import Error
 from lfplay.geometry.pose import Pose
 from lfplay.geometry.surfaces import typical_spacing
-from lfplay.playback.player import DEFAULT_APERTURE, Player
+from lfplay.playback.player import Player
+from lfplay.playback.settings import DEFAULT_APERTURE
 from lfplay.playback.session import Session
 from lfplay.viewer.convert import (PathRecorder, display_image, focus_distance_at, pose_from_viser, ray_depth_at, render_size,
                       viser_from_pose)

@@ -101,7 +101,7 @@ def kernel_constants() -> dict:
     """The numbers the page's shader and fill share with the kernels, read from the Python
     modules that define them (name -> value)."""
     from lfplay.kernels import blend, common, fill, lookup, planar, reliability, sampling, search, sphere
-    from lfplay.playback import player
+    from lfplay.playback import settings
 
     return {
         "FAR_DEPTH": float(common.FAR_DEPTH), "GRAZING_EPS": float(common.GRAZING_EPS),
@@ -118,8 +118,8 @@ def kernel_constants() -> dict:
         "QUARTER_PI_INV": float(sphere.QUARTER_PI_INV), "OUTSIDE": float(sphere.OUTSIDE),
         "FILL_REACH": float(fill.REACH), "FILL_SLACK": float(fill.SLACK), "FILL_SPREAD": float(fill.SPREAD),
         "FILL_RADIUS": int(fill.RADIUS),
-        "DEFAULT_APERTURE": float(player.DEFAULT_APERTURE), "DEFAULT_EXPONENT": float(player.DEFAULT_EXPONENT),
-        "DEFAULT_ITERATIONS": int(player.DEFAULT_ITERATIONS),
+        "DEFAULT_APERTURE": float(settings.DEFAULT_APERTURE), "DEFAULT_EXPONENT": float(settings.DEFAULT_EXPONENT),
+        "DEFAULT_ITERATIONS": int(settings.DEFAULT_ITERATIONS),
     }
 
 
@@ -269,7 +269,7 @@ def render_path(player, path, out, *, width: int, height: int, fov_y_deg: float,
     frames written (a true ``cancel`` there stops the export with an error)."""
     from lfplay.errors import Error
     from lfplay.playback.output import open_output
-    from lfplay.playback.player import DEFAULT_ITERATIONS
+    from lfplay.playback.settings import DEFAULT_ITERATIONS
 
     kw = dict(width=width, height=height, fov_y_deg=fov_y_deg, focus=focus, aperture_radius=aperture_radius,
               aperture_exponent=aperture_exponent, iterations=DEFAULT_ITERATIONS, resample="auto")

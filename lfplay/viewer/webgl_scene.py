@@ -27,7 +27,7 @@ class SceneData:
 
     def __init__(self, player):
         from lfplay.playback.noise import cubic_weight
-        from lfplay.playback.player import DEFAULT_APERTURE, DEFAULT_EXPONENT, DEFAULT_ITERATIONS
+        from lfplay.playback.settings import DEFAULT_APERTURE, DEFAULT_EXPONENT, DEFAULT_ITERATIONS
         from lfplay.playback.state import search_for_iterations
 
         self.player = player

@@ -439,7 +439,7 @@ def test_default_search_steps_find_the_floor_from_inside_the_rig():
     """Viewers inside an inward rig, over a floor that runs on past it (the corpus's front views):
     8 march steps across the depth range step over surfaces; the default 32 iterations (16 steps,
     16 bisections) render closer to the truth."""
-    from lfplay.playback.player import DEFAULT_ITERATIONS
+    from lfplay.playback.settings import DEFAULT_ITERATIONS
 
     cap = Captured(IN_SPEC, R.floor_scene())
     gain = []
