@@ -150,6 +150,55 @@ def band_cost(
 # ---------------------------------------------------------------- guided filter (He et al.)
 # The guided filter in four passes, two running means each (clipped windows, one thread per
 # row or column); the per-pixel steps (p g; a and b; a g + b) where a pass reads or writes.
+@wp.func
+def slide_rows(x: wp.array3d(dtype=float), y: wp.array3d(dtype=float), d: int, i: int, j: int, r: int, sx: float,
+               sy: float) -> tuple[float, float]:
+    """The running sums sx, sy of row i of x and y over [j - r, j + r] (clipped to the row)
+    moved on to j + 1: the texel entering added, the one leaving taken off."""
+    w = x.shape[2]
+    jn = j + r + 1
+    jo = j - r
+    xn = float(0.0)
+    yn = float(0.0)
+    if jn < w:
+        xn = x[d, i, jn]
+        yn = y[d, i, jn]
+    xo = float(0.0)
+    yo = float(0.0)
+    if jo >= 0:
+        xo = x[d, i, jo]
+        yo = y[d, i, jo]
+    sx = wp.where(jn < w, sx + xn, sx)
+    sy = wp.where(jn < w, sy + yn, sy)
+    sx = wp.where(jo >= 0, sx - xo, sx)
+    sy = wp.where(jo >= 0, sy - yo, sy)
+    return sx, sy
+
+
+@wp.func
+def slide_cols(x: wp.array3d(dtype=float), y: wp.array3d(dtype=float), d: int, i: int, j: int, r: int, sx: float,
+               sy: float) -> tuple[float, float]:
+    """``slide_rows`` down column j: the sums over [i - r, i + r] moved on to i + 1."""
+    h = x.shape[1]
+    inb = i + r + 1 < h
+    outb = i - r >= 0
+    xn = float(0.0)
+    yn = float(0.0)
+    if inb:
+        xn = x[d, i + r + 1, j]
+        yn = y[d, i + r + 1, j]
+    xo = float(0.0)
+    yo = float(0.0)
+    if outb:
+        xo = x[d, i - r, j]
+        yo = y[d, i - r, j]
+    sx = wp.where(inb, sx + xn, sx)
+    sy = wp.where(inb, sy + yn, sy)
+    sx = wp.where(outb, sx - xo, sx)
+    sy = wp.where(outb, sy - yo, sy)
+    return sx, sy
+
+
 @wp.kernel
 def box_rows_pg(p: wp.array3d(dtype=float), g: wp.array2d(dtype=float), r: int, mp: wp.array3d(dtype=float),
                 mpg: wp.array3d(dtype=float)):
@@ -210,22 +259,7 @@ def box_cols_ab(tp: wp.array3d(dtype=float), tpg: wp.array3d(dtype=float), mg: w
         aa = cov / (vg[i, j] + eps)
         a[d, i, j] = aa
         b[d, i, j] = m - aa * mg[i, j]
-        inb = i + r + 1 < h
-        outb = i - r >= 0
-        xn = float(0.0)
-        xgn = float(0.0)
-        if inb:
-            xn = tp[d, i + r + 1, j]
-            xgn = tpg[d, i + r + 1, j]
-        xo = float(0.0)
-        xgo = float(0.0)
-        if outb:
-            xo = tp[d, i - r, j]
-            xgo = tpg[d, i - r, j]
-        acc = wp.where(inb, acc + xn, acc)
-        acg = wp.where(inb, acg + xgn, acg)
-        acc = wp.where(outb, acc - xo, acc)
-        acg = wp.where(outb, acg - xgo, acg)
+        acc, acg = slide_cols(tp, tpg, d, i, j, r, acc, acg)
 
 
 @wp.kernel
@@ -245,22 +279,7 @@ def box_rows_2(a: wp.array3d(dtype=float), b: wp.array3d(dtype=float), r: int, m
         cnt = float(hi - lo + 1)
         ma[d, i, j] = acc / cnt
         mb[d, i, j] = acb / cnt
-        jn = j + r + 1
-        jo = j - r
-        xn = float(0.0)
-        xbn = float(0.0)
-        if jn < w:
-            xn = a[d, i, jn]
-            xbn = b[d, i, jn]
-        xo = float(0.0)
-        xbo = float(0.0)
-        if jo >= 0:
-            xo = a[d, i, jo]
-            xbo = b[d, i, jo]
-        acc = wp.where(jn < w, acc + xn, acc)
-        acb = wp.where(jn < w, acb + xbn, acb)
-        acc = wp.where(jo >= 0, acc - xo, acc)
-        acb = wp.where(jo >= 0, acb - xbo, acb)
+        acc, acb = slide_rows(a, b, d, i, j, r, acc, acb)
 
 
 @wp.kernel
@@ -279,22 +298,7 @@ def box_cols_out(ta: wp.array3d(dtype=float), tb: wp.array3d(dtype=float), g: wp
         hi = wp.min(i + r, h - 1)
         cnt = float(hi - lo + 1)
         out[d, i, j] = (acc / cnt) * g[i, j] + acb / cnt
-        inb = i + r + 1 < h
-        outb = i - r >= 0
-        xn = float(0.0)
-        xbn = float(0.0)
-        if inb:
-            xn = ta[d, i + r + 1, j]
-            xbn = tb[d, i + r + 1, j]
-        xo = float(0.0)
-        xbo = float(0.0)
-        if outb:
-            xo = ta[d, i - r, j]
-            xbo = tb[d, i - r, j]
-        acc = wp.where(inb, acc + xn, acc)
-        acb = wp.where(inb, acb + xbn, acb)
-        acc = wp.where(outb, acc - xo, acc)
-        acb = wp.where(outb, acb - xbo, acb)
+        acc, acb = slide_cols(ta, tb, d, i, j, r, acc, acb)
 
 
 # ------------------------------------------------------------- depth carried to another camera
