@@ -27,10 +27,10 @@ import pytest
 import sys
 
 from analytic_assets import planar_card
-from headless import CHROMIUM, chromium, have, need, psnr, u8
+from headless import need, psnr, u8
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_webgl import ARGS, FLOOR  # noqa: E402
+from test_webgl import FLOOR, browser  # noqa: E402, F401 - browser: the same module-scoped fixture
 from lfplay import Pose
 from lfplay.viewer.webgl import serve
 
@@ -64,13 +64,6 @@ def servers(assets):
     yield out
     for s in out.values():
         s.close()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    need("Playwright", have("playwright"))
-    need("chromium", os.path.exists(CHROMIUM))
-    yield from chromium(ARGS)
 
 
 def _open(browser, server, view="32x32", scripts=(), window=None):
