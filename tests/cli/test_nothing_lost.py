@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import sys
 from pathlib import Path
 
@@ -16,20 +15,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from test_safety import (RIG, cli, grid_folder, manifest, path_json, refused, set_manifest,  # noqa: E402
-                         snapshot, user_folder, write_asset)
-
-
-@pytest.fixture(scope="module")
-def good(tmp_path_factory):
-    return write_asset(tmp_path_factory.mktemp("nl") / "a.lf")
-
-
-@pytest.fixture
-def asset(good, tmp_path):
-    p = tmp_path / "a.lf"
-    shutil.copytree(good, p)
-    return p
+from test_safety import (RIG, asset, cli, good, grid_folder, manifest, path_json, refused,  # noqa: E402, F401
+                         set_manifest, snapshot, user_folder, write_asset)  # asset, good: the same fixtures
 
 
 # ------------------------------------------------------------- symbolic links and ..
