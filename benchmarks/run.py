@@ -28,11 +28,12 @@ from benchmarks import realtime as RT  # noqa: E402
 from benchmarks import large_rig as LR  # noqa: E402
 from benchmarks import report as R  # noqa: E402
 from benchmarks import objects as O  # noqa: E402
+from benchmarks import startup as SU  # noqa: E402
 from benchmarks import suite as S  # noqa: E402
 from benchmarks import viewer_bench as VB  # noqa: E402
 
 SECTIONS = ["assets", "realtime", "viewer", "speed", "plenpy", "camera_count", "scaling", "memory", "stability", "error_vs_time",
-            "hci", "codecs", "objects", "corpus", "cluster", "large_rig"]
+            "hci", "codecs", "objects", "corpus", "cluster", "large_rig", "startup"]
 # the Blender corpus (benchmarks/corpus_bench.py) renders for about an hour on a fresh cache: asked for by name
 OPT_IN = {"corpus"}
 GOALS = {
@@ -68,6 +69,13 @@ GOALS = {
     "viewer_first_image_s": ("<=", 3.0),
     "play_fps_512": (">=", 10.0),
     "play_db_vs_full": ("<=", 0.5),
+    # start-up after lfplay warmup (startup.py)
+    "startup_play_vs_info": ("<=", 2.5),
+    "startup_play_full_vs_info": ("<=", 2.5),
+    "startup_eval_overhead_vs_info": ("<=", 2.5),
+    "startup_help_vs_numpy": ("<=", 3.0),
+    "startup_play_help_vs_numpy": ("<=", 3.0),
+    "startup_compiles_after_warmup": ("<=", 0.0),
 }
 
 
@@ -110,7 +118,7 @@ def main(argv=None) -> int:
     funcs = {"assets": S.prepare_assets, "realtime": RT.section, "viewer": VB.section, "speed": S.speed, "plenpy": S.plenpy_section, "camera_count": S.camera_count,
              "scaling": S.scaling, "memory": S.memory, "stability": S.stability, "error_vs_time": S.error_vs_time,
              "hci": S.hci_rows, "codecs": S.codecs, "objects": O.objects, "corpus": CB.section,
-             "cluster": _cluster, "large_rig": LR.section}
+             "cluster": _cluster, "large_rig": LR.section, "startup": SU.section}
     import lfplay.playback.state
 
     lfplay.playback.state.warp()  # initialise Warp quietly before anything is timed
@@ -199,6 +207,10 @@ def headline(summary: dict) -> None:
     for key in ("large_rig_cost_ratio", "large_rig_decode_realtime_factor", "large_rig_peak_mb",
                 "large_rig_missing_group_frames"):
         summary[key] = lr.get(key)
+    su = sec.get("startup") or {}
+    for key in ("startup_play_vs_info", "startup_play_full_vs_info", "startup_eval_overhead_vs_info", "startup_help_vs_numpy",
+                "startup_play_help_vs_numpy", "startup_compiles_after_warmup"):
+        summary[key] = su.get(key)
     summary["goals"] = {}
     for key, (op, goal) in GOALS.items():
         v = summary.get(key)

@@ -123,3 +123,24 @@ def test_c_twins_render_the_warp_kernels_frames(twin):
     rgb, _, cov = st.render(pose, k, focus=3.0, alpha=alpha, s=4.0)
     assert missed == 0 and (cov > 0).mean() > 0.3
     np.testing.assert_allclose(out, rgb, atol=1e-4)
+
+
+def test_startup_commands_parse_with_the_cli(tmp_path):
+    """The start-up benchmark's command lines are ones the CLI accepts (a renamed flag would
+    fail the benchmark only when it runs), and its children cache bytecode in the bench cache."""
+    from benchmarks import startup
+    from lfplay.cli.parser import build_parser
+
+    cmds = startup.commands(tmp_path / "anim", tmp_path / "static", tmp_path / "work")
+    assert {"numpy", "warp", "help", "play_help", "info", "play", "play_full", "eval"} <= set(cmds)
+    parser = build_parser()
+    for name in ("info", "info_static", "play", "play_full", "eval"):
+        argv = cmds[name]
+        assert argv[1:3] == ["-m", "lfplay.cli"], name
+        args = parser.parse_args(argv[3:])
+        assert callable(args.func), name
+    assert "--full-search" in cmds["play_full"] and "--full-search" not in cmds["play"]
+    assert (tmp_path / "work" / "one_pose.json").is_file()
+    env = startup._env(tmp_path / "wc", tmp_path / "cache")
+    assert "PYTHONDONTWRITEBYTECODE" not in env and env["WARP_CACHE_PATH"] == str(tmp_path / "wc")
+    assert env["PYTHONPYCACHEPREFIX"].startswith(str(tmp_path / "cache"))
