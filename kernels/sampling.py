@@ -259,6 +259,22 @@ def steepen(x: float, lo: float, hi: float) -> float:
 
 
 @wp.func
+def lower(a: wp.vec3, b: wp.vec3) -> wp.vec3:
+    """Per channel the lower of a and b, a where b is NaN: ``wp.min(a, b)`` for an a that holds
+    no NaN, to the bit, in one compare a channel (``wp.min`` tests both operands for NaN, and
+    the de-ringing range's 16 taps made it the Catmull-Rom fetch's largest cost)."""
+    return wp.vec3(wp.where(b[0] < a[0], b[0], a[0]), wp.where(b[1] < a[1], b[1], a[1]),
+                   wp.where(b[2] < a[2], b[2], a[2]))
+
+
+@wp.func
+def upper(a: wp.vec3, b: wp.vec3) -> wp.vec3:
+    """Per channel the higher of a and b, a where b is NaN (``lower``'s twin for ``wp.max``)."""
+    return wp.vec3(wp.where(b[0] > a[0], b[0], a[0]), wp.where(b[1] > a[1], b[1], a[1]),
+                   wp.where(b[2] > a[2], b[2], a[2]))
+
+
+@wp.func
 def fetch_bicubic_dering(img: Tiles, c: int, u: float, v: float) -> wp.vec3:
     """Catmull-Rom colour at pixel coordinates (u, v) of tile c, clamped at the borders (as
     ``fetch_bicubic``), then clamped per channel to the min and max of the 4x4 texels weighed,
@@ -276,8 +292,8 @@ def fetch_bicubic_dering(img: Tiles, c: int, u: float, v: float) -> wp.vec3:
         for a in range(4):
             t = texel(img, c, yy, wp.clamp(int(x0f) - 1 + a, 0, img.w - 1))
             row += t * wx[a]
-            lo = wp.min(lo, t)
-            hi = wp.max(hi, t)
+            lo = lower(lo, t)
+            hi = upper(hi, t)
         col += row * wy[b]
     col = wp.min(wp.max(col, lo), hi)
     d = hi - lo
