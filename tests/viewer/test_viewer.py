@@ -176,22 +176,38 @@ def _wait_final(s, seq=None, timeout=30.0):
     raise AssertionError("no final frame")
 
 
+def _wait_shown(s, shown, timeout=30.0):
+    """Wait until ``on_frame`` has recorded the final frame of the newest request in ``shown``
+    (entries whose first item is ``latest_request`` read in ``on_frame``). The session publishes
+    a frame (``latest``, ``latest_request``) before it calls ``on_frame`` with it, so
+    ``_wait_final`` may return while that call is still to come; once it is recorded, no
+    further call comes until the next submit."""
+    seq = s._seq - 1
+    end = time.time() + timeout
+    while time.time() < end:
+        if any(r["final"] and r["seq"] >= seq for r, *_ in list(shown)):
+            return seq
+        time.sleep(0.01)
+    raise AssertionError("on_frame was not called with the final frame")
+
+
 def test_session_previews_while_moving_then_refines(assets):
     player = lfplay.open(assets["anim"])
     frames = []
     with Session(player, 64, 48, 40.0, focus="depth", preview_scale=0.25, refine_after=0.05,
-                 on_frame=lambda f, st: frames.append((f.rgb.shape, s.latest_request["stage"]))) as s:
+                 on_frame=lambda f, st: frames.append((s.latest_request, f.rgb.shape))) as s:
         s.wait(s.submit(Pose((0, 0, 3)), 0.0))
         _wait_final(s)
         for i in range(5):
             s.submit(Pose((0.005 * i, 0, 3)), 0.0, preview=True)
         s.wait()
         frame, req = _wait_final(s)
+        _wait_shown(s, frames)
         stats = s.latest()[1]
         assert frame.rgb.shape == (48, 64, 3) and req["stage"] == "full"
-        assert ((12, 16, 3), "preview") in frames  # previews at a quarter of the size
+        assert ((12, 16, 3), "preview") in [(shape, r["stage"]) for r, shape in frames]  # a quarter of the size
         # at rest: the fast pass (seeded by the last refined frame), then the full search
-        stages = [st for _, st in frames]
+        stages = [r["stage"] for r, _ in frames]
         last = len(stages) - 1 - stages[::-1].index("preview")
         assert stages[last + 1:] == ["fast", "full"] and stats.refined >= 2
         # the final refinement is the newest pose, at full size: Player.render's full search
@@ -261,24 +277,24 @@ def test_session_refinement_improves_toward_the_full_frame(assets):
     player = lfplay.open(assets["anim"])
     shown = []
     with Session(player, 96, 72, 40.0, focus="depth", preview_scale=0.25, refine_after=0.05,
-                 on_frame=lambda f, st: shown.append((s.latest_request["stage"], f.rgb))) as s:
+                 on_frame=lambda f, st: shown.append((s.latest_request, f.rgb))) as s:
         s.wait(s.submit(Pose((0.02, 0.01, 3)), 0.0))
-        _wait_final(s)
+        _wait_shown(s, shown)  # every pass of the first request shown before the list is cleared
         shown.clear()
         pose = Pose((-0.01, -0.005, 3.01))
-        s.submit(pose, 0.0, preview=True)
-        _wait_final(s)
-        near_shown = list(shown)
+        near_seq = s.submit(pose, 0.0, preview=True)
+        _wait_shown(s, shown)
+        near_shown = [(r["seq"], r["stage"], rgb) for r, rgb in shown]
         # seeded from far away the fast pass would search most pixels anyway: straight to the full search
         far = Pose((0.3, 0.1, 2.9))
         shown.clear()
-        s.submit(far, 0.0, preview=True)
-        _wait_final(s)
-        assert [st for st, _ in shown] == ["preview", "full"]
+        far_seq = s.submit(far, 0.0, preview=True)
+        _wait_shown(s, shown)
+        assert [(r["seq"], r["stage"]) for r, _ in shown] == [(far_seq, "preview"), (far_seq, "full")]
     full = player.render(pose, 96, 72, 40.0, focus="depth", coarse=False).rgb
-    assert [st for st, _ in near_shown] == ["preview", "fast", "full"]
+    assert [(sq, st) for sq, st, _ in near_shown] == [(near_seq, "preview"), (near_seq, "fast"), (near_seq, "full")]
     up = [np.kron(rgb, np.ones((full.shape[0] // rgb.shape[0], full.shape[1] // rgb.shape[1], 1), np.float32))
-          if rgb.shape != full.shape else rgb for _, rgb in near_shown]
+          if rgb.shape != full.shape else rgb for _, _, rgb in near_shown]
     errs = [float(np.mean((u - full) ** 2)) for u in up]
     print("refinement MSE against the full frame:", errs)
     assert errs[0] > errs[1] > errs[2] == 0.0
