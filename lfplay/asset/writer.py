@@ -375,12 +375,16 @@ class AssetWriter:
         validate_folder(self.tmp)
 
 
-def validate_folder(folder: Path) -> None:
+def validate_folder(folder: Path, *, frames: bool = True) -> None:
     """Open an asset folder as a reader would (manifest, files, first frame, a reference, the
-    depth proxies); ``lfplay.Error`` where any of it is not valid."""
+    depth proxies); ``lfplay.Error`` where any of it is not valid. ``frames=False``: the
+    manifest and its files only (no image decoded)."""
     from lfplay.asset.reader import read_asset
 
     a = read_asset(folder)
+    if not frames:
+        a.files.close()
+        return
     if not a.is_video:
         a.load_color(0)
         a.load_depth(0)
@@ -390,13 +394,20 @@ def validate_folder(folder: Path) -> None:
     a.files.close()
 
 
+# manifest fields that say how to play an asset, not how to read its frames: an update of only
+# these (``lfplay tune``'s) checks the new manifest without decoding the frames again
+FRAME_FREE_FIELDS = frozenset({"focus", "focus_distance", "depth_aperture"})
+
+
 def update_manifest(path, fields: dict) -> None:
     """Set top-level ``fields`` of the asset's manifest, atomically: a copy of the asset
     (its files hard-linked where the file system allows: an asset's files are never written
     in place, only replaced with the whole folder) with the new manifest is checked as a
     reader would (``validate_folder``) and swapped into place by ``commit_folder`` (what
     ``guard_replace`` allows), so a reader or a kill at any moment sees the old asset or the
-    new one, and a bad value replaces nothing. Symbolic links inside the asset are refused."""
+    new one, and a bad value replaces nothing. Symbolic links inside the asset are refused.
+    Where every file was hard-linked and ``fields`` are FRAME_FREE_FIELDS, the check reads the
+    manifest and its files without decoding a frame."""
     from lfplay.asset.outputs import real_target
     from lfplay.asset.reader import read_asset
 
@@ -408,6 +419,7 @@ def update_manifest(path, fields: dict) -> None:
     tmp = temp_name(out, "writing")
     if tmp.exists():
         shutil.rmtree(tmp)
+    copied = False
     try:
         for root, dirs, files in os.walk(out):
             rel = Path(root).relative_to(out)
@@ -423,10 +435,13 @@ def update_manifest(path, fields: dict) -> None:
                     os.link(src, dst)
                 except OSError:
                     shutil.copy2(src, dst)
+                    copied = True
         manifest.update(fields)
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1))
         try:
-            validate_folder(tmp)
+            # the frames are the valid asset's own files (hard links) and these fields do not
+            # change how they are read: the manifest is checked, no image decoded again
+            validate_folder(tmp, frames=copied or not set(fields) <= FRAME_FREE_FIELDS)
         except Error as e:
             raise Error(f"{out}: the updated manifest is not valid, nothing was replaced "
                         f"({str(e).replace(str(tmp), 'new asset')})") from None

@@ -222,7 +222,7 @@ def test_lfplay_tune_prints_the_candidates_and_updates_the_asset_atomically(synt
     now = (a / MANIFEST).read_text()
     import lfplay.asset.writer as W
 
-    def broken(folder):
+    def broken(folder, **kw):
         raise Error(f"{folder}: broken on purpose")
 
     monkeypatch.setattr(W, "validate_folder", broken)
@@ -240,3 +240,49 @@ def test_lfplay_tune_prints_the_candidates_and_updates_the_asset_atomically(synt
     assert main(["tune", str(a)]) == 2
     err = capsys.readouterr().err
     assert "focus.distance" in err and "Traceback" not in err
+
+
+def test_a_manifest_update_decodes_frames_only_where_they_could_have_changed(synthetic, tmp_path, monkeypatch):
+    """``update_manifest`` of the tune's fields over hard-linked files checks the manifest alone;
+    where a file had to be copied, or another field changes, the frames are decoded too, and a
+    broken copy still replaces nothing."""
+    import os
+
+    import lfplay.asset.writer as W
+
+    a = tmp_path / "a"
+    shutil.copytree(synthetic, a)
+    seen = []
+    real = W.validate_folder
+
+    def spy(folder, **kw):
+        seen.append(kw.get("frames", True))
+        return real(folder, **kw)
+
+    monkeypatch.setattr(W, "validate_folder", spy)
+    W.update_manifest(a, {"focus_distance": 0.7})
+    assert seen == [False] and read_asset(a).manifest["focus_distance"] == 0.7
+    W.update_manifest(a, {"focus_distance": 0.8, "fps": 12.0})
+    assert seen == [False, True] and read_asset(a).manifest["fps"] == 12.0
+
+    def no_link(src, dst):
+        raise OSError("no hard links here")
+
+    monkeypatch.setattr(os, "link", no_link)
+    W.update_manifest(a, {"focus_distance": 0.9})
+    assert seen == [False, True, True] and read_asset(a).manifest["focus_distance"] == 0.9
+    # a copied frame file that does not decode: the update replaces nothing
+    before = (a / MANIFEST).read_text()
+    real_copy = shutil.copy2
+
+    def bad_copy(src, dst, **kw):
+        real_copy(src, dst, **kw)
+        if str(src).endswith(".png") and "color" in os.path.basename(str(src)):
+            with open(dst, "r+b") as f:
+                f.truncate(64)
+
+    monkeypatch.setattr(shutil, "copy2", bad_copy)
+    with pytest.raises(Error, match="nothing was replaced"):
+        W.update_manifest(a, {"focus_distance": 1.1})
+    assert (a / MANIFEST).read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a"]
