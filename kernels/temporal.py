@@ -30,6 +30,13 @@ starts from the previous frame's depth reprojected to the new pose.
   pixel searched.
   The grid rule keeps the frame's quality (the tests hold it to the single pass) while a
   quarter of the pixels search.
+* A frame with no last one (``render_single``), coarse to fine in three passes: phase 4 the
+  pixels of rows and columns that are multiples of 4, each searched in full; phase 5 the
+  coarse grid's other pixels, phase 3 the rest, each seeded by the grid of the pass before
+  (``from_grid``: spacing 4, then 2): where its two or four neighbours there found a surface at
+  depths that agree to the bracket's width, it refines their mean (its nearest camera marching
+  up to the bracket first: a thin surface between them is not lost); where all found none, its
+  nearest cameras confirm none; else it searches in full.
 
 One kernel per rig kind (planar, sphere) from the kind's surface and lookup, and
   for planar rigs on the CPU its run form (``render_depth_prior_runs``: a thread per run of
@@ -51,7 +58,7 @@ from .search import Search, bisect_crossing, depth_sign, march_t, search_camera
 
 wp.set_module_options({"enable_backward": False})
 
-# phase 3: how many of a grid-seeded pixel's nearest cameras march from the bracket's start up to
+# phases 5 and 3: how many of a grid-seeded pixel's nearest cameras march from the bracket's start up to
 # its seed bracket (``seeded_depth``'s ``front``). LFPLAY_FRONT_MARCH sets it (profiling)
 FRONT_MARCH = wp.constant(int(os.environ.get("LFPLAY_FRONT_MARCH", "1")))
 
@@ -161,8 +168,28 @@ def behind(o: wp.vec3, d: wp.vec3, t: float, c: int, pos: wp.array(dtype=wp.vec3
 @wp.func
 def in_pass(phase: int, i: int, j: int) -> bool:
     """Whether pixel (i, j) is rendered in ``phase``: 0 every pixel; 1 the coarse grid's (even
-    rows and columns); 2 and 3 the others."""
-    return phase == 0 or ((i % 2 == 0 and j % 2 == 0) == (phase == 1))
+    rows and columns); 2 and 3 the others; 4 the coarser grid's (rows and columns that are
+    multiples of 4); 5 the coarse grid's others."""
+    on2 = i % 2 == 0 and j % 2 == 0
+    if phase == 0:
+        return True
+    if phase == 1:
+        return on2
+    if phase == 4:
+        return i % 4 == 0 and j % 4 == 0
+    if phase == 5:
+        return on2 and not (i % 4 == 0 and j % 4 == 0)
+    return not on2
+
+
+@wp.func
+def grid_corners(i: int, j: int, step: int) -> wp.vec4i:
+    """(i0, i1, j0, j1): the rows and columns of the grid of spacing ``step`` around pixel
+    (i, j) (i0 = i1 on a grid row, j0 = j1 on a grid column): its two or four grid
+    neighbours, or itself."""
+    i0 = i - i % step
+    j0 = j - j % step
+    return wp.vec4i(i0, i0 + wp.where(i % step != 0, step, 0), j0, j0 + wp.where(j % step != 0, step, 0))
 
 
 @wp.func
@@ -170,30 +197,45 @@ def grid_status(status: wp.array2d(dtype=wp.int8), i: int, j: int) -> int:
     """The status that the two or four coarse-grid pixels around pixel (i, j) (off the grid)
     all share, as the first pass left them; -1 where they differ or a grid pixel lies past the
     frame (``grid_mean``'s neighbours)."""
-    i0 = i - i % 2
-    j0 = j - j % 2
-    i1 = i0 + 2 * (i % 2)
-    j1 = j0 + 2 * (j % 2)
-    if i1 >= status.shape[0] or j1 >= status.shape[1]:
+    g = grid_corners(i, j, 2)
+    if g[1] >= status.shape[0] or g[3] >= status.shape[1]:
         return -1
-    s00 = int(status[i0, j0])
-    if s00 != int(status[i0, j1]) or s00 != int(status[i1, j0]) or s00 != int(status[i1, j1]):
+    s00 = int(status[g[0], g[2]])
+    if s00 != int(status[g[0], g[3]]) or s00 != int(status[g[1], g[2]]) or s00 != int(status[g[1], g[3]]):
         return -1
     return s00
 
 
 @wp.func
-def grid_mean(out_t: wp.array2d(dtype=float), i: int, j: int, width: float) -> float:
-    """The mean t of the coarse-grid pixels around pixel (i, j) (``grid_status``'s, inside the
+def surface_class(st: int) -> int:
+    """1 for a pixel status that found a surface (0 refined, 1 full search, 4 from the grid),
+    3 for one that found none (2 confirmed, 3 full search, 6 from the grid)."""
+    return wp.where(st == 2 or st == 3 or st == 6, 3, 1)
+
+
+@wp.func
+def grid_class(status: wp.array2d(dtype=wp.int8), i: int, j: int, step: int) -> int:
+    """``surface_class`` that the two or four pixels of the grid of spacing ``step`` around
+    pixel (i, j) all share; -1 where they differ or one lies past the frame."""
+    g = grid_corners(i, j, step)
+    if g[1] >= status.shape[0] or g[3] >= status.shape[1]:
+        return -1
+    s00 = surface_class(int(status[g[0], g[2]]))
+    if (s00 != surface_class(int(status[g[0], g[3]])) or s00 != surface_class(int(status[g[1], g[2]]))
+            or s00 != surface_class(int(status[g[1], g[3]]))):
+        return -1
+    return s00
+
+
+@wp.func
+def grid_mean(out_t: wp.array2d(dtype=float), i: int, j: int, width: float, step: int) -> float:
+    """The mean t of the pixels of the grid of spacing ``step`` around pixel (i, j) (inside the
     frame) where their depths agree to ``width`` (no edge between them); -1 where they do not."""
-    i0 = i - i % 2
-    j0 = j - j % 2
-    i1 = i0 + 2 * (i % 2)
-    j1 = j0 + 2 * (j % 2)
-    a = out_t[i0, j0]
-    b = out_t[i0, j1]
-    c = out_t[i1, j0]
-    e = out_t[i1, j1]
+    g = grid_corners(i, j, step)
+    a = out_t[g[0], g[2]]
+    b = out_t[g[0], g[3]]
+    c = out_t[g[1], g[2]]
+    e = out_t[g[1], g[3]]
     lo = wp.min(wp.min(a, b), wp.min(c, e))
     hi = wp.max(wp.max(a, b), wp.max(c, e))
     if not (lo > 0.0) or hi > lo * (1.0 + width):
@@ -219,7 +261,7 @@ def from_coarse(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float
         return wp.vec2(0.0, -1.0)
     if sg != 0 or t0 >= FAR_DEPTH:
         return wp.vec2(0.0, -1.0)
-    tm = grid_mean(out_t, i, j, width)
+    tm = grid_mean(out_t, i, j, width, 2)
     if tm < 0.0:
         return wp.vec2(0.0, -1.0)
     if wp.abs(tm - t0) > width * t0 or tm < t_lo or tm > t_hi:
@@ -229,19 +271,20 @@ def from_coarse(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float
 
 @wp.func
 def from_grid(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float), i: int, j: int,
-              width: float) -> wp.vec2:
-    """(t0, sky) seed of a pixel off the coarse grid in a frame with no last frame to seed it
-    (phase 3), from its two or four grid neighbours as the first pass's full search left them:
-    where every one found a surface (status 1) and their depths agree to ``width`` (no edge
-    between them), their mean t0 and sky 0 (the pixel refines it in the narrow bracket); where
-    every one found none (status 3), FAR_DEPTH and sky 1 (its nearest cameras confirm none);
-    else FAR_DEPTH and sky 0: the pixel runs the full search."""
-    sg = grid_status(status, i, j)
+              width: float, step: int) -> wp.vec2:
+    """(t0, sky) seed of a pixel off the grid of spacing ``step`` in a frame with no last frame
+    to seed it (phases 5 and 3), from its two or four neighbours on that grid as the passes
+    before left them (each searched in full, or refined from the coarser grid's seed): where
+    every one found a surface and their depths agree to ``width`` (no edge between them), their
+    mean t0 and sky 0 (the pixel refines it in the narrow bracket); where every one found none,
+    FAR_DEPTH and sky 1 (its nearest cameras confirm none); else FAR_DEPTH and sky 0: the pixel
+    runs the full search."""
+    sg = grid_class(status, i, j, step)
     if sg == 3:
         return wp.vec2(FAR_DEPTH, 1.0)
     if sg != 1:
         return wp.vec2(FAR_DEPTH, 0.0)
-    tm = grid_mean(out_t, i, j, width)
+    tm = grid_mean(out_t, i, j, width, step)
     if tm < 0.0:
         return wp.vec2(FAR_DEPTH, 0.0)
     return wp.vec2(tm, 0.0)
@@ -362,8 +405,8 @@ def _make_pixel(fam, surface, k_hook, blend_hook):
         front = int(0)
         if phase == 2:
             sd = from_coarse(status, out_t, i, j, t0, sky_prev, width, t_lo, t_hi)
-        elif phase == 3:
-            g = from_grid(status, out_t, i, j, width)
+        elif phase == 3 or phase == 5:
+            g = from_grid(status, out_t, i, j, width, wp.where(phase == 5, 4, 2))
             t0 = g[0]
             sky_prev = int(g[1])
             front = FRONT_MARCH
@@ -453,7 +496,7 @@ def _make_runs(fam, occlusion: bool, module: str):
         bi, jb = wp.tid()
         i = band_row(view, bi)
         js = run_span(jb, span, out_rgb.shape[1])
-        if js[0] < js[1] and not (phase == 1 and i % 2 == 1):
+        if js[0] < js[1] and not ((phase == 1 or phase == 5) and i % 2 == 1) and not (phase == 4 and i % 4 != 0):
             lists = planar.run_lists(rig, view, i, js[0], js[1], wp.clamp(sp.cams, 1, 4), alpha, s)
             for j in range(js[0], js[1]):
                 if in_pass(phase, i, j):

@@ -36,6 +36,11 @@ BRACKET = 0.04
 REFINE_STEPS = 4
 # pixels a thread of the planar run-form kernel renders (kernels/temporal.py _make_runs)
 RUN_SPAN = 32
+# a frame with no last one starts from the grid of every 4th row and column where its short
+# side has at least this many pixels, else from every 2nd: the first grid keeps at least 128
+# samples across (a seeded pixel's neighbours are then as near in angle as at 256 pixels from
+# every 2nd; a sparser first grid lost detail between its samples, e.g. strings of small lights)
+COARSER_SIDE = 512
 
 
 @dataclass
@@ -144,9 +149,11 @@ class TemporalDepth:
         rig = state.rig if kind == "plane" else state.lookup(alpha)[1]
         # two passes wherever a last frame seeds this one (the grid's pixels, then the rest from
         # them): on a new asset frame too, whose grid pixels confirm their priors against its own
-        # depth before the rest take their mean; with no last frame, on a planar rig, the grid's
-        # full search and the rest seeded by it (``render_single``'s coarse to fine)
-        phases = ((1, 2) if self.coarse and seeded else (1, 3) if self.coarse and self.first_coarse and kind == "plane"
+        # depth before the rest take their mean; with no last frame, on a planar rig, coarse to
+        # fine (``render_single``'s): the coarser grid's full search, the coarse grid's other
+        # pixels seeded by it, the rest seeded by the coarse grid
+        first = (4, 5, 3) if min(h, w) >= COARSER_SIDE else (1, 3)
+        phases = ((1, 2) if self.coarse and seeded else first if self.coarse and self.first_coarse and kind == "plane"
                   else (0,))
         run = kind == "plane" and state.run_form  # the state's choice (the CPU's): a thread per run
         # of pixels, the cameras listed once a run (the same frames)
@@ -175,13 +182,16 @@ class TemporalDepth:
 def render_single(state, pose: Pose, k: Intrinsics, *, alpha: float, s: float, search: SearchSettings,
                   threads=None, bracket: float = BRACKET, steps: int = REFINE_STEPS):
     """(rgb, depth, coverage) of one depth-focused frame with no last frame to seed it, coarse to
-    fine: the pixels of even rows and columns (a quarter) run the full search, then each other
-    pixel whose two or four grid neighbours found a surface at depths that agree to ``bracket``
-    refines their mean in that narrow bracket (its nearest camera marching up to the bracket
-    first, so that a thin surface in front of it is not lost), one whose neighbours all found
-    none has that confirmed by its nearest cameras, and the rest (edges between the
-    neighbours) run the full search (``kernels/temporal.py``, phase 3). The blend is the full
-    one. Where ``TemporalDepth.supports`` says no, ``state.render(..., focus="depth")``."""
+    fine: the pixels of rows and columns that are multiples of 4 (a sixteenth) run the full
+    search; then the other pixels of even rows and columns (three sixteenths), then the rest,
+    each seeded by the grid before it (a frame under COARSER_SIDE pixels on its short side
+    starts from the even rows and columns, a quarter): a pixel whose two or four neighbours on that grid found
+    a surface at depths that agree to ``bracket`` refines their mean in that narrow bracket (its
+    nearest camera marching up to the bracket first, so that a thin surface in front of it is
+    not lost), one whose neighbours all found none has that confirmed by its nearest cameras,
+    and the rest (edges between the neighbours) run the full search (``kernels/temporal.py``,
+    phases 4, 5, 3). The blend is the full one. Where ``TemporalDepth.supports`` says no,
+    ``state.render(..., focus="depth")``."""
     if not (TemporalDepth.supports(state, search) and state.surface.kind == "plane"):
         return state.render(pose, k, focus="depth", alpha=alpha, s=s, search=search, threads=threads)
     return TemporalDepth(bracket, steps).render(state, pose, k, alpha=alpha, s=s, search=search, threads=threads)

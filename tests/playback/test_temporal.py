@@ -64,6 +64,29 @@ def test_seeded_frames_match_the_full_render_along_a_head_path(lf):
         assert psnr(fast[0], gt) >= psnr(full[0], gt) - 0.5
 
 
+def test_a_large_first_frame_starts_from_the_coarser_grid(lf):
+    """A frame with no last one and a short side of COARSER_SIDE pixels or more: a sixteenth of
+    its pixels search in full (every 4th row and column), the rest seeded level by level, and it
+    stays within MIN_DB_VS_FULL of the full search and within 0.5 dB of it against the truth."""
+    from lfplay.playback.temporal import COARSER_SIDE
+
+    rig, st, sp = lf
+    k = Intrinsics.from_fov(COARSER_SIDE, COARSER_SIDE, 30.0)
+    kw = dict(alpha=1.5 * st.spacing, s=4.0, search=sp)
+    pose = head_path(3)[2]
+    tm = TemporalDepth()
+    fast = tm.render(st, pose, k, **kw)
+    full = st.render(pose, k, focus="depth", **kw)
+    assert 1 / 16 <= tm.stats.full_fraction < 0.25 and tm.stats.coarse_fraction == 0.0
+    assert np.isfinite(fast[0]).all() and psnr(fast[0], full[0]) >= MIN_DB_VS_FULL
+    gt = synthetic.shoot(Camera(pose, k))[0]
+    assert psnr(fast[0], gt) >= psnr(full[0], gt) - 0.5
+    # the smaller frame starts from every 2nd row and column
+    small = TemporalDepth()
+    small.render(st, pose, Intrinsics.from_fov(COARSER_SIDE // 2, COARSER_SIDE // 2, 30.0), **kw)
+    assert small.stats.full_fraction >= 0.25
+
+
 def _bars(cam, shift=0.0):
     """(rgb, distance along the ray, bar mask) of a textured plane z=0 behind thin vertical
     bars at z=0.6, each 0.02 wide: about 1.3 pixels in the captures and 1.4 in K's view (so
