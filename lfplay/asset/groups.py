@@ -311,6 +311,10 @@ class Geometry:
         for g in asset.groups:
             self.group_of[g.cameras] = g.index
         self.centres = np.array([self.points[g.cameras].mean(axis=0) for g in asset.groups])
+        # the points about their mean, and their squared norms (``_distances``)
+        self._mid = self.points.mean(axis=0)
+        self._rel = self.points - self._mid
+        self._rel2 = np.einsum("ci,ci->c", self._rel, self._rel)
         self.groups = len(asset.groups)
         cams = asset.cameras
         self._pos = np.array([c.pose.position for c in cams], np.float64)
@@ -321,6 +325,14 @@ class Geometry:
         self._one_rot = bool(np.abs(self._rot - self._rot[:1]).max() < 1e-12)
         self._parallel = self._one_rot and bool(np.abs(self._k - self._k[:1]).max() == 0.0) and bool(
             np.ptp(self._pos_cam[:, 2]) <= 1e-12 * max(1.0, float(np.abs(self._pos_cam).max())))
+
+    def _distances(self, x: np.ndarray) -> np.ndarray:
+        """(P, C) distances from each point of ``x`` (P, 3) to each camera's surface point, from
+        one matrix product (|a - b|^2 = |a|^2 + |b|^2 - 2 a.b, about the points' mean, where the
+        cancellation costs far less than the selection's margins): no (P, C, 3) array."""
+        r = x - self._mid
+        d2 = np.einsum("pi,pi->p", r, r)[:, None] + self._rel2[None, :] - 2.0 * (r @ self._rel.T)
+        return np.sqrt(np.maximum(d2, 0.0))
 
     @staticmethod
     def _pixels(k, n: int):
@@ -426,7 +438,7 @@ class Geometry:
         pm = o + (p[:, -1] - o) * frac[:, None]
         s = self.surface
         xm = pm - np.outer((pm - s.origin) @ s.normal, s.normal)  # the foot on the rig plane
-        dm = np.linalg.norm(self.points[None, :, :] - xm[:, None, :], axis=2)  # (rays, C)
+        dm = self._distances(xm)  # (rays, C)
         nm = np.argmin(dm, axis=1)
         nd = len(p[0])
         own = self._sees(p.reshape(-1, 3), np.repeat(nm, nd)).reshape(len(p), nd).any(axis=1)
@@ -474,7 +486,7 @@ class Geometry:
         pad = 0.5 * gap.reshape(-1)
         reach = radius + pad
         take = np.zeros(len(self.points), bool)
-        dist = np.linalg.norm(self.points[None, :, :] - x[:, None, :], axis=2)  # (rays, C)
+        dist = self._distances(x)  # (rays, C)
         take |= (dist <= reach[:, None]).any(axis=0)
         near = np.argmin(dist, axis=1)
         take[near] = True
