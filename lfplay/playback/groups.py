@@ -30,6 +30,8 @@ With every group reached the state is the single-stream asset's, camera for came
 from __future__ import annotations
 
 import math
+import threading
+import weakref
 from collections import OrderedDict
 from types import SimpleNamespace
 
@@ -42,6 +44,7 @@ from lfplay.asset.group_stream import DEFAULT_GROUP_CACHE_MB, GroupStream
 from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose, matrix_to_quat
+from lfplay.parallel import run_tasks
 from lfplay.playback import crossval
 from lfplay.playback.sphere import FALLBACK_REACH
 
@@ -51,6 +54,11 @@ PREFETCH_RAYS = 9  # rays a side of the predicted views' selection (a hint: the 
 PREFETCH_SAMPLES = 3  # predicted poses whose groups are worked out (``_predicted_needs``)
 BRACKET_SAMPLES = 6  # depths of the depth search's bracket the fallback cameras are found for
 MAX_STATES = 2  # kernel states kept (a second eye's, the loop fade's frame 0): each holds a copy of its groups' tiles
+POOL_BUFFERS = MAX_STATES + 2  # tile buffers kept for reuse (``GroupedFrames._buffers``)
+
+
+def _claimed():  # the owner of a buffer taken while its state is built: never free
+    return True
 
 
 class GroupedFrames:
@@ -82,6 +90,8 @@ class GroupedFrames:
         self._ref: dict = {}
         self._last = None  # (t, pose) of the last render: the head's velocity
         self.missing_frames = 0
+        self._pool: list = []  # tile buffers (``_buffers``)
+        self._pool_lock = threading.Lock()
 
     # ------------------------------------------------------------------------ streams
     def _stream(self, depth: bool) -> GroupStream:
@@ -99,6 +109,8 @@ class GroupedFrames:
             self.stream = None
         self._states.clear()
         self._ref.clear()
+        with self._pool_lock:
+            self._pool.clear()
 
     # ---------------------------------------------------------------------- selection
     def reach(self, alpha: float) -> float:
@@ -230,21 +242,57 @@ class GroupedFrames:
         return st
 
     def _make(self, used: list[int], got: dict, depth: bool):
-        """A kernel state of the cameras of groups ``used`` (in camera order) from their tiles."""
+        """A kernel state of the cameras of groups ``used`` (in camera order) from their tiles,
+        copied (on the band threads) into tile buffers that no live state holds (``_buffers``)."""
         a = self.asset
         idx = np.sort(np.concatenate([a.groups[g].cameras for g in used]))
         w, h = a.tile
-        colour = np.empty((len(idx), h, w, 3), np.uint8)
-        dep = np.empty((len(idx), h, w), np.float32) if depth and a.depth_files is not None else None
-        for g in used:
+        entry = self._buffers(len(idx), h, w, bool(depth and a.depth_files is not None))
+        colour = entry["colour"][:len(idx)]
+        dep = None if entry["depth"] is None else entry["depth"][:len(idx)]
+
+        def fill(q):
+            g = used[q]
             pos = np.searchsorted(idx, a.groups[g].cameras)
-            colour[pos] = got[g].color
-            if dep is not None:
-                dep[pos] = got[g].depth
+            for j, p in enumerate(pos):
+                colour[p] = got[g].color[j]
+                if dep is not None:
+                    dep[p] = got[g].depth[j]
+
+        run_tasks(fill, len(used))
         sub = SimpleNamespace(surface=a.surface, cameras=[a.cameras[i] for i in idx], proxies=a.proxies,
                               load_proxy_depth=a.load_proxy_depth, path=a.path)
         atlas = ColourAtlas(colour.reshape(len(idx) * h, w, 3), len(idx), 1, h, w, str(a.path))
-        return self.build(sub, atlas, None if dep is None else KernelDepth(dep), self.player.device)
+        try:
+            st = self.build(sub, atlas, None if dep is None else KernelDepth(dep), self.player.device)
+        except BaseException:
+            entry["owner"] = None
+            raise
+        entry["owner"] = weakref.ref(st)
+        return st
+
+    def _buffers(self, n: int, h: int, w: int, depth: bool) -> dict:
+        """Tile buffers for a state of ``n`` cameras: {"colour": (N, h, w, 3) uint8, "depth":
+        (N, h, w) float32 or None, "owner"}, N >= n, from the pool where no live state holds
+        one (its ``owner`` gone), else new. A view's buffers are that many megabytes: taking
+        them from the pool spares the page faults of fresh memory on every frame, and the pool
+        keeps no more buffers than the states that may be alive (MAX_STATES, the one being
+        built, the reference state)."""
+        with self._pool_lock:
+            free = [e for e in self._pool if (e["owner"] is None or e["owner"]() is None)
+                    and (e["depth"] is not None) == depth and e["colour"].shape[1:3] == (h, w)]
+            fit = [e for e in free if len(e["colour"]) >= n]
+            if fit:
+                e = min(fit, key=lambda e: len(e["colour"]))
+            else:
+                if free:  # too small: replaced by a larger one
+                    self._pool = [x for x in self._pool if x is not free[0]]
+                e = {"colour": np.empty((n, h, w, 3), np.uint8),
+                     "depth": np.empty((n, h, w), np.float32) if depth else None, "owner": None}
+                if len(self._pool) < POOL_BUFFERS:
+                    self._pool.append(e)
+            e["owner"] = _claimed
+            return e
 
     def reference_state(self, depth: bool):
         """The state the capture's one-off choices are made from (noise estimate, depth

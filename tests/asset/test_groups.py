@@ -124,6 +124,40 @@ def test_seek_equals_sequential(assets):
         rnd.close()
 
 
+def test_tile_buffers_are_reused_only_once_their_state_is_gone(assets, monkeypatch):
+    """The per-frame states' tile buffers come back from the pool, but never one that a live
+    state still reads: a state held across later frames keeps its tiles, and the frames equal
+    those of a player that allocates every buffer anew."""
+    import lfplay.playback.groups as PG
+
+    g, _, _ = assets
+    poses = [Pose.look_at([0.03 * np.sin(i), 0.01 * i - 0.02, 3.0], [0, 0, 0], [0, 1, 0]) for i in range(g.frames)]
+    p = Player(g)
+    try:
+        frames = [p.render(q, 32, 32, focus="depth", t=i / 24).rgb for i, q in enumerate(poses)]
+        gf = p._grouped
+        held = next(iter(gf._states.values()))  # a state that stays alive from here on
+        before = held._colour_atlas.atlas.copy()
+        for i, q in enumerate(poses * 2):
+            p.render(q, 32, 32, focus="depth", t=(i % g.frames) / 24)
+        assert np.array_equal(held._colour_atlas.atlas, before)
+        assert 0 < len(gf._pool) <= PG.POOL_BUFFERS
+        owners = [e["owner"]() for e in gf._pool if e["owner"] is not None]
+        assert any(o is held for o in owners)
+        bases = {id(e["colour"]) for e in gf._pool}
+        assert len(bases) == len(gf._pool)
+    finally:
+        p.close()
+    monkeypatch.setattr(PG, "POOL_BUFFERS", 0)  # every buffer new
+    fresh = Player(g)
+    try:
+        for i, q in enumerate(poses):
+            assert np.array_equal(fresh.render(q, 32, 32, focus="depth", t=i / 24).rgb, frames[i])
+        assert fresh._grouped._pool == []
+    finally:
+        fresh.close()
+
+
 def test_late_group_falls_back_to_nearest_decoded_cameras(assets, monkeypatch):
     g, _, _ = assets
     p = Player(g, realtime=True, group_wait=0.05)
