@@ -412,6 +412,8 @@ TABLE_KEYS = [
     ("viewer_first_image_s", "s"), ("play_fps_512", "fps"), ("play_db_vs_full", "dB"),
     ("large_rig_cost_ratio", "x"), ("large_rig_decode_realtime_factor", "x"), ("large_rig_peak_mb", "MB"),
     ("large_rig_missing_group_frames", "frames"),
+    ("startup_play_vs_info", "x"), ("startup_play_full_vs_info", "x"), ("startup_eval_overhead_vs_info", "x"),
+    ("startup_help_vs_numpy", "x"), ("startup_play_help_vs_numpy", "x"), ("startup_compiles_after_warmup", "modules"),
 ]
 
 
