@@ -138,12 +138,13 @@ def cache_key(**kw) -> str:
 
 
 def store_aperture(path) -> None:
-    """Store the depth-mode aperture in a cached capture that has none (what ``lfplay capture``
-    does after capturing: ``tune_focus(..., focus=False)``), so that playback timings include no
-    cross-validation."""
+    """Store the depth-mode aperture and the colour's noise estimate in a cached capture that
+    has not both (what ``lfplay capture`` does after capturing: ``tune_focus(..., focus=False)``),
+    so that playback timings include neither cross-validation nor the estimate."""
     from lfplay.playback.player import tune_focus
 
-    if "depth_aperture" not in json.loads((Path(path) / "lightfield.json").read_text(encoding="utf-8")):
+    m = json.loads((Path(path) / "lightfield.json").read_text(encoding="utf-8"))
+    if "depth_aperture" not in m or "noise_sigma" not in m:
         tune_focus(path, focus=False)
 
 

@@ -402,6 +402,12 @@ def depth_aperture_field(rec, w: str) -> None:
         number(v, f"{w}.scores[{i}]", lo=0.0)
 
 
+def noise_sigma_field(v, w: str) -> float:
+    """The manifest's ``noise_sigma`` (``lfplay.playback.noise.estimate_sigma`` of the capture's
+    colour, stored by ``lfplay.playback.player.tune_focus``): a finite number in [0, 1]."""
+    return number(v, w, lo=0.0, hi=1.0)
+
+
 def distance_range(r, w: str) -> tuple[float, float]:
     """[near, far]: two positive finite distances, near < far (a manifest's ``focus_range``)."""
     if not isinstance(r, list) or len(r) != 2:

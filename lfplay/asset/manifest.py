@@ -53,7 +53,8 @@ def check_optional(m: dict, where: str, frames: int) -> None:
     ``focus_distance`` a positive finite number, ``focus`` (the chosen focus plane,
     ``lfplay.validate.focus_field``), ``focus_range`` (the distances it is searched over,
     ``lfplay.validate.distance_range``), ``depth_aperture`` (the chosen depth-mode aperture,
-    ``lfplay.validate.depth_aperture_field``), ``probes`` (``lfplay.validate.probes_field``)."""
+    ``lfplay.validate.depth_aperture_field``), ``noise_sigma`` (the colour's estimated noise,
+    ``lfplay.validate.noise_sigma_field``), ``probes`` (``lfplay.validate.probes_field``)."""
     if m.get("focus_distance") is not None:
         V.number_field(m, "focus_distance", where, positive=True)
     if m.get("focus") is not None:
@@ -62,6 +63,8 @@ def check_optional(m: dict, where: str, frames: int) -> None:
         V.distance_range(m["focus_range"], f"{where}.focus_range")
     if m.get("depth_aperture") is not None:
         V.depth_aperture_field(m["depth_aperture"], f"{where}.depth_aperture")
+    if m.get("noise_sigma") is not None:
+        V.noise_sigma_field(m["noise_sigma"], f"{where}.noise_sigma")
     if m.get("probes") is not None:
         V.probes_field(m["probes"], f"{where}.probes", frames)
 

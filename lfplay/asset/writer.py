@@ -396,7 +396,7 @@ def validate_folder(folder: Path, *, frames: bool = True) -> None:
 
 # manifest fields that say how to play an asset, not how to read its frames: an update of only
 # these (``lfplay tune``'s) checks the new manifest without decoding the frames again
-FRAME_FREE_FIELDS = frozenset({"focus", "focus_distance", "depth_aperture"})
+FRAME_FREE_FIELDS = frozenset({"focus", "focus_distance", "depth_aperture", "noise_sigma"})
 
 
 def update_manifest(path, fields: dict) -> None:

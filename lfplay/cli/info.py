@@ -68,6 +68,9 @@ def describe_asset(path) -> str:
         lines.append(f"depth-mode aperture: {ap['radius']:g} camera spacings, exponent {ap['exponent']:g} "
                      f"({ap['method']} on {len(ap.get('cameras', []))} held-out cameras)" if isinstance(ap, dict)
                      else "depth-mode aperture: none stored (chosen on the first depth render; lfplay tune stores it)")
+        sg = m.get("noise_sigma")
+        lines.append(f"colour noise: sigma {sg:.4g} of full scale (stored)" if isinstance(sg, (int, float))
+                     else "colour noise: none stored (estimated on the first depth render; lfplay tune stores it)")
     pr = m.get("probes")
     if isinstance(pr, dict):  # light probes
         grid = pr.get("grid").get("shape") if isinstance(pr.get("grid"), dict) else None

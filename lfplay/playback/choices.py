@@ -1,6 +1,7 @@
 """A capture's one-off choices, made from its own data once and kept: the default focus plane
 (read from the manifest, ``lfplay.playback.focus``), the colour's noise (``lfplay.playback.noise``,
-which sets depth mode's Catmull-Rom weight) and depth mode's aperture (the manifest's stored
+which sets depth mode's Catmull-Rom weight: the manifest's stored ``noise_sigma``, else
+estimated on the first depth frame) and depth mode's aperture (the manifest's stored
 ``depth_aperture``, else cross-validated on the first depth frame, ``lfplay.playback.crossval``).
 
 ``CaptureChoices`` is the Player's part that makes them; it reads the Player's ``asset``,
@@ -25,6 +26,12 @@ def stored_aperture(asset) -> dict | None:
     with per-camera depth, else None."""
     rec = asset.manifest.get("depth_aperture")
     return dict(rec) if isinstance(rec, dict) and asset.has_depth else None
+
+
+def stored_sigma(asset) -> float | None:
+    """The manifest's ``noise_sigma`` (checked when the asset was read), else None."""
+    v = asset.manifest.get("noise_sigma")
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
 
 class CaptureChoices:
@@ -61,7 +68,8 @@ class CaptureChoices:
 
     @property
     def noise_sigma(self) -> float:
-        """Estimated noise deviation of the asset's colour (``lfplay.playback.noise``), from the
+        """Estimated noise deviation of the asset's colour (``lfplay.playback.noise``): the
+        manifest's ``noise_sigma`` where ``tune_focus`` stored one (no estimate), else from the
         first frame that playback loaded with depth (frame 0 when none was yet)."""
         if self._noise_sigma is None:
             self._sigma_of(self._first_state())

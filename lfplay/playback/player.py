@@ -19,7 +19,7 @@ from lfplay.errors import Error
 from lfplay.geometry.camera import Intrinsics
 from lfplay.geometry.pose import Pose, StereoRig, matrix_to_quat
 from lfplay.parallel import cancel_when, current_cancel, default_threads, eye_pool, reserve
-from lfplay.playback.choices import CaptureChoices, stored_aperture
+from lfplay.playback.choices import CaptureChoices, stored_aperture, stored_sigma
 from lfplay.playback.sphere import default_pose as sphere_default_pose
 from lfplay.playback.settings import DEFAULT, RenderSettings
 from lfplay.playback.settings import FIELDS as SETTING_FIELDS
@@ -98,7 +98,9 @@ class Player(CaptureChoices):
         self._cache: OrderedDict[int, object] = OrderedDict()
         self._cache_size = max(1, int(cache_frames))
         self._lock = threading.Lock()
-        self._noise_sigma = None  # estimate_sigma of the first frame loaded with depth
+        # the manifest's stored estimate (``tune_focus``), else estimate_sigma of the first frame
+        # loaded with depth
+        self._noise_sigma = stored_sigma(asset)
         # the manifest's stored choice (``tune_focus``), else crossval.choose of the first frame
         # rendered in depth mode
         self._depth_aperture = stored_aperture(asset)
@@ -445,26 +447,33 @@ class Player(CaptureChoices):
 def tune_focus(path, *, device: str | None = None, progress=None, focus: bool = True) -> dict:
     """Choose the default focus plane of the asset at ``path`` by cross-validation
     (``Player.choose_focus``) and, where it has per-camera depth, the depth-mode aperture
-    (``Player.choose_depth_aperture``), and store them in its manifest (``focus`` and
-    ``focus_distance``, ``depth_aperture``) through ``lfplay.asset.writer.update_manifest``:
-    atomically, the old asset kept whole on any error. ``focus=False``: the aperture alone (a
-    capture, whose default focus comes from its depth). Returns the stored records:
-    {"focus": ... or None, "depth_aperture": ... or None}."""
+    (``Player.choose_depth_aperture``) and the colour's noise (``Player.noise_sigma``, which
+    sets depth mode's resampling), and store them in its manifest (``focus`` and
+    ``focus_distance``, ``depth_aperture``, ``noise_sigma``) through
+    ``lfplay.asset.writer.update_manifest``:
+    atomically, the old asset kept whole on any error. ``focus=False``: the aperture and the
+    noise alone (a capture, whose default focus comes from its depth). Returns the stored
+    records: {"focus": ... or None, "depth_aperture": ... or None, "noise_sigma": ... or None}."""
     from lfplay.asset.writer import update_manifest
 
     player = open(path, device=device)
     try:
         rec = player.choose_focus(progress) if focus else None
         ap = player.choose_depth_aperture() if player.asset.has_depth else None
+        # the colour's noise, estimated afresh (what depth playback's resampling reads)
+        player._noise_sigma = None
+        sigma = float(player.noise_sigma) if player.asset.has_depth else None
     finally:
         player.close()
         player.asset.files.close()
     fields = {} if rec is None else {"focus": rec, "focus_distance": rec["distance"]}
     if ap is not None:
         fields["depth_aperture"] = ap
+    if sigma is not None:
+        fields["noise_sigma"] = sigma
     if fields:
         update_manifest(player.asset.path, fields)
-    return {"focus": rec, "depth_aperture": ap}
+    return {"focus": rec, "depth_aperture": ap, "noise_sigma": sigma}
 
 
 def open(path, *, realtime: bool = False, device: str | None = None) -> Player:  # noqa: A001 - the public name is lfplay.open

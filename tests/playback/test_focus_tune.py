@@ -154,6 +154,42 @@ def test_the_depth_aperture_is_stored_and_a_player_searches_none(with_depth, tmp
     assert np.array_equal(f.rgb, untuned.render(pose, 32, 32, focus="depth", **kw).rgb)
 
 
+def test_the_noise_estimate_is_stored_and_a_player_estimates_none(with_depth, tmp_path, monkeypatch):
+    """``tune_focus`` stores the colour's noise estimate that an untuned Player would make on
+    its first depth render; a Player of the tuned asset makes none, and renders the same."""
+    import lfplay.playback.choices as choices_mod
+
+    a = tmp_path / "a"
+    shutil.copytree(with_depth, a)
+    untuned = lfplay.open(a)
+    sigma = untuned.noise_sigma
+    pose = untuned.default_pose
+    want = untuned.render(pose, 32, 32, focus="depth").rgb
+    recs = tune_focus(a, focus=False)
+    assert recs["noise_sigma"] == pytest.approx(sigma, rel=1e-12, abs=0.0)
+    assert json.loads((a / MANIFEST).read_text())["noise_sigma"] == recs["noise_sigma"]
+
+    def no_estimate(*_a, **_k):
+        raise AssertionError("a Player estimated the noise")
+
+    monkeypatch.setattr(choices_mod, "estimate_sigma", no_estimate)
+    player = lfplay.open(a)
+    assert player.noise_sigma == recs["noise_sigma"]
+    assert np.array_equal(player.render(pose, 32, 32, focus="depth").rgb, want)
+
+
+@pytest.mark.parametrize("value,message", [(-0.1, "noise_sigma"), (1.5, "noise_sigma"), ("0.01", "noise_sigma"),
+                                           (float("nan"), "noise_sigma")])
+def test_the_noise_estimate_is_validated_when_read(with_depth, tmp_path, value, message):
+    a = tmp_path / "a"
+    shutil.copytree(with_depth, a)
+    m = json.loads((a / MANIFEST).read_text())
+    m["noise_sigma"] = value
+    (a / MANIFEST).write_text(json.dumps(m))
+    with pytest.raises(Error, match=message):
+        read_asset(a)
+
+
 @pytest.mark.parametrize("field,value,message", [
     ("radius", 0.0, "depth_aperture.radius"), ("radius", "2", "depth_aperture.radius"),
     ("exponent", -1.0, "depth_aperture.exponent"), ("method", "guess", "depth_aperture.method"),
