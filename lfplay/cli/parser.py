@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
              c.cmd_import)
     sp.add_argument("format", choices=("transforms", "hci", "stanford", "grid"), help="source format")
     sp.add_argument("src", help="transforms.json (or its folder), HCI scene folder, Stanford archive folder, or a "
-                                "folder of RR_CC.png sub-aperture images (grid)")
+                                "folder of RR_CC.png sub-aperture images or of n x n views numbered row by row (grid)")
     sp.add_argument("--out", required=True, help="asset folder to write")
     sp.add_argument("--holdout", action="append", default=None, metavar="CAM",
                     help="keep a camera out as a reference view: grid 'ROW,COL', a camera name, or an index "

@@ -1,5 +1,7 @@
-"""Plain grids of sub-aperture images: a folder of ``RR_CC.png`` (row, column), as Lytro
-decoders and many light-field tools write them, with no calibration at all."""
+"""Plain grids of sub-aperture images with no calibration at all: a folder of ``RR_CC.png``
+(row, column), as Lytro decoders and many light-field tools write them, or of views numbered
+in row-major order (``input_Cam000.png`` .. ``input_Cam080.png``, the HCI benchmark's and
+EPINET's naming, without the benchmark's ``parameters.cfg``)."""
 
 from __future__ import annotations
 
@@ -25,6 +27,9 @@ from lfplay.importers.common import (
 
 # RR_CC.png (also .jpg/.jpeg/.tif), optionally after a prefix shared by every file (view_02_03.png)
 _GRID_NAME = re.compile(r"(.*?)(\d+)_(\d+)\.(png|jpe?g|tiff?)$", re.IGNORECASE)
+
+# NNN.png after a prefix shared by every file (input_Cam000.png): n x n views in row-major order
+_INDEX_NAME = re.compile(r"(.*?)(\d+)\.(png|jpe?g|tiff?)$", re.IGNORECASE)
 
 GRID_SPACING_M = 0.01  # assumed distance between neighbouring views (the files record none)
 GRID_FOV_Y_DEG = 40.0  # assumed vertical field of view
@@ -69,8 +74,13 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
                 raise Error(f"{src}: {found[rc].name} and {f.name} are both view row {rc[0]}, column {rc[1]}")
             found[rc] = f
             prefixes.add(m.group(1))
+    how = "RR_CC"
     if not found:
-        raise Error(f"{src}: no sub-aperture images (expected files named RR_CC.png, e.g. 00_00.png .. 08_08.png)")
+        found, prefixes = _indexed(src)
+        how = "numbered"
+    if not found:
+        raise Error(f"{src}: no sub-aperture images (expected files named RR_CC.png, e.g. 00_00.png .. 08_08.png, "
+                    "or n x n views numbered in row-major order, e.g. input_Cam000.png .. input_Cam080.png)")
     if len(prefixes) > 1:
         raise Error(f"{src}: the images have different name prefixes ({', '.join(sorted(map(repr, prefixes))[:4])}); "
                     "expected one grid of RR_CC.png")
@@ -103,7 +113,8 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
     surface, name, resid, fit = fit_surface([cams[i] for i in keep], "plane")
     report = ImportReport("grid", str(src), surface=name, residual=resid, fit=fit)
     report.notes += [
-        f"{len(rows)}x{len(cols)} views; assumed parallel cameras {sp:g} m apart (--spacing), row 0 at the top",
+        f"{len(rows)}x{len(cols)} views" + (" (numbered files taken in row-major order)" if how == "numbered" else "")
+        + f"; assumed parallel cameras {sp:g} m apart (--spacing), row 0 at the top",
         f"assumed vertical field of view {fov:g} degrees (--fov); the folder records none",
         f"views taken as rectified to a plane {z0:.4g} m in front of the rig (shifted sensors: zero disparity "
         f"there, {GRID_INFINITY_DISPARITY * w:.3g} px at infinity)",
@@ -122,3 +133,34 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
             "resolution": [w, h]}
     return _write(out, report, cams, surface, images, depths, hold, spec, focus=focus,
                   extra={"grid": {"zero_disparity_m": float(z0)}})
+
+
+def _indexed(src: Path) -> tuple[dict, set]:
+    """({(row, column): file}, {prefix}) of a folder of views numbered in row-major order, one
+    shared prefix, indices contiguous from 0 or 1, a square number of them (n x n: the file
+    names give no row length otherwise); ({}, set()) where the folder holds no numbered images.
+    ``lfplay.Error`` where numbered images are there but do not form such a grid."""
+    num = {}
+    prefixes = set()
+    for f in sorted(src.iterdir()):
+        m = _INDEX_NAME.fullmatch(f.name)
+        if m and f.is_file():
+            k = int(m.group(2))
+            if k in num:
+                raise Error(f"{src}: {num[k].name} and {f.name} are both view {k}")
+            num[k] = f
+            prefixes.add(m.group(1))
+    if not num:
+        return {}, set()
+    if len(prefixes) > 1:
+        raise Error(f"{src}: the numbered images have different name prefixes "
+                    f"({', '.join(sorted(map(repr, prefixes))[:4])}); expected one grid of views")
+    first = min(num)
+    n = int(round(len(num) ** 0.5))
+    if first not in (0, 1) or sorted(num) != list(range(first, first + len(num))):
+        raise Error(f"{src}: the numbered views are not contiguous from 0 or 1 (found {len(num)} from {first} to "
+                    f"{max(num)})")
+    if n * n != len(num) or n < 2:
+        raise Error(f"{src}: {len(num)} numbered views do not form a square grid (n x n in row-major order); "
+                    "name them RR_CC.png to give rows and columns")
+    return {divmod(k - first, n): f for k, f in num.items()}, prefixes

@@ -93,7 +93,9 @@ def read_hci_config(folder) -> HCIScene:
     folder = Path(folder)
     cfgp = folder / "parameters.cfg"
     if not cfgp.is_file():
-        raise Error(f"{folder}: not an HCI scene folder (no parameters.cfg)")
+        hint = ("; its views without calibration (EPINET's format): lfplay import grid"
+                if folder.is_dir() and any(folder.glob("input_Cam*.png")) else "")
+        raise Error(f"{folder}: not an HCI scene folder (no parameters.cfg){hint}")
     cp = configparser.ConfigParser()
     try:
         cp.read_string(V.read_text(cfgp, kind="config"))  # size checked first (lfplay.limits)

@@ -613,6 +613,33 @@ def test_import_grid_of_sub_aperture_images(capsys, tmp_path):
     refused(capsys, "--spacing", "import", "grid", src, "--out", tmp_path / "g2.lf", "--spacing", "-1")
 
 
+def test_import_grid_of_views_numbered_in_row_major_order(capsys, tmp_path):
+    """EPINET's format (HCI's file names, no parameters.cfg): n x n numbered views, row-major;
+    the hci importer points there; numbered views that form no square grid are refused."""
+    src = tmp_path / "epinet"
+    src.mkdir()
+    rng = np.random.default_rng(1)
+    views = [rng.random((8, 8, 3)) for _ in range(9)]
+    for k, v in enumerate(views):
+        write_png(src / f"input_Cam{k:03d}.png", v)
+    refused(capsys, "lfplay import grid", "import", "hci", src, "--out", tmp_path / "h.lf")
+    rc, out, err = cli(capsys, "import", "grid", src, "--out", tmp_path / "g.lf", "--holdout", "1,2", "--depth", "none")
+    assert rc == 0, err
+    assert "row-major" in out
+    a = read_asset(tmp_path / "g.lf")
+    assert a.references[0].name == "cam_01_02" and len(a.cameras) == 8
+    # view k is row k // 3, column k % 3: column to the right is +x, row down is -y
+    cam = {c.name: c for c in a.cameras}
+    assert cam["cam_00_02"].pose.position[0] > cam["cam_00_00"].pose.position[0]
+    assert cam["cam_02_00"].pose.position[1] < cam["cam_00_00"].pose.position[1]
+    got = a.load_color(0)[[c.name for c in a.cameras].index("cam_02_01")]
+    assert np.abs(got - views[7]).max() < 1 / 255 + 1e-6
+    (src / "input_Cam008.png").unlink()
+    refused(capsys, "square grid", "import", "grid", src, "--out", tmp_path / "g2.lf")
+    write_png(src / "input_Cam009.png", views[0])
+    refused(capsys, "contiguous", "import", "grid", src, "--out", tmp_path / "g2.lf")
+
+
 def test_hci_says_it_needs_every_view_and_holdout_numbers_are_explicit(capsys, tmp_path):
     hci = tmp_path / "hci"
     hci.mkdir()
