@@ -180,6 +180,7 @@ _nearest_masked = _family.nearest_masked
 K_LIST = 16
 B_LIST = 32
 _vec_k_i = wp.types.vector(length=K_LIST, dtype=wp.int32)
+_vec_b_f = wp.types.vector(length=B_LIST, dtype=wp.float32)
 _vec_b_i = wp.types.vector(length=B_LIST, dtype=wp.int32)
 
 
@@ -343,10 +344,14 @@ def listed_blend(rig: PlanarRig, colour: Tiles, dep: wp.array3d(dtype=float), bl
     cams = rig.cams
     alpha2 = alpha * alpha * (1.0 + APERTURE2_SLACK)
     dmin = float(alpha)
+    dist = _vec_b_f()
     for q in range(bl.n):
         c = bl.c[q]
+        dq = float(alpha)
         if distance2(cams, c, x) < alpha2:
-            dmin = wp.min(dmin, distance(cams, c, x))
+            dq = distance(cams, c, x)
+            dmin = wp.min(dmin, dq)
+        dist[q] = dq
     # (weighted colour, weight) of the cameras that see p (those behind their own depth do not
     # count here: no colour is read for them)
     acc = wp.vec4(0.0)
@@ -354,9 +359,7 @@ def listed_blend(rig: PlanarRig, colour: Tiles, dep: wp.array3d(dtype=float), bl
         c = bl.c[q]
         # the tests as continues: the sums change only at the body's end, so no branch of a
         # nested test carries a copy of them
-        if not (distance2(cams, c, x) < alpha2):
-            continue
-        dd = distance(cams, c, x)
+        dd = dist[q]
         if not (dd < alpha):
             continue
         wt = aperture_weight(dd, dmin, alpha, s)
