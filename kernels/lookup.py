@@ -87,20 +87,24 @@ CamMask = wp.types.vector(length=MASK_WORDS, dtype=wp.int32)
 def insert_nearest(kc: wp.vec4i, kd: wp.vec4, c: int, dd: float, kmax: int) -> tuple[wp.vec4i, wp.vec4]:
     """The kmax (<= 4) nearest so far (cameras kc at distances kd, nearest first; ties: lower
     index) with camera c at distance dd added where it belongs."""
+    # loops of constant length, so that every index is a constant once unrolled (no vector is
+    # indexed at run time, which would keep both in memory)
     pos = int(kmax)
-    for q in range(kmax):
-        if pos == kmax and (dd < kd[q] or (dd == kd[q] and c < kc[q])):
+    for q in range(4):
+        if q < kmax and pos == kmax and (dd < kd[q] or (dd == kd[q] and c < kc[q])):
             pos = q
     oc = kc
     od = kd
     if pos < kmax:
-        q = kmax - 1
-        while q > pos:
-            od[q] = od[q - 1]
-            oc[q] = oc[q - 1]
-            q -= 1
-        od[pos] = dd
-        oc[pos] = c
+        for m in range(3):  # the entries after pos move one place down, the last first
+            q = 3 - m
+            if q < kmax and q > pos:
+                od[q] = od[q - 1]
+                oc[q] = oc[q - 1]
+        for q in range(4):
+            if q == pos:
+                od[q] = dd
+                oc[q] = c
     return oc, od
 
 
