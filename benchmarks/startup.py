@@ -52,8 +52,11 @@ def _env(warp_cache: Path, cache: Path) -> dict:
 
 
 def _entries(warp_cache: Path) -> set:
-    """The kernel modules in a Warp cache folder (one folder per compiled module and hash)."""
-    return {p.name for p in warp_cache.iterdir()} if warp_cache.is_dir() else set()
+    """The compiled kernel modules in a Warp cache folder (one folder per module and hash, under
+    a folder per Warp version where WARP_CACHE_PATH names the root)."""
+    if not warp_cache.is_dir():
+        return set()
+    return {str(p.relative_to(warp_cache)) for p in warp_cache.rglob("*") if p.is_dir() and p.name.startswith("wp_")}
 
 
 def _run(args: list, env: dict, what: str) -> float:

@@ -141,6 +141,10 @@ def test_startup_commands_parse_with_the_cli(tmp_path):
         assert callable(args.func), name
     assert "--full-search" in cmds["play_full"] and "--full-search" not in cmds["play"]
     assert (tmp_path / "work" / "one_pose.json").is_file()
+    (tmp_path / "wc" / "1.20.1" / "wp_lfplay.kernels.fill_0123abc").mkdir(parents=True)
+    (tmp_path / "wc" / "1.20.1" / "wp_lfplay.kernels.fill_0123abc" / "x.o").write_bytes(b"")
+    assert startup._entries(tmp_path / "wc") == {"1.20.1/wp_lfplay.kernels.fill_0123abc"}
+    assert startup._entries(tmp_path / "wc" / "1.20.1") == {"wp_lfplay.kernels.fill_0123abc"}
     env = startup._env(tmp_path / "wc", tmp_path / "cache")
     assert "PYTHONDONTWRITEBYTECODE" not in env and env["WARP_CACHE_PATH"] == str(tmp_path / "wc")
     assert env["PYTHONPYCACHEPREFIX"].startswith(str(tmp_path / "cache"))
