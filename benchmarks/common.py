@@ -137,7 +137,7 @@ def cache_key(**kw) -> str:
     return hashlib.sha1(s.encode()).hexdigest()[:10]
 
 
-def store_aperture(path) -> None:
+def store_choices(path) -> None:
     """Store the depth-mode aperture and the colour's noise estimate in a cached capture that
     has not both (what ``lfplay capture`` does after capturing: ``tune_focus(..., focus=False)``),
     so that playback timings include neither cross-validation nor the estimate."""

@@ -38,7 +38,7 @@ def rig_asset(ctx):
         capture("occlusion", rig, out, spp=spp, reference_spp=ref_spp, progress=False)
         info["capture_s"] = round(time.perf_counter() - t0, 1)
         ctx.log(f"  captured {out.name} in {info['capture_s']} s")
-    C.store_aperture(out)  # as lfplay capture does: playback cross-validates nothing
+    C.store_choices(out)  # as lfplay capture does: playback cross-validates nothing
     return out, info
 
 

@@ -37,8 +37,6 @@ import sys
 import time
 from pathlib import Path
 
-from lfplay.eval.evaluate import evaluate
-
 # the first frame's pose of a one-frame play (inside the demo rig, looking at its scene)
 _ONE_POSE = {"keyframes": [{"t": 0.0, "position": [0.0, 0.0, 1.5], "orientation": [1.0, 0.0, 0.0, 0.0]}]}
 
@@ -118,6 +116,8 @@ def run(anim: Path, static: Path, work: Path, cache: Path, cold: bool, rounds: i
     new = sorted(_entries(warp_cache) - before)
     ev = json.loads((work / "eval.json").read_text())
     # eval renders a view once to warm up, then its default repeats, each timed (the median in its JSON)
+    from lfplay.eval.evaluate import evaluate
+
     repeats = inspect.signature(evaluate).parameters["repeats"].default
     render_s = sum(r["ms"] for r in ev["rows"]) * (repeats + 1) / 1e3
     eval_overhead = [max(0.0, t - render_s) for t in times["eval"]]

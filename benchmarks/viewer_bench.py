@@ -276,7 +276,7 @@ def animated_asset(cache: Path, log=print) -> Path:
         capture("animated", rig, out, spp=21, frames=24, references=False, progress=False, codec="h264", crf=18,
                 pix_fmt="yuv444p")
         log(f"  captured {out.name} in {time.perf_counter() - t0:.0f} s")
-    C.store_aperture(out)  # as lfplay capture does: playback cross-validates nothing
+    C.store_choices(out)  # as lfplay capture does: playback cross-validates nothing
     return out
 
 

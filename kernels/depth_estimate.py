@@ -151,6 +151,28 @@ def band_cost(
 # The guided filter in four passes, two running means each (clipped windows, one thread per
 # row or column); the per-pixel steps (p g; a and b; a g + b) where a pass reads or writes.
 @wp.func
+def window_count(k: int, r: int, n: int) -> float:
+    """Texels in the window [k - r, k + r] clipped to [0, n - 1]."""
+    return float(wp.min(k + r, n - 1) - wp.max(k - r, 0) + 1)
+
+
+@wp.func
+def first_sums(x: wp.array3d(dtype=float), y: wp.array3d(dtype=float), d: int, k: int, r: int,
+               rows: int) -> tuple[float, float]:
+    """The sums of x and y over the first window [0, r] of row k (``rows`` 1) or of column k
+    (``rows`` 0), clipped to it: where ``slide_rows`` / ``slide_cols`` start."""
+    n = wp.where(rows != 0, x.shape[2], x.shape[1])
+    sx = float(0.0)
+    sy = float(0.0)
+    for q in range(wp.min(r, n - 1) + 1):
+        i = wp.where(rows != 0, k, q)
+        j = wp.where(rows != 0, q, k)
+        sx += x[d, i, j]
+        sy += y[d, i, j]
+    return sx, sy
+
+
+@wp.func
 def slide_rows(x: wp.array3d(dtype=float), y: wp.array3d(dtype=float), d: int, i: int, j: int, r: int, sx: float,
                sy: float) -> tuple[float, float]:
     """The running sums sx, sy of row i of x and y over [j - r, j + r] (clipped to the row)
@@ -213,9 +235,7 @@ def box_rows_pg(p: wp.array3d(dtype=float), g: wp.array2d(dtype=float), r: int, 
         acc += x
         acg += xg
     for j in range(w):
-        lo = wp.max(j - r, 0)
-        hi = wp.min(j + r, w - 1)
-        cnt = float(hi - lo + 1)
+        cnt = window_count(j, r, w)
         mp[d, i, j] = acc / cnt
         mpg[d, i, j] = acg / cnt
         jn = j + r + 1
@@ -244,15 +264,9 @@ def box_cols_ab(tp: wp.array3d(dtype=float), tpg: wp.array3d(dtype=float), mg: w
     filter's a = cov / (var + eps) and b = mean p - a mean g per pixel; one thread per column."""
     d, j = wp.tid()
     h = tp.shape[1]
-    acc = float(0.0)
-    acg = float(0.0)
-    for i in range(wp.min(r, h - 1) + 1):
-        acc += tp[d, i, j]
-        acg += tpg[d, i, j]
+    acc, acg = first_sums(tp, tpg, d, j, r, 0)
     for i in range(h):
-        lo = wp.max(i - r, 0)
-        hi = wp.min(i + r, h - 1)
-        cnt = float(hi - lo + 1)
+        cnt = window_count(i, r, h)
         m = acc / cnt
         mpg = acg / cnt
         cov = mpg - mg[i, j] * m
@@ -268,15 +282,9 @@ def box_rows_2(a: wp.array3d(dtype=float), b: wp.array3d(dtype=float), r: int, m
     """Row means over [j - r, j + r] of a and b, one thread per row."""
     d, i = wp.tid()
     w = a.shape[2]
-    acc = float(0.0)
-    acb = float(0.0)
-    for j in range(wp.min(r, w - 1) + 1):
-        acc += a[d, i, j]
-        acb += b[d, i, j]
+    acc, acb = first_sums(a, b, d, i, r, 1)
     for j in range(w):
-        lo = wp.max(j - r, 0)
-        hi = wp.min(j + r, w - 1)
-        cnt = float(hi - lo + 1)
+        cnt = window_count(j, r, w)
         ma[d, i, j] = acc / cnt
         mb[d, i, j] = acb / cnt
         acc, acb = slide_rows(a, b, d, i, j, r, acc, acb)
@@ -288,15 +296,9 @@ def box_cols_out(ta: wp.array3d(dtype=float), tb: wp.array3d(dtype=float), g: wp
     """Column means of the row means ``ta`` / ``tb``, then the filtered output mean a * g + mean b."""
     d, j = wp.tid()
     h = ta.shape[1]
-    acc = float(0.0)
-    acb = float(0.0)
-    for i in range(wp.min(r, h - 1) + 1):
-        acc += ta[d, i, j]
-        acb += tb[d, i, j]
+    acc, acb = first_sums(ta, tb, d, j, r, 0)
     for i in range(h):
-        lo = wp.max(i - r, 0)
-        hi = wp.min(i + r, h - 1)
-        cnt = float(hi - lo + 1)
+        cnt = window_count(i, r, h)
         out[d, i, j] = (acc / cnt) * g[i, j] + acb / cnt
         acc, acb = slide_cols(ta, tb, d, i, j, r, acc, acb)
 

@@ -193,20 +193,6 @@ def grid_corners(i: int, j: int, step: int) -> wp.vec4i:
 
 
 @wp.func
-def grid_status(status: wp.array2d(dtype=wp.int8), i: int, j: int) -> int:
-    """The status that the two or four coarse-grid pixels around pixel (i, j) (off the grid)
-    all share, as the first pass left them; -1 where they differ or a grid pixel lies past the
-    frame (``grid_mean``'s neighbours)."""
-    g = grid_corners(i, j, 2)
-    if g[1] >= status.shape[0] or g[3] >= status.shape[1]:
-        return -1
-    s00 = int(status[g[0], g[2]])
-    if s00 != int(status[g[0], g[3]]) or s00 != int(status[g[1], g[2]]) or s00 != int(status[g[1], g[3]]):
-        return -1
-    return s00
-
-
-@wp.func
 def surface_class(st: int) -> int:
     """1 for a pixel status that found a surface (0 refined, 1 full search, 4 from the grid),
     3 for one that found none (2 confirmed, 3 full search, 6 from the grid)."""
@@ -214,15 +200,23 @@ def surface_class(st: int) -> int:
 
 
 @wp.func
-def grid_class(status: wp.array2d(dtype=wp.int8), i: int, j: int, step: int) -> int:
-    """``surface_class`` that the two or four pixels of the grid of spacing ``step`` around
-    pixel (i, j) all share; -1 where they differ or one lies past the frame."""
+def grid_shared(status: wp.array2d(dtype=wp.int8), i: int, j: int, step: int, by_class: int) -> int:
+    """The status (``by_class``: its ``surface_class``) that the two or four pixels of the grid
+    of spacing ``step`` around pixel (i, j) all share, as the passes before left them; -1 where
+    they differ or one lies past the frame (``grid_mean``'s neighbours)."""
     g = grid_corners(i, j, step)
     if g[1] >= status.shape[0] or g[3] >= status.shape[1]:
         return -1
-    s00 = surface_class(int(status[g[0], g[2]]))
-    if (s00 != surface_class(int(status[g[0], g[3]])) or s00 != surface_class(int(status[g[1], g[2]]))
-            or s00 != surface_class(int(status[g[1], g[3]]))):
+    s00 = int(status[g[0], g[2]])
+    s01 = int(status[g[0], g[3]])
+    s10 = int(status[g[1], g[2]])
+    s11 = int(status[g[1], g[3]])
+    if by_class != 0:
+        s00 = surface_class(s00)
+        s01 = surface_class(s01)
+        s10 = surface_class(s10)
+        s11 = surface_class(s11)
+    if s00 != s01 or s00 != s10 or s00 != s11:
         return -1
     return s00
 
@@ -254,7 +248,7 @@ def from_coarse(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float
     where all found no surface and the last frame found none here either (no surface
     splatted, a direction splatted: sky_prev), none: (t_hi, 6); else status -1, the pixel
     searches itself."""
-    sg = grid_status(status, i, j)
+    sg = grid_shared(status, i, j, 2, 0)
     if sg == 2:
         if sky_prev == 1 and t0 >= FAR_DEPTH:
             return wp.vec2(t_hi, 6.0)
@@ -279,7 +273,7 @@ def from_grid(status: wp.array2d(dtype=wp.int8), out_t: wp.array2d(dtype=float),
     mean t0 and sky 0 (the pixel refines it in the narrow bracket); where every one found none,
     FAR_DEPTH and sky 1 (its nearest cameras confirm none); else FAR_DEPTH and sky 0: the pixel
     runs the full search."""
-    sg = grid_class(status, i, j, step)
+    sg = grid_shared(status, i, j, step, 1)
     if sg == 3:
         return wp.vec2(FAR_DEPTH, 1.0)
     if sg != 1:

@@ -64,26 +64,15 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
     fov = GRID_FOV_Y_DEG if fov_y_deg is None else float(fov_y_deg)
     if not sp > 0:
         raise Error(f"--spacing: expected a positive distance in metres, got {spacing!r}")
-    found = {}
-    prefixes = set()
-    for f in sorted(src.iterdir()):
-        m = _GRID_NAME.fullmatch(f.name)
-        if m and f.is_file():
-            rc = (int(m.group(2)), int(m.group(3)))
-            if rc in found:
-                raise Error(f"{src}: {found[rc].name} and {f.name} are both view row {rc[0]}, column {rc[1]}")
-            found[rc] = f
-            prefixes.add(m.group(1))
+    found = _scan(src, _GRID_NAME, lambda m: (int(m.group(2)), int(m.group(3))),
+                  lambda rc: f"view row {rc[0]}, column {rc[1]}")
     how = "RR_CC"
     if not found:
-        found, prefixes = _indexed(src)
+        found = _indexed(src)
         how = "numbered"
     if not found:
         raise Error(f"{src}: no sub-aperture images (expected files named RR_CC.png, e.g. 00_00.png .. 08_08.png, "
                     "or n x n views numbered in row-major order, e.g. input_Cam000.png .. input_Cam080.png)")
-    if len(prefixes) > 1:
-        raise Error(f"{src}: the images have different name prefixes ({', '.join(sorted(map(repr, prefixes))[:4])}); "
-                    "expected one grid of RR_CC.png")
     limits.check("cameras", len(found), f"{src}: image count")
     rows = sorted({r for r, _ in found})
     cols = sorted({c for _, c in found})
@@ -135,26 +124,34 @@ def import_grid(src, out, holdout=(), *, spacing: float | None = None, fov_y_deg
                   extra={"grid": {"zero_disparity_m": float(z0)}})
 
 
-def _indexed(src: Path) -> tuple[dict, set]:
-    """({(row, column): file}, {prefix}) of a folder of views numbered in row-major order, one
-    shared prefix, indices contiguous from 0 or 1, a square number of them (n x n: the file
-    names give no row length otherwise); ({}, set()) where the folder holds no numbered images.
-    ``lfplay.Error`` where numbered images are there but do not form such a grid."""
-    num = {}
+def _scan(src: Path, pattern, key, what) -> dict:
+    """{key(match): file} of the files in ``src`` whose names match ``pattern`` (its group 1 a
+    prefix every one of them must share); ``what(key)`` names a view in the error where two
+    files give the same key."""
+    found = {}
     prefixes = set()
     for f in sorted(src.iterdir()):
-        m = _INDEX_NAME.fullmatch(f.name)
+        m = pattern.fullmatch(f.name)
         if m and f.is_file():
-            k = int(m.group(2))
-            if k in num:
-                raise Error(f"{src}: {num[k].name} and {f.name} are both view {k}")
-            num[k] = f
+            k = key(m)
+            if k in found:
+                raise Error(f"{src}: {found[k].name} and {f.name} are both {what(k)}")
+            found[k] = f
             prefixes.add(m.group(1))
-    if not num:
-        return {}, set()
     if len(prefixes) > 1:
-        raise Error(f"{src}: the numbered images have different name prefixes "
-                    f"({', '.join(sorted(map(repr, prefixes))[:4])}); expected one grid of views")
+        raise Error(f"{src}: the images have different name prefixes ({', '.join(sorted(map(repr, prefixes))[:4])}); "
+                    "expected one grid of views")
+    return found
+
+
+def _indexed(src: Path) -> dict:
+    """{(row, column): file} of a folder of views numbered in row-major order (``_scan``), the
+    indices contiguous from 0 or 1, a square number of them (n x n: the file names give no row
+    length otherwise); {} where the folder holds no numbered images. ``lfplay.Error`` where
+    numbered images are there but do not form such a grid."""
+    num = _scan(src, _INDEX_NAME, lambda m: int(m.group(2)), lambda k: f"view {k}")
+    if not num:
+        return {}
     first = min(num)
     n = int(round(len(num) ** 0.5))
     if first not in (0, 1) or sorted(num) != list(range(first, first + len(num))):
@@ -163,4 +160,4 @@ def _indexed(src: Path) -> tuple[dict, set]:
     if n * n != len(num) or n < 2:
         raise Error(f"{src}: {len(num)} numbered views do not form a square grid (n x n in row-major order); "
                     "name them RR_CC.png to give rows and columns")
-    return {divmod(k - first, n): f for k, f in num.items()}, prefixes
+    return {divmod(k - first, n): f for k, f in num.items()}

@@ -34,6 +34,11 @@ def stored_sigma(asset) -> float | None:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
 
+def _estimate_noise(st) -> float:
+    """``estimate_sigma`` of a kernel state's colour (its depth marking what is a surface)."""
+    return float(estimate_sigma(st.colour_tiles(), st.depth.numpy() if st.has_depth else None))
+
+
 class CaptureChoices:
     """The Player's one-off choices of its capture (module docstring)."""
 
@@ -138,8 +143,12 @@ class CaptureChoices:
 
     def _sigma_of(self, st) -> float:
         """``noise_sigma``, estimated once, from the kernel state ``st`` on the first call."""
-        return self._once("_noise_sigma", lambda: estimate_sigma(st.colour_tiles(),
-                                                                 st.depth.numpy() if st.has_depth else None))
+        return self._once("_noise_sigma", lambda: _estimate_noise(st))
+
+    def estimate_noise(self) -> float:
+        """The colour's noise estimated afresh from the state the capture's choices are made from,
+        whatever the manifest stores (what ``tune_focus`` stores). Does not change ``noise_sigma``."""
+        return _estimate_noise(self._first_state())
 
     def _aperture(self, sp, resample: str, alpha, s, st, spacing: float) -> tuple[float, float]:
         """(alpha, s) of a render: those given, else the defaults (in depth mode, ``sp`` not None,

@@ -460,9 +460,7 @@ def tune_focus(path, *, device: str | None = None, progress=None, focus: bool = 
     try:
         rec = player.choose_focus(progress) if focus else None
         ap = player.choose_depth_aperture() if player.asset.has_depth else None
-        # the colour's noise, estimated afresh (what depth playback's resampling reads)
-        player._noise_sigma = None
-        sigma = float(player.noise_sigma) if player.asset.has_depth else None
+        sigma = player.estimate_noise() if player.asset.has_depth else None
     finally:
         player.close()
         player.asset.files.close()
