@@ -78,6 +78,7 @@ class GroupStream:
         self.peak_bytes = 0  # the most tile bytes held
         self.peak_held = 0  # the most tile and decoder bytes held together
         self.requested: dict = {}  # (group, frame) -> priority, as the last want() asked
+        self.taken: set = set()  # requested (group, frame) delivered and released (``release``)
         self.wanted: dict = {}  # what of it is not decoded yet
         self.current = 0
         self.point = None  # the view's surface point (eviction by distance)
@@ -116,7 +117,8 @@ class GroupStream:
         with self.cv:
             keep = {k: p for k, p in self.requested.items() if k[1] == current and p == 0}
             self.requested = {**requests, **keep}
-            self.wanted = {k: p for k, p in self.requested.items() if k not in self.cache}
+            self.taken = {k for k in self.taken if k in self.requested}
+            self.wanted = {k: p for k, p in self.requested.items() if k not in self.cache and k not in self.taken}
             self.current = current
             self.wants += 1
             for g, _ in self.requested:
@@ -132,25 +134,40 @@ class GroupStream:
                     del self.failed[k]
             self.cv.notify_all()
 
-    def get(self, frame: int, groups, timeout: float | None = None) -> tuple[dict, dict]:
+    def get(self, frame: int, groups, timeout: float | None = None, first: bool = False) -> tuple[dict, dict]:
         """({group: GroupTiles} of ``frame`` decoded within ``timeout`` seconds (None: all of
-        them, however long), {group: Error} of those that failed to decode)."""
+        them, however long), {group: Error} of those that failed to decode); with ``first``,
+        as soon as one of them is decoded or has failed."""
         groups = list(groups)
         deadline = None if timeout is None else time.monotonic() + timeout
         with self.cv:
             while True:
                 got = {g: self.cache[(g, frame)] for g in groups if (g, frame) in self.cache}
                 bad = {g: self.failed[(g, frame)] for g in groups if (g, frame) in self.failed}
-                if len(got) + len(bad) == len(groups) or self.stop:
+                if len(got) + len(bad) == len(groups) or (first and (got or bad)) or self.stop:
                     return got, bad
                 for g in groups:
                     if (g, frame) not in got and (g, frame) not in bad:
+                        self.taken.discard((g, frame))
                         self.wanted.setdefault((g, frame), 0)
                         self.requested.setdefault((g, frame), 0)
                 left = None if deadline is None else deadline - time.monotonic()
                 if left is not None and left <= 0:
                     return got, bad
                 self.cv.wait(0.5 if left is None else min(left, 0.5))
+
+    def release(self, frame: int, groups) -> None:
+        """Drop ``groups``' tiles of ``frame``: the caller keeps a copy (a kernel state holds
+        them). They stay requested, as delivered (``taken``: not decoded again by ``want``,
+        their decoders kept as for the frame on screen); a ``get`` of them decodes them again."""
+        with self.cv:
+            for g in groups:
+                k = (g, frame)
+                tiles = self.cache.pop(k, None)
+                if tiles is not None:
+                    self.bytes -= tiles.nbytes
+                    self.taken.add(k)
+                self.wanted.pop(k, None)
 
     def cached(self, frame: int) -> list[int]:
         """Groups of ``frame`` in the cache now."""

@@ -201,10 +201,14 @@ class VideoWriter:
         crf: quality of the lossy codecs (lower is better).
         gop: keyframe interval in frames (random access cost is at most gop - 1 extra decodes).
         preset: encoder speed preset (x264/x265 names, or an SVT-AV1 number as a string).
+        b_frames: let H.264 / H.265 reorder frames (B-frames). Off for a grouped asset's
+            streams: a player keeps one decoder open per group it plays, and a decoder of a
+            stream without B-frames holds fewer pictures (at 1024x1024, 6 MB against 10).
     """
 
     def __init__(self, path, width: int, height: int, fps: float, codec: str = "h264", pix_fmt: str | None = None,
-                 crf: int | None = None, gop: int = 12, preset: str | None = None, kind: str = "color"):
+                 crf: int | None = None, gop: int = 12, preset: str | None = None, kind: str = "color",
+                 b_frames: bool = True):
         pix_fmt, crf = check_codec(codec, pix_fmt, crf, kind)
         a = av()
         self._sched = _scheduling()  # what the encoder may change (_keep_scheduling)
@@ -231,9 +235,12 @@ class VideoWriter:
         opts = {}
         if codec == "h264":
             opts = {"crf": str(crf), "preset": preset or "medium"}
+            if not b_frames:
+                opts["x264-params"] = "bframes=0"
         elif codec == "h265":
             opts = {"crf": str(crf), "preset": preset or "fast",
-                    "x265-params": f"log-level=error:open-gop=0:keyint={self.gop}:min-keyint={self.gop}"}
+                    "x265-params": f"log-level=error:open-gop=0:keyint={self.gop}:min-keyint={self.gop}"
+                                   + ("" if b_frames else ":bframes=0")}
         elif codec == "av1":
             opts = {"crf": str(crf), "preset": preset or "8", "svtav1-params": f"keyint={self.gop}"}
         elif codec == "ffv1":

@@ -212,7 +212,7 @@ class AssetWriter:
             if kind == "color":
                 o = self.video_opts
                 self._gw[q][kind] = VideoWriter(f, shape[1], shape[0], self.fps, o["codec"], o["pix_fmt"], o["crf"],
-                                                o["gop"], o["preset"])
+                                                o["gop"], o["preset"], b_frames=False)
             else:
                 self._gw[q][kind] = VideoWriter(f, shape[1], shape[0], self.fps, "ffv1", kind="depth")
         return self._gw[q][kind]

@@ -125,8 +125,12 @@ class CaptureChoices:
         return getattr(self, attr)
 
     def _aperture_of(self, st, sp) -> dict:
-        """``depth_aperture``: the stored one, else chosen once, from the kernel state ``st`` on
-        the first call."""
+        """``depth_aperture``: the stored one, else chosen once, from the kernel state ``st`` (or
+        ``st()``, see ``_aperture``) on the first call."""
+        if callable(st):  # a grouped asset's reference state: per-camera depth iff depth files
+            if self.asset.depth_files is None:
+                return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
+            return self._once("_depth_aperture", lambda: self._choose_aperture(st(), sp))
         if not st.has_depth:  # depth from proxies only: no per-camera images to hold out against
             return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
         return self._once("_depth_aperture", lambda: self._choose_aperture(st, sp))
@@ -142,8 +146,9 @@ class CaptureChoices:
         return dict(rec, method=crossval.METHOD, cameras=[rig.cameras[i].name for i in rec["cameras"]])
 
     def _sigma_of(self, st) -> float:
-        """``noise_sigma``, estimated once, from the kernel state ``st`` on the first call."""
-        return self._once("_noise_sigma", lambda: _estimate_noise(st))
+        """``noise_sigma``, estimated once, from the kernel state ``st`` (or ``st()``) on the
+        first call."""
+        return self._once("_noise_sigma", lambda: _estimate_noise(st() if callable(st) else st))
 
     def estimate_noise(self) -> float:
         """The colour's noise estimated afresh from the state the capture's choices are made from,
@@ -153,7 +158,9 @@ class CaptureChoices:
     def _aperture(self, sp, resample: str, alpha, s, st, spacing: float) -> tuple[float, float]:
         """(alpha, s) of a render: those given, else the defaults (in depth mode, ``sp`` not None,
         ``depth_aperture``'s pair, chosen together); in depth mode also sets ``sp.cubic``. ``st``:
-        the state the capture's one-off choices are made from; ``spacing``: the rig's."""
+        the state the capture's one-off choices are made from, or a function that makes it (a
+        grouped asset's reference state: made only where a choice is not stored, since it holds
+        a view's tiles); ``spacing``: the rig's."""
         if sp is not None:
             self._set_resample(sp, st, resample)
             if alpha is None and s is None:

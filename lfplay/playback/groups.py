@@ -14,13 +14,17 @@ For each render, ``GroupedFrames.state``:
    rate between the last two renders (worked out at a few of those poses); everything else
    wanted before is dropped;
 3. waits for the view's groups (offline: all of them; real time: ``wait`` seconds, then
-   whatever has arrived, at least one group), and builds the kernel state from exactly
-   those groups' cameras, in camera order. A group that is late is left out: its pixels come
-   from the nearest decoded cameras, through the kernels' own fallback, never from another
-   frame; the Frame names it (``Frame.missing_groups``).
+   whatever has arrived, at least one group), copying each group's tiles into the kernel
+   state's buffers as it arrives (the stream then drops its copy), and builds the state from
+   exactly those groups' cameras, in camera order. A group that is late is left out: its
+   pixels come from the nearest decoded cameras, through the kernels' own fallback, never
+   from another frame; the Frame names it (``Frame.missing_groups``). A second view of the
+   same frame (the other eye) copies the groups a kept state holds from it.
 
-At most ``MAX_STATES`` kernel states are kept, so what playback holds beyond the stream's
-cache (``GroupStream``: tiles and decoders within ``cache_mb``) is that many views' tiles.
+At most ``MAX_STATES`` kernel states are kept, and only of the frame on screen (and a loop
+fade's other frame), so what playback holds beyond the stream's cache (``GroupStream``:
+prefetched tiles and decoders within ``cache_mb``) is that many views' tiles, each frame's
+tiles in memory once.
 
 The state depends only on the pose, the settings and (real time) what arrived, never on
 what else happens to be cached, so seeking gives the same frames as sequential playback.
@@ -31,8 +35,10 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 import weakref
 from collections import OrderedDict
+from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
@@ -53,12 +59,26 @@ PREFETCH_SHARE = 0.75  # of the decoded-tile cache that prefetch may ask for
 PREFETCH_RAYS = 9  # rays a side of the predicted views' selection (a hint: the frame's own uses 17)
 PREFETCH_SAMPLES = 3  # predicted poses whose groups are worked out (``_predicted_needs``)
 BRACKET_SAMPLES = 6  # depths of the depth search's bracket the fallback cameras are found for
-MAX_STATES = 2  # kernel states kept (a second eye's, the loop fade's frame 0): each holds a copy of its groups' tiles
+MAX_STATES = 2  # kernel states kept, of this frame or a loop fade's two (``_keeps``): each holds a copy of its groups' tiles
 POOL_BUFFERS = MAX_STATES + 2  # tile buffers kept for reuse (``GroupedFrames._buffers``)
 
 
 def _claimed():  # the owner of a buffer taken while its state is built: never free
     return True
+
+
+@dataclass(frozen=True)
+class Kept:
+    """A kept kernel state of ``frame`` and the groups ``groups`` (their cameras ``cameras``,
+    sorted), with the tile buffers it reads: ``colour`` (N, h, w, 3) uint8 and ``depth``
+    (N, h, w) float32 or None, row i camera ``cameras[i]``."""
+
+    state: object
+    frame: int
+    groups: tuple
+    cameras: np.ndarray
+    colour: np.ndarray
+    depth: np.ndarray | None
 
 
 class GroupedFrames:
@@ -92,6 +112,7 @@ class GroupedFrames:
         self.missing_frames = 0
         self._pool: list = []  # tile buffers (``_buffers``)
         self._pool_lock = threading.Lock()
+        self._lock = threading.Lock()  # state()
 
     # ------------------------------------------------------------------------ streams
     def _stream(self, depth: bool) -> GroupStream:
@@ -185,7 +206,12 @@ class GroupedFrames:
     def state(self, frame: int, depth: bool, pose: Pose, k: Intrinsics, alpha: float, t: float, focus=None):
         """(kernel state, frame, groups used, groups missing) for a render of ``pose``;
         ``focus``: the focus plane's distance of a focus-plane render (None: the aperture's
-        reach alone)."""
+        reach alone). One at a time (a stereo pair's eyes: the second finds the first's tiles
+        in its state)."""
+        with self._lock:
+            return self._state(frame, depth, pose, k, alpha, t, focus)
+
+    def _state(self, frame: int, depth: bool, pose: Pose, k: Intrinsics, alpha: float, t: float, focus):
         a = self.asset
         stream = self._stream(depth)
         zs = self.depths(depth, focus)
@@ -207,77 +233,150 @@ class GroupedFrames:
                     reqs[(g, f)] = j
                     used_bytes += stream.group_bytes[g]
         self._last = (float(t), pose)
+        # this frame's groups that a kept state holds are copied from it: the stream dropped
+        # them as that state took them (``GroupStream.release``: they stay requested, decoded)
+        held = self._held(frame, depth)
         stream.want(reqs, frame, self.geometry.view_point(pose), self.geometry.centres)
-        realtime = self.player.realtime
-        got, bad = stream.get(frame, need, self.wait if realtime else None)
-        if bad and not realtime:
-            raise next(iter(bad.values()))
-        if not got:  # nothing in time: wait for the group nearest the view (never a black frame)
-            point = self.geometry.view_point(pose)
-            order = sorted((g for g in need if g not in bad),
-                           key=lambda g: float(np.linalg.norm(self.geometry.centres[g] - point)))
-            for g in order:
-                got, _ = stream.get(frame, [g], None)
-                if got:
-                    break
-            if not got:
-                raise Error(f"{a.path}: frame {frame}: no camera group of this view could be decoded "
-                            f"({'; '.join(str(e) for e in bad.values()) or 'decoder stopped'})")
-        used = sorted(got)
-        missing = sorted(set(need) - set(used))
+        kept = self._states.get((frame, depth, tuple(need)))
+        if kept is not None:  # every group of this view, in a kept state (a repeated view)
+            self._states.move_to_end((frame, depth, tuple(need)))
+            return kept.state, frame, list(need), []
+        kept = self._assemble(frame, depth, need, held, stream, pose)
+        missing = sorted(set(need) - set(kept.groups))
         if missing:
             self.missing_frames += 1
-        return self._build(frame, depth, used, got), frame, used, missing
+        return kept.state, frame, list(kept.groups), missing
 
-    def _build(self, frame: int, depth: bool, used: list[int], got: dict):
-        key = (frame, depth, tuple(used))
-        st = self._states.get(key)
-        if st is not None:
-            self._states.move_to_end(key)
-            return st
-        st = self._make(used, got, depth)
-        self._states[key] = st
-        while len(self._states) > MAX_STATES:
-            self._states.popitem(last=False)
-        return st
+    def _held(self, frame: int, depth: bool) -> dict:
+        """{group: its tiles of ``frame`` in a kept state} (per camera: views of the state's
+        buffers; ``source``, the state, stays alive while they are copied)."""
+        want_depth = bool(depth and self.asset.depth_files is not None)
+        out = {}
+        for kept in self._states.values():
+            if kept.frame != frame or (want_depth and kept.depth is None):
+                continue
+            for g in kept.groups:
+                if g not in out:
+                    pos = np.searchsorted(kept.cameras, self.asset.groups[g].cameras)
+                    out[g] = SimpleNamespace(color=[kept.colour[p] for p in pos], source=kept,
+                                             depth=None if kept.depth is None else [kept.depth[p] for p in pos])
+        return out
 
-    def _make(self, used: list[int], got: dict, depth: bool):
-        """A kernel state of the cameras of groups ``used`` (in camera order) from their tiles,
-        copied (on the band threads) into tile buffers that no live state holds (``_buffers``)."""
+    def _assemble(self, frame: int, depth: bool, need: list[int], held: dict, stream: GroupStream, pose,
+                  reference: bool = False) -> "Kept":
+        """The kept state of ``frame`` for the groups ``need``: their tiles copied into one view's
+        tile buffers as each group arrives (from ``held``, then from the decoders, each dropped
+        from the stream once copied, so a frame's tiles are in memory once). Offline every group
+        is waited for (a decode error raises); in real time for ``wait`` seconds, then whatever
+        has arrived (at least one group: the nearest to the view is waited for where none has),
+        the rows of the missing groups' cameras closed up. The kept states of other frames (but
+        a loop fade's partner, ``_keeps``) go first, then the oldest past ``MAX_STATES``, so
+        their buffers may be reused (a state ``held`` copies from stays alive until copied).
+        A ``reference`` state (``reference_state``) is waited for whole and not kept here."""
         a = self.asset
-        idx = np.sort(np.concatenate([a.groups[g].cameras for g in used]))
+        if not reference:
+            fade = getattr(self.player, "loop_blend", 0)
+            for old in [q for q in self._states if not self._keeps(q[0], frame, fade)]:
+                del self._states[old]
+            while len(self._states) >= MAX_STATES:
+                self._states.popitem(last=False)
+        idx = np.sort(np.concatenate([a.groups[g].cameras for g in need]))
         w, h = a.tile
         entry = self._buffers(len(idx), h, w, bool(depth and a.depth_files is not None))
         colour = entry["colour"][:len(idx)]
         dep = None if entry["depth"] is None else entry["depth"][:len(idx)]
 
-        def fill(q):
-            g = used[q]
-            pos = np.searchsorted(idx, a.groups[g].cameras)
-            for j, p in enumerate(pos):
-                colour[p] = got[g].color[j]
+        def put(g, tiles):
+            for j, p in enumerate(np.searchsorted(idx, a.groups[g].cameras)):
+                colour[p] = tiles.color[j]
                 if dep is not None:
-                    dep[p] = got[g].depth[j]
+                    dep[p] = tiles.depth[j]
 
-        run_tasks(fill, len(used))
-        sub = SimpleNamespace(surface=a.surface, cameras=[a.cameras[i] for i in idx], proxies=a.proxies,
-                              load_proxy_depth=a.load_proxy_depth, path=a.path)
-        atlas = ColourAtlas(colour.reshape(len(idx) * h, w, 3), len(idx), 1, h, w, str(a.path))
         try:
-            st = self.build(sub, atlas, None if dep is None else KernelDepth(dep), self.player.device)
+            here = [g for g in need if g in held]
+            run_tasks(lambda q: put(here[q], held[here[q]]), len(here))
+            got = set(here)
+            todo = [g for g in need if g not in got]
+            realtime = self.player.realtime and not reference
+            deadline = time.monotonic() + self.wait if realtime else None
+            bad: dict = {}
+            while todo:
+                left = None if deadline is None else max(0.0, deadline - time.monotonic())
+                arrived, failed = stream.get(frame, todo, left, first=True)
+                if failed and not realtime:
+                    raise next(iter(failed.values()))
+                for g, tiles in arrived.items():
+                    put(g, tiles)
+                stream.release(frame, list(arrived))
+                got.update(arrived)
+                bad.update(failed)
+                todo = [g for g in todo if g not in arrived and g not in failed]
+                if not arrived and not failed:
+                    break  # the wait is over
+            if not got:  # nothing in time: the group nearest the view (never a black frame)
+                point = self.geometry.view_point(pose)
+                for g in sorted((g for g in need if g not in bad),
+                                key=lambda g: float(np.linalg.norm(self.geometry.centres[g] - point))):
+                    arrived, _ = stream.get(frame, [g], None)
+                    if arrived:
+                        put(g, arrived[g])
+                        stream.release(frame, [g])
+                        got.add(g)
+                        break
+                if not got:
+                    raise Error(f"{a.path}: frame {frame}: no camera group of this view could be decoded "
+                                f"({'; '.join(str(e) for e in bad.values()) or 'decoder stopped'})")
+            used = sorted(got)
+            if len(used) < len(need):  # close up the missing groups' rows (each moves down, in order)
+                keep = np.flatnonzero(np.isin(idx, np.concatenate([a.groups[g].cameras for g in used])))
+                for d, s in enumerate(keep):
+                    if d != s:
+                        colour[d] = colour[s]
+                        if dep is not None:
+                            dep[d] = dep[s]
+                idx, colour = idx[keep], colour[:len(keep)]
+                dep = None if dep is None else dep[:len(keep)]
+            kept = None if reference else self._states.get((frame, depth, tuple(used)))
+            if kept is not None:  # the same groups as a kept state (the same late ones)
+                entry["owner"] = None
+                return kept
+            kept = self._finish(entry, used, idx, colour, dep, frame)
         except BaseException:
             entry["owner"] = None
             raise
+        if not reference:
+            self._states[(frame, depth, tuple(used))] = kept
+        return kept
+
+    def _keeps(self, kept: int, frame: int, fade: int) -> bool:
+        """Whether a state of frame ``kept`` stays when one of ``frame`` is made: the same frame
+        (a second eye's view), or the two frames of a loop's fade (frame 0 and one of the last
+        ``fade`` frames, rendered in turn). A state of any other frame is not asked for again
+        in playback, and each holds its view's tiles."""
+        if kept == frame:
+            return True
+        last = self.asset.frames - fade
+        return fade > 0 and ((kept == 0 and frame >= last) or (frame == 0 and kept >= last))
+
+    def _finish(self, entry: dict, used: list[int], idx: np.ndarray, colour: np.ndarray, dep, frame: int) -> "Kept":
+        """The kernel state of cameras ``idx`` whose tiles are in ``colour`` and ``dep`` (views of
+        the buffers ``entry``, which the state then owns)."""
+        a = self.asset
+        w, h = a.tile
+        sub = SimpleNamespace(surface=a.surface, cameras=[a.cameras[i] for i in idx], proxies=a.proxies,
+                              load_proxy_depth=a.load_proxy_depth, path=a.path)
+        atlas = ColourAtlas(colour.reshape(len(idx) * h, w, 3), len(idx), 1, h, w, str(a.path))
+        st = self.build(sub, atlas, None if dep is None else KernelDepth(dep), self.player.device)
         entry["owner"] = weakref.ref(st)
-        return st
+        return Kept(st, frame, tuple(used), idx, colour, dep)
 
     def _buffers(self, n: int, h: int, w: int, depth: bool) -> dict:
         """Tile buffers for a state of ``n`` cameras: {"colour": (N, h, w, 3) uint8, "depth":
         (N, h, w) float32 or None, "owner"}, N >= n, from the pool where no live state holds
         one (its ``owner`` gone), else new. A view's buffers are that many megabytes: taking
         them from the pool spares the page faults of fresh memory on every frame, and the pool
-        keeps no more buffers than the states that may be alive (MAX_STATES, the one being
-        built, the reference state)."""
+        keeps no more buffers than the states that may be alive (MAX_STATES, a state copied
+        from while it is evicted, the reference state)."""
         with self._pool_lock:
             free = [e for e in self._pool if (e["owner"] is None or e["owner"]() is None)
                     and (e["depth"] is not None) == depth and e["colour"].shape[1:3] == (h, w)]
@@ -294,6 +393,10 @@ class GroupedFrames:
             e["owner"] = _claimed
             return e
 
+    def drop_reference(self) -> None:
+        """Forget the reference states (``reference_state`` makes them again when asked)."""
+        self._ref.clear()
+
     def reference_state(self, depth: bool):
         """The state the capture's one-off choices are made from (noise estimate, depth
         aperture): frame 0 of the groups the default pose reaches with the widest aperture
@@ -303,8 +406,8 @@ class GroupedFrames:
             widest = max(r for r, _ in crossval.CANDIDATES) * self.spacing
             need = self.needed(self.player.default_pose, Intrinsics.from_fov(64, 64, 40.0), widest,
                                self.depths(depth))
-            got, bad = self._stream(depth).get(0, need, None)
-            if bad:
-                raise next(iter(bad.values()))
-            self._ref[depth] = self._make(sorted(got), got, depth)
+            with self._lock:
+                kept = self._assemble(0, depth, need, {}, self._stream(depth), self.player.default_pose,
+                                      reference=True)
+            self._ref[depth] = kept.state
         return self._ref[depth]

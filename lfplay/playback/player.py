@@ -312,8 +312,8 @@ class Player(CaptureChoices):
         if self.asset.groups is not None:  # only the camera groups this view reaches
             gf = self._groups()
             # the capture's one-off choices: from a fixed state (sp: depth mode only)
-            alpha, s = self._aperture(sp, rs.resample, alpha, s, gf.reference_state(True) if sp is not None else None,
-                                      gf.spacing)
+            alpha, s = self._aperture(sp, rs.resample, alpha, s, lambda: gf.reference_state(True), gf.spacing)
+            gf.drop_reference()  # the choices are kept: its tiles need not be
             st, frame, used, missing = gf.state(frame, mode == "depth", pose, k, alpha, t, focus=fdist)
         else:
             st, frame = self._state(frame, need_depth=(mode == "depth"))

@@ -136,7 +136,7 @@ def test_tile_buffers_are_reused_only_once_their_state_is_gone(assets, monkeypat
     try:
         frames = [p.render(q, 32, 32, focus="depth", t=i / 24).rgb for i, q in enumerate(poses)]
         gf = p._grouped
-        held = next(iter(gf._states.values()))  # a state that stays alive from here on
+        held = next(iter(gf._states.values())).state  # a state that stays alive from here on
         before = held._colour_atlas.atlas.copy()
         for i, q in enumerate(poses * 2):
             p.render(q, 32, 32, focus="depth", t=(i % g.frames) / 24)
@@ -156,6 +156,68 @@ def test_tile_buffers_are_reused_only_once_their_state_is_gone(assets, monkeypat
         assert fresh._grouped._pool == []
     finally:
         fresh.close()
+
+
+def test_a_frames_tiles_are_held_once_and_a_second_view_copies_them(assets):
+    """Once a frame's state holds its groups' tiles the stream keeps no copy of them; a second
+    view of that frame (the other eye) takes the groups the first holds from its state, not
+    from the decoders, and draws what a fresh player draws; states of earlier frames go."""
+    g, _, _ = assets
+    left = Pose.look_at([-0.04, 0.0, 2.95], [-0.04, 0.0, 0.0], [0, 1, 0])
+    right = Pose.look_at([0.03, 0.0, 2.95], [0.03, 0.0, 0.0], [0, 1, 0])
+    p = Player(g, prefetch_s=0.0)
+    try:
+        for i in range(3):
+            a = p.render(left, 32, 32, focus="depth", aperture_radius=0.06, t=i / 24)
+            s = p._grouped.stream
+            with s.cv:
+                assert not [k for k in s.cache if k[1] == i]  # in the state only
+            decodes = s.decoded
+            b = p.render(right, 32, 32, focus="depth", aperture_radius=0.06, t=i / 24)
+            shared = set(a.groups) & set(b.groups)
+            assert shared and set(b.groups) - set(a.groups)
+            assert s.decoded - decodes == len(set(b.groups) - set(a.groups))  # the shared ones copied
+            assert {k[0] for k in p._grouped._states} == {i}
+    finally:
+        p.close()
+    fresh = Player(g)
+    try:
+        c = fresh.render(right, 32, 32, focus="depth", aperture_radius=0.06, t=2 / 24)
+        assert c.groups == b.groups and np.array_equal(c.rgb, b.rgb) and np.array_equal(c.depth, b.depth)
+    finally:
+        fresh.close()
+
+
+def test_stereo_of_a_grouped_asset_equals_each_eye_alone(assets):
+    g, _, _ = assets
+    eyes = (Pose.look_at([-0.03, 0.01, 2.95], [-0.03, 0.0, 0.0], [0, 1, 0]),
+            Pose.look_at([0.03, 0.01, 2.95], [0.03, 0.0, 0.0], [0, 1, 0]))
+    p, q = Player(g), Player(g)
+    try:
+        for i in range(3):
+            pair = p.render_eyes(eyes, t=i / 24, width=24, height=24, focus="depth", threads=2)
+            for e, f in zip(eyes, pair):
+                alone = q.render(e, 24, 24, focus="depth", t=i / 24)
+                assert f.groups == alone.groups and np.array_equal(f.rgb, alone.rgb)
+    finally:
+        p.close(), q.close()
+
+
+def test_released_tiles_stay_decoded_until_asked_for_again(assets):
+    g, _, _ = assets
+    s = GroupStream(g, depth=True, workers=1)
+    try:
+        s.want({(0, 0): 0, (1, 0): 0}, 0)
+        got, _ = s.get(0, [0, 1], None)
+        s.release(0, [0])
+        assert (0, 0) not in s.cache and s.bytes == got[1].nbytes
+        s.want({(0, 0): 0, (1, 0): 0}, 0)  # the same frame again: nothing to decode
+        time.sleep(0.1)
+        assert s.decoded == 2 and 0 in s._readers  # its decoders kept, as for the frame on screen
+        again, _ = s.get(0, [0], None)  # asked for: decoded again, the same tiles
+        assert s.decoded == 3 and np.array_equal(again[0].color, got[0].color)
+    finally:
+        s.close()
 
 
 def test_late_group_falls_back_to_nearest_decoded_cameras(assets, monkeypatch):
