@@ -13,7 +13,9 @@ camera groups, and the central 4 x 4 of it, one stream. Plays one head path (1 m
 - ``large_rig_peak_mb``: peak resident memory of playback alone above its baseline: a child
   process that only opens the built asset and plays the path (the baseline: its resident set
   with the imports loaded, before the asset is opened): the stream's cache (``group_cache_mb``:
-  decoded tiles and open decoders) plus two kernel states and the kernels' runtime;
+  decoded tiles and open decoders) plus the frame's kernel state (its tiles) and the kernels'
+  runtime (both assets store their one-off choices, noise and depth aperture, as ``lfplay
+  pack`` stores them, so playback makes none);
   ``large_rig_peak_mb_quarter_cache`` the same with a quarter of the cache, and
   ``stream_held_peak_mb`` the most the stream counted itself as holding;
 - ``large_rig_missing_group_frames``: frames past the first second with a missing group when
@@ -43,6 +45,7 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.common import store_choices  # noqa: E402
 from lfplay.asset.reader import read_asset  # noqa: E402
 from lfplay.asset.writer import AssetWriter  # noqa: E402
 from lfplay.geometry.pose import Pose  # noqa: E402
@@ -51,6 +54,7 @@ from lfplay.playback.player import Player  # noqa: E402
 
 FPS = 30.0
 SPACING = 0.05
+ASSET_VERSION = 2  # in the cached assets' names: raised when the writer's streams change (group streams without B-frames)
 
 
 def _rig(n: int, res: int):
@@ -110,8 +114,11 @@ def _play(asset, poses, size, keep=True, **kw):
 def run(n: int, res: int, frames: int, view: int, cache: Path, log=print) -> dict:
     # the blocks the default split gives 512 px cameras (2 x 2), at every camera size: the same
     # geometry of groups for a smaller run
-    big = read_asset(_build(cache / f"large_{n}x{n}_{res}_{frames}", n, res, frames, log, side=2))
-    small = read_asset(_build(cache / f"large_4x4_{res}_{frames}", 4, res, frames, log))
+    paths = (_build(cache / f"large_{n}x{n}_{res}_{frames}_{ASSET_VERSION}", n, res, frames, log, side=2),
+             _build(cache / f"large_4x4_{res}_{frames}_{ASSET_VERSION}", 4, res, frames, log))
+    for q in paths:  # the one-off choices, stored as `lfplay pack` stores them: playback makes none
+        store_choices(q)
+    big, small = (read_asset(q) for q in paths)
     poses = head_path(frames)
     fb, tb, sb = _play(big, poses, view)
     fs, ts, _ = _play(small, poses, view)
