@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +16,7 @@ from lfplay.asset.depth import check_depth, clean_depth, no_surface, surface_ran
 from lfplay.asset.reader import mean_up
 from lfplay.asset.writer import AssetWriter
 from lfplay.depth.estimate import StageProgress, auto_bracket, default_bracket, estimate_depth, estimate_stages
+from lfplay.depth.exposure import apply_gains, exposure_gains
 from lfplay.depth.focus import photo_consistent_focus
 from lfplay.depth.settings import EstimateSettings
 from lfplay.depth.views import central_camera
@@ -24,6 +25,8 @@ from lfplay.geometry.camera import Camera
 from lfplay.geometry.rig import SphereSurface, plane_from_cameras, typical_spacing
 
 SURFACES = ("auto", "plane", "sphere-in", "sphere-out")
+EXPOSURE_SIZE = 32  # views (their shorter side, about) of the coarse depth the exposure gains are found on
+EXPOSURE_CHECK = 24  # photos whose gains are checked first (``exposure_for_import``)
 
 
 @dataclass
@@ -56,6 +59,7 @@ class ImportReport:
     surface_reason: str = ""  # why this surface (coverage of the cameras' views, or the user's choice)
     focus: dict | None = None  # the default focus distance and how it was chosen
     estimate: dict | None = None  # --depth estimate: bracket, settings, time
+    exposure: dict | None = None  # with an estimate: the photos' exposure gains, and whether corrected
     depth_auto: dict | None = None  # --depth auto on data with no depth: the prediction and the decision
 
     def to_json(self) -> dict:
@@ -64,7 +68,7 @@ class ImportReport:
             "surface": self.surface, "fit": self.fit, "residual": float(self.residual), "depth": self.depth,
             "depth_range": self.depth_range, "notes": list(self.notes), "depth_stats": self.depth_stats,
             "surface_reason": self.surface_reason, "focus": self.focus, "estimate": self.estimate,
-            "depth_auto": self.depth_auto,
+            "exposure": self.exposure, "depth_auto": self.depth_auto,
         }
 
     def summary(self) -> str:
@@ -374,15 +378,22 @@ def estimate_for_import(cameras: list[Camera], images, hold, report: ImportRepor
     ki = [images[i] for i in keep]
     t0 = time.perf_counter()
     src = "the format's disparity range"
-    prog = StageProgress(progress)  # a line per stage, the bracket's and the estimate's
+    prog = StageProgress(progress)  # a line per stage: the bracket's, the exposure's and the estimate's
+    # counted from the first line
+    prog.plan((bracket is None) + (len(kc) >= 3) + estimate_stages(kc, settings))
     if bracket is None:
-        prog.plan(1 + estimate_stages(kc, settings))  # the bracket and the estimate's: counted from the first line
         prog.start("bracket")
         bracket = auto_bracket(kc, ki)
         prog.finish()
         src = "a coarse sweep of the central camera"
     near, far = float(bracket[0]), float(bracket[1])
     s = settings or EstimateSettings()
+    if len(kc) >= 3:
+        # photos at different exposures are brought to the set's median one before the estimate
+        # (its matching cost compares colours); held-out photos stay as they are
+        prog.start("exposure")
+        exposure_for_import(kc, ki, keep, images, near, far, s, report)
+        prog.finish()
     est = estimate_depth(kc, ki, near, far, s, progress=prog)
     out = [None] * len(cameras)
     for n, i in enumerate(keep):
@@ -393,6 +404,32 @@ def estimate_for_import(cameras: list[Camera], images, hold, report: ImportRepor
     report.notes.append(f"depth estimated from the views (bracket {near:.4g} .. {far:.4g} from {src}, "
                         f"{s.neighbours} neighbours per camera, {time.perf_counter() - t0:.1f} s)")
     return out
+
+
+def exposure_for_import(kc: list[Camera], ki: list, keep: list[int], images: list, near: float, far: float,
+                        s: EstimateSettings, report: ImportReport) -> None:
+    """Per-photo exposure gains (``lfplay.depth.exposure``) of the kept photos ``ki`` from a
+    coarse estimate of their depth (views at ``EXPOSURE_SIZE`` px: the gains are medians over
+    many pixels, and a coarse depth finds enough co-visible ones), checked first on
+    ``EXPOSURE_CHECK`` photos spread over the set and their neighbours; where the photos' exposures
+    differ, each kept photo is corrected in ``ki`` and in ``images`` (at ``keep``). The
+    report's ``exposure`` says what was found and done."""
+    cs = replace(s, max_size=EXPOSURE_SIZE)
+    some = sorted({int(round(q)) for q in np.linspace(0, len(kc) - 1, min(len(kc), EXPOSURE_CHECK))})
+    coarse = estimate_depth(kc, ki, near, far, cs, which=some)  # a sample first: most sets are consistent
+    gains, info = exposure_gains(kc, ki, [coarse.get(n) for n in range(len(kc))])
+    if info["apply"] and len(some) < len(kc):  # they are not: every photo's gain, from every photo's depth
+        coarse = estimate_depth(kc, ki, near, far, cs)
+        gains, info = exposure_gains(kc, ki, [coarse[n] for n in range(len(kc))])
+    report.exposure = {"gain_rms": round(info["rms"], 4), "pairs": info["pairs"], "corrected": info["apply"]}
+    if not info["apply"]:
+        return
+    for n, i in enumerate(keep):
+        images[i] = ki[n] = apply_gains(ki[n], gains[n])
+    lo, hi = float(gains.mean(axis=1).min()), float(gains.mean(axis=1).max())
+    report.exposure.update(gain_min=round(lo, 4), gain_max=round(hi, 4))
+    report.notes.append(f"exposure varies between the photos (gains {lo:.3f} .. {hi:.3f} of the median, "
+                        f"from {info['pairs']} overlapping pairs): each photo corrected to the median")
 
 
 def auto_depth(cameras: list[Camera], images, hold, report: ImportReport, bracket=None,

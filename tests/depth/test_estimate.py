@@ -234,8 +234,8 @@ def test_estimated_depth_playback_beats_every_focus_plane(tmp_path):
 
 def test_cli_import_prints_stage_lines_when_piped(tmp_path):
     """``lfplay import ... --depth estimate`` with stderr captured (not a terminal): a plain line
-    per stage of the estimate (the bracket, the full sweep, the band), none of a terminal's
-    carriage returns."""
+    per stage of the estimate (the bracket, the photos' exposure, the full sweep, the band),
+    none of a terminal's carriage returns."""
     import subprocess
 
     js = write_scene(tmp_path / "src", grid(3, res=24))
@@ -244,8 +244,9 @@ def test_cli_import_prints_stage_lines_when_piped(tmp_path):
     assert p.returncode == 0, p.stderr
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("depth estimate: stage ")]
     assert [ln.split(" ... ")[0] for ln in lines] == [
-        "depth estimate: stage 1/3 bracket", "depth estimate: stage 2/3 full sweep (1 camera)",
-        "depth estimate: stage 3/3 band around the neighbours' depth (8 cameras)"], p.stderr
+        "depth estimate: stage 1/4 bracket", "depth estimate: stage 2/4 exposure",
+        "depth estimate: stage 3/4 full sweep (1 camera)",
+        "depth estimate: stage 4/4 band around the neighbours' depth (8 cameras)"], p.stderr
     assert all(ln.endswith(" s") for ln in lines) and "\r" not in p.stderr
 
 
