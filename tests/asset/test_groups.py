@@ -203,6 +203,24 @@ def test_stereo_of_a_grouped_asset_equals_each_eye_alone(assets):
         p.close(), q.close()
 
 
+def test_loop_fade_of_a_grouped_asset_equals_one_stream(tmp_path):
+    """In a looping asset's fade the player renders the frame and frame 0 in turn: both states
+    stay (a fade's two frames), and the frames are the single-stream asset's."""
+    g = make(tmp_path / "g", frames=4, loop_blend=2)
+    s = make(tmp_path / "s", frames=4, level="none", loop_blend=2)
+    pose = Pose.look_at([0.01, 0.0, 2.95], [0.01, 0.0, 0.0], [0, 1, 0])
+    pg, ps = Player(g), Player(s)
+    try:
+        for t in (0.0, 2.2 / 24, 2.7 / 24, 3.2 / 24, 3.7 / 24, 4.1 / 24):
+            a = pg.render(pose, 24, 24, focus="depth", aperture_radius=0.06, t=t)
+            b = ps.render(pose, 24, 24, focus="depth", aperture_radius=0.06, t=t)
+            assert np.array_equal(a.rgb, b.rgb)
+            if 0.0 < pg.loop_weight(t) < 1.0:  # this frame's state and frame 0's
+                assert {k[0] for k in pg._grouped._states} == {pg.frame_index(t), 0}
+    finally:
+        pg.close(), ps.close()
+
+
 def test_released_tiles_stay_decoded_until_asked_for_again(assets):
     g, _, _ = assets
     s = GroupStream(g, depth=True, workers=1)
