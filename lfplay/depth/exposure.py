@@ -8,9 +8,16 @@ carried into the neighbour (``Camera.project``); where the neighbour's own depth
 (the point is seen, not hidden) and both colours are neither near black nor clipped, the
 logarithm of their ratio is one sample of the pair's gain. A pair's gain is the median of its
 samples (robust to view-dependent highlights and depth errors); the photos' log-gains are the
-least-squares fit to every pair's, shifted so that their median is 0 (the set's median
-exposure is kept). A consistent capture (a render, a camera on manual) fits gains within
-noise of 1: below ``APPLY_RMS`` the photos are left as they are, bit for bit.
+least-squares fit to every pair's. What is corrected is each photo's departure from its
+neighbourhood's exposure (the mean over its ``TREND`` nearest photos and itself): exposure
+that drifts smoothly over the set is what a photo taken there would show too (and what a
+held-out photo shows), so it stays; a photo brighter or darker than those around it (the
+seams) is brought to theirs. A consistent capture (a render, a camera on manual) fits
+departures within noise of 0: below ``APPLY_RMS`` the photos are left as they are, bit for
+bit. So are photos whose departures are small beside the drift (under ``JITTER_SHARE`` of
+it): a neighbourhood's mean is biased where the drift bends or ends (the ends of a sweep, a
+gap such as a held-out photo), by about what such departures are, so correcting them would
+trade seams for a bias.
 
 Gains are multiplicative in whatever encoding the photos are in: an exposure change scales
 linear light, and a power-law encoding (sRGB's, near enough) keeps that a scaling.
@@ -25,7 +32,9 @@ SAMPLES = 8000  # pixels of a photo carried into each neighbour (about: every ST
 MIN_SAMPLES = 200  # a pair's samples (per channel) for its gain to count
 DARK, BRIGHT = 0.03, 0.97  # colours outside are near black or clipped: not used
 AGREE = 0.02  # relative z-depth difference within which the neighbour sees the same point
-APPLY_RMS = 0.01  # RMS log-gain below which the photos are taken as equally exposed
+APPLY_RMS = 0.01  # RMS log-gain (against the trend) below which the photos are left as they are
+TREND = 8  # photos (nearest camera centres) whose mean exposure, with the photo's own, is its neighbourhood's
+JITTER_SHARE = 0.5  # departures smaller than this share of the drift are left: the trend is not known well enough
 
 
 def _pairs(cameras, images, depths, i: int, j: int) -> np.ndarray | None:
@@ -74,9 +83,11 @@ def _pairs(cameras, images, depths, i: int, j: int) -> np.ndarray | None:
 def exposure_gains(cameras, images, depths) -> tuple[np.ndarray, dict]:
     """((C, 3) gains, info) of photos ``images`` ((H, W, 3) float in [0, 1]) of ``cameras``
     with z-depths ``depths`` ((H, W), inf or NaN where none; None for a photo without: it is
-    compared only as a neighbour): photo i is ``gain[i]`` times the set's median exposure.
-    info: "rms" (RMS log-gain), "pairs" (pairs fitted), "residual" (RMS misfit of the pairs'
-    log-gains), "apply" (whether the spread is worth correcting)."""
+    compared only as a neighbour): photo i is ``gain[i]`` times its neighbourhood's exposure
+    (the trend over its ``TREND`` nearest photos). info: "rms" (RMS log-gain against the
+    trend), "drift_rms" (RMS log-gain against the set's median), "pairs" (pairs fitted),
+    "residual" (RMS misfit of the pairs' log-gains), "apply" (whether the departures are worth
+    correcting)."""
     n = len(cameras)
     pos = np.array([c.pose.position for c in cameras], np.float64)
     rows, rhs = [], []
@@ -107,12 +118,22 @@ def exposure_gains(cameras, images, depths) -> tuple[np.ndarray, dict]:
             res.append((a[use][:-1] @ sol - y[use][:-1]) if use[:-1].any() else np.zeros(0))
         allres = np.concatenate(res)
         resid = float(np.sqrt(np.mean(allres ** 2))) if len(allres) else 0.0
-    rms = float(np.sqrt(np.mean(x ** 2)))
-    info = {"rms": rms, "pairs": len(rows), "residual": resid,
-            "apply": bool(rows) and rms > APPLY_RMS and n >= 3}
-    return np.exp(x), info
+    # the trend: each photo's mean log-gain over its TREND nearest photos and itself. Exposure
+    # that drifts smoothly over the set (a camera turning from a bright side to a dark one) is
+    # what a photo taken there would show too, so it stays; what is corrected is each photo's
+    # departure from its neighbourhood (the seams between neighbours)
+    trend = np.zeros_like(x)
+    for i in range(n):
+        near = np.argsort(np.linalg.norm(pos - pos[i], axis=1))[:min(TREND + 1, n)]
+        trend[i] = x[near].mean(axis=0)
+    dev = x - trend
+    rms = float(np.sqrt(np.mean(dev ** 2)))
+    drift = float(np.sqrt(np.mean(x ** 2)))
+    info = {"rms": rms, "drift_rms": drift, "pairs": len(rows), "residual": resid,
+            "apply": bool(rows) and rms > APPLY_RMS and rms > JITTER_SHARE * drift and n >= 3}
+    return np.exp(dev), info
 
 
 def apply_gains(image: np.ndarray, gain: np.ndarray) -> np.ndarray:
-    """``image`` at the set's median exposure: divided by its ``gain`` (3,), clipped to [0, 1]."""
+    """``image`` at its neighbourhood's exposure: divided by its ``gain`` (3,), clipped to [0, 1]."""
     return np.clip(np.asarray(image, np.float32) / np.asarray(gain, np.float32), 0.0, 1.0)

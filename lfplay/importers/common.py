@@ -389,8 +389,8 @@ def estimate_for_import(cameras: list[Camera], images, hold, report: ImportRepor
     near, far = float(bracket[0]), float(bracket[1])
     s = settings or EstimateSettings()
     if len(kc) >= 3:
-        # photos at different exposures are brought to the set's median one before the estimate
-        # (its matching cost compares colours); held-out photos stay as they are
+        # a photo exposed unlike its neighbours is brought to theirs before the estimate (its
+        # matching cost compares colours); held-out photos stay as they are
         prog.start("exposure")
         exposure_for_import(kc, ki, keep, images, near, far, s, report)
         prog.finish()
@@ -421,15 +421,16 @@ def exposure_for_import(kc: list[Camera], ki: list, keep: list[int], images: lis
     if info["apply"] and len(some) < len(kc):  # they are not: every photo's gain, from every photo's depth
         coarse = estimate_depth(kc, ki, near, far, cs)
         gains, info = exposure_gains(kc, ki, [coarse[n] for n in range(len(kc))])
-    report.exposure = {"gain_rms": round(info["rms"], 4), "pairs": info["pairs"], "corrected": info["apply"]}
+    report.exposure = {"gain_rms": round(info["rms"], 4), "drift_rms": round(info["drift_rms"], 4),
+                       "pairs": info["pairs"], "corrected": info["apply"]}
     if not info["apply"]:
         return
     for n, i in enumerate(keep):
         images[i] = ki[n] = apply_gains(ki[n], gains[n])
     lo, hi = float(gains.mean(axis=1).min()), float(gains.mean(axis=1).max())
     report.exposure.update(gain_min=round(lo, 4), gain_max=round(hi, 4))
-    report.notes.append(f"exposure varies between the photos (gains {lo:.3f} .. {hi:.3f} of the median, "
-                        f"from {info['pairs']} overlapping pairs): each photo corrected to the median")
+    report.notes.append(f"exposure varies from photo to photo (gains {lo:.3f} .. {hi:.3f} of their neighbours', "
+                        f"from {info['pairs']} overlapping pairs): each photo brought to its neighbours' exposure")
 
 
 def auto_depth(cameras: list[Camera], images, hold, report: ImportReport, bracket=None,

@@ -36,11 +36,12 @@ def test_gains_are_recovered_and_correct_the_photos():
     varied = [np.clip(im * k, 0, 1).astype(np.float32) for im, k in zip(c, GAINS)]
     g, info = exposure_gains(r.cameras, varied, list(d))
     assert info["apply"] and info["residual"] < 0.01
-    truth = GAINS / np.median(GAINS)  # relative to the set's median exposure
+    truth = GAINS / np.exp(np.log(GAINS).mean())  # against the neighbourhood's: here all nine photos
     assert np.abs(np.log(g.mean(axis=1) / truth)).max() < 0.02  # clipped texels bias the brightest a little
     fixed = [apply_gains(im, q) for im, q in zip(varied, g)]
-    before = np.mean([np.abs(v - x * np.median(GAINS)).mean() for v, x in zip(varied, c)])
-    after = np.mean([np.abs(f - x * np.median(GAINS)).mean() for f, x in zip(fixed, c)])
+    mean = np.exp(np.log(GAINS).mean())
+    before = np.mean([np.abs(v - x * mean).mean() for v, x in zip(varied, c)])
+    after = np.mean([np.abs(f - x * mean).mean() for f, x in zip(fixed, c)])
     assert after < 0.2 * before
     # a photo without depth is compared only as a neighbour; the others still fit
     g2, info2 = exposure_gains(r.cameras, varied, [None] + list(d[1:]))
@@ -60,9 +61,25 @@ def test_import_corrects_varied_exposure_and_keeps_a_consistent_set(tmp_path):
     assert not ma["corrected"] and mb["corrected"] and mb["gain_max"] / mb["gain_min"] > 1.2
     ca, cb = read_asset(tmp_path / "A").load_color(0), read_asset(tmp_path / "B").load_color(0)
     kept = [i for i in range(9) if i != 4]  # the asset's cameras, in order
-    # the corrected photos agree with the consistent ones (up to the median's exposure and 8 bits)
-    scale = np.median(GAINS[kept])
+    # the corrected photos agree with the consistent ones (up to their neighbourhood's exposure,
+    # here the eight kept photos', and 8 bits)
+    scale = np.exp(np.log(GAINS[kept]).mean())
     err = np.abs(cb.astype(np.float64) - np.clip(ca * scale, 0, 1)).mean()
     raw = np.mean([np.abs(np.asarray(varied[i], np.float64) - np.clip(imgs[i] * scale, 0, 1)).mean() for i in kept])
     assert cb.shape[0] == len(kept)
     assert err < 0.25 * raw
+
+
+def test_a_smooth_drift_of_exposure_is_left_as_it_is():
+    """Exposure that drifts across the rig (what a photo taken there would show as well) is not
+    a departure from the neighbourhood: nothing is corrected; a jitter on top of it is."""
+    r = load_rig({"kind": "planar", "nx": 6, "ny": 6, "spacing": 0.06, "resolution": [64, 48], "fov_y_deg": 40,
+                  "position": [0, 0, 3], "look_at": [0, 0, 0], "up": [0, 1, 0]})
+    c, d = synthetic.capture(r)
+    x = np.array([cam.pose.position[0] for cam in r.cameras])
+    drift = np.exp(0.5 * (x - x.mean()))  # about 1.5 % a camera spacing, 8 % across the rig
+    g, info = exposure_gains(r.cameras, [np.clip(im * k, 0, 1) for im, k in zip(c, drift)], list(d))
+    assert info["drift_rms"] > 0.04 and not info["apply"]
+    jitter = drift * np.where(np.arange(len(x)) % 2, 1.12, 0.9)
+    g, info = exposure_gains(r.cameras, [np.clip(im * k, 0, 1) for im, k in zip(c, jitter)], list(d))
+    assert info["apply"]
