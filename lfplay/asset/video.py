@@ -203,7 +203,7 @@ class VideoWriter:
         preset: encoder speed preset (x264/x265 names, or an SVT-AV1 number as a string).
         b_frames: let H.264 / H.265 reorder frames (B-frames). Off for a grouped asset's
             streams: a player keeps one decoder open per group it plays, and a decoder of a
-            stream without B-frames holds fewer pictures (at 1024x1024, 6 MB against 10).
+            stream without B-frames holds fewer pictures (no reordering queue).
     """
 
     def __init__(self, path, width: int, height: int, fps: float, codec: str = "h264", pix_fmt: str | None = None,
