@@ -88,6 +88,9 @@ class GroupStream:
         self.decoded_groups: set = set()  # groups ever decoded
         self.max_open = max_open
         self._readers: dict = {}  # group -> {kind: VideoReader}, least recently used first
+        # group -> (frame, its depth tiles) where the next frame's depth packet is the same
+        # (``VideoReader.same_picture``): that frame's depth is these tiles, undecoded
+        self._last_depth: dict = {}
         self._use: dict = {}
         self.decoder_bytes = 0  # DECODER_FRAMES frames of every open video
         self.wants = 0  # want() calls so far
@@ -256,7 +259,14 @@ class GroupStream:
         depth = None
         if self.want_depth:
             if gr.depth is not None:
-                depth = group_tiles(a, g, self._reader(rs, g, "depth").read(f), "depth", kernels=True, threads=1)
+                r = self._reader(rs, g, "depth")
+                last = self._last_depth.pop(g, None)
+                if last is not None and r.same_picture(last[0], f):  # the same packet: no decode
+                    depth = last[1]
+                else:
+                    depth = group_tiles(a, g, r.read(f), "depth", kernels=True, threads=1)
+                if r.same_picture(f, f + 1):  # kept for the next frame only where it repeats
+                    self._last_depth[g] = (f, depth)
             else:  # per-frame EXR depth of the whole rig beside grouped colour: its cameras of it
                 from lfplay.asset.depth import KernelDepth, no_surface
 
@@ -279,6 +289,7 @@ class GroupStream:
 
     def _close(self, g: int) -> None:
         """Close group ``g``'s decoders (under ``cv``; ``g`` not busy)."""
+        self._last_depth.pop(g, None)
         for kind, r in self._readers.pop(g, {}).items():
             r.close()
             self.decoder_bytes -= self._video_bytes[(g, kind)]

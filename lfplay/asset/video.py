@@ -24,6 +24,7 @@ seeking is frame accurate whatever the container's time base.
 from __future__ import annotations
 
 import bisect
+import hashlib
 import math
 import os
 import threading
@@ -411,7 +412,9 @@ class VideoReader:
                 i = self._frame_of(p.pts)
                 if not 0 <= i < self.expected:
                     continue  # a frame the manifest does not have
-                found[i] = (p.pts, bool(p.is_keyframe), zlib.crc32(memoryview(p)))
+                data = memoryview(p)
+                found[i] = (p.pts, bool(p.is_keyframe), zlib.crc32(data),
+                            (len(data), hashlib.blake2b(data, digest_size=8).digest()))
                 if p.is_corrupt:
                     bad.add(i)
         except a.FFmpegError:
@@ -426,6 +429,10 @@ class VideoReader:
         self.pts = [found[i][0] for i in range(n)]
         self.keys = [i for i in range(n) if found[i][1]] or [0]
         self.crc = [found[i][2] for i in range(n)]
+        # each frame's packet (size, 64-bit digest): in a stream of keyframes only (FFV1), two
+        # frames with the same packet decode to the same picture (``same_picture``)
+        self.digest = [found[i][3] for i in range(n)]
+        self.intra = len(self.keys) == n > 0
         want = self.info.get("crc32")
         if isinstance(want, list) and len(want) == self.expected:
             bad.update(i for i in range(n) if self.crc[i] != want[i])
@@ -440,6 +447,15 @@ class VideoReader:
 
     def _frame_of(self, pts: int) -> int:
         return math.floor(pts * self._per_frame + Fraction(1, 2))
+
+    def same_picture(self, i: int, j: int) -> bool:
+        """Whether frames ``i`` and ``j`` decode to the same picture, known without decoding:
+        a stream of keyframes only whose two packets are byte for byte the same (size and a
+        64-bit digest), neither damaged. (A camera that sees only still things writes the same
+        depth packet frame after frame.)"""
+        n = self.readable
+        return (self.intra and 0 <= i < n and 0 <= j < n and i not in self.bad and j not in self.bad
+                and self.digest[i] == self.digest[j])
 
     # ---------------------------------------------------------------------- decode
     def read(self, i: int) -> np.ndarray:

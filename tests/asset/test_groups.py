@@ -221,6 +221,42 @@ def test_loop_fade_of_a_grouped_asset_equals_one_stream(tmp_path):
         pg.close(), ps.close()
 
 
+def test_a_repeated_depth_packet_is_not_decoded_again(tmp_path, monkeypatch):
+    """Depth that stays the same from frame to frame (still geometry, moving colour) writes the
+    same FFV1 packet: the stream takes the previous frame's depth tiles instead of decoding it,
+    and every tile equals the asset's own decode of that frame."""
+    from lfplay.asset.video import VideoReader
+
+    r = rig()
+    c, d = synthetic.capture(r)
+    with AssetWriter(tmp_path / "g", r.cameras, r.surface, rig_spec=r.spec, fps=24, color_encoding="video",
+                     codec="ffv1", depth_encoding="ffv1", gop=2, level=SMALL) as w:
+        for i in range(5):
+            w.add_frame(np.clip(c * (0.7 + 0.05 * i), 0, 1), d * (1.0 if i < 4 else 1.02))  # frame 4 moves
+    g = read_asset(tmp_path / "g")
+    ref = [(g.load_group(0, f, "color", kernels=True), g.load_group(0, f, "depth", kernels=True))
+           for f in range(g.frames)]
+    decoded = []
+    real = VideoReader._decode_to
+
+    def count(self, i):
+        if self.kind == "depth":
+            decoded.append(i)
+        return real(self, i)
+
+    monkeypatch.setattr(VideoReader, "_decode_to", count)
+    s = GroupStream(g, depth=True, workers=1)
+    try:
+        for f in range(g.frames):
+            s.want({(0, f): 0}, f)
+            got, _ = s.get(f, [0], None)
+            assert np.array_equal(got[0].color, ref[f][0]) and np.array_equal(got[0].depth, ref[f][1])
+    finally:
+        s.close()
+    assert decoded == [0, 4]  # frames 1-3 repeat frame 0's packet
+    assert not s._last_depth or set(s._last_depth) == {0}
+
+
 def test_released_tiles_stay_decoded_until_asked_for_again(assets):
     g, _, _ = assets
     s = GroupStream(g, depth=True, workers=1)
