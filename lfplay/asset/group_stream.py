@@ -172,11 +172,6 @@ class GroupStream:
                     self.taken.add(k)
                 self.wanted.pop(k, None)
 
-    def cached(self, frame: int) -> list[int]:
-        """Groups of ``frame`` in the cache now."""
-        with self.cv:
-            return sorted(g for g, f in self.cache if f == frame)
-
     def close(self) -> None:
         self.shutdown()
         for t in self._threads:

@@ -90,13 +90,15 @@ def exposure_gains(cameras, images, depths) -> tuple[np.ndarray, dict]:
     correcting)."""
     n = len(cameras)
     pos = np.array([c.pose.position for c in cameras], np.float64)
+    dist = np.linalg.norm(pos[:, None] - pos[None], axis=2)  # (C, C) between camera centres
+    trend_order = np.argsort(dist, axis=1)  # each photo's nearest, itself among them
+    np.fill_diagonal(dist, np.inf)
+    others = np.argsort(dist, axis=1)[:, :min(NEIGHBOURS, n - 1)]  # each photo's nearest others
     rows, rhs = [], []
     for i in range(n):
         if depths[i] is None:
             continue
-        dist = np.linalg.norm(pos - pos[i], axis=1)
-        dist[i] = np.inf
-        for j in np.argsort(dist)[:min(NEIGHBOURS, n - 1)]:
+        for j in others[i]:
             m = _pairs(cameras, images, depths, i, int(j))
             if m is not None and np.isfinite(m).any():
                 rows.append((i, int(j)))
@@ -124,8 +126,7 @@ def exposure_gains(cameras, images, depths) -> tuple[np.ndarray, dict]:
     # departure from its neighbourhood (the seams between neighbours)
     trend = np.zeros_like(x)
     for i in range(n):
-        near = np.argsort(np.linalg.norm(pos - pos[i], axis=1))[:min(TREND + 1, n)]
-        trend[i] = x[near].mean(axis=0)
+        trend[i] = x[trend_order[i][:TREND + 1]].mean(axis=0)
     dev = x - trend
     rms = float(np.sqrt(np.mean(dev ** 2)))
     drift = float(np.sqrt(np.mean(x ** 2)))

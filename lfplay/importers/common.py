@@ -380,7 +380,8 @@ def estimate_for_import(cameras: list[Camera], images, hold, report: ImportRepor
     src = "the format's disparity range"
     prog = StageProgress(progress)  # a line per stage: the bracket's, the exposure's and the estimate's
     # counted from the first line
-    prog.plan((bracket is None) + (len(kc) >= 3) + estimate_stages(kc, settings))
+    exposure = len(kc) >= 3  # the exposure check needs a neighbourhood
+    prog.plan((bracket is None) + exposure + estimate_stages(kc, settings))
     if bracket is None:
         prog.start("bracket")
         bracket = auto_bracket(kc, ki)
@@ -388,7 +389,7 @@ def estimate_for_import(cameras: list[Camera], images, hold, report: ImportRepor
         src = "a coarse sweep of the central camera"
     near, far = float(bracket[0]), float(bracket[1])
     s = settings or EstimateSettings()
-    if len(kc) >= 3:
+    if exposure:
         # a photo exposed unlike its neighbours is brought to theirs before the estimate (its
         # matching cost compares colours); held-out photos stay as they are
         prog.start("exposure")

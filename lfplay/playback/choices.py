@@ -127,13 +127,11 @@ class CaptureChoices:
     def _aperture_of(self, st, sp) -> dict:
         """``depth_aperture``: the stored one, else chosen once, from the kernel state ``st`` (or
         ``st()``, see ``_aperture``) on the first call."""
-        if callable(st):  # a grouped asset's reference state: per-camera depth iff depth files
-            if self.asset.depth_files is None:
-                return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
-            return self._once("_depth_aperture", lambda: self._choose_aperture(st(), sp))
-        if not st.has_depth:  # depth from proxies only: no per-camera images to hold out against
+        # a grouped asset's reference state (made by ``st()``) has per-camera depth iff depth files
+        has = self.asset.depth_files is not None if callable(st) else st.has_depth
+        if not has:  # depth from proxies only: no per-camera images to hold out against
             return {"radius": DEFAULT_APERTURE, "exponent": DEFAULT_EXPONENT}
-        return self._once("_depth_aperture", lambda: self._choose_aperture(st, sp))
+        return self._once("_depth_aperture", lambda: self._choose_aperture(st() if callable(st) else st, sp))
 
     def _choose_aperture(self, st, sp) -> dict:
         """``crossval.choose`` on the kernel state ``st`` (its cameras: a grouped asset's
