@@ -79,6 +79,7 @@ class GroupStream:
         self.peak_held = 0  # the most tile and decoder bytes held together
         self.requested: dict = {}  # (group, frame) -> priority, as the last want() asked
         self.taken: set = set()  # requested (group, frame) delivered and released (``release``)
+        self.awaited: dict = {}  # (group, frame) -> get() calls waiting for it: never evicted
         self.wanted: dict = {}  # what of it is not decoded yet
         self.current = 0
         self.point = None  # the view's surface point (eviction by distance)
@@ -144,20 +145,34 @@ class GroupStream:
         groups = list(groups)
         deadline = None if timeout is None else time.monotonic() + timeout
         with self.cv:
-            while True:
-                got = {g: self.cache[(g, frame)] for g in groups if (g, frame) in self.cache}
-                bad = {g: self.failed[(g, frame)] for g in groups if (g, frame) in self.failed}
-                if len(got) + len(bad) == len(groups) or (first and (got or bad)) or self.stop:
-                    return got, bad
-                for g in groups:
-                    if (g, frame) not in got and (g, frame) not in bad:
-                        self.taken.discard((g, frame))
-                        self.wanted.setdefault((g, frame), 0)
-                        self.requested.setdefault((g, frame), 0)
-                left = None if deadline is None else deadline - time.monotonic()
-                if left is not None and left <= 0:
-                    return got, bad
-                self.cv.wait(0.5 if left is None else min(left, 0.5))
+            keys = [(g, frame) for g in groups]
+            for k in keys:  # never evicted while awaited here (``_evict``)
+                self.awaited[k] = self.awaited.get(k, 0) + 1
+            try:
+                return self._get(frame, groups, deadline, first)
+            finally:
+                for k in keys:
+                    self.awaited[k] -= 1
+                    if not self.awaited[k]:
+                        del self.awaited[k]
+
+    def _get(self, frame: int, groups: list, deadline, first: bool) -> tuple[dict, dict]:
+        """``get``'s wait (under ``cv``; the awaited tiles are not evicted: a cache over its size
+        would otherwise drop a tile of a frame already shown as soon as it is decoded)."""
+        while True:
+            got = {g: self.cache[(g, frame)] for g in groups if (g, frame) in self.cache}
+            bad = {g: self.failed[(g, frame)] for g in groups if (g, frame) in self.failed}
+            if len(got) + len(bad) == len(groups) or (first and (got or bad)) or self.stop:
+                return got, bad
+            for g in groups:
+                if (g, frame) not in got and (g, frame) not in bad:
+                    self.taken.discard((g, frame))
+                    self.wanted.setdefault((g, frame), 0)
+                    self.requested.setdefault((g, frame), 0)
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                return got, bad
+            self.cv.wait(0.5 if left is None else min(left, 0.5))
 
     def release(self, frame: int, groups) -> None:
         """Drop ``groups``' tiles of ``frame``: the caller keeps a copy (a kernel state holds
@@ -327,8 +342,8 @@ class GroupStream:
                 return (1, -dist)
             return (2, -p)
 
-        for k in sorted((k for k in self.cache if not (k[1] == self.current and self.requested.get(k) == 0)),
-                        key=order):
+        for k in sorted((k for k in self.cache if not (k[1] == self.current and self.requested.get(k) == 0)
+                         and k not in self.awaited), key=order):
             if self.bytes + self.decoder_bytes <= self.limit:
                 break
             self.bytes -= self.cache.pop(k).nbytes

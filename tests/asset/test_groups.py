@@ -257,6 +257,21 @@ def test_a_repeated_depth_packet_is_not_decoded_again(tmp_path, monkeypatch):
     assert not s._last_depth or set(s._last_depth) == {0}
 
 
+def test_tiles_of_a_shown_frame_are_not_evicted_while_awaited(assets):
+    """A cache over its size drops the tiles of frames already shown first; a get of such a
+    frame (the one-off choices' reference state after playback has moved on) still returns
+    them instead of waiting forever for tiles evicted as they arrive."""
+    g, _, _ = assets
+    s = GroupStream(g, depth=True, cache_mb=0.01, workers=2)  # every tile is over the size
+    try:
+        s.want({(q, 3): 0 for q in range(4)}, 3)
+        s.get(3, range(4), None)
+        got, bad = s.get(0, range(9), 30.0)  # frame 0: behind the current frame 3
+        assert set(got) == set(range(9)) and not bad
+    finally:
+        s.close()
+
+
 def test_released_tiles_stay_decoded_until_asked_for_again(assets):
     g, _, _ = assets
     s = GroupStream(g, depth=True, workers=1)
